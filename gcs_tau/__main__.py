@@ -1,0 +1,5 @@
+import sys
+
+from gcs_tau.cli import main
+
+sys.exit(main())

@@ -1,0 +1,62 @@
+"""Flight-mode numbers of ArduPilot Copter and PX4, shared by the GCS side and the simulator.
+
+ArduPilot Copter: ``custom_mode`` is the Copter mode number (GUIDED = 4, ...), the
+table pymavlink ships as ``mavutil.mode_mapping_acm``.
+PX4: ``custom_mode = (main_mode << 16) | (sub_mode << 24)`` (``px4_custom_mode.h``),
+the table pymavlink ships as ``mavutil.px4_map``; names as pymavlink/QGroundControl use
+them (``OFFBOARD``, ``LOITER`` = AUTO.LOITER, ``LAND`` = AUTO.LAND, ``TAKEOFF`` = AUTO.TAKEOFF,
+``RTL`` = AUTO.RTL, ``POSCTL``, ...).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from gcs_tau.mav import mavlink, mavutil
+
+Autopilot = Literal["ardupilot", "px4"]
+
+ARDUPILOT_MODES: dict[str, int] = {name: num for num, name in mavutil.mode_mapping_acm.items()}
+"""ArduPilot Copter mode name -> custom_mode."""
+
+PX4_MODES: dict[str, int] = {
+    name: (main << 16) | (sub << 24) for name, (_flags, main, sub) in mavutil.px4_map.items()
+}
+"""PX4 mode name -> custom_mode (main mode in bits 16-23, sub mode in bits 24-31)."""
+
+MAV_AUTOPILOT: dict[str, int] = {
+    "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    "px4": mavlink.MAV_AUTOPILOT_PX4,
+}
+
+OFFBOARD_MODE: dict[str, str] = {"ardupilot": "GUIDED", "px4": "OFFBOARD"}
+"""The mode in which each autopilot follows external position/velocity setpoints."""
+
+HOLD_MODE: dict[str, str] = {"ardupilot": "BRAKE", "px4": "LOITER"}
+LAND_MODE: dict[str, str] = {"ardupilot": "LAND", "px4": "LAND"}
+RTL_MODE: dict[str, str] = {"ardupilot": "RTL", "px4": "RTL"}
+
+
+def autopilot_of(heartbeat_autopilot: int) -> Autopilot | None:
+    """``ardupilot``/``px4`` from a HEARTBEAT's ``autopilot`` field, None for anything else."""
+    for name, value in MAV_AUTOPILOT.items():
+        if value == heartbeat_autopilot:
+            return name  # type: ignore[return-value]
+    return None
+
+
+def mode_number(autopilot: Autopilot, name: str) -> int:
+    """custom_mode for a mode name; ``KeyError`` naming the known modes if unknown."""
+    table = ARDUPILOT_MODES if autopilot == "ardupilot" else PX4_MODES
+    try:
+        return table[name.upper()]
+    except KeyError:
+        raise KeyError(f"{autopilot} has no mode {name!r}; known: {', '.join(sorted(table))}") from None
+
+
+def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
+    """Mode name for a HEARTBEAT custom_mode (``UNKNOWN(n)`` if not in the table)."""
+    if autopilot == "ardupilot":
+        return mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})")
+    name = mavutil.interpret_px4_mode(0, custom_mode)
+    return name if name != "UNKNOWN" else f"UNKNOWN({custom_mode})"

@@ -1,0 +1,323 @@
+"""PAZ conflict detection (Eq. 13): broad phase, sampled narrow phase, continuous-time proof.
+
+Work in *scaled* coordinates ``q = p * (2/D, 2/D, 2/L)`` (see
+:attr:`gcs_tau.mission.Paz.inverse_semi_axes`): the PAZ of Eq. 13 becomes the unit
+sphere, so vehicles ``i`` and ``j`` conflict at time ``t`` iff ``|q_i(t) - q_j(t)| < 1``
+(spherical PAZ when D = L). The same machinery with the scale ``1/d`` checks a
+Euclidean distance ``d`` (the physical safe distance).
+
+Between two samples ``h`` apart, a C^2 relative motion ``r(t)`` deviates from the chord
+joining its sampled ends by at most ``A h^2 / 8``, where ``A`` bounds ``|r''|`` (linear
+interpolation error). So the chord's closest approach minus ``A h^2 / 8`` is a proven
+lower bound of the true distance on that interval. The planner uses this with ``A``
+from the acceleration limits (sound for every plan that respects ``amax``); the
+verifier (:func:`prove_clearance`) uses the trajectories' exact peak accelerations and
+halves every interval it cannot prove until it is proven or a sample is inside.
+
+Broad phase: samples are grouped in windows of ``window`` intervals; the chords of a
+window lie in the axis-aligned box of its samples, so a pair whose boxes are more than
+``reach`` apart on some axis in a window cannot conflict there and is never looked at
+sample by sample. Work grows with the number of close (pair, window) combinations,
+not with pairs x samples.
+
+Shapes: ``P`` particles (candidate plans), ``N`` vehicles, ``S`` samples, pairs
+``(a, b)`` index arrays with ``a < b``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.trajectory import Trajectory
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+DEFAULT_WINDOW = 8
+"""Intervals per broad-phase window."""
+
+
+def all_pairs(n: int) -> tuple[IntArray, IntArray]:
+    """Index arrays ``(a, b)`` of every unordered pair ``a < b`` of ``n`` vehicles (row order)."""
+    a, b = np.triu_indices(n, 1)
+    return a.astype(np.intp), b.astype(np.intp)
+
+
+def chord_min(r0: Array, r1: Array) -> tuple[Array, Array]:
+    """Closest approach to the origin of the segments ``r0 -> r1`` (``(..., 3)`` each).
+
+    Returns ``(distance, tau)``, each ``(...,)``, with ``tau`` in [0, 1] the fraction of
+    the segment where the minimum is reached.
+    """
+    d = r1 - r0
+    dd = np.einsum("...i,...i->...", d, d)
+    rd = np.einsum("...i,...i->...", r0, d)
+    safe = np.where(dd > 0.0, dd, 1.0)
+    tau = np.where(dd > 0.0, np.clip(-rd / safe, 0.0, 1.0), 0.0)
+    c = r0 + tau[..., None] * d
+    return np.sqrt(np.einsum("...i,...i->...", c, c)), tau
+
+
+def _window_index(n_samples: int, window: int) -> IntArray:
+    """``(n_windows, window + 1)`` sample indices; the last window is padded with the last sample."""
+    n_int = max(n_samples - 1, 1)
+    n_win = -(-n_int // window)
+    idx = np.arange(n_win)[:, None] * window + np.arange(window + 1)[None, :]
+    return np.minimum(idx, n_samples - 1)
+
+
+@dataclass(frozen=True)
+class Closest:
+    """Closest sampled approach per (particle, pair) in scaled units.
+
+    ``distance`` ``(P, n_pairs)``: min chord distance over the candidate windows
+    (``inf`` where the broad phase rejected every window); ``interval`` ``(P, n_pairs)``:
+    index of the interval (between samples ``interval`` and ``interval + 1``) where it
+    is reached, -1 where rejected.
+    """
+
+    distance: Array
+    interval: IntArray
+
+
+def closest_approach(
+    q: Array,
+    pairs: tuple[IntArray, IntArray],
+    reach: float,
+    *,
+    window: int = DEFAULT_WINDOW,
+) -> Closest:
+    """Closest chord approach of every pair in every particle, with the windowed broad phase.
+
+    ``q``: scaled positions ``(P, N, S, 3)`` on a common time grid. ``reach``: windows
+    whose boxes are more than ``reach`` apart on an axis are skipped (their distance
+    is then certainly > ``reach``; pass the largest distance you care about).
+    """
+    P, _, S, _ = q.shape
+    a, b = pairs
+    n_pairs = a.size
+    dist = np.full((P, n_pairs), np.inf)
+    where = np.full((P, n_pairs), -1, dtype=np.intp)
+    if n_pairs == 0 or S < 2:
+        return Closest(dist, where)
+    widx = _window_index(S, window)  # (W, window+1)
+    qw = q[:, :, widx, :]  # (P, N, W, window+1, 3)
+    lo = qw.min(axis=3)
+    hi = qw.max(axis=3)
+    # overlap on every axis within reach: (P, n_pairs, W)
+    ok = np.all((lo[:, a] - hi[:, b] < reach) & (lo[:, b] - hi[:, a] < reach), axis=-1)
+    pi, ki, wi = np.nonzero(ok)
+    if pi.size == 0:
+        return Closest(dist, where)
+    sidx = widx[wi]  # (c, window+1)
+    rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
+    d, _ = chord_min(rel[:, :-1], rel[:, 1:])  # (c, window)
+    j = np.argmin(d, axis=1)
+    dmin = d[np.arange(d.shape[0]), j]
+    interval = wi * window + j
+    # reduce candidates per (particle, pair): nonzero output is sorted by (pi, ki, wi)
+    key = pi * n_pairs + ki
+    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    best = np.minimum.reduceat(dmin, starts)
+    # interval of the minimum: the first candidate in each group reaching it
+    group = np.repeat(np.arange(starts.size), np.diff(np.append(starts, key.size)))
+    hit = dmin == best[group]
+    first_hit = np.full(starts.size, -1, dtype=np.intp)
+    hit_idx = np.flatnonzero(hit)
+    # first index per group among hits
+    _, first_pos = np.unique(group[hit_idx], return_index=True)
+    first_hit[:] = interval[hit_idx[first_pos]]
+    ukey = key[starts]
+    dist.reshape(-1)[ukey] = best
+    where.reshape(-1)[ukey] = first_hit
+    # intervals past the last real one (padding) map to the last interval
+    np.minimum(where, S - 2, out=where, where=where >= 0)
+    return Closest(dist, where)
+
+
+def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntArray], n: int) -> NDArray[np.bool_]:
+    """Symmetric ``(..., n, n)`` collision matrix C of the paper from per-pair flags ``(..., n_pairs)``."""
+    a, b = pairs
+    C = np.zeros(conflicting.shape[:-1] + (n, n), dtype=bool)
+    C[..., a, b] = conflicting
+    C[..., b, a] = conflicting
+    return C
+
+
+def interpolation_margin(accel_bound: float, dt: float) -> float:
+    """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``)."""
+    return accel_bound * dt * dt / 8.0
+
+
+# --------------------------------------------------------------------------- proof
+
+
+@dataclass(frozen=True)
+class PairClearance:
+    """Outcome for one pair: ``status`` is ``clear`` (proven), ``conflict`` or ``unproven``.
+
+    ``distance``: smallest scaled distance found (a sample's, or the proven lower bound
+    when unproven), ``t`` its time (s).
+    """
+
+    i: int
+    j: int
+    status: str
+    distance: float
+    t: float
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Result of :func:`prove_clearance`: only the pairs that are not proven clear are listed."""
+
+    problems: tuple[PairClearance, ...]
+    pairs_checked: int
+    intervals_refined: int
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _stack(trajs: Sequence[Trajectory], t: Array) -> Array:
+    return np.stack([tr.state(t)[0] for tr in trajs])
+
+
+def prove_clearance(
+    trajectories: Sequence[Trajectory],
+    inv_scale: Array,
+    t_end: float,
+    *,
+    dt: float,
+    window: int = DEFAULT_WINDOW,
+    max_depth: int = 40,
+) -> Clearance:
+    """Prove ``|(p_i(t) - p_j(t)) * inv_scale| >= 1`` for all pairs and all ``t`` in [0, t_end].
+
+    ``inv_scale`` (3,) 1/m: the PAZ's inverse semi-axes, or ``1/d`` for a distance ``d``.
+    Samples every ``<= dt`` s; an interval is proven when its chord distance minus the
+    interpolation bound (from the exact peak accelerations of both vehicles) is >= 1;
+    otherwise it is halved (up to ``max_depth`` times). A sample with distance < 1 is
+    a conflict. Trajectories hold still outside their segments, so ``[0, t_end]`` with
+    ``t_end`` the arrival time covers the whole mission.
+    """
+    n = len(trajectories)
+    s = np.asarray(inv_scale, dtype=float)
+    steps = max(int(np.ceil(t_end / dt)), 1)
+    t = np.linspace(0.0, t_end, steps + 1)
+    h = t[1] - t[0]
+    acc = np.array([np.linalg.norm(tr.peak_acceleration() * s) for tr in trajectories])
+    q = _stack(trajectories, t) * s  # (N, S, 3)
+    a, b = all_pairs(n)
+    problems: list[PairClearance] = []
+    refined = 0
+    if a.size == 0:
+        return Clearance((), 0, 0)
+    margin_max = float(interpolation_margin(2.0 * acc.max(), h))
+    close = closest_approach(q[None], (a, b), 1.0 + margin_max, window=window)
+    widx = _window_index(t.size, window)
+    # candidate windows per pair (same broad phase, inflated by that pair's margin)
+    lo = q[:, widx, :].min(axis=2)
+    hi = q[:, widx, :].max(axis=2)
+    for k in np.flatnonzero(np.isfinite(close.distance[0])):
+        i, j = int(a[k]), int(b[k])
+        A = acc[i] + acc[j]
+        reach = 1.0 + interpolation_margin(A, h)
+        wins = np.flatnonzero(np.all((lo[i] - hi[j] < reach) & (lo[j] - hi[i] < reach), axis=-1))
+        ints = np.unique(np.minimum((wins[:, None] * window + np.arange(window)[None, :]).ravel(), steps - 1))
+        t0, t1 = t[ints], t[ints + 1]
+        r0 = q[i, ints] - q[j, ints]
+        r1 = q[i, ints + 1] - q[j, ints + 1]
+        result = _prove_intervals(trajectories[i], trajectories[j], s, A, t0, t1, r0, r1, max_depth)
+        refined += result[1]
+        if result[0] is not None:
+            problems.append(PairClearance(i, j, *result[0]))
+    return Clearance(tuple(problems), int(a.size), refined)
+
+
+def _prove_intervals(
+    ti: Trajectory,
+    tj: Trajectory,
+    s: Array,
+    A: float,
+    t0: Array,
+    t1: Array,
+    r0: Array,
+    r1: Array,
+    max_depth: int,
+) -> tuple[tuple[str, float, float] | None, int]:
+    """Adaptive proof on a set of intervals; returns ((status, distance, t) | None, refinements)."""
+    refined = 0
+    # a sample inside the PAZ is a conflict
+    d0 = np.sqrt(np.sum(r0 * r0, axis=1))
+    d1 = np.sqrt(np.sum(r1 * r1, axis=1))
+    inside = np.concatenate([d0, d1]) < 1.0
+    if np.any(inside):
+        ts = np.concatenate([t0, t1])
+        ds = np.concatenate([d0, d1])
+        m = int(np.argmin(ds))
+        return ("conflict", float(ds[m]), float(ts[m])), refined
+    for _ in range(max_depth + 1):
+        h = t1 - t0
+        dc, tau = chord_min(r0, r1)
+        lb = dc - A * h * h / 8.0
+        todo = lb < 1.0
+        if not np.any(todo):
+            return None, refined
+        t0, t1, r0, r1 = t0[todo], t1[todo], r0[todo], r1[todo]
+        tm = 0.5 * (t0 + t1)
+        rm = (ti.state(tm)[0] - tj.state(tm)[0]) * s
+        refined += tm.size
+        dm = np.sqrt(np.sum(rm * rm, axis=1))
+        if np.any(dm < 1.0):
+            m = int(np.argmin(dm))
+            return ("conflict", float(dm[m]), float(tm[m])), refined
+        if tm.size > 200000:  # pragma: no cover - pathological; report rather than explode
+            break
+        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+        r0, r1 = np.concatenate([r0, rm]), np.concatenate([rm, r1])
+    h = t1 - t0
+    dc, tau = chord_min(r0, r1)
+    lb = dc - A * h * h / 8.0
+    m = int(np.argmin(lb))
+    return ("unproven", float(lb[m]), float(t0[m] + tau[m] * h[m])), refined
+
+
+def minimum_distance(
+    trajectories: Sequence[Trajectory], t_end: float, *, dt: float, refine: int = 4
+) -> tuple[float, float, tuple[int, int]]:
+    """Smallest Euclidean centre distance over [0, t_end]: ``(value m, t s, (i, j))``.
+
+    Sampled every ``<= dt`` then refined ``refine`` times by dense resampling around the
+    closest sample of each of the closest pairs (accurate to far below a millimetre).
+    """
+    n = len(trajectories)
+    if n < 2:
+        return float("inf"), 0.0, (0, 0)
+    steps = max(int(np.ceil(t_end / dt)), 1)
+    t = np.linspace(0.0, t_end, steps + 1)
+    p = _stack(trajectories, t)
+    a, b = all_pairs(n)
+    d = np.linalg.norm(p[a] - p[b], axis=-1)  # (pairs, S)
+    per_pair = d.min(axis=1)
+    best = (np.inf, 0.0, (0, 0))
+    for k in np.argsort(per_pair, kind="stable")[: min(8, a.size)]:
+        i, j = int(a[k]), int(b[k])
+        m = int(np.argmin(d[k]))
+        tc, half = t[m], t[1] - t[0]
+        val = float(d[k, m])
+        for _ in range(refine):
+            tt = np.linspace(max(tc - half, 0.0), min(tc + half, t_end), 65)
+            dd = np.linalg.norm(trajectories[i].state(tt)[0] - trajectories[j].state(tt)[0], axis=1)
+            m2 = int(np.argmin(dd))
+            if dd[m2] <= val:
+                val, tc = float(dd[m2]), float(tt[m2])
+            half = 2.0 * (tt[1] - tt[0])
+        if val < best[0]:
+            best = (val, tc, (i, j))
+    return best

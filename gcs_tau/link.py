@@ -1,0 +1,716 @@
+"""The GCS side of one vehicle link (MAVLink 2 over UDP, TCP or serial).
+
+A :class:`VehicleLink` owns one pymavlink connection to one vehicle. It is driven
+by a single-threaded event loop (:class:`LinkHub`): ``select()`` over every link's
+file descriptor, :meth:`VehicleLink.poll` to read what arrived, and
+:meth:`VehicleLink.service` to send the GCS heartbeat and retry unacknowledged
+commands. Nothing blocks on one vehicle while another needs attention, so a fleet
+can be commanded in parallel and setpoints keep streaming while commands wait for
+their COMMAND_ACK.
+
+Who speaks first (pymavlink connection strings):
+
+- ``udpin:HOST:PORT`` / ``udp:HOST:PORT``: the GCS listens; the vehicle must send first
+  (ArduPilot SITL and PX4 SITL send their telemetry to 14550/14540 by themselves).
+- ``udpout:HOST:PORT``: the GCS sends first (its 1 Hz heartbeat, sent at once on open),
+  the vehicle answers to the sender's address.
+- ``tcp:HOST:PORT``: the GCS connects to a vehicle's TCP server (SITL 5760).
+- ``tcpin:HOST:PORT``: the GCS accepts one vehicle's TCP connection.
+- serial: ``/dev/ttyUSB0``, ``/dev/ttyACM0,57600``, ``COM3,115200`` (baud default 115200).
+
+Times in this module are seconds of ``time.monotonic()`` (the wall clock), except
+``VehicleState`` telemetry fields, which keep the MAVLink units named in their
+docstrings.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import select
+import struct
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from gcs_tau.errors import InputError
+from gcs_tau.mav import mavlink, mavutil
+from gcs_tau.modes import Autopilot, autopilot_of, mode_name, mode_number
+
+GCS_SYSTEM_ID = 255
+"""The system id gcs-tau uses (the MAVLink convention for a ground station)."""
+GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+"""190, the component id of a ground-station application."""
+
+MAV_RESULT_NAMES = {
+    mavlink.MAV_RESULT_ACCEPTED: "accepted",
+    mavlink.MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
+    mavlink.MAV_RESULT_DENIED: "denied",
+    mavlink.MAV_RESULT_UNSUPPORTED: "unsupported",
+    mavlink.MAV_RESULT_FAILED: "failed",
+    mavlink.MAV_RESULT_IN_PROGRESS: "in progress",
+    mavlink.MAV_RESULT_CANCELLED: "cancelled",
+}
+
+_HOSTPORT = re.compile(r"^(?P<host>[A-Za-z0-9._\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})$")
+_NET_PREFIXES = ("udpin:", "udpout:", "udpbcast:", "udp:", "tcpin:", "tcp:")
+_SERIAL = re.compile(r"^(?P<dev>/dev/[^,\s]+|COM\d+)(,(?P<baud>\d+))?$", re.IGNORECASE)
+
+
+class LinkError(Exception):
+    """A link could not be opened or stopped answering (not a user-input error)."""
+
+
+# --------------------------------------------------------------------------- strings
+
+
+def validate_connection(url: str, *, where: str = "connection") -> str:
+    """Check a pymavlink connection string; return it stripped.
+
+    Raises ``InputError`` naming ``where`` and what was expected when ``url`` is not
+    one of ``udpin:``/``udpout:``/``udp:``/``udpbcast:``/``tcp:``/``tcpin:`` followed by
+    ``HOST:PORT`` (port 1-65535), or a serial device ``/dev/...[,BAUD]`` / ``COMn[,BAUD]``.
+    """
+    text = str(url).strip()
+    expected = (
+        "expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, udpbcast:HOST:PORT, "
+        "tcp:HOST:PORT, tcpin:HOST:PORT or a serial device (/dev/ttyUSB0[,BAUD], COM3[,BAUD])"
+    )
+    for prefix in _NET_PREFIXES:
+        if text.startswith(prefix):
+            m = _HOSTPORT.match(text[len(prefix):])
+            if not m:
+                raise InputError(f"{where}: {text!r} is not a valid connection string: {prefix} needs HOST:PORT; {expected}")
+            port = int(m.group("port"))
+            if not 1 <= port <= 65535:
+                raise InputError(f"{where}: {text!r}: port {port} out of range 1-65535")
+            return text
+    m = _SERIAL.match(text)
+    if m:
+        baud = m.group("baud")
+        if baud is not None and int(baud) <= 0:
+            raise InputError(f"{where}: {text!r}: baud rate must be positive")
+        return text
+    raise InputError(f"{where}: {text!r} is not a valid connection string; {expected}")
+
+
+def signing_key_bytes(key: str | bytes) -> bytes:
+    """The 32-byte MAVLink 2 signing key for a user's key text.
+
+    64 hex digits are taken as the raw key; any other text is a passphrase hashed
+    with SHA-256 (MAVProxy's ``signing setup PASSPHRASE`` convention), so the same
+    passphrase gives the same key in MAVProxy and gcs-tau. ``bytes`` of length 32
+    are used as they are.
+    """
+    if isinstance(key, (bytes, bytearray)):
+        if len(key) != 32:
+            raise InputError(f"signing key: expected 32 bytes, got {len(key)}")
+        return bytes(key)
+    text = str(key)
+    if not text:
+        raise InputError("signing key: empty")
+    if re.fullmatch(r"[0-9A-Fa-f]{64}", text):
+        return bytes.fromhex(text)
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+# --------------------------------------------------------------------------- tlog
+
+
+class TlogWriter:
+    """A standard MAVLink telemetry log (``.tlog``): for every message, an 8-byte
+    big-endian timestamp (microseconds since the UNIX epoch) followed by the raw
+    MAVLink packet. MAVProxy, QGroundControl, Mission Planner and pymavlink's
+    ``mavlogdump.py`` read it. Both directions are logged (received and sent)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: BinaryIO | None = open(self.path, "wb")
+        self.count = 0
+
+    def write(self, packet: bytes | bytearray, unix_time: float | None = None) -> None:
+        """Append one packet stamped with ``unix_time`` (s, default now)."""
+        if self._fh is None or not packet:
+            return
+        usec = int((time.time() if unix_time is None else unix_time) * 1e6)
+        self._fh.write(struct.pack(">Q", usec) + bytes(packet))
+        self.count += 1
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+            self._fh.close()
+            self._fh = None
+
+
+# --------------------------------------------------------------------------- state
+
+
+@dataclass
+class Position:
+    """One position report from GLOBAL_POSITION_INT.
+
+    lat/lon in degrees, alt AMSL in metres, relative_alt (above home) in metres,
+    vn/ve/vd velocity north/east/down in m/s, ``time_boot_s`` the vehicle's clock,
+    ``rx`` the monotonic receive time (s).
+    """
+
+    lat: float
+    lon: float
+    alt: float
+    relative_alt: float
+    vn: float
+    ve: float
+    vd: float
+    time_boot_s: float
+    rx: float
+    hdg: float | None = None
+    """heading, radians clockwise from north (None when the vehicle does not know)"""
+
+
+@dataclass
+class LocalPosition:
+    """LOCAL_POSITION_NED: x/y/z north/east/down (m) from the vehicle's EKF origin, v m/s."""
+
+    x: float
+    y: float
+    z: float
+    vx: float
+    vy: float
+    vz: float
+    time_boot_s: float
+    rx: float
+
+
+@dataclass
+class GeoPoint:
+    """A WGS-84 point: lat/lon degrees, alt metres AMSL."""
+
+    lat: float
+    lon: float
+    alt: float
+
+
+@dataclass
+class VehicleState:
+    """What the GCS knows about one vehicle, updated by :meth:`VehicleLink.poll`."""
+
+    sysid: int | None = None
+    compid: int | None = None
+    autopilot: Autopilot | None = None
+    heartbeat_autopilot: int | None = None
+    mav_type: int | None = None
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = 0
+    last_heartbeat: float | None = None
+    last_rx: float | None = None
+    heartbeats: int = 0
+    heartbeat_signed: bool | None = None
+    position: Position | None = None
+    local: LocalPosition | None = None
+    gps_fix_type: int | None = None
+    gps_satellites: int | None = None
+    battery_remaining: int | None = None
+    """percent, None until known; -1 as the vehicle reports 'unknown'"""
+    battery_voltage: float | None = None
+    sensors_present: int = 0
+    sensors_enabled: int = 0
+    sensors_health: int = 0
+    landed_state: int | None = None
+    home: GeoPoint | None = None
+    origin: GeoPoint | None = None
+    statustexts: list[str] = field(default_factory=list)
+
+    @property
+    def armed(self) -> bool:
+        """True when the last HEARTBEAT had MAV_MODE_FLAG_SAFETY_ARMED."""
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        """Flight-mode name from the last HEARTBEAT (``?`` before one arrived)."""
+        if self.autopilot is None or self.last_heartbeat is None:
+            return "?"
+        return mode_name(self.autopilot, self.custom_mode)
+
+
+@dataclass
+class PendingCommand:
+    """A COMMAND_LONG waiting for its COMMAND_ACK (retried with ``confirmation`` + 1)."""
+
+    command: int
+    params: tuple[float, ...]
+    timeout: float
+    attempts_max: int
+    attempts: int = 0
+    sent_at: float = 0.0
+    result: int | None = None
+    progress: int | None = None
+    done: bool = False
+
+    @property
+    def accepted(self) -> bool:
+        return self.done and self.result == mavlink.MAV_RESULT_ACCEPTED
+
+    @property
+    def name(self) -> str:
+        entry = mavlink.enums["MAV_CMD"].get(self.command)
+        return entry.name if entry is not None else str(self.command)
+
+    def describe(self) -> str:
+        """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries``."""
+        if not self.done:
+            return f"{self.name}: waiting ({self.attempts} sent)"
+        if self.result is None:
+            return f"{self.name}: no COMMAND_ACK after {self.attempts} tries"
+        return f"{self.name}: {MAV_RESULT_NAMES.get(self.result, str(self.result))}"
+
+
+# --------------------------------------------------------------------------- link
+
+Handler = Callable[["VehicleLink", Any], None]
+
+
+class VehicleLink:
+    """The GCS side of one vehicle's MAVLink 2 link.
+
+    Parameters
+    ----------
+    name : the vehicle id (used in messages and logs).
+    url : a pymavlink connection string (validated, see :func:`validate_connection`).
+    sysid : the vehicle's system id if known; else the first vehicle HEARTBEAT sets it.
+    autopilot : ``ardupilot``/``px4`` to use when the HEARTBEAT cannot tell (or to check it).
+    signing_key : 32-byte key; every packet is signed and unsigned/wrongly signed
+        traffic from the vehicle is rejected and counted.
+    tlog : path of the ``.tlog`` to write (both directions), or None.
+    heartbeat_period : seconds between GCS heartbeats (1.0 for real vehicles).
+    clock : the monotonic clock (s).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        url: str,
+        *,
+        sysid: int | None = None,
+        autopilot: Autopilot | None = None,
+        signing_key: bytes | None = None,
+        tlog: str | Path | None = None,
+        heartbeat_period: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        baud: int = 115200,
+    ) -> None:
+        self.name = name
+        self.url = validate_connection(url, where=f"vehicle {name}")
+        self.clock = clock
+        self.heartbeat_period = heartbeat_period
+        self.forced_autopilot = autopilot
+        self.state = VehicleState(sysid=sysid)
+        self.handlers: list[Handler] = []
+        self.pending: dict[int, PendingCommand] = {}
+        self.sent_count = 0
+        self.unsigned_rejected = 0
+        self.closed = False
+        self._last_gcs_heartbeat = -math.inf
+        self.tlog = TlogWriter(tlog) if tlog is not None else None
+        try:
+            self.conn = mavutil.mavlink_connection(
+                self.url,
+                baud=baud,
+                source_system=GCS_SYSTEM_ID,
+                source_component=GCS_COMPONENT_ID,
+                autoreconnect=False,
+                retries=2,
+                reconnect_delay=0.2,
+            )
+        except (OSError, ValueError) as err:
+            if self.tlog is not None:
+                self.tlog.close()
+            raise LinkError(f"vehicle {name}: cannot open {self.url}: {err}") from err
+        self.signing_key = signing_key
+        if signing_key is not None:
+            self.conn.setup_signing(
+                signing_key, sign_outgoing=True, allow_unsigned_callback=self._unsigned_callback
+            )
+        # udpout/tcp: the vehicle learns about us from our first packet.
+        self.send_heartbeat()
+
+    # ---- I/O primitives -----------------------------------------------------------
+
+    def fileno(self) -> int | None:
+        """The file descriptor to ``select()`` on (None for ports without one)."""
+        return getattr(self.conn, "fd", None)
+
+    def _unsigned_callback(self, _mav: Any, _msg_id: int) -> bool:
+        self.unsigned_rejected += 1
+        return False
+
+    @property
+    def signing_counts(self) -> dict[str, int]:
+        """good/bad signature counts and unsigned packets rejected (signing on only)."""
+        s = self.conn.mav.signing
+        bad = int(s.badsig_count)
+        return {
+            "good": int(s.goodsig_count),
+            "bad_signature": bad,
+            "unsigned": max(0, self.unsigned_rejected - bad),
+        }
+
+    def send(self, msg: Any) -> None:
+        """Pack (sign when signing is on) and send one message; logged in the tlog."""
+        if self.closed:
+            return
+        self.conn.mav.send(msg)
+        self.sent_count += 1
+        if self.tlog is not None:
+            self.tlog.write(msg.get_msgbuf())
+
+    def send_heartbeat(self) -> None:
+        """Send the GCS HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
+        self._last_gcs_heartbeat = self.clock()
+        self.send(
+            self.conn.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+            )
+        )
+
+    def poll(self) -> int:
+        """Read and handle every message waiting on the link; return how many."""
+        if self.closed:
+            return 0
+        n = 0
+        for _ in range(1000):  # bounded: never starve the other links
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ConnectionError):
+                break
+            if msg is None:
+                break
+            n += 1
+            self._handle(msg)
+        return n
+
+    def service(self, now: float | None = None) -> None:
+        """Send the GCS heartbeat when due and retry commands whose ACK is late."""
+        if self.closed:
+            return
+        now = self.clock() if now is None else now
+        if now - self._last_gcs_heartbeat >= self.heartbeat_period:
+            self.send_heartbeat()
+        for pc in list(self.pending.values()):
+            if pc.done:
+                continue
+            if now - pc.sent_at >= pc.timeout:
+                if pc.attempts >= pc.attempts_max:
+                    pc.done = True
+                    self.pending.pop(pc.command, None)
+                else:
+                    self._send_command(pc, now)
+
+    def close(self) -> None:
+        """Close the port and the tlog (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+        if self.tlog is not None:
+            self.tlog.close()
+
+    # ---- incoming -----------------------------------------------------------------
+
+    def _handle(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            return
+        if self.tlog is not None:
+            self.tlog.write(msg.get_msgbuf())
+        src = msg.get_srcSystem()
+        st = self.state
+        now = self.clock()
+        if mtype == "HEARTBEAT":
+            if not self._is_vehicle_heartbeat(msg):
+                return
+            if st.sysid is None:
+                st.sysid = src
+            if src != st.sysid:
+                return
+            if st.compid is None or msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1:
+                st.compid = msg.get_srcComponent()
+            st.heartbeat_autopilot = msg.autopilot
+            detected = autopilot_of(msg.autopilot)
+            st.autopilot = detected if detected is not None else self.forced_autopilot
+            st.mav_type = msg.type
+            st.base_mode = msg.base_mode
+            st.custom_mode = msg.custom_mode
+            st.system_status = msg.system_status
+            st.last_heartbeat = now
+            st.heartbeats += 1
+            st.heartbeat_signed = bool(msg.get_signed())
+        if st.sysid is None or src != st.sysid:
+            return
+        st.last_rx = now
+        if mtype == "GLOBAL_POSITION_INT":
+            st.position = Position(
+                msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.relative_alt * 1e-3,
+                msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2, msg.time_boot_ms * 1e-3, now,
+                None if msg.hdg == 65535 else math.radians(msg.hdg * 1e-2),
+            )
+        elif mtype == "LOCAL_POSITION_NED":
+            st.local = LocalPosition(msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.time_boot_ms * 1e-3, now)
+        elif mtype == "GPS_RAW_INT":
+            st.gps_fix_type = msg.fix_type
+            st.gps_satellites = msg.satellites_visible if msg.satellites_visible != 255 else None
+        elif mtype == "SYS_STATUS":
+            st.sensors_present = msg.onboard_control_sensors_present
+            st.sensors_enabled = msg.onboard_control_sensors_enabled
+            st.sensors_health = msg.onboard_control_sensors_health
+            if msg.battery_remaining >= 0 or st.battery_remaining is None:
+                st.battery_remaining = msg.battery_remaining
+            if msg.voltage_battery not in (0, 65535):
+                st.battery_voltage = msg.voltage_battery * 1e-3
+        elif mtype == "BATTERY_STATUS":
+            if msg.battery_remaining >= 0:
+                st.battery_remaining = msg.battery_remaining
+        elif mtype == "EXTENDED_SYS_STATE":
+            st.landed_state = msg.landed_state
+        elif mtype == "HOME_POSITION":
+            st.home = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif mtype == "GPS_GLOBAL_ORIGIN":
+            st.origin = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif mtype == "STATUSTEXT":
+            st.statustexts.append(str(msg.text).rstrip("\x00"))
+            del st.statustexts[:-50]
+        elif mtype == "COMMAND_ACK":
+            self._handle_ack(msg)
+        for h in self.handlers:
+            h(self, msg)
+
+    def _is_vehicle_heartbeat(self, msg: Any) -> bool:
+        if msg.type in (
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_CAMERA,
+        ):
+            return False
+        if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+            return False
+        return msg.get_srcSystem() != GCS_SYSTEM_ID or self.state.sysid == GCS_SYSTEM_ID
+
+    def _handle_ack(self, msg: Any) -> None:
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, GCS_SYSTEM_ID):
+            return
+        pc = self.pending.get(msg.command)
+        if pc is None or pc.done:
+            return
+        if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            pc.progress = getattr(msg, "progress", None)
+            pc.sent_at = self.clock()  # still alive: restart this attempt's timeout
+            return
+        pc.result = msg.result
+        pc.done = True
+        self.pending.pop(msg.command, None)
+
+    # ---- commands -----------------------------------------------------------------
+
+    @property
+    def target(self) -> tuple[int, int]:
+        """(sysid, compid) of the vehicle's autopilot (compid 1 until a HEARTBEAT)."""
+        return (self.state.sysid or 1, self.state.compid or mavlink.MAV_COMP_ID_AUTOPILOT1)
+
+    def _send_command(self, pc: PendingCommand, now: float) -> None:
+        sysid, compid = self.target
+        p = list(pc.params) + [0.0] * (7 - len(pc.params))
+        self.send(self.conn.mav.command_long_encode(sysid, compid, pc.command, pc.attempts, *p))
+        pc.attempts += 1
+        pc.sent_at = now
+
+    def start_command(
+        self, command: int, *params: float, timeout: float = 1.0, attempts: int = 3
+    ) -> PendingCommand:
+        """Send COMMAND_LONG ``command`` with ``params`` (param1..param7) at once;
+        :meth:`service` resends it (``confirmation`` + 1) every ``timeout`` seconds
+        without a COMMAND_ACK, at most ``attempts`` times in all. A new command with
+        the same id replaces a pending one."""
+        pc = PendingCommand(int(command), tuple(float(x) for x in params), timeout, max(1, attempts))
+        self.pending[pc.command] = pc
+        self._send_command(pc, self.clock())
+        return pc
+
+    def request_message_interval(self, msg_id: int, rate_hz: float, **kw: Any) -> PendingCommand:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` at ``rate_hz`` (vehicle time)."""
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else -1
+        return self.start_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us, **kw)
+
+    def request_message(self, msg_id: int, **kw: Any) -> PendingCommand:
+        """MAV_CMD_REQUEST_MESSAGE: ask the vehicle to send ``msg_id`` once."""
+        return self.start_command(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, **kw)
+
+    def set_mode(self, mode: str, **kw: Any) -> PendingCommand:
+        """MAV_CMD_DO_SET_MODE with the custom mode of this vehicle's autopilot.
+
+        ArduPilot: param2 = Copter mode number. PX4: param2 = main mode, param3 = sub mode
+        (``custom_mode = main << 16 | sub << 24``)."""
+        ap = self.require_autopilot()
+        cm = mode_number(ap, mode)
+        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if ap == "px4":
+            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, **kw)
+        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, **kw)
+
+    def in_mode(self, mode: str) -> bool:
+        """True when the last HEARTBEAT reports ``mode`` (PX4: main and sub mode)."""
+        if self.state.autopilot is None or self.state.last_heartbeat is None:
+            return False
+        return self.state.custom_mode == mode_number(self.state.autopilot, mode)
+
+    def arm(self, **kw: Any) -> PendingCommand:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1 (normal arming checks apply)."""
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, **kw)
+
+    def disarm(self, **kw: Any) -> PendingCommand:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0."""
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, **kw)
+
+    def takeoff(self, altitude_amsl: float, **kw: Any) -> PendingCommand:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude_amsl`` (m above mean sea level).
+
+        ArduPilot Copter takes param7 relative to home (needs HOME_POSITION); PX4 takes
+        param7 AMSL with lat/lon NaN (take off where it stands)."""
+        ap = self.require_autopilot()
+        if ap == "ardupilot":
+            if self.state.home is None:
+                raise LinkError(f"vehicle {self.name}: home position unknown; cannot compute takeoff altitude")
+            rel = altitude_amsl - self.state.home.alt
+            return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, rel, **kw)
+        return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan, math.nan, altitude_amsl, **kw)
+
+    def land(self, **kw: Any) -> PendingCommand:
+        """MAV_CMD_NAV_LAND where the vehicle is (lat/lon 0 = current position on both autopilots)."""
+        return self.start_command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0, **kw)
+
+    def rtl(self, **kw: Any) -> PendingCommand:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH."""
+        return self.start_command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, **kw)
+
+    def require_autopilot(self) -> Autopilot:
+        """The autopilot (detected, else forced); ``LinkError`` if neither is known."""
+        ap = self.state.autopilot or self.forced_autopilot
+        if ap is None:
+            raise LinkError(
+                f"vehicle {self.name}: autopilot not detected from its HEARTBEAT "
+                f"(autopilot={self.state.heartbeat_autopilot}); pass --autopilot {self.name}=ardupilot|px4"
+            )
+        return ap
+
+    # ---- time ---------------------------------------------------------------------
+
+    def heartbeat_age(self, now: float | None = None) -> float:
+        """Seconds since the last vehicle HEARTBEAT (inf before the first)."""
+        if self.state.last_heartbeat is None:
+            return math.inf
+        return (self.clock() if now is None else now) - self.state.last_heartbeat
+
+    def rx_age(self, now: float | None = None) -> float:
+        """Seconds since the last message of any kind from the vehicle (inf before one)."""
+        if self.state.last_rx is None:
+            return math.inf
+        return (self.clock() if now is None else now) - self.state.last_rx
+
+
+# --------------------------------------------------------------------------- hub
+
+
+class LinkHub:
+    """Drives a set of links from one thread: ``select()`` over their descriptors,
+    read what arrived, send heartbeats, retry commands."""
+
+    def __init__(self, links: Iterable[VehicleLink], clock: Callable[[], float] = time.monotonic) -> None:
+        self.links: list[VehicleLink] = list(links)
+        self.clock = clock
+
+    def pump(self, timeout: float) -> None:
+        """Wait up to ``timeout`` seconds (wall) for traffic, then handle all of it."""
+        fds = {}
+        no_fd = []
+        for link in self.links:
+            if link.closed:
+                continue
+            fd = link.fileno()
+            if fd is None:
+                no_fd.append(link)
+            else:
+                fds[fd] = link
+        if no_fd:
+            timeout = min(timeout, 0.005)
+        if fds:
+            try:
+                ready, _, _ = select.select(list(fds), [], [], max(0.0, timeout))
+            except (OSError, ValueError):
+                ready = list(fds)
+            for fd in ready:
+                fds[fd].poll()
+        elif timeout > 0:
+            time.sleep(timeout)
+        for link in no_fd:
+            link.poll()
+        now = self.clock()
+        for link in self.links:
+            link.service(now)
+
+    def wait_until(
+        self, condition: Callable[[], bool], timeout: float, *, step: float = 0.02,
+        on_step: Callable[[], None] | None = None,
+    ) -> bool:
+        """Pump until ``condition()`` is true (True) or ``timeout`` wall seconds pass (False)."""
+        deadline = self.clock() + timeout
+        while True:
+            if condition():
+                return True
+            now = self.clock()
+            if now >= deadline:
+                return condition()
+            self.pump(min(step, deadline - now))
+            if on_step is not None:
+                on_step()
+
+    def wait_commands(self, commands: Sequence[PendingCommand], timeout: float = 30.0) -> bool:
+        """Pump until every command is done (acknowledged or out of retries)."""
+        return self.wait_until(lambda: all(c.done for c in commands), timeout)
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+
+
+def open_link(name: str, url: str, **kw: Any) -> VehicleLink:
+    """Open a :class:`VehicleLink` (``LinkError`` if the port cannot be opened)."""
+    return VehicleLink(name, url, **kw)
+
+
+STREAM_RATES_HZ: dict[str, float] = {
+    "GLOBAL_POSITION_INT": 10.0,
+    "LOCAL_POSITION_NED": 10.0,
+    "GPS_RAW_INT": 2.0,
+    "SYS_STATUS": 1.0,
+    "BATTERY_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 2.0,
+}
+"""Telemetry gcs-tau requests with MAV_CMD_SET_MESSAGE_INTERVAL (Hz, vehicle time):
+position at 10 Hz for tracking and separation monitoring, the rest for the checks."""
+
+
+def message_id(name: str) -> int:
+    """MAVLink message id of ``name`` (e.g. ``GLOBAL_POSITION_INT`` -> 33)."""
+    return getattr(mavlink, f"MAVLINK_MSG_ID_{name}")

@@ -100,43 +100,124 @@ def closest_approach(
     P, _, S, _ = q.shape
     a, b = pairs
     n_pairs = a.size
-    dist = np.full((P, n_pairs), np.inf)
-    where = np.full((P, n_pairs), -1, dtype=np.intp)
     if n_pairs == 0 or S < 2:
-        return Closest(dist, where)
+        return _empty(P, n_pairs)
     widx = _window_index(S, window)  # (W, window+1)
-    qw = q[:, :, widx, :]  # (P, N, W, window+1, 3)
-    lo = qw.min(axis=3)
-    hi = qw.max(axis=3)
-    # overlap on every axis within reach: (P, n_pairs, W)
-    ok = np.all((lo[:, a] - hi[:, b] < reach) & (lo[:, b] - hi[:, a] < reach), axis=-1)
-    pi, ki, wi = np.nonzero(ok)
-    if pi.size == 0:
-        return Closest(dist, where)
+    lo, hi = window_boxes(q, window)  # (P, N, W, 3)
+    pi, ki, wi = _sweep_and_prune(lo, hi, reach, n_pairs, a, b)
     sidx = widx[wi]  # (c, window+1)
     rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
+    return _reduce(P, n_pairs, S, window, pi, ki, wi, rel)
+
+
+def _sweep_and_prune(
+    lo: Array, hi: Array, reach: float, n_pairs: int, a: IntArray, b: IntArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """(particle, pair, window) whose boxes ``lo, hi`` ``(P, N, W, 3)`` are within ``reach``.
+
+    Sort-and-sweep per (particle, window) along the axis where the boxes spread most:
+    after sorting by the lower edge, box ``i`` can only touch the boxes that follow it
+    up to ``hi_i + reach``; those candidates are then tested on the other two axes.
+    Output sorted by (particle, pair, window). Work ~ P W N log N + x-overlapping pairs.
+    """
+    P, N, W, _ = lo.shape
+    centre = 0.5 * (lo + hi)
+    axis = int(np.argmax(centre.reshape(-1, 3).max(axis=0) - centre.reshape(-1, 3).min(axis=0)))
+    L = np.moveaxis(lo[..., axis], 1, 2).reshape(-1)  # groups (P, W) of N values
+    H = np.moveaxis(hi[..., axis], 1, 2).reshape(-1)
+    group = np.repeat(np.arange(P * W), N)
+    span = float(max(np.abs(L).max(), np.abs(H).max())) + reach + 1.0
+    off = group * (4.0 * span)
+    order = np.argsort(L + off, kind="stable")
+    keys = (L + off)[order]
+    ends = np.searchsorted(keys, (H + reach + off)[order], side="left")
+    first = np.arange(order.size) + 1
+    count = np.maximum(ends - first, 0)
+    total = int(count.sum())
+    empty = np.zeros(0, dtype=np.intp)
+    if total == 0:
+        return empty, empty, empty
+    src = np.repeat(np.arange(order.size), count)
+    step = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    e1 = order[src]
+    e2 = order[first[src] + step]
+    g = e1 // N
+    v1, v2 = e1 % N, e2 % N
+    p, w = g // W, g % W
+    i, j = np.minimum(v1, v2), np.maximum(v1, v2)
+    others = [ax for ax in range(3) if ax != axis]
+    ok = np.ones(total, dtype=bool)
+    for ax in others:
+        ok &= (lo[p, i, w, ax] - hi[p, j, w, ax] < reach) & (lo[p, j, w, ax] - hi[p, i, w, ax] < reach)
+    p, i, j, w = p[ok], i[ok], j[ok], w[ok]
+    pair_id = np.full((N, N), -1, dtype=np.intp)
+    pair_id[a, b] = np.arange(n_pairs)
+    k = pair_id[i, j]
+    srt = np.lexsort((w, k, p))
+    return p[srt], k[srt], w[srt]
+
+
+def closest_to_fixed(
+    qm: Array,
+    qf: Array,
+    reach: float,
+    *,
+    window: int = DEFAULT_WINDOW,
+    fixed_boxes: tuple[Array, Array] | None = None,
+) -> Closest:
+    """Closest chord approach of one moving vehicle (``qm`` ``(P, S, 3)``, one per particle)
+    to ``F`` fixed vehicles (``qf`` ``(F, S, 3)``): ``Closest`` of shape ``(P, F)``.
+
+    ``fixed_boxes``: the fixed vehicles' window boxes from :func:`window_boxes` (reused
+    across calls when the fixed vehicles do not change).
+    """
+    P, S, _ = qm.shape
+    F = qf.shape[0]
+    if F == 0 or S < 2:
+        return _empty(P, F)
+    widx = _window_index(S, window)
+    lo_m, hi_m = window_boxes(qm, window)
+    lo_f, hi_f = fixed_boxes if fixed_boxes is not None else window_boxes(qf, window)
+    ok = np.all((lo_m[:, None] - hi_f[None] < reach) & (lo_f[None] - hi_m[:, None] < reach), axis=-1)
+    pi, ki, wi = np.nonzero(ok)
+    sidx = widx[wi]
+    rel = qm[pi[:, None], sidx] - qf[ki[:, None], sidx]
+    return _reduce(P, F, S, window, pi, ki, wi, rel)
+
+
+def window_boxes(q: Array, window: int = DEFAULT_WINDOW) -> tuple[Array, Array]:
+    """Per-window axis-aligned boxes of sampled positions ``q`` ``(..., S, 3)``: lo, hi ``(..., W, 3)``."""
+    widx = _window_index(q.shape[-2], window)
+    qw = q[..., widx, :]
+    return qw.min(axis=-2), qw.max(axis=-2)
+
+
+def _empty(P: int, n: int) -> Closest:
+    return Closest(np.full((P, n), np.inf), np.full((P, n), -1, dtype=np.intp))
+
+
+def _reduce(
+    P: int, n: int, S: int, window: int, pi: IntArray, ki: IntArray, wi: IntArray, rel: Array
+) -> Closest:
+    """Chord minima of candidate windows ``rel`` ``(c, window+1, 3)``, reduced per (particle, pair)."""
+    out = _empty(P, n)
+    if pi.size == 0:
+        return out
     d, _ = chord_min(rel[:, :-1], rel[:, 1:])  # (c, window)
     j = np.argmin(d, axis=1)
     dmin = d[np.arange(d.shape[0]), j]
-    interval = wi * window + j
-    # reduce candidates per (particle, pair): nonzero output is sorted by (pi, ki, wi)
-    key = pi * n_pairs + ki
+    interval = np.minimum(wi * window + j, S - 2)
+    # candidates come sorted by (particle, pair, window) from np.nonzero
+    key = pi * n + ki
     starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
     best = np.minimum.reduceat(dmin, starts)
-    # interval of the minimum: the first candidate in each group reaching it
     group = np.repeat(np.arange(starts.size), np.diff(np.append(starts, key.size)))
-    hit = dmin == best[group]
-    first_hit = np.full(starts.size, -1, dtype=np.intp)
-    hit_idx = np.flatnonzero(hit)
-    # first index per group among hits
-    _, first_pos = np.unique(group[hit_idx], return_index=True)
-    first_hit[:] = interval[hit_idx[first_pos]]
+    hits = np.flatnonzero(dmin == best[group])
+    _, first = np.unique(group[hits], return_index=True)
     ukey = key[starts]
-    dist.reshape(-1)[ukey] = best
-    where.reshape(-1)[ukey] = first_hit
-    # intervals past the last real one (padding) map to the last interval
-    np.minimum(where, S - 2, out=where, where=where >= 0)
-    return Closest(dist, where)
+    out.distance.reshape(-1)[ukey] = best
+    out.interval.reshape(-1)[ukey] = interval[hits[first]]
+    return out
 
 
 def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntArray], n: int) -> NDArray[np.bool_]:

@@ -52,7 +52,7 @@ MAV_RESULT_NAMES = {
     mavlink.MAV_RESULT_UNSUPPORTED: "unsupported",
     mavlink.MAV_RESULT_FAILED: "failed",
     mavlink.MAV_RESULT_IN_PROGRESS: "in progress",
-    mavlink.MAV_RESULT_CANCELLED: "cancelled",
+    6: "cancelled",
 }
 
 _HOSTPORT = re.compile(r"^(?P<host>[A-Za-z0-9._\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})$")
@@ -98,22 +98,20 @@ def validate_connection(url: str, *, where: str = "connection") -> str:
 
 
 def signing_key_bytes(key: str | bytes) -> bytes:
-    """The 32-byte MAVLink 2 signing key for a user's key text.
+    """The 32-byte MAVLink 2 signing secret for a user's key.
 
-    64 hex digits are taken as the raw key; any other text is a passphrase hashed
-    with SHA-256 (MAVProxy's ``signing setup PASSPHRASE`` convention), so the same
-    passphrase gives the same key in MAVProxy and gcs-tau. ``bytes`` of length 32
-    are used as they are.
+    A passphrase is hashed with SHA-256 of its UTF-8 bytes, the convention of MAVProxy
+    (``signing setup PASSPHRASE``), QGroundControl and Mission Planner, so the same
+    passphrase gives the same secret there, in gcs-tau and in the simulated fleet.
+    ``bytes`` of length 32 are used as they are (a raw secret).
     """
     if isinstance(key, (bytes, bytearray)):
         if len(key) != 32:
-            raise InputError(f"signing key: expected 32 bytes, got {len(key)}")
+            raise InputError(f"signing key: a raw secret must be 32 bytes, got {len(key)}")
         return bytes(key)
     text = str(key)
     if not text:
-        raise InputError("signing key: empty")
-    if re.fullmatch(r"[0-9A-Fa-f]{64}", text):
-        return bytes.fromhex(text)
+        raise InputError("signing key: empty passphrase")
     return hashlib.sha256(text.encode("utf-8")).digest()
 
 
@@ -317,6 +315,7 @@ class VehicleLink:
         self.state = VehicleState(sysid=sysid)
         self.handlers: list[Handler] = []
         self.pending: dict[int, PendingCommand] = {}
+        self._queued: list[PendingCommand] = []
         self.sent_count = 0
         self.unsigned_rejected = 0
         self.closed = False
@@ -413,6 +412,7 @@ class VehicleLink:
                 if pc.attempts >= pc.attempts_max:
                     pc.done = True
                     self.pending.pop(pc.command, None)
+                    self._start_queued(pc.command)
                 else:
                     self._send_command(pc, now)
 
@@ -521,6 +521,7 @@ class VehicleLink:
         pc.result = msg.result
         pc.done = True
         self.pending.pop(msg.command, None)
+        self._start_queued(msg.command)
 
     # ---- commands -----------------------------------------------------------------
 
@@ -537,16 +538,35 @@ class VehicleLink:
         pc.sent_at = now
 
     def start_command(
-        self, command: int, *params: float, timeout: float = 1.0, attempts: int = 3
+        self, command: int, *params: float, timeout: float = 1.0, attempts: int = 3, supersede: bool = False
     ) -> PendingCommand:
-        """Send COMMAND_LONG ``command`` with ``params`` (param1..param7) at once;
-        :meth:`service` resends it (``confirmation`` + 1) every ``timeout`` seconds
-        without a COMMAND_ACK, at most ``attempts`` times in all. A new command with
-        the same id replaces a pending one."""
+        """Send COMMAND_LONG ``command`` with ``params`` (param1..param7).
+
+        :meth:`service` resends it (``confirmation`` + 1) every ``timeout`` wall seconds
+        without a COMMAND_ACK, at most ``attempts`` times in all. COMMAND_ACK names only
+        the command id, so one command per id is in flight: another with the same id
+        waits in a queue until the first is done, unless ``supersede`` (mode changes,
+        arming: the newest wins), which ends the pending one unacknowledged."""
         pc = PendingCommand(int(command), tuple(float(x) for x in params), timeout, max(1, attempts))
+        current = self.pending.get(pc.command)
+        if current is not None and not current.done:
+            if supersede:
+                current.done = True
+                self._queued = [q for q in self._queued if q.command != pc.command]
+            else:
+                self._queued.append(pc)
+                return pc
         self.pending[pc.command] = pc
         self._send_command(pc, self.clock())
         return pc
+
+    def _start_queued(self, command: int) -> None:
+        for i, q in enumerate(self._queued):
+            if q.command == command:
+                del self._queued[i]
+                self.pending[command] = q
+                self._send_command(q, self.clock())
+                return
 
     def request_message_interval(self, msg_id: int, rate_hz: float, **kw: Any) -> PendingCommand:
         """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` at ``rate_hz`` (vehicle time)."""
@@ -566,8 +586,8 @@ class VehicleLink:
         cm = mode_number(ap, mode)
         flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if ap == "px4":
-            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, **kw)
-        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, **kw)
+            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, supersede=True, **kw)
+        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, supersede=True, **kw)
 
     def in_mode(self, mode: str) -> bool:
         """True when the last HEARTBEAT reports ``mode`` (PX4: main and sub mode)."""
@@ -577,11 +597,11 @@ class VehicleLink:
 
     def arm(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1 (normal arming checks apply)."""
-        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, **kw)
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, supersede=True, **kw)
 
     def disarm(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0."""
-        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, **kw)
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, supersede=True, **kw)
 
     def takeoff(self, altitude_amsl: float, **kw: Any) -> PendingCommand:
         """MAV_CMD_NAV_TAKEOFF to ``altitude_amsl`` (m above mean sea level).
@@ -706,9 +726,11 @@ STREAM_RATES_HZ: dict[str, float] = {
     "SYS_STATUS": 1.0,
     "BATTERY_STATUS": 1.0,
     "EXTENDED_SYS_STATE": 2.0,
+    "ATTITUDE": 10.0,
 }
 """Telemetry gcs-tau requests with MAV_CMD_SET_MESSAGE_INTERVAL (Hz, vehicle time):
-position at 10 Hz for tracking and separation monitoring, the rest for the checks."""
+position at 10 Hz for tracking and separation monitoring, attitude for the flight
+plots, the rest for the checks."""
 
 
 def message_id(name: str) -> int:

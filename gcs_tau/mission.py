@@ -271,15 +271,21 @@ _TYPE_WORDS = {
 }
 
 
-def _describe(err: dict[str, Any]) -> str:
+def _describe(err: dict[str, Any], loc: tuple[Any, ...]) -> str:
     kind = err["type"]
     if kind == "extra_forbidden":
         return "unknown key (not part of the mission format; check the spelling)"
     if kind == "missing":
         return "required field is missing"
-    if kind in ("too_short", "too_long") and err.get("ctx", {}).get("field_type") == "List":
-        ctx = err["ctx"]
-        return f"expected {ctx.get('min_length', ctx.get('max_length'))} values, got {ctx.get('actual_length')}"
+    if kind in ("too_short", "too_long"):
+        ctx = err.get("ctx", {})
+        got = ctx.get("actual_length")
+        point = bool(loc) and (loc[-1] in ("start", "goal", "min", "max") or (len(loc) > 1 and loc[-2] == "via"))
+        if point:
+            return f"expected a point of 3 numbers [x, y, z], got {got} value{'s' if got != 1 else ''}"
+        if kind == "too_short":
+            return f"expected at least {ctx.get('min_length')} item(s), got {got}"
+        return f"expected at most {ctx.get('max_length')} item(s), got {got}"
     if kind in _TYPE_WORDS:
         return f"expected {_TYPE_WORDS[kind]}, got {err.get('input')!r}"
     msg = str(err["msg"])
@@ -298,7 +304,7 @@ def _validation_error(source: str, exc: ValidationError, root: yaml.Node | None)
         loc = tuple(p for p in loc if p not in ("_Origin", "_Geofence", "none"))
         line = _node_line(root, loc)
         where = f"line {line}: " if line else ""
-        lines.append(f"{where}{field_path(loc)}: {_describe(err)}")
+        lines.append(f"{where}{field_path(loc)}: {_describe(err, loc)}")
     uniq = list(dict.fromkeys(lines))
     head = f"{source}: invalid mission ({len(uniq)} error{'s' if len(uniq) > 1 else ''})"
     return InputError(head + ":\n  " + "\n  ".join(uniq))

@@ -1,0 +1,163 @@
+"""``gcs-tau bench paper``: reproduce section 5 of the tau-H-PSO paper (Table 1, Figs. 10-12)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from gcs_tau import bench
+from gcs_tau import paperstudy as ps
+from gcs_tau.errors import InputError
+from gcs_tau.mission import STRATEGIES
+
+NAME = "bench"
+HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"
+
+
+def _uavs(text: str) -> tuple[int, ...]:
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                out.extend(range(a, b + 1))
+            elif part:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected fleet sizes like 2-10 or 2,5,10, got {text!r}") from None
+    if not out or min(out) < 2:
+        raise argparse.ArgumentTypeError(f"fleet sizes must be >= 2, got {text!r}")
+    return tuple(sorted(set(out)))
+
+
+def _choices(allowed: tuple[str, ...], what: str):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
+        bad = [n for n in names if n not in allowed]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(bad) or text!r}; expected some of {', '.join(allowed)}")
+        return names
+
+    parse.__name__ = what
+    return parse
+
+
+def _positive(kind: type, low: float):  # type: ignore[no-untyped-def]
+    def parse(text: str):  # type: ignore[no-untyped-def]
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not v >= low:
+            raise argparse.ArgumentTypeError(f"expected a value >= {low}, got {text!r}")
+        return v
+
+    parse.__name__ = f"{kind.__name__}>={low}"
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="suite", metavar="SUITE", required=True)
+    p = sub.add_parser("paper", help="the paper's study: OAAT-PSO, tau-G-PSO, tau-H-PSO on random 2-10 UAV cases",
+                       description=(
+                           "Reproduce section 5 of the tau-H-PSO paper: random cases of 2-10 UAVs in a 30 m cube "
+                           "(vmax 5 m/s, amax 2 m/s^2, PAZ radius 1.5 m, safe distance 1 m, start -> slot near a "
+                           "middle point -> goal, common arrival). Writes cases.csv, histories.csv, Table 1, "
+                           "Figs. 10, 11, 12a-d and summary.md into DIR. Runs on every core by default."))
+    d = bench.CampaignConfig()
+    p.add_argument("--cases", type=_positive(int, 1), default=d.cases, metavar="N",
+                   help=f"test cases per fleet size (paper: 100; default {d.cases})")
+    p.add_argument("--uavs", type=_uavs, default=d.uavs, metavar="A-B",
+                   help="fleet sizes, e.g. 2-10 or 2,5,10 (default 2-10)")
+    p.add_argument("--strategies", type=_choices(STRATEGIES, "strategies"), default=d.strategies, metavar="S,S",
+                   help=f"comma-separated strategies (default {','.join(d.strategies)})")
+    p.add_argument("--experiments", type=_choices(bench.EXPERIMENTS, "experiments"), default=d.experiments,
+                   metavar="E,E", help="convergence (Table 1, Figs. 10-11) and/or whole (Fig. 12); default both")
+    p.add_argument("--iterations", type=_positive(int, 1), default=d.iterations, metavar="I",
+                   help=f"IterMax of the whole method (paper: 150; default {d.iterations})")
+    p.add_argument("--convergence-iterations", type=_positive(int, 1), default=d.convergence_iterations,
+                   metavar="I", help=f"global iterations of the convergence experiment (paper: 100; default "
+                                     f"{d.convergence_iterations})")
+    p.add_argument("--particles", type=_positive(int, 2), default=d.particles, metavar="P",
+                   help=f"PSO swarm size (default {d.particles})")
+    p.add_argument("--seed", type=_positive(int, 0), default=d.seed, metavar="N",
+                   help=f"campaign seed: the same seed gives the same cases and results (default {d.seed})")
+    p.add_argument("--spacing", type=_positive(float, 0.1), default=d.spacing, metavar="M",
+                   help=f"minimum distance between starts, goals and slots, m (default {d.spacing:g})")
+    p.add_argument("--time-slack", type=_positive(float, 1.0), default=d.time_slack, metavar="X",
+                   help=f"arrival time / fastest straight-leg flight of the slowest vehicle (default {d.time_slack:g})")
+    p.add_argument("--seed-particle", action="store_true",
+                   help="start every swarm with gcs-tau's straight-line particle (the planner's default); "
+                        "without it every particle is random, as the paper's Algorithm 1")
+    p.add_argument("-o", "--output", type=Path, default=Path("bench-paper"), metavar="DIR",
+                   help="output folder (default ./bench-paper)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_positive(int, 1), default=None, metavar="W",
+                   help=f"local worker processes (default: every core, here {bench.default_workers()})")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 "
+                        "(needs the 'dask' extra); same results as the local pool for the same seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
+        raise InputError(f"unknown suite {args.suite!r}")
+    cfg = bench.CampaignConfig(
+        cases=args.cases, uavs=args.uavs, strategies=args.strategies, iterations=args.iterations,
+        convergence_iterations=args.convergence_iterations, particles=args.particles, seed=args.seed,
+        experiments=args.experiments, spacing=args.spacing, time_slack=args.time_slack,
+        seed_particle=args.seed_particle,
+    )
+    out: Path = args.output
+    if out.exists() and not out.is_dir():
+        raise InputError(f"-o {str(out)!r}: exists and is not a folder")
+    # every case must be constructible before any work is sent out
+    try:
+        ps.make_case(max(cfg.uavs), 0, cfg.seed, cfg.scenario)
+    except (RuntimeError, ValueError) as err:
+        raise InputError(f"--spacing/--uavs: cannot make a case: {err}") from None
+    jobs = bench.make_jobs(cfg)
+    workers = None if args.scheduler else (args.workers or bench.default_workers())
+    where = f"Dask cluster {args.scheduler}" if args.scheduler else f"{workers} local worker process(es)"
+    print(f"gcs-tau bench paper: {len(jobs)} plannings ({cfg.cases} cases x {len(cfg.uavs)} fleet sizes x "
+          f"{len(cfg.strategies)} strategies x {len(cfg.experiments)} experiments) on {where}", file=sys.stderr)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), unit="plan", desc="bench paper", disable=args.no_progress, file=sys.stderr,
+               dynamic_ncols=True)
+    failed = 0
+
+    def on_done(rec: dict) -> None:
+        nonlocal failed
+        failed += bool(rec.get("error"))
+        bar.set_postfix_str(f"{rec['experiment']} {rec['strategy']} n={rec['n_uav']}" + (f" failed={failed}" if failed else ""))
+        bar.update(1)
+
+    t0 = time.perf_counter()
+    try:
+        records = bench.run_jobs(jobs, workers=workers, scheduler=args.scheduler, on_done=on_done)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    plannings_per_min = len(jobs) / wall * 60.0 if wall > 0 else float("nan")
+    run_info = {
+        "command": "gcs-tau " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"]
+        else "gcs-tau bench paper",
+        "executor": where,
+        "wall_time_s": round(wall, 1),
+        "plannings": len(jobs),
+        "plannings_per_minute": round(plannings_per_min, 1),
+        "cases_per_minute": round(cfg.cases * len(cfg.uavs) / wall * 60.0, 2) if wall > 0 else None,
+        "failed_jobs": failed,
+        "gcs_tau_version": __import__("gcs_tau").__version__,
+    }
+    agg = bench.write_report(out, records, bench.config_dict(cfg), run_info)
+    print(f"wrote {out}/summary.md, cases.csv, histories.csv and the figures "
+          f"({wall:.1f} s, {plannings_per_min:.1f} plannings/min)", file=sys.stdout)
+    print(bench.table1_markdown(agg))
+    return 1 if failed else 0

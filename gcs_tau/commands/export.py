@@ -1,0 +1,89 @@
+"""``gcs-tau export PLAN.json --rate 20 -o DIR``: one setpoint CSV per vehicle.
+
+Columns: ``t`` (mission clock, s), ``x, y, z`` (mission frame, m), ``vx, vy, vz`` (m/s),
+``ax, ay, az`` (m/s^2), ``yaw`` (rad, heading from north, clockwise) and, when the mission
+has an origin, ``lat, lon`` (deg, WGS-84) and ``alt`` (m AMSL). Each file is written
+atomically; the rows run from t = 0 to the arrival time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+from pathlib import Path
+
+NAME = "export"
+HELP = "write a plan's setpoint streams, one CSV per vehicle (mission frame, and lat/lon/alt with an origin)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("plan", metavar="PLAN.json", help="plan file written by 'gcs-tau plan'")
+    parser.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz, 1-50 (default 20)")
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the CSV files")
+    parser.add_argument("--yaw", default="0", help="heading: degrees from north, or 'track' (default 0)")
+
+
+def _yaw(text: str) -> float | str:
+    from gcs_tau.errors import InputError
+
+    if text == "track":
+        return "track"
+    try:
+        import math
+
+        return math.radians(float(text))
+    except ValueError:
+        raise InputError(f"--yaw: expected degrees or 'track', got {text!r}") from None
+
+
+def export_plan(plan, rate: float, out_dir: str | Path, yaw: float | str = 0.0) -> list[Path]:
+    """Write ``<out_dir>/<vehicle id>.csv`` for every vehicle of ``plan``; returns the paths."""
+    from gcs_tau import setpoints as sp
+    from gcs_tau.fileio import atomic_write_text
+
+    mission = plan.mission
+    frame = str(mission.frame).lower()
+    origin = mission.origin
+    vframe = None
+    if origin is not None:
+        o = (origin.lat, origin.lon, origin.alt)
+        vframe = sp.VehicleFrame.build(frame, o, o)
+    t_end = max(float(getattr(mission, "arrival_time", 0.0)), max(tr.t_end for tr in plan.trajectories.values()))
+    paths = []
+    for vid, traj in plan.trajectories.items():
+        stream = sp.sample(traj, rate=rate, t0=0.0, t1=t_end, yaw=yaw, frame=frame)  # type: ignore[arg-type]
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        head = ["t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw"]
+        lat = lon = alt = None
+        if vframe is not None:
+            head += ["lat", "lon", "alt"]
+            lat, lon, alt = vframe.to_global(stream.pos)
+        w.writerow(head)
+        for k in range(len(stream)):
+            row = [f"{stream.t[k]:.4f}", *(f"{x:.4f}" for x in stream.pos[k]), *(f"{x:.4f}" for x in stream.vel[k]),
+                   *(f"{x:.4f}" for x in stream.acc[k]), f"{stream.yaw[k]:.5f}"]
+            if lat is not None:
+                row += [f"{lat[k]:.9f}", f"{lon[k]:.9f}", f"{alt[k]:.3f}"]
+            w.writerow(row)
+        path = Path(out_dir) / f"{vid}.csv"
+        atomic_write_text(path, buf.getvalue())
+        paths.append(path)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs_tau import setpoints as sp
+    from gcs_tau.errors import InputError
+    from gcs_tau.planfile import load_plan
+
+    try:
+        rate = sp.check_rate(args.rate)
+    except ValueError as err:
+        raise InputError(f"--rate: {err}") from None
+    plan = load_plan(args.plan)
+    paths = export_plan(plan, rate, args.output, _yaw(args.yaw))
+    for p in paths:
+        print(p)
+    return 0

@@ -1,0 +1,189 @@
+"""``gcs-tau fly MISSION.yaml|PLAN.json (--connect ID=URL ... | --fleet FLEET.yaml | --sim)``.
+
+A mission is planned first (the same options as ``gcs-tau plan``); a plan file is
+flown as it is. Nothing flies unless the plan verifies and was not edited. The flight
+log goes to ``--log DIR`` (default ``flights/<mission>-<UTC time>``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+NAME = "fly"
+HELP = "fly a mission or plan with a fleet over MAVLink (--connect, --fleet or the simulated fleet --sim)"
+
+SIM_DEFAULT_SPEEDUP = 5.0
+"""--speedup for --sim when not given: the README's 5-UAV flight (about a minute of
+vehicle time) then takes about 15 s."""
+
+
+def add_connection_arguments(p: argparse.ArgumentParser) -> None:
+    """The vehicle-connection and flight options shared by ``fly`` and ``replay``."""
+    g = p.add_argument_group("vehicles (exactly one of)")
+    g.add_argument("--connect", action="append", metavar="ID=URL",
+                   help="connection of one plan vehicle, pymavlink style (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600); repeat per vehicle")
+    g.add_argument("--fleet", metavar="FLEET.yaml", help="fleet file: vehicle id -> connection (and optional autopilot, sysid, baud)")
+    g.add_argument("--sim", action="store_true", help="start the built-in simulated fleet (one vehicle below each plan start) and fly against it")
+    f = p.add_argument_group("flight")
+    f.add_argument("--rate", type=float, default=None, metavar="HZ", help="setpoint rate, 1-50 Hz (default 20)")
+    f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
+                   help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
+    f.add_argument("--abort", dest="abort_action", choices=("hold", "land", "rtl"), default=None, help="what every vehicle does on abort (default hold)")
+    f.add_argument("--end", dest="end_action", choices=("hold", "land"), default=None, help="what every vehicle does after arriving (default hold)")
+    f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
+    f.add_argument("--signing-key-file", metavar="PATH", help="read the signing passphrase from a file (first line) instead of the command line")
+    f.add_argument("--log", metavar="DIR", help="flight log folder (default flights/<mission>-<UTC time>)")
+    f.add_argument("--yes", "-y", action="store_true", help="do not ask for confirmation before arming")
+    f.add_argument("--speedup", type=float, default=None, metavar="S",
+                   help=f"--sim only: run the simulated vehicles and the mission clock S times faster than real time (default {SIM_DEFAULT_SPEEDUP:g})")
+    f.add_argument("--min-battery", type=float, default=None, metavar="PCT", help="pre-flight battery minimum in percent (default 30; 0 disables)")
+    f.add_argument("--start-tolerance", type=float, default=None, metavar="M", help="max horizontal distance from the plan start before takeoff (default 2 m)")
+    f.add_argument("--link-timeout", type=float, default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
+    f.add_argument("--max-tracking-error", type=float, default=None, metavar="M",
+                   help="abort above this tracking error (default from the plan: (plan min separation - safe_distance)/2, within 0.5-2 m)")
+    f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
+    s = p.add_argument_group("simulated fleet (--sim)")
+    s.add_argument("--sim-loss", type=float, default=0.0, metavar="FRACTION", help="packet loss of the simulated links")
+    s.add_argument("--sim-latency", type=float, default=0.0, metavar="MS", help="latency of the simulated links")
+    s.add_argument("--sim-seed", type=int, default=0, metavar="N", help="seed of the simulated fleet")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="MISSION.yaml|PLAN.json", help="a mission (planned first) or a plan file")
+    try:
+        from gcs_tau.planner import add_planner_arguments
+    except ImportError:  # pragma: no cover - the planner is part of the package
+        pass
+    else:
+        add_planner_arguments(p)
+    add_connection_arguments(p)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw")
+
+
+def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:
+    """FlyOptions from the command line; options not given come from ``defaults`` (a
+    replayed flight's options) and then from FlyOptions' own defaults."""
+    from gcs_tau.errors import InputError
+    from gcs_tau.fly import FlyOptions
+
+    kw: dict[str, Any] = {}
+    for key in OPTION_KEYS:
+        val = getattr(args, key, None)
+        if val is None and defaults and defaults.get(key) is not None:
+            val = defaults[key]
+        if val is not None:
+            kw[key] = val
+    if not args.sim:
+        if getattr(args, "speedup", None) is not None:
+            raise InputError("--speedup: only with --sim (real vehicles fly in real time)")
+        kw.pop("speedup", None)
+    elif "speedup" not in kw:
+        kw["speedup"] = SIM_DEFAULT_SPEEDUP
+    if "yaw" in kw:
+        kw["yaw"] = str(kw["yaw"])
+    return FlyOptions(**kw).validate()
+
+
+def signing_key(args: argparse.Namespace) -> str | None:
+    """The signing passphrase from --signing-key or --signing-key-file (None without)."""
+    from gcs_tau.errors import InputError
+
+    if args.signing_key and args.signing_key_file:
+        raise InputError("--signing-key and --signing-key-file: give one of them")
+    if args.signing_key_file:
+        try:
+            text = Path(args.signing_key_file).read_text(encoding="utf-8").splitlines()
+        except OSError as err:
+            raise InputError(f"--signing-key-file {args.signing_key_file}: cannot read: {err.strerror or err}") from None
+        if not text or not text[0].strip():
+            raise InputError(f"--signing-key-file {args.signing_key_file}: empty")
+        return text[0].strip()
+    return args.signing_key or None
+
+
+def confirm_on_terminal(yes: bool):
+    """None with ``--yes``; else a y/N prompt on the terminal (refusing when stdin is not one)."""
+    from gcs_tau.errors import InputError
+
+    if yes:
+        return None
+    if not sys.stdin.isatty():
+        raise InputError("not a terminal, cannot ask for confirmation before arming: pass --yes")
+
+    def ask(text: str) -> bool:
+        print(text, file=sys.stderr)
+        return input("type yes to arm: ").strip().lower() in ("y", "yes")
+
+    return ask
+
+
+def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
+               command: str = "fly", extra: dict[str, Any] | None = None) -> int:
+    """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
+    from gcs_tau.commands.report import format_summary
+    from gcs_tau.errors import InputError
+    from gcs_tau.fleetfile import load_fleet, match_fleet, parse_autopilot_args, parse_connect_args
+    from gcs_tau.flightlog import default_log_dir
+    from gcs_tau.fly import fly, fly_sim
+    from gcs_tau.link import signing_key_bytes
+
+    chosen = [name for name, given in (("--connect", bool(args.connect)), ("--fleet", bool(args.fleet)), ("--sim", args.sim)) if given]
+    if len(chosen) != 1:
+        raise InputError("which vehicles? give exactly one of --connect ID=URL ..., --fleet FLEET.yaml or --sim" +
+                         (f" (got {', '.join(chosen)})" if chosen else ""))
+    opts = flight_options(args, option_defaults)
+    ids = list(plan.trajectories)
+    autopilots = parse_autopilot_args(args.autopilot, ids)
+    key = signing_key(args)
+    log_dir = Path(args.log) if args.log else default_log_dir("flights", plan.mission.name)
+    confirm = confirm_on_terminal(args.yes)
+    extra = {"command": command, **(extra or {})}
+    if args.sim:
+        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, sim_loss=args.sim_loss,
+                         sim_latency_ms=args.sim_latency, sim_seed=args.sim_seed, confirm=confirm, plan_text=plan_text,
+                         verdict=verdict, extra=extra)
+    else:
+        if args.connect:
+            fleet = parse_connect_args(args.connect)
+            source = "--connect"
+        else:
+            fleet = load_fleet(args.fleet)
+            source = str(args.fleet)
+        match_fleet(fleet, ids, source)
+        from dataclasses import replace
+
+        fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
+        result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
+                     plan_text=plan_text, verdict=verdict, extra=extra)
+    print(format_summary(result.summary))
+    print(f"flight log: {result.log_dir}")
+    return result.exit_code
+
+
+def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mission: bool = True) -> tuple[Any, str, Any]:
+    """(plan, plan file text, verdict) for a mission (planned now) or a plan file.
+
+    Refuses (``FlightRefused``) a plan that does not verify or whose hashes show an
+    edit after planning; ``InputError`` for files that are not a mission or a plan."""
+    from gcs_tau.fly import prepare_plan
+
+    return prepare_plan(path, args if allow_mission else None, allow_mission=allow_mission)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs_tau.fly import FlightRefused
+
+    try:
+        plan, text, verdict = load_flyable(args.input, args)
+    except FlightRefused as err:
+        print(f"gcs-tau fly: refused: {err}", file=sys.stderr)
+        return 1
+    return run_flight(plan, text, verdict, args)

@@ -1,0 +1,162 @@
+"""The cost of Eq. 16 for a batch of candidate plans, and the vectorised pieces it needs.
+
+``f = sum_i L_i + w_c f_c + w_v f_v + w_a f_a + w_T f_T``  (Eq. 16), with
+
+- ``L_i``: exact path length of vehicle i (m), :func:`gcs_tau.tau.path_length` per segment;
+- ``f_c``: collisions: for every pair in conflict (closest sampled approach inside the
+  PAZ, inflated by the interpolation margin), ``1 + depth`` with ``depth`` in [0, 1] how
+  far inside (so PSO sees a slope, not only a count of the paper's ``C_ij``);
+- ``f_v``, ``f_a``: sum over vehicles, segments and axes whose per-axis peak velocity
+  (acceleration) is over the limit of Eq. 14 of ``1 + excess``, ``excess = peak/limit - 1``
+  (a violation always costs at least the weight, and more the further it goes);
+- ``f_T``: sum over vehicles of ``|sum_j T_ij - T_i| / T`` for the raw (un-normalised)
+  segment durations a particle proposes (Eq. 15 / 19). The decoded plan rescales the
+  durations so that every vehicle arrives exactly at ``arrival_time``; ``f_T`` keeps the
+  swarm near that constraint surface so the redundant scale direction does not drift.
+
+Weights are multiples of ``L0``, the sum of the straight-line route lengths of the whole
+mission, so the cost is scale-free: defaults ``w_c = 10 L0`` (one conflict outweighs a
+path ten times the straight one), ``w_v = w_a = 20 L0`` (a limit violation outweighs a
+conflict: the collision-resolution stages can remove conflicts, and a plan over the
+limits cannot be flown), ``w_T = L0``.
+
+Peak rates in the cost use :class:`PeakTable`, a conservative (never below the exact
+value by more than rounding) interpolation of the law's peak factors, so that a candidate
+the cost finds within the limits is within them in the exact check of the verifier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau import tau
+
+Array = NDArray[np.float64]
+
+PEAK_SAFETY = 2e-3
+"""Relative inflation of the tabulated peak factors (covers sampling and interpolation)."""
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Multipliers of ``L0`` for the penalty terms of Eq. 16."""
+
+    collision: float = 10.0
+    velocity: float = 20.0
+    acceleration: float = 20.0
+    arrival: float = 1.0
+
+
+@dataclass(frozen=True)
+class PeakTable:
+    """Upper bounds of ``max_s |dg/ds|`` and ``max_s |d2g/ds2|`` on a grid of k (one law)."""
+
+    law: str
+    k: Array
+    pv: Array
+    pa: Array
+
+    def __call__(self, k: Array) -> tuple[Array, Array]:
+        """Conservative ``(pv, pa)`` for any ``k`` inside the table range (broadcast shape)."""
+        kk = np.clip(k, self.k[0], self.k[-1])
+        step = (self.k[-1] - self.k[0]) / (self.k.size - 1)
+        i = np.clip(((kk - self.k[0]) / step).astype(np.intp), 0, self.k.size - 2)
+        pv = np.maximum(self.pv[i], self.pv[i + 1])
+        pa = np.maximum(self.pa[i], self.pa[i + 1])
+        return pv, pa
+
+
+@lru_cache(maxsize=16)
+def peak_table(law: str, k_low: float, k_high: float, n: int = 2049) -> PeakTable:
+    """The :class:`PeakTable` of ``law`` on ``[k_low, k_high]`` (cached)."""
+    k = np.linspace(k_low, k_high, n)
+    pv, pa = tau.peak_factors_sampled(law, k)
+    scale = 1.0 + PEAK_SAFETY
+    return PeakTable(law, k, pv * scale, pa * scale)
+
+
+@dataclass(frozen=True)
+class RouteBatch:
+    """Candidate routes of ``N`` vehicles in ``P`` particles, padded to ``M`` segments.
+
+    ``points`` ``(P, N, M+1, 3)`` m; ``t0`` and ``duration`` ``(P, N, M)`` s (mission
+    clock); ``k`` ``(P, N, M, 3)``. Padding segments have zero length (their points
+    repeat the goal), so they contribute nothing.
+    """
+
+    law: str
+    points: Array
+    t0: Array
+    duration: Array
+    k: Array
+
+    @property
+    def delta(self) -> Array:
+        """``goal - start`` of every segment, ``(P, N, M, 3)``."""
+        return self.points[:, :, 1:] - self.points[:, :, :-1]
+
+    def positions(self, t: Array) -> Array:
+        """Positions ``(P, N, S, 3)`` at mission times ``t`` ``(S,)``.
+
+        ``p(t) = start + sum_j delta_j (1 - g(s_j(t)))`` with ``s_j`` clipped to [0, 1]:
+        a segment not yet started contributes 0, a finished one its whole ``delta``.
+        """
+        if np.all(self.t0 == self.t0[:1, :1]) and np.all(self.duration == self.duration[:1, :1]):
+            # the same timing for every particle and vehicle (e.g. the global stage without
+            # delays or via points): evaluate the intrinsic gap once and broadcast it
+            s1 = (t[None, :] - self.t0[0, 0, :, None]) / self.duration[0, 0, :, None]  # (M,S)
+            u = np.broadcast_to(tau.intrinsic(self.law, s1)[0], self.t0.shape + t.shape)
+        else:
+            s = (t[None, None, None, :] - self.t0[..., None]) / self.duration[..., None]  # (P,N,M,S)
+            u, _, _ = tau.intrinsic(self.law, s)
+        with np.errstate(divide="ignore"):
+            g = u[:, :, :, None, :] ** (1.0 / self.k[..., None])  # (P,N,M,3,S); = tau.coupled_gap's g
+        moved = np.einsum("pnmc,pnmcs->pnsc", self.delta, 1.0 - g)
+        return self.points[:, :, 0, None, :] + moved
+
+    def lengths(self) -> Array:
+        """Exact path length per vehicle ``(P, N)`` (m)."""
+        return tau.path_length(self.delta, self.k).sum(axis=-1)
+
+    def peaks(self, table: PeakTable) -> tuple[Array, Array]:
+        """Conservative per-segment, per-axis peak |v| and |a| ``(P, N, M, 3)`` (m/s, m/s^2)."""
+        pv, pa = table(self.k)
+        d = np.abs(self.delta)
+        T = self.duration[..., None]
+        return d * pv / T, d * pa / (T * T)
+
+
+def limit_penalty(peak: Array, limit: float) -> Array:
+    """``sum (1 + excess)`` over the segment-axes whose peak is over ``limit``, with
+    ``excess = peak/limit - 1``; summed over the last two axes (segments, axes): ``(P, N)``."""
+    excess = peak / limit - 1.0
+    return np.where(excess > 0.0, 1.0 + excess, 0.0).sum(axis=(-1, -2))
+
+
+def collision_penalty(distance: Array, threshold: float) -> tuple[Array, NDArray[np.bool_]]:
+    """Per-pair ``1 + depth`` for pairs closer than ``threshold`` (scaled units), and the flags.
+
+    ``distance`` ``(..., n_pairs)`` closest approaches; returns ``(penalty (...,), conflict (..., n_pairs))``.
+    """
+    conflict = distance < threshold
+    depth = np.where(conflict, 1.0 - np.minimum(distance, threshold) / threshold, 0.0)
+    return np.where(conflict, 1.0 + depth, 0.0).sum(axis=-1), conflict
+
+
+def total_cost(
+    length: Array,
+    f_c: Array,
+    f_v: Array,
+    f_a: Array,
+    f_T: Array,
+    L0: float,
+    weights: CostWeights,
+) -> Array:
+    """Eq. 16: ``sum L + L0 (w_c f_c + w_v f_v + w_a f_a + w_T f_T)``; all inputs ``(P,)``."""
+    return length + L0 * (
+        weights.collision * f_c + weights.velocity * f_v + weights.acceleration * f_a + weights.arrival * f_T
+    )

@@ -1,0 +1,257 @@
+"""The plan file: JSON holding the validated mission and every trajectory, exactly.
+
+Layout (``docs/plan-format.md``)::
+
+    {"format": "gcs-tau-plan", "version": 1,
+     "mission": {...}, "mission_sha256": "...",
+     "strategy": "tau-h", "seed": 1, "solved": true, "stage": "global|cr-dst|cr-iiw",
+     "vehicles": [{"id": "uav1", "segments": [{"law", "t0", "duration", "start", "goal", "k"}]}],
+     "metrics": {...},
+     "plan_sha256": "..."}
+
+Floats are written with Python's shortest round-trip repr, so a loaded plan rebuilds
+bit-identical trajectories. Integrity: ``mission_sha256`` is the SHA-256 of the
+canonical JSON (sorted keys, no spaces) of ``mission``; ``plan_sha256`` the SHA-256 of
+the canonical JSON of the whole document without the ``plan_sha256`` key. They detect
+a file edited after planning (not a signature: whoever edits can recompute them).
+
+Wall-clock times are not written unless asked (``include_timings``): the same mission
+and seed then give the same file byte for byte.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcs_tau import tau
+from gcs_tau.errors import InputError
+from gcs_tau.fileio import atomic_write_text
+from gcs_tau.mission import Mission, mission_from_dict, mission_to_dict
+from gcs_tau.trajectory import Segment, Trajectory
+
+FORMAT = "gcs-tau-plan"
+VERSION = 1
+TIMING_KEYS = ("wall_time_s",)
+"""Metrics keys that hold wall-clock figures (left out of the file by default)."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned mission: the trajectories (mission frame, mission clock) and their metrics.
+
+    ``trajectories`` maps vehicle id -> :class:`Trajectory` in the mission's vehicle
+    order; ``stage`` is the stage that solved the plan (or the last one tried);
+    ``solved`` the verifier's verdict at planning time.
+    """
+
+    mission: Mission
+    strategy: str
+    seed: int
+    solved: bool
+    stage: str
+    trajectories: dict[str, Trajectory]
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def canonical_json(data: Any) -> str:
+    """Canonical JSON: sorted keys, no whitespace, ASCII, no NaN/inf."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def sha256_of(data: Any) -> str:
+    """Hex SHA-256 of :func:`canonical_json` of ``data``."""
+    return hashlib.sha256(canonical_json(data).encode("ascii")).hexdigest()
+
+
+def _plain(x: Any) -> Any:
+    """numpy scalars/arrays and tuples -> JSON-ready Python values (recursively)."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if hasattr(x, "tolist"):
+        return _plain(x.tolist())
+    if isinstance(x, bool) or x is None or isinstance(x, (int, str)):
+        return x
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    raise TypeError(f"cannot store {type(x).__name__} in a plan file")
+
+
+def segment_to_dict(s: Segment) -> dict[str, Any]:
+    """One segment as stored in the plan file."""
+    return {"law": s.law, "t0": s.t0, "duration": s.duration, "start": list(s.start), "goal": list(s.goal), "k": list(s.k)}
+
+
+def plan_to_dict(plan: Plan, *, include_timings: bool = False) -> dict[str, Any]:
+    """The plan file document (with both hashes)."""
+    mission = mission_to_dict(plan.mission)
+    metrics = {k: v for k, v in plan.metrics.items() if include_timings or k not in TIMING_KEYS}
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "mission": mission,
+        "mission_sha256": sha256_of(mission),
+        "strategy": plan.strategy,
+        "seed": int(plan.seed),
+        "solved": bool(plan.solved),
+        "stage": plan.stage,
+        "vehicles": [
+            {"id": vid, "segments": [segment_to_dict(s) for s in traj.segments]}
+            for vid, traj in plan.trajectories.items()
+        ],
+        "metrics": _plain(metrics),
+    }
+    doc["plan_sha256"] = sha256_of(doc)
+    return doc
+
+
+def save_plan(plan: Plan, path: str | os.PathLike[str], *, include_timings: bool = False) -> None:
+    """Write the plan file atomically (JSON, 1 space indent per level, trailing newline)."""
+    text = json.dumps(plan_to_dict(plan, include_timings=include_timings), indent=1, allow_nan=False)
+    atomic_write_text(path, text + "\n")
+
+
+def _read(path_or_data: str | os.PathLike[str] | dict[str, Any]) -> tuple[dict[str, Any], str]:
+    if isinstance(path_or_data, dict):
+        return path_or_data, "<plan>"
+    source = str(path_or_data)
+    try:
+        text = Path(path_or_data).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{source}: no such plan file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{source}: cannot read plan file: {err}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(f"{source}: not valid JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{source}: a plan file is a JSON object, got {type(data).__name__}")
+    return data, source
+
+
+def integrity_problems(path_or_data: str | os.PathLike[str] | dict[str, Any]) -> list[str]:
+    """What shows the file was edited after planning: [] when both hashes match."""
+    data, source = _read(path_or_data)
+    problems = []
+    if "mission" in data and data.get("mission_sha256") != sha256_of(data["mission"]):
+        problems.append(f"{source}: mission_sha256 does not match the mission: the mission was edited after planning")
+    body = {k: v for k, v in data.items() if k != "plan_sha256"}
+    if data.get("plan_sha256") != sha256_of(body):
+        problems.append(f"{source}: plan_sha256 does not match the file: the plan was edited after planning")
+    return problems
+
+
+def mission_problems(plan: Plan, mission: Mission) -> list[str]:
+    """Differences between a plan's embedded mission and ``mission`` (e.g. a YAML file): [] if equal."""
+    if sha256_of(mission_to_dict(plan.mission)) == sha256_of(mission_to_dict(mission)):
+        return []
+    a, b = mission_to_dict(plan.mission), mission_to_dict(mission)
+    fields = [k for k in a if a[k] != b.get(k)]
+    return [f"the mission differs from the one the plan was made for (fields: {', '.join(fields)})"]
+
+
+def _need(obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, source: str) -> Any:
+    if key not in obj:
+        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: required field is missing")
+    value = obj[key]
+    ok = isinstance(value, kind) and not (isinstance(value, bool) and kind in (int, float, (int, float)))
+    if not ok:
+        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: expected {_kind(kind)}, got {value!r}")
+    return value
+
+
+def _kind(kind: type | tuple[type, ...]) -> str:
+    names = {str: "a string", int: "an integer", float: "a number", bool: "true or false", list: "a list", dict: "an object"}
+    if isinstance(kind, tuple):
+        return "a number" if set(kind) == {int, float} else " or ".join(names.get(k, k.__name__) for k in kind)
+    return names.get(kind, kind.__name__)
+
+
+def _vec(value: Any, where: str, source: str) -> tuple[float, float, float]:
+    if (
+        not isinstance(value, list)
+        or len(value) != 3
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
+    ):
+        raise InputError(f"{source}: {where}: expected 3 finite numbers, got {value!r}")
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
+def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
+    """Rebuild a :class:`Plan` from the file document; ``InputError`` names the bad field."""
+    fmt = _need(data, "format", str, "", source)
+    if fmt != FORMAT:
+        raise InputError(f"{source}: format: expected {FORMAT!r}, got {fmt!r} (not a gcs-tau plan file)")
+    version = _need(data, "version", int, "", source)
+    if version != VERSION:
+        raise InputError(f"{source}: version: this gcs-tau reads plan version {VERSION}, the file has {version}")
+    mission = mission_from_dict(_need(data, "mission", dict, "", source), f"{source}: mission")
+    strategy = _need(data, "strategy", str, "", source)
+    seed = _need(data, "seed", int, "", source)
+    solved = _need(data, "solved", bool, "", source)
+    stage = _need(data, "stage", str, "", source)
+    if stage not in ("global", "cr-dst", "cr-iiw"):
+        raise InputError(f"{source}: stage: expected global, cr-dst or cr-iiw, got {stage!r}")
+    vehicles = _need(data, "vehicles", list, "", source)
+    metrics = data.get("metrics", {})
+    if not isinstance(metrics, dict):
+        raise InputError(f"{source}: metrics: expected an object, got {metrics!r}")
+    trajectories: dict[str, Trajectory] = {}
+    for i, v in enumerate(vehicles):
+        where = f"vehicles[{i}]"
+        if not isinstance(v, dict):
+            raise InputError(f"{source}: {where}: expected an object, got {v!r}")
+        vid = _need(v, "id", str, where, source)
+        if vid in trajectories:
+            raise InputError(f"{source}: {where}.id: duplicate vehicle id {vid!r}")
+        segs_data = _need(v, "segments", list, where, source)
+        if not segs_data:
+            raise InputError(f"{source}: {where}.segments: a trajectory needs at least one segment")
+        segs = []
+        for j, s in enumerate(segs_data):
+            sw = f"{where}.segments[{j}]"
+            if not isinstance(s, dict):
+                raise InputError(f"{source}: {sw}: expected an object, got {s!r}")
+            unknown = sorted(set(s) - {"law", "t0", "duration", "start", "goal", "k"})
+            if unknown:
+                raise InputError(f"{source}: {sw}: unknown key(s) {', '.join(unknown)}")
+            law = _need(s, "law", str, sw, source)
+            if law not in tau.LAWS:
+                raise InputError(f"{source}: {sw}.law: expected one of {', '.join(tau.LAWS)}, got {law!r}")
+            t0 = float(_need(s, "t0", (int, float), sw, source))
+            duration = float(_need(s, "duration", (int, float), sw, source))
+            try:
+                segs.append(
+                    Segment(
+                        law,
+                        t0,
+                        duration,
+                        _vec(s.get("start"), f"{sw}.start", source),
+                        _vec(s.get("goal"), f"{sw}.goal", source),
+                        _vec(s.get("k"), f"{sw}.k", source),
+                    )
+                )
+            except ValueError as err:
+                raise InputError(f"{source}: {sw}: {err}") from None
+        try:
+            trajectories[vid] = Trajectory(tuple(segs))
+        except ValueError as err:
+            raise InputError(f"{source}: {where}.segments: {err}") from None
+    return Plan(mission, strategy, int(seed), bool(solved), stage, trajectories, dict(metrics))
+
+
+def load_plan(path: str | os.PathLike[str]) -> Plan:
+    """Read a plan file; ``InputError`` (file, line or field, what was expected) if malformed.
+
+    Integrity (edited files) is not judged here: see :func:`integrity_problems`.
+    """
+    data, source = _read(path)
+    return plan_from_dict(data, source)

@@ -1,0 +1,280 @@
+"""The simulation engine: one process, one loop, every vehicle of a fleet.
+
+``SimEngine`` owns the vectorised dynamics, one autopilot personality and one UDP
+endpoint per vehicle. Its loop keeps the sim clock at ``speedup`` x wall time: it steps
+the physics at ``physics_hz`` (sim time), runs the autopilots' timers, sends the
+telemetry that is due, and between steps waits on every socket at once (``selectors``)
+for commands and setpoints. ``gcs-tau sim`` and ``SimFleet`` both run this engine.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import selectors
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs_tau import geo
+from gcs_tau.fileio import atomic_write_text
+from gcs_tau.sim.autopilot import AUTOPILOTS, Autopilot
+from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
+from gcs_tau.sim.endpoint import VehicleLink
+
+
+@dataclass(frozen=True)
+class VehicleSpawn:
+    """Where and how one simulated vehicle starts.
+
+    ``lat``/``lon`` degrees, ``alt`` ground altitude AMSL (m): the vehicle sits on the
+    ground there and uses it as its home and EKF origin. ``drop_link_at``: sim seconds
+    after start when the vehicle falls silent (and deaf) on its link.
+    """
+
+    name: str
+    sysid: int
+    lat: float
+    lon: float
+    alt: float
+    autopilot: str = "ardupilot"
+    heading_deg: float = 0.0
+    refuse_arm: bool = False
+    drop_link_at: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.autopilot not in AUTOPILOTS:
+            raise ValueError(f"{self.name}: autopilot must be one of {sorted(AUTOPILOTS)}, got {self.autopilot!r}")
+        if not 1 <= int(self.sysid) <= 255:
+            raise ValueError(f"{self.name}: sysid must be 1-255, got {self.sysid}")
+
+
+@dataclass(frozen=True)
+class SimVehicleInfo:
+    """What a GCS needs to reach one simulated vehicle."""
+
+    name: str
+    sysid: int
+    autopilot: str
+    connection: str
+    mavsdk_url: str
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Engine options (times in sim seconds unless stated; ``latency_ms`` is wall-clock)."""
+
+    speedup: float = 1.0
+    loss: float = 0.0
+    latency_ms: float = 0.0
+    seed: int = 0
+    signing_key: str | None = None
+    record_dir: str | None = None
+    physics_hz: float = 100.0
+    host: str = "127.0.0.1"
+    base_port: int = 0
+    out_base_port: int | None = None
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_sigma: float = 0.0
+    pos_noise: float = 0.0
+    ready_time: float = 1.0
+    record_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not self.speedup > 0:
+            raise ValueError(f"speedup must be > 0, got {self.speedup}")
+        if not 0.0 <= self.loss < 1.0:
+            raise ValueError(f"loss must be within [0, 1), got {self.loss}")
+        if self.latency_ms < 0:
+            raise ValueError(f"latency_ms must be >= 0, got {self.latency_ms}")
+        if not 50.0 <= self.physics_hz <= 1000.0:
+            raise ValueError(f"physics_hz must be within 50-1000, got {self.physics_hz}")
+
+
+@dataclass
+class _Recorder:
+    """True-state samples kept in memory and written as one CSV per vehicle on close."""
+
+    every: int
+    rows: list[tuple] = field(default_factory=list)
+    count: int = 0
+
+
+class SimEngine:
+    """All vehicles of a simulated fleet, their endpoints and the real-time loop."""
+
+    def __init__(self, spawns: Sequence[VehicleSpawn], config: SimConfig | None = None) -> None:
+        cfg = config or SimConfig()
+        if not spawns:
+            raise ValueError("a simulated fleet needs at least one vehicle")
+        names = [s.name for s in spawns]
+        sysids = [s.sysid for s in spawns]
+        if len(set(names)) != len(names) or len(set(sysids)) != len(sysids):
+            raise ValueError("vehicle names and sysids must be unique")
+        self.cfg = cfg
+        self.spawns = list(spawns)
+        rng = np.random.default_rng(cfg.seed)
+        n = len(spawns)
+        params = DynamicsParams(tilt_max=np.radians(30.0), gust_sigma=cfg.gust_sigma, mean_wind=tuple(cfg.wind))
+        self.dyn = FleetDynamics(n, params, rng=np.random.default_rng(rng.integers(2**63)))
+        self.autopilots: list[Autopilot] = []
+        self.links: list[VehicleLink] = []
+        self.t = 0.0
+        self.dt = 1.0 / cfg.physics_hz
+        self.steps = 0
+        self.overruns = 0
+        self._t0_wall = time.monotonic()
+        try:
+            for i, s in enumerate(spawns):
+                cls = AUTOPILOTS[s.autopilot]
+                ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
+                         heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, ready_time=cfg.ready_time)
+                self.autopilots.append(ap)
+                port = cfg.base_port + i if cfg.base_port else 0
+                out = ((cfg.host, cfg.out_base_port + i),) if cfg.out_base_port else ()
+                link = VehicleLink(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
+                                   loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
+                                   rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise)
+                self.links.append(link)
+        except BaseException:
+            self.close(write_record=False)
+            raise
+        self.selector = selectors.DefaultSelector()
+        for link in self.links:
+            self.selector.register(link.sock, selectors.EVENT_READ, link)
+        rec_every = max(1, int(round(cfg.physics_hz / cfg.record_hz)))
+        self.recorder = _Recorder(rec_every) if cfg.record_dir else None
+        self._closed = False
+
+    @property
+    def vehicles(self) -> list[SimVehicleInfo]:
+        return [SimVehicleInfo(s.name, s.sysid, s.autopilot, link.connection, link.mavsdk_url)
+                for s, link in zip(self.spawns, self.links)]
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        """One physics step of every vehicle, then the autopilots' timers and the record."""
+        self.dyn.step(self.dt)
+        self.t += self.dt
+        self.steps += 1
+        for ap in self.autopilots:
+            ap.update(self.t, self.dt)
+        if self.recorder is not None:
+            rec = self.recorder
+            rec.count += 1
+            if rec.count % rec.every == 0:
+                d = self.dyn
+                rec.rows.append((self.t, d.p.copy(), d.v.copy(), d.a.copy(), d.roll.copy(), d.pitch.copy(),
+                                 d.yaw.copy(), np.array([ap.armed for ap in self.autopilots]),
+                                 [ap.mode for ap in self.autopilots]))
+
+    def service(self) -> None:
+        for link in self.links:
+            link.service(self.t)
+
+    def run(self, stop: Callable[[], bool], duration: float | None = None, poll: Callable[[], None] | None = None) -> None:
+        """Run in real time (x ``speedup``) until ``stop()`` is true or ``duration`` sim seconds passed.
+
+        ``poll`` is called once per loop iteration (control channel of the fleet process).
+        """
+        speed = self.cfg.speedup
+        wall0 = time.monotonic() - self.t / speed
+        self._t0_wall = wall0
+        max_catchup = 20
+        for link in self.links:
+            link.now = self.t
+        self.service()
+        while not stop():
+            if duration is not None and self.t >= duration:
+                return
+            now_wall = time.monotonic()
+            target = (now_wall - wall0) * speed
+            stepped = 0
+            while self.t + self.dt <= target + 1e-12:
+                self.step()
+                stepped += 1
+                if stepped >= max_catchup:
+                    # falling behind real time: re-anchor the clock rather than run in bursts
+                    self.overruns += 1
+                    wall0 = time.monotonic() - self.t / speed
+                    break
+            if stepped:
+                self.service()
+            next_step_wall = wall0 + (self.t + self.dt) / speed
+            timeout = next_step_wall - time.monotonic()
+            for link in self.links:
+                due = link.flush_delayed()
+                if due is not None:
+                    timeout = min(timeout, due - time.monotonic())
+            for key, _ev in self.selector.select(max(0.0, timeout)):
+                key.data.receive()
+            if poll is not None:
+                poll()
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict:
+        """Per-vehicle state and counters (JSON-serialisable)."""
+        out = []
+        for s, ap, link in zip(self.spawns, self.autopilots, self.links):
+            i = ap.i
+            lat, lon, alt = ap.local_to_global(self.dyn.p[i])
+            out.append({
+                "name": s.name, "sysid": s.sysid, "autopilot": s.autopilot, "mode": ap.mode, "armed": ap.armed,
+                "landed": bool(self.dyn.landed[i]), "ned": [float(x) for x in self.dyn.p[i]],
+                "vel": [float(x) for x in self.dyn.v[i]], "yaw": float(self.dyn.yaw[i]),
+                "lat": lat, "lon": lon, "alt": alt, "rejected_signing": dict(link.rejected),
+                "counts": dict(ap.counts), "link": dict(link.stats), "peers": len(link.peers),
+                "link_dropped": link.dropped(),
+            })
+        wall = time.monotonic() - self._t0_wall
+        return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "wall": wall, "vehicles": out}
+
+    def write_record(self) -> list[Path]:
+        """Write ``<record_dir>/<name>.csv`` per vehicle (true state); returns the paths."""
+        if self.recorder is None or self.cfg.record_dir is None:
+            return []
+        rows = self.recorder.rows
+        folder = Path(self.cfg.record_dir)
+        paths = []
+        if not rows:
+            t = np.zeros(0)
+        else:
+            t = np.array([r[0] for r in rows])
+        for ap in self.autopilots:
+            i = ap.i
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            w.writerow(["t", "north", "east", "down", "vn", "ve", "vd", "an", "ae", "ad", "roll", "pitch", "yaw",
+                        "lat", "lon", "alt", "armed", "mode"])
+            if rows:
+                p = np.array([r[1][i] for r in rows])
+                v = np.array([r[2][i] for r in rows])
+                a = np.array([r[3][i] for r in rows])
+                lat, lon, alt = geo.local_to_geodetic(p, ap.ekf_origin, "ned")
+                for k in range(len(rows)):
+                    w.writerow([f"{t[k]:.4f}", *(f"{x:.4f}" for x in p[k]), *(f"{x:.4f}" for x in v[k]),
+                                *(f"{x:.4f}" for x in a[k]), f"{rows[k][4][i]:.5f}", f"{rows[k][5][i]:.5f}",
+                                f"{rows[k][6][i]:.5f}", f"{lat[k]:.9f}", f"{lon[k]:.9f}", f"{alt[k]:.4f}",
+                                int(rows[k][7][i]), rows[k][8][i]])
+            path = folder / f"{self.spawns[i].name}.csv"
+            atomic_write_text(path, buf.getvalue())
+            paths.append(path)
+        return paths
+
+    def close(self, write_record: bool = True) -> None:
+        """Close every socket (and write the record); safe to call twice."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
+        try:
+            if write_record and getattr(self, "recorder", None) is not None:
+                self.write_record()
+        finally:
+            sel = getattr(self, "selector", None)
+            if sel is not None:
+                sel.close()
+            for link in self.links:
+                link.close()

@@ -1,0 +1,102 @@
+"""The flight log folder and the flight figures computed from it."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gcs_tau.flightlog import (
+    FlightLog, Track, compute_summary, first_crossing, min_separation, read_events, read_summary, read_track, vehicle_figures,
+)
+from gcs_tau.trajectory import Segment, Trajectory
+
+
+def line(start, goal, t0=0.0, duration=10.0):
+    return Trajectory((Segment.straight("tau-h", t0, duration, start, goal, 0.5),))
+
+
+def flown(traj, lag=0.0, t0=-2.0, t1=12.0, rate=10.0, offset=(0.0, 0.0, 0.0)):
+    t = np.arange(t0, t1, 1.0 / rate)
+    p, v, _ = traj.state(t - lag)
+    return Track(t, p + np.asarray(offset), v)
+
+
+def test_log_folder_layout_and_round_trip(tmp_path):
+    with FlightLog(tmp_path / "log", ["uav1", "uav2"]) as log:
+        log.event("connect", "uav1", connection="udpin:0.0.0.0:1")
+        log.track("uav1", (0.5, 1.0, 2.0, 3.0, 0.1, 0.2, 0.3, "GUIDED", 1))
+        log.track("uav1", (0.6, 1.5, 2.5, 3.5, 0.1, 0.2, 0.3, "GUIDED", 1))
+        log.setpoint("uav2", (0, 0.0, 0.001, 0.2, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0.0, 2, 1, -3))
+        log.write_summary({"status": "completed", "value": np.float64(1.5)})
+    root = tmp_path / "log"
+    assert read_summary(root) == {"status": "completed", "value": 1.5}
+    ev = read_events(root)
+    assert ev[0]["event"] == "connect" and ev[0]["vehicle"] == "uav1" and ev[0]["connection"] == "udpin:0.0.0.0:1"
+    tr = read_track(root / "track" / "uav1.csv")
+    assert np.allclose(tr.t, [0.5, 0.6]) and np.allclose(tr.pos[1], [1.5, 2.5, 3.5]) and tr.mode == ("GUIDED", "GUIDED") and tr.armed.all()
+    assert (root / "setpoints" / "uav2.csv").read_text().splitlines()[0].startswith("tick,t,sent,late_ms,x,y,z")
+    assert not list(root.glob("**/*.tmp"))
+
+
+def test_a_torn_last_line_is_skipped(tmp_path):
+    with FlightLog(tmp_path, ["a"]) as log:
+        log.track("a", (0.0, 1, 1, 1, 0, 0, 0, "GUIDED", 1))
+    with open(tmp_path / "track" / "a.csv", "a") as fh:
+        fh.write("0.1,1,1")
+    with open(tmp_path / "events.jsonl", "a") as fh:
+        fh.write('{"t": 1, "ev')
+    assert len(read_track(tmp_path / "track" / "a.csv").t) == 1
+    assert read_events(tmp_path) == []
+
+
+def test_first_crossing_interpolates():
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    d = np.array([3.0, 2.0, 1.0, 0.0])
+    assert first_crossing(t, d, 0.5) == pytest.approx(2.5)
+    assert first_crossing(t, d, 5.0) == 0.0
+    assert first_crossing(t, d + 10, 0.5) is None
+
+
+def test_min_separation_finds_the_pair_and_time():
+    t = np.linspace(0, 10, 1001)
+    a = np.stack([t, np.zeros_like(t), np.zeros_like(t)], -1)
+    b = np.stack([10 - t, np.full_like(t, 2.0), np.zeros_like(t)], -1)
+    c = np.stack([t, np.full_like(t, 50.0), np.zeros_like(t)], -1)
+    sep = min_separation(t, {"b": b, "a": a, "c": c})
+    assert sep["pair"] == ["a", "b"] and sep["value"] == pytest.approx(2.0, abs=1e-6) and sep["t"] == pytest.approx(5.0, abs=0.01)
+    assert min_separation(t, {"a": a}) is None
+
+
+def test_a_lagging_vehicle_has_a_positive_arrival_error_and_tracking_error():
+    traj = line([0, 0, 5], [20, 0, 5])
+    state = lambda t: traj.state(np.asarray(t))[0]  # noqa: E731
+    exact = vehicle_figures(flown(traj), state, traj.goal, 10.0, 10.0)
+    assert exact["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
+    assert exact["arrival_time_error"] == pytest.approx(0.0, abs=0.02)
+    assert exact["position_error_at_arrival"] == pytest.approx(0.0, abs=1e-6)
+    late = vehicle_figures(flown(traj, lag=0.3), state, traj.goal, 10.0, 10.0)
+    assert late["arrival_time_error"] == pytest.approx(0.3, abs=0.03)
+    peak_speed = float(np.max(np.linalg.norm(traj.state(np.linspace(0, 10, 2001))[1], axis=1)))
+    assert 0 < late["max_tracking_error"] <= 0.3 * peak_speed + 1e-6
+    off = vehicle_figures(flown(traj, offset=(0, 0.4, 0)), state, traj.goal, 10.0, 10.0)
+    assert off["max_tracking_error"] == pytest.approx(0.4) and off["rms_tracking_error"] == pytest.approx(0.4)
+    assert off["position_error_at_arrival"] == pytest.approx(0.4)
+
+
+def test_figures_are_none_when_the_track_stops_before_arrival():
+    traj = line([0, 0, 5], [20, 0, 5])
+    fig = vehicle_figures(flown(traj, t1=4.0), lambda t: traj.state(np.asarray(t))[0], traj.goal, 10.0, 10.0)
+    assert fig["position_error_at_arrival"] is None and fig["arrival_time_error"] is None
+    assert fig["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_compute_summary_spread_and_separation():
+    ta, tb = line([0, 0, 5], [20, 0, 5]), line([0, 3, 5], [20, 3, 5])
+    tracks = {"a": flown(ta), "b": flown(tb, lag=0.2)}
+    s = compute_summary(tracks, {"a": lambda t: ta.state(np.asarray(t))[0], "b": lambda t: tb.state(np.asarray(t))[0]},
+                        {"a": ta.goal, "b": tb.goal}, 10.0, 10.0)
+    assert s["arrival_spread"] == pytest.approx(0.2, abs=0.03)
+    assert s["min_separation"]["pair"] == ["a", "b"] and 2.0 < s["min_separation"]["value"] <= 3.0 + 1e-9
+    assert json.dumps(s)

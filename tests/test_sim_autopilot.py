@@ -1,0 +1,241 @@
+"""ArduPilot Copter and PX4 personalities: arming, modes, takeoff/land, setpoint rules, failsafes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs_tau.mav import mavlink
+from gcs_tau.sim.autopilot import ACCEPTED, FAILED, TEMP_REJECTED, UNSUPPORTED, ArduCopter, PX4, Setpoint
+from gcs_tau.sim.dynamics import FleetDynamics
+
+HOME = (47.397742, 8.545594, 488.0)
+DT = 0.01
+ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+CUSTOM = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+
+
+class Sim:
+    """One vehicle, stepped deterministically on the sim clock."""
+
+    def __init__(self, cls, **kw):
+        self.d = FleetDynamics(1)
+        self.ap = cls(0, self.d, 1, HOME, **kw)
+        self.t = 0.0
+
+    def run(self, seconds: float, each=None) -> None:
+        for _ in range(int(round(seconds / DT))):
+            if each is not None:
+                each(self)
+            self.d.step(DT)
+            self.t += DT
+            self.ap.update(self.t, DT)
+
+    def cmd(self, cmd: int, *p: float) -> int:
+        params = list(p) + [0.0] * (7 - len(p))
+        return self.ap.command(cmd, params, self.t)
+
+    def mode(self, name: str) -> int:
+        return self.ap.request_mode(name, self.t)
+
+    @property
+    def alt(self) -> float:
+        return float(-self.d.p[0, 2])
+
+
+def _ap_airborne(alt: float = 10.0) -> Sim:
+    s = Sim(ArduCopter)
+    s.run(1.5)
+    assert s.mode("GUIDED") == ACCEPTED
+    assert s.cmd(ARM, 1) == ACCEPTED
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt) == ACCEPTED
+    s.run(alt / 2.5 + 3.0)
+    assert abs(s.alt - alt) < 0.2
+    return s
+
+
+def test_ardupilot_boot_state_and_heartbeat_fields():
+    s = Sim(ArduCopter)
+    typ, autopilot, base, custom, status = s.ap.heartbeat_fields(0.0)
+    assert (typ, autopilot, custom) == (mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0)
+    assert base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not base & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    s.run(1.5)
+    s.mode("GUIDED")
+    s.cmd(ARM, 1)
+    _t, _a, base, custom, status = s.ap.heartbeat_fields(s.t)
+    assert custom == 4 and base & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and status == mavlink.MAV_STATE_ACTIVE
+
+
+def test_ardupilot_arming_rules():
+    s = Sim(ArduCopter)
+    assert s.cmd(ARM, 1) == FAILED  # no position estimate yet
+    assert any("PreArm" in t for _sev, t in s.ap.texts)
+    s.run(1.5)
+    assert s.mode("LAND") == ACCEPTED
+    assert s.cmd(ARM, 1) == FAILED  # LAND is not armable
+    assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED and s.ap.armed
+    refuse = Sim(ArduCopter, refuse_arm=True)
+    refuse.run(1.5)
+    refuse.mode("GUIDED")
+    assert refuse.cmd(ARM, 1) == FAILED and not refuse.ap.armed
+    assert refuse.cmd(ARM, 1, 2989) == FAILED  # a failing vehicle is not forced
+
+
+def test_ardupilot_takeoff_needs_guided_and_armed_and_disarm_needs_ground():
+    s = Sim(ArduCopter)
+    s.run(1.5)
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == FAILED  # disarmed, STABILIZE
+    s.mode("GUIDED")
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == FAILED  # disarmed
+    s.cmd(ARM, 1)
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == ACCEPTED
+    s.run(2.0)
+    assert s.ap.landed_state() == mavlink.MAV_LANDED_STATE_TAKEOFF
+    s.run(4.0)
+    assert abs(s.alt - 10.0) < 0.2 and s.ap.mode == "GUIDED"
+    assert s.cmd(ARM, 0) == FAILED and s.ap.armed  # no disarm in the air
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == FAILED  # already flying
+
+
+def test_ardupilot_auto_disarms_after_disarm_delay_on_the_ground():
+    s = Sim(ArduCopter)
+    s.run(1.5)
+    s.mode("GUIDED")
+    s.cmd(ARM, 1)
+    s.run(9.5)
+    assert s.ap.armed
+    s.run(1.0)
+    assert not s.ap.armed
+
+
+def test_ardupilot_ignores_setpoints_outside_guided():
+    s = _ap_airborne()
+    s.mode("LOITER")
+    assert not s.ap.setpoint(Setpoint(s.t, np.array([20.0, 0.0, -10.0]), None, None, None), s.t)
+    s.run(3.0)
+    assert abs(s.d.p[0, 0]) < 0.1
+    s.mode("GUIDED")
+    assert s.ap.setpoint(Setpoint(s.t, np.array([20.0, 0.0, -10.0]), None, None, None), s.t)
+    s.run(12.0)
+    assert abs(s.d.p[0, 0] - 20.0) < 0.2
+
+
+def test_ardupilot_guid_timeout_zeroes_velocity_and_holds():
+    s = _ap_airborne()
+    s.ap.setpoint(Setpoint(s.t, None, np.array([2.0, 0.0, 0.0]), None, None), s.t)  # velocity only
+    s.run(2.9)
+    assert s.d.v[0, 0] > 1.5
+    s.run(3.0)  # past GUID_TIMEOUT = 3 s: stop and hold
+    held = s.d.p[0, 0]
+    s.run(3.0)
+    assert abs(s.d.v[0, 0]) < 0.05 and abs(s.d.p[0, 0] - held) < 0.05
+    assert 4.0 < held < 8.0
+
+
+def test_ardupilot_stops_on_position_plus_acceleration():
+    s = _ap_airborne()
+    s.ap.setpoint(Setpoint(s.t, None, np.array([3.0, 0.0, 0.0]), None, None), s.t)
+    s.run(1.0)
+    ok = s.ap.setpoint(Setpoint(s.t, np.array([50.0, 0.0, -10.0]), None, np.array([1.0, 0.0, 0.0]), None), s.t)
+    assert not ok
+    s.run(4.0)
+    assert abs(s.d.v[0, 0]) < 0.1 and s.d.p[0, 0] < 10.0
+
+
+def test_ardupilot_land_and_rtl():
+    s = _ap_airborne(12.0)
+    s.ap.setpoint(Setpoint(s.t, np.array([10.0, 5.0, -12.0]), None, None, None), s.t)
+    s.run(8.0)
+    assert s.mode("RTL") == ACCEPTED
+    s.run(40.0)
+    assert s.ap.landed() and not s.ap.armed
+    assert np.hypot(s.d.p[0, 0], s.d.p[0, 1]) < 0.6
+    s2 = _ap_airborne(4.0)
+    assert s2.cmd(mavlink.MAV_CMD_NAV_LAND) == ACCEPTED and s2.ap.mode == "LAND"
+    s2.run(12.0)
+    assert s2.ap.landed() and not s2.ap.armed
+
+
+def test_ardupilot_unknown_mode_and_command():
+    s = Sim(ArduCopter)
+    s.run(1.5)
+    assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 99) == FAILED
+    assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, 0, 4) == UNSUPPORTED  # custom mode flag missing
+    assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 4) == ACCEPTED and s.ap.mode == "GUIDED"
+    assert s.cmd(mavlink.MAV_CMD_DO_WINCH) == UNSUPPORTED
+
+
+def _px4_stream(s: Sim, pos, every: int = 5):
+    """Callback sending a LOCAL_NED position setpoint every ``every`` steps (100/every Hz)."""
+    count = {"k": 0}
+
+    def each(sim: Sim) -> None:
+        if count["k"] % every == 0:
+            sim.ap.setpoint(Setpoint(sim.t, np.array(pos, float), None, None, None), sim.t)
+        count["k"] += 1
+
+    return each
+
+
+def test_px4_offboard_needs_a_stream_above_2hz():
+    s = Sim(PX4)
+    s.run(1.5)
+    assert s.ap.mode == "LOITER"
+    assert s.mode("OFFBOARD") == TEMP_REJECTED  # nothing streamed
+    s.run(2.0, _px4_stream(s, [0, 0, -5], every=100))  # 1 Hz
+    assert s.mode("OFFBOARD") == TEMP_REJECTED
+    s.run(1.0, _px4_stream(s, [0, 0, -5], every=5))  # 20 Hz
+    assert s.mode("OFFBOARD") == ACCEPTED
+    assert s.cmd(ARM, 1) == ACCEPTED
+    s.run(6.0, _px4_stream(s, [3, 4, -5], every=5))
+    np.testing.assert_allclose(s.d.p[0], [3, 4, -5], atol=0.2)
+
+
+def test_px4_leaves_offboard_after_com_of_loss_t():
+    s = Sim(PX4)
+    s.run(1.5)
+    s.run(0.5, _px4_stream(s, [0, 0, -5]))
+    s.mode("OFFBOARD")
+    s.cmd(ARM, 1)
+    s.run(6.0, _px4_stream(s, [0, 0, -5]))
+    assert s.ap.mode == "OFFBOARD"
+    s.run(0.9)
+    assert s.ap.mode == "OFFBOARD"
+    s.run(0.3)  # > COM_OF_LOSS_T = 1 s without setpoints: failsafe to Hold
+    assert s.ap.mode == "LOITER" and s.ap.armed
+    s.run(3.0)
+    assert abs(s.alt - 5.0) < 0.3
+
+
+def test_px4_takeoff_land_and_auto_disarm():
+    s = Sim(PX4)
+    assert s.cmd(ARM, 1) == TEMP_REJECTED  # no position estimate yet
+    s.run(1.5)
+    assert s.cmd(ARM, 1) == ACCEPTED
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, float("nan")) == ACCEPTED
+    assert s.ap.mode == "TAKEOFF"
+    s.run(5.0)
+    assert s.ap.mode == "LOITER" and abs(s.alt - 2.5) < 0.2  # MIS_TAKEOFF_ALT
+    assert s.cmd(ARM, 0) == TEMP_REJECTED
+    assert s.cmd(mavlink.MAV_CMD_NAV_LAND) == ACCEPTED and s.ap.mode == "LAND"
+    s.run(5.0)
+    assert s.ap.landed() and s.ap.armed
+    s.run(2.5)  # COM_DISARM_LAND = 2 s
+    assert not s.ap.armed
+    p2 = Sim(PX4)
+    p2.run(1.5)
+    p2.cmd(ARM, 1)
+    p2.run(10.5)  # COM_DISARM_PRFLT = 10 s without takeoff
+    assert not p2.ap.armed
+
+
+def test_px4_mode_numbers_and_refusals():
+    s = Sim(PX4)
+    s.run(1.5)
+    main_sub = {"POSCTL": (3, 0), "LOITER": (4, 3), "LAND": (4, 6), "OFFBOARD": (6, 0)}
+    for name, (main, sub) in main_sub.items():
+        if name == "OFFBOARD":
+            continue
+        assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, main, sub) == ACCEPTED
+        assert s.ap.mode == name and s.ap.custom_mode() == (main << 16) | (sub << 24)
+    assert s.cmd(ARM, 1) == TEMP_REJECTED  # LAND is not armable
+    assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 9, 0) == UNSUPPORTED

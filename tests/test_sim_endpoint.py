@@ -1,0 +1,236 @@
+"""The vehicle endpoint over real UDP loopback, stepped deterministically on the sim clock."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs_tau.link import signing_key_bytes
+from gcs_tau.mav import mavlink, mavutil
+from gcs_tau.sim import SimConfig, SimEngine, VehicleSpawn
+
+HOME = (47.397742, 8.545594, 488.0)
+M = mavlink
+
+
+class Harness:
+    """An in-process engine and one pymavlink GCS per vehicle; ``pump`` advances sim time."""
+
+    def __init__(self, spawns, **cfg):
+        self.engine = SimEngine(spawns, SimConfig(**cfg))
+        self.gcs = [mavutil.mavlink_connection(v.connection, source_system=255, source_component=190)
+                    for v in self.engine.vehicles]
+        self.got: list[list] = [[] for _ in self.gcs]
+
+    def close(self):
+        for g in self.gcs:
+            g.close()
+        self.engine.close()
+
+    def pump(self, seconds: float) -> None:
+        for _ in range(max(1, int(round(seconds / self.engine.dt)))):
+            for link in self.engine.links:
+                link.receive()
+            self.engine.step()
+            self.engine.service()
+            self._drain()
+
+    def _drain(self) -> None:
+        for k, g in enumerate(self.gcs):
+            while True:
+                m = g.recv_msg()
+                if m is None:
+                    break
+                if m.get_type() != "BAD_DATA":
+                    self.got[k].append((self.engine.t, m))
+
+    def hello(self, k: int = 0) -> None:
+        self.gcs[k].mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def msgs(self, k: int, mtype: str, since: float = -1.0) -> list:
+        return [m for t, m in self.got[k] if m.get_type() == mtype and t > since]
+
+    def command(self, k: int, cmd: int, *p: float, target: int | None = None) -> int | None:
+        g = self.gcs[k]
+        params = list(p) + [0.0] * (7 - len(p))
+        t0 = self.engine.t
+        g.mav.command_long_send(self.engine.spawns[k].sysid if target is None else target, 1, cmd, 0, *params)
+        self.pump(0.05)
+        acks = [m for m in self.msgs(k, "COMMAND_ACK", t0 - 1e-9) if m.command == cmd]
+        return acks[-1].result if acks else None
+
+
+@pytest.fixture
+def h():
+    harness = Harness([VehicleSpawn("a", 1, *HOME, "ardupilot"), VehicleSpawn("p", 2, HOME[0], HOME[1] + 1e-4, HOME[2], "px4")])
+    harness.hello(0)
+    harness.hello(1)
+    harness.pump(1.5)
+    yield harness
+    harness.close()
+
+
+def test_heartbeats_at_1hz_with_the_personality_fields(h):
+    hb_a, hb_p = h.msgs(0, "HEARTBEAT"), h.msgs(1, "HEARTBEAT")
+    assert 1 <= len(hb_a) <= 3
+    assert hb_a[-1].autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb_a[-1].type == M.MAV_TYPE_QUADROTOR
+    assert hb_p[-1].autopilot == M.MAV_AUTOPILOT_PX4 and hb_p[-1].custom_mode == (4 << 16) | (3 << 24)
+    assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in hb_a)
+    before = len(h.msgs(0, "HEARTBEAT"))
+    h.pump(5.0)
+    assert len(h.msgs(0, "HEARTBEAT")) - before in (5, 6)
+
+
+def test_heartbeat_is_sent_at_once_on_mode_and_arming_change(h):
+    h.pump(0.3)
+    t0 = h.engine.t
+    h.gcs[0].mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)  # SET_MODE GUIDED
+    h.pump(0.02)
+    hb = h.msgs(0, "HEARTBEAT", t0)
+    assert hb and hb[0].custom_mode == 4
+    ack = h.msgs(0, "COMMAND_ACK", t0)
+    assert ack and ack[0].command == M.MAVLINK_MSG_ID_SET_MODE and ack[0].result == M.MAV_RESULT_ACCEPTED
+    t1 = h.engine.t
+    assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    hb = h.msgs(0, "HEARTBEAT", t1)
+    assert hb and hb[0].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert h.engine.t - t1 < 0.1
+
+
+def test_telemetry_content_and_default_rates(h):
+    t0 = h.engine.t
+    h.pump(2.0)
+    gp = h.msgs(0, "GLOBAL_POSITION_INT", t0)
+    assert 9 <= len(gp) <= 11  # 5 Hz sim time
+    assert abs(gp[-1].lat - round(HOME[0] * 1e7)) <= 1 and abs(gp[-1].alt - 488000) <= 2 and gp[-1].relative_alt == 0
+    for mtype in ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE",
+                  "SYSTEM_TIME"):
+        assert h.msgs(0, mtype, t0), mtype
+    assert h.msgs(0, "GPS_RAW_INT")[-1].fix_type == 3
+    assert h.msgs(0, "EXTENDED_SYS_STATE")[-1].landed_state == M.MAV_LANDED_STATE_ON_GROUND
+    sys_status = h.msgs(0, "SYS_STATUS")[-1]
+    assert sys_status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert sys_status.voltage_battery > 14000 and sys_status.battery_remaining > 90
+    # home and EKF origin are announced once the position estimate is good, and are the spawn point
+    home, origin = h.msgs(1, "HOME_POSITION"), h.msgs(1, "GPS_GLOBAL_ORIGIN")
+    assert home and origin and origin[-1].longitude == round((HOME[1] + 1e-4) * 1e7)
+
+
+def test_set_message_interval_request_message_and_other_sysids(h):
+    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20_000) == M.MAV_RESULT_ACCEPTED
+    t0 = h.engine.t
+    h.pump(1.0)
+    assert 48 <= len(h.msgs(0, "GLOBAL_POSITION_INT", t0)) <= 52  # 50 Hz
+    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -1) == M.MAV_RESULT_ACCEPTED
+    t1 = h.engine.t
+    h.pump(1.0)
+    assert not h.msgs(0, "ATTITUDE", t1)
+    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
+    h.pump(1.0)
+    assert 9 <= len(h.msgs(0, "ATTITUDE", t1 + 1.0)) <= 11  # back to the default 10 Hz
+    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000) == M.MAV_RESULT_UNSUPPORTED
+    t2 = h.engine.t
+    assert h.command(1, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == M.MAV_RESULT_ACCEPTED
+    av = h.msgs(1, "AUTOPILOT_VERSION", t2)
+    assert av and av[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert av[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    assert h.command(0, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
+    assert h.command(0, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == M.MAV_RESULT_ACCEPTED
+    assert h.msgs(0, "GPS_GLOBAL_ORIGIN", t2)[-1].latitude == round(HOME[0] * 1e7)
+    assert h.command(0, 31337) == M.MAV_RESULT_UNSUPPORTED
+    # addressed to another system id: no answer, no effect
+    assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=7) is None
+    assert h.engine.links[0].stats["ignored_other_sysid"] >= 1
+
+
+def test_command_int_timesync_params_and_missions(h):
+    g = h.gcs[0]
+    t0 = h.engine.t
+    g.mav.command_int_send(1, 1, 0, M.MAV_CMD_DO_SET_MODE, 0, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 0, 0, 0, 0, 0)
+    g.mav.timesync_send(0, 123456789)
+    g.mav.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
+    g.mav.param_set_send(1, 1, b"GUID_TIMEOUT", 5.0, M.MAV_PARAM_TYPE_REAL32)
+    g.mav.mission_request_list_send(1, 1)
+    h.pump(0.05)
+    ack = [m for m in h.msgs(0, "COMMAND_ACK", t0) if m.command == M.MAV_CMD_DO_SET_MODE]
+    assert ack and ack[0].result == M.MAV_RESULT_ACCEPTED and h.engine.autopilots[0].mode == "GUIDED"
+    ts = h.msgs(0, "TIMESYNC", t0)
+    assert ts and ts[0].ts1 == 123456789 and ts[0].tc1 > 0
+    pv = h.msgs(0, "PARAM_VALUE", t0)
+    assert [round(p.param_value, 3) for p in pv if p.param_id == "GUID_TIMEOUT"] == [3.0, 5.0]
+    assert h.engine.autopilots[0].params["GUID_TIMEOUT"] == 5.0
+    assert h.msgs(0, "MISSION_COUNT", t0)[0].count == 0
+    g.mav.param_request_list_send(1, 1)
+    h.pump(0.05)
+    listed = h.msgs(0, "PARAM_VALUE", h.engine.t - 0.05)
+    assert len(listed) == listed[0].param_count == len(h.engine.autopilots[0].params)
+
+
+def test_guided_setpoints_over_udp_fly_the_vehicle(h):
+    sysid = 1
+    assert h.command(0, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == M.MAV_RESULT_ACCEPTED
+    assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert h.command(0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_ACCEPTED
+    h.pump(4.0)
+    for _ in range(100):  # 10 Hz setpoints for 10 s
+        h.gcs[0].mav.set_position_target_local_ned_send(0, sysid, 1, M.MAV_FRAME_LOCAL_NED, 3576, 8.0, -4.0, -6.0,
+                                                        0, 0, 0, 0, 0, 0, 0, 0)
+        h.pump(0.1)
+    np.testing.assert_allclose(h.engine.dyn.p[0], [8.0, -4.0, -6.0], atol=0.15)
+    lp = h.msgs(0, "LOCAL_POSITION_NED")[-1]
+    np.testing.assert_allclose([lp.x, lp.y, lp.z], [8.0, -4.0, -6.0], atol=0.15)
+    assert h.msgs(0, "EXTENDED_SYS_STATE")[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
+    # GLOBAL_INT target (alt AMSL) lands at the same place on the other path
+    lat, lon, alt = h.engine.autopilots[0].local_to_global(np.array([0.0, 0.0, -3.0]))
+    for _ in range(100):
+        h.gcs[0].mav.set_position_target_global_int_send(0, sysid, 1, M.MAV_FRAME_GLOBAL_INT, 3576, int(round(lat * 1e7)),
+                                                         int(round(lon * 1e7)), alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        h.pump(0.1)
+    np.testing.assert_allclose(h.engine.dyn.p[0], [0.0, 0.0, -3.0], atol=0.15)
+
+
+def test_signing_rejects_and_counts_unsigned_and_wrongly_signed_traffic():
+    h = Harness([VehicleSpawn("a", 1, *HOME)], signing_key="secret")
+    try:
+        g = h.gcs[0]
+        h.hello()
+        h.pump(1.5)
+        assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None  # unsigned: no answer
+        g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 3576, 1, 2, -3, 0, 0, 0, 0, 0, 0, 0, 0)
+        h.pump(0.05)
+        g.setup_signing(signing_key_bytes("wrong"), sign_outgoing=True)
+        assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None  # wrong key: no answer
+        rejected = h.engine.links[0].rejected
+        assert rejected["commands"] == 2 and rejected["setpoints"] == 1
+        assert not h.engine.autopilots[0].armed and h.engine.autopilots[0].counts["setpoints"] == 0
+        g.setup_signing(signing_key_bytes("secret"), sign_outgoing=True)
+        h.pump(1.0)
+        hb = h.msgs(0, "HEARTBEAT")
+        assert hb  # the vehicle's own traffic is signed; a GCS with the key reads it
+        assert h.command(0, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == M.MAV_RESULT_ACCEPTED
+        assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    finally:
+        h.close()
+
+
+def test_faults_loss_and_drop_off():
+    h = Harness([VehicleSpawn("a", 1, *HOME, drop_link_at=3.0), VehicleSpawn("b", 2, HOME[0] + 1e-4, HOME[1], HOME[2])],
+                loss=0.3, seed=4)
+    try:
+        for _ in range(4):
+            h.hello(0)
+            h.hello(1)
+        h.pump(2.5)
+        sent = h.engine.links[1].stats["tx_packets"]
+        dropped = h.engine.links[1].stats["tx_dropped"]
+        assert 0.2 < dropped / (sent + dropped) < 0.4
+        n_before = len(h.got[0])
+        assert n_before > 0
+        h.pump(1.0)  # link a drops at t = 3 s
+        t_drop = h.engine.t
+        h.pump(2.0)
+        assert not [m for t, m in h.got[0] if t > t_drop]
+        assert [m for t, m in h.got[1] if t > t_drop]
+        assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None
+    finally:
+        h.close()

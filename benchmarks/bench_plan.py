@@ -5,7 +5,9 @@
 N = 10 is ``missions/arrival-10uav.yaml``; the other sizes are the same kind of
 simultaneous-arrival mission generated here (two-or-more rows of starts, a scrambled
 ring of goals whose radius grows with N so goals stay outside each other's PAZ).
-Prints one line per N: median / min wall time, stage reached, iterations, solved.
+Prints one line per N: median / min wall time over the repeats, stage reached,
+iterations, solved. The process first plans a 2-UAV mission once so that one-time costs
+(numpy warm-up, the cached peak-factor tables, about 0.1-0.2 s) are not counted.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2, 5, 10, 20, 50])
     args = ap.parse_args()
+    plan_mission(arrival_mission(2))  # warm-up: one-time table building is not part of the figures
     print(f"{'N':>3}  {'median s':>9}  {'min s':>7}  {'stage':<7} {'solved':<6} iterations")
     for n in args.sizes:
         mission = arrival_mission(n)

@@ -43,7 +43,7 @@ EXPERIMENTS: tuple[str, ...] = ("convergence", "whole")
 
 CASE_COLUMNS: tuple[str, ...] = (
     "experiment", "strategy", "n_uav", "case", "name", "campaign_seed", "planner_seed", "arrival_time",
-    "particles", "iter_max", "error",
+    "particles", "iter_max", "job", "error",
     # convergence
     "global_iterations", "final_cost", "conflicts_at_end", "first_collision_free", "global_time_s",
     # whole
@@ -99,6 +99,12 @@ class Job:
     def key(self) -> tuple[str, str, int, int]:
         return (self.experiment, self.strategy, self.n_uav, self.case)
 
+    @property
+    def id(self) -> str:
+        """Every field in one string: names the job's record (resume) and its Dask task."""
+        return (f"{self.experiment}-{self.strategy}-n{self.n_uav}-c{self.case}-seed{self.seed}-it{self.iterations}"
+                f"-p{self.particles}-sp{self.spacing!r}-sl{self.time_slack!r}-init{int(self.seed_particle)}")
+
 
 def make_jobs(cfg: CampaignConfig) -> list[Job]:
     """Every job of a campaign, largest fleets first (better load balance), deterministic order."""
@@ -126,12 +132,24 @@ def _base_record(job: Job, case: ps.Case | None) -> dict[str, Any]:
         "name": case.name if case else "", "campaign_seed": job.seed,
         "planner_seed": case.mission.planner.seed if case else "",
         "arrival_time": case.mission.arrival_time if case else "", "particles": job.particles,
-        "iter_max": job.iterations, "error": "",
+        "iter_max": job.iterations, "error": "", "job": job.id,
     }  # fmt: skip
 
 
+def planner_tuning(job: Job, *, patience: int | None = None) -> Any:
+    """The planner's :class:`~gcs_tau.planner.Tuning` for a job: its defaults, with the job's
+    initialisation (``seed_particle``) and, for the convergence runs, a termination patience."""
+    from dataclasses import replace
+
+    from gcs_tau.planner import Tuning
+
+    base = Tuning()
+    pso = base.pso if patience is None else replace(base.pso, patience=patience)
+    return replace(base, seed_initial=job.seed_particle, pso=pso)
+
+
 def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
-    from gcs_tau.planner import Tuning, plan_mission
+    from gcs_tau.planner import plan_mission
 
     history: list[float] = []
     marks: dict[str, float] = {}
@@ -154,7 +172,7 @@ def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
     # patience > IterMax: the paper's "only the global PSO iterates 100 times"
     try:
         plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
-                     progress=progress, tuning=Tuning(patience=job.iterations + 1, seed_initial=job.seed_particle))
+                     progress=progress, tuning=planner_tuning(job, patience=job.iterations + 1))
     except _GlobalDone:
         pass
     rec["global_iterations"] = len(history) - 1
@@ -166,10 +184,10 @@ def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
 
 
 def _run_whole(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
-    from gcs_tau.planner import Tuning, plan_mission
+    from gcs_tau.planner import plan_mission
 
     plan = plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
-                        tuning=Tuning(seed_initial=job.seed_particle))
+                        tuning=planner_tuning(job))
     m = plan.metrics
     its = m.get("iterations", {})
     wall = m.get("wall_time_s", {})
@@ -266,8 +284,7 @@ def run_local(jobs: Sequence[Job], workers: int | None = None, on_done: Progress
                 if on_done:
                     on_done(rec)
         except BaseException:
-            for f in futures:
-                f.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)  # running jobs finish (seconds), queued ones never start
             raise
     return _sorted(out)
 
@@ -288,10 +305,9 @@ def run_dask(jobs: Sequence[Job], scheduler: str, on_done: Progress | None = Non
         raise InputError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler there: {err}") from None
     out = []
     try:
-        keys = [f"gcs-tau-bench-{j.experiment}-{j.strategy}-{j.n_uav}-{j.case}-{j.seed}-{j.iterations}-{j.particles}"
-                f"-{j.spacing!r}-{j.time_slack!r}-{int(j.seed_particle)}" for j in jobs]
+        keys = [f"gcs-tau-bench-{j.id}" for j in jobs]
         futures = client.map(run_job, list(jobs), key=keys, pure=False)
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             rec = fut.result()
             out.append(rec)
             if on_done:
@@ -308,6 +324,26 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
     if scheduler:
         return run_dask(jobs, scheduler, on_done)
     return run_local(jobs, workers, on_done)
+
+
+def load_partial(path: str | Path, jobs: Sequence[Job]) -> dict[str, dict[str, Any]]:
+    """Records of ``jobs`` already in a ``records.jsonl`` (one JSON record per line), by job id.
+
+    Lines that are torn, failed (``error``) or belong to other jobs are ignored.
+    """
+    wanted = {j.id for j in jobs}
+    out: dict[str, dict[str, Any]] = {}
+    p = Path(path)
+    if not p.exists():
+        return out
+    for line in p.read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict) and rec.get("job") in wanted and not rec.get("error"):
+            out[rec["job"]] = rec
+    return out
 
 
 def deterministic(rec: dict[str, Any]) -> dict[str, Any]:
@@ -382,8 +418,10 @@ def read_records(folder: str | Path) -> list[dict[str, Any]]:
     out = []
     for row in rows:
         rec = {k: _parse(v) for k, v in row.items()}
-        for k in ("name", "strategy", "experiment", "stage", "last_stage", "min_separation_pair", "error"):
-            rec[k] = row[k]
+        for k in CASE_COLUMNS:  # files from an older gcs-tau may lack newer columns
+            rec.setdefault(k, "")
+        for k in ("name", "strategy", "experiment", "stage", "last_stage", "min_separation_pair", "error", "job"):
+            rec[k] = row.get(k, "")
         rec["history"] = hist.get((rec["experiment"], rec["strategy"], rec["n_uav"], rec["case"]), [])
         out.append(rec)
     return _sorted(out)

@@ -123,11 +123,15 @@ def _sweep_and_prune(
     P, N, W, _ = lo.shape
     centre = 0.5 * (lo + hi)
     axis = int(np.argmax(centre.reshape(-1, 3).max(axis=0) - centre.reshape(-1, 3).min(axis=0)))
-    L = np.moveaxis(lo[..., axis], 1, 2).reshape(-1)  # groups (P, W) of N values
-    H = np.moveaxis(hi[..., axis], 1, 2).reshape(-1)
-    group = np.repeat(np.arange(P * W), N)
+    others = [ax for ax in range(3) if ax != axis]
+    # boxes flattened group-major: element e = ((p * W) + w) * N + vehicle
+    lo_g = np.moveaxis(lo, 1, 2).reshape(-1, 3)
+    hi_g = np.moveaxis(hi, 1, 2).reshape(-1, 3)
+    L, H = lo_g[:, axis], hi_g[:, axis]
+    lo1, lo2 = np.ascontiguousarray(lo_g[:, others[0]]), np.ascontiguousarray(lo_g[:, others[1]])
+    hi1, hi2 = np.ascontiguousarray(hi_g[:, others[0]]), np.ascontiguousarray(hi_g[:, others[1]])
     span = float(max(np.abs(L).max(), np.abs(H).max())) + reach + 1.0
-    off = group * (4.0 * span)
+    off = np.repeat(np.arange(P * W) * (4.0 * span), N)
     order = np.argsort(L + off, kind="stable")
     keys = (L + off)[order]
     ends = np.searchsorted(keys, (H + reach + off)[order], side="left")
@@ -141,21 +145,20 @@ def _sweep_and_prune(
     step = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
     e1 = order[src]
     e2 = order[first[src] + step]
+    # the other two axes, one at a time (1-D gathers are cheap; each test shrinks the set)
+    ok = (lo1[e1] - hi1[e2] < reach) & (lo1[e2] - hi1[e1] < reach)
+    e1, e2 = e1[ok], e2[ok]
+    ok = (lo2[e1] - hi2[e2] < reach) & (lo2[e2] - hi2[e1] < reach)
+    e1, e2 = e1[ok], e2[ok]
     g = e1 // N
     v1, v2 = e1 % N, e2 % N
     p, w = g // W, g % W
     i, j = np.minimum(v1, v2), np.maximum(v1, v2)
-    others = [ax for ax in range(3) if ax != axis]
-    ok = np.ones(total, dtype=bool)
-    for ax in others:
-        ok &= (lo[p, i, w, ax] - hi[p, j, w, ax] < reach) & (lo[p, j, w, ax] - hi[p, i, w, ax] < reach)
-    p, i, j, w = p[ok], i[ok], j[ok], w[ok]
     pair_id = np.full((N, N), -1, dtype=np.intp)
     pair_id[a, b] = np.arange(n_pairs)
     k = pair_id[i, j]
     srt = np.lexsort((w, k, p))
     return p[srt], k[srt], w[srt]
-
 
 def closest_to_fixed(
     qm: Array,

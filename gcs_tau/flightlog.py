@@ -71,11 +71,21 @@ class _CsvStream:
         self.fh: TextIO | None = open(path, "w", encoding="utf-8", newline="")
         self.fh.write(",".join(columns) + "\n")
         self.rows = 0
+        self._fmt: str | None = None
+        self._n = 0
 
     def write(self, values: Sequence[Any]) -> None:
         if self.fh is None:
             return
-        self.fh.write(",".join(v if isinstance(v, str) else (str(v) if isinstance(v, (int, np.integer)) else f"{float(v):.6f}") for v in values) + "\n")
+        if self._fmt is None or len(values) != self._n:
+            self._n = len(values)
+            self._fmt = ",".join("%s" if isinstance(v, str) else "%d" if isinstance(v, (bool, int, np.integer)) else "%.6f" for v in values) + "\n"
+        try:
+            self.fh.write(self._fmt % tuple(values))
+        except TypeError:  # a column changed type: rebuild the format
+            self._fmt = None
+            self.write(values)
+            return
         self.rows += 1
 
     def flush(self) -> None:

@@ -26,6 +26,7 @@ sends the abort action to every armed vehicle, retried until acknowledged.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -473,6 +474,49 @@ class Console:
 
 
 @dataclass
+class StreamTarget:
+    """One vehicle's setpoint stream, as :func:`send_setpoints` uses it.
+
+    ``table`` the plan's setpoints (row ``k`` = tick ``k``, mission time ``k / rate``),
+    ``hold`` one row holding the start; ``mask`` the type_mask; ``streaming`` whether to
+    send; ``deadlines``/``sent`` (monotonic s) and ``sp_rows`` record what was sent."""
+
+    link: VehicleLink
+    table: sp.VehicleSetpoints
+    hold: sp.VehicleSetpoints
+    mask: int
+    streaming: bool = True
+    deadlines: list[float] = field(default_factory=list)
+    sent: list[float] = field(default_factory=list)
+    sp_rows: list[tuple[Any, ...]] = field(default_factory=list)
+
+
+def send_setpoints(targets: Any, k: int, deadline: float, *, mission: bool, boot_ms: int) -> None:
+    """Send tick ``k`` (due at monotonic ``deadline``) to every streaming target: row ``k``
+    of its plan table during the mission, its hold row before. Records the send time."""
+    boot_ms &= 0x7FFFFFFF
+    for v in targets:
+        if not v.streaming or v.link is None or v.link.closed:
+            continue
+        table, i = (v.table, min(int(k), len(v.table) - 1)) if mission else (v.hold, 0)
+        sysid, compid = v.link.target
+        v.link.send(sp.local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
+        sent = time.monotonic()
+        v.deadlines.append(deadline)
+        v.sent.append(sent)
+        v.sp_rows.append((deadline, sent, mission, i))
+
+
+def pump_until_tick(hub: LinkHub, sched: TickScheduler | None, longest: float = 0.01) -> None:
+    """Handle link traffic until the next tick is due (at most ``longest`` wall s)."""
+    if sched is None:
+        hub.pump(longest)
+        return
+    deadline = sched.deadline()
+    hub.pump(max(0.0, min(longest, deadline - time.monotonic())), stop_at=deadline)
+
+
+@dataclass
 class FlightResult:
     """Outcome of :func:`fly`: ``status`` completed|aborted|refused|crashed, the exit code,
     the log folder and the summary written to it."""
@@ -646,6 +690,7 @@ class Flight:
                 self.log.write_summary(summary)
                 self.event("log closed", status=self.status)
             finally:
+                gc.unfreeze()
                 self.log.close()
                 self.hub.close()
         if crashed is not None:
@@ -857,19 +902,8 @@ class Flight:
 
     def _send_tick(self, k: int, deadline: float) -> None:
         """Send tick ``k`` to every streaming vehicle (the plan from t = 0, the start before)."""
-        t = k / self.opts.rate
-        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
-        mission = self.clock.fixed and t >= 0.0
-        for v in self.vehicles.values():
-            if not v.streaming or v.link is None or v.link.closed:
-                continue
-            table, i = (v.table, min(int(k), len(v.table) - 1)) if mission else (v.hold, 0)
-            sysid, compid = v.link.target
-            v.link.send(sp.local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
-            sent = time.monotonic()
-            v.deadlines.append(deadline)
-            v.sent.append(sent)
-            v.sp_rows.append((deadline, sent, mission, i))
+        send_setpoints(self.vehicles.values(), k, deadline, mission=self.clock.fixed and k >= 0,
+                       boot_ms=int((time.monotonic() - self._boot) * 1000))
 
     def _sp_values(self, v: _Vehicle, mission: bool, i: int) -> tuple[float, ...]:
         s, table = (v.stream, v.table) if mission else (v.hold_stream, v.hold)
@@ -891,13 +925,12 @@ class Flight:
                 self._monitor()
                 if until():
                     return
-                if self.log is not None and now - self._last_flush >= 1.0:
+                if self.log is not None and now - self._last_flush >= 0.25:
                     self._last_flush = now
                     self._flush_rows()
             if deadline is not None and now >= deadline:
                 self._abort(f"timeout: {what} not done within {timeout:g} s")
-            wait = 0.01 if self.sched is None else max(0.0, min(0.01, self.sched.deadline() - time.monotonic()))
-            self.hub.pump(wait)
+            pump_until_tick(self.hub, self.sched)
 
     def _monitor(self) -> None:
         now = time.monotonic()
@@ -1038,6 +1071,8 @@ class Flight:
         self._flush_rows()
         self._loop(lambda: self.clock.mission_time() >= 0.0, self.opts.start_delay + 5.0, "synchronised start")
         self.phase = "mission"
+        gc.collect()
+        gc.freeze()  # long-lived objects out of the collector's way: no multi-ms pauses while streaming
         self._monitor_tracking = True
         self.event("mission start", say="mission started")
         end_t = max(self.t_end, self.arrival_time) + self.opts.settle_time
@@ -1127,7 +1162,7 @@ class Flight:
                     due = sched_keep.due(now)
                     if due is not None:
                         self._send_tick(*due)
-                self.hub.pump(0.01 if sched_keep is None else max(0.0, min(0.01, sched_keep.deadline() - time.monotonic())))
+                pump_until_tick(self.hub, sched_keep)
             for v in self.vehicles.values():
                 v.streaming = False
             for vid, (act, c) in cmds.items():

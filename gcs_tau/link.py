@@ -606,13 +606,19 @@ class VehicleLink:
     def takeoff(self, altitude_amsl: float, **kw: Any) -> PendingCommand:
         """MAV_CMD_NAV_TAKEOFF to ``altitude_amsl`` (m above mean sea level).
 
-        ArduPilot Copter takes param7 relative to home (needs HOME_POSITION); PX4 takes
+        ArduPilot Copter takes param7 relative to home (from GLOBAL_POSITION_INT alt -
+        relative_alt, else HOME_POSITION); PX4 takes
         param7 AMSL with lat/lon NaN (take off where it stands)."""
         ap = self.require_autopilot()
         if ap == "ardupilot":
-            if self.state.home is None:
+            pos = self.state.position
+            if pos is not None:
+                home_alt = pos.alt - pos.relative_alt  # the home the vehicle uses now (ArduPilot resets it when arming)
+            elif self.state.home is not None:
+                home_alt = self.state.home.alt
+            else:
                 raise LinkError(f"vehicle {self.name}: home position unknown; cannot compute takeoff altitude")
-            rel = altitude_amsl - self.state.home.alt
+            rel = altitude_amsl - home_alt
             return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, rel, **kw)
         return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan, math.nan, altitude_amsl, **kw)
 
@@ -660,8 +666,10 @@ class LinkHub:
         self.links: list[VehicleLink] = list(links)
         self.clock = clock
 
-    def pump(self, timeout: float) -> None:
-        """Wait up to ``timeout`` seconds (wall) for traffic, then handle all of it."""
+    def pump(self, timeout: float, stop_at: float | None = None) -> None:
+        """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
+        yet read when the monotonic time passes ``stop_at`` are left for the next call
+        (so that a setpoint deadline is not missed behind a burst of telemetry)."""
         fds = {}
         no_fd = []
         for link in self.links:
@@ -681,6 +689,8 @@ class LinkHub:
                 ready = list(fds)
             for fd in ready:
                 fds[fd].poll()
+                if stop_at is not None and self.clock() >= stop_at:
+                    break
         elif timeout > 0:
             time.sleep(timeout)
         for link in no_fd:

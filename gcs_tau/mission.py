@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -31,6 +31,16 @@ Vec3 = tuple[float, float, float]
 
 STRATEGIES: tuple[str, ...] = ("tau-h", "tau-g", "tau-j", "oaat")
 """Planner strategies: the three tau laws, and ``oaat`` (straight lines, delays, waypoints)."""
+
+
+
+def law_of(strategy: str) -> str:
+    """The tau law a strategy flies: its own for the tau strategies, tau-H timing for ``oaat``
+    (whose segments are straight lines: equal k on every axis)."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGIES)}")
+    return "tau-h" if strategy == "oaat" else strategy
+
 
 DEFAULT_PARTICLES = 40
 DEFAULT_ITERATIONS = 150
@@ -458,7 +468,5 @@ def geometry_problems(m: Mission) -> list[str]:
 
 def with_planner(m: Mission, **overrides: Any) -> Mission:
     """A copy of ``m`` with planner settings replaced (``None`` values are ignored)."""
-    from dataclasses import replace
-
     kept = {k: v for k, v in overrides.items() if v is not None}
     return replace(m, planner=replace(m.planner, **kept)) if kept else m

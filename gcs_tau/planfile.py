@@ -37,6 +37,8 @@ from gcs_tau.trajectory import Segment, Trajectory
 
 FORMAT = "gcs-tau-plan"
 VERSION = 1
+STAGES: tuple[str, ...] = ("global", "cr-dst", "cr-iiw")
+"""The planner's stages, in order; a plan's ``stage`` is one of them."""
 TIMING_KEYS = ("wall_time_s",)
 """Metrics keys that hold wall-clock figures (left out of the file by default)."""
 
@@ -198,8 +200,8 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
     seed = _need(data, "seed", int, "", source)
     solved = _need(data, "solved", bool, "", source)
     stage = _need(data, "stage", str, "", source)
-    if stage not in ("global", "cr-dst", "cr-iiw"):
-        raise InputError(f"{source}: stage: expected global, cr-dst or cr-iiw, got {stage!r}")
+    if stage not in STAGES:
+        raise InputError(f"{source}: stage: expected {', '.join(STAGES[:-1])} or {STAGES[-1]}, got {stage!r}")
     vehicles = _need(data, "vehicles", list, "", source)
     metrics = data.get("metrics", {})
     if not isinstance(metrics, dict):

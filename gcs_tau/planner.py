@@ -46,15 +46,28 @@ from numpy.typing import NDArray
 from gcs_tau import conflict, tau
 from gcs_tau.cost import CostWeights, PeakTable, RouteBatch, collision_penalty, limit_penalty, peak_table, total_cost
 from gcs_tau.errors import InputError
-from gcs_tau.mission import STRATEGIES, Mission, with_planner
-from gcs_tau.planfile import Plan
+from gcs_tau.mission import STRATEGIES, Mission, law_of, with_planner
+from gcs_tau.planfile import STAGES, Plan
 from gcs_tau.pso import Evaluation, Normalisation, PSOSettings, minimize
 from gcs_tau.trajectory import Segment, Trajectory
 
+__all__ = [
+    "STAGES",
+    "STRATEGIES",
+    "TIME_QUANTUM",
+    "Tuning",
+    "add_planner_arguments",
+    "build_trajectory",
+    "k_bounds",
+    "law_of",
+    "plan_mission",
+    "planner_overrides",
+    "precheck_timing",
+    "segment_min_time",
+]
+
 Array = NDArray[np.float64]
 ProgressCallback = Callable[[str, int, float, int], None]
-
-STAGES: tuple[str, ...] = ("global", "cr-dst", "cr-iiw")
 
 
 @dataclass(frozen=True)
@@ -66,7 +79,9 @@ class Tuning:
     interpolation margin in PAZ units (sets the planning time step); ``max_waypoints``:
     the largest ``N_w`` of CR-IIW; ``seed_initial``: put one deterministic particle in
     every swarm (straight lines for the global stage, the current trajectory for the
-    CR stages) so no stage returns worse than its starting point.
+    CR stages) so no stage returns worse than its starting point; ``pso``: the constants
+    of Eq. 17 and the termination patience (its ``particles``/``iterations`` are replaced
+    by the mission's planner settings).
     """
 
     weights: CostWeights = field(default_factory=CostWeights)
@@ -77,17 +92,7 @@ class Tuning:
     seed_initial: bool = True
     window: int = conflict.DEFAULT_WINDOW
     max_samples: int = 4000
-    w_max: float = 0.9
-    w_min: float = 0.4
-    phi1: float = 2.0
-    phi2: float = 2.0
-    vclamp: float = 0.2
-    patience: int = 5
-
-
-def law_of(strategy: str) -> str:
-    """The tau law flown by a strategy (``oaat`` uses tau-H timing on straight segments)."""
-    return "tau-h" if strategy == "oaat" else strategy
+    pso: PSOSettings = field(default_factory=PSOSettings)
 
 
 def k_bounds(law: str, tuning: Tuning) -> tuple[float, float]:
@@ -273,16 +278,7 @@ def _context(mission: Mission, strategy: str, tuning: Tuning, progress: Progress
         segment_min_time(np.diff(r, axis=0), mission.limits.vmax, mission.limits.amax, table, straight=strategy == "oaat")
         for r in routes
     ]
-    pso = PSOSettings(
-        particles=mission.planner.particles,
-        iterations=mission.planner.iterations,
-        w_max=tuning.w_max,
-        w_min=tuning.w_min,
-        phi1=tuning.phi1,
-        phi2=tuning.phi2,
-        vclamp=tuning.vclamp,
-        patience=tuning.patience,
-    )
+    pso = replace(tuning.pso, particles=mission.planner.particles, iterations=mission.planner.iterations)
     return _Context(
         mission, strategy, law, tuning, T, t, inv, threshold, table, L0, k_lo, k_hi, seg_tmin, pso,
         np.random.default_rng(mission.planner.seed), progress, conflict.all_pairs(len(mission.vehicles)),
@@ -535,7 +531,16 @@ def _pick(status: _Status, done: set[int]) -> int | None:
     return best
 
 
-def _cr_dst(ctx: _Context, routes: list[Route]) -> tuple[list[Route], int]:
+def _resolve(
+    ctx: _Context,
+    routes: list[Route],
+    stage: str,
+    prepare: Callable[[int, Route, _Status], tuple[Layout, Array | None]],
+) -> tuple[list[Route], int, _Status]:
+    """The inner loop of Alg. 2 and Alg. 3: replan the vehicle with the most conflicts (each
+    at most once) by a local PSO on ``prepare(i, route, status) -> (layout, seed)``; keep
+    the new trajectory only if it is feasible; stop when the plan is feasible or every
+    conflicting vehicle has been replanned."""
     routes = list(routes)
     done: set[int] = set()
     iters = 0
@@ -545,17 +550,26 @@ def _cr_dst(ctx: _Context, routes: list[Route]) -> tuple[list[Route], int]:
         if i is None:
             break
         done.add(i)
-        lay = _layout(ctx, [i], delay=True)
-        r = routes[i]
-        seed = None
-        if len(r.mission_point) == lay.base.shape[1]:
-            seed = _encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None])[0]
+        layout, seed = prepare(i, routes[i], status)
         own = int(status.C[i].sum())
-        new, it = _local(ctx, routes, i, "cr-dst", lay, seed, status.n_conflicts - own)
+        new, it = _local(ctx, routes, i, stage, layout, seed, status.n_conflicts - own)
         iters += it
         if new is not None:
             routes[i] = new
             status = _status(ctx, routes)
+    return routes, iters, status
+
+
+def _cr_dst(ctx: _Context, routes: list[Route]) -> tuple[list[Route], int]:
+    """Alg. 2: delayed start, new durations and k for one conflicting vehicle at a time."""
+
+    def prepare(i: int, r: Route, status: _Status) -> tuple[Layout, Array | None]:
+        lay = _layout(ctx, [i], delay=True)
+        if len(r.mission_point) != lay.base.shape[1]:
+            return lay, None
+        return lay, _encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None])[0]
+
+    routes, iters, _ = _resolve(ctx, routes, "cr-dst", prepare)
     return routes, iters
 
 
@@ -567,28 +581,20 @@ def _mission_segment(route: Route, t: float) -> int:
 
 
 def _cr_iiw(ctx: _Context, routes: list[Route]) -> tuple[list[Route], int]:
-    routes = list(routes)
+    """Alg. 3: N_w = 1, 2, ... waypoints inserted into the leg of the vehicle's first conflict."""
     iters = 0
-    status = _status(ctx, routes)
     for n_way in range(1, ctx.tuning.max_waypoints + 1):
+
+        def prepare(i: int, r: Route, status: _Status, n_way: int = n_way) -> tuple[Layout, Array | None]:
+            t_first = float(np.min(status.t_conflict[i])) if status.C[i].any() else 0.0
+            seg = _mission_segment(r, t_first if np.isfinite(t_first) else 0.0)
+            lay = _layout(ctx, [i], delay=True, insert=(seg, n_way))
+            return lay, _iiw_seed(ctx, lay, r, seg, n_way)
+
+        routes, it, status = _resolve(ctx, routes, "cr-iiw", prepare)
+        iters += it
         if status.feasible:
             break
-        done: set[int] = set()
-        while not status.feasible:
-            i = _pick(status, done)
-            if i is None:
-                break
-            done.add(i)
-            t_first = float(np.min(status.t_conflict[i])) if status.C[i].any() else 0.0
-            seg = _mission_segment(routes[i], t_first if np.isfinite(t_first) else 0.0)
-            lay = _layout(ctx, [i], delay=True, insert=(seg, n_way))
-            seed = _iiw_seed(ctx, lay, routes[i], seg, n_way)
-            own = int(status.C[i].sum())
-            new, it = _local(ctx, routes, i, "cr-iiw", lay, seed, status.n_conflicts - own)
-            iters += it
-            if new is not None:
-                routes[i] = new
-                status = _status(ctx, routes)
     return routes, iters
 
 
@@ -609,21 +615,24 @@ def _iiw_seed(ctx: _Context, lay: Layout, route: Route, seg: int, n_way: int) ->
 # --------------------------------------------------------------------------- public API
 
 
-def build_trajectory(law: str, points: Array, times: Array, k: Array) -> Trajectory:
-    """Trajectory through ``points`` at ``times`` whose segments join exactly in time.
+TIME_QUANTUM = 2.0**-20
+"""s: start and joint times are multiples of this (~1 us) so that every ``t0 + duration`` is exact."""
 
-    Each duration is nudged by at most a few ulps so that ``t0 + duration`` equals the
-    next segment's ``t0`` (and the last one equals ``times[-1]``) in floating point.
+
+def build_trajectory(law: str, points: Array, times: Array, k: Array) -> Trajectory:
+    """Trajectory through ``points`` ``(m+1, 3)`` at absolute ``times`` ``(m+1,)`` with ``k`` ``(m, 3)``.
+
+    The start and joint times are rounded to multiples of :data:`TIME_QUANTUM` (the last
+    time, the arrival, is kept as is): differences of such numbers are exact in floating
+    point, so each segment's ``t0 + duration`` equals the next ``t0`` and the last one
+    equals ``times[-1]`` exactly.
     """
+    tq = np.asarray(times, dtype=float).copy()
+    tq[:-1] = np.round(tq[:-1] / TIME_QUANTUM) * TIME_QUANTUM
     segs = []
     for j in range(len(points) - 1):
-        t0, t1 = float(times[j]), float(times[j + 1])
-        d = t1 - t0
-        for _ in range(8):
-            if t0 + d == t1:
-                break
-            d = float(np.nextafter(d, np.inf if t0 + d < t1 else -np.inf))
-        segs.append(Segment(law, t0, d, tuple(points[j]), tuple(points[j + 1]), tuple(k[j])))
+        t0, t1 = float(tq[j]), float(tq[j + 1])
+        segs.append(Segment(law, t0, t1 - t0, tuple(points[j]), tuple(points[j + 1]), tuple(k[j])))
     return Trajectory(tuple(segs))
 
 

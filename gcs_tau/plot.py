@@ -326,12 +326,14 @@ def plan_figure(plan: Any) -> tuple[Figure, PlanSeries]:
     axd.set_xlabel("mission time (s)")
     axd.set_ylabel("distance (m)")
     axd.set_ylim(bottom=0.0)
-    axd.legend(fontsize=7, ncol=3, loc="upper right")
+    if len(ids) > 1:
+        axd.legend(fontsize=7, ncol=3, loc="upper right")
     axd.grid(True, alpha=0.3)
     axm.set_title("fleet minimum separation")
     axm.set_xlabel("mission time (s)")
     axm.set_ylabel("distance (m)")
-    axm.legend(fontsize=7, loc="upper right")
+    if len(ids) > 1:
+        axm.legend(fontsize=7, loc="upper right")
     axm.grid(True, alpha=0.3)
 
     names = axis_labels(frame)
@@ -424,3 +426,295 @@ def plot_plan(plan: Any, out_path: str | Path) -> Path:
     output_format(out_path)
     fig, series = plan_figure(plan)
     return save_figure(fig, out_path, _title(plan), plan_facts(plan, series))
+
+
+# --------------------------------------------------------------------------- flight logs
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """Attitude and thrust of one vehicle from its ``.tlog``, on the mission clock.
+
+    ``t_att`` (n,) s, ``roll``/``pitch`` (n,) rad (ATTITUDE); ``t_thr`` (m,) s, ``thrust``
+    (m,) percent (VFR_HUD.throttle, as ArduPilot and PX4 report it; ATTITUDE_TARGET.thrust
+    x 100 when no VFR_HUD is logged); ``thrust_source`` names the message used ("" if none).
+    """
+
+    t_att: Array
+    roll: Array
+    pitch: Array
+    t_thr: Array
+    thrust: Array
+    thrust_source: str
+
+
+@dataclass(frozen=True)
+class FlightData:
+    """Everything :func:`flight_figure` draws, read from a log folder."""
+
+    plan: Any
+    tracks: dict[str, Any]  # id -> gcs_tau.flightlog.Track
+    telemetry: dict[str, Telemetry]
+    summary: dict[str, Any]
+    clock_known: bool
+    """True when the tlog times could be put on the mission clock (the flight reached its epoch)."""
+
+
+def mission_clock(events: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> tuple[float, float] | None:
+    """``(epoch_unix, speedup)`` of a flight: mission time = ``(unix - epoch_unix) * speedup``.
+
+    From the ``epoch`` event and the flight options (``speedup`` 1 for real vehicles);
+    None when the flight never reached its synchronised start.
+    """
+    speedup = float((summary.get("options") or {}).get("speedup") or 1.0)
+    for ev in events:
+        if ev.get("event") == "start" and isinstance(ev.get("options"), dict):
+            speedup = float(ev["options"].get("speedup") or speedup)
+    for ev in events:
+        if ev.get("event") == "epoch" and ev.get("epoch_unix") is not None:
+            return float(ev["epoch_unix"]), speedup
+    return None
+
+
+def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
+    """Roll, pitch (ATTITUDE) and thrust (VFR_HUD, else ATTITUDE_TARGET) from a ``.tlog``.
+
+    Times: mission clock when ``clock`` is given, else seconds since the first record.
+    """
+    from gcs_tau.mav import mavutil
+
+    att_t, roll, pitch, thr_t, thr, tgt_t, tgt = [], [], [], [], [], [], []
+    conn = mavutil.mavlink_connection(str(path))
+    try:
+        while True:
+            msg = conn.recv_match(type=["ATTITUDE", "VFR_HUD", "ATTITUDE_TARGET"], blocking=False)
+            if msg is None:
+                break
+            kind = msg.get_type()
+            ts = float(getattr(msg, "_timestamp", 0.0))
+            if kind == "ATTITUDE":
+                att_t.append(ts)
+                roll.append(msg.roll)
+                pitch.append(msg.pitch)
+            elif kind == "VFR_HUD":
+                thr_t.append(ts)
+                thr.append(float(msg.throttle))
+            else:
+                tgt_t.append(ts)
+                tgt.append(100.0 * float(msg.thrust))
+    finally:
+        conn.close()
+    source = "VFR_HUD.throttle" if thr else ("ATTITUDE_TARGET.thrust" if tgt else "")
+    if not thr:
+        thr_t, thr = tgt_t, tgt
+    t0 = min([x[0] for x in (att_t, thr_t) if x] or [0.0])
+
+    def clocked(ts: list[float]) -> Array:
+        a = np.asarray(ts, dtype=float)
+        return (a - clock[0]) * clock[1] if clock else a - t0
+
+    return Telemetry(clocked(att_t), np.asarray(roll, float), np.asarray(pitch, float), clocked(thr_t),
+                     np.asarray(thr, float), source)
+
+
+def load_flight(logdir: str | Path) -> FlightData:
+    """Read a flight log folder (layout: :mod:`gcs_tau.flightlog`); ``InputError`` if it is not one."""
+    from gcs_tau import flightlog
+    from gcs_tau.planfile import load_plan
+
+    root = Path(logdir)
+    if not root.is_dir():
+        raise InputError(f"{logdir}: not a folder")
+    if not (root / flightlog.PLAN).exists():
+        raise InputError(f"{logdir}: not a flight log folder (no {flightlog.PLAN}; see gcs-tau fly --log)")
+    plan = load_plan(root / flightlog.PLAN)
+    summary: dict[str, Any] = {}
+    if (root / flightlog.SUMMARY).exists():
+        try:
+            summary = flightlog.read_summary(root)
+        except (OSError, ValueError) as err:
+            raise InputError(f"{root / flightlog.SUMMARY}: unreadable flight summary: {err}") from None
+    clock = mission_clock(flightlog.read_events(root), summary)
+    tracks, telemetry = {}, {}
+    for vid in plan.trajectories:
+        tp = root / "track" / f"{vid}.csv"
+        if tp.exists():
+            tracks[vid] = flightlog.read_track(tp)
+        tl = root / f"{vid}.tlog"
+        if tl.exists():
+            telemetry[vid] = read_tlog(tl, clock)
+    return FlightData(plan, tracks, telemetry, summary, clock is not None)
+
+
+def _no_data(ax: Axes, text: str) -> None:
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4")
+
+
+def flight_figure(data: FlightData) -> Figure:
+    """Planned vs flown tracks (3D, top view), roll, pitch, thrust, tracking error and the
+    flown minimum separation: 7 axes (paper Figs. 14-15)."""
+    from gcs_tau.flightlog import interp_positions
+
+    plan = data.plan
+    m = plan.mission
+    ids = tuple(plan.trajectories)
+    colors = _colors(len(ids))
+    frame = m.frame
+    t_end = max([m.arrival_time] + [tr.t_end for tr in plan.trajectories.values()])
+    t_plan = time_grid(t_end)
+    planned = {i: plan.trajectories[i].state(t_plan)[0] for i in ids}
+
+    fig = Figure(figsize=(15, 14), dpi=DPI, layout="constrained")
+    gs = fig.add_gridspec(3, 3, height_ratios=[1.4, 0.8, 0.8])
+    ax3 = fig.add_subplot(gs[0, 0:2], projection="3d")
+    axt = fig.add_subplot(gs[0, 2])
+    axr = fig.add_subplot(gs[1, 0])
+    axp = fig.add_subplot(gs[1, 1], sharex=axr)
+    axh = fig.add_subplot(gs[1, 2], sharex=axr)
+    axe = fig.add_subplot(gs[2, 0:2])
+    axs = fig.add_subplot(gs[2, 2])
+
+    allp = [np.stack(_xyz(frame, planned[i]), axis=-1) for i in ids]
+    for k, vid in enumerate(ids):
+        x, y, z = _xyz(frame, planned[vid])
+        ax3.plot(x, y, z, "--", color=colors[k], lw=1.2)
+        hx, hy = _xy(frame, planned[vid])
+        axt.plot(hx, hy, "--", color=colors[k], lw=1.2)
+        tr = data.tracks.get(vid)
+        if tr is not None and len(tr.t):
+            sel = tr.t >= 0.0
+            flown = tr.pos[sel] if sel.any() else tr.pos
+            x, y, z = _xyz(frame, flown)
+            ax3.plot(x, y, z, "-", color=colors[k], lw=1.6, label=vid)
+            hx, hy = _xy(frame, flown)
+            axt.plot(hx, hy, "-", color=colors[k], lw=1.6)
+            allp.append(np.stack(_xyz(frame, flown), axis=-1))
+    starts = np.array([plan.trajectories[i].start for i in ids])
+    goals = np.array([plan.trajectories[i].goal for i in ids])
+    for arr, mk, name in ((starts, "o", "start"), (goals, "*", "goal")):
+        x, y, z = _xyz(frame, arr)
+        ax3.scatter(x, y, z, marker=mk, s=50, c="k", depthshade=False, label=name)
+        hx, hy = _xy(frame, arr)
+        axt.scatter(hx, hy, marker=mk, s=50, c="k", zorder=3)
+    ax3.plot([], [], "k--", lw=1.2, label="planned")
+    ax3.plot([], [], "k-", lw=1.6, label="flown")
+    lx, ly, lz = _labels3d(frame)
+    ax3.set_xlabel(lx)
+    ax3.set_ylabel(ly)
+    ax3.set_zlabel(lz)
+    _equal_3d(ax3, np.concatenate(allp))
+    ax3.legend(loc="upper left", fontsize=7, ncol=2 if len(ids) > 8 else 1)
+    ax3.set_title("planned (dashed) vs flown (solid) tracks")
+    _top_view(axt, frame)
+    tx, ty = _top_labels(frame)
+    axt.set_xlabel(tx)
+    axt.set_ylabel(ty)
+    axt.set_title("top view: planned vs flown")
+
+    tlabel = "mission time (s)" if data.clock_known else "time since the log began (s)"
+    sources = sorted({tel.thrust_source for tel in data.telemetry.values() if tel.thrust_source})
+    for k, vid in enumerate(ids):
+        tel = data.telemetry.get(vid)
+        if tel is None:
+            continue
+        axr.plot(tel.t_att, np.degrees(tel.roll), color=colors[k], lw=1.0, label=vid)
+        axp.plot(tel.t_att, np.degrees(tel.pitch), color=colors[k], lw=1.0, label=vid)
+        if tel.thrust.size:
+            axh.plot(tel.t_thr, tel.thrust, color=colors[k], lw=1.0, label=vid)
+    for ax, name, unit in ((axr, "roll", "deg"), (axp, "pitch", "deg"), (axh, "thrust", "%")):
+        ax.set_title(name + (f" ({', '.join(sources)})" if name == "thrust" and sources else ""))
+        ax.set_xlabel(tlabel)
+        ax.set_ylabel(f"{name} ({unit})")
+        ax.grid(True, alpha=0.3)
+        if data.clock_known:
+            ax.axvline(0.0, color="0.5", lw=0.8)
+            ax.axvline(m.arrival_time, color="0.5", lw=0.8)
+    if not data.telemetry:
+        for ax in (axr, axp, axh):
+            _no_data(ax, "no .tlog in the log folder")
+    elif not sources:
+        _no_data(axh, "no thrust telemetry (VFR_HUD or ATTITUDE_TARGET) in the .tlog")
+
+    worst = None
+    for k, vid in enumerate(ids):
+        tr = data.tracks.get(vid)
+        if tr is None or not len(tr.t):
+            continue
+        sel = (tr.t >= 0.0) & (tr.t <= t_end)
+        if not sel.any():
+            continue
+        err = np.linalg.norm(tr.pos[sel] - plan.trajectories[vid].state(tr.t[sel])[0], axis=-1)
+        axe.plot(tr.t[sel], err, color=colors[k], lw=1.2, label=vid)
+        worst = max(worst or 0.0, float(err.max()))
+    limit = data.summary.get("tracking_limit")
+    if isinstance(limit, (int, float)):
+        axe.axhline(float(limit), color="tab:red", ls="--", lw=1.2, label=f"abort limit {limit:g} m")
+    axe.set_title("tracking error (flown - planned at the same mission time)" +
+                  (f", worst {worst:.2f} m" if worst is not None else ""))
+    axe.set_xlabel("mission time (s)")
+    axe.set_ylabel("error (m)")
+    axe.set_ylim(bottom=0.0)
+    axe.grid(True, alpha=0.3)
+    if worst is None:
+        _no_data(axe, "no telemetry during the mission")
+    else:
+        axe.legend(fontsize=7, ncol=4, loc="upper right")
+
+    usable = {v: tr for v, tr in data.tracks.items() if len(tr.t) >= 2}
+    if len(usable) >= 2:
+        lo = max(0.0, max(float(tr.t[0]) for tr in usable.values()))
+        hi = min(float(tr.t[-1]) for tr in usable.values())
+        if hi > lo:
+            grid = np.linspace(lo, hi, int(min(MAX_SAMPLES, max(201, (hi - lo) / 0.05))))
+            pos = np.stack([interp_positions(tr.t, tr.pos, grid) for tr in usable.values()])
+            sep = pairwise_distances(pos).min(axis=(0, 1))
+            ps_ = [planned[i] for i in usable]
+            psep = pairwise_distances(np.stack(ps_)).min(axis=(0, 1))
+            axs.plot(t_plan, psep, "--", color="0.4", lw=1.2, label="planned")
+            axs.plot(grid, sep, color="tab:blue", lw=1.5, label="flown")
+            k = int(np.argmin(sep))
+            axs.plot([grid[k]], [sep[k]], "o", color="tab:blue")
+            axs.annotate(f"{sep[k]:.2f} m at {grid[k]:.1f} s", (grid[k], sep[k]), xytext=(6, 8),
+                         textcoords="offset points", fontsize=8)
+            axs.set_ylim(0.0, max(float(np.max(sep)), m.paz.diameter) * 1.1)
+    else:
+        _no_data(axs, "fewer than two tracks")
+    _paz_lines(axs, m)
+    axs.set_title("fleet minimum separation")
+    axs.set_xlabel("mission time (s)")
+    axs.set_ylabel("distance (m)")
+    axs.grid(True, alpha=0.3)
+    axs.legend(fontsize=7, loc="upper right")
+    status = data.summary.get("status", "unknown status")
+    reason = data.summary.get("abort_reason") or data.summary.get("reason")
+    fig.suptitle(f"flight of {m.name}: {len(ids)} vehicles, {plan.strategy}, {status}" +
+                 (f" ({reason})" if reason else ""), fontsize=14)
+    return fig
+
+
+def flight_facts(data: FlightData) -> list[tuple[str, str]]:
+    """Short key/value facts of a flight for the HTML page."""
+    s = data.summary
+    facts = [("mission", data.plan.mission.name), ("status", str(s.get("status", "unknown")))]
+    if s.get("abort_reason"):
+        facts.append(("abort reason", str(s["abort_reason"])))
+    sep = s.get("min_separation")
+    if isinstance(sep, dict) and sep.get("value") is not None:
+        facts.append(("flown minimum separation",
+                      f"{sep['value']:.3f} m at t = {sep.get('t', 0.0):.2f} s ({'-'.join(sep.get('pair', []))})"))
+    if s.get("arrival_spread") is not None:
+        facts.append(("arrival spread", f"{s['arrival_spread']:.3f} s"))
+    for vid, v in (s.get("vehicles") or {}).items():
+        if isinstance(v, dict) and v.get("max_tracking_error") is not None:
+            facts.append((f"{vid} max tracking error", f"{v['max_tracking_error']:.3f} m"))
+    sources = sorted({t.thrust_source for t in data.telemetry.values() if t.thrust_source})
+    facts.append(("thrust from", ", ".join(sources) or "not in the telemetry"))
+    return facts
+
+
+def plot_flight(logdir: str | Path, out_path: str | Path) -> Path:
+    """Draw a flight log folder (see :func:`flight_figure`) to ``out_path`` (``.png``, ``.svg``, ``.html``)."""
+    output_format(out_path)
+    data = load_flight(logdir)
+    fig = flight_figure(data)
+    return save_figure(fig, out_path, f"flight of {data.plan.mission.name}", flight_facts(data))

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from gcs_tau import conflict
+from gcs_tau.mission import STRATEGIES, law_of
 from gcs_tau.planfile import Plan
 
 TOL_TIME = 1e-9
@@ -54,10 +55,6 @@ class Verdict:
     min_separation: Separation = Separation(float("inf"), 0.0, ("", ""))
 
 
-def _law(strategy: str) -> str | None:
-    return {"tau-h": "tau-h", "tau-g": "tau-g", "tau-j": "tau-j", "oaat": "tau-h"}.get(strategy)
-
-
 def _fmt(p: Any) -> str:
     return "[" + ", ".join(f"{float(x):.6g}" for x in p) + "]"
 
@@ -69,7 +66,7 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     ids = list(plan.trajectories)
     if tuple(ids) != m.ids:
         problems.append(f"vehicles: the plan has {ids} but the mission has {list(m.ids)} (same ids, same order)")
-    law = _law(plan.strategy)
+    law = law_of(plan.strategy) if plan.strategy in STRATEGIES else None
     if law is None:
         problems.append(f"strategy: unknown strategy {plan.strategy!r}")
     specs = {v.id: v for v in m.vehicles}

@@ -155,6 +155,13 @@ def test_precheck_starts_and_goals_inside_the_paz_use_the_ellipsoid():
     assert "start" not in msg
 
 
+def test_precheck_two_starts_inside_the_paz():
+    d = base()
+    d["vehicles"][1]["start"] = [1.0, 0.5, 5.5]
+    msg = error_of(d)
+    assert "vehicles[0].start and vehicles[1].start: 'a' and 'b' are 1.22 m apart, inside each other's PAZ" in msg
+
+
 def test_precheck_points_outside_the_geofence():
     d = base(geofence={"min": [0, -1, 0], "max": [10, 11, 20]})
     d["vehicles"][0]["via"] = [[5.0, -3.0, 5.0]]

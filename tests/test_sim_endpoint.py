@@ -31,6 +31,7 @@ class Harness:
         for _ in range(max(1, int(round(seconds / self.engine.dt)))):
             for link in self.engine.links:
                 link.receive()
+                link.flush_delayed()
             self.engine.step()
             self.engine.service()
             self._drain()
@@ -76,6 +77,7 @@ def test_heartbeats_at_1hz_with_the_personality_fields(h):
     assert hb_a[-1].autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb_a[-1].type == M.MAV_TYPE_QUADROTOR
     assert hb_p[-1].autopilot == M.MAV_AUTOPILOT_PX4 and hb_p[-1].custom_mode == (4 << 16) | (3 << 24)
     assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in hb_a)
+    assert all(m.get_msgbuf()[0] == 0xFD for _t, m in h.got[0])  # MAVLink 2 framing throughout
     before = len(h.msgs(0, "HEARTBEAT"))
     h.pump(5.0)
     assert len(h.msgs(0, "HEARTBEAT")) - before in (5, 6)
@@ -232,5 +234,34 @@ def test_faults_loss_and_drop_off():
         assert not [m for t, m in h.got[0] if t > t_drop]
         assert [m for t, m in h.got[1] if t > t_drop]
         assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None
+    finally:
+        h.close()
+
+
+def test_latency_delays_both_directions_on_the_wall_clock():
+    h = Harness([VehicleSpawn("a", 1, *HOME)], latency_ms=200.0)
+    clock = {"t": 1000.0}
+    link = h.engine.links[0]
+    link.wall = lambda: clock["t"]
+    try:
+        h.hello()
+        h.pump(1.5)  # the hello waits in the inbound queue: no peer yet, nothing received
+        assert not h.got[0] and not link.peers
+        clock["t"] += 0.21
+        h.pump(0.5)  # hello delivered: the vehicle now answers, 200 ms later
+        assert not h.got[0] and link.peers and link._delayed_out
+        clock["t"] += 0.21
+        h.pump(0.05)
+        assert h.msgs(0, "HEARTBEAT") or h.msgs(0, "ATTITUDE")
+        t0 = h.engine.t
+        h.gcs[0].mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 0, 0, 0, 0, 0)
+        h.pump(0.5)
+        assert h.engine.autopilots[0].mode == "STABILIZE"  # still in flight to the vehicle
+        clock["t"] += 0.21
+        h.pump(0.05)
+        assert h.engine.autopilots[0].mode == "GUIDED" and not h.msgs(0, "COMMAND_ACK", t0)
+        clock["t"] += 0.21
+        h.pump(0.05)
+        assert h.msgs(0, "COMMAND_ACK", t0)[0].result == M.MAV_RESULT_ACCEPTED
     finally:
         h.close()

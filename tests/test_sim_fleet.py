@@ -130,3 +130,20 @@ def test_sim_command_prints_connection_lines_and_stops():
     bad = subprocess.run([sys.executable, "-m", "gcs_tau", "sim", "--vehicles", "2", "--refuse-arm", "nobody"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "nobody" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_sim_command_with_a_plan_spawns_below_the_starts(tmp_path):
+    path = tmp_path / "plan.json"
+    save_plan(_plan(), path)
+    rec = tmp_path / "rec"
+    proc = subprocess.run([sys.executable, "-m", "gcs_tau", "sim", "--plan", str(path), "--autopilot", "uav3=px4",
+                           "--duration", "0.5", "--speedup", "5", "--record", str(rec)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln.split() for ln in proc.stdout.strip().splitlines()]
+    assert [ln[0] for ln in lines] == ["uav1", "uav2", "uav3", "uav4", "uav5"]
+    assert [ln[2] for ln in lines] == ["ardupilot", "ardupilot", "px4", "ardupilot", "ardupilot"]
+    row = next(csv.DictReader(open(rec / "uav2.csv")))
+    o = _plan().mission.origin
+    local = geo.geodetic_to_local(float(row["lat"]), float(row["lon"]), float(row["alt"]), (o.lat, o.lon, o.alt), "enu")
+    np.testing.assert_allclose(local, [27.0, 3.0, 0.0], atol=1e-3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -101,7 +102,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 "
                         "(needs the 'dask' extra); same results as the local pool for the same seed")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the results of DIR/records.jsonl from an interrupted run of the same campaign "
+                        "and run only the missing plannings")
+    p.add_argument("--report-only", action="store_true",
+                   help="plan nothing: rebuild Table 1, the figures and summary.md in DIR from its cases.csv, "
+                        "histories.csv and campaign.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _report_only(out: Path) -> int:
+    records = bench.read_records(out)
+    try:
+        meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+        cfg, run_info = dict(meta["config"]), dict(meta["run"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise InputError(f"{out}/campaign.json: missing or unreadable ({err})") from None
+    agg = bench.write_report(out, records, cfg, run_info)
+    print(f"rebuilt {out}/summary.md and the figures from {len(records)} records")
+    print(bench.table1_markdown(agg))
+    return 0
+
+
+def command_line(cfg: bench.CampaignConfig, out: Path, scheduler: str | None) -> str:
+    """The ``gcs-tau bench paper`` command that runs campaign ``cfg`` (every option explicit)."""
+    uavs = cfg.uavs
+    contiguous = list(uavs) == list(range(uavs[0], uavs[-1] + 1))
+    parts = ["gcs-tau", "bench", "paper", "--cases", str(cfg.cases),
+             "--uavs", f"{uavs[0]}-{uavs[-1]}" if contiguous and len(uavs) > 1 else ",".join(map(str, uavs)),
+             "--strategies", ",".join(cfg.strategies), "--experiments", ",".join(cfg.experiments),
+             "--iterations", str(cfg.iterations), "--convergence-iterations", str(cfg.convergence_iterations),
+             "--particles", str(cfg.particles), "--seed", str(cfg.seed),
+             "--spacing", f"{cfg.spacing:g}", "--time-slack", f"{cfg.time_slack:g}"]
+    if cfg.seed_particle:
+        parts.append("--seed-particle")
+    if scheduler:
+        parts += ["--scheduler", scheduler]
+    parts += ["-o", str(out)]
+    return " ".join(shlex.quote(p) for p in parts)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -116,48 +154,64 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.output
     if out.exists() and not out.is_dir():
         raise InputError(f"-o {str(out)!r}: exists and is not a folder")
+    if args.report_only:
+        return _report_only(out)
     # every case must be constructible before any work is sent out
     try:
         ps.make_case(max(cfg.uavs), 0, cfg.seed, cfg.scenario)
     except (RuntimeError, ValueError) as err:
         raise InputError(f"--spacing/--uavs: cannot make a case: {err}") from None
     jobs = bench.make_jobs(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    rec_path = out / "records.jsonl"
+    kept = bench.load_partial(rec_path, jobs) if args.resume else {}
+    todo = [j for j in jobs if j.id not in kept]
     workers = None if args.scheduler else (args.workers or bench.default_workers())
     where = f"Dask cluster {args.scheduler}" if args.scheduler else f"{workers} local worker process(es)"
     print(f"gcs-tau bench paper: {len(jobs)} plannings ({cfg.cases} cases x {len(cfg.uavs)} fleet sizes x "
-          f"{len(cfg.strategies)} strategies x {len(cfg.experiments)} experiments) on {where}", file=sys.stderr)
+          f"{len(cfg.strategies)} strategies x {len(cfg.experiments)} experiments) on {where}"
+          + (f"; {len(kept)} kept from {rec_path}" if kept else ""), file=sys.stderr)
     from tqdm import tqdm
 
-    bar = tqdm(total=len(jobs), unit="plan", desc="bench paper", disable=args.no_progress, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = tqdm(total=len(jobs), initial=len(kept), unit="plan", desc="bench paper", disable=args.no_progress,
+               file=sys.stderr, dynamic_ncols=True, smoothing=0.02)
     failed = 0
-
-    def on_done(rec: dict) -> None:
-        nonlocal failed
-        failed += bool(rec.get("error"))
-        bar.set_postfix_str(f"{rec['experiment']} {rec['strategy']} n={rec['n_uav']}" + (f" failed={failed}" if failed else ""))
-        bar.update(1)
-
     t0 = time.perf_counter()
-    try:
-        records = bench.run_jobs(jobs, workers=workers, scheduler=args.scheduler, on_done=on_done)
-    finally:
-        bar.close()
+    # every finished planning is appended at once: an interrupted campaign can be resumed
+    with open(rec_path, "a" if args.resume else "w", encoding="utf-8") as log:
+
+        def on_done(rec: dict) -> None:
+            nonlocal failed
+            failed += bool(rec.get("error"))
+            log.write(json.dumps(rec) + "\n")
+            log.flush()
+            bar.set_postfix_str(f"{rec['experiment']} {rec['strategy']} n={rec['n_uav']}"
+                                + (f" failed={failed}" if failed else ""))
+            bar.update(1)
+
+        try:
+            records = list(kept.values()) + bench.run_jobs(todo, workers=workers, scheduler=args.scheduler,
+                                                           on_done=on_done)
+        finally:
+            bar.close()
     wall = time.perf_counter() - t0
-    plannings_per_min = len(jobs) / wall * 60.0 if wall > 0 else float("nan")
+    plannings_per_min = len(todo) / wall * 60.0 if wall > 0 else float("nan")
     run_info = {
-        "command": "gcs-tau " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"]
-        else "gcs-tau bench paper",
+        "command": command_line(cfg, out, args.scheduler),
         "executor": where,
         "wall_time_s": round(wall, 1),
         "plannings": len(jobs),
+        "plannings_run_now": len(todo),
         "plannings_per_minute": round(plannings_per_min, 1),
-        "cases_per_minute": round(cfg.cases * len(cfg.uavs) / wall * 60.0, 2) if wall > 0 else None,
+        "cases_per_minute": round(len(todo) / len(jobs) * cfg.cases * len(cfg.uavs) / wall * 60.0, 2)
+        if wall > 0 else None,
         "failed_jobs": failed,
         "gcs_tau_version": __import__("gcs_tau").__version__,
     }
     agg = bench.write_report(out, records, bench.config_dict(cfg), run_info)
     print(f"wrote {out}/summary.md, cases.csv, histories.csv and the figures "
           f"({wall:.1f} s, {plannings_per_min:.1f} plannings/min)", file=sys.stdout)
-    print(bench.table1_markdown(agg))
+    if agg.table1 and any(agg.table1.values()):
+        print("Table 1 (global PSO iterations until the mean normalised cost dropped by 90 %):")
+        print(bench.table1_markdown(agg))
     return 1 if failed else 0

@@ -278,12 +278,13 @@ class Autopilot:
 
     def arm_refusal(self, now: float) -> str | None:
         """Why arming is refused now (None if allowed)."""
+        ap = self.kind == "ardupilot"
         if not self.ready(now):
-            return "Need Position Estimate" if self.kind == "ardupilot" else "Preflight Fail: No valid position estimate"
+            return "PreArm: Need Position Estimate" if ap else "Preflight Fail: No valid position estimate"
         if self.refuse_arm:
-            return "Battery below minimum arming voltage" if self.kind == "ardupilot" else "Preflight Fail: Battery unhealthy"
+            return "PreArm: Battery below minimum arming voltage" if ap else "Preflight Fail: Battery unhealthy"
         if not self.mode_allows_arming():
-            return "Mode not armable" if self.kind == "ardupilot" else f"Arming denied: {self.mode} mode not armable"
+            return "Arm: Mode not armable" if ap else f"Arming denied: {self.mode} mode not armable"
         return None
 
     def mode_allows_arming(self) -> bool:
@@ -297,7 +298,7 @@ class Autopilot:
             return ACCEPTED
         why = self.arm_refusal(now)
         if why is not None and not (force and self.ready(now) and not self.refuse_arm):
-            self.text(mavlink.MAV_SEVERITY_CRITICAL, ("PreArm: " if self.kind == "ardupilot" else "") + why)
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, why)
             return self.arm_failure_result()
         self._arm(now)
         return ACCEPTED
@@ -614,7 +615,6 @@ class ArduCopter(Autopilot):
                 held = sp.pos + vel * timeout
             else:
                 held = d.p[i].copy()
-            self.sp = Setpoint(now, held, None, None, sp.yaw)
             d.tgt_pos[i] = held
             d.use_pos[i] = True
             d.tgt_vel[i] = 0.0

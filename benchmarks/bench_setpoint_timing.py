@@ -1,0 +1,116 @@
+"""Setpoint timing of ``gcs-tau fly`` on loopback: 10 and 50 vehicles at 20 and 50 Hz.
+
+Runs the flight's own streaming path (``MissionClock``, ``TickScheduler``,
+``send_setpoints``, ``pump_until_tick`` over a ``LinkHub`` of ``VehicleLink``s) for
+``--seconds`` per case, against either
+
+- ``--target sim`` (default): the simulated fleet in its own process at real time
+  (speedup 1), the GCS requesting the same telemetry as a flight, so it also reads and
+  parses every vehicle's telemetry while it streams; or
+- ``--target sink``: plain UDP sockets nobody reads (the GCS's sending alone).
+
+Prints, per case: setpoints sent, ticks skipped, period jitter p50/p99 (|interval -
+period| between consecutive sends to one vehicle) and lateness p50/p99/max (send time
+- tick deadline), in milliseconds. The aim is p99 < 5 ms for 50 vehicles at 50 Hz.
+
+    .venv/bin/python benchmarks/bench_setpoint_timing.py [--seconds 10] [--target sim|sink]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import socket
+import sys
+import time
+
+import numpy as np
+
+from gcs_tau import setpoints as sp
+from gcs_tau.fly import MissionClock, StreamTarget, TickScheduler, pump_until_tick, send_setpoints, timing_stats
+from gcs_tau.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
+
+
+def hold_table(z: float) -> sp.VehicleSetpoints:
+    """One LOCAL_NED row: hold 10 m above the EKF origin."""
+    one = np.zeros((1, 3))
+    return sp.VehicleSetpoints(t=np.zeros(1), ned=np.array([[0.0, 0.0, -z]]), vel=one, acc=one, yaw=np.zeros(1),
+                               lat=np.zeros(1), lon=np.zeros(1), alt=np.zeros(1))
+
+
+def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, float]:
+    fleet = None
+    sinks: list[socket.socket] = []
+    if target == "sim":
+        from gcs_tau.sim import SimFleet, default_spawns
+
+        fleet = SimFleet(default_spawns(n), speedup=1.0)
+        fleet.start()
+        urls = [v.connection for v in fleet.vehicles]
+    else:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            sinks.append(s)
+        urls = [f"udpout:127.0.0.1:{s.getsockname()[1]}" for s in sinks]
+    links = [VehicleLink(f"v{i}", u, sysid=i + 1) for i, u in enumerate(urls)]
+    hub = LinkHub(links)
+    try:
+        if fleet is not None:
+            hub.wait_until(lambda: all(l.state.heartbeats for l in links), 10.0)
+            cmds = [l.request_message_interval(message_id(m), hz) for l in links for m, hz in STREAM_RATES_HZ.items()]
+            hub.wait_commands(cmds, 20.0)
+        table = hold_table(10.0)
+        mask = sp.type_mask("ardupilot", "local")
+        targets = [StreamTarget(l, table, table, mask) for l in links]
+        clock = MissionClock(1.0)
+        sched = TickScheduler(clock, rate)
+        gc.collect()
+        gc.freeze()
+        end = time.monotonic() + seconds
+        cpu0 = time.process_time()
+        while time.monotonic() < end:
+            due = sched.due(time.monotonic())
+            if due is not None:
+                send_setpoints(targets, due[0], due[1], mission=False, boot_ms=int(time.monotonic() * 1000))
+            pump_until_tick(hub, sched)
+        cpu = (time.process_time() - cpu0) / seconds
+        gc.unfreeze()
+        period = 1.0 / rate
+        per = [timing_stats(np.asarray(t.deadlines), np.asarray(t.sent), period) for t in targets]
+        allst = timing_stats(np.concatenate([t.deadlines for t in targets]), np.concatenate([t.sent for t in targets]), period)
+        jit = np.concatenate([np.abs(np.diff(t.sent) - period)[np.isclose(np.diff(t.deadlines), period)] for t in targets]) * 1e3
+        return {
+            "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": sched.skipped,
+            "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),
+            "late_p50": allst["late_p50_ms"], "late_p99": allst["late_p99_ms"], "late_max": allst["late_max_ms"], "cpu": cpu,
+            "rx": sum(l.state.heartbeats for l in links),
+        }
+    finally:
+        hub.close()
+        for s in sinks:
+            s.close()
+        if fleet is not None:
+            fleet.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="streaming time per case (s)")
+    ap.add_argument("--target", choices=("sim", "sink"), default="sim")
+    ap.add_argument("--vehicles", type=int, nargs="+", default=[10, 50])
+    ap.add_argument("--rates", type=float, nargs="+", default=[20.0, 50.0])
+    a = ap.parse_args(argv)
+    print(f"setpoint timing, target {a.target}, {a.seconds:g} s per case, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    print(f"{'vehicles':>8} {'Hz':>4} {'sent':>7} {'skipped':>7} {'jitter p50':>10} {'jitter p99':>10} {'late p50':>9} {'late p99':>9} {'late max':>9} {'GCS CPU':>7}")
+    for n in a.vehicles:
+        for rate in a.rates:
+            r = run_case(n, rate, a.seconds, a.target)
+            print(f"{n:>8} {rate:>4g} {r['sent']:>7} {r['skipped']:>7} {r['jitter_p50']:>8.3f}ms {r['jitter_p99']:>8.3f}ms "
+                  f"{r['late_p50']:>7.3f}ms {r['late_p99']:>7.3f}ms {r['late_max']:>7.3f}ms {100 * r['cpu']:>6.0f}%", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""``gcs-tau plot PLAN.json | LOGDIR [-o FILE.png|.svg|.html]``: figures of a plan or a flight."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gcs_tau.errors import InputError
+
+NAME = "plot"
+HELP = "draw a plan (3D paths, separations, velocity/acceleration vs limits) or a flight log (planned vs flown)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", type=Path, metavar="PLAN.json|LOGDIR",
+                        help="a plan file (gcs-tau plan) or a flight log folder (gcs-tau fly --log)")
+    parser.add_argument("-o", "--output", type=Path, default=None, metavar="FILE",
+                        help="output .png, .svg or .html (self-contained page); default PLAN.png next to the "
+                             "plan, or LOGDIR/flight.png")
+
+
+def default_output(source: Path) -> Path:
+    """``PLAN.png`` beside a plan file, ``LOGDIR/flight.png`` for a flight log folder."""
+    return source / "flight.png" if source.is_dir() else source.with_suffix(".png")
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs_tau import plot
+
+    source: Path = args.source
+    if not source.exists():
+        raise InputError(f"{source}: no such plan file or flight log folder")
+    out = args.output or default_output(source)
+    plot.output_format(out)
+    if source.is_dir():
+        path = plot.plot_flight(source, out)
+    else:
+        from gcs_tau.planfile import load_plan
+
+        path = plot.plot_plan(load_plan(source), out)
+    print(f"wrote {path}")
+    return 0

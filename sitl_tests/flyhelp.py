@@ -1,0 +1,122 @@
+"""Shared pieces of the ``test_fly_*`` fleet tests (not a test module).
+
+Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
+(``gcs_tau.fly``) and asserts on the flight log. Two targets:
+
+- ``sim``: the built-in simulated fleet, with ``--speedup`` ``FLY_SPEEDUP`` (environment
+  ``GCS_TAU_FLY_SPEEDUP``, default 4) so that the suite stays fast;
+- ``sitl``: real SITL vehicles named by the environment variable ``GCS_TAU_SITL``
+  (``uav1=udpin:0.0.0.0:14550,uav2=udpin:0.0.0.0:14560,...``, one per vehicle of
+  ``missions/paper-5uav.yaml``, each spawned on the ground below its plan start: see
+  ``gcs-tau replay PLAN --dry-run`` for the starts). Without it those cases are skipped
+  with that reason; fault-injection cases only run on the simulated fleet.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs_tau import geo
+from gcs_tau.flightlog import read_csv_columns, read_events, read_summary
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER5 = ROOT / "missions" / "paper-5uav.yaml"
+FLY_SPEEDUP = float(os.environ.get("GCS_TAU_FLY_SPEEDUP", "4"))
+SITL_ENV = os.environ.get("GCS_TAU_SITL", "").strip()
+NO_SITL = "GCS_TAU_SITL is not set: no real SITL vehicles to fly against (set it to ID=URL,ID=URL,...)"
+
+
+def sitl_connections() -> list[str]:
+    """``ID=URL`` items of ``GCS_TAU_SITL`` (comma or whitespace separated)."""
+    return [x for x in SITL_ENV.replace(",", " ").split() if x]
+
+
+def target_args(target: str) -> list[str]:
+    """CLI arguments choosing the vehicles of ``target`` (``sim`` or ``sitl``)."""
+    if target == "sim":
+        return ["--sim", "--speedup", str(FLY_SPEEDUP)]
+    if not SITL_ENV:
+        pytest.skip(NO_SITL)
+    args: list[str] = []
+    for item in sitl_connections():
+        args += ["--connect", item]
+    return args
+
+
+def skip_unless_sim(target: str) -> None:
+    if target != "sim":
+        pytest.skip("fault injection needs the simulated fleet" if SITL_ENV else NO_SITL)
+
+
+@functools.lru_cache(maxsize=None)
+def _plan_file(mission: str) -> str:
+    from gcs_tau.cli import main
+
+    out = Path(os.environ.get("PYTEST_TMP_PLAN_DIR", "/tmp")) / f"gcs-tau-test-{os.getpid()}-{Path(mission).stem}.json"
+    assert main(["plan", mission, "-o", str(out)]) == 0
+    return str(out)
+
+
+def plan_copy(tmp_path: Path, mission: Path = PAPER5) -> Path:
+    """A copy (in ``tmp_path``) of the plan of ``mission``, planned once per test session."""
+    dst = tmp_path / f"{mission.stem}.json"
+    shutil.copyfile(_plan_file(str(mission)), dst)
+    return dst
+
+
+def fly_cli(*args: str) -> int:
+    from gcs_tau.cli import main
+
+    return main(list(args))
+
+
+def summary(log: Path) -> dict[str, Any]:
+    return read_summary(log)
+
+
+def event_names(log: Path) -> list[str]:
+    return [e["event"] for e in read_events(log)]
+
+
+def sim_track(log: Path, vehicle: str) -> dict[str, np.ndarray]:
+    """The simulator's recorded true state of ``vehicle`` (from ``LOG/sim``): t (sim s),
+    lat, lon, alt, armed, and mode names."""
+    c = read_csv_columns(log / "sim" / f"{vehicle}.csv")
+    out = {k: np.asarray([float(x) for x in c[k]]) for k in ("t", "lat", "lon", "alt", "armed")}
+    out["mode"] = np.asarray(c["mode"])
+    return out
+
+
+def true_positions(log: Path, vehicle: str, origin: tuple[float, float, float], frame: str = "enu") -> np.ndarray:
+    """The simulator's true positions of ``vehicle`` in the mission frame, (n, 3)."""
+    s = sim_track(log, vehicle)
+    return geo.geodetic_to_local(s["lat"], s["lon"], s["alt"], origin, frame)
+
+
+def mavlogdump(tlog: Path, types: str) -> str:
+    tool = Path(sys.executable).parent / "mavlogdump.py"
+    out = subprocess.run([sys.executable, str(tool), "--types", types, str(tlog)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def assert_log_complete(log: Path, vehicles: list[str]) -> None:
+    """Every file of the log folder is there and readable."""
+    s = summary(log)
+    assert s["format"] == "gcs-tau-flight" and s["status"] != "running"
+    assert (log / "plan.json").exists()
+    names = event_names(log)
+    assert names[0] == "start" and names[-1] == "log closed"
+    for v in vehicles:
+        assert (log / f"{v}.tlog").stat().st_size > 0
+        assert "HEARTBEAT" in mavlogdump(log / f"{v}.tlog", "HEARTBEAT")
+        assert (log / "track" / f"{v}.csv").exists() and (log / "setpoints" / f"{v}.csv").exists()

@@ -1,0 +1,96 @@
+"""Faults: link loss mid-flight, a vehicle refusing to arm, EKF origins away from the mission origin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flyhelp import PAPER5, assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, true_positions, FLY_SPEEDUP
+from gcs_tau import geo
+from gcs_tau.fly import FlyOptions, fly_sim, prepare_plan
+from gcs_tau.flightlog import read_csv_columns
+from gcs_tau.mission import load_mission
+from gcs_tau.modes import HOLD_MODE, LAND_MODE
+
+
+def flown(tmp_path, abort="hold", **kw):
+    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+    log = tmp_path / "log"
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action=abort), log, plan_text=text, verdict=verdict, **kw)
+    return r, log, plan
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+@pytest.mark.parametrize("abort", ["hold", "land"])
+def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
+    skip_unless_sim(target)
+    # uav3 falls silent (and deaf) 35 sim seconds after the fleet started: in the air
+    r, log, plan = flown(tmp_path, abort=abort, spawn_changes={"uav3": {"drop_link_at": 35.0}})
+    s = summary(log)
+    assert r.status == "aborted" and r.exit_code == 1
+    assert s["abort_reason"].startswith("link lost: uav3 silent")
+    for vid, v in s["vehicles"].items():
+        ab = v["abort_action"]
+        if vid == "uav3":  # unreachable: commanded, retried, reported
+            assert ab["action"] == abort and not ab["acknowledged"] and ab["attempts"] == 5
+            continue
+        ap = v["autopilot"]
+        assert ab["action"] == abort and ab["accepted"] and ab["confirmed"], vid
+        want = (HOLD_MODE if abort == "hold" else LAND_MODE)[ap]
+        assert ab["mode"] == want and want in set(sim_track(log, vid)["mode"]), vid
+    names = event_names(log)
+    assert names.count("abort result") == 5 and "takeoff" in names
+    assert_log_complete(log, list(s["vehicles"]))
+    # the vehicles were flying when it happened
+    assert all(sim_track(log, v)["alt"].max() > 488.0 + 1.5 for v in s["vehicles"])
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(target, tmp_path):
+    skip_unless_sim(target)
+    r, log, plan = flown(tmp_path, spawn_changes={"uav4": {"refuse_arm": True}})
+    s = summary(log)
+    assert r.status == "refused" and r.exit_code == 1
+    assert "arming refused" in s["reason"] and "uav4" in s["reason"]
+    names = event_names(log)
+    assert "arm refused" in names and "takeoff" not in names
+    for vid in s["vehicles"]:
+        tr = sim_track(log, vid)
+        assert tr["alt"].max() - tr["alt"][0] < 0.05, vid   # nobody left the ground
+        assert tr["armed"][-1] == 0, vid                     # and nobody stays armed
+    assert_log_complete(log, list(s["vehicles"]))
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right_paths(target, tmp_path):
+    skip_unless_sim(target)
+    plan, _, _ = prepare_plan(plan_copy(tmp_path))
+    m = plan.mission
+    o = (m.origin.lat, m.origin.lon, m.origin.alt)
+    # every vehicle stands 1.2 m off the point below its start, each in its own direction, and its
+    # EKF origin/home is where it stands: the LOCAL_NED offsets differ per vehicle and from the mission's
+    changes = {}
+    for k, (vid, tr) in enumerate(plan.trajectories.items()):
+        a = 2 * math.pi * k / len(plan.trajectories)
+        ground = np.array([tr.start[0] + 1.2 * math.cos(a), tr.start[1] + 1.2 * math.sin(a), 0.0])
+        lat, lon, alt = geo.local_to_geodetic(ground, o, "enu")
+        changes[vid] = {"lat": float(lat), "lon": float(lon), "alt": float(alt)}
+    r, log, plan = flown(tmp_path, spawn_changes=changes)
+    s = summary(log)
+    assert r.status == "completed", s["reason"]
+    origins = {vid: (v["ekf_origin"]["lat"], v["ekf_origin"]["lon"]) for vid, v in s["vehicles"].items()}
+    assert len(set(origins.values())) == len(origins) and (o[0], o[1]) not in origins.values()
+    for vid, tr in plan.trajectories.items():
+        # the setpoints sent in the vehicle's own LOCAL_NED differ from the mission-frame plan by its origin offset
+        c = read_csv_columns(log / "setpoints" / f"{vid}.csv")
+        i = [j for j, t in enumerate(c["t"]) if float(t) >= 0.0][0]
+        ned = np.array([float(c[k][i]) for k in ("n", "e", "d")])
+        eo = s["vehicles"][vid]["ekf_origin"]
+        expected = geo.geodetic_to_local(*geo.local_to_geodetic(np.asarray(tr.start), o, "enu"), (eo["lat"], eo["lon"], eo["alt"]), "ned")
+        assert np.linalg.norm(ned - expected) < 1e-3
+        # and the vehicle really went where the plan says (true state from the simulator)
+        final = true_positions(log, vid, o)[-1]
+        assert np.linalg.norm(final - np.asarray(tr.goal)) <= 0.5, vid
+        assert s["vehicles"][vid]["max_tracking_error"] < 0.5, vid

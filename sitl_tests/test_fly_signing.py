@@ -1,0 +1,61 @@
+"""MAVLink 2 signing: a signed flight works; a wrong key or an unsigned vehicle is refused before anything arms."""
+
+from __future__ import annotations
+
+import pytest
+
+from flyhelp import FLY_SPEEDUP, PAPER5, assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, target_args, fly_cli
+from gcs_tau.fly import FlyOptions, fly_sim, prepare_plan
+from gcs_tau.link import signing_key_bytes
+from gcs_tau.mav import mavutil
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_signed_flight_works(target, tmp_path):
+    log = tmp_path / "log"
+    key = tmp_path / "key.txt"
+    key.write_text("correct horse battery staple\n")
+    assert fly_cli("fly", str(PAPER5), *target_args(target), "--signing-key-file", str(key), "--yes", "--log", str(log)) == 0
+    s = summary(log)
+    assert s["status"] == "completed" and s["signing"] is True
+    for vid, v in s["vehicles"].items():
+        assert v["signing"]["good"] > 0 and v["signing"]["bad_signature"] == 0 and v["signing"]["unsigned"] == 0, vid
+        assert v["position_error_at_arrival"] <= 0.5
+    assert_log_complete(log, list(s["vehicles"]))
+    # every packet in both directions of the tlog carries a valid signature with this key
+    tl = mavutil.mavlink_connection(str(log / "uav1.tlog"))
+    tl.setup_signing(signing_key_bytes("correct horse battery staple"), sign_outgoing=False, initial_timestamp=0)
+    n = signed = 0
+    while (m := tl.recv_match()) is not None and n < 3000:
+        if m.get_type() != "BAD_DATA":
+            n += 1
+            signed += bool(m.get_signed())
+    tl.close()
+    assert n > 100 and signed == n
+
+
+def refused(tmp_path, gcs_key, vehicle_key):
+    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+    log = tmp_path / "log"
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP), log, signing_key=gcs_key, sim_signing_key=vehicle_key, plan_text=text, verdict=verdict)
+    assert r.status == "refused" and r.exit_code == 1
+    names = event_names(log)
+    assert "arm" not in names and "armed" not in names and "takeoff" not in names
+    for vid in plan.trajectories:
+        assert sim_track(log, vid)["armed"].max() == 0, vid
+    return summary(log)
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_a_wrong_key_is_refused_before_anything_arms(target, tmp_path):
+    skip_unless_sim(target)
+    s = refused(tmp_path, "fleet key", "another key")
+    assert "wrong signing key" in s["reason"]
+    assert all(v in s["reason"] for v in ("uav1", "uav5"))
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_a_vehicle_without_signing_is_reported_not_flown_unsigned(target, tmp_path):
+    skip_unless_sim(target)
+    s = refused(tmp_path, "fleet key", None)
+    assert "signing is not set up on the vehicle" in s["reason"]

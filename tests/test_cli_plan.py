@@ -1,0 +1,132 @@
+"""`gcs-tau plan` and `gcs-tau check`: outputs, files and exit codes (0 / 1 / 2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs_tau.cli import main
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+PAPER = str(MISSIONS / "paper-5uav.yaml")
+
+UNSOLVABLE = """\
+name: corridor-swap
+arrival_time: 20.0
+limits: {vmax: 5.0, amax: 2.0}
+paz: {diameter: 3.0, height: 3.0}
+safe_distance: 1.0
+geofence: {min: [0.0, 9.9, 9.9], max: [30.0, 10.1, 10.1]}   # a corridor too narrow to pass
+planner: {particles: 8, iterations: 10, seed: 2}
+vehicles:
+  - {id: a, start: [2.0, 10.0, 10.0], goal: [22.0, 10.0, 10.0]}
+  - {id: b, start: [22.0, 10.0, 10.0], goal: [2.0, 10.0, 10.0]}
+"""
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan") / "paper.json"
+    assert main(["plan", PAPER, "-o", str(out), "-q"]) == 0
+    return out
+
+
+def test_plan_writes_a_plan_and_prints_the_summary(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    assert main(["plan", PAPER, "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    for vid in ("uav1", "uav2", "uav3", "uav4", "uav5"):
+        assert f"\n{vid} " in captured.out
+    assert "min separation" in captured.out and "solved at stage global" in captured.out
+    assert "global" in captured.err  # the progress bar (stage name) goes to stderr
+    doc = json.loads(out.read_text())
+    assert doc["solved"] is True and len(doc["vehicles"]) == 5
+
+
+def test_check_accepts_a_fresh_plan(planned, capsys):
+    assert main(["check", str(planned)]) == 0
+    out = capsys.readouterr().out
+    assert "VALID" in out and "INVALID" not in out
+    assert main(["check", str(planned), "--mission", PAPER]) == 0
+
+
+def test_same_seed_same_file_bytes(planned, tmp_path):
+    again = tmp_path / "again.json"
+    assert main(["plan", PAPER, "-o", str(again), "-q"]) == 0
+    assert again.read_bytes() == planned.read_bytes()
+    other = tmp_path / "other.json"
+    assert main(["plan", PAPER, "-o", str(other), "-q", "--seed", "9"]) == 0
+    assert other.read_bytes() != planned.read_bytes()
+
+
+def test_timings_are_written_only_on_request(tmp_path):
+    out = tmp_path / "t.json"
+    assert main(["plan", PAPER, "-o", str(out), "-q", "--timings"]) == 0
+    assert "total" in json.loads(out.read_text())["metrics"]["wall_time_s"]
+
+
+def test_unsolved_writes_nothing_unless_allowed(tmp_path, capsys):
+    mission = tmp_path / "m.yaml"
+    mission.write_text(UNSOLVABLE)
+    out = tmp_path / "p.json"
+    assert main(["plan", str(mission), "-o", str(out), "-q"]) == 1
+    assert not out.exists()
+    assert "no collision-free plan found" in capsys.readouterr().err
+    assert main(["plan", str(mission), "-o", str(out), "-q", "--allow-unsolved"]) == 1
+    doc = json.loads(out.read_text())
+    assert doc["solved"] is False and doc["stage"] == "cr-iiw"
+    capsys.readouterr()
+    assert main(["check", str(out)]) == 1
+    report = capsys.readouterr().out
+    assert "INVALID" in report and '"solved": false' in report and "a and b: inside each other's PAZ" in report
+
+
+def test_check_detects_edits(planned, tmp_path, capsys):
+    doc = json.loads(planned.read_text())
+    doc["vehicles"][0]["segments"][0]["k"][1] = 0.99
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(doc))
+    assert main(["check", str(edited)]) == 1
+    assert "plan was edited after planning" in capsys.readouterr().out
+    other = tmp_path / "other.yaml"
+    other.write_text(Path(PAPER).read_text().replace("arrival_time: 40.0", "arrival_time: 45.0"))
+    assert main(["check", str(planned), "--mission", str(other)]) == 1
+    assert "differs from the one the plan was made for (fields: arrival_time)" in capsys.readouterr().out
+
+
+def test_bad_input_exits_2_with_the_field(tmp_path, capsys):
+    assert main(["plan", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "p.json")]) == 2
+    assert "gcs-tau plan: error:" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(Path(PAPER).read_text().replace("goal: [25.0, 27.0, 26.0]", "goal: [25.0, 27.0]"))
+    assert main(["plan", str(bad), "-o", str(tmp_path / "p.json")]) == 2
+    assert "vehicles[0].goal: expected a point of 3 numbers" in capsys.readouterr().err
+    short = tmp_path / "short.yaml"
+    short.write_text(Path(PAPER).read_text().replace("arrival_time: 40.0", "arrival_time: 5.0"))
+    assert main(["plan", str(short), "-o", str(tmp_path / "p.json")]) == 2
+    assert "arrival_time 5 s is too short" in capsys.readouterr().err
+    junk = tmp_path / "junk.json"
+    junk.write_text("{nope")
+    assert main(["check", str(junk)]) == 2
+    assert "not valid JSON at line 1" in capsys.readouterr().err
+    assert not (tmp_path / "p.json").exists()
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", PAPER, "-o", str(tmp_path / "p.json"), "--strategy", "nope"])
+    assert exc.value.code == 2
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\narrival_time: [\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcs_tau", "plan", str(bad), "-o", str(tmp_path / "p.json")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "YAML syntax error at line" in proc.stderr and "Traceback" not in proc.stderr

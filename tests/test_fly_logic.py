@@ -1,0 +1,197 @@
+"""The pure logic of a flight: mission clock, tick schedule, checks, live monitor, timing, timeline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs_tau.errors import InputError
+from gcs_tau.fly import (
+    FlyOptions, MissionClock, Sample, TickScheduler, VehicleClockMap, assess, closest_pair, default_tracking_limit,
+    preflight_checks, timeline, timing_stats,
+)
+from gcs_tau.link import GeoPoint, Position, VehicleState
+from gcs_tau.mav import mavlink
+
+
+class FakeTime:
+    def __init__(self, t: float = 100.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_mission_clock_runs_speedup_times_faster():
+    now = FakeTime()
+    c = MissionClock(4.0, now)
+    now.t += 2.5
+    assert c.mission_time() == pytest.approx(10.0)
+    assert c.wall_at(10.0) == pytest.approx(now.t)
+    c.fix(now.t + 1.0)
+    assert c.mission_time() == pytest.approx(-4.0) and c.fixed
+
+
+def test_ticks_are_on_the_grid_and_late_ticks_are_skipped_not_burst():
+    now = FakeTime(0.0)
+    clock = MissionClock(1.0, now)
+    s = TickScheduler(clock, 20.0)
+    assert s.due(0.0) == (0, 0.0)
+    assert s.due(0.01) is None
+    assert s.due(0.05)[0] == 1
+    # the caller oversleeps by three periods: one tick, the latest, and three skipped
+    k, deadline = s.due(0.2 + 1e-4)
+    assert k == 4 and deadline == pytest.approx(0.2) and s.skipped == 2
+    assert s.due(0.2 + 2e-4) is None
+    assert s.deadline() == pytest.approx(0.25)
+    # many small sleeps never drift: deadlines stay at k / rate
+    for k in range(5, 2000):
+        got = s.due(k / 20.0 + 3e-4)
+        assert got[0] == k and got[1] == pytest.approx(k / 20.0, abs=1e-9)
+
+
+def test_shifting_the_epoch_keeps_the_grid():
+    now = FakeTime(0.0)
+    clock = MissionClock(2.0, now)
+    s = TickScheduler(clock, 10.0)
+    s.due(0.0)
+    before = s.deadline()
+    s.shift_epoch(37)
+    assert s.deadline() == pytest.approx(before)
+    assert clock.mission_time(s.deadline()) * 10.0 == pytest.approx(s.next_k)
+
+
+def good_state(**kw) -> VehicleState:
+    st = VehicleState(sysid=1, compid=1, autopilot="ardupilot", heartbeat_autopilot=3, last_heartbeat=1.0, last_rx=1.0, heartbeats=3,
+                      position=Position(47.0, 8.0, 488.0, 0.0, 0, 0, 0, 1.0, 1.0), gps_fix_type=3, gps_satellites=10,
+                      battery_remaining=90, origin=GeoPoint(47.0, 8.0, 488.0), home=GeoPoint(47.0, 8.0, 488.0))
+    for k, v in kw.items():
+        setattr(st, k, v)
+    return st
+
+
+def checks(state, position=(0.5, 0.5, 0.0), start=(0.0, 0.0, 10.0), rx_age=0.1, **opts):
+    res = preflight_checks("uav1", state, start=np.array(start), frame="enu", position=None if position is None else np.array(position),
+                           rx_age=rx_age, opts=FlyOptions(**opts))
+    return {c.check: c for c in res}
+
+
+def test_a_good_vehicle_passes_every_check():
+    res = checks(good_state())
+    assert all(c.ok for c in res.values()), [c for c in res.values() if not c.ok]
+    assert set(res) == {"link", "autopilot", "position estimate", "battery", "not armed", "at start", "start above"}
+
+
+@pytest.mark.parametrize("change,check,text", [
+    (dict(rx_age=5.0), "link", "5.0 s"),
+    (dict(state=dict(autopilot=None, heartbeat_autopilot=0)), "autopilot", "--autopilot uav1="),
+    (dict(state=dict(gps_fix_type=2)), "position estimate", "GPS fix type 2"),
+    (dict(state=dict(origin=None)), "position estimate", "EKF origin not set"),
+    (dict(state=dict(sensors_present=mavlink.MAV_SYS_STATUS_SENSOR_GPS, sensors_enabled=mavlink.MAV_SYS_STATUS_SENSOR_GPS, sensors_health=0)), "position estimate", "unhealthy"),
+    (dict(state=dict(battery_remaining=20)), "battery", "20%"),
+    (dict(state=dict(battery_remaining=-1)), "battery", "unknown"),
+    (dict(state=dict(base_mode=mavlink.MAV_MODE_FLAG_SAFETY_ARMED)), "not armed", "armed already"),
+    (dict(position=(3.0, 0.0, 0.0)), "at start", "3.00 m"),
+    (dict(position=None), "at start", "unknown"),
+    (dict(position=(0.0, 0.0, 9.5)), "start above", "0.50 m"),
+])
+def test_each_failing_check_is_reported_with_its_reason(change, check, text):
+    state = good_state(**change.pop("state", {}))
+    res = checks(state, **change)
+    failed = [c for c in res.values() if not c.ok]
+    assert [c.check for c in failed] == [check]
+    assert text in failed[0].detail and failed[0].vehicle == "uav1"
+
+
+def test_battery_check_can_be_disabled():
+    assert checks(good_state(battery_remaining=-1), min_battery=0)["battery"].ok
+
+
+def test_tracking_limit_keeps_safe_distance():
+    assert default_tracking_limit(3.0, 1.0) == pytest.approx(1.0)
+    assert default_tracking_limit(1.2, 1.0) == 0.5
+    assert default_tracking_limit(30.0, 1.0) == 2.0
+
+
+def samples(**pos):
+    return {k: Sample(1.0, np.asarray(p, float), np.zeros(3)) for k, p in pos.items()}
+
+
+def plan_at(targets):
+    return lambda vid, t: np.asarray(targets[vid], float)
+
+
+KW = dict(safe_distance=1.0, max_tracking_error=1.0, link_timeout=2.0)
+
+
+def test_monitor_quiet_flight():
+    a = assess(1.0, samples(a=[0, 0, 0], b=[5, 0, 0]), plan_at({"a": [0, 0.2, 0], "b": [5, 0, 0]}), silent_for={"a": 0.1, "b": 0.1}, mode_problems={}, **KW)
+    assert a.abort is None and a.on_track == 2 and a.worst[0] == "a" and a.worst[1] == pytest.approx(0.2)
+    assert a.min_sep == (pytest.approx(5.0), ("a", "b"))
+
+
+def test_monitor_abort_reasons():
+    s = samples(a=[0, 0, 0], b=[5, 0, 0])
+    plan = plan_at({"a": [0, 0, 0], "b": [5, 0, 0]})
+    assert "link lost: b silent for 3.0 s" in assess(1.0, s, plan, silent_for={"a": 0.1, "b": 3.0}, mode_problems={}, **KW).abort
+    assert "b left GUIDED" in assess(1.0, s, plan, silent_for={}, mode_problems={"b": "left GUIDED (now RTL)"}, **KW).abort
+    close = samples(a=[0, 0, 0], b=[0.6, 0, 0])
+    assert "separation 0.60 m between a and b" in assess(1.0, close, plan_at({"a": [0, 0, 0], "b": [0.6, 0, 0]}), silent_for={}, mode_problems={}, **KW).abort
+    assert "tracking error of b is 1.50 m" in assess(1.0, s, plan_at({"a": [0, 0, 0], "b": [5, 1.5, 0]}), silent_for={}, mode_problems={}, **KW).abort
+    # before the mission there is no plan position: no tracking abort
+    assert assess(1.0, s, None, silent_for={}, mode_problems={}, **KW).abort is None
+
+
+def test_separation_uses_positions_extrapolated_to_now():
+    s = {"a": Sample(0.0, np.zeros(3), np.array([5.0, 0, 0])), "b": Sample(0.0, np.array([4.0, 0, 0]), np.zeros(3))}
+    a = assess(0.3, s, None, silent_for={}, mode_problems={}, **KW)
+    assert a.min_sep[0] == pytest.approx(2.5)
+    assert closest_pair({"x": np.zeros(3)}) is None
+
+
+def test_timing_stats():
+    d = np.arange(100) * 0.05
+    sent = d + 0.001
+    sent[50] += 0.004
+    st = timing_stats(d, sent, 0.05)
+    assert st["count"] == 100 and st["late_max_ms"] == pytest.approx(5.0) and st["late_p50_ms"] == pytest.approx(1.0)
+    assert st["jitter_max_ms"] == pytest.approx(4.0) and st["jitter_p50_ms"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_vehicle_clock_map_removes_receive_jitter():
+    m = VehicleClockMap(speedup=2.0)
+    rng = np.random.default_rng(1)
+    out = [m.update(b, 50.0 + b / 2.0 + 0.001 + d) for b, d in zip(np.arange(0, 20, 0.1), rng.exponential(0.004, 200))]
+    assert abs(out[-1] - (50.0 + 19.9 / 2.0 + 0.001)) < 0.002
+    # a reboot (boot time going back) resets the map
+    assert m.update(0.0, 200.0) == pytest.approx(200.0)
+
+
+def test_options_are_validated():
+    with pytest.raises(InputError, match="--rate"):
+        FlyOptions(rate=100).validate()
+    with pytest.raises(InputError, match="--abort"):
+        FlyOptions(abort_action="explode").validate()
+    with pytest.raises(InputError, match="--yaw"):
+        FlyOptions(yaw="north").validate()
+
+
+def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
+    from gcs_tau.mission import load_mission
+    from gcs_tau.planfile import Plan
+    from gcs_tau.trajectory import Trajectory
+
+    f = tmp_path / "m.yaml"
+    f.write_text("name: t\norigin: {lat: 47.0, lon: 8.0, alt: 400.0}\narrival_time: 20.0\nlimits: {vmax: 5.0, amax: 2.0}\n"
+                 "paz: {diameter: 3.0, height: 3.0}\nsafe_distance: 1.0\nvehicles:\n"
+                 "  - {id: a, start: [0, 0, 5], via: [[10, 0, 5]], goal: [20, 0, 5]}\n  - {id: b, start: [0, 10, 5], goal: [20, 10, 5]}\n")
+    mission = load_mission(f)
+    ta = Trajectory.from_points("tau-h", np.array([[0, 0, 5], [10, 0, 5], [15, 2, 5], [20, 0, 5]], float), np.array([0.0, 8.0, 14.0, 20.0]), np.full((3, 3), 0.5))
+    tb = Trajectory.from_points("tau-h", np.array([[0, 10, 5], [20, 10, 5]], float), np.array([4.0, 20.0]), np.full((1, 3), 0.5))
+    plan = Plan(mission, "tau-h", 0, True, "cr-iiw", {"a": ta, "b": tb})
+    text = "\n".join(timeline(plan, FlyOptions()))
+    assert "via point (10.00, 0.00, 5.00)" in text and "waypoint (inserted by the planner) (15.00, 2.00, 5.00)" in text
+    assert "delayed start: holds at the start until t = 4.00 s" in text
+    assert text.count("arrival at the goal") == 2 and "t =  20.00  arrival" in text

@@ -1,0 +1,127 @@
+"""Plan files: exact round trip, integrity hashes, precise errors, atomic and reproducible bytes."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs_tau.errors import InputError
+from gcs_tau.mission import load_mission
+from gcs_tau.planfile import integrity_problems, load_plan, mission_problems, plan_to_dict, save_plan, sha256_of
+from gcs_tau.planner import plan_mission
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return plan_mission(load_mission(MISSIONS / "paper-5uav.yaml"), iterations=40)
+
+
+def test_round_trip_rebuilds_bit_identical_trajectories(plan, tmp_path):
+    path = tmp_path / "p.json"
+    save_plan(plan, path)
+    back = load_plan(path)
+    assert back.mission == plan.mission and back.strategy == plan.strategy and back.seed == plan.seed
+    assert back.solved == plan.solved and back.stage == plan.stage
+    assert list(back.trajectories) == list(plan.trajectories)
+    t = np.linspace(-1.0, plan.mission.arrival_time + 1.0, 777)
+    for vid, tr in plan.trajectories.items():
+        assert back.trajectories[vid] == tr
+        for x, y in zip(back.trajectories[vid].state(t), tr.state(t)):
+            assert np.array_equal(x, y)
+    assert integrity_problems(path) == []
+    # saving the loaded plan again gives the same bytes
+    path2 = tmp_path / "q.json"
+    save_plan(back, path2)
+    assert path2.read_bytes() == path.read_bytes()
+
+
+def test_document_layout(plan):
+    doc = plan_to_dict(plan)
+    assert doc["format"] == "gcs-tau-plan" and doc["version"] == 1
+    assert doc["mission_sha256"] == sha256_of(doc["mission"])
+    seg = doc["vehicles"][0]["segments"][0]
+    assert set(seg) == {"law", "t0", "duration", "start", "goal", "k"}
+    last = doc["vehicles"][0]["segments"][-1]
+    assert last["t0"] + last["duration"] == plan.mission.arrival_time
+    met = doc["metrics"]
+    for key in ("min_separation", "length", "peak_velocity", "peak_acceleration", "iterations", "global_cost_history"):
+        assert key in met
+    assert set(met["min_separation"]) == {"value", "t", "pair"}
+    assert "wall_time_s" not in met  # run facts, not plan facts: keeps the file reproducible
+    assert "wall_time_s" in plan_to_dict(plan, include_timings=True)["metrics"]
+
+
+def test_edited_mission_or_plan_is_detected(plan, tmp_path):
+    path = tmp_path / "p.json"
+    save_plan(plan, path)
+    doc = json.loads(path.read_text())
+    doc["mission"]["limits"]["vmax"] = 9.0
+    path.write_text(json.dumps(doc))
+    probs = integrity_problems(path)
+    assert any("mission_sha256" in p and "mission was edited" in p for p in probs)
+    doc = plan_to_dict(plan)
+    doc["vehicles"][1]["segments"][0]["k"][0] = 0.5
+    (tmp_path / "e.json").write_text(json.dumps(doc))
+    probs = integrity_problems(tmp_path / "e.json")
+    assert probs == [f"{tmp_path / 'e.json'}: plan_sha256 does not match the file: the plan was edited after planning"]
+    # re-indenting is not an edit
+    (tmp_path / "r.json").write_text(json.dumps(plan_to_dict(plan), indent=4))
+    assert integrity_problems(tmp_path / "r.json") == []
+
+
+def test_mission_problems_compares_with_a_mission_file(plan):
+    assert mission_problems(plan, plan.mission) == []
+    other = replace(plan.mission, arrival_time=41.0)
+    (msg,) = mission_problems(plan, other)
+    assert "arrival_time" in msg
+
+
+@pytest.mark.parametrize(
+    "edit,expected",
+    [
+        (lambda d: d.pop("format"), "format: required field is missing"),
+        (lambda d: d.update(format="other"), "format: expected 'gcs-tau-plan'"),
+        (lambda d: d.update(version=7), "version: this gcs-tau reads plan version 1"),
+        (lambda d: d["vehicles"][0]["segments"][0].update(k=[0.5, 2.0, 0.5]), "vehicles[0].segments[0]: tau-h: coupling"),
+        (lambda d: d["vehicles"][1]["segments"][0].update(start=[1, 2]), "vehicles[1].segments[0].start: expected 3"),
+        (lambda d: d["vehicles"][0]["segments"][0].update(duration="x"), "vehicles[0].segments[0].duration: expected a number"),
+        (lambda d: d["vehicles"][0]["segments"][1].update(t0=3.0), "vehicles[0].segments: segment 1 starts at t=3"),
+        (lambda d: d["vehicles"][0]["segments"][0].update(speed=1), "vehicles[0].segments[0]: unknown key(s) speed"),
+        (lambda d: d["vehicles"][2].update(id="uav1"), "vehicles[2].id: duplicate vehicle id 'uav1'"),
+        (lambda d: d["mission"]["vehicles"][0].update(goal=[1, 2]), "mission: invalid mission"),
+        (lambda d: d.update(stage="magic"), "stage: expected global, cr-dst or cr-iiw"),
+        (lambda d: d.update(solved="yes"), "solved: expected true or false"),
+    ],
+)
+def test_malformed_plans_name_the_field(plan, tmp_path, edit, expected):
+    doc = plan_to_dict(plan)
+    edit(doc)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(InputError) as exc:
+        load_plan(p)
+    assert expected in str(exc.value)
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(InputError, match="no such plan file"):
+        load_plan(tmp_path / "nope.json")
+    (tmp_path / "x.json").write_text('{"format": "gcs-tau-plan",\n "version": 1,,}')
+    with pytest.raises(InputError, match="not valid JSON at line 2"):
+        load_plan(tmp_path / "x.json")
+    (tmp_path / "y.json").write_text("[1, 2]")
+    with pytest.raises(InputError, match="JSON object"):
+        load_plan(tmp_path / "y.json")
+
+
+def test_save_is_atomic_and_leaves_no_temp_files(plan, tmp_path):
+    path = tmp_path / "sub" / "p.json"
+    save_plan(plan, path)
+    save_plan(plan, path)
+    assert sorted(x.name for x in path.parent.iterdir()) == ["p.json"]

@@ -1,0 +1,212 @@
+"""tau-H-PSO: each stage on a case that needs it, strategies, determinism, consistency."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs_tau import tau
+from gcs_tau.cost import RouteBatch, peak_table
+from gcs_tau.mission import load_mission, mission_from_dict
+from gcs_tau.planfile import canonical_json, plan_to_dict
+from gcs_tau.planner import TIME_QUANTUM, add_planner_arguments, build_trajectory, plan_mission, planner_overrides
+from gcs_tau.verify import verify_plan
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def mission(T, vehicles, iterations=60, particles=20, seed=3, **extra):
+    d = {
+        "name": "case",
+        "arrival_time": T,
+        "limits": {"vmax": 5.0, "amax": 2.0},
+        "paz": {"diameter": 3.0, "height": 3.0},
+        "safe_distance": 1.0,
+        "planner": {"particles": particles, "iterations": iterations, "seed": seed},
+        "vehicles": vehicles,
+    }
+    d.update(extra)
+    return mission_from_dict(d)
+
+
+def needs_delay():
+    """a flies 33 m along x in 13.9 s (peak speed 4.75 of 5 m/s: its timing is all but fixed)
+    straight through b's goal; b comes along y and, without a delay, is already within the PAZ
+    of its goal when a passes (shape and k cannot make b slower than the k = 1 profile)."""
+    return mission(
+        13.9,
+        [
+            {"id": "a", "start": [2, 10, 10], "goal": [35, 10, 10]},
+            {"id": "b", "start": [32, 20, 10], "goal": [32, 10, 10]},
+        ],
+    )
+
+
+def needs_waypoint():
+    """Head-on swap on one line: single-axis motions cannot bend, and on a line two vehicles
+    that swap places must meet whatever their timing: only an inserted waypoint helps."""
+    return mission(
+        20.0,
+        [
+            {"id": "a", "start": [2, 10, 10], "goal": [22, 10, 10]},
+            {"id": "b", "start": [22, 10, 10], "goal": [2, 10, 10]},
+        ],
+    )
+
+
+def check_plan(plan):
+    m = plan.mission
+    verdict = verify_plan(plan)
+    assert verdict.ok, verdict.problems
+    for v in m.vehicles:
+        tr = plan.trajectories[v.id]
+        assert tr.t_end == m.arrival_time
+        assert np.array_equal(tr.start, v.start) and np.array_equal(tr.goal, v.goal)
+        assert np.all(tr.peak_velocity() <= m.limits.vmax) and np.all(tr.peak_acceleration() <= m.limits.amax)
+    assert verdict.min_separation.value >= m.paz.diameter / 2
+    return verdict
+
+
+def test_paper_case_straight_lines_conflict():
+    """The example needs the global optimisation: straight legs timed by length collide."""
+    from gcs_tau.planfile import Plan
+
+    m = load_mission(MISSIONS / "paper-5uav.yaml")
+    trajs = {}
+    for v in m.vehicles:
+        legs = np.linalg.norm(np.diff(v.route, axis=0), axis=1)
+        times = np.concatenate([[0.0], np.cumsum(legs) / legs.sum() * m.arrival_time])
+        trajs[v.id] = build_trajectory("tau-h", v.route, times, np.ones((len(legs), 3)))
+    verdict = verify_plan(Plan(m, "tau-h", 0, True, "global", trajs))
+    assert not verdict.ok and any("inside each other's PAZ" in p for p in verdict.problems)
+
+
+def test_paper_case_is_solved_through_the_formation_slots():
+    m = load_mission(MISSIONS / "paper-5uav.yaml")
+    plan = plan_mission(m)
+    assert plan.solved and plan.stage == "global"
+    check_plan(plan)
+    for v in m.vehicles:
+        joints = plan.trajectories[v.id].waypoints[1:-1]
+        assert any(np.array_equal(j, v.via[0]) for j in joints)
+    met = plan.metrics
+    hist = met["global_cost_history"]
+    assert len(hist) == met["iterations"]["global"] + 1 and all(b <= a for a, b in zip(hist, hist[1:]))
+    assert set(met["wall_time_s"]) >= {"global", "verify", "total"}
+    assert met["vehicle_stage"] == {v.id: "global" for v in m.vehicles}
+
+
+def test_global_fails_and_cr_dst_solves_with_a_delayed_start():
+    m = needs_delay()
+    plan = plan_mission(m)
+    assert plan.solved and plan.stage == "cr-dst"
+    assert plan.metrics["iterations"]["global"] == m.planner.iterations  # never feasible globally
+    assert "cr-iiw" not in plan.metrics["iterations"]
+    assert plan.trajectories["a"].t_start == 0.0 and plan.trajectories["b"].t_start > 1.0
+    assert plan.metrics["vehicle_stage"] == {"a": "global", "b": "cr-dst"}
+    assert all(len(t.segments) == 1 for t in plan.trajectories.values())
+    check_plan(plan)
+
+
+def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint():
+    m = needs_waypoint()
+    plan = plan_mission(m)
+    assert plan.solved and plan.stage == "cr-iiw"
+    it = plan.metrics["iterations"]
+    assert it["global"] == m.planner.iterations and it["cr-dst"] > 0 and it["cr-iiw"] > 0
+    moved = [vid for vid, s in plan.metrics["vehicle_stage"].items() if s == "cr-iiw"]
+    assert len(moved) == 1
+    tr = plan.trajectories[moved[0]]
+    assert len(tr.segments) >= 2  # a waypoint was inserted
+    assert np.max(np.abs(tr.waypoints[1:-1, 1:] - 10.0)) > 1.0  # and it leaves the line
+    check_plan(plan)
+
+
+def test_same_seed_same_plan_bytes_other_seed_other_plan():
+    m = load_mission(MISSIONS / "swap-8uav.yaml")
+    a = canonical_json(plan_to_dict(plan_mission(m, seed=5)))
+    b = canonical_json(plan_to_dict(plan_mission(m, seed=5)))
+    c = canonical_json(plan_to_dict(plan_mission(m, seed=6)))
+    assert a == b and a != c
+    w1 = canonical_json(plan_to_dict(plan_mission(needs_waypoint())))
+    w2 = canonical_json(plan_to_dict(plan_mission(needs_waypoint())))
+    assert w1 == w2
+
+
+@pytest.mark.parametrize("strategy", ["tau-g", "tau-j"])
+def test_other_tau_laws(strategy):
+    m = load_mission(MISSIONS / "swap-8uav.yaml")
+    plan = plan_mission(m, strategy=strategy, iterations=80)
+    assert plan.strategy == strategy and plan.solved
+    assert {s.law for tr in plan.trajectories.values() for s in tr.segments} == {strategy}
+    assert all(max(s.k) < 0.5 for tr in plan.trajectories.values() for s in tr.segments)
+    check_plan(plan)
+
+
+def test_oaat_flies_straight_lines_with_delays_then_waypoints():
+    plan = plan_mission(needs_delay(), strategy="oaat")
+    assert plan.solved and plan.stage == "global"  # the global OAAT stage optimises the delays
+    assert "cr-dst" not in plan.metrics["iterations"]
+    for tr in plan.trajectories.values():
+        assert all(s.k[0] == s.k[1] == s.k[2] for s in tr.segments)
+    assert max(tr.t_start for tr in plan.trajectories.values()) > 0.0
+    check_plan(plan)
+    swap = plan_mission(needs_waypoint(), strategy="oaat")
+    assert swap.solved and swap.stage == "cr-iiw"
+    assert all(s.k[0] == s.k[1] == s.k[2] for tr in swap.trajectories.values() for s in tr.segments)
+
+
+def test_progress_reports_stages_in_order():
+    seen = []
+    plan_mission(needs_waypoint(), progress=lambda stage, it, cost, conf: seen.append((stage, it, cost, conf)))
+    stages = list(dict.fromkeys(s for s, *_ in seen))
+    assert stages == ["global", "cr-dst", "cr-iiw"]
+    assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
+
+
+def test_batch_positions_equal_the_trajectory_module():
+    """The planner's vectorised evaluation is the same motion as gcs_tau.trajectory."""
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(0, 20, (2, 3, 4, 3))
+    times = np.sort(rng.uniform(0, 30, (2, 3, 4)), axis=-1)
+    times[..., -1] = 30.0
+    times[..., :-1] = np.round(times[..., :-1] / TIME_QUANTUM) * TIME_QUANTUM  # as build_trajectory stores them
+    k = rng.uniform(0.05, 1.0, (2, 3, 3, 3))
+    batch = RouteBatch("tau-h", pts, times[..., :-1], np.diff(times, axis=-1), k)
+    t = np.linspace(0, 30, 301)
+    got = batch.positions(t)
+    for p in range(2):
+        for n in range(3):
+            tr = build_trajectory("tau-h", pts[p, n], times[p, n], k[p, n])
+            assert np.allclose(got[p, n], tr.state(t)[0], rtol=0, atol=1e-9)
+            assert batch.lengths()[p, n] == pytest.approx(tr.length(), rel=1e-7)
+
+
+@pytest.mark.parametrize("law,hi", [("tau-h", 1.0), ("tau-g", 0.495), ("tau-j", 0.495)])
+def test_cost_peak_tables_never_underestimate(law, hi):
+    table = peak_table(law, 0.05, hi)
+    k = np.random.default_rng(0).uniform(0.05, hi, 40)
+    pv, pa = tau.peak_factors(law, k)
+    tv, ta = table(k)
+    assert np.all(tv >= pv) and np.all(ta >= pa)
+    assert np.all(tv <= pv * 1.01) and np.all(ta <= pa * 1.01)
+
+
+def test_build_trajectory_joins_exactly():
+    times = np.array([0.1, 0.1 + 1 / 3, 7.7, 30.0])
+    pts = np.arange(12.0).reshape(4, 3)
+    tr = build_trajectory("tau-h", pts, times, np.full((3, 3), 0.7))
+    assert tr.t_end == 30.0 and abs(tr.t_start - 0.1) <= TIME_QUANTUM and tr.t_start % TIME_QUANTUM == 0.0
+    assert all(a.t1 == b.t0 for a, b in zip(tr.segments, tr.segments[1:]))
+
+
+def test_cli_planner_arguments():
+    p = argparse.ArgumentParser()
+    add_planner_arguments(p)
+    args = p.parse_args(["--strategy", "oaat", "--seed", "4", "--iterations", "9"])
+    assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
+    with pytest.raises(SystemExit):
+        p.parse_args(["--particles", "1"])

@@ -1,0 +1,147 @@
+"""`gcs-tau plot`: plan and flight figures render headless to non-trivial PNG, SVG and HTML."""
+
+from __future__ import annotations
+
+import base64
+import struct
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs_tau import cli, plot
+from gcs_tau.mission import mission_from_dict
+from gcs_tau.planfile import save_plan
+from gcs_tau.planner import plan_mission
+
+MISSION = {
+    "name": "plot-test",
+    "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
+    "arrival_time": 10.0,
+    "limits": {"vmax": 5.0, "amax": 2.0},
+    "paz": {"diameter": 3.0, "height": 3.0},
+    "safe_distance": 1.0,
+    "planner": {"particles": 10, "iterations": 10, "seed": 3},
+    "vehicles": [
+        {"id": "a", "start": [0.0, 0.0, 3.0], "via": [[5.0, 3.0, 5.0]], "goal": [10.0, 6.0, 4.0]},
+        {"id": "b", "start": [10.0, 0.0, 3.0], "via": [[5.0, 6.5, 5.0]], "goal": [0.0, 6.0, 4.0]},
+        {"id": "c", "start": [5.0, -4.0, 3.0], "via": [[8.0, 4.0, 6.0]], "goal": [5.0, 10.0, 3.0]},
+    ],
+}
+
+
+@pytest.fixture(scope="module")
+def plan():  # type: ignore[no-untyped-def]
+    return plan_mission(mission_from_dict(MISSION, "<test>"))
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_plan_figure_has_every_panel(plan) -> None:  # type: ignore[no-untyped-def]
+    fig, series = plot.plan_figure(plan)
+    assert len(fig.axes) == 10  # 3D, top view, endangered distances, min separation, 3 velocity, 3 acceleration
+    ax3 = fig.axes[0]
+    assert ax3.name == "3d"
+    assert len(ax3.get_lines()) == 3  # one path per vehicle
+    labels = [t.get_text() for t in ax3.get_legend().get_texts()]
+    assert {"start", "goal", "via point", "middle point M"} <= set(labels)
+    # distance panel: one curve per other vehicle + PAZ and safe-distance lines
+    dist_ax = fig.axes[2]
+    assert len(dist_ax.get_lines()) == 2 + 2
+    assert series.p.shape == (3, series.t.size, 3)
+    # the fleet's minimum separation is the minimum over pairs at every time
+    d = np.linalg.norm(series.p[:, None] - series.p[None], axis=-1)
+    d[np.arange(3), np.arange(3)] = np.inf
+    assert np.allclose(series.min_sep, d.min(axis=(0, 1)))
+    # velocity panels against +-vmax
+    vx = fig.axes[4]
+    ys = [ln.get_ydata() for ln in vx.get_lines()]
+    assert any(np.allclose(y, 5.0) for y in ys) and any(np.allclose(y, -5.0) for y in ys)
+
+
+def test_most_endangered_is_in_the_closest_pair_and_most_exposed() -> None:
+    t = np.linspace(0.0, 10.0, 101)
+    p = np.zeros((3, t.size, 3))
+    p[0, :, 0] = 0.0
+    p[1, :, 0] = np.where(t < 5.0, 10.0 - 1.6 * t, 2.0)  # approaches 0, then holds 2 m away
+    p[2, :, 0] = -2.0  # 2 m from vehicle 0 all the time
+    dist = plot.pairwise_distances(p)
+    e = plot.most_endangered(dist, t, danger=3.0)
+    assert e == 0  # vehicle 0 is 2 m from both others; it spends the longest time close to someone
+
+
+def test_plot_plan_png_svg_html(plan, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    png = plot.plot_plan(plan, tmp_path / "p.png")
+    w, h = _png_size(png.read_bytes())
+    assert (w, h) == (1500, 1700)
+    assert png.stat().st_size > 100_000  # curves drawn, not an empty canvas
+    svg = plot.plot_plan(plan, tmp_path / "p.svg")
+    root = ET.parse(svg).getroot()
+    assert root.tag.endswith("svg")
+    assert svg.stat().st_size > 100_000
+    page = plot.plot_plan(plan, tmp_path / "p.html").read_text()
+    assert page.startswith("<!DOCTYPE html>")
+    assert "plot-test" in page and "minimum separation" in page
+    data = page.split("data:image/png;base64,", 1)[1].split('"', 1)[0]
+    assert _png_size(base64.b64decode(data)) == (1500, 1700)
+    assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page  # self-contained
+    with pytest.raises(Exception, match="unsupported file type"):
+        plot.plot_plan(plan, tmp_path / "p.pdf")
+
+
+def test_plot_command_on_a_plan_file(plan, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "plan.json"
+    save_plan(plan, path)
+    assert cli.main(["plot", str(path)]) == 0
+    assert _png_size((tmp_path / "plan.png").read_bytes()) == (1500, 1700)
+    assert "wrote" in capsys.readouterr().out
+    assert cli.main(["plot", str(path), "-o", str(tmp_path / "x.gif")]) == 2
+    assert "unsupported file type" in capsys.readouterr().err
+    assert cli.main(["plot", str(tmp_path / "missing.json")]) == 2
+    (tmp_path / "bad.json").write_text("{}")
+    assert cli.main(["plot", str(tmp_path / "bad.json")]) == 2
+    empty = tmp_path / "empty-dir"
+    empty.mkdir()
+    assert cli.main(["plot", str(empty)]) == 2
+    assert "not a flight log folder" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def flight_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real flight: the 3-vehicle mission flown on the simulated fleet (loopback, speedup 10)."""
+    root = tmp_path_factory.mktemp("flight")
+    mission = root / "m.yaml"
+    import yaml
+
+    mission.write_text(yaml.safe_dump(MISSION))
+    log = root / "log"
+    res = subprocess.run([sys.executable, "-m", "gcs_tau", "fly", str(mission), "--sim", "--yes", "--speedup", "10",
+                          "--log", str(log), "--max-tracking-error", "5"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    return log
+
+
+def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
+    data = plot.load_flight(flight_log)
+    assert data.clock_known
+    assert set(data.tracks) == set(data.telemetry) == {"a", "b", "c"}
+    tel = data.telemetry["a"]
+    assert tel.t_att.size > 20 and tel.thrust.size > 5 and tel.thrust_source == "VFR_HUD.throttle"
+    # attitude samples cover the mission on the mission clock
+    assert tel.t_att.min() < 0.0 < MISSION["arrival_time"] < tel.t_att.max()
+    assert np.all(np.abs(tel.roll) < np.radians(45.0))
+    fig = plot.flight_figure(data)
+    assert len(fig.axes) == 7  # 3D, top view, roll, pitch, thrust, tracking error, min separation
+    assert len(fig.axes[0].get_lines()) >= 2 * 3  # planned and flown per vehicle
+    out = plot.plot_flight(flight_log, tmp_path / "flight.png")
+    assert _png_size(out.read_bytes()) == (1500, 1400)
+    page = plot.plot_flight(flight_log, tmp_path / "flight.html").read_text()
+    assert "flown minimum separation" in page and "VFR_HUD.throttle" in page
+    assert cli.main(["plot", str(flight_log)]) == 0
+    assert (flight_log / "flight.png").stat().st_size > 50_000

@@ -621,7 +621,8 @@ class Flight:
             self.tracking_limit = 1.0
         self.last_assessment: Assessment | None = None
         self._started_unix = time.time()
-        self._interrupted = False
+        self.started = False
+        """True once the synchronised start's epoch is set (the flown figures need it)."""
         self._monitor_modes = False
         self._monitor_tracking = False
         self._last_flush = time.monotonic()
@@ -641,9 +642,6 @@ class Flight:
         if say:
             self.console.line(say)
 
-    def _links(self) -> list[VehicleLink]:
-        return [v.link for v in self.vehicles.values() if v.link is not None]
-
     def _abort(self, reason: str) -> None:
         raise FlightAborted(reason)
 
@@ -659,7 +657,6 @@ class Flight:
         self.log.write_summary(self._summary())
         self.event("start", say=f"gcs-tau fly: mission {self.mission.name!r}, {len(self.vehicles)} vehicles, log {self.log_dir}",
                    mission=self.mission.name, options=asdict(self.opts), version=__version__, **self.extra)
-        old_handler = None
         crashed: BaseException | None = None
         try:
             self._connect()
@@ -1067,6 +1064,7 @@ class Flight:
         ticks = math.ceil((t_now + self.opts.start_delay) * rate)
         sched.shift_epoch(ticks)
         self.clock.fixed = True
+        self.started = True
         self.event("epoch", say=f"synchronised start in {self.opts.start_delay:g} s", epoch_unix=time.time() + self.clock.wall_span(-self.clock.mission_time()))
         self._flush_rows()
         self._loop(lambda: self.clock.mission_time() >= 0.0, self.opts.start_delay + 5.0, "synchronised start")
@@ -1186,7 +1184,7 @@ class Flight:
         tracks: dict[str, Track] = {}
         for v in self.vehicles.values():
             rows = v.track_rows
-            if rows and self.clock.fixed:
+            if rows and self.started:
                 t = np.array([self.clock.mission_time(r[0]) for r in rows])
                 pos = np.array([r[1:4] for r in rows], float)
                 vel = np.array([r[4:7] for r in rows], float)
@@ -1199,7 +1197,7 @@ class Flight:
             {v.id: v.goal for v in self.vehicles.values()},
             self.arrival_time,
             max(self.t_end, self.arrival_time),
-        ) if self.clock.fixed and self.status != "running" else {"vehicles": {}, "arrival_spread": None, "min_separation": None}
+        ) if self.started and self.status != "running" else {"vehicles": {}, "arrival_spread": None, "min_separation": None}
         period = 1.0 / (self.opts.rate * self.opts.speedup)
         all_d = np.concatenate([np.asarray(v.deadlines) for v in self.vehicles.values()]) if self.vehicles else np.zeros(0)
         vehicles = {}

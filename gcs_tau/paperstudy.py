@@ -45,10 +45,7 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial.transform import Rotation
 
-from gcs_tau import tau
 from gcs_tau.mission import Mission, mission_from_dict
 
 Array = NDArray[np.float64]
@@ -133,6 +130,8 @@ def _min_pair_distance(p: Array) -> float:
 
 def slot_offsets(n: int, spacing: float, rng: np.random.Generator) -> Array:
     """Slot offsets from M (n, 3): a randomly rotated Fibonacci sphere, closest pair ``spacing`` m apart."""
+    from scipy.spatial.transform import Rotation
+
     unit = Rotation.random(random_state=rng).apply(fibonacci_sphere(n))
     if n == 1:
         return np.zeros((1, 3))
@@ -141,12 +140,15 @@ def slot_offsets(n: int, spacing: float, rng: np.random.Generator) -> Array:
 
 @lru_cache(maxsize=8)
 def _k_grid_factors(law: str) -> tuple[Array, Array]:
+    from gcs_tau import tau
+
     hi = 1.0 if tau.K_RANGE[law].high_closed else tau.K_RANGE[law].high - 0.01
     k = np.linspace(0.05, hi, 40)
     return tau.peak_factors(law, k)
 
 
-def fastest_leg_time(distance: Array, vmax: float, amax: float, laws: Sequence[str] = tau.LAWS) -> Array:
+def fastest_leg_time(distance: Array, vmax: float, amax: float,
+                     laws: Sequence[str] = ("tau-g", "tau-j", "tau-h")) -> Array:
     """Fastest straight-leg duration (s) for per-axis distances ``distance`` (..., 3) (m).
 
     ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))`` with ``d`` the largest per-axis
@@ -182,6 +184,8 @@ def _draw_far(rng: np.random.Generator, taken: list[Array], lo: float, hi: float
 
 def make_case(n_uav: int, index: int, seed: int, sc: PaperScenario = SCENARIO) -> Case:
     """Generate case ``index`` with ``n_uav`` vehicles (see the module docstring)."""
+    from scipy.optimize import linear_sum_assignment
+
     if n_uav < 1:
         raise ValueError(f"n_uav must be >= 1, got {n_uav}")
     rng = case_rng(seed, n_uav, index)

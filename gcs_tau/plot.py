@@ -164,7 +164,7 @@ def _xyz(frame: str, pts: Array) -> tuple[Array, Array, Array]:
 
 
 def _labels3d(frame: str) -> tuple[str, str, str]:
-    return ("y east (m)", "x north (m)", "-z up (m)") if frame == "ned" else axis_labels(frame)
+    return ("y east (m)", "x north (m)", "up = -z (m)") if frame == "ned" else axis_labels(frame)
 
 
 def _equal_3d(ax: Any, pts: Array) -> None:
@@ -260,7 +260,8 @@ def _limit_lines(ax: Axes, limit: float, name: str) -> None:
 def _title(plan: Any) -> str:
     state = "solved" if getattr(plan, "solved", True) else "NOT solved"
     stage = getattr(plan, "stage", None)
-    return f"{plan.mission.name}: {plan.strategy}, {len(plan.trajectories)} vehicles, {state}" + (
+    n = len(plan.trajectories)
+    return f"{plan.mission.name}: {plan.strategy}, {n} vehicle{'s' if n != 1 else ''}, {state}" + (
         f" ({stage})" if stage else "")
 
 

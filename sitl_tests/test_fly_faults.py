@@ -94,3 +94,40 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
         final = true_positions(log, vid, o)[-1]
         assert np.linalg.norm(final - np.asarray(tr.goal)) <= 0.5, vid
         assert s["vehicles"][vid]["max_tracking_error"] < 0.5, vid
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_ctrl_c_mid_mission_aborts_every_vehicle(target, tmp_path):
+    """SIGINT (Ctrl-C) while the mission runs: every vehicle gets the abort action."""
+    import os
+    import signal
+    import threading
+    import time
+
+    skip_unless_sim(target)
+    log = tmp_path / "log"
+    stop = threading.Event()
+
+    def interrupt_when_started() -> None:
+        deadline = time.monotonic() + 120
+        while not stop.is_set() and time.monotonic() < deadline:
+            if (log / "events.jsonl").exists() and '"mission start"' in (log / "events.jsonl").read_text():
+                time.sleep(0.5)
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.05)
+
+    th = threading.Thread(target=interrupt_when_started, daemon=True)
+    th.start()
+    try:
+        plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+        r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP), log, plan_text=text, verdict=verdict)
+    finally:
+        stop.set()
+        th.join(5)
+    s = summary(log)
+    assert r.status == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)"
+    for vid, v in s["vehicles"].items():
+        assert v["abort_action"]["action"] == "hold" and v["abort_action"]["confirmed"], vid
+        assert v["abort_action"]["mode"] == HOLD_MODE[v["autopilot"]]
+    assert_log_complete(log, list(s["vehicles"]))

@@ -190,9 +190,12 @@ def closest_to_fixed(
 
 def window_boxes(q: Array, window: int = DEFAULT_WINDOW) -> tuple[Array, Array]:
     """Per-window axis-aligned boxes of sampled positions ``q`` ``(..., S, 3)``: lo, hi ``(..., W, 3)``."""
-    widx = _window_index(q.shape[-2], window)
-    qw = q[..., widx, :]
-    return qw.min(axis=-2), qw.max(axis=-2)
+    S = q.shape[-2]
+    starts = np.arange(0, max(S - 1, 1), window)
+    last = q[..., np.minimum(starts + window, S - 1), :]  # each window also holds its end sample
+    lo = np.minimum(np.minimum.reduceat(q, starts, axis=-2), last)
+    hi = np.maximum(np.maximum.reduceat(q, starts, axis=-2), last)
+    return lo, hi
 
 
 def _empty(P: int, n: int) -> Closest:
@@ -304,10 +307,8 @@ def prove_clearance(
         return Clearance((), 0, 0)
     margin_max = float(interpolation_margin(2.0 * acc.max(), h))
     close = closest_approach(q[None], (a, b), 1.0 + margin_max, window=window)
-    widx = _window_index(t.size, window)
     # candidate windows per pair (same broad phase, inflated by that pair's margin)
-    lo = q[:, widx, :].min(axis=2)
-    hi = q[:, widx, :].max(axis=2)
+    lo, hi = window_boxes(q, window)
     for k in np.flatnonzero(np.isfinite(close.distance[0])):
         i, j = int(a[k]), int(b[k])
         A = acc[i] + acc[j]
@@ -373,28 +374,37 @@ def _prove_intervals(
 
 
 def minimum_distance(
-    trajectories: Sequence[Trajectory], t_end: float, *, dt: float, refine: int = 4
+    trajectories: Sequence[Trajectory], t_end: float, *, dt: float, refine: int = 4, window: int = DEFAULT_WINDOW
 ) -> tuple[float, float, tuple[int, int]]:
     """Smallest Euclidean centre distance over [0, t_end]: ``(value m, t s, (i, j))``.
 
-    Sampled every ``<= dt`` then refined ``refine`` times by dense resampling around the
-    closest sample of each of the closest pairs (accurate to far below a millimetre).
+    Sampled every ``<= dt``; the broad phase (with a reach that grows until some pair is
+    found) picks the closest pairs by their chord distance, then each of the closest ones
+    is refined ``refine`` times by dense resampling around its closest interval
+    (accurate to far below a millimetre).
     """
     n = len(trajectories)
     if n < 2:
         return float("inf"), 0.0, (0, 0)
     steps = max(int(np.ceil(t_end / dt)), 1)
     t = np.linspace(0.0, t_end, steps + 1)
-    p = _stack(trajectories, t)
+    q = _stack(trajectories, t)[None]  # (1, N, S, 3) m
     a, b = all_pairs(n)
-    d = np.linalg.norm(p[a] - p[b], axis=-1)  # (pairs, S)
-    per_pair = d.min(axis=1)
+    extent = float(np.ptp(q.reshape(-1, 3), axis=0).max()) + 1.0
+    reach = 4.0
+    while True:
+        close = closest_approach(q, (a, b), reach, window=window)
+        if np.isfinite(close.distance).any() or reach > extent:
+            break
+        reach *= 4.0
+    dist, where = close.distance[0], close.interval[0]
     best = (np.inf, 0.0, (0, 0))
-    for k in np.argsort(per_pair, kind="stable")[: min(8, a.size)]:
+    h = t[1] - t[0]
+    for k in np.argsort(dist, kind="stable")[: min(8, a.size)]:
+        if not np.isfinite(dist[k]):
+            break
         i, j = int(a[k]), int(b[k])
-        m = int(np.argmin(d[k]))
-        tc, half = t[m], t[1] - t[0]
-        val = float(d[k, m])
+        tc, half, val = t[where[k]] + 0.5 * h, h, np.inf
         for _ in range(refine):
             tt = np.linspace(max(tc - half, 0.0), min(tc + half, t_end), 65)
             dd = np.linalg.norm(trajectories[i].state(tt)[0] - trajectories[j].state(tt)[0], axis=1)

@@ -32,6 +32,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -104,6 +105,10 @@ class FlyOptions:
     command_attempts: int = 3
     abort_attempts: int = 5
     yaw: str = "hold"
+    follow_vehicle_clock: bool = False
+    """Let the mission clock follow the vehicles' clock when it falls behind (the simulated
+    fleet, whose one clock pauses when its process is starved; real vehicles keep real
+    time and each its own clock, so False for them)."""
     min_wall_timeout: float = 0.5
     """wall s: floor of every vehicle-time timeout, so that a stalled simulator at a high
     speedup is not mistaken for link loss."""
@@ -214,30 +219,34 @@ class TickScheduler:
 class VehicleClockMap:
     """Maps a vehicle's boot clock (``time_boot_ms``) to the GCS monotonic clock.
 
-    A telemetry sample was taken at ``boot_s`` on the vehicle and received at ``rx``
-    (monotonic s); the receive time adds the link and GCS delays, which vary. The map
-    keeps ``offset = min(rx - boot_s / speedup)``, the least-delayed sample's offset,
-    allowed to creep up by ``drift`` (s per s, crystal tolerance) so that a vehicle
-    clock running slightly slow is followed. ``sample_time(boot_s) = boot_s / speedup +
-    offset`` is then the sample's time on the GCS clock without the GCS-side jitter.
-    A vehicle reboot (boot time going backwards) resets the map.
+    A telemetry message stamped ``boot_s`` on the vehicle arrives at ``rx`` (monotonic s)
+    after a variable link and GCS delay. The map's ``offset`` is the smallest
+    ``rx - boot_s / speedup`` over the last ``window`` vehicle seconds (the least-delayed
+    message), so ``sample_time(boot_s) = boot_s / speedup + offset`` is the message's
+    time on the GCS clock without the receive jitter, and a vehicle clock that falls
+    behind (a stalled simulator, a drifting crystal) is followed within one window. A
+    vehicle reboot (boot time going backwards) resets the map.
     """
 
-    def __init__(self, speedup: float = 1.0, drift: float = 2e-4) -> None:
+    def __init__(self, speedup: float = 1.0, window: float = 0.5) -> None:
         self.speedup = float(speedup)
-        self.drift = float(drift)
+        self.window = float(window) / self.speedup
         self.offset: float | None = None
-        self._last_rx = 0.0
+        self._recent: deque[tuple[float, float]] = deque()
         self._last_boot = -math.inf
 
     def update(self, boot_s: float, rx: float) -> float:
-        """Add one sample; return its time on the GCS monotonic clock."""
+        """Add one message; return its time on the GCS monotonic clock."""
         cand = rx - boot_s / self.speedup
-        if self.offset is None or boot_s < self._last_boot:
-            self.offset = cand
-        else:
-            self.offset = min(self.offset + self.drift * max(0.0, rx - self._last_rx), cand)
-        self._last_rx, self._last_boot = rx, boot_s
+        if boot_s < self._last_boot:
+            self._recent.clear()
+        self._last_boot = boot_s
+        while self._recent and self._recent[0][0] < rx - self.window:
+            self._recent.popleft()
+        while self._recent and self._recent[-1][1] >= cand:  # monotonic deque: the front is the window's minimum
+            self._recent.pop()
+        self._recent.append((rx, cand))
+        self.offset = self._recent[0][1]
         return boot_s / self.speedup + self.offset
 
 
@@ -621,6 +630,9 @@ class Flight:
             self.tracking_limit = 1.0
         self.last_assessment: Assessment | None = None
         self._started_unix = time.time()
+        self._ref_offset: float | None = None
+        self.clock_lag = 0.0
+        """Vehicle seconds the mission clock was held back to follow the vehicles' clock."""
         self.started = False
         """True once the synchronised start's epoch is set (the flown figures need it)."""
         self._monitor_modes = False
@@ -795,9 +807,13 @@ class Flight:
         return geo.geodetic_to_local(lat, lon, alt, (o.lat, o.lon, o.alt), self.mission.frame)
 
     def _on_message(self, link: VehicleLink, msg: Any) -> None:
-        if msg.get_type() != "GLOBAL_POSITION_INT" or self.mission.origin is None:
-            return
+        mtype = msg.get_type()
         v = self.vehicles[link.name]
+        if mtype in ("ATTITUDE", "LOCAL_POSITION_NED", "SYSTEM_TIME"):
+            v.clockmap.update(msg.time_boot_ms * 1e-3, link.state.last_rx)
+            return
+        if mtype != "GLOBAL_POSITION_INT" or self.mission.origin is None:
+            return
         p = link.state.position
         pos = np.asarray(self._mission_pos(v, p.lat, p.lon, p.alt), float)
         ned_v = np.array([p.vn, p.ve, p.vd])
@@ -913,6 +929,7 @@ class Flight:
         while True:
             now = time.monotonic()
             if self.sched is not None:
+                self._follow_vehicle_clock()
                 due = self.sched.due(now)
                 if due is not None:
                     self._send_tick(*due)
@@ -928,6 +945,26 @@ class Flight:
             if deadline is not None and now >= deadline:
                 self._abort(f"timeout: {what} not done within {timeout:g} s")
             pump_until_tick(self.hub, self.sched)
+
+    def _follow_vehicle_clock(self) -> None:
+        """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
+        maps' offsets) has fallen behind, move the epoch later by as much, so that setpoints
+        continue from where the vehicles are instead of running ahead of them."""
+        if not self.opts.follow_vehicle_clock:
+            return
+        offs = [v.clockmap.offset for v in self.vehicles.values() if v.clockmap.offset is not None]
+        if not offs:
+            return
+        ref = float(np.median(offs))
+        if self._ref_offset is None or ref < self._ref_offset:
+            self._ref_offset = ref if self._ref_offset is None else self._ref_offset
+            return
+        lag = ref - self._ref_offset
+        if lag > 0.001:
+            self._flush_rows()  # rows written so far keep the mission times they had
+            self.clock.epoch += lag
+            self._ref_offset = ref
+            self.clock_lag += lag * self.opts.speedup
 
     def _monitor(self) -> None:
         now = time.monotonic()
@@ -1237,7 +1274,8 @@ class Flight:
             "arrival_spread": flown["arrival_spread"],
             "min_separation": flown["min_separation"],
             "setpoint_timing": {**timing_stats(all_d, np.concatenate([np.asarray(v.sent) for v in self.vehicles.values()]) if self.vehicles else np.zeros(0), period),
-                                "skipped_ticks": self.sched.skipped if self.sched else 0, "rate_hz": self.opts.rate, "speedup": self.opts.speedup},
+                                "skipped_ticks": self.sched.skipped if self.sched else 0, "rate_hz": self.opts.rate, "speedup": self.opts.speedup,
+                                "clock_held_back_s": self.clock_lag},
             "vehicles": vehicles,
             **self.extra,
         }
@@ -1364,6 +1402,7 @@ def fly_sim(
             ch.setdefault("autopilot", autopilots[s.name])
         changed.append(replace(s, **ch) if ch else s)
     vehicle_key = signing_key if sim_signing_key is True else (sim_signing_key or None)
+    opts = replace(opts, follow_vehicle_clock=True)
     log_dir = Path(log_dir)
     with SimFleet(changed, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
                   signing_key=vehicle_key, record_dir=log_dir / "sim") as fleet:

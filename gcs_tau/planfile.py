@@ -152,11 +152,16 @@ def integrity_problems(path_or_data: str | os.PathLike[str] | dict[str, Any]) ->
 
 
 def mission_problems(plan: Plan, mission: Mission) -> list[str]:
-    """Differences between a plan's embedded mission and ``mission`` (e.g. a YAML file): [] if equal."""
-    if sha256_of(mission_to_dict(plan.mission)) == sha256_of(mission_to_dict(mission)):
-        return []
+    """Differences between a plan's embedded mission and ``mission`` (e.g. a YAML file): [] if equal.
+
+    The ``planner`` block is not compared: it says how the plan was searched (the plan
+    records the strategy and seed actually used, command-line overrides included), not
+    what the fleet must do.
+    """
     a, b = mission_to_dict(plan.mission), mission_to_dict(mission)
-    fields = [k for k in a if a[k] != b.get(k)]
+    fields = [k for k in a if k != "planner" and a[k] != b.get(k)]
+    if not fields:
+        return []
     return [f"the mission differs from the one the plan was made for (fields: {', '.join(fields)})"]
 
 

@@ -34,7 +34,6 @@ interpolation margin (sound between samples for any plan within ``amax``, see
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -48,6 +47,7 @@ from gcs_tau.cost import CostWeights, PeakTable, RouteBatch, collision_penalty, 
 from gcs_tau.errors import InputError
 from gcs_tau.mission import STRATEGIES, Mission, law_of, with_planner
 from gcs_tau.planfile import STAGES, Plan
+from gcs_tau.planner_options import add_planner_arguments, planner_overrides
 from gcs_tau.pso import Evaluation, Normalisation, PSOSettings, minimize
 from gcs_tau.trajectory import Segment, Trajectory
 
@@ -77,7 +77,9 @@ class Tuning:
     ``k_low``: smallest k searched; ``k_high_open``: largest k for the open ranges of
     tau-G/tau-J (tau-H searches up to its closed bound 1); ``margin``: target
     interpolation margin in PAZ units (sets the planning time step); ``max_waypoints``:
-    the largest ``N_w`` of CR-IIW; ``seed_initial``: put one deterministic particle in
+    the largest ``N_w`` of CR-IIW; ``max_samples``: cap of the planning grid (longer
+    missions get a coarser grid and a proportionally larger margin: still sound);
+    ``seed_initial``: put one deterministic particle in
     every swarm (straight lines for the global stage, the current trajectory for the
     CR stages) so no stage returns worse than its starting point; ``pso``: the constants
     of Eq. 17 and the termination patience (its ``particles``/``iterations`` are replaced
@@ -91,7 +93,7 @@ class Tuning:
     max_waypoints: int = 3
     seed_initial: bool = True
     window: int = conflict.DEFAULT_WINDOW
-    max_samples: int = 4000
+    max_samples: int = 2000
     pso: PSOSettings = field(default_factory=PSOSettings)
 
 
@@ -712,35 +714,3 @@ def plan_mission(
     metrics.update(plan_metrics(plan, verdict))
     metrics["wall_time_s"] = {**wall, "total": float(sum(wall.values()))}
     return replace(plan, solved=status.feasible and verdict.ok, metrics=metrics)
-
-
-def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--strategy --seed --particles --iterations`` (defaults: the mission's)."""
-    g = parser.add_argument_group("planner (override the mission's planner settings)")
-    g.add_argument("--strategy", choices=STRATEGIES, default=None, help="tau-h (default), tau-g, tau-j or oaat")
-    g.add_argument("--seed", type=_nonneg_int, default=None, metavar="N", help="random seed (same seed = same plan)")
-    g.add_argument("--particles", type=_int_at_least(2), default=None, metavar="P", help="PSO swarm size")
-    g.add_argument("--iterations", type=_int_at_least(1), default=None, metavar="I", help="PSO IterMax per stage")
-
-
-def planner_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of :func:`plan_mission` given on the command line."""
-    return {k: getattr(args, k, None) for k in ("strategy", "seed", "particles", "iterations")}
-
-
-def _nonneg_int(text: str) -> int:
-    return _int_at_least(0)(text)
-
-
-def _int_at_least(low: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
-        return value
-
-    parse.__name__ = f"integer>={low}"
-    return parse

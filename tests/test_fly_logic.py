@@ -160,11 +160,15 @@ def test_timing_stats():
     assert st["jitter_max_ms"] == pytest.approx(4.0) and st["jitter_p50_ms"] == pytest.approx(0.0, abs=1e-9)
 
 
-def test_vehicle_clock_map_removes_receive_jitter():
-    m = VehicleClockMap(speedup=2.0)
+def test_vehicle_clock_map_removes_receive_jitter_and_follows_a_stall():
+    m = VehicleClockMap(speedup=2.0, window=2.0)  # window: 2 vehicle s = 1 wall s
     rng = np.random.default_rng(1)
-    out = [m.update(b, 50.0 + b / 2.0 + 0.001 + d) for b, d in zip(np.arange(0, 20, 0.1), rng.exponential(0.004, 200))]
-    assert abs(out[-1] - (50.0 + 19.9 / 2.0 + 0.001)) < 0.002
+    boot = np.arange(0, 20, 0.05)
+    out = [m.update(b, 50.0 + b / 2.0 + 0.001 + d) for b, d in zip(boot, rng.exponential(0.004, len(boot)))]
+    assert abs(out[-1] - (50.0 + boot[-1] / 2.0 + 0.001)) < 0.002
+    # the vehicle's clock stops for 0.1 s of wall time (a starved simulator) and goes on from there
+    later = [m.update(b, 50.1 + b / 2.0 + 0.001) for b in np.arange(20, 24, 0.05)]
+    assert later[-1] == pytest.approx(50.1 + 23.95 / 2.0 + 0.001, abs=1e-9)
     # a reboot (boot time going back) resets the map
     assert m.update(0.0, 200.0) == pytest.approx(200.0)
 

@@ -80,6 +80,9 @@ def test_mission_problems_compares_with_a_mission_file(plan):
     other = replace(plan.mission, arrival_time=41.0)
     (msg,) = mission_problems(plan, other)
     assert "arrival_time" in msg
+    # planner settings (e.g. a --seed override) say how the plan was searched, not what to fly
+    reseeded = replace(plan.mission, planner=replace(plan.mission.planner, seed=99, strategy="oaat"))
+    assert mission_problems(plan, reseeded) == []
 
 
 @pytest.mark.parametrize(

@@ -210,3 +210,20 @@ def test_cli_planner_arguments():
     assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
     with pytest.raises(SystemExit):
         p.parse_args(["--particles", "1"])
+
+
+def test_single_vehicle_and_a_hovering_obstacle_in_ned():
+    solo = mission(20.0, [{"id": "solo", "start": [0, 0, 0], "goal": [10, 5, -3]}], frame="ned")
+    plan = plan_mission(solo)
+    assert plan.solved and plan.metrics["min_separation"]["value"] is None
+    # a vehicle that stays put (start == goal) is an obstacle the other must fly around (on ties
+    # the CR stages replan the first vehicle in mission order: m)
+    hover = mission(
+        20.0,
+        [{"id": "m", "start": [0, 0, 0], "goal": [20, 0, 0]}, {"id": "h", "start": [10, 0, 0], "goal": [10, 0, 0]}],
+        paz={"diameter": 3.0, "height": 2.0},
+    )
+    plan = plan_mission(hover)
+    assert plan.solved and plan.stage == "cr-iiw" and plan.metrics["vehicle_stage"]["m"] == "cr-iiw"
+    assert plan.trajectories["h"].length() == 0.0
+    check_plan(plan)

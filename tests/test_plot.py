@@ -145,3 +145,24 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
     assert "flown minimum separation" in page and "VFR_HUD.throttle" in page
     assert cli.main(["plot", str(flight_log)]) == 0
     assert (flight_log / "flight.png").stat().st_size > 50_000
+
+
+def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:
+    from gcs_tau.planfile import Plan
+    from gcs_tau.trajectory import Trajectory
+
+    mission = mission_from_dict({**MISSION, "vehicles": MISSION["vehicles"][:2]}, "<test>")
+    a, b = mission.vehicles
+    # a: start -> inserted waypoint -> via -> goal, delayed by 1 s; b: start -> via -> goal
+    ta = Trajectory.from_points("tau-h", [a.start, (2.0, 1.0, 6.0), a.via[0], a.goal], [1.0, 3.0, 6.0, 10.0],
+                                [[0.6, 0.7, 0.8]] * 3)
+    tb = Trajectory.from_points("tau-h", [b.start, b.via[0], b.goal], [0.0, 5.0, 10.0], [[0.6, 0.7, 0.8]] * 2)
+    plan = Plan(mission, "tau-h", 3, True, "cr-iiw", {"a": ta, "b": tb})
+    fig, series = plot.plan_figure(plan)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "inserted waypoint" in labels and "via point" in labels
+    # a holds at its start until its delayed start
+    before = series.t < 1.0
+    assert np.allclose(series.p[0, before], a.start)
+    assert "cr-iiw" in fig.get_suptitle()
+    assert plot.plot_plan(plan, tmp_path / "iiw.svg").stat().st_size > 50_000

@@ -33,7 +33,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -561,6 +561,8 @@ class _Vehicle:
     latest: Sample | None = None
     clockmap: VehicleClockMap = field(default_factory=VehicleClockMap)
     track_rows: list[tuple[Any, ...]] = field(default_factory=list)
+    track_t: list[float] = field(default_factory=list)
+    """mission time of each written track row (fixed when written: the epoch may move later)"""
     track_written: int = 0
     sp_rows: list[tuple[Any, ...]] = field(default_factory=list)
     sp_written: int = 0
@@ -835,7 +837,9 @@ class Flight:
         rate = self.opts.rate
         for v in self.vehicles.values():
             for row in v.track_rows[v.track_written:]:
-                self.log.track(v.id, (self.clock.mission_time(row[0]),) + row[1:])
+                t = self.clock.mission_time(row[0])
+                v.track_t.append(t)
+                self.log.track(v.id, (t,) + row[1:])
             v.track_written = len(v.track_rows)
             for row in v.sp_rows[v.sp_written:]:
                 deadline, sent = row[0], row[1]
@@ -855,14 +859,7 @@ class Flight:
             st = v.link.state
             if st.origin is not None:
                 v.vframe = sp.VehicleFrame.build(self.mission.frame, (o.lat, o.lon, o.alt), (st.origin.lat, st.origin.lon, st.origin.alt))
-            pos = None
-            if st.position is not None:
-                pos = np.asarray(self._mission_pos(v, st.position.lat, st.position.lon, st.position.alt), float)
-            now = time.monotonic()
-            self.checks += preflight_checks(
-                v.id, st, start=v.start, frame=self.mission.frame, position=pos,
-                rx_age=v.link.rx_age(now) * self.opts.speedup, opts=self.opts, forced_autopilot=v.entry.autopilot,
-            )
+        self.checks = self._run_checks()
         failed = [c for c in self.checks if not c.ok]
         for c in self.checks:
             self.event("check", c.vehicle, check=c.check, ok=c.ok, detail=c.detail)
@@ -879,6 +876,22 @@ class Flight:
             if not self.confirm(text):
                 raise _Refused("not confirmed by the operator")
             self.event("confirmed")
+            # the operator took time: read what arrived meanwhile and check again
+            self.hub.wait_until(lambda: False, self.wall(1.0))
+            again = [c for c in self._run_checks() if not c.ok]
+            if again:
+                raise _Refused("pre-flight checks failed after the confirmation, nothing armed: " + "; ".join(f"{c.vehicle}: {c.check}: {c.detail}" for c in again))
+
+    def _run_checks(self) -> list[CheckResult]:
+        out: list[CheckResult] = []
+        for v in self.vehicles.values():
+            st = v.link.state
+            pos = None
+            if st.position is not None:
+                pos = np.asarray(self._mission_pos(v, st.position.lat, st.position.lon, st.position.alt), float)
+            out += preflight_checks(v.id, st, start=v.start, frame=self.mission.frame, position=pos,
+                                    rx_age=v.link.rx_age() * self.opts.speedup, opts=self.opts, forced_autopilot=v.entry.autopilot)
+        return out
 
     def _checks_table(self) -> str:
         names = []
@@ -1039,7 +1052,6 @@ class Flight:
         self.event("armed", say="every vehicle armed")
         # take off vertically to the start altitude
         self.phase = "climb"
-        o = self.mission.origin
         takeoffs = []
         for v in self.vehicles.values():
             _, _, alt = v.vframe.to_global(v.start[None, :])
@@ -1220,9 +1232,9 @@ class Flight:
     def _summary(self) -> dict[str, Any]:
         tracks: dict[str, Track] = {}
         for v in self.vehicles.values():
-            rows = v.track_rows
+            rows = v.track_rows[: len(v.track_t)]
             if rows and self.started:
-                t = np.array([self.clock.mission_time(r[0]) for r in rows])
+                t = np.array(v.track_t)
                 pos = np.array([r[1:4] for r in rows], float)
                 vel = np.array([r[4:7] for r in rows], float)
             else:

@@ -661,25 +661,26 @@ def flight_figure(data: FlightData) -> Figure:
     else:
         axe.legend(fontsize=7, ncol=4, loc="upper right")
 
-    usable = {v: tr for v, tr in data.tracks.items() if len(tr.t) >= 2}
-    if len(usable) >= 2:
-        lo = max(0.0, max(float(tr.t[0]) for tr in usable.values()))
-        hi = min(float(tr.t[-1]) for tr in usable.values())
-        if hi > lo:
-            grid = np.linspace(lo, hi, int(min(MAX_SAMPLES, max(201, (hi - lo) / 0.05))))
-            pos = np.stack([interp_positions(tr.t, tr.pos, grid) for tr in usable.values()])
-            sep = pairwise_distances(pos).min(axis=(0, 1))
-            ps_ = [planned[i] for i in usable]
-            psep = pairwise_distances(np.stack(ps_)).min(axis=(0, 1))
-            axs.plot(t_plan, psep, "--", color="0.4", lw=1.2, label="planned")
-            axs.plot(grid, sep, color="tab:blue", lw=1.5, label="flown")
-            k = int(np.argmin(sep))
-            axs.plot([grid[k]], [sep[k]], "o", color="tab:blue")
-            axs.annotate(f"{sep[k]:.2f} m at {grid[k]:.1f} s", (grid[k], sep[k]), xytext=(6, 8),
-                         textcoords="offset points", fontsize=8)
-            axs.set_ylim(0.0, max(float(np.max(sep)), m.paz.diameter) * 1.1)
+    psep = pairwise_distances(np.stack([planned[i] for i in ids])).min(axis=(0, 1)) if len(ids) > 1 else None
+    if psep is not None:
+        axs.plot(t_plan, psep, "--", color="0.4", lw=1.2, label="planned")
+    # flown: tracks that cover some of the mission, on the window they all cover
+    usable = {v: tr for v, tr in data.tracks.items() if np.count_nonzero(tr.t >= 0.0) >= 2}
+    lo = max([0.0] + [float(tr.t[0]) for tr in usable.values()])
+    hi = min([float(tr.t[-1]) for tr in usable.values()] or [0.0])
+    if len(usable) >= 2 and hi > lo:
+        grid = np.linspace(lo, hi, int(min(MAX_SAMPLES, max(201, (hi - lo) / 0.05))))
+        pos = np.stack([interp_positions(tr.t, tr.pos, grid) for tr in usable.values()])
+        sep = pairwise_distances(pos).min(axis=(0, 1))
+        axs.plot(grid, sep, color="tab:blue", lw=1.5, label=f"flown ({len(usable)} of {len(ids)} vehicles)"
+                 if len(usable) < len(ids) else "flown")
+        k = int(np.argmin(sep))
+        axs.plot([grid[k]], [sep[k]], "o", color="tab:blue")
+        axs.annotate(f"{sep[k]:.2f} m at {grid[k]:.1f} s", (grid[k], sep[k]), xytext=(6, 8),
+                     textcoords="offset points", fontsize=8)
+        axs.set_ylim(0.0, max(float(np.max(sep)), m.paz.diameter) * 1.1)
     else:
-        _no_data(axs, "fewer than two tracks")
+        _no_data(axs, "no two tracks cover the mission together")
     _paz_lines(axs, m)
     axs.set_title("fleet minimum separation")
     axs.set_xlabel("mission time (s)")

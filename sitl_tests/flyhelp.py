@@ -9,7 +9,8 @@ Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
   (``uav1=udpin:0.0.0.0:14550,uav2=udpin:0.0.0.0:14560,...``, one per vehicle of
   ``missions/paper-5uav.yaml``, each spawned on the ground below its plan start: see
   ``gcs-tau replay PLAN --dry-run`` for the starts). Without it those cases are skipped
-  with that reason; fault-injection cases only run on the simulated fleet.
+  with that reason; fault-injection cases only run on the simulated fleet, and the signed
+  flight needs ``GCS_TAU_SITL_SIGNING_KEY`` (the passphrase the SITL vehicles sign with).
 """
 
 from __future__ import annotations

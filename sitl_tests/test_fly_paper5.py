@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from flyhelp import PAPER5, assert_log_complete, event_names, fly_cli, mavlogdump, summary, target_args, true_positions
+from gcs_tau.flightlog import compute_summary, read_track
 from gcs_tau.mission import load_mission
+from gcs_tau.planfile import load_plan
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])
@@ -25,6 +27,14 @@ def test_paper_5uav_mission_end_to_end(target, tmp_path):
     assert s["arrival_spread"] < 0.5
     assert s["min_separation"]["value"] >= mission.safe_distance
     assert_log_complete(log, ids)
+    # the summary is what the log's own tracks give (gcs-tau report recomputes it the same way)
+    plan = load_plan(log / "plan.json")
+    tracks = {v: read_track(log / "track" / f"{v}.csv") for v in ids}
+    again = compute_summary(tracks, {v: (lambda t, tr=plan.trajectories[v]: tr.state(np.asarray(t))[0]) for v in ids},
+                            {v: np.asarray(plan.trajectories[v].goal) for v in ids}, mission.arrival_time, mission.arrival_time)
+    for v in ids:
+        for key in ("max_tracking_error", "position_error_at_arrival", "arrival_time_error"):
+            assert again["vehicles"][v][key] == pytest.approx(s["vehicles"][v][key], abs=1e-4), (v, key)
     names = event_names(log)
     for e in ("connected", "checks passed", "armed", "takeoff", "all holding", "epoch", "mission start", "mission complete", "end"):
         assert e in names, e

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from flyhelp import FLY_SPEEDUP, PAPER5, assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, target_args, fly_cli
@@ -13,9 +15,15 @@ from gcs_tau.mav import mavutil
 @pytest.mark.parametrize("target", ["sim", "sitl"])
 def test_signed_flight_works(target, tmp_path):
     log = tmp_path / "log"
+    args = target_args(target)
+    passphrase = "correct horse battery staple"
+    if target == "sitl":
+        passphrase = os.environ.get("GCS_TAU_SITL_SIGNING_KEY", "")
+        if not passphrase:
+            pytest.skip("GCS_TAU_SITL_SIGNING_KEY is not set: the passphrase the SITL vehicles sign with")
     key = tmp_path / "key.txt"
-    key.write_text("correct horse battery staple\n")
-    assert fly_cli("fly", str(PAPER5), *target_args(target), "--signing-key-file", str(key), "--yes", "--log", str(log)) == 0
+    key.write_text(passphrase + "\n")
+    assert fly_cli("fly", str(PAPER5), *args, "--signing-key-file", str(key), "--yes", "--log", str(log)) == 0
     s = summary(log)
     assert s["status"] == "completed" and s["signing"] is True
     for vid, v in s["vehicles"].items():
@@ -24,7 +32,7 @@ def test_signed_flight_works(target, tmp_path):
     assert_log_complete(log, list(s["vehicles"]))
     # every packet in both directions of the tlog carries a valid signature with this key
     tl = mavutil.mavlink_connection(str(log / "uav1.tlog"))
-    tl.setup_signing(signing_key_bytes("correct horse battery staple"), sign_outgoing=False, initial_timestamp=0)
+    tl.setup_signing(signing_key_bytes(passphrase), sign_outgoing=False, initial_timestamp=0)
     n = signed = 0
     while (m := tl.recv_match()) is not None and n < 3000:
         if m.get_type() != "BAD_DATA":

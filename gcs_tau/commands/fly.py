@@ -125,6 +125,16 @@ def confirm_on_terminal(yes: bool):
     return ask
 
 
+def check_vehicle_choice(args: argparse.Namespace) -> None:
+    """Exactly one of --connect, --fleet, --sim (``InputError`` otherwise)."""
+    from gcs_tau.errors import InputError
+
+    chosen = [name for name, given in (("--connect", bool(args.connect)), ("--fleet", bool(args.fleet)), ("--sim", args.sim)) if given]
+    if len(chosen) != 1:
+        raise InputError("which vehicles? give exactly one of --connect ID=URL ..., --fleet FLEET.yaml or --sim" +
+                         (f" (got {', '.join(chosen)})" if chosen else ""))
+
+
 def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
@@ -135,10 +145,7 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
     from gcs_tau.fly import fly, fly_sim
     from gcs_tau.link import signing_key_bytes
 
-    chosen = [name for name, given in (("--connect", bool(args.connect)), ("--fleet", bool(args.fleet)), ("--sim", args.sim)) if given]
-    if len(chosen) != 1:
-        raise InputError("which vehicles? give exactly one of --connect ID=URL ..., --fleet FLEET.yaml or --sim" +
-                         (f" (got {', '.join(chosen)})" if chosen else ""))
+    check_vehicle_choice(args)
     opts = flight_options(args, option_defaults)
     ids = list(plan.trajectories)
     autopilots = parse_autopilot_args(args.autopilot, ids)
@@ -181,6 +188,9 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.fly import FlightRefused
 
+    check_vehicle_choice(args)  # bad options fail before any planning
+    flight_options(args)
+    signing_key(args)
     try:
         plan, text, verdict = load_flyable(args.input, args)
     except FlightRefused as err:

@@ -44,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
     except FlightRefused as err:
         print(f"gcs-tau replay: refused: {err}", file=sys.stderr)
         return 1
+    if not args.dry_run:
+        from gcs_tau.commands.fly import check_vehicle_choice
+
+        check_vehicle_choice(args)
     if args.dry_run:
         if args.speedup is not None and not args.sim:
             args.sim = True  # only to accept the option for the timeline

@@ -202,7 +202,7 @@ def test_signed_link_accepts_the_right_key():
         p.close()
 
 
-@pytest.mark.parametrize("vehicle_key,counter", [(signing_key_bytes("other"), "bad_signature"), (None, "unsigned")])
+@pytest.mark.parametrize("vehicle_key,counter", [(signing_key_bytes("other"), "bad_signature"), (None, "unsigned")], ids=["wrong-key", "unsigned"])
 def test_signed_link_rejects_wrong_or_missing_signatures(vehicle_key, counter):
     p = Peer(key=vehicle_key)
     try:

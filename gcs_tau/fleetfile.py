@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from gcs_tau.errors import InputError
 from gcs_tau.link import validate_connection
+from gcs_tau.mission import field_path
 
 
 @dataclass(frozen=True)
@@ -70,21 +71,11 @@ class _Fleet(BaseModel):
         return v
 
 
-def _path(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
 def format_validation_error(err: ValidationError, source: str) -> str:
     """One line per problem: ``source: field.path: message``."""
     lines = []
     for e in err.errors():
-        loc = _path(tuple(x for x in e["loc"] if x not in ("function-after", "function-before")))
+        loc = field_path(tuple(x for x in e["loc"] if x not in ("function-after", "function-before")))
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown key (expected one of: connect, autopilot, sysid, baud)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"

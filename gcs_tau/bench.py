@@ -499,6 +499,10 @@ def _strategy_order(names: Iterable[str]) -> list[str]:
 # --------------------------------------------------------------------------- figures
 
 
+STRATEGY_COLORS: dict[str, str] = {"oaat": "tab:blue", "tau-g": "tab:orange", "tau-j": "tab:purple", "tau-h": "tab:green"}
+"""One colour per method in every figure."""
+
+
 def _fig10(agg: Aggregate) -> Any:
     from matplotlib.figure import Figure
 
@@ -511,7 +515,7 @@ def _fig10(agg: Aggregate) -> Any:
         ax = axes[i // cols][i % cols]
         for s in agg.strategies:
             if u in agg.mean_curve.get(s, {}):
-                ax.plot(agg.mean_curve[s][u], lw=1.5, label=ps.STRATEGY_LABELS.get(s, s))
+                ax.plot(agg.mean_curve[s][u], lw=1.5, label=ps.STRATEGY_LABELS.get(s, s), color=STRATEGY_COLORS.get(s))
         ax.axhline(0.1, color="k", ls=":", lw=1, label="90 % reduction")
         ax.set_title(f"N_UAV = {u}")
         ax.set_xlabel("iteration")
@@ -532,7 +536,7 @@ def _line(ax: Any, agg: Aggregate, table: dict[str, dict[int, float]], *, skip: 
         xs = [u for u in agg.uavs if u in table.get(s, {})]
         ys = [table[s][u] for u in xs]
         if xs:
-            ax.plot(xs, ys, "o-", lw=1.5, label=ps.STRATEGY_LABELS.get(s, s))
+            ax.plot(xs, ys, "o-", lw=1.5, label=ps.STRATEGY_LABELS.get(s, s), color=STRATEGY_COLORS.get(s))
     ax.set_xlabel("N_UAV")
     ax.set_xticks(agg.uavs)
     ax.grid(True, alpha=0.3)
@@ -669,9 +673,10 @@ def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -
           "Convergence experiment: the global PSO alone, exactly "
           f"{cfg.get('convergence_iterations')} iterations per case; '-' = never reached.", "",
           table1_markdown(agg), "",
-          "Penalty-free view of the same runs: mean first iteration whose best solution is collision-free "
-          "(runs that found one), and the % of runs that found one", "",
+          "Penalty-free view of the same runs: the mean first iteration whose best solution is "
+          "collision-free (over the runs that found one)", "",
           _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.first_free.get(s, {}).get(u), 1)), "",
+          "and the % of runs whose best solution was collision-free at the end", "",
           _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.free_share.get(s, {}).get(u), 0)), "",
           "![Fig. 10](fig10_convergence.png)", "",
           "## Fig. 11: mean time of 100 global iterations (s)", "",

@@ -122,10 +122,6 @@ def make_jobs(cfg: CampaignConfig) -> list[Job]:
 # --------------------------------------------------------------------------- one job
 
 
-class _GlobalDone(Exception):
-    """Raised from the progress callback once the global PSO has run its iterations."""
-
-
 def _base_record(job: Job, case: ps.Case | None) -> dict[str, Any]:
     return {
         "experiment": job.experiment, "strategy": job.strategy, "n_uav": job.n_uav, "case": job.case,
@@ -156,8 +152,6 @@ def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
     last = {"conflicts": -1, "first_free": -1}
 
     def progress(stage: str, it: int, cost: float, conflicts: int) -> None:
-        if stage != "global":  # cannot happen (the callback stops the run first); be safe
-            raise _GlobalDone
         now = time.perf_counter()
         if it == 0:
             marks["t0"] = now
@@ -165,16 +159,11 @@ def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
         last["conflicts"] = int(conflicts)
         if conflicts == 0 and last["first_free"] < 0:
             last["first_free"] = it
-        if it >= job.iterations:
-            marks["t1"] = now
-            raise _GlobalDone
+        marks["t1"] = now
 
-    # patience > IterMax: the paper's "only the global PSO iterates 100 times"
-    try:
-        plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
-                     progress=progress, tuning=planner_tuning(job, patience=job.iterations + 1))
-    except _GlobalDone:
-        pass
+    # the global PSO alone, patience > IterMax: the paper's "only the global PSO iterates 100 times"
+    plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
+                 progress=progress, tuning=planner_tuning(job, patience=job.iterations + 1), stages=("global",))
     rec["global_iterations"] = len(history) - 1
     rec["final_cost"] = history[-1] if history else ""
     rec["conflicts_at_end"] = last["conflicts"]

@@ -35,7 +35,7 @@ interpolation margin (sound between samples for any plan within ``amax``, see
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -647,11 +647,14 @@ def plan_mission(
     iterations: int | None = None,
     progress: ProgressCallback | None = None,
     tuning: Tuning | None = None,
+    stages: Sequence[str] = STAGES,
 ) -> Plan:
     """Plan collision-free, time-synchronised trajectories for ``mission``.
 
     ``None`` arguments take the mission's ``planner`` settings. ``progress(stage,
     iteration, best_cost, conflicts_left)`` is called after every PSO iteration.
+    ``stages``: the stages allowed to run, in order, always starting with ``global``
+    (default all three; ``("global",)`` is the paper's global-only experiment).
     Raises ``InputError`` if a pre-check fails (arrival time too short). The plan's
     ``solved`` is the verifier's verdict; ``metrics`` hold per-stage iterations and
     wall times, the global cost history and the verification figures.
@@ -663,6 +666,11 @@ def plan_mission(
     mission = with_planner(mission, strategy=strategy, seed=seed, particles=particles, iterations=iterations)
     if mission.planner.particles < 2 or mission.planner.iterations < 1 or mission.planner.seed < 0:
         raise InputError("planner: particles must be >= 2, iterations >= 1 and seed >= 0")
+    stages = tuple(stages)
+    if not stages or stages[0] != "global" or any(x not in STAGES for x in stages) or list(stages) != sorted(
+        stages, key=STAGES.index
+    ):
+        raise ValueError(f"stages must be 'global' followed by a subset of {STAGES[1:]} in order, got {stages}")
     tuning = tuning or Tuning()
     strat = mission.planner.strategy
     precheck_timing(mission, strat, tuning)
@@ -675,14 +683,14 @@ def plan_mission(
     iterations_used["global"] = info["iterations"]
     stage = "global"
     status = _status(ctx, routes)
-    if not status.feasible and strat != "oaat":
+    if not status.feasible and strat != "oaat" and "cr-dst" in stages:
         t0 = time.perf_counter()
         routes, it = _cr_dst(ctx, routes)
         wall["cr-dst"] = time.perf_counter() - t0
         iterations_used["cr-dst"] = it
         stage = "cr-dst"
         status = _status(ctx, routes)
-    if not status.feasible:
+    if not status.feasible and "cr-iiw" in stages:
         t0 = time.perf_counter()
         routes, it = _cr_iiw(ctx, routes)
         wall["cr-iiw"] = time.perf_counter() - t0

@@ -111,6 +111,17 @@ def test_global_fails_and_cr_dst_solves_with_a_delayed_start():
     check_plan(plan)
 
 
+def test_global_stage_alone_reports_the_unsolved_plan():
+    """The paper's global-only experiment: no CR stage runs, the plan says it is unsolved."""
+    m = needs_delay()
+    plan = plan_mission(m, stages=("global",))
+    assert not plan.solved and plan.stage == "global"
+    assert set(plan.metrics["iterations"]) == {"global"}
+    assert len(plan.metrics["global_cost_history"]) == m.planner.iterations + 1
+    with pytest.raises(ValueError, match="stages"):
+        plan_mission(m, stages=("cr-dst",))
+
+
 def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint():
     m = needs_waypoint()
     plan = plan_mission(m)

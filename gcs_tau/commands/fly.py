@@ -53,12 +53,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", metavar="MISSION.yaml|PLAN.json", help="a mission (planned first) or a plan file")
-    try:
-        from gcs_tau.planner import add_planner_arguments
-    except ImportError:  # pragma: no cover - the planner is part of the package
-        pass
-    else:
-        add_planner_arguments(p)
+    from gcs_tau.planner_options import add_planner_arguments
+
+    add_planner_arguments(p)
     add_connection_arguments(p)
 
 

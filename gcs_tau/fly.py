@@ -1357,7 +1357,7 @@ def prepare_plan(path: str | Path, args: Any = None, *, allow_mission: bool = Tr
             raise InputError(f"{p}: cannot read: {err.strerror or err}") from None
         edited = plan_edits(p)
         if edited:
-            raise FlightRefused(f"{p}: {edited}")
+            raise FlightRefused(edited)
         plan = planfile.load_plan(p)
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
@@ -1370,13 +1370,12 @@ def prepare_plan(path: str | Path, args: Any = None, *, allow_mission: bool = Tr
 
 
 def plan_edits(path: Path) -> str | None:
-    """Why the plan file at ``path`` was edited after planning (its hashes), or None."""
+    """Why the plan file at ``path`` was edited after planning (its hashes), or None.
+
+    Each reason names the file."""
     from gcs_tau import planfile
 
-    check = getattr(planfile, "integrity_problems", None)
-    if check is None:
-        return None
-    problems = check(path)
+    problems = planfile.integrity_problems(path)
     return "; ".join(problems) if problems else None
 
 

@@ -7,11 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from flyhelp import PAPER5, assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, true_positions, FLY_SPEEDUP
+from flyhelp import assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, true_positions, FLY_SPEEDUP
 from gcs_tau import geo
 from gcs_tau.fly import FlyOptions, fly_sim, prepare_plan
 from gcs_tau.flightlog import read_csv_columns
-from gcs_tau.mission import load_mission
 from gcs_tau.modes import HOLD_MODE, LAND_MODE
 
 

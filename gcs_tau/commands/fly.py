@@ -136,7 +136,6 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
-    from gcs_tau.errors import InputError
     from gcs_tau.fleetfile import load_fleet, match_fleet, parse_autopilot_args, parse_connect_args
     from gcs_tau.flightlog import default_log_dir
     from gcs_tau.fly import fly, fly_sim

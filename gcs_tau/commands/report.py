@@ -7,7 +7,6 @@ killed), the figures are recomputed from the tracks and the plan in the folder.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -100,11 +99,8 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(s, indent=2) if args.json else format_summary(s))
     if args.plot is not None:
         out = Path(args.plot) if args.plot else logdir / "flight.png"
-        try:
-            from gcs_tau.plot import plot_flight
-        except ImportError:
-            print("gcs-tau report: --plot is not available yet: gcs_tau.plot has no plot_flight in this version", file=sys.stderr)
-            return 1
+        from gcs_tau.plot import plot_flight
+
         path = plot_flight(logdir, out)
         print(f"plot: {path}")
     return 0

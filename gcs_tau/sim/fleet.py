@@ -50,17 +50,15 @@ def spawns_for_plan(plan: Any, autopilot: str | Mapping[str, str] = "ardupilot")
     vehicle's home and EKF origin are its own spawn point, as on a real vehicle.
     """
     mission = plan.mission
-    origin = getattr(mission, "origin", None)
-    if origin is None:
+    if mission.origin is None:
         raise InputError("mission.origin is required to spawn simulated vehicles (lat, lon, alt)")
-    if hasattr(origin, "lat"):
-        origin = (origin.lat, origin.lon, origin.alt)
-    frame = str(getattr(mission, "frame", "enu")).lower()
+    origin = (mission.origin.lat, mission.origin.lon, mission.origin.alt)
+    frame = mission.frame
     spawns = []
     for k, (vid, traj) in enumerate(plan.trajectories.items()):
         start = [float(x) for x in traj.start]
         ground = [start[0], start[1], 0.0]
-        lat, lon, alt = geo.local_to_geodetic(ground, tuple(float(x) for x in origin), frame)  # type: ignore[arg-type]
+        lat, lon, alt = geo.local_to_geodetic(ground, origin, frame)
         ap = autopilot if isinstance(autopilot, str) else autopilot.get(vid, "ardupilot")
         if ap not in ("ardupilot", "px4"):
             raise InputError(f"autopilot for {vid}: expected ardupilot or px4, got {ap!r}")

@@ -172,13 +172,14 @@ def coupled_gap(law: str, s: ArrayLike, k: ArrayLike, *, check: bool = True) -> 
                 ddg = np.where(end, (n * p2_end) * ((n - 1.0) * (du * du) + u * ddu), ddg)
         shape = np.broadcast_shapes(g.shape, dg.shape, ddg.shape)
         g, dg, ddg = (np.array(np.broadcast_to(x, shape)) if x.shape != shape else x for x in (g, dg, ddg))
-        # exact rest at s = 1 for admissible k (guards the 0 * inf cases)
-        if np.any(s_arr >= 1.0):
-            end = np.broadcast_to(s_arr >= 1.0, shape)
-            n_b = np.broadcast_to(n, shape)
-            g[end] = 0.0
-            dg[end & (n_b > 1.0)] = 0.0
-            ddg[end & K_RANGE[law].contains(1.0 / n_b)] = 0.0
+        # At s = 1 (u = 0) every admissible k already gives exact zeros (u' = u'' = 0 there and
+        # the u^(n-2) limit is taken above); only k outside the range (check=False) can meet
+        # 0 * inf, so only then are the ends forced to rest, where the limit exists.
+        end = s_arr >= 1.0
+        if not check and not np.all(K_RANGE[law].contains(k_arr)) and np.any(end):
+            np.copyto(g, 0.0, where=end)
+            np.copyto(dg, 0.0, where=end & (n > 1.0))
+            np.copyto(ddg, 0.0, where=end & K_RANGE[law].contains(k_arr))
     return g, dg, ddg
 
 

@@ -86,9 +86,11 @@ class Segment:
         s[t >= self.t1] = 1.0  # (t1 - t0) / T may round below 1
         g, dg, ddg = tau.coupled_gap(self.law, s[:, None], np.asarray(self.k)[None, :], check=False)
         d = self.delta[None, :]
-        p = np.asarray(self.goal)[None, :] - d * g
-        v = -d * dg / self.duration
-        a = -d * ddg / (self.duration * self.duration)
+        # in place: the arrays returned by coupled_gap are ours
+        p = np.multiply(g, -d, out=g)
+        p += np.asarray(self.goal)[None, :]
+        v = np.multiply(dg, -d / self.duration, out=dg)
+        a = np.multiply(ddg, -d / (self.duration * self.duration), out=ddg)
         before, after = t <= self.t0, s >= 1.0
         p[before] = self.start  # exactly the points, not goal - delta
         p[after] = self.goal

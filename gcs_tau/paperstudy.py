@@ -139,27 +139,29 @@ def slot_offsets(n: int, spacing: float, rng: np.random.Generator) -> Array:
 
 
 @lru_cache(maxsize=8)
-def _k_grid_factors(law: str) -> tuple[Array, Array]:
+def _k_grid_table(law: str):  # -> gcs_tau.cost.PeakTable
     from gcs_tau import tau
+    from gcs_tau.cost import PeakTable
 
     hi = 1.0 if tau.K_RANGE[law].high_closed else tau.K_RANGE[law].high - 0.01
     k = np.linspace(0.05, hi, 40)
-    return tau.peak_factors(law, k)
+    return PeakTable(law, k, *tau.peak_factors(law, k))
 
 
 def fastest_leg_time(distance: Array, vmax: float, amax: float,
                      laws: Sequence[str] = ("tau-g", "tau-j", "tau-h")) -> Array:
     """Fastest straight-leg duration (s) for per-axis distances ``distance`` (..., 3) (m).
 
-    ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))`` with ``d`` the largest per-axis
-    distance, over a grid of 40 equal-k values in each law's range, worst over ``laws``.
+    The planner's :func:`~gcs_tau.planner.segment_min_time` on straight legs (equal k on
+    every axis: ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))``, ``d`` the largest per-axis
+    distance) over a grid of 40 exact peak factors in each law's range, worst over ``laws``.
     """
-    d = np.max(np.abs(np.asarray(distance, dtype=float)), axis=-1)[..., None]
+    from gcs_tau.planner import segment_min_time
+
+    d = np.asarray(distance, dtype=float)
     out = np.zeros(d.shape[:-1])
     for law in laws:
-        pv, pa = _k_grid_factors(law)
-        t = np.maximum(d * pv / vmax, np.sqrt(d * pa / amax)).min(axis=-1)
-        out = np.maximum(out, t)
+        out = np.maximum(out, segment_min_time(d, vmax, amax, _k_grid_table(law), straight=True))
     return out
 
 

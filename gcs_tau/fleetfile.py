@@ -27,7 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from gcs_tau.errors import InputError
 from gcs_tau.link import validate_connection
-from gcs_tau.mission import field_path
+from gcs_tau.mission import field_path, yaml_error
 
 
 @dataclass(frozen=True)
@@ -112,9 +112,7 @@ def load_fleet(path: str | Path) -> dict[str, FleetEntry]:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise InputError(f"{p}:{where} not valid YAML: {getattr(err, 'problem', err)}") from None
+        raise yaml_error(str(p), err) from None
     return parse_fleet(data, str(p))
 
 

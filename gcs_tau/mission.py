@@ -224,7 +224,8 @@ def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: b
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def _yaml_error(source: str, err: yaml.YAMLError) -> InputError:
+def yaml_error(source: str, err: yaml.YAMLError) -> InputError:
+    """``InputError`` for a YAML syntax error: ``source: YAML syntax error at line L, column C: ...``."""
     mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
     problem = getattr(err, "problem", None) or str(err)
     context = getattr(err, "context", None)
@@ -401,7 +402,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
     except yaml.YAMLError as err:
-        raise _yaml_error(source, err) from None
+        raise yaml_error(source, err) from None
     if data is None:
         raise InputError(f"{source}: the mission file is empty")
     return mission_from_dict(data, source, _root=root)

@@ -27,6 +27,7 @@ sends the abort action to every armed vehicle, retried until acknowledged.
 from __future__ import annotations
 
 import gc
+import json
 import math
 import signal
 import sys
@@ -1324,8 +1325,6 @@ def prepare_plan(path: str | Path, args: Any = None, *, allow_mission: bool = Tr
     Raises ``FlightRefused`` when the plan does not verify or its hashes show it or its
     mission was edited after planning; ``InputError`` for unreadable input.
     """
-    import tempfile
-
     from gcs_tau import planfile
     from gcs_tau.verify import verify_plan
 
@@ -1345,11 +1344,9 @@ def prepare_plan(path: str | Path, args: Any = None, *, allow_mission: bool = Tr
         plan = plan_mission(mission, **overrides)
         if not plan.solved:
             raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})")
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "plan.json"
-            planfile.save_plan(plan, out)
-            text = out.read_text(encoding="utf-8")
-            plan = planfile.load_plan(out)
+        # fly exactly what the plan file rebuilds (the text goes into the flight log)
+        text = planfile.plan_text(plan)
+        plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
         try:
             text = p.read_text(encoding="utf-8")

@@ -114,10 +114,14 @@ def plan_to_dict(plan: Plan, *, include_timings: bool = False) -> dict[str, Any]
     return doc
 
 
+def plan_text(plan: Plan, *, include_timings: bool = False) -> str:
+    """The plan file's exact text (JSON, 1 space indent per level, trailing newline)."""
+    return json.dumps(plan_to_dict(plan, include_timings=include_timings), indent=1, allow_nan=False) + "\n"
+
+
 def save_plan(plan: Plan, path: str | os.PathLike[str], *, include_timings: bool = False) -> None:
-    """Write the plan file atomically (JSON, 1 space indent per level, trailing newline)."""
-    text = json.dumps(plan_to_dict(plan, include_timings=include_timings), indent=1, allow_nan=False)
-    atomic_write_text(path, text + "\n")
+    """Write the plan file atomically (:func:`plan_text`)."""
+    atomic_write_text(path, plan_text(plan, include_timings=include_timings))
 
 
 def _read(path_or_data: str | os.PathLike[str] | dict[str, Any]) -> tuple[dict[str, Any], str]:

@@ -27,13 +27,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.fly import OPTION_KEYS, flight_options, run_flight
+    from gcs_tau.flightlog import SUMMARY, read_summary
     from gcs_tau.fly import FlightRefused, prepare_plan, timeline
 
     src = Path(args.plan)
     defaults = None
-    if src.is_dir() and (src / "summary.json").exists():
+    if src.is_dir() and (src / SUMMARY).exists():
         try:
-            recorded = json.loads((src / "summary.json").read_text(encoding="utf-8")).get("options", {})
+            recorded = read_summary(src).get("options", {})
         except (OSError, json.JSONDecodeError):
             recorded = {}
         defaults = {k: recorded.get(k) for k in OPTION_KEYS}

@@ -27,9 +27,16 @@ import time
 
 import numpy as np
 
-from gcs_tau import setpoints as sp
-from gcs_tau.fly import MissionClock, StreamTarget, TickScheduler, pump_until_tick, send_setpoints, timing_stats
-from gcs_tau.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
+from gcs_tau.flight import setpoints as sp
+from gcs_tau.flight.flight import (
+    MissionClock,
+    StreamTarget,
+    TickScheduler,
+    pump_until_tick,
+    send_setpoints,
+    timing_stats,
+)
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
 
 
 def hold_table(z: float) -> sp.VehicleSetpoints:

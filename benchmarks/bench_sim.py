@@ -17,7 +17,7 @@ import selectors
 import socket
 import time
 
-from gcs_tau.mav import mavlink
+from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.sim import SimFleet, default_spawns
 
 M = mavlink

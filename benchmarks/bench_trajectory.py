@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from gcs_tau import tau
-from gcs_tau.trajectory import Trajectory
+from gcs_tau.core import tau
+from gcs_tau.core.trajectory import Trajectory
 
 
 def best_of(fn, repeat: int = 7) -> float:

@@ -1,7 +1,7 @@
 """Shared pieces of the ``test_fly_*`` fleet tests (not a test module).
 
 Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
-(``gcs_tau.fly``) and asserts on the flight log. Two targets:
+(``gcs_tau.flight.flight``) and asserts on the flight log. Two targets:
 
 - ``sim``: the built-in simulated fleet, with ``--speedup`` ``FLY_SPEEDUP`` (environment
   ``GCS_TAU_FLY_SPEEDUP``, default 4) so that the suite stays fast;
@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs_tau import geo
-from gcs_tau.flightlog import read_csv_columns, read_events, read_summary
+from gcs_tau.core import geo
+from gcs_tau.flight.log import read_csv_columns, read_events, read_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER5 = ROOT / "missions" / "paper-5uav.yaml"

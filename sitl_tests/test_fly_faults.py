@@ -6,12 +6,22 @@ import math
 
 import numpy as np
 import pytest
+from flyhelp import (
+    FLY_SPEEDUP,
+    assert_log_complete,
+    event_names,
+    plan_copy,
+    sim_track,
+    skip_unless_sim,
+    summary,
+    true_positions,
+)
 
-from flyhelp import assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, true_positions, FLY_SPEEDUP
-from gcs_tau import geo
-from gcs_tau.fly import FlyOptions, fly_sim, prepare_plan
-from gcs_tau.flightlog import read_csv_columns
-from gcs_tau.modes import HOLD_MODE, LAND_MODE
+from gcs_tau.core import geo
+from gcs_tau.flight.flight import FlyOptions, fly_sim
+from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
+from gcs_tau.planning.flyable import prepare_plan
 
 
 def flown(tmp_path, abort="hold", **kw):

@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import pytest
+from flyhelp import (
+    PAPER5,
+    assert_log_complete,
+    event_names,
+    fly_cli,
+    sim_track,
+    summary,
+    target_args,
+)
 
-from flyhelp import PAPER5, assert_log_complete, event_names, fly_cli, sim_track, summary, target_args
-from gcs_tau.flightlog import read_track
+from gcs_tau.flight.log import read_track
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])

@@ -4,11 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from flyhelp import (
+    PAPER5,
+    assert_log_complete,
+    event_names,
+    fly_cli,
+    mavlogdump,
+    summary,
+    target_args,
+    true_positions,
+)
 
-from flyhelp import PAPER5, assert_log_complete, event_names, fly_cli, mavlogdump, summary, target_args, true_positions
-from gcs_tau.flightlog import compute_summary, read_track
-from gcs_tau.mission import load_mission
-from gcs_tau.planfile import load_plan
+from gcs_tau.core.mission import load_mission
+from gcs_tau.flight.log import compute_summary, read_track
+from gcs_tau.planning.planfile import load_plan
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])

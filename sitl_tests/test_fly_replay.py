@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
-
 from flyhelp import assert_log_complete, fly_cli, plan_copy, summary, target_args
-from gcs_tau.flightlog import read_csv_columns
+
+from gcs_tau.flight.log import read_csv_columns
 
 
 def commanded(log, vid):

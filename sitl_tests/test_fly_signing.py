@@ -5,11 +5,23 @@ from __future__ import annotations
 import os
 
 import pytest
+from flyhelp import (
+    FLY_SPEEDUP,
+    PAPER5,
+    assert_log_complete,
+    event_names,
+    fly_cli,
+    plan_copy,
+    sim_track,
+    skip_unless_sim,
+    summary,
+    target_args,
+)
 
-from flyhelp import FLY_SPEEDUP, PAPER5, assert_log_complete, event_names, plan_copy, sim_track, skip_unless_sim, summary, target_args, fly_cli
-from gcs_tau.fly import FlyOptions, fly_sim, prepare_plan
-from gcs_tau.link import signing_key_bytes
-from gcs_tau.mav import mavutil
+from gcs_tau.flight.flight import FlyOptions, fly_sim
+from gcs_tau.mavlink.dialect import mavutil
+from gcs_tau.mavlink.link import signing_key_bytes
+from gcs_tau.planning.flyable import prepare_plan
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])

@@ -13,7 +13,11 @@ import math
 import pytest
 from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw, VelocityNedYaw
+from mavsdk.asyncio.plugins.offboard import (
+    OffboardAsync,
+    PositionNedYaw,
+    VelocityNedYaw,
+)
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from gcs_tau.sim import VehicleSpawn

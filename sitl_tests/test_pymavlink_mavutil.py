@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from gcs_tau.mav import mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.sim import VehicleSpawn
 
 HOME = (47.397742, 8.545594, 488.0)

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_tau import bench, cli
-from gcs_tau import paperstudy as ps
-from gcs_tau.mission import paz_metric
-from gcs_tau.planner import precheck_timing
+from gcs_tau import cli
+from gcs_tau.core.mission import paz_metric
+from gcs_tau.planning.planner import precheck_timing
+from gcs_tau.study import campaign as bench
+from gcs_tau.study import scenario as ps
 
 TINY = bench.CampaignConfig(cases=1, uavs=(2, 3), strategies=("tau-h", "oaat"), iterations=6,
                             convergence_iterations=6, particles=6, seed=7)

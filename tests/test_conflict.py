@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_tau import conflict
-from gcs_tau.mission import Paz, paz_metric
-from gcs_tau.trajectory import Segment, Trajectory
+from gcs_tau.core.mission import Paz, paz_metric
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.planning import conflict
 
 
 def brute_chord(q):

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from gcs_tau.errors import InputError
-from gcs_tau.fleetfile import FleetEntry, load_fleet, match_fleet, parse_autopilot_args, parse_connect_args, parse_fleet
+from gcs_tau.core.errors import InputError
+from gcs_tau.flight.fleetfile import (
+    FleetEntry,
+    load_fleet,
+    match_fleet,
+    parse_autopilot_args,
+    parse_connect_args,
+    parse_fleet,
+)
 
 
 def test_short_and_long_forms(tmp_path):

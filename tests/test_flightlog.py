@@ -7,10 +7,18 @@ import json
 import numpy as np
 import pytest
 
-from gcs_tau.flightlog import (
-    FlightLog, Track, compute_summary, first_crossing, min_separation, read_events, read_summary, read_track, vehicle_figures,
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.flight.log import (
+    FlightLog,
+    Track,
+    compute_summary,
+    first_crossing,
+    min_separation,
+    read_events,
+    read_summary,
+    read_track,
+    vehicle_figures,
 )
-from gcs_tau.trajectory import Segment, Trajectory
 
 
 def line(start, goal, t0=0.0, duration=10.0):

@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
-from gcs_tau.errors import InputError
-from gcs_tau.fly import (
-    FlyOptions, MissionClock, Sample, TickScheduler, VehicleClockMap, assess, closest_pair, default_tracking_limit,
-    preflight_checks, timeline, timing_stats,
+from gcs_tau.core.errors import InputError
+from gcs_tau.flight.flight import (
+    FlyOptions,
+    MissionClock,
+    Sample,
+    TickScheduler,
+    VehicleClockMap,
+    assess,
+    closest_pair,
+    default_tracking_limit,
+    preflight_checks,
+    timeline,
+    timing_stats,
 )
-from gcs_tau.link import GeoPoint, Position, VehicleState
-from gcs_tau.mav import mavlink
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import GeoPoint, Position, VehicleState
 
 
 class FakeTime:
@@ -182,9 +190,9 @@ def test_options_are_validated():
 
 
 def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
-    from gcs_tau.mission import load_mission
-    from gcs_tau.planfile import Plan
-    from gcs_tau.trajectory import Trajectory
+    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.trajectory import Trajectory
+    from gcs_tau.planning.planfile import Plan
 
     f = tmp_path / "m.yaml"
     f.write_text("name: t\norigin: {lat: 47.0, lon: 8.0, alt: 400.0}\narrival_time: 20.0\nlimits: {vmax: 5.0, amax: 2.0}\n"
@@ -219,10 +227,10 @@ def test_report_prints_a_flight_and_rebuilds_an_unfinished_one(tmp_path, capsys)
     import json
 
     from gcs_tau.cli import main
-    from gcs_tau.flightlog import FlightLog
-    from gcs_tau.mission import load_mission
-    from gcs_tau.planfile import Plan, save_plan
-    from gcs_tau.trajectory import Segment, Trajectory
+    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.trajectory import Segment, Trajectory
+    from gcs_tau.flight.log import FlightLog
+    from gcs_tau.planning.planfile import Plan, save_plan
 
     f = tmp_path / "m.yaml"
     f.write_text("name: r\norigin: {lat: 47.0, lon: 8.0, alt: 400.0}\narrival_time: 10.0\nlimits: {vmax: 5.0, amax: 3.0}\n"

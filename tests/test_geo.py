@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_tau import geo
+from gcs_tau.core import geo
 
 
 def test_reference_points_on_the_ellipsoid():

@@ -14,10 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tau.errors import InputError
-from gcs_tau.link import LinkHub, VehicleLink, signing_key_bytes, validate_connection
-from gcs_tau.mav import mavlink, mavutil
-from gcs_tau.modes import mode_number
+from gcs_tau.core.errors import InputError
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.link import (
+    LinkHub,
+    VehicleLink,
+    signing_key_bytes,
+    validate_connection,
+)
+from gcs_tau.mavlink.modes import mode_number
 
 
 class Peer:

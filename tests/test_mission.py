@@ -6,9 +6,14 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tau.errors import InputError
-from gcs_tau.mission import Mission, load_mission, mission_from_dict, mission_to_dict
-from gcs_tau.planner import plan_mission, precheck_timing
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.mission import (
+    Mission,
+    load_mission,
+    mission_from_dict,
+    mission_to_dict,
+)
+from gcs_tau.planning.planner import plan_mission, precheck_timing
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

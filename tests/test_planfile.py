@@ -9,10 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_tau.errors import InputError
-from gcs_tau.mission import load_mission
-from gcs_tau.planfile import integrity_problems, load_plan, mission_problems, plan_to_dict, save_plan, sha256_of
-from gcs_tau.planner import plan_mission
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.mission import load_mission
+from gcs_tau.planning.planfile import (
+    integrity_problems,
+    load_plan,
+    mission_problems,
+    plan_to_dict,
+    save_plan,
+    sha256_of,
+)
+from gcs_tau.planning.planner import plan_mission
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

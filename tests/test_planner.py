@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_tau import tau
-from gcs_tau.cost import RouteBatch, peak_table
-from gcs_tau.mission import load_mission, mission_from_dict
-from gcs_tau.planfile import canonical_json, plan_to_dict
-from gcs_tau.planner import TIME_QUANTUM, add_planner_arguments, build_trajectory, plan_mission, planner_overrides
-from gcs_tau.verify import verify_plan
+from gcs_tau.commands._planner_options import add_planner_arguments, planner_overrides
+from gcs_tau.core import tau
+from gcs_tau.core.mission import load_mission, mission_from_dict
+from gcs_tau.planning.cost import RouteBatch, peak_table
+from gcs_tau.planning.planfile import canonical_json, plan_to_dict
+from gcs_tau.planning.planner import TIME_QUANTUM, build_trajectory, plan_mission
+from gcs_tau.planning.verify import verify_plan
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -72,7 +73,7 @@ def check_plan(plan):
 
 def test_paper_case_straight_lines_conflict():
     """The example needs the global optimisation: straight legs timed by length collide."""
-    from gcs_tau.planfile import Plan
+    from gcs_tau.planning.planfile import Plan
 
     m = load_mission(MISSIONS / "paper-5uav.yaml")
     trajs = {}
@@ -179,7 +180,7 @@ def test_progress_reports_stages_in_order():
 
 
 def test_batch_positions_equal_the_trajectory_module():
-    """The planner's vectorised evaluation is the same motion as gcs_tau.trajectory."""
+    """The planner's vectorised evaluation is the same motion as gcs_tau.core.trajectory."""
     rng = np.random.default_rng(4)
     pts = rng.uniform(0, 20, (2, 3, 4, 3))
     times = np.sort(rng.uniform(0, 30, (2, 3, 4)), axis=-1)

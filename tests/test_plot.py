@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_tau import cli, plot
-from gcs_tau.mission import mission_from_dict
-from gcs_tau.planfile import save_plan
-from gcs_tau.planner import plan_mission
+from gcs_tau import cli
+from gcs_tau.core.mission import mission_from_dict
+from gcs_tau.planning.planfile import save_plan
+from gcs_tau.planning.planner import plan_mission
+from gcs_tau.plot import figures as plot
 
 MISSION = {
     "name": "plot-test",
@@ -148,8 +149,8 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
 
 
 def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:
-    from gcs_tau.planfile import Plan
-    from gcs_tau.trajectory import Trajectory
+    from gcs_tau.core.trajectory import Trajectory
+    from gcs_tau.planning.planfile import Plan
 
     mission = mission_from_dict({**MISSION, "vehicles": MISSION["vehicles"][:2]}, "<test>")
     a, b = mission.vehicles

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_tau.pso import Evaluation, Normalisation, PSOSettings, minimize
+from gcs_tau.planning.pso import Evaluation, Normalisation, PSOSettings, minimize
 
 
 def sphere(centre, feasible_below=None, seen=None, box=None):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_tau import geo
-from gcs_tau import setpoints as sp
-from gcs_tau.mav import mavlink
-from gcs_tau.trajectory import Segment, Trajectory
+from gcs_tau.core import geo
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.flight import setpoints as sp
+from gcs_tau.mavlink.dialect import mavlink
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 

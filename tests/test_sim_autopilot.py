@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs_tau.mav import mavlink
-from gcs_tau.sim.autopilot import ACCEPTED, FAILED, TEMP_REJECTED, UNSUPPORTED, ArduCopter, PX4, Setpoint
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.sim.autopilot import (
+    ACCEPTED,
+    FAILED,
+    PX4,
+    TEMP_REJECTED,
+    UNSUPPORTED,
+    ArduCopter,
+    Setpoint,
+)
 from gcs_tau.sim.dynamics import FleetDynamics
 
 HOME = (47.397742, 8.545594, 488.0)

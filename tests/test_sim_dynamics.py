@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs_tau.sim.dynamics import G, DynamicsParams, FleetDynamics
-from gcs_tau.trajectory import Segment, Trajectory
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics, G
 
 DT = 0.01
 

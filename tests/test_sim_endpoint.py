@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_tau.link import signing_key_bytes
-from gcs_tau.mav import mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.link import signing_key_bytes
 from gcs_tau.sim import SimConfig, SimEngine, VehicleSpawn
 
 HOME = (47.397742, 8.545594, 488.0)

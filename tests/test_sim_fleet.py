@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_tau import geo
 from gcs_tau.cli import main as cli_main
-from gcs_tau.mav import mavlink, mavutil
-from gcs_tau.mission import load_mission
-from gcs_tau.planfile import Plan, load_plan, save_plan
+from gcs_tau.core import geo
+from gcs_tau.core.mission import load_mission
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.planning.planfile import Plan, load_plan, save_plan
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
-from gcs_tau.trajectory import Segment, Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,7 +42,7 @@ def test_spawns_for_plan_put_each_vehicle_on_the_ground_below_its_start():
     for s, v in zip(spawns, plan.mission.vehicles):
         local = geo.geodetic_to_local(s.lat, s.lon, s.alt, (o.lat, o.lon, o.alt), "enu")
         np.testing.assert_allclose(local, [v.start[0], v.start[1], 0.0], atol=1e-6)
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     with pytest.raises(InputError, match="origin"):
         spawns_for_plan(_plan(origin=False))
@@ -89,7 +89,7 @@ def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
 def test_fleet_reports_bad_spawns():
     with pytest.raises(ValueError, match="autopilot"):
         VehicleSpawn("x", 1, 0.0, 0.0, 0.0, "inav")
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     with pytest.raises(InputError, match="failed to start"):
         with SimFleet([VehicleSpawn("x", 1, 0, 0, 0), VehicleSpawn("x", 2, 0, 0, 0)]):

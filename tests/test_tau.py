@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_tau import tau
+from gcs_tau.core import tau
 
 S_INNER = np.linspace(1e-3, 1.0 - 1e-3, 401)
 

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from gcs_tau import tau
-from gcs_tau.trajectory import Segment, Trajectory, stack_states
+from gcs_tau.core import tau
+from gcs_tau.core.trajectory import Segment, Trajectory, stack_states
 
 coord = st.floats(min_value=-30, max_value=30)
 point = st.tuples(coord, coord, coord)

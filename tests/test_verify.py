@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import pytest
 
-from gcs_tau.mission import mission_from_dict
-from gcs_tau.planfile import Plan
-from gcs_tau.trajectory import Segment, Trajectory
-from gcs_tau.verify import verify_plan
+from gcs_tau.core.mission import mission_from_dict
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.planning.planfile import Plan
+from gcs_tau.planning.verify import verify_plan
 
 
 def mission(**over):

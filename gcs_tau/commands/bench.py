@@ -9,10 +9,10 @@ import sys
 import time
 from pathlib import Path
 
-from gcs_tau import bench
-from gcs_tau import paperstudy as ps
-from gcs_tau.errors import InputError
-from gcs_tau.mission import STRATEGIES
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.mission import STRATEGIES
+from gcs_tau.study import campaign as bench
+from gcs_tau.study import scenario as ps
 
 NAME = "bench"
 HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"

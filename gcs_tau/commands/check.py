@@ -23,9 +23,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.plan import summary
-    from gcs_tau.mission import load_mission
-    from gcs_tau.planfile import integrity_problems, load_plan, mission_problems
-    from gcs_tau.verify import plan_metrics, verify_plan
+    from gcs_tau.core.mission import load_mission
+    from gcs_tau.planning.planfile import (
+        integrity_problems,
+        load_plan,
+        mission_problems,
+    )
+    from gcs_tau.planning.verify import plan_metrics, verify_plan
 
     problems = integrity_problems(args.plan)
     plan = load_plan(args.plan)

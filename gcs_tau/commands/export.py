@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _yaw(text: str) -> float | str:
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     if text == "track":
         return "track"
@@ -39,8 +39,8 @@ def _yaw(text: str) -> float | str:
 
 def export_plan(plan, rate: float, out_dir: str | Path, yaw: float | str = 0.0) -> list[Path]:
     """Write ``<out_dir>/<vehicle id>.csv`` for every vehicle of ``plan``; returns the paths."""
-    from gcs_tau import setpoints as sp
-    from gcs_tau.fileio import atomic_write_text
+    from gcs_tau.core.fileio import atomic_write_text
+    from gcs_tau.flight import setpoints as sp
 
     mission = plan.mission
     frame = str(mission.frame).lower()
@@ -74,9 +74,9 @@ def export_plan(plan, rate: float, out_dir: str | Path, yaw: float | str = 0.0) 
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau import setpoints as sp
-    from gcs_tau.errors import InputError
-    from gcs_tau.planfile import load_plan
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.flight import setpoints as sp
+    from gcs_tau.planning.planfile import load_plan
 
     try:
         rate = sp.check_rate(args.rate)

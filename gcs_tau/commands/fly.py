@@ -53,7 +53,7 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", metavar="MISSION.yaml|PLAN.json", help="a mission (planned first) or a plan file")
-    from gcs_tau.planner_options import add_planner_arguments
+    from gcs_tau.commands._planner_options import add_planner_arguments
 
     add_planner_arguments(p)
     add_connection_arguments(p)
@@ -68,8 +68,8 @@ OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:
     """FlyOptions from the command line; options not given come from ``defaults`` (a
     replayed flight's options) and then from FlyOptions' own defaults."""
-    from gcs_tau.errors import InputError
-    from gcs_tau.fly import FlyOptions
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.flight.flight import FlyOptions
 
     kw: dict[str, Any] = {}
     for key in OPTION_KEYS:
@@ -91,7 +91,7 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
 
 def signing_key(args: argparse.Namespace) -> str | None:
     """The signing passphrase from --signing-key or --signing-key-file (None without)."""
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     if args.signing_key and args.signing_key_file:
         raise InputError("--signing-key and --signing-key-file: give one of them")
@@ -108,7 +108,7 @@ def signing_key(args: argparse.Namespace) -> str | None:
 
 def confirm_on_terminal(yes: bool):
     """None with ``--yes``; else a y/N prompt on the terminal (refusing when stdin is not one)."""
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     if yes:
         return None
@@ -124,7 +124,7 @@ def confirm_on_terminal(yes: bool):
 
 def check_vehicle_choice(args: argparse.Namespace) -> None:
     """Exactly one of --connect, --fleet, --sim (``InputError`` otherwise)."""
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     chosen = [name for name, given in (("--connect", bool(args.connect)), ("--fleet", bool(args.fleet)), ("--sim", args.sim)) if given]
     if len(chosen) != 1:
@@ -136,10 +136,15 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
-    from gcs_tau.fleetfile import load_fleet, match_fleet, parse_autopilot_args, parse_connect_args
-    from gcs_tau.flightlog import default_log_dir
-    from gcs_tau.fly import fly, fly_sim
-    from gcs_tau.link import signing_key_bytes
+    from gcs_tau.flight.fleetfile import (
+        load_fleet,
+        match_fleet,
+        parse_autopilot_args,
+        parse_connect_args,
+    )
+    from gcs_tau.flight.flight import fly, fly_sim
+    from gcs_tau.flight.log import default_log_dir
+    from gcs_tau.mavlink.link import signing_key_bytes
 
     check_vehicle_choice(args)
     opts = flight_options(args, option_defaults)
@@ -176,13 +181,15 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
 
     Refuses (``FlightRefused``) a plan that does not verify or whose hashes show an
     edit after planning; ``InputError`` for files that are not a mission or a plan."""
-    from gcs_tau.fly import prepare_plan
+    from gcs_tau.commands._planner_options import planner_overrides
+    from gcs_tau.planning.flyable import prepare_plan
 
-    return prepare_plan(path, args if allow_mission else None, allow_mission=allow_mission)
+    overrides = planner_overrides(args) if (args is not None and allow_mission) else None
+    return prepare_plan(path, overrides, allow_mission=allow_mission)
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau.fly import FlightRefused
+    from gcs_tau.planning.flyable import FlightRefused
 
     check_vehicle_choice(args)  # bad options fail before any planning
     flight_options(args)

@@ -15,7 +15,7 @@ HELP = "plan collision-free 4D trajectories for a mission (tau-H-PSO) and write 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from gcs_tau.planner_options import add_planner_arguments
+    from gcs_tau.commands._planner_options import add_planner_arguments
 
     parser.add_argument("mission", metavar="MISSION.yaml", help="mission file (see docs/mission-format.md)")
     parser.add_argument("-o", "--output", required=True, metavar="PLAN.json", help="plan file to write")
@@ -86,10 +86,10 @@ def summary(plan: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau.mission import load_mission
-    from gcs_tau.planfile import save_plan
-    from gcs_tau.planner import plan_mission
-    from gcs_tau.planner_options import planner_overrides
+    from gcs_tau.commands._planner_options import planner_overrides
+    from gcs_tau.core.mission import load_mission
+    from gcs_tau.planning.planfile import save_plan
+    from gcs_tau.planning.planner import plan_mission
 
     mission = load_mission(args.mission)
     overrides = planner_overrides(args)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gcs_tau.errors import InputError
+from gcs_tau.core.errors import InputError
 
 NAME = "plot"
 HELP = "draw a plan (3D paths, separations, velocity/acceleration vs limits) or a flight log (planned vs flown)"
@@ -25,7 +25,7 @@ def default_output(source: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau import plot
+    from gcs_tau.plot import figures as plot
 
     source: Path = args.source
     if not source.exists():
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     if source.is_dir():
         path = plot.plot_flight(source, out)
     else:
-        from gcs_tau.planfile import load_plan
+        from gcs_tau.planning.planfile import load_plan
 
         path = plot.plot_plan(load_plan(source), out)
     print(f"wrote {path}")

@@ -61,8 +61,8 @@ def format_summary(s: dict[str, Any]) -> str:
 
 def load_or_rebuild(logdir: Path) -> dict[str, Any]:
     """summary.json; if the flight never finished (status running), figures recomputed from the tracks."""
-    from gcs_tau.errors import InputError
-    from gcs_tau.flightlog import SUMMARY, read_summary, read_track, compute_summary
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.flight.log import SUMMARY, compute_summary, read_summary, read_track
 
     if not (logdir / SUMMARY).exists():
         raise InputError(f"{logdir}: not a flight log folder (no {SUMMARY})")
@@ -72,8 +72,9 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
         raise InputError(f"{logdir / SUMMARY}: unreadable: {err}") from None
     if s.get("status") != "running":
         return s
-    from gcs_tau import planfile
     import numpy as np
+
+    from gcs_tau.planning import planfile
 
     s["status"] = "incomplete"
     s["reason"] = "the flight never finished its log (gcs-tau was killed?); figures recomputed from the tracks"
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(s, indent=2) if args.json else format_summary(s))
     if args.plot is not None:
         out = Path(args.plot) if args.plot else logdir / "flight.png"
-        from gcs_tau.plot import plot_flight
+        from gcs_tau.plot.figures import plot_flight
 
         path = plot_flight(logdir, out)
         print(f"plot: {path}")

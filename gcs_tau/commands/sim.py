@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _autopilots(text: str) -> str | dict[str, str]:
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
 
     if "=" not in text:
         if text not in ("ardupilot", "px4"):
@@ -59,12 +59,12 @@ def build_spawns(args: argparse.Namespace):
     """The spawn list of the command line (applies --refuse-arm and --drop-link)."""
     import dataclasses
 
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
     from gcs_tau.sim import default_spawns, spawns_for_plan
 
     aps = _autopilots(args.autopilot)
     if args.plan:
-        from gcs_tau.planfile import load_plan
+        from gcs_tau.planning.planfile import load_plan
 
         spawns = spawns_for_plan(load_plan(args.plan), aps)
     else:
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from gcs_tau.errors import InputError
+    from gcs_tau.core.errors import InputError
     from gcs_tau.sim import SimConfig, SimEngine
 
     spawns = build_spawns(args)

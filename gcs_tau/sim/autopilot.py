@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_tau import geo
-from gcs_tau.mav import mavlink
-from gcs_tau.modes import ARDUPILOT_MODES, PX4_MODES, mode_name
+from gcs_tau.core import geo
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.modes import ARDUPILOT_MODES, PX4_MODES, mode_name
 from gcs_tau.sim.dynamics import FleetDynamics
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED

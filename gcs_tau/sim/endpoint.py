@@ -23,11 +23,19 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs_tau.link import signing_key_bytes
-from gcs_tau.mav import mavlink
-from gcs_tau.sim.autopilot import ACCEPTED, FAILED, PREARM, SENSORS, UNSUPPORTED, Autopilot, Setpoint
+from gcs_tau.flight.setpoints import ACC_IGNORE, POS_IGNORE, VEL_IGNORE
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import signing_key_bytes
+from gcs_tau.sim.autopilot import (
+    ACCEPTED,
+    FAILED,
+    PREARM,
+    SENSORS,
+    UNSUPPORTED,
+    Autopilot,
+    Setpoint,
+)
 from gcs_tau.sim.dynamics import FleetDynamics
-from gcs_tau.setpoints import ACC_IGNORE, POS_IGNORE, VEL_IGNORE
 
 M = mavlink
 DEFAULT_RATES_HZ: dict[int, float] = {

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_tau import geo
-from gcs_tau.fileio import atomic_write_text
+from gcs_tau.core import geo
+from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim.autopilot import AUTOPILOTS, Autopilot
 from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
 from gcs_tau.sim.endpoint import VehicleLink

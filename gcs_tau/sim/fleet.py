@@ -19,8 +19,8 @@ from collections.abc import Mapping, Sequence
 from types import TracebackType
 from typing import Any
 
-from gcs_tau import geo
-from gcs_tau.errors import InputError
+from gcs_tau.core import geo
+from gcs_tau.core.errors import InputError
 from gcs_tau.sim.engine import SimConfig, SimVehicleInfo, VehicleSpawn
 
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)

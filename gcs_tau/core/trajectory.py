@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import quad
 
-from gcs_tau import tau
+from gcs_tau.core import tau
 
 Array = NDArray[np.float64]
 Vec3 = tuple[float, float, float]

@@ -13,7 +13,7 @@
   ``g = u^(1/k)`` decreases from 1 to 0 for every law), so a segment stays in the box
   spanned by its end points;
 - PAZ (Eq. 13) and ``safe_distance`` for every pair over the whole mission, proven
-  between samples (:func:`gcs_tau.conflict.prove_clearance`).
+  between samples (:func:`gcs_tau.planning.conflict.prove_clearance`).
 
 Every problem is a sentence naming the vehicle(s), the field and the time.
 """
@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from gcs_tau import conflict
-from gcs_tau.mission import STRATEGIES, law_of
-from gcs_tau.planfile import Plan
+from gcs_tau.core.mission import STRATEGIES, law_of
+from gcs_tau.planning import conflict
+from gcs_tau.planning.planfile import Plan
 
 TOL_TIME = 1e-9
 """s: tolerance on arrival and start times (floating-point rounding)."""

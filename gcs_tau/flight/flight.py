@@ -3,8 +3,8 @@ setpoint streaming on one mission clock, live monitoring, abort, end, flight log
 
 The pure parts (no I/O, unit-tested) come first: :class:`MissionClock`,
 :class:`TickScheduler`, :func:`preflight_checks`, :func:`assess` (the live monitor),
-:func:`timing_stats`. :class:`Flight` wires them to the links (:mod:`gcs_tau.link`)
-and the log (:mod:`gcs_tau.flightlog`); :func:`fly` and :func:`fly_sim` are the
+:func:`timing_stats`. :class:`Flight` wires them to the links (:mod:`gcs_tau.mavlink.link`)
+and the log (:mod:`gcs_tau.flight.log`); :func:`fly` and :func:`fly_sim` are the
 entry points the CLI and the fleet tests use.
 
 Clocks. Everything the vehicles do is expressed in *vehicle time* (seconds as the
@@ -43,12 +43,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau import __version__
-from gcs_tau import geo
-from gcs_tau import setpoints as sp
-from gcs_tau.errors import FlightAborted, InputError
-from gcs_tau.fleetfile import FleetEntry
-from gcs_tau.flightlog import FlightLog, Track, compute_summary
-from gcs_tau.link import (
+from gcs_tau.core import geo
+from gcs_tau.core.errors import FlightAborted, InputError
+from gcs_tau.flight import setpoints as sp
+from gcs_tau.flight.fleetfile import FleetEntry
+from gcs_tau.flight.log import FlightLog, Track, compute_summary
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import (
     STREAM_RATES_HZ,
     LinkError,
     LinkHub,
@@ -57,8 +58,7 @@ from gcs_tau.link import (
     VehicleState,
     message_id,
 )
-from gcs_tau.mav import mavlink
-from gcs_tau.modes import HOLD_MODE, LAND_MODE, OFFBOARD_MODE, RTL_MODE
+from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, OFFBOARD_MODE, RTL_MODE
 
 Array = NDArray[np.float64]
 
@@ -1313,69 +1313,6 @@ def fly(
     return Flight(plan, fleet, opts, log_dir, **kw).run()
 
 
-class FlightRefused(Exception):
-    """The plan may not be flown (it does not verify, or it was edited after planning)."""
-
-
-def prepare_plan(path: str | Path, args: Any = None, *, allow_mission: bool = True) -> tuple[Any, str, Any]:
-    """(plan, plan-file text, verdict) ready to fly.
-
-    ``path`` is a mission YAML (planned now with the planner options in ``args``, only
-    when ``allow_mission``), a plan JSON file, or a flight log folder (its ``plan.json``).
-    Raises ``FlightRefused`` when the plan does not verify or its hashes show it or its
-    mission was edited after planning; ``InputError`` for unreadable input.
-    """
-    from gcs_tau import planfile
-    from gcs_tau.verify import verify_plan
-
-    p = Path(path)
-    if p.is_dir():
-        if not (p / "plan.json").exists():
-            raise InputError(f"{p}: a folder but not a flight log (no plan.json)")
-        p = p / "plan.json"
-    if p.suffix.lower() in (".yaml", ".yml"):
-        if not allow_mission:
-            raise InputError(f"{p}: a mission; replay flies saved plans (PLAN.json or a flight log folder); use gcs-tau fly for missions")
-        from gcs_tau.mission import load_mission
-        from gcs_tau.planner import plan_mission, planner_overrides
-
-        mission = load_mission(p)
-        overrides = planner_overrides(args) if args is not None else {}
-        plan = plan_mission(mission, **overrides)
-        if not plan.solved:
-            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})")
-        # fly exactly what the plan file rebuilds (the text goes into the flight log)
-        text = planfile.plan_text(plan)
-        plan = planfile.plan_from_dict(json.loads(text), str(p))
-    elif p.suffix.lower() == ".json":
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(f"{p}: cannot read: {err.strerror or err}") from None
-        edited = plan_edits(p)
-        if edited:
-            raise FlightRefused(edited)
-        plan = planfile.load_plan(p)
-    else:
-        raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
-    if not getattr(plan, "solved", True):
-        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies")
-    verdict = verify_plan(plan)
-    if not verdict.ok:
-        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))
-    return plan, text, verdict
-
-
-def plan_edits(path: Path) -> str | None:
-    """Why the plan file at ``path`` was edited after planning (its hashes), or None.
-
-    Each reason names the file."""
-    from gcs_tau import planfile
-
-    problems = planfile.integrity_problems(path)
-    return "; ".join(problems) if problems else None
-
-
 def fly_sim(
     plan: Any,
     opts: FlyOptions,
@@ -1398,7 +1335,7 @@ def fly_sim(
     ``spawn_changes`` ``{id: {field: value}}`` overrides VehicleSpawn fields (fault
     injection in tests: ``refuse_arm``, ``drop_link_at`` in sim seconds...). The
     simulator records each vehicle's true state in ``LOG_DIR/sim``."""
-    from gcs_tau.link import signing_key_bytes
+    from gcs_tau.mavlink.link import signing_key_bytes
     from gcs_tau.sim import SimFleet, spawns_for_plan
 
     autopilots = dict(autopilots or {})

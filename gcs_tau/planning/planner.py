@@ -1,7 +1,7 @@
 """tau-H-PSO: global PSO, then CR-DST (Alg. 2), then CR-IIW (Alg. 3); four strategies.
 
-Pure numerical core (no I/O). :func:`plan_mission` turns a :class:`~gcs_tau.mission.Mission`
-into a :class:`~gcs_tau.planfile.Plan` whose every vehicle reaches its goal exactly at
+Pure numerical core (no I/O). :func:`plan_mission` turns a :class:`~gcs_tau.core.mission.Mission`
+into a :class:`~gcs_tau.planning.planfile.Plan` whose every vehicle reaches its goal exactly at
 ``arrival_time``, through its ``via`` points in order.
 
 Decision variables of one vehicle (all normalised into the k box by Eq. 18):
@@ -27,8 +27,8 @@ Strategies: ``tau-h`` (default), ``tau-g``, ``tau-j`` (the law of every segment)
 
 "Feasible" means no conflict on the planning grid with the PAZ inflated by the
 interpolation margin (sound between samples for any plan within ``amax``, see
-:mod:`gcs_tau.conflict`) and per-axis peaks within the limits (conservative tables,
-:mod:`gcs_tau.cost`). The result is then checked by :func:`gcs_tau.verify.verify_plan`
+:mod:`gcs_tau.planning.conflict`) and per-axis peaks within the limits (conservative tables,
+:mod:`gcs_tau.planning.cost`). The result is then checked by :func:`gcs_tau.planning.verify.verify_plan`
 (exact peaks, continuous-time proof); ``Plan.solved`` is that verdict.
 """
 
@@ -42,26 +42,32 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau import conflict, tau
-from gcs_tau.cost import CostWeights, PeakTable, RouteBatch, collision_penalty, limit_penalty, peak_table, total_cost
-from gcs_tau.errors import InputError
-from gcs_tau.mission import STRATEGIES, Mission, law_of, with_planner
-from gcs_tau.planfile import STAGES, Plan
-from gcs_tau.planner_options import add_planner_arguments, planner_overrides
-from gcs_tau.pso import Evaluation, Normalisation, PSOSettings, minimize
-from gcs_tau.trajectory import Segment, Trajectory
+from gcs_tau.core import tau
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.mission import STRATEGIES, Mission, law_of, with_planner
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.planning import conflict
+from gcs_tau.planning.cost import (
+    CostWeights,
+    PeakTable,
+    RouteBatch,
+    collision_penalty,
+    limit_penalty,
+    peak_table,
+    total_cost,
+)
+from gcs_tau.planning.planfile import STAGES, Plan
+from gcs_tau.planning.pso import Evaluation, Normalisation, PSOSettings, minimize
 
 __all__ = [
     "STAGES",
     "STRATEGIES",
     "TIME_QUANTUM",
     "Tuning",
-    "add_planner_arguments",
     "build_trajectory",
     "k_bounds",
     "law_of",
     "plan_mission",
-    "planner_overrides",
     "precheck_timing",
     "segment_min_time",
 ]
@@ -659,7 +665,7 @@ def plan_mission(
     ``solved`` is the verifier's verdict; ``metrics`` hold per-stage iterations and
     wall times, the global cost history and the verification figures.
     """
-    from gcs_tau.verify import plan_metrics, verify_plan
+    from gcs_tau.planning.verify import plan_metrics, verify_plan
 
     if strategy is not None and strategy not in STRATEGIES:
         raise InputError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")

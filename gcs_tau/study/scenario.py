@@ -25,7 +25,7 @@ How a case is made (:func:`make_case`, deterministic in ``(seed, n_uav, index)``
    (rest at the slot) within the per-axis limits is
    ``T_leg = min_k max(d pv(k) / vmax, sqrt(d pa(k) / amax))`` per leg (``d`` the leg's
    largest per-axis distance, ``pv``/``pa`` the exact peak factors of
-   :func:`gcs_tau.tau.peak_factors`), the worst over tau-G, tau-J and tau-H; the
+   :func:`gcs_tau.core.tau.peak_factors`), the worst over tau-G, tau-J and tau-H; the
    arrival time is :attr:`PaperScenario.time_slack` (1.5) times the slowest vehicle's
    total, rounded up to a whole second. The same case (and the same arrival time) is
    given to every strategy; the slack leaves room for curved paths and delayed starts.
@@ -46,7 +46,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.mission import Mission, mission_from_dict
+from gcs_tau.core.mission import Mission, mission_from_dict
 
 Array = NDArray[np.float64]
 
@@ -139,9 +139,9 @@ def slot_offsets(n: int, spacing: float, rng: np.random.Generator) -> Array:
 
 
 @lru_cache(maxsize=8)
-def _k_grid_table(law: str):  # -> gcs_tau.cost.PeakTable
-    from gcs_tau import tau
-    from gcs_tau.cost import PeakTable
+def _k_grid_table(law: str):  # -> gcs_tau.planning.cost.PeakTable
+    from gcs_tau.core import tau
+    from gcs_tau.planning.cost import PeakTable
 
     hi = 1.0 if tau.K_RANGE[law].high_closed else tau.K_RANGE[law].high - 0.01
     k = np.linspace(0.05, hi, 40)
@@ -152,11 +152,11 @@ def fastest_leg_time(distance: Array, vmax: float, amax: float,
                      laws: Sequence[str] = ("tau-g", "tau-j", "tau-h")) -> Array:
     """Fastest straight-leg duration (s) for per-axis distances ``distance`` (..., 3) (m).
 
-    The planner's :func:`~gcs_tau.planner.segment_min_time` on straight legs (equal k on
+    The planner's :func:`~gcs_tau.planning.planner.segment_min_time` on straight legs (equal k on
     every axis: ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))``, ``d`` the largest per-axis
     distance) over a grid of 40 exact peak factors in each law's range, worst over ``laws``.
     """
-    from gcs_tau.planner import segment_min_time
+    from gcs_tau.planning.planner import segment_min_time
 
     d = np.asarray(distance, dtype=float)
     out = np.zeros(d.shape[:-1])

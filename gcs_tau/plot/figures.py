@@ -36,9 +36,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from gcs_tau.errors import InputError
-from gcs_tau.fileio import atomic_write_bytes
-from gcs_tau.trajectory import Trajectory, stack_states
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.fileio import atomic_write_bytes
+from gcs_tau.core.trajectory import Trajectory, stack_states
 
 Array = NDArray[np.float64]
 
@@ -268,7 +268,7 @@ def _title(plan: Any) -> str:
 def plan_figure(plan: Any) -> tuple[Figure, PlanSeries]:
     """The plan figure (10 axes, see the module docstring) and the sampled series behind it.
 
-    ``plan``: a :class:`gcs_tau.planfile.Plan` (any object with ``mission``,
+    ``plan``: a :class:`gcs_tau.planning.planfile.Plan` (any object with ``mission``,
     ``strategy``, ``trajectories`` mapping id -> :class:`Trajectory`, optionally
     ``solved`` and ``stage``).
     """
@@ -454,7 +454,7 @@ class FlightData:
     """Everything :func:`flight_figure` draws, read from a log folder."""
 
     plan: Any
-    tracks: dict[str, Any]  # id -> gcs_tau.flightlog.Track
+    tracks: dict[str, Any]  # id -> gcs_tau.flight.log.Track
     telemetry: dict[str, Telemetry]
     summary: dict[str, Any]
     clock_known: bool
@@ -482,7 +482,7 @@ def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
 
     Times: mission clock when ``clock`` is given, else seconds since the first record.
     """
-    from gcs_tau.mav import mavutil
+    from gcs_tau.mavlink.dialect import mavutil
 
     att_t, roll, pitch, thr_t, thr, tgt_t, tgt = [], [], [], [], [], [], []
     conn = mavutil.mavlink_connection(str(path))
@@ -519,9 +519,9 @@ def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
 
 
 def load_flight(logdir: str | Path) -> FlightData:
-    """Read a flight log folder (layout: :mod:`gcs_tau.flightlog`); ``InputError`` if it is not one."""
-    from gcs_tau import flightlog
-    from gcs_tau.planfile import load_plan
+    """Read a flight log folder (layout: :mod:`gcs_tau.flight.log`); ``InputError`` if it is not one."""
+    from gcs_tau.flight import log as flightlog
+    from gcs_tau.planning.planfile import load_plan
 
     root = Path(logdir)
     if not root.is_dir():
@@ -554,7 +554,7 @@ def _no_data(ax: Axes, text: str) -> None:
 def flight_figure(data: FlightData) -> Figure:
     """Planned vs flown tracks (3D, top view), roll, pitch, thrust, tracking error and the
     flown minimum separation: 7 axes (paper Figs. 14-15)."""
-    from gcs_tau.flightlog import interp_positions
+    from gcs_tau.flight.log import interp_positions
 
     plan = data.plan
     m = plan.mission

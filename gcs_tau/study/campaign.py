@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from gcs_tau import paperstudy as ps
-from gcs_tau.errors import InputError
-from gcs_tau.fileio import atomic_write_bytes, atomic_write_text
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.fileio import atomic_write_bytes, atomic_write_text
+from gcs_tau.study import scenario as ps
 
 EXPERIMENTS: tuple[str, ...] = ("convergence", "whole")
 
@@ -133,11 +133,11 @@ def _base_record(job: Job, case: ps.Case | None) -> dict[str, Any]:
 
 
 def planner_tuning(job: Job, *, patience: int | None = None) -> Any:
-    """The planner's :class:`~gcs_tau.planner.Tuning` for a job: its defaults, with the job's
+    """The planner's :class:`~gcs_tau.planning.planner.Tuning` for a job: its defaults, with the job's
     initialisation (``seed_particle``) and, for the convergence runs, a termination patience."""
     from dataclasses import replace
 
-    from gcs_tau.planner import Tuning
+    from gcs_tau.planning.planner import Tuning
 
     base = Tuning()
     pso = base.pso if patience is None else replace(base.pso, patience=patience)
@@ -145,7 +145,7 @@ def planner_tuning(job: Job, *, patience: int | None = None) -> Any:
 
 
 def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
-    from gcs_tau.planner import plan_mission
+    from gcs_tau.planning.planner import plan_mission
 
     history: list[float] = []
     marks: dict[str, float] = {}
@@ -173,7 +173,7 @@ def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
 
 
 def _run_whole(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:
-    from gcs_tau.planner import plan_mission
+    from gcs_tau.planning.planner import plan_mission
 
     plan = plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
                         tuning=planner_tuning(job))
@@ -696,13 +696,13 @@ def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -
 
 DIFFERENCES: tuple[str, ...] = (
     "Cases: the paper does not publish its cases or how it made them; ours come from "
-    "`gcs_tau.paperstudy.make_case` (seeded; documented in docs/benchmarks.md): slots around M instead of one "
+    "`gcs_tau.study.scenario.make_case` (seeded; documented in docs/benchmarks.md): slots around M instead of one "
     "common middle point, all starts/goals/slots at least the spacing apart, arrival time = slack x the "
     "fastest straight-leg flight. Absolute numbers therefore cannot match; the comparison is between methods.",
     "Normalised cost: per case (f(m) - f(IterMax)) / (f(0) - f(IterMax)), averaged over cases; Table 1 is the "
     "first iteration where that mean is <= 0.1. The paper cites [24] for its normalisation without restating it.",
     "PSO: swarm size, inertia schedule (0.9 -> 0.4), phi1 = phi2 = 2, velocity clamp and cost weights are the "
-    "planner's documented defaults (gcs_tau.planner.Tuning); the paper does not give its values.",
+    "planner's documented defaults (gcs_tau.planning.planner.Tuning); the paper does not give its values.",
     "OAAT-PSO: straight segments with the tau-H time law, delays optimised in its global stage (the paper's "
     "'global OAAT-PSO is a combination of the global optimisation and CR-DST'), so it has no CR-DST share.",
     "Timing: Python/numpy on this machine's cores (the campaign's worker processes share the CPU with each "

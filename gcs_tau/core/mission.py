@@ -4,13 +4,13 @@ A mission is plain frozen dataclasses (:class:`Mission` and its parts). It is re
 YAML by :func:`load_mission` (PyYAML ``safe_load`` with duplicate keys rejected) and
 validated by pydantic v2 models that forbid unknown keys. Every error names the field
 path (``vehicles[2].goal``), the YAML line when known, and what was expected; errors
-raise :class:`gcs_tau.errors.InputError`.
+raise :class:`gcs_tau.core.errors.InputError`.
 
 Coordinates are metres in the mission frame (``enu`` by default, or ``ned``), relative
 to ``origin``. After field validation, the geometric pre-checks run (duplicate ids,
 starts or goals inside each other's PAZ, points outside the geofence, a ``safe_distance``
 the PAZ does not cover); the timing pre-check (arrival time too short for the limits)
-depends on the tau law and lives in :func:`gcs_tau.planner.precheck_timing`.
+depends on the tau law and lives in :func:`gcs_tau.planning.planner.precheck_timing`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from gcs_tau.errors import InputError
+from gcs_tau.core.errors import InputError
 
 Vec3 = tuple[float, float, float]
 

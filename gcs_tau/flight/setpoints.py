@@ -40,11 +40,11 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs_tau import geo
-from gcs_tau.mav import mavlink
+from gcs_tau.core import geo
+from gcs_tau.mavlink.dialect import mavlink
 
 if TYPE_CHECKING:
-    from gcs_tau.trajectory import Trajectory
+    from gcs_tau.core.trajectory import Trajectory
 
 Array = NDArray[np.float64]
 MissionFrameName = Literal["enu", "ned"]

@@ -1,6 +1,6 @@
 """The planner's command-line options, shared by ``gcs-tau plan`` and ``gcs-tau fly``.
 
-Kept apart from :mod:`gcs_tau.planner` (and re-exported there) so that building the
+Kept apart from :mod:`gcs_tau.planning.planner` (and re-exported there) so that building the
 ``gcs-tau`` argument parser does not import the numerical core.
 """
 
@@ -10,7 +10,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from gcs_tau.mission import STRATEGIES
+from gcs_tau.core.mission import STRATEGIES
 
 
 def add_planner_arguments(parser: argparse.ArgumentParser) -> None:

@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from gcs_tau.errors import InputError
-from gcs_tau.mav import mavlink, mavutil
-from gcs_tau.modes import Autopilot, autopilot_of, mode_name, mode_number
+from gcs_tau.core.errors import InputError
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_name, mode_number
 
 GCS_SYSTEM_ID = 255
 """The system id gcs-tau uses (the MAVLink convention for a ground station)."""

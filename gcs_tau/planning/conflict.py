@@ -1,7 +1,7 @@
 """PAZ conflict detection (Eq. 13): broad phase, sampled narrow phase, continuous-time proof.
 
 Work in *scaled* coordinates ``q = p * (2/D, 2/D, 2/L)`` (see
-:attr:`gcs_tau.mission.Paz.inverse_semi_axes`): the PAZ of Eq. 13 becomes the unit
+:attr:`gcs_tau.core.mission.Paz.inverse_semi_axes`): the PAZ of Eq. 13 becomes the unit
 sphere, so vehicles ``i`` and ``j`` conflict at time ``t`` iff ``|q_i(t) - q_j(t)| < 1``
 (spherical PAZ when D = L). The same machinery with the scale ``1/d`` checks a
 Euclidean distance ``d`` (the physical safe distance).
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.trajectory import Trajectory
+from gcs_tau.core.trajectory import Trajectory
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gcs_tau import tau
-from gcs_tau.errors import InputError
-from gcs_tau.fileio import atomic_write_text
-from gcs_tau.mission import Mission, mission_from_dict, mission_to_dict
-from gcs_tau.trajectory import Segment, Trajectory
+from gcs_tau.core import tau
+from gcs_tau.core.errors import InputError
+from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.core.mission import Mission, mission_from_dict, mission_to_dict
+from gcs_tau.core.trajectory import Segment, Trajectory
 
 FORMAT = "gcs-tau-plan"
 VERSION = 1

@@ -38,7 +38,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.fileio import atomic_write_text
+from gcs_tau.core.fileio import atomic_write_text
 
 Array = NDArray[np.float64]
 

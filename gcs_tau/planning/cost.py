@@ -2,7 +2,7 @@
 
 ``f = sum_i L_i + w_c f_c + w_v f_v + w_a f_a + w_T f_T``  (Eq. 16), with
 
-- ``L_i``: exact path length of vehicle i (m), :func:`gcs_tau.tau.path_length` per segment;
+- ``L_i``: exact path length of vehicle i (m), :func:`gcs_tau.core.tau.path_length` per segment;
 - ``f_c``: collisions: for every pair in conflict (closest sampled approach inside the
   PAZ, inflated by the interpolation margin), ``1 + depth`` with ``depth`` in [0, 1] how
   far inside (so PSO sees a slope, not only a count of the paper's ``C_ij``);
@@ -33,7 +33,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau import tau
+from gcs_tau.core import tau
 
 Array = NDArray[np.float64]
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from gcs_tau.mav import mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 
 Autopilot = Literal["ardupilot", "px4"]
 

@@ -1,0 +1,77 @@
+"""May this plan fly? A plan ready to fly is one that verifies and was not edited.
+
+:func:`prepare_plan` turns what the user named (a mission, planned now; a plan file; a
+flight log folder) into the plan, its file text and its verdict, or refuses it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from gcs_tau.core.errors import InputError
+from gcs_tau.planning import planfile
+from gcs_tau.planning.planfile import Plan
+from gcs_tau.planning.verify import Verdict, verify_plan
+
+
+class FlightRefused(Exception):
+    """The plan may not be flown (it does not verify, or it was edited after planning)."""
+
+
+def prepare_plan(
+    path: str | Path, overrides: Mapping[str, Any] | None = None, *, allow_mission: bool = True
+) -> tuple[Plan, str, Verdict]:
+    """(plan, plan-file text, verdict) ready to fly.
+
+    ``path`` is a mission YAML (planned now, only when ``allow_mission``; ``overrides``
+    are keyword arguments of :func:`gcs_tau.planning.planner.plan_mission`), a plan JSON
+    file, or a flight log folder (its ``plan.json``).
+    Raises ``FlightRefused`` when the plan does not verify or its hashes show it or its
+    mission was edited after planning; ``InputError`` for unreadable input.
+    """
+    p = Path(path)
+    if p.is_dir():
+        if not (p / "plan.json").exists():
+            raise InputError(f"{p}: a folder but not a flight log (no plan.json)")
+        p = p / "plan.json"
+    if p.suffix.lower() in (".yaml", ".yml"):
+        if not allow_mission:
+            raise InputError(f"{p}: a mission; replay flies saved plans (PLAN.json or a flight log folder); use gcs-tau fly for missions")
+        from gcs_tau.core.mission import load_mission
+        from gcs_tau.planning.planner import plan_mission
+
+        mission = load_mission(p)
+        plan = plan_mission(mission, **dict(overrides or {}))
+        if not plan.solved:
+            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})")
+        # fly exactly what the plan file rebuilds (the text goes into the flight log)
+        text = planfile.plan_text(plan)
+        plan = planfile.plan_from_dict(json.loads(text), str(p))
+    elif p.suffix.lower() == ".json":
+        try:
+            text = p.read_text(encoding="utf-8")
+        except OSError as err:
+            raise InputError(f"{p}: cannot read: {err.strerror or err}") from None
+        edited = plan_edits(p)
+        if edited:
+            raise FlightRefused(edited)
+        plan = planfile.load_plan(p)
+    else:
+        raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
+    if not plan.solved:
+        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies")
+    verdict = verify_plan(plan)
+    if not verdict.ok:
+        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))
+    return plan, text, verdict
+
+
+def plan_edits(path: Path) -> str | None:
+    """Why the plan file at ``path`` was edited after planning (its hashes), or None.
+
+    Each reason names the file."""
+    problems = planfile.integrity_problems(path)
+    return "; ".join(problems) if problems else None

@@ -27,23 +27,19 @@ import time
 
 import numpy as np
 
+from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight import setpoints as sp
-from gcs_tau.flight.flight import (
-    MissionClock,
-    StreamTarget,
-    TickScheduler,
-    pump_until_tick,
-    send_setpoints,
-    timing_stats,
-)
+from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler
+from gcs_tau.flight.stream import SetpointTable, StreamTarget, pump_until_tick, send_setpoints
+from gcs_tau.flight.summary import timing_stats
 from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
 
 
-def hold_table(z: float) -> sp.VehicleSetpoints:
-    """One LOCAL_NED row: hold 10 m above the EKF origin."""
-    one = np.zeros((1, 3))
-    return sp.VehicleSetpoints(t=np.zeros(1), ned=np.array([[0.0, 0.0, -z]]), vel=one, acc=one, yaw=np.zeros(1),
-                               lat=np.zeros(1), lon=np.zeros(1), alt=np.zeros(1))
+def hold_table(grid: TickGrid, z: float) -> SetpointTable:
+    """A setpoint table whose hold row is ``z`` m above the EKF origin (the benchmark sends only the hold)."""
+    o = (47.0, 8.0, 488.0)
+    traj = Trajectory((Segment.straight("tau-h", 0.0, 1.0, (0.0, 0.0, z), (1.0, 0.0, z), 0.5),))
+    return SetpointTable.build(grid, traj, sp.VehicleFrame.build("enu", o, o), t_end=1.0, yaw=0.0, frame="enu")
 
 
 def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, float]:
@@ -68,11 +64,12 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
             hub.wait_until(lambda: all(l.state.heartbeats for l in links), 10.0)
             cmds = [l.request_message_interval(message_id(m), hz) for l in links for m, hz in STREAM_RATES_HZ.items()]
             hub.wait_commands(cmds, 20.0)
-        table = hold_table(10.0)
+        grid = TickGrid(rate)
+        table = hold_table(grid, 10.0)
         mask = sp.type_mask("ardupilot", "local")
-        targets = [StreamTarget(l, table, table, mask) for l in links]
+        targets = [StreamTarget(l, table, mask, streaming=True) for l in links]
         clock = MissionClock(1.0)
-        sched = TickScheduler(clock, rate)
+        sched = TickScheduler(clock, grid)
         gc.collect()
         gc.freeze()
         end = time.monotonic() + seconds
@@ -85,9 +82,9 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         cpu = (time.process_time() - cpu0) / seconds
         gc.unfreeze()
         period = 1.0 / rate
-        per = [timing_stats(np.asarray(t.deadlines), np.asarray(t.sent), period) for t in targets]
-        allst = timing_stats(np.concatenate([t.deadlines for t in targets]), np.concatenate([t.sent for t in targets]), period)
-        jit = np.concatenate([np.abs(np.diff(t.sent) - period)[np.isclose(np.diff(t.deadlines), period)] for t in targets]) * 1e3
+        per = [timing_stats(t.deadlines(), t.send_times(), period) for t in targets]
+        allst = timing_stats(np.concatenate([t.deadlines() for t in targets]), np.concatenate([t.send_times() for t in targets]), period)
+        jit = np.concatenate([np.abs(np.diff(t.send_times()) - period)[np.isclose(np.diff(t.deadlines()), period)] for t in targets]) * 1e3
         return {
             "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": sched.skipped,
             "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),

@@ -1,7 +1,7 @@
 """Shared pieces of the ``test_fly_*`` fleet tests (not a test module).
 
 Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
-(``gcs_tau.flight.flight``) and asserts on the flight log. Two targets:
+(``gcs_tau.flight.simflight.fly_sim``) and asserts on the flight log. Two targets:
 
 - ``sim``: the built-in simulated fleet, with ``--speedup`` ``FLY_SPEEDUP`` (environment
   ``GCS_TAU_FLY_SPEEDUP``, default 4) so that the suite stays fast;
@@ -58,7 +58,7 @@ def skip_unless_sim(target: str) -> None:
         pytest.skip("fault injection needs the simulated fleet" if SITL_ENV else NO_SITL)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _plan_file(mission: str) -> str:
     from gcs_tau.cli import main
 

@@ -18,8 +18,9 @@ from flyhelp import (
 )
 
 from gcs_tau.core import geo
-from gcs_tau.flight.flight import FlyOptions, fly_sim
 from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
 from gcs_tau.planning.flyable import prepare_plan
 
@@ -36,7 +37,7 @@ def flown(tmp_path, abort="hold", **kw):
 def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     skip_unless_sim(target)
     # uav3 falls silent (and deaf) 35 sim seconds after the fleet started: in the air
-    r, log, plan = flown(tmp_path, abort=abort, spawn_changes={"uav3": {"drop_link_at": 35.0}})
+    r, log, _ = flown(tmp_path, abort=abort, spawn_changes={"uav3": {"drop_link_at": 35.0}})
     s = summary(log)
     assert r.status == "aborted" and r.exit_code == 1
     assert s["abort_reason"].startswith("link lost: uav3 silent")
@@ -59,7 +60,7 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
 @pytest.mark.parametrize("target", ["sim", "sitl"])
 def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(target, tmp_path):
     skip_unless_sim(target)
-    r, log, plan = flown(tmp_path, spawn_changes={"uav4": {"refuse_arm": True}})
+    r, log, _ = flown(tmp_path, spawn_changes={"uav4": {"refuse_arm": True}})
     s = summary(log)
     assert r.status == "refused" and r.exit_code == 1
     assert "arming refused" in s["reason"] and "uav4" in s["reason"]
@@ -94,7 +95,7 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
     for vid, tr in plan.trajectories.items():
         # the setpoints sent in the vehicle's own LOCAL_NED differ from the mission-frame plan by its origin offset
         c = read_csv_columns(log / "setpoints" / f"{vid}.csv")
-        i = [j for j, t in enumerate(c["t"]) if float(t) >= 0.0][0]
+        i = next(j for j, t in enumerate(c["t"]) if float(t) >= 0.0)
         ned = np.array([float(c[k][i]) for k in ("n", "e", "d")])
         eo = s["vehicles"][vid]["ekf_origin"]
         expected = geo.geodetic_to_local(*geo.local_to_geodetic(np.asarray(tr.start), o, "enu"), (eo["lat"], eo["lon"], eo["alt"]), "ned")

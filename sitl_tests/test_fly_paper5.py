@@ -16,7 +16,8 @@ from flyhelp import (
 )
 
 from gcs_tau.core.mission import load_mission
-from gcs_tau.flight.log import compute_summary, read_track
+from gcs_tau.flight.log import read_track
+from gcs_tau.flight.summary import compute_summary
 from gcs_tau.planning.planfile import load_plan
 
 
@@ -39,8 +40,7 @@ def test_paper_5uav_mission_end_to_end(target, tmp_path):
     # the summary is what the log's own tracks give (gcs-tau report recomputes it the same way)
     plan = load_plan(log / "plan.json")
     tracks = {v: read_track(log / "track" / f"{v}.csv") for v in ids}
-    again = compute_summary(tracks, {v: (lambda t, tr=plan.trajectories[v]: tr.state(np.asarray(t))[0]) for v in ids},
-                            {v: np.asarray(plan.trajectories[v].goal) for v in ids}, mission.arrival_time, mission.arrival_time)
+    again = compute_summary(tracks, plan.trajectories, mission.arrival_time, mission.arrival_time)
     for v in ids:
         for key in ("max_tracking_error", "position_error_at_arrival", "arrival_time_error"):
             assert again["vehicles"][v][key] == pytest.approx(s["vehicles"][v][key], abs=1e-4), (v, key)

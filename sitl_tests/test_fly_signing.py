@@ -18,7 +18,8 @@ from flyhelp import (
     target_args,
 )
 
-from gcs_tau.flight.flight import FlyOptions, fly_sim
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.link import signing_key_bytes
 from gcs_tau.planning.flyable import prepare_plan

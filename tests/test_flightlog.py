@@ -1,4 +1,4 @@
-"""The flight log folder and the flight figures computed from it."""
+"""The flight log folder and the flight figures computed from it (:mod:`gcs_tau.flight.summary`)."""
 
 from __future__ import annotations
 
@@ -8,17 +8,8 @@ import numpy as np
 import pytest
 
 from gcs_tau.core.trajectory import Segment, Trajectory
-from gcs_tau.flight.log import (
-    FlightLog,
-    Track,
-    compute_summary,
-    first_crossing,
-    min_separation,
-    read_events,
-    read_summary,
-    read_track,
-    vehicle_figures,
-)
+from gcs_tau.flight.log import FlightLog, Track, read_events, read_summary, read_track
+from gcs_tau.flight.summary import compute_summary, first_crossing, min_separation, vehicle_figures
 
 
 def line(start, goal, t0=0.0, duration=10.0):
@@ -79,23 +70,22 @@ def test_min_separation_finds_the_pair_and_time():
 
 def test_a_lagging_vehicle_has_a_positive_arrival_error_and_tracking_error():
     traj = line([0, 0, 5], [20, 0, 5])
-    state = lambda t: traj.state(np.asarray(t))[0]  # noqa: E731
-    exact = vehicle_figures(flown(traj), state, traj.goal, 10.0, 10.0)
+    exact = vehicle_figures(flown(traj), traj, 10.0, 10.0)
     assert exact["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
     assert exact["arrival_time_error"] == pytest.approx(0.0, abs=0.02)
     assert exact["position_error_at_arrival"] == pytest.approx(0.0, abs=1e-6)
-    late = vehicle_figures(flown(traj, lag=0.3), state, traj.goal, 10.0, 10.0)
+    late = vehicle_figures(flown(traj, lag=0.3), traj, 10.0, 10.0)
     assert late["arrival_time_error"] == pytest.approx(0.3, abs=0.03)
     peak_speed = float(np.max(np.linalg.norm(traj.state(np.linspace(0, 10, 2001))[1], axis=1)))
     assert 0 < late["max_tracking_error"] <= 0.3 * peak_speed + 1e-6
-    off = vehicle_figures(flown(traj, offset=(0, 0.4, 0)), state, traj.goal, 10.0, 10.0)
+    off = vehicle_figures(flown(traj, offset=(0, 0.4, 0)), traj, 10.0, 10.0)
     assert off["max_tracking_error"] == pytest.approx(0.4) and off["rms_tracking_error"] == pytest.approx(0.4)
     assert off["position_error_at_arrival"] == pytest.approx(0.4)
 
 
 def test_figures_are_none_when_the_track_stops_before_arrival():
     traj = line([0, 0, 5], [20, 0, 5])
-    fig = vehicle_figures(flown(traj, t1=4.0), lambda t: traj.state(np.asarray(t))[0], traj.goal, 10.0, 10.0)
+    fig = vehicle_figures(flown(traj, t1=4.0), traj, 10.0, 10.0)
     assert fig["position_error_at_arrival"] is None and fig["arrival_time_error"] is None
     assert fig["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
 
@@ -103,8 +93,7 @@ def test_figures_are_none_when_the_track_stops_before_arrival():
 def test_compute_summary_spread_and_separation():
     ta, tb = line([0, 0, 5], [20, 0, 5]), line([0, 3, 5], [20, 3, 5])
     tracks = {"a": flown(ta), "b": flown(tb, lag=0.2)}
-    s = compute_summary(tracks, {"a": lambda t: ta.state(np.asarray(t))[0], "b": lambda t: tb.state(np.asarray(t))[0]},
-                        {"a": ta.goal, "b": tb.goal}, 10.0, 10.0)
+    s = compute_summary(tracks, {"a": ta, "b": tb}, 10.0, 10.0)
     assert s["arrival_spread"] == pytest.approx(0.2, abs=0.03)
     assert s["min_separation"]["pair"] == ["a", "b"] and 2.0 < s["min_separation"]["value"] <= 3.0 + 1e-9
     assert json.dumps(s)

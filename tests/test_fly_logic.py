@@ -6,19 +6,12 @@ import numpy as np
 import pytest
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.flight import (
-    FlyOptions,
-    MissionClock,
-    Sample,
-    TickScheduler,
-    VehicleClockMap,
-    assess,
-    closest_pair,
-    default_tracking_limit,
-    preflight_checks,
-    timeline,
-    timing_stats,
-)
+from gcs_tau.flight.checks import preflight_checks
+from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
+from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
+from gcs_tau.flight.options import FlyOptions, default_tracking_limit
+from gcs_tau.flight.summary import timing_stats
+from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import GeoPoint, Position, VehicleState
 
@@ -44,7 +37,7 @@ def test_mission_clock_runs_speedup_times_faster():
 def test_ticks_are_on_the_grid_and_late_ticks_are_skipped_not_burst():
     now = FakeTime(0.0)
     clock = MissionClock(1.0, now)
-    s = TickScheduler(clock, 20.0)
+    s = TickScheduler(clock, TickGrid(20.0))
     assert s.due(0.0) == (0, 0.0)
     assert s.due(0.01) is None
     assert s.due(0.05)[0] == 1
@@ -62,12 +55,17 @@ def test_ticks_are_on_the_grid_and_late_ticks_are_skipped_not_burst():
 def test_shifting_the_epoch_keeps_the_grid():
     now = FakeTime(0.0)
     clock = MissionClock(2.0, now)
-    s = TickScheduler(clock, 10.0)
-    s.due(0.0)
-    before = s.deadline()
+    s = TickScheduler(clock, TickGrid(10.0))
+    assert s.due(0.0) == (0, 0.0)
+    before = s.deadline()  # tick 1, 0.05 wall s (0.1 mission s) after the epoch
     s.shift_epoch(37)
-    assert s.deadline() == pytest.approx(before)
-    assert clock.mission_time(s.deadline()) * 10.0 == pytest.approx(s.next_k)
+    # mission time 0 is now 37 ticks (3.7 mission s, 1.85 wall s) later ...
+    assert clock.mission_time(0.0) == pytest.approx(-3.7)
+    assert clock.wall_at(0.0) == pytest.approx(1.85)
+    # ... and the wall-clock grid stays where it was: the next tick keeps its deadline, numbered 37 lower
+    assert s.due(before + 1e-6) == (-36, pytest.approx(before))
+    assert s.due(before + 0.05 + 1e-6) == (-35, pytest.approx(before + 0.05)) and s.skipped == 0
+    assert s.deadline(0) == pytest.approx(1.85)
 
 
 def good_state(**kw) -> VehicleState:
@@ -79,9 +77,9 @@ def good_state(**kw) -> VehicleState:
     return st
 
 
-def checks(state, position=(0.5, 0.5, 0.0), start=(0.0, 0.0, 10.0), rx_age=0.1, **opts):
+def checks(state, position=(0.5, 0.5, 0.0), start=(0.0, 0.0, 10.0), rx_age=0.1, forced_autopilot=None, **opts):
     res = preflight_checks("uav1", state, start=np.array(start), frame="enu", position=None if position is None else np.array(position),
-                           rx_age=rx_age, opts=FlyOptions(**opts))
+                           rx_age=rx_age, opts=FlyOptions(**opts), forced_autopilot=forced_autopilot)
     return {c.check: c for c in res}
 
 
@@ -116,6 +114,15 @@ def test_battery_check_can_be_disabled():
     assert checks(good_state(battery_remaining=-1), min_battery=0)["battery"].ok
 
 
+def test_autopilot_option_must_agree_with_the_heartbeat():
+    # the HEARTBEAT says ArduPilot (autopilot=3), --autopilot uav1=px4 says otherwise: refused
+    wrong = checks(good_state(), forced_autopilot="px4")["autopilot"]
+    assert not wrong.ok and wrong.detail == "HEARTBEAT says ardupilot but --autopilot says px4"
+    assert checks(good_state(), forced_autopilot="ardupilot")["autopilot"].ok
+    # a HEARTBEAT that does not tell (MAV_AUTOPILOT_GENERIC): the link takes --autopilot, the check accepts it
+    assert checks(good_state(autopilot="px4", heartbeat_autopilot=mavlink.MAV_AUTOPILOT_GENERIC), forced_autopilot="px4")["autopilot"].ok
+
+
 def test_tracking_limit_keeps_safe_distance():
     assert default_tracking_limit(3.0, 1.0) == pytest.approx(1.0)
     assert default_tracking_limit(1.2, 1.0) == 0.5
@@ -139,6 +146,12 @@ def test_monitor_quiet_flight():
     assert a.min_sep == (pytest.approx(5.0), ("a", "b"))
 
 
+def test_monitor_counts_vehicles_on_track():
+    # a is 0.7 m off its plan: within the limit (no abort) but not within half of it (not on track)
+    a = assess(1.0, samples(a=[0, 0, 0], b=[5, 0, 0]), plan_at({"a": [0, 0.7, 0], "b": [5, 0.1, 0]}), silent_for={}, mode_problems={}, **KW)
+    assert a.abort is None and a.on_track == 1 and a.worst == ("a", pytest.approx(0.7))
+
+
 def test_monitor_abort_reasons():
     s = samples(a=[0, 0, 0], b=[5, 0, 0])
     plan = plan_at({"a": [0, 0, 0], "b": [5, 0, 0]})
@@ -158,6 +171,14 @@ def test_separation_uses_positions_extrapolated_to_now():
     assert closest_pair({"x": np.zeros(3)}) is None
 
 
+def test_extrapolation_is_limited_to_the_horizon_and_never_goes_back():
+    s = {"a": Sample(1.0, np.zeros(3), np.array([2.0, 0, 0]))}
+    assert predicted(s, 1.25)["a"] == pytest.approx([0.5, 0, 0])
+    assert predicted(s, 9.0)["a"] == pytest.approx([1.0, 0, 0])          # 0.5 s at most
+    assert predicted(s, 9.0, horizon=2.0)["a"] == pytest.approx([4.0, 0, 0])
+    assert predicted(s, 0.0)["a"] == pytest.approx([0.0, 0, 0])          # not before the sample
+
+
 def test_timing_stats():
     d = np.arange(100) * 0.05
     sent = d + 0.001
@@ -167,17 +188,28 @@ def test_timing_stats():
     assert st["jitter_max_ms"] == pytest.approx(4.0) and st["jitter_p50_ms"] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_a_skipped_tick_is_not_jitter():
+    d = np.array([0, 1, 2, 4, 5, 6, 9, 10], float) * 0.05  # ticks 3, 7 and 8 skipped
+    sent = d + 0.002
+    st = timing_stats(d, sent, 0.05)
+    assert st["count"] == 8 and st["late_max_ms"] == pytest.approx(2.0)
+    assert st["jitter_max_ms"] == pytest.approx(0.0, abs=1e-9)  # only the 4 consecutive pairs count
+    assert "jitter_max_ms" not in timing_stats(d[[0, 2, 4]], sent[[0, 2, 4]], 0.05)  # no consecutive pair at all
+
+
 def test_vehicle_clock_map_removes_receive_jitter_and_follows_a_stall():
     m = VehicleClockMap(speedup=2.0, window=2.0)  # window: 2 vehicle s = 1 wall s
     rng = np.random.default_rng(1)
     boot = np.arange(0, 20, 0.05)
-    out = [m.update(b, 50.0 + b / 2.0 + 0.001 + d) for b, d in zip(boot, rng.exponential(0.004, len(boot)))]
+    out = [m.update(b, 50.0 + b / 2.0 + 0.001 + d) for b, d in zip(boot, rng.exponential(0.004, len(boot)), strict=True)]
     assert abs(out[-1] - (50.0 + boot[-1] / 2.0 + 0.001)) < 0.002
     # the vehicle's clock stops for 0.1 s of wall time (a starved simulator) and goes on from there
     later = [m.update(b, 50.1 + b / 2.0 + 0.001) for b in np.arange(20, 24, 0.05)]
     assert later[-1] == pytest.approx(50.1 + 23.95 / 2.0 + 0.001, abs=1e-9)
-    # a reboot (boot time going back) resets the map
-    assert m.update(0.0, 200.0) == pytest.approx(200.0)
+    # a reboot (boot time going back) resets the map at once, within the window of the old messages
+    last_rx = 50.1 + 23.95 / 2.0 + 0.001
+    assert m.update(0.5, last_rx + 0.1) == pytest.approx(last_rx + 0.1)
+    assert m.update(0.6, last_rx + 0.15) == pytest.approx(last_rx + 0.15)
 
 
 def test_options_are_validated():
@@ -223,35 +255,29 @@ def test_cli_refuses_bad_flight_options_before_planning(capsys):
     assert "'udpin:nowhere' is not a valid connection string" in capsys.readouterr().err
 
 
-def test_report_prints_a_flight_and_rebuilds_an_unfinished_one(tmp_path, capsys):
-    import json
-
-    from gcs_tau.cli import main
-    from gcs_tau.core.mission import load_mission
+def test_row_k_of_the_setpoint_table_is_tick_k_of_the_scheduler():
     from gcs_tau.core.trajectory import Segment, Trajectory
-    from gcs_tau.flight.log import FlightLog
-    from gcs_tau.planning.planfile import Plan, save_plan
+    from gcs_tau.flight import setpoints as sp
+    from gcs_tau.flight.stream import SetpointTable
 
-    f = tmp_path / "m.yaml"
-    f.write_text("name: r\norigin: {lat: 47.0, lon: 8.0, alt: 400.0}\narrival_time: 10.0\nlimits: {vmax: 5.0, amax: 3.0}\n"
-                 "paz: {diameter: 3.0, height: 3.0}\nsafe_distance: 1.0\nvehicles:\n"
-                 "  - {id: a, start: [0, 0, 5], goal: [10, 0, 5]}\n  - {id: b, start: [0, 10, 5], goal: [10, 10, 5]}\n")
-    mission = load_mission(f)
-    trajs = {"a": Trajectory((Segment.straight("tau-h", 0.0, 10.0, (0, 0, 5), (10, 0, 5), 0.5),)),
-             "b": Trajectory((Segment.straight("tau-h", 0.0, 10.0, (0, 10, 5), (10, 10, 5), 0.5),))}
-    log_dir = tmp_path / "log"
-    with FlightLog(log_dir, ["a", "b"]) as log:
-        save_plan(Plan(mission, "tau-h", 0, True, "global", trajs), log_dir / "plan.json")
-        for t in np.arange(0.0, 12.0, 0.1):
-            for vid, tr in trajs.items():
-                p = tr.state(np.array([t]))[0][0]
-                log.track(vid, (float(t), *p, 0.0, 0.0, 0.0, "GUIDED", 1))
-        log.write_summary({"status": "running", "mission": "r", "vehicles": {}})
-    assert main(["report", str(log_dir)]) == 0
-    out = capsys.readouterr().out
-    assert "INCOMPLETE" in out and "never finished" in out
-    assert "flown minimum separation: 10.00 m" in out and out.count("0.00 m") >= 2
-    assert main(["report", str(log_dir), "--json"]) == 0
-    s = json.loads(capsys.readouterr().out)
-    assert s["vehicles"]["a"]["position_error_at_arrival"] == pytest.approx(0.0, abs=1e-6)
-    assert main(["report", str(tmp_path)]) == 2
+    grid = TickGrid(20.0)
+    traj = Trajectory((Segment.straight("tau-h", 1.0, 9.0, (0, 0, 5), (10, 0, 5), 0.5),))
+    o = (47.0, 8.0, 400.0)
+    table = SetpointTable.build(grid, traj, sp.VehicleFrame.build("enu", o, o), t_end=10.03, yaw=0.0, frame="enu")
+    assert len(table.plan) == len(table.vehicle) == 202  # ticks 0 .. 201: 201 / 20 Hz = 10.05 s, the first at or after t_end
+    assert table.hold_plan.pos[0] == pytest.approx([0, 0, 5]) and table.hold_plan.vel[0] == pytest.approx([0, 0, 0])
+    now = FakeTime(0.0)
+    clock = MissionClock(2.0, now)
+    sched = TickScheduler(clock, grid)
+    sent = 0
+    for wall in np.arange(0.0, 6.0, 0.02):  # 12 mission s: past the end of the table
+        due = sched.due(wall)
+        if due is None:
+            continue
+        k, deadline = due
+        t = clock.mission_time(deadline)
+        i = table.row(k)
+        assert t == pytest.approx(grid.time(k)) and table.plan.t[i] == pytest.approx(min(t, 10.05))
+        assert table.plan.pos[i] == pytest.approx(traj.state(np.array([t]))[0][0])  # the plan at the tick's time, the goal after it
+        sent += 1
+    assert sent == 240 and sched.skipped == 0

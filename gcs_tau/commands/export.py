@@ -12,19 +12,26 @@ import argparse
 import csv
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+if TYPE_CHECKING:
+    from gcs_tau.planning.planfile import Plan
 
 NAME = "export"
 HELP = "write a plan's setpoint streams, one CSV per vehicle (mission frame, and lat/lon/alt with an origin)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
+
     parser.add_argument("plan", metavar="PLAN.json", help="plan file written by 'gcs-tau plan'")
-    parser.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz, 1-50 (default 20)")
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ,
+                        help=f"setpoint rate in Hz, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} (default {DEFAULT_RATE_HZ:g})")
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the CSV files")
     parser.add_argument("--yaw", default="0", help="heading: degrees from north, or 'track' (default 0)")
 
 
-def _yaw(text: str) -> float | str:
+def _yaw(text: str) -> float | Literal["track"]:
     from gcs_tau.core.errors import InputError
 
     if text == "track":
@@ -37,34 +44,36 @@ def _yaw(text: str) -> float | str:
         raise InputError(f"--yaw: expected degrees or 'track', got {text!r}") from None
 
 
-def export_plan(plan, rate: float, out_dir: str | Path, yaw: float | str = 0.0) -> list[Path]:
+def export_plan(plan: Plan, rate: float, out_dir: str | Path, yaw: float | Literal["track"] = 0.0) -> list[Path]:
     """Write ``<out_dir>/<vehicle id>.csv`` for every vehicle of ``plan``; returns the paths."""
     from gcs_tau.core.fileio import atomic_write_text
     from gcs_tau.flight import setpoints as sp
+    from gcs_tau.flight.stream import mission_frame
 
     mission = plan.mission
-    frame = str(mission.frame).lower()
+    frame = mission_frame(str(mission.frame).lower())
     origin = mission.origin
     vframe = None
     if origin is not None:
         o = (origin.lat, origin.lon, origin.alt)
         vframe = sp.VehicleFrame.build(frame, o, o)
-    t_end = max(float(getattr(mission, "arrival_time", 0.0)), max(tr.t_end for tr in plan.trajectories.values()))
+    t_end = max(float(mission.arrival_time), max(tr.t_end for tr in plan.trajectories.values()))
     paths = []
     for vid, traj in plan.trajectories.items():
-        stream = sp.sample(traj, rate=rate, t0=0.0, t1=t_end, yaw=yaw, frame=frame)  # type: ignore[arg-type]
+        stream = sp.sample(traj, rate=rate, t0=0.0, t1=t_end, yaw=yaw, frame=frame)
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         head = ["t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw"]
-        lat = lon = alt = None
+        geodetic = None
         if vframe is not None:
             head += ["lat", "lon", "alt"]
-            lat, lon, alt = vframe.to_global(stream.pos)
+            geodetic = vframe.to_global(stream.pos)
         w.writerow(head)
         for k in range(len(stream)):
             row = [f"{stream.t[k]:.4f}", *(f"{x:.4f}" for x in stream.pos[k]), *(f"{x:.4f}" for x in stream.vel[k]),
                    *(f"{x:.4f}" for x in stream.acc[k]), f"{stream.yaw[k]:.5f}"]
-            if lat is not None:
+            if geodetic is not None:
+                lat, lon, alt = geodetic
                 row += [f"{lat[k]:.9f}", f"{lon[k]:.9f}", f"{alt[k]:.3f}"]
             w.writerow(row)
         path = Path(out_dir) / f"{vid}.csv"

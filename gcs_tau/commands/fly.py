@@ -9,8 +9,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gcs_tau.flight.options import FlyOptions
+    from gcs_tau.planning.planfile import Plan
+    from gcs_tau.planning.verify import Verdict
 
 NAME = "fly"
 HELP = "fly a mission or plan with a fleet over MAVLink (--connect, --fleet or the simulated fleet --sim)"
@@ -22,17 +29,20 @@ vehicle time) then takes about 15 s."""
 
 def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     """The vehicle-connection and flight options shared by ``fly`` and ``replay``."""
+    from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS
+    from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
+
     g = p.add_argument_group("vehicles (exactly one of)")
     g.add_argument("--connect", action="append", metavar="ID=URL",
                    help="connection of one plan vehicle, pymavlink style (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600); repeat per vehicle")
     g.add_argument("--fleet", metavar="FLEET.yaml", help="fleet file: vehicle id -> connection (and optional autopilot, sysid, baud)")
     g.add_argument("--sim", action="store_true", help="start the built-in simulated fleet (one vehicle below each plan start) and fly against it")
     f = p.add_argument_group("flight")
-    f.add_argument("--rate", type=float, default=None, metavar="HZ", help="setpoint rate, 1-50 Hz (default 20)")
+    f.add_argument("--rate", type=float, default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
     f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
                    help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
-    f.add_argument("--abort", dest="abort_action", choices=("hold", "land", "rtl"), default=None, help="what every vehicle does on abort (default hold)")
-    f.add_argument("--end", dest="end_action", choices=("hold", "land"), default=None, help="what every vehicle does after arriving (default hold)")
+    f.add_argument("--abort", dest="abort_action", choices=ABORT_ACTIONS, default=None, help="what every vehicle does on abort (default hold)")
+    f.add_argument("--end", dest="end_action", choices=END_ACTIONS, default=None, help="what every vehicle does after arriving (default hold)")
     f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
     f.add_argument("--signing-key-file", metavar="PATH", help="read the signing passphrase from a file (first line) instead of the command line")
     f.add_argument("--log", metavar="DIR", help="flight log folder (default flights/<mission>-<UTC time>)")
@@ -65,11 +75,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw")
 
 
-def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:
+def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:
     """FlyOptions from the command line; options not given come from ``defaults`` (a
     replayed flight's options) and then from FlyOptions' own defaults."""
     from gcs_tau.core.errors import InputError
-    from gcs_tau.flight.flight import FlyOptions
+    from gcs_tau.flight.options import FlyOptions
 
     kw: dict[str, Any] = {}
     for key in OPTION_KEYS:
@@ -106,7 +116,7 @@ def signing_key(args: argparse.Namespace) -> str | None:
     return args.signing_key or None
 
 
-def confirm_on_terminal(yes: bool):
+def confirm_on_terminal(yes: bool) -> Callable[[str], bool] | None:
     """None with ``--yes``; else a y/N prompt on the terminal (refusing when stdin is not one)."""
     from gcs_tau.core.errors import InputError
 
@@ -132,7 +142,7 @@ def check_vehicle_choice(args: argparse.Namespace) -> None:
                          (f" (got {', '.join(chosen)})" if chosen else ""))
 
 
-def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
+def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
@@ -142,8 +152,9 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
         parse_autopilot_args,
         parse_connect_args,
     )
-    from gcs_tau.flight.flight import fly, fly_sim
+    from gcs_tau.flight.flight import fly
     from gcs_tau.flight.log import default_log_dir
+    from gcs_tau.flight.simflight import fly_sim
     from gcs_tau.mavlink.link import signing_key_bytes
 
     check_vehicle_choice(args)
@@ -166,8 +177,6 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
             fleet = load_fleet(args.fleet)
             source = str(args.fleet)
         match_fleet(fleet, ids, source)
-        from dataclasses import replace
-
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
@@ -176,7 +185,7 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
     return result.exit_code
 
 
-def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mission: bool = True) -> tuple[Any, str, Any]:
+def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mission: bool = True) -> tuple[Plan, str, Verdict]:
     """(plan, plan file text, verdict) for a mission (planned now) or a plan file.
 
     Refuses (``FlightRefused``) a plan that does not verify or whose hashes show an

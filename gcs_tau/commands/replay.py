@@ -27,8 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.fly import OPTION_KEYS, flight_options, run_flight
-    from gcs_tau.flight.flight import timeline
     from gcs_tau.flight.log import SUMMARY, read_summary
+    from gcs_tau.flight.timeline import timeline
     from gcs_tau.planning.flyable import FlightRefused, prepare_plan
 
     src = Path(args.plan)

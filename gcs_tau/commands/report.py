@@ -42,7 +42,7 @@ def format_summary(s: dict[str, Any]) -> str:
             ab = v.get("abort_action")
             abort = "-" if not ab else (ab.get("action", "?") + (": " + ab["command"] if ab.get("command") else "") +
                                          ("" if ab.get("action") == "none" else (", confirmed" if ab.get("confirmed") else ", NOT confirmed")))
-            lines.append(f"{vid:<10} {str(v.get('autopilot') or '-'):<9} {_f(v.get('arrival_time_error'), ' s'):>11} "
+            lines.append(f"{vid:<10} {v.get('autopilot') or '-'!s:<9} {_f(v.get('arrival_time_error'), ' s'):>11} "
                          f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('max_tracking_error'), ' m'):>9} "
                          f"{_f(v.get('rms_tracking_error'), ' m'):>9} {v.get('setpoints_sent', 0):>9}  {abort}")
     sep = s.get("min_separation")
@@ -62,7 +62,8 @@ def format_summary(s: dict[str, Any]) -> str:
 def load_or_rebuild(logdir: Path) -> dict[str, Any]:
     """summary.json; if the flight never finished (status running), figures recomputed from the tracks."""
     from gcs_tau.core.errors import InputError
-    from gcs_tau.flight.log import SUMMARY, compute_summary, read_summary, read_track
+    from gcs_tau.flight.log import SUMMARY, read_summary, read_track
+    from gcs_tau.flight.summary import compute_summary
 
     if not (logdir / SUMMARY).exists():
         raise InputError(f"{logdir}: not a flight log folder (no {SUMMARY})")
@@ -72,8 +73,6 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
         raise InputError(f"{logdir / SUMMARY}: unreadable: {err}") from None
     if s.get("status") != "running":
         return s
-    import numpy as np
-
     from gcs_tau.planning import planfile
 
     s["status"] = "incomplete"
@@ -82,8 +81,7 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
         plan = planfile.load_plan(logdir / "plan.json")
         tracks = {v: read_track(logdir / "track" / f"{v}.csv") for v in plan.trajectories if (logdir / "track" / f"{v}.csv").exists()}
         trajs = plan.trajectories
-        flown = compute_summary(tracks, {v: (lambda t, tr=trajs[v]: tr.state(np.asarray(t, float))[0]) for v in tracks},
-                                {v: np.asarray(trajs[v].goal, float) for v in tracks}, float(plan.mission.arrival_time),
+        flown = compute_summary(tracks, trajs, float(plan.mission.arrival_time),
                                 max(float(max(tr.t_end for tr in trajs.values())), float(plan.mission.arrival_time)))
         for v, fig in flown["vehicles"].items():
             s.setdefault("vehicles", {}).setdefault(v, {}).update(fig)

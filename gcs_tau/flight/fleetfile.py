@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -28,6 +28,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import field_path, yaml_error
 from gcs_tau.mavlink.link import validate_connection
+from gcs_tau.mavlink.modes import Autopilot
+
+AUTOPILOT_NAMES: dict[str, Autopilot] = {"ardupilot": "ardupilot", "px4": "px4"}
+"""The ``--autopilot`` / fleet-file ``autopilot`` values."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +40,7 @@ class FleetEntry:
 
     id: str
     connect: str
-    autopilot: Literal["ardupilot", "px4"] | None = None
+    autopilot: Autopilot | None = None
     sysid: int | None = None
     baud: int = 115200
 
@@ -45,7 +49,7 @@ class _Vehicle(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     connect: str
-    autopilot: Literal["ardupilot", "px4"] | None = None
+    autopilot: Autopilot | None = None
     sysid: int | None = Field(default=None, ge=1, le=254)
     baud: int = Field(default=115200, gt=0)
 
@@ -130,15 +134,15 @@ def parse_connect_args(items: list[str] | None) -> dict[str, FleetEntry]:
     return out
 
 
-def parse_autopilot_args(items: list[str] | None, vehicle_ids: list[str]) -> dict[str, str]:
+def parse_autopilot_args(items: list[str] | None, vehicle_ids: list[str]) -> dict[str, Autopilot]:
     """``--autopilot px4`` (every vehicle) / ``--autopilot ID=px4`` options -> ``{id: autopilot}``."""
-    out: dict[str, str] = {}
+    out: dict[str, Autopilot] = {}
     for item in items or []:
-        vid, sep, ap = item.partition("=")
+        vid, sep, name = item.partition("=")
         if not sep:
-            vid, ap = "", item
-        ap = ap.strip().lower()
-        if ap not in ("ardupilot", "px4"):
+            vid, name = "", item
+        ap = AUTOPILOT_NAMES.get(name.strip().lower())
+        if ap is None:
             raise InputError(f"--autopilot {item!r}: expected ardupilot or px4 (optionally ID=ardupilot|px4)")
         if not vid:
             for v in vehicle_ids:

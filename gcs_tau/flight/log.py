@@ -18,10 +18,9 @@ Layout of ``LOGDIR/``::
                           (mission time, s; negative before the synchronised start), x,y,z,
                           vx,vy,vz, mode, armed
 
-The files that grow during the flight are appended line by line and flushed about
-once a second; ``summary.json`` and ``plan.json`` are replaced atomically.
-:func:`compute_summary` is the one place the per-vehicle figures are computed, from
-the tracks and the plan, so ``gcs-tau report`` and ``gcs-tau fly`` always agree.
+The files that grow during the flight are appended line by line and flushed several
+times a second; ``summary.json`` and ``plan.json`` are replaced atomically. The figures
+of ``summary.json`` are computed in :mod:`gcs_tau.flight.summary`.
 """
 
 from __future__ import annotations
@@ -47,10 +46,6 @@ EVENTS = "events.jsonl"
 PLAN = "plan.json"
 SETPOINT_COLUMNS = ("tick", "t", "sent", "late_ms", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "n", "e", "d")
 TRACK_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "mode", "armed")
-ARRIVAL_RADIUS = 0.5
-"""m: a vehicle has arrived when it is this close to its goal (see :func:`compute_summary`)."""
-FLUSH_PERIOD = 1.0
-"""s (wall) between flushes of the growing files."""
 
 
 def default_log_dir(base: str | Path = "flights", name: str = "flight") -> Path:
@@ -67,7 +62,7 @@ def default_log_dir(base: str | Path = "flights", name: str = "flight") -> Path:
 class _CsvStream:
     def __init__(self, path: Path, columns: Sequence[str]) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.fh: TextIO | None = open(path, "w", encoding="utf-8", newline="")
+        self.fh: TextIO | None = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close())
         self.fh.write(",".join(columns) + "\n")
         self.rows = 0
         self._fmt: str | None = None
@@ -109,10 +104,9 @@ class FlightLog:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.vehicle_ids = list(vehicle_ids)
-        self._events: TextIO | None = open(self.root / EVENTS, "a", encoding="utf-8")
+        self._events: TextIO | None = open(self.root / EVENTS, "a", encoding="utf-8")  # noqa: SIM115 (closed by close())
         self._setpoints = {v: _CsvStream(self.root / "setpoints" / f"{v}.csv", SETPOINT_COLUMNS) for v in self.vehicle_ids}
         self._tracks = {v: _CsvStream(self.root / "track" / f"{v}.csv", TRACK_COLUMNS) for v in self.vehicle_ids}
-        self._last_flush = time.monotonic()
         self.mission_time: float | None = None
         """Set by the flight so that events carry the mission time."""
         self.event_count = 0
@@ -139,13 +133,6 @@ class FlightLog:
     def track(self, vehicle: str, row: Sequence[Any]) -> None:
         """One telemetry sample, columns :data:`TRACK_COLUMNS`."""
         self._tracks[vehicle].write(row)
-
-    def maybe_flush(self, now: float | None = None) -> None:
-        """Flush the growing files if the last flush is older than :data:`FLUSH_PERIOD`."""
-        now = time.monotonic() if now is None else now
-        if now - self._last_flush >= FLUSH_PERIOD:
-            self.flush()
-            self._last_flush = now
 
     def flush(self) -> None:
         for s in (*self._setpoints.values(), *self._tracks.values()):
@@ -215,7 +202,7 @@ def read_csv_columns(path: str | Path) -> dict[str, list[str]]:
 def read_track(path: str | Path) -> Track:
     """Read ``track/<id>.csv`` into a :class:`Track`."""
     c = read_csv_columns(path)
-    f = lambda k: np.asarray([float(x) for x in c.get(k, [])], dtype=float)  # noqa: E731
+    f = lambda k: np.asarray([float(x) for x in c.get(k, [])], dtype=float)
     n = len(c.get("t", []))
     pos = np.stack([f("x"), f("y"), f("z")], axis=-1) if n else np.zeros((0, 3))
     vel = np.stack([f("vx"), f("vy"), f("vz")], axis=-1) if n else np.zeros((0, 3))
@@ -225,7 +212,7 @@ def read_track(path: str | Path) -> Track:
 
 def read_events(logdir: str | Path) -> list[dict[str, Any]]:
     """Every event of ``events.jsonl`` (a torn last line is skipped)."""
-    out = []
+    out: list[dict[str, Any]] = []
     p = Path(logdir) / EVENTS
     if not p.exists():
         return out
@@ -240,102 +227,3 @@ def read_events(logdir: str | Path) -> list[dict[str, Any]]:
 def read_summary(logdir: str | Path) -> dict[str, Any]:
     """``summary.json`` of a log folder."""
     return json.loads((Path(logdir) / SUMMARY).read_text(encoding="utf-8"))
-
-
-# --------------------------------------------------------------------------- summary (pure)
-
-
-def first_crossing(t: Array, dist: Array, radius: float) -> float | None:
-    """First time (linear interpolation between samples) at which ``dist`` falls to ``radius``.
-
-    ``t`` (n,) increasing, ``dist`` (n,). None if it never does. If already inside at
-    the first sample, that sample's time.
-    """
-    inside = dist <= radius
-    if not inside.any():
-        return None
-    i = int(np.argmax(inside))
-    if i == 0:
-        return float(t[0])
-    d0, d1 = dist[i - 1], dist[i]
-    w = (d0 - radius) / (d0 - d1) if d0 != d1 else 1.0
-    return float(t[i - 1] + w * (t[i] - t[i - 1]))
-
-
-def interp_positions(t: Array, pos: Array, at: Array) -> Array:
-    """Linear interpolation of positions ``(n, 3)`` sampled at ``t`` (n,) to times ``at`` (m,) -> (m, 3)."""
-    return np.stack([np.interp(at, t, pos[:, k]) for k in range(3)], axis=-1)
-
-
-def min_separation(times: Array, positions: Mapping[str, Array]) -> dict[str, Any] | None:
-    """Minimum pairwise distance over a common time grid.
-
-    ``times`` (m,), ``positions[id]`` (m, 3) on that grid. Returns ``{"value", "t",
-    "pair"}`` (m, s, [id, id]) or None with fewer than two vehicles.
-    """
-    ids = sorted(positions)
-    if len(ids) < 2 or len(times) == 0:
-        return None
-    p = np.stack([positions[i] for i in ids], axis=1)  # (m, n, 3)
-    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)  # (m, n, n)
-    iu = np.triu_indices(len(ids), 1)
-    dd = d[:, iu[0], iu[1]]  # (m, pairs)
-    k = np.unravel_index(int(np.argmin(dd)), dd.shape)
-    return {"value": float(dd[k]), "t": float(times[k[0]]), "pair": [ids[iu[0][k[1]]], ids[iu[1][k[1]]]]}
-
-
-def vehicle_figures(track: Track, plan_state: Any, goal: Array, arrival_time: float,
-                    t_end: float, radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
-    """Per-vehicle figures of a flight.
-
-    ``plan_state(t)`` gives the plan positions ``(m, 3)`` at mission times ``t`` (m,).
-    Over the mission ``[0, t_end]``: ``max_tracking_error`` and ``rms_tracking_error``
-    (m, distance between telemetry and plan at the same mission time);
-    ``position_error_at_arrival`` (m, distance to the goal at ``arrival_time``, from the
-    telemetry interpolated there); ``arrival_time_error`` (s): the time the vehicle came
-    within ``radius`` of its goal minus the time the plan does so (positive = late), so
-    that vehicles arriving together have equal errors; ``arrival_time`` is
-    ``arrival_time + arrival_time_error``. Values are None when the telemetry does not
-    cover the moment in question (e.g. an aborted flight).
-    """
-    out: dict[str, Any] = {"samples": int(len(track.t)), "max_tracking_error": None, "rms_tracking_error": None,
-                           "position_error_at_arrival": None, "arrival_time_error": None, "arrival_time": None}
-    sel = (track.t >= 0.0) & (track.t <= t_end)
-    if sel.any():
-        t = track.t[sel]
-        err = np.linalg.norm(track.pos[sel] - plan_state(t), axis=-1)
-        out["max_tracking_error"] = float(err.max())
-        out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2)))
-    if len(track.t) >= 2 and track.t[0] <= arrival_time <= track.t[-1]:
-        p = interp_positions(track.t, track.pos, np.array([arrival_time]))[0]
-        out["position_error_at_arrival"] = float(np.linalg.norm(p - goal))
-    grid = np.linspace(0.0, arrival_time, max(2, int(arrival_time * 1000) + 1))
-    t_plan = first_crossing(grid, np.linalg.norm(plan_state(grid) - goal, axis=-1), radius)
-    after = track.t >= 0.0
-    if after.sum() >= 1 and t_plan is not None:
-        t_flown = first_crossing(track.t[after], np.linalg.norm(track.pos[after] - goal, axis=-1), radius)
-        if t_flown is not None:
-            out["arrival_time_error"] = t_flown - t_plan
-            out["arrival_time"] = arrival_time + out["arrival_time_error"]
-    return out
-
-
-def compute_summary(tracks: Mapping[str, Track], plan_states: Mapping[str, Any], goals: Mapping[str, Array],
-                    arrival_time: float, t_end: float, *, grid_rate: float = 50.0,
-                    radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
-    """Per-vehicle figures (:func:`vehicle_figures`), the arrival spread (s, max - min
-    arrival time error) and the flown minimum separation over the part of the flight covered
-    by every track (``{"value", "t", "pair"}``, from the tracks linearly
-    interpolated on a ``grid_rate`` Hz common grid)."""
-    per = {v: vehicle_figures(tracks[v], plan_states[v], goals[v], arrival_time, t_end, radius) for v in sorted(tracks)}
-    errs = [f["arrival_time_error"] for f in per.values() if f["arrival_time_error"] is not None]
-    spread = float(max(errs) - min(errs)) if len(errs) == len(per) and errs else None
-    sep = None
-    usable = {v: tr for v, tr in tracks.items() if len(tr.t) >= 2}
-    if len(usable) >= 2:
-        lo = max(float(tr.t[0]) for tr in usable.values())
-        hi = min(float(tr.t[-1]) for tr in usable.values())
-        if hi > lo:
-            grid = np.arange(lo, hi, 1.0 / grid_rate)
-            sep = min_separation(grid, {v: interp_positions(tr.t, tr.pos, grid) for v, tr in usable.items()})
-    return {"vehicles": per, "arrival_spread": spread, "min_separation": sep}

@@ -554,7 +554,7 @@ def _no_data(ax: Axes, text: str) -> None:
 def flight_figure(data: FlightData) -> Figure:
     """Planned vs flown tracks (3D, top view), roll, pitch, thrust, tracking error and the
     flown minimum separation: 7 axes (paper Figs. 14-15)."""
-    from gcs_tau.flight.log import interp_positions
+    from gcs_tau.flight.summary import interp_positions
 
     plan = data.plan
     m = plan.mission

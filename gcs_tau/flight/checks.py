@@ -1,0 +1,118 @@
+"""The pre-flight checks of one vehicle (pure: they read what the GCS knows of it) and their table."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import VehicleState
+
+Array = NDArray[np.float64]
+
+KNOWN_HEARTBEAT_AUTOPILOTS = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_AUTOPILOT_PX4)
+"""HEARTBEAT ``autopilot`` values that name the autopilot (3 ArduPilot, 12 PX4)."""
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """One pre-flight check of one vehicle."""
+
+    vehicle: str
+    check: str
+    ok: bool
+    detail: str
+
+
+def up_component(p: Array, frame: str) -> float:
+    """Height (m, up) of a mission-frame point."""
+    return float(p[2]) if frame == "enu" else -float(p[2])
+
+
+def has_check_data(state: VehicleState) -> bool:
+    """True when the vehicle has sent everything the checks read (position, EKF origin,
+    home, GPS fix, battery)."""
+    return (state.position is not None and state.origin is not None and state.home is not None
+            and state.gps_fix_type is not None and state.battery_remaining is not None)
+
+
+def preflight_checks(
+    vehicle: str,
+    state: VehicleState,
+    *,
+    start: Array,
+    frame: str,
+    position: Array | None,
+    rx_age: float,
+    opts: FlyOptions,
+    forced_autopilot: str | None = None,
+) -> list[CheckResult]:
+    """Every pre-flight check of one vehicle (pure: reads ``state`` only).
+
+    ``start`` (3,) the plan start and ``position`` (3,) the vehicle's position, both in
+    the mission frame (None when unknown). ``rx_age`` vehicle seconds since the last
+    message. Checks: link alive, autopilot known (and agreeing with ``--autopilot``),
+    position estimate good (3D GPS fix, EKF origin set, position streaming, GPS healthy
+    when reported), battery >= ``opts.min_battery``, not armed, horizontally within
+    ``opts.start_tolerance`` of the start, and the start at least 1 m above the vehicle.
+    """
+    out: list[CheckResult] = []
+
+    def add(check: str, ok: bool, detail: str) -> None:
+        out.append(CheckResult(vehicle, check, bool(ok), detail))
+
+    add("link", rx_age <= opts.link_timeout, f"last message {rx_age:.1f} s ago" if math.isfinite(rx_age) else "no message received")
+    ap = state.autopilot
+    if ap is None:
+        add("autopilot", False, f"HEARTBEAT autopilot={state.heartbeat_autopilot} is neither ArduPilot nor PX4; pass --autopilot {vehicle}=ardupilot|px4")
+    elif forced_autopilot is not None and forced_autopilot != ap and state.heartbeat_autopilot in KNOWN_HEARTBEAT_AUTOPILOTS:
+        add("autopilot", False, f"HEARTBEAT says {ap} but --autopilot says {forced_autopilot}")
+    else:
+        add("autopilot", True, ap)
+    problems = []
+    if state.gps_fix_type is None:
+        problems.append("no GPS_RAW_INT")
+    elif state.gps_fix_type < 3:
+        problems.append(f"GPS fix type {state.gps_fix_type} (< 3D)")
+    if state.origin is None:
+        problems.append("EKF origin not set (no GPS_GLOBAL_ORIGIN)")
+    if state.position is None:
+        problems.append("no GLOBAL_POSITION_INT")
+    gps_bit = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    if state.sensors_present & gps_bit and state.sensors_enabled & gps_bit and not state.sensors_health & gps_bit:
+        problems.append("SYS_STATUS reports GPS unhealthy")
+    add("position estimate", not problems, "; ".join(problems) or f"3D fix, {state.gps_satellites if state.gps_satellites is not None else '?'} satellites, EKF origin set")
+    if opts.min_battery <= 0:
+        add("battery", True, "check disabled (--min-battery 0)")
+    elif state.battery_remaining is None or state.battery_remaining < 0:
+        add("battery", False, "battery level unknown (SYS_STATUS/BATTERY_STATUS report -1); pass --min-battery 0 to fly without it")
+    else:
+        add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%)")
+    add("not armed", not state.armed, "armed already (by someone else?)" if state.armed else "disarmed")
+    if position is None:
+        add("at start", False, "position unknown")
+    else:
+        d = float(np.hypot(*(np.asarray(position)[:2] - np.asarray(start)[:2])))
+        add("at start", d <= opts.start_tolerance, f"{d:.2f} m horizontally from its plan start (tolerance {opts.start_tolerance:g} m)")
+        climb = up_component(np.asarray(start), frame) - up_component(np.asarray(position), frame)
+        add("start above", climb >= 1.0, f"climb of {climb:.2f} m to the start" + ("" if climb >= 1.0 else " (the start must be at least 1 m above the vehicle)"))
+    return out
+
+
+def checks_table(checks: Sequence[CheckResult], vehicles: Sequence[str]) -> str:
+    """The checks as a text table: one row per vehicle, one column per check (ok/FAIL/-)."""
+    names: list[str] = []
+    for c in checks:
+        if c.check not in names:
+            names.append(c.check)
+    width = max(len(v) for v in vehicles) + 2
+    lines = ["pre-flight checks:", " " * width + "  ".join(f"{n:<17}" for n in names)]
+    for vid in vehicles:
+        row = {c.check: c for c in checks if c.vehicle == vid}
+        lines.append(f"{vid:<{width}}" + "  ".join(f"{('ok' if row[n].ok else 'FAIL') if n in row else '-':<17}" for n in names))
+    return "\n".join(lines)

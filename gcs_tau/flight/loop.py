@@ -1,0 +1,134 @@
+"""The flight loop once setpoints flow: due ticks sent, links pumped, the monitor and the status line."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from gcs_tau.core.errors import FlightAborted
+from gcs_tau.flight.clock import TickScheduler
+from gcs_tau.flight.monitor import Assessment, Sample, assess
+from gcs_tau.flight.session import Session
+from gcs_tau.flight.stream import pump_until_tick
+from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.mavlink.modes import OFFBOARD_MODE
+
+MONITOR_PERIOD = 0.1
+"""Vehicle seconds between two runs of the monitor (at most 0.05 wall s)."""
+ROW_FLUSH_PERIOD = 0.25
+"""Wall seconds between two writes of the buffered rows to the log."""
+
+
+class FlightLoop:
+    """Streams the tick grid to ``vehicles`` (every vehicle of the flight, past the checks).
+
+    :meth:`run` pumps the links, sends each due tick, follows the vehicles' clock (with
+    ``follow_vehicle_clock``), runs the monitor (abort: ``FlightAborted``) and the status
+    line until a condition holds. ``watch_modes``: a vehicle leaving its offboard mode or
+    disarming in flight aborts; ``watch_tracking``: tracking errors are measured (the
+    mission). ``started`` once the synchronised start fixed the epoch; ``clock_lag``
+    vehicle seconds the mission clock was held back to follow the vehicles.
+    """
+
+    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float) -> None:
+        self.s = s
+        self.vehicles = vehicles
+        self.sched = TickScheduler(s.clock, s.grid)
+        self.tracking_limit = tracking_limit
+        self.arrival_time = arrival_time
+        self.watch_modes = True
+        self.watch_tracking = False
+        self.started = False
+        self.clock_lag = 0.0
+        self._ref_offset: float | None = None
+        self._last_flush = time.monotonic()
+
+    def run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
+        """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never)."""
+        s = self.s
+        deadline = None if timeout is None else time.monotonic() + s.wall(timeout)
+        next_monitor = 0.0
+        while True:
+            now = time.monotonic()
+            self._follow_vehicle_clock()
+            due = self.sched.due(now)
+            if due is not None:
+                s.send_tick(*due)
+                now = time.monotonic()
+            if now >= next_monitor:
+                next_monitor = now + min(0.05, s.clock.wall_span(MONITOR_PERIOD))
+                self._monitor()
+                if until():
+                    return
+                if now - self._last_flush >= ROW_FLUSH_PERIOD:
+                    self._last_flush = now
+                    s.flush_rows()
+            if deadline is not None and now >= deadline:
+                raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
+            pump_until_tick(s.hub, self.sched)
+
+    def _follow_vehicle_clock(self) -> None:
+        """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
+        maps' offsets) has fallen behind, move the epoch later by as much, so that setpoints
+        continue from where the vehicles are instead of running ahead of them."""
+        s = self.s
+        if not s.opts.follow_vehicle_clock:
+            return
+        offs = [o for o in (s.telemetry[v].clockmap.offset for v in self.vehicles) if o is not None]
+        if not offs:
+            return
+        ref = float(np.median(offs))
+        if self._ref_offset is None or ref < self._ref_offset:
+            self._ref_offset = ref if self._ref_offset is None else self._ref_offset
+            return
+        lag = ref - self._ref_offset
+        if lag > 0.001:
+            s.flush_rows()  # rows written so far keep the mission times they had
+            s.clock.delay(lag)
+            self._ref_offset = ref
+            self.clock_lag += lag * s.opts.speedup
+
+    def _monitor(self) -> None:
+        s = self.s
+        now = time.monotonic()
+        t = s.clock.mission_time(now)
+        samples: dict[str, Sample] = {}
+        for v in self.vehicles.values():
+            latest = s.telemetry[v.id].latest
+            if latest is not None and (v.took_off or v.stream.streaming):
+                samples[v.id] = latest
+        silent = {v.id: v.link.rx_age(now) * s.opts.speedup for v in self.vehicles.values() if v.took_off}
+        silent = {k: (a if a / s.opts.speedup > s.opts.min_wall_timeout else 0.0) for k, a in silent.items()}
+        modes: dict[str, str] = {}
+        if self.watch_modes:
+            for v in self.vehicles.values():
+                if v.offboard and not v.link.in_mode(OFFBOARD_MODE[v.autopilot]):
+                    modes[v.id] = f"left {OFFBOARD_MODE[v.autopilot]} (now {v.link.state.mode})"
+                elif v.took_off and not v.link.state.armed:
+                    modes[v.id] = "disarmed in flight"
+        plan_fn = None
+        if self.watch_tracking and s.clock.fixed:
+            plan_fn = lambda vid, ts: self.vehicles[vid].plan.traj.state(np.array([ts]))[0][0]
+        a = assess(t, samples, plan_fn, silent_for=silent, mode_problems=modes, safe_distance=float(s.mission.safe_distance),
+                   max_tracking_error=self.tracking_limit, link_timeout=s.opts.link_timeout)
+        self._display(a)
+        if a.abort is not None:
+            raise FlightAborted(a.abort)
+
+    def _display(self, a: Assessment) -> None:
+        s = self.s
+        parts = [f"[{s.phase}]"]
+        if s.clock.fixed:
+            parts.append(f"t={a.t:6.1f}/{self.arrival_time:g} s")
+        if a.errors:
+            parts.append(f"on track {a.on_track}/{len(self.vehicles)}")
+        if a.worst is not None:
+            parts.append(f"worst error {a.worst[1]:.2f} m ({a.worst[0]})")
+        if a.min_sep is not None:
+            parts.append(f"min sep {a.min_sep[0]:.2f} m ({a.min_sep[1][0]}-{a.min_sep[1][1]})")
+        ages = [v.link.heartbeat_age() * s.opts.speedup for v in self.vehicles.values()]
+        if ages:
+            parts.append(f"hb age max {max(ages):.1f} s")
+        s.console.status("  ".join(parts))

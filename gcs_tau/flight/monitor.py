@@ -1,0 +1,92 @@
+"""The live monitor (pure): tracking errors, separation, link and mode problems -> abort or not."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+PREDICTION_HORIZON = 0.5
+"""s: the monitor extrapolates a vehicle's last position at most this far ahead."""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """Latest telemetry of one vehicle: ``t`` mission time (s), ``pos``/``vel`` (3,) mission frame."""
+
+    t: float
+    pos: Array
+    vel: Array
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """What the live monitor sees at mission time ``t``: tracking ``errors`` (m) per vehicle,
+    the ``worst`` of them, the closest pair ``min_sep`` (m, (id, id)), how many vehicles
+    are ``on_track`` (error within half the limit), and the ``abort`` reason or None."""
+
+    t: float
+    errors: dict[str, float]
+    worst: tuple[str, float] | None
+    min_sep: tuple[float, tuple[str, str]] | None
+    on_track: int
+    abort: str | None
+
+
+def predicted(samples: Mapping[str, Sample], t: float, horizon: float = PREDICTION_HORIZON) -> dict[str, Array]:
+    """Each vehicle's position (3,) extrapolated with its velocity to mission time ``t``
+    (at most ``horizon`` s ahead of its sample, never back before it)."""
+    return {v: s.pos + s.vel * float(np.clip(t - s.t, 0.0, horizon)) for v, s in samples.items()}
+
+
+def closest_pair(positions: Mapping[str, Array]) -> tuple[float, tuple[str, str]] | None:
+    """Smallest pairwise distance (m) and the pair, over ``{id: (3,)}``; None for < 2."""
+    ids = sorted(positions)
+    if len(ids) < 2:
+        return None
+    p = np.stack([positions[i] for i in ids])
+    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+    d[np.diag_indices(len(ids))] = np.inf
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    a, b = sorted((ids[i], ids[j]))
+    return float(d[i, j]), (a, b)
+
+
+def assess(
+    t: float,
+    samples: Mapping[str, Sample],
+    plan_positions: Callable[[str, float], Array] | None,
+    *,
+    silent_for: Mapping[str, float],
+    mode_problems: Mapping[str, str],
+    safe_distance: float,
+    max_tracking_error: float,
+    link_timeout: float,
+) -> Assessment:
+    """The live monitor (pure). ``plan_positions(id, t)`` -> (3,) during the mission (None
+    before it: no tracking error then). ``silent_for`` vehicle seconds since each
+    vehicle's last message; ``mode_problems`` vehicles that left their mode. Abort
+    reasons in order: link loss, mode, separation, tracking error."""
+    errors: dict[str, float] = {}
+    if plan_positions is not None:
+        for v, s in samples.items():
+            if s.t >= 0.0:
+                errors[v] = float(np.linalg.norm(s.pos - plan_positions(v, s.t)))
+    worst = max(errors.items(), key=lambda kv: kv[1]) if errors else None
+    sep = closest_pair(predicted(samples, t))
+    on_track = sum(1 for e in errors.values() if e <= 0.5 * max_tracking_error)
+    abort = None
+    lost = sorted(v for v, age in silent_for.items() if age > link_timeout)
+    if lost:
+        abort = "link lost: " + ", ".join(f"{v} silent for {silent_for[v]:.1f} s" for v in lost) + f" (timeout {link_timeout:g} s)"
+    elif mode_problems:
+        abort = "; ".join(f"{v} {why}" for v, why in sorted(mode_problems.items()))
+    elif sep is not None and sep[0] < safe_distance:
+        abort = f"separation {sep[0]:.2f} m between {sep[1][0]} and {sep[1][1]} below safe_distance {safe_distance:g} m"
+    elif worst is not None and worst[1] > max_tracking_error:
+        abort = f"tracking error of {worst[0]} is {worst[1]:.2f} m (limit {max_tracking_error:g} m)"
+    return Assessment(t, errors, worst, sep, on_track, abort)

@@ -1,0 +1,108 @@
+"""The settings of one flight (:class:`FlyOptions`), validated, and the limits derived from the plan."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs_tau.core.errors import InputError
+from gcs_tau.flight import setpoints as sp
+from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
+
+ABORT_ACTIONS = ("hold", "land", "rtl")
+END_ACTIONS = ("hold", "land")
+ACTION_MODE = {"hold": HOLD_MODE, "land": LAND_MODE, "rtl": RTL_MODE}
+"""Abort/end action -> ``{autopilot: mode name}`` the vehicle is switched to."""
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    """Settings of one flight. Durations in vehicle seconds unless marked wall.
+
+    rate: setpoint rate (Hz, 1-50). abort_action: hold|land|rtl. end_action: hold|land.
+    speedup: vehicle time / wall time (1 for real vehicles; the simulator's speedup).
+    start_tolerance: max horizontal distance (m) of a vehicle from its plan start before
+    takeoff. hold_tolerance: every vehicle within this distance (m) of its start before
+    the synchronised start. min_battery: percent (0 disables the check). link_timeout:
+    abort when a vehicle has been silent this long. max_tracking_error: m, abort above
+    it (None: derived from the plan, :func:`default_tracking_limit`). climb_timeout:
+    arm + climb + hold must be done within it. start_delay: epoch this far after every
+    vehicle holds. settle_time: keep streaming the goal this long after the arrival
+    time. end_timeout: wait for landing this long. connect_timeout, ack_timeout: wall s.
+    yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
+    """
+
+    rate: float = sp.DEFAULT_RATE_HZ
+    abort_action: str = "hold"
+    end_action: str = "hold"
+    speedup: float = 1.0
+    start_tolerance: float = 2.0
+    hold_tolerance: float = 0.5
+    hold_settle: float = 1.0
+    min_battery: float = 30.0
+    link_timeout: float = 2.0
+    max_tracking_error: float | None = None
+    climb_timeout: float = 90.0
+    start_delay: float = 3.0
+    settle_time: float = 2.0
+    end_timeout: float = 60.0
+    connect_timeout: float = 15.0
+    ack_timeout: float = 1.0
+    command_attempts: int = 3
+    abort_attempts: int = 5
+    yaw: str = "hold"
+    follow_vehicle_clock: bool = False
+    """Let the mission clock follow the vehicles' clock when it falls behind (the simulated
+    fleet, whose one clock pauses when its process is starved; real vehicles keep real
+    time and each its own clock, so False for them)."""
+    min_wall_timeout: float = 0.5
+    """wall s: floor of every vehicle-time timeout, so that a stalled simulator at a high
+    speedup is not mistaken for link loss."""
+
+    def validate(self) -> FlyOptions:
+        """Self, or ``InputError`` naming the bad option."""
+        try:
+            sp.check_rate(self.rate)
+        except ValueError as err:
+            raise InputError(f"--rate: {err}") from None
+        if self.abort_action not in ABORT_ACTIONS:
+            raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {self.abort_action!r}")
+        if self.end_action not in END_ACTIONS:
+            raise InputError(f"--end: expected one of {', '.join(END_ACTIONS)}, got {self.end_action!r}")
+        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise InputError(f"--speedup: expected a positive number, got {self.speedup!r}")
+        for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
+        if not 0 <= self.min_battery <= 100:
+            raise InputError(f"--min-battery: expected a percentage 0-100, got {self.min_battery!r}")
+        if self.max_tracking_error is not None and not self.max_tracking_error > 0:
+            raise InputError(f"--max-tracking-error: expected a positive distance, got {self.max_tracking_error!r}")
+        if self.yaw not in ("hold", "track"):
+            try:
+                float(self.yaw)
+            except ValueError:
+                raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {self.yaw!r}") from None
+        return self
+
+
+def default_tracking_limit(plan_min_separation: float, safe_distance: float) -> float:
+    """Tracking-error abort limit (m) implied by the plan.
+
+    If every vehicle stays within ``e`` of its plan, two vehicles are never closer than
+    ``plan_min_separation - 2 e``; keeping that >= ``safe_distance`` gives
+    ``e = (plan_min_separation - safe_distance) / 2``, clipped to [0.5, 2.0] m.
+    """
+    return float(np.clip((plan_min_separation - safe_distance) / 2.0, 0.5, 2.0))
+
+
+def tracking_limit(opts: FlyOptions, plan_min_separation: float | None, safe_distance: float) -> float:
+    """The tracking-error abort limit (m) of a flight: ``--max-tracking-error`` when given,
+    else :func:`default_tracking_limit` of the plan's minimum separation, else 1 m."""
+    if opts.max_tracking_error is not None:
+        return float(opts.max_tracking_error)
+    if plan_min_separation is not None:
+        return default_tracking_limit(plan_min_separation, safe_distance)
+    return 1.0

@@ -1,0 +1,1 @@
+"""The phases of a flight, in order: connect, preflight, climb, mission, end; abort when anything goes wrong."""

@@ -1,0 +1,119 @@
+"""Arm and climb: GUIDED (ArduPilot), arm every vehicle (one refuses: nobody takes off), take off
+to the start altitudes, then stream the starts (PX4: OFFBOARD once it streams) until every vehicle holds."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from gcs_tau.core.errors import FlightAborted
+from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.monitor import Sample
+from gcs_tau.flight.session import Refused, Session
+from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.mavlink.link import PendingCommand
+
+CLIMBED_WITHIN = 1.0
+"""m: a vehicle this close to its start altitude gets its start as setpoints."""
+PX4_STREAM_BEFORE_OFFBOARD = 1.0
+"""Vehicle s of setpoints before PX4 is switched to OFFBOARD (it refuses OFFBOARD without a stream)."""
+
+
+def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
+    """ArduPilot to GUIDED, arm all, take off to the start altitudes.
+
+    ``Refused`` when a mode change or an arming is refused (every vehicle disarmed again:
+    nobody takes off); ``FlightAborted`` when a takeoff is refused."""
+    s.phase = "arm"
+    kw = s.command_options()
+    # ArduPilot: GUIDED before arming (it takes off with NAV_TAKEOFF in GUIDED only)
+    guided = [(v, v.link.set_mode("GUIDED", **kw)) for v in vehicles.values() if v.autopilot == "ardupilot"]
+    s.hub.wait_commands([c for _, c in guided], timeout=s.ack_wait())
+    refused = [f"{v.id}: GUIDED {c.describe()}" for v, c in guided if not c.accepted]
+    if not refused and guided and not s.hub.wait_until(lambda: all(v.link.in_mode("GUIDED") for v, _ in guided), s.wall(3.0)):
+        refused = [f"{v.id}: still in {v.link.state.mode} after GUIDED was accepted" for v, _ in guided if not v.link.in_mode("GUIDED")]
+    if refused:
+        raise Refused("mode change refused, nothing armed: " + "; ".join(refused))
+    arms = [(v, v.link.arm(**kw)) for v in vehicles.values()]
+    for v, _ in arms:
+        v.armed_by_us = True
+    s.event("arm", say="arming every vehicle")
+    s.hub.wait_commands([c for _, c in arms], timeout=s.ack_wait())
+    s.hub.wait_until(lambda: all(v.link.state.armed for v, c in arms if c.accepted), s.wall(3.0))
+    bad = [(v, c) for v, c in arms if not (c.accepted and v.link.state.armed)]
+    if bad:
+        why = "; ".join(f"{v.id}: arming {c.describe()}" + (f" ({v.link.state.statustexts[-1]})" if v.link.state.statustexts else "") for v, c in bad)
+        s.event("arm refused", say=f"arming refused: {why}; disarming every vehicle, none takes off", detail=why)
+        disarms = [v.link.disarm(**kw) for v in vehicles.values() if v.link.state.armed]
+        s.hub.wait_commands(disarms, timeout=s.ack_wait())
+        s.hub.wait_until(lambda: not any(v.link.state.armed for v in vehicles.values()), s.wall(3.0))
+        for v in vehicles.values():
+            v.armed_by_us = v.link.state.armed
+        raise Refused(f"arming refused, no vehicle took off: {why}")
+    s.event("armed", say="every vehicle armed")
+    # take off vertically to the start altitude
+    s.phase = "climb"
+    takeoffs = []
+    for v in vehicles.values():
+        takeoffs.append((v, v.link.takeoff(v.takeoff_alt, **kw)))
+        v.took_off = True
+    s.event("takeoff", say="taking off to the start altitudes", targets={v.id: v.takeoff_alt for v, _ in takeoffs})
+    s.hub.wait_commands([c for _, c in takeoffs], timeout=s.ack_wait())
+    bad_takeoffs = [f"{v.id}: {c.describe()}" for v, c in takeoffs if not c.accepted]
+    if bad_takeoffs:
+        raise FlightAborted("takeoff refused: " + "; ".join(bad_takeoffs))
+
+
+def climb_to_start(loop: FlightLoop) -> None:
+    """Stream each vehicle's start once it is near the start altitude (PX4: OFFBOARD after
+    a second of it) until every vehicle follows setpoints and holds within ``hold_tolerance``
+    of its start for ``hold_settle``; ``FlightAborted`` after ``climb_timeout``."""
+    s = loop.s
+    vehicles = loop.vehicles
+    kw = s.command_options()
+    offboard_cmds: dict[str, PendingCommand] = {}
+    streaming_since: dict[str, float] = {}
+
+    def climbed(v: ReadyVehicle) -> bool:
+        p = v.link.state.position
+        return p is not None and abs(p.alt - v.takeoff_alt) <= CLIMBED_WITHIN
+
+    def holding() -> bool:
+        now = time.monotonic()
+        for v in vehicles.values():
+            if not v.stream.streaming and climbed(v):
+                v.stream.streaming = True
+                streaming_since[v.id] = now
+                s.event("holding start", v.id)
+            if (v.autopilot == "px4" and v.stream.streaming and not v.offboard and v.id not in offboard_cmds
+                    and now - streaming_since[v.id] >= s.wall(PX4_STREAM_BEFORE_OFFBOARD)):
+                offboard_cmds[v.id] = v.link.set_mode("OFFBOARD", **kw)
+            if v.autopilot == "ardupilot" and v.stream.streaming:
+                v.offboard = v.offboard or v.link.in_mode("GUIDED")
+            cmd = offboard_cmds.get(v.id)
+            if cmd is not None and v.link.in_mode("OFFBOARD"):
+                v.offboard = True
+            if cmd is not None and cmd.done and not cmd.accepted:
+                raise FlightAborted(f"{v.id}: OFFBOARD {cmd.describe()}")
+        return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.opts.hold_tolerance) for v in vehicles.values())
+
+    settled_since: float | None = None
+
+    def settled() -> bool:
+        nonlocal settled_since
+        if holding():
+            if settled_since is None:
+                settled_since = time.monotonic()
+            return time.monotonic() - settled_since >= s.wall(s.opts.hold_settle)
+        settled_since = None
+        return False
+
+    loop.run(settled, s.opts.climb_timeout, "climb to the start points and hold there")
+    s.event("all holding", say=f"every vehicle holds within {s.opts.hold_tolerance:g} m of its start")
+
+
+def _near_start(latest: Sample | None, v: ReadyVehicle, tolerance: float) -> bool:
+    """True when the vehicle's latest position is within ``tolerance`` (m) of its start."""
+    return latest is not None and float(np.linalg.norm(latest.pos - v.plan.start)) <= tolerance

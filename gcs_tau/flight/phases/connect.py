@@ -1,0 +1,123 @@
+"""Connect: open every link, wait for the HEARTBEATs (:func:`connect`); check signing, request the
+telemetry, wait for what the checks read (:func:`set_up`)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import asdict
+
+from gcs_tau.flight.checks import has_check_data
+from gcs_tau.flight.session import Refused, Session
+from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink, message_id
+
+SIGNING_GRACE = 2.0
+"""Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""
+
+
+def signing_diagnosis(vid: str, link: VehicleLink) -> str | None:
+    """Why signed traffic of ``vid`` is not accepted (wrong key, unsigned vehicle), or None.
+    Only meaningful on a link with signing on."""
+    c = link.signing_counts
+    if c["good"] > 0 and link.state.heartbeats > 0:
+        return None
+    if c["bad_signature"] > 0:
+        return f"{vid}: its packets fail the signature check ({c['bad_signature']} rejected): wrong signing key"
+    if c["unsigned"] > 0:
+        return f"{vid}: sends unsigned MAVLink ({c['unsigned']} packets rejected): signing is not set up on the vehicle"
+    return None
+
+
+def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, ConnectedVehicle]:
+    """Open every link and wait for every vehicle's HEARTBEAT (``Refused`` when a link
+    cannot be opened or a vehicle stays silent, naming a signing mismatch when that is why)."""
+    s.phase = "connect"
+    for v in planned.values():
+        try:
+            s.open_link(v)
+        except LinkError as err:
+            raise Refused(str(err)) from None
+        s.event("link opened", v.id, connection=v.entry.connect)
+    links = s.links
+    signed = s.signing_key is not None
+
+    def diagnosis(vid: str) -> str | None:
+        return signing_diagnosis(vid, links[vid]) if signed else None
+
+    t_open = time.monotonic()
+
+    def connected() -> bool:
+        missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
+        if not missing:
+            return True
+        # signed traffic we cannot accept: known after a couple of seconds, no need to wait longer
+        return time.monotonic() - t_open >= SIGNING_GRACE and all(diagnosis(vid) for vid in missing)
+
+    s.hub.wait_until(connected, s.opts.connect_timeout)
+    missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
+    if missing:
+        detail = "; ".join(diagnosis(m) or f"{m}: no HEARTBEAT on {planned[m].entry.connect} within {s.opts.connect_timeout:g} s" for m in missing)
+        raise Refused(f"no heartbeat: {detail}")
+    out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot) for vid, v in planned.items()}
+    for vid, c in out.items():
+        st = c.link.state
+        s.event("connected", vid, say=f"  {vid}: sysid {st.sysid}, {st.autopilot or 'unknown autopilot'}, mode {st.mode}, {'armed' if st.armed else 'disarmed'}",
+                sysid=st.sysid, compid=st.compid, autopilot=st.autopilot, heartbeat_autopilot=st.heartbeat_autopilot,
+                mode=st.mode, signed=st.heartbeat_signed)
+    return out
+
+
+def set_up(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    """The connected vehicles' signing confirmed (``Refused`` otherwise), their telemetry
+    requested and the data the checks need awaited (up to 10 vehicle s; what is still
+    missing then fails the checks)."""
+    if s.signing_key is not None:
+        bad = [d for d in (signing_diagnosis(vid, v.link) for vid, v in vehicles.items()) if d]
+        if bad:
+            raise Refused("signing: " + "; ".join(bad))
+    _request_telemetry(s, vehicles)
+    _await_check_data(s, vehicles)
+
+
+def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    """Telemetry streams at the rates the flight needs, home and EKF origin (``Refused`` when
+    a signed link gets no acknowledgement at all: the vehicle does not accept the key)."""
+    cmds: list[tuple[str, PendingCommand]] = []
+    kw = s.command_options()
+    for vid, v in vehicles.items():
+        for name, hz in STREAM_RATES_HZ.items():
+            cmds.append((vid, v.link.request_message_interval(message_id(name), hz, **kw)))
+        for name in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
+            cmds.append((vid, v.link.request_message(message_id(name), **kw)))
+    per_link = max(1, len(cmds) // max(1, len(vehicles)))
+    s.hub.wait_commands([c for _, c in cmds], timeout=s.opts.ack_timeout * s.opts.command_attempts * per_link + 1.0)
+    for vid, c in cmds:
+        if not c.accepted:
+            s.event("command", vid, command=c.name, result=c.describe(), param1=c.params[0] if c.params else None)
+    unanswered = sorted({vid for vid, c in cmds if c.result is None})
+    if unanswered and s.signing_key is not None:
+        raise Refused("signing: " + "; ".join(f"{vid}: no COMMAND_ACK to signed commands (the vehicle does not accept this key?)" for vid in unanswered))
+
+
+def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    """Wait for the data the checks need, re-requesting home and origin once a (vehicle) second."""
+    def have_all() -> bool:
+        return all(has_check_data(v.link.state) for v in vehicles.values())
+
+    deadline = time.monotonic() + max(s.wall(10.0), 3.0)
+    next_req = time.monotonic() + s.wall(1.0)
+    while not have_all() and time.monotonic() < deadline:
+        s.hub.pump(0.02)
+        if time.monotonic() >= next_req:
+            next_req = time.monotonic() + s.wall(1.0)
+            for v in vehicles.values():
+                st = v.link.state
+                if st.home is None:
+                    v.link.request_message(message_id("HOME_POSITION"), attempts=1)
+                if st.origin is None:
+                    v.link.request_message(message_id("GPS_GLOBAL_ORIGIN"), attempts=1)
+    for vid, v in vehicles.items():
+        st = v.link.state
+        s.event("vehicle data", vid, home=asdict(st.home) if st.home else None, ekf_origin=asdict(st.origin) if st.origin else None,
+                gps_fix=st.gps_fix_type, battery=st.battery_remaining)

@@ -1,0 +1,48 @@
+"""The end: every vehicle switched to the end action's mode (hold or land), landing awaited."""
+
+from __future__ import annotations
+
+from gcs_tau.core.errors import FlightAborted
+from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.options import ACTION_MODE
+from gcs_tau.mavlink.dialect import mavlink
+
+SWITCH_TIMEOUT = 10.0
+"""Vehicle s for every vehicle to acknowledge and show the end action's mode."""
+
+
+def end(loop: FlightLoop) -> None:
+    """Command the end action, stop streaming to each vehicle once it switched, wait for
+    the modes (``FlightAborted`` naming those not switched) and, for ``land``, the landing."""
+    s = loop.s
+    vehicles = loop.vehicles
+    s.phase = "end"
+    loop.watch_tracking = False
+    action = s.opts.end_action
+    modes = {vid: ACTION_MODE[action][v.autopilot] for vid, v in vehicles.items()}
+    cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}
+    loop.watch_modes = False
+    s.event("end", say=f"end action: {action}", action=action)
+
+    def switched() -> bool:
+        for vid, v in vehicles.items():
+            if v.stream.streaming and (v.link.in_mode(modes[vid]) or cmds[vid].done):
+                v.stream.streaming = False
+        return all(c.done for c in cmds.values()) and all(v.link.in_mode(modes[vid]) for vid, v in vehicles.items())
+
+    try:
+        loop.run(switched, SWITCH_TIMEOUT, f"end action {action}")
+    except FlightAborted as err:
+        if not err.reason.startswith("timeout"):
+            raise
+    for vid, v in vehicles.items():
+        v.stream.streaming = False
+        s.event("end action", vid, command=cmds[vid].describe(), mode=v.link.state.mode)
+    bad = [f"{vid}: {cmds[vid].describe()}, mode {v.link.state.mode}" for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
+    if bad:
+        raise FlightAborted("end action not performed: " + "; ".join(bad))
+    if action == "land":
+        s.phase = "landing"
+        loop.run(lambda: all(not v.link.state.armed or v.link.state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+                             for v in vehicles.values()), s.opts.end_timeout, "landing")
+        s.event("landed", say="every vehicle landed")

@@ -1,0 +1,29 @@
+"""The mission: the synchronised start (epoch ``start_delay`` ahead, on the tick grid), then the plan streamed."""
+
+from __future__ import annotations
+
+import gc
+import time
+
+from gcs_tau.flight.loop import FlightLoop
+
+
+def fly_mission(loop: FlightLoop, stream_until: float) -> None:
+    """Fix the epoch ``start_delay`` vehicle s ahead on the current tick grid, wait for it,
+    then stream the plan with the tracking monitor on until mission time ``stream_until``."""
+    s = loop.s
+    s.phase = "start"
+    # epoch: start_delay ahead, on the current tick grid
+    loop.sched.shift_epoch(s.grid.first_at(s.clock.mission_time() + s.opts.start_delay))
+    s.clock.fix(s.clock.epoch)
+    loop.started = True
+    s.event("epoch", say=f"synchronised start in {s.opts.start_delay:g} s", epoch_unix=time.time() + s.clock.wall_span(-s.clock.mission_time()))
+    s.flush_rows()
+    loop.run(lambda: s.clock.mission_time() >= 0.0, s.opts.start_delay + 5.0, "synchronised start")
+    s.phase = "mission"
+    gc.collect()
+    gc.freeze()  # long-lived objects out of the collector's way: no multi-ms pauses while streaming
+    loop.watch_tracking = True
+    s.event("mission start", say="mission started")
+    loop.run(lambda: s.clock.mission_time() >= stream_until, stream_until + 10.0, "mission")
+    s.event("mission complete", say=f"mission complete at t = {s.clock.mission_time():.1f} s")

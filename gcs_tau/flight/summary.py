@@ -1,0 +1,183 @@
+"""The flight summary: the figures of a flight from its tracks and the plan (pure), and its setpoint timing.
+
+:func:`compute_summary` is the one place the per-vehicle figures are computed, from the
+tracks and the plan, so ``gcs-tau report`` and ``gcs-tau fly`` always agree.
+:func:`vehicle_summary` and :func:`flight_summary` assemble ``summary.json`` (layout in
+:mod:`gcs_tau.flight.log`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.log import Track
+from gcs_tau.flight.stream import StreamTarget
+from gcs_tau.flight.vehicle import AbortOutcome, PlannedVehicle
+from gcs_tau.mavlink.link import VehicleLink
+
+Array = NDArray[np.float64]
+
+ARRIVAL_RADIUS = 0.5
+"""m: a vehicle has arrived when it is this close to its goal (see :func:`vehicle_figures`)."""
+
+
+# --------------------------------------------------------------------------- flown figures (pure)
+
+
+def first_crossing(t: Array, dist: Array, radius: float) -> float | None:
+    """First time (linear interpolation between samples) at which ``dist`` falls to ``radius``.
+
+    ``t`` (n,) increasing, ``dist`` (n,). None if it never does. If already inside at
+    the first sample, that sample's time.
+    """
+    inside = dist <= radius
+    if not inside.any():
+        return None
+    i = int(np.argmax(inside))
+    if i == 0:
+        return float(t[0])
+    d0, d1 = dist[i - 1], dist[i]
+    w = (d0 - radius) / (d0 - d1) if d0 != d1 else 1.0
+    return float(t[i - 1] + w * (t[i] - t[i - 1]))
+
+
+def interp_positions(t: Array, pos: Array, at: Array) -> Array:
+    """Linear interpolation of positions ``(n, 3)`` sampled at ``t`` (n,) to times ``at`` (m,) -> (m, 3)."""
+    return np.stack([np.interp(at, t, pos[:, k]) for k in range(3)], axis=-1)
+
+
+def min_separation(times: Array, positions: Mapping[str, Array]) -> dict[str, Any] | None:
+    """Minimum pairwise distance over a common time grid.
+
+    ``times`` (m,), ``positions[id]`` (m, 3) on that grid. Returns ``{"value", "t",
+    "pair"}`` (m, s, [id, id]) or None with fewer than two vehicles.
+    """
+    ids = sorted(positions)
+    if len(ids) < 2 or len(times) == 0:
+        return None
+    p = np.stack([positions[i] for i in ids], axis=1)  # (m, n, 3)
+    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)  # (m, n, n)
+    iu = np.triu_indices(len(ids), 1)
+    dd = d[:, iu[0], iu[1]]  # (m, pairs)
+    k = np.unravel_index(int(np.argmin(dd)), dd.shape)
+    return {"value": float(dd[k]), "t": float(times[k[0]]), "pair": [ids[iu[0][k[1]]], ids[iu[1][k[1]]]]}
+
+
+def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: float,
+                    radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
+    """Per-vehicle figures of a flight flown along ``plan`` (mission frame, mission clock).
+
+    Over the mission ``[0, t_end]``: ``max_tracking_error`` and ``rms_tracking_error``
+    (m, distance between telemetry and plan at the same mission time);
+    ``position_error_at_arrival`` (m, distance to the goal at ``arrival_time``, from the
+    telemetry interpolated there); ``arrival_time_error`` (s): the time the vehicle came
+    within ``radius`` of its goal minus the time the plan does so (positive = late), so
+    that vehicles arriving together have equal errors; ``arrival_time`` is
+    ``arrival_time + arrival_time_error``. Values are None when the telemetry does not
+    cover the moment in question (e.g. an aborted flight).
+    """
+    goal = np.asarray(plan.goal, float)
+
+    def plan_pos(t: Array) -> Array:
+        return plan.state(np.asarray(t, float))[0]
+
+    out: dict[str, Any] = {"samples": len(track.t), "max_tracking_error": None, "rms_tracking_error": None,
+                           "position_error_at_arrival": None, "arrival_time_error": None, "arrival_time": None}
+    sel = (track.t >= 0.0) & (track.t <= t_end)
+    if sel.any():
+        t = track.t[sel]
+        err = np.linalg.norm(track.pos[sel] - plan_pos(t), axis=-1)
+        out["max_tracking_error"] = float(err.max())
+        out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2)))
+    if len(track.t) >= 2 and track.t[0] <= arrival_time <= track.t[-1]:
+        p = interp_positions(track.t, track.pos, np.array([arrival_time]))[0]
+        out["position_error_at_arrival"] = float(np.linalg.norm(p - goal))
+    grid = np.linspace(0.0, arrival_time, max(2, int(arrival_time * 1000) + 1))
+    t_plan = first_crossing(grid, np.linalg.norm(plan_pos(grid) - goal, axis=-1), radius)
+    after = track.t >= 0.0
+    if after.sum() >= 1 and t_plan is not None:
+        t_flown = first_crossing(track.t[after], np.linalg.norm(track.pos[after] - goal, axis=-1), radius)
+        if t_flown is not None:
+            out["arrival_time_error"] = t_flown - t_plan
+            out["arrival_time"] = arrival_time + out["arrival_time_error"]
+    return out
+
+
+def compute_summary(tracks: Mapping[str, Track], plans: Mapping[str, Trajectory], arrival_time: float, t_end: float, *,
+                    grid_rate: float = 50.0, radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
+    """Per-vehicle figures (:func:`vehicle_figures` of ``tracks[id]`` against ``plans[id]``),
+    the arrival spread (s, max - min arrival time error) and the flown minimum separation
+    over the part of the flight covered by every track (``{"value", "t", "pair"}``, from
+    the tracks linearly interpolated on a ``grid_rate`` Hz common grid)."""
+    per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, radius) for v in sorted(tracks)}
+    errs = [f["arrival_time_error"] for f in per.values() if f["arrival_time_error"] is not None]
+    spread = float(max(errs) - min(errs)) if len(errs) == len(per) and errs else None
+    sep = None
+    usable = {v: tr for v, tr in tracks.items() if len(tr.t) >= 2}
+    if len(usable) >= 2:
+        lo = max(float(tr.t[0]) for tr in usable.values())
+        hi = min(float(tr.t[-1]) for tr in usable.values())
+        if hi > lo:
+            grid = np.arange(lo, hi, 1.0 / grid_rate)
+            sep = min_separation(grid, {v: interp_positions(tr.t, tr.pos, grid) for v, tr in usable.items()})
+    return {"vehicles": per, "arrival_spread": spread, "min_separation": sep}
+
+
+# --------------------------------------------------------------------------- setpoint timing (pure)
+
+
+def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, float]:
+    """Setpoint timing of one stream (all wall seconds in, milliseconds out).
+
+    ``deadlines`` (n,) when each setpoint was due, ``sent`` (n,) when it was sent,
+    ``period`` the nominal wall period. Jitter is ``|sent[i+1] - sent[i] - period|``
+    over consecutive ticks only (a skipped tick is no jitter); lateness is ``sent - deadline``."""
+    d = np.asarray(deadlines, float)
+    s = np.asarray(sent, float)
+    out: dict[str, float] = {"count": len(s)}
+    if len(s) == 0:
+        return out
+    late = (s - d) * 1e3
+    out.update(late_p50_ms=float(np.percentile(late, 50)), late_p99_ms=float(np.percentile(late, 99)), late_max_ms=float(late.max()))
+    if len(s) >= 2:
+        consecutive = np.isclose(np.diff(d), period, rtol=1e-6, atol=1e-9)
+        jit = np.abs(np.diff(s) - period)[consecutive] * 1e3
+        if jit.size:
+            out.update(jitter_p50_ms=float(np.percentile(jit, 50)), jitter_p99_ms=float(np.percentile(jit, 99)), jitter_max_ms=float(jit.max()))
+    return out
+
+
+def streams_timing(streams: Sequence[StreamTarget], period: float) -> dict[str, float]:
+    """:func:`timing_stats` of several streams together (``period`` wall s)."""
+    if not streams:
+        return timing_stats(np.zeros(0), np.zeros(0), period)
+    return timing_stats(np.concatenate([t.deadlines() for t in streams]), np.concatenate([t.send_times() for t in streams]), period)
+
+
+# --------------------------------------------------------------------------- summary.json
+
+
+def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: str | None, stream: StreamTarget | None,
+                    period: float, flown: Mapping[str, Any], abort: AbortOutcome | None, signing: bool) -> dict[str, Any]:
+    """One vehicle's entry of ``summary.json``: connection, sysid, autopilot, home and EKF
+    origin, setpoints sent and their timing (``period`` wall s), its :func:`vehicle_figures`
+    (``flown``), its abort action and, with ``signing``, the link's signing counts."""
+    st = link.state if link is not None else None
+    return {
+        "connection": v.entry.connect,
+        "sysid": st.sysid if st else None,
+        "autopilot": autopilot,
+        "home": asdict(st.home) if st and st.home else None,
+        "ekf_origin": asdict(st.origin) if st and st.origin else None,
+        "setpoints_sent": len(stream.sent) if stream is not None else 0,
+        "setpoint_timing": streams_timing([stream] if stream is not None else [], period),
+        **flown,
+        "abort_action": abort.record() if abort is not None else None,
+        "signing": link.signing_counts if (link is not None and signing) else None,
+    }

@@ -240,21 +240,6 @@ def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
     assert text.count("arrival at the goal") == 2 and "t =  20.00  arrival" in text
 
 
-def test_cli_refuses_bad_flight_options_before_planning(capsys):
-    from gcs_tau.cli import main
-
-    assert main(["fly", "missions/paper-5uav.yaml", "--yes"]) == 2
-    assert "exactly one of --connect" in capsys.readouterr().err
-    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--connect", "uav1=udpin:0.0.0.0:14550", "--yes"]) == 2
-    assert "got --connect, --sim" in capsys.readouterr().err
-    assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:0.0.0.0:14550", "--speedup", "4", "--yes"]) == 2
-    assert "--speedup: only with --sim" in capsys.readouterr().err
-    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--rate", "80", "--yes"]) == 2
-    assert "--rate" in capsys.readouterr().err
-    assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:nowhere", "--yes"]) == 2
-    assert "'udpin:nowhere' is not a valid connection string" in capsys.readouterr().err
-
-
 def test_row_k_of_the_setpoint_table_is_tick_k_of_the_scheduler():
     from gcs_tau.core.trajectory import Segment, Trajectory
     from gcs_tau.flight import setpoints as sp

@@ -3,6 +3,7 @@ to the start altitudes, then stream the starts (PX4: OFFBOARD once it streams) u
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Mapping
 
@@ -27,6 +28,11 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     ``Refused`` when a mode change or an arming is refused (every vehicle disarmed again:
     nobody takes off); ``FlightAborted`` when a takeoff is refused."""
     s.phase = "arm"
+    # long-lived objects (modules, plan, setpoint tables) out of the collector's way while nothing streams
+    # yet: a full collection blocks ~0.1 s (several times that on a loaded machine), a gap a PX4 vehicle
+    # in OFFBOARD may take for a lost stream (COM_OF_LOSS_T 1 s: 0.25 wall s at speedup 4)
+    gc.collect()
+    gc.freeze()
     kw = s.command_options()
     # ArduPilot: GUIDED before arming (it takes off with NAV_TAKEOFF in GUIDED only)
     guided = [(v, v.link.set_mode("GUIDED", **kw)) for v in vehicles.values() if v.autopilot == "ardupilot"]

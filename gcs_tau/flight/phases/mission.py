@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gc
 import time
 
 from gcs_tau.flight.loop import FlightLoop
@@ -21,8 +20,6 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     s.flush_rows()
     loop.run(lambda: s.clock.mission_time() >= 0.0, s.opts.start_delay + 5.0, "synchronised start")
     s.phase = "mission"
-    gc.collect()
-    gc.freeze()  # long-lived objects out of the collector's way: no multi-ms pauses while streaming
     loop.watch_tracking = True
     s.event("mission start", say="mission started")
     loop.run(lambda: s.clock.mission_time() >= stream_until, stream_until + 10.0, "mission")

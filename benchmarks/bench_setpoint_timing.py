@@ -36,7 +36,10 @@ from gcs_tau.flight.flight import (
     send_setpoints,
     timing_stats,
 )
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
+from gcs_tau.mavlink.dialect import message_id
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, VehicleLink
+from gcs_tau.mavlink.messages import type_mask
 
 
 def hold_table(z: float) -> sp.VehicleSetpoints:
@@ -69,7 +72,7 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
             cmds = [l.request_message_interval(message_id(m), hz) for l in links for m, hz in STREAM_RATES_HZ.items()]
             hub.wait_commands(cmds, 20.0)
         table = hold_table(10.0)
-        mask = sp.type_mask("ardupilot", "local")
+        mask = type_mask("ardupilot", "local")
         targets = [StreamTarget(l, table, table, mask) for l in links]
         clock = MissionClock(1.0)
         sched = TickScheduler(clock, rate)

@@ -20,7 +20,7 @@ from flyhelp import (
 
 from gcs_tau.flight.flight import FlyOptions, fly_sim
 from gcs_tau.mavlink.dialect import mavutil
-from gcs_tau.mavlink.link import signing_key_bytes
+from gcs_tau.mavlink.signing import signing_key_bytes
 from gcs_tau.planning.flyable import prepare_plan
 
 

@@ -20,7 +20,7 @@ from gcs_tau.flight.flight import (
     timing_stats,
 )
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import GeoPoint, Position, VehicleState
+from gcs_tau.mavlink.state import GeoPoint, Position, VehicleState
 
 
 class FakeTime:

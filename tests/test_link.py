@@ -15,14 +15,12 @@ from pathlib import Path
 import pytest
 
 from gcs_tau.core.errors import InputError
+from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.mavlink.link import (
-    LinkHub,
-    VehicleLink,
-    signing_key_bytes,
-    validate_connection,
-)
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.modes import mode_number
+from gcs_tau.mavlink.signing import signing_key_bytes
 
 
 class Peer:

@@ -1,4 +1,4 @@
-"""Setpoint streams: per-vehicle frames, sampling, type masks, MAVLink messages."""
+"""Setpoint streams: per-vehicle frames and sampling."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import pytest
 from gcs_tau.core import geo
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight import setpoints as sp
-from gcs_tau.mavlink.dialect import mavlink
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 
@@ -87,41 +86,3 @@ def test_to_vehicle_applies_the_per_vehicle_offset():
     np.testing.assert_allclose(vs.ned[-1], [25.0, 25.0, -10.0], atol=1e-3)
     np.testing.assert_allclose(vs.alt[-1], 498.0, atol=1e-3)
     assert len(vs) == len(vs.lat) == len(vs.yaw)
-
-
-def test_ardupilot_type_masks_match_its_guided_mode_table():
-    # "Copter Commands in Guided Mode": 3576 pos, 3527 vel, 3520 pos+vel, 3072 pos+vel+acc (yaw ignored)
-    assert sp.type_mask("ardupilot", position=True, velocity=False, acceleration=False, yaw=False) == 3576
-    assert sp.type_mask("ardupilot", position=False, velocity=True, acceleration=False, yaw=False) == 3527
-    assert sp.type_mask("ardupilot", position=True, velocity=True, acceleration=False, yaw=False) == 3520
-    assert sp.type_mask("ardupilot", yaw=False) == 3072
-    assert sp.type_mask("ardupilot") == 3072 & ~mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-    with pytest.raises(ValueError, match="position\\+acceleration"):
-        sp.type_mask("ardupilot", position=True, velocity=False, acceleration=True)
-    # GLOBAL_INT drops acceleration
-    assert sp.mask_uses(sp.type_mask("ardupilot", "global")) == (True, True, False)
-    assert sp.mask_uses(sp.type_mask("px4", "global")) == (True, True, True)
-    assert sp.mask_uses(sp.type_mask("px4", position=True, velocity=False, acceleration=True)) == (True, False, True)
-    with pytest.raises(ValueError):
-        sp.type_mask("inav")
-    with pytest.raises(ValueError):
-        sp.type_mask("px4", position=False, velocity=False, acceleration=False)
-
-
-def test_messages_pack_and_parse_as_mavlink2():
-    vs = sp.to_vehicle(sp.sample(_traj(), rate=5.0), sp.VehicleFrame.build("enu", ORIGIN, ORIGIN))
-    mask = sp.type_mask("ardupilot")
-    tx = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
-    rx = mavlink.MAVLink(None)
-    i = 30
-    msg = sp.local_ned_message(vs, i, time_boot_ms=1234, target_system=3, target_component=1, mask=mask)
-    buf = msg.pack(tx)
-    assert buf[0] == 0xFD  # MAVLink 2 magic
-    got = rx.parse_buffer(buf)[0]
-    assert (got.target_system, got.coordinate_frame, got.type_mask, got.time_boot_ms) == (3, mavlink.MAV_FRAME_LOCAL_NED, mask, 1234)
-    np.testing.assert_allclose([got.x, got.y, got.z], vs.ned[i], atol=1e-4)
-    np.testing.assert_allclose([got.vx, got.vy, got.vz], vs.vel[i], atol=1e-5)
-    np.testing.assert_allclose([got.afx, got.afy, got.afz], vs.acc[i], atol=1e-5)
-    g = rx.parse_buffer(sp.global_int_message(vs, i, time_boot_ms=5, target_system=3, mask=sp.type_mask("ardupilot", "global")).pack(tx))[0]
-    assert g.coordinate_frame == mavlink.MAV_FRAME_GLOBAL_INT
-    assert abs(g.lat_int - round(vs.lat[i] * 1e7)) == 0 and abs(g.alt - vs.alt[i]) < 1e-3

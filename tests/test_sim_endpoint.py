@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.mavlink.link import signing_key_bytes
+from gcs_tau.mavlink.signing import signing_key_bytes
 from gcs_tau.sim import SimConfig, SimEngine, VehicleSpawn
 
 HOME = (47.397742, 8.545594, 488.0)

@@ -144,7 +144,7 @@ def run_flight(plan: Any, plan_text: str, verdict: Any, args: argparse.Namespace
     )
     from gcs_tau.flight.flight import fly, fly_sim
     from gcs_tau.flight.log import default_log_dir
-    from gcs_tau.mavlink.link import signing_key_bytes
+    from gcs_tau.mavlink.signing import signing_key_bytes
 
     check_vehicle_choice(args)
     opts = flight_options(args, option_defaults)

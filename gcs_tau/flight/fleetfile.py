@@ -8,7 +8,7 @@ vehicles:
 ```
 
 Each vehicle id must be a vehicle of the plan. ``connect`` is a pymavlink connection
-string (see ``gcs_tau.mavlink.link.validate_connection``); ``autopilot`` (``ardupilot`` or
+string (see ``gcs_tau.mavlink.connection.validate_connection``); ``autopilot`` (``ardupilot`` or
 ``px4``) is only needed when the HEARTBEAT does not tell (and is checked against it
 when it does); ``sysid`` picks one system when the connection carries several;
 ``baud`` is for serial ports. Unknown keys are errors. Every error names the field
@@ -27,7 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import field_path, yaml_error
-from gcs_tau.mavlink.link import validate_connection
+from gcs_tau.mavlink.connection import validate_connection
 
 
 @dataclass(frozen=True)

@@ -48,17 +48,12 @@ from gcs_tau.core.errors import FlightAborted, InputError
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.log import FlightLog, Track, compute_summary
-from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import (
-    STREAM_RATES_HZ,
-    LinkError,
-    LinkHub,
-    PendingCommand,
-    VehicleLink,
-    VehicleState,
-    message_id,
-)
+from gcs_tau.mavlink.dialect import mavlink, message_id
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink
+from gcs_tau.mavlink.messages import local_ned_message, type_mask
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, OFFBOARD_MODE, RTL_MODE
+from gcs_tau.mavlink.state import VehicleState
 
 Array = NDArray[np.float64]
 
@@ -510,7 +505,7 @@ def send_setpoints(targets: Any, k: int, deadline: float, *, mission: bool, boot
             continue
         table, i = (v.table, min(int(k), len(v.table) - 1)) if mission else (v.hold, 0)
         sysid, compid = v.link.target
-        v.link.send(sp.local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
+        v.link.send(local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
         sent = time.monotonic()
         v.deadlines.append(deadline)
         v.sent.append(sent)
@@ -908,7 +903,7 @@ class Flight:
 
     def _prepare_setpoints(self, v: _Vehicle) -> None:
         ap = v.autopilot
-        v.mask = sp.type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
+        v.mask = type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
         if self.opts.yaw == "hold":
             hdg = v.link.state.position.hdg if v.link.state.position is not None else None
             yaw_mission = float(sp.wrap_pi((hdg or 0.0) - v.vframe.yaw_offset))
@@ -1335,7 +1330,7 @@ def fly_sim(
     ``spawn_changes`` ``{id: {field: value}}`` overrides VehicleSpawn fields (fault
     injection in tests: ``refuse_arm``, ``drop_link_at`` in sim seconds...). The
     simulator records each vehicle's true state in ``LOG_DIR/sim``."""
-    from gcs_tau.mavlink.link import signing_key_bytes
+    from gcs_tau.mavlink.signing import signing_key_bytes
     from gcs_tau.sim import SimFleet, spawns_for_plan
 
     autopilots = dict(autopilots or {})

@@ -22,10 +22,8 @@ API
     ``from_global(lat, lon, alt)``, ``yaw_to_local(yaw)``; arrays ``(n, 3)``.
 ``sample(trajectory, times=None, *, rate=None, t0=0.0, t1=None, yaw=...)``
     -> ``SetpointStream`` (t, pos, vel, acc, yaw) on the mission clock, mission frame.
-``to_vehicle(stream, vframe)`` -> ``VehicleSetpoints`` (LOCAL_NED arrays, yaw, lat/lon/alt).
-``type_mask(autopilot, frame="local", position=..., velocity=..., acceleration=..., yaw=...)``
-    the SET_POSITION_TARGET_* ``type_mask`` each autopilot accepts.
-``local_ned_message(...)`` / ``global_int_message(...)`` build the pymavlink messages.
+``to_vehicle(stream, vframe)`` -> ``VehicleSetpoints`` (LOCAL_NED arrays, yaw, lat/lon/alt),
+    one row per SET_POSITION_TARGET_* message (``gcs_tau.mavlink.messages`` builds them).
 
 Yaw is a heading in radians, 0 = north, positive clockwise seen from above (MAVLink's
 convention), wrapped to (-pi, pi].
@@ -41,7 +39,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcs_tau.core import geo
-from gcs_tau.mavlink.dialect import mavlink
 
 if TYPE_CHECKING:
     from gcs_tau.core.trajectory import Trajectory
@@ -54,25 +51,6 @@ MAX_RATE_HZ = 50.0
 DEFAULT_RATE_HZ = 20.0
 TRACK_YAW_MIN_SPEED = 0.3
 """m/s: below this horizontal speed an along-track yaw holds its previous value."""
-
-POS_IGNORE = (
-    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
-)
-VEL_IGNORE = (
-    mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-)
-ACC_IGNORE = (
-    mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
-)
-FORCE_SET = mavlink.POSITION_TARGET_TYPEMASK_FORCE_SET
-YAW_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-YAW_RATE_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 
 
 def wrap_pi(angle: ArrayLike) -> Array:
@@ -291,115 +269,4 @@ def to_vehicle(stream: SetpointStream, vframe: VehicleFrame) -> VehicleSetpoints
         lat=np.asarray(lat, float),
         lon=np.asarray(lon, float),
         alt=np.asarray(alt, float),
-    )
-
-
-# --------------------------------------------------------------------------- type masks
-
-
-def type_mask(
-    autopilot: str,
-    frame: Literal["local", "global"] = "local",
-    *,
-    position: bool = True,
-    velocity: bool = True,
-    acceleration: bool = True,
-    yaw: bool = True,
-    yaw_rate: bool = False,
-) -> int:
-    """SET_POSITION_TARGET_* ``type_mask`` (bits set = ignored) the autopilot accepts.
-
-    ArduPilot Copter (GUIDED; ``GCS_Mavlink.cpp``, "Copter Commands in Guided Mode"):
-    LOCAL_NED accepts position, velocity, acceleration, pos+vel, vel+acc and
-    pos+vel+acc; any other combination (e.g. position+acceleration) makes it *stop*
-    (``mode_guided.init()``), so it is refused here with ``ValueError``. Its
-    GLOBAL_INT handler uses pos, vel or pos+vel only and drops acceleration, so the
-    acceleration bits are set (ignored) on the global path.
-    PX4 (OFFBOARD) uses every non-empty combination of position/velocity/acceleration
-    (acceleration as feed-forward). Yaw and yaw rate are independent bits.
-    """
-    ap = str(autopilot).lower()
-    if ap not in ("ardupilot", "px4"):
-        raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
-    if frame not in ("local", "global"):
-        raise ValueError(f"frame must be 'local' or 'global', got {frame!r}")
-    if ap == "ardupilot" and frame == "global":
-        acceleration = False
-        if not (position or velocity):
-            raise ValueError("ArduPilot's SET_POSITION_TARGET_GLOBAL_INT needs position and/or velocity")
-    if not (position or velocity or acceleration):
-        raise ValueError("a setpoint needs at least one of position, velocity, acceleration")
-    if ap == "ardupilot" and position and acceleration and not velocity:
-        raise ValueError("ArduPilot Copter stops on position+acceleration without velocity; send velocity too")
-    mask = 0
-    if not position:
-        mask |= POS_IGNORE
-    if not velocity:
-        mask |= VEL_IGNORE
-    if not acceleration:
-        mask |= ACC_IGNORE
-    if not yaw:
-        mask |= YAW_IGNORE
-    if not yaw_rate:
-        mask |= YAW_RATE_IGNORE
-    return mask
-
-
-def mask_uses(mask: int) -> tuple[bool, bool, bool]:
-    """(position, velocity, acceleration) used by a type_mask (any axis bit clear counts as used)."""
-    return ((mask & POS_IGNORE) != POS_IGNORE, (mask & VEL_IGNORE) != VEL_IGNORE, (mask & ACC_IGNORE) != ACC_IGNORE)
-
-
-# --------------------------------------------------------------------------- messages
-
-
-def local_ned_message(
-    sp: VehicleSetpoints,
-    i: int,
-    *,
-    time_boot_ms: int,
-    target_system: int,
-    target_component: int = 1,
-    mask: int,
-) -> mavlink.MAVLink_set_position_target_local_ned_message:
-    """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED) for row ``i`` of ``sp``."""
-    p, v, a = sp.ned[i], sp.vel[i], sp.acc[i]
-    return mavlink.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF,
-        int(target_system),
-        int(target_component),
-        mavlink.MAV_FRAME_LOCAL_NED,
-        int(mask),
-        float(p[0]), float(p[1]), float(p[2]),
-        float(v[0]), float(v[1]), float(v[2]),
-        float(a[0]), float(a[1]), float(a[2]),
-        float(sp.yaw[i]),
-        0.0,
-    )
-
-
-def global_int_message(
-    sp: VehicleSetpoints,
-    i: int,
-    *,
-    time_boot_ms: int,
-    target_system: int,
-    target_component: int = 1,
-    mask: int,
-) -> mavlink.MAVLink_set_position_target_global_int_message:
-    """SET_POSITION_TARGET_GLOBAL_INT (MAV_FRAME_GLOBAL_INT, alt AMSL) for row ``i`` of ``sp``."""
-    v, a = sp.vel[i], sp.acc[i]
-    return mavlink.MAVLink_set_position_target_global_int_message(
-        int(time_boot_ms) & 0xFFFFFFFF,
-        int(target_system),
-        int(target_component),
-        mavlink.MAV_FRAME_GLOBAL_INT,
-        int(mask),
-        int(round(float(sp.lat[i]) * 1e7)),
-        int(round(float(sp.lon[i]) * 1e7)),
-        float(sp.alt[i]),
-        float(v[0]), float(v[1]), float(v[2]),
-        float(a[0]), float(a[1]), float(a[2]),
-        float(sp.yaw[i]),
-        0.0,
     )

@@ -14,9 +14,14 @@ import os
 os.environ["MAVLINK20"] = "1"
 os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 mavutil.set_dialect("ardupilotmega")
 
-__all__ = ["mavutil", "mavlink"]
+__all__ = ["mavlink", "mavutil", "message_id"]
+
+
+def message_id(name: str) -> int:
+    """MAVLink message id of ``name`` (e.g. ``GLOBAL_POSITION_INT`` -> 33)."""
+    return int(getattr(mavlink, f"MAVLINK_MSG_ID_{name}"))

@@ -1,44 +1,34 @@
 """The GCS side of one vehicle link (MAVLink 2 over UDP, TCP or serial).
 
 A :class:`VehicleLink` owns one pymavlink connection to one vehicle. It is driven
-by a single-threaded event loop (:class:`LinkHub`): ``select()`` over every link's
-file descriptor, :meth:`VehicleLink.poll` to read what arrived, and
+by a single-threaded event loop (:class:`~gcs_tau.mavlink.hub.LinkHub`): ``select()``
+over every link's file descriptor, :meth:`VehicleLink.poll` to read what arrived, and
 :meth:`VehicleLink.service` to send the GCS heartbeat and retry unacknowledged
 commands. Nothing blocks on one vehicle while another needs attention, so a fleet
 can be commanded in parallel and setpoints keep streaming while commands wait for
-their COMMAND_ACK.
-
-Who speaks first (pymavlink connection strings):
-
-- ``udpin:HOST:PORT`` / ``udp:HOST:PORT``: the GCS listens; the vehicle must send first
-  (ArduPilot SITL and PX4 SITL send their telemetry to 14550/14540 by themselves).
-- ``udpout:HOST:PORT``: the GCS sends first (its 1 Hz heartbeat, sent at once on open),
-  the vehicle answers to the sender's address.
-- ``tcp:HOST:PORT``: the GCS connects to a vehicle's TCP server (SITL 5760).
-- ``tcpin:HOST:PORT``: the GCS accepts one vehicle's TCP connection.
-- serial: ``/dev/ttyUSB0``, ``/dev/ttyACM0,57600``, ``COM3,115200`` (baud default 115200).
+their COMMAND_ACK. Connection strings (and who speaks first on each):
+:mod:`gcs_tau.mavlink.connection`.
 
 Times in this module are seconds of ``time.monotonic()`` (the wall clock), except
-``VehicleState`` telemetry fields, which keep the MAVLink units named in their
-docstrings.
+:class:`~gcs_tau.mavlink.state.VehicleState` telemetry fields, which keep the MAVLink
+units named in their docstrings.
 """
 
 from __future__ import annotations
 
-import hashlib
+import contextlib
 import math
-import re
-import select
-import struct
 import time
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_name, mode_number
+from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_number
+from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleState
+from gcs_tau.mavlink.tlog import TlogWriter
 
 GCS_SYSTEM_ID = 255
 """The system id gcs-tau uses (the MAVLink convention for a ground station)."""
@@ -55,190 +45,8 @@ MAV_RESULT_NAMES = {
     6: "cancelled",
 }
 
-_HOSTPORT = re.compile(r"^(?P<host>[A-Za-z0-9._\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})$")
-_NET_PREFIXES = ("udpin:", "udpout:", "udpbcast:", "udp:", "tcpin:", "tcp:")
-_SERIAL = re.compile(r"^(?P<dev>/dev/[^,\s]+|COM\d+)(,(?P<baud>\d+))?$", re.IGNORECASE)
-
-
 class LinkError(Exception):
     """A link could not be opened or stopped answering (not a user-input error)."""
-
-
-# --------------------------------------------------------------------------- strings
-
-
-def validate_connection(url: str, *, where: str = "connection") -> str:
-    """Check a pymavlink connection string; return it stripped.
-
-    Raises ``InputError`` naming ``where`` and what was expected when ``url`` is not
-    one of ``udpin:``/``udpout:``/``udp:``/``udpbcast:``/``tcp:``/``tcpin:`` followed by
-    ``HOST:PORT`` (port 1-65535), or a serial device ``/dev/...[,BAUD]`` / ``COMn[,BAUD]``.
-    """
-    text = str(url).strip()
-    expected = (
-        "expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, udpbcast:HOST:PORT, "
-        "tcp:HOST:PORT, tcpin:HOST:PORT or a serial device (/dev/ttyUSB0[,BAUD], COM3[,BAUD])"
-    )
-    for prefix in _NET_PREFIXES:
-        if text.startswith(prefix):
-            m = _HOSTPORT.match(text[len(prefix):])
-            if not m:
-                raise InputError(f"{where}: {text!r} is not a valid connection string: {prefix} needs HOST:PORT; {expected}")
-            port = int(m.group("port"))
-            if not 1 <= port <= 65535:
-                raise InputError(f"{where}: {text!r}: port {port} out of range 1-65535")
-            return text
-    m = _SERIAL.match(text)
-    if m:
-        baud = m.group("baud")
-        if baud is not None and int(baud) <= 0:
-            raise InputError(f"{where}: {text!r}: baud rate must be positive")
-        return text
-    raise InputError(f"{where}: {text!r} is not a valid connection string; {expected}")
-
-
-def signing_key_bytes(key: str | bytes) -> bytes:
-    """The 32-byte MAVLink 2 signing secret for a user's key.
-
-    A passphrase is hashed with SHA-256 of its UTF-8 bytes, the convention of MAVProxy
-    (``signing setup PASSPHRASE``), QGroundControl and Mission Planner, so the same
-    passphrase gives the same secret there, in gcs-tau and in the simulated fleet.
-    ``bytes`` of length 32 are used as they are (a raw secret).
-    """
-    if isinstance(key, (bytes, bytearray)):
-        if len(key) != 32:
-            raise InputError(f"signing key: a raw secret must be 32 bytes, got {len(key)}")
-        return bytes(key)
-    text = str(key)
-    if not text:
-        raise InputError("signing key: empty passphrase")
-    return hashlib.sha256(text.encode("utf-8")).digest()
-
-
-# --------------------------------------------------------------------------- tlog
-
-
-class TlogWriter:
-    """A standard MAVLink telemetry log (``.tlog``): for every message, an 8-byte
-    big-endian timestamp (microseconds since the UNIX epoch) followed by the raw
-    MAVLink packet. MAVProxy, QGroundControl, Mission Planner and pymavlink's
-    ``mavlogdump.py`` read it. Both directions are logged (received and sent)."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: BinaryIO | None = open(self.path, "wb")
-        self.count = 0
-
-    def write(self, packet: bytes | bytearray, unix_time: float | None = None) -> None:
-        """Append one packet stamped with ``unix_time`` (s, default now)."""
-        if self._fh is None or not packet:
-            return
-        usec = int((time.time() if unix_time is None else unix_time) * 1e6)
-        self._fh.write(struct.pack(">Q", usec) + bytes(packet))
-        self.count += 1
-
-    def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
-            self._fh.close()
-            self._fh = None
-
-
-# --------------------------------------------------------------------------- state
-
-
-@dataclass
-class Position:
-    """One position report from GLOBAL_POSITION_INT.
-
-    lat/lon in degrees, alt AMSL in metres, relative_alt (above home) in metres,
-    vn/ve/vd velocity north/east/down in m/s, ``time_boot_s`` the vehicle's clock,
-    ``rx`` the monotonic receive time (s).
-    """
-
-    lat: float
-    lon: float
-    alt: float
-    relative_alt: float
-    vn: float
-    ve: float
-    vd: float
-    time_boot_s: float
-    rx: float
-    hdg: float | None = None
-    """heading, radians clockwise from north (None when the vehicle does not know)"""
-
-
-@dataclass
-class LocalPosition:
-    """LOCAL_POSITION_NED: x/y/z north/east/down (m) from the vehicle's EKF origin, v m/s."""
-
-    x: float
-    y: float
-    z: float
-    vx: float
-    vy: float
-    vz: float
-    time_boot_s: float
-    rx: float
-
-
-@dataclass
-class GeoPoint:
-    """A WGS-84 point: lat/lon degrees, alt metres AMSL."""
-
-    lat: float
-    lon: float
-    alt: float
-
-
-@dataclass
-class VehicleState:
-    """What the GCS knows about one vehicle, updated by :meth:`VehicleLink.poll`."""
-
-    sysid: int | None = None
-    compid: int | None = None
-    autopilot: Autopilot | None = None
-    heartbeat_autopilot: int | None = None
-    mav_type: int | None = None
-    base_mode: int = 0
-    custom_mode: int = 0
-    system_status: int = 0
-    last_heartbeat: float | None = None
-    last_rx: float | None = None
-    heartbeats: int = 0
-    heartbeat_signed: bool | None = None
-    position: Position | None = None
-    local: LocalPosition | None = None
-    gps_fix_type: int | None = None
-    gps_satellites: int | None = None
-    battery_remaining: int | None = None
-    """percent, None until known; -1 as the vehicle reports 'unknown'"""
-    battery_voltage: float | None = None
-    sensors_present: int = 0
-    sensors_enabled: int = 0
-    sensors_health: int = 0
-    landed_state: int | None = None
-    home: GeoPoint | None = None
-    origin: GeoPoint | None = None
-    statustexts: list[str] = field(default_factory=list)
-
-    @property
-    def armed(self) -> bool:
-        """True when the last HEARTBEAT had MAV_MODE_FLAG_SAFETY_ARMED."""
-        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-
-    @property
-    def mode(self) -> str:
-        """Flight-mode name from the last HEARTBEAT (``?`` before one arrived)."""
-        if self.autopilot is None or self.last_heartbeat is None:
-            return "?"
-        return mode_name(self.autopilot, self.custom_mode)
 
 
 @dataclass
@@ -272,8 +80,6 @@ class PendingCommand:
             return f"{self.name}: no COMMAND_ACK after {self.attempts} tries"
         return f"{self.name}: {MAV_RESULT_NAMES.get(self.result, str(self.result))}"
 
-
-# --------------------------------------------------------------------------- link
 
 Handler = Callable[["VehicleLink", Any], None]
 
@@ -421,10 +227,8 @@ class VehicleLink:
         if self.closed:
             return
         self.closed = True
-        try:
+        with contextlib.suppress(OSError):
             self.conn.close()
-        except OSError:
-            pass
         if self.tlog is not None:
             self.tlog.close()
 
@@ -655,80 +459,6 @@ class VehicleLink:
         return (self.clock() if now is None else now) - self.state.last_rx
 
 
-# --------------------------------------------------------------------------- hub
-
-
-class LinkHub:
-    """Drives a set of links from one thread: ``select()`` over their descriptors,
-    read what arrived, send heartbeats, retry commands."""
-
-    def __init__(self, links: Iterable[VehicleLink], clock: Callable[[], float] = time.monotonic) -> None:
-        self.links: list[VehicleLink] = list(links)
-        self.clock = clock
-
-    def pump(self, timeout: float, stop_at: float | None = None) -> None:
-        """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
-        yet read when the monotonic time passes ``stop_at`` are left for the next call
-        (so that a setpoint deadline is not missed behind a burst of telemetry)."""
-        fds = {}
-        no_fd = []
-        for link in self.links:
-            if link.closed:
-                continue
-            fd = link.fileno()
-            if fd is None:
-                no_fd.append(link)
-            else:
-                fds[fd] = link
-        if no_fd:
-            timeout = min(timeout, 0.005)
-        if fds:
-            try:
-                ready, _, _ = select.select(list(fds), [], [], max(0.0, timeout))
-            except (OSError, ValueError):
-                ready = list(fds)
-            for fd in ready:
-                fds[fd].poll()
-                if stop_at is not None and self.clock() >= stop_at:
-                    break
-        elif timeout > 0:
-            time.sleep(timeout)
-        for link in no_fd:
-            link.poll()
-        now = self.clock()
-        for link in self.links:
-            link.service(now)
-
-    def wait_until(
-        self, condition: Callable[[], bool], timeout: float, *, step: float = 0.02,
-        on_step: Callable[[], None] | None = None,
-    ) -> bool:
-        """Pump until ``condition()`` is true (True) or ``timeout`` wall seconds pass (False)."""
-        deadline = self.clock() + timeout
-        while True:
-            if condition():
-                return True
-            now = self.clock()
-            if now >= deadline:
-                return condition()
-            self.pump(min(step, deadline - now))
-            if on_step is not None:
-                on_step()
-
-    def wait_commands(self, commands: Sequence[PendingCommand], timeout: float = 30.0) -> bool:
-        """Pump until every command is done (acknowledged or out of retries)."""
-        return self.wait_until(lambda: all(c.done for c in commands), timeout)
-
-    def close(self) -> None:
-        for link in self.links:
-            link.close()
-
-
-def open_link(name: str, url: str, **kw: Any) -> VehicleLink:
-    """Open a :class:`VehicleLink` (``LinkError`` if the port cannot be opened)."""
-    return VehicleLink(name, url, **kw)
-
-
 STREAM_RATES_HZ: dict[str, float] = {
     "GLOBAL_POSITION_INT": 10.0,
     "LOCAL_POSITION_NED": 10.0,
@@ -742,7 +472,3 @@ STREAM_RATES_HZ: dict[str, float] = {
 position at 10 Hz for tracking and separation monitoring, attitude for the flight
 plots, the rest for the checks."""
 
-
-def message_id(name: str) -> int:
-    """MAVLink message id of ``name`` (e.g. ``GLOBAL_POSITION_INT`` -> 33)."""
-    return getattr(mavlink, f"MAVLINK_MSG_ID_{name}")

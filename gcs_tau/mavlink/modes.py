@@ -24,7 +24,7 @@ PX4_MODES: dict[str, int] = {
 }
 """PX4 mode name -> custom_mode (main mode in bits 16-23, sub mode in bits 24-31)."""
 
-MAV_AUTOPILOT: dict[str, int] = {
+MAV_AUTOPILOT: dict[Autopilot, int] = {
     "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
     "px4": mavlink.MAV_AUTOPILOT_PX4,
 }
@@ -41,7 +41,7 @@ def autopilot_of(heartbeat_autopilot: int) -> Autopilot | None:
     """``ardupilot``/``px4`` from a HEARTBEAT's ``autopilot`` field, None for anything else."""
     for name, value in MAV_AUTOPILOT.items():
         if value == heartbeat_autopilot:
-            return name  # type: ignore[return-value]
+            return name
     return None
 
 

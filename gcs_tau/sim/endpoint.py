@@ -23,9 +23,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs_tau.flight.setpoints import ACC_IGNORE, POS_IGNORE, VEL_IGNORE
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import signing_key_bytes
+from gcs_tau.mavlink.messages import ACC_IGNORE, POS_IGNORE, VEL_IGNORE
+from gcs_tau.mavlink.signing import signing_key_bytes
 from gcs_tau.sim.autopilot import (
     ACCEPTED,
     FAILED,

@@ -1,0 +1,75 @@
+"""One thread driving a fleet's GCS links: ``select()`` over their descriptors, heartbeats, retries."""
+
+from __future__ import annotations
+
+import select
+import time
+from collections.abc import Callable, Iterable, Sequence
+
+from gcs_tau.mavlink.link import PendingCommand, VehicleLink
+
+
+class LinkHub:
+    """Drives a set of links from one thread: ``select()`` over their descriptors,
+    read what arrived, send heartbeats, retry commands."""
+
+    def __init__(self, links: Iterable[VehicleLink], clock: Callable[[], float] = time.monotonic) -> None:
+        self.links: list[VehicleLink] = list(links)
+        self.clock = clock
+
+    def pump(self, timeout: float, stop_at: float | None = None) -> None:
+        """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
+        yet read when the monotonic time passes ``stop_at`` are left for the next call
+        (so that a setpoint deadline is not missed behind a burst of telemetry)."""
+        fds = {}
+        no_fd = []
+        for link in self.links:
+            if link.closed:
+                continue
+            fd = link.fileno()
+            if fd is None:
+                no_fd.append(link)
+            else:
+                fds[fd] = link
+        if no_fd:
+            timeout = min(timeout, 0.005)
+        if fds:
+            try:
+                ready, _, _ = select.select(list(fds), [], [], max(0.0, timeout))
+            except (OSError, ValueError):
+                ready = list(fds)
+            for fd in ready:
+                fds[fd].poll()
+                if stop_at is not None and self.clock() >= stop_at:
+                    break
+        elif timeout > 0:
+            time.sleep(timeout)
+        for link in no_fd:
+            link.poll()
+        now = self.clock()
+        for link in self.links:
+            link.service(now)
+
+    def wait_until(
+        self, condition: Callable[[], bool], timeout: float, *, step: float = 0.02,
+        on_step: Callable[[], None] | None = None,
+    ) -> bool:
+        """Pump until ``condition()`` is true (True) or ``timeout`` wall seconds pass (False)."""
+        deadline = self.clock() + timeout
+        while True:
+            if condition():
+                return True
+            now = self.clock()
+            if now >= deadline:
+                return condition()
+            self.pump(min(step, deadline - now))
+            if on_step is not None:
+                on_step()
+
+    def wait_commands(self, commands: Sequence[PendingCommand], timeout: float = 30.0) -> bool:
+        """Pump until every command is done (acknowledged or out of retries)."""
+        return self.wait_until(lambda: all(c.done for c in commands), timeout)
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()

@@ -31,7 +31,7 @@ def cpu_seconds(pid: int) -> float:
 
 def run(n: int, physics_hz: float, seconds: float, setpoints: bool) -> dict:
     with SimFleet(default_spawns(n), speedup=1.0, physics_hz=physics_hz) as fleet:
-        pid = fleet._proc.pid  # noqa: SLF001 - the benchmark measures that process
+        pid = fleet._proc.pid  # the benchmark measures that process
         socks, mavs = [], []
         sel = selectors.DefaultSelector()
         for k, v in enumerate(fleet.vehicles):

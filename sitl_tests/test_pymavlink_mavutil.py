@@ -99,7 +99,7 @@ def test_mavutil_set_mode_arm_and_fly_setpoints(sim_fleet, autopilot):
 
 def test_refusing_vehicle_answers_failed_with_a_prearm_message(sim_fleet):
     fleet = sim_fleet([VehicleSpawn("bad", 1, *HOME, refuse_arm=True), VehicleSpawn("px", 2, HOME[0], HOME[1] + 1e-4, HOME[2], "px4", refuse_arm=True)])
-    for info, expected in zip(fleet.vehicles, (M.MAV_RESULT_FAILED, M.MAV_RESULT_TEMPORARILY_REJECTED)):
+    for info, expected in zip(fleet.vehicles, (M.MAV_RESULT_FAILED, M.MAV_RESULT_TEMPORARILY_REJECTED), strict=True):
         conn = _connect(info.connection)
         try:
             _wait(conn, "SYS_STATUS", lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS, 10)
@@ -108,7 +108,7 @@ def test_refusing_vehicle_answers_failed_with_a_prearm_message(sim_fleet):
             text = _wait(conn, "STATUSTEXT", lambda m: True, 5)
             assert text.severity <= M.MAV_SEVERITY_CRITICAL
             time.sleep(0.3)
-            _wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == info.sysid, 5)
+            _wait(conn, "HEARTBEAT", lambda m, sysid=info.sysid: m.get_srcSystem() == sysid, 5)
             assert not conn.motors_armed()
         finally:
             conn.close()

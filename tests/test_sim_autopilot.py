@@ -5,15 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.sim.autopilot import (
-    ACCEPTED,
-    FAILED,
-    PX4,
-    TEMP_REJECTED,
-    UNSUPPORTED,
-    ArduCopter,
-    Setpoint,
-)
+from gcs_tau.sim.autopilot.ardupilot import ArduCopter
+from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, TEMP_REJECTED, UNSUPPORTED, Setpoint
+from gcs_tau.sim.autopilot.px4 import PX4
 from gcs_tau.sim.dynamics import FleetDynamics
 
 HOME = (47.397742, 8.545594, 488.0)
@@ -31,7 +25,7 @@ class Sim:
         self.t = 0.0
 
     def run(self, seconds: float, each=None) -> None:
-        for _ in range(int(round(seconds / DT))):
+        for _ in range(round(seconds / DT)):
             if each is not None:
                 each(self)
             self.d.step(DT)

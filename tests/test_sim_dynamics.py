@@ -88,7 +88,7 @@ def test_feed_forward_tracking_of_a_tau_trajectory_is_tight():
     errs = []
     t = 0.0
     # mission frame ENU -> NED axes of the vehicle (same origin)
-    swap = lambda v: np.array([v[1], v[0], -v[2]])  # noqa: E731
+    swap = lambda v: np.array([v[1], v[0], -v[2]])
     for _ in range(2200):
         p, v, a = tr.state([t])
         d.tgt_pos[0], d.tgt_vel[0], d.tgt_acc[0] = swap(p[0]), swap(v[0]), swap(a[0])

@@ -28,10 +28,10 @@ class Harness:
         self.engine.close()
 
     def pump(self, seconds: float) -> None:
-        for _ in range(max(1, int(round(seconds / self.engine.dt)))):
-            for link in self.engine.links:
-                link.receive()
-                link.flush_delayed()
+        for _ in range(max(1, round(seconds / self.engine.dt))):
+            for ep in self.engine.endpoints:
+                ep.receive()
+                ep.flush_delayed()
             self.engine.step()
             self.engine.service()
             self._drain()
@@ -142,7 +142,7 @@ def test_set_message_interval_request_message_and_other_sysids(h):
     assert h.command(0, 31337) == M.MAV_RESULT_UNSUPPORTED
     # addressed to another system id: no answer, no effect
     assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=7) is None
-    assert h.engine.links[0].stats["ignored_other_sysid"] >= 1
+    assert h.engine.endpoints[0].stats["ignored_other_sysid"] >= 1
 
 
 def test_command_int_timesync_params_and_missions(h):
@@ -185,8 +185,8 @@ def test_guided_setpoints_over_udp_fly_the_vehicle(h):
     # GLOBAL_INT target (alt AMSL) lands at the same place on the other path
     lat, lon, alt = h.engine.autopilots[0].local_to_global(np.array([0.0, 0.0, -3.0]))
     for _ in range(100):
-        h.gcs[0].mav.set_position_target_global_int_send(0, sysid, 1, M.MAV_FRAME_GLOBAL_INT, 3576, int(round(lat * 1e7)),
-                                                         int(round(lon * 1e7)), alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        h.gcs[0].mav.set_position_target_global_int_send(0, sysid, 1, M.MAV_FRAME_GLOBAL_INT, 3576, round(lat * 1e7),
+                                                         round(lon * 1e7), alt, 0, 0, 0, 0, 0, 0, 0, 0)
         h.pump(0.1)
     np.testing.assert_allclose(h.engine.dyn.p[0], [0.0, 0.0, -3.0], atol=0.15)
 
@@ -202,7 +202,7 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed_traffic():
         h.pump(0.05)
         g.setup_signing(signing_key_bytes("wrong"), sign_outgoing=True)
         assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None  # wrong key: no answer
-        rejected = h.engine.links[0].rejected
+        rejected = h.engine.endpoints[0].rejected
         assert rejected["commands"] == 2 and rejected["setpoints"] == 1
         assert not h.engine.autopilots[0].armed and h.engine.autopilots[0].counts["setpoints"] == 0
         g.setup_signing(signing_key_bytes("secret"), sign_outgoing=True)
@@ -223,8 +223,8 @@ def test_faults_loss_and_drop_off():
             h.hello(0)
             h.hello(1)
         h.pump(2.5)
-        sent = h.engine.links[1].stats["tx_packets"]
-        dropped = h.engine.links[1].stats["tx_dropped"]
+        sent = h.engine.endpoints[1].stats["tx_packets"]
+        dropped = h.engine.endpoints[1].stats["tx_dropped"]
         assert 0.2 < dropped / (sent + dropped) < 0.4
         n_before = len(h.got[0])
         assert n_before > 0
@@ -241,7 +241,7 @@ def test_faults_loss_and_drop_off():
 def test_latency_delays_both_directions_on_the_wall_clock():
     h = Harness([VehicleSpawn("a", 1, *HOME)], latency_ms=200.0)
     clock = {"t": 1000.0}
-    link = h.engine.links[0]
+    link = h.engine.endpoints[0].transport
     link.wall = lambda: clock["t"]
     try:
         h.hello()
@@ -249,7 +249,7 @@ def test_latency_delays_both_directions_on_the_wall_clock():
         assert not h.got[0] and not link.peers
         clock["t"] += 0.21
         h.pump(0.5)  # hello delivered: the vehicle now answers, 200 ms later
-        assert not h.got[0] and link.peers and link._delayed_out
+        assert not h.got[0] and link.peers and link.queued[0]
         clock["t"] += 0.21
         h.pump(0.05)
         assert h.msgs(0, "HEARTBEAT") or h.msgs(0, "ATTITUDE")

@@ -1,4 +1,4 @@
-"""SimFleet (the engine in its own process), spawns for a plan, and the sim/export commands."""
+"""SimFleet (the engine in its own process), spawns for a plan, and the ``sim`` command."""
 
 from __future__ import annotations
 
@@ -10,42 +10,31 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planhelp import straight_plan
 
-from gcs_tau.cli import main as cli_main
 from gcs_tau.core import geo
-from gcs_tau.core.mission import load_mission
-from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.core.errors import InputError
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.planning.planfile import Plan, load_plan, save_plan
+from gcs_tau.planning.planfile import save_plan
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
 
-ROOT = Path(__file__).resolve().parents[1]
 
-
-def _plan(origin: bool = True) -> Plan:
-    mission = load_mission(ROOT / "missions" / "paper-5uav.yaml")
-    if not origin:
-        import dataclasses
-
-        mission = dataclasses.replace(mission, origin=None)
-    trajs = {v.id: Trajectory((Segment.straight("tau-h", 0.0, mission.arrival_time, v.start, v.goal, 0.4),))
-             for v in mission.vehicles}
-    return Plan(mission, "tau-h", 1, True, "global", trajs, {})
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def test_spawns_for_plan_put_each_vehicle_on_the_ground_below_its_start():
-    plan = _plan()
+    plan = straight_plan()
     spawns = spawns_for_plan(plan, {"uav2": "px4"})
     assert [s.sysid for s in spawns] == [1, 2, 3, 4, 5]
     assert [s.autopilot for s in spawns] == ["ardupilot", "px4", "ardupilot", "ardupilot", "ardupilot"]
     o = plan.mission.origin
-    for s, v in zip(spawns, plan.mission.vehicles):
+    for s, v in zip(spawns, plan.mission.vehicles, strict=True):
         local = geo.geodetic_to_local(s.lat, s.lon, s.alt, (o.lat, o.lon, o.alt), "enu")
         np.testing.assert_allclose(local, [v.start[0], v.start[1], 0.0], atol=1e-6)
-    from gcs_tau.core.errors import InputError
-
     with pytest.raises(InputError, match="origin"):
-        spawns_for_plan(_plan(origin=False))
+        spawns_for_plan(straight_plan(origin=False))
 
 
 def test_fleet_process_serves_mavlink_and_is_reaped_on_exit():
@@ -72,15 +61,14 @@ def test_fleet_process_serves_mavlink_and_is_reaped_on_exit():
 
 def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
     rec = tmp_path / "rec"
-    with pytest.raises(RuntimeError, match="boom"):
-        with SimFleet(default_spawns(2), speedup=10.0, record_dir=rec) as fleet:
-            proc = fleet._proc
-            deadline = time.monotonic() + 10
-            while fleet.stats()["t"] < 1.0 and time.monotonic() < deadline:
-                time.sleep(0.05)
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), SimFleet(default_spawns(2), speedup=10.0, record_dir=rec) as fleet:
+        proc = fleet._proc
+        deadline = time.monotonic() + 10
+        while fleet.stats()["t"] < 1.0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        raise RuntimeError("boom")
     assert proc.poll() is not None
-    rows = list(csv.DictReader(open(rec / "uav1.csv")))
+    rows = _rows(rec / "uav1.csv")
     assert len(rows) >= 40 and float(rows[-1]["t"]) >= 1.0
     assert float(rows[0]["lat"]) == pytest.approx(47.397742, abs=1e-7)
     assert rows[0]["mode"] == "STABILIZE" and rows[0]["armed"] == "0"
@@ -89,33 +77,8 @@ def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
 def test_fleet_reports_bad_spawns():
     with pytest.raises(ValueError, match="autopilot"):
         VehicleSpawn("x", 1, 0.0, 0.0, 0.0, "inav")
-    from gcs_tau.core.errors import InputError
-
-    with pytest.raises(InputError, match="failed to start"):
-        with SimFleet([VehicleSpawn("x", 1, 0, 0, 0), VehicleSpawn("x", 2, 0, 0, 0)]):
-            pass
-
-
-def test_export_writes_one_csv_per_vehicle(tmp_path, capsys):
-    plan = _plan()
-    path = tmp_path / "plan.json"
-    save_plan(plan, path)
-    out = tmp_path / "csv"
-    assert cli_main(["export", str(path), "--rate", "10", "-o", str(out)]) == 0
-    loaded = load_plan(path)
-    files = sorted(p.name for p in out.iterdir())
-    assert files == [f"{vid}.csv" for vid in sorted(loaded.trajectories)]
-    rows = list(csv.DictReader(open(out / "uav1.csv")))
-    assert list(rows[0]) == ["t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "lat", "lon", "alt"]
-    assert len(rows) == 401 and float(rows[-1]["t"]) == pytest.approx(40.0)
-    goal = plan.mission.vehicles[0].goal
-    np.testing.assert_allclose([float(rows[-1][k]) for k in "xyz"], goal, atol=1e-3)
-    assert float(rows[-1]["alt"]) == pytest.approx(488.0 + goal[2], abs=1e-2)
-    assert cli_main(["export", str(path), "--rate", "100", "-o", str(out)]) == 2
-    assert "1-50 Hz" in capsys.readouterr().err
-    save_plan(_plan(origin=False), path)
-    assert cli_main(["export", str(path), "-o", str(tmp_path / "n")]) == 0
-    assert "lat" not in open(tmp_path / "n" / "uav1.csv").readline()
+    with pytest.raises(InputError, match="failed to start"), SimFleet([VehicleSpawn("x", 1, 0, 0, 0), VehicleSpawn("x", 2, 0, 0, 0)]):
+        pass
 
 
 def test_sim_command_prints_connection_lines_and_stops():
@@ -134,7 +97,7 @@ def test_sim_command_prints_connection_lines_and_stops():
 
 def test_sim_command_with_a_plan_spawns_below_the_starts(tmp_path):
     path = tmp_path / "plan.json"
-    save_plan(_plan(), path)
+    save_plan(straight_plan(), path)
     rec = tmp_path / "rec"
     proc = subprocess.run([sys.executable, "-m", "gcs_tau", "sim", "--plan", str(path), "--autopilot", "uav3=px4",
                            "--duration", "0.5", "--speedup", "5", "--record", str(rec)],
@@ -143,7 +106,7 @@ def test_sim_command_with_a_plan_spawns_below_the_starts(tmp_path):
     lines = [ln.split() for ln in proc.stdout.strip().splitlines()]
     assert [ln[0] for ln in lines] == ["uav1", "uav2", "uav3", "uav4", "uav5"]
     assert [ln[2] for ln in lines] == ["ardupilot", "ardupilot", "px4", "ardupilot", "ardupilot"]
-    row = next(csv.DictReader(open(rec / "uav2.csv")))
-    o = _plan().mission.origin
+    row = _rows(rec / "uav2.csv")[0]
+    o = straight_plan().mission.origin
     local = geo.geodetic_to_local(float(row["lat"]), float(row["lon"]), float(row["alt"]), (o.lat, o.lon, o.alt), "enu")
     np.testing.assert_allclose(local, [27.0, 3.0, 0.0], atol=1e-3)

@@ -9,7 +9,12 @@ the vehicles also speak first to ``127.0.0.1:Q+i`` for a GCS listening with ``ud
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gcs_tau.sim import VehicleSpawn
 
 NAME = "sim"
 HELP = "run a simulated fleet of ArduPilot/PX4 vehicles (MAVLink 2 over UDP loopback)"
@@ -55,7 +60,7 @@ def _autopilots(text: str) -> str | dict[str, str]:
     return out
 
 
-def build_spawns(args: argparse.Namespace):
+def build_spawns(args: argparse.Namespace) -> list[VehicleSpawn]:
     """The spawn list of the command line (applies --refuse-arm and --drop-link)."""
     import dataclasses
 
@@ -112,10 +117,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"{v.name} sysid={v.sysid} {v.autopilot} {v.connection} {v.mavsdk_url}", flush=True)
         print(f"# {len(spawns)} vehicle(s), speedup {cfg.speedup:g}; the GCS speaks first on udpout "
               "(send a HEARTBEAT); Ctrl-C stops", file=sys.stderr, flush=True)
-        try:
+        with contextlib.suppress(KeyboardInterrupt):
             engine.run(stop.is_set, duration=args.duration)
-        except KeyboardInterrupt:
-            pass
     finally:
         engine.close()
     return 0

@@ -25,7 +25,7 @@ def main() -> int:
         cfg = dict(req["config"])
         cfg["wind"] = tuple(cfg.get("wind", (0.0, 0.0, 0.0)))
         engine = SimEngine([VehicleSpawn(**s) for s in req["spawns"]], SimConfig(**cfg))
-    except Exception as err:  # noqa: BLE001 - reported to the parent
+    except Exception as err:  # any failure is reported to the parent
         print(json.dumps({"error": f"{type(err).__name__}: {err}"}), flush=True)
         return 2
     commands: queue.Queue[str | None] = queue.Queue()

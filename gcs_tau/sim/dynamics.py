@@ -74,7 +74,7 @@ class FleetDynamics:
         self.n = n
         self.prm = params or DynamicsParams()
         self.rng = rng or np.random.default_rng(0)
-        z3 = lambda: np.zeros((n, 3))  # noqa: E731
+        z3 = lambda: np.zeros((n, 3))
         self.p, self.v, self.a = z3(), z3(), z3()
         self.roll, self.pitch = np.zeros(n), np.zeros(n)
         self.yaw = np.zeros(n) if yaw0 is None else np.asarray(yaw0, float).copy()

@@ -1,6 +1,6 @@
 """The simulation engine: one process, one loop, every vehicle of a fleet.
 
-``SimEngine`` owns the vectorised dynamics, one autopilot personality and one UDP
+``SimEngine`` owns the vectorised dynamics, one autopilot model and one MAVLink
 endpoint per vehicle. Its loop keeps the sim clock at ``speedup`` x wall time: it steps
 the physics at ``physics_hz`` (sim time), runs the autopilots' timers, sends the
 telemetry that is due, and between steps waits on every socket at once (``selectors``)
@@ -21,9 +21,14 @@ import numpy as np
 
 from gcs_tau.core import geo
 from gcs_tau.core.fileio import atomic_write_text
-from gcs_tau.sim.autopilot import AUTOPILOTS, Autopilot
+from gcs_tau.sim.autopilot.ardupilot import ArduCopter
+from gcs_tau.sim.autopilot.base import AutopilotModel
+from gcs_tau.sim.autopilot.px4 import PX4
 from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
-from gcs_tau.sim.endpoint import VehicleLink
+from gcs_tau.sim.endpoint import VehicleEndpoint
+
+AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
+"""The model simulating each autopilot name a spawn can ask for."""
 
 
 @dataclass(frozen=True)
@@ -46,8 +51,8 @@ class VehicleSpawn:
     drop_link_at: float | None = None
 
     def __post_init__(self) -> None:
-        if self.autopilot not in AUTOPILOTS:
-            raise ValueError(f"{self.name}: autopilot must be one of {sorted(AUTOPILOTS)}, got {self.autopilot!r}")
+        if self.autopilot not in AUTOPILOT_MODELS:
+            raise ValueError(f"{self.name}: autopilot must be one of {sorted(AUTOPILOT_MODELS)}, got {self.autopilot!r}")
         if not 1 <= int(self.sysid) <= 255:
             raise ValueError(f"{self.name}: sysid must be 1-255, got {self.sysid}")
 
@@ -118,10 +123,10 @@ class SimEngine:
         self.spawns = list(spawns)
         rng = np.random.default_rng(cfg.seed)
         n = len(spawns)
-        params = DynamicsParams(tilt_max=np.radians(30.0), gust_sigma=cfg.gust_sigma, mean_wind=tuple(cfg.wind))
+        params = DynamicsParams(tilt_max=np.radians(30.0), gust_sigma=cfg.gust_sigma, mean_wind=cfg.wind)
         self.dyn = FleetDynamics(n, params, rng=np.random.default_rng(rng.integers(2**63)))
-        self.autopilots: list[Autopilot] = []
-        self.links: list[VehicleLink] = []
+        self.autopilots: list[AutopilotModel] = []
+        self.endpoints: list[VehicleEndpoint] = []
         self.t = 0.0
         self.dt = 1.0 / cfg.physics_hz
         self.steps = 0
@@ -129,30 +134,30 @@ class SimEngine:
         self._t0_wall = time.monotonic()
         try:
             for i, s in enumerate(spawns):
-                cls = AUTOPILOTS[s.autopilot]
+                cls = AUTOPILOT_MODELS[s.autopilot]
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
                          heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, ready_time=cfg.ready_time)
                 self.autopilots.append(ap)
                 port = cfg.base_port + i if cfg.base_port else 0
                 out = ((cfg.host, cfg.out_base_port + i),) if cfg.out_base_port else ()
-                link = VehicleLink(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
-                                   loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
-                                   rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise)
-                self.links.append(link)
+                ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
+                                     loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
+                                     rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise)
+                self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)
             raise
         self.selector = selectors.DefaultSelector()
-        for link in self.links:
-            self.selector.register(link.sock, selectors.EVENT_READ, link)
-        rec_every = max(1, int(round(cfg.physics_hz / cfg.record_hz)))
+        for ep in self.endpoints:
+            self.selector.register(ep.transport.sock, selectors.EVENT_READ, ep)
+        rec_every = max(1, round(cfg.physics_hz / cfg.record_hz))
         self.recorder = _Recorder(rec_every) if cfg.record_dir else None
         self._closed = False
 
     @property
     def vehicles(self) -> list[SimVehicleInfo]:
-        return [SimVehicleInfo(s.name, s.sysid, s.autopilot, link.connection, link.mavsdk_url)
-                for s, link in zip(self.spawns, self.links)]
+        return [SimVehicleInfo(s.name, s.sysid, s.autopilot, ep.connection, ep.mavsdk_url)
+                for s, ep in zip(self.spawns, self.endpoints, strict=True)]
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
@@ -172,8 +177,9 @@ class SimEngine:
                                  [ap.mode for ap in self.autopilots]))
 
     def service(self) -> None:
-        for link in self.links:
-            link.service(self.t)
+        """Send what every vehicle has due at the current sim time."""
+        for ep in self.endpoints:
+            ep.service(self.t)
 
     def run(self, stop: Callable[[], bool], duration: float | None = None, poll: Callable[[], None] | None = None) -> None:
         """Run in real time (x ``speedup``) until ``stop()`` is true or ``duration`` sim seconds passed.
@@ -184,8 +190,6 @@ class SimEngine:
         wall0 = time.monotonic() - self.t / speed
         self._t0_wall = wall0
         max_catchup = 20
-        for link in self.links:
-            link.now = self.t
         self.service()
         while not stop():
             if duration is not None and self.t >= duration:
@@ -205,8 +209,8 @@ class SimEngine:
                 self.service()
             next_step_wall = wall0 + (self.t + self.dt) / speed
             timeout = next_step_wall - time.monotonic()
-            for link in self.links:
-                due = link.flush_delayed()
+            for ep in self.endpoints:
+                due = ep.flush_delayed()
                 if due is not None:
                     timeout = min(timeout, due - time.monotonic())
             for key, _ev in self.selector.select(max(0.0, timeout)):
@@ -218,16 +222,16 @@ class SimEngine:
     def stats(self) -> dict:
         """Per-vehicle state and counters (JSON-serialisable)."""
         out = []
-        for s, ap, link in zip(self.spawns, self.autopilots, self.links):
+        for s, ap, ep in zip(self.spawns, self.autopilots, self.endpoints, strict=True):
             i = ap.i
             lat, lon, alt = ap.local_to_global(self.dyn.p[i])
             out.append({
                 "name": s.name, "sysid": s.sysid, "autopilot": s.autopilot, "mode": ap.mode, "armed": ap.armed,
                 "landed": bool(self.dyn.landed[i]), "ned": [float(x) for x in self.dyn.p[i]],
                 "vel": [float(x) for x in self.dyn.v[i]], "yaw": float(self.dyn.yaw[i]),
-                "lat": lat, "lon": lon, "alt": alt, "rejected_signing": dict(link.rejected),
-                "counts": dict(ap.counts), "link": dict(link.stats), "peers": len(link.peers),
-                "link_dropped": link.dropped(),
+                "lat": lat, "lon": lon, "alt": alt, "rejected_signing": dict(ep.rejected),
+                "counts": dict(ap.counts), "link": ep.stats, "peers": len(ep.transport.peers),
+                "link_dropped": ep.transport.dropped(ep.now),
             })
         wall = time.monotonic() - self._t0_wall
         return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "wall": wall, "vehicles": out}
@@ -276,5 +280,5 @@ class SimEngine:
             sel = getattr(self, "selector", None)
             if sel is not None:
                 sel.close()
-            for link in self.links:
-                link.close()
+            for ep in self.endpoints:
+                ep.close()

@@ -1,0 +1,501 @@
+"""What every simulated autopilot shares: arming, modes, command dispatch, land/RTL/takeoff, setpoints.
+
+One :class:`AutopilotModel` per simulated vehicle drives row ``i`` of the shared
+:class:`~gcs_tau.sim.dynamics.FleetDynamics` (targets, limits, motors). Every time is
+*sim time* in seconds (so ``--speedup`` scales every timeout). The endpoint calls
+``command``, ``set_mode_message``, ``setpoint`` for received messages and ``update``
+after every physics step; it reads ``heartbeat_fields``, ``landed_state`` and drains
+``texts`` (STATUSTEXT) and ``changed`` (send a HEARTBEAT at once).
+
+Each autopilot's own rules (mode tables, parameters, what it refuses and how it answers,
+its failsafes) live in its subclass: :mod:`~gcs_tau.sim.autopilot.ardupilot`,
+:mod:`~gcs_tau.sim.autopilot.px4`. Behaviour, with its sources: ``docs/simulator.md``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections import deque
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from gcs_tau.core import geo
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.modes import Autopilot
+from gcs_tau.sim.dynamics import FleetDynamics
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+FAILED = mavlink.MAV_RESULT_FAILED
+
+ARM_FORCE_MAGIC = 2989.0
+DISARM_FORCE_MAGIC = 21196.0
+
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+)
+PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+"""AUTOPILOT_VERSION capabilities both autopilots report (each adds its parameter encoding)."""
+
+TRACK_LIMITS = (15.0, 6.0, 4.0)
+"""Speed limits (horizontal, up, down; m/s) while following external setpoints."""
+
+
+def firmware_version(major: int, minor: int, patch: int) -> int:
+    """AUTOPILOT_VERSION ``flight_sw_version`` of an official release ``major.minor.patch``."""
+    return (major << 24) | (minor << 16) | (patch << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+
+
+@dataclass
+class Setpoint:
+    """A received position target in the vehicle's LOCAL_NED frame (None = field ignored).
+
+    ``t`` sim time of arrival (s); ``pos`` (3,) m, ``vel`` (3,) m/s, ``acc`` (3,) m/s^2
+    north/east/down from the EKF origin; ``yaw`` rad clockwise from north.
+    """
+
+    t: float
+    pos: np.ndarray | None
+    vel: np.ndarray | None
+    acc: np.ndarray | None
+    yaw: float | None
+
+
+class AutopilotModel(ABC):
+    """State machine shared by the simulated autopilots; subclasses set the rules.
+
+    ``ctl`` is what the vehicle's controller does now: ``ground``, ``hold``, ``takeoff``,
+    ``land``, ``rtl`` or ``track`` (follow external setpoints).
+    """
+
+    kind: ClassVar[Autopilot]
+    mav_autopilot: ClassVar[int]
+    """HEARTBEAT ``autopilot`` (MAV_AUTOPILOT_*)."""
+    capabilities: ClassVar[int]
+    """AUTOPILOT_VERSION ``capabilities``."""
+    flight_sw_version: ClassVar[int]
+    initial_mode: ClassVar[str]
+    modes: ClassVar[dict[str, int]]
+    """mode name -> HEARTBEAT custom_mode"""
+    PARAMS: ClassVar[dict[str, tuple[float, int]]]
+    """name -> (default, MAV_PARAM_TYPE)"""
+    SYSID_PARAM: ClassVar[str]
+    SUPPORTED: ClassVar[tuple[str, ...]]
+    NEEDS_POSITION: ClassVar[tuple[str, ...]]
+    NOT_ARMABLE: ClassVar[tuple[str, ...]]
+    ARM_REFUSED_RESULT: ClassVar[int]
+    """COMMAND_ACK result of a refused arm or disarm."""
+    UNKNOWN_MODE_RESULT: ClassVar[int]
+    """COMMAND_ACK result of a SET_MODE to a custom_mode the autopilot does not know."""
+    SET_MODE_ACK_COMMAND: ClassVar[int]
+    """``command`` of the COMMAND_ACK answering a SET_MODE message."""
+    GLOBAL_INT_ACCELERATION: ClassVar[bool]
+    """Whether SET_POSITION_TARGET_GLOBAL_INT's acceleration is used."""
+    ARMED_TEXT: ClassVar[str]
+    NO_POSITION_TEXT: ClassVar[str]
+    BATTERY_TEXT: ClassVar[str]
+    NOT_ARMABLE_TEXT: ClassVar[str]
+    """STATUSTEXT when the mode forbids arming; ``{mode}`` is the mode name."""
+    DISARM_IN_AIR_TEXT: ClassVar[str]
+
+    def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0) -> None:
+        self.i = i
+        self.dyn = dyn
+        self.sysid = sysid
+        self.home = spawn  # (lat, lon, alt AMSL): home and EKF origin are the spawn point
+        self.ekf_origin = spawn
+        self.refuse_arm = refuse_arm
+        self.ready_time = ready_time
+        self.mode = self.initial_mode
+        self.armed = False
+        self.changed = True
+        self.texts: deque[tuple[int, str]] = deque(maxlen=32)
+        self.ctl = "ground"
+        self.sp: Setpoint | None = None
+        self.sp_times: deque[float] = deque(maxlen=16)
+        self.arm_time = 0.0
+        self.landed_since: float | None = 0.0
+        self.took_off = False
+        self.rtl_phase = ""
+        self.consumed_mah = 0.0
+        self.counts = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0}
+        self.param_types = {k: t for k, (_v, t) in self.PARAMS.items()}
+        self.params = {k: float(v) for k, (v, _t) in self.PARAMS.items()}
+        self.params[self.SYSID_PARAM] = float(sysid)
+        dyn.yaw[i] = heading
+        dyn.tgt_yaw[i] = heading
+        self._ground()
+
+    # ------------------------------------------------------------------ helpers
+    def ready(self, now: float) -> bool:
+        """GPS 3D fix and EKF position estimate available."""
+        return now >= self.ready_time
+
+    def text(self, severity: int, msg: str) -> None:
+        self.texts.append((severity, msg[:50]))
+
+    def _set_mode(self, name: str) -> None:
+        if name != self.mode:
+            self.mode = name
+            self.changed = True
+
+    def _ground(self) -> None:
+        self.dyn.hold_here(self.i)
+        self.ctl = "ground"
+
+    def _hold(self) -> None:
+        d, i = self.dyn, self.i
+        if d.landed[i]:
+            self._ground()
+            return
+        d.hold_here(i)
+        d.tgt_pos[i, 2] = d.p[i, 2]
+        self._limits(self.cruise_speed(), self.climb_speed(), self.descent_speed())
+        self.ctl = "hold"
+
+    def _limits(self, xy: float, up: float, dn: float) -> None:
+        self.dyn.vmax_xy[self.i] = xy
+        self.dyn.vmax_up[self.i] = up
+        self.dyn.vmax_dn[self.i] = dn
+
+    def _arm(self, now: float) -> None:
+        self.armed = True
+        self.dyn.motors[self.i] = True
+        self.arm_time = now
+        self.took_off = False
+        self.changed = True
+        self.text(mavlink.MAV_SEVERITY_INFO, self.ARMED_TEXT)
+        if self.ctl != "track":
+            self._ground()
+
+    def _disarm(self, reason: str = "") -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        self.dyn.motors[self.i] = False
+        self.changed = True
+        self.text(mavlink.MAV_SEVERITY_INFO, "Disarming motors" + (f": {reason}" if reason else ""))
+        self.ctl = "ground"
+
+    def landed(self) -> bool:
+        return bool(self.dyn.landed[self.i])
+
+    def altitude(self) -> float:
+        """Height above home (m)."""
+        return float(-self.dyn.p[self.i, 2])
+
+    # ------------------------------------------------------------------ speeds (m/s) and heights (m)
+    @abstractmethod
+    def cruise_speed(self) -> float: ...
+
+    @abstractmethod
+    def climb_speed(self) -> float: ...
+
+    @abstractmethod
+    def descent_speed(self) -> float: ...
+
+    @abstractmethod
+    def takeoff_speed(self) -> float: ...
+
+    @abstractmethod
+    def land_speed_low(self) -> float:
+        """Final descent speed, below :meth:`land_alt_low`."""
+
+    @abstractmethod
+    def land_alt_low(self) -> float: ...
+
+    @abstractmethod
+    def rtl_alt(self) -> float: ...
+
+    # ------------------------------------------------------------------ telemetry fields
+    def base_mode(self) -> int:
+        flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.armed:
+            flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return flags
+
+    def custom_mode(self) -> int:
+        return self.modes[self.mode]
+
+    @abstractmethod
+    def system_status(self, now: float) -> int:
+        """HEARTBEAT ``system_status`` (MAV_STATE_*)."""
+
+    def heartbeat_fields(self, now: float) -> tuple[int, int, int, int, int]:
+        """(type, autopilot, base_mode, custom_mode, system_status) of HEARTBEAT."""
+        return (mavlink.MAV_TYPE_QUADROTOR, self.mav_autopilot, self.base_mode(), self.custom_mode(),
+                self.system_status(now))
+
+    def landed_state(self) -> int:
+        if self.landed():
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.ctl == "takeoff":
+            return mavlink.MAV_LANDED_STATE_TAKEOFF
+        if self.ctl == "land" or self.rtl_phase == "land":
+            return mavlink.MAV_LANDED_STATE_LANDING
+        return mavlink.MAV_LANDED_STATE_IN_AIR
+
+    def sensors_health(self, now: float) -> int:
+        health = SENSORS if self.ready(now) else SENSORS & ~(mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS)
+        if self.ready(now) and not self.refuse_arm:
+            health |= PREARM
+        return health
+
+    def battery(self) -> tuple[float, float, int]:
+        """(voltage V, current A, remaining %)."""
+        cap = 5000.0
+        frac = max(0.0, 1.0 - self.consumed_mah / cap)
+        current = 0.5 + (15.0 * float(self.dyn.thrust[self.i]) / 9.80665 if self.armed else 0.0)
+        volt = 4 * (3.5 + 0.7 * frac) - 0.01 * current
+        return volt, current, round(100 * frac)
+
+    def param_encode(self, name: str) -> float:
+        """The float carried in PARAM_VALUE for parameter ``name`` (the value itself, C cast)."""
+        return float(self.params[name])
+
+    def param_decode(self, name: str, raw: float) -> float:
+        """The value of parameter ``name`` carried as ``raw`` in PARAM_SET."""
+        return float(raw)
+
+    # ------------------------------------------------------------------ commands
+    def command(self, cmd: int, p: list[float], now: float) -> int:
+        """Handle COMMAND_LONG/COMMAND_INT ``cmd`` with params ``p`` (7 floats); returns MAV_RESULT."""
+        self.counts["commands"] += 1
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] >= 0.5:
+                return self.cmd_arm(now, force=abs(p[1] - ARM_FORCE_MAGIC) < 0.5)
+            return self.cmd_disarm(now, force=abs(p[1] - DISARM_FORCE_MAGIC) < 0.5)
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            return self.cmd_do_set_mode(p, now)
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            return self.cmd_takeoff(p, now)
+        if cmd == mavlink.MAV_CMD_NAV_LAND:
+            return self.request_mode("LAND", now)
+        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self.request_mode("RTL", now)
+        return UNSUPPORTED
+
+    def arm_refusal(self, now: float) -> str | None:
+        """Why arming is refused now (None if allowed)."""
+        if not self.ready(now):
+            return self.NO_POSITION_TEXT
+        if self.refuse_arm:
+            return self.BATTERY_TEXT
+        if self.mode in self.NOT_ARMABLE:
+            return self.NOT_ARMABLE_TEXT.format(mode=self.mode)
+        return None
+
+    def cmd_arm(self, now: float, force: bool) -> int:
+        if self.armed:
+            return ACCEPTED
+        why = self.arm_refusal(now)
+        if why is not None and not (force and self.ready(now) and not self.refuse_arm):
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, why)
+            return self.ARM_REFUSED_RESULT
+        self._arm(now)
+        return ACCEPTED
+
+    def cmd_disarm(self, now: float, force: bool) -> int:
+        if not self.armed:
+            return ACCEPTED
+        if not self.landed() and not force:
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, self.DISARM_IN_AIR_TEXT)
+            return self.ARM_REFUSED_RESULT
+        self._disarm("commanded")
+        return ACCEPTED
+
+    @abstractmethod
+    def cmd_do_set_mode(self, p: list[float], now: float) -> int:
+        """MAV_CMD_DO_SET_MODE with params ``p``; returns MAV_RESULT."""
+
+    def set_mode_message(self, base_mode: int, custom_mode: int, now: float) -> int:
+        """SET_MODE message (custom_mode as in HEARTBEAT)."""
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return UNSUPPORTED
+        name = next((k for k, v in self.modes.items() if v == custom_mode), None)
+        if name is None:
+            return self.UNKNOWN_MODE_RESULT
+        return self.request_mode(name, now)
+
+    @abstractmethod
+    def request_mode(self, name: str, now: float) -> int:
+        """Switch to mode ``name`` if the rules allow it; returns MAV_RESULT."""
+
+    @abstractmethod
+    def cmd_takeoff(self, p: list[float], now: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF with params ``p``; returns MAV_RESULT."""
+
+    # ------------------------------------------------------------------ behaviour entry points
+    def _enter_mode(self, name: str, now: float) -> None:
+        self._set_mode(name)
+        kind = self.behaviour(name)
+        if kind == "land":
+            self._start_land()
+        elif kind == "rtl":
+            self._start_rtl()
+        elif kind == "offboard":
+            self._start_track(now)
+        else:
+            self._hold()
+
+    @abstractmethod
+    def behaviour(self, name: str) -> str:
+        """hold | land | rtl | offboard | takeoff for a mode name."""
+
+    def _start_land(self) -> None:
+        if self.landed():
+            self._ground()
+            self.ctl = "land"
+            return
+        d, i = self.dyn, self.i
+        d.hold_here(i)
+        d.use_pos[i, 2] = False
+        self.ctl = "land"
+        self._update_land_speed()
+
+    def _update_land_speed(self) -> None:
+        speed = self.land_speed_low() if self.altitude() < self.land_alt_low() else self.descent_speed()
+        self.dyn.tgt_vel[self.i] = (0.0, 0.0, speed)
+        self._limits(self.cruise_speed(), self.climb_speed(), max(speed, 0.1))
+
+    def _start_rtl(self) -> None:
+        if self.landed():
+            self._ground()
+            return
+        d, i = self.dyn, self.i
+        d.hold_here(i)
+        d.tgt_pos[i, 2] = min(d.p[i, 2], -self.rtl_alt())
+        self._limits(self.cruise_speed(), self.climb_speed(), self.descent_speed())
+        self.ctl = "rtl"
+        self.rtl_phase = "climb"
+
+    def _start_track(self, now: float) -> None:
+        self.ctl = "track"
+        self._limits(*TRACK_LIMITS)
+        if self.sp is None or self.landed():
+            self.dyn.hold_here(self.i)
+
+    def _start_takeoff(self, alt_rel: float) -> None:
+        d, i = self.dyn, self.i
+        d.hold_here(i)
+        d.tgt_pos[i, 2] = -alt_rel
+        self._limits(self.cruise_speed(), self.takeoff_speed(), self.descent_speed())
+        self.ctl = "takeoff"
+
+    # ------------------------------------------------------------------ setpoints
+    @abstractmethod
+    def setpoint(self, sp: Setpoint, now: float) -> bool:
+        """A SET_POSITION_TARGET_* converted to LOCAL_NED; True if it is followed."""
+
+    def _follow(self, sp: Setpoint, now: float) -> None:
+        """Track ``sp`` from now on."""
+        self.sp = sp
+        self.ctl = "track"
+        self._limits(*TRACK_LIMITS)
+        self._apply_setpoint(now)
+
+    def _apply_setpoint(self, now: float) -> None:
+        """Write the current setpoint (extrapolated when :meth:`extrapolates`) into the dynamics targets."""
+        sp = self.sp
+        d, i = self.dyn, self.i
+        if sp is None:
+            return
+        age = now - sp.t
+        vel = sp.vel if sp.vel is not None else np.zeros(3)
+        acc = sp.acc if sp.acc is not None else np.zeros(3)
+        if sp.pos is not None:
+            pos = sp.pos + (vel * age if self.extrapolates() else 0.0)
+            d.tgt_pos[i] = pos
+            d.use_pos[i] = True
+        else:
+            d.use_pos[i] = False
+        d.tgt_vel[i] = vel
+        d.tgt_acc[i] = acc
+        if sp.yaw is not None:
+            d.tgt_yaw[i] = sp.yaw
+
+    def extrapolates(self) -> bool:
+        """Whether the position target advances with the setpoint's velocity between setpoints."""
+        return False
+
+    # ------------------------------------------------------------------ periodic
+    def update(self, now: float, dt: float) -> None:
+        """Advance timers and mode logic after a physics step at sim time ``now``."""
+        d, i = self.dyn, self.i
+        _v, current, _r = self.battery()
+        self.consumed_mah += current * dt / 3.6
+        landed = self.landed()
+        if not landed:
+            self.took_off = True
+            self.landed_since = None
+        elif self.landed_since is None:
+            self.landed_since = now
+        if self.ctl == "takeoff":
+            if d.p[i, 2] <= d.tgt_pos[i, 2] + 0.1:
+                self.takeoff_done(now)
+        elif self.ctl == "land":
+            if not landed:
+                self._update_land_speed()
+        elif self.ctl == "rtl":
+            self._update_rtl()
+        elif self.ctl == "track":
+            self.track_update(now)
+        self.auto_disarm(now)
+
+    def _update_rtl(self) -> None:
+        d, i = self.dyn, self.i
+        if self.rtl_phase == "climb" and d.p[i, 2] <= d.tgt_pos[i, 2] + 0.2:
+            self.rtl_phase = "return"
+            d.tgt_pos[i, 0:2] = 0.0
+        elif self.rtl_phase == "return" and np.hypot(d.p[i, 0], d.p[i, 1]) < 0.5 and np.hypot(d.v[i, 0], d.v[i, 1]) < 0.3:
+            self.rtl_phase = "land"
+            d.use_pos[i, 2] = False
+            d.tgt_pos[i, 0:2] = 0.0
+        elif self.rtl_phase == "land":
+            if self.landed():
+                self.rtl_phase = "done"
+            else:
+                self._update_land_speed()
+
+    def takeoff_done(self, now: float) -> None:
+        self._hold()
+
+    @abstractmethod
+    def track_update(self, now: float) -> None:
+        """Follow (or time out) the current setpoint; called every step while ``ctl == "track"``."""
+
+    @abstractmethod
+    def auto_disarm(self, now: float) -> None:
+        """Disarm on the ground when the autopilot's rules say so; called every step."""
+
+    # ------------------------------------------------------------------ frames
+    def global_to_local(self, lat: float, lon: float, alt_amsl: float) -> np.ndarray:
+        """A geodetic point as LOCAL_NED metres relative to this vehicle's EKF origin."""
+        return geo.geodetic_to_local(lat, lon, alt_amsl, self.ekf_origin, "ned")
+
+    def local_to_global(self, ned: np.ndarray) -> tuple[float, float, float]:
+        """LOCAL_NED metres from the EKF origin -> (lat deg, lon deg, alt m AMSL)."""
+        la, lo, al = geo.local_to_geodetic(ned, self.ekf_origin, "ned")
+        return float(la), float(lo), float(al)
+

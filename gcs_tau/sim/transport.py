@@ -1,0 +1,131 @@
+"""One simulated vehicle's UDP socket on loopback, with the link faults applied in both directions.
+
+The socket binds ``HOST:PORT`` and answers whoever sends to it (its *peers*, the most
+recent :data:`MAX_PEERS`), plus fixed ``out`` addresses it sends to from the start.
+Faults: each packet is lost with probability ``loss``, delayed by ``latency_ms`` (wall
+clock: it is the network), and from sim time ``drop_link_at`` on the vehicle is silent
+and deaf.
+"""
+
+from __future__ import annotations
+
+import heapq
+import socket
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+MAX_PEERS = 8
+"""Most recent peers served (a real UDP link keeps answering its peer; old ones are dropped past this)."""
+
+Address = tuple[str, int]
+
+
+class UdpTransport:
+    """A vehicle's UDP socket with loss, latency and drop-off.
+
+    ``rng`` draws the losses (the endpoint shares it, so that a seed fixes every random
+    draw of one vehicle); ``wall`` is the clock of the latency queues (s).
+    """
+
+    def __init__(
+        self,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        out: tuple[Address, ...] = (),
+        loss: float = 0.0,
+        latency_ms: float = 0.0,
+        drop_link_at: float | None = None,
+        rng: np.random.Generator,
+        wall: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.host, self.port = self.sock.getsockname()[:2]
+        self.out = tuple(out)
+        self.peers: dict[Address, float] = {}
+        """peer address -> wall time of its last packet"""
+        self.loss = float(loss)
+        self.latency = float(latency_ms) / 1000.0
+        self.drop_link_at = drop_link_at
+        self.rng = rng
+        self.wall = wall
+        self._delayed_out: list[tuple[float, int, Address, bytes]] = []
+        self._delayed_in: list[tuple[float, int, Address, bytes]] = []
+        self._seq = 0
+        self.stats = {"rx_packets": 0, "tx_packets": 0, "rx_dropped": 0, "tx_dropped": 0}
+
+    def dropped(self, now: float) -> bool:
+        """True once sim time ``now`` reached ``drop_link_at``."""
+        return self.drop_link_at is not None and now >= self.drop_link_at
+
+    def _lost(self) -> bool:
+        return self.loss > 0.0 and bool(self.rng.random() < self.loss)
+
+    def _delay(self, queue: list[tuple[float, int, Address, bytes]], addr: Address, data: bytes) -> bool:
+        """Queue ``data`` for ``latency`` wall seconds; False (deliver now) without latency."""
+        if self.latency <= 0.0:
+            return False
+        self._seq += 1
+        heapq.heappush(queue, (self.wall() + self.latency, self._seq, addr, data))
+        return True
+
+    def send(self, buf: bytes, now: float) -> None:
+        """Send one packet to every peer and ``out`` address (sim time ``now``), faults applied."""
+        if self.dropped(now):
+            return
+        for addr in [*self.peers, *self.out]:
+            if self._lost():
+                self.stats["tx_dropped"] += 1
+            elif not self._delay(self._delayed_out, addr, buf):
+                self._sendto(buf, addr)
+
+    def _sendto(self, buf: bytes, addr: Address) -> None:
+        try:
+            self.sock.sendto(buf, addr)
+            self.stats["tx_packets"] += 1
+        except OSError:
+            pass  # peer gone (ECONNREFUSED on loopback): a radio link would drop it too
+
+    def receive(self, now: float, deliver: Callable[[bytes], None]) -> None:
+        """Read every datagram waiting (non-blocking) at sim time ``now``; ``deliver`` those not lost or delayed."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except OSError:  # BlockingIOError: nothing more waiting
+                break
+            self.stats["rx_packets"] += 1
+            if self.dropped(now) or self._lost():
+                self.stats["rx_dropped"] += 1
+            elif not self._delay(self._delayed_in, addr, data):
+                self._arrive(addr, data, deliver)
+
+    def flush_delayed(self, deliver: Callable[[bytes], None]) -> float | None:
+        """Send and ``deliver`` the delayed packets that are due; the wall time of the next one (or None)."""
+        now_wall = self.wall()
+        while self._delayed_out and self._delayed_out[0][0] <= now_wall:
+            _t, _s, addr, buf = heapq.heappop(self._delayed_out)
+            self._sendto(buf, addr)
+        while self._delayed_in and self._delayed_in[0][0] <= now_wall:
+            _t, _s, addr, data = heapq.heappop(self._delayed_in)
+            self._arrive(addr, data, deliver)
+        nxt = [q[0][0] for q in (self._delayed_out, self._delayed_in) if q]
+        return min(nxt) if nxt else None
+
+    def _arrive(self, addr: Address, data: bytes, deliver: Callable[[bytes], None]) -> None:
+        if addr not in self.peers and len(self.peers) >= MAX_PEERS:
+            del self.peers[min(self.peers, key=self.peers.__getitem__)]
+        self.peers[addr] = self.wall()
+        deliver(data)
+
+    @property
+    def queued(self) -> tuple[int, int]:
+        """(outbound, inbound) packets waiting in the latency queues."""
+        return len(self._delayed_out), len(self._delayed_in)
+
+    def close(self) -> None:
+        self.sock.close()

@@ -122,7 +122,6 @@ class VehicleLink:
         self.handlers: list[Handler] = []
         self.pending: dict[int, PendingCommand] = {}
         self._queued: list[PendingCommand] = []
-        self.sent_count = 0
         self.unsigned_rejected = 0
         self.closed = False
         self._last_gcs_heartbeat = -math.inf
@@ -175,7 +174,6 @@ class VehicleLink:
         if self.closed:
             return
         self.conn.mav.send(msg)
-        self.sent_count += 1
         if self.tlog is not None:
             self.tlog.write(msg.get_msgbuf())
 
@@ -282,8 +280,6 @@ class VehicleLink:
             st.sensors_health = msg.onboard_control_sensors_health
             if msg.battery_remaining >= 0 or st.battery_remaining is None:
                 st.battery_remaining = msg.battery_remaining
-            if msg.voltage_battery not in (0, 65535):
-                st.battery_voltage = msg.voltage_battery * 1e-3
         elif mtype == "BATTERY_STATUS":
             if msg.battery_remaining >= 0:
                 st.battery_remaining = msg.battery_remaining

@@ -79,7 +79,6 @@ class VehicleState:
     gps_satellites: int | None = None
     battery_remaining: int | None = None
     """percent, None until known; -1 as the vehicle reports 'unknown'"""
-    battery_voltage: float | None = None
     sensors_present: int = 0
     sensors_enabled: int = 0
     sensors_health: int = 0

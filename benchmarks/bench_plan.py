@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_tau.core.mission import Mission, load_mission, mission_from_dict
+from gcs_tau.core.mission import Mission
+from gcs_tau.core.missionfile import load_mission, mission_from_dict
 from gcs_tau.planning.planner import plan_mission
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -15,7 +15,7 @@ from flyhelp import (
     true_positions,
 )
 
-from gcs_tau.core.mission import load_mission
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import compute_summary, read_track
 from gcs_tau.planning.planfile import load_plan
 

@@ -190,7 +190,7 @@ def test_options_are_validated():
 
 
 def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
-    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.missionfile import load_mission
     from gcs_tau.core.trajectory import Trajectory
     from gcs_tau.planning.planfile import Plan
 
@@ -227,7 +227,7 @@ def test_report_prints_a_flight_and_rebuilds_an_unfinished_one(tmp_path, capsys)
     import json
 
     from gcs_tau.cli import main
-    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.missionfile import load_mission
     from gcs_tau.core.trajectory import Segment, Trajectory
     from gcs_tau.flight.log import FlightLog
     from gcs_tau.planning.planfile import Plan, save_plan

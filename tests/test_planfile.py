@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.core.mission import load_mission
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.planning.planfile import (
     integrity_problems,
     load_plan,

@@ -10,7 +10,7 @@ import pytest
 
 from gcs_tau.commands._planner_options import add_planner_arguments, planner_overrides
 from gcs_tau.core import tau
-from gcs_tau.core.mission import load_mission, mission_from_dict
+from gcs_tau.core.missionfile import load_mission, mission_from_dict
 from gcs_tau.planning.cost import RouteBatch, peak_table
 from gcs_tau.planning.planfile import canonical_json, plan_to_dict
 from gcs_tau.planning.planner import TIME_QUANTUM, build_trajectory, plan_mission

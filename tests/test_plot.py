@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gcs_tau import cli
-from gcs_tau.core.mission import mission_from_dict
+from gcs_tau.core.missionfile import mission_from_dict
 from gcs_tau.planning.planfile import save_plan
 from gcs_tau.planning.planner import plan_mission
 from gcs_tau.plot import figures as plot

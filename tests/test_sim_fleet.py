@@ -13,7 +13,7 @@ import pytest
 
 from gcs_tau.cli import main as cli_main
 from gcs_tau.core import geo
-from gcs_tau.core.mission import load_mission
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.planning.planfile import Plan, load_plan, save_plan

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import pytest
 
-from gcs_tau.core.mission import mission_from_dict
+from gcs_tau.core.missionfile import mission_from_dict
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import verify_plan

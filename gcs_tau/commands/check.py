@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.plan import summary
-    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import (
         integrity_problems,
         load_plan,

@@ -87,7 +87,7 @@ def summary(plan: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands._planner_options import planner_overrides
-    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import save_plan
     from gcs_tau.planning.planner import plan_mission
 

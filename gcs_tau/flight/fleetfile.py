@@ -26,7 +26,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.core.mission import field_path, yaml_error
+from gcs_tau.core.yamlfile import field_path, yaml_error
 from gcs_tau.mavlink.link import validate_connection
 
 

@@ -40,7 +40,7 @@ def prepare_plan(
     if p.suffix.lower() in (".yaml", ".yml"):
         if not allow_mission:
             raise InputError(f"{p}: a mission; replay flies saved plans (PLAN.json or a flight log folder); use gcs-tau fly for missions")
-        from gcs_tau.core.mission import load_mission
+        from gcs_tau.core.missionfile import load_mission
         from gcs_tau.planning.planner import plan_mission
 
         mission = load_mission(p)

@@ -32,7 +32,8 @@ from typing import Any
 from gcs_tau.core import tau
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.fileio import atomic_write_text
-from gcs_tau.core.mission import Mission, mission_from_dict, mission_to_dict
+from gcs_tau.core.mission import Mission
+from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
 from gcs_tau.core.trajectory import Segment, Trajectory
 
 FORMAT = "gcs-tau-plan"

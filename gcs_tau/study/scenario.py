@@ -46,7 +46,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.core.mission import Mission, mission_from_dict
+from gcs_tau.core.mission import Mission
+from gcs_tau.core.missionfile import mission_from_dict
 
 Array = NDArray[np.float64]
 

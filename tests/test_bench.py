@@ -12,7 +12,7 @@ import pytest
 
 from gcs_tau import cli
 from gcs_tau.core.mission import paz_metric
-from gcs_tau.planning.planner import precheck_timing
+from gcs_tau.planning.timing import precheck_timing
 from gcs_tau.study import campaign as bench
 from gcs_tau.study import scenario as ps
 

@@ -9,7 +9,8 @@ import pytest
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import load_mission, mission_from_dict, mission_to_dict
-from gcs_tau.planning.planner import plan_mission, precheck_timing
+from gcs_tau.planning.planner import plan_mission
+from gcs_tau.planning.timing import precheck_timing
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

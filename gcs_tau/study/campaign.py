@@ -137,7 +137,7 @@ def planner_tuning(job: Job, *, patience: int | None = None) -> Any:
     initialisation (``seed_particle``) and, for the convergence runs, a termination patience."""
     from dataclasses import replace
 
-    from gcs_tau.planning.planner import Tuning
+    from gcs_tau.planning.tuning import Tuning
 
     base = Tuning()
     pso = base.pso if patience is None else replace(base.pso, patience=patience)

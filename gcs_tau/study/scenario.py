@@ -157,7 +157,7 @@ def fastest_leg_time(distance: Array, vmax: float, amax: float,
     every axis: ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))``, ``d`` the largest per-axis
     distance) over a grid of 40 exact peak factors in each law's range, worst over ``laws``.
     """
-    from gcs_tau.planning.planner import segment_min_time
+    from gcs_tau.planning.timing import segment_min_time
 
     d = np.asarray(distance, dtype=float)
     out = np.zeros(d.shape[:-1])

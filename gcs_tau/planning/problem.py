@@ -1,0 +1,196 @@
+"""The planning problem: a mission on its planning time grid, and how routes are judged there.
+
+:class:`Problem` holds what every stage shares: the grid ``t`` (chosen so that the chord
+bound of :mod:`gcs_tau.planning.conflict` is ``Tuning.margin`` PAZ units), the inflated PAZ
+``threshold``, the conservative peak table, ``L0``, the k box, the fastest time of every
+route segment, the PSO settings and the one seeded random generator. A :class:`Route` is
+one vehicle's current solution; :func:`grid_status` judges a set of routes (conflicts on
+the grid, limits from the peak table): a plan is *feasible* when it has neither.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.core.mission import Mission, law_of
+from gcs_tau.planning import conflict
+from gcs_tau.planning.cost import PeakTable, RouteBatch, limit_penalty, peak_table
+from gcs_tau.planning.pso import Progress, PSOSettings
+from gcs_tau.planning.timing import segment_min_time
+from gcs_tau.planning.tuning import Tuning, k_bounds
+
+Array = NDArray[np.float64]
+ProgressCallback = Callable[[str, int, float, int], None]
+"""``progress(stage, iteration, best_cost, conflicts_left)``, called after every PSO iteration."""
+
+
+@dataclass(frozen=True)
+class Route:
+    """One vehicle's current solution: ``points`` (m+1, 3), absolute ``times`` (m+1,), ``k`` (m, 3).
+
+    ``mission_point``: for every point, its index in the mission route (start, via..., goal)
+    or -1 for an inserted waypoint. ``stage``: the stage that produced it.
+    """
+
+    points: Array
+    times: Array
+    k: Array
+    mission_point: tuple[int, ...]
+    stage: str
+
+    @property
+    def t_start(self) -> float:
+        """Start of motion (s, mission clock)."""
+        return float(self.times[0])
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A mission to plan with one strategy (build it with :func:`problem_for`).
+
+    ``law``: the strategy's tau law; ``T``: ``arrival_time`` (s); ``t`` ``(S,)``: the
+    planning grid (s, mission clock); ``inv_axes`` ``(3,)``: the PAZ scaling (1/m);
+    ``threshold``: the PAZ radius inflated by the interpolation margin (PAZ units);
+    ``table``: the law's conservative peak table on ``[k_lo, k_hi]``, the k box searched;
+    ``L0``: sum of the straight route lengths (m); ``seg_tmin[i]`` ``(m_i,)``: fastest time
+    of vehicle i's route segments (s); ``pso``: the PSO settings with the mission's swarm
+    size and IterMax; ``rng``: the one seeded generator of the whole planning;
+    ``pairs``: every vehicle pair ``(i, j)``, i < j.
+    """
+
+    mission: Mission
+    strategy: str
+    law: str
+    tuning: Tuning
+    T: float
+    t: Array
+    inv_axes: Array
+    threshold: float
+    table: PeakTable
+    L0: float
+    k_lo: float
+    k_hi: float
+    seg_tmin: list[Array]
+    pso: PSOSettings
+    rng: np.random.Generator
+    progress: ProgressCallback | None
+    pairs: tuple[NDArray[np.intp], NDArray[np.intp]]
+
+
+def problem_for(mission: Mission, strategy: str, tuning: Tuning, progress: ProgressCallback | None) -> Problem:
+    """The :class:`Problem` of ``mission`` planned with ``strategy``; its generator is seeded by the mission's seed.
+
+    The grid step ``dt`` makes the chord bound ``A dt^2 / 8`` equal ``tuning.margin``, with
+    ``A = 2 amax |(2/D, 2/D, 2/L)|`` the bound of any relative acceleration in PAZ units
+    (at least 32 intervals, at most ``tuning.max_samples``).
+    """
+    law = law_of(strategy)
+    k_lo, k_hi = k_bounds(law, tuning)
+    T = mission.arrival_time
+    inv = mission.paz.inverse_semi_axes
+    accel = 2.0 * mission.limits.amax * float(np.linalg.norm(inv))  # |relative accel| bound, PAZ units
+    dt = np.sqrt(8.0 * tuning.margin / accel)
+    steps = int(np.clip(np.ceil(T / dt), 32, tuning.max_samples))
+    t = np.linspace(0.0, T, steps + 1)
+    threshold = 1.0 + conflict.interpolation_margin(accel, t[1] - t[0])
+    table = peak_table(law, k_lo, k_hi)
+    routes = [v.route for v in mission.vehicles]
+    L0 = float(sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in routes)) or 1.0
+    seg_tmin = [
+        segment_min_time(np.diff(r, axis=0), mission.limits.vmax, mission.limits.amax, table, straight=strategy == "oaat")
+        for r in routes
+    ]
+    pso = replace(tuning.pso, particles=mission.planner.particles, iterations=mission.planner.iterations)
+    return Problem(
+        mission, strategy, law, tuning, T, t, inv, threshold, table, L0, k_lo, k_hi, seg_tmin, pso,
+        np.random.default_rng(mission.planner.seed), progress, conflict.all_pairs(len(mission.vehicles)),
+    )  # fmt: skip
+
+
+def stage_progress(prob: Problem, stage: str) -> Progress | None:
+    """The PSO callback reporting ``stage`` to the problem's progress callback (None without one)."""
+    progress = prob.progress
+    if progress is None:
+        return None
+    return lambda it, cost, conflicts: progress(stage, it, cost, conflicts)
+
+
+def route_batch(prob: Problem, pts: Array, times: Array, k: Array) -> RouteBatch:
+    """:class:`RouteBatch` of points ``(P, N, M+1, 3)``, absolute times ``(P, N, M+1)`` and k ``(P, N, M, 3)``."""
+    return RouteBatch(prob.law, pts, times[..., :-1], np.diff(times, axis=-1), k)
+
+
+def pad_segments(pts: Array, times: Array, k: Array, m: int) -> tuple[Array, Array, Array]:
+    """Pad ``(P, G, n_seg...)`` arrays to ``m`` segments with zero-length segments at the goal."""
+    extra = m - k.shape[2]
+    if extra <= 0:
+        return pts, times, k
+    P, G = k.shape[:2]
+    pts = np.concatenate([pts, np.repeat(pts[:, :, -1:], extra, axis=2)], axis=2)
+    times = np.concatenate([times, times[..., -1:] + np.arange(1, extra + 1)], axis=2)
+    k = np.concatenate([k, np.ones((P, G, extra, 3))], axis=2)
+    return pts, times, k
+
+
+def limit_penalties(prob: Problem, batch: RouteBatch) -> tuple[Array, Array]:
+    """The velocity and acceleration penalties ``f_v``, ``f_a`` of Eq. 16 per particle and vehicle ``(P, N)``."""
+    pv, pa = batch.peaks(prob.table)
+    return limit_penalty(pv, prob.mission.limits.vmax), limit_penalty(pa, prob.mission.limits.amax)
+
+
+def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array]:
+    """Points ``(1, N, m+1, 3)``, times ``(1, N, m+1)``, k ``(1, N, m, 3)`` of ``routes``, padded to ``m`` segments."""
+    pts, times, ks = [], [], []
+    for r in routes:
+        p, t, k = pad_segments(r.points[None, None], r.times[None, None], r.k[None, None], m)
+        pts.append(p[0, 0])
+        times.append(t[0, 0])
+        ks.append(k[0, 0])
+    return np.stack(pts)[None], np.stack(times)[None], np.stack(ks)[None]
+
+
+@dataclass
+class GridStatus:
+    """Conflicts and limit flags of a plan on the planning grid.
+
+    ``C`` ``(N, N)``: symmetric conflict matrix; ``t_conflict`` ``(N, N)``: grid time of the
+    closest approach of each conflicting pair (inf otherwise); ``over_limit`` ``(N,)``:
+    some segment-axis over ``vmax`` or ``amax`` (peak table); ``lengths`` ``(N,)`` (m).
+    """
+
+    C: NDArray[np.bool_]
+    t_conflict: Array
+    over_limit: NDArray[np.bool_]
+    lengths: Array
+
+    @property
+    def n_conflicts(self) -> int:
+        """Conflicting pairs."""
+        return int(self.C.sum() // 2)
+
+    @property
+    def feasible(self) -> bool:
+        """No conflict and every vehicle within the limits."""
+        return self.n_conflicts == 0 and not self.over_limit.any()
+
+
+def grid_status(prob: Problem, routes: list[Route]) -> GridStatus:
+    """Judge ``routes`` (one per vehicle, mission order) on the planning grid."""
+    m = max(r.k.shape[0] for r in routes)
+    batch = route_batch(prob, *stack_routes(routes, m))
+    q = batch.positions(prob.t) * prob.inv_axes
+    close = conflict.closest_approach(q, prob.pairs, prob.threshold, window=prob.tuning.window)
+    flags = close.distance[0] < prob.threshold
+    n = len(routes)
+    C = conflict.conflict_matrix(flags, prob.pairs, n)
+    tc = np.full((n, n), np.inf)
+    a, b = prob.pairs
+    tt = np.where(flags, prob.t[np.maximum(close.interval[0], 0)], np.inf)
+    tc[a, b] = tt
+    tc[b, a] = tt
+    fv, fa = limit_penalties(prob, batch)
+    return GridStatus(C, tc, (fv[0] > 0.0) | (fa[0] > 0.0), batch.lengths()[0])

@@ -12,10 +12,6 @@ class InputError(Exception):
     """Bad user input. ``str(err)`` names the field/line and what was expected."""
 
 
-class PlanningFailed(Exception):
-    """The planner found no collision-free plan (CLI exit code 1)."""
-
-
 class FlightAborted(Exception):
     """A flight was aborted; ``reason`` says why."""
 

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gcs_tau.planning.planfile import Plan
 
 NAME = "plan"
 HELP = "plan collision-free 4D trajectories for a mission (tau-H-PSO) and write the plan file"
@@ -54,7 +57,7 @@ class _ProgressBar:
         self.bar.close()
 
 
-def summary(plan: Any) -> str:
+def summary(plan: Plan) -> str:
     """The per-vehicle table and the verdict line printed after planning (and by ``check``)."""
     m = plan.metrics
     lim = plan.mission.limits
@@ -73,7 +76,7 @@ def summary(plan: Any) -> str:
             )
         )
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     sep = m.get("min_separation") or {}
     if sep.get("value") is not None:
         a, b = sep.get("pair", ["?", "?"])

@@ -163,7 +163,7 @@ def geometry_problems(m: Mission) -> list[str]:
             rel = pts[:, None, :] - pts[None, :, :]
             metric = paz_metric(rel, m.paz)
             ii, jj = np.nonzero(np.triu(metric < 1.0, 1))
-            for i, j in zip(ii.tolist(), jj.tolist()):
+            for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
                 dist = float(np.linalg.norm(rel[i, j]))
                 problems.append(
                     f"vehicles[{i}].{which} and vehicles[{j}].{which}: {m.vehicles[i].id!r} and {m.vehicles[j].id!r} "

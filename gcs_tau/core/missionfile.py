@@ -69,7 +69,7 @@ class _Geofence(_Model):
 
     @model_validator(mode="after")
     def _ordered(self) -> _Geofence:
-        for axis, lo, hi in zip("xyz", self.min, self.max):
+        for axis, lo, hi in zip("xyz", self.min, self.max, strict=True):
             if not lo < hi:
                 raise ValueError(f"geofence min must be below max on every axis; on {axis}: min {lo:g} >= max {hi:g}")
         return self

@@ -21,6 +21,7 @@ finite everywhere on ``[0, 1]`` and exactly 0 at ``s = 1`` for every admissible 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -195,12 +196,12 @@ def gap(law: str, t: ArrayLike, T: float, x0: ArrayLike, k: ArrayLike) -> tuple[
     return x0 * g, x0 * dg / T, x0 * ddg / (T * T)
 
 
-def _peak(f, grid: Array) -> float:
+def _peak(f: Callable[[Array], Array], grid: Array) -> float:
     """Max of ``|f|`` on [0, 1]: dense grid, then Brent refinement around every grid maximum."""
     vals = np.abs(f(grid))
     best = float(vals.max())
     idx = np.flatnonzero((vals >= np.roll(vals, 1)) & (vals >= np.roll(vals, -1)))
-    for i in idx:
+    for i in idx.tolist():
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
         if hi <= lo:
             continue

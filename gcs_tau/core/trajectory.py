@@ -12,6 +12,7 @@ Positions are in the mission frame (m), velocities m/s, accelerations m/s^2; eve
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -134,7 +135,7 @@ class Trajectory:
         object.__setattr__(self, "segments", segs)
         if not segs:
             raise ValueError("a trajectory needs at least one segment")
-        for i, (a, b) in enumerate(zip(segs, segs[1:])):
+        for i, (a, b) in enumerate(itertools.pairwise(segs)):
             if not np.isclose(a.t1, b.t0, rtol=0.0, atol=1e-9):
                 raise ValueError(f"segment {i + 1} starts at t={b.t0:g} s but segment {i} ends at t={a.t1:g} s")
             if not np.allclose(a.goal, b.start, rtol=0.0, atol=1e-9):

@@ -229,7 +229,7 @@ def _reduce(
 def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntArray], n: int) -> NDArray[np.bool_]:
     """Symmetric ``(..., n, n)`` collision matrix C of the paper from per-pair flags ``(..., n_pairs)``."""
     a, b = pairs
-    C = np.zeros(conflicting.shape[:-1] + (n, n), dtype=bool)
+    C = np.zeros((*conflicting.shape[:-1], n, n), dtype=bool)
     C[..., a, b] = conflicting
     C[..., b, a] = conflicting
     return C

@@ -70,4 +70,4 @@ def precheck_timing(mission: Mission, strategy: str, tuning: Tuning | None = Non
                 f"(longest leg {names[worst]} -> {names[worst + 1]}: {tmin[worst]:.3g} s)"
             )
     if problems:
-        raise InputError("arrival_time: " + ("\n  ".join([""] + problems) if len(problems) > 1 else problems[0]))
+        raise InputError("arrival_time: " + ("\n  ".join(["", *problems]) if len(problems) > 1 else problems[0]))

@@ -12,7 +12,7 @@ from gcs_tau.planning.pso import PSOSettings
 
 @dataclass(frozen=True)
 class Tuning:
-    """Planner constants (defaults documented in ``docs/plan-format.md`` and the module doc).
+    """Planner constants (the cost weights, PSO constants and stage settings are summarised in ``docs/plan-format.md``).
 
     ``k_low``: smallest k searched; ``k_high_open``: largest k for the open ranges of
     tau-G/tau-J (tau-H searches up to its closed bound 1); ``margin``: target

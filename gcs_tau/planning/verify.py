@@ -120,15 +120,15 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     ):
         proof = conflict.prove_clearance(trajs, inv, t_end, dt=dt)
         for pc in proof.problems:
-            a, b = names[pc.i], names[pc.j]
+            first, second = names[pc.i], names[pc.j]
             if label == "PAZ":
                 what = f"inside each other's PAZ (Eq. 13 value {pc.distance**2:.4g} < 1)"
             else:
                 what = f"closer than safe_distance {m.safe_distance:g} m ({pc.distance * m.safe_distance:.4g} m)"
             if pc.status == "conflict":
-                problems.append(f"{a} and {b}: {what} at t={pc.t:.4f} s")
+                problems.append(f"{first} and {second}: {what} at t={pc.t:.4f} s")
             else:
-                problems.append(f"{a} and {b}: {label} clearance cannot be proven near t={pc.t:.4f} s")
+                problems.append(f"{first} and {second}: {label} clearance cannot be proven near t={pc.t:.4f} s")
     value, t_min, (i, j) = conflict.minimum_distance(trajs, t_end, dt=dt)
     sep = Separation(float(value), float(t_min), (names[i], names[j]) if len(names) > 1 else ("", ""))
     return Verdict(not problems, problems, sep)

@@ -98,7 +98,7 @@ def test_check_detects_edits(planned, tmp_path, capsys):
     assert "differs from the one the plan was made for (fields: arrival_time)" in capsys.readouterr().out
 
 
-def test_bad_input_exits_2_with_the_field(tmp_path, capsys):
+def test_bad_input_exits_2_with_the_field(planned, tmp_path, capsys):
     assert main(["plan", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "p.json")]) == 2
     assert "gcs-tau plan: error:" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
@@ -113,6 +113,10 @@ def test_bad_input_exits_2_with_the_field(tmp_path, capsys):
     junk.write_text("{nope")
     assert main(["check", str(junk)]) == 2
     assert "not valid JSON at line 1" in capsys.readouterr().err
+    nan = tmp_path / "nan.json"
+    nan.write_text(planned.read_text().replace('"seed": 1,', '"seed": NaN,', 1))
+    assert main(["check", str(nan)]) == 2
+    assert "NaN is not a JSON number" in capsys.readouterr().err
     assert not (tmp_path / "p.json").exists()
     with pytest.raises(SystemExit) as exc:
         main(["plan", PAPER, "-o", str(tmp_path / "p.json"), "--strategy", "nope"])

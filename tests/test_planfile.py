@@ -16,12 +16,18 @@ from gcs_tau.planning.planfile import (
     load_plan,
     mission_problems,
     plan_to_dict,
+    read_plan_file,
     save_plan,
     sha256_of,
 )
 from gcs_tau.planning.planner import plan_mission
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def integrity_of(path: Path) -> list[str]:
+    _, data = read_plan_file(path)
+    return integrity_problems(data, str(path))
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +47,7 @@ def test_round_trip_rebuilds_bit_identical_trajectories(plan, tmp_path):
         assert back.trajectories[vid] == tr
         for x, y in zip(back.trajectories[vid].state(t), tr.state(t)):
             assert np.array_equal(x, y)
-    assert integrity_problems(path) == []
+    assert integrity_of(path) == []
     # saving the loaded plan again gives the same bytes
     path2 = tmp_path / "q.json"
     save_plan(back, path2)
@@ -70,16 +76,16 @@ def test_edited_mission_or_plan_is_detected(plan, tmp_path):
     doc = json.loads(path.read_text())
     doc["mission"]["limits"]["vmax"] = 9.0
     path.write_text(json.dumps(doc))
-    probs = integrity_problems(path)
+    probs = integrity_of(path)
     assert any("mission_sha256" in p and "mission was edited" in p for p in probs)
     doc = plan_to_dict(plan)
     doc["vehicles"][1]["segments"][0]["k"][0] = 0.5
     (tmp_path / "e.json").write_text(json.dumps(doc))
-    probs = integrity_problems(tmp_path / "e.json")
+    probs = integrity_of(tmp_path / "e.json")
     assert probs == [f"{tmp_path / 'e.json'}: plan_sha256 does not match the file: the plan was edited after planning"]
     # re-indenting is not an edit
     (tmp_path / "r.json").write_text(json.dumps(plan_to_dict(plan), indent=4))
-    assert integrity_problems(tmp_path / "r.json") == []
+    assert integrity_of(tmp_path / "r.json") == []
 
 
 def test_mission_problems_compares_with_a_mission_file(plan):
@@ -128,6 +134,10 @@ def test_unreadable_files(tmp_path):
     (tmp_path / "y.json").write_text("[1, 2]")
     with pytest.raises(InputError, match="JSON object"):
         load_plan(tmp_path / "y.json")
+    # Python's JSON parser reads NaN and Infinity; a plan file is JSON, whose numbers are finite
+    (tmp_path / "n.json").write_text('{"format": "gcs-tau-plan", "seed": NaN}')
+    with pytest.raises(InputError, match="NaN is not a JSON number"):
+        read_plan_file(tmp_path / "n.json")
 
 
 def test_save_is_atomic_and_leaves_no_temp_files(plan, tmp_path):

@@ -24,15 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.plan import summary
     from gcs_tau.core.missionfile import load_mission
-    from gcs_tau.planning.planfile import (
-        integrity_problems,
-        load_plan,
-        mission_problems,
-    )
+    from gcs_tau.planning.planfile import integrity_problems, mission_problems, plan_from_dict, read_plan_file
     from gcs_tau.planning.verify import plan_metrics, verify_plan
 
-    problems = integrity_problems(args.plan)
-    plan = load_plan(args.plan)
+    _, data = read_plan_file(args.plan)
+    problems = integrity_problems(data, args.plan)
+    plan = plan_from_dict(data, args.plan)
     verdict = verify_plan(plan)
     problems += verdict.problems
     if not plan.solved:

@@ -51,14 +51,11 @@ def prepare_plan(
         text = planfile.plan_text(plan)
         plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(f"{p}: cannot read: {err.strerror or err}") from None
-        edited = plan_edits(p)
+        text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
+        edited = planfile.integrity_problems(data, str(p))
         if edited:
-            raise FlightRefused(edited)
-        plan = planfile.load_plan(p)
+            raise FlightRefused("; ".join(edited))
+        plan = planfile.plan_from_dict(data, str(p))
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:
@@ -67,11 +64,3 @@ def prepare_plan(
     if not verdict.ok:
         raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))
     return plan, text, verdict
-
-
-def plan_edits(path: Path) -> str | None:
-    """Why the plan file at ``path`` was edited after planning (its hashes), or None.
-
-    Each reason names the file."""
-    problems = planfile.integrity_problems(path)
-    return "; ".join(problems) if problems else None

@@ -125,28 +125,42 @@ def save_plan(plan: Plan, path: str | os.PathLike[str], *, include_timings: bool
     atomic_write_text(path, plan_text(plan, include_timings=include_timings))
 
 
-def _read(path_or_data: str | os.PathLike[str] | dict[str, Any]) -> tuple[dict[str, Any], str]:
-    if isinstance(path_or_data, dict):
-        return path_or_data, "<plan>"
-    source = str(path_or_data)
+def read_plan_file(path: str | os.PathLike[str]) -> tuple[str, dict[str, Any]]:
+    """The text of the plan file at ``path`` and its JSON document, unchecked.
+
+    ``InputError`` (naming the file, and the line for bad JSON) if the file cannot be read,
+    is not JSON or not a JSON object. Check the document with :func:`integrity_problems` and
+    :func:`plan_from_dict`.
+    """
+    source = str(path)
     try:
-        text = Path(path_or_data).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{source}: no such plan file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(f"{source}: cannot read plan file: {err}") from None
     try:
-        data = json.loads(text)
+        data = json.loads(text, parse_constant=_not_a_number)
     except json.JSONDecodeError as err:
         raise InputError(f"{source}: not valid JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
+    except _NotANumber as err:
+        raise InputError(f"{source}: not valid JSON: {err} is not a JSON number (a plan file holds finite numbers only)") from None
     if not isinstance(data, dict):
         raise InputError(f"{source}: a plan file is a JSON object, got {type(data).__name__}")
-    return data, source
+    return text, data
 
 
-def integrity_problems(path_or_data: str | os.PathLike[str] | dict[str, Any]) -> list[str]:
-    """What shows the file was edited after planning: [] when both hashes match."""
-    data, source = _read(path_or_data)
+class _NotANumber(Exception):
+    """``NaN``, ``Infinity`` or ``-Infinity`` in a JSON text (Python's parser accepts them, JSON does not)."""
+
+
+def _not_a_number(name: str) -> Any:
+    raise _NotANumber(name)
+
+
+def integrity_problems(data: dict[str, Any], source: str = "<plan>") -> list[str]:
+    """What shows the plan document ``data`` (read from ``source``) was edited after planning:
+    [] when both hashes match."""
     problems = []
     if "mission" in data and data.get("mission_sha256") != sha256_of(data["mission"]):
         problems.append(f"{source}: mission_sha256 does not match the mission: the mission was edited after planning")
@@ -265,5 +279,5 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
 
     Integrity (edited files) is not judged here: see :func:`integrity_problems`.
     """
-    data, source = _read(path)
-    return plan_from_dict(data, source)
+    _, data = read_plan_file(path)
+    return plan_from_dict(data, str(path))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from gcs_tau.cli import main
+from gcs_tau.commands._planner_options import add_planner_arguments, planner_overrides
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 PAPER = str(MISSIONS / "paper-5uav.yaml")
@@ -134,3 +136,12 @@ def test_console_script_prints_no_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert "YAML syntax error at line" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_planner_options_override_only_what_is_given():
+    p = argparse.ArgumentParser()
+    add_planner_arguments(p)
+    args = p.parse_args(["--strategy", "oaat", "--seed", "4", "--iterations", "9"])
+    assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
+    with pytest.raises(SystemExit):
+        p.parse_args(["--particles", "1"])

@@ -13,7 +13,7 @@ def test_reference_points_on_the_ellipsoid():
     np.testing.assert_allclose(geo.geodetic_to_ecef(0.0, 0.0, 0.0), [geo.A, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(geo.geodetic_to_ecef(0.0, 90.0, 100.0), [0.0, geo.A + 100.0, 0.0], atol=1e-8)
     np.testing.assert_allclose(geo.geodetic_to_ecef(90.0, 0.0, 0.0), [0.0, 0.0, geo.B], atol=1e-8)
-    lat, lon, alt = geo.ecef_to_geodetic([0.0, 0.0, geo.B + 5.0])
+    lat, _, alt = geo.ecef_to_geodetic([0.0, 0.0, geo.B + 5.0])
     assert abs(lat - 90.0) < 1e-12 and abs(alt - 5.0) < 1e-6
 
 

@@ -45,7 +45,7 @@ def test_round_trip_rebuilds_bit_identical_trajectories(plan, tmp_path):
     t = np.linspace(-1.0, plan.mission.arrival_time + 1.0, 777)
     for vid, tr in plan.trajectories.items():
         assert back.trajectories[vid] == tr
-        for x, y in zip(back.trajectories[vid].state(t), tr.state(t)):
+        for x, y in zip(back.trajectories[vid].state(t), tr.state(t), strict=True):
             assert np.array_equal(x, y)
     assert integrity_of(path) == []
     # saving the loaded plan again gives the same bytes

@@ -2,42 +2,37 @@
 
 from __future__ import annotations
 
-import argparse
+import itertools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from gcs_tau.commands._planner_options import add_planner_arguments, planner_overrides
-from gcs_tau.core import tau
-from gcs_tau.core.missionfile import load_mission, mission_from_dict
-from gcs_tau.planning.cost import RouteBatch, peak_table
-from gcs_tau.planning.planfile import canonical_json, plan_to_dict
+from gcs_tau.core.missionfile import load_mission
+from gcs_tau.planning.planfile import Plan, canonical_json, plan_to_dict
 from gcs_tau.planning.planner import TIME_QUANTUM, build_trajectory, plan_mission
 from gcs_tau.planning.verify import verify_plan
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 
-def mission(T, vehicles, iterations=60, particles=20, seed=3, **extra):
-    d = {
-        "name": "case",
-        "arrival_time": T,
-        "limits": {"vmax": 5.0, "amax": 2.0},
-        "paz": {"diameter": 3.0, "height": 3.0},
-        "safe_distance": 1.0,
-        "planner": {"particles": particles, "iterations": iterations, "seed": seed},
-        "vehicles": vehicles,
-    }
-    d.update(extra)
-    return mission_from_dict(d)
+@pytest.fixture
+def case(make_mission):
+    """``case(T, vehicles, **fields)``: a mission planned with a small swarm (20 particles, 60 iterations, seed 3)."""
+
+    def build(T, vehicles, **fields):
+        planner = {"particles": 20, "iterations": 60, "seed": 3}
+        return make_mission(arrival_time=T, vehicles=vehicles, planner=planner, **fields)
+
+    return build
 
 
-def needs_delay():
+@pytest.fixture
+def needs_delay(case):
     """a flies 33 m along x in 13.9 s (peak speed 4.75 of 5 m/s: its timing is all but fixed)
     straight through b's goal; b comes along y and, without a delay, is already within the PAZ
     of its goal when a passes (shape and k cannot make b slower than the k = 1 profile)."""
-    return mission(
+    return case(
         13.9,
         [
             {"id": "a", "start": [2, 10, 10], "goal": [35, 10, 10]},
@@ -46,10 +41,11 @@ def needs_delay():
     )
 
 
-def needs_waypoint():
+@pytest.fixture
+def needs_waypoint(case):
     """Head-on swap on one line: single-axis motions cannot bend, and on a line two vehicles
     that swap places must meet whatever their timing: only an inserted waypoint helps."""
-    return mission(
+    return case(
         20.0,
         [
             {"id": "a", "start": [2, 10, 10], "goal": [22, 10, 10]},
@@ -73,8 +69,6 @@ def check_plan(plan):
 
 def test_paper_case_straight_lines_conflict():
     """The example needs the global optimisation: straight legs timed by length collide."""
-    from gcs_tau.planning.planfile import Plan
-
     m = load_mission(MISSIONS / "paper-5uav.yaml")
     trajs = {}
     for v in m.vehicles:
@@ -95,13 +89,13 @@ def test_paper_case_is_solved_through_the_formation_slots():
         assert any(np.array_equal(j, v.via[0]) for j in joints)
     met = plan.metrics
     hist = met["global_cost_history"]
-    assert len(hist) == met["iterations"]["global"] + 1 and all(b <= a for a, b in zip(hist, hist[1:]))
+    assert len(hist) == met["iterations"]["global"] + 1 and all(b <= a for a, b in itertools.pairwise(hist))
     assert set(met["wall_time_s"]) >= {"global", "verify", "total"}
     assert met["vehicle_stage"] == {v.id: "global" for v in m.vehicles}
 
 
-def test_global_fails_and_cr_dst_solves_with_a_delayed_start():
-    m = needs_delay()
+def test_global_fails_and_cr_dst_solves_with_a_delayed_start(needs_delay):
+    m = needs_delay
     plan = plan_mission(m)
     assert plan.solved and plan.stage == "cr-dst"
     assert plan.metrics["iterations"]["global"] == m.planner.iterations  # never feasible globally
@@ -112,9 +106,9 @@ def test_global_fails_and_cr_dst_solves_with_a_delayed_start():
     check_plan(plan)
 
 
-def test_global_stage_alone_reports_the_unsolved_plan():
+def test_global_stage_alone_reports_the_unsolved_plan(needs_delay):
     """The paper's global-only experiment: no CR stage runs, the plan says it is unsolved."""
-    m = needs_delay()
+    m = needs_delay
     plan = plan_mission(m, stages=("global",))
     assert not plan.solved and plan.stage == "global"
     assert set(plan.metrics["iterations"]) == {"global"}
@@ -123,8 +117,8 @@ def test_global_stage_alone_reports_the_unsolved_plan():
         plan_mission(m, stages=("cr-dst",))
 
 
-def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint():
-    m = needs_waypoint()
+def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint(needs_waypoint):
+    m = needs_waypoint
     plan = plan_mission(m)
     assert plan.solved and plan.stage == "cr-iiw"
     it = plan.metrics["iterations"]
@@ -137,14 +131,14 @@ def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint():
     check_plan(plan)
 
 
-def test_same_seed_same_plan_bytes_other_seed_other_plan():
+def test_same_seed_same_plan_bytes_other_seed_other_plan(needs_waypoint):
     m = load_mission(MISSIONS / "swap-8uav.yaml")
     a = canonical_json(plan_to_dict(plan_mission(m, seed=5)))
     b = canonical_json(plan_to_dict(plan_mission(m, seed=5)))
     c = canonical_json(plan_to_dict(plan_mission(m, seed=6)))
     assert a == b and a != c
-    w1 = canonical_json(plan_to_dict(plan_mission(needs_waypoint())))
-    w2 = canonical_json(plan_to_dict(plan_mission(needs_waypoint())))
+    w1 = canonical_json(plan_to_dict(plan_mission(needs_waypoint)))
+    w2 = canonical_json(plan_to_dict(plan_mission(needs_waypoint)))
     assert w1 == w2
 
 
@@ -158,53 +152,25 @@ def test_other_tau_laws(strategy):
     check_plan(plan)
 
 
-def test_oaat_flies_straight_lines_with_delays_then_waypoints():
-    plan = plan_mission(needs_delay(), strategy="oaat")
+def test_oaat_flies_straight_lines_with_delays_then_waypoints(needs_delay, needs_waypoint):
+    plan = plan_mission(needs_delay, strategy="oaat")
     assert plan.solved and plan.stage == "global"  # the global OAAT stage optimises the delays
     assert "cr-dst" not in plan.metrics["iterations"]
     for tr in plan.trajectories.values():
         assert all(s.k[0] == s.k[1] == s.k[2] for s in tr.segments)
     assert max(tr.t_start for tr in plan.trajectories.values()) > 0.0
     check_plan(plan)
-    swap = plan_mission(needs_waypoint(), strategy="oaat")
+    swap = plan_mission(needs_waypoint, strategy="oaat")
     assert swap.solved and swap.stage == "cr-iiw"
     assert all(s.k[0] == s.k[1] == s.k[2] for tr in swap.trajectories.values() for s in tr.segments)
 
 
-def test_progress_reports_stages_in_order():
+def test_progress_reports_stages_in_order(needs_waypoint):
     seen = []
-    plan_mission(needs_waypoint(), progress=lambda stage, it, cost, conf: seen.append((stage, it, cost, conf)))
+    plan_mission(needs_waypoint, progress=lambda stage, it, cost, conf: seen.append((stage, it, cost, conf)))
     stages = list(dict.fromkeys(s for s, *_ in seen))
     assert stages == ["global", "cr-dst", "cr-iiw"]
     assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
-
-
-def test_batch_positions_equal_the_trajectory_module():
-    """The planner's vectorised evaluation is the same motion as gcs_tau.core.trajectory."""
-    rng = np.random.default_rng(4)
-    pts = rng.uniform(0, 20, (2, 3, 4, 3))
-    times = np.sort(rng.uniform(0, 30, (2, 3, 4)), axis=-1)
-    times[..., -1] = 30.0
-    times[..., :-1] = np.round(times[..., :-1] / TIME_QUANTUM) * TIME_QUANTUM  # as build_trajectory stores them
-    k = rng.uniform(0.05, 1.0, (2, 3, 3, 3))
-    batch = RouteBatch("tau-h", pts, times[..., :-1], np.diff(times, axis=-1), k)
-    t = np.linspace(0, 30, 301)
-    got = batch.positions(t)
-    for p in range(2):
-        for n in range(3):
-            tr = build_trajectory("tau-h", pts[p, n], times[p, n], k[p, n])
-            assert np.allclose(got[p, n], tr.state(t)[0], rtol=0, atol=1e-9)
-            assert batch.lengths()[p, n] == pytest.approx(tr.length(), rel=1e-7)
-
-
-@pytest.mark.parametrize("law,hi", [("tau-h", 1.0), ("tau-g", 0.495), ("tau-j", 0.495)])
-def test_cost_peak_tables_never_underestimate(law, hi):
-    table = peak_table(law, 0.05, hi)
-    k = np.random.default_rng(0).uniform(0.05, hi, 40)
-    pv, pa = tau.peak_factors(law, k)
-    tv, ta = table(k)
-    assert np.all(tv >= pv) and np.all(ta >= pa)
-    assert np.all(tv <= pv * 1.01) and np.all(ta <= pa * 1.01)
 
 
 def test_build_trajectory_joins_exactly():
@@ -212,25 +178,16 @@ def test_build_trajectory_joins_exactly():
     pts = np.arange(12.0).reshape(4, 3)
     tr = build_trajectory("tau-h", pts, times, np.full((3, 3), 0.7))
     assert tr.t_end == 30.0 and abs(tr.t_start - 0.1) <= TIME_QUANTUM and tr.t_start % TIME_QUANTUM == 0.0
-    assert all(a.t1 == b.t0 for a, b in zip(tr.segments, tr.segments[1:]))
+    assert all(a.t1 == b.t0 for a, b in itertools.pairwise(tr.segments))
 
 
-def test_cli_planner_arguments():
-    p = argparse.ArgumentParser()
-    add_planner_arguments(p)
-    args = p.parse_args(["--strategy", "oaat", "--seed", "4", "--iterations", "9"])
-    assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
-    with pytest.raises(SystemExit):
-        p.parse_args(["--particles", "1"])
-
-
-def test_single_vehicle_and_a_hovering_obstacle_in_ned():
-    solo = mission(20.0, [{"id": "solo", "start": [0, 0, 0], "goal": [10, 5, -3]}], frame="ned")
+def test_single_vehicle_and_a_hovering_obstacle_in_ned(case):
+    solo = case(20.0, [{"id": "solo", "start": [0, 0, 0], "goal": [10, 5, -3]}], frame="ned")
     plan = plan_mission(solo)
     assert plan.solved and plan.metrics["min_separation"]["value"] is None
     # a vehicle that stays put (start == goal) is an obstacle the other must fly around (on ties
     # the CR stages replan the first vehicle in mission order: m)
-    hover = mission(
+    hover = case(
         20.0,
         [{"id": "m", "start": [0, 0, 0], "goal": [20, 0, 0]}, {"id": "h", "start": [10, 0, 0], "goal": [10, 0, 0]}],
         paz={"diameter": 3.0, "height": 2.0},

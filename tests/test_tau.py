@@ -122,7 +122,7 @@ def test_closed_form_derivatives_agree_with_finite_differences(lk, T):
     law, k = lk
     t = np.linspace(0.02, 0.98, 49) * T
     h = 1e-5 * T
-    x, xd, xdd = tau.gap(law, t, T, 7.0, k)
+    _, xd, xdd = tau.gap(law, t, T, 7.0, k)
     xp, xdp, _ = tau.gap(law, t + h, T, 7.0, k)
     xm, xdm, _ = tau.gap(law, t - h, T, 7.0, k)
     scale_v = np.max(np.abs(xd)) + 1e-12
@@ -149,7 +149,7 @@ def test_intrinsic_gaps_match_the_paper_formulas():
 def test_tau_g_closed_form_is_eq_4_and_tau_j_acceleration_is_eq_5():
     T, x0, k = 5.0, 10.0, 0.3
     t = np.linspace(0.0, 4.99, 60)
-    x, xd, xdd = tau.gap("tau-g", t, T, x0, k)
+    x, xd, _ = tau.gap("tau-g", t, T, x0, k)
     np.testing.assert_allclose(x, x0 / T ** (2 / k) * (T**2 - t**2) ** (1 / k))
     # Eq. 4's velocity with the dimensionally consistent T^(2/k) (the printed T^(3/k) is a typo)
     np.testing.assert_allclose(xd, -2 * x0 * t / (k * T ** (2 / k)) * (T**2 - t**2) ** ((1 - k) / k), atol=1e-12)

@@ -68,7 +68,7 @@ def test_same_k_same_3d_path_for_every_law(seg, other):
 def test_velocity_and_acceleration_are_the_derivatives_of_position(seg):
     t = np.linspace(seg.t0 + 0.02 * seg.duration, seg.t1 - 0.02 * seg.duration, 41)
     h = 1e-5 * seg.duration
-    p, v, a = seg.state(t)
+    _, v, a = seg.state(t)
     pp, vp, _ = seg.state(t + h)
     pm, vm, _ = seg.state(t - h)
     np.testing.assert_allclose((pp - pm) / (2 * h), v, atol=1e-5 * (np.abs(v).max() + 1e-9))
@@ -109,7 +109,7 @@ def test_multi_segment_trajectory_is_continuous_at_every_joint(law, pts, delay, 
     assert tr.t_start == pytest.approx(delay) and tr.t_end == pytest.approx(times[-1])
     np.testing.assert_array_equal(tr.waypoints, np.asarray(pts, dtype=float))
     eps = 1e-7
-    for tj, pj in zip(times[1:-1], pts[1:-1]):
+    for tj, pj in zip(times[1:-1], pts[1:-1], strict=True):
         p, v, _ = tr.state([tj - eps, tj, tj + eps])
         np.testing.assert_allclose(p, np.tile(pj, (3, 1)), atol=1e-5)
         np.testing.assert_allclose(v, 0.0, atol=1e-4)
@@ -131,7 +131,7 @@ def test_straight_profile_for_oaat_is_the_straight_segment():
 
 
 def test_invalid_segments_are_rejected_with_a_reason():
-    with pytest.raises(ValueError, match="tau-g.*0.7"):
+    with pytest.raises(ValueError, match=r"tau-g.*0\.7"):
         Segment("tau-g", 0, 10, (0, 0, 0), (1, 1, 1), (0.3, 0.7, 0.3))
     with pytest.raises(ValueError, match="duration"):
         Segment("tau-h", 0, 0, (0, 0, 0), (1, 1, 1), (0.3, 0.3, 0.3))

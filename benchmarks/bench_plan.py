@@ -40,7 +40,7 @@ def arrival_mission(n: int, seed: int = 1) -> Mission:
         (centre[0] + radius * np.cos(2 * np.pi * p / n), centre[1] + radius * np.sin(2 * np.pi * p / n), centre[2])
         for p in perm.tolist()
     ]
-    span = max(np.linalg.norm(np.subtract(g, s)) for s, g in zip(starts, goals))
+    span = max(np.linalg.norm(np.subtract(g, s)) for s, g in zip(starts, goals, strict=True))
     return mission_from_dict(
         {
             "name": f"arrival-{n}uav",
@@ -51,7 +51,7 @@ def arrival_mission(n: int, seed: int = 1) -> Mission:
             "planner": {"strategy": "tau-h", "particles": 40, "iterations": 150, "seed": seed},
             "vehicles": [
                 {"id": f"uav{i + 1:02d}", "start": list(s), "goal": [float(x) for x in g]}
-                for i, (s, g) in enumerate(zip(starts, goals))
+                for i, (s, g) in enumerate(zip(starts, goals, strict=True))
             ],
         },
         f"<arrival-{n}uav>",
@@ -76,7 +76,7 @@ def main() -> int:
         assert plan is not None
         iters = ", ".join(f"{k} {v}" for k, v in plan.metrics["iterations"].items())
         print(
-            f"{n:>3}  {statistics.median(times):>9.3f}  {min(times):>7.3f}  {plan.stage:<7} {str(plan.solved):<6} {iters}",
+            f"{n:>3}  {statistics.median(times):>9.3f}  {min(times):>7.3f}  {plan.stage:<7} {plan.solved!s:<6} {iters}",
             flush=True,
         )
     return 0

@@ -31,8 +31,8 @@ def main() -> None:
         k2 = [0.35, 0.25, 0.45] if law != "tau-h" else [0.3, 0.6, 0.8]
         tr = Trajectory.from_points(law, [[0, 0, 10], [15, 14, 15], [25, 28, 12]], [2, 20, 40], [k1, k2])
         one = Trajectory(tr.segments[:1])
-        dt2 = best_of(lambda: tr.state(t))
-        dt1 = best_of(lambda: one.state(t))
+        dt2 = best_of(lambda tr=tr: tr.state(t))
+        dt1 = best_of(lambda one=one: one.state(t))
         print(f"{law}: 10^6 states (p, v, a): 1 segment {dt1 * 1e3:6.1f} ms, 2 segments {dt2 * 1e3:6.1f} ms")
     d = np.random.default_rng(0).uniform(-20, 20, (10000, 3))
     k = np.random.default_rng(1).uniform(0.05, 1.0, (10000, 3))

@@ -1,7 +1,7 @@
 """The planner's command-line options, shared by ``gcs-tau plan`` and ``gcs-tau fly``.
 
-Kept apart from :mod:`gcs_tau.planning.planner` (and re-exported there) so that building the
-``gcs-tau`` argument parser does not import the numerical core.
+Kept apart from :mod:`gcs_tau.planning.planner` so that building the ``gcs-tau`` argument
+parser does not import the numerical core (only :mod:`gcs_tau.core.mission`, for the strategy names).
 """
 
 from __future__ import annotations

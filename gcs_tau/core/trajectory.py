@@ -169,10 +169,12 @@ class Trajectory:
 
     @property
     def start(self) -> Array:
+        """First point (m, mission frame), shape (3,)."""
         return np.asarray(self.segments[0].start)
 
     @property
     def goal(self) -> Array:
+        """Last point (m, mission frame), shape (3,)."""
         return np.asarray(self.segments[-1].goal)
 
     @cached_property

@@ -149,6 +149,7 @@ class Normalisation:
 
     @classmethod
     def between(cls, x_min: Array, x_max: Array, k_min: float, k_max: float) -> Normalisation:
+        """The map taking ``[x_min, x_max]`` (per variable) onto ``[k_min, k_max]``."""
         x_min = np.asarray(x_min, dtype=float)
         x_max = np.asarray(x_max, dtype=float)
         width = x_max - x_min

@@ -1,8 +1,10 @@
 """tau-H-PSO: global PSO, then CR-DST (Alg. 2), then CR-IIW (Alg. 3); four strategies.
 
-No I/O (the only clock read is the wall time of each stage, kept in ``metrics``). :func:`plan_mission` turns a :class:`~gcs_tau.core.mission.Mission`
-into a :class:`~gcs_tau.planning.planfile.Plan` whose every vehicle reaches its goal exactly at
-``arrival_time``, through its ``via`` points in order.
+:func:`plan_mission` turns a :class:`~gcs_tau.core.mission.Mission` into a
+:class:`~gcs_tau.planning.planfile.Plan` whose every vehicle reaches its goal exactly at
+``arrival_time``, through its ``via`` points in order. No I/O: the only outside read is the
+clock, for the wall time of each stage (``metrics["wall_time_s"]``, not written to plan
+files by default).
 
 Decision variables of one vehicle (all normalised into the k box by Eq. 18):
 ``[t_s] [T_1..T_M] [waypoints] [k]`` — the delayed start (CR stages, and ``oaat``

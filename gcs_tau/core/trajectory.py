@@ -216,4 +216,5 @@ class Trajectory:
 def stack_states(trajectories: Sequence[Trajectory], t: ArrayLike) -> tuple[Array, Array, Array]:
     """States of many trajectories at common times: each ``(n_vehicles, n_times, 3)``."""
     out = [tr.state(t) for tr in trajectories]
-    return tuple(np.stack([o[j] for o in out]) for j in range(3))  # type: ignore[return-value]
+    p, v, a = (np.stack([o[j] for o in out]) for j in range(3))
+    return p, v, a

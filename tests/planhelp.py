@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from gcs_tau.core.mission import load_mission
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.planning.planfile import Plan
 

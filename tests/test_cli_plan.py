@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from gcs_tau.cli import main
+from gcs_tau.commands._planner_options import add_planner_arguments, planner_overrides
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 PAPER = str(MISSIONS / "paper-5uav.yaml")
@@ -98,7 +100,7 @@ def test_check_detects_edits(planned, tmp_path, capsys):
     assert "differs from the one the plan was made for (fields: arrival_time)" in capsys.readouterr().out
 
 
-def test_bad_input_exits_2_with_the_field(tmp_path, capsys):
+def test_bad_input_exits_2_with_the_field(planned, tmp_path, capsys):
     assert main(["plan", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "p.json")]) == 2
     assert "gcs-tau plan: error:" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
@@ -113,6 +115,10 @@ def test_bad_input_exits_2_with_the_field(tmp_path, capsys):
     junk.write_text("{nope")
     assert main(["check", str(junk)]) == 2
     assert "not valid JSON at line 1" in capsys.readouterr().err
+    nan = tmp_path / "nan.json"
+    nan.write_text(planned.read_text().replace('"seed": 1,', '"seed": NaN,', 1))
+    assert main(["check", str(nan)]) == 2
+    assert "NaN is not a JSON number" in capsys.readouterr().err
     assert not (tmp_path / "p.json").exists()
     with pytest.raises(SystemExit) as exc:
         main(["plan", PAPER, "-o", str(tmp_path / "p.json"), "--strategy", "nope"])
@@ -130,3 +136,12 @@ def test_console_script_prints_no_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert "YAML syntax error at line" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_planner_options_override_only_what_is_given():
+    p = argparse.ArgumentParser()
+    add_planner_arguments(p)
+    args = p.parse_args(["--strategy", "oaat", "--seed", "4", "--iterations", "9"])
+    assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
+    with pytest.raises(SystemExit):
+        p.parse_args(["--particles", "1"])

@@ -46,7 +46,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.core.mission import Mission, mission_from_dict
+from gcs_tau.core.mission import Mission
+from gcs_tau.core.missionfile import mission_from_dict
 
 Array = NDArray[np.float64]
 
@@ -156,7 +157,7 @@ def fastest_leg_time(distance: Array, vmax: float, amax: float,
     every axis: ``min_k max(d pv(k)/vmax, sqrt(d pa(k)/amax))``, ``d`` the largest per-axis
     distance) over a grid of 40 exact peak factors in each law's range, worst over ``laws``.
     """
-    from gcs_tau.planning.planner import segment_min_time
+    from gcs_tau.planning.timing import segment_min_time
 
     d = np.asarray(distance, dtype=float)
     out = np.zeros(d.shape[:-1])

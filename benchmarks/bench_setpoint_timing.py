@@ -32,7 +32,10 @@ from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler
 from gcs_tau.flight.stream import SetpointTable, StreamTarget, pump_until_tick, send_setpoints
 from gcs_tau.flight.summary import timing_stats
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkHub, VehicleLink, message_id
+from gcs_tau.mavlink.dialect import message_id
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, VehicleLink
+from gcs_tau.mavlink.messages import type_mask
 
 
 def hold_table(grid: TickGrid, z: float) -> SetpointTable:
@@ -66,7 +69,7 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
             hub.wait_commands(cmds, 20.0)
         grid = TickGrid(rate)
         table = hold_table(grid, 10.0)
-        mask = sp.type_mask("ardupilot", "local")
+        mask = type_mask("ardupilot", "local")
         targets = [StreamTarget(l, table, mask, streaming=True) for l in links]
         clock = MissionClock(1.0)
         sched = TickScheduler(clock, grid)

@@ -13,7 +13,7 @@ from gcs_tau.flight.options import FlyOptions, default_tracking_limit
 from gcs_tau.flight.summary import timing_stats
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import GeoPoint, Position, VehicleState
+from gcs_tau.mavlink.state import GeoPoint, Position, VehicleState
 
 
 class FakeTime:
@@ -222,7 +222,7 @@ def test_options_are_validated():
 
 
 def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
-    from gcs_tau.core.mission import load_mission
+    from gcs_tau.core.missionfile import load_mission
     from gcs_tau.core.trajectory import Trajectory
     from gcs_tau.planning.planfile import Plan
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs_tau.cli import main
-from gcs_tau.core.mission import load_mission
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.planning.planfile import Plan, save_plan

@@ -155,7 +155,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     from gcs_tau.flight.flight import fly
     from gcs_tau.flight.log import default_log_dir
     from gcs_tau.flight.simflight import fly_sim
-    from gcs_tau.mavlink.link import signing_key_bytes
+    from gcs_tau.mavlink.signing import signing_key_bytes
 
     check_vehicle_choice(args)
     opts = flight_options(args, option_defaults)

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import VehicleState
+from gcs_tau.mavlink.state import VehicleState
 
 Array = NDArray[np.float64]
 

@@ -14,7 +14,8 @@ from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.stream import StreamTarget, send_setpoints
 from gcs_tau.flight.telemetry import Telemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
-from gcs_tau.mavlink.link import LinkHub, VehicleLink
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import VehicleLink
 
 
 class Session:

@@ -37,7 +37,7 @@ def fly_sim(
     injection in tests: ``refuse_arm``, ``drop_link_at`` in sim seconds...). The
     simulator records each vehicle's true state in ``LOG_DIR/sim``. ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
-    from gcs_tau.mavlink.link import signing_key_bytes
+    from gcs_tau.mavlink.signing import signing_key_bytes
     from gcs_tau.sim import SimFleet, spawns_for_plan
 
     autopilots = dict(autopilots or {})

@@ -13,7 +13,9 @@ from numpy.typing import NDArray
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.clock import TickGrid, TickScheduler
-from gcs_tau.mavlink.link import LinkHub, VehicleLink
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.messages import local_ned_message
 
 Array = NDArray[np.float64]
 
@@ -116,7 +118,7 @@ def send_setpoints(targets: Iterable[StreamTarget], k: int, deadline: float, *, 
             continue
         table, i = (v.table.vehicle, v.table.row(k)) if mission else (v.table.hold, 0)
         sysid, compid = v.link.target
-        v.link.send(sp.local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
+        v.link.send(local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
         v.sent.append(SentSetpoint(deadline, time.monotonic(), mission, i))
 
 

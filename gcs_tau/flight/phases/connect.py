@@ -10,7 +10,8 @@ from dataclasses import asdict
 from gcs_tau.flight.checks import has_check_data
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink, message_id
+from gcs_tau.mavlink.dialect import message_id
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink
 
 SIGNING_GRACE = 2.0
 """Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""

@@ -14,6 +14,7 @@ from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.stream import SetpointTable, StreamTarget, mission_frame
 from gcs_tau.flight.telemetry import mission_position
 from gcs_tau.flight.vehicle import ConnectedVehicle, ReadyVehicle
+from gcs_tau.mavlink.messages import type_mask
 
 
 def preflight(
@@ -86,6 +87,6 @@ def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_unti
     else:
         yaw = math.radians(float(s.opts.yaw))
     table = SetpointTable.build(s.grid, v.plan.traj, vframe, t_end=stream_until, yaw=yaw, frame=mission_frame(s.mission.frame))
-    mask = sp.type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
+    mask = type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
     _, _, alt = vframe.to_global(v.plan.start[None, :])
     return ReadyVehicle(v.plan, ap, vframe, StreamTarget(v.link, table, mask), float(np.asarray(alt)[0]))

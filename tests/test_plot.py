@@ -14,9 +14,12 @@ import pytest
 
 from gcs_tau import cli
 from gcs_tau.core.mission import mission_from_dict
+from gcs_tau.flight.log import load_flight
 from gcs_tau.planning.planfile import save_plan
 from gcs_tau.planning.planner import plan_mission
-from gcs_tau.plot import figures as plot
+from gcs_tau.plot.flight import flight_figure, plot_flight
+from gcs_tau.plot.plan import plan_figure, plot_plan
+from gcs_tau.plot.series import most_endangered, pairwise_distances
 
 MISSION = {
     "name": "plot-test",
@@ -45,7 +48,7 @@ def _png_size(data: bytes) -> tuple[int, int]:
 
 
 def test_plan_figure_has_every_panel(plan) -> None:  # type: ignore[no-untyped-def]
-    fig, series = plot.plan_figure(plan)
+    fig, series = plan_figure(plan)
     assert len(fig.axes) == 10  # 3D, top view, endangered distances, min separation, 3 velocity, 3 acceleration
     ax3 = fig.axes[0]
     assert ax3.name == "3d"
@@ -68,32 +71,38 @@ def test_plan_figure_has_every_panel(plan) -> None:  # type: ignore[no-untyped-d
 
 def test_most_endangered_is_in_the_closest_pair_and_most_exposed() -> None:
     t = np.linspace(0.0, 10.0, 101)
-    p = np.zeros((3, t.size, 3))
-    p[0, :, 0] = 0.0
-    p[1, :, 0] = np.where(t < 5.0, 10.0 - 1.6 * t, 2.0)  # approaches 0, then holds 2 m away
-    p[2, :, 0] = -2.0  # 2 m from vehicle 0 all the time
-    dist = plot.pairwise_distances(p)
-    e = plot.most_endangered(dist, t, danger=3.0)
-    assert e == 0  # vehicle 0 is 2 m from both others; it spends the longest time close to someone
+    p = np.zeros((5, t.size, 3))
+    p[0] = [0.0, 0.0, 0.0]  # 0 and 1: 2.5 m apart all the time, the most exposed vehicles,
+    p[1] = [2.5, 0.0, 0.0]  # but never the closest
+    p[2, :, 0], p[2, :, 1], p[2, :, 2] = 20.0, -10.0 + 2.0 * t, 1.0  # passes 1 m over vehicle 3 at t = 5 s
+    p[3] = [20.0, 0.0, 0.0]  # 3 and 4: 2.5 m apart all the time
+    p[4] = [22.5, 0.0, 0.0]
+    dist = pairwise_distances(p)
+    closest = dist.min(axis=(1, 2))
+    assert np.allclose(closest, [2.5, 2.5, 1.0, 1.0, 2.5])  # 2 and 3 are the closest pair: they tie
+    # the tie goes to 3, within 3 m of someone all the time; 2 is only near 3 for about 3 s
+    assert most_endangered(dist, t, danger=3.0) == 3
+    # without vehicle 4, 3 is as exposed as 2 and the lower index wins
+    assert most_endangered(pairwise_distances(p[:4]), t, danger=3.0) == 2
 
 
 def test_plot_plan_png_svg_html(plan, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    png = plot.plot_plan(plan, tmp_path / "p.png")
+    png = plot_plan(plan, tmp_path / "p.png")
     w, h = _png_size(png.read_bytes())
     assert (w, h) == (1500, 1700)
     assert png.stat().st_size > 100_000  # curves drawn, not an empty canvas
-    svg = plot.plot_plan(plan, tmp_path / "p.svg")
+    svg = plot_plan(plan, tmp_path / "p.svg")
     root = ET.parse(svg).getroot()
     assert root.tag.endswith("svg")
     assert svg.stat().st_size > 100_000
-    page = plot.plot_plan(plan, tmp_path / "p.html").read_text()
+    page = plot_plan(plan, tmp_path / "p.html").read_text()
     assert page.startswith("<!DOCTYPE html>")
     assert "plot-test" in page and "minimum separation" in page
     data = page.split("data:image/png;base64,", 1)[1].split('"', 1)[0]
     assert _png_size(base64.b64decode(data)) == (1500, 1700)
     assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page  # self-contained
     with pytest.raises(Exception, match="unsupported file type"):
-        plot.plot_plan(plan, tmp_path / "p.pdf")
+        plot_plan(plan, tmp_path / "p.pdf")
 
 
 def test_plot_command_on_a_plan_file(plan, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
@@ -129,7 +138,7 @@ def flight_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
-    data = plot.load_flight(flight_log)
+    data = load_flight(flight_log)
     assert data.clock_known
     assert set(data.tracks) == set(data.telemetry) == {"a", "b", "c"}
     tel = data.telemetry["a"]
@@ -137,12 +146,12 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
     # attitude samples cover the mission on the mission clock
     assert tel.t_att.min() < 0.0 < MISSION["arrival_time"] < tel.t_att.max()
     assert np.all(np.abs(tel.roll) < np.radians(45.0))
-    fig = plot.flight_figure(data)
+    fig = flight_figure(data)
     assert len(fig.axes) == 7  # 3D, top view, roll, pitch, thrust, tracking error, min separation
     assert len(fig.axes[0].get_lines()) >= 2 * 3  # planned and flown per vehicle
-    out = plot.plot_flight(flight_log, tmp_path / "flight.png")
+    out = plot_flight(flight_log, tmp_path / "flight.png")
     assert _png_size(out.read_bytes()) == (1500, 1400)
-    page = plot.plot_flight(flight_log, tmp_path / "flight.html").read_text()
+    page = plot_flight(flight_log, tmp_path / "flight.html").read_text()
     assert "flown minimum separation" in page and "VFR_HUD.throttle" in page
     assert cli.main(["plot", str(flight_log)]) == 0
     assert (flight_log / "flight.png").stat().st_size > 50_000
@@ -159,11 +168,11 @@ def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:
                                 [[0.6, 0.7, 0.8]] * 3)
     tb = Trajectory.from_points("tau-h", [b.start, b.via[0], b.goal], [0.0, 5.0, 10.0], [[0.6, 0.7, 0.8]] * 2)
     plan = Plan(mission, "tau-h", 3, True, "cr-iiw", {"a": ta, "b": tb})
-    fig, series = plot.plan_figure(plan)
+    fig, series = plan_figure(plan)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "inserted waypoint" in labels and "via point" in labels
     # a holds at its start until its delayed start
     before = series.t < 1.0
     assert np.allclose(series.p[0, before], a.start)
     assert "cr-iiw" in fig.get_suptitle()
-    assert plot.plot_plan(plan, tmp_path / "iiw.svg").stat().st_size > 50_000
+    assert plot_plan(plan, tmp_path / "iiw.svg").stat().st_size > 50_000

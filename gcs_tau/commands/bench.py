@@ -1,4 +1,9 @@
-"""``gcs-tau bench paper``: reproduce section 5 of the tau-H-PSO paper (Table 1, Figs. 10-12)."""
+"""``gcs-tau bench paper``: reproduce section 5 of the tau-H-PSO paper (Table 1, Figs. 10-12).
+
+The command line of the study only: the study itself is :mod:`gcs_tau.study` (scenario,
+job, campaign, records, report) and its figures :mod:`gcs_tau.plot.study`. (The scripts
+in ``benchmarks/`` are timing measurements of the code, not this study.)
+"""
 
 from __future__ import annotations
 
@@ -7,12 +12,14 @@ import json
 import shlex
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, TypeVar
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import STRATEGIES
-from gcs_tau.study import campaign as bench
-from gcs_tau.study import scenario as ps
+from gcs_tau.study import campaign, records, report, scenario
+from gcs_tau.study.job import EXPERIMENTS, Record
 
 NAME = "bench"
 HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"
@@ -35,7 +42,10 @@ def _uavs(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(out)))
 
 
-def _choices(allowed: tuple[str, ...], what: str):  # type: ignore[no-untyped-def]
+Number = TypeVar("Number", int, float)
+
+
+def _choices(allowed: tuple[str, ...], what: str) -> Callable[[str], tuple[str, ...]]:
     def parse(text: str) -> tuple[str, ...]:
         names = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
         bad = [n for n in names if n not in allowed]
@@ -47,8 +57,8 @@ def _choices(allowed: tuple[str, ...], what: str):  # type: ignore[no-untyped-de
     return parse
 
 
-def _positive(kind: type, low: float):  # type: ignore[no-untyped-def]
-    def parse(text: str):  # type: ignore[no-untyped-def]
+def _positive(kind: type[Number], low: float) -> Callable[[str], Number]:
+    def parse(text: str) -> Number:
         try:
             v = kind(text)
         except ValueError:
@@ -69,14 +79,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            "(vmax 5 m/s, amax 2 m/s^2, PAZ radius 1.5 m, safe distance 1 m, start -> slot near a "
                            "middle point -> goal, common arrival). Writes cases.csv, histories.csv, Table 1, "
                            "Figs. 10, 11, 12a-d and summary.md into DIR. Runs on every core by default."))
-    d = bench.CampaignConfig()
+    d = campaign.CampaignConfig()
     p.add_argument("--cases", type=_positive(int, 1), default=d.cases, metavar="N",
                    help=f"test cases per fleet size (paper: 100; default {d.cases})")
     p.add_argument("--uavs", type=_uavs, default=d.uavs, metavar="A-B",
                    help="fleet sizes, e.g. 2-10 or 2,5,10 (default 2-10)")
     p.add_argument("--strategies", type=_choices(STRATEGIES, "strategies"), default=d.strategies, metavar="S,S",
                    help=f"comma-separated strategies (default {','.join(d.strategies)})")
-    p.add_argument("--experiments", type=_choices(bench.EXPERIMENTS, "experiments"), default=d.experiments,
+    p.add_argument("--experiments", type=_choices(EXPERIMENTS, "experiments"), default=d.experiments,
                    metavar="E,E", help="convergence (Table 1, Figs. 10-11) and/or whole (Fig. 12); default both")
     p.add_argument("--iterations", type=_positive(int, 1), default=d.iterations, metavar="I",
                    help=f"IterMax of the whole method (paper: 150; default {d.iterations})")
@@ -98,7 +108,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="output folder (default ./bench-paper)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=_positive(int, 1), default=None, metavar="W",
-                   help=f"local worker processes (default: every core, here {bench.default_workers()})")
+                   help=f"local worker processes (default: every core, here {campaign.default_workers()})")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 "
                         "(needs the 'dask' extra); same results as the local pool for the same seed")
@@ -111,20 +121,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> records.Aggregate:
+    """Everything of a campaign folder but ``records.jsonl``: the raw CSVs, summary.md, campaign.json, the figures."""
+    from gcs_tau.plot.study import write_figures
+
+    agg = report.write_report(out, recs, cfg, run_info)
+    write_figures(out, agg)
+    return agg
+
+
 def _report_only(out: Path) -> int:
-    records = bench.read_records(out)
+    recs = records.read_records(out)
     try:
         meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
         cfg, run_info = dict(meta["config"]), dict(meta["run"])
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise InputError(f"{out}/campaign.json: missing or unreadable ({err})") from None
-    agg = bench.write_report(out, records, cfg, run_info)
-    print(f"rebuilt {out}/summary.md and the figures from {len(records)} records")
-    print(bench.table1_markdown(agg))
+    agg = write_outputs(out, recs, cfg, run_info)
+    print(f"rebuilt {out}/summary.md and the figures from {len(recs)} records")
+    print(report.table1_markdown(agg))
     return 0
 
 
-def command_line(cfg: bench.CampaignConfig, out: Path, scheduler: str | None) -> str:
+def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None) -> str:
     """The ``gcs-tau bench paper`` command that runs campaign ``cfg`` (every option explicit)."""
     uavs = cfg.uavs
     contiguous = list(uavs) == list(range(uavs[0], uavs[-1] + 1))
@@ -145,7 +164,7 @@ def command_line(cfg: bench.CampaignConfig, out: Path, scheduler: str | None) ->
 def run(args: argparse.Namespace) -> int:
     if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
         raise InputError(f"unknown suite {args.suite!r}")
-    cfg = bench.CampaignConfig(
+    cfg = campaign.CampaignConfig(
         cases=args.cases, uavs=args.uavs, strategies=args.strategies, iterations=args.iterations,
         convergence_iterations=args.convergence_iterations, particles=args.particles, seed=args.seed,
         experiments=args.experiments, spacing=args.spacing, time_slack=args.time_slack,
@@ -158,15 +177,15 @@ def run(args: argparse.Namespace) -> int:
         return _report_only(out)
     # every case must be constructible before any work is sent out
     try:
-        ps.make_case(max(cfg.uavs), 0, cfg.seed, cfg.scenario)
+        scenario.make_case(max(cfg.uavs), 0, cfg.seed, cfg.scenario)
     except (RuntimeError, ValueError) as err:
         raise InputError(f"--spacing/--uavs: cannot make a case: {err}") from None
-    jobs = bench.make_jobs(cfg)
+    jobs = campaign.make_jobs(cfg)
     out.mkdir(parents=True, exist_ok=True)
     rec_path = out / "records.jsonl"
-    kept = bench.load_partial(rec_path, jobs) if args.resume else {}
+    kept = campaign.load_partial(rec_path, jobs) if args.resume else {}
     todo = [j for j in jobs if j.id not in kept]
-    workers = None if args.scheduler else (args.workers or bench.default_workers())
+    workers = None if args.scheduler else (args.workers or campaign.default_workers())
     where = f"Dask cluster {args.scheduler}" if args.scheduler else f"{workers} local worker process(es)"
     print(f"gcs-tau bench paper: {len(jobs)} plannings ({cfg.cases} cases x {len(cfg.uavs)} fleet sizes x "
           f"{len(cfg.strategies)} strategies x {len(cfg.experiments)} experiments) on {where}"
@@ -180,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
     # every finished planning is appended at once: an interrupted campaign can be resumed
     with open(rec_path, "a" if args.resume else "w", encoding="utf-8") as log:
 
-        def on_done(rec: dict) -> None:
+        def on_done(rec: Record) -> None:
             nonlocal failed
             failed += bool(rec.get("error"))
             log.write(json.dumps(rec) + "\n")
@@ -190,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
 
         try:
-            records = list(kept.values()) + bench.run_jobs(todo, workers=workers, scheduler=args.scheduler,
+            recs = list(kept.values()) + campaign.run_jobs(todo, workers=workers, scheduler=args.scheduler,
                                                            on_done=on_done)
         finally:
             bar.close()
@@ -208,10 +227,10 @@ def run(args: argparse.Namespace) -> int:
         "failed_jobs": failed,
         "gcs_tau_version": __import__("gcs_tau").__version__,
     }
-    agg = bench.write_report(out, records, bench.config_dict(cfg), run_info)
+    agg = write_outputs(out, recs, campaign.config_dict(cfg), run_info)
     print(f"wrote {out}/summary.md, cases.csv, histories.csv and the figures "
           f"({wall:.1f} s, {plannings_per_min:.1f} plannings/min)", file=sys.stdout)
     if agg.table1 and any(agg.table1.values()):
         print("Table 1 (global PSO iterations until the mean normalised cost dropped by 90 %):")
-        print(bench.table1_markdown(agg))
+        print(report.table1_markdown(agg))
     return 1 if failed else 0

@@ -25,18 +25,20 @@ def default_output(source: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau.plot import figures as plot
+    from gcs_tau.plot.flight import plot_flight
+    from gcs_tau.plot.plan import plot_plan
+    from gcs_tau.plot.render import output_format
 
     source: Path = args.source
     if not source.exists():
         raise InputError(f"{source}: no such plan file or flight log folder")
     out = args.output or default_output(source)
-    plot.output_format(out)
+    output_format(out)
     if source.is_dir():
-        path = plot.plot_flight(source, out)
+        path = plot_flight(source, out)
     else:
         from gcs_tau.planning.planfile import load_plan
 
-        path = plot.plot_plan(load_plan(source), out)
+        path = plot_plan(load_plan(source), out)
     print(f"wrote {path}")
     return 0

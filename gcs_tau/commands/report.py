@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(s, indent=2) if args.json else format_summary(s))
     if args.plot is not None:
         out = Path(args.plot) if args.plot else logdir / "flight.png"
-        from gcs_tau.plot.figures import plot_flight
+        from gcs_tau.plot.flight import plot_flight
 
         path = plot_flight(logdir, out)
         print(f"plot: {path}")

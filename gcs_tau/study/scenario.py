@@ -42,11 +42,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.core.mission import Mission, mission_from_dict
+
+if TYPE_CHECKING:
+    from gcs_tau.planning.cost import PeakTable
 
 Array = NDArray[np.float64]
 
@@ -139,7 +143,7 @@ def slot_offsets(n: int, spacing: float, rng: np.random.Generator) -> Array:
 
 
 @lru_cache(maxsize=8)
-def _k_grid_table(law: str):  # -> gcs_tau.planning.cost.PeakTable
+def _k_grid_table(law: str) -> PeakTable:
     from gcs_tau.core import tau
     from gcs_tau.planning.cost import PeakTable
 
@@ -214,7 +218,7 @@ def make_case(n_uav: int, index: int, seed: int, sc: PaperScenario = SCENARIO) -
     routes = np.stack([S, via, G], axis=1)
     T = arrival_time(routes, sc)
     name = f"paper-n{n_uav:02d}-c{index:03d}"
-    r3 = lambda p: [round(float(x), 6) for x in p]  # noqa: E731 - readable missions, exact same input everywhere
+    r3 = lambda p: [round(float(x), 6) for x in p]  # readable missions, exact same input everywhere
     data = {
         "name": name,
         "frame": "enu",
@@ -229,7 +233,8 @@ def make_case(n_uav: int, index: int, seed: int, sc: PaperScenario = SCENARIO) -
         ],
     }
     mission = mission_from_dict(data, f"<{name}>")
-    return Case(name, n_uav, index, int(seed), mission, tuple(float(x) for x in np.round(middle, 6)))
+    mx, my, mz = (float(x) for x in np.round(middle, 6))
+    return Case(name, n_uav, index, int(seed), mission, (mx, my, mz))
 
 
 # --------------------------------------------------------------------------- statistics

@@ -1,0 +1,196 @@
+"""A campaign's records: the raw files (``cases.csv``, ``histories.csv``) and what they add up to.
+
+Records are flat dicts (:data:`gcs_tau.study.job.Record`). The raw files hold everything
+the report is made of: :func:`read_records` gives back the records :func:`cases_csv` and
+:func:`histories_csv` wrote, and :func:`aggregate` turns records into the numbers of
+Table 1 and Figs. 10-12 (pure), so a report can be rebuilt from the raw files alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.core.errors import InputError
+from gcs_tau.study import scenario
+from gcs_tau.study.job import EXPERIMENTS, Record
+
+CASE_COLUMNS: tuple[str, ...] = (
+    "experiment", "strategy", "n_uav", "case", "name", "campaign_seed", "planner_seed", "arrival_time",
+    "particles", "iter_max", "job", "error",
+    # convergence
+    "global_iterations", "final_cost", "conflicts_at_end", "first_collision_free", "global_time_s",
+    # whole
+    "solved", "stage", "last_stage", "iter_global", "iter_cr_dst", "iter_cr_iiw", "conflicts_left",
+    "min_separation", "min_separation_t", "min_separation_pair", "total_length", "max_delay",
+    "time_global_s", "time_cr_dst_s", "time_cr_iiw_s", "time_verify_s", "time_total_s",
+)  # fmt: skip
+"""Columns of ``cases.csv`` (one row per job; empty where a field does not apply)."""
+
+HISTORY_KEY = ("experiment", "strategy", "n_uav", "case")
+"""The columns that name a job in ``histories.csv`` (its cost columns follow: c0, c1, ...)."""
+
+
+def sort_records(records: Iterable[Record]) -> list[Record]:
+    """Records in report order: experiment, strategy, fleet size, case."""
+    order = {e: i for i, e in enumerate(EXPERIMENTS)}
+    return sorted(records, key=lambda r: (order.get(r["experiment"], 99), r["strategy"], r["n_uav"], r["case"]))
+
+
+def deterministic(rec: Record) -> Record:
+    """A record without its wall-clock fields (``*_s``): equal for equal campaigns."""
+    return {k: v for k, v in rec.items() if not k.endswith("_s")}
+
+
+# --------------------------------------------------------------------------- raw files
+
+
+def _cell(v: Any) -> str:
+    if v is None or v == "":
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def cases_csv(records: Sequence[Record]) -> str:
+    """``cases.csv``: one row per job, :data:`CASE_COLUMNS`."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CASE_COLUMNS)
+    for r in records:
+        w.writerow([_cell(r.get(c, "")) for c in CASE_COLUMNS])
+    return buf.getvalue()
+
+
+def histories_csv(records: Sequence[Record]) -> str:
+    """``histories.csv``: per job, the global PSO's best cost after iteration 0, 1, ... (wide)."""
+    width = max([len(r.get("history", [])) for r in records] + [0])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(HISTORY_KEY) + [f"c{i}" for i in range(width)])
+    for r in records:
+        h = r.get("history", [])
+        w.writerow([r[k] for k in HISTORY_KEY] + [repr(float(x)) for x in h] + [""] * (width - len(h)))
+    return buf.getvalue()
+
+
+def _parse(v: str) -> Any:
+    if v == "":
+        return ""
+    if v in ("true", "false"):
+        return v == "true"
+    try:
+        return int(v)
+    except ValueError:
+        pass
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def read_records(folder: str | Path) -> list[Record]:
+    """Records back from ``cases.csv`` and ``histories.csv`` of a campaign folder."""
+    root = Path(folder)
+    try:
+        with open(root / "cases.csv", encoding="utf-8", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        with open(root / "histories.csv", encoding="utf-8", newline="") as fh:
+            hrows = list(csv.reader(fh))
+    except FileNotFoundError as err:
+        raise InputError(f"{folder}: not a campaign folder ({err.filename} missing)") from None
+    hist = {}
+    for hrow in hrows[1:]:
+        key = (hrow[0], hrow[1], int(hrow[2]), int(hrow[3]))
+        hist[key] = [float(x) for x in hrow[4:] if x != ""]
+    out = []
+    for row in rows:
+        rec = {k: _parse(v) for k, v in row.items()}
+        for k in CASE_COLUMNS:  # files from an older gcs-tau may lack newer columns
+            rec.setdefault(k, "")
+        for k in ("name", "strategy", "experiment", "stage", "last_stage", "min_separation_pair", "error", "job"):
+            rec[k] = row.get(k, "")
+        rec["history"] = hist.get((rec["experiment"], rec["strategy"], rec["n_uav"], rec["case"]), [])
+        out.append(rec)
+    return sort_records(out)
+
+
+# --------------------------------------------------------------------------- aggregation (pure)
+
+
+@dataclass
+class Aggregate:
+    """Per strategy and fleet size: everything the tables and figures show.
+
+    ``mean_curve[s][n]`` (iterations+1,) mean normalised cost; ``table1[s][n]`` first
+    iteration with mean normalised cost <= 0.1; ``time100[s][n]`` mean seconds of the
+    convergence run's global iterations (normalised to 100 iterations); ``shares[s][n]``
+    % solved per stage; ``iters[s][n]`` mean global iterations of the whole method.
+    """
+
+    uavs: list[int]
+    strategies: list[str]
+    mean_curve: dict[str, dict[int, NDArray[np.float64]]] = field(default_factory=dict)
+    table1: dict[str, dict[int, int | None]] = field(default_factory=dict)
+    time100: dict[str, dict[int, float]] = field(default_factory=dict)
+    shares: dict[str, dict[int, dict[str, float]]] = field(default_factory=dict)
+    iters: dict[str, dict[int, float]] = field(default_factory=dict)
+    counts: dict[str, dict[str, dict[int, int]]] = field(default_factory=dict)
+    errors: list[str] = field(default_factory=list)
+    min_sep: dict[str, dict[int, float]] = field(default_factory=dict)
+    first_free: dict[str, dict[int, float]] = field(default_factory=dict)
+    """Mean first global iteration whose best solution is collision-free (convergence runs that found one)."""
+    free_share: dict[str, dict[int, float]] = field(default_factory=dict)
+    """% of convergence runs collision-free after their iterations."""
+
+
+def strategy_order(names: Iterable[str]) -> list[str]:
+    """Strategies in the order of the paper's figures (OAAT, tau-G, tau-J, tau-H, then others by name)."""
+    pref = ["oaat", "tau-g", "tau-j", "tau-h"]
+    return sorted(names, key=lambda s: (pref.index(s) if s in pref else 99, s))
+
+
+def aggregate(records: Sequence[Record]) -> Aggregate:
+    """Table 1, Figs. 10-12 figures from the records (errors are listed and left out)."""
+    good = [r for r in records if not r.get("error")]
+    agg = Aggregate(sorted({int(r["n_uav"]) for r in records}), strategy_order({r["strategy"] for r in records}))
+    agg.errors = [f"{r['experiment']} {r['strategy']} n={r['n_uav']} case {r['case']}: {r['error']}"
+                  for r in records if r.get("error")]
+    for s in agg.strategies:
+        for name in ("mean_curve", "table1", "time100", "shares", "iters", "min_sep", "first_free", "free_share"):
+            getattr(agg, name)[s] = {}
+        agg.counts[s] = {"convergence": {}, "whole": {}}
+        for n in agg.uavs:
+            conv = [r for r in good if r["experiment"] == "convergence" and r["strategy"] == s and r["n_uav"] == n]
+            whole = [r for r in good if r["experiment"] == "whole" and r["strategy"] == s and r["n_uav"] == n]
+            agg.counts[s]["convergence"][n] = len(conv)
+            agg.counts[s]["whole"][n] = len(whole)
+            if conv:
+                length = max(len(r["history"]) for r in conv)
+                curve = scenario.normalised_costs([r["history"] for r in conv], length).mean(axis=0)
+                agg.mean_curve[s][n] = curve
+                agg.table1[s][n] = scenario.iterations_to_drop(curve)
+                times = [float(r["global_time_s"]) * 100.0 / max(int(r["global_iterations"]), 1)
+                         for r in conv if r.get("global_time_s") not in ("", None)]
+                times = [t for t in times if math.isfinite(t)]
+                agg.time100[s][n] = float(np.mean(times)) if times else math.nan
+                ff = [float(r["first_collision_free"]) for r in conv if r.get("first_collision_free") != ""]
+                agg.first_free[s][n] = float(np.mean(ff)) if ff else math.nan
+                agg.free_share[s][n] = 100.0 * len(ff) / len(conv)
+            if whole:
+                agg.shares[s][n] = scenario.stage_shares([r["stage"] for r in whole])
+                agg.iters[s][n] = float(np.mean([float(r["iter_global"]) for r in whole]))
+                seps = [float(r["min_separation"]) for r in whole if r.get("solved") and r["min_separation"] != ""]
+                agg.min_sep[s][n] = float(np.mean(seps)) if seps else math.nan
+    return agg

@@ -1,0 +1,186 @@
+"""The report of a campaign: Table 1 beside the paper's, the tables behind Figs. 10-12,
+statements computed from the numbers, and what differs from the paper (``summary.md``).
+
+Everything here is computed from an :class:`~gcs_tau.study.records.Aggregate`; the
+figures themselves are drawn by :mod:`gcs_tau.plot.study`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.study.job import Record
+from gcs_tau.study.records import Aggregate, aggregate, cases_csv, histories_csv, sort_records
+from gcs_tau.study.scenario import PAPER_TABLE1, STRATEGY_LABELS, UAV_COUNTS
+
+FIGURES: dict[str, str] = {"fig10": "fig10_convergence.png", "fig11": "fig11_time.png", "fig12": "fig12_whole.png"}
+"""File names of the study figures in a campaign folder (linked from ``summary.md``)."""
+
+DIFFERENCES: tuple[str, ...] = (
+    "Cases: the paper does not publish its cases or how it made them; ours come from "
+    "`gcs_tau.study.scenario.make_case` (seeded; documented in docs/benchmarks.md): slots around M instead of one "
+    "common middle point, all starts/goals/slots at least the spacing apart, arrival time = slack x the "
+    "fastest straight-leg flight. Absolute numbers therefore cannot match; the comparison is between methods.",
+    "Normalised cost: per case (f(m) - f(IterMax)) / (f(0) - f(IterMax)), averaged over cases; Table 1 is the "
+    "first iteration where that mean is <= 0.1. The paper cites [24] for its normalisation without restating it.",
+    "PSO: swarm size, inertia schedule (0.9 -> 0.4), phi1 = phi2 = 2, velocity clamp and cost weights are the "
+    "planner's documented defaults (gcs_tau.planning.planner.Tuning); the paper does not give its values.",
+    "OAAT-PSO: straight segments with the tau-H time law, delays optimised in its global stage (the paper's "
+    "'global OAAT-PSO is a combination of the global optimisation and CR-DST'), so it has no CR-DST share.",
+    "Timing: Python/numpy on this machine's cores (the campaign's worker processes share the CPU with each "
+    "other), not MATLAB R2013a on a 2.6 GHz Core i5-3230M; Fig. 11 compares methods, not machines.",
+    "Feasibility is decided on the planner's conservative grid and confirmed by the continuous-time "
+    "verifier; a case counts as solved only when the verifier accepts the plan.",
+)
+"""What differs from the paper's study, listed in every ``summary.md``."""
+
+
+def _fmt_int(v: int | None) -> str:
+    return "-" if v is None else str(v)
+
+
+def _fmt_f(v: float | None, nd: int = 2) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{nd}f}"
+
+
+def _label(strategy: str) -> str:
+    return STRATEGY_LABELS.get(strategy, strategy)
+
+
+def table1_markdown(agg: Aggregate) -> str:
+    """Table 1, ours beside the paper's, as a Markdown table."""
+    head = "| method | source | " + " | ".join(str(u) for u in agg.uavs) + " |"
+    sep = "|---|---|" + "---|" * len(agg.uavs)
+    rows = [head, sep]
+    for s in agg.strategies:
+        label = _label(s)
+        rows.append(f"| {label} | gcs-tau | " + " | ".join(_fmt_int(agg.table1.get(s, {}).get(u)) for u in agg.uavs) + " |")
+        if s in PAPER_TABLE1:
+            paper = dict(zip(UAV_COUNTS, PAPER_TABLE1[s], strict=True))
+            rows.append(f"| {label} | paper | " + " | ".join(_fmt_int(paper.get(u)) for u in agg.uavs) + " |")
+    return "\n".join(rows)
+
+
+def _table(agg: Aggregate, title: str, value: Callable[[str, int], str]) -> str:
+    rows = [f"| {title} | " + " | ".join(str(u) for u in agg.uavs) + " |", "|---|" + "---|" * len(agg.uavs)]
+    for s in agg.strategies:
+        rows.append(f"| {_label(s)} | " + " | ".join(value(s, u) for u in agg.uavs) + " |")
+    return "\n".join(rows)
+
+
+def _share_table(agg: Aggregate, stage: str) -> str:
+    return _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.shares.get(s, {}).get(u, {}).get(stage), 0))
+
+
+def _reached_by_both(agg: Aggregate, a: str, b: str) -> dict[int, tuple[int, int]]:
+    """Fleet size -> (Table 1 value of ``a``, of ``b``) for the sizes where both reached the 90 % drop."""
+    out = {}
+    for u in agg.uavs:
+        va, vb = agg.table1[a].get(u), agg.table1[b].get(u)
+        if va is not None and vb is not None:
+            out[u] = (va, vb)
+    return out
+
+
+def comparison_notes(agg: Aggregate) -> list[str]:
+    """Statements computed from the numbers (no hand-written verdicts)."""
+    notes = []
+    t1 = agg.table1
+    if "tau-h" in t1 and "tau-g" in t1:
+        both = _reached_by_both(agg, "tau-h", "tau-g")
+        fewer = [u for u, (h, g) in both.items() if h < g]
+        paper = [u for u in both if u in UAV_COUNTS and PAPER_TABLE1["tau-h"][u - 2] < PAPER_TABLE1["tau-g"][u - 2]]
+        notes.append(f"Table 1: tau-H-PSO reached the 90 % cost reduction in fewer global iterations than tau-G-PSO "
+                     f"for {len(fewer)} of {len(both)} fleet sizes (N_UAV = {', '.join(map(str, fewer)) or 'none'}); "
+                     f"in the paper for {len(paper)} of {len(both)}.")
+    if "tau-h" in t1 and "oaat" in t1:
+        both = _reached_by_both(agg, "tau-h", "oaat")
+        fewer = [u for u, (h, o) in both.items() if h < o]
+        notes.append(f"Table 1: tau-H-PSO needed fewer iterations than OAAT-PSO for {len(fewer)} of {len(both)} "
+                     f"fleet sizes (paper: tau-H-PSO fewer or equal for every size).")
+    for s in agg.strategies:
+        curve = agg.table1.get(s, {})
+        vals = [curve[u] for u in agg.uavs if curve.get(u) is not None]
+        if len(vals) >= 2:
+            notes.append(f"Table 1: {_label(s)} needs {vals[0]} iterations at N_UAV = {agg.uavs[0]} "
+                         f"and {vals[-1]} at N_UAV = {agg.uavs[-1]} (paper: iterations grow with N_UAV, then level off).")
+    if agg.time100:
+        for s in agg.strategies:
+            t = agg.time100.get(s, {})
+            if t:
+                notes.append(f"Fig. 11: {_label(s)}: 100 global iterations take "
+                             f"{_fmt_f(t.get(agg.uavs[0]))} s at N_UAV = {agg.uavs[0]} and "
+                             f"{_fmt_f(t.get(agg.uavs[-1]))} s at N_UAV = {agg.uavs[-1]} (mean per case).")
+    for s in agg.strategies:
+        sh = agg.shares.get(s, {})
+        if sh:
+            g = [sh[u]["global"] for u in agg.uavs if u in sh]
+            uns = sum(sh[u]["unsolved"] for u in agg.uavs if u in sh)
+            notes.append(f"Fig. 12: {_label(s)} solved {min(g):.0f}-{max(g):.0f} % of the cases in "
+                         f"the global PSO across fleet sizes; unsolved after every stage: "
+                         f"{'none' if uns == 0 else 'some (see the table)'}.")
+    return notes
+
+
+def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -> str:
+    """``summary.md``: configuration, Table 1 beside the paper, figure links, Fig. 11/12 tables, notes."""
+    L = ["# gcs-tau bench paper: reproduction of section 5 of the tau-H-PSO paper", ""]
+    L += [f"Command: `{run.get('command', '')}`", ""]
+    L += ["| setting | value |", "|---|---|"]
+    for k, v in cfg.items():
+        L.append(f"| {k} | {v} |")
+    for k, v in run.items():
+        if k != "command":
+            L.append(f"| {k} | {v} |")
+    L += ["", "## Table 1: global PSO iterations until the mean normalised cost has dropped by 90 %", "",
+          "Convergence experiment: the global PSO alone, exactly "
+          f"{cfg.get('convergence_iterations')} iterations per case; '-' = never reached.", "",
+          table1_markdown(agg), "",
+          "Penalty-free view of the same runs: the mean first iteration whose best solution is "
+          "collision-free (over the runs that found one)", "",
+          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.first_free.get(s, {}).get(u), 1)), "",
+          "and the % of runs whose best solution was collision-free at the end", "",
+          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.free_share.get(s, {}).get(u), 0)), "",
+          f"![Fig. 10]({FIGURES['fig10']})", "",
+          "## Fig. 11: mean time of 100 global iterations (s)", "",
+          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.time100.get(s, {}).get(u), 3)), "",
+          f"![Fig. 11]({FIGURES['fig11']})", "",
+          "## Fig. 12: the whole method (IterMax "
+          f"{cfg.get('iterations')}, stop 5 iterations after a collision-free solution stops improving)", ""]
+    for stage, title in (("global", "(a) % solved in the global PSO"), ("cr-dst", "(c) % solved by CR-DST"),
+                         ("cr-iiw", "(d) % solved by CR-IIW"), ("unsolved", "% not solved by any stage")):
+        L += [f"{title}", "", _share_table(agg, stage), ""]
+    L += ["(b) mean global PSO iterations per case", "",
+          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.iters.get(s, {}).get(u), 1)), "",
+          "Mean verified minimum separation of the solved plans (m)", "",
+          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.min_sep.get(s, {}).get(u), 2)), "",
+          f"![Fig. 12]({FIGURES['fig12']})", "", "## Comparison with the paper (computed from the numbers above)", ""]
+    L += [f"- {n}" for n in comparison_notes(agg)]
+    init = ("every swarm starts with gcs-tau's straight-line particle (--seed-particle), so a case whose "
+            "straight legs are already collision-free converges at once" if cfg.get("seed_particle") else
+            "every particle starts at random, as the paper's Algorithm 1 (gcs-tau's planner by default also "
+            "seeds one straight-line particle; --seed-particle turns that on)")
+    L += ["", "## What differs from the paper", ""] + [f"- {d}" for d in DIFFERENCES] + [f"- Initialisation: {init}."]
+    if agg.errors:
+        L += ["", f"## Failed jobs ({len(agg.errors)})", ""] + [f"- {e}" for e in agg.errors[:50]]
+    L.append("")
+    return "\n".join(L)
+
+
+def write_report(folder: str | Path, records: Sequence[Record], cfg: dict[str, Any], run: dict[str, Any]) -> Aggregate:
+    """Write ``cases.csv``, ``histories.csv``, ``summary.md`` and ``campaign.json`` into ``folder``
+    (each atomically); returns the aggregate the figures are drawn from (:func:`gcs_tau.plot.study.write_figures`)."""
+    root = Path(folder)
+    root.mkdir(parents=True, exist_ok=True)
+    records = sort_records(records)
+    atomic_write_text(root / "cases.csv", cases_csv(records))
+    atomic_write_text(root / "histories.csv", histories_csv(records))
+    agg = aggregate(records)
+    atomic_write_text(root / "summary.md", summary_markdown(agg, cfg, run))
+    atomic_write_text(root / "campaign.json", json.dumps({"config": cfg, "run": run}, indent=2) + "\n")
+    return agg

@@ -15,7 +15,7 @@ import pytest
 from gcs_tau import cli
 from gcs_tau.core.mission import mission_from_dict
 from gcs_tau.flight.log import load_flight
-from gcs_tau.planning.planfile import save_plan
+from gcs_tau.planning.planfile import Plan, save_plan
 from gcs_tau.planning.planner import plan_mission
 from gcs_tau.plot.flight import flight_figure, plot_flight
 from gcs_tau.plot.plan import plan_figure, plot_plan
@@ -38,7 +38,7 @@ MISSION = {
 
 
 @pytest.fixture(scope="module")
-def plan():  # type: ignore[no-untyped-def]
+def plan() -> Plan:
     return plan_mission(mission_from_dict(MISSION, "<test>"))
 
 
@@ -47,7 +47,7 @@ def _png_size(data: bytes) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
-def test_plan_figure_has_every_panel(plan) -> None:  # type: ignore[no-untyped-def]
+def test_plan_figure_has_every_panel(plan: Plan) -> None:
     fig, series = plan_figure(plan)
     assert len(fig.axes) == 10  # 3D, top view, endangered distances, min separation, 3 velocity, 3 acceleration
     ax3 = fig.axes[0]
@@ -86,7 +86,7 @@ def test_most_endangered_is_in_the_closest_pair_and_most_exposed() -> None:
     assert most_endangered(pairwise_distances(p[:4]), t, danger=3.0) == 2
 
 
-def test_plot_plan_png_svg_html(plan, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_plot_plan_png_svg_html(plan: Plan, tmp_path: Path) -> None:
     png = plot_plan(plan, tmp_path / "p.png")
     w, h = _png_size(png.read_bytes())
     assert (w, h) == (1500, 1700)
@@ -105,7 +105,7 @@ def test_plot_plan_png_svg_html(plan, tmp_path: Path) -> None:  # type: ignore[n
         plot_plan(plan, tmp_path / "p.pdf")
 
 
-def test_plot_command_on_a_plan_file(plan, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+def test_plot_command_on_a_plan_file(plan: Plan, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "plan.json"
     save_plan(plan, path)
     assert cli.main(["plot", str(path)]) == 0
@@ -159,7 +159,6 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
 
 def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:
     from gcs_tau.core.trajectory import Trajectory
-    from gcs_tau.planning.planfile import Plan
 
     mission = mission_from_dict({**MISSION, "vehicles": MISSION["vehicles"][:2]}, "<test>")
     a, b = mission.vehicles

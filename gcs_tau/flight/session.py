@@ -12,7 +12,7 @@ from gcs_tau.flight.console import Console
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.stream import StreamTarget, send_setpoints
-from gcs_tau.flight.telemetry import Telemetry
+from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
@@ -39,7 +39,7 @@ class Session:
         self.grid = TickGrid(opts.rate)
         self.hub = LinkHub([])
         self.links: dict[str, VehicleLink] = {}
-        self.telemetry = {v: Telemetry(mission, self.clock) for v in vehicle_ids}
+        self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
         self.streams: dict[str, StreamTarget] = {}
         self.phase = "init"
         self._boot = time.monotonic()

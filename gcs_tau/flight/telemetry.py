@@ -1,4 +1,5 @@
-"""What the GCS hears from one vehicle during a flight, in the mission frame and on the mission clock."""
+"""What the GCS hears from one vehicle during a flight (live), in the mission frame and on the mission clock
+(the attitude and thrust read back from a flight's tlogs are :class:`gcs_tau.flight.log.Telemetry`)."""
 
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ class TrackRow(NamedTuple):
     armed: int
 
 
-class Telemetry:
+class LiveTelemetry:
     """One vehicle's telemetry: its clock map, its latest :class:`Sample` (for the monitor)
     and every position report as a :class:`TrackRow`, kept until the log takes it.
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from gcs_tau.flight.log import FlightData, interp_positions, load_flight
+from gcs_tau.flight.log import FlightData, load_flight
+from gcs_tau.flight.summary import interp_positions
 from gcs_tau.plot.render import DPI, output_format, save_figure
 from gcs_tau.plot.series import MAX_SAMPLES, pairwise_distances, time_grid
 from gcs_tau.plot.style import no_data, paz_lines, top_view, vehicle_colors, view_3d, xy, xyz

@@ -64,13 +64,13 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
     hub = LinkHub(links)
     try:
         if fleet is not None:
-            hub.wait_until(lambda: all(l.state.heartbeats for l in links), 10.0)
-            cmds = [l.request_message_interval(message_id(m), hz) for l in links for m, hz in STREAM_RATES_HZ.items()]
+            hub.wait_until(lambda: all(link.state.heartbeats for link in links), 10.0)
+            cmds = [link.request_message_interval(message_id(m), hz) for link in links for m, hz in STREAM_RATES_HZ.items()]
             hub.wait_commands(cmds, 20.0)
         grid = TickGrid(rate)
         table = hold_table(grid, 10.0)
         mask = type_mask("ardupilot", "local")
-        targets = [StreamTarget(l, table, mask, streaming=True) for l in links]
+        targets = [StreamTarget(link, table, mask, streaming=True) for link in links]
         clock = MissionClock(1.0)
         sched = TickScheduler(clock, grid)
         gc.collect()
@@ -92,7 +92,7 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
             "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": sched.skipped,
             "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),
             "late_p50": allst["late_p50_ms"], "late_p99": allst["late_p99_ms"], "late_max": allst["late_max_ms"], "cpu": cpu,
-            "rx": sum(l.state.heartbeats for l in links),
+            "rx": sum(link.state.heartbeats for link in links),
         }
     finally:
         hub.close()

@@ -12,6 +12,7 @@ law and lives in :func:`gcs_tau.planning.timing.precheck_timing`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -34,6 +35,14 @@ def law_of(strategy: str) -> str:
 
 DEFAULT_PARTICLES = 40
 DEFAULT_ITERATIONS = 150
+
+VIA_MODES: tuple[str, ...] = ("stop", "pass")
+"""How a vehicle goes through its via points: ``stop`` (at rest at each, the paper's Eq. 11
+chain) or ``pass`` (through each within ``via_tolerance``, without stopping)."""
+DEFAULT_VIA_TOLERANCE = 1.0
+"""m: how close a ``pass`` vehicle must come to each of its via points, by default."""
+DEFAULT_ARRIVAL_SLACK = 1.1
+"""``arrival_time: auto`` flies at this factor times the shortest verified arrival time, by default."""
 
 
 # --------------------------------------------------------------------------- dataclasses
@@ -89,12 +98,16 @@ class PlannerSettings:
 
 @dataclass(frozen=True)
 class VehicleSpec:
-    """One vehicle's route: ``start``, optional ``via`` points (in order), ``goal`` (m)."""
+    """One vehicle's route: ``start``, optional ``via`` points (in order), ``goal`` (m).
+
+    ``via_mode``: ``stop`` or ``pass`` (:data:`VIA_MODES`), the mission's unless overridden.
+    """
 
     id: str
     start: Vec3
     via: tuple[Vec3, ...]
     goal: Vec3
+    via_mode: str = "stop"
 
     @property
     def route(self) -> np.ndarray:
@@ -104,7 +117,13 @@ class VehicleSpec:
 
 @dataclass(frozen=True)
 class Mission:
-    """A validated mission (see ``docs/mission-format.md``)."""
+    """A validated mission (see ``docs/mission-format.md``).
+
+    ``arrival_time`` (s) is ``math.inf`` while ``arrival_slack`` is set: the file said
+    ``arrival_time: auto`` and the planner chooses the time (the plan's mission holds the
+    chosen one). ``via_mode`` is the vehicles' default (each :class:`VehicleSpec` holds its
+    own, resolved); ``via_tolerance`` (m) applies to the ``pass`` vehicles.
+    """
 
     name: str
     frame: str
@@ -116,11 +135,33 @@ class Mission:
     geofence: Geofence | None
     planner: PlannerSettings
     vehicles: tuple[VehicleSpec, ...]
+    via_mode: str = "stop"
+    via_tolerance: float = DEFAULT_VIA_TOLERANCE
+    arrival_slack: float | None = None
 
     @property
     def ids(self) -> tuple[str, ...]:
         """Vehicle ids in mission order."""
         return tuple(v.id for v in self.vehicles)
+
+    @property
+    def auto_arrival(self) -> bool:
+        """``arrival_time: auto``: the planner chooses the arrival time."""
+        return self.arrival_slack is not None
+
+
+def with_arrival_time(m: Mission, arrival_time: float) -> Mission:
+    """A copy of ``m`` with a fixed ``arrival_time`` (s) in place of ``auto``."""
+    if not (arrival_time > 0.0 and math.isfinite(arrival_time)):
+        raise ValueError(f"arrival_time must be a finite time > 0 s, got {arrival_time!r}")
+    return replace(m, arrival_time=float(arrival_time), arrival_slack=None)
+
+
+def with_via_mode(m: Mission, via_mode: str) -> Mission:
+    """A copy of ``m`` whose vehicles all fly ``via_mode`` (``stop`` or ``pass``)."""
+    if via_mode not in VIA_MODES:
+        raise ValueError(f"via_mode must be one of {', '.join(VIA_MODES)}, got {via_mode!r}")
+    return replace(m, via_mode=via_mode, vehicles=tuple(replace(v, via_mode=via_mode) for v in m.vehicles))
 
 
 def with_planner(m: Mission, **overrides: Any) -> Mission:

@@ -11,19 +11,22 @@ was expected; errors raise :class:`gcs_tau.core.errors.InputError`.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PlainValidator, ValidationError, model_validator
 from pydantic_core import ErrorDetails
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import (
+    DEFAULT_ARRIVAL_SLACK,
     DEFAULT_ITERATIONS,
     DEFAULT_PARTICLES,
+    DEFAULT_VIA_TOLERANCE,
     Geofence,
     Limits,
     Mission,
@@ -41,6 +44,18 @@ from gcs_tau.core.yamlfile import field_path, node_line, parse_yaml
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 Point = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+ViaMode = Literal["stop", "pass"]
+
+
+def _arrival_time(value: Any) -> float | str:
+    if isinstance(value, str) and value == "auto":
+        return value
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0:
+        return float(value)
+    raise ValueError("expected a time in s > 0, or auto (the planner chooses the shortest verified time)")
+
+
+ArrivalTime = Annotated[float | str, PlainValidator(_arrival_time)]
 
 
 class _Model(BaseModel):
@@ -87,13 +102,17 @@ class _Vehicle(_Model):
     start: Point
     via: list[Point] = Field(default_factory=list)
     goal: Point
+    via_mode: ViaMode | None = None
 
 
 class _Mission(_Model):
     name: Annotated[str, Field(min_length=1, max_length=200)]
     frame: Literal["enu", "ned"] = "enu"
     origin: _Origin | None = None
-    arrival_time: Positive
+    arrival_time: ArrivalTime
+    arrival_slack: Annotated[float, Field(ge=1.0, le=10.0, allow_inf_nan=False)] | None = None
+    via_mode: ViaMode = "stop"
+    via_tolerance: Positive = DEFAULT_VIA_TOLERANCE
     limits: _Limits
     paz: _Paz
     safe_distance: Positive
@@ -163,29 +182,59 @@ def _vec(p: Sequence[float]) -> Vec3:
 
 
 def _from_model(m: _Mission) -> Mission:
+    auto = m.arrival_time == "auto"
     return Mission(
         name=m.name,
         frame=m.frame,
         origin=None if m.origin is None else Origin(float(m.origin.lat), float(m.origin.lon), float(m.origin.alt)),
-        arrival_time=float(m.arrival_time),
+        arrival_time=math.inf if auto else float(m.arrival_time),
         limits=Limits(float(m.limits.vmax), float(m.limits.amax)),
         paz=Paz(float(m.paz.diameter), float(m.paz.height)),
         safe_distance=float(m.safe_distance),
         geofence=None if m.geofence is None else Geofence(_vec(m.geofence.min), _vec(m.geofence.max)),
         planner=PlannerSettings(m.planner.strategy, m.planner.particles, m.planner.iterations, m.planner.seed),
         vehicles=tuple(
-            VehicleSpec(v.id, _vec(v.start), tuple(_vec(p) for p in v.via), _vec(v.goal)) for v in m.vehicles
+            VehicleSpec(v.id, _vec(v.start), tuple(_vec(p) for p in v.via), _vec(v.goal), v.via_mode or m.via_mode)
+            for v in m.vehicles
         ),
+        via_mode=m.via_mode,
+        via_tolerance=float(m.via_tolerance),
+        arrival_slack=(float(m.arrival_slack) if m.arrival_slack is not None else DEFAULT_ARRIVAL_SLACK) if auto else None,
     )
 
 
+def _cross_field_problems(m: _Mission, root: yaml.Node | None) -> list[str]:
+    """Rules between fields that the models cannot state (each names its field and line)."""
+    problems = []
+    if m.arrival_slack is not None and m.arrival_time != "auto":
+        line = node_line(root, ("arrival_slack",))
+        problems.append(
+            f"{f'line {line}: ' if line else ''}arrival_slack: only with arrival_time: auto "
+            f"(arrival_time is {m.arrival_time!r})"
+        )
+    return problems
+
+
 def mission_to_dict(m: Mission) -> dict[str, Any]:
-    """The mission as plain JSON/YAML-ready data (the mission format, every field explicit)."""
-    return {
+    """The mission as plain JSON/YAML-ready data (the mission format, every field explicit).
+
+    The fields added after the first plan format (``via_mode``, ``via_tolerance``,
+    ``arrival_slack``, a vehicle's own ``via_mode``) appear only when they differ from their
+    defaults, so a mission that does not use them gives the same data (and plan files) as before.
+    """
+    out: dict[str, Any] = {
         "name": m.name,
         "frame": m.frame,
         "origin": None if m.origin is None else {"lat": m.origin.lat, "lon": m.origin.lon, "alt": m.origin.alt},
-        "arrival_time": m.arrival_time,
+        "arrival_time": "auto" if m.auto_arrival else m.arrival_time,
+    }
+    if m.arrival_slack is not None:
+        out["arrival_slack"] = m.arrival_slack
+    if m.via_mode != "stop":
+        out["via_mode"] = m.via_mode
+    if m.via_tolerance != DEFAULT_VIA_TOLERANCE:
+        out["via_tolerance"] = m.via_tolerance
+    return out | {
         "limits": {"vmax": m.limits.vmax, "amax": m.limits.amax},
         "paz": {"diameter": m.paz.diameter, "height": m.paz.height},
         "safe_distance": m.safe_distance,
@@ -198,6 +247,7 @@ def mission_to_dict(m: Mission) -> dict[str, Any]:
         },
         "vehicles": [
             {"id": v.id, "start": list(v.start), "via": [list(p) for p in v.via], "goal": list(v.goal)}
+            | ({"via_mode": v.via_mode} if v.via_mode != m.via_mode else {})
             for v in m.vehicles
         ],
     }
@@ -214,6 +264,9 @@ def mission_from_dict(data: Any, source: str = "<mission>", *, _root: yaml.Node 
         model = _Mission.model_validate(data)
     except ValidationError as exc:
         raise _validation_error(source, exc, _root) from None
+    cross = _cross_field_problems(model, _root)
+    if cross:
+        raise InputError(f"{source}: invalid mission ({len(cross)} error{'s' if len(cross) > 1 else ''}):\n  " + "\n  ".join(cross))
     mission = _from_model(model)
     problems = geometry_problems(mission)
     if problems:

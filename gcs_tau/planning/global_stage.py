@@ -26,9 +26,9 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
     """The global PSO: every vehicle's route (mission order) and the PSO's result (iterations, cost history)."""
     n = len(prob.mission.vehicles)
     delay = prob.strategy == "oaat"
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple[int, str], list[int]] = {}
     for i, v in enumerate(prob.mission.vehicles):
-        groups.setdefault(len(v.via), []).append(i)
+        groups.setdefault((len(v.via), v.via_mode), []).append(i)
     layouts = [layout_for(prob, idx, delay=delay) for _, idx in sorted(groups.items())]
     sizes = [lay.size * len(lay.vehicles) for lay in layouts]
     offsets = np.cumsum([0, *sizes])
@@ -38,15 +38,21 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
     def decode_all(z: Array) -> tuple[RouteBatch, Array]:
         P = z.shape[0]
         parts = []
+        overlaps = []
         f_T = np.zeros(P)
         for lay, o, s in zip(layouts, offsets[:-1], sizes, strict=True):
-            pts, times, k, ft = lay.decode(z[:, o : o + s].reshape(P, len(lay.vehicles), lay.size), prob.T)
+            pts, times, k, ft, ov = lay.decode(z[:, o : o + s].reshape(P, len(lay.vehicles), lay.size), prob.T)
             parts.append(pad_segments(pts, times, k, m_max))
+            overlaps.append(np.zeros(times.shape) if ov is None else ov)
             f_T += ft.sum(axis=1)
         pts = np.concatenate([p[0] for p in parts], axis=1)[:, order]
         times = np.concatenate([p[1] for p in parts], axis=1)[:, order]
         k = np.concatenate([p[2] for p in parts], axis=1)[:, order]
-        return route_batch(prob, pts, times, k), f_T
+        overlap = None  # pass vehicles: half-overlaps of their legs, padded with zeros (gcs_tau.planning.passing)
+        if any(lay.overlap_at for lay in layouts):
+            overlap = np.concatenate([np.pad(w, ((0, 0), (0, 0), (0, m_max + 1 - w.shape[2]))) for w in overlaps],
+                                     axis=1)[:, order]
+        return route_batch(prob, pts, times, k, overlap), f_T
 
     def objective(z: Array) -> Evaluation:
         batch, f_T = decode_all(z)

@@ -2,12 +2,18 @@
 
 Layout (``docs/plan-format.md``)::
 
-    {"format": "gcs-tau-plan", "version": 1,
+    {"format": "gcs-tau-plan", "version": 1 | 2,
      "mission": {...}, "mission_sha256": "...",
      "strategy": "tau-h", "seed": 1, "solved": true, "stage": "global|cr-dst|cr-iiw",
-     "vehicles": [{"id": "uav1", "segments": [{"law", "t0", "duration", "start", "goal", "k"}]}],
+     "vehicles": [{"id": "uav1", ["via_mode": "stop|pass",]
+                   "segments": [{"law", "t0", "duration", "start", "goal", "k"}]}],
      "metrics": {...},
      "plan_sha256": "..."}
+
+Version 2 adds each vehicle's ``via_mode``: how its segments combine (``stop``: a
+contiguous chain, at rest at every joint; ``pass``: overlapping legs summed,
+:class:`~gcs_tau.core.trajectory.Trajectory`). A plan whose vehicles all stop is written as
+version 1, byte for byte as before version 2 existed; both versions are read.
 
 Floats are written with Python's shortest round-trip repr, so a loaded plan rebuilds
 bit-identical trajectories. Integrity: ``mission_sha256`` is the SHA-256 of the
@@ -34,10 +40,13 @@ from gcs_tau.core.errors import InputError
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
-from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.core.trajectory import VIA_MODES, Segment, Trajectory
 
 FORMAT = "gcs-tau-plan"
-VERSION = 1
+VERSION = 2
+"""The newest plan version (written when some vehicle passes through its via points)."""
+VERSIONS: tuple[int, ...] = (1, 2)
+"""The plan versions this gcs-tau reads."""
 STAGES: tuple[str, ...] = ("global", "cr-dst", "cr-iiw")
 """The planner's stages, in order; a plan's ``stage`` is one of them."""
 TIMING_KEYS = ("wall_time_s",)
@@ -92,23 +101,34 @@ def segment_to_dict(s: Segment) -> dict[str, Any]:
     return {"law": s.law, "t0": s.t0, "duration": s.duration, "start": list(s.start), "goal": list(s.goal), "k": list(s.k)}
 
 
+def plan_version(plan: Plan) -> int:
+    """The version a plan is written as: 2 when some trajectory is ``pass``, else 1."""
+    return VERSION if any(tr.via_mode != "stop" for tr in plan.trajectories.values()) else 1
+
+
+def _vehicle_entry(vid: str, traj: Trajectory, version: int) -> dict[str, Any]:
+    entry: dict[str, Any] = {"id": vid}
+    if version >= 2:
+        entry["via_mode"] = traj.via_mode
+    entry["segments"] = [segment_to_dict(s) for s in traj.segments]
+    return entry
+
+
 def plan_to_dict(plan: Plan, *, include_timings: bool = False) -> dict[str, Any]:
-    """The plan file document (with both hashes)."""
+    """The plan file document (with both hashes), version :func:`plan_version`."""
     mission = mission_to_dict(plan.mission)
     metrics = {k: v for k, v in plan.metrics.items() if include_timings or k not in TIMING_KEYS}
+    version = plan_version(plan)
     doc: dict[str, Any] = {
         "format": FORMAT,
-        "version": VERSION,
+        "version": version,
         "mission": mission,
         "mission_sha256": sha256_of(mission),
         "strategy": plan.strategy,
         "seed": int(plan.seed),
         "solved": bool(plan.solved),
         "stage": plan.stage,
-        "vehicles": [
-            {"id": vid, "segments": [segment_to_dict(s) for s in traj.segments]}
-            for vid, traj in plan.trajectories.items()
-        ],
+        "vehicles": [_vehicle_entry(vid, traj, version) for vid, traj in plan.trajectories.items()],
         "metrics": _plain(metrics),
     }
     doc["plan_sha256"] = sha256_of(doc)
@@ -175,10 +195,12 @@ def mission_problems(plan: Plan, mission: Mission) -> list[str]:
 
     The ``planner`` block is not compared: it says how the plan was searched (the plan
     records the strategy and seed actually used, command-line overrides included), not
-    what the fleet must do.
+    what the fleet must do. Nor, when ``mission`` says ``arrival_time: auto``, are the
+    arrival time and slack: the plan holds the time the planner chose.
     """
     a, b = mission_to_dict(plan.mission), mission_to_dict(mission)
-    fields = [k for k in a if k != "planner" and a[k] != b.get(k)]
+    skip = {"planner"} | ({"arrival_time", "arrival_slack"} if mission.auto_arrival else set())
+    fields = [k for k in dict.fromkeys([*a, *b]) if k not in skip and a.get(k) != b.get(k)]
     if not fields:
         return []
     return [f"the mission differs from the one the plan was made for (fields: {', '.join(fields)})"]
@@ -217,9 +239,13 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
     if fmt != FORMAT:
         raise InputError(f"{source}: format: expected {FORMAT!r}, got {fmt!r} (not a gcs-tau plan file)")
     version = _need(data, "version", int, "", source)
-    if version != VERSION:
-        raise InputError(f"{source}: version: this gcs-tau reads plan version {VERSION}, the file has {version}")
+    if version not in VERSIONS:
+        raise InputError(
+            f"{source}: version: this gcs-tau reads plan versions {', '.join(map(str, VERSIONS))}, the file has {version}"
+        )
     mission = mission_from_dict(_need(data, "mission", dict, "", source), f"{source}: mission")
+    if mission.auto_arrival:
+        raise InputError(f"{source}: mission.arrival_time: a plan's mission holds the arrival time chosen, not 'auto'")
     strategy = _need(data, "strategy", str, "", source)
     seed = _need(data, "seed", int, "", source)
     solved = _need(data, "solved", bool, "", source)
@@ -235,9 +261,15 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
         where = f"vehicles[{i}]"
         if not isinstance(v, dict):
             raise InputError(f"{source}: {where}: expected an object, got {v!r}")
+        unknown = sorted(set(v) - ({"id", "segments"} | ({"via_mode"} if version >= 2 else set())))
+        if unknown:
+            raise InputError(f"{source}: {where}: unknown key(s) {', '.join(unknown)} (plan version {version})")
         vid = _need(v, "id", str, where, source)
         if vid in trajectories:
             raise InputError(f"{source}: {where}.id: duplicate vehicle id {vid!r}")
+        via_mode = _need(v, "via_mode", str, where, source) if version >= 2 else "stop"
+        if via_mode not in VIA_MODES:
+            raise InputError(f"{source}: {where}.via_mode: expected one of {', '.join(VIA_MODES)}, got {via_mode!r}")
         segs_data = _need(v, "segments", list, where, source)
         if not segs_data:
             raise InputError(f"{source}: {where}.segments: a trajectory needs at least one segment")
@@ -268,7 +300,7 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
             except ValueError as err:
                 raise InputError(f"{source}: {sw}: {err}") from None
         try:
-            trajectories[vid] = Trajectory(tuple(segs))
+            trajectories[vid] = Trajectory(tuple(segs), via_mode)
         except ValueError as err:
             raise InputError(f"{source}: {where}.segments: {err}") from None
     return Plan(mission, strategy, int(seed), bool(solved), stage, trajectories, dict(metrics))

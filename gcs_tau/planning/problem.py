@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from gcs_tau.core.mission import Mission, law_of
 from gcs_tau.planning import conflict
 from gcs_tau.planning.cost import PeakTable, RouteBatch, limit_penalty, peak_table
+from gcs_tau.planning.passing import PassBatch, pass_batch
 from gcs_tau.planning.pso import Progress, PSOSettings
 from gcs_tau.planning.timing import segment_min_time
 from gcs_tau.planning.tuning import Tuning, k_bounds
@@ -33,7 +34,9 @@ class Route:
     """One vehicle's current solution: ``points`` (m+1, 3), absolute ``times`` (m+1,), ``k`` (m, 3).
 
     ``mission_point``: for every point, its index in the mission route (start, via..., goal)
-    or -1 for an inserted waypoint. ``stage``: the stage that produced it.
+    or -1 for an inserted waypoint. ``stage``: the stage that produced it. ``overlap``
+    (m+1,): half-overlap (s) of the legs at each point for a ``pass`` vehicle
+    (:mod:`gcs_tau.planning.passing`), None for ``stop``.
     """
 
     points: Array
@@ -41,6 +44,7 @@ class Route:
     k: Array
     mission_point: tuple[int, ...]
     stage: str
+    overlap: Array | None = None
 
     @property
     def t_start(self) -> float:
@@ -119,8 +123,11 @@ def stage_progress(prob: Problem, stage: str) -> Progress | None:
     return lambda it, cost, conflicts: progress(stage, it, cost, conflicts)
 
 
-def route_batch(prob: Problem, pts: Array, times: Array, k: Array) -> RouteBatch:
-    """:class:`RouteBatch` of points ``(P, N, M+1, 3)``, absolute times ``(P, N, M+1)`` and k ``(P, N, M, 3)``."""
+def route_batch(prob: Problem, pts: Array, times: Array, k: Array, overlap: Array | None = None) -> RouteBatch:
+    """:class:`RouteBatch` of points ``(P, N, M+1, 3)``, absolute times ``(P, N, M+1)`` and k ``(P, N, M, 3)``
+    (with half-overlaps ``(P, N, M+1)``: a :class:`~gcs_tau.planning.passing.PassBatch`)."""
+    if overlap is not None:
+        return pass_batch(prob.law, pts, times, k, overlap)
     return RouteBatch(prob.law, pts, times[..., :-1], np.diff(times, axis=-1), k)
 
 
@@ -139,18 +146,26 @@ def pad_segments(pts: Array, times: Array, k: Array, m: int) -> tuple[Array, Arr
 def limit_penalties(prob: Problem, batch: RouteBatch) -> tuple[Array, Array]:
     """The velocity and acceleration penalties ``f_v``, ``f_a`` of Eq. 16 per particle and vehicle ``(P, N)``."""
     pv, pa = batch.peaks(prob.table)
-    return limit_penalty(pv, prob.mission.limits.vmax), limit_penalty(pa, prob.mission.limits.amax)
+    fv, fa = limit_penalty(pv, prob.mission.limits.vmax), limit_penalty(pa, prob.mission.limits.amax)
+    if isinstance(batch, PassBatch):  # via points passed farther than via_tolerance count as f_v
+        fv = fv + batch.miss_penalty(prob.mission.via_tolerance)
+    return fv, fa
 
 
-def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array]:
-    """Points ``(1, N, m+1, 3)``, times ``(1, N, m+1)``, k ``(1, N, m, 3)`` of ``routes``, padded to ``m`` segments."""
+def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array, Array | None]:
+    """Points ``(1, N, m+1, 3)``, times ``(1, N, m+1)``, k ``(1, N, m, 3)`` of ``routes``, padded to ``m`` segments,
+    and their half-overlaps ``(1, N, m+1)`` (None when no route has any)."""
     pts, times, ks = [], [], []
     for r in routes:
         p, t, k = pad_segments(r.points[None, None], r.times[None, None], r.k[None, None], m)
         pts.append(p[0, 0])
         times.append(t[0, 0])
         ks.append(k[0, 0])
-    return np.stack(pts)[None], np.stack(times)[None], np.stack(ks)[None]
+    overlap = None
+    if any(r.overlap is not None for r in routes):
+        overlap = np.stack([np.pad(np.zeros(r.times.size) if r.overlap is None else r.overlap,
+                                   (0, m + 1 - r.times.size)) for r in routes])[None]
+    return np.stack(pts)[None], np.stack(times)[None], np.stack(ks)[None], overlap
 
 
 @dataclass

@@ -49,8 +49,8 @@ def _local(
     boxes = conflict.window_boxes(qf, prob.tuning.window)
 
     def objective(z: Array) -> Evaluation:
-        pts, times, k, f_T = layout.decode(z[:, None, :], prob.T)
-        batch = route_batch(prob, pts, times, k)
+        pts, times, k, f_T, overlap = layout.decode(z[:, None, :], prob.T)
+        batch = route_batch(prob, pts, times, k, overlap)
         qm = batch.positions(prob.t)[:, 0] * prob.inv_axes
         close = conflict.closest_to_fixed(qm, qf, prob.threshold, window=prob.tuning.window, fixed_boxes=boxes)
         f_c, flags = collision_penalty(close.distance, prob.threshold)
@@ -114,7 +114,8 @@ def cr_dst(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
         lay = layout_for(prob, [i], delay=True)
         if len(r.mission_point) != lay.base.shape[1]:
             return lay, None
-        return lay, encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None])[0]
+        overlap = None if r.overlap is None else r.overlap[None]
+        return lay, encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None], overlap)[0]
 
     routes, iters, _ = _resolve(prob, routes, "cr-dst", prepare)
     return routes, iters

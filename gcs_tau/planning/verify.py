@@ -6,12 +6,16 @@
   strategy's law (``oaat``: straight segments, equal k on all axes);
 - each trajectory starts at the vehicle's ``start`` at or after t = 0, passes its ``via``
   points in order (as segment joints), ends at its ``goal`` exactly at ``arrival_time``;
-- per-axis peak velocity and acceleration (exact, :meth:`Trajectory.peak_velocity`) within
-  ``limits``;
+  a vehicle whose mission ``via_mode`` is ``stop`` must have a ``stop`` trajectory; a
+  ``pass`` trajectory must come within ``via_tolerance`` of every via point
+  (:meth:`Trajectory.passes`: the distance at a time it returns, so a witness);
+- per-axis peak velocity and acceleration (exact, :meth:`Trajectory.peak_velocity`; for
+  overlapping legs, of the summed motion) within ``limits``;
 - geofence: every segment point is inside the box. This is exact in continuous time:
   on a segment every axis moves monotonically from start to goal (the coupled gap
   ``g = u^(1/k)`` decreases from 1 to 0 for every law), so a segment stays in the box
-  spanned by its end points;
+  spanned by its end points; where two legs overlap, the box of the sum is the sum of
+  the two legs' ranges (:meth:`Trajectory.extent`, a sound bound);
 - PAZ (Eq. 13) and ``safe_distance`` for every pair over the whole mission, proven
   between samples (:func:`gcs_tau.planning.conflict.prove_clearance`).
 
@@ -75,6 +79,11 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
         spec = specs.get(vid)
         if spec is None:
             continue
+        if traj.via_mode != "stop" and spec.via_mode == "stop":
+            problems.append(
+                f"{vid}: flies through its via points (via_mode {traj.via_mode}) but the mission asks it to stop "
+                "at them (via_mode stop)"
+            )
         for j, seg in enumerate(traj.segments):
             if law is not None and seg.law != law:
                 problems.append(f"{vid}: segment {j} uses {seg.law}, strategy {plan.strategy} flies {law}")
@@ -89,6 +98,7 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
         if abs(traj.t_end - T) > TOL_TIME:
             problems.append(f"{vid}: reaches its goal at t={traj.t_end:.9g} s, not at arrival_time {T:g} s")
         joints = traj.waypoints[1:-1]
+        passes = traj.passes() if traj.via_mode != "stop" else []
         pos = 0
         for vi, p in enumerate(spec.via):
             hit = [q for q in range(pos, len(joints)) if np.allclose(joints[q], p, rtol=0.0, atol=TOL_POS)]
@@ -96,6 +106,12 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
                 problems.append(f"{vid}: does not pass via[{vi}] {_fmt(p)} (in order, as a segment joint)")
                 break
             pos = hit[0] + 1
+            if passes and passes[hit[0]].distance > m.via_tolerance * (1.0 + TOL_REL):
+                ps = passes[hit[0]]
+                problems.append(
+                    f"{vid}: passes via[{vi}] {_fmt(p)} at {ps.distance:.4g} m (closest, t={ps.t:.4f} s), "
+                    f"farther than via_tolerance {m.via_tolerance:g} m"
+                )
         pv, pa = traj.peak_velocity(), traj.peak_acceleration()
         for a, axis in enumerate("xyz"):
             if pv[a] > m.limits.vmax * (1.0 + TOL_REL):
@@ -104,13 +120,22 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
                 problems.append(f"{vid}: peak |a{axis}| {pa[a]:.4g} m/s^2 exceeds limits.amax {m.limits.amax:g} m/s^2")
         if m.geofence is not None:
             lo, hi = np.array(m.geofence.min), np.array(m.geofence.max)
+            outside = False
             for q, p in enumerate(traj.waypoints):
                 if np.any(p < lo - TOL_POS) or np.any(p > hi + TOL_POS):
+                    outside = True
                     t_at = traj.segments[min(q, len(traj.segments) - 1)].t0 if q < len(traj.segments) else traj.t_end
                     problems.append(
                         f"{vid}: point {_fmt(p)} (t={t_at:.4g} s) is outside the geofence "
                         f"{_fmt(lo)}..{_fmt(hi)}"
                     )
+            if traj.overlapping and not outside:
+                for t_lo, t_hi, box_lo, box_hi in traj.extent():
+                    if np.any(box_lo < lo - TOL_POS) or np.any(box_hi > hi + TOL_POS):
+                        problems.append(
+                            f"{vid}: between t={t_lo:.4g} s and t={t_hi:.4g} s its path cannot be proven inside "
+                            f"the geofence {_fmt(lo)}..{_fmt(hi)} (bound {_fmt(box_lo)}..{_fmt(box_hi)})"
+                        )
     trajs = list(plan.trajectories.values())
     t_end = max([T] + [tr.t_end for tr in trajs])
     names = list(plan.trajectories)
@@ -134,9 +159,21 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     return Verdict(not problems, problems, sep)
 
 
+def via_passes(plan: Plan) -> dict[str, list[dict[str, Any]]]:
+    """For every ``pass`` trajectory, where it passed each joint: ``{id: [{"joint", "t", "point",
+    "distance"}]}`` (``joint`` indexes the trajectory's waypoints; s, m)."""
+    return {
+        vid: [{"joint": ps.joint, "t": ps.t, "point": ps.point.tolist(), "distance": ps.distance} for ps in tr.passes()]
+        for vid, tr in plan.trajectories.items()
+        if tr.via_mode != "stop"
+    }
+
+
 def plan_metrics(plan: Plan, verdict: Verdict) -> dict[str, Any]:
-    """Figures derived from the trajectories, for the plan file's ``metrics``."""
+    """Figures derived from the trajectories, for the plan file's ``metrics`` (``via_passes``
+    only when some vehicle passes through its via points)."""
     sep = verdict.min_separation
+    passes = via_passes(plan)
     return {
         "min_separation": {
             "value": sep.value if np.isfinite(sep.value) else None,
@@ -148,4 +185,4 @@ def plan_metrics(plan: Plan, verdict: Verdict) -> dict[str, Any]:
         "peak_velocity": {vid: tr.peak_velocity().tolist() for vid, tr in plan.trajectories.items()},
         "peak_acceleration": {vid: tr.peak_acceleration().tolist() for vid, tr in plan.trajectories.items()},
         "problems": list(verdict.problems),
-    }
+    } | ({"via_passes": passes} if passes else {})

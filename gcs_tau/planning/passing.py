@@ -1,0 +1,132 @@
+"""Flying through via points while planning: overlapping legs in a batch of candidate plans.
+
+A ``pass`` vehicle's legs may overlap in time (:class:`gcs_tau.core.trajectory.Trajectory`):
+leg ``j`` runs from ``tau_j - w_j`` to ``tau_{j+1} + w_{j+1}``, where ``tau`` are the route's
+nominal joint times (as for ``stop``) and ``w`` the half-overlap at each point (s, 0 at
+the start, the goal and every point the vehicle stops at). :class:`PassBatch` is a
+:class:`~gcs_tau.planning.cost.RouteBatch` that knows those overlaps; positions are the
+same sum of legs, so conflicts are found as for any batch. What changes:
+
+- **Limits.** Where legs overlap, velocity and acceleration are sums over the legs, so a
+  leg's own peak no longer bounds them. :meth:`PassBatch.peaks` gives, for every leg next
+  to an overlap, the largest |summed rate| over :data:`SAMPLES_PER_LEG` times across the
+  leg (uniform in the leg's normalised time, plus clusters at both ends), inflated by
+  :data:`PASS_PEAK_SAFETY`; other legs keep the conservative table peaks. This is an
+  estimate for the search; the verifier computes the exact peaks of the sum.
+- **Tolerance.** :meth:`PassBatch.miss_penalty` is ``sum d / via_tolerance`` over the
+  joints whose pass distance ``d`` is over ``via_tolerance (1 - TOLERANCE_MARGIN)``; ``d``
+  is the smallest distance to the joint at :data:`WITNESSES` times spread over the
+  overlap, each exact, so the true closest approach is never farther. The planner counts
+  it with the velocity penalty ``f_v`` of Eq. 16 (same weight: a plan that misses a via
+  point is as unusable as one over the limits), so it also decides feasibility.
+
+Shapes as :class:`~gcs_tau.planning.cost.RouteBatch`: ``P`` particles, ``N`` vehicles, ``M``
+legs; ``overlap`` ``(P, N, M+1)`` s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.core import tau
+from gcs_tau.planning.cost import PeakTable, RouteBatch
+
+Array = NDArray[np.float64]
+
+SAMPLES_PER_LEG = 65
+"""Uniform samples of each leg's normalised time for the summed peaks (plus 8 near each end)."""
+PASS_PEAK_SAFETY = 1e-2
+"""Relative inflation of the sampled summed peaks (covers the sampling; see ``tests/test_passing.py``)."""
+WITNESSES = 9
+"""Times spread evenly over each overlap at which the pass distance is evaluated."""
+TOLERANCE_MARGIN = 1e-3
+"""The planner keeps pass distances this fraction inside ``via_tolerance`` (floating-point room for the verifier)."""
+
+_S = np.unique(np.concatenate([np.linspace(0.0, 1.0, SAMPLES_PER_LEG), np.logspace(-8, -2.5, 8), 1.0 - np.logspace(-8, -2.5, 8)]))
+
+
+def pass_batch(law: str, points: Array, times: Array, k: Array, overlap: Array) -> PassBatch:
+    """The batch of routes through ``points`` ``(P, N, M+1, 3)`` at nominal joint ``times``
+    ``(P, N, M+1)`` with half-overlaps ``overlap`` ``(P, N, M+1)`` and ``k`` ``(P, N, M, 3)``."""
+    t0 = times[..., :-1] - overlap[..., :-1]
+    duration = np.diff(times, axis=-1) + overlap[..., :-1] + overlap[..., 1:]
+    return PassBatch(law, points, t0, duration, k, overlap)
+
+
+@dataclass(frozen=True)
+class PassBatch(RouteBatch):
+    """A :class:`RouteBatch` whose legs may overlap by ``2 overlap`` at each point (see the module doc)."""
+
+    overlap: Array
+
+    def _legs_at(self, t: Array, shift: int) -> tuple[Array, Array]:
+        """Velocity and acceleration ``(P, N, M, K, 3)`` of leg ``j + shift`` at the times
+        ``t`` ``(P, N, M, K)`` (zero where that leg does not exist or is not moving)."""
+        M = self.k.shape[2]
+        idx = np.clip(np.arange(M) + shift, 0, M - 1)
+        exists = ((np.arange(M) + shift >= 0) & (np.arange(M) + shift < M))[None, None, :, None]
+        t0, T = self.t0[:, :, idx, None], self.duration[:, :, idx, None]
+        s = (t - t0) / T
+        moving = exists & (s > 0.0) & (s < 1.0)
+        _, dg, ddg = tau.coupled_gap(self.law, s[..., None], self.k[:, :, idx, None, :], check=False)
+        d = self.delta[:, :, idx, None, :]
+        v = np.where(moving[..., None], -d * dg / T[..., None], 0.0)
+        a = np.where(moving[..., None], -d * ddg / (T * T)[..., None], 0.0)
+        return v, a
+
+    def summed_peaks(self) -> tuple[Array, Array]:
+        """Per leg and axis, the sampled peak |summed velocity| and |acceleration| over the
+        leg's span, inflated by :data:`PASS_PEAK_SAFETY`: ``(P, N, M, 3)`` (m/s, m/s^2)."""
+        t = self.t0[..., None] + _S * self.duration[..., None]  # (P, N, M, K)
+        v, a = self._legs_at(t, 0)
+        for shift in (-1, 1):
+            vn, an = self._legs_at(t, shift)
+            v += vn
+            a += an
+        scale = 1.0 + PASS_PEAK_SAFETY
+        return np.abs(v).max(axis=-2) * scale, np.abs(a).max(axis=-2) * scale
+
+    def peaks(self, table: PeakTable) -> tuple[Array, Array]:
+        """Per-leg, per-axis peak |v| and |a| ``(P, N, M, 3)``: the table's for legs without an
+        overlap at either end, :meth:`summed_peaks` for the others (vehicles with no overlap
+        at all are not sampled)."""
+        pv, pa = super().peaks(table)
+        touch = (self.overlap[..., :-1] > 0.0) | (self.overlap[..., 1:] > 0.0)  # (P, N, M)
+        live = np.flatnonzero(touch.any(axis=(0, 2)))
+        if live.size == 0:
+            return pv, pa
+        sub = PassBatch(self.law, self.points[:, live], self.t0[:, live], self.duration[:, live], self.k[:, live],
+                        self.overlap[:, live])
+        sv, sa = sub.summed_peaks()
+        sel = touch[:, live, :, None]
+        pv[:, live] = np.where(sel, sv, pv[:, live])
+        pa[:, live] = np.where(sel, sa, pa[:, live])
+        return pv, pa
+
+    def pass_distances(self) -> Array:
+        """Smallest distance (m) to every interior point over :data:`WITNESSES` times spread
+        over its overlap ``(P, N, M-1)``; 0 where the legs do not overlap (the vehicle is at the point)."""
+        M = self.k.shape[2]
+        if M < 2:
+            return np.zeros((*self.k.shape[:2], 0))
+        lo = self.t0[..., 1:]  # the next leg starts
+        hi = self.t0[..., :-1] + self.duration[..., :-1]  # the previous leg ends
+        f = np.linspace(0.0, 1.0, WITNESSES)
+        t = lo[..., None] + f * np.maximum(hi - lo, 0.0)[..., None]  # (P, N, M-1, W)
+        s_prev = (t - self.t0[..., :-1, None]) / self.duration[..., :-1, None]
+        s_next = (t - self.t0[..., 1:, None]) / self.duration[..., 1:, None]
+        g_prev, _, _ = tau.coupled_gap(self.law, s_prev[..., None], self.k[:, :, :-1, None, :], check=False)
+        g_next, _, _ = tau.coupled_gap(self.law, s_next[..., None], self.k[:, :, 1:, None, :], check=False)
+        d = self.delta
+        off = -d[:, :, :-1, None, :] * g_prev + d[:, :, 1:, None, :] * (1.0 - g_next)
+        dist = np.sqrt(np.sum(off * off, axis=-1)).min(axis=-1)
+        return np.where(self.overlap[..., 1:-1] > 0.0, dist, 0.0)
+
+    def miss_penalty(self, tolerance: float) -> Array:
+        """``sum d / tolerance`` over the points passed farther than ``tolerance (1 - TOLERANCE_MARGIN)``: ``(P, N)``."""
+        d = self.pass_distances()
+        over = d > tolerance * (1.0 - TOLERANCE_MARGIN)
+        return np.where(over, d / tolerance, 0.0).sum(axis=-1)

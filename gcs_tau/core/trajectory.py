@@ -301,9 +301,7 @@ class Trajectory:
             pv = np.max([s.peak_velocity() for s in self.segments], axis=0)
             pa = np.max([s.peak_acceleration() for s in self.segments], axis=0)
             return pv, pa
-        best = np.zeros(6)
-        for lo, hi in self._pieces:
-            best = np.maximum(best, _refined_max(self._rates, lo, hi))
+        best = _refined_max(self._rates, self._pieces)
         return best[:3], best[3:]
 
     def _rates(self, t: Array) -> Array:
@@ -415,23 +413,33 @@ def _candidates(
 ) -> tuple[Array, Array, NDArray[np.intp], Array, Array]:
     """Grid of ``n`` points on ``[lo, hi]`` plus 24 clustered at each end (where tau-G/J peaks
     sit for k -> 0.5): the times ``(n',)``, the values ``(n', c)``, and the column and
-    bracket ``[a, b]`` of every grid local maximum."""
+    bracket ``[a, b]`` of every grid local maximum within ``CANDIDATE_GAP`` of its column's
+    largest grid value, relative to the column's spread (no other can be the maximum: between
+    grid points a smooth function rises far less than that above its samples)."""
     span = hi - lo
     near = np.logspace(-12.0, -2.5, 24)
     t = np.unique(np.concatenate([np.linspace(lo, hi, n), lo + span * near, hi - span * near]))
     vals = f(t)
     left = np.concatenate([vals[:1], vals[:-1]])
     right = np.concatenate([vals[1:], vals[-1:]])
-    i, c = np.nonzero((vals >= left) & (vals >= right))
+    top = vals.max(axis=0)
+    spread = top - vals.min(axis=0)  # 0 for a constant column: nothing to refine
+    i, c = np.nonzero((vals >= left) & (vals >= right) & (vals >= top - CANDIDATE_GAP * spread) & (spread > 0.0))
     return t, vals, c.astype(np.intp), t[np.maximum(i - 1, 0)], t[np.minimum(i + 1, t.size - 1)]
 
 
+CANDIDATE_GAP = 1e-2
+"""Fraction of a column's spread (max - min over the grid) below its largest grid value under
+which a grid local maximum is not refined."""
+
+
 def _golden(
-    f: Callable[[Array], Array], c: NDArray[np.intp], a: Array, b: Array, iterations: int = 60
+    f: Callable[[Array], Array], c: NDArray[np.intp], a: Array, b: Array, iterations: int = 40
 ) -> tuple[Array, Array]:
     """Vectorised golden-section search for the maximum of column ``c[q]`` of ``f`` on
     ``[a[q], b[q]]`` (one new evaluation per bracket and iteration; the bracket shrinks by
-    0.618 each time): the best time and value found per bracket, evaluated there."""
+    0.618 each time, to ~1e-8 of its width after 40): the best time and value found per
+    bracket, evaluated there."""
     rows = np.arange(c.size)
 
     def col(x: Array) -> Array:
@@ -449,14 +457,25 @@ def _golden(
     return np.where(f1 >= f2, x1, x2), np.maximum(f1, f2)
 
 
-def _refined_max(f: Callable[[Array], Array], lo: float, hi: float, n: int = 2049) -> Array:
-    """Column-wise maximum of ``f`` (times ``(n,)`` -> values ``(n, c)``) on ``[lo, hi]``:
-    a dense grid, then every grid local maximum refined by golden-section search."""
-    _, vals, c, a, b = _candidates(f, lo, hi, n)
-    best = vals.max(axis=0)
-    if c.size:
-        _, top = _golden(f, c, a, b)
-        np.maximum.at(best, c, top)
+def _refined_max(f: Callable[[Array], Array], pieces: Sequence[tuple[float, float]], n: int = 2049) -> Array:
+    """Column-wise maximum of ``f`` (times ``(n,)`` -> values ``(n, c)``) over the intervals
+    ``pieces``: a dense grid on each, then every candidate grid local maximum refined by one
+    vectorised golden-section search."""
+    best: Array | None = None
+    cols, lows, highs = [], [], []
+    for lo, hi in pieces:
+        _, vals, c, a, b = _candidates(f, lo, hi, n)
+        top = vals.max(axis=0)
+        best = top if best is None else np.maximum(best, top)
+        cols.append(c)
+        lows.append(a)
+        highs.append(b)
+    if best is None:
+        raise ValueError("no interval to search")
+    c_all = np.concatenate(cols)
+    if c_all.size:
+        _, top = _golden(f, c_all, np.concatenate(lows), np.concatenate(highs))
+        np.maximum.at(best, c_all, top)
     return best
 
 

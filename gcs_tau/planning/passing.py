@@ -9,9 +9,9 @@ same sum of legs, so conflicts are found as for any batch. What changes:
 
 - **Limits.** Where legs overlap, velocity and acceleration are sums over the legs, so a
   leg's own peak no longer bounds them. :meth:`PassBatch.peaks` gives, for every leg next
-  to an overlap, the largest |summed rate| over :data:`SAMPLES_PER_LEG` times across the
-  leg (uniform in the leg's normalised time, plus clusters at both ends), inflated by
-  :data:`PASS_PEAK_SAFETY`; other legs keep the conservative table peaks. This is an
+  to an overlap, the largest |summed rate| sampled where the leg moves alone and across
+  each of its overlaps (:data:`SAMPLES_PER_LEG` points each, uniform plus clusters at both
+  ends), inflated by :data:`PASS_PEAK_SAFETY`; other legs keep the conservative table peaks. This is an
   estimate for the search; the verifier computes the exact peaks of the sum.
 - **Tolerance.** :meth:`PassBatch.miss_penalty` is ``sum d / via_tolerance`` over the
   joints whose pass distance ``d`` is over ``via_tolerance (1 - TOLERANCE_MARGIN)``; ``d``
@@ -36,8 +36,9 @@ from gcs_tau.planning.cost import PeakTable, RouteBatch
 
 Array = NDArray[np.float64]
 
-SAMPLES_PER_LEG = 65
-"""Uniform samples of each leg's normalised time for the summed peaks (plus 8 near each end)."""
+SAMPLES_PER_LEG = 129
+"""Uniform samples of each leg's normalised time, and of each overlap, for the summed peaks
+(plus 8 near each end)."""
 PASS_PEAK_SAFETY = 1e-2
 """Relative inflation of the sampled summed peaks (covers the sampling; see ``tests/test_passing.py``)."""
 WITNESSES = 9
@@ -62,32 +63,53 @@ class PassBatch(RouteBatch):
 
     overlap: Array
 
-    def _legs_at(self, t: Array, shift: int) -> tuple[Array, Array]:
-        """Velocity and acceleration ``(P, N, M, K, 3)`` of leg ``j + shift`` at the times
-        ``t`` ``(P, N, M, K)`` (zero where that leg does not exist or is not moving)."""
-        M = self.k.shape[2]
-        idx = np.clip(np.arange(M) + shift, 0, M - 1)
-        exists = ((np.arange(M) + shift >= 0) & (np.arange(M) + shift < M))[None, None, :, None]
-        t0, T = self.t0[:, :, idx, None], self.duration[:, :, idx, None]
+    def _rates(self, legs: slice, t: Array) -> tuple[Array, Array]:
+        """Velocity and acceleration ``(P, N, L, K, 3)`` of the legs ``legs`` at times ``t``
+        ``(P, N, L, K)`` (zero while a leg is not moving)."""
+        t0, T = self.t0[:, :, legs, None], self.duration[:, :, legs, None]
         s = (t - t0) / T
-        moving = exists & (s > 0.0) & (s < 1.0)
-        _, dg, ddg = tau.coupled_gap(self.law, s[..., None], self.k[:, :, idx, None, :], check=False)
-        d = self.delta[:, :, idx, None, :]
-        v = np.where(moving[..., None], -d * dg / T[..., None], 0.0)
-        a = np.where(moving[..., None], -d * ddg / (T * T)[..., None], 0.0)
-        return v, a
+        _, dg, ddg = tau.coupled_gap(self.law, s[..., None], self.k[:, :, legs, None, :], check=False)
+        moving = ((s > 0.0) & (s < 1.0))[..., None]
+        scale = -self.delta[:, :, legs, None, :] / T[..., None]
+        dg *= scale
+        ddg *= scale / T[..., None]
+        dg *= moving
+        ddg *= moving
+        return dg, ddg
 
     def summed_peaks(self) -> tuple[Array, Array]:
         """Per leg and axis, the sampled peak |summed velocity| and |acceleration| over the
-        leg's span, inflated by :data:`PASS_PEAK_SAFETY`: ``(P, N, M, 3)`` (m/s, m/s^2)."""
+        leg's span, inflated by :data:`PASS_PEAK_SAFETY`: ``(P, N, M, 3)`` (m/s, m/s^2).
+
+        Where a leg moves alone it is sampled at :data:`SAMPLES_PER_LEG` points of its own
+        normalised time; each overlap is sampled at as many points across it, where both
+        legs' rates are added.
+        """
+        M = self.k.shape[2]
+        end = self.t0 + self.duration
+        # alone: the leg's own rates, at its own samples outside its overlaps
+        _, dg, ddg = tau.coupled_gap(self.law, _S[:, None], self.k[..., None, :], check=False)  # (P, N, M, K, 3)
         t = self.t0[..., None] + _S * self.duration[..., None]  # (P, N, M, K)
-        v, a = self._legs_at(t, 0)
-        for shift in (-1, 1):
-            vn, an = self._legs_at(t, shift)
-            v += vn
-            a += an
+        before = np.concatenate([np.full((*self.t0.shape[:2], 1), -np.inf), end[..., :-1]], axis=-1)
+        after = np.concatenate([self.t0[..., 1:], np.full((*self.t0.shape[:2], 1), np.inf)], axis=-1)
+        alone = ((t >= before[..., None]) & (t <= after[..., None]))[..., None]
+        d, T = np.abs(self.delta), self.duration[..., None]
+        pv = (np.abs(dg) * alone).max(axis=-2) * (d / T)
+        pa = (np.abs(ddg) * alone).max(axis=-2) * (d / (T * T))
+        if M > 1:  # overlaps: the previous leg ending, the next one starting
+            lo, hi = self.t0[..., 1:], end[..., :-1]
+            tw = lo[..., None] + _S * np.maximum(hi - lo, 0.0)[..., None]  # (P, N, M-1, K)
+            vp, ap = self._rates(slice(0, M - 1), tw)
+            vn, an = self._rates(slice(1, M), tw)
+            vp += vn
+            ap += an
+            wv, wa = np.abs(vp).max(axis=-2), np.abs(ap).max(axis=-2)  # (P, N, M-1, 3)
+            pv[:, :, :-1] = np.maximum(pv[:, :, :-1], wv)
+            pv[:, :, 1:] = np.maximum(pv[:, :, 1:], wv)
+            pa[:, :, :-1] = np.maximum(pa[:, :, :-1], wa)
+            pa[:, :, 1:] = np.maximum(pa[:, :, 1:], wa)
         scale = 1.0 + PASS_PEAK_SAFETY
-        return np.abs(v).max(axis=-2) * scale, np.abs(a).max(axis=-2) * scale
+        return pv * scale, pa * scale
 
     def peaks(self, table: PeakTable) -> tuple[Array, Array]:
         """Per-leg, per-axis peak |v| and |a| ``(P, N, M, 3)``: the table's for legs without an

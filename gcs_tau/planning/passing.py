@@ -36,9 +36,10 @@ from gcs_tau.planning.cost import PeakTable, RouteBatch
 
 Array = NDArray[np.float64]
 
-SAMPLES_PER_LEG = 129
+SAMPLES_PER_LEG = 65
 """Uniform samples of each leg's normalised time, and of each overlap, for the summed peaks
-(plus 8 near each end)."""
+(plus 8 near each end); the largest sample is refined by the parabola through it and its
+two neighbours."""
 PASS_PEAK_SAFETY = 1e-2
 """Relative inflation of the sampled summed peaks (covers the sampling; see ``tests/test_passing.py``)."""
 WITNESSES = 9
@@ -47,6 +48,25 @@ TOLERANCE_MARGIN = 1e-3
 """The planner keeps pass distances this fraction inside ``via_tolerance`` (floating-point room for the verifier)."""
 
 _S = np.unique(np.concatenate([np.linspace(0.0, 1.0, SAMPLES_PER_LEG), np.logspace(-8, -2.5, 8), 1.0 - np.logspace(-8, -2.5, 8)]))
+
+
+def sampled_peak(vals: Array, x: Array) -> Array:
+    """Largest of ``vals`` ``(..., K, C)`` (>= 0) along its samples at ``x`` ``(K,)``, refined by
+    the vertex of the parabola through the largest sample and its neighbours (when those are
+    not 0, i.e. not masked out, and the parabola opens downwards): ``(..., C)``."""
+    K = x.size
+    i = np.argmax(vals, axis=-2)[..., None, :]  # (..., 1, C)
+    lo, hi = np.maximum(i - 1, 0), np.minimum(i + 1, K - 1)
+    y0, y1, y2 = (np.take_along_axis(vals, j, axis=-2)[..., 0, :] for j in (lo, i, hi))
+    x0, x1, x2 = x[lo[..., 0, :]], x[i[..., 0, :]], x[hi[..., 0, :]]
+    d0, d2 = x0 - x1, x2 - x1
+    ok = (d0 < 0.0) & (d2 > 0.0) & (y0 > 0.0) & (y2 > 0.0)
+    d0, d2 = np.where(ok, d0, -1.0), np.where(ok, d2, 1.0)
+    s0, s2 = (y0 - y1) / d0, (y2 - y1) / d2
+    c = (s0 - s2) / (d0 - d2)
+    b = s0 - c * d0
+    vertex = np.where(c < 0.0, y1 - b * b / (4.0 * np.where(c < 0.0, c, -1.0)), y1)
+    return np.where(ok, np.maximum(y1, vertex), y1)
 
 
 def pass_batch(law: str, points: Array, times: Array, k: Array, overlap: Array) -> PassBatch:
@@ -94,8 +114,8 @@ class PassBatch(RouteBatch):
         after = np.concatenate([self.t0[..., 1:], np.full((*self.t0.shape[:2], 1), np.inf)], axis=-1)
         alone = ((t >= before[..., None]) & (t <= after[..., None]))[..., None]
         d, T = np.abs(self.delta), self.duration[..., None]
-        pv = (np.abs(dg) * alone).max(axis=-2) * (d / T)
-        pa = (np.abs(ddg) * alone).max(axis=-2) * (d / (T * T))
+        pv = sampled_peak(np.abs(dg) * alone, _S) * (d / T)
+        pa = sampled_peak(np.abs(ddg) * alone, _S) * (d / (T * T))
         if M > 1:  # overlaps: the previous leg ending, the next one starting
             lo, hi = self.t0[..., 1:], end[..., :-1]
             tw = lo[..., None] + _S * np.maximum(hi - lo, 0.0)[..., None]  # (P, N, M-1, K)
@@ -103,7 +123,7 @@ class PassBatch(RouteBatch):
             vn, an = self._rates(slice(1, M), tw)
             vp += vn
             ap += an
-            wv, wa = np.abs(vp).max(axis=-2), np.abs(ap).max(axis=-2)  # (P, N, M-1, 3)
+            wv, wa = sampled_peak(np.abs(vp), _S), sampled_peak(np.abs(ap), _S)  # (P, N, M-1, 3)
             pv[:, :, :-1] = np.maximum(pv[:, :, :-1], wv)
             pv[:, :, 1:] = np.maximum(pv[:, :, 1:], wv)
             pa[:, :, :-1] = np.maximum(pa[:, :, :-1], wa)

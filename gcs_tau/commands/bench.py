@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.core.mission import STRATEGIES
 from gcs_tau.study import campaign, records, report, scenario
 from gcs_tau.study.job import EXPERIMENTS, Record
 
@@ -84,10 +83,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"test cases per fleet size (paper: 100; default {d.cases})")
     p.add_argument("--uavs", type=_uavs, default=d.uavs, metavar="A-B",
                    help="fleet sizes, e.g. 2-10 or 2,5,10 (default 2-10)")
-    p.add_argument("--strategies", type=_choices(STRATEGIES, "strategies"), default=d.strategies, metavar="S,S",
-                   help=f"comma-separated strategies (default {','.join(d.strategies)})")
+    p.add_argument("--methods", "--strategies", dest="methods", type=_choices(scenario.METHODS, "methods"),
+                   default=d.methods, metavar="M,M",
+                   help=f"comma-separated methods: the planner strategies, and {scenario.PASS_METHOD} (tau-H flying "
+                        f"through the slots, not stopping; beyond the paper); default {','.join(d.methods)}")
     p.add_argument("--experiments", type=_choices(EXPERIMENTS, "experiments"), default=d.experiments,
-                   metavar="E,E", help="convergence (Table 1, Figs. 10-11) and/or whole (Fig. 12); default both")
+                   metavar="E,E", help="convergence (Table 1, Figs. 10-11), whole (Fig. 12) and/or arrival (the "
+                                       "shortest verified arrival time, by arrival_time: auto; beyond the paper); "
+                                       "default convergence,whole")
     p.add_argument("--iterations", type=_positive(int, 1), default=d.iterations, metavar="I",
                    help=f"IterMax of the whole method (paper: 150; default {d.iterations})")
     p.add_argument("--convergence-iterations", type=_positive(int, 1), default=d.convergence_iterations,
@@ -149,7 +152,7 @@ def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None)
     contiguous = list(uavs) == list(range(uavs[0], uavs[-1] + 1))
     parts = ["gcs-tau", "bench", "paper", "--cases", str(cfg.cases),
              "--uavs", f"{uavs[0]}-{uavs[-1]}" if contiguous and len(uavs) > 1 else ",".join(map(str, uavs)),
-             "--strategies", ",".join(cfg.strategies), "--experiments", ",".join(cfg.experiments),
+             "--methods", ",".join(cfg.methods), "--experiments", ",".join(cfg.experiments),
              "--iterations", str(cfg.iterations), "--convergence-iterations", str(cfg.convergence_iterations),
              "--particles", str(cfg.particles), "--seed", str(cfg.seed),
              "--spacing", f"{cfg.spacing:g}", "--time-slack", f"{cfg.time_slack:g}"]
@@ -165,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
         raise InputError(f"unknown suite {args.suite!r}")
     cfg = campaign.CampaignConfig(
-        cases=args.cases, uavs=args.uavs, strategies=args.strategies, iterations=args.iterations,
+        cases=args.cases, uavs=args.uavs, methods=args.methods, iterations=args.iterations,
         convergence_iterations=args.convergence_iterations, particles=args.particles, seed=args.seed,
         experiments=args.experiments, spacing=args.spacing, time_slack=args.time_slack,
         seed_particle=args.seed_particle,
@@ -188,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
     workers = None if args.scheduler else (args.workers or campaign.default_workers())
     where = f"Dask cluster {args.scheduler}" if args.scheduler else f"{workers} local worker process(es)"
     print(f"gcs-tau bench paper: {len(jobs)} plannings ({cfg.cases} cases x {len(cfg.uavs)} fleet sizes x "
-          f"{len(cfg.strategies)} strategies x {len(cfg.experiments)} experiments) on {where}"
+          f"{len(cfg.methods)} methods x {len(cfg.experiments)} experiments) on {where}"
           + (f"; {len(kept)} kept from {rec_path}" if kept else ""), file=sys.stderr)
     from tqdm import tqdm
 

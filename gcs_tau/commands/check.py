@@ -1,7 +1,8 @@
 """``gcs-tau check PLAN.json``: re-verify a plan file from its contents alone.
 
-Rebuilds every trajectory from the file, re-runs the continuous-time separation proof,
-the limits, geofence, route and arrival checks, and detects a mission or plan edited
+Rebuilds every trajectory from the file (either plan version: chained or summed legs),
+re-runs the continuous-time separation proof, the limits, geofence, route (via points
+passed within ``via_tolerance`` for ``pass`` vehicles) and arrival checks, and detects a mission or plan edited
 after planning (hashes; with ``--mission``, also a mission YAML that differs from the
 plan's). Exit 0 valid, 1 invalid, 2 unreadable or malformed file.
 """
@@ -22,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau.commands.plan import summary
+    from gcs_tau.commands.plan import arrival_search_line, summary
     from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import integrity_problems, mission_problems, plan_from_dict, read_plan_file
     from gcs_tau.planning.verify import plan_metrics, verify_plan
@@ -38,6 +39,11 @@ def run(args: argparse.Namespace) -> int:
         problems += mission_problems(plan, load_mission(args.mission))
     plan.metrics.update({k: v for k, v in plan_metrics(plan, verdict).items() if k != "problems"})
     print(summary(plan))
+    if isinstance(plan.metrics.get("arrival_search"), dict):
+        print(arrival_search_line(plan.metrics["arrival_search"]))
+    for vid, passes in (plan.metrics.get("via_passes") or {}).items():
+        near = ", ".join(f"{p['distance']:.3f} m at t={p['t']:.2f} s" for p in passes)
+        print(f"{vid} passes its joints at {near} (via_tolerance {plan.mission.via_tolerance:g} m)")
     if problems:
         print(f"INVALID: {args.plan} ({len(problems)} problem{'s' if len(problems) > 1 else ''})")
         for p in problems:

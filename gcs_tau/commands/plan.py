@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from gcs_tau.planning.planfile import Plan
@@ -88,6 +88,16 @@ def summary(plan: Plan) -> str:
     return "\n".join(lines)
 
 
+def arrival_search_line(search: dict[str, Any]) -> str:
+    """What ``arrival_time: auto`` chose (``metrics["arrival_search"]`` of the plan)."""
+    n = len(search.get("plannings", []))
+    if search.get("chosen") is None:
+        return (f"arrival_time auto: no verified plan found in {n} plannings from the lower bound "
+                f"{search['bound']:.3f} s up to {max(t for t, _ in search['plannings']):g} s")
+    return (f"arrival_time auto: {search['chosen']:g} s = slack {search['slack']:g} x the shortest verified "
+            f"{search['minimum']:g} s (lower bound {search['bound']:.3f} s; {n} plannings)")
+
+
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands._planner_options import planner_overrides
     from gcs_tau.core.missionfile import load_mission
@@ -103,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     print(summary(plan))
+    if "arrival_search" in plan.metrics:
+        print(arrival_search_line(plan.metrics["arrival_search"]))
     wall = plan.metrics.get("wall_time_s", {})
     iters = ", ".join(f"{k} {v}" for k, v in plan.metrics.get("iterations", {}).items())
     print(

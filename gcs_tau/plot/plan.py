@@ -4,7 +4,8 @@
 
 - the 3D trajectories with starts, via points, inserted waypoints, goals and the
   middle point M (the centroid of the first via points, when every vehicle has one),
-  and a top view (x-y);
+  and a top view (x-y); for vehicles that fly through their via points (``via_mode:
+  pass``), where they passed each one (the closest point, joined to the via point);
 - the distance from the most endangered vehicle to every other vehicle over time, with
   the PAZ and safe-distance lines, and the fleet's minimum separation over time;
 - per-axis velocity and acceleration of every vehicle against ``vmax`` / ``amax``.
@@ -39,6 +40,7 @@ class _Points:
     via: list[Array]  # per vehicle (m_i, 3)
     inserted: list[Array]  # per vehicle: joints that are not via points (CR-IIW waypoints)
     middle: Array | None  # (3,)
+    passed: list[tuple[Array, Array]]  # (joint point, closest point) of every pass trajectory's joints
 
 
 def _route_points(plan: Plan, ids: Sequence[str]) -> _Points:
@@ -58,7 +60,8 @@ def _route_points(plan: Plan, ids: Sequence[str]) -> _Points:
         via.append(v)
         inserted.append(extra)
     middle = np.mean([v[0] for v in via], axis=0) if via and all(len(v) for v in via) else None
-    return _Points(starts, goals, via, inserted, middle)
+    passed = [(tr.waypoints[ps.joint], ps.point) for tr in trajs if tr.via_mode != "stop" for ps in tr.passes()]
+    return _Points(starts, goals, via, inserted, middle, passed)
 
 
 def _draw_routes(ax3: Any, axt: Axes, frame: str, ids: Sequence[str], p: Array, pts: _Points, colors: list[Any]) -> None:
@@ -81,6 +84,17 @@ def _draw_routes(ax3: Any, axt: Axes, frame: str, ids: Sequence[str], p: Array, 
         ax3.scatter(x, y, z, marker=mk, s=size, c="k", depthshade=False, label=name)
         hx, hy = xy(frame, arr)
         axt.scatter(hx, hy, marker=mk, s=size, c="k", zorder=3)
+    if pts.passed:
+        closest = np.array([c for _, c in pts.passed])
+        for joint, c in pts.passed:
+            seg = np.stack([joint, c])
+            ax3.plot(*xyz(frame, seg), "-", color="k", lw=0.8)
+            axt.plot(*xy(frame, seg), "-", color="k", lw=0.8)
+        x, y, z = xyz(frame, closest)
+        ax3.scatter(x, y, z, marker="o", s=18, facecolors="none", edgecolors="k", depthshade=False,
+                    label="passed (closest to the via point)")
+        hx, hy = xy(frame, closest)
+        axt.scatter(hx, hy, marker="o", s=18, facecolors="none", edgecolors="k", zorder=3)
     if pts.middle is not None:
         x, y, z = xyz(frame, pts.middle[None, :])
         ax3.scatter(x, y, z, marker="P", s=120, c="red", depthshade=False, label="middle point M")
@@ -194,6 +208,11 @@ def plan_facts(plan: Plan, series: PlanSeries) -> list[tuple[str, str]]:
         k = int(np.argmin(series.min_sep))
         facts.append(("minimum separation (sampled)", f"{series.min_sep[k]:.3f} m at t = {series.t[k]:.2f} s"))
         facts.append(("most endangered vehicle", series.ids[series.endangered]))
+    passing = [tr for tr in plan.trajectories.values() if tr.via_mode != "stop"]
+    if passing:
+        worst = max((ps.distance for tr in passing for ps in tr.passes()), default=0.0)
+        facts.append(("via points", f"{len(passing)} vehicle(s) fly through theirs: farthest pass {worst:.3f} m "
+                                    f"(via_tolerance {m.via_tolerance:g} m)"))
     facts.append(("limits", f"vmax {m.limits.vmax:g} m/s, amax {m.limits.amax:g} m/s^2 per axis"))
     facts.append(("PAZ", f"D {m.paz.diameter:g} m, L {m.paz.height:g} m; safe distance {m.safe_distance:g} m"))
     return facts

@@ -18,7 +18,8 @@ from gcs_tau.study.records import Aggregate
 from gcs_tau.study.report import FIGURES
 from gcs_tau.study.scenario import STRATEGY_LABELS
 
-STRATEGY_COLORS: dict[str, str] = {"oaat": "tab:blue", "tau-g": "tab:orange", "tau-j": "tab:purple", "tau-h": "tab:green"}
+STRATEGY_COLORS: dict[str, str] = {"oaat": "tab:blue", "tau-g": "tab:orange", "tau-j": "tab:purple", "tau-h": "tab:green",
+                                   "tau-h-pass": "tab:red"}
 """One colour per method in every figure."""
 
 

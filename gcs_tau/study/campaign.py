@@ -17,24 +17,26 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.study.job import EXPERIMENTS, Job, Record, run_job
+from gcs_tau.study.job import PAPER_EXPERIMENTS, Job, Record, run_job
 from gcs_tau.study.records import sort_records
 from gcs_tau.study.scenario import PAPER_STRATEGIES, SCENARIO, UAV_COUNTS, PaperScenario
 
 
 @dataclass(frozen=True)
 class CampaignConfig:
-    """What a campaign runs. ``uavs``: fleet sizes; ``iterations``: IterMax of the whole
-    method; ``convergence_iterations``: global iterations of the convergence experiment."""
+    """What a campaign runs. ``uavs``: fleet sizes; ``methods``: planner strategies and
+    ``tau-h-pass`` (:data:`gcs_tau.study.scenario.METHODS`); ``iterations``: IterMax of the
+    whole method (and of every planning of the arrival search); ``convergence_iterations``:
+    global iterations of the convergence experiment."""
 
     cases: int = 100
     uavs: tuple[int, ...] = UAV_COUNTS
-    strategies: tuple[str, ...] = PAPER_STRATEGIES
+    methods: tuple[str, ...] = PAPER_STRATEGIES
     iterations: int = 150
     convergence_iterations: int = 100
     particles: int = 40
     seed: int = 1
-    experiments: tuple[str, ...] = EXPERIMENTS
+    experiments: tuple[str, ...] = PAPER_EXPERIMENTS
     spacing: float = SCENARIO.spacing
     time_slack: float = SCENARIO.time_slack
     seed_particle: bool = False
@@ -50,7 +52,7 @@ def config_dict(cfg: CampaignConfig) -> dict[str, Any]:
     """The configuration as shown in summary.md / campaign.json."""
     d = asdict(cfg)
     d["uavs"] = ",".join(map(str, cfg.uavs))
-    d["strategies"] = ",".join(cfg.strategies)
+    d["methods"] = ",".join(cfg.methods)
     d["experiments"] = ",".join(cfg.experiments)
     return d
 
@@ -62,7 +64,7 @@ def make_jobs(cfg: CampaignConfig) -> list[Job]:
         iters = cfg.convergence_iterations if exp == "convergence" else cfg.iterations
         for n in sorted(cfg.uavs, reverse=True):
             for c in range(cfg.cases):
-                for s in cfg.strategies:
+                for s in cfg.methods:
                     jobs.append(Job(exp, s, n, c, cfg.seed, iters, cfg.particles, cfg.spacing, cfg.time_slack,
                                     cfg.seed_particle))
     return jobs

@@ -1,6 +1,6 @@
 """One planning of the paper's study: a :class:`Job` and :func:`run_job`, which plans it and measures it.
 
-Two experiments, as in the paper:
+Two experiments as in the paper, and one beyond it:
 
 - ``convergence`` (section 5 (1)): the global PSO alone runs exactly IterMax = 100
   iterations (no termination criterion, no CR stage) on every case; its best cost per
@@ -8,6 +8,12 @@ Two experiments, as in the paper:
 - ``whole`` (section 5 (2)): the whole method, IterMax = 150 with the paper's
   termination criterion, global PSO -> CR-DST -> CR-IIW; the stage that solved each
   case and the iterations used give Fig. 12 a-d.
+- ``arrival`` (not in the paper): the shortest arrival time for which the whole method
+  gives a verified plan, found by ``arrival_time: auto`` with slack 1
+  (:func:`gcs_tau.planning.planner.search_arrival_time`), with the peaks of that plan.
+
+A job's ``strategy`` is a *method* (:data:`gcs_tau.study.scenario.METHODS`): a planner
+strategy, or ``tau-h-pass`` (tau-H with every vehicle flying through its slot).
 
 A *job* is one (experiment, strategy, fleet size, case) planning; :func:`run_job` is a
 pure function of its :class:`Job` (wall-clock fields aside), so a campaign gives the same
@@ -28,9 +34,13 @@ from typing import TYPE_CHECKING, Any
 from gcs_tau.study import scenario
 
 if TYPE_CHECKING:
+    from gcs_tau.core.mission import Mission
+    from gcs_tau.planning.planfile import Plan
     from gcs_tau.planning.tuning import Tuning
 
-EXPERIMENTS: tuple[str, ...] = ("convergence", "whole")
+EXPERIMENTS: tuple[str, ...] = ("convergence", "whole", "arrival")
+PAPER_EXPERIMENTS: tuple[str, ...] = ("convergence", "whole")
+"""The paper's two experiments (a campaign's default)."""
 
 Record = dict[str, Any]
 """One job's results: the columns of ``cases.csv`` plus ``history`` (list of float)."""
@@ -82,6 +92,26 @@ def planner_tuning(job: Job, *, patience: int | None = None) -> Tuning:
     return replace(base, seed_initial=job.seed_particle, pso=pso)
 
 
+def method_mission(job: Job, case: scenario.Case) -> tuple[Mission, str]:
+    """The case's mission as the job's method flies it, and the planner strategy."""
+    from gcs_tau.core.mission import with_via_mode
+
+    strategy, via_mode = scenario.method_parts(job.strategy)
+    return (case.mission if via_mode == "stop" else with_via_mode(case.mission, via_mode)), strategy
+
+
+def _plan_figures(plan: Plan) -> Record:
+    """Fleet-wide figures of a plan: largest per-axis peaks, path length, farthest via pass."""
+    m = plan.metrics
+    passes = [p["distance"] for ps in m.get("via_passes", {}).values() for p in ps]
+    return {
+        "total_length": float(sum(m.get("length", {}).values())),
+        "peak_velocity": max((max(v) for v in m.get("peak_velocity", {}).values()), default=""),
+        "peak_acceleration": max((max(v) for v in m.get("peak_acceleration", {}).values()), default=""),
+        "max_pass_distance": max(passes) if passes else "",
+    }
+
+
 def _run_convergence(job: Job, case: scenario.Case, rec: Record) -> None:
     from gcs_tau.planning.planner import plan_mission
 
@@ -100,7 +130,8 @@ def _run_convergence(job: Job, case: scenario.Case, rec: Record) -> None:
         marks["t1"] = now
 
     # the global PSO alone, patience > IterMax: the paper's "only the global PSO iterates 100 times"
-    plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
+    mission, strategy = method_mission(job, case)
+    plan_mission(mission, strategy=strategy, iterations=job.iterations, particles=job.particles,
                  progress=progress, tuning=planner_tuning(job, patience=job.iterations + 1), stages=("global",))
     rec["global_iterations"] = len(history) - 1
     rec["final_cost"] = history[-1] if history else ""
@@ -113,7 +144,8 @@ def _run_convergence(job: Job, case: scenario.Case, rec: Record) -> None:
 def _run_whole(job: Job, case: scenario.Case, rec: Record) -> None:
     from gcs_tau.planning.planner import plan_mission
 
-    plan = plan_mission(case.mission, strategy=job.strategy, iterations=job.iterations, particles=job.particles,
+    mission, strategy = method_mission(job, case)
+    plan = plan_mission(mission, strategy=strategy, iterations=job.iterations, particles=job.particles,
                         tuning=planner_tuning(job))
     m = plan.metrics
     its = m.get("iterations", {})
@@ -130,8 +162,8 @@ def _run_whole(job: Job, case: scenario.Case, rec: Record) -> None:
         min_separation=sep.get("value", ""),
         min_separation_t=sep.get("t", ""),
         min_separation_pair="-".join(sep.get("pair", [])),
-        total_length=float(sum(m.get("length", {}).values())),
         max_delay=float(max(m.get("delay", {"": 0.0}).values())),
+        **_plan_figures(plan),
         time_global_s=wall.get("global", ""),
         time_cr_dst_s=wall.get("cr-dst", ""),
         time_cr_iiw_s=wall.get("cr-iiw", ""),
@@ -139,6 +171,28 @@ def _run_whole(job: Job, case: scenario.Case, rec: Record) -> None:
         time_total_s=wall.get("total", ""),
     )
     rec["history"] = list(m.get("global_cost_history", []))
+
+
+def _run_arrival(job: Job, case: scenario.Case, rec: Record) -> None:
+    from gcs_tau.planning.planner import plan_mission
+
+    mission, strategy = method_mission(job, case)
+    auto = replace(mission, arrival_time=math.inf, arrival_slack=1.0)
+    t0 = time.perf_counter()
+    plan = plan_mission(auto, strategy=strategy, iterations=job.iterations, particles=job.particles,
+                        tuning=planner_tuning(job))
+    search = plan.metrics["arrival_search"]
+    rec.update(
+        solved=bool(plan.solved),
+        stage=plan.stage if plan.solved else "unsolved",
+        last_stage=plan.stage,
+        min_arrival_time=search["minimum"] if search["minimum"] is not None else "",
+        arrival_bound=search["bound"],
+        arrival_plannings=len(search["plannings"]),
+        time_arrival_s=time.perf_counter() - t0,
+        **_plan_figures(plan),
+    )
+    rec["history"] = list(plan.metrics.get("global_cost_history", []))
 
 
 def run_job(job: Job) -> Record:
@@ -157,6 +211,8 @@ def run_job(job: Job) -> Record:
             _run_convergence(job, case, rec)
         elif job.experiment == "whole":
             _run_whole(job, case, rec)
+        elif job.experiment == "arrival":
+            _run_arrival(job, case, rec)
         else:
             raise ValueError(f"unknown experiment {job.experiment!r}")
     except Exception as err:  # recorded, reported in summary.md

@@ -32,6 +32,10 @@ CASE_COLUMNS: tuple[str, ...] = (
     "solved", "stage", "last_stage", "iter_global", "iter_cr_dst", "iter_cr_iiw", "conflicts_left",
     "min_separation", "min_separation_t", "min_separation_pair", "total_length", "max_delay",
     "time_global_s", "time_cr_dst_s", "time_cr_iiw_s", "time_verify_s", "time_total_s",
+    # whole and arrival: the plan's figures
+    "peak_velocity", "peak_acceleration", "max_pass_distance",
+    # arrival
+    "min_arrival_time", "arrival_bound", "arrival_plannings", "time_arrival_s",
 )  # fmt: skip
 """Columns of ``cases.csv`` (one row per job; empty where a field does not apply)."""
 
@@ -153,11 +157,25 @@ class Aggregate:
     """Mean first global iteration whose best solution is collision-free (convergence runs that found one)."""
     free_share: dict[str, dict[int, float]] = field(default_factory=dict)
     """% of convergence runs collision-free after their iterations."""
+    figures: dict[str, dict[str, dict[int, float]]] = field(default_factory=dict)
+    """``figures[experiment][f"{method}:{column}"][n]``: mean of a plan figure (``peak_velocity``,
+    ``peak_acceleration``, ``total_length``, ``max_pass_distance``, ``min_arrival_time``,
+    ``arrival_bound``) over the solved whole/arrival runs."""
+    arrival_ratio: dict[str, dict[int, float]] = field(default_factory=dict)
+    """``arrival_ratio[method][n]``: mean over the cases both solved of this method's shortest
+    verified arrival time / tau-H-PSO's (with stops), in the arrival experiment."""
+    arrival_cases: dict[str, dict[int, int]] = field(default_factory=dict)
+    """Cases behind :attr:`arrival_ratio`."""
+
+
+FIGURE_COLUMNS: tuple[str, ...] = ("total_length", "peak_velocity", "peak_acceleration", "max_pass_distance",
+                                   "min_arrival_time", "arrival_bound")
+"""The plan figures :func:`aggregate` averages per experiment, method and fleet size."""
 
 
 def strategy_order(names: Iterable[str]) -> list[str]:
-    """Strategies in the order of the paper's figures (OAAT, tau-G, tau-J, tau-H, then others by name)."""
-    pref = ["oaat", "tau-g", "tau-j", "tau-h"]
+    """Strategies in the order of the paper's figures (OAAT, tau-G, tau-J, tau-H, tau-H pass, then others by name)."""
+    pref = ["oaat", "tau-g", "tau-j", "tau-h", "tau-h-pass"]
     return sorted(names, key=lambda s: (pref.index(s) if s in pref else 99, s))
 
 
@@ -193,4 +211,28 @@ def aggregate(records: Sequence[Record]) -> Aggregate:
                 agg.iters[s][n] = float(np.mean([float(r["iter_global"]) for r in whole]))
                 seps = [float(r["min_separation"]) for r in whole if r.get("solved") and r["min_separation"] != ""]
                 agg.min_sep[s][n] = float(np.mean(seps)) if seps else math.nan
+    for exp in ("whole", "arrival"):
+        for s in agg.strategies:
+            for col in FIGURE_COLUMNS:
+                for n in agg.uavs:
+                    vals = [float(r[col]) for r in good if r["experiment"] == exp and r["strategy"] == s
+                            and r["n_uav"] == n and r.get("solved") and r.get(col, "") != ""]
+                    if vals:
+                        agg.figures.setdefault(exp, {}).setdefault(f"{s}:{col}", {})[n] = float(np.mean(vals))
+    _arrival_ratios(agg, good)
     return agg
+
+
+def _arrival_ratios(agg: Aggregate, good: Sequence[Record]) -> None:
+    """Paired shortest-arrival-time ratios against tau-H-PSO with stops (:attr:`Aggregate.arrival_ratio`)."""
+    times = {(r["strategy"], r["n_uav"], r["case"]): float(r["min_arrival_time"]) for r in good
+             if r["experiment"] == "arrival" and r.get("solved") and r.get("min_arrival_time", "") != ""}
+    for s in agg.strategies:
+        if s == "tau-h":
+            continue
+        for n in agg.uavs:
+            pairs = [(t, times[("tau-h", nn, c)]) for (ss, nn, c), t in times.items()
+                     if ss == s and nn == n and ("tau-h", nn, c) in times]
+            if pairs:
+                agg.arrival_ratio.setdefault(s, {})[n] = float(np.mean([a / b for a, b in pairs]))
+                agg.arrival_cases.setdefault(s, {})[n] = len(pairs)

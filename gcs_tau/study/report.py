@@ -127,6 +127,40 @@ def comparison_notes(agg: Aggregate) -> list[str]:
     return notes
 
 
+def _figure_table(agg: Aggregate, experiment: str, column: str, nd: int = 2) -> str:
+    fig = agg.figures.get(experiment, {})
+    return _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(fig.get(f"{s}:{column}", {}).get(u), nd))
+
+
+def beyond_markdown(agg: Aggregate) -> list[str]:
+    """The section on what the paper does not measure: flying through the slots
+    (``tau-h-pass``) and the shortest verified arrival time (the ``arrival`` experiment).
+    Empty when the campaign has neither."""
+    whole, arrival = agg.figures.get("whole", {}), agg.figures.get("arrival", {})
+    if "tau-h-pass" not in agg.strategies and not arrival:
+        return []
+    L = ["## Beyond the paper: flying through the slots, and the shortest arrival time", "",
+         "tau-H-PSO, pass: every vehicle flies through its slot within via_tolerance (1 m) without stopping "
+         "(overlapping tau-H legs, docs/tau-guidance.md); the other methods stop at it (the paper's Eq. 11).", ""]
+    if whole:
+        L += ["Whole method at the case's arrival time, mean over the solved cases: largest per-axis peak speed "
+              "(m/s)", "", _figure_table(agg, "whole", "peak_velocity"), "",
+              "largest per-axis peak acceleration (m/s^2)", "", _figure_table(agg, "whole", "peak_acceleration"), "",
+              "total path length of the fleet (m)", "", _figure_table(agg, "whole", "total_length", 1), ""]
+        if any(k.endswith(":max_pass_distance") for k in whole):
+            L += ["farthest pass from a slot (m)", "", _figure_table(agg, "whole", "max_pass_distance", 3), ""]
+    if arrival:
+        L += ["Arrival experiment: the shortest arrival time with a verified plan (arrival_time: auto, slack 1; "
+              "mean over the cases solved, s)", "", _figure_table(agg, "arrival", "min_arrival_time"), "",
+              "the timing pre-check's lower bound (s; stop: the fastest rest-to-rest tau legs, pass: the fastest "
+              "motion of any kind)", "", _figure_table(agg, "arrival", "arrival_bound"), ""]
+        if agg.arrival_ratio:
+            L += ["shortest arrival time / tau-H-PSO's with stops, paired by case (mean; cases in brackets)", "",
+                  _table(agg, "method \\ N_UAV", lambda s, u: "-" if u not in agg.arrival_ratio.get(s, {}) else
+                         f"{agg.arrival_ratio[s][u]:.3f} ({agg.arrival_cases[s][u]})"), ""]
+    return L
+
+
 def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -> str:
     """``summary.md``: configuration, Table 1 beside the paper, figure links, Fig. 11/12 tables, notes."""
     L = ["# gcs-tau bench paper: reproduction of section 5 of the tau-H-PSO paper", ""]
@@ -161,6 +195,9 @@ def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -
           _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.min_sep.get(s, {}).get(u), 2)), "",
           f"![Fig. 12]({FIGURES['fig12']})", "", "## Comparison with the paper (computed from the numbers above)", ""]
     L += [f"- {n}" for n in comparison_notes(agg)]
+    beyond = beyond_markdown(agg)
+    if beyond:
+        L += ["", *beyond]
     init = ("every swarm starts with gcs-tau's straight-line particle (--seed-particle), so a case whose "
             "straight legs are already collision-free converges at once" if cfg.get("seed_particle") else
             "every particle starts at random, as the paper's Algorithm 1 (gcs-tau's planner by default also "

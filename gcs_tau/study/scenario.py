@@ -61,6 +61,21 @@ UAV_COUNTS: tuple[int, ...] = tuple(range(2, 11))
 PAPER_STRATEGIES: tuple[str, ...] = ("oaat", "tau-g", "tau-h")
 """OAAT-PSO, tau-G-PSO and tau-H-PSO (section 5)."""
 
+PASS_METHOD = "tau-h-pass"
+"""Beyond the paper: tau-H-PSO whose vehicles fly through their slots (``via_mode: pass``)."""
+METHODS: tuple[str, ...] = ("oaat", "tau-g", "tau-j", "tau-h", PASS_METHOD)
+"""The methods a campaign can compare: the planner strategies, and tau-H flying through the via points."""
+
+
+def method_parts(method: str) -> tuple[str, str]:
+    """``(strategy, via_mode)`` of a method: ``tau-h-pass`` is tau-H with ``via_mode: pass``,
+    every other method is its strategy with ``stop`` (the paper)."""
+    if method == PASS_METHOD:
+        return "tau-h", "pass"
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    return method, "stop"
+
 PAPER_TABLE1: dict[str, tuple[int, ...]] = {
     "oaat": (15, 28, 44, 59, 71, 71, 70, 73, 70),
     "tau-g": (12, 26, 38, 43, 56, 60, 61, 63, 63),
@@ -69,7 +84,8 @@ PAPER_TABLE1: dict[str, tuple[int, ...]] = {
 """Table 1 of the paper: global-PSO iterations until the mean normalised cost fell by 90 %,
 for ``N_UAV`` = 2..10."""
 
-STRATEGY_LABELS: dict[str, str] = {"oaat": "OAAT-PSO", "tau-g": "tau-G-PSO", "tau-j": "tau-J-PSO", "tau-h": "tau-H-PSO"}
+STRATEGY_LABELS: dict[str, str] = {"oaat": "OAAT-PSO", "tau-g": "tau-G-PSO", "tau-j": "tau-J-PSO", "tau-h": "tau-H-PSO",
+                                   PASS_METHOD: "tau-H-PSO, pass"}
 
 
 @dataclass(frozen=True)

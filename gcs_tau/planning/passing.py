@@ -133,19 +133,22 @@ class PassBatch(RouteBatch):
 
     def peaks(self, table: PeakTable) -> tuple[Array, Array]:
         """Per-leg, per-axis peak |v| and |a| ``(P, N, M, 3)``: the table's for legs without an
-        overlap at either end, :meth:`summed_peaks` for the others (vehicles with no overlap
-        at all are not sampled)."""
+        overlap at either end, :meth:`summed_peaks` for the others (only the vehicles, and the
+        run of legs, that have some overlap are sampled: a leg outside that run meets its
+        neighbours end to start, so nothing is added to it)."""
         pv, pa = super().peaks(table)
         touch = (self.overlap[..., :-1] > 0.0) | (self.overlap[..., 1:] > 0.0)  # (P, N, M)
         live = np.flatnonzero(touch.any(axis=(0, 2)))
         if live.size == 0:
             return pv, pa
-        sub = PassBatch(self.law, self.points[:, live], self.t0[:, live], self.duration[:, live], self.k[:, live],
-                        self.overlap[:, live])
+        legs = np.flatnonzero(touch[:, live].any(axis=(0, 1)))
+        a, b = int(legs[0]), int(legs[-1]) + 1
+        sub = PassBatch(self.law, self.points[:, live, a : b + 1], self.t0[:, live, a:b], self.duration[:, live, a:b],
+                        self.k[:, live, a:b], self.overlap[:, live, a : b + 1])
         sv, sa = sub.summed_peaks()
-        sel = touch[:, live, :, None]
-        pv[:, live] = np.where(sel, sv, pv[:, live])
-        pa[:, live] = np.where(sel, sa, pa[:, live])
+        sel = touch[:, live, a:b, None]
+        pv[:, live, a:b] = np.where(sel, sv, pv[:, live, a:b])
+        pa[:, live, a:b] = np.where(sel, sa, pa[:, live, a:b])
         return pv, pa
 
     def pass_distances(self) -> Array:

@@ -21,7 +21,7 @@ def _png_size(path: Path) -> tuple[int, int]:
 
 def test_bench_paper_cli_writes_every_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "camp"
-    code = cli.main(["bench", "paper", "--cases", "1", "--uavs", "2-3", "--strategies", "tau-h,tau-g",
+    code = cli.main(["bench", "paper", "--cases", "1", "--uavs", "2-3", "--methods", "tau-h,tau-g",
                      "--iterations", "5", "--convergence-iterations", "5", "--particles", "6", "--seed", "7",
                      "--workers", "2", "--no-progress", "-o", str(out)])
     assert code == 0
@@ -64,7 +64,7 @@ def test_bench_paper_rejects_bad_options(tmp_path: Path, capsys: pytest.CaptureF
     assert exc.value.code == 2
     assert "fleet sizes must be >= 2" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        cli.main(["bench", "paper", "--strategies", "tau-h,bogus", "-o", str(tmp_path / "x")])
+        cli.main(["bench", "paper", "--methods", "tau-h,bogus", "-o", str(tmp_path / "x")])
     assert exc.value.code == 2
     assert "bogus" in capsys.readouterr().err
     (tmp_path / "file").write_text("x")
@@ -74,7 +74,7 @@ def test_bench_paper_rejects_bad_options(tmp_path: Path, capsys: pytest.CaptureF
 
 def test_interrupted_campaign_resumes_to_the_same_results(tmp_path: Path) -> None:
     out = tmp_path / "camp"
-    argv = ["bench", "paper", "--cases", "1", "--uavs", "2,3", "--strategies", "oaat,tau-h", "--iterations", "5",
+    argv = ["bench", "paper", "--cases", "1", "--uavs", "2,3", "--methods", "oaat,tau-h", "--iterations", "5",
             "--convergence-iterations", "5", "--particles", "6", "--seed", "5", "--workers", "1", "--no-progress",
             "-o", str(out)]
     assert cli.main(argv) == 0
@@ -87,4 +87,4 @@ def test_interrupted_campaign_resumes_to_the_same_results(tmp_path: Path) -> Non
     assert [deterministic(r) for r in read_records(out)] == first
     summary = (out / "summary.md").read_text()
     assert "| plannings_run_now | 4 |" in summary
-    assert "gcs-tau bench paper --cases 1 --uavs 2-3 --strategies oaat,tau-h" in summary
+    assert "gcs-tau bench paper --cases 1 --uavs 2-3 --methods oaat,tau-h" in summary

@@ -11,7 +11,7 @@ from gcs_tau.study import campaign
 from gcs_tau.study.job import Job, run_job
 from gcs_tau.study.records import deterministic
 
-TINY = campaign.CampaignConfig(cases=1, uavs=(2, 3), strategies=("tau-h", "oaat"), iterations=6,
+TINY = campaign.CampaignConfig(cases=1, uavs=(2, 3), methods=("tau-h", "oaat"), iterations=6,
                                convergence_iterations=6, particles=6, seed=7)
 
 

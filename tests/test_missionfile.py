@@ -75,7 +75,7 @@ def test_wrong_shapes_and_types_name_the_field(mission_data):
     assert "vehicles[1].goal: expected a point of 3 numbers [x, y, z], got 2 values" in msg
     assert "vehicles[0].start[1]: expected a number, got 'x'" in msg
     assert "limits.vmax" in msg and "greater than 0" in msg
-    assert "arrival_time: expected a number, got True" in msg
+    assert "arrival_time: expected a time in s > 0, or auto (the planner chooses the shortest verified time) (got True)" in msg
 
 
 def test_missing_fields_and_bad_values(mission_data):

@@ -103,7 +103,7 @@ def test_mission_problems_compares_with_a_mission_file(plan):
     [
         (lambda d: d.pop("format"), "format: required field is missing"),
         (lambda d: d.update(format="other"), "format: expected 'gcs-tau-plan'"),
-        (lambda d: d.update(version=7), "version: this gcs-tau reads plan version 1"),
+        (lambda d: d.update(version=7), "version: this gcs-tau reads plan versions 1, 2, the file has 7"),
         (lambda d: d["vehicles"][0]["segments"][0].update(k=[0.5, 2.0, 0.5]), "vehicles[0].segments[0]: tau-h: coupling"),
         (lambda d: d["vehicles"][1]["segments"][0].update(start=[1, 2]), "vehicles[1].segments[0].start: expected 3"),
         (lambda d: d["vehicles"][0]["segments"][0].update(duration="x"), "vehicles[0].segments[0].duration: expected a number"),

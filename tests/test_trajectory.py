@@ -148,3 +148,122 @@ def test_stack_states_shapes():
     tr = Trajectory((Segment("tau-h", 0, 10, (0, 0, 0), (1, 2, 3), (0.5, 0.6, 0.7)),))
     p, v, a = stack_states([tr, tr], np.linspace(0, 10, 11))
     assert p.shape == v.shape == a.shape == (2, 11, 3)
+
+
+# --------------------------------------------------------------------------- pass mode: overlapping legs
+
+
+def _pass_pair(w: float, law: str = "tau-h", k1=(0.9, 0.7, 1.0), k2=(0.8, 1.0, 0.6)) -> Trajectory:
+    """(0,0,0) -> (10,5,3) -> (20,15,0): nominal joint at t = 6 s, arrival at 11 s; the legs
+    overlap by 2 w around the joint."""
+    a = Segment(law, 0.0, 6.0 + w, (0, 0, 0), (10, 5, 3), k1)
+    b = Segment(law, 6.0 - w, 5.0 + w, (10, 5, 3), (20, 15, 0), k2)
+    return Trajectory((a, b), "pass")
+
+
+def _summed(tr: Trajectory, t: np.ndarray):
+    """The construction written out independently: start + sum of every leg's displacement so far."""
+    p = np.broadcast_to(tr.start, (t.size, 3)).copy()
+    v = np.zeros((t.size, 3))
+    a = np.zeros((t.size, 3))
+    for s in tr.segments:
+        ps, vs, as_ = s.state(t)
+        p += ps - np.asarray(s.start)
+        v += vs
+        a += as_
+    return p, v, a
+
+
+def test_pass_without_overlap_is_the_stop_chain_bit_for_bit():
+    stop = Trajectory(_pass_pair(0.0).segments)
+    t = np.linspace(-1.0, 12.0, 3001)
+    for x, y in zip(stop.state(t), _pass_pair(0.0).state(t), strict=True):
+        assert np.array_equal(x, y)
+    assert not _pass_pair(0.0).overlapping and _pass_pair(1.0).overlapping
+
+
+@pytest.mark.parametrize("law", ["tau-h", "tau-g", "tau-j"])
+def test_overlapping_legs_are_summed_and_consistent(law):
+    k1, k2 = ((0.9, 0.7, 1.0), (0.8, 1.0, 0.6)) if law == "tau-h" else ((0.45, 0.3, 0.4), (0.35, 0.45, 0.25))
+    tr = _pass_pair(2.0, law, k1, k2)
+    t = np.linspace(-1.0, 12.0, 40001)
+    p, v, a = tr.state(t)
+    ps, vs, as_ = _summed(tr, t)
+    np.testing.assert_allclose(p, ps, atol=1e-12)
+    np.testing.assert_allclose(v, vs, atol=1e-12)
+    np.testing.assert_allclose(a, as_, atol=1e-12)
+    # velocity is the derivative of position (central differences, away from the leg ends, where
+    # tau-G's acceleration jumps and tau-J's is steep)
+    h = t[1] - t[0]
+    ends = np.array([x for s in tr.segments for x in (s.t0, s.t1)])
+    mid = np.min(np.abs(t[:, None] - ends[None, :]), axis=1) > 4 * h
+    np.testing.assert_allclose(np.gradient(p, h, axis=0)[mid], v[mid], atol=1e-5)
+    # the ends are exact: at rest at the start before, at the goal after
+    p_end, v_end, _ = tr.state([tr.t_end, tr.t_end + 3.0])
+    assert np.array_equal(p_end[1], tr.goal) and np.array_equal(p_end[0], tr.goal) and not v_end.any()
+
+
+@pytest.mark.parametrize("law", ["tau-h", "tau-g", "tau-j"])
+def test_pass_peaks_are_the_exact_peaks_of_the_sum(law):
+    """Not the largest leg peak (too low where overlapping legs add up) and not the sum of the
+    legs' peaks (too high): the maximum of the summed rates, to ~1e-9."""
+    k1, k2 = ((0.9, 0.7, 1.0), (0.8, 1.0, 0.6)) if law == "tau-h" else ((0.45, 0.3, 0.4), (0.35, 0.45, 0.25))
+    tr = _pass_pair(2.5, law, k1, k2)
+    t = np.linspace(tr.t_start, tr.t_end, 600001)
+    _, v, a = tr.state(t)
+    dense_v, dense_a = np.abs(v).max(axis=0), np.abs(a).max(axis=0)
+    assert np.all(tr.peak_velocity() >= dense_v - 1e-12)
+    assert np.all(tr.peak_acceleration() >= dense_a - 1e-12)
+    np.testing.assert_allclose(tr.peak_velocity(), dense_v, rtol=1e-6)  # the grid's own error
+    np.testing.assert_allclose(tr.peak_acceleration(), dense_a, rtol=1e-5 if law != "tau-h" else 1e-6)
+    own = np.max([s.peak_velocity() for s in tr.segments], axis=0)
+    summed = np.sum([s.peak_velocity() for s in tr.segments], axis=0)
+    assert np.any(tr.peak_velocity() > own * 1.01) and np.all(tr.peak_velocity() < summed)
+
+
+def test_passes_are_the_closest_approach_within_the_overlap():
+    tr = _pass_pair(2.0)
+    (ps,) = tr.passes()
+    t = np.linspace(-1.0, 12.0, 400001)
+    d = np.linalg.norm(tr.state(t)[0] - tr.waypoints[1], axis=1)
+    assert ps.joint == 1 and 0.1 < ps.distance < 3.0
+    assert float(d.min()) - 1e-8 <= ps.distance <= float(d.min()) + 1e-12
+    assert ps.t == pytest.approx(float(t[np.argmin(d)]), abs=1e-3)
+    assert 4.0 <= ps.t <= 8.0  # inside the overlap
+    np.testing.assert_array_equal(ps.point, tr.state([ps.t])[0][0])
+    # wider overlap, farther pass; none, the joint itself at the time the legs meet
+    assert _pass_pair(3.0).passes()[0].distance > ps.distance
+    (stop,) = Trajectory(_pass_pair(0.0).segments).passes()
+    assert stop.distance == 0.0 and stop.t == 6.0
+
+
+def test_extent_bounds_the_summed_path():
+    tr = _pass_pair(2.5)
+    for lo, hi, box_lo, box_hi in tr.extent():
+        p = tr.state(np.linspace(lo, hi, 2001))[0]
+        assert np.all(p >= box_lo - 1e-12) and np.all(p <= box_hi + 1e-12)
+    assert [e[:2] for e in tr.extent()] == [(0.0, 3.5), (3.5, 8.5), (8.5, 11.0)]
+
+
+def test_pass_length_is_the_summed_path_length():
+    tr = _pass_pair(2.0)
+    p = tr.state(np.linspace(0.0, 11.0, 400001))[0]
+    polyline = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    assert tr.length() == pytest.approx(polyline, rel=1e-9)
+    assert tr.length() < Trajectory(tr.segments[:1]).length() + Trajectory(tr.segments[1:]).length()  # corner cut
+
+
+def test_pass_structure_is_checked():
+    a = Segment("tau-h", 0.0, 6.0, (0, 0, 0), (10, 0, 0), (1, 1, 1))
+    b = Segment("tau-h", 4.0, 6.0, (10, 0, 0), (20, 0, 0), (1, 1, 1))
+    c = Segment("tau-h", 5.0, 8.0, (20, 0, 0), (30, 0, 0), (1, 1, 1))
+    with pytest.raises(ValueError, match="at most two legs may move at once"):
+        Trajectory((a, b, c), "pass")
+    with pytest.raises(ValueError, match="after segment 0 has ended"):
+        Trajectory((a, Segment("tau-h", 7.0, 6.0, (10, 0, 0), (20, 0, 0), (1, 1, 1))), "pass")
+    with pytest.raises(ValueError, match="before segment 0"):
+        Trajectory((a, Segment("tau-h", 1.0, 4.0, (10, 0, 0), (20, 0, 0), (1, 1, 1))), "pass")
+    with pytest.raises(ValueError, match="starts at t=4 s but segment 0 ends at t=6 s"):
+        Trajectory((a, b))  # stop: contiguous only
+    with pytest.raises(ValueError, match="via_mode must be one of stop, pass"):
+        Trajectory((a,), "fly")

@@ -16,7 +16,8 @@ same sum of legs, so conflicts are found as for any batch. What changes:
 - **Tolerance.** :meth:`PassBatch.miss_penalty` is ``sum d / via_tolerance`` over the
   joints whose pass distance ``d`` is over ``via_tolerance (1 - TOLERANCE_MARGIN)``; ``d``
   is the smallest distance to the joint at :data:`WITNESSES` times spread over the
-  overlap, each exact, so the true closest approach is never farther. The planner counts
+  overlap and as many around the closest one, each exact, so the true closest approach is
+  never farther. The planner counts
   it with the velocity penalty ``f_v`` of Eq. 16 (same weight: a plan that misses a via
   point is as unusable as one over the limits), so it also decides feasibility.
 
@@ -43,7 +44,8 @@ two neighbours."""
 PASS_PEAK_SAFETY = 1e-2
 """Relative inflation of the sampled summed peaks (covers the sampling; see ``tests/test_passing.py``)."""
 WITNESSES = 9
-"""Times spread evenly over each overlap at which the pass distance is evaluated."""
+"""Times spread evenly over each overlap at which the pass distance is evaluated (and as many
+again around the closest of them)."""
 TOLERANCE_MARGIN = 1e-3
 """The planner keeps pass distances this fraction inside ``via_tolerance`` (floating-point room for the verifier)."""
 
@@ -151,23 +153,33 @@ class PassBatch(RouteBatch):
         pa[:, live, a:b] = np.where(sel, sa, pa[:, live, a:b])
         return pv, pa
 
-    def pass_distances(self) -> Array:
-        """Smallest distance (m) to every interior point over :data:`WITNESSES` times spread
-        over its overlap ``(P, N, M-1)``; 0 where the legs do not overlap (the vehicle is at the point)."""
-        M = self.k.shape[2]
-        if M < 2:
-            return np.zeros((*self.k.shape[:2], 0))
-        lo = self.t0[..., 1:]  # the next leg starts
-        hi = self.t0[..., :-1] + self.duration[..., :-1]  # the previous leg ends
-        f = np.linspace(0.0, 1.0, WITNESSES)
-        t = lo[..., None] + f * np.maximum(hi - lo, 0.0)[..., None]  # (P, N, M-1, W)
+    def _offsets(self, t: Array) -> Array:
+        """Distance (m) to every interior point at times ``t`` ``(P, N, M-1, W)``, the point's two legs moving."""
         s_prev = (t - self.t0[..., :-1, None]) / self.duration[..., :-1, None]
         s_next = (t - self.t0[..., 1:, None]) / self.duration[..., 1:, None]
         g_prev, _, _ = tau.coupled_gap(self.law, s_prev[..., None], self.k[:, :, :-1, None, :], check=False)
         g_next, _, _ = tau.coupled_gap(self.law, s_next[..., None], self.k[:, :, 1:, None, :], check=False)
         d = self.delta
         off = -d[:, :, :-1, None, :] * g_prev + d[:, :, 1:, None, :] * (1.0 - g_next)
-        dist = np.sqrt(np.sum(off * off, axis=-1)).min(axis=-1)
+        return np.sqrt(np.sum(off * off, axis=-1))
+
+    def pass_distances(self) -> Array:
+        """Smallest distance (m) to every interior point ``(P, N, M-1)`` over :data:`WITNESSES`
+        times spread over its overlap, then as many around the closest of them (each exact, so
+        an upper bound of the closest approach); 0 where the legs do not overlap (the vehicle
+        is at the point)."""
+        M = self.k.shape[2]
+        if M < 2:
+            return np.zeros((*self.k.shape[:2], 0))
+        lo = self.t0[..., 1:]  # the next leg starts
+        width = np.maximum(self.t0[..., :-1] + self.duration[..., :-1] - lo, 0.0)  # until the previous one ends
+        f = np.linspace(0.0, 1.0, WITNESSES)
+        coarse = self._offsets(lo[..., None] + f * width[..., None])
+        best = f[np.argmin(coarse, axis=-1)]  # (P, N, M-1)
+        step = 1.0 / (WITNESSES - 1)
+        g = np.clip(best[..., None] + np.linspace(-step, step, WITNESSES), 0.0, 1.0)
+        fine = self._offsets(lo[..., None] + g * width[..., None])
+        dist = np.minimum(coarse.min(axis=-1), fine.min(axis=-1))
         return np.where(self.overlap[..., 1:-1] > 0.0, dist, 0.0)
 
     def miss_penalty(self, tolerance: float) -> Array:

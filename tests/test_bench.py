@@ -88,3 +88,21 @@ def test_interrupted_campaign_resumes_to_the_same_results(tmp_path: Path) -> Non
     summary = (out / "summary.md").read_text()
     assert "| plannings_run_now | 4 |" in summary
     assert "gcs-tau bench paper --cases 1 --uavs 2-3 --methods oaat,tau-h" in summary
+
+
+def test_bench_paper_compares_the_pass_method_and_the_shortest_arrival_times(tmp_path: Path) -> None:
+    out = tmp_path / "pass"
+    code = cli.main(["bench", "paper", "--cases", "1", "--uavs", "2", "--methods", "tau-h,tau-h-pass",
+                     "--experiments", "whole,arrival", "--iterations", "15", "--particles", "8", "--seed", "3",
+                     "--workers", "1", "--no-progress", "-o", str(out)])
+    assert code == 0
+    records = read_records(out)
+    assert {(r["experiment"], r["strategy"]) for r in records} == {
+        ("whole", "tau-h"), ("whole", "tau-h-pass"), ("arrival", "tau-h"), ("arrival", "tau-h-pass")}
+    times = {r["strategy"]: r["min_arrival_time"] for r in records if r["experiment"] == "arrival"}
+    agg = aggregate(records)
+    assert agg.arrival_ratio["tau-h-pass"][2] == pytest.approx(times["tau-h-pass"] / times["tau-h"])
+    summary = (out / "summary.md").read_text()
+    assert "## Beyond the paper: flying through the slots, and the shortest arrival time" in summary
+    assert f"| tau-H-PSO, pass | {times['tau-h-pass']:.2f} |" in summary
+    assert "--methods tau-h,tau-h-pass --experiments whole,arrival" in summary

@@ -46,3 +46,23 @@ def test_local_pool_and_dask_cluster_give_identical_results() -> None:
     remote = [deterministic(r) for r in remote]
     assert serial == pooled == remote
     assert all(r["error"] == "" for r in serial)
+
+
+def test_the_pass_method_flies_through_the_slots_of_the_same_case() -> None:
+    from gcs_tau.study.scenario import METHODS, PASS_METHOD, method_parts
+
+    assert PASS_METHOD in METHODS and method_parts(PASS_METHOD) == ("tau-h", "pass")
+    assert method_parts("tau-g") == ("tau-g", "stop")
+    stop = run_job(Job("whole", "tau-h", 3, 0, 7, 20, 8))
+    passing = run_job(Job("whole", PASS_METHOD, 3, 0, 7, 20, 8))
+    assert stop["error"] == passing["error"] == ""
+    assert stop["name"] == passing["name"] and stop["arrival_time"] == passing["arrival_time"]
+    assert stop["max_pass_distance"] == "" and 0.0 <= passing["max_pass_distance"] <= 1.0
+    assert passing["peak_velocity"] > 0.0 and passing["peak_acceleration"] > 0.0
+
+
+def test_arrival_job_finds_the_shortest_verified_time() -> None:
+    rec = run_job(Job("arrival", "tau-h", 2, 0, 7, 20, 8))
+    assert rec["error"] == "" and rec["solved"]
+    assert rec["arrival_bound"] <= rec["min_arrival_time"] < rec["arrival_time"]  # below the case's slack-1.5 time
+    assert rec["arrival_plannings"] >= 2 and rec["time_arrival_s"] > 0.0

@@ -145,3 +145,22 @@ def test_planner_options_override_only_what_is_given():
     assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
     with pytest.raises(SystemExit):
         p.parse_args(["--particles", "1"])
+
+
+def test_plan_and_check_a_pass_mission_with_auto_arrival(tmp_path, capsys):
+    text = (MISSIONS / "paper-5uav.yaml").read_text().replace(
+        "arrival_time: 40.0", "arrival_time: auto\narrival_slack: 1.2\nvia_mode: pass").replace(
+        "iterations: 150", "iterations: 40")
+    mission = tmp_path / "m.yaml"
+    mission.write_text(text)
+    out = tmp_path / "p.json"
+    assert main(["plan", str(mission), "-o", str(out), "-q"]) == 0
+    printed = capsys.readouterr().out
+    assert "arrival_time auto: " in printed and "x the shortest verified" in printed and "lower bound 7.700 s" in printed
+    doc = json.loads(out.read_text())
+    search = doc["metrics"]["arrival_search"]
+    assert doc["version"] == 2 and doc["mission"]["arrival_time"] == search["chosen"]
+    assert search["chosen"] >= 1.2 * search["minimum"] - 0.01
+    assert main(["check", str(out), "--mission", str(mission)]) == 0
+    printed = capsys.readouterr().out
+    assert "VALID" in printed and "uav1 passes its joints at" in printed

@@ -120,3 +120,64 @@ def test_empty_missing_and_non_mapping_files(tmp_path):
         load_mission(write(tmp_path, ""))
     with pytest.raises(InputError, match="mapping"):
         load_mission(write(tmp_path, "- 1\n- 2\n"))
+
+
+# --------------------------------------------------------------------------- via_mode, via_tolerance, arrival_time: auto
+
+PASS_YAML = """\
+name: p
+arrival_time: auto
+arrival_slack: 1.05
+via_mode: pass
+via_tolerance: 0.5
+limits: {vmax: 5.0, amax: 2.0}
+paz: {diameter: 3.0, height: 3.0}
+safe_distance: 1.0
+vehicles:
+  - {id: a, start: [0, 0, 5], via: [[5, 5, 5]], goal: [10, 0, 5]}
+  - {id: b, start: [0, 10, 5], via: [[5, 15, 5]], goal: [10, 10, 5], via_mode: stop}
+"""
+
+
+def test_pass_and_auto_fields_load_and_round_trip(tmp_path):
+    m = load_mission(write(tmp_path, PASS_YAML))
+    assert m.auto_arrival and m.arrival_time == float("inf") and m.arrival_slack == 1.05
+    assert (m.via_mode, m.via_tolerance) == ("pass", 0.5)
+    assert [v.via_mode for v in m.vehicles] == ["pass", "stop"]  # resolved: the mission's unless overridden
+    d = mission_to_dict(m)
+    assert (d["arrival_time"], d["arrival_slack"], d["via_mode"], d["via_tolerance"]) == ("auto", 1.05, "pass", 0.5)
+    assert "via_mode" not in d["vehicles"][0] and d["vehicles"][1]["via_mode"] == "stop"
+    assert mission_from_dict(d) == m
+    plain = load_mission(write(tmp_path, PASS_YAML.replace("arrival_slack: 1.05\n", "")))
+    assert plain.arrival_slack == 1.1  # the default slack
+
+
+def test_new_fields_are_left_out_at_their_defaults(mission_data):
+    """So a mission that does not use them gives the same data, and plan files, as before they existed."""
+    d = mission_to_dict(mission_from_dict(mission_data(via_mode="stop", via_tolerance=1.0)))
+    assert list(d) == ["name", "frame", "origin", "arrival_time", "limits", "paz", "safe_distance", "geofence",
+                       "planner", "vehicles"]
+    assert all(set(v) == {"id", "start", "via", "goal"} for v in d["vehicles"])
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        ("arrival_time: auto\narrival_slack: 1.05\n", "arrival_time: 12.0\narrival_slack: 1.05\n",
+         "line 3: arrival_slack: only with arrival_time: auto (arrival_time is 12.0)"),
+        ("arrival_time: auto\n", "arrival_time: soon\n",
+         "line 2: arrival_time: expected a time in s > 0, or auto (the planner chooses the shortest verified time) "
+         "(got 'soon')"),
+        ("arrival_slack: 1.05\n", "arrival_slack: 0.9\n", "line 3: arrival_slack: Input should be greater than or equal to 1"),
+        ("via_mode: pass\n", "via_mode: glide\n", "line 4: via_mode: Input should be 'stop' or 'pass' (got 'glide')"),
+        ("via_tolerance: 0.5\n", "via_tolerance: 0\n", "line 5: via_tolerance: Input should be greater than 0"),
+        ("via_mode: stop}", "via_mode: halt}", "line 11: vehicles[1].via_mode: Input should be 'stop' or 'pass'"),
+        ("via_tolerance: 0.5\n", "via_tolerence: 0.5\n", "line 5: via_tolerence: unknown key"),
+        ("via_mode: stop}", "via_mod: stop}", "line 11: vehicles[1].via_mod: unknown key"),
+    ],
+)
+def test_errors_in_the_new_fields_name_the_field_and_line(tmp_path, old, new, expected):
+    assert old in PASS_YAML
+    with pytest.raises(InputError) as exc:
+        load_mission(write(tmp_path, PASS_YAML.replace(old, new)))
+    assert expected in str(exc.value)

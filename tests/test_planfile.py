@@ -145,3 +145,92 @@ def test_save_is_atomic_and_leaves_no_temp_files(plan, tmp_path):
     save_plan(plan, path)
     save_plan(plan, path)
     assert sorted(x.name for x in path.parent.iterdir()) == ["p.json"]
+
+
+# --------------------------------------------------------------------------- version 2 (via_mode) and version 1 files
+
+V1_FILE = Path(__file__).resolve().parent / "data" / "plan-v1-paper-5uav.json"
+
+
+@pytest.fixture(scope="module")
+def pass_plan():
+    from gcs_tau.core.mission import with_arrival_time, with_via_mode
+
+    m = with_arrival_time(with_via_mode(load_mission(MISSIONS / "paper-5uav.yaml"), "pass"), 12.0)
+    return plan_mission(m, iterations=60)
+
+
+def test_a_pass_plan_is_version_2_and_round_trips_bit_identically(pass_plan, tmp_path):
+    assert pass_plan.solved
+    doc = plan_to_dict(pass_plan)
+    assert doc["version"] == 2 and doc["mission"]["via_mode"] == "pass"
+    assert [v["via_mode"] for v in doc["vehicles"]] == ["pass"] * 5
+    assert list(doc["vehicles"][0]) == ["id", "via_mode", "segments"]
+    seg0, seg1 = doc["vehicles"][0]["segments"]
+    assert seg1["t0"] < seg0["t0"] + seg0["duration"]  # the legs overlap
+    path = tmp_path / "p.json"
+    save_plan(pass_plan, path)
+    back = load_plan(path)
+    t = np.linspace(-1.0, 13.0, 999)
+    for vid, tr in pass_plan.trajectories.items():
+        assert back.trajectories[vid] == tr and back.trajectories[vid].via_mode == "pass"
+        for x, y in zip(back.trajectories[vid].state(t), tr.state(t), strict=True):
+            assert np.array_equal(x, y)
+    save_plan(back, tmp_path / "again.json")
+    assert (tmp_path / "again.json").read_bytes() == path.read_bytes()
+    assert integrity_of(path) == []
+
+
+def test_a_version_1_file_loads_verifies_and_saves_byte_for_byte(tmp_path):
+    """tests/data/plan-v1-paper-5uav.json was written by gcs-tau before plan version 2."""
+    from gcs_tau.planning.verify import verify_plan
+
+    plan = load_plan(V1_FILE)
+    assert integrity_of(V1_FILE) == []
+    assert all(tr.via_mode == "stop" for tr in plan.trajectories.values())
+    assert verify_plan(plan).ok
+    save_plan(plan, tmp_path / "re.json")
+    assert (tmp_path / "re.json").read_bytes() == V1_FILE.read_bytes()
+    # the chain: every segment's own state, at rest at every joint
+    for tr in plan.trajectories.values():
+        for s in tr.segments:
+            t = np.linspace(s.t0, s.t1, 101)[:-1]
+            for x, y in zip(tr.state(t), s.state(t), strict=True):
+                assert np.array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda d: d["vehicles"][0].pop("via_mode"), "vehicles[0].via_mode: required field is missing"),
+        (lambda d: d["vehicles"][0].update(via_mode="glide"), "vehicles[0].via_mode: expected one of stop, pass"),
+        (lambda d: d["vehicles"][1].update(speed=1), "vehicles[1]: unknown key(s) speed (plan version 2)"),
+        (lambda d: d.update(version=1), "vehicles[0]: unknown key(s) via_mode (plan version 1)"),
+        (lambda d: d["vehicles"][0]["segments"][1].update(duration=0.5), "vehicles[0].segments: segment 1 ends at"),
+        (lambda d: d["mission"].update(arrival_time="auto"), "mission.arrival_time: a plan's mission holds the arrival"),
+    ],
+)
+def test_malformed_version_2_plans_name_the_field(pass_plan, tmp_path, edit, expected):
+    doc = json.loads(json.dumps(plan_to_dict(pass_plan)))
+    edit(doc)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(InputError) as exc:
+        load_plan(path)
+    assert expected in str(exc.value)
+
+
+def test_an_auto_mission_file_matches_the_plan_whatever_time_was_chosen(tmp_path):
+    from dataclasses import replace
+
+    from gcs_tau.core.mission import with_via_mode
+
+    plan = load_plan(V1_FILE)
+    auto = replace(plan.mission, arrival_time=float("inf"), arrival_slack=1.1)
+    assert mission_problems(plan, auto) == []
+    assert mission_problems(plan, with_via_mode(auto, "pass")) == [
+        "the mission differs from the one the plan was made for (fields: via_mode)"
+    ]
+    assert mission_problems(plan, replace(plan.mission, arrival_time=12.0)) == [
+        "the mission differs from the one the plan was made for (fields: arrival_time)"
+    ]

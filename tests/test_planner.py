@@ -196,3 +196,111 @@ def test_single_vehicle_and_a_hovering_obstacle_in_ned(case):
     assert plan.solved and plan.stage == "cr-iiw" and plan.metrics["vehicle_stage"]["m"] == "cr-iiw"
     assert plan.trajectories["h"].length() == 0.0
     check_plan(plan)
+
+
+# --------------------------------------------------------------------------- via_mode: pass, arrival_time: auto
+
+
+@pytest.fixture(scope="module")
+def paper_pass_tight():
+    """missions/paper-5uav.yaml flying through the slots at 11 s: no stop plan exists (the
+    timing pre-check's bound with stops is 13.6 s)."""
+    from gcs_tau.core.mission import with_arrival_time, with_via_mode
+
+    m = with_arrival_time(with_via_mode(load_mission(MISSIONS / "paper-5uav.yaml"), "pass"), 11.0)
+    return m, plan_mission(m)
+
+
+def test_pass_mode_flies_the_paper_case_faster_than_any_stop_plan(paper_pass_tight):
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.core.mission import with_via_mode
+
+    m, plan = paper_pass_tight
+    assert plan.solved and verify_plan(plan).ok
+    with pytest.raises(InputError, match="too short"):
+        plan_mission(with_via_mode(m, "stop"))
+    for v in m.vehicles:
+        tr = plan.trajectories[v.id]
+        assert tr.via_mode == "pass" and tr.overlapping
+        (ps,) = tr.passes()
+        assert ps.distance <= m.via_tolerance
+        assert np.all(tr.peak_velocity() <= m.limits.vmax * (1 + 1e-9))
+        assert np.all(tr.peak_acceleration() <= m.limits.amax * (1 + 1e-9))
+        # it does not stop at its slot: the speed at the closest pass is well above 0
+        assert np.linalg.norm(tr.state([ps.t])[1][0]) > 1.0
+    assert set(plan.metrics["via_passes"]) == set(m.ids)
+
+
+def test_a_mixed_fleet_plans_each_vehicle_in_its_own_mode(case):
+    m = case(30.0, [
+        {"id": "a", "start": [0, 0, 5], "via": [[10, 5, 5]], "goal": [20, 0, 5], "via_mode": "pass"},
+        {"id": "b", "start": [0, 20, 5], "via": [[10, 15, 5]], "goal": [20, 20, 5]},
+    ])  # fmt: skip
+    plan = plan_mission(m)
+    assert plan.solved
+    assert plan.trajectories["a"].via_mode == "pass" and plan.trajectories["b"].via_mode == "stop"
+    assert np.array_equal(plan.trajectories["b"].state([plan.trajectories["b"].segments[0].t1])[0][0], [10, 15, 5])
+
+
+def test_stop_fields_at_their_defaults_change_nothing(needs_waypoint):
+    """A mission that spells out via_mode: stop and the default tolerance plans byte for byte as one without them."""
+    from dataclasses import replace
+
+    explicit = replace(needs_waypoint, via_mode="stop", via_tolerance=1.0)
+    assert canonical_json(plan_to_dict(plan_mission(explicit))) == canonical_json(plan_to_dict(plan_mission(needs_waypoint)))
+    assert plan_to_dict(plan_mission(needs_waypoint))["version"] == 1
+
+
+@pytest.fixture(scope="module")
+def auto_plan():
+    """A two-vehicle crossing with arrival_time: auto and slack 1 (small swarm)."""
+    from gcs_tau.core.missionfile import mission_from_dict
+
+    data = {
+        "name": "auto", "arrival_time": "auto", "arrival_slack": 1.0,
+        "limits": {"vmax": 5.0, "amax": 2.0}, "paz": {"diameter": 3.0, "height": 3.0}, "safe_distance": 1.0,
+        "planner": {"particles": 16, "iterations": 40, "seed": 2},
+        "vehicles": [{"id": "a", "start": [0, 0, 5], "goal": [20, 0, 5]},
+                     {"id": "b", "start": [10, -10, 5], "goal": [10, 10, 5]}],
+    }  # fmt: skip
+    m = mission_from_dict(data)
+    return m, plan_mission(m)
+
+
+def test_auto_arrival_is_the_shortest_verified_time_it_tried(auto_plan):
+    from gcs_tau.planning.planner import AUTO_RESOLUTION, AUTO_STEP
+    from gcs_tau.planning.timing import arrival_bound
+
+    m, plan = auto_plan
+    s = plan.metrics["arrival_search"]
+    assert plan.solved and s["chosen"] == s["minimum"] == plan.mission.arrival_time
+    assert not plan.mission.auto_arrival
+    assert s["bound"] == arrival_bound(m, "tau-h") <= s["minimum"]
+    tries = dict((t, ok) for t, ok in s["plannings"])
+    assert tries[s["minimum"]] is True
+    # bracketed: a time within the resolution below the minimum failed (or the bound itself was it)
+    failed = [t for t, ok in tries.items() if not ok and t < s["minimum"]]
+    assert s["minimum"] <= round(np.ceil(s["bound"] / AUTO_STEP - 1e-9) * AUTO_STEP, 6) or (
+        failed and s["minimum"] - max(failed) <= max(AUTO_STEP, AUTO_RESOLUTION * s["minimum"]) + 1e-9)
+    assert all(t >= s["bound"] for t in tries)
+
+
+def test_auto_arrival_is_deterministic_and_applies_the_slack(auto_plan):
+    from dataclasses import replace
+
+    m, plan = auto_plan
+    again = plan_mission(m)
+    assert canonical_json(plan_to_dict(again)) == canonical_json(plan_to_dict(plan))
+    slack = plan_mission(replace(m, arrival_slack=1.2))
+    s = slack.metrics["arrival_search"]
+    assert s["minimum"] == plan.metrics["arrival_search"]["minimum"]
+    assert slack.solved and slack.mission.arrival_time == s["chosen"] >= round(1.2 * s["minimum"], 2) - 1e-9
+
+
+def test_a_single_vehicle_over_its_limits_goes_through_the_cr_stages(make_mission):
+    """Nothing to avoid: the CR stages replan it against no other vehicle (arrival_time: auto
+    tries such times on one-vehicle missions)."""
+    m = make_mission(arrival_time=13.74, planner={"particles": 8, "iterations": 5, "seed": 1},
+                     vehicles=[{"id": "a", "start": [0, 0, 0], "via": [[15, 0, 0]], "goal": [30, 0, 0]}])
+    plan = plan_mission(m)
+    assert plan.stage == "cr-iiw" and set(plan.metrics["iterations"]) == {"global", "cr-dst", "cr-iiw"}

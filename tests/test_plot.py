@@ -175,3 +175,26 @@ def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:
     assert np.allclose(series.p[0, before], a.start)
     assert "cr-iiw" in fig.get_suptitle()
     assert plot_plan(plan, tmp_path / "iiw.svg").stat().st_size > 50_000
+
+
+def test_where_pass_vehicles_went_through_their_via_points_is_drawn() -> None:
+    from gcs_tau.core.trajectory import Segment, Trajectory
+
+    mission = mission_from_dict({**MISSION, "via_mode": "pass", "via_tolerance": 2.0,
+                                 "vehicles": MISSION["vehicles"][:2]}, "<test>")
+    a, b = mission.vehicles
+    ta = Trajectory((Segment("tau-h", 0.0, 6.5, a.start, a.via[0], (0.8, 0.9, 1.0)),
+                     Segment("tau-h", 3.5, 6.5, a.via[0], a.goal, (0.9, 0.8, 1.0))), "pass")
+    tb = Trajectory.from_points("tau-h", [b.start, b.via[0], b.goal], [0.0, 5.0, 10.0], [[0.6, 0.7, 0.8]] * 2)
+    plan = Plan(mission, "tau-h", 3, True, "global", {"a": ta, "b": tb})
+    fig, _ = plan_figure(plan)
+    ax3 = fig.axes[0]
+    labels = [t.get_text() for t in ax3.get_legend().get_texts()]
+    assert "passed (closest to the via point)" in labels
+    (ps,) = ta.passes()
+    # a line from the via point to the closest point of a's path; b stops at its via point: no line
+    joins = [ln for ln in ax3.get_lines() if len(ln.get_xdata()) == 2]
+    assert len(joins) == 1
+    x, y = joins[0].get_xdata(), joins[0].get_ydata()
+    assert np.allclose([x[0], y[0]], a.via[0][:2]) and np.allclose([x[1], y[1]], ps.point[:2])
+    assert 0.0 < ps.distance < 2.0

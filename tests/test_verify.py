@@ -116,3 +116,81 @@ def test_law_and_straightness_match_the_strategy(make_mission):
     oaat = with_traj(replace(plan, strategy="oaat"), "a", curved)
     assert any("a: segment 0 is not straight" in p for p in verify_plan(oaat).problems)
     assert verify_plan(straight(m, "tau-j")).ok
+
+
+# --------------------------------------------------------------------------- via_mode: pass
+
+
+def _through(w, via=(10, 5, 5), goal=(20, 0, 5), k=(1.0, 1.0, 1.0)):
+    """(0,0,5) -> via -> goal in 20 s, nominal joint at 10 s, legs overlapping by 2 w."""
+    a = seg(0.0, 10.0 + w, (0, 0, 5), via, k)
+    b = seg(10.0 - w, 10.0 + w, via, goal, k)
+    return Trajectory((a, b), "pass")
+
+
+def _via_mission(make_mission, **fields):
+    return make_mission(via_mode="pass", vehicles=[
+        {"id": "a", "start": [0, 0, 5], "via": [[10, 5, 5]], "goal": [20, 0, 5]},
+        {"id": "b", "start": [0, 20, 5], "goal": [20, 20, 5]},
+    ], **fields)  # fmt: skip
+
+
+def test_a_pass_trajectory_verifies_within_the_tolerance(make_mission):
+    m = _via_mission(make_mission, via_tolerance=2.0)
+    tr = _through(3.0)
+    (ps,) = tr.passes()
+    assert 0.0 < ps.distance < 2.0
+    assert verify_plan(with_traj(straight(m), "a", tr)).ok
+
+
+def test_a_via_point_passed_too_far_is_a_problem(make_mission):
+    tr = _through(3.0)
+    d = tr.passes()[0].distance
+    m = _via_mission(make_mission, via_tolerance=d / 2)
+    v = verify_plan(with_traj(straight(m), "a", tr))
+    assert any(p.startswith(f"a: passes via[0] [10, 5, 5] at {d:.4g} m") and f"via_tolerance {d / 2:g} m" in p
+               for p in v.problems)
+
+
+def test_a_stop_vehicle_may_not_fly_through(make_mission):
+    m = make_mission(vehicles=[
+        {"id": "a", "start": [0, 0, 5], "via": [[10, 5, 5]], "goal": [20, 0, 5]},
+        {"id": "b", "start": [0, 20, 5], "goal": [20, 20, 5]},
+    ])  # fmt: skip
+    v = verify_plan(with_traj(straight(m), "a", _through(0.5)))
+    assert "a: flies through its via points (via_mode pass) but the mission asks it to stop at them (via_mode stop)" in v.problems
+    # the other way round is fine: stopping at a via point passes it at distance 0
+    stop = Trajectory(_through(0.0).segments)
+    assert verify_plan(with_traj(straight(_via_mission(make_mission)), "a", stop)).ok
+
+
+def test_limits_of_overlapping_legs_are_the_summed_rates(make_mission):
+    """Each leg alone peaks at 2 m/s along x; where they overlap their velocities add up."""
+    tr = _through(4.0, via=(10, 0, 5), goal=(20, 0, 5))
+    own = max(float(s.peak_velocity()[0]) for s in tr.segments)
+    assert tr.peak_velocity()[0] > own * 1.05
+    limit = 0.5 * (own + float(tr.peak_velocity()[0]))  # above every leg, below the sum
+    m = make_mission(via_mode="pass", limits={"vmax": limit, "amax": 2.0}, vehicles=[
+        {"id": "a", "start": [0, 0, 5], "via": [[10, 0, 5]], "goal": [20, 0, 5]},
+        {"id": "b", "start": [0, 20, 5], "goal": [20, 20, 5]},
+    ])  # fmt: skip
+    v = verify_plan(with_traj(straight(m), "a", tr))
+    assert any(p.startswith("a: peak |vx|") and "exceeds limits.vmax" in p for p in v.problems)
+
+
+def test_geofence_of_overlapping_legs(make_mission):
+    """y rises to the via point and falls back. Overlapping almost entirely, with the second
+    leg's y falling early (k_y = 0.1), the path dips to y = -3.04 although every route point
+    has y >= 0: a fence at y = -1 is left (and reported), one at y = -3.2 holds (and is proven,
+    the bound being within 0.13 m of the true dip)."""
+    a = seg(0.0, 19.0, (0, 0, 5), (10, 5, 5))
+    b = seg(1.0, 19.0, (10, 5, 5), (20, 0, 5), k=(1.0, 0.1, 1.0))
+    tr = Trajectory((a, b), "pass")
+    assert float(tr.state(np.linspace(0.0, 20.0, 20001))[0][:, 1].min()) == pytest.approx(-3.035, abs=1e-3)
+    for y_min, ok in ((-1.0, False), (-3.2, True)):
+        m = _via_mission(make_mission, geofence={"min": [-1, y_min, 0], "max": [30, 30, 30]}, via_tolerance=10.0)
+        v = verify_plan(with_traj(straight(m), "a", tr))
+        bad = [p for p in v.problems if "cannot be proven inside the geofence" in p]
+        assert (not bad) == ok, v.problems
+    assert bad == [] and any(p.startswith("a: between t=1 s and t=19 s") for p in verify_plan(with_traj(straight(
+        _via_mission(make_mission, geofence={"min": [-1, -1, 0], "max": [30, 30, 30]}, via_tolerance=10.0)), "a", tr)).problems)

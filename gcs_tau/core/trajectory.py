@@ -356,8 +356,10 @@ class Trajectory:
 
         On a leg every axis moves monotonically (the coupled gap ``u^(1/k)`` falls from 1 to
         0 for every law), so on an interval each moving leg's contribution lies between its
-        values at the two ends; the box of the sum is the sum of those ranges. ``stop``:
-        one box per leg, spanned by its end points (exact).
+        values at the two ends, and the box of the sum is the sum of those ranges. Where two
+        legs move, the piece is cut into :data:`EXTENT_SPLITS` intervals and the box is the
+        union of theirs (the bound tightens towards the true range as the intervals shrink).
+        ``stop``: one box per leg, spanned by its end points (exact).
         """
         if not self.overlapping:
             return [
@@ -366,16 +368,21 @@ class Trajectory:
         out = []
         m = len(self.segments)
         for lo, hi in self._pieces:
-            tt = np.array([lo, hi])
             i = min(int(np.searchsorted(self._ends, 0.5 * (lo + hi), side="right")), m - 1)
+            two = i + 1 < m and self.segments[i + 1].t0 <= lo
+            tt = np.linspace(lo, hi, EXTENT_SPLITS + 1) if two else np.array([lo, hi])
             po = self.segments[i].state(tt)[0]
-            box_lo, box_hi = po.min(axis=0), po.max(axis=0)
-            if i + 1 < m:
+            box_lo, box_hi = np.minimum(po[:-1], po[1:]), np.maximum(po[:-1], po[1:])
+            if two:
                 nxt = self.segments[i + 1]
                 dn = nxt.state(tt)[0] - np.asarray(nxt.start)
-                box_lo, box_hi = box_lo + dn.min(axis=0), box_hi + dn.max(axis=0)
-            out.append((lo, hi, box_lo, box_hi))
+                box_lo, box_hi = box_lo + np.minimum(dn[:-1], dn[1:]), box_hi + np.maximum(dn[:-1], dn[1:])
+            out.append((lo, hi, box_lo.min(axis=0), box_hi.max(axis=0)))
         return out
+
+
+EXTENT_SPLITS = 64
+"""Intervals a piece with two moving legs is cut into by :meth:`Trajectory.extent`."""
 
 
 def _check_overlaps(segs: tuple[Segment, ...]) -> None:

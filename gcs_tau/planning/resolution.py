@@ -43,9 +43,12 @@ def _local(
 ) -> tuple[Route | None, int]:
     """Local PSO for vehicle ``i`` (others fixed). Returns (new route if feasible, iterations)."""
     others = [j for j in range(len(routes)) if j != i]
-    m = max(routes[j].k.shape[0] for j in others)
-    fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
-    qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
+    if others:
+        m = max(routes[j].k.shape[0] for j in others)
+        fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
+        qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
+    else:  # a single vehicle (over its limits): nothing to avoid
+        qf = np.zeros((0, prob.t.size, 3))
     boxes = conflict.window_boxes(qf, prob.tuning.window)
 
     def objective(z: Array) -> Evaluation:

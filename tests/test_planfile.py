@@ -116,13 +116,18 @@ def test_mission_problems_compares_with_a_mission_file(plan):
     ],
 )
 def test_malformed_plans_name_the_field(plan, tmp_path, edit, expected):
-    doc = plan_to_dict(plan)
+    assert expected in load_error(plan, edit, tmp_path)
+
+
+def load_error(plan, edit, tmp_path) -> str:
+    """The InputError message of loading ``plan``'s document after ``edit``."""
+    doc = json.loads(json.dumps(plan_to_dict(plan)))
     edit(doc)
     p = tmp_path / "bad.json"
     p.write_text(json.dumps(doc))
     with pytest.raises(InputError) as exc:
         load_plan(p)
-    assert expected in str(exc.value)
+    return str(exc.value)
 
 
 def test_unreadable_files(tmp_path):
@@ -211,13 +216,7 @@ def test_a_version_1_file_loads_verifies_and_saves_byte_for_byte(tmp_path):
     ],
 )
 def test_malformed_version_2_plans_name_the_field(pass_plan, tmp_path, edit, expected):
-    doc = json.loads(json.dumps(plan_to_dict(pass_plan)))
-    edit(doc)
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(doc))
-    with pytest.raises(InputError) as exc:
-        load_plan(path)
-    assert expected in str(exc.value)
+    assert expected in load_error(pass_plan, edit, tmp_path)
 
 
 def test_an_auto_mission_file_matches_the_plan_whatever_time_was_chosen(tmp_path):

@@ -16,8 +16,13 @@ from gcs_tau import __version__, commands
 from gcs_tau.core.errors import InputError
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every sub-command registered."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every sub-command registered.
+
+    Only ``command`` (the sub-command being run) gets its arguments, so a command imports
+    only what it uses (``gcs-tau --help`` lists the commands without building them); with
+    ``None`` every sub-command is complete.
+    """
     parser = argparse.ArgumentParser(
         prog="gcs-tau",
         description="Plan collision-free 4D trajectories for a UAV fleet (tau-H-PSO) and fly them over MAVLink.",
@@ -29,14 +34,21 @@ def build_parser() -> argparse.ArgumentParser:
             continue  # shared option helpers, not sub-commands
         mod = importlib.import_module(f"{commands.__name__}.{info.name}")
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
-        mod.add_arguments(p)
+        if command is None or command == mod.NAME:
+            mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str:
+    """The sub-command named in ``argv``: its first word that is not an option ("" if none)."""
+    return next((a for a in argv if not a.startswith("-")), "")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command_of(argv))
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:
         parser.print_help()

@@ -63,7 +63,7 @@ def check_plan(plan):
         assert tr.t_end == m.arrival_time
         assert np.array_equal(tr.start, v.start) and np.array_equal(tr.goal, v.goal)
         assert np.all(tr.peak_velocity() <= m.limits.vmax) and np.all(tr.peak_acceleration() <= m.limits.amax)
-    assert verdict.min_separation.value >= m.paz.diameter / 2
+    assert verdict.min_separation.value >= min(m.paz.diameter, m.paz.height) / 2  # outside the PAZ ellipsoid
     return verdict
 
 
@@ -117,12 +117,14 @@ def test_global_stage_alone_reports_the_unsolved_plan(needs_delay):
         plan_mission(m, stages=("cr-dst",))
 
 
-def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint(needs_waypoint):
+def test_a_pair_only_waypoints_can_separate_goes_to_cr_iiw_at_once(needs_waypoint):
+    """The head-on pair is known unsolvable for the global stage and CR-DST: the global stage
+    stops as soon as the rest is solved (patience, not IterMax), CR-DST does not try it."""
     m = needs_waypoint
     plan = plan_mission(m)
     assert plan.solved and plan.stage == "cr-iiw"
     it = plan.metrics["iterations"]
-    assert it["global"] == m.planner.iterations and it["cr-dst"] > 0 and it["cr-iiw"] > 0
+    assert it["global"] < m.planner.iterations and it["cr-dst"] == 0 and it["cr-iiw"] > 0
     moved = [vid for vid, s in plan.metrics["vehicle_stage"].items() if s == "cr-iiw"]
     assert len(moved) == 1
     tr = plan.trajectories[moved[0]]
@@ -165,12 +167,13 @@ def test_oaat_flies_straight_lines_with_delays_then_waypoints(needs_delay, needs
     assert all(s.k[0] == s.k[1] == s.k[2] for tr in swap.trajectories.values() for s in tr.segments)
 
 
-def test_progress_reports_stages_in_order(needs_waypoint):
-    seen = []
-    plan_mission(needs_waypoint, progress=lambda stage, it, cost, conf: seen.append((stage, it, cost, conf)))
-    stages = list(dict.fromkeys(s for s, *_ in seen))
-    assert stages == ["global", "cr-dst", "cr-iiw"]
-    assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
+def test_progress_reports_stages_in_order(needs_delay, needs_waypoint):
+    for mission, expected in ((needs_delay, ["global", "cr-dst"]), (needs_waypoint, ["global", "cr-iiw"])):
+        seen = []
+        plan_mission(mission, progress=lambda stage, it, cost, conf, seen=seen: seen.append((stage, it, cost, conf)))
+        stages = list(dict.fromkeys(s for s, *_ in seen))
+        assert stages == expected  # the head-on pair skips CR-DST: no delay can separate it
+        assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
 
 
 def test_build_trajectory_joins_exactly():

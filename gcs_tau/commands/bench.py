@@ -8,11 +8,13 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import STRATEGIES
-from gcs_tau.study import campaign as bench
-from gcs_tau.study import scenario as ps
+
+if TYPE_CHECKING:
+    from gcs_tau.study import campaign as bench
 
 NAME = "bench"
 HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"
@@ -62,6 +64,8 @@ def _positive(kind: type, low: float):  # type: ignore[no-untyped-def]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gcs_tau.study import campaign as bench  # the campaign (scipy, matplotlib) only for this command
+
     sub = parser.add_subparsers(dest="suite", metavar="SUITE", required=True)
     p = sub.add_parser("paper", help="the paper's study: OAAT-PSO, tau-G-PSO, tau-H-PSO on random 2-10 UAV cases",
                        description=(
@@ -112,6 +116,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _report_only(out: Path) -> int:
+    from gcs_tau.study import campaign as bench
+
     records = bench.read_records(out)
     try:
         meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
@@ -143,6 +149,9 @@ def command_line(cfg: bench.CampaignConfig, out: Path, scheduler: str | None) ->
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs_tau.study import campaign as bench
+    from gcs_tau.study import scenario as ps
+
     if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
         raise InputError(f"unknown suite {args.suite!r}")
     cfg = bench.CampaignConfig(

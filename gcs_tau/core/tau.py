@@ -27,7 +27,6 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 Array = NDArray[np.float64]
 
@@ -79,20 +78,34 @@ def check_k(law: str, k: ArrayLike) -> None:
         raise ValueError(f"{law}: coupling coefficient k={first:g} is outside the admissible range {rng}")
 
 
+_SERIES = tuple(1.0 / math.factorial(n) * (-1.0) ** ((n - 3) // 2) for n in range(15, 1, -2))
+"""``a - sin(a) = a^3 (1/3! - a^2/5! + ... - a^12/15!)``: the coefficients, highest power first."""
+
+
 def _one_minus_sin_series(a: Array) -> Array:
-    """``a - sin(a)`` without cancellation: series for small ``a``, direct otherwise."""
-    out = a - np.sin(a)
-    small = a < 0.5
-    if np.any(small):
-        x = a[small]
-        x2 = x * x
-        # a^3/3! - a^5/5! + ... - a^15/15!, Horner in a^2 (truncation < 1e-16 relative for a < 0.5)
-        coef = [1.0 / math.factorial(n) * (-1.0) ** ((n - 3) // 2) for n in range(15, 1, -2)]
-        acc = np.zeros_like(x)
-        for c in coef:
-            acc = acc * x2 + c
-        out[small] = acc * x2 * x
-    return out
+    """``a - sin(a)`` for ``0 <= a < 0.5`` without cancellation (truncation < 1e-16 relative)."""
+    x2 = a * a
+    acc = np.zeros_like(a)
+    for c in _SERIES:  # Horner in a^2
+        acc = acc * x2 + c
+    return acc * x2 * a
+
+
+def _h_gap(s: Array) -> tuple[Array, Array, Array]:
+    """tau-H: ``a`` = 2 pi min(s, 1 - s), ``sin(a)`` and the normalised gap ``h(s)``.
+
+    First half in ``s``: ``h = sin(a)/(2 pi) + 1 - s``; second half in ``e = 1 - s`` (exact
+    for s >= 0.5): ``h = (a - sin a)/(2 pi)``, by its series where ``a < 0.5`` (only those
+    elements: the series is the expensive part), so both ends are exact.
+    """
+    low = s < 0.5
+    a = TWO_PI * np.where(low, s, 1.0 - s)
+    sin_a = np.sin(a)
+    u = np.where(low, sin_a / TWO_PI + (1.0 - s), (a - sin_a) / TWO_PI)
+    end = np.flatnonzero(~low.ravel() & (a.ravel() < 0.5))
+    if end.size:
+        u.ravel()[end] = _one_minus_sin_series(a.ravel()[end]) / TWO_PI
+    return a, sin_a, u
 
 
 def _base(law: str, s: Array) -> tuple[Array, Array, Array]:
@@ -104,14 +117,22 @@ def _base(law: str, s: Array) -> tuple[Array, Array, Array]:
     if law == "tau-j":
         u = e * (1.0 + s + s * s)
         return u, -3.0 * s * s, -6.0 * s
-    # first half in s, second half in e = 1 - s (exact for s >= 0.5), so both ends are exact
-    low = s < 0.5
-    a = TWO_PI * np.where(low, s, e)
-    sin_a = np.sin(a)
+    a, sin_a, u = _h_gap(s)
     du = -2.0 * np.sin(0.5 * a) ** 2  # cos(2 pi s) - 1
-    u = np.where(low, sin_a / TWO_PI + e, _one_minus_sin_series(a) / TWO_PI)
-    ddu = np.where(low, -TWO_PI * sin_a, TWO_PI * sin_a)  # -2 pi sin(2 pi s)
+    ddu = np.where(s < 0.5, -TWO_PI * sin_a, TWO_PI * sin_a)  # -2 pi sin(2 pi s)
     return u, du, ddu
+
+
+def intrinsic_gap(law: str, s: Array) -> Array:
+    """The normalised intrinsic gap ``u(s)`` alone (as :func:`intrinsic`'s first output), for
+    ``s`` already inside ``[0, 1]`` (not clipped here): what positions need, at a third of the cost."""
+    law = _law(law)
+    s = np.asarray(s, dtype=float)
+    if law == "tau-g":
+        return (1.0 - s) * (1.0 + s)
+    if law == "tau-j":
+        return (1.0 - s) * (1.0 + s + s * s)
+    return _h_gap(s)[2]
 
 
 def intrinsic(law: str, s: ArrayLike) -> tuple[Array, Array, Array]:
@@ -198,6 +219,7 @@ def gap(law: str, t: ArrayLike, T: float, x0: ArrayLike, k: ArrayLike) -> tuple[
 
 def _peak(f: Callable[[Array], Array], grid: Array) -> float:
     """Max of ``|f|`` on [0, 1]: dense grid, then Brent refinement around every grid maximum."""
+    from scipy.optimize import minimize_scalar  # ~0.5 s to import: only when an exact peak is needed
     vals = np.abs(f(grid))
     best = float(vals.max())
     idx = np.flatnonzero((vals >= np.roll(vals, 1)) & (vals >= np.roll(vals, -1)))
@@ -280,7 +302,9 @@ def path_length(delta: ArrayLike, k: ArrayLike) -> Array:
     d = np.asarray(delta, dtype=float)
     kk = np.asarray(k, dtype=float)
     d, kk = np.broadcast_arrays(d, kk)
-    n = 1.0 / kk[..., None, :]  # (..., 1, 3)
-    deriv = d[..., None, :] * n * np.exp(-n * _LEN_Y[:, None])  # (..., q, 3)
-    speed = np.sqrt(np.sum(deriv * deriv, axis=-1))
-    return np.sum(speed * _LEN_W, axis=-1)
+    n = 1.0 / kk
+    c = (d * n) ** 2  # |axis rate|^2 = (d n)^2 e^(-2 n y): one exp per axis and node
+    sq = np.zeros(d.shape[:-1] + _LEN_Y.shape)
+    for ax in range(3):
+        sq += c[..., ax, None] * np.exp(np.multiply.outer(-2.0 * n[..., ax], _LEN_Y))
+    return np.sqrt(sq) @ _LEN_W

@@ -37,6 +37,9 @@ from gcs_tau.core import tau
 
 Array = NDArray[np.float64]
 
+_CHUNK = 1 << 21
+"""Segment-samples per block in :meth:`RouteBatch.positions` (bounds its temporaries to ~100 MB)."""
+
 PEAK_SAFETY = 2e-3
 """Relative inflation of the tabulated peak factors (covers sampling and interpolation)."""
 
@@ -102,21 +105,49 @@ class RouteBatch:
     def positions(self, t: Array) -> Array:
         """Positions ``(P, N, S, 3)`` at mission times ``t`` ``(S,)``.
 
-        ``p(t) = start + sum_j delta_j (1 - g(s_j(t)))`` with ``s_j`` clipped to [0, 1]:
-        a segment not yet started contributes 0, a finished one its whole ``delta``.
+        ``p(t) = start + sum_j delta_j (1 - g(s_j(t)))`` with ``s_j = (t - t0_j) / T_j``: a
+        segment not yet started (``s_j <= 0``) contributes 0, a finished one (``s_j >= 1``)
+        its whole ``delta_j``, and only the samples inside a segment's window evaluate the
+        tau law. Segment windows may overlap (every active segment adds its share).
         """
+        P, N, M = self.t0.shape
+        S = t.shape[0]
         if np.all(self.t0 == self.t0[:1, :1]) and np.all(self.duration == self.duration[:1, :1]):
             # the same timing for every particle and vehicle (e.g. the global stage without
             # delays or via points): evaluate the intrinsic gap once and broadcast it
-            s1 = (t[None, :] - self.t0[0, 0, :, None]) / self.duration[0, 0, :, None]  # (M,S)
-            u = np.broadcast_to(tau.intrinsic(self.law, s1)[0], self.t0.shape + t.shape)
-        else:
-            s = (t[None, None, None, :] - self.t0[..., None]) / self.duration[..., None]  # (P,N,M,S)
-            u, _, _ = tau.intrinsic(self.law, s)
-        with np.errstate(divide="ignore"):
-            g = u[:, :, :, None, :] ** (1.0 / self.k[..., None])  # (P,N,M,3,S); = tau.coupled_gap's g
-        moved = np.einsum("pnmc,pnmcs->pnsc", self.delta, 1.0 - g)
-        return self.points[:, :, 0, None, :] + moved
+            s1 = np.clip((t[None, :] - self.t0[0, 0, :, None]) / self.duration[0, 0, :, None], 0.0, 1.0)  # (M,S)
+            u = tau.intrinsic_gap(self.law, s1)
+            with np.errstate(divide="ignore"):
+                g = u[None, None, :, None, :] ** (1.0 / self.k[..., None])  # (P,N,M,3,S); = tau.coupled_gap's g
+            moved = np.einsum("pnmc,pnmcs->pnsc", self.delta, 1.0 - g)
+            return self.points[:, :, 0, None, :] + moved
+        out = np.empty((P, N, S, 3))
+        step = max(1, _CHUNK // max(N * M * S, 1))  # particles per block: bounded temporaries
+        for p0 in range(0, P, step):
+            out[p0 : p0 + step] = self._positions_block(slice(p0, p0 + step), t)
+        return out
+
+    def _positions_block(self, sel: slice, t: Array) -> Array:
+        """:meth:`positions` of the particles ``sel``, segment by segment inside its window."""
+        t0, dur, k, delta = self.t0[sel], self.duration[sel], self.k[sel], self.delta[sel]
+        P, N, M = t0.shape
+        S = t.shape[0]
+        s = (t[None, None, None, :] - t0[..., None]) / dur[..., None]  # (P,N,M,S)
+        done = s >= 1.0
+        out = np.repeat(self.points[sel, :, 0, None, :], S, axis=2)  # (P,N,S,3)
+        for m in range(M):  # finished segments: their whole delta
+            out += delta[:, :, m, None, :] * done[:, :, m, :, None]
+        live = np.flatnonzero((s > 0.0) & ~done)  # inside the window: the law is evaluated here only
+        if live.size:
+            seg = live // S  # flat (p, n, m)
+            u = tau.intrinsic_gap(self.law, s.ravel()[live])
+            g = u[:, None] ** np.take(1.0 / k.reshape(-1, 3), seg, axis=0)  # (c, 3)
+            part = np.take(delta.reshape(-1, 3), seg, axis=0) * (1.0 - g)
+            dest = (seg // M) * S + live % S  # flat (p, n, sample)
+            flat = out.reshape(-1, 3)
+            for c in range(3):
+                flat[:, c] += np.bincount(dest, weights=part[:, c], minlength=P * N * S)
+        return out
 
     def lengths(self) -> Array:
         """Exact path length per vehicle ``(P, N)`` (m)."""
@@ -137,8 +168,9 @@ def limit_penalty(peak: Array, limit: float) -> Array:
     return np.where(excess > 0.0, 1.0 + excess, 0.0).sum(axis=(-1, -2))
 
 
-def collision_penalty(distance: Array, threshold: float) -> tuple[Array, NDArray[np.bool_]]:
-    """Per-pair ``1 + depth`` for pairs closer than ``threshold`` (scaled units), and the flags.
+def collision_penalty(distance: Array, threshold: float | Array) -> tuple[Array, NDArray[np.bool_]]:
+    """Per-pair ``1 + depth`` for pairs closer than ``threshold`` (scaled units; one value or
+    one per pair, broadcast against ``distance``), and the flags.
 
     ``distance`` ``(..., n_pairs)`` closest approaches; returns ``(penalty (...,), conflict (..., n_pairs))``.
     """

@@ -5,7 +5,8 @@ the swarm's particle is the concatenation of every group's variables. No delays,
 for ``oaat``, whose global stage optimises the delays too (the paper's "global OAAT-PSO is
 a combination of the global optimisation and CR-DST"). With ``Tuning.seed_initial`` one
 particle is the straight-line plan (durations split by the fastest leg times, k at the top
-of the box).
+of the box). A candidate counts as feasible here when its only conflicts are
+:attr:`Problem.forced` pairs: this stage cannot remove them, CR-IIW will.
 """
 
 from __future__ import annotations
@@ -16,7 +17,15 @@ from numpy.typing import NDArray
 from gcs_tau.planning import conflict
 from gcs_tau.planning.cost import RouteBatch, collision_penalty, total_cost
 from gcs_tau.planning.layout import encode, layout_for, routes_from
-from gcs_tau.planning.problem import Problem, Route, limit_penalties, pad_segments, route_batch, stage_progress
+from gcs_tau.planning.problem import (
+    Problem,
+    Route,
+    limit_penalties,
+    pad_segments,
+    pair_thresholds,
+    route_batch,
+    stage_progress,
+)
 from gcs_tau.planning.pso import Evaluation, PSOResult, minimize
 
 Array = NDArray[np.float64]
@@ -34,6 +43,7 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
     offsets = np.cumsum([0, *sizes])
     m_max = max(lay.n_seg for lay in layouts)
     order = np.argsort(np.concatenate([lay.vehicles for lay in layouts]), kind="stable")
+    a, b = prob.pairs
 
     def decode_all(z: Array) -> tuple[RouteBatch, Array]:
         P = z.shape[0]
@@ -51,13 +61,16 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
     def objective(z: Array) -> Evaluation:
         batch, f_T = decode_all(z)
         q = batch.positions(prob.t) * prob.inv_axes
-        close = conflict.closest_approach(q, prob.pairs, prob.threshold, window=prob.tuning.window)
-        f_c, flags = collision_penalty(close.distance, prob.threshold)
-        fv, fa = limit_penalties(prob, batch)
+        fv, fa, accel = limit_penalties(prob, batch)
+        limit = pair_thresholds(prob, accel[:, a], accel[:, b])  # (P, n_pairs)
+        close = conflict.closest_approach(q, prob.pairs, float(limit.max(initial=1.0)), window=prob.tuning.window)
+        f_c, flags = collision_penalty(close.distance, limit)
         fv, fa = fv.sum(axis=1), fa.sum(axis=1)
         cost = total_cost(batch.lengths().sum(axis=1), f_c, fv, fa, f_T, prob.L0, prob.tuning.weights)
         nconf = flags.sum(axis=1)
-        return Evaluation(cost, (nconf == 0) & (fv == 0.0) & (fa == 0.0), nconf)
+        # pairs only waypoints can separate (CR-IIW) do not keep this stage from finishing
+        solvable = (flags & ~prob.forced).sum(axis=1)
+        return Evaluation(cost, (solvable == 0) & (fv == 0.0) & (fa == 0.0), nconf)
 
     lo = np.full(offsets[-1], prob.k_lo)
     hi = np.full(offsets[-1], prob.k_hi)

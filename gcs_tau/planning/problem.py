@@ -1,11 +1,18 @@
 """The planning problem: a mission on its planning time grid, and how routes are judged there.
 
 :class:`Problem` holds what every stage shares: the grid ``t`` (chosen so that the chord
-bound of :mod:`gcs_tau.planning.conflict` is ``Tuning.margin`` PAZ units), the inflated PAZ
-``threshold``, the conservative peak table, ``L0``, the k box, the fastest time of every
-route segment, the PSO settings and the one seeded random generator. A :class:`Route` is
-one vehicle's current solution; :func:`grid_status` judges a set of routes (conflicts on
-the grid, limits from the peak table): a plan is *feasible* when it has neither.
+bound of :mod:`gcs_tau.planning.conflict` is ``Tuning.margin`` PAZ units for a plan at the
+acceleration limit), the conservative peak table, ``L0``, the k box, the fastest time of
+every route segment, the pairs only waypoints can separate, the PSO settings and the one
+seeded random generator. A :class:`Route` is one vehicle's current solution;
+:func:`grid_status` judges a set of routes (conflicts on the grid, limits from the peak
+table): a plan is *feasible* when it has neither.
+
+The grid follows the motion, not the mission length: a pair is in conflict when its
+closest chord approach on the grid is below ``1 + (A_i + A_j) dt^2 / 8`` PAZ units, with
+``A_i`` the candidate's own peak acceleration (:func:`pair_thresholds`), so a slow, long
+mission on a coarse grid (the grid has at most ``Tuning.max_samples`` samples) keeps a
+threshold close to the PAZ itself.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import Mission, law_of
 from gcs_tau.planning import conflict
 from gcs_tau.planning.cost import PeakTable, RouteBatch, limit_penalty, peak_table
@@ -26,6 +34,13 @@ from gcs_tau.planning.tuning import Tuning, k_bounds
 Array = NDArray[np.float64]
 ProgressCallback = Callable[[str, int, float, int], None]
 """``progress(stage, iteration, best_cost, conflicts_left)``, called after every PSO iteration."""
+
+MAX_ARRIVAL_TIME = 2.0**32
+"""s (~136 years): beyond it the plan's joint times, multiples of 2^-20 s, are no longer exact."""
+
+MIN_SEGMENT_SHARE = 1e-3
+"""Shortest segment duration as a share of ``arrival_time`` (a zero-length leg, e.g. a via
+point equal to the start, still gets a positive duration)."""
 
 
 @dataclass(frozen=True)
@@ -57,9 +72,12 @@ class Problem:
     ``threshold``: the PAZ radius inflated by the interpolation margin (PAZ units);
     ``table``: the law's conservative peak table on ``[k_lo, k_hi]``, the k box searched;
     ``L0``: sum of the straight route lengths (m); ``seg_tmin[i]`` ``(m_i,)``: fastest time
-    of vehicle i's route segments (s); ``pso``: the PSO settings with the mission's swarm
-    size and IterMax; ``rng``: the one seeded generator of the whole planning;
-    ``pairs``: every vehicle pair ``(i, j)``, i < j.
+    of vehicle i's route segments (s), at least ``MIN_SEGMENT_SHARE * T``; ``pso``: the PSO
+    settings with the mission's swarm size and IterMax; ``rng``: the one seeded generator of
+    the whole planning; ``pairs``: every vehicle pair ``(i, j)``, i < j; ``accel_cap``: the
+    bound of any relative acceleration within the limits (PAZ units, 1/s^2), the most a
+    pair's margin uses; ``forced`` ``(n_pairs,)``: the pairs no timing or k can separate
+    (:func:`forced_pairs`).
     """
 
     mission: Mission
@@ -79,6 +97,13 @@ class Problem:
     rng: np.random.Generator
     progress: ProgressCallback | None
     pairs: tuple[NDArray[np.intp], NDArray[np.intp]]
+    accel_cap: float
+    forced: NDArray[np.bool_]
+
+    @property
+    def dt(self) -> float:
+        """Planning grid step (s)."""
+        return float(self.t[1] - self.t[0])
 
 
 def problem_for(mission: Mission, strategy: str, tuning: Tuning, progress: ProgressCallback | None) -> Problem:
@@ -86,8 +111,14 @@ def problem_for(mission: Mission, strategy: str, tuning: Tuning, progress: Progr
 
     The grid step ``dt`` makes the chord bound ``A dt^2 / 8`` equal ``tuning.margin``, with
     ``A = 2 amax |(2/D, 2/D, 2/L)|`` the bound of any relative acceleration in PAZ units
-    (at least 32 intervals, at most ``tuning.max_samples``).
+    (at least 32 intervals, at most ``tuning.max_samples``). Raises ``InputError`` for an
+    ``arrival_time`` above :data:`MAX_ARRIVAL_TIME`.
     """
+    if not mission.arrival_time <= MAX_ARRIVAL_TIME:
+        raise InputError(
+            f"arrival_time: {mission.arrival_time:g} s is longer than the planner's limit of {MAX_ARRIVAL_TIME:.0f} s "
+            "(about 136 years; plan times are kept exact to 2^-20 s)"
+        )
     law = law_of(strategy)
     k_lo, k_hi = k_bounds(law, tuning)
     T = mission.arrival_time
@@ -100,15 +131,51 @@ def problem_for(mission: Mission, strategy: str, tuning: Tuning, progress: Progr
     table = peak_table(law, k_lo, k_hi)
     routes = [v.route for v in mission.vehicles]
     L0 = float(sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in routes)) or 1.0
+    floor = MIN_SEGMENT_SHARE * T
     seg_tmin = [
-        segment_min_time(np.diff(r, axis=0), mission.limits.vmax, mission.limits.amax, table, straight=strategy == "oaat")
+        np.maximum(
+            segment_min_time(np.diff(r, axis=0), mission.limits.vmax, mission.limits.amax, table, straight=strategy == "oaat"),
+            floor,
+        )
         for r in routes
     ]
     pso = replace(tuning.pso, particles=mission.planner.particles, iterations=mission.planner.iterations)
+    pairs = conflict.all_pairs(len(mission.vehicles))
     return Problem(
         mission, strategy, law, tuning, T, t, inv, threshold, table, L0, k_lo, k_hi, seg_tmin, pso,
-        np.random.default_rng(mission.planner.seed), progress, conflict.all_pairs(len(mission.vehicles)),
+        np.random.default_rng(mission.planner.seed), progress, pairs, accel,
+        forced_pairs([r * inv for r in routes], pairs),
     )  # fmt: skip
+
+
+def forced_pairs(scaled_routes: list[Array], pairs: tuple[NDArray[np.intp], NDArray[np.intp]]) -> NDArray[np.bool_]:
+    """Pairs that collide whatever their timing and k: only inserted waypoints (CR-IIW) can separate them.
+
+    ``scaled_routes[i]`` ``(m_i+1, 3)``: vehicle i's mission route in PAZ units. A route
+    all of whose points share two coordinates moves on one axis-aligned line whatever its
+    k (a zero gap on an axis stays zero under Eq. 11); a route of one repeated point moves
+    on every such line. Two vehicles on lines along the same axis, less than one PAZ unit
+    apart across it, whose order along it differs between start and goal, must pass each
+    other: at that instant they are exactly their across-distance apart, inside the PAZ.
+    Returns ``(n_pairs,)`` flags in the order of ``pairs``.
+    """
+    a, b = pairs
+    routes = scaled_routes
+    fixed = np.array([[np.all(r[:, ax] == r[0, ax]) for ax in range(3)] for r in routes])  # (N, 3): axis never moves
+    start = np.array([r[0] for r in routes])
+    goal = np.array([r[-1] for r in routes])
+    out = np.zeros(a.size, dtype=bool)
+    for ax in range(3):
+        others = [o for o in range(3) if o != ax]
+        on_line = fixed[:, others].all(axis=1)  # moves along ax only (or not at all)
+        cand = on_line[a] & on_line[b]
+        if not cand.any():
+            continue
+        across = np.linalg.norm(start[a][:, others] - start[b][:, others], axis=1)
+        before = np.sign(start[a, ax] - start[b, ax])
+        after = np.sign(goal[a, ax] - goal[b, ax])
+        out |= cand & (across < 1.0) & (before != after)
+    return out
 
 
 def stage_progress(prob: Problem, stage: str) -> Progress | None:
@@ -136,10 +203,23 @@ def pad_segments(pts: Array, times: Array, k: Array, m: int) -> tuple[Array, Arr
     return pts, times, k
 
 
-def limit_penalties(prob: Problem, batch: RouteBatch) -> tuple[Array, Array]:
-    """The velocity and acceleration penalties ``f_v``, ``f_a`` of Eq. 16 per particle and vehicle ``(P, N)``."""
+def limit_penalties(prob: Problem, batch: RouteBatch) -> tuple[Array, Array, Array]:
+    """The velocity and acceleration penalties ``f_v``, ``f_a`` of Eq. 16 per particle and vehicle
+    ``(P, N)``, and each vehicle's peak acceleration bound ``(P, N)`` in PAZ units (1/s^2)."""
     pv, pa = batch.peaks(prob.table)
-    return limit_penalty(pv, prob.mission.limits.vmax), limit_penalty(pa, prob.mission.limits.amax)
+    accel = np.sqrt(np.sum((pa.max(axis=2) * prob.inv_axes) ** 2, axis=-1))
+    return limit_penalty(pv, prob.mission.limits.vmax), limit_penalty(pa, prob.mission.limits.amax), accel
+
+
+def pair_thresholds(prob: Problem, accel_a: Array, accel_b: Array) -> Array:
+    """Conflict thresholds (PAZ units) of pairs whose vehicles' peak accelerations are
+    ``accel_a``, ``accel_b`` (broadcast): ``1 + min(A_a + A_b, accel_cap) dt^2 / 8``.
+
+    Sound for any plan within the limits: the relative curve leaves its chord by at most
+    ``(A_a + A_b) dt^2 / 8`` between samples (:func:`gcs_tau.planning.conflict.interpolation_margin`);
+    beyond the cap the plan is over the limits, penalised and infeasible anyway.
+    """
+    return 1.0 + conflict.interpolation_margin(np.minimum(accel_a + accel_b, prob.accel_cap), prob.dt)
 
 
 def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array]:
@@ -183,14 +263,15 @@ def grid_status(prob: Problem, routes: list[Route]) -> GridStatus:
     m = max(r.k.shape[0] for r in routes)
     batch = route_batch(prob, *stack_routes(routes, m))
     q = batch.positions(prob.t) * prob.inv_axes
-    close = conflict.closest_approach(q, prob.pairs, prob.threshold, window=prob.tuning.window)
-    flags = close.distance[0] < prob.threshold
+    fv, fa, accel = limit_penalties(prob, batch)
+    a, b = prob.pairs
+    limit = pair_thresholds(prob, accel[:, a], accel[:, b])
+    close = conflict.closest_approach(q, prob.pairs, float(limit.max(initial=1.0)), window=prob.tuning.window)
+    flags = close.distance[0] < limit[0]
     n = len(routes)
     C = conflict.conflict_matrix(flags, prob.pairs, n)
     tc = np.full((n, n), np.inf)
-    a, b = prob.pairs
     tt = np.where(flags, prob.t[np.maximum(close.interval[0], 0)], np.inf)
     tc[a, b] = tt
     tc[b, a] = tt
-    fv, fa = limit_penalties(prob, batch)
     return GridStatus(C, tc, (fv[0] > 0.0) | (fa[0] > 0.0), batch.lengths()[0])

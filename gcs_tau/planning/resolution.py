@@ -2,7 +2,9 @@
 
 - CR-DST (Alg. 2, :func:`cr_dst`): while conflicts remain, the not-yet-replanned vehicle
   with the most conflicts gets a local PSO over its delayed start ``t_s``, its durations
-  and ``k``; its new trajectory is kept if it has no conflict left.
+  and ``k``; its new trajectory is kept if it has no conflict left. Vehicles of a
+  :attr:`~gcs_tau.planning.problem.Problem.forced` pair are not tried (no delay or k can
+  separate them).
 - CR-IIW (Alg. 3, :func:`cr_iiw`): the same with ``N_w = 1, 2, ... max_waypoints``
   waypoints inserted into the route segment where the vehicle's first conflict happens.
 """
@@ -23,6 +25,7 @@ from gcs_tau.planning.problem import (
     Route,
     grid_status,
     limit_penalties,
+    pair_thresholds,
     route_batch,
     stack_routes,
     stage_progress,
@@ -46,15 +49,17 @@ def _local(
     m = max(routes[j].k.shape[0] for j in others)
     fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
     qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
+    accel_f = limit_penalties(prob, fixed)[2][0]  # (F,)
     boxes = conflict.window_boxes(qf, prob.tuning.window)
 
     def objective(z: Array) -> Evaluation:
         pts, times, k, f_T = layout.decode(z[:, None, :], prob.T)
         batch = route_batch(prob, pts, times, k)
         qm = batch.positions(prob.t)[:, 0] * prob.inv_axes
-        close = conflict.closest_to_fixed(qm, qf, prob.threshold, window=prob.tuning.window, fixed_boxes=boxes)
-        f_c, flags = collision_penalty(close.distance, prob.threshold)
-        fv, fa = limit_penalties(prob, batch)
+        fv, fa, accel = limit_penalties(prob, batch)
+        limit = pair_thresholds(prob, accel[:, :1], accel_f[None, :])  # (P, F)
+        close = conflict.closest_to_fixed(qm, qf, float(limit.max(initial=1.0)), window=prob.tuning.window, fixed_boxes=boxes)
+        f_c, flags = collision_penalty(close.distance, limit)
         cost = total_cost(batch.lengths()[:, 0], f_c, fv[:, 0], fa[:, 0], f_T[:, 0], prob.L0, prob.tuning.weights)
         nconf = flags.sum(axis=1)
         return Evaluation(cost, (nconf == 0) & (fv[:, 0] == 0.0) & (fa[:, 0] == 0.0), nconf + others_conflicts)
@@ -83,13 +88,14 @@ def _resolve(
     routes: list[Route],
     stage: str,
     prepare: Callable[[int, Route, GridStatus], tuple[Layout, Array | None]],
+    skip: frozenset[int] = frozenset(),
 ) -> tuple[list[Route], int, GridStatus]:
     """The inner loop of Alg. 2 and Alg. 3: replan the vehicle with the most conflicts (each
-    at most once) by a local PSO on ``prepare(i, route, status) -> (layout, seed)``; keep
-    the new trajectory only if it is feasible; stop when the plan is feasible or every
-    conflicting vehicle has been replanned."""
+    at most once, never one in ``skip``) by a local PSO on ``prepare(i, route, status) ->
+    (layout, seed)``; keep the new trajectory only if it is feasible; stop when the plan is
+    feasible or every conflicting vehicle has been replanned."""
     routes = list(routes)
-    done: set[int] = set()
+    done: set[int] = set(skip)
     iters = 0
     status = grid_status(prob, routes)
     while not status.feasible:
@@ -116,7 +122,11 @@ def cr_dst(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
             return lay, None
         return lay, encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None])[0]
 
-    routes, iters, _ = _resolve(prob, routes, "cr-dst", prepare)
+    # a vehicle of a forced pair cannot become conflict-free by delays, durations and k:
+    # leave it to CR-IIW at once (its partner may still be replanned here)
+    a, b = prob.pairs
+    forced = frozenset(a[prob.forced].tolist()) | frozenset(b[prob.forced].tolist())
+    routes, iters, _ = _resolve(prob, routes, "cr-dst", prepare, forced)
     return routes, iters
 
 

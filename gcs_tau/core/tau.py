@@ -21,9 +21,7 @@ finite everywhere on ``[0, 1]`` and exactly 0 at ``s = 1`` for every admissible 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -217,45 +215,59 @@ def gap(law: str, t: ArrayLike, T: float, x0: ArrayLike, k: ArrayLike) -> tuple[
     return x0 * g, x0 * dg / T, x0 * ddg / (T * T)
 
 
-def _peak(f: Callable[[Array], Array], grid: Array) -> float:
-    """Max of ``|f|`` on [0, 1]: dense grid, then Brent refinement around every grid maximum."""
-    from scipy.optimize import minimize_scalar  # ~0.5 s to import: only when an exact peak is needed
-    vals = np.abs(f(grid))
-    best = float(vals.max())
-    idx = np.flatnonzero((vals >= np.roll(vals, 1)) & (vals >= np.roll(vals, -1)))
-    for i in idx.tolist():
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-        if hi <= lo:
-            continue
-        res = minimize_scalar(
-            lambda x: -abs(float(f(np.array([x]))[0])),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-13, "maxiter": 200},
-        )
-        best = max(best, -float(res.fun))
-    return best
+_PEAK_GRID = np.linspace(0.0, 1.0, 4097)
+_ZOOM = np.linspace(0.0, 1.0, 65)
+_PEAKS: dict[tuple[str, float], tuple[float, float]] = {}
+"""Cache of exact peak factors per (law, k)."""
 
 
-@lru_cache(maxsize=65536)
-def _peak_factors_scalar(law: str, k: float) -> tuple[float, float]:
-    grid = np.linspace(0.0, 1.0, 4097)
-    pv = _peak(lambda s: coupled_gap(law, s, k)[1], grid)
-    pa = _peak(lambda s: coupled_gap(law, s, k)[2], grid)
-    return pv, pa
+def _peaks(law: str, k: Array) -> Array:
+    """Exact ``(max |dg/ds|, max |d2g/ds2|)`` ``(n, 2)`` for the coefficients ``k`` ``(n,)``.
+
+    Dense grid (4097 points) for all k at once, then every grid maximum within half of the
+    largest is zoomed on: 7 rounds of 65 points on the two grid steps around the best point
+    so far (each round 32 x narrower: the maximiser to ~1e-14 in s).
+    """
+    out = np.empty((k.size, 2))
+    _, dg, ddg = coupled_gap(law, _PEAK_GRID[None, :], k[:, None])  # (n, G)
+    for col, f in ((0, dg), (1, ddg)):
+        vals = np.abs(f)
+        best = vals.max(axis=1)
+        left = np.concatenate([vals[:, :1], vals[:, :-1]], axis=1)
+        right = np.concatenate([vals[:, 1:], vals[:, -1:]], axis=1)
+        rows, idx = np.nonzero((vals >= left) & (vals >= right) & (vals >= 0.5 * best[:, None]) & (vals > 0.0))
+        lo = _PEAK_GRID[np.maximum(idx - 1, 0)]
+        hi = _PEAK_GRID[np.minimum(idx + 1, _PEAK_GRID.size - 1)]
+        kk = k[rows][:, None]
+        pick = np.arange(rows.size)
+        for _ in range(7):
+            x = lo[:, None] + (hi - lo)[:, None] * _ZOOM[None, :]
+            v = np.abs(coupled_gap(law, x, kk)[col + 1])
+            j = np.argmax(v, axis=1)
+            np.maximum.at(best, rows, v[pick, j])
+            lo, hi = x[pick, np.maximum(j - 1, 0)], x[pick, np.minimum(j + 1, _ZOOM.size - 1)]
+        out[:, col] = best
+    return out
 
 
 def peak_factors(law: str, k: ArrayLike) -> tuple[Array, Array]:
     """Exact ``max_s |dg/ds|`` and ``max_s |d2g/ds2|`` for each coupling coefficient.
 
     Peak per-axis speed is ``|x0| * pv / T`` (m/s) and peak acceleration
-    ``|x0| * pa / T**2`` (m/s^2). Accurate to ~1e-10 relative (grid + Brent); cached per k.
+    ``|x0| * pa / T**2`` (m/s^2). Accurate to ~1e-12 relative (dense grid, then zoomed
+    grids around its maxima, all k at once); cached per k.
     """
     law = _law(law)
     k_arr = np.asarray(k, dtype=float)
     check_k(law, k_arr)
     flat = k_arr.ravel()
-    out = np.array([_peak_factors_scalar(law, float(v)) for v in flat], dtype=float).reshape(-1, 2)
+    missing = np.unique([v for v in flat.tolist() if (law, v) not in _PEAKS])
+    if missing.size:
+        if len(_PEAKS) > 65536:
+            _PEAKS.clear()
+        for v, row in zip(missing.tolist(), _peaks(law, missing), strict=True):
+            _PEAKS[(law, v)] = (float(row[0]), float(row[1]))
+    out = np.array([_PEAKS[(law, v)] for v in flat.tolist()], dtype=float).reshape(-1, 2)
     return out[:, 0].reshape(k_arr.shape), out[:, 1].reshape(k_arr.shape)
 
 

@@ -5,11 +5,14 @@ the swarm's particle is the concatenation of every group's variables. No delays,
 for ``oaat``, whose global stage optimises the delays too (the paper's "global OAAT-PSO is
 a combination of the global optimisation and CR-DST"). With ``Tuning.seed_initial`` one
 particle is the straight-line plan (durations split by the fastest leg times, k at the top
-of the box). A candidate counts as feasible here when its only conflicts are
+of the box). Its IterMax shrinks for fleets above ``Tuning.full_budget_fleet``
+(:func:`~gcs_tau.planning.tuning.global_iterations`). A candidate counts as feasible here when its only conflicts are
 :attr:`Problem.forced` pairs: this stage cannot remove them, CR-IIW will.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +30,7 @@ from gcs_tau.planning.problem import (
     stage_progress,
 )
 from gcs_tau.planning.pso import Evaluation, PSOResult, minimize
+from gcs_tau.planning.tuning import global_iterations
 
 Array = NDArray[np.float64]
 
@@ -85,7 +89,8 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
             k = np.full((G, lay.n_seg, 3), prob.k_hi)
             blocks.append(encode(lay, np.zeros(G), dur, np.zeros((G, 0, 3)), k).ravel())
         initial = np.concatenate(blocks)[None]
-    res = minimize(objective, lo, hi, prob.pso, prob.rng, initial=initial, callback=stage_progress(prob, "global"))
+    settings = replace(prob.pso, iterations=global_iterations(prob.tuning, prob.pso.iterations, n))
+    res = minimize(objective, lo, hi, settings, prob.rng, initial=initial, callback=stage_progress(prob, "global"))
     routes: list[Route | None] = [None] * n
     for lay, o, s in zip(layouts, offsets[:-1], sizes, strict=True):
         z = res.x[o : o + s].reshape(len(lay.vehicles), lay.size)

@@ -10,7 +10,10 @@ with ``r1``, ``r2`` ~ U(0, 1) drawn per particle and per dimension from a seeded
 a particle leaving the box is reflected back into it (its velocity component reversed;
 never wrap-around). Termination as the paper: after a *feasible* global best has been
 found (collision-free and within the limits), stop when no better solution comes in the
-next ``patience`` (5) iterations; otherwise at ``IterMax``.
+next ``patience`` (5) iterations; otherwise at ``IterMax``, or earlier by the stagnation
+exit: when the best solution is infeasible and for ``stall`` iterations neither its
+conflict count has fallen nor its cost by ``stall_gain`` (relative), the run gives up
+(the next stage is the better use of the time).
 
 The objective takes the whole swarm ``(P, D)`` and returns an :class:`Evaluation`.
 Normalisation of mixed variables (Eq. 18) is the caller's job: the box here is the
@@ -40,6 +43,8 @@ class PSOSettings:
     phi2: float = 2.0
     vclamp: float = 0.2
     patience: int = 5
+    stall: int = 60
+    stall_gain: float = 1e-3
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,9 @@ def minimize(
     if callback is not None:
         callback(0, gcost, gconf)
     stale = 0
+    # stagnation exit: iterations since the best last made progress (fewer conflicts, or a
+    # cost below (1 - stall_gain) times the cost at the last progress)
+    fewest, mark, stuck = gconf, gcost, 0
     it = 0
     for it in range(1, settings.iterations + 1):
         w = settings.w_max - (it - 1) * (settings.w_max - settings.w_min) / settings.iterations
@@ -130,6 +138,12 @@ def minimize(
         if gfeas:
             stale = 0 if improved else stale + 1
             if stale >= settings.patience:
+                break
+        elif gconf < fewest or gcost < mark * (1.0 - settings.stall_gain):
+            fewest, mark, stuck = min(gconf, fewest), gcost, 0
+        else:
+            stuck += 1
+            if stuck >= settings.stall:
                 break
     return PSOResult(gbest, gcost, gfeas, gconf, it, tuple(history))
 

@@ -19,6 +19,10 @@ class Tuning:
     interpolation margin in PAZ units (sets the planning time step); ``max_waypoints``:
     the largest ``N_w`` of CR-IIW; ``max_samples``: cap of the planning grid (longer
     missions get a coarser grid and a proportionally larger margin: still sound);
+    ``full_budget_fleet``: fleets up to this size give the global stage the whole IterMax;
+    a larger fleet of N vehicles gives it ``max(min_global_iterations, IterMax *
+    full_budget_fleet / N)`` iterations (a global iteration costs ~N times a CR-DST one, and
+    the CR stages remove the last few conflicts of a large fleet far more cheaply);
     ``seed_initial``: put one deterministic particle in
     every swarm (straight lines for the global stage, the current trajectory for the
     CR stages) so no stage returns worse than its starting point; ``pso``: the constants
@@ -34,7 +38,17 @@ class Tuning:
     seed_initial: bool = True
     window: int = conflict.DEFAULT_WINDOW
     max_samples: int = 2000
+    full_budget_fleet: int = 10
+    min_global_iterations: int = 30
     pso: PSOSettings = field(default_factory=PSOSettings)
+
+
+def global_iterations(tuning: Tuning, iterations: int, n_vehicles: int) -> int:
+    """IterMax of the global stage for a fleet of ``n_vehicles`` (see :class:`Tuning`)."""
+    if n_vehicles <= tuning.full_budget_fleet:
+        return iterations
+    scaled = -(-iterations * tuning.full_budget_fleet // n_vehicles)  # ceil
+    return min(iterations, max(tuning.min_global_iterations, scaled))
 
 
 def k_bounds(law: str, tuning: Tuning) -> tuple[float, float]:

@@ -140,8 +140,11 @@ def planner_tuning(job: Job, *, patience: int | None = None) -> Any:
     from gcs_tau.planning.tuning import Tuning
 
     base = Tuning()
-    pso = base.pso if patience is None else replace(base.pso, patience=patience)
-    return replace(base, seed_initial=job.seed_particle, pso=pso)
+    if patience is None:
+        return replace(base, seed_initial=job.seed_particle)
+    # every iteration runs: no stagnation exit, no smaller global budget for large fleets
+    pso = replace(base.pso, patience=patience, stall=patience)
+    return replace(base, seed_initial=job.seed_particle, pso=pso, full_budget_fleet=1 << 30)
 
 
 def _run_convergence(job: Job, case: ps.Case, rec: dict[str, Any]) -> None:

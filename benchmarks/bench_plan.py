@@ -207,7 +207,7 @@ def main() -> int:
                 )
             walls = [x.wall for x in runs]
             med = statistics.median(walls)
-            stage, solved, iters, planner_s, length, sep = summarise(runs[-1].plan)
+            stage, solved, iters, _, length, sep = summarise(runs[-1].plan)
             planner_med = statistics.median([summarise(x.plan)[3] for x in runs])
             before = previous.get((family, n))
             ratio = f"{med / before:6.2f}" if before else "     -"

@@ -44,7 +44,8 @@ def test_plan_writes_a_plan_and_prints_the_summary(tmp_path, capsys):
     for vid in ("uav1", "uav2", "uav3", "uav4", "uav5"):
         assert f"\n{vid} " in captured.out
     assert "min separation" in captured.out and "solved at stage global" in captured.out
-    assert "global" in captured.err  # the progress bar (stage name) goes to stderr
+    # the progress bar goes to stderr: stage, iteration of IterMax, conflicts left, time left
+    assert "global 0/150 it" in captured.err and "conflicts left" in captured.err and "ETA <=" in captured.err
     doc = json.loads(out.read_text())
     assert doc["solved"] is True and len(doc["vehicles"]) == 5
 
@@ -145,3 +146,45 @@ def test_planner_options_override_only_what_is_given():
     assert planner_overrides(args) == {"strategy": "oaat", "seed": 4, "particles": None, "iterations": 9}
     with pytest.raises(SystemExit):
         p.parse_args(["--particles", "1"])
+
+
+def test_planner_edges_are_a_plan_or_exit_2_naming_the_field(tmp_path, capsys):
+    text = Path(PAPER).read_text()
+    huge = tmp_path / "huge.yaml"
+    huge.write_text(text.replace("arrival_time: 40.0", "arrival_time: 1.0e+308"))
+    assert main(["plan", str(huge), "-o", str(tmp_path / "p.json"), "-q"]) == 2
+    assert "arrival_time: 1e+308 s is longer than the planner's limit" in capsys.readouterr().err
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_fly_shows_the_planning_progress_on_a_terminal(monkeypatch, capsys):
+    """``fly MISSION.yaml`` plans with the same bar as ``plan`` when stderr is a terminal."""
+    from gcs_tau.commands import fly
+
+    p = argparse.ArgumentParser()
+    add_planner_arguments(p)
+    args = p.parse_args(["--iterations", "40"])
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    plan, _, verdict = fly.load_flyable(PAPER, args)
+    assert verdict.ok and plan.solved
+    err = capsys.readouterr().err
+    assert "global 0/40 it" in err and "conflicts left" in err
+
+
+def test_commands_import_only_what_they_use(tmp_path):
+    """``--help`` builds no sub-command and imports no numerical module; ``plan`` loads neither
+    the benchmark campaign nor scipy (about 1.5 s of imports between them)."""
+    probe = (
+        "import sys; from gcs_tau.cli import main\n"
+        "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('scipy', 'scipy.optimize', 'gcs_tau.study.campaign', 'gcs_tau.planning.planner') "
+        "if m in sys.modules))"
+    )
+    run = lambda *argv: subprocess.run(
+        [sys.executable, "-c", probe, *argv], capture_output=True, text=True, timeout=120, check=True
+    ).stdout.splitlines()[-1]
+    assert run("--help") == "[]"
+    assert run("plan", "--help") == "[]"
+    loaded = run("plan", PAPER, "-o", str(tmp_path / "p.json"), "-q", "--iterations", "5")
+    assert "gcs_tau.planning.planner" in loaded  # it did plan
+    assert "gcs_tau.study.campaign" not in loaded and "scipy" not in loaded

@@ -135,3 +135,20 @@ def test_proof_handles_delayed_and_parked_vehicles():
     assert conflict.prove_clearance([a, b_late], inv, 10.0, dt=0.1).ok
     bad = conflict.prove_clearance([a, b_on_path], inv, 10.0, dt=0.1)
     assert not bad.ok and bad.problems[0].status == "conflict"
+
+
+def test_proof_of_a_long_mission_starts_coarse_and_still_finds_a_short_burst():
+    """1e5 s at dt = 0.1 s would be 1e6 samples: the proof starts on MAX_SAMPLES (5 s apart)
+    and refines where the motion is: A waits 50,000 s, then crosses parked B within 10 s."""
+    T = 1.0e5
+    a = Trajectory((Segment("tau-h", 50000.0, 10.0, (0, 0, 0), (20, 0, 0), (1, 1, 1)),
+                    Segment("tau-h", 50010.0, T - 50010.0, (20, 0, 0), (20, 30, 0), (1, 1, 1))))  # fmt: skip
+    parked = Trajectory((Segment("tau-h", 0.0, T, (10, 0.5, 0), (10, 0.5, 0), (1, 1, 1)),))
+    aside = Trajectory((Segment("tau-h", 0.0, T, (10, 5.0, 0), (10, 5.0, 0), (1, 1, 1)),))
+    inv = np.full(3, 1.0 / 1.5)
+    bad = conflict.prove_clearance([a, parked], inv, T, dt=0.1)
+    assert not bad.ok and bad.problems[0].status == "conflict"
+    assert 50000.0 < bad.problems[0].t < 50010.0
+    assert conflict.prove_clearance([a, aside], inv, T, dt=0.1).ok
+    value, t, _ = conflict.minimum_distance([a, aside], T, dt=0.1)
+    assert value == pytest.approx(5.0, abs=1e-6) and 50000.0 < t < 50010.0

@@ -60,3 +60,22 @@ def test_total_cost_weights_the_penalties_by_l0():
     assert total_cost(5.0 * one, one, 0 * one, 0 * one, 0 * one, 2.0, w) == pytest.approx([5.0 + 2.0 * 10.0])
     got = total_cost(5.0 * one, 0 * one, 0.5 * one, 0.25 * one, 0.1 * one, 2.0, w)
     assert got == pytest.approx([5.0 + 2.0 * (20.0 * 0.5 + 30.0 * 0.25 + 0.1)])
+
+
+def test_positions_add_every_overlapping_segment_and_whole_finished_ones():
+    """Windows may overlap (legs flown at once): each sample adds ``delta_j (1 - g(s_j))`` of
+    every segment, the whole delta of a finished one and nothing of one not yet started."""
+    rng = np.random.default_rng(9)
+    P, N, M = 3, 4, 3
+    pts = rng.uniform(-10, 10, (P, N, M + 1, 3))
+    t0 = np.sort(rng.uniform(0, 12, (P, N, M)), axis=-1)  # later legs start before earlier ones end
+    dur = rng.uniform(3, 10, (P, N, M))
+    k = rng.uniform(0.05, 1.0, (P, N, M, 3))
+    batch = RouteBatch("tau-h", pts, t0, dur, k)
+    t = np.linspace(-1, 25, 261)
+    assert np.any(t0[..., 1:] < (t0 + dur)[..., :-1])  # the case really overlaps
+    delta = pts[:, :, 1:] - pts[:, :, :-1]
+    s = np.clip((t - t0[..., None]) / dur[..., None], 0.0, 1.0)  # (P, N, M, S)
+    g, _, _ = tau.coupled_gap("tau-h", s[..., None], k[..., None, :])  # (P, N, M, S, 3)
+    expected = pts[:, :, :1] + np.sum(delta[:, :, :, None, :] * (1.0 - g), axis=2)
+    assert np.allclose(batch.positions(t), expected, rtol=0, atol=1e-12)

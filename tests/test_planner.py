@@ -8,9 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcs_tau.core.errors import InputError
 from gcs_tau.core.missionfile import load_mission
+from gcs_tau.planning.conflict import all_pairs
 from gcs_tau.planning.planfile import Plan, canonical_json, plan_to_dict
 from gcs_tau.planning.planner import TIME_QUANTUM, build_trajectory, plan_mission
+from gcs_tau.planning.problem import forced_pairs, pair_thresholds, problem_for
+from gcs_tau.planning.tuning import Tuning, global_iterations
 from gcs_tau.planning.verify import verify_plan
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -199,3 +203,71 @@ def test_single_vehicle_and_a_hovering_obstacle_in_ned(case):
     assert plan.solved and plan.stage == "cr-iiw" and plan.metrics["vehicle_stage"]["m"] == "cr-iiw"
     assert plan.trajectories["h"].length() == 0.0
     check_plan(plan)
+
+
+def test_stagnation_exit_hands_a_hopeless_global_stage_to_cr_dst_early(needs_delay):
+    """The global stage cannot delay b: with IterMax 150 it gives up when nothing improves."""
+    plan = plan_mission(needs_delay, iterations=150)
+    assert plan.solved and plan.stage == "cr-dst"
+    assert plan.metrics["iterations"]["global"] < 150
+
+
+def test_global_budget_shrinks_only_for_fleets_beyond_the_papers():
+    t = Tuning()
+    assert [global_iterations(t, 150, n) for n in (2, 10, 11, 20, 50, 500)] == [150, 150, 137, 75, 30, 30]
+    assert global_iterations(t, 20, 100) == 20  # never more than asked
+
+
+def test_forced_pairs_are_exactly_the_ones_that_must_meet_on_a_line():
+    def forced(*routes):
+        return forced_pairs([np.asarray(r, float) for r in routes], all_pairs(len(routes))).tolist()
+
+    swap = ([[0, 0, 0], [10, 0, 0]], [[10, 0.5, 0], [0, 0.5, 0]])  # head-on on x, 0.5 PAZ units across
+    assert forced(*swap) == [True]
+    assert forced([[0, 0, 0], [10, 0, 0]], [[10, 1.5, 0], [0, 1.5, 0]]) == [False]  # lines too far apart
+    assert forced([[0, 0, 0], [10, 0, 0]], [[2, 0, 0], [12, 0, 0]]) == [False]  # same direction: may keep order
+    assert forced([[0, 0, 0], [10, 0, 0]], [[5, 0, 0], [5, 0, 0]]) == [True]  # parked on the line
+    assert forced([[0, 0, 0], [10, 0, 0]], [[10, 0, 0], [0, 0, 3]]) == [False]  # b moves on two axes: can bend
+    assert forced([[0, 0, 0], [10, 0, 0]], [[5, -5, 0], [5, 5, 0]]) == [False]  # crossing lines: timing helps
+    # a route with a via point stays on its line
+    assert forced([[0, 0, 0], [4, 0, 0], [10, 0, 0]], [[10, 0, 0], [0, 0, 0]], [[0, 9, 0], [9, 9, 0]]) == [
+        True, False, False,
+    ]
+
+
+@pytest.mark.parametrize("T", [7000.0, 1.0e6])
+def test_long_missions_solve_the_grid_follows_the_motion(make_mission, T):
+    """Three vehicles 10 m apart, side by side: a long mission is as easy as a short one."""
+    vehicles = [{"id": f"v{i}", "start": [0, 10 * i, 5], "goal": [100, 10 * i, 5]} for i in range(3)]
+    m = make_mission(arrival_time=T, vehicles=vehicles, planner={"particles": 10, "iterations": 20})
+    prob = problem_for(m, "tau-h", Tuning(), None)
+    assert prob.t.size == Tuning().max_samples + 1  # the grid is capped: coarse for such a mission
+    assert prob.threshold > 2.0  # at the limits its margin would be far beyond the PAZ ...
+    slow = pair_thresholds(prob, np.full(1, 1e-9), np.full(1, 1e-9))
+    assert slow[0] == pytest.approx(1.0 + Tuning().margin)  # ... but these vehicles barely accelerate
+    plan = plan_mission(m)
+    assert plan.solved and plan.stage == "global" and plan.metrics["conflicts_left"] == 0
+    assert plan.metrics["min_separation"]["value"] == pytest.approx(10.0, abs=1e-6)
+
+
+def test_short_missions_keep_the_fixed_threshold(make_mission):
+    prob = problem_for(make_mission(), "tau-h", Tuning(), None)
+    assert prob.t.size < Tuning().max_samples
+    assert np.all(pair_thresholds(prob, np.array([0.0, 1e-3, 50.0]), np.zeros(3)) == prob.threshold)
+
+
+def test_a_via_point_equal_to_the_start_is_a_plan(make_mission):
+    m = make_mission(vehicles=[
+        {"id": "a", "start": [0, 0, 5], "via": [[0, 0, 5]], "goal": [10, 0, 5]},
+        {"id": "b", "start": [0, 10, 5], "via": [[10, 10, 5]], "goal": [10, 10, 5]},
+    ])  # fmt: skip
+    plan = plan_mission(m, iterations=20)
+    assert plan.solved
+    for tr in plan.trajectories.values():
+        assert len(tr.segments) == 2 and all(s.duration > 0.0 for s in tr.segments)
+    check_plan(plan)
+
+
+def test_an_arrival_time_beyond_the_limit_is_an_input_error(make_mission):
+    with pytest.raises(InputError, match="arrival_time: 1e\\+308 s is longer than"):
+        plan_mission(make_mission(arrival_time=1e308))

@@ -96,3 +96,28 @@ def test_normalisation_eq18():
     x = np.array([[5.0, 33.0, 3.0]])
     assert np.allclose(n.inverse(n.forward(x)), x)
     assert n.inverse(np.array([0.7, 0.7, 0.9]))[2] == 3.0  # constant variable
+
+
+def _never_feasible(conflicts_at):
+    """An objective that is never feasible; its conflicts follow ``conflicts_at(call)``, cost flat."""
+    calls = []
+
+    def f(x):
+        calls.append(None)
+        c = conflicts_at(len(calls) - 1)
+        return Evaluation(np.ones(len(x)) + c, np.zeros(len(x), bool), np.full(len(x), c))
+
+    return f
+
+
+def test_stagnation_exit_gives_up_a_run_that_cannot_become_feasible():
+    lo, hi = np.zeros(3), np.ones(3)
+    res = minimize(_never_feasible(lambda call: 4), lo, hi, PSOSettings(8, 200, stall=15), np.random.default_rng(0))
+    assert not res.feasible and res.iterations == 15 and len(res.history) == 16
+
+
+def test_stagnation_exit_waits_while_the_conflicts_still_fall():
+    # one conflict fewer every 10 evaluations: never 15 iterations without progress
+    f = _never_feasible(lambda call: max(1, 30 - call // 10))
+    res = minimize(f, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0))
+    assert res.iterations > 15 * 10

@@ -201,3 +201,10 @@ def test_peak_factors_are_the_true_maxima(lk):
     sv, sa = tau.peak_factors_sampled(law, np.array([k]))
     assert pv * (1 - 5e-4) <= sv[0] <= pv * (1 + 1e-12)
     assert pa * (1 - 5e-4) <= sa[0] <= pa * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("law", tau.LAWS)
+def test_gap_only_evaluation_is_the_intrinsic_gap_bit_for_bit(law):
+    s = np.concatenate([np.linspace(0, 1, 2000), 1 - np.logspace(-1, -15, 60), np.logspace(-15, -1, 60)])
+    assert np.array_equal(tau.intrinsic_gap(law, s), tau.intrinsic(law, s)[0])
+    assert np.array_equal(tau.intrinsic_gap(law, s.reshape(-1, 4)), tau.intrinsic(law, s)[0].reshape(-1, 4))

@@ -1,4 +1,4 @@
-"""The planner's command-line options, shared by ``gcs-tau plan`` and ``gcs-tau fly``.
+"""The planner's command-line options and progress bar, shared by ``gcs-tau plan`` and ``gcs-tau fly``.
 
 Kept apart from :mod:`gcs_tau.planning.planner` so that building the ``gcs-tau`` argument
 parser does not import the numerical core (only :mod:`gcs_tau.core.mission`, for the strategy names).
@@ -7,10 +7,14 @@ parser does not import the numerical core (only :mod:`gcs_tau.core.mission`, for
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs_tau.core.mission import STRATEGIES
+
+if TYPE_CHECKING:
+    from gcs_tau.core.mission import Mission
 
 
 def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,3 +47,38 @@ def _int_at_least(low: int) -> Callable[[str], int]:
 
     parse.__name__ = f"integer>={low}"
     return parse
+
+
+class PlanProgress:
+    """The planner's progress bar on stderr (tqdm): stage, iteration of the current PSO run
+    out of its IterMax, conflicts left, best cost and an upper bound of the run's time left.
+
+    A ``progress`` callback of :func:`gcs_tau.planning.planner.plan_mission`; each PSO run
+    (the global stage, each vehicle's local run in CR-DST and CR-IIW) restarts the bar.
+    ``close()`` removes it.
+    """
+
+    def __init__(self, mission: Mission, iterations: int | None, *, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        from gcs_tau.planning.tuning import Tuning, global_iterations
+
+        self.iterations = iterations or mission.planner.iterations
+        self.global_total = global_iterations(Tuning(), self.iterations, len(mission.vehicles))
+        self.runs = 0
+        self.bar = tqdm(
+            total=self.global_total, desc="global", file=sys.stderr, disable=not enabled, leave=False, mininterval=0.2,
+            bar_format="{desc} {n_fmt}/{total_fmt} it{postfix} [{elapsed}, ETA <= {remaining}]",
+        )  # fmt: skip
+
+    def __call__(self, stage: str, iteration: int, best_cost: float, conflicts: int) -> None:
+        if iteration == 0:
+            self.runs += 1
+            self.bar.reset(total=self.global_total if stage == "global" else self.iterations)
+            self.bar.set_description(stage if stage == "global" else f"{stage} (run {self.runs - 1})", refresh=False)
+        else:
+            self.bar.update(1)
+        self.bar.set_postfix_str(f"conflicts left {conflicts}, cost {best_cost:.5g}", refresh=iteration == 0)
+
+    def close(self) -> None:
+        self.bar.close()

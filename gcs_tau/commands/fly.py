@@ -180,12 +180,21 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
     """(plan, plan file text, verdict) for a mission (planned now) or a plan file.
 
     Refuses (``FlightRefused``) a plan that does not verify or whose hashes show an
-    edit after planning; ``InputError`` for files that are not a mission or a plan."""
-    from gcs_tau.commands._planner_options import planner_overrides
+    edit after planning; ``InputError`` for files that are not a mission or a plan.
+    A mission is planned with the progress bar of ``gcs-tau plan`` on a terminal."""
+    from gcs_tau.commands._planner_options import PlanProgress, planner_overrides
     from gcs_tau.planning.flyable import prepare_plan
 
     overrides = planner_overrides(args) if (args is not None and allow_mission) else None
-    return prepare_plan(path, overrides, allow_mission=allow_mission)
+    if overrides is None or Path(path).suffix.lower() not in (".yaml", ".yml") or not sys.stderr.isatty():
+        return prepare_plan(path, overrides, allow_mission=allow_mission)
+    from gcs_tau.core.missionfile import load_mission
+
+    bar = PlanProgress(load_mission(path), overrides["iterations"], enabled=True)
+    try:
+        return prepare_plan(path, {**overrides, "progress": bar}, allow_mission=allow_mission)
+    finally:
+        bar.close()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -36,27 +36,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
-class _ProgressBar:
-    """tqdm bar on stderr: stage, iteration, best cost, conflicts left (reset at each PSO run)."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        from tqdm import tqdm
-
-        self.total = total
-        self.bar = tqdm(total=total, file=sys.stderr, disable=not enabled, leave=False, unit="it", mininterval=0.2)
-
-    def __call__(self, stage: str, iteration: int, best_cost: float, conflicts: int) -> None:
-        if iteration == 0:
-            self.bar.reset(total=self.total)
-            self.bar.set_description(stage, refresh=False)
-        else:
-            self.bar.update(1)
-        self.bar.set_postfix({"cost": f"{best_cost:.5g}", "conflicts": conflicts}, refresh=False)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
 def summary(plan: Plan) -> str:
     """The per-vehicle table and the verdict line printed after planning (and by ``check``)."""
     m = plan.metrics
@@ -89,15 +68,14 @@ def summary(plan: Plan) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs_tau.commands._planner_options import planner_overrides
+    from gcs_tau.commands._planner_options import PlanProgress, planner_overrides
     from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import save_plan
     from gcs_tau.planning.planner import plan_mission
 
     mission = load_mission(args.mission)
     overrides = planner_overrides(args)
-    total = overrides["iterations"] or mission.planner.iterations
-    bar = _ProgressBar(total, enabled=not args.quiet)
+    bar = PlanProgress(mission, overrides["iterations"], enabled=not args.quiet)
     try:
         plan = plan_mission(mission, progress=bar, **overrides)
     finally:

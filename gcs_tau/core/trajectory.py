@@ -19,7 +19,6 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import quad
 
 from gcs_tau.core import tau
 
@@ -100,11 +99,15 @@ class Segment:
         return p, v, a
 
     def length(self) -> float:
-        """Arc length (m) by adaptive quadrature (relative error < 1e-9)."""
+        """Arc length (m): :func:`gcs_tau.core.tau.path_length` (relative error < 1e-8) for
+        k >= 0.01, else adaptive quadrature (relative error < 1e-9)."""
         d = self.delta
         n = 1.0 / np.asarray(self.k)
         if np.count_nonzero(d) <= 1 or np.allclose(n, n[0]):
             return float(np.linalg.norm(d))
+        if min(self.k) >= 0.01:
+            return float(tau.path_length(d, np.asarray(self.k)))
+        from scipy.integrate import quad  # ~0.5 s to import: only for the rare very small k
 
         # Path parameterised by the intrinsic gap g in [0, 1]: x_i = goal_i - d_i g^(n_i).
         def speed(g: float) -> float:

@@ -37,6 +37,10 @@ from gcs_tau.core.trajectory import Trajectory
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+MAX_SAMPLES = 20000
+"""Most samples of the initial grids of :func:`prove_clearance` and :func:`minimum_distance`:
+a longer mission starts coarser (its intervals are refined where the motion needs it)."""
+
 DEFAULT_WINDOW = 8
 """Intervals per broad-phase window."""
 
@@ -271,6 +275,11 @@ class Clearance:
         return not self.problems
 
 
+def _steps(t_end: float, dt: float) -> int:
+    """Intervals of an initial grid on ``[0, t_end]``: every ``dt`` s, at most :data:`MAX_SAMPLES` - 1."""
+    return int(np.clip(np.ceil(t_end / dt), 1, MAX_SAMPLES - 1))
+
+
 def _stack(trajs: Sequence[Trajectory], t: Array) -> Array:
     return np.stack([tr.state(t)[0] for tr in trajs])
 
@@ -287,7 +296,8 @@ def prove_clearance(
     """Prove ``|(p_i(t) - p_j(t)) * inv_scale| >= 1`` for all pairs and all ``t`` in [0, t_end].
 
     ``inv_scale`` (3,) 1/m: the PAZ's inverse semi-axes, or ``1/d`` for a distance ``d``.
-    Samples every ``<= dt`` s; an interval is proven when its chord distance minus the
+    Samples every ``<= dt`` s (at most :data:`MAX_SAMPLES`: a long mission starts on a
+    coarser grid, still sound, refined where the motion needs it); an interval is proven when its chord distance minus the
     interpolation bound (from the exact peak accelerations of both vehicles) is >= 1;
     otherwise it is halved (up to ``max_depth`` times). A sample with distance < 1 is
     a conflict. Trajectories hold still outside their segments, so ``[0, t_end]`` with
@@ -295,7 +305,7 @@ def prove_clearance(
     """
     n = len(trajectories)
     s = np.asarray(inv_scale, dtype=float)
-    steps = max(int(np.ceil(t_end / dt)), 1)
+    steps = _steps(t_end, dt)
     t = np.linspace(0.0, t_end, steps + 1)
     h = t[1] - t[0]
     acc = np.array([np.linalg.norm(tr.peak_acceleration() * s) for tr in trajectories])
@@ -378,7 +388,7 @@ def minimum_distance(
 ) -> tuple[float, float, tuple[int, int]]:
     """Smallest Euclidean centre distance over [0, t_end]: ``(value m, t s, (i, j))``.
 
-    Sampled every ``<= dt``; the broad phase (with a reach that grows until some pair is
+    Sampled every ``<= dt`` (at most :data:`MAX_SAMPLES` samples); the broad phase (with a reach that grows until some pair is
     found) picks the closest pairs by their chord distance, then each of the closest ones
     is refined ``refine`` times by dense resampling around its closest interval
     (accurate to far below a millimetre).
@@ -386,7 +396,7 @@ def minimum_distance(
     n = len(trajectories)
     if n < 2:
         return float("inf"), 0.0, (0, 0)
-    steps = max(int(np.ceil(t_end / dt)), 1)
+    steps = _steps(t_end, dt)
     t = np.linspace(0.0, t_end, steps + 1)
     q = _stack(trajectories, t)[None]  # (1, N, S, 3) m
     a, b = all_pairs(n)

@@ -9,10 +9,10 @@ seeded random generator. A :class:`Route` is one vehicle's current solution;
 table): a plan is *feasible* when it has neither.
 
 The grid follows the motion, not the mission length: a pair is in conflict when its
-closest chord approach on the grid is below ``1 + (A_i + A_j) dt^2 / 8`` PAZ units, with
-``A_i`` the candidate's own peak acceleration (:func:`pair_thresholds`), so a slow, long
-mission on a coarse grid (the grid has at most ``Tuning.max_samples`` samples) keeps a
-threshold close to the PAZ itself.
+closest chord approach on the grid is below ``1 + (A_i + A_j) dt^2 / 8`` PAZ units (at
+least ``1 + Tuning.margin``), with ``A_i`` the candidate's own peak acceleration
+(:func:`pair_thresholds`), so a slow, long mission on a coarse grid (the grid has at most
+``Tuning.max_samples`` samples) keeps a threshold close to the PAZ itself.
 """
 
 from __future__ import annotations
@@ -71,6 +71,7 @@ class Problem:
     planning grid (s, mission clock); ``inv_axes`` ``(3,)``: the PAZ scaling (1/m);
     ``threshold``: the PAZ radius inflated by the interpolation margin (PAZ units);
     ``table``: the law's conservative peak table on ``[k_lo, k_hi]``, the k box searched;
+    ``threshold``: also the most any pair's threshold can be (:func:`pair_thresholds`);
     ``L0``: sum of the straight route lengths (m); ``seg_tmin[i]`` ``(m_i,)``: fastest time
     of vehicle i's route segments (s), at least ``MIN_SEGMENT_SHARE * T``; ``pso``: the PSO
     settings with the mission's swarm size and IterMax; ``rng``: the one seeded generator of
@@ -213,13 +214,17 @@ def limit_penalties(prob: Problem, batch: RouteBatch) -> tuple[Array, Array, Arr
 
 def pair_thresholds(prob: Problem, accel_a: Array, accel_b: Array) -> Array:
     """Conflict thresholds (PAZ units) of pairs whose vehicles' peak accelerations are
-    ``accel_a``, ``accel_b`` (broadcast): ``1 + min(A_a + A_b, accel_cap) dt^2 / 8``.
+    ``accel_a``, ``accel_b`` (broadcast): ``1 + min(max(m_ab, margin), m_cap)`` with the
+    chord bound ``m_ab = (A_a + A_b) dt^2 / 8`` and ``m_cap`` its value at the limits.
 
     Sound for any plan within the limits: the relative curve leaves its chord by at most
-    ``(A_a + A_b) dt^2 / 8`` between samples (:func:`gcs_tau.planning.conflict.interpolation_margin`);
-    beyond the cap the plan is over the limits, penalised and infeasible anyway.
+    ``m_ab`` between samples (:func:`gcs_tau.planning.conflict.interpolation_margin`), and
+    beyond ``m_cap`` the plan is over the limits (penalised, infeasible) anyway. At least
+    ``Tuning.margin`` is kept as a clearance: a mission whose grid meets the margin at the
+    limits (every mission but the long ones) gets ``1 + m_cap``, the fixed threshold.
     """
-    return 1.0 + conflict.interpolation_margin(np.minimum(accel_a + accel_b, prob.accel_cap), prob.dt)
+    chord = conflict.interpolation_margin(accel_a + accel_b, prob.dt)
+    return 1.0 + np.minimum(np.maximum(chord, prob.tuning.margin), prob.threshold - 1.0)
 
 
 def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array]:

@@ -128,8 +128,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> records.Aggregate:
     """Everything of a campaign folder but ``records.jsonl``: the raw CSVs, summary.md, campaign.json, the figures."""
-    from gcs_tau.study import report
     from gcs_tau.plot.study import write_figures
+    from gcs_tau.study import report
 
     agg = report.write_report(out, recs, cfg, run_info)
     write_figures(out, agg)

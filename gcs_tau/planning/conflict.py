@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,8 +240,9 @@ def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntAr
     return C
 
 
-def interpolation_margin(accel_bound: float, dt: float) -> float:
-    """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``)."""
+def interpolation_margin(accel_bound: Any, dt: float) -> Any:
+    """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``);
+    ``accel_bound`` a number or an array (element-wise)."""
     return accel_bound * dt * dt / 8.0
 
 

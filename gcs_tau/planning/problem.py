@@ -168,7 +168,7 @@ def forced_pairs(scaled_routes: list[Array], pairs: tuple[NDArray[np.intp], NDAr
     out = np.zeros(a.size, dtype=bool)
     for ax in range(3):
         others = [o for o in range(3) if o != ax]
-        on_line = fixed[:, others].all(axis=1)  # moves along ax only (or not at all)
+        on_line: NDArray[np.bool_] = np.all(fixed[:, others], axis=1)  # moves along ax only (or not at all)
         cand = on_line[a] & on_line[b]
         if not cand.any():
             continue

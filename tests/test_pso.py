@@ -121,3 +121,11 @@ def test_stagnation_exit_waits_while_the_conflicts_still_fall():
     f = _never_feasible(lambda call: max(1, 30 - call // 10))
     res = minimize(f, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0))
     assert res.iterations > 15 * 10
+
+
+def test_a_budget_cuts_the_run_but_keeps_its_inertia_schedule():
+    args = (sphere(np.full(3, 0.3)), np.zeros(3), np.ones(3), PSOSettings(10, 50))
+    full = minimize(*args, np.random.default_rng(4))
+    cut = minimize(*args, np.random.default_rng(4), budget=12)
+    assert full.iterations == 50 and cut.iterations == 12
+    assert cut.history == full.history[:13]  # the same run up to the cut (the schedule spans IterMax)

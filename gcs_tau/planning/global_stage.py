@@ -12,8 +12,6 @@ of the box). Its IterMax shrinks for fleets above ``Tuning.full_budget_fleet``
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -89,8 +87,10 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
             k = np.full((G, lay.n_seg, 3), prob.k_hi)
             blocks.append(encode(lay, np.zeros(G), dur, np.zeros((G, 0, 3)), k).ravel())
         initial = np.concatenate(blocks)[None]
-    settings = replace(prob.pso, iterations=global_iterations(prob.tuning, prob.pso.iterations, n))
-    res = minimize(objective, lo, hi, settings, prob.rng, initial=initial, callback=stage_progress(prob, "global"))
+    budget = global_iterations(prob.tuning, prob.pso.iterations, n)
+    res = minimize(
+        objective, lo, hi, prob.pso, prob.rng, initial=initial, callback=stage_progress(prob, "global"), budget=budget
+    )
     routes: list[Route | None] = [None] * n
     for lay, o, s in zip(layouts, offsets[:-1], sizes, strict=True):
         z = res.x[o : o + s].reshape(len(lay.vehicles), lay.size)

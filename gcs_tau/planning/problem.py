@@ -224,7 +224,8 @@ def pair_thresholds(prob: Problem, accel_a: Array, accel_b: Array) -> Array:
     limits (every mission but the long ones) gets ``1 + m_cap``, the fixed threshold.
     """
     chord = conflict.interpolation_margin(accel_a + accel_b, prob.dt)
-    return 1.0 + np.minimum(np.maximum(chord, prob.tuning.margin), prob.threshold - 1.0)
+    margin = np.maximum(chord, prob.tuning.margin)
+    return np.where(margin < prob.threshold - 1.0, 1.0 + margin, prob.threshold)  # the cap exactly
 
 
 def stack_routes(routes: list[Route], m: int) -> tuple[Array, Array, Array]:

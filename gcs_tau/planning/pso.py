@@ -82,12 +82,15 @@ def minimize(
     *,
     initial: Array | None = None,
     callback: Progress | None = None,
+    budget: int | None = None,
 ) -> PSOResult:
     """Minimise ``objective`` over the box ``[lo, hi]`` (D,) with Algorithm 1.
 
     ``initial`` ``(k, D)``: optional particles replacing the first ``k`` random ones
     (clipped into the box). ``callback(iteration, best_cost, best_conflicts)`` is called
-    after initialisation (iteration 0) and after every iteration.
+    after initialisation (iteration 0) and after every iteration. ``budget``: run at most
+    this many iterations (default IterMax); the inertia schedule still spans IterMax, so
+    a run that stops before its budget is exactly the run without one.
     """
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
@@ -112,7 +115,8 @@ def minimize(
     # cost below (1 - stall_gain) times the cost at the last progress)
     fewest, mark, stuck = gconf, gcost, 0
     it = 0
-    for it in range(1, settings.iterations + 1):
+    last = settings.iterations if budget is None else min(budget, settings.iterations)
+    for it in range(1, last + 1):
         w = settings.w_max - (it - 1) * (settings.w_max - settings.w_min) / settings.iterations
         r1 = rng.random((P, D))
         r2 = rng.random((P, D))

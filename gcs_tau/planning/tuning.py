@@ -20,9 +20,10 @@ class Tuning:
     the largest ``N_w`` of CR-IIW; ``max_samples``: cap of the planning grid (longer
     missions get a coarser grid and a proportionally larger margin: still sound);
     ``full_budget_fleet``: fleets up to this size give the global stage the whole IterMax;
-    a larger fleet of N vehicles gives it ``max(min_global_iterations, IterMax *
-    full_budget_fleet / N)`` iterations (a global iteration costs ~N times a CR-DST one, and
-    the CR stages remove the last few conflicts of a large fleet far more cheaply);
+    a larger fleet of N vehicles stops it after ``max(min_global_iterations, IterMax *
+    full_budget_fleet / N)`` iterations (its inertia schedule still spans IterMax: a run
+    that ends earlier is unchanged); a global iteration costs ~N times a CR-DST one, and
+    the CR stages remove the last few conflicts of a large fleet far more cheaply;
     ``seed_initial``: put one deterministic particle in
     every swarm (straight lines for the global stage, the current trajectory for the
     CR stages) so no stage returns worse than its starting point; ``pso``: the constants

@@ -186,8 +186,17 @@ def closest_to_fixed(
     widx = _window_index(S, window)
     lo_m, hi_m = window_boxes(qm, window)
     lo_f, hi_f = fixed_boxes if fixed_boxes is not None else window_boxes(qf, window)
-    ok = np.all((lo_m[:, None] - hi_f[None] < reach) & (lo_f[None] - hi_m[:, None] < reach), axis=-1)
+    # box test one axis at a time, the one where the fixed boxes spread most first (on the
+    # whole (P, F, W) grid), the other two on the survivors only; (p, f, w) order is kept
+    spread = np.max(hi_f, axis=(0, 1)) - np.min(lo_f, axis=(0, 1))
+    first, *rest = (int(a) for a in np.argsort(-spread, kind="stable"))
+    ok = (lo_m[:, None, :, first] - hi_f[None, :, :, first] < reach) & (
+        lo_f[None, :, :, first] - hi_m[:, None, :, first] < reach
+    )
     pi, ki, wi = np.nonzero(ok)
+    for ax in rest:
+        keep = (lo_m[pi, wi, ax] - hi_f[ki, wi, ax] < reach) & (lo_f[ki, wi, ax] - hi_m[pi, wi, ax] < reach)
+        pi, ki, wi = pi[keep], ki[keep], wi[keep]
     sidx = widx[wi]
     rel = qm[pi[:, None], sidx] - qf[ki[:, None], sidx]
     return _reduce(P, F, S, window, pi, ki, wi, rel)

@@ -62,7 +62,8 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
 
     def objective(z: Array) -> Evaluation:
         batch, f_T = decode_all(z)
-        q = batch.positions(prob.t) * prob.inv_axes
+        q = batch.positions(prob.t)
+        q *= prob.inv_axes  # in place: (P, N, S, 3) is the largest array of the planner
         fv, fa, accel = limit_penalties(prob, batch)
         limit = pair_thresholds(prob, accel[:, a], accel[:, b])  # (P, n_pairs)
         close = conflict.closest_approach(q, prob.pairs, float(limit.max(initial=1.0)), window=prob.tuning.window)

@@ -268,7 +268,8 @@ def grid_status(prob: Problem, routes: list[Route]) -> GridStatus:
     """Judge ``routes`` (one per vehicle, mission order) on the planning grid."""
     m = max(r.k.shape[0] for r in routes)
     batch = route_batch(prob, *stack_routes(routes, m))
-    q = batch.positions(prob.t) * prob.inv_axes
+    q = batch.positions(prob.t)
+    q *= prob.inv_axes
     fv, fa, accel = limit_penalties(prob, batch)
     a, b = prob.pairs
     limit = pair_thresholds(prob, accel[:, a], accel[:, b])

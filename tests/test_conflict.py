@@ -152,3 +152,24 @@ def test_proof_of_a_long_mission_starts_coarse_and_still_finds_a_short_burst():
     assert conflict.prove_clearance([a, aside], inv, T, dt=0.1).ok
     value, t, _ = conflict.minimum_distance([a, aside], T, dt=0.1)
     assert value == pytest.approx(5.0, abs=1e-6) and 50000.0 < t < 50010.0
+
+
+def test_moving_against_fixed_broad_phase_never_changes_the_answer():
+    """``closest_to_fixed`` = brute-force chord minima for every pair within reach, also for
+    boxes that overlap on two axes and are apart on the third (each axis must be tested)."""
+    rng = np.random.default_rng(11)
+    P, F, S = 6, 9, 97
+    qm = np.cumsum(rng.normal(0, 0.3, (P, S, 3)), axis=1) + rng.uniform(0, 6, (P, 1, 3))
+    qf = np.cumsum(rng.normal(0, 0.3, (F, S, 3)), axis=1) + rng.uniform(0, 6, (F, 1, 3))
+    qf[::3, :, 2] += 40.0  # far away in z only
+    qf[1::3, :, 0] += 40.0  # far away in x only
+    reach = 1.5
+    got = conflict.closest_to_fixed(qm, qf, reach, window=8)
+    rel = qm[:, None] - qf[None]  # (P, F, S, 3)
+    d, _ = conflict.chord_min(rel[:, :, :-1], rel[:, :, 1:])
+    brute = d.min(axis=2)
+    near = brute < reach
+    assert near.any() and (~near).any()
+    assert np.allclose(got.distance[near], brute[near], rtol=0, atol=1e-12)
+    assert np.all(got.interval[near] == d.argmin(axis=2)[near])
+    assert np.all(got.distance[~near] >= reach)  # skipped (inf) or found farther than reach

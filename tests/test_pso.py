@@ -105,7 +105,7 @@ def _never_feasible(conflicts_at):
     def f(x):
         calls.append(None)
         c = conflicts_at(len(calls) - 1)
-        return Evaluation(np.ones(len(x)) + c, np.zeros(len(x), bool), np.full(len(x), c))
+        return Evaluation(np.ones(len(x)), np.zeros(len(x), bool), np.full(len(x), c))  # the cost never moves
 
     return f
 

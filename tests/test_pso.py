@@ -98,14 +98,15 @@ def test_normalisation_eq18():
     assert n.inverse(np.array([0.7, 0.7, 0.9]))[2] == 3.0  # constant variable
 
 
-def _never_feasible(conflicts_at):
-    """An objective that is never feasible; its conflicts follow ``conflicts_at(call)``, cost flat."""
+def _never_feasible(conflicts_at, cost_at=lambda call: 1.0):
+    """An objective that is never feasible; its conflicts and cost follow ``conflicts_at(call)``
+    and ``cost_at(call)`` (one call per iteration), the same for every particle."""
     calls = []
 
     def f(x):
         calls.append(None)
-        c = conflicts_at(len(calls) - 1)
-        return Evaluation(np.ones(len(x)), np.zeros(len(x), bool), np.full(len(x), c))  # the cost never moves
+        n = len(calls) - 1
+        return Evaluation(np.full(len(x), cost_at(n)), np.zeros(len(x), bool), np.full(len(x), conflicts_at(n)))
 
     return f
 
@@ -117,10 +118,13 @@ def test_stagnation_exit_gives_up_a_run_that_cannot_become_feasible():
 
 
 def test_stagnation_exit_waits_while_the_conflicts_still_fall():
-    # one conflict fewer every 10 evaluations: never 15 iterations without progress
-    f = _never_feasible(lambda call: max(1, 30 - call // 10))
+    # the cost creeps down (1e-6 relative per iteration: no progress by itself) while one
+    # conflict goes every 10 iterations: never 15 iterations without progress
+    f = _never_feasible(lambda call: max(1, 30 - call // 10), lambda call: 1e6 - call)
     res = minimize(f, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0))
     assert res.iterations > 15 * 10
+    g = _never_feasible(lambda call: 5, lambda call: 1e6 - call)  # the same creep, conflicts stuck
+    assert minimize(g, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0)).iterations == 15
 
 
 def test_a_budget_cuts_the_run_but_keeps_its_inertia_schedule():

@@ -163,6 +163,9 @@ def test_moving_against_fixed_broad_phase_never_changes_the_answer():
     qf = np.cumsum(rng.normal(0, 0.3, (F, S, 3)), axis=1) + rng.uniform(0, 6, (F, 1, 3))
     qf[::3, :, 2] += 40.0  # far away in z only
     qf[1::3, :, 0] += 40.0  # far away in x only
+    origin = np.array([100.0, 0.0, 50.0])  # axes on different scales: no axis stands in for another
+    qm += origin
+    qf += origin
     reach = 1.5
     got = conflict.closest_to_fixed(qm, qf, reach, window=8)
     rel = qm[:, None] - qf[None]  # (P, F, S, 3)

@@ -102,12 +102,13 @@ class Run:
 
 
 def run_process(args: list[str], tree: Path, plan_path: Path | None) -> Run:
-    """Run ``python -m gcs_tau ARGS`` with ``tree`` first on the path; wait4 gives CPU and RSS."""
+    """Run ``python -m gcs_tau ARGS`` in ``tree`` (``-m`` puts the working directory first on
+    the path, so it must be the tree); wait4 gives CPU and RSS."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs_tau", *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [sys.executable, "-m", "gcs_tau", *args], env=env, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0

@@ -96,3 +96,40 @@ def test_normalisation_eq18():
     x = np.array([[5.0, 33.0, 3.0]])
     assert np.allclose(n.inverse(n.forward(x)), x)
     assert n.inverse(np.array([0.7, 0.7, 0.9]))[2] == 3.0  # constant variable
+
+
+def _never_feasible(conflicts_at, cost_at=lambda call: 1.0):
+    """An objective that is never feasible; its conflicts and cost follow ``conflicts_at(call)``
+    and ``cost_at(call)`` (one call per iteration), the same for every particle."""
+    calls = []
+
+    def f(x):
+        calls.append(None)
+        n = len(calls) - 1
+        return Evaluation(np.full(len(x), cost_at(n)), np.zeros(len(x), bool), np.full(len(x), conflicts_at(n)))
+
+    return f
+
+
+def test_stagnation_exit_gives_up_a_run_that_cannot_become_feasible():
+    lo, hi = np.zeros(3), np.ones(3)
+    res = minimize(_never_feasible(lambda call: 4), lo, hi, PSOSettings(8, 200, stall=15), np.random.default_rng(0))
+    assert not res.feasible and res.iterations == 15 and len(res.history) == 16
+
+
+def test_stagnation_exit_waits_while_the_conflicts_still_fall():
+    # the cost creeps down (1e-6 relative per iteration: no progress by itself) while one
+    # conflict goes every 10 iterations: never 15 iterations without progress
+    f = _never_feasible(lambda call: max(1, 30 - call // 10), lambda call: 1e6 - call)
+    res = minimize(f, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0))
+    assert res.iterations > 15 * 10
+    g = _never_feasible(lambda call: 5, lambda call: 1e6 - call)  # the same creep, conflicts stuck
+    assert minimize(g, np.zeros(3), np.ones(3), PSOSettings(8, 200, stall=15), np.random.default_rng(0)).iterations == 15
+
+
+def test_a_budget_cuts_the_run_but_keeps_its_inertia_schedule():
+    args = (sphere(np.full(3, 0.3)), np.zeros(3), np.ones(3), PSOSettings(10, 50))
+    full = minimize(*args, np.random.default_rng(4))
+    cut = minimize(*args, np.random.default_rng(4), budget=12)
+    assert full.iterations == 50 and cut.iterations == 12
+    assert cut.history == full.history[:13]  # the same run up to the cut (the schedule spans IterMax)

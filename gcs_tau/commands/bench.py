@@ -14,12 +14,14 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import STRATEGIES
-from gcs_tau.study import campaign, records, report, scenario
-from gcs_tau.study.job import EXPERIMENTS, Record
+
+if TYPE_CHECKING:  # the study (pydantic missions, scipy) is imported by this command only, in its functions
+    from gcs_tau.study import campaign, records
+    from gcs_tau.study.job import Record
 
 NAME = "bench"
 HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"
@@ -72,6 +74,9 @@ def _positive(kind: type[Number], low: float) -> Callable[[str], Number]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gcs_tau.study import campaign
+    from gcs_tau.study.job import EXPERIMENTS
+
     sub = parser.add_subparsers(dest="suite", metavar="SUITE", required=True)
     p = sub.add_parser("paper", help="the paper's study: OAAT-PSO, tau-G-PSO, tau-H-PSO on random 2-10 UAV cases",
                        description=(
@@ -124,6 +129,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> records.Aggregate:
     """Everything of a campaign folder but ``records.jsonl``: the raw CSVs, summary.md, campaign.json, the figures."""
     from gcs_tau.plot.study import write_figures
+    from gcs_tau.study import report
 
     agg = report.write_report(out, recs, cfg, run_info)
     write_figures(out, agg)
@@ -131,6 +137,8 @@ def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_in
 
 
 def _report_only(out: Path) -> int:
+    from gcs_tau.study import records, report
+
     recs = records.read_records(out)
     try:
         meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
@@ -162,6 +170,8 @@ def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None)
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs_tau.study import campaign, report, scenario
+
     if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
         raise InputError(f"unknown suite {args.suite!r}")
     cfg = campaign.CampaignConfig(

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import ErrorDetails
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, quoted
+from gcs_tau.core.limits import MAX_MISSION_BYTES, MAX_VEHICLES, MAX_VIA_POINTS
 from gcs_tau.core.mission import (
     DEFAULT_ITERATIONS,
     DEFAULT_PARTICLES,
@@ -34,7 +34,7 @@ from gcs_tau.core.mission import (
     VehicleSpec,
     geometry_problems,
 )
-from gcs_tau.core.yamlfile import field_path, node_line, parse_yaml
+from gcs_tau.core.yamlfile import field_path, node_line, read_yaml_file
 
 # --------------------------------------------------------------------------- pydantic models
 
@@ -85,7 +85,7 @@ class _Planner(_Model):
 class _Vehicle(_Model):
     id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
     start: Point
-    via: list[Point] = Field(default_factory=list)
+    via: list[Point] = Field(default_factory=list, max_length=MAX_VIA_POINTS)
     goal: Point
 
 
@@ -99,7 +99,7 @@ class _Mission(_Model):
     safe_distance: Positive
     geofence: _Geofence | None = None
     planner: _Planner = Field(default_factory=_Planner)
-    vehicles: Annotated[list[_Vehicle], Field(min_length=1)]
+    vehicles: Annotated[list[_Vehicle], Field(min_length=1, max_length=MAX_VEHICLES)]
 
 
 # --------------------------------------------------------------------------- errors
@@ -132,12 +132,12 @@ def _describe(err: ErrorDetails, loc: tuple[Any, ...]) -> str:
             return f"expected at least {ctx.get('min_length')} item(s), got {got}"
         return f"expected at most {ctx.get('max_length')} item(s), got {got}"
     if kind in _TYPE_WORDS:
-        return f"expected {_TYPE_WORDS[kind]}, got {err.get('input')!r}"
+        return f"expected {_TYPE_WORDS[kind]}, got {quoted(err.get('input'))}"
     msg = str(err["msg"])
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     if "input" in err and kind not in ("model_attributes_type",):
-        return f"{msg} (got {err['input']!r})"
+        return f"{msg} (got {quoted(err['input'])})"
     return msg
 
 
@@ -224,15 +224,8 @@ def mission_from_dict(data: Any, source: str = "<mission>", *, _root: yaml.Node 
 
 def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Read and validate a mission YAML file; raises ``InputError`` (file, line, field)."""
-    p = Path(path)
     source = str(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{source}: no such mission file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{source}: cannot read mission file: {err}") from None
-    data, root = parse_yaml(text, source)
+    data, root = read_yaml_file(path, "mission", MAX_MISSION_BYTES)
     if data is None:
         raise InputError(f"{source}: the mission file is empty")
     return mission_from_dict(data, source, _root=root)

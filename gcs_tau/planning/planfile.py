@@ -26,12 +26,13 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from gcs_tau.core import tau
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.core.jsonfile import read_json_file
+from gcs_tau.core.limits import MAX_PLAN_BYTES
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
 from gcs_tau.core.trajectory import Segment, Trajectory
@@ -129,33 +130,14 @@ def read_plan_file(path: str | os.PathLike[str]) -> tuple[str, dict[str, Any]]:
     """The text of the plan file at ``path`` and its JSON document, unchecked.
 
     ``InputError`` (naming the file, and the line for bad JSON) if the file cannot be read,
-    is not JSON or not a JSON object. Check the document with :func:`integrity_problems` and
+    is not JSON within the input limits (:func:`gcs_tau.core.jsonfile.read_json_file`) or not
+    a JSON object. Check the document with :func:`integrity_problems` and
     :func:`plan_from_dict`.
     """
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{source}: no such plan file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{source}: cannot read plan file: {err}") from None
-    try:
-        data = json.loads(text, parse_constant=_not_a_number)
-    except json.JSONDecodeError as err:
-        raise InputError(f"{source}: not valid JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
-    except _NotANumber as err:
-        raise InputError(f"{source}: not valid JSON: {err} is not a JSON number (a plan file holds finite numbers only)") from None
+    text, data = read_json_file(path, "plan", MAX_PLAN_BYTES)
     if not isinstance(data, dict):
-        raise InputError(f"{source}: a plan file is a JSON object, got {type(data).__name__}")
+        raise InputError(f"{path}: a plan file is a JSON object, got {type(data).__name__}")
     return text, data
-
-
-class _NotANumber(Exception):
-    """``NaN``, ``Infinity`` or ``-Infinity`` in a JSON text (Python's parser accepts them, JSON does not)."""
-
-
-def _not_a_number(name: str) -> Any:
-    raise _NotANumber(name)
 
 
 def integrity_problems(data: dict[str, Any], source: str = "<plan>") -> list[str]:
@@ -190,7 +172,7 @@ def _need(obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: s
     value = obj[key]
     ok = isinstance(value, kind) and not (isinstance(value, bool) and kind in (int, float, (int, float)))
     if not ok:
-        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: expected {_kind(kind)}, got {value!r}")
+        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: expected {_kind(kind)}, got {quoted(value)}")
     return value
 
 
@@ -207,7 +189,7 @@ def _vec(value: Any, where: str, source: str) -> tuple[float, float, float]:
         or len(value) != 3
         or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
     ):
-        raise InputError(f"{source}: {where}: expected 3 finite numbers, got {value!r}")
+        raise InputError(f"{source}: {where}: expected 3 finite numbers, got {quoted(value)}")
     return (float(value[0]), float(value[1]), float(value[2]))
 
 
@@ -215,7 +197,7 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
     """Rebuild a :class:`Plan` from the file document; ``InputError`` names the bad field."""
     fmt = _need(data, "format", str, "", source)
     if fmt != FORMAT:
-        raise InputError(f"{source}: format: expected {FORMAT!r}, got {fmt!r} (not a gcs-tau plan file)")
+        raise InputError(f"{source}: format: expected {FORMAT!r}, got {quoted(fmt)} (not a gcs-tau plan file)")
     version = _need(data, "version", int, "", source)
     if version != VERSION:
         raise InputError(f"{source}: version: this gcs-tau reads plan version {VERSION}, the file has {version}")
@@ -225,19 +207,21 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
     solved = _need(data, "solved", bool, "", source)
     stage = _need(data, "stage", str, "", source)
     if stage not in STAGES:
-        raise InputError(f"{source}: stage: expected {', '.join(STAGES[:-1])} or {STAGES[-1]}, got {stage!r}")
+        raise InputError(f"{source}: stage: expected {', '.join(STAGES[:-1])} or {STAGES[-1]}, got {quoted(stage)}")
     vehicles = _need(data, "vehicles", list, "", source)
+    if not vehicles:
+        raise InputError(f"{source}: vehicles: a plan needs at least one vehicle")
     metrics = data.get("metrics", {})
     if not isinstance(metrics, dict):
-        raise InputError(f"{source}: metrics: expected an object, got {metrics!r}")
+        raise InputError(f"{source}: metrics: expected an object, got {quoted(metrics)}")
     trajectories: dict[str, Trajectory] = {}
     for i, v in enumerate(vehicles):
         where = f"vehicles[{i}]"
         if not isinstance(v, dict):
-            raise InputError(f"{source}: {where}: expected an object, got {v!r}")
+            raise InputError(f"{source}: {where}: expected an object, got {quoted(v)}")
         vid = _need(v, "id", str, where, source)
         if vid in trajectories:
-            raise InputError(f"{source}: {where}.id: duplicate vehicle id {vid!r}")
+            raise InputError(f"{source}: {where}.id: duplicate vehicle id {quoted(vid)}")
         segs_data = _need(v, "segments", list, where, source)
         if not segs_data:
             raise InputError(f"{source}: {where}.segments: a trajectory needs at least one segment")
@@ -245,13 +229,13 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
         for j, s in enumerate(segs_data):
             sw = f"{where}.segments[{j}]"
             if not isinstance(s, dict):
-                raise InputError(f"{source}: {sw}: expected an object, got {s!r}")
+                raise InputError(f"{source}: {sw}: expected an object, got {quoted(s)}")
             unknown = sorted(set(s) - {"law", "t0", "duration", "start", "goal", "k"})
             if unknown:
-                raise InputError(f"{source}: {sw}: unknown key(s) {', '.join(unknown)}")
+                raise InputError(f"{source}: {sw}: unknown key(s) {', '.join(k[:40] for k in unknown[:10])}")
             law = _need(s, "law", str, sw, source)
             if law not in tau.LAWS:
-                raise InputError(f"{source}: {sw}.law: expected one of {', '.join(tau.LAWS)}, got {law!r}")
+                raise InputError(f"{source}: {sw}.law: expected one of {', '.join(tau.LAWS)}, got {quoted(law)}")
             t0 = float(_need(s, "t0", (int, float), sw, source))
             duration = float(_need(s, "duration", (int, float), sw, source))
             try:

@@ -18,7 +18,12 @@ from gcs_tau.planning.verify import Verdict, verify_plan
 
 
 class FlightRefused(Exception):
-    """The plan may not be flown (it does not verify, or it was edited after planning)."""
+    """The plan may not be flown (it does not verify, or it was edited after planning);
+    ``mission`` names the mission when the file tells (for the refusal's log folder)."""
+
+    def __init__(self, reason: str, mission: str | None = None) -> None:
+        super().__init__(reason)
+        self.mission = mission
 
 
 def prepare_plan(
@@ -46,7 +51,7 @@ def prepare_plan(
         mission = load_mission(p)
         plan = plan_mission(mission, **dict(overrides or {}))
         if not plan.solved:
-            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})")
+            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})", mission.name)
         # fly exactly what the plan file rebuilds (the text goes into the flight log)
         text = planfile.plan_text(plan)
         plan = planfile.plan_from_dict(json.loads(text), str(p))
@@ -54,13 +59,14 @@ def prepare_plan(
         text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
         edited = planfile.integrity_problems(data, str(p))
         if edited:
-            raise FlightRefused("; ".join(edited))
+            named = data.get("mission")
+            raise FlightRefused("; ".join(edited), named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
         plan = planfile.plan_from_dict(data, str(p))
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:
-        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies")
+        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies", plan.mission.name)
     verdict = verify_plan(plan)
     if not verdict.ok:
-        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))
+        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems), plan.mission.name)
     return plan, text, verdict

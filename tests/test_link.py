@@ -96,11 +96,12 @@ def test_opening_a_link_validates_the_string_first():
 
 
 def test_signing_key_is_sha256_of_the_passphrase_like_mavproxy():
-    assert signing_key_bytes("secret") == hashlib.sha256(b"secret").digest()
+    assert signing_key_bytes("secret passphrase") == hashlib.sha256(b"secret passphrase").digest()
     raw = bytes(range(32))
     assert signing_key_bytes(raw) == raw
-    with pytest.raises(InputError):
-        signing_key_bytes("")
+    for weak in ("", "   ", "secret7"):  # empty, blank, shorter than 8 characters: no key anyone could guess
+        with pytest.raises(InputError, match=r"empty passphrase|too weak"):
+            signing_key_bytes(weak)
     with pytest.raises(InputError):
         signing_key_bytes(b"short")
 
@@ -205,7 +206,7 @@ def test_signed_link_accepts_the_right_key():
         p.close()
 
 
-@pytest.mark.parametrize("vehicle_key,counter", [(signing_key_bytes("other"), "bad_signature"), (None, "unsigned")], ids=["wrong-key", "unsigned"])
+@pytest.mark.parametrize("vehicle_key,counter", [(signing_key_bytes("other fleet key"), "bad_signature"), (None, "unsigned")], ids=["wrong-key", "unsigned"])
 def test_signed_link_rejects_wrong_or_missing_signatures(vehicle_key, counter):
     p = Peer(key=vehicle_key)
     try:

@@ -192,7 +192,7 @@ def test_guided_setpoints_over_udp_fly_the_vehicle(h):
 
 
 def test_signing_rejects_and_counts_unsigned_and_wrongly_signed_traffic():
-    h = Harness([VehicleSpawn("a", 1, *HOME)], signing_key="secret")
+    h = Harness([VehicleSpawn("a", 1, *HOME)], signing_key="secret passphrase")
     try:
         g = h.gcs[0]
         h.hello()
@@ -200,12 +200,12 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed_traffic():
         assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None  # unsigned: no answer
         g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 3576, 1, 2, -3, 0, 0, 0, 0, 0, 0, 0, 0)
         h.pump(0.05)
-        g.setup_signing(signing_key_bytes("wrong"), sign_outgoing=True)
+        g.setup_signing(signing_key_bytes("wrong passphrase"), sign_outgoing=True)
         assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None  # wrong key: no answer
         rejected = h.engine.endpoints[0].rejected
         assert rejected["commands"] == 2 and rejected["setpoints"] == 1
         assert not h.engine.autopilots[0].armed and h.engine.autopilots[0].counts["setpoints"] == 0
-        g.setup_signing(signing_key_bytes("secret"), sign_outgoing=True)
+        g.setup_signing(signing_key_bytes("secret passphrase"), sign_outgoing=True)
         h.pump(1.0)
         hb = h.msgs(0, "HEARTBEAT")
         assert hb  # the vehicle's own traffic is signed; a GCS with the key reads it

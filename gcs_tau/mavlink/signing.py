@@ -15,6 +15,8 @@ from collections.abc import Callable
 from gcs_tau.core.errors import InputError
 from gcs_tau.mavlink.dialect import mavlink
 
+MIN_PASSPHRASE_CHARS = 8
+"""The shortest signing passphrase accepted."""
 SIGNING_EPOCH = 1420070400
 """2015-01-01 00:00 UTC (UNIX s): MAVLink signing timestamps count 10 us units since then."""
 
@@ -25,15 +27,19 @@ def signing_key_bytes(key: str | bytes) -> bytes:
     A passphrase is hashed with SHA-256 of its UTF-8 bytes, the convention of MAVProxy
     (``signing setup PASSPHRASE``), QGroundControl and Mission Planner, so the same
     passphrase gives the same secret there, in gcs-tau and in the simulated fleet.
-    ``bytes`` of length 32 are used as they are (a raw secret).
+    ``bytes`` of length 32 are used as they are (a raw secret). An empty passphrase, or one
+    shorter than :data:`MIN_PASSPHRASE_CHARS`, is an ``InputError``: it would sign with a key
+    anyone can guess.
     """
     if isinstance(key, (bytes, bytearray)):
         if len(key) != 32:
             raise InputError(f"signing key: a raw secret must be 32 bytes, got {len(key)}")
         return bytes(key)
     text = str(key)
-    if not text:
-        raise InputError("signing key: empty passphrase")
+    if not text.strip():
+        raise InputError("signing key: empty passphrase (leave the option out to fly unsigned)")
+    if len(text) < MIN_PASSPHRASE_CHARS:
+        raise InputError(f"signing key: a passphrase of {len(text)} characters is too weak; use at least {MIN_PASSPHRASE_CHARS}")
     return hashlib.sha256(text.encode("utf-8")).digest()
 
 

@@ -53,7 +53,7 @@ def test_yaml_syntax_error_names_the_line(tmp_path):
 
 
 def test_missing_file_is_an_input_error(tmp_path):
-    with pytest.raises(InputError, match="cannot read fleet file"):
+    with pytest.raises(InputError, match="no such fleet file"):
         load_fleet(tmp_path / "nope.yaml")
 
 

@@ -11,22 +11,25 @@ Each vehicle id must be a vehicle of the plan. ``connect`` is a pymavlink connec
 string (see ``gcs_tau.mavlink.connection.validate_connection``); ``autopilot`` (``ardupilot`` or
 ``px4``) is only needed when the HEARTBEAT does not tell (and is checked against it
 when it does); ``sysid`` picks one system when the connection carries several;
-``baud`` is for serial ports. Unknown keys are errors. Every error names the field
-path (``vehicles.uav2.autopilot``) and what was expected.
+``baud`` is for serial ports (which need the optional ``pyserial`` package). Unknown and
+duplicate keys are errors; the file holds at most 1 MiB and 1,000 vehicles
+(:mod:`gcs_tau.core.limits`). Every error names the field path (``vehicles.uav2.autopilot``)
+and what was expected.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from gcs_tau.core.errors import InputError
-from gcs_tau.core.yamlfile import field_path, yaml_error
+from gcs_tau.core.errors import InputError, quoted
+from gcs_tau.core.limits import MAX_FLEET_BYTES, MAX_VEHICLES
+from gcs_tau.core.yamlfile import field_path, read_yaml_file
 from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.modes import Autopilot
 
@@ -65,14 +68,26 @@ class _Vehicle(BaseModel):
 class _Fleet(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    vehicles: dict[str, _Vehicle] = Field(min_length=1)
+    vehicles: dict[str, _Vehicle] = Field(min_length=1, max_length=MAX_VEHICLES)
 
     @field_validator("vehicles", mode="before")
     @classmethod
     def _short_form(cls, v: Any) -> Any:
         if isinstance(v, Mapping):
-            return {str(k): ({"connect": x} if isinstance(x, str) else x) for k, x in v.items()}
+            out = {str(k): ({"connect": x} if isinstance(x, str) else x) for k, x in v.items()}
+            if len(out) != len(v):
+                raise ValueError("two vehicle ids are the same once read as text (e.g. 1 and '1')")
+            return out
         return v
+
+
+def check_drivers(fleet: Mapping[str, FleetEntry], source: str) -> None:
+    """``InputError`` when a vehicle of ``fleet`` is on a serial port and the pyserial package
+    that pymavlink opens serial ports with (an optional dependency) is not installed."""
+    serial = [e.id for e in fleet.values() if not e.connect.startswith(("udp", "tcp"))]
+    if serial and importlib.util.find_spec("serial") is None:
+        raise InputError(f"{source}: {', '.join(serial)} on a serial port, which needs the pyserial package "
+                         "(not installed): pip install pyserial")
 
 
 def format_validation_error(err: ValidationError, source: str) -> str:
@@ -83,6 +98,8 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown key (expected one of: connect, autopilot, sysid, baud)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
+        if "input" in e and e["type"] not in ("extra_forbidden", "missing") and "got" not in msg:
+            msg += f" (got {quoted(e['input'])})"
         lines.append(f"{source}: {loc}: {msg}")
     return "\n".join(lines)
 
@@ -108,16 +125,10 @@ def parse_fleet(data: Any, source: str = "fleet") -> dict[str, FleetEntry]:
 
 def load_fleet(path: str | Path) -> dict[str, FleetEntry]:
     """Read and validate ``FLEET.yaml``; ``InputError`` naming the file and field on any problem."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise InputError(f"{p}: cannot read fleet file: {err.strerror or err}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise yaml_error(str(p), err) from None
-    return parse_fleet(data, str(p))
+    data, _ = read_yaml_file(path, "fleet", MAX_FLEET_BYTES)
+    if data is None:
+        raise InputError(f"{path}: the fleet file is empty")
+    return parse_fleet(data, str(Path(path)))
 
 
 def parse_connect_args(items: list[str] | None) -> dict[str, FleetEntry]:
@@ -152,6 +163,17 @@ def parse_autopilot_args(items: list[str] | None, vehicle_ids: list[str]) -> dic
             raise InputError(f"--autopilot {item!r}: no vehicle {vid!r} in the plan (vehicles: {', '.join(vehicle_ids)})")
         out[vid] = ap
     return out
+
+
+def check_autopilot_names(items: list[str] | None) -> None:
+    """``InputError`` for an ``--autopilot`` value that is not ``ardupilot``/``px4`` (or ``ID=`` one
+    of them); checked before the plan, and so its vehicle ids, is known."""
+    for item in items or []:
+        vid, sep, name = item.partition("=")
+        if not sep:
+            name = item
+        if AUTOPILOT_NAMES.get(name.strip().lower()) is None or (sep and not vid.strip()):
+            raise InputError(f"--autopilot {item!r}: expected ardupilot or px4 (optionally ID=ardupilot|px4)")
 
 
 def match_fleet(fleet: dict[str, FleetEntry], vehicle_ids: list[str], source: str) -> None:

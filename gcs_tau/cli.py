@@ -1,13 +1,16 @@
 """The ``gcs-tau`` command line: discovers the sub-commands in ``gcs_tau.commands``.
 
 Exit codes: 0 success, 1 the job ran but failed (no collision-free plan, plan
-invalid, flight aborted), 2 bad input (message on stderr, no traceback).
+invalid, flight aborted, a file could not be written), 2 bad input (message on stderr,
+no traceback), 130 interrupted (Ctrl-C), 141 the output pipe was closed (``| head``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -44,11 +47,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except InputError as err:
-        print(f"gcs-tau {args.command}: error: {err}", file=sys.stderr)
+        _say(f"gcs-tau {args.command}: error: {err}")
         return 2
     except KeyboardInterrupt:
-        print(f"gcs-tau {args.command}: interrupted", file=sys.stderr)
+        _say(f"gcs-tau {args.command}: interrupted")
         return 130
+    except BrokenPipeError:
+        # the reader of our output went away (``| head``): stop quietly, and keep the interpreter's
+        # final flush of stdout from failing again
+        _detach_stdout()
+        return 141
+    except OSError as err:  # the system refused a write (disk full, permission): the job failed, no traceback
+        _say(f"gcs-tau {args.command}: error: {err}")
+        return 1
+
+
+def _say(text: str) -> None:
+    """One line on stderr, unless stderr is gone too."""
+    with contextlib.suppress(OSError):
+        print(text, file=sys.stderr)
+
+
+def _detach_stdout() -> None:
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 if __name__ == "__main__":  # pragma: no cover

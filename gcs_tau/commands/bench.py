@@ -14,9 +14,13 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.commands._values import SEED, integer, real
+from gcs_tau.core.errors import InputError, quoted
+from gcs_tau.core.fileio import check_output_dir
+from gcs_tau.core.jsonfile import read_json_file
+from gcs_tau.core.limits import MAX_SUMMARY_BYTES
 from gcs_tau.core.mission import STRATEGIES
 from gcs_tau.study import campaign, records, report, scenario
 from gcs_tau.study.job import EXPERIMENTS, Record
@@ -42,9 +46,6 @@ def _uavs(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(out)))
 
 
-Number = TypeVar("Number", int, float)
-
-
 def _choices(allowed: tuple[str, ...], what: str) -> Callable[[str], tuple[str, ...]]:
     def parse(text: str) -> tuple[str, ...]:
         names = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
@@ -57,20 +58,6 @@ def _choices(allowed: tuple[str, ...], what: str) -> Callable[[str], tuple[str, 
     return parse
 
 
-def _positive(kind: type[Number], low: float) -> Callable[[str], Number]:
-    def parse(text: str) -> Number:
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not v >= low:
-            raise argparse.ArgumentTypeError(f"expected a value >= {low}, got {text!r}")
-        return v
-
-    parse.__name__ = f"{kind.__name__}>={low}"
-    return parse
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="suite", metavar="SUITE", required=True)
     p = sub.add_parser("paper", help="the paper's study: OAAT-PSO, tau-G-PSO, tau-H-PSO on random 2-10 UAV cases",
@@ -80,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            "middle point -> goal, common arrival). Writes cases.csv, histories.csv, Table 1, "
                            "Figs. 10, 11, 12a-d and summary.md into DIR. Runs on every core by default."))
     d = campaign.CampaignConfig()
-    p.add_argument("--cases", type=_positive(int, 1), default=d.cases, metavar="N",
+    p.add_argument("--cases", type=integer(1), default=d.cases, metavar="N",
                    help=f"test cases per fleet size (paper: 100; default {d.cases})")
     p.add_argument("--uavs", type=_uavs, default=d.uavs, metavar="A-B",
                    help="fleet sizes, e.g. 2-10 or 2,5,10 (default 2-10)")
@@ -88,18 +75,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"comma-separated strategies (default {','.join(d.strategies)})")
     p.add_argument("--experiments", type=_choices(EXPERIMENTS, "experiments"), default=d.experiments,
                    metavar="E,E", help="convergence (Table 1, Figs. 10-11) and/or whole (Fig. 12); default both")
-    p.add_argument("--iterations", type=_positive(int, 1), default=d.iterations, metavar="I",
+    p.add_argument("--iterations", type=integer(1), default=d.iterations, metavar="I",
                    help=f"IterMax of the whole method (paper: 150; default {d.iterations})")
-    p.add_argument("--convergence-iterations", type=_positive(int, 1), default=d.convergence_iterations,
+    p.add_argument("--convergence-iterations", type=integer(1), default=d.convergence_iterations,
                    metavar="I", help=f"global iterations of the convergence experiment (paper: 100; default "
                                      f"{d.convergence_iterations})")
-    p.add_argument("--particles", type=_positive(int, 2), default=d.particles, metavar="P",
+    p.add_argument("--particles", type=integer(2), default=d.particles, metavar="P",
                    help=f"PSO swarm size (default {d.particles})")
-    p.add_argument("--seed", type=_positive(int, 0), default=d.seed, metavar="N",
+    p.add_argument("--seed", type=SEED, default=d.seed, metavar="N",
                    help=f"campaign seed: the same seed gives the same cases and results (default {d.seed})")
-    p.add_argument("--spacing", type=_positive(float, 0.1), default=d.spacing, metavar="M",
+    p.add_argument("--spacing", type=real(0.1), default=d.spacing, metavar="M",
                    help=f"minimum distance between starts, goals and slots, m (default {d.spacing:g})")
-    p.add_argument("--time-slack", type=_positive(float, 1.0), default=d.time_slack, metavar="X",
+    p.add_argument("--time-slack", type=real(1.0), default=d.time_slack, metavar="X",
                    help=f"arrival time / fastest straight-leg flight of the slowest vehicle (default {d.time_slack:g})")
     p.add_argument("--seed-particle", action="store_true",
                    help="start every swarm with gcs-tau's straight-line particle (the planner's default); "
@@ -107,7 +94,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=Path, default=Path("bench-paper"), metavar="DIR",
                    help="output folder (default ./bench-paper)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=_positive(int, 1), default=None, metavar="W",
+    g.add_argument("--workers", type=integer(1), default=None, metavar="W",
                    help=f"local worker processes (default: every core, here {campaign.default_workers()})")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 "
@@ -132,11 +119,11 @@ def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_in
 
 def _report_only(out: Path) -> int:
     recs = records.read_records(out)
+    _, meta = read_json_file(out / "campaign.json", "campaign", MAX_SUMMARY_BYTES)
     try:
-        meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
         cfg, run_info = dict(meta["config"]), dict(meta["run"])
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise InputError(f"{out}/campaign.json: missing or unreadable ({err})") from None
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError(f"{out}/campaign.json: not a campaign record ({type(err).__name__}: {quoted(str(err))})") from None
     agg = write_outputs(out, recs, cfg, run_info)
     print(f"rebuilt {out}/summary.md and the figures from {len(recs)} records")
     print(report.table1_markdown(agg))
@@ -170,9 +157,7 @@ def run(args: argparse.Namespace) -> int:
         experiments=args.experiments, spacing=args.spacing, time_slack=args.time_slack,
         seed_particle=args.seed_particle,
     )
-    out: Path = args.output
-    if out.exists() and not out.is_dir():
-        raise InputError(f"-o {str(out)!r}: exists and is not a folder")
+    out: Path = check_output_dir(args.output, "-o")
     if args.report_only:
         return _report_only(out)
     # every case must be constructible before any work is sent out

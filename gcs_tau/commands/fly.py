@@ -29,6 +29,8 @@ vehicle time) then takes about 15 s."""
 
 def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     """The vehicle-connection and flight options shared by ``fly`` and ``replay``."""
+    from gcs_tau.commands._values import SEED, real
+    from gcs_tau.commands.sim import MAX_LATENCY_MS, MAX_SPEEDUP
     from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS
     from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
 
@@ -38,27 +40,27 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fleet", metavar="FLEET.yaml", help="fleet file: vehicle id -> connection (and optional autopilot, sysid, baud)")
     g.add_argument("--sim", action="store_true", help="start the built-in simulated fleet (one vehicle below each plan start) and fly against it")
     f = p.add_argument_group("flight")
-    f.add_argument("--rate", type=float, default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
+    f.add_argument("--rate", type=real(MIN_RATE_HZ, MAX_RATE_HZ), default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
     f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
                    help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
     f.add_argument("--abort", dest="abort_action", choices=ABORT_ACTIONS, default=None, help="what every vehicle does on abort (default hold)")
     f.add_argument("--end", dest="end_action", choices=END_ACTIONS, default=None, help="what every vehicle does after arriving (default hold)")
-    f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
+    f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase, at least 8 characters (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
     f.add_argument("--signing-key-file", metavar="PATH", help="read the signing passphrase from a file (first line) instead of the command line")
     f.add_argument("--log", metavar="DIR", help="flight log folder (default flights/<mission>-<UTC time>)")
     f.add_argument("--yes", "-y", action="store_true", help="do not ask for confirmation before arming")
-    f.add_argument("--speedup", type=float, default=None, metavar="S",
+    f.add_argument("--speedup", type=real(above=0.0, high=MAX_SPEEDUP), default=None, metavar="S",
                    help=f"--sim only: run the simulated vehicles and the mission clock S times faster than real time (default {SIM_DEFAULT_SPEEDUP:g})")
-    f.add_argument("--min-battery", type=float, default=None, metavar="PCT", help="pre-flight battery minimum in percent (default 30; 0 disables)")
-    f.add_argument("--start-tolerance", type=float, default=None, metavar="M", help="max horizontal distance from the plan start before takeoff (default 2 m)")
-    f.add_argument("--link-timeout", type=float, default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
-    f.add_argument("--max-tracking-error", type=float, default=None, metavar="M",
+    f.add_argument("--min-battery", type=real(0.0, 100.0), default=None, metavar="PCT", help="pre-flight battery minimum in percent (default 30; 0 disables)")
+    f.add_argument("--start-tolerance", type=real(above=0.0), default=None, metavar="M", help="max horizontal distance from the plan start before takeoff (default 2 m)")
+    f.add_argument("--link-timeout", type=real(above=0.0), default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
+    f.add_argument("--max-tracking-error", type=real(above=0.0), default=None, metavar="M",
                    help="abort above this tracking error (default from the plan: (plan min separation - safe_distance)/2, within 0.5-2 m)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
     s = p.add_argument_group("simulated fleet (--sim)")
-    s.add_argument("--sim-loss", type=float, default=0.0, metavar="FRACTION", help="packet loss of the simulated links")
-    s.add_argument("--sim-latency", type=float, default=0.0, metavar="MS", help="latency of the simulated links")
-    s.add_argument("--sim-seed", type=int, default=0, metavar="N", help="seed of the simulated fleet")
+    s.add_argument("--sim-loss", type=real(0.0, below=1.0), default=None, metavar="FRACTION", help="packet loss of the simulated links (default 0)")
+    s.add_argument("--sim-latency", type=real(0.0, MAX_LATENCY_MS), default=None, metavar="MS", help="one-way latency of the simulated links (default 0)")
+    s.add_argument("--sim-seed", type=SEED, default=None, metavar="N", help="seed of the simulated fleet (default 0)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -100,20 +102,75 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
 
 
 def signing_key(args: argparse.Namespace) -> str | None:
-    """The signing passphrase from --signing-key or --signing-key-file (None without)."""
+    """The signing passphrase from --signing-key or --signing-key-file (None without either);
+    ``InputError`` for an empty or too weak one (it is never silently flown unsigned)."""
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.core.fileio import read_text_file
+    from gcs_tau.mavlink.signing import signing_key_bytes
+
+    if args.signing_key is not None and args.signing_key_file is not None:
+        raise InputError("--signing-key and --signing-key-file: give one of them")
+    if args.signing_key_file is not None:
+        lines = read_text_file(args.signing_key_file, "signing key", 4096).splitlines()
+        key = lines[0].strip() if lines else ""
+        where = f"--signing-key-file {args.signing_key_file}"
+    elif args.signing_key is not None:
+        key, where = args.signing_key, "--signing-key"
+    else:
+        return None
+    try:
+        signing_key_bytes(key)
+    except InputError as err:
+        raise InputError(f"{where}: {str(err).removeprefix('signing key: ')}") from None
+    return key
+
+
+def sim_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``--sim-loss --sim-latency --sim-seed`` as keyword arguments of :func:`fly_sim` (``InputError``
+    when given without ``--sim``: they would be ignored)."""
     from gcs_tau.core.errors import InputError
 
-    if args.signing_key and args.signing_key_file:
-        raise InputError("--signing-key and --signing-key-file: give one of them")
-    if args.signing_key_file:
-        try:
-            text = Path(args.signing_key_file).read_text(encoding="utf-8").splitlines()
-        except OSError as err:
-            raise InputError(f"--signing-key-file {args.signing_key_file}: cannot read: {err.strerror or err}") from None
-        if not text or not text[0].strip():
-            raise InputError(f"--signing-key-file {args.signing_key_file}: empty")
-        return text[0].strip()
-    return args.signing_key or None
+    given = {k: getattr(args, k, None) for k in ("sim_loss", "sim_latency", "sim_seed")}
+    if not args.sim:
+        extra = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is not None]
+        if extra:
+            raise InputError(f"{', '.join(extra)}: only with --sim (the simulated fleet)")
+    return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0}
+
+
+def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> None:
+    """Every flight option checked before any work (planning, connecting): ``InputError`` naming the bad one."""
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.core.fileio import check_output_dir
+    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args
+    from gcs_tau.flight.log import SUMMARY
+
+    check_vehicle_choice(args)
+    flight_options(args, option_defaults)
+    signing_key(args)
+    sim_options(args)
+    check_autopilot_names(args.autopilot)
+    if args.connect:
+        parse_connect_args(args.connect)
+    if args.fleet:
+        load_fleet(args.fleet)
+    if args.log:
+        log = check_output_dir(args.log, "--log")
+        if (log / SUMMARY).exists():
+            raise InputError(f"--log {log}: the folder already holds a flight log; choose a new folder")
+
+
+def refusal(args: argparse.Namespace, err: Exception, *, command: str, source: str, mission: str | None) -> int:
+    """Report a flight refused before anything connected (exit 1), leaving its log folder."""
+    from gcs_tau.flight.flight import log_refusal
+    from gcs_tau.flight.log import default_log_dir
+
+    print(f"gcs-tau {command}: refused: {err}", file=sys.stderr)
+    name = mission or Path(source).stem
+    log_dir = Path(args.log) if args.log else default_log_dir("flights", name)
+    result = log_refusal(log_dir, mission=mission, reason=str(err), extra={"command": command, "input": source})
+    print(f"flight log: {result.log_dir}", file=sys.stderr)
+    return result.exit_code
 
 
 def confirm_on_terminal(yes: bool) -> Callable[[str], bool] | None:
@@ -147,6 +204,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
     from gcs_tau.flight.fleetfile import (
+        check_drivers,
         load_fleet,
         match_fleet,
         parse_autopilot_args,
@@ -166,9 +224,8 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     confirm = confirm_on_terminal(args.yes)
     extra = {"command": command, **(extra or {})}
     if args.sim:
-        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, sim_loss=args.sim_loss,
-                         sim_latency_ms=args.sim_latency, sim_seed=args.sim_seed, confirm=confirm, plan_text=plan_text,
-                         verdict=verdict, extra=extra)
+        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, **sim_options(args), confirm=confirm,
+                         plan_text=plan_text, verdict=verdict, extra=extra)
     else:
         if args.connect:
             fleet = parse_connect_args(args.connect)
@@ -177,6 +234,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
             fleet = load_fleet(args.fleet)
             source = str(args.fleet)
         match_fleet(fleet, ids, source)
+        check_drivers(fleet, source)
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
@@ -200,12 +258,9 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.planning.flyable import FlightRefused
 
-    check_vehicle_choice(args)  # bad options fail before any planning
-    flight_options(args)
-    signing_key(args)
+    check_flight_arguments(args)  # bad options fail before any planning
     try:
         plan, text, verdict = load_flyable(args.input, args)
     except FlightRefused as err:
-        print(f"gcs-tau fly: refused: {err}", file=sys.stderr)
-        return 1
+        return refusal(args, err, command="fly", source=args.input, mission=err.mission)
     return run_flight(plan, text, verdict, args)

@@ -90,10 +90,12 @@ def summary(plan: Plan) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands._planner_options import planner_overrides
+    from gcs_tau.core.fileio import check_output_file
     from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import save_plan
     from gcs_tau.planning.planner import plan_mission
 
+    check_output_file(args.output, "-o")  # before the planning, not after it
     mission = load_mission(args.mission)
     overrides = planner_overrides(args)
     total = overrides["iterations"] or mission.planner.iterations

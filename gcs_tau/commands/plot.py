@@ -25,6 +25,7 @@ def default_output(source: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs_tau.core.fileio import check_output_file
     from gcs_tau.plot.flight import plot_flight
     from gcs_tau.plot.plan import plot_plan
     from gcs_tau.plot.render import output_format
@@ -34,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{source}: no such plan file or flight log folder")
     out = args.output or default_output(source)
     output_format(out)
+    check_output_file(out, "-o")
     if source.is_dir():
         path = plot_flight(source, out)
     else:

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field
 
 NAME = "report"
 HELP = "print the summary of a flight log (per-vehicle arrival and tracking errors, separation, abort reason); --plot draws it"
@@ -21,6 +23,68 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
 
 
+class _Fields(BaseModel):
+    model_config = ConfigDict(extra="allow", strict=True)
+
+
+Num = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Abort(_Fields):
+    action: str | None = None
+    command: str | None = None
+    confirmed: bool | None = None
+
+
+class _Vehicle(_Fields):
+    autopilot: str | None = None
+    arrival_time_error: Num | None = None
+    position_error_at_arrival: Num | None = None
+    max_tracking_error: Num | None = None
+    rms_tracking_error: Num | None = None
+    setpoints_sent: int = 0
+    abort_action: _Abort | None = None
+
+
+class _Separation(_Fields):
+    value: Num
+    t: Num
+    pair: Annotated[list[str], Field(min_length=2, max_length=2)]
+
+
+class _Check(_Fields):
+    vehicle: str
+    check: str
+    detail: str
+
+
+class _Timing(_Fields):
+    count: int = 0
+    rate_hz: Num | None = None
+    speedup: Num | None = None
+    late_p50_ms: Num | None = None
+    late_p99_ms: Num | None = None
+    late_max_ms: Num | None = None
+    jitter_p99_ms: Num | None = None
+    skipped_ticks: int = 0
+
+
+class _Summary(_Fields):
+    """What ``report`` reads of ``summary.json`` (layout: :mod:`gcs_tau.flight.log`); other keys pass."""
+
+    mission: str | None = None
+    status: str = "?"
+    reason: str | None = None
+    failed_checks: list[_Check] | None = None
+    vehicles: dict[str, _Vehicle] | None = None
+    min_separation: _Separation | None = None
+    safe_distance: Num | None = None
+    plan_min_separation: Num | None = None
+    arrival_spread: Num | None = None
+    arrival_time: Num | None = None
+    setpoint_timing: _Timing | None = None
+
+
 def _f(x: Any, unit: str = "", digits: int = 2) -> str:
     if x is None:
         return "-"
@@ -28,8 +92,11 @@ def _f(x: Any, unit: str = "", digits: int = 2) -> str:
 
 
 def format_summary(s: dict[str, Any]) -> str:
-    """The flight summary as a text table (the one ``fly`` prints at the end)."""
-    lines = [f"flight of {s.get('mission')!r}: {s.get('status', '?').upper()}"]
+    """The flight summary as a text table (the one ``fly`` prints at the end); ``s`` as
+    :func:`check_summary` accepts it."""
+    from gcs_tau.core.errors import quoted
+
+    lines = [f"flight of {quoted(s.get('mission'))}: {str(s.get('status') or '?').upper()}"]
     if s.get("reason"):
         lines.append(f"reason: {s['reason']}")
     for c in s.get("failed_checks") or []:
@@ -40,7 +107,7 @@ def format_summary(s: dict[str, Any]) -> str:
         lines += [head, "-" * len(head)]
         for vid, v in vehicles.items():
             ab = v.get("abort_action")
-            abort = "-" if not ab else (ab.get("action", "?") + (": " + ab["command"] if ab.get("command") else "") +
+            abort = "-" if not ab else ((ab.get("action") or "?") + (": " + ab["command"] if ab.get("command") else "") +
                                          ("" if ab.get("action") == "none" else (", confirmed" if ab.get("confirmed") else ", NOT confirmed")))
             lines.append(f"{vid:<10} {v.get('autopilot') or '-'!s:<9} {_f(v.get('arrival_time_error'), ' s'):>11} "
                          f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('max_tracking_error'), ' m'):>9} "
@@ -59,6 +126,21 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def check_summary(s: dict[str, Any], source: str) -> dict[str, Any]:
+    """``s`` if every field :func:`format_summary` shows has the type the flight log gives it;
+    ``InputError`` naming the field otherwise (a log folder is input: it may be edited or broken)."""
+    from pydantic import ValidationError
+
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.flight.fleetfile import format_validation_error
+
+    try:
+        _Summary.model_validate(s)
+    except ValidationError as err:
+        raise InputError(format_validation_error(err, source)) from None
+    return s
+
+
 def load_or_rebuild(logdir: Path) -> dict[str, Any]:
     """summary.json; if the flight never finished (status running), figures recomputed from the tracks."""
     from gcs_tau.core.errors import InputError
@@ -67,10 +149,7 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
 
     if not (logdir / SUMMARY).exists():
         raise InputError(f"{logdir}: not a flight log folder (no {SUMMARY})")
-    try:
-        s = read_summary(logdir)
-    except (OSError, ValueError) as err:
-        raise InputError(f"{logdir / SUMMARY}: unreadable: {err}") from None
+    s = check_summary(read_summary(logdir), str(logdir / SUMMARY))
     if s.get("status") != "running":
         return s
     from gcs_tau.planning import planfile
@@ -97,8 +176,13 @@ def run(args: argparse.Namespace) -> int:
     s = load_or_rebuild(logdir)
     print(json.dumps(s, indent=2) if args.json else format_summary(s))
     if args.plot is not None:
-        out = Path(args.plot) if args.plot else logdir / "flight.png"
+        from gcs_tau.core.fileio import check_output_file
         from gcs_tau.plot.flight import plot_flight
+        from gcs_tau.plot.render import output_format
+
+        out = Path(args.plot) if args.plot else logdir / "flight.png"
+        output_format(out)
+        check_output_file(out, "--plot")
 
         path = plot_flight(logdir, out)
         print(f"plot: {path}")

@@ -20,28 +20,37 @@ NAME = "sim"
 HELP = "run a simulated fleet of ArduPilot/PX4 vehicles (MAVLink 2 over UDP loopback)"
 
 
+MAX_SPEEDUP = 100.0
+"""The fastest the simulated fleet runs (sim time / wall time)."""
+MAX_LATENCY_MS = 10_000.0
+"""The longest simulated one-way latency."""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gcs_tau.commands._values import PORT, SEED, integer, real
+
     src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--vehicles", type=int, metavar="N", help="N vehicles in a row at the default location")
+    src.add_argument("--vehicles", type=integer(1, 250), metavar="N", help="N vehicles in a row at the default location (1-250)")
     src.add_argument("--plan", metavar="PLAN.json", help="one vehicle per plan vehicle, on the ground below its start")
     parser.add_argument("--autopilot", default="ardupilot", help="ardupilot | px4 | ID=AP,ID=AP,... (default ardupilot)")
-    parser.add_argument("--base-port", type=int, default=0, metavar="P", help="vehicle i binds port P+i (default: free ports)")
-    parser.add_argument("--out-base-port", type=int, default=None, metavar="Q",
+    parser.add_argument("--base-port", type=integer(0, 65535), default=0, metavar="P", help="vehicle i binds port P+i (default: free ports)")
+    parser.add_argument("--out-base-port", type=PORT, default=None, metavar="Q",
                         help="vehicle i also sends to 127.0.0.1:Q+i (for a GCS using udpin)")
-    parser.add_argument("--speedup", type=float, default=1.0, metavar="S", help="sim time runs S x wall time")
-    parser.add_argument("--loss", type=float, default=0.0, metavar="FRACTION", help="packet loss, both directions")
-    parser.add_argument("--latency", type=float, default=0.0, metavar="MS", help="one-way latency (wall ms)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of loss, noise and gusts")
-    parser.add_argument("--signing-key", default=None, metavar="KEY", help="MAVLink 2 signing passphrase")
+    parser.add_argument("--speedup", type=real(above=0.0, high=MAX_SPEEDUP), default=1.0, metavar="S",
+                        help=f"sim time runs S x wall time (at most {MAX_SPEEDUP:g})")
+    parser.add_argument("--loss", type=real(0.0, below=1.0), default=0.0, metavar="FRACTION", help="packet loss, both directions")
+    parser.add_argument("--latency", type=real(0.0, MAX_LATENCY_MS), default=0.0, metavar="MS", help="one-way latency (wall ms)")
+    parser.add_argument("--seed", type=SEED, default=0, help="seed of loss, noise and gusts")
+    parser.add_argument("--signing-key", default=None, metavar="KEY", help="MAVLink 2 signing passphrase (at least 8 characters)")
     parser.add_argument("--record", default=None, metavar="DIR", help="write each vehicle's true state to DIR/<id>.csv")
-    parser.add_argument("--wind", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
+    parser.add_argument("--wind", type=real(-100.0, 100.0), nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
                         help="mean wind, m/s NED")
-    parser.add_argument("--gusts", type=float, default=0.0, metavar="SIGMA", help="gust standard deviation, m/s")
-    parser.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="position noise, m")
+    parser.add_argument("--gusts", type=real(0.0, 100.0), default=0.0, metavar="SIGMA", help="gust standard deviation, m/s")
+    parser.add_argument("--noise", type=real(0.0, 100.0), default=0.0, metavar="SIGMA", help="position noise, m")
     parser.add_argument("--refuse-arm", default="", metavar="IDS", help="comma-separated vehicle ids that refuse to arm")
     parser.add_argument("--drop-link", default=[], action="append", metavar="ID=T",
                         help="vehicle ID drops off the link at sim time T s (repeatable)")
-    parser.add_argument("--duration", type=float, default=None, metavar="T", help="stop after T sim seconds")
+    parser.add_argument("--duration", type=real(above=0.0), default=None, metavar="T", help="stop after T sim seconds")
 
 
 def _autopilots(text: str) -> str | dict[str, str]:
@@ -63,6 +72,7 @@ def _autopilots(text: str) -> str | dict[str, str]:
 def build_spawns(args: argparse.Namespace) -> list[VehicleSpawn]:
     """The spawn list of the command line (applies --refuse-arm and --drop-link)."""
     import dataclasses
+    import math
 
     from gcs_tau.core.errors import InputError
     from gcs_tau.sim import default_spawns, spawns_for_plan
@@ -84,7 +94,9 @@ def build_spawns(args: argparse.Namespace) -> list[VehicleSpawn]:
         try:
             drops[vid] = float(t)
         except ValueError:
-            raise InputError(f"--drop-link: expected ID=SECONDS, got {item!r}") from None
+            drops[vid] = math.nan
+        if not (math.isfinite(drops[vid]) and drops[vid] >= 0.0):
+            raise InputError(f"--drop-link: expected ID=SECONDS (a finite time >= 0), got {item!r}")
     for vid in refuse | set(drops):
         if vid not in names:
             raise InputError(f"no vehicle {vid!r}; vehicles: {', '.join(sorted(names))}")
@@ -96,9 +108,18 @@ def run(args: argparse.Namespace) -> int:
     import threading
 
     from gcs_tau.core.errors import InputError
+    from gcs_tau.core.fileio import check_output_dir
+    from gcs_tau.mavlink.signing import signing_key_bytes
     from gcs_tau.sim import SimConfig, SimEngine
 
+    if args.signing_key is not None:
+        signing_key_bytes(args.signing_key)  # an empty or too weak passphrase is refused, not flown unsigned
+    if args.record is not None:
+        check_output_dir(args.record, "--record")
     spawns = build_spawns(args)
+    last_port = max(args.base_port, args.out_base_port or 0) + len(spawns) - 1
+    if (args.base_port or args.out_base_port) and last_port > 65535:
+        raise InputError(f"--base-port/--out-base-port: {len(spawns)} vehicles need ports up to {last_port}, beyond 65535")
     try:
         cfg = SimConfig(speedup=args.speedup, loss=args.loss, latency_ms=args.latency, seed=args.seed,
                         signing_key=args.signing_key, record_dir=args.record, base_port=args.base_port,
@@ -108,7 +129,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(str(err)) from None
     try:
         engine = SimEngine(spawns, cfg)
-    except OSError as err:
+    except ValueError as err:
+        raise InputError(str(err)) from None
+    except (OSError, OverflowError) as err:
         raise InputError(f"--base-port {args.base_port}: cannot bind ({err})") from None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -12,7 +12,9 @@ class Console:
     """Progress display and event lines on a text stream (stderr by default).
 
     On a terminal the status line is redrawn in place; otherwise a status line is
-    printed every ``every`` wall seconds."""
+    printed every ``every`` wall seconds. A stream that fails (the terminal or ``| tee``
+    gone after a Ctrl-C) silences the console instead of stopping the flight: the events
+    still reach the flight log."""
 
     def __init__(self, stream: TextIO | None = None, every: float = 2.0, quiet: bool = False) -> None:
         self.stream = stream if stream is not None else sys.stderr
@@ -26,11 +28,8 @@ class Console:
         """Print one line (clearing the status line first)."""
         if self.quiet:
             return
-        if self._live:
-            self.stream.write("\r\033[K")
-            self._live = False
-        self.stream.write(text + "\n")
-        self.stream.flush()
+        self._write(("\r\033[K" if self._live else "") + text + "\n")
+        self._live = False
 
     def status(self, text: str, force: bool = False) -> None:
         """Show the status line (redrawn at most every 0.2 s on a terminal, every ``every`` s otherwise)."""
@@ -39,18 +38,24 @@ class Console:
         now = time.monotonic()
         if self.tty:
             if force or now - self._last >= 0.2:
-                self.stream.write("\r\033[K" + text)
-                self.stream.flush()
+                self._write("\r\033[K" + text)
                 self._live = True
                 self._last = now
         elif force or now - self._last >= self.every:
-            self.stream.write(text + "\n")
-            self.stream.flush()
+            self._write(text + "\n")
             self._last = now
 
     def done(self) -> None:
         """End the live status line, if one is shown."""
         if self._live:
-            self.stream.write("\n")
-            self.stream.flush()
+            self._write("\n")
             self._live = False
+
+    def _write(self, text: str) -> None:
+        if self.quiet:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):  # a closed pipe or file: nobody reads it any more
+            self.quiet = True

@@ -28,6 +28,9 @@ from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
 from gcs_tau.sim.endpoint import VehicleEndpoint
 
 AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
+
+MAX_CATCHUP_WALL = 0.5
+"""Wall s the engine catches up after it was not scheduled (a loaded machine); its clock pauses beyond."""
 """The model simulating each autopilot name a spawn can ask for."""
 
 
@@ -189,24 +192,23 @@ class SimEngine:
         speed = self.cfg.speedup
         wall0 = time.monotonic() - self.t / speed
         self._t0_wall = wall0
-        max_catchup = 20
         self.service()
         while not stop():
             if duration is not None and self.t >= duration:
                 return
             now_wall = time.monotonic()
+            if now_wall - (wall0 + self.t / speed) > MAX_CATCHUP_WALL:
+                # starved for longer than a scheduling hiccup: the sim clock pauses (re-anchored) rather than
+                # run a long burst; a shorter delay is caught up, so the vehicles' clock keeps wall time x speedup
+                self.overruns += 1
+                wall0 = now_wall - MAX_CATCHUP_WALL - self.t / speed
             target = (now_wall - wall0) * speed
             stepped = 0
             while self.t + self.dt <= target + 1e-12:
                 self.step()
                 stepped += 1
-                if stepped >= max_catchup:
-                    # falling behind real time: re-anchor the clock rather than run in bursts
-                    self.overruns += 1
-                    wall0 = time.monotonic() - self.t / speed
-                    break
             if stepped:
-                self.service()
+                self.service()  # what is due now, stamped now: telemetry is never sent late with an old stamp
             next_step_wall = wall0 + (self.t + self.dt) / speed
             timeout = next_step_wall - time.monotonic()
             for ep in self.endpoints:

@@ -2,8 +2,9 @@
 
 Protocol (one JSON object per line): stdin line 1 = ``{"config": {...}, "spawns": [...]}``;
 stdout answers ``{"vehicles": [...]}`` (or ``{"error": ...}``); then each stdin line
-``{"cmd": "stats"}`` is answered with one stdout line. EOF on stdin stops the engine,
-which writes its record and closes its sockets.
+``{"cmd": "stats"}`` is answered with one stdout line. EOF on stdin (or SIGTERM) stops the
+engine, which writes its record and closes its sockets; SIGINT is ignored (see
+:mod:`gcs_tau.sim.fleet`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import threading
 
 
 def main() -> int:
+    # Ctrl-C belongs to the GCS (it aborts the flight and then closes our stdin); we stop on EOF or SIGTERM only
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from gcs_tau.sim.engine import SimConfig, SimEngine, VehicleSpawn
 
     first = sys.stdin.readline()
@@ -38,7 +41,6 @@ def main() -> int:
     threading.Thread(target=read_stdin, daemon=True).start()
     stopping = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stopping.set())
-    signal.signal(signal.SIGINT, lambda *_: stopping.set())
 
     def poll() -> None:
         while True:

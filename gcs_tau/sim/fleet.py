@@ -5,6 +5,9 @@ runs, in a separate process so that the GCS and the simulation do not share a GI
 sends it the spawns and options as one JSON line on stdin and reads back one JSON line
 with each vehicle's bound port. The child stops when its stdin closes, so it never
 outlives the parent; ``__exit__`` closes stdin, waits, and terminates/kills if needed.
+The child runs in its own session and ignores SIGINT: a Ctrl-C in the operator's terminal
+interrupts the GCS, which aborts the flight, and the simulated vehicles must outlive it to
+carry the abort out, as real vehicles would.
 """
 
 from __future__ import annotations
@@ -21,11 +24,14 @@ from typing import Any
 
 from gcs_tau.core import geo
 from gcs_tau.core.errors import InputError
+from gcs_tau.core.fileio import check_name
 from gcs_tau.sim.engine import SimConfig, SimVehicleInfo, VehicleSpawn
 
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 """Where ``gcs-tau sim --vehicles N`` puts its fleet (PX4 SITL's default home)."""
 
+MAX_FLEET = 250
+"""Vehicles of one simulated fleet (each has its own MAVLink system id, 1-250)."""
 START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
 
@@ -33,8 +39,8 @@ STOP_TIMEOUT_S = 10.0
 def default_spawns(n: int, autopilot: str = "ardupilot", origin: tuple[float, float, float] = DEFAULT_ORIGIN,
                    spacing: float = 5.0) -> list[VehicleSpawn]:
     """``n`` vehicles on the ground in a row ``spacing`` m apart eastwards from ``origin``."""
-    if n < 1 or n > 250:
-        raise InputError(f"--vehicles must be 1-250, got {n}")
+    if n < 1 or n > MAX_FLEET:
+        raise InputError(f"--vehicles must be 1-{MAX_FLEET}, got {n}")
     out = []
     for k in range(n):
         lat, lon, alt = geo.local_to_geodetic([k * spacing, 0.0, 0.0], origin, "enu")
@@ -52,10 +58,13 @@ def spawns_for_plan(plan: Any, autopilot: str | Mapping[str, str] = "ardupilot")
     mission = plan.mission
     if mission.origin is None:
         raise InputError("mission.origin is required to spawn simulated vehicles (lat, lon, alt)")
+    if not 1 <= len(plan.trajectories) <= MAX_FLEET:
+        raise InputError(f"a simulated fleet has 1-{MAX_FLEET} vehicles (one system id each), the plan has {len(plan.trajectories)}")
     origin = (mission.origin.lat, mission.origin.lon, mission.origin.alt)
     frame = mission.frame
     spawns = []
     for k, (vid, traj) in enumerate(plan.trajectories.items()):
+        check_name(vid, "vehicle id")  # it names the vehicle's record file
         start = [float(x) for x in traj.start]
         ground = [start[0], start[1], 0.0]
         lat, lon, alt = geo.local_to_geodetic(ground, origin, frame)
@@ -104,8 +113,10 @@ class SimFleet:
     def start(self) -> None:
         cfg = dataclasses.asdict(self.config)
         payload = json.dumps({"config": cfg, "spawns": [_spawn_to_json(s) for s in self.spawns]})
+        # its own session: the operator's Ctrl-C (SIGINT to the terminal's foreground process group) reaches the
+        # GCS, which then commands the abort to these vehicles; they must still be there to carry it out
         self._proc = subprocess.Popen([sys.executable, "-m", "gcs_tau.sim.child"], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE, text=True, bufsize=1)
+                                      stdout=subprocess.PIPE, text=True, bufsize=1, start_new_session=True)
         threading.Thread(target=self._read_stdout, daemon=True).start()
         try:
             assert self._proc.stdin is not None

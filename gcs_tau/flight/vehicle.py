@@ -97,5 +97,5 @@ class AbortOutcome:
         c = self.command
         if c is None:
             return {"action": "none", "detail": "not armed"}
-        return {"action": self.action, "command": c.describe(), "acknowledged": c.result is not None,
+        return {"action": self.action, "command": c.describe(), "acknowledged": c.acknowledged,
                 "accepted": c.accepted, "confirmed": self.confirmed, "mode": self.mode, "attempts": c.attempts}

@@ -8,6 +8,9 @@ from collections.abc import Callable, Iterable, Sequence
 
 from gcs_tau.mavlink.link import PendingCommand, VehicleLink
 
+WAITED = 0.0005
+"""Wall s: a ``select()`` that returned later than this waited for its data (it arrived then)."""
+
 
 class LinkHub:
     """Drives a set of links from one thread: ``select()`` over their descriptors,
@@ -20,7 +23,12 @@ class LinkHub:
     def pump(self, timeout: float, stop_at: float | None = None) -> None:
         """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
         yet read when the monotonic time passes ``stop_at`` are left for the next call
-        (so that a setpoint deadline is not missed behind a burst of telemetry)."""
+        (so that a setpoint deadline is not missed behind a burst of telemetry).
+
+        Each link read is told how long its data may have waited unread
+        (:attr:`VehicleLink.read_delay`): since the link was last found empty, when this
+        ``select()`` found the data already there (the GCS was busy or not scheduled); about 0
+        when ``select()`` waited for it."""
         fds = {}
         no_fd = []
         for link in self.links:
@@ -34,12 +42,22 @@ class LinkHub:
         if no_fd:
             timeout = min(timeout, 0.005)
         if fds:
+            called = self.clock()
             try:
                 ready, _, _ = select.select(list(fds), [], [], max(0.0, timeout))
             except (OSError, ValueError):
                 ready = list(fds)
+            returned = self.clock()
+            waited = returned - called >= WAITED
+            for fd, link in fds.items():
+                if fd not in ready:
+                    link.watched_until = returned  # nothing waiting on it: what comes next is new
             for fd in ready:
-                fds[fd].poll()
+                link = fds[fd]
+                # data select waited for arrived then; data found at once may have waited since we last looked
+                link.read_delay = self.clock() - (returned if waited else min(link.watched_until, called))
+                link.poll()
+                link.watched_until = self.clock()
                 if stop_at is not None and self.clock() >= stop_at:
                     break
         elif timeout > 0:

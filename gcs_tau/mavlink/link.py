@@ -45,13 +45,25 @@ MAV_RESULT_NAMES = {
     6: "cancelled",
 }
 
+CLIMB_SHOWN = 0.5
+"""m of climb that show a takeoff command took effect."""
+
+
 class LinkError(Exception):
     """A link could not be opened or stopped answering (not a user-input error)."""
 
 
 @dataclass
 class PendingCommand:
-    """A COMMAND_LONG waiting for its COMMAND_ACK (retried with ``confirmation`` + 1)."""
+    """A COMMAND_LONG waiting for its COMMAND_ACK (retried with ``confirmation`` + 1).
+
+    ``effect`` (optional) tells from the vehicle's state whether the command has taken effect
+    (the mode shown, armed, climbing). Over a lossy link the ACK of a command that worked can
+    be lost, and its retry then refused by a vehicle already doing it (ArduPilot refuses a
+    second NAV_TAKEOFF once in the air): the command is judged by the vehicle's state, not
+    only by its ACK. It counts as done (``by_state``) as soon as the effect shows; a refusal
+    of a *retry* is final only if the effect has not shown one more ``timeout`` later.
+    """
 
     command: int
     params: tuple[float, ...]
@@ -62,10 +74,23 @@ class PendingCommand:
     result: int | None = None
     progress: int | None = None
     done: bool = False
+    effect: Callable[[], bool] | None = None
+    by_state: bool = False
+    refused: int | None = None
+    """The result of a refused retry, held until the effect shows or the grace ends."""
 
     @property
     def accepted(self) -> bool:
         return self.done and self.result == mavlink.MAV_RESULT_ACCEPTED
+
+    @property
+    def acknowledged(self) -> bool:
+        """True when a COMMAND_ACK decided it (not the vehicle's state, not a timeout)."""
+        return self.done and self.result is not None and not self.by_state
+
+    def took_effect(self) -> bool:
+        """The vehicle's state shows the command's effect (False without an ``effect``)."""
+        return self.effect is not None and bool(self.effect())
 
     @property
     def name(self) -> str:
@@ -76,6 +101,8 @@ class PendingCommand:
         """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries``."""
         if not self.done:
             return f"{self.name}: waiting ({self.attempts} sent)"
+        if self.by_state:
+            return f"{self.name}: done (the vehicle shows it; no COMMAND_ACK to {self.attempts} tries)"
         if self.result is None:
             return f"{self.name}: no COMMAND_ACK after {self.attempts} tries"
         return f"{self.name}: {MAV_RESULT_NAMES.get(self.result, str(self.result))}"
@@ -123,6 +150,11 @@ class VehicleLink:
         self.pending: dict[int, PendingCommand] = {}
         self._queued: list[PendingCommand] = []
         self.unsigned_rejected = 0
+        self.read_delay = 0.0
+        """Wall s a message handled now may have waited unread (set by the hub before each read:
+        how long nobody watched the link; about 0 when the read followed its arrival at once)."""
+        self.watched_until = -math.inf
+        """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
         self._last_gcs_heartbeat = -math.inf
         self.tlog = TlogWriter(tlog) if tlog is not None else None
@@ -212,11 +244,11 @@ class VehicleLink:
         for pc in list(self.pending.values()):
             if pc.done:
                 continue
-            if now - pc.sent_at >= pc.timeout:
-                if pc.attempts >= pc.attempts_max:
-                    pc.done = True
-                    self.pending.pop(pc.command, None)
-                    self._start_queued(pc.command)
+            if pc.took_effect():
+                self._finish(pc, mavlink.MAV_RESULT_ACCEPTED, by_state=True)
+            elif now - pc.sent_at >= pc.timeout:
+                if pc.refused is not None or pc.attempts >= pc.attempts_max:
+                    self._finish(pc, pc.refused)
                 else:
                     self._send_command(pc, now)
 
@@ -318,10 +350,20 @@ class VehicleLink:
             pc.progress = getattr(msg, "progress", None)
             pc.sent_at = self.clock()  # still alive: restart this attempt's timeout
             return
-        pc.result = msg.result
+        if msg.result == mavlink.MAV_RESULT_ACCEPTED or pc.attempts <= 1 or pc.effect is None:
+            self._finish(pc, msg.result)
+        elif pc.took_effect():
+            self._finish(pc, mavlink.MAV_RESULT_ACCEPTED, by_state=True)
+        else:  # a retry refused: maybe because the first try worked and its ACK was lost; look again
+            pc.refused = msg.result
+            pc.sent_at = self.clock()
+
+    def _finish(self, pc: PendingCommand, result: int | None, *, by_state: bool = False) -> None:
+        pc.result = result
+        pc.by_state = by_state
         pc.done = True
-        self.pending.pop(msg.command, None)
-        self._start_queued(msg.command)
+        self.pending.pop(pc.command, None)
+        self._start_queued(pc.command)
 
     # ---- commands -----------------------------------------------------------------
 
@@ -338,16 +380,18 @@ class VehicleLink:
         pc.sent_at = now
 
     def start_command(
-        self, command: int, *params: float, timeout: float = 1.0, attempts: int = 3, supersede: bool = False
+        self, command: int, *params: float, timeout: float = 1.0, attempts: int = 3, supersede: bool = False,
+        effect: Callable[[], bool] | None = None,
     ) -> PendingCommand:
         """Send COMMAND_LONG ``command`` with ``params`` (param1..param7).
 
         :meth:`service` resends it (``confirmation`` + 1) every ``timeout`` wall seconds
-        without a COMMAND_ACK, at most ``attempts`` times in all. COMMAND_ACK names only
+        without a COMMAND_ACK, at most ``attempts`` times in all, unless ``effect()`` shows
+        it took effect (see :class:`PendingCommand`). COMMAND_ACK names only
         the command id, so one command per id is in flight: another with the same id
         waits in a queue until the first is done, unless ``supersede`` (mode changes,
         arming: the newest wins), which ends the pending one unacknowledged."""
-        pc = PendingCommand(int(command), tuple(float(x) for x in params), timeout, max(1, attempts))
+        pc = PendingCommand(int(command), tuple(float(x) for x in params), timeout, max(1, attempts), effect=effect)
         current = self.pending.get(pc.command)
         if current is not None and not current.done:
             if supersede:
@@ -385,9 +429,11 @@ class VehicleLink:
         ap = self.require_autopilot()
         cm = mode_number(ap, mode)
         flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        shown = lambda: self.in_mode(mode)
         if ap == "px4":
-            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, supersede=True, **kw)
-        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, supersede=True, **kw)
+            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, supersede=True,
+                                      effect=shown, **kw)
+        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, supersede=True, effect=shown, **kw)
 
     def in_mode(self, mode: str) -> bool:
         """True when the last HEARTBEAT reports ``mode`` (PX4: main and sub mode)."""
@@ -397,19 +443,21 @@ class VehicleLink:
 
     def arm(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1 (normal arming checks apply)."""
-        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, supersede=True, **kw)
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, supersede=True, effect=lambda: self.state.armed, **kw)
 
     def disarm(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0."""
-        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, supersede=True, **kw)
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, supersede=True, effect=lambda: not self.state.armed, **kw)
 
     def takeoff(self, altitude_amsl: float, **kw: Any) -> PendingCommand:
         """MAV_CMD_NAV_TAKEOFF to ``altitude_amsl`` (m above mean sea level).
 
         ArduPilot Copter takes param7 relative to home (from GLOBAL_POSITION_INT alt -
         relative_alt, else HOME_POSITION); PX4 takes
-        param7 AMSL with lat/lon NaN (take off where it stands)."""
+        param7 AMSL with lat/lon NaN (take off where it stands). It has taken effect once the
+        vehicle is armed and climbing (:meth:`_climbing`)."""
         ap = self.require_autopilot()
+        kw.setdefault("effect", self._climbing())
         if ap == "ardupilot":
             pos = self.state.position
             if pos is not None:
@@ -421,6 +469,22 @@ class VehicleLink:
             rel = altitude_amsl - home_alt
             return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, rel, **kw)
         return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan, math.nan, altitude_amsl, **kw)
+
+    def _climbing(self) -> Callable[[], bool]:
+        """Whether the vehicle, armed, has climbed :data:`CLIMB_SHOWN` m above where it was now,
+        or reports itself taking off / in the air (EXTENDED_SYS_STATE)."""
+        p0 = self.state.position
+        alt0 = p0.alt if p0 is not None else None
+
+        def climbing() -> bool:
+            st = self.state
+            if not st.armed:
+                return False
+            if st.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR):
+                return True
+            return alt0 is not None and st.position is not None and st.position.alt >= alt0 + CLIMB_SHOWN
+
+        return climbing
 
     def land(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_NAV_LAND where the vehicle is (lat/lon 0 = current position on both autopilots)."""

@@ -145,7 +145,10 @@ class VehicleClockMap:
     message), so ``sample_time(boot_s) = boot_s / speedup + offset`` is the message's
     time on the GCS clock without the receive jitter, and a vehicle clock that falls
     behind (a stalled simulator, a drifting crystal) is followed within one window. A
-    vehicle reboot (boot time going backwards) resets the map.
+    vehicle reboot (boot time going backwards) resets the map. A message the GCS read late
+    (``prompt`` False: it may have waited while the GCS was not reading, see
+    :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) is mapped but does not move the offset:
+    a starved GCS is not a vehicle clock falling behind.
     """
 
     def __init__(self, speedup: float = 1.0, window: float = 0.5) -> None:
@@ -153,14 +156,18 @@ class VehicleClockMap:
         self.window = float(window) / self.speedup
         self.offset: float | None = None
         self._recent: deque[tuple[float, float]] = deque()
-        self._last_boot = -math.inf
+        self.last_boot: float | None = None
+        """Vehicle s: the newest ``time_boot`` seen (None before the first message)."""
 
-    def update(self, boot_s: float, rx: float) -> float:
+    def update(self, boot_s: float, rx: float, prompt: bool = True) -> float:
         """Add one message; return its time on the GCS monotonic clock."""
         cand = rx - boot_s / self.speedup
-        if boot_s < self._last_boot:
+        if self.last_boot is not None and boot_s < self.last_boot:
             self._recent.clear()
-        self._last_boot = boot_s
+            self.offset = None
+        self.last_boot = boot_s
+        if not prompt and self.offset is not None:
+            return boot_s / self.speedup + self.offset
         while self._recent and self._recent[0][0] < rx - self.window:
             self._recent.popleft()
         while self._recent and self._recent[-1][1] >= cand:  # monotonic deque: the front is the window's minimum

@@ -100,6 +100,8 @@ class Flight:
         self.ready: dict[str, ReadyVehicle] = {}
         self.loop: FlightLoop | None = None
         self.aborts: dict[str, AbortOutcome] = {}
+        self.abort_time: float | None = None
+        """Mission time (s) of the abort, once the epoch was fixed (the summary measures up to it)."""
         self._started_unix = time.time()
 
     def run(self) -> FlightResult:
@@ -153,7 +155,8 @@ class Flight:
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
         arm_and_take_off(s, self.ready)
-        self.loop = FlightLoop(s, self.ready, tracking_limit=self.tracking_limit, arrival_time=self.arrival_time)
+        self.loop = FlightLoop(s, self.ready, tracking_limit=self.tracking_limit, arrival_time=self.arrival_time,
+                               measure_until=max(self.t_end, self.arrival_time))
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
         end(self.loop)
@@ -161,6 +164,9 @@ class Flight:
     def _abort(self, s: Session, reason: str) -> None:
         self.status = "aborted"
         self.reason = reason
+        if s.clock.fixed:
+            s.stamp_rows()  # the samples received so far keep the mission times the monitor judged
+            self.abort_time = s.clock.mission_time()
         self.aborts = abort(s, reason, self.connected, self.ready, self.loop)
 
     def _summary(self, s: Session) -> dict[str, Any]:
@@ -168,7 +174,7 @@ class Flight:
         if started and self.status != "running":
             tracks = {vid: s.telemetry[vid].track() for vid in self.planned}
             flown = compute_summary(tracks, {vid: v.traj for vid, v in self.planned.items()}, self.arrival_time,
-                                    max(self.t_end, self.arrival_time))
+                                    max(self.t_end, self.arrival_time), until=self.abort_time)
         else:
             flown = {"vehicles": {}, "arrival_spread": None, "min_separation": None}
         period = s.clock.wall_span(s.grid.period)
@@ -186,6 +192,7 @@ class Flight:
             "status": self.status,
             "reason": self.reason,
             "abort_reason": self.reason if self.status in ("aborted", "crashed") else None,
+            "abort_mission_time": self.abort_time,
             "mission": self.mission.name,
             "frame": self.mission.frame,
             "arrival_time": self.arrival_time,
@@ -206,6 +213,30 @@ class Flight:
             "vehicles": vehicles,
             **self.extra,
         }
+
+
+def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: FlyOptions | None = None,
+                extra: Mapping[str, Any] | None = None) -> FlightResult:
+    """The log folder of a flight refused before any vehicle was connected (the plan does not
+    verify, was edited, or no collision-free plan was found): ``summary.json`` with status
+    ``refused`` and the reason, and ``events.jsonl`` (start, refused, log closed). Nothing
+    else: nothing was connected or sent."""
+    root = Path(log_dir)
+    if (root / SUMMARY).exists():
+        raise InputError(f"--log {root}: the folder already holds a flight log; choose a new folder")
+    now = time.time()
+    summary: dict[str, Any] = {
+        "format": "gcs-tau-flight", "version": 1, "gcs_tau": __version__, "status": "refused", "reason": reason,
+        "abort_reason": None, "abort_mission_time": None, "mission": mission,
+        "options": asdict(opts) if opts is not None else None, "started_unix": now, "ended_unix": now,
+        "failed_checks": [], "arrival_spread": None, "min_separation": None, "vehicles": {}, **dict(extra or {}),
+    }
+    with FlightLog(root, []) as log:
+        log.event("start", mission=mission, version=__version__, **dict(extra or {}))
+        log.event("refused", reason=reason)
+        log.write_summary(summary)
+        log.event("log closed", status="refused")
+    return FlightResult("refused", 1, root, summary, reason)
 
 
 def fly(

@@ -30,6 +30,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -39,7 +40,9 @@ from typing import TYPE_CHECKING, Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.core.fileio import atomic_write_text, check_name, read_text_file, safe_file_name
+from gcs_tau.core.jsonfile import parse_json, read_json_file
+from gcs_tau.core.limits import MAX_LOG_CSV_BYTES, MAX_SUMMARY_BYTES
 
 if TYPE_CHECKING:
     from gcs_tau.planning.planfile import Plan
@@ -54,9 +57,12 @@ TRACK_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "mode", "armed")
 
 
 def default_log_dir(base: str | Path = "flights", name: str = "flight") -> Path:
-    """``flights/<name>-YYYYmmdd-HHMMSS`` (UTC), made unique with a suffix when it exists."""
+    """``flights/<name>-YYYYmmdd-HHMMSS`` (UTC), made unique with a suffix when it exists.
+
+    ``name`` (a mission name, which may hold any text) becomes one harmless path component
+    (:func:`gcs_tau.core.fileio.safe_file_name`): a log folder never lands outside ``base``."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    root = Path(base) / f"{name}-{stamp}"
+    root = Path(base) / f"{safe_file_name(name)}-{stamp}"
     p, i = root, 1
     while p.exists():
         i += 1
@@ -107,8 +113,8 @@ class FlightLog:
 
     def __init__(self, root: str | Path, vehicle_ids: Sequence[str]) -> None:
         self.root = Path(root)
+        self.vehicle_ids = [check_name(v, "vehicle id") for v in vehicle_ids]
         self.root.mkdir(parents=True, exist_ok=True)
-        self.vehicle_ids = list(vehicle_ids)
         self._events: TextIO | None = open(self.root / EVENTS, "a", encoding="utf-8")  # noqa: SIM115 (closed by close())
         self._setpoints = {v: _CsvStream(self.root / "setpoints" / f"{v}.csv", SETPOINT_COLUMNS) for v in self.vehicle_ids}
         self._tracks = {v: _CsvStream(self.root / "track" / f"{v}.csv", TRACK_COLUMNS) for v in self.vehicle_ids}
@@ -127,7 +133,7 @@ class FlightLog:
         rec = {"t": round(time.time(), 6), "mission_time": None if self.mission_time is None else round(self.mission_time, 4),
                "vehicle": vehicle, "event": event}
         rec.update(detail)
-        self._events.write(json.dumps(rec, default=_json_default) + "\n")
+        self._events.write(json.dumps(plain_json(rec), allow_nan=False) + "\n")
         self._events.flush()
         self.event_count += 1
 
@@ -147,7 +153,7 @@ class FlightLog:
 
     def write_summary(self, summary: Mapping[str, Any]) -> None:
         """Replace ``summary.json`` atomically."""
-        atomic_write_text(self.root / SUMMARY, json.dumps(summary, indent=2, default=_json_default) + "\n")
+        atomic_write_text(self.root / SUMMARY, json.dumps(plain_json(summary), indent=2, allow_nan=False) + "\n")
 
     def write_plan_text(self, text: str) -> None:
         """Store the flown plan file's text as ``plan.json`` (atomically)."""
@@ -168,13 +174,22 @@ class FlightLog:
         self.close()
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
+def plain_json(o: Any) -> Any:
+    """``o`` as plain JSON data: numpy values and paths converted, and a non-finite number
+    (an infinite separation with one vehicle, a NaN parameter) written as null, so that the
+    log stays JSON that any reader, and gcs-tau's own strict one, accepts."""
+    if isinstance(o, Mapping):
+        return {str(k): plain_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple, np.ndarray)):
+        return [plain_json(v) for v in o]
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        o = o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
     if isinstance(o, Path):
         return str(o)
+    if o is None or isinstance(o, (str, int, float, bool)):
+        return o
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
@@ -194,10 +209,15 @@ class Track:
 
 
 def read_csv_columns(path: str | Path) -> dict[str, list[str]]:
-    """Columns of a CSV file by header name (empty lists when the file has only a header)."""
-    with open(path, encoding="utf-8", newline="") as fh:
-        text = fh.read()
-    rows = list(csv.reader(io.StringIO(text)))
+    """Columns of a CSV file by header name (empty lists when the file has only a header);
+    ``InputError`` when it cannot be read or is not UTF-8 text."""
+    from gcs_tau.core.errors import InputError
+
+    text = read_text_file(path, "CSV", MAX_LOG_CSV_BYTES)
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as err:
+        raise InputError(f"{path}: not a CSV file: {err}") from None
     if not rows:
         return {}
     header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]  # drop a torn last line
@@ -206,13 +226,30 @@ def read_csv_columns(path: str | Path) -> dict[str, list[str]]:
 
 def read_track(path: str | Path) -> Track:
     """Read ``track/<id>.csv`` into a :class:`Track`."""
+    from gcs_tau.core.errors import InputError, quoted
+
     c = read_csv_columns(path)
-    f = lambda k: np.asarray([float(x) for x in c.get(k, [])], dtype=float)
+
+    def f(k: str) -> Array:
+        try:
+            return np.asarray([float(x) for x in c.get(k, [])], dtype=float)
+        except ValueError:
+            bad = next(i for i, x in enumerate(c[k]) if not _is_float(x))
+            raise InputError(f"{path}: line {bad + 2}: column {k}: expected a number, got {quoted(c[k][bad])}") from None
+
     n = len(c.get("t", []))
     pos = np.stack([f("x"), f("y"), f("z")], axis=-1) if n else np.zeros((0, 3))
     vel = np.stack([f("vx"), f("vy"), f("vz")], axis=-1) if n else np.zeros((0, 3))
     armed = np.asarray([x == "1" for x in c.get("armed", [])], dtype=bool)
     return Track(f("t") if n else np.zeros(0), pos, vel, tuple(c.get("mode", [])), armed)
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def read_events(logdir: str | Path) -> list[dict[str, Any]]:
@@ -221,17 +258,28 @@ def read_events(logdir: str | Path) -> list[dict[str, Any]]:
     p = Path(logdir) / EVENTS
     if not p.exists():
         return out
-    for line in p.read_text(encoding="utf-8").splitlines():
+    from gcs_tau.core.errors import InputError
+
+    for line in read_text_file(p, "events", MAX_SUMMARY_BYTES).splitlines():
         try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
+            rec = parse_json(line, str(p))
+        except InputError:
             continue
+        if isinstance(rec, dict):
+            out.append(rec)
     return out
 
 
 def read_summary(logdir: str | Path) -> dict[str, Any]:
-    """``summary.json`` of a log folder."""
-    return json.loads((Path(logdir) / SUMMARY).read_text(encoding="utf-8"))
+    """``summary.json`` of a log folder, read within the input limits (``InputError`` if it is
+    unreadable or not a JSON object; its fields are checked by whoever reads them)."""
+    from gcs_tau.core.errors import InputError
+
+    path = Path(logdir) / SUMMARY
+    _, data = read_json_file(path, "flight summary", MAX_SUMMARY_BYTES)
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: a flight summary is a JSON object, got {type(data).__name__}")
+    return data
 
 
 # --------------------------------------------------------------------------- reading a whole folder (plan, tracks, tlogs)

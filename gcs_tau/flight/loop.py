@@ -1,4 +1,19 @@
-"""The flight loop once setpoints flow: due ticks sent, links pumped, the monitor and the status line."""
+"""The flight loop once setpoints flow: due ticks sent, links pumped, the monitor and the status line.
+
+Time on a loaded machine. Everything the loop judges is in vehicle time, and a stall of the
+GCS or of the simulator must not look like a vehicle problem:
+
+- before the monitor judges, the links are drained: after a GCS stall the messages that
+  arrived meanwhile are read first, so a vehicle is never taken for silent because the GCS
+  did not look;
+- a fleet on one clock (the simulated fleet, ``follow_vehicle_clock``) has its silences and
+  timeouts measured on that clock (the newest ``time_boot_ms`` the fleet reported), so a
+  starved simulator, whose clock stops, is not a lost link; a vehicle silent while the
+  others report is measured against them, and the whole fleet silent on the wall clock, as
+  a real link (real vehicles: wall time is vehicle time, nothing changes);
+- the mission clock follows the fleet's clock when it falls behind (:meth:`FlightLoop._follow_vehicle_clock`)
+  and the tick stream continues from where the vehicles are, without a gap.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +24,7 @@ import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.clock import TickScheduler
-from gcs_tau.flight.monitor import Assessment, Sample, assess
+from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import ReadyVehicle
@@ -19,6 +34,8 @@ MONITOR_PERIOD = 0.1
 """Vehicle seconds between two runs of the monitor (at most 0.05 wall s)."""
 ROW_FLUSH_PERIOD = 0.25
 """Wall seconds between two writes of the buffered rows to the log."""
+CLOCK_STEP = 0.001
+"""Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
 
 
 class FlightLoop:
@@ -27,28 +44,34 @@ class FlightLoop:
     :meth:`run` pumps the links, sends each due tick, follows the vehicles' clock (with
     ``follow_vehicle_clock``), runs the monitor (abort: ``FlightAborted``) and the status
     line until a condition holds. ``watch_modes``: a vehicle leaving its offboard mode or
-    disarming in flight aborts; ``watch_tracking``: tracking errors are measured (the
-    mission). ``started`` once the synchronised start fixed the epoch; ``clock_lag``
-    vehicle seconds the mission clock was held back to follow the vehicles.
+    disarming in flight aborts; ``watch_tracking``: the tracking error of every track sample
+    with a mission time in ``[0, measure_until]`` is checked against ``tracking_limit`` (the
+    range the summary reports). ``started`` once the synchronised start fixed the epoch;
+    ``clock_lag`` vehicle seconds the mission clock was held back to follow the vehicles.
     """
 
-    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float) -> None:
+    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float,
+                 measure_until: float | None = None) -> None:
         self.s = s
         self.vehicles = vehicles
         self.sched = TickScheduler(s.clock, s.grid)
         self.tracking_limit = tracking_limit
         self.arrival_time = arrival_time
+        self.measure_until = arrival_time if measure_until is None else measure_until
         self.watch_modes = True
         self.watch_tracking = False
         self.started = False
         self.clock_lag = 0.0
         self._ref_offset: float | None = None
         self._last_flush = time.monotonic()
+        self._assessed = dict.fromkeys(vehicles, 0)
 
     def run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
-        """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never)."""
+        """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never),
+        measured on the fleet's clock (:meth:`Session.vehicle_clock`)."""
         s = self.s
-        deadline = None if timeout is None else time.monotonic() + s.wall(timeout)
+        vehicle_now = s.vehicle_clock()
+        limit = None if timeout is None else vehicle_now() + timeout
         next_monitor = 0.0
         while True:
             now = time.monotonic()
@@ -59,20 +82,25 @@ class FlightLoop:
                 now = time.monotonic()
             if now >= next_monitor:
                 next_monitor = now + min(0.05, s.clock.wall_span(MONITOR_PERIOD))
+                s.hub.pump(0.0)  # read what arrived while we were away before judging anyone silent
                 self._monitor()
                 if until():
                     return
                 if now - self._last_flush >= ROW_FLUSH_PERIOD:
                     self._last_flush = now
                     s.flush_rows()
-            if deadline is not None and now >= deadline:
-                raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
+                if limit is not None and vehicle_now() >= limit:
+                    raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
             pump_until_tick(s.hub, self.sched)
 
     def _follow_vehicle_clock(self) -> None:
         """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
-        maps' offsets) has fallen behind, move the epoch later by as much, so that setpoints
-        continue from where the vehicles are instead of running ahead of them."""
+        maps' offsets) has fallen behind (a simulator starved for longer than it catches up
+        pauses its clock), move the epoch later by as much, so that setpoints continue from
+        where the vehicles are instead of running ahead of them; the next tick is then the one
+        due on the moved clock (no gap: the vehicles get their setpoints on their time). The
+        offsets only follow messages read promptly (:class:`gcs_tau.flight.clock.VehicleClockMap`),
+        so a GCS that was not reading does not move the clock."""
         s = self.s
         if not s.opts.follow_vehicle_clock:
             return
@@ -84,11 +112,36 @@ class FlightLoop:
             self._ref_offset = ref if self._ref_offset is None else self._ref_offset
             return
         lag = ref - self._ref_offset
-        if lag > 0.001:
+        if lag > CLOCK_STEP:
             s.flush_rows()  # rows written so far keep the mission times they had
             s.clock.delay(lag)
+            self.sched.next_k = min(self.sched.next_k, s.grid.first_at(s.clock.mission_time()))
             self._ref_offset = ref
             self.clock_lag += lag * s.opts.speedup
+
+    def _tracking(self) -> dict[str, float]:
+        """The largest tracking error of each vehicle over its track samples not assessed yet
+        (those with a mission time in ``[0, measure_until]``, as the summary measures)."""
+        s = self.s
+        out: dict[str, float] = {}
+        if not s.clock.fixed:
+            return out
+        s.stamp_rows()
+        for vid, v in self.vehicles.items():
+            tel = s.telemetry[vid]
+            start, stop = self._assessed[vid], len(tel.times)
+            if not self.watch_tracking:
+                while start < stop and tel.times[start] < 0.0:  # before the mission: nothing to measure
+                    start += 1
+                self._assessed[vid] = start
+                continue
+            self._assessed[vid] = stop
+            t = np.asarray(tel.times[start:stop])
+            sel = (t >= 0.0) & (t <= self.measure_until)
+            if sel.any():
+                pos = np.array([r.pos for r in tel.rows[start:stop]], float)[sel]
+                out[vid] = float(tracking_errors(t[sel], pos, v.plan.traj).max())
+        return out
 
     def _monitor(self) -> None:
         s = self.s
@@ -99,8 +152,7 @@ class FlightLoop:
             latest = s.telemetry[v.id].latest
             if latest is not None and (v.took_off or v.stream.streaming):
                 samples[v.id] = latest
-        silent = {v.id: v.link.rx_age(now) * s.opts.speedup for v in self.vehicles.values() if v.took_off}
-        silent = {k: (a if a / s.opts.speedup > s.opts.min_wall_timeout else 0.0) for k, a in silent.items()}
+        silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():
@@ -108,11 +160,9 @@ class FlightLoop:
                     modes[v.id] = f"left {OFFBOARD_MODE[v.autopilot]} (now {v.link.state.mode})"
                 elif v.took_off and not v.link.state.armed:
                     modes[v.id] = "disarmed in flight"
-        plan_fn = None
-        if self.watch_tracking and s.clock.fixed:
-            plan_fn = lambda vid, ts: self.vehicles[vid].plan.traj.state(np.array([ts]))[0][0]
-        a = assess(t, samples, plan_fn, silent_for=silent, mode_problems=modes, safe_distance=float(s.mission.safe_distance),
-                   max_tracking_error=self.tracking_limit, link_timeout=s.opts.link_timeout)
+        a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
+                   safe_distance=float(s.mission.safe_distance), max_tracking_error=self.tracking_limit,
+                   link_timeout=s.opts.link_timeout)
         self._display(a)
         if a.abort is not None:
             raise FlightAborted(a.abort)

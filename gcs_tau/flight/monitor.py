@@ -1,12 +1,20 @@
-"""The live monitor (pure): tracking errors, separation, link and mode problems -> abort or not."""
+"""The live monitor (pure): tracking errors, separation, link and mode problems -> abort or not.
+
+:func:`tracking_errors` is the one measure of tracking error: the live monitor aborts on it
+sample by sample, and the flight summary reports its maximum and RMS over the same samples
+(:func:`gcs_tau.flight.summary.vehicle_figures`), so a completed flight never reports an
+error above the limit it was flown with.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from gcs_tau.core.trajectory import Trajectory
 
 Array = NDArray[np.float64]
 
@@ -37,6 +45,15 @@ class Assessment:
     abort: str | None
 
 
+def tracking_errors(t: Array, pos: Array, plan: Trajectory) -> Array:
+    """Tracking error (m) of positions ``pos`` (n, 3) reported at mission times ``t`` (n,):
+    the distance to where the plan is at those times (mission frame)."""
+    t = np.asarray(t, float)
+    if len(t) == 0:
+        return np.zeros(0)
+    return np.asarray(np.linalg.norm(np.asarray(pos, float) - plan.state(t)[0], axis=-1), float)
+
+
 def predicted(samples: Mapping[str, Sample], t: float, horizon: float = PREDICTION_HORIZON) -> dict[str, Array]:
     """Each vehicle's position (3,) extrapolated with its velocity to mission time ``t``
     (at most ``horizon`` s ahead of its sample, never back before it)."""
@@ -59,7 +76,7 @@ def closest_pair(positions: Mapping[str, Array]) -> tuple[float, tuple[str, str]
 def assess(
     t: float,
     samples: Mapping[str, Sample],
-    plan_positions: Callable[[str, float], Array] | None,
+    errors: Mapping[str, float],
     *,
     silent_for: Mapping[str, float],
     mode_problems: Mapping[str, str],
@@ -67,15 +84,12 @@ def assess(
     max_tracking_error: float,
     link_timeout: float,
 ) -> Assessment:
-    """The live monitor (pure). ``plan_positions(id, t)`` -> (3,) during the mission (None
-    before it: no tracking error then). ``silent_for`` vehicle seconds since each
-    vehicle's last message; ``mode_problems`` vehicles that left their mode. Abort
-    reasons in order: link loss, mode, separation, tracking error."""
-    errors: dict[str, float] = {}
-    if plan_positions is not None:
-        for v, s in samples.items():
-            if s.t >= 0.0:
-                errors[v] = float(np.linalg.norm(s.pos - plan_positions(v, s.t)))
+    """The live monitor (pure). ``errors`` the largest :func:`tracking_errors` of each vehicle
+    over the samples since the last assessment (empty before the mission); ``samples`` the
+    latest of each (for the separation); ``silent_for`` seconds since each vehicle's last
+    message; ``mode_problems`` vehicles that left their mode. Abort reasons in order: link
+    loss, mode, separation, tracking error."""
+    errors = dict(errors)
     worst = max(errors.items(), key=lambda kv: kv[1]) if errors else None
     sep = closest_pair(predicted(samples, t))
     on_track = sum(1 for e in errors.values() if e <= 0.5 * max_tracking_error)

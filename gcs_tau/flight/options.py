@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
 
@@ -62,16 +62,23 @@ class FlyOptions:
     speedup is not mistaken for link loss."""
 
     def validate(self) -> FlyOptions:
-        """Self, or ``InputError`` naming the bad option."""
+        """Self, or ``InputError`` naming the bad option (every number finite and in range)."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("float", "float | None", "int") and value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                    raise InputError(f"--{f.name.replace('_', '-')}: expected a finite number, got {quoted(value)}")
+            elif f.type == "str" and not isinstance(value, str):
+                raise InputError(f"--{f.name.replace('_', '-')}: expected text, got {quoted(value)}")
         try:
             sp.check_rate(self.rate)
         except ValueError as err:
             raise InputError(f"--rate: {err}") from None
         if self.abort_action not in ABORT_ACTIONS:
-            raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {self.abort_action!r}")
+            raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {quoted(self.abort_action)}")
         if self.end_action not in END_ACTIONS:
-            raise InputError(f"--end: expected one of {', '.join(END_ACTIONS)}, got {self.end_action!r}")
-        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise InputError(f"--end: expected one of {', '.join(END_ACTIONS)}, got {quoted(self.end_action)}")
+        if not self.speedup > 0:
             raise InputError(f"--speedup: expected a positive number, got {self.speedup!r}")
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
             if not getattr(self, name) > 0:
@@ -82,9 +89,11 @@ class FlyOptions:
             raise InputError(f"--max-tracking-error: expected a positive distance, got {self.max_tracking_error!r}")
         if self.yaw not in ("hold", "track"):
             try:
-                float(self.yaw)
+                heading = float(self.yaw)
             except ValueError:
-                raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {self.yaw!r}") from None
+                heading = math.nan
+            if not math.isfinite(heading):
+                raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {quoted(self.yaw)}")
         return self
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from gcs_tau.core.mission import Mission
@@ -81,11 +82,9 @@ class Session:
         send_setpoints(self.streams.values(), k, deadline, mission=self.clock.fixed and k >= 0,
                        boot_ms=int((time.monotonic() - self._boot) * 1000))
 
-    def flush_rows(self, final: bool = False) -> None:
-        """Write buffered track/setpoint rows once their mission times are final (``final``:
-        the flight is over; without a synchronised start mission time 0 is now)."""
-        if final and not self.clock.fixed:
-            self.clock.fix(time.monotonic())
+    def stamp_rows(self) -> None:
+        """Give every new track row its mission time, once (the epoch may move later), and
+        hand it to the log (buffered); only once the epoch is fixed."""
         if not self.clock.fixed:
             return
         for vid, tel in self.telemetry.items():
@@ -93,6 +92,15 @@ class Session:
                 t = self.clock.mission_time(row.wall)
                 tel.times.append(t)
                 self.log.track(vid, (t, *row.pos, *row.vel, row.mode, row.armed))
+
+    def flush_rows(self, final: bool = False) -> None:
+        """Write buffered track/setpoint rows once their mission times are final (``final``:
+        the flight is over; without a synchronised start mission time 0 is now)."""
+        if final and not self.clock.fixed:
+            self.clock.fix(time.monotonic())
+        if not self.clock.fixed:
+            return
+        self.stamp_rows()
         for vid, st in self.streams.items():
             for rec in st.sent[st.written:]:
                 t = self.clock.mission_time(rec.deadline)
@@ -100,6 +108,43 @@ class Session:
                                         *st.table.logged(rec.mission, rec.row)))
             st.written = len(st.sent)
         self.log.flush()
+
+    # ------------------------------------------------------------------ vehicle time
+
+    def _fleet_clock(self) -> float | None:
+        """Vehicle s: the newest ``time_boot_ms`` any vehicle reported, when the fleet runs on
+        one clock (``follow_vehicle_clock``: the simulated fleet); else None."""
+        if not self.opts.follow_vehicle_clock:
+            return None
+        boots = [b for b in (tel.clockmap.last_boot for tel in self.telemetry.values()) if b is not None]
+        return max(boots) if boots else None
+
+    def vehicle_clock(self) -> Callable[[], float]:
+        """A clock of vehicle seconds for a timeout starting now: the fleet's clock when it has
+        one (it stops while a starved simulator does), else the monotonic clock at the speedup
+        (real vehicles: wall time)."""
+        if self._fleet_clock() is not None:
+            return lambda: self._fleet_clock() or 0.0
+        return lambda: time.monotonic() * self.opts.speedup
+
+    def silences(self, ids: list[str], now: float) -> dict[str, float]:
+        """Seconds each vehicle of ``ids`` has been silent.
+
+        Each vehicle on its own clock (real vehicles): the time since its last message, in
+        vehicle time (wall time at speedup 1). A fleet on one clock: how far its last report
+        trails the newest report of the fleet, in vehicle time, and at least the wall time
+        since the fleet as a whole last spoke (the fleet silent together is a lost link as on
+        a real radio, not a stopped clock to be waited for)."""
+        fleet = self._fleet_clock()
+        if fleet is None:
+            return {v: self.links[v].rx_age(now) * self.opts.speedup for v in ids}
+        fleet_age = min(link.rx_age(now) for link in self.links.values())
+        out = {}
+        for v in ids:
+            boot = self.telemetry[v].clockmap.last_boot
+            behind = fleet - boot if boot is not None else self.links[v].rx_age(now) * self.opts.speedup
+            out[v] = max(behind, fleet_age)
+        return out
 
 
 class Refused(Exception):

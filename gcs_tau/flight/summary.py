@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track
+from gcs_tau.flight.monitor import tracking_errors
 from gcs_tau.flight.stream import StreamTarget
 from gcs_tau.flight.vehicle import AbortOutcome, PlannedVehicle
 from gcs_tau.mavlink.link import VehicleLink
@@ -70,39 +71,42 @@ def min_separation(times: Array, positions: Mapping[str, Array]) -> dict[str, An
 
 
 def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: float,
-                    radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
+                    radius: float = ARRIVAL_RADIUS, until: float | None = None) -> dict[str, Any]:
     """Per-vehicle figures of a flight flown along ``plan`` (mission frame, mission clock).
 
-    Over the mission ``[0, t_end]``: ``max_tracking_error`` and ``rms_tracking_error``
-    (m, distance between telemetry and plan at the same mission time);
-    ``position_error_at_arrival`` (m, distance to the goal at ``arrival_time``, from the
-    telemetry interpolated there); ``arrival_time_error`` (s): the time the vehicle came
-    within ``radius`` of its goal minus the time the plan does so (positive = late), so
-    that vehicles arriving together have equal errors; ``arrival_time`` is
-    ``arrival_time + arrival_time_error``. Values are None when the telemetry does not
-    cover the moment in question (e.g. an aborted flight).
+    Over the mission ``[0, t_end]``, cut at ``until`` (the mission time of an abort: what the
+    vehicle did after it is not the plan being flown): ``max_tracking_error`` and
+    ``rms_tracking_error`` (m, :func:`gcs_tau.flight.monitor.tracking_errors`, the measure the
+    live monitor aborts on); ``position_error_at_arrival`` (m, distance to the goal at
+    ``arrival_time``, from the telemetry interpolated there); ``arrival_time_error`` (s): the
+    time the vehicle came within ``radius`` of its goal minus the time the plan does so
+    (positive = late), so that vehicles arriving together have equal errors; ``arrival_time``
+    is ``arrival_time + arrival_time_error``. Values are None when the telemetry does not
+    cover the moment in question (an aborted flight, for the arrival figures).
     """
     goal = np.asarray(plan.goal, float)
+    end = t_end if until is None else min(t_end, until)
 
     def plan_pos(t: Array) -> Array:
         return plan.state(np.asarray(t, float))[0]
 
     out: dict[str, Any] = {"samples": len(track.t), "max_tracking_error": None, "rms_tracking_error": None,
                            "position_error_at_arrival": None, "arrival_time_error": None, "arrival_time": None}
-    sel = (track.t >= 0.0) & (track.t <= t_end)
+    sel = (track.t >= 0.0) & (track.t <= end)
     if sel.any():
-        t = track.t[sel]
-        err = np.linalg.norm(track.pos[sel] - plan_pos(t), axis=-1)
+        err = tracking_errors(track.t[sel], track.pos[sel], plan)
         out["max_tracking_error"] = float(err.max())
         out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2)))
-    if len(track.t) >= 2 and track.t[0] <= arrival_time <= track.t[-1]:
-        p = interp_positions(track.t, track.pos, np.array([arrival_time]))[0]
+    flown = track.t <= (np.inf if until is None else until)
+    t_fl, pos_fl = track.t[flown], track.pos[flown]
+    if len(t_fl) >= 2 and t_fl[0] <= arrival_time <= t_fl[-1]:
+        p = interp_positions(t_fl, pos_fl, np.array([arrival_time]))[0]
         out["position_error_at_arrival"] = float(np.linalg.norm(p - goal))
     grid = np.linspace(0.0, arrival_time, max(2, int(arrival_time * 1000) + 1))
     t_plan = first_crossing(grid, np.linalg.norm(plan_pos(grid) - goal, axis=-1), radius)
-    after = track.t >= 0.0
+    after = t_fl >= 0.0
     if after.sum() >= 1 and t_plan is not None:
-        t_flown = first_crossing(track.t[after], np.linalg.norm(track.pos[after] - goal, axis=-1), radius)
+        t_flown = first_crossing(t_fl[after], np.linalg.norm(pos_fl[after] - goal, axis=-1), radius)
         if t_flown is not None:
             out["arrival_time_error"] = t_flown - t_plan
             out["arrival_time"] = arrival_time + out["arrival_time_error"]
@@ -110,12 +114,13 @@ def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: 
 
 
 def compute_summary(tracks: Mapping[str, Track], plans: Mapping[str, Trajectory], arrival_time: float, t_end: float, *,
-                    grid_rate: float = 50.0, radius: float = ARRIVAL_RADIUS) -> dict[str, Any]:
-    """Per-vehicle figures (:func:`vehicle_figures` of ``tracks[id]`` against ``plans[id]``),
-    the arrival spread (s, max - min arrival time error) and the flown minimum separation
-    over the part of the flight covered by every track (``{"value", "t", "pair"}``, from
-    the tracks linearly interpolated on a ``grid_rate`` Hz common grid)."""
-    per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, radius) for v in sorted(tracks)}
+                    grid_rate: float = 50.0, radius: float = ARRIVAL_RADIUS, until: float | None = None) -> dict[str, Any]:
+    """Per-vehicle figures (:func:`vehicle_figures` of ``tracks[id]`` against ``plans[id]``, cut
+    at ``until``, the mission time of an abort), the arrival spread (s, max - min arrival time
+    error) and the flown minimum separation over the part of the flight covered by every
+    track, after an abort too (``{"value", "t", "pair"}``, from the tracks linearly
+    interpolated on a ``grid_rate`` Hz common grid)."""
+    per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, radius, until) for v in sorted(tracks)}
     errs = [f["arrival_time_error"] for f in per.values() if f["arrival_time_error"] is not None]
     spread = float(max(errs) - min(errs)) if len(errs) == len(per) and errs else None
     sep = None

@@ -19,6 +19,8 @@ from gcs_tau.mavlink.link import VehicleLink
 
 Array = NDArray[np.float64]
 
+PROMPT_READ = 0.01
+"""Wall s: a message read at most this long after it may have arrived feeds the clock map's offset."""
 CLOCK_MESSAGES = ("ATTITUDE", "LOCAL_POSITION_NED", "SYSTEM_TIME")
 """Messages whose ``time_boot_ms`` feeds the vehicle's clock map (besides GLOBAL_POSITION_INT)."""
 
@@ -67,7 +69,7 @@ class LiveTelemetry:
         if mtype in CLOCK_MESSAGES:
             rx = link.state.last_rx
             if rx is not None:
-                self.clockmap.update(msg.time_boot_ms * 1e-3, rx)
+                self.clockmap.update(msg.time_boot_ms * 1e-3, rx, link.read_delay <= PROMPT_READ)
             return
         p = link.state.position
         if mtype != "GLOBAL_POSITION_INT" or self.mission.origin is None or p is None:
@@ -79,7 +81,7 @@ class LiveTelemetry:
         else:
             vel = geo.ned_to_enu(ned_v) if self.mission.frame == "enu" else ned_v
         vel = np.asarray(vel, float)
-        wall = self.clockmap.update(p.time_boot_s, p.rx)
+        wall = self.clockmap.update(p.time_boot_s, p.rx, link.read_delay <= PROMPT_READ)
         self.latest = Sample(self.clock.mission_time(wall), pos, vel)
         st = link.state
         self.rows.append(TrackRow(wall, pos, vel, st.mode, 1 if st.armed else 0))

@@ -17,7 +17,6 @@ def end(loop: FlightLoop) -> None:
     s = loop.s
     vehicles = loop.vehicles
     s.phase = "end"
-    loop.watch_tracking = False
     action = s.opts.end_action
     modes = {vid: ACTION_MODE[action][v.autopilot] for vid, v in vehicles.items()}
     cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}

@@ -133,40 +133,43 @@ def samples(**pos):
     return {k: Sample(1.0, np.asarray(p, float), np.zeros(3)) for k, p in pos.items()}
 
 
-def plan_at(targets):
-    return lambda vid, t: np.asarray(targets[vid], float)
+def off_plan(samples_, targets):
+    """The tracking error of each sample against a plan standing at ``targets``."""
+    return {v: float(np.linalg.norm(samples_[v].pos - np.asarray(p, float))) for v, p in targets.items()}
 
 
 KW = dict(safe_distance=1.0, max_tracking_error=1.0, link_timeout=2.0)
 
 
 def test_monitor_quiet_flight():
-    a = assess(1.0, samples(a=[0, 0, 0], b=[5, 0, 0]), plan_at({"a": [0, 0.2, 0], "b": [5, 0, 0]}), silent_for={"a": 0.1, "b": 0.1}, mode_problems={}, **KW)
+    s = samples(a=[0, 0, 0], b=[5, 0, 0])
+    a = assess(1.0, s, off_plan(s, {"a": [0, 0.2, 0], "b": [5, 0, 0]}), silent_for={"a": 0.1, "b": 0.1}, mode_problems={}, **KW)
     assert a.abort is None and a.on_track == 2 and a.worst[0] == "a" and a.worst[1] == pytest.approx(0.2)
     assert a.min_sep == (pytest.approx(5.0), ("a", "b"))
 
 
 def test_monitor_counts_vehicles_on_track():
     # a is 0.7 m off its plan: within the limit (no abort) but not within half of it (not on track)
-    a = assess(1.0, samples(a=[0, 0, 0], b=[5, 0, 0]), plan_at({"a": [0, 0.7, 0], "b": [5, 0.1, 0]}), silent_for={}, mode_problems={}, **KW)
+    s = samples(a=[0, 0, 0], b=[5, 0, 0])
+    a = assess(1.0, s, off_plan(s, {"a": [0, 0.7, 0], "b": [5, 0.1, 0]}), silent_for={}, mode_problems={}, **KW)
     assert a.abort is None and a.on_track == 1 and a.worst == ("a", pytest.approx(0.7))
 
 
 def test_monitor_abort_reasons():
     s = samples(a=[0, 0, 0], b=[5, 0, 0])
-    plan = plan_at({"a": [0, 0, 0], "b": [5, 0, 0]})
+    plan = off_plan(s, {"a": [0, 0, 0], "b": [5, 0, 0]})
     assert "link lost: b silent for 3.0 s" in assess(1.0, s, plan, silent_for={"a": 0.1, "b": 3.0}, mode_problems={}, **KW).abort
     assert "b left GUIDED" in assess(1.0, s, plan, silent_for={}, mode_problems={"b": "left GUIDED (now RTL)"}, **KW).abort
     close = samples(a=[0, 0, 0], b=[0.6, 0, 0])
-    assert "separation 0.60 m between a and b" in assess(1.0, close, plan_at({"a": [0, 0, 0], "b": [0.6, 0, 0]}), silent_for={}, mode_problems={}, **KW).abort
-    assert "tracking error of b is 1.50 m" in assess(1.0, s, plan_at({"a": [0, 0, 0], "b": [5, 1.5, 0]}), silent_for={}, mode_problems={}, **KW).abort
+    assert "separation 0.60 m between a and b" in assess(1.0, close, off_plan(close, {"a": [0, 0, 0], "b": [0.6, 0, 0]}), silent_for={}, mode_problems={}, **KW).abort
+    assert "tracking error of b is 1.50 m" in assess(1.0, s, off_plan(s, {"a": [0, 0, 0], "b": [5, 1.5, 0]}), silent_for={}, mode_problems={}, **KW).abort
     # before the mission there is no plan position: no tracking abort
-    assert assess(1.0, s, None, silent_for={}, mode_problems={}, **KW).abort is None
+    assert assess(1.0, s, {}, silent_for={}, mode_problems={}, **KW).abort is None
 
 
 def test_separation_uses_positions_extrapolated_to_now():
     s = {"a": Sample(0.0, np.zeros(3), np.array([5.0, 0, 0])), "b": Sample(0.0, np.array([4.0, 0, 0]), np.zeros(3))}
-    a = assess(0.3, s, None, silent_for={}, mode_problems={}, **KW)
+    a = assess(0.3, s, {}, silent_for={}, mode_problems={}, **KW)
     assert a.min_sep[0] == pytest.approx(2.5)
     assert closest_pair({"x": np.zeros(3)}) is None
 

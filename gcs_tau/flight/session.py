@@ -18,6 +18,9 @@ from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 
+MIN_ACK_WAIT = 0.05
+"""Wall s added to the round trip before a command is retried (the vehicle's own handling)."""
+
 
 class Session:
     """The shared state of one flight's phases.
@@ -51,13 +54,22 @@ class Session:
         """Wall seconds of a vehicle-time duration, with the :attr:`FlyOptions.min_wall_timeout` floor."""
         return max(self.clock.wall_span(vehicle_seconds), self.opts.min_wall_timeout)
 
+    def ack_timeout(self) -> float:
+        """Wall s to wait for a COMMAND_ACK before a retry: ``ack_timeout`` vehicle s (how long the
+        vehicle may take to answer), but at least twice the slowest link's round trip (TIMESYNC),
+        so that a slow radio is not retried before its answer could be back, nor a simulated
+        vehicle at a speedup retried only when it has long given up (ArduPilot disarms an armed
+        vehicle that does not take off within 10 s)."""
+        rtt = max((2.0 * link.latency for link in self.links.values()), default=0.0)
+        return max(self.opts.ack_timeout / self.opts.speedup, 2.0 * rtt + MIN_ACK_WAIT)
+
     def command_options(self, attempts: int | None = None) -> dict[str, Any]:
         """Keyword arguments of a link command: the ack timeout and ``attempts`` (default ``command_attempts``)."""
-        return {"timeout": self.opts.ack_timeout, "attempts": self.opts.command_attempts if attempts is None else attempts}
+        return {"timeout": self.ack_timeout(), "attempts": self.opts.command_attempts if attempts is None else attempts}
 
-    def ack_wait(self) -> float:
+    def ack_wait(self, attempts: int | None = None) -> float:
         """Wall seconds to wait for the acknowledgement of a batch of commands (every retry and one more)."""
-        return self.opts.ack_timeout * (self.opts.command_attempts + 1)
+        return self.ack_timeout() * ((self.opts.command_attempts if attempts is None else attempts) + 1)
 
     def event(self, name: str, vehicle: str | None = None, say: str | None = None, **detail: Any) -> None:
         """Log an event (with the mission time once the epoch is fixed); ``say`` it on the console."""
@@ -78,9 +90,10 @@ class Session:
         return link
 
     def send_tick(self, k: int, deadline: float) -> None:
-        """Send tick ``k`` to every streaming vehicle (the plan from t = 0, the start before)."""
-        send_setpoints(self.streams.values(), k, deadline, mission=self.clock.fixed and k >= 0,
-                       boot_ms=int((time.monotonic() - self._boot) * 1000))
+        """Send tick ``k`` to every streaming vehicle (the plan from t = 0, ahead by each link's
+        latency, the start before)."""
+        send_setpoints(self.streams.values(), k, deadline, mission=self.clock.fixed,
+                       boot_ms=int((time.monotonic() - self._boot) * 1000), ticks_per_wall_s=self.grid.rate * self.opts.speedup)
 
     def stamp_rows(self) -> None:
         """Give every new track row its mission time, once (the epoch may move later), and
@@ -103,7 +116,7 @@ class Session:
         self.stamp_rows()
         for vid, st in self.streams.items():
             for rec in st.sent[st.written:]:
-                t = self.clock.mission_time(rec.deadline)
+                t = self.grid.time(rec.tick) if rec.mission else self.clock.mission_time(rec.deadline)
                 self.log.setpoint(vid, (self.grid.tick(t), t, self.clock.mission_time(rec.sent), (rec.sent - rec.deadline) * 1e3,
                                         *st.table.logged(rec.mission, rec.row)))
             st.written = len(st.sent)
@@ -126,6 +139,16 @@ class Session:
         if self._fleet_clock() is not None:
             return lambda: self._fleet_clock() or 0.0
         return lambda: time.monotonic() * self.opts.speedup
+
+    def wait(self, condition: Callable[[], bool], vehicle_seconds: float) -> bool:
+        """Pump the links until ``condition()`` (True) or ``vehicle_seconds`` passed on the
+        vehicles' clock (:meth:`vehicle_clock`; False). A fleet clock that stops (the simulator
+        gone) ends the wait ``link_timeout`` wall s after it was due."""
+        clock = self.vehicle_clock()
+        start = clock()
+        self.hub.wait_until(lambda: condition() or clock() - start >= vehicle_seconds,
+                            self.wall(vehicle_seconds) + self.opts.link_timeout)
+        return condition()
 
     def silences(self, ids: list[str], now: float) -> dict[str, float]:
         """Seconds each vehicle of ``ids`` has been silent.

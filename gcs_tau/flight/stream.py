@@ -77,12 +77,14 @@ class SetpointTable:
 
 class SentSetpoint(NamedTuple):
     """One setpoint sent: its ``deadline`` and ``sent`` time (monotonic s), whether it was
-    a ``mission`` row (else the hold) and which ``row``."""
+    a ``mission`` row (else the hold), which ``row``, and the ``tick`` it is for (the tick
+    sent, plus the link's lead)."""
 
     deadline: float
     sent: float
     mission: bool
     row: int
+    tick: int
 
 
 @dataclass
@@ -109,17 +111,22 @@ class StreamTarget:
         return np.array([r.sent for r in self.sent], float)
 
 
-def send_setpoints(targets: Iterable[StreamTarget], k: int, deadline: float, *, mission: bool, boot_ms: int) -> None:
-    """Send tick ``k`` (due at monotonic ``deadline``) to every streaming target: row
-    ``table.row(k)`` of its plan during the mission, its hold row before. Records the send."""
+def send_setpoints(targets: Iterable[StreamTarget], k: int, deadline: float, *, mission: bool, boot_ms: int,
+                   ticks_per_wall_s: float = 0.0) -> None:
+    """Send tick ``k`` (due at monotonic ``deadline``) to every streaming target: during the
+    mission (``mission``: the epoch is fixed) the plan at tick ``k + lead``, where ``lead`` is
+    the link's one-way latency in ticks (``latency * ticks_per_wall_s``), so that the setpoint
+    reaches the vehicle when it is due there; its hold row before. Records the send."""
     boot_ms &= 0x7FFFFFFF
     for v in targets:
         if not v.streaming or v.link.closed:
             continue
-        table, i = (v.table.vehicle, v.table.row(k)) if mission else (v.table.hold, 0)
+        tick = k + round(v.link.latency * ticks_per_wall_s)
+        plan = mission and tick >= 0
+        table, i = (v.table.vehicle, v.table.row(tick)) if plan else (v.table.hold, 0)
         sysid, compid = v.link.target
         v.link.send(local_ned_message(table, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
-        v.sent.append(SentSetpoint(deadline, time.monotonic(), mission, i))
+        v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
 
 
 def pump_until_tick(hub: LinkHub, sched: TickScheduler | None, longest: float = 0.01) -> None:

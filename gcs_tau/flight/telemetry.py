@@ -34,8 +34,9 @@ def mission_position(mission: Mission, lat: float, lon: float, alt: float) -> Ar
 
 
 class TrackRow(NamedTuple):
-    """One GLOBAL_POSITION_INT: ``wall`` its time on the GCS monotonic clock (s, the vehicle's
-    stamp mapped by the clock map), ``pos`` (3,) m and ``vel`` (3,) m/s in the mission frame,
+    """One GLOBAL_POSITION_INT: ``wall`` when it was taken on the GCS monotonic clock (s, the
+    vehicle's stamp mapped by the clock map, less the link's one-way latency), ``pos`` (3,) m
+    and ``vel`` (3,) m/s in the mission frame,
     the vehicle's ``mode`` and ``armed`` (1/0)."""
 
     wall: float
@@ -81,7 +82,8 @@ class LiveTelemetry:
         else:
             vel = geo.ned_to_enu(ned_v) if self.mission.frame == "enu" else ned_v
         vel = np.asarray(vel, float)
-        wall = self.clockmap.update(p.time_boot_s, p.rx, link.read_delay <= PROMPT_READ)
+        # when the sample was taken: its vehicle stamp on the GCS clock, less the link's one-way latency
+        wall = self.clockmap.update(p.time_boot_s, p.rx, link.read_delay <= PROMPT_READ) - link.latency
         self.latest = Sample(self.clock.mission_time(wall), pos, vel)
         st = link.state
         self.rows.append(TrackRow(wall, pos, vel, st.mode, 1 if st.armed else 0))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +46,12 @@ MAV_RESULT_NAMES = {
     6: "cancelled",
 }
 
+TIMESYNC_PERIOD = 0.5
+"""Wall s between two TIMESYNC requests (the vehicle answers with its clock; the round trip is the latency)."""
+RTT_SAMPLES = 20
+"""TIMESYNC round trips the latency is the shortest of (the last 10 wall s)."""
+MAX_RTT = 5.0
+"""Wall s: a longer round trip is a stale answer, not a measurement."""
 CLIMB_SHOWN = 0.5
 """m of climb that show a takeoff command took effect."""
 
@@ -157,6 +164,8 @@ class VehicleLink:
         """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
         self._last_gcs_heartbeat = -math.inf
+        self._next_timesync = -math.inf
+        self._rtts: deque[float] = deque(maxlen=RTT_SAMPLES)
         self.tlog = TlogWriter(tlog) if tlog is not None else None
         try:
             self.conn = mavutil.mavlink_connection(
@@ -235,12 +244,15 @@ class VehicleLink:
         return n
 
     def service(self, now: float | None = None) -> None:
-        """Send the GCS heartbeat when due and retry commands whose ACK is late."""
+        """Send the GCS heartbeat and the TIMESYNC request when due and retry commands whose ACK is late."""
         if self.closed:
             return
         now = self.clock() if now is None else now
         if now - self._last_gcs_heartbeat >= self.heartbeat_period:
             self.send_heartbeat()
+        if now >= self._next_timesync:
+            self._next_timesync = now + TIMESYNC_PERIOD
+            self.send(self.conn.mav.timesync_encode(0, int(now * 1e9)))
         for pc in list(self.pending.values()):
             if pc.done:
                 continue
@@ -326,6 +338,10 @@ class VehicleLink:
             del st.statustexts[:-50]
         elif mtype == "COMMAND_ACK":
             self._handle_ack(msg)
+        elif mtype == "TIMESYNC" and msg.tc1 != 0:
+            rtt = now - msg.ts1 * 1e-9  # the answer to our request sent at ts1 (monotonic ns)
+            if 0.0 <= rtt <= MAX_RTT:
+                self._rtts.append(rtt)
         for h in self.handlers:
             h(self, msg)
 
@@ -511,6 +527,13 @@ class VehicleLink:
         if self.state.last_heartbeat is None:
             return math.inf
         return (self.clock() if now is None else now) - self.state.last_heartbeat
+
+    @property
+    def latency(self) -> float:
+        """Wall s: the link's one-way latency, half the shortest TIMESYNC round trip of the last
+        :data:`RTT_SAMPLES` (0 while none was answered: a vehicle that does not answer
+        TIMESYNC is taken as near)."""
+        return min(self._rtts) / 2.0 if self._rtts else 0.0
 
     def rx_age(self, now: float | None = None) -> float:
         """Seconds since the last message of any kind from the vehicle (inf before one)."""

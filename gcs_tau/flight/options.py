@@ -30,7 +30,9 @@ class FlyOptions:
     it (None: derived from the plan, :func:`default_tracking_limit`). climb_timeout:
     arm + climb + hold must be done within it. start_delay: epoch this far after every
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
-    time. end_timeout: wait for landing this long. connect_timeout, ack_timeout: wall s.
+    time. end_timeout: wait for landing this long. connect_timeout: wall s. ack_timeout: how
+    long a vehicle may take to answer a command (a retry waits at least twice the link's round
+    trip in wall s, :meth:`gcs_tau.flight.session.Session.ack_timeout`).
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
     """
 

@@ -71,7 +71,7 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
             cmds[vid] = (action, ap, c.link.set_mode(ACTION_MODE[action][ap], **kw))
     for vid, (act, _, _) in cmds.items():
         s.event("abort command", vid, action=act)
-    budget = s.opts.ack_timeout * (s.opts.abort_attempts + 1)
+    budget = s.ack_wait(s.opts.abort_attempts)
     t0 = time.monotonic()
 
     def stop_streaming(vid: str) -> None:

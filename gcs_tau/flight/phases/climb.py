@@ -4,7 +4,6 @@ to the start altitudes, then stream the starts (PX4: OFFBOARD once it streams) u
 from __future__ import annotations
 
 import gc
-import time
 from collections.abc import Mapping
 
 import numpy as np
@@ -18,6 +17,8 @@ from gcs_tau.mavlink.link import PendingCommand
 
 CLIMBED_WITHIN = 1.0
 """m: a vehicle this close to its start altitude gets its start as setpoints."""
+SHOWN_WITHIN = 3.0
+"""Vehicle s for an accepted mode change or arming to show in the HEARTBEAT."""
 PX4_STREAM_BEFORE_OFFBOARD = 1.0
 """Vehicle s of setpoints before PX4 is switched to OFFBOARD (it refuses OFFBOARD without a stream)."""
 
@@ -38,7 +39,7 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     guided = [(v, v.link.set_mode("GUIDED", **kw)) for v in vehicles.values() if v.autopilot == "ardupilot"]
     s.hub.wait_commands([c for _, c in guided], timeout=s.ack_wait())
     refused = [f"{v.id}: GUIDED {c.describe()}" for v, c in guided if not c.accepted]
-    if not refused and guided and not s.hub.wait_until(lambda: all(v.link.in_mode("GUIDED") for v, _ in guided), s.wall(3.0)):
+    if not refused and guided and not s.wait(lambda: all(v.link.in_mode("GUIDED") for v, _ in guided), SHOWN_WITHIN):
         refused = [f"{v.id}: still in {v.link.state.mode} after GUIDED was accepted" for v, _ in guided if not v.link.in_mode("GUIDED")]
     if refused:
         raise Refused("mode change refused, nothing armed: " + "; ".join(refused))
@@ -47,14 +48,14 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
         v.armed_by_us = True
     s.event("arm", say="arming every vehicle")
     s.hub.wait_commands([c for _, c in arms], timeout=s.ack_wait())
-    s.hub.wait_until(lambda: all(v.link.state.armed for v, c in arms if c.accepted), s.wall(3.0))
+    s.wait(lambda: all(v.link.state.armed for v, c in arms if c.accepted), SHOWN_WITHIN)
     bad = [(v, c) for v, c in arms if not (c.accepted and v.link.state.armed)]
     if bad:
         why = "; ".join(f"{v.id}: arming {c.describe()}" + (f" ({v.link.state.statustexts[-1]})" if v.link.state.statustexts else "") for v, c in bad)
         s.event("arm refused", say=f"arming refused: {why}; disarming every vehicle, none takes off", detail=why)
         disarms = [v.link.disarm(**kw) for v in vehicles.values() if v.link.state.armed]
         s.hub.wait_commands(disarms, timeout=s.ack_wait())
-        s.hub.wait_until(lambda: not any(v.link.state.armed for v in vehicles.values()), s.wall(3.0))
+        s.wait(lambda: not any(v.link.state.armed for v in vehicles.values()), SHOWN_WITHIN)
         for v in vehicles.values():
             v.armed_by_us = v.link.state.armed
         raise Refused(f"arming refused, no vehicle took off: {why}")
@@ -81,20 +82,21 @@ def climb_to_start(loop: FlightLoop) -> None:
     kw = s.command_options()
     offboard_cmds: dict[str, PendingCommand] = {}
     streaming_since: dict[str, float] = {}
+    clock = s.vehicle_clock()  # vehicle s: a PX4 stream and the hold are timed as the vehicles see them
 
     def climbed(v: ReadyVehicle) -> bool:
         p = v.link.state.position
         return p is not None and abs(p.alt - v.takeoff_alt) <= CLIMBED_WITHIN
 
     def holding() -> bool:
-        now = time.monotonic()
+        now = clock()
         for v in vehicles.values():
             if not v.stream.streaming and climbed(v):
                 v.stream.streaming = True
                 streaming_since[v.id] = now
                 s.event("holding start", v.id)
             if (v.autopilot == "px4" and v.stream.streaming and not v.offboard and v.id not in offboard_cmds
-                    and now - streaming_since[v.id] >= s.wall(PX4_STREAM_BEFORE_OFFBOARD)):
+                    and now - streaming_since[v.id] >= PX4_STREAM_BEFORE_OFFBOARD):
                 offboard_cmds[v.id] = v.link.set_mode("OFFBOARD", **kw)
             if v.autopilot == "ardupilot" and v.stream.streaming:
                 v.offboard = v.offboard or v.link.in_mode("GUIDED")
@@ -111,8 +113,8 @@ def climb_to_start(loop: FlightLoop) -> None:
         nonlocal settled_since
         if holding():
             if settled_since is None:
-                settled_since = time.monotonic()
-            return time.monotonic() - settled_since >= s.wall(s.opts.hold_settle)
+                settled_since = clock()
+            return clock() - settled_since >= s.opts.hold_settle
         settled_since = None
         return False
 

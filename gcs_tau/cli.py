@@ -55,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         # the reader of our output went away (``| head``): stop quietly, and keep the interpreter's
         # final flush of stdout from failing again
-        _detach_stdout()
+        detach_stdout()
         return 141
     except OSError as err:  # the system refused a write (disk full, permission): the job failed, no traceback
         _say(f"gcs-tau {args.command}: error: {err}")
@@ -68,7 +68,8 @@ def _say(text: str) -> None:
         print(text, file=sys.stderr)
 
 
-def _detach_stdout() -> None:
+def detach_stdout() -> None:
+    """Point stdout at /dev/null after its reader went away (later writes and the final flush succeed)."""
     with contextlib.suppress(OSError, ValueError):
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 

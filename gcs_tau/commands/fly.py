@@ -238,8 +238,13 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
-    print(format_summary(result.summary))
-    print(f"flight log: {result.log_dir}")
+    try:
+        print(format_summary(result.summary))
+        print(f"flight log: {result.log_dir}", flush=True)
+    except OSError:  # nobody reads our output any more (| tee gone with the Ctrl-C): the log has it all
+        from gcs_tau.cli import detach_stdout
+
+        detach_stdout()
     return result.exit_code
 
 

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 from flyhelp import (
     FLY_SPEEDUP,
+    ROOT,
     assert_log_complete,
     event_names,
     plan_copy,
@@ -107,37 +113,38 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_ctrl_c_mid_mission_aborts_every_vehicle(target, tmp_path):
-    """SIGINT (Ctrl-C) while the mission runs: every vehicle gets the abort action."""
-    import os
-    import signal
-    import threading
-    import time
-
+def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(target, tmp_path):
+    """Ctrl-C as a terminal sends it: SIGINT to the whole foreground job (``gcs-tau fly`` and every
+    process it started), whose output goes through ``| tee``, which dies of the same Ctrl-C. The
+    simulated fleet outlives it, every vehicle gets and confirms the abort, and the events reach
+    the log although nobody reads the output any more. Only the job's own process group is
+    signalled, never the test runner."""
     skip_unless_sim(target)
     log = tmp_path / "log"
-    stop = threading.Event()
-
-    def interrupt_when_started() -> None:
-        deadline = time.monotonic() + 120
-        while not stop.is_set() and time.monotonic() < deadline:
-            if (log / "events.jsonl").exists() and '"mission start"' in (log / "events.jsonl").read_text():
-                time.sleep(0.5)
-                os.kill(os.getpid(), signal.SIGINT)
-                return
-            time.sleep(0.05)
-
-    th = threading.Thread(target=interrupt_when_started, daemon=True)
-    th.start()
+    cmd = [sys.executable, "-m", "gcs_tau", "fly", str(plan_copy(tmp_path)), "--sim", "--speedup", str(FLY_SPEEDUP),
+           "--yes", "--log", str(log)]
+    job = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, cwd=ROOT)
     try:
-        plan, text, verdict = prepare_plan(plan_copy(tmp_path))
-        r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP), log, plan_text=text, verdict=verdict)
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and job.poll() is None:
+            events = log / "events.jsonl"
+            if events.exists() and '"mission start"' in events.read_text():
+                break
+            time.sleep(0.05)
+        assert job.poll() is None, "the flight ended before the mission started"
+        time.sleep(1.0)
+        job.stdout.close()  # the reader (| tee) is gone: every write of gcs-tau now fails
+        os.killpg(job.pid, signal.SIGINT)
+        code = job.wait(timeout=120)
     finally:
-        stop.set()
-        th.join(5)
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)
+            job.wait()
     s = summary(log)
-    assert r.status == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)"
+    assert code == 1 and s["status"] == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)"
     for vid, v in s["vehicles"].items():
         assert v["abort_action"]["action"] == "hold" and v["abort_action"]["confirmed"], vid
         assert v["abort_action"]["mode"] == HOLD_MODE[v["autopilot"]]
+        assert HOLD_MODE[v["autopilot"]] in set(sim_track(log, vid)["mode"]), vid  # the simulator saw it too
+    assert event_names(log).count("abort result") == 5
     assert_log_complete(log, list(s["vehicles"]))

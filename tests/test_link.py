@@ -32,6 +32,12 @@ class Peer:
         self.autopilot = autopilot
         self.commands: list = []
         self.ignore_first: set[int] = set()
+        self.lose_first_ack: set[int] = set()
+        """commands carried out whose first COMMAND_ACK is lost on the way back"""
+        self.refuse_retries = False
+        """a retry (confirmation > 0) is answered MAV_RESULT_FAILED, as a vehicle already doing it"""
+        self.apply_mode = True
+        self.answer_timesync = False
         self.silent = False
         self.custom_mode = 0
         if key is not None:
@@ -53,9 +59,17 @@ class Peer:
                 if msg.command in self.ignore_first:
                     self.ignore_first.discard(msg.command)
                     continue
-                if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+                if self.refuse_retries and msg.confirmation > 0:
+                    self.conn.mav.command_ack_send(msg.command, mavlink.MAV_RESULT_FAILED, 0, 0, 255, 190)
+                    continue
+                if msg.command == mavlink.MAV_CMD_DO_SET_MODE and self.apply_mode:
                     self.custom_mode = (int(msg.param2) << 16) | (int(msg.param3) << 24) if self.autopilot == mavlink.MAV_AUTOPILOT_PX4 else int(msg.param2)
+                if msg.command in self.lose_first_ack:
+                    self.lose_first_ack.discard(msg.command)
+                    continue
                 self.conn.mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190)
+            elif msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and self.answer_timesync:
+                self.conn.mav.timesync_send(123456789, msg.ts1)
         if self.conn.last_address is not None or getattr(self.conn, "clients", None):
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, self.autopilot, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.custom_mode, mavlink.MAV_STATE_STANDBY)
 
@@ -217,3 +231,43 @@ def test_signed_link_rejects_wrong_or_missing_signatures(vehicle_key, counter):
         hub.close()
     finally:
         p.close()
+
+
+def test_a_command_whose_ack_was_lost_is_judged_by_the_vehicle_state(peer):
+    """The mode change is carried out, its ACK lost, the retry refused (the vehicle is already in
+    the mode, as ArduPilot refuses a second takeoff once in the air): done, by the vehicle's state."""
+    link, hub = connect(peer)
+    try:
+        peer.lose_first_ack.add(mavlink.MAV_CMD_DO_SET_MODE)
+        peer.refuse_retries = True
+        pc = link.set_mode("OFFBOARD", timeout=0.2, attempts=3)
+        assert hub.wait_until(lambda: pc.done, 5.0, on_step=peer.step)
+        assert pc.accepted and pc.by_state and not pc.acknowledged
+        assert "the vehicle shows it" in pc.describe()
+    finally:
+        link.close()
+
+
+def test_a_refused_retry_stays_refused_when_the_vehicle_does_not_show_it(peer):
+    link, hub = connect(peer)
+    try:
+        peer.ignore_first.add(mavlink.MAV_CMD_DO_SET_MODE)  # the first try never arrives
+        peer.refuse_retries = True
+        pc = link.set_mode("OFFBOARD", timeout=0.2, attempts=3)
+        assert hub.wait_until(lambda: pc.done, 5.0, on_step=peer.step)
+        assert not pc.accepted and pc.result == mavlink.MAV_RESULT_FAILED and pc.acknowledged
+        assert not link.in_mode("OFFBOARD")
+    finally:
+        link.close()
+
+
+def test_link_latency_is_half_the_shortest_timesync_round_trip(peer):
+    link, hub = connect(peer)
+    try:
+        hub.wait_until(lambda: False, 0.6, on_step=peer.step)
+        assert link.latency == 0.0  # a vehicle that does not answer TIMESYNC is taken as near
+        peer.answer_timesync = True
+        assert hub.wait_until(lambda: link.latency > 0.0, 3.0, on_step=peer.step)
+        assert link.latency < 0.05  # loopback, driven from this thread
+    finally:
+        link.close()

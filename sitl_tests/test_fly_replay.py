@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from flyhelp import assert_log_complete, fly_cli, plan_copy, summary, target_args
 
-from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.flight.log import read_csv_columns, read_events
 
 
 def commanded(log, vid):
@@ -50,9 +50,14 @@ def test_an_edited_plan_is_refused(tmp_path, capsys):
     assert fly_cli("replay", str(plan), "--sim", "--yes", "--log", str(log)) == 1
     err = capsys.readouterr().err
     assert "refused" in err and "edited after planning" in err
-    assert not log.exists()  # nothing connected, nothing flew
-    assert fly_cli("fly", str(plan), "--sim", "--yes", "--log", str(log)) == 1
-    assert not log.exists()
+    # nothing connected, nothing flew, and the log folder says so (every flight leaves one)
+    s = summary(log)
+    assert s["status"] == "refused" and "edited after planning" in s["reason"] and s["vehicles"] == {}
+    assert [e["event"] for e in read_events(log)] == ["start", "refused", "log closed"]
+    assert not list(log.glob("*.tlog")) and not (log / "plan.json").exists()
+    assert fly_cli("fly", str(plan), "--sim", "--yes", "--log", str(tmp_path / "log2")) == 1
+    assert summary(tmp_path / "log2")["status"] == "refused"
+    assert fly_cli("fly", str(plan), "--sim", "--yes", "--log", str(log)) == 2  # a log folder is never overwritten
 
 
 def test_an_edited_mission_inside_the_plan_is_refused(tmp_path, capsys):

@@ -171,7 +171,7 @@ def streams_timing(streams: Sequence[StreamTarget], period: float) -> dict[str, 
 def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: str | None, stream: StreamTarget | None,
                     period: float, flown: Mapping[str, Any], abort: AbortOutcome | None, signing: bool) -> dict[str, Any]:
     """One vehicle's entry of ``summary.json``: connection, sysid, autopilot, home and EKF
-    origin, setpoints sent and their timing (``period`` wall s), its :func:`vehicle_figures`
+    origin, the link's one-way latency (ms, TIMESYNC), setpoints sent and their timing (``period`` wall s), its :func:`vehicle_figures`
     (``flown``), its abort action and, with ``signing``, the link's signing counts."""
     st = link.state if link is not None else None
     return {
@@ -180,6 +180,7 @@ def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: s
         "autopilot": autopilot,
         "home": asdict(st.home) if st and st.home else None,
         "ekf_origin": asdict(st.origin) if st and st.origin else None,
+        "link_latency_ms": link.latency * 1e3 if link is not None else None,
         "setpoints_sent": len(stream.sent) if stream is not None else 0,
         "setpoint_timing": streams_timing([stream] if stream is not None else [], period),
         **flown,

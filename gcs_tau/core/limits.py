@@ -9,7 +9,7 @@ from __future__ import annotations
 
 MIB = 1024 * 1024
 
-MAX_MISSION_BYTES = 4 * MIB
+MAX_MISSION_BYTES = 2 * MIB
 """Size of a mission YAML file."""
 MAX_PLAN_BYTES = 64 * MIB
 """Size of a plan JSON file."""

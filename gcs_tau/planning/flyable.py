@@ -57,11 +57,10 @@ def prepare_plan(
         plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
         text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
+        plan = planfile.plan_from_dict(data, str(p))  # not a well-formed plan at all: bad input (InputError)
         edited = planfile.integrity_problems(data, str(p))
         if edited:
-            named = data.get("mission")
-            raise FlightRefused("; ".join(edited), named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
-        plan = planfile.plan_from_dict(data, str(p))
+            raise FlightRefused("; ".join(edited), plan.mission.name)
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:

@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.plan import summary
+    from gcs_tau.core.errors import listed
     from gcs_tau.core.missionfile import load_mission
     from gcs_tau.planning.planfile import integrity_problems, mission_problems, plan_from_dict, read_plan_file
     from gcs_tau.planning.verify import plan_metrics, verify_plan
@@ -40,8 +41,7 @@ def run(args: argparse.Namespace) -> int:
     print(summary(plan))
     if problems:
         print(f"INVALID: {args.plan} ({len(problems)} problem{'s' if len(problems) > 1 else ''})")
-        for p in problems:
-            print(f"  - {p}")
+        print("  - " + listed(problems, "\n  - ", limit=100))
         return 1
     print(f"VALID: {args.plan} ({len(plan.trajectories)} vehicles, arrival at t={plan.mission.arrival_time:g} s)")
     return 0

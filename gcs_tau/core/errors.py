@@ -8,10 +8,10 @@ of the value it rejects: a bounded repr, cheap even for a huge or alias-shared s
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
-from gcs_tau.core.limits import MAX_QUOTE_CHARS
+from gcs_tau.core.limits import MAX_LISTED, MAX_QUOTE_CHARS
 
 
 class InputError(Exception):
@@ -24,6 +24,20 @@ class FlightAborted(Exception):
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
+
+
+def listed(items: Sequence[str], sep: str = "\n  ", limit: int = MAX_LISTED) -> str:
+    """The first ``limit`` of ``items`` joined with ``sep``, and how many more there are: an
+    error never lists thousands of problems (a mission of 1,000 vehicles in one spot)."""
+    shown = [quoted_text(x) for x in items[:limit]]
+    if len(items) > limit:
+        shown.append(f"... and {len(items) - limit} more")
+    return sep.join(shown)
+
+
+def quoted_text(text: str, limit: int = 400) -> str:
+    """``text`` cut to ``limit`` characters (``...`` marks the cut)."""
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def quoted(value: Any, limit: int = MAX_QUOTE_CHARS) -> str:

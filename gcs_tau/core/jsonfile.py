@@ -1,7 +1,7 @@
 """JSON read for the user's files (plans, flight summaries), within the limits of :mod:`gcs_tau.core.limits`.
 
 Python's ``json`` accepts what JSON does not (``NaN``, ``Infinity``, ``1e400`` read as
-infinity) and fails with errors other than ``JSONDecodeError`` on hostile input (an
+infinity), keeps the last of duplicate keys silently, and fails with errors other than ``JSONDecodeError`` on hostile input (an
 integer of 5,000 digits, arrays nested 10,000 deep). :func:`parse_json` turns every one of
 these into an :class:`~gcs_tau.core.errors.InputError` naming the source (and the line
 where it can): nesting and integer sizes are checked before or while parsing, never after.
@@ -44,6 +44,15 @@ def _parse_constant(name: str) -> Any:
     raise _Refused(f"{name} is not a JSON number (finite numbers only)")
 
 
+def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _Refused(f"duplicate key {quoted(k)} in an object (JSON keeps the last one silently)")
+        out[k] = v
+    return out
+
+
 def nesting_depth(text: str) -> int:
     """Deepest nesting of ``[`` / ``{`` in the JSON ``text`` (strings skipped); linear time."""
     bare = _STRING.sub('""', text).encode("utf-8", "surrogatepass")
@@ -60,12 +69,13 @@ def nesting_depth(text: str) -> int:
 
 def parse_json(text: str, source: str) -> Any:
     """The JSON document of ``text``; ``InputError`` naming ``source`` for anything not
-    plain JSON within the limits (nesting, integer digits, finite numbers)."""
+    plain JSON within the limits (nesting, integer digits, finite numbers, unique keys)."""
     depth = nesting_depth(text)
     if depth > MAX_NESTING:
         raise InputError(f"{source}: lists/objects nested {depth} deep; at most {MAX_NESTING} levels")
     try:
-        return json.loads(text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant)
+        return json.loads(text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant,
+                          object_pairs_hook=_object)
     except json.JSONDecodeError as err:
         raise InputError(f"{source}: not valid JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
     except _Refused as err:

@@ -34,3 +34,8 @@ MAX_INT_DIGITS = 20
 
 MAX_QUOTE_CHARS = 80
 """An error message quotes at most this much of a bad value."""
+MAX_LISTED = 20
+"""An error message lists at most this many problems (and says how many more)."""
+MAX_MAGNITUDE = 1e9
+"""The largest magnitude of a number in a mission or plan (m, s, m/s...): far beyond any flight,
+far below where squares and products overflow."""

@@ -19,8 +19,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import ErrorDetails
 
-from gcs_tau.core.errors import InputError, quoted
-from gcs_tau.core.limits import MAX_MISSION_BYTES, MAX_VEHICLES, MAX_VIA_POINTS
+from gcs_tau.core.errors import InputError, listed, quoted
+from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_MISSION_BYTES, MAX_VEHICLES, MAX_VIA_POINTS
 from gcs_tau.core.mission import (
     DEFAULT_ITERATIONS,
     DEFAULT_PARTICLES,
@@ -38,8 +38,8 @@ from gcs_tau.core.yamlfile import field_path, node_line, read_yaml_file
 
 # --------------------------------------------------------------------------- pydantic models
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 Point = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 
 
@@ -152,7 +152,7 @@ def _validation_error(source: str, exc: ValidationError, root: yaml.Node | None)
         lines.append(f"{where}{field_path(loc)}: {_describe(err, loc)}")
     uniq = list(dict.fromkeys(lines))
     head = f"{source}: invalid mission ({len(uniq)} error{'s' if len(uniq) > 1 else ''})"
-    return InputError(head + ":\n  " + "\n  ".join(uniq))
+    return InputError(head + ":\n  " + listed(uniq))
 
 
 # --------------------------------------------------------------------------- conversion
@@ -218,7 +218,7 @@ def mission_from_dict(data: Any, source: str = "<mission>", *, _root: yaml.Node 
     problems = geometry_problems(mission)
     if problems:
         head = f"{source}: mission fails its pre-checks ({len(problems)} problem{'s' if len(problems) > 1 else ''})"
-        raise InputError(head + ":\n  " + "\n  ".join(problems))
+        raise InputError(head + ":\n  " + listed(problems))
     return mission
 
 

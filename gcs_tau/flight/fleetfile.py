@@ -27,7 +27,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from gcs_tau.core.errors import InputError, quoted
+from gcs_tau.core.errors import InputError, listed, quoted
 from gcs_tau.core.limits import MAX_FLEET_BYTES, MAX_VEHICLES
 from gcs_tau.core.yamlfile import field_path, read_yaml_file
 from gcs_tau.mavlink.connection import validate_connection
@@ -101,7 +101,7 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and "got" not in msg:
             msg += f" (got {quoted(e['input'])})"
         lines.append(f"{source}: {loc}: {msg}")
-    return "\n".join(lines)
+    return listed(lines, "\n")
 
 
 def parse_fleet(data: Any, source: str = "fleet") -> dict[str, FleetEntry]:

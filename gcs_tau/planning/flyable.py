@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, listed
 from gcs_tau.planning import planfile
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict, verify_plan
@@ -67,5 +67,5 @@ def prepare_plan(
         raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies", plan.mission.name)
     verdict = verify_plan(plan)
     if not verdict.ok:
-        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems), plan.mission.name)
+        raise FlightRefused(f"{p}: the plan does not verify: " + listed(verdict.problems, "; "), plan.mission.name)
     return plan, text, verdict

@@ -32,7 +32,7 @@ from gcs_tau.core import tau
 from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.core.jsonfile import read_json_file
-from gcs_tau.core.limits import MAX_PLAN_BYTES
+from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_PLAN_BYTES
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
 from gcs_tau.core.trajectory import Segment, Trajectory
@@ -171,6 +171,8 @@ def _need(obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: s
         raise InputError(f"{source}: {where}{'.' if where else ''}{key}: required field is missing")
     value = obj[key]
     ok = isinstance(value, kind) and not (isinstance(value, bool) and kind in (int, float, (int, float)))
+    if ok and isinstance(value, (int, float)) and not isinstance(value, bool) and not abs(value) <= MAX_MAGNITUDE:
+        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: {quoted(value)} is beyond {MAX_MAGNITUDE:g} in magnitude")
     if not ok:
         raise InputError(f"{source}: {where}{'.' if where else ''}{key}: expected {_kind(kind)}, got {quoted(value)}")
     return value
@@ -187,9 +189,9 @@ def _vec(value: Any, where: str, source: str) -> tuple[float, float, float]:
     if (
         not isinstance(value, list)
         or len(value) != 3
-        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= MAX_MAGNITUDE for x in value)
     ):
-        raise InputError(f"{source}: {where}: expected 3 finite numbers, got {quoted(value)}")
+        raise InputError(f"{source}: {where}: expected 3 finite numbers within {MAX_MAGNITUDE:g}, got {quoted(value)}")
     return (float(value[0]), float(value[1]), float(value[2]))
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
+import math
 import os
 import random
 from collections.abc import Callable, Iterator
@@ -342,6 +343,8 @@ def test_fuzz_command_lines(runner: Runner) -> None:
             line = ["sim", "--vehicles", "2", *args] if "--vehicles" not in chosen else ["sim", *args]
             if "--duration" not in chosen:
                 line += ["--duration", "0.02"]
+            elif _number(next(a for a in args if a.startswith("--duration=")).split("=", 1)[1]) > 0.05:
+                continue  # a valid, long simulation: not an input question
         elif cmd == "fly":
             line = ["fly", str(refused), "--sim", "--yes", *args]
             if "--log" not in chosen:
@@ -362,6 +365,14 @@ def test_fuzz_command_lines(runner: Runner) -> None:
                 continue  # a valid but long planning: not an input question
         runner(line, f"command case {n}: {line}", allowed=(0, 1, 2) if cmd != "fly" else (1, 2))
     assert runner.codes.get(2, 0) > 80 and runner.codes.get(0, 0) > 5
+
+
+def _number(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        return float("nan")
+    return x if math.isfinite(x) else float("nan")
 
 
 # --------------------------------------------------------------------------- planner edges (issue 11 item 7)

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -116,13 +119,26 @@ def test_the_hub_tells_how_long_data_waited_unread():
 # --------------------------------------------------------------------------- silences
 
 
-def session(tmp_path, **opts) -> Session:
-    plan = parallel_plan()
-    ids = list(plan.trajectories)
-    s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / "log", ids), Console(quiet=True), None)
-    for vid in ids:
-        s.links[vid] = VehicleLink(vid, "udpout:127.0.0.1:9")
-    return s
+@pytest.fixture
+def session(tmp_path: Path) -> Iterator[Callable[..., Session]]:
+    """``session(**options)``: a flight's Session over the parallel plan, with one (unconnected)
+    link per vehicle whose state the test sets by hand; closed at teardown."""
+    made: list[Session] = []
+
+    def make(**opts: Any) -> Session:
+        plan = parallel_plan()
+        ids = list(plan.trajectories)
+        s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / f"log{len(made)}", ids), Console(quiet=True), None)
+        for vid in ids:
+            s.links[vid] = VehicleLink(vid, "udpout:127.0.0.1:9")
+            s.hub.links.append(s.links[vid])
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.hub.close()
+        s.log.close()
 
 
 def heard(s: Session, vid: str, boot: float, rx: float) -> None:
@@ -136,64 +152,52 @@ def lost(s: Session, now: float) -> str | None:
                   link_timeout=s.opts.link_timeout).abort
 
 
-def test_a_starved_simulator_is_not_a_lost_link_but_a_silent_vehicle_among_talking_ones_is(tmp_path):
-    s = session(tmp_path, speedup=4.0, follow_vehicle_clock=True)
-    try:
-        for vid in s.links:
-            heard(s, vid, 10.0, 500.0)
-        # the whole fleet silent 1 wall s (4 vehicle s at speedup 4): the simulator's clock stopped
-        assert lost(s, 501.0) is None
-        # ... a real link loss when it lasts longer than the link timeout on the wall clock
-        assert lost(s, 502.1) == "link lost: uav1 silent for 2.1 s, uav2 silent for 2.1 s, uav3 silent for 2.1 s (timeout 2 s)"
-        # one vehicle silent while the others report: measured on their clock, in vehicle seconds
-        heard(s, "uav1", 12.5, 500.6)
-        heard(s, "uav2", 12.5, 500.6)
-        assert lost(s, 500.61) == "link lost: uav3 silent for 2.5 s (timeout 2 s)"
-    finally:
-        s.hub.close()
-        s.log.close()
+def test_a_starved_simulator_is_not_a_lost_link_but_a_silent_vehicle_among_talking_ones_is(session):
+    s = session(speedup=4.0, follow_vehicle_clock=True)
+    for vid in s.links:
+        heard(s, vid, 10.0, 500.0)
+    # the whole fleet silent 1 wall s (4 vehicle s at speedup 4): the simulator's clock stopped
+    assert lost(s, 501.0) is None
+    # ... a real link loss when it lasts longer than the link timeout on the wall clock
+    assert lost(s, 502.1) == "link lost: uav1 silent for 2.1 s, uav2 silent for 2.1 s, uav3 silent for 2.1 s (timeout 2 s)"
+    # one vehicle silent while the others report: measured on their clock, in vehicle seconds
+    heard(s, "uav1", 12.5, 500.6)
+    heard(s, "uav2", 12.5, 500.6)
+    assert lost(s, 500.61) == "link lost: uav3 silent for 2.5 s (timeout 2 s)"
 
 
-def test_real_vehicles_silence_is_wall_time(tmp_path):
-    s = session(tmp_path, link_timeout=0.3)  # each vehicle its own clock, speedup 1
-    try:
-        for vid in s.links:
-            heard(s, vid, 10.0, 500.0)
-        heard(s, "uav1", 10.4, 500.4)
-        heard(s, "uav2", 10.4, 500.4)
-        assert lost(s, 500.41) == "link lost: uav3 silent for 0.4 s (timeout 0.3 s)"
-    finally:
-        s.hub.close()
-        s.log.close()
+def test_real_vehicles_silence_is_wall_time(session):
+    s = session(link_timeout=0.3)  # each vehicle its own clock, speedup 1
+    for vid in s.links:
+        heard(s, vid, 10.0, 500.0)
+    heard(s, "uav1", 10.4, 500.4)
+    heard(s, "uav2", 10.4, 500.4)
+    assert lost(s, 500.41) == "link lost: uav3 silent for 0.4 s (timeout 0.3 s)"
 
 
 # --------------------------------------------------------------------------- one tracking measure
 
 
-def test_the_monitor_judges_every_sample_not_only_the_latest(tmp_path):
-    s = session(tmp_path)
-    try:
-        plan = parallel_plan()
-        vehicles = {vid: SimpleNamespace(id=vid, plan=SimpleNamespace(traj=tr)) for vid, tr in plan.trajectories.items()}
-        loop = FlightLoop(s, vehicles, tracking_limit=0.5, arrival_time=40.0)
-        s.clock.fix(s.clock.epoch)
-        loop.watch_tracking = True
-        traj = plan.trajectories["uav1"]
-        for t in np.arange(1.0, 2.0, 0.1):  # ten samples since the last look, one of them 0.8 m off
-            pos = traj.state(np.array([t]))[0][0] + (np.array([0.0, 0.8, 0.0]) if abs(t - 1.5) < 1e-9 else 0.0)
-            s.telemetry["uav1"].rows.append(TrackRow(s.clock.wall_at(t), pos, np.zeros(3), "GUIDED", 1))
-        errors = loop._tracking()
-        assert errors["uav1"] == pytest.approx(0.8, abs=1e-6)
-        a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, max_tracking_error=0.5, link_timeout=2.0)
-        assert a.abort == "tracking error of uav1 is 0.80 m (limit 0.5 m)"
-        assert loop._tracking() == {}  # each sample is judged once
-        # the summary measures the same samples with the same measure
-        tel = s.telemetry["uav1"]
-        track = Track(np.array(tel.times), np.array([r.pos for r in tel.rows]), np.zeros((len(tel.rows), 3)))
-        assert vehicle_figures(track, traj, 40.0, 40.0)["max_tracking_error"] == pytest.approx(errors["uav1"])
-    finally:
-        s.hub.close()
-        s.log.close()
+def test_the_monitor_judges_every_sample_not_only_the_latest(session):
+    s = session()
+    plan = parallel_plan()
+    vehicles = {vid: SimpleNamespace(id=vid, plan=SimpleNamespace(traj=tr)) for vid, tr in plan.trajectories.items()}
+    loop = FlightLoop(s, vehicles, tracking_limit=0.5, arrival_time=40.0)
+    s.clock.fix(s.clock.epoch)
+    loop.watch_tracking = True
+    traj = plan.trajectories["uav1"]
+    for t in np.arange(1.0, 2.0, 0.1):  # ten samples since the last look, one of them 0.8 m off
+        pos = traj.state(np.array([t]))[0][0] + (np.array([0.0, 0.8, 0.0]) if abs(t - 1.5) < 1e-9 else 0.0)
+        s.telemetry["uav1"].rows.append(TrackRow(s.clock.wall_at(t), pos, np.zeros(3), "GUIDED", 1))
+    errors = loop._tracking()
+    assert errors["uav1"] == pytest.approx(0.8, abs=1e-6)
+    a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, max_tracking_error=0.5, link_timeout=2.0)
+    assert a.abort == "tracking error of uav1 is 0.80 m (limit 0.5 m)"
+    assert loop._tracking() == {}  # each sample is judged once
+    # the summary measures the same samples with the same measure
+    tel = s.telemetry["uav1"]
+    track = Track(np.array(tel.times), np.array([r.pos for r in tel.rows]), np.zeros((len(tel.rows), 3)))
+    assert vehicle_figures(track, traj, 40.0, 40.0)["max_tracking_error"] == pytest.approx(errors["uav1"])
 
 
 def test_after_an_abort_the_tracking_figures_stop_at_the_abort():

@@ -57,10 +57,13 @@ def prepare_plan(
         plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
         text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
-        plan = planfile.plan_from_dict(data, str(p))  # not a well-formed plan at all: bad input (InputError)
+        if (data.get("format"), data.get("version")) != (planfile.FORMAT, planfile.VERSION):
+            planfile.plan_from_dict(data, str(p))  # not a gcs-tau plan file at all: bad input, named (InputError)
         edited = planfile.integrity_problems(data, str(p))
-        if edited:
-            raise FlightRefused("; ".join(edited), plan.mission.name)
+        if edited:  # an edited plan is refused as edited, whatever the edit broke
+            named = data.get("mission")
+            raise FlightRefused("; ".join(edited), named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
+        plan = planfile.plan_from_dict(data, str(p))
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:

@@ -59,6 +59,12 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     names = event_names(log)
     assert names.count("abort result") == 5 and "takeoff" in names
     assert_log_complete(log, list(s["vehicles"]))
+    # an honest summary: tracking measured up to the abort (the link loss), not against the plan
+    # up to T while the vehicles held where they braked; no arrival figures for a flight that did not arrive
+    assert 0.0 < s["abort_mission_time"] < s["arrival_time"]
+    for vid, v in s["vehicles"].items():
+        assert v["max_tracking_error"] <= s["tracking_limit"], vid
+        assert v["position_error_at_arrival"] is None and v["arrival_time_error"] is None, vid
     # the vehicles were flying when it happened
     assert all(sim_track(log, v)["alt"].max() > 488.0 + 1.5 for v in s["vehicles"])
 

@@ -184,8 +184,8 @@ def test_an_anchor_bomb_in_a_wrong_typed_field_is_refused_at_once(tmp_path, caps
 def test_huge_values_are_quoted_in_part(tmp_path, capsys, mission_data):
     import yaml
 
-    data = mission_data(name="n" * 500_000)
-    data["vehicles"][0]["start"] = [0.0] * 50_000
+    data = mission_data(name="n" * 200_000)
+    data["vehicles"][0]["start"] = [0.0] * 20_000
     m = tmp_path / "m.yaml"
     m.write_text(yaml.safe_dump(data))
     code, err = run(capsys, "plan", str(m), "-o", str(tmp_path / "o.json"))

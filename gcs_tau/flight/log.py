@@ -319,13 +319,25 @@ def mission_clock(events: Sequence[Mapping[str, Any]], summary: Mapping[str, Any
     From the ``epoch`` event and the flight options (``speedup`` 1 for real vehicles);
     None when the flight never reached its synchronised start.
     """
-    speedup = float((summary.get("options") or {}).get("speedup") or 1.0)
+    from gcs_tau.core.errors import InputError, quoted
+
+    def number(value: Any, where: str, default: float) -> float:
+        if value is None:
+            return default
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"{where}: expected a finite number, got {quoted(value)}")
+        return float(value)
+
+    options = summary.get("options")
+    speedup = number(options.get("speedup") if isinstance(options, dict) else None, "summary.json: options.speedup", 1.0)
     for ev in events:
         if ev.get("event") == "start" and isinstance(ev.get("options"), dict):
-            speedup = float(ev["options"].get("speedup") or speedup)
+            speedup = number(ev["options"].get("speedup"), "events.jsonl: start: options.speedup", speedup)
+    if not speedup > 0:
+        raise InputError(f"options.speedup: expected a positive number, got {speedup:g}")
     for ev in events:
         if ev.get("event") == "epoch" and ev.get("epoch_unix") is not None:
-            return float(ev["epoch_unix"]), speedup
+            return number(ev["epoch_unix"], "events.jsonl: epoch: epoch_unix", 0.0), speedup
     return None
 
 

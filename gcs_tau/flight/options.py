@@ -52,7 +52,7 @@ class FlyOptions:
     end_timeout: float = 60.0
     connect_timeout: float = 15.0
     ack_timeout: float = 1.0
-    command_attempts: int = 3
+    command_attempts: int = 5
     abort_attempts: int = 5
     yaw: str = "hold"
     follow_vehicle_clock: bool = False

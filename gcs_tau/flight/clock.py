@@ -5,8 +5,10 @@ clock counts them). For real vehicles that is the wall clock; against the simula
 fleet with ``speedup`` S the vehicles' time runs S times faster, so the mission clock
 does too: ``mission_time = (monotonic() - epoch) * S``. Setpoint ticks are at mission
 times ``k / rate`` exactly (no accumulated sleep drift); a tick that is missed is
-skipped, never sent late in a burst. Only COMMAND_ACK waits are in wall seconds (they
-measure the link, not the vehicle).
+skipped, never sent late in a burst. A COMMAND_ACK wait is at least twice the link's
+measured round trip in wall seconds (it measures the link, not only the vehicle). With the
+simulated fleet (one clock for every vehicle) timeouts are measured on that clock, as its
+vehicles report it (:meth:`gcs_tau.flight.session.Session.vehicle_clock`).
 """
 
 from __future__ import annotations

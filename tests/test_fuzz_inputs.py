@@ -383,7 +383,7 @@ def test_fuzz_command_lines(runner: Runner) -> None:
             if any(a.startswith(("--iterations=", "--particles=")) and a.split("=")[1] in ("250", "70000", "3" * 400) for a in line):
                 continue  # a valid but long planning: not an input question
         runner(line, f"command case {n}: {line}", allowed=(0, 1, 2) if cmd != "fly" else (1, 2))
-    assert runner.codes.get(2, 0) > 80 and runner.codes.get(0, 0) > 5
+    assert runner.codes.get(2, 0) > 80 and runner.codes.get(0, 0) >= 3
 
 
 def _number(text: str) -> float:

@@ -66,14 +66,23 @@ def _law(law: str) -> str:
     return law
 
 
+K_FLOOR = 1e-3
+"""The smallest k gcs-tau evaluates, whatever the law: below it the peak factors pass 22 (speed)
+and 750 (acceleration) times the mean, no plan within limits uses it, and double precision
+loses the profile (at k = 1e-30 the computed peaks are 0). The planner searches from 0.05."""
+
+
 def check_k(law: str, k: ArrayLike) -> None:
-    """Raise ``ValueError`` naming the law, the offending k and the range if any k is outside."""
+    """Raise ``ValueError`` naming the law, the offending k and the range if any k is outside
+    the law's admissible range or below :data:`K_FLOOR`."""
     rng = K_RANGE[_law(law)]
     k = np.asarray(k, dtype=float)
     bad = ~rng.contains(k)
     if np.any(bad):
         first = float(k[bad].flat[0]) if k.ndim else float(k)
         raise ValueError(f"{law}: coupling coefficient k={first:g} is outside the admissible range {rng}")
+    if np.any(k < K_FLOOR):
+        raise ValueError(f"{law}: coupling coefficient k={float(np.min(k)):g} is below {K_FLOOR:g}, the smallest k gcs-tau evaluates")
 
 
 _SERIES = tuple(1.0 / math.factorial(n) * (-1.0) ** ((n - 3) // 2) for n in range(15, 1, -2))

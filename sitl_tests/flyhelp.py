@@ -15,11 +15,13 @@ Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
 
 from __future__ import annotations
 
+import atexit
 import functools
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -59,10 +61,18 @@ def skip_unless_sim(target: str) -> None:
 
 
 @functools.cache
+def _plan_dir() -> Path:
+    """One temporary folder of the session's plans, removed when the test process exits."""
+    folder = Path(tempfile.mkdtemp(prefix="gcs-tau-test-plans-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+@functools.cache
 def _plan_file(mission: str) -> str:
     from gcs_tau.cli import main
 
-    out = Path(os.environ.get("PYTEST_TMP_PLAN_DIR", "/tmp")) / f"gcs-tau-test-{os.getpid()}-{Path(mission).stem}.json"
+    out = _plan_dir() / f"{Path(mission).stem}.json"
     assert main(["plan", mission, "-o", str(out)]) == 0
     return str(out)
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +37,10 @@ from gcs_tau.core.trajectory import Trajectory
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+MAX_SAMPLES = 20000
+"""Most samples of the initial grids of :func:`prove_clearance` and :func:`minimum_distance`:
+a longer mission starts coarser (its intervals are refined where the motion needs it)."""
 
 DEFAULT_WINDOW = 8
 """Intervals per broad-phase window."""
@@ -181,8 +186,17 @@ def closest_to_fixed(
     widx = _window_index(S, window)
     lo_m, hi_m = window_boxes(qm, window)
     lo_f, hi_f = fixed_boxes if fixed_boxes is not None else window_boxes(qf, window)
-    ok = np.all((lo_m[:, None] - hi_f[None] < reach) & (lo_f[None] - hi_m[:, None] < reach), axis=-1)
+    # box test one axis at a time, the one where the fixed boxes spread most first (on the
+    # whole (P, F, W) grid), the other two on the survivors only; (p, f, w) order is kept
+    spread = np.max(hi_f, axis=(0, 1)) - np.min(lo_f, axis=(0, 1))
+    first, *rest = (int(a) for a in np.argsort(-spread, kind="stable"))
+    ok = (lo_m[:, None, :, first] - hi_f[None, :, :, first] < reach) & (
+        lo_f[None, :, :, first] - hi_m[:, None, :, first] < reach
+    )
     pi, ki, wi = np.nonzero(ok)
+    for ax in rest:
+        keep = (lo_m[pi, wi, ax] - hi_f[ki, wi, ax] < reach) & (lo_f[ki, wi, ax] - hi_m[pi, wi, ax] < reach)
+        pi, ki, wi = pi[keep], ki[keep], wi[keep]
     sidx = widx[wi]
     rel = qm[pi[:, None], sidx] - qf[ki[:, None], sidx]
     return _reduce(P, F, S, window, pi, ki, wi, rel)
@@ -235,8 +249,9 @@ def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntAr
     return C
 
 
-def interpolation_margin(accel_bound: float, dt: float) -> float:
-    """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``)."""
+def interpolation_margin(accel_bound: Any, dt: float) -> Any:
+    """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``);
+    ``accel_bound`` a number or an array (element-wise)."""
     return accel_bound * dt * dt / 8.0
 
 
@@ -271,6 +286,11 @@ class Clearance:
         return not self.problems
 
 
+def _steps(t_end: float, dt: float) -> int:
+    """Intervals of an initial grid on ``[0, t_end]``: every ``dt`` s, at most :data:`MAX_SAMPLES` - 1."""
+    return int(np.clip(np.ceil(t_end / dt), 1, MAX_SAMPLES - 1))
+
+
 def _stack(trajs: Sequence[Trajectory], t: Array) -> Array:
     return np.stack([tr.state(t)[0] for tr in trajs])
 
@@ -287,7 +307,8 @@ def prove_clearance(
     """Prove ``|(p_i(t) - p_j(t)) * inv_scale| >= 1`` for all pairs and all ``t`` in [0, t_end].
 
     ``inv_scale`` (3,) 1/m: the PAZ's inverse semi-axes, or ``1/d`` for a distance ``d``.
-    Samples every ``<= dt`` s; an interval is proven when its chord distance minus the
+    Samples every ``<= dt`` s (at most :data:`MAX_SAMPLES`: a long mission starts on a
+    coarser grid, still sound, refined where the motion needs it); an interval is proven when its chord distance minus the
     interpolation bound (from the exact peak accelerations of both vehicles) is >= 1;
     otherwise it is halved (up to ``max_depth`` times). A sample with distance < 1 is
     a conflict. Trajectories hold still outside their segments, so ``[0, t_end]`` with
@@ -295,7 +316,7 @@ def prove_clearance(
     """
     n = len(trajectories)
     s = np.asarray(inv_scale, dtype=float)
-    steps = max(int(np.ceil(t_end / dt)), 1)
+    steps = _steps(t_end, dt)
     t = np.linspace(0.0, t_end, steps + 1)
     h = t[1] - t[0]
     acc = np.array([np.linalg.norm(tr.peak_acceleration() * s) for tr in trajectories])
@@ -378,7 +399,7 @@ def minimum_distance(
 ) -> tuple[float, float, tuple[int, int]]:
     """Smallest Euclidean centre distance over [0, t_end]: ``(value m, t s, (i, j))``.
 
-    Sampled every ``<= dt``; the broad phase (with a reach that grows until some pair is
+    Sampled every ``<= dt`` (at most :data:`MAX_SAMPLES` samples); the broad phase (with a reach that grows until some pair is
     found) picks the closest pairs by their chord distance, then each of the closest ones
     is refined ``refine`` times by dense resampling around its closest interval
     (accurate to far below a millimetre).
@@ -386,7 +407,7 @@ def minimum_distance(
     n = len(trajectories)
     if n < 2:
         return float("inf"), 0.0, (0, 0)
-    steps = max(int(np.ceil(t_end / dt)), 1)
+    steps = _steps(t_end, dt)
     t = np.linspace(0.0, t_end, steps + 1)
     q = _stack(trajectories, t)[None]  # (1, N, S, 3) m
     a, b = all_pairs(n)

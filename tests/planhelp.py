@@ -38,3 +38,19 @@ def parallel_plan(origin: bool = True, ids: tuple[str, ...] = ("uav1", "uav2", "
     trajs = {v.id: Trajectory((Segment.straight("tau-h", 0.0, mission.arrival_time, v.start, v.goal, 0.4),))
              for v in mission.vehicles}
     return Plan(mission, "tau-h", 1, True, "global", trajs, {})
+
+
+def pass_parallel_plan() -> Plan:
+    """A ``via_mode: pass`` plan (version 2) that verifies: :func:`parallel_plan`'s three vehicles
+    each through a via point 0.5 m off its line, two straight tau-H legs overlapping by 12 s."""
+    base = load_mission(ROOT / "missions" / "paper-5uav.yaml")
+    data = mission_to_dict(base)
+    data["via_mode"] = "pass"
+    data["vehicles"] = [{"id": vid, "start": [3.0 + 6.0 * i, 4.0, 3.0], "via": [[3.5 + 6.0 * i, 14.0, 8.0]],
+                         "goal": [3.0 + 6.0 * i, 24.0, 13.0]} for i, vid in enumerate(("uav1", "uav2", "uav3"))]
+    mission = mission_from_dict(data)
+    half = mission.arrival_time / 2.0
+    trajs = {v.id: Trajectory((Segment.straight("tau-h", 0.0, half + 6.0, v.start, v.via[0], 0.4),
+                               Segment.straight("tau-h", half - 6.0, half + 6.0, v.via[0], v.goal, 0.4)), "pass")
+             for v in mission.vehicles}
+    return Plan(mission, "tau-h", 1, True, "global", trajs, {})

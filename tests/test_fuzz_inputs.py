@@ -8,7 +8,9 @@ cover each class of issue 11 (non-finite numbers, huge integers, deep nesting, n
 anchor bombs, huge values, wrong types, missing/unknown/duplicate keys, empty lists, hostile
 ids and names, bad output paths, malformed summaries, bad option values) and combine them at
 random, including the planner's own edges (a zero-length leg, a via point equal to the start,
-arrival_time 1e308, a coupling coefficient near 0, a 10-day segment).
+arrival_time 1e308, a coupling coefficient near 0, a 10-day segment), and the fields of issue 13
+(plan version 2: ``version``, a vehicle's ``via_mode``, overlapping legs; missions: ``via_mode``,
+``via_tolerance``, ``arrival_time: auto``, ``arrival_slack``).
 """
 
 from __future__ import annotations
@@ -201,6 +203,94 @@ def test_fuzz_plan_files(runner: Runner) -> None:
     assert runner.codes.get(2, 0) > 50 and runner.codes.get(1, 0) > 3 and runner.codes.get(0, 0) >= 1  # every outcome was reached
 
 
+
+def pass_plan_edit(doc: dict[str, Any], rng: random.Random) -> None:
+    """One edit of a field of plan version 2 (``via_mode: pass``): the version, a vehicle's
+    ``via_mode``, the overlap of its legs (a leg's ``t0``/``duration``), a third leg moving with
+    both, the mission's ``via_mode``/``via_tolerance``/``arrival_time: auto``/``arrival_slack``."""
+    v = rng.choice(doc["vehicles"])
+    segs = v["segments"]
+    mission = doc["mission"]
+    T = mission["arrival_time"]
+    op = rng.randrange(10)
+    if op == 0:
+        doc["version"] = rng.choice([1, 3, 0, -2, "2", 2.0, None, 2**70, True])
+    elif op == 1:
+        v["via_mode"] = rng.choice(["stop", "PASS", "", "glide", None, 1, ["pass"], "pass" * 1000])
+    elif op == 2:
+        del v["via_mode"]
+    elif op == 3:  # the second leg starts earlier or later: a wider, narrower, negative or inverted overlap
+        t0 = rng.choice([-5.0, 0.0, 1e-9, segs[0]["t0"] + segs[0]["duration"], T - 1e-9, T, T + 1.0, 1e9, rng.uniform(-T, 2 * T)])
+        segs[1]["t0"] = t0
+        if rng.random() < 0.6:  # still ending at the arrival time
+            segs[1]["duration"] = T - t0
+    elif op == 4:
+        segs[rng.randrange(len(segs))]["duration"] = rng.choice([0.0, -1.0, 1e-300, 5e-324, 1e9, T * 3, rng.uniform(0, T)])
+    elif op == 5:  # a third leg moving together with both (at most two may)
+        third = copy.deepcopy(segs[1])
+        third["start"], third["goal"] = segs[1]["goal"], rng.choice([segs[0]["start"], [0.0, 0.0, 0.0], segs[1]["goal"]])
+        third["t0"] = rng.choice([segs[0]["t0"] + 1.0, segs[1]["t0"], T - 1.0])
+        third["duration"] = T - third["t0"]
+        segs[1]["duration"] = rng.choice([segs[1]["duration"], third["t0"] - segs[1]["t0"] + 1.0])
+        segs.append(third)
+    elif op == 6:
+        mission["via_tolerance"] = rng.choice([0.0, -1.0, 1e-12, 1e-3, 1e9, 1e10, "1", None, [1.0], True])
+    elif op == 7:
+        mission["via_mode"] = rng.choice(["stop", "glide", None, 0, ""])
+        if rng.random() < 0.5:
+            for w in mission["vehicles"]:
+                w["via_mode"] = rng.choice(["stop", "pass", "x"])
+    elif op == 8:
+        mission["arrival_time"] = rng.choice(["auto", "AUTO", "auto ", "", None, 0.0, -T])
+    else:
+        mission["arrival_slack"] = rng.choice([1.0, 1.1, 0.5, 10.0, 11.0, "x", None, 1e308])
+
+
+def test_fuzz_pass_plan_files(runner: Runner) -> None:
+    """Version-2 plans: the new fields mutated (:func:`pass_plan_edit`), alone or with the
+    structural mutations, through the same commands as version 1."""
+    from planhelp import pass_parallel_plan
+
+    rng = random.Random(SEED + 5)
+    base = plan_to_dict(pass_parallel_plan())
+    assert base["version"] == 2
+    text = json.dumps(base, indent=1)
+    for n in range(40):
+        case = runner.tmp / f"q{n}"
+        case.mkdir()
+        p = case / "plan.json"
+        kind = rng.random()
+        edited = True
+        if kind < 0.15:
+            p.write_bytes(mutate_text(text, rng))
+        else:
+            doc = copy.deepcopy(base)
+            for _ in range(rng.randint(1, 2)):
+                pass_plan_edit(doc, rng)
+            if kind > 0.8:
+                doc = mutate(doc, rng)
+            if rng.random() < 0.75:
+                doc = rehash(doc)
+                edited = False
+            edited = edited and doc != base
+            try:
+                p.write_text(json.dumps(doc))
+            except ValueError:
+                continue
+        what = f"pass plan case {n}"
+        runner(["check", str(p)], what)
+        runner(["replay", str(p), "--dry-run"], what)
+        runner(["export", str(p), "-o", str(case / "csv")], what)
+        runner(["sim", "--plan", str(p), "--duration", "0.02", "--record", str(case / "rec")], what)
+        if n % 5 == 0:
+            runner(["plot", str(p), "-o", str(case / "p.png")], what)
+        if edited:
+            code = runner(["fly", str(p), "--sim", "--yes", "--log", str(case / "log")], what, allowed=(1, 2))
+            if code == 1:
+                assert json.loads((case / "log" / "summary.json").read_text())["status"] == "refused", what
+    assert runner.codes.get(2, 0) > 30 and runner.codes.get(1, 0) > 3 and runner.codes.get(0, 0) >= 5
+
+
 # --------------------------------------------------------------------------- missions
 
 
@@ -245,6 +335,61 @@ def test_fuzz_mission_files(runner: Runner) -> None:
         runner(["fly", str(m), "--iterations", "2", "--particles", "4", "--connect", "bad=udpin:nowhere", "--yes"],
                f"mission case {n}", allowed=(2,))
     assert runner.codes.get(2, 0) > 40
+
+
+
+def pass_mission_edit(doc: dict[str, Any], rng: random.Random) -> None:
+    """One edit of a mission field of issue 13: ``via_mode`` (mission or vehicle),
+    ``via_tolerance``, ``arrival_time: auto``, ``arrival_slack``."""
+    op = rng.randrange(5)
+    if op == 0:
+        doc["via_mode"] = rng.choice(["stop", "pass", "Pass", "", None, 1, ["pass"], "p" * 10_000])
+    elif op == 1:
+        rng.choice(doc["vehicles"])["via_mode"] = rng.choice(["stop", "pass", "glide", None, 0.0, {}])
+    elif op == 2:
+        doc["via_tolerance"] = rng.choice([0.0, -1.0, 1e-9, 1e-3, 0.5, 100.0, 1e9, 1e10, "1", None, True, [1.0]])
+    elif op == 3:
+        doc["arrival_time"] = rng.choice(["auto", "AUTO", "auto ", "Auto", "", None, 0.0, -1.0, 1e308, 1e9, [20.0], True, 20.0])
+    else:
+        doc["arrival_slack"] = rng.choice([1.0, 1.5, 10.0, 0.99, 10.01, 0.0, -1.0, "x", None, 1e308, True])
+
+
+def test_fuzz_pass_mission_files(runner: Runner) -> None:
+    """Missions with ``via_mode: pass`` and ``arrival_time: auto`` (the search plans several
+    times), their fields mutated alone or with the structural mutations."""
+    rng = random.Random(SEED + 6)
+    base = small_mission()
+    base.update(arrival_time="auto", arrival_slack=1.1, via_mode="pass", via_tolerance=0.5)
+    base["vehicles"].append({"id": "c", "start": [0.0, 20.0, 5.0], "via": [[5.0, 22.0, 6.0]], "goal": [10.0, 20.0, 5.0],
+                             "via_mode": "stop"})
+    text = yaml.safe_dump(base, sort_keys=False)
+    assert runner(["plan", str(_write(runner.tmp / "base.yaml", text)), "-o", str(runner.tmp / "base.json"), "-q"], "base") == 0
+    for n in range(30):
+        m = runner.tmp / f"pm{n}.yaml"
+        if rng.random() < 0.15:
+            m.write_bytes(mutate_text(text, rng))
+        else:
+            doc = copy.deepcopy(base)
+            for _ in range(rng.randint(1, 3)):
+                pass_mission_edit(doc, rng)
+            if rng.random() < 0.2:
+                doc = mutate(doc, rng)
+                if isinstance(doc.get("planner"), dict):
+                    doc["planner"].update(particles=4, iterations=2)
+            try:
+                m.write_text(yaml.safe_dump(doc, sort_keys=False))
+            except (yaml.YAMLError, RecursionError, ValueError):
+                continue
+        out = runner.tmp / f"po{n}.json"
+        code = runner(["plan", str(m), "-o", str(out), "-q", "--iterations", "2", "--particles", "4"], f"pass mission case {n}")
+        if code == 0:  # what was planned is a plan: check proves it against the mission file
+            assert runner(["check", str(out), "--mission", str(m)], f"pass mission case {n}") == 0
+    assert runner.codes.get(2, 0) > 10 and runner.codes.get(0, 0) > 5
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
 
 
 # --------------------------------------------------------------------------- fleet files

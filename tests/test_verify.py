@@ -194,3 +194,14 @@ def test_geofence_of_overlapping_legs(make_mission):
         assert (not bad) == ok, v.problems
     assert bad == [] and any(p.startswith("a: between t=1 s and t=19 s") for p in verify_plan(with_traj(straight(
         _via_mission(make_mission, geofence={"min": [-1, -1, 0], "max": [30, 30, 30]}, via_tolerance=10.0)), "a", tr)).problems)
+
+
+def test_via_passes_lists_the_vehicles_with_via_points(make_mission):
+    """A ``pass`` vehicle without via points has nothing to pass: ``check`` shows no line for it."""
+    from gcs_tau.planning.verify import via_passes
+
+    m = _via_mission(make_mission)
+    plan = with_traj(straight(m), "a", _through(3.0))
+    plan = with_traj(plan, "b", Trajectory(plan.trajectories["b"].segments, "pass"))
+    passes = via_passes(plan)
+    assert list(passes) == ["a"] and passes["a"][0]["distance"] == plan.trajectories["a"].passes()[0].distance

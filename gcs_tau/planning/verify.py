@@ -160,12 +160,12 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
 
 
 def via_passes(plan: Plan) -> dict[str, list[dict[str, Any]]]:
-    """For every ``pass`` trajectory, where it passed each joint: ``{id: [{"joint", "t", "point",
-    "distance"}]}`` (``joint`` indexes the trajectory's waypoints; s, m)."""
+    """For every ``pass`` trajectory with joints, where it passed each: ``{id: [{"joint", "t",
+    "point", "distance"}]}`` (``joint`` indexes the trajectory's waypoints; s, m)."""
     return {
         vid: [{"joint": ps.joint, "t": ps.t, "point": ps.point.tolist(), "distance": ps.distance} for ps in tr.passes()]
         for vid, tr in plan.trajectories.items()
-        if tr.via_mode != "stop"
+        if tr.via_mode != "stop" and len(tr.segments) > 1
     }
 
 

@@ -153,7 +153,7 @@ def test_planner_edges_are_a_plan_or_exit_2_naming_the_field(tmp_path, capsys):
     huge = tmp_path / "huge.yaml"
     huge.write_text(text.replace("arrival_time: 40.0", "arrival_time: 1.0e+308"))
     assert main(["plan", str(huge), "-o", str(tmp_path / "p.json"), "-q"]) == 2
-    assert "arrival_time: 1e+308 s is longer than the planner's limit" in capsys.readouterr().err
+    assert "line 7: arrival_time: Input should be less than or equal to 1000000000 (got 1e+308)" in capsys.readouterr().err
     assert not (tmp_path / "p.json").exists()
 
 

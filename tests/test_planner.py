@@ -269,5 +269,6 @@ def test_a_via_point_equal_to_the_start_is_a_plan(make_mission):
 
 
 def test_an_arrival_time_beyond_the_limit_is_an_input_error(make_mission):
-    with pytest.raises(InputError, match="arrival_time: 1e\\+308 s is longer than"):
-        plan_mission(make_mission(arrival_time=1e308))
+    """The mission's magnitude limit (1e9 s) also keeps the plan's joint times exact."""
+    with pytest.raises(InputError, match="arrival_time: Input should be less than or equal to 1000000000"):
+        make_mission(arrival_time=1e308)

@@ -38,4 +38,5 @@ MAX_LISTED = 20
 """An error message lists at most this many problems (and says how many more)."""
 MAX_MAGNITUDE = 1e9
 """The largest magnitude of a number in a mission or plan (m, s, m/s...): far beyond any flight,
-far below where squares and products overflow."""
+far below where squares and products overflow, and times stay exact as multiples of 2^-20 s
+(the plan's joint times) up to 2^32 s."""

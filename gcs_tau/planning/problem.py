@@ -23,7 +23,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.core.errors import InputError
 from gcs_tau.core.mission import Mission, law_of
 from gcs_tau.planning import conflict
 from gcs_tau.planning.cost import PeakTable, RouteBatch, limit_penalty, peak_table
@@ -35,8 +34,6 @@ Array = NDArray[np.float64]
 ProgressCallback = Callable[[str, int, float, int], None]
 """``progress(stage, iteration, best_cost, conflicts_left)``, called after every PSO iteration."""
 
-MAX_ARRIVAL_TIME = 2.0**32
-"""s (~136 years): beyond it the plan's joint times, multiples of 2^-20 s, are no longer exact."""
 
 MIN_SEGMENT_SHARE = 1e-3
 """Shortest segment duration as a share of ``arrival_time`` (a zero-length leg, e.g. a via
@@ -112,14 +109,8 @@ def problem_for(mission: Mission, strategy: str, tuning: Tuning, progress: Progr
 
     The grid step ``dt`` makes the chord bound ``A dt^2 / 8`` equal ``tuning.margin``, with
     ``A = 2 amax |(2/D, 2/D, 2/L)|`` the bound of any relative acceleration in PAZ units
-    (at least 32 intervals, at most ``tuning.max_samples``). Raises ``InputError`` for an
-    ``arrival_time`` above :data:`MAX_ARRIVAL_TIME`.
+    (at least 32 intervals, at most ``tuning.max_samples``).
     """
-    if not mission.arrival_time <= MAX_ARRIVAL_TIME:
-        raise InputError(
-            f"arrival_time: {mission.arrival_time:g} s is longer than the planner's limit of {MAX_ARRIVAL_TIME:.0f} s "
-            "(about 136 years; plan times are kept exact to 2^-20 s)"
-        )
     law = law_of(strategy)
     k_lo, k_hi = k_bounds(law, tuning)
     T = mission.arrival_time

@@ -48,9 +48,12 @@ ViaMode = Literal["stop", "pass"]
 
 
 def _arrival_time(value: Any) -> float | str:
+    """``auto``, or a time as :data:`Positive` (> 0, at most :data:`MAX_MAGNITUDE`)."""
     if isinstance(value, str) and value == "auto":
         return value
     if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0:
+        if value > MAX_MAGNITUDE:
+            raise ValueError(f"Input should be less than or equal to {MAX_MAGNITUDE:.0f}")
         return float(value)
     raise ValueError("expected a time in s > 0, or auto (the planner chooses the shortest verified time)")
 

@@ -380,3 +380,17 @@ def test_an_arrival_time_beyond_the_limit_is_an_input_error(make_mission):
     """The mission's magnitude limit (1e9 s) also keeps the plan's joint times exact."""
     with pytest.raises(InputError, match="arrival_time: Input should be less than or equal to 1000000000"):
         make_mission(arrival_time=1e308)
+
+
+def test_an_auto_arrival_beyond_the_longest_mission_is_an_input_error(make_mission):
+    """arrival_time: auto tries no time a mission file could not hold (1e9 s)."""
+    from dataclasses import replace
+
+    from gcs_tau.core.mission import DEFAULT_ARRIVAL_SLACK
+
+    m = make_mission(limits={"vmax": 1e-6, "amax": 1e-6}, vehicles=[
+        {"id": "a", "start": [0, 0, 5], "goal": [1e8, 0, 5]},
+        {"id": "b", "start": [0, 10, 5], "goal": [1e8, 10, 5]},
+    ])  # fmt: skip
+    with pytest.raises(InputError, match="arrival_time: auto: even the fastest motion within the limits needs 2e\\+14 s"):
+        plan_mission(replace(m, arrival_time=float("inf"), arrival_slack=DEFAULT_ARRIVAL_SLACK))

@@ -62,6 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.core.errors import InputError
+from gcs_tau.core.limits import MAX_MAGNITUDE
 from gcs_tau.core.mission import STRATEGIES, Mission, with_arrival_time, with_planner
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.planning.global_stage import global_stage
@@ -233,6 +234,8 @@ def search_arrival_time(
     3. the plan at ``slack x minimum`` (if that one does not verify, the next times up by
        :data:`AUTO_RESOLUTION` until one does).
 
+    Times tried are at most :data:`~gcs_tau.core.limits.MAX_MAGNITUDE` (the longest
+    ``arrival_time`` a mission file may give); a ``bound`` beyond it is an ``InputError``.
     Each planning is a whole, seeded :func:`plan_mission` run, so the search is
     deterministic. The plan's mission holds the chosen time; ``metrics["arrival_search"]``
     is ``{"bound", "minimum", "slack", "chosen", "plannings": [[time, solved], ...]}``
@@ -245,6 +248,11 @@ def search_arrival_time(
     slack = mission.arrival_slack
     started = time.perf_counter()
     bound = arrival_bound(mission, mission.planner.strategy, tuning)
+    if not bound <= MAX_MAGNITUDE:
+        raise InputError(
+            f"arrival_time: auto: even the fastest motion within the limits needs {bound:.4g} s, more than the "
+            f"longest arrival time a mission may have ({MAX_MAGNITUDE:.0f} s)"
+        )
     tries: list[list[Any]] = []
 
     def attempt(t: float) -> Plan:
@@ -255,9 +263,9 @@ def search_arrival_time(
     t = _up(bound)
     plan = attempt(t)
     failed: float | None = None
-    while not plan.solved and len(tries) < AUTO_MAX_PLANNINGS:
+    while not plan.solved and len(tries) < AUTO_MAX_PLANNINGS and t < MAX_MAGNITUDE:
         failed = t
-        t = _up(max(t * AUTO_GROWTH, t + AUTO_STEP))
+        t = min(_up(max(t * AUTO_GROWTH, t + AUTO_STEP)), MAX_MAGNITUDE)
         plan = attempt(t)
     minimum = t if plan.solved else None
     best = plan
@@ -273,11 +281,11 @@ def search_arrival_time(
         else:
             failed = mid
     chosen = minimum
-    if minimum is not None and _up(slack * minimum) != minimum:
-        chosen = _up(slack * minimum)
+    if minimum is not None and min(_up(slack * minimum), MAX_MAGNITUDE) != minimum:
+        chosen = min(_up(slack * minimum), MAX_MAGNITUDE)
         best = attempt(chosen)
-        while not best.solved and len(tries) < AUTO_MAX_PLANNINGS:
-            chosen = _up(max(chosen * (1.0 + AUTO_RESOLUTION), chosen + AUTO_STEP))
+        while not best.solved and len(tries) < AUTO_MAX_PLANNINGS and chosen < MAX_MAGNITUDE:
+            chosen = min(_up(max(chosen * (1.0 + AUTO_RESOLUTION), chosen + AUTO_STEP)), MAX_MAGNITUDE)
             best = attempt(chosen)
         if not best.solved:
             chosen = None

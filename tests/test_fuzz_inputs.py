@@ -164,6 +164,21 @@ def runner(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pyte
     r.check_nothing_escaped()
 
 
+def plan_commands(runner: Runner, p: Path, what: str, *, plot: bool, edited: bool) -> None:
+    """Every command that reads plan file ``p`` (outputs beside it); an ``edited`` plan must not fly."""
+    case = p.parent
+    runner(["check", str(p)], what)
+    runner(["replay", str(p), "--dry-run"], what)
+    runner(["export", str(p), "-o", str(case / "csv")], what)
+    runner(["sim", "--plan", str(p), "--duration", "0.02", "--record", str(case / "rec")], what)
+    if plot:
+        runner(["plot", str(p), "-o", str(case / "p.png")], what)
+    if edited:
+        code = runner(["fly", str(p), "--sim", "--yes", "--log", str(case / "log")], what, allowed=(1, 2))
+        if code == 1:  # refused: it still leaves its log
+            assert json.loads((case / "log" / "summary.json").read_text())["status"] == "refused", what
+
+
 # --------------------------------------------------------------------------- plans
 
 
@@ -189,17 +204,7 @@ def test_fuzz_plan_files(runner: Runner) -> None:
                 p.write_text(json.dumps(doc))
             except ValueError:  # a self-referencing structure json cannot write
                 continue
-        what = f"plan case {n}"
-        runner(["check", str(p)], what)
-        runner(["replay", str(p), "--dry-run"], what)
-        runner(["export", str(p), "-o", str(case / "csv")], what)
-        runner(["sim", "--plan", str(p), "--duration", "0.02", "--record", str(case / "rec")], what)
-        if n % 6 == 0:
-            runner(["plot", str(p), "-o", str(case / "p.png")], what)
-        if edited:
-            code = runner(["fly", str(p), "--sim", "--yes", "--log", str(case / "log")], what, allowed=(1, 2))
-            if code == 1:  # refused: it still leaves its log
-                assert json.loads((case / "log" / "summary.json").read_text())["status"] == "refused", what
+        plan_commands(runner, p, f"plan case {n}", plot=n % 6 == 0, edited=edited)
     assert runner.codes.get(2, 0) > 50 and runner.codes.get(1, 0) > 3 and runner.codes.get(0, 0) >= 1  # every outcome was reached
 
 
@@ -277,17 +282,7 @@ def test_fuzz_pass_plan_files(runner: Runner) -> None:
                 p.write_text(json.dumps(doc))
             except ValueError:
                 continue
-        what = f"pass plan case {n}"
-        runner(["check", str(p)], what)
-        runner(["replay", str(p), "--dry-run"], what)
-        runner(["export", str(p), "-o", str(case / "csv")], what)
-        runner(["sim", "--plan", str(p), "--duration", "0.02", "--record", str(case / "rec")], what)
-        if n % 5 == 0:
-            runner(["plot", str(p), "-o", str(case / "p.png")], what)
-        if edited:
-            code = runner(["fly", str(p), "--sim", "--yes", "--log", str(case / "log")], what, allowed=(1, 2))
-            if code == 1:
-                assert json.loads((case / "log" / "summary.json").read_text())["status"] == "refused", what
+        plan_commands(runner, p, f"pass plan case {n}", plot=n % 5 == 0, edited=edited)
     assert runner.codes.get(2, 0) > 30 and runner.codes.get(1, 0) > 3 and runner.codes.get(0, 0) >= 5
 
 

@@ -233,3 +233,17 @@ def test_an_auto_mission_file_matches_the_plan_whatever_time_was_chosen(tmp_path
     assert mission_problems(plan, replace(plan.mission, arrival_time=12.0)) == [
         "the mission differs from the one the plan was made for (fields: arrival_time)"
     ]
+
+
+@pytest.mark.parametrize("which", ["v1", "v2"])
+def test_an_edited_plan_of_either_version_is_refused_as_edited(which, pass_plan, tmp_path):
+    """fly/replay/export judge the hashes of a version-1 or -2 plan before reading it: an edit
+    that also breaks the trajectory is refused as an edit (exit 1), not as bad input."""
+    from gcs_tau.planning.flyable import FlightRefused, prepare_plan
+
+    doc = json.loads(V1_FILE.read_text()) if which == "v1" else plan_to_dict(pass_plan)
+    doc["vehicles"][0]["segments"][0]["goal"][0] += 0.5  # no longer where the next leg starts
+    path = tmp_path / "edited.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(FlightRefused, match="plan_sha256 does not match the file: the plan was edited"):
+        prepare_plan(path)

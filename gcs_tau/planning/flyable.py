@@ -57,7 +57,8 @@ def prepare_plan(
         plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
         text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
-        if (data.get("format"), data.get("version")) != (planfile.FORMAT, planfile.VERSION):
+        version = data.get("version")
+        if data.get("format") != planfile.FORMAT or type(version) is not int or version not in planfile.VERSIONS:
             planfile.plan_from_dict(data, str(p))  # not a gcs-tau plan file at all: bad input, named (InputError)
         edited = planfile.integrity_problems(data, str(p))
         if edited:  # an edited plan is refused as edited, whatever the edit broke

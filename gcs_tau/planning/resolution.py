@@ -46,15 +46,19 @@ def _local(
 ) -> tuple[Route | None, int]:
     """Local PSO for vehicle ``i`` (others fixed). Returns (new route if feasible, iterations)."""
     others = [j for j in range(len(routes)) if j != i]
-    m = max(routes[j].k.shape[0] for j in others)
-    fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
-    qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
-    accel_f = limit_penalties(prob, fixed)[2][0]  # (F,)
+    if others:
+        m = max(routes[j].k.shape[0] for j in others)
+        fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
+        qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
+        accel_f = limit_penalties(prob, fixed)[2][0]  # (F,)
+    else:  # a single vehicle (over its limits): nothing to avoid
+        qf = np.zeros((0, prob.t.size, 3))
+        accel_f = np.zeros(0)
     boxes = conflict.window_boxes(qf, prob.tuning.window)
 
     def objective(z: Array) -> Evaluation:
-        pts, times, k, f_T = layout.decode(z[:, None, :], prob.T)
-        batch = route_batch(prob, pts, times, k)
+        pts, times, k, f_T, overlap = layout.decode(z[:, None, :], prob.T)
+        batch = route_batch(prob, pts, times, k, overlap)
         qm = batch.positions(prob.t)[:, 0] * prob.inv_axes
         fv, fa, accel = limit_penalties(prob, batch)
         limit = pair_thresholds(prob, accel[:, :1], accel_f[None, :])  # (P, F)
@@ -120,7 +124,8 @@ def cr_dst(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
         lay = layout_for(prob, [i], delay=True)
         if len(r.mission_point) != lay.base.shape[1]:
             return lay, None
-        return lay, encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None])[0]
+        overlap = None if r.overlap is None else r.overlap[None]
+        return lay, encode(lay, np.array([r.t_start]), np.diff(r.times)[None], np.zeros((1, 0, 3)), r.k[None], overlap)[0]
 
     # a vehicle of a forced pair cannot become conflict-free by delays, durations and k:
     # leave it to CR-IIW at once (its partner may still be replanned here)

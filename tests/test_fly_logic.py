@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.checks import preflight_checks
+from gcs_tau.flight.checks import preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
 from gcs_tau.flight.options import FlyOptions, default_tracking_limit
@@ -68,6 +68,9 @@ def test_shifting_the_epoch_keeps_the_grid():
     assert s.deadline(0) == pytest.approx(1.85)
 
 
+PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+
 def good_state(**kw) -> VehicleState:
     st = VehicleState(sysid=1, compid=1, autopilot="ardupilot", heartbeat_autopilot=3, last_heartbeat=1.0, last_rx=1.0, heartbeats=3,
                       position=Position(47.0, 8.0, 488.0, 0.0, 0, 0, 0, 1.0, 1.0), gps_fix_type=3, gps_satellites=10,
@@ -86,7 +89,7 @@ def checks(state, position=(0.5, 0.5, 0.0), start=(0.0, 0.0, 10.0), rx_age=0.1, 
 def test_a_good_vehicle_passes_every_check():
     res = checks(good_state())
     assert all(c.ok for c in res.values()), [c for c in res.values() if not c.ok]
-    assert set(res) == {"link", "autopilot", "position estimate", "battery", "not armed", "at start", "start above"}
+    assert set(res) == {"link", "autopilot", "position estimate", "battery", "armable", "not armed", "at start", "start above"}
 
 
 @pytest.mark.parametrize("change,check,text", [
@@ -98,6 +101,8 @@ def test_a_good_vehicle_passes_every_check():
     (dict(state=dict(battery_remaining=20)), "battery", "20%"),
     (dict(state=dict(battery_remaining=-1)), "battery", "unknown"),
     (dict(state=dict(base_mode=mavlink.MAV_MODE_FLAG_SAFETY_ARMED)), "not armed", "armed already"),
+    (dict(state=dict(sensors_present=PREARM, sensors_health=0, statustexts=["PreArm: Need Position Estimate", "EKF3 IMU0 origin set"])),
+     "armable", "pre-arm checks fail: PreArm: Need Position Estimate"),
     (dict(position=(3.0, 0.0, 0.0)), "at start", "3.00 m"),
     (dict(position=None), "at start", "unknown"),
     (dict(position=(0.0, 0.0, 9.5)), "start above", "0.50 m"),
@@ -108,6 +113,26 @@ def test_each_failing_check_is_reported_with_its_reason(change, check, text):
     failed = [c for c in res.values() if not c.ok]
     assert [c.check for c in failed] == [check]
     assert text in failed[0].detail and failed[0].vehicle == "uav1"
+
+
+def test_a_vehicle_reporting_its_prearm_checks_passing_is_armable():
+    assert checks(good_state(sensors_present=PREARM, sensors_health=PREARM))["armable"].detail == "pre-arm checks pass"
+    assert checks(good_state())["armable"].detail == "pre-arm checks not reported"
+
+
+def waits(state, position_age=0.1, local_age=0.1, min_battery=30.0):
+    return waiting_for(state, position_age=position_age, local_age=local_age, link_timeout=2.0, min_battery=min_battery)
+
+
+def test_readiness_names_what_each_vehicle_still_waits_for():
+    assert waits(good_state(sensors_present=PREARM, sensors_health=PREARM)) == []
+    # ArduCopter SITL ~20 s after boot: GPS fix, its attitude-only GLOBAL_POSITION_INT, no EKF origin, no
+    # LOCAL_POSITION_NED yet (EKF3 not using GPS), pre-arm failing
+    booting = good_state(origin=None, home=None, sensors_present=PREARM, sensors_health=0, battery_remaining=None)
+    assert waits(booting, local_age=float("inf")) == ["EKF origin", "home", "position estimate", "battery", "armable"]
+    assert waits(booting, local_age=float("inf"), min_battery=0) == ["EKF origin", "home", "position estimate", "armable"]
+    # a stale position (older than the link timeout) is no estimate; no heartbeat, no fix
+    assert waits(good_state(gps_fix_type=2, heartbeats=0), position_age=5.0) == ["heartbeat", "GPS fix", "position estimate"]
 
 
 def test_battery_check_can_be_disabled():

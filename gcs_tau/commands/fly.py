@@ -55,6 +55,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--max-tracking-error", type=float, default=None, metavar="M",
                    help="abort above this tracking error (default from the plan: (plan min separation - safe_distance)/2, within 0.5-2 m)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
+    f.add_argument("--wait-ready", type=float, default=None, metavar="S",
+                   help="wait up to S seconds for every vehicle to be ready (GPS fix, EKF origin and home, position estimate, "
+                        "armable) before the pre-flight checks (default 120; 0: check at once)")
     s = p.add_argument_group("simulated fleet (--sim)")
     s.add_argument("--sim-loss", type=float, default=0.0, metavar="FRACTION", help="packet loss of the simulated links")
     s.add_argument("--sim-latency", type=float, default=0.0, metavar="MS", help="latency of the simulated links")
@@ -72,7 +75,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 # ----------------------------------------------------------------------------- helpers
 
 
-OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw")
+OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
+               "wait_ready")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:

@@ -1,4 +1,5 @@
-"""The pre-flight checks of one vehicle (pure: they read what the GCS knows of it) and their table."""
+"""What one vehicle still waits for before it can fly, its pre-flight checks (pure: they read what
+the GCS knows of it) and their table."""
 
 from __future__ import annotations
 
@@ -17,6 +18,12 @@ Array = NDArray[np.float64]
 
 KNOWN_HEARTBEAT_AUTOPILOTS = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_AUTOPILOT_PX4)
 """HEARTBEAT ``autopilot`` values that name the autopilot (3 ArduPilot, 12 PX4)."""
+PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+"""SYS_STATUS sensor bit both autopilots use for "the pre-arm checks pass" (health) when they report it (present)."""
+REFUSAL_PREFIXES = ("PreArm", "Arm:", "Arming denied", "Preflight Fail", "Preflight check")
+"""STATUSTEXT starts with which each autopilot says why it cannot arm (ArduPilot ``PreArm: ...``, PX4 ``Preflight Fail: ...``)."""
+READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable")
+"""What :func:`waiting_for` reports a vehicle still waits for, in the order a vehicle usually gets them."""
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,52 @@ def has_check_data(state: VehicleState) -> bool:
             and state.gps_fix_type is not None and state.battery_remaining is not None)
 
 
+def prearm_ok(state: VehicleState) -> bool | None:
+    """Whether the vehicle's own pre-arm checks pass (SYS_STATUS ``PREARM_CHECK`` health), None
+    when it does not report them (no SYS_STATUS yet, or the bit not present)."""
+    if not state.sensors_present & PREARM_BIT:
+        return None
+    return bool(state.sensors_health & PREARM_BIT)
+
+
+def refusal_text(state: VehicleState) -> str | None:
+    """The vehicle's latest STATUSTEXT saying why it cannot arm (``PreArm: ...``), or None."""
+    for text in reversed(state.statustexts):
+        if text.startswith(REFUSAL_PREFIXES):
+            return text
+    return None
+
+
+def waiting_for(state: VehicleState, *, position_age: float, local_age: float, link_timeout: float,
+                min_battery: float) -> list[str]:
+    """What the vehicle still waits for before it can fly (names from :data:`READINESS_ITEMS`); [] = ready.
+
+    ``position_age`` / ``local_age``: vehicle seconds since its last GLOBAL_POSITION_INT /
+    LOCAL_POSITION_NED (inf before one). A position estimate is both streaming within
+    ``link_timeout``: ArduCopter sends GLOBAL_POSITION_INT from its attitude-only estimate
+    long before LOCAL_POSITION_NED (once EKF3 uses GPS), PX4 SIH sends LOCAL_POSITION_NED at
+    once and GLOBAL_POSITION_INT once it has a global fix. ``armable``: the vehicle reports
+    its pre-arm checks passing (or does not report them). ``battery`` only when
+    ``min_battery`` > 0 (the battery check needs a level).
+    """
+    out = []
+    if state.heartbeats == 0:
+        out.append("heartbeat")
+    if state.gps_fix_type is None or state.gps_fix_type < 3:
+        out.append("GPS fix")
+    if state.origin is None:
+        out.append("EKF origin")
+    if state.home is None:
+        out.append("home")
+    if not (position_age <= link_timeout and local_age <= link_timeout):
+        out.append("position estimate")
+    if min_battery > 0 and state.battery_remaining is None:
+        out.append("battery")
+    if prearm_ok(state) is False:
+        out.append("armable")
+    return out
+
+
 def preflight_checks(
     vehicle: str,
     state: VehicleState,
@@ -58,7 +111,8 @@ def preflight_checks(
     the mission frame (None when unknown). ``rx_age`` vehicle seconds since the last
     message. Checks: link alive, autopilot known (and agreeing with ``--autopilot``),
     position estimate good (3D GPS fix, EKF origin set, position streaming, GPS healthy
-    when reported), battery >= ``opts.min_battery``, not armed, horizontally within
+    when reported), battery >= ``opts.min_battery``, the vehicle's own pre-arm checks
+    passing (when it reports them), not armed, horizontally within
     ``opts.start_tolerance`` of the start, and the start at least 1 m above the vehicle.
     """
     out: list[CheckResult] = []
@@ -93,6 +147,12 @@ def preflight_checks(
         add("battery", False, "battery level unknown (SYS_STATUS/BATTERY_STATUS report -1); pass --min-battery 0 to fly without it")
     else:
         add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%)")
+    ok = prearm_ok(state)
+    if ok is None:
+        add("armable", True, "pre-arm checks not reported")
+    else:
+        why = refusal_text(state)
+        add("armable", ok, "pre-arm checks pass" if ok else "pre-arm checks fail" + (f": {why}" if why else " (no reason sent)"))
     add("not armed", not state.armed, "armed already (by someone else?)" if state.armed else "disarmed")
     if position is None:
         add("at start", False, "position unknown")

@@ -32,6 +32,8 @@ class FlyOptions:
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
     time. end_timeout: wait for landing this long. connect_timeout, ack_timeout: wall s.
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
+    wait_ready: wait this long for every vehicle to be ready (GPS fix, EKF origin, position
+    estimate, armable) before the checks; 0: only for the data the checks read.
     """
 
     rate: float = sp.DEFAULT_RATE_HZ
@@ -53,6 +55,7 @@ class FlyOptions:
     command_attempts: int = 3
     abort_attempts: int = 5
     yaw: str = "hold"
+    wait_ready: float = 120.0
     follow_vehicle_clock: bool = False
     """Let the mission clock follow the vehicles' clock when it falls behind (the simulated
     fleet, whose one clock pauses when its process is starved; real vehicles keep real
@@ -76,6 +79,8 @@ class FlyOptions:
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
             if not getattr(self, name) > 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
+        if not (self.wait_ready >= 0 and math.isfinite(self.wait_ready)):
+            raise InputError(f"--wait-ready: expected seconds >= 0, got {self.wait_ready!r}")
         if not 0 <= self.min_battery <= 100:
             raise InputError(f"--min-battery: expected a percentage 0-100, got {self.min_battery!r}")
         if self.max_tracking_error is not None and not self.max_tracking_error > 0:

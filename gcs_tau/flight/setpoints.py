@@ -255,16 +255,24 @@ class VehicleSetpoints:
         return int(self.t.shape[0])
 
 
-def to_vehicle(stream: SetpointStream, vframe: VehicleFrame) -> VehicleSetpoints:
-    """Convert a mission-frame stream into one vehicle's LOCAL_NED and GLOBAL_INT terms."""
+def to_vehicle(stream: SetpointStream, vframe: VehicleFrame, drag: float = 0.0) -> VehicleSetpoints:
+    """Convert a mission-frame stream into one vehicle's LOCAL_NED and GLOBAL_INT terms.
+
+    ``drag`` (1/s, >= 0): the vehicle's linear drag per unit mass; the acceleration
+    feed-forward then includes what overcomes it, ``acc + drag * vel`` (a position
+    controller without a drag model, as PX4's, lags by the velocity error it needs to
+    push through the drag otherwise)."""
     if stream.frame != vframe.mission_frame:
         raise ValueError(f"stream is in {stream.frame} but the vehicle frame expects {vframe.mission_frame}")
+    if not (drag >= 0.0 and np.isfinite(drag)):
+        raise ValueError(f"drag must be a finite number >= 0 (1/s), got {drag!r}")
     lat, lon, alt = vframe.to_global(stream.pos)
+    vel = vframe.vec_to_local_ned(stream.vel)
     return VehicleSetpoints(
         t=stream.t,
         ned=vframe.to_local_ned(stream.pos),
-        vel=vframe.vec_to_local_ned(stream.vel),
-        acc=vframe.vec_to_local_ned(stream.acc),
+        vel=vel,
+        acc=vframe.vec_to_local_ned(stream.acc) + drag * vel,
         yaw=vframe.yaw_to_local(stream.yaw),
         lat=np.asarray(lat, float),
         lon=np.asarray(lon, float),

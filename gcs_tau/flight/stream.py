@@ -55,14 +55,16 @@ class SetpointTable:
         t_end: float,
         yaw: float | Literal["track"],
         frame: sp.MissionFrameName,
+        drag: float = 0.0,
     ) -> SetpointTable:
         """The table of ``traj`` over ticks ``0 .. grid.first_at(t_end)`` (``t_end`` mission s),
-        converted with ``vframe``; ``yaw`` a heading (rad from north) or ``"track"``."""
+        converted with ``vframe``; ``yaw`` a heading (rad from north) or ``"track"``; ``drag``
+        (1/s) the vehicle's drag fed forward (:func:`gcs_tau.flight.setpoints.to_vehicle`)."""
         plan = sp.sample(traj, grid.times(t_end), yaw=yaw, frame=frame)
         still = np.zeros((1, 3))
         hold_plan = sp.SetpointStream(t=np.zeros(1), pos=np.asarray(traj.start, float)[None, :], vel=still, acc=still,
                                       yaw=plan.yaw[:1].copy(), frame=frame)
-        return cls(grid, plan, sp.to_vehicle(plan, vframe), hold_plan, sp.to_vehicle(hold_plan, vframe))
+        return cls(grid, plan, sp.to_vehicle(plan, vframe, drag), hold_plan, sp.to_vehicle(hold_plan, vframe))
 
     def row(self, k: int) -> int:
         """The row sent at tick ``k >= 0`` of the mission."""

@@ -42,11 +42,13 @@ class PlannedVehicle:
 @dataclass(frozen=True)
 class ConnectedVehicle:
     """A vehicle whose HEARTBEAT arrived over ``link``; ``autopilot`` as the link knows it
-    then (None when neither the HEARTBEAT nor ``--autopilot`` tells)."""
+    then (None when neither the HEARTBEAT nor ``--autopilot`` tells); ``opened`` the
+    monotonic time (s) its link was opened."""
 
     plan: PlannedVehicle
     link: VehicleLink
     autopilot: Autopilot | None
+    opened: float = 0.0
 
     @property
     def id(self) -> str:

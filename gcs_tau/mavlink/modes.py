@@ -32,6 +32,10 @@ MAV_AUTOPILOT: dict[Autopilot, int] = {
 OFFBOARD_MODE: dict[str, str] = {"ardupilot": "GUIDED", "px4": "OFFBOARD"}
 """The mode in which each autopilot follows external position/velocity setpoints."""
 
+PX4_ARMABLE_MODES: tuple[str, ...] = ("LOITER", "POSCTL", "ALTCTL", "MANUAL", "STABILIZED", "ACRO", "MISSION")
+"""PX4 modes a landed vehicle can be armed in without anything else (no OFFBOARD stream, not
+LAND/RTL/TAKEOFF): PX4 1.15 falls back to OFFBOARD after a landing commanded from it, and
+refuses to arm there until setpoints stream."""
 HOLD_MODE: dict[str, str] = {"ardupilot": "BRAKE", "px4": "LOITER"}
 LAND_MODE: dict[str, str] = {"ardupilot": "LAND", "px4": "LAND"}
 RTL_MODE: dict[str, str] = {"ardupilot": "RTL", "px4": "RTL"}

@@ -86,6 +86,8 @@ class VehicleState:
     home: GeoPoint | None = None
     origin: GeoPoint | None = None
     statustexts: list[str] = field(default_factory=list)
+    params: dict[str, float] = field(default_factory=dict)
+    """parameters read from the vehicle (:class:`gcs_tau.mavlink.params.ParamClient`), by name"""
 
     @property
     def armed(self) -> bool:

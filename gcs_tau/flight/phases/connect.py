@@ -1,13 +1,12 @@
 """Connect: open every link, wait for the HEARTBEATs (:func:`connect`); check signing, request the
-telemetry, wait for what the checks read (:func:`set_up`)."""
+telemetry, wait until every vehicle is ready (:func:`set_up`, :mod:`gcs_tau.flight.phases.ready`)."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import asdict
 
-from gcs_tau.flight.checks import has_check_data
+from gcs_tau.flight.phases.ready import wait_ready
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
 from gcs_tau.mavlink.dialect import message_id
@@ -34,11 +33,13 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
     """Open every link and wait for every vehicle's HEARTBEAT (``Refused`` when a link
     cannot be opened or a vehicle stays silent, naming a signing mismatch when that is why)."""
     s.phase = "connect"
+    opened: dict[str, float] = {}
     for v in planned.values():
         try:
             s.open_link(v)
         except LinkError as err:
             raise Refused(str(err)) from None
+        opened[v.id] = time.monotonic()
         s.event("link opened", v.id, connection=v.entry.connect)
     links = s.links
     signed = s.signing_key is not None
@@ -60,7 +61,7 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
     if missing:
         detail = "; ".join(diagnosis(m) or f"{m}: no HEARTBEAT on {planned[m].entry.connect} within {s.opts.connect_timeout:g} s" for m in missing)
         raise Refused(f"no heartbeat: {detail}")
-    out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot) for vid, v in planned.items()}
+    out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot, opened[vid]) for vid, v in planned.items()}
     for vid, c in out.items():
         st = c.link.state
         s.event("connected", vid, say=f"  {vid}: sysid {st.sysid}, {st.autopilot or 'unknown autopilot'}, mode {st.mode}, {'armed' if st.armed else 'disarmed'}",
@@ -71,14 +72,14 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
 
 def set_up(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     """The connected vehicles' signing confirmed (``Refused`` otherwise), their telemetry
-    requested and the data the checks need awaited (up to 10 vehicle s; what is still
-    missing then fails the checks)."""
+    requested, and every vehicle awaited until it is ready (:func:`wait_ready`, up to
+    ``--wait-ready`` s; what is still missing then fails the checks)."""
     if s.signing_key is not None:
         bad = [d for d in (signing_diagnosis(vid, v.link) for vid, v in vehicles.items()) if d]
         if bad:
             raise Refused("signing: " + "; ".join(bad))
     _request_telemetry(s, vehicles)
-    _await_check_data(s, vehicles)
+    wait_ready(s, vehicles)
 
 
 def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
@@ -99,26 +100,3 @@ def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> 
     unanswered = sorted({vid for vid, c in cmds if c.result is None})
     if unanswered and s.signing_key is not None:
         raise Refused("signing: " + "; ".join(f"{vid}: no COMMAND_ACK to signed commands (the vehicle does not accept this key?)" for vid in unanswered))
-
-
-def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
-    """Wait for the data the checks need, re-requesting home and origin once a (vehicle) second."""
-    def have_all() -> bool:
-        return all(has_check_data(v.link.state) for v in vehicles.values())
-
-    deadline = time.monotonic() + max(s.wall(10.0), 3.0)
-    next_req = time.monotonic() + s.wall(1.0)
-    while not have_all() and time.monotonic() < deadline:
-        s.hub.pump(0.02)
-        if time.monotonic() >= next_req:
-            next_req = time.monotonic() + s.wall(1.0)
-            for v in vehicles.values():
-                st = v.link.state
-                if st.home is None:
-                    v.link.request_message(message_id("HOME_POSITION"), attempts=1)
-                if st.origin is None:
-                    v.link.request_message(message_id("GPS_GLOBAL_ORIGIN"), attempts=1)
-    for vid, v in vehicles.items():
-        st = v.link.state
-        s.event("vehicle data", vid, home=asdict(st.home) if st.home else None, ekf_origin=asdict(st.origin) if st.origin else None,
-                gps_fix=st.gps_fix_type, battery=st.battery_remaining)

@@ -10,6 +10,7 @@ import numpy as np
 
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.checks import CheckResult, checks_table, preflight_checks
+from gcs_tau.flight.phases.ready import sih_drag
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.stream import SetpointTable, StreamTarget, mission_frame
 from gcs_tau.flight.telemetry import mission_position
@@ -75,7 +76,8 @@ def run_checks(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> list[Che
 
 
 def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_until: float) -> ReadyVehicle:
-    """The vehicle's autopilot, type_mask, heading and setpoint table (it passed the checks)."""
+    """The vehicle's autopilot, type_mask, heading and setpoint table (it passed the checks; a PX4
+    SIH vehicle's drag fed forward, :func:`gcs_tau.flight.phases.ready.sih_drag`)."""
     ap = v.link.require_autopilot()
     yaw: float | Literal["track"]
     if s.opts.yaw == "hold":
@@ -86,7 +88,8 @@ def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_unti
         yaw = "track"
     else:
         yaw = math.radians(float(s.opts.yaw))
-    table = SetpointTable.build(s.grid, v.plan.traj, vframe, t_end=stream_until, yaw=yaw, frame=mission_frame(s.mission.frame))
+    table = SetpointTable.build(s.grid, v.plan.traj, vframe, t_end=stream_until, yaw=yaw, frame=mission_frame(s.mission.frame),
+                                drag=sih_drag(v.link.state.params))
     mask = type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
     _, _, alt = vframe.to_global(v.plan.start[None, :])
     return ReadyVehicle(v.plan, ap, vframe, StreamTarget(v.link, table, mask), float(np.asarray(alt)[0]))

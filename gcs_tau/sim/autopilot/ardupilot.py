@@ -64,7 +64,7 @@ class ArduCopter(AutopilotModel):
     GLOBAL_INT_ACCELERATION = False  # its GLOBAL_INT handler uses position/velocity only
     ARMED_TEXT = "Arming motors"
     NO_POSITION_TEXT = "PreArm: Need Position Estimate"
-    BATTERY_TEXT = "PreArm: Battery below minimum arming voltage"
+    ARM_CHECK_TEXT = "Arm: Throttle too high"
     NOT_ARMABLE_TEXT = "Arm: Mode not armable"
     DISARM_IN_AIR_TEXT = "Disarm refused: vehicle in air"
 

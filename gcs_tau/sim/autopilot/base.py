@@ -113,7 +113,8 @@ class AutopilotModel(ABC):
     """Whether SET_POSITION_TARGET_GLOBAL_INT's acceleration is used."""
     ARMED_TEXT: ClassVar[str]
     NO_POSITION_TEXT: ClassVar[str]
-    BATTERY_TEXT: ClassVar[str]
+    ARM_CHECK_TEXT: ClassVar[str]
+    """STATUSTEXT of an arm-time check failing (``refuse_arm``): one the pre-arm checks do not cover."""
     NOT_ARMABLE_TEXT: ClassVar[str]
     """STATUSTEXT when the mode forbids arming; ``{mode}`` is the mode name."""
     DISARM_IN_AIR_TEXT: ClassVar[str]
@@ -258,7 +259,7 @@ class AutopilotModel(ABC):
 
     def sensors_health(self, now: float) -> int:
         health = SENSORS if self.ready(now) else SENSORS & ~(mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS)
-        if self.ready(now) and not self.refuse_arm:
+        if self.ready(now):  # ``refuse_arm`` fails an arm-time check only: the pre-arm checks pass
             health |= PREARM
         return health
 
@@ -301,7 +302,7 @@ class AutopilotModel(ABC):
         if not self.ready(now):
             return self.NO_POSITION_TEXT
         if self.refuse_arm:
-            return self.BATTERY_TEXT
+            return self.ARM_CHECK_TEXT
         if self.mode in self.NOT_ARMABLE:
             return self.NOT_ARMABLE_TEXT.format(mode=self.mode)
         return None

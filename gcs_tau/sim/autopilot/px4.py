@@ -64,7 +64,7 @@ class PX4(AutopilotModel):
     GLOBAL_INT_ACCELERATION = True
     ARMED_TEXT = "Armed by external command"
     NO_POSITION_TEXT = "Preflight Fail: No valid position estimate"
-    BATTERY_TEXT = "Preflight Fail: Battery unhealthy"
+    ARM_CHECK_TEXT = "Arming denied: throttle above center"
     NOT_ARMABLE_TEXT = "Arming denied: {mode} mode not armable"
     DISARM_IN_AIR_TEXT = "Disarming denied: not landed"
 

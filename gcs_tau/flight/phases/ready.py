@@ -1,0 +1,190 @@
+"""Readiness: wait until every connected vehicle can fly (GPS fix, EKF origin and home, a position
+estimate, its own pre-arm checks), showing per vehicle what it still waits for on one live status line.
+
+A fleet started together with ``gcs-tau fly`` needs this: ArduCopter 4.6 SITL sets its EKF
+origin ~20 s after the first connection and uses GPS (LOCAL_POSITION_NED, arming allowed) at
+~42 s; PX4 1.15 SIH has a global position and passes its arming checks after ~25-40 s.
+``--wait-ready SECONDS`` (``FlyOptions.wait_ready``, vehicle seconds) bounds the wait; what is
+still missing then fails the pre-flight checks, which say exactly what. ``--wait-ready 0``
+only waits (up to 10 s) for the data the checks read, as before readiness existed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import asdict
+
+from gcs_tau.flight.checks import has_check_data, refusal_text, waiting_for
+from gcs_tau.flight.session import Session
+from gcs_tau.flight.vehicle import ConnectedVehicle
+from gcs_tau.mavlink.dialect import message_id
+from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.modes import PX4_ARMABLE_MODES
+from gcs_tau.mavlink.params import ParamClient
+
+DATA_WAIT = 10.0
+"""Vehicle s to wait for the data the checks read with ``--wait-ready 0``."""
+REQUEST_PERIOD = 1.0
+"""Vehicle s between two requests of a missing HOME_POSITION / GPS_GLOBAL_ORIGIN."""
+SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
+"""PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
+PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
+PARAM_WAIT = 3.0
+"""Wall s to wait, after the readiness wait, for the answers to :data:`SIH_MODEL_PARAMS`."""
+
+
+def sih_drag(params: Mapping[str, float]) -> float:
+    """Drag per unit mass (1/s) of a PX4 SIH vehicle from its parameters, 0 for any other vehicle."""
+    kdv, mass = params.get("SIH_KDV"), params.get("SIH_MASS")
+    if kdv is None or mass is None or not (mass > 0 and kdv >= 0 and math.isfinite(kdv / mass)):
+        return 0.0
+    return float(kdv / mass)
+
+
+def _age(now: float, rx: float | None) -> float:
+    return math.inf if rx is None else now - rx
+
+
+def vehicle_waits(s: Session, link: VehicleLink, now: float | None = None) -> list[str]:
+    """What the vehicle on ``link`` still waits for (:func:`gcs_tau.flight.checks.waiting_for`), ages in vehicle s."""
+    now = time.monotonic() if now is None else now
+    st = link.state
+    speed = s.opts.speedup
+    return waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
+                       local_age=_age(now, st.local.rx if st.local else None) * speed,
+                       link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
+
+
+def status_line(s: Session, waits: Mapping[str, list[str]], waited: float, limit: float) -> str:
+    """``[ready] 12/120 s  uav1: EKF origin, armable  uav2: ready``: what each vehicle waits for."""
+    parts = [f"[ready] {waited:.0f}/{limit:g} s"]
+    for vid, items in waits.items():
+        if not items:
+            parts.append(f"{vid}: ready")
+            continue
+        text = ", ".join(items)
+        if "armable" in items:
+            why = refusal_text(s.links[vid].state)
+            if why:
+                text += f" ({why})"
+        parts.append(f"{vid}: {text}")
+    return "  ".join(parts)
+
+
+def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    """Wait until every vehicle is ready or ``wait_ready`` vehicle seconds passed, re-requesting
+    home and EKF origin while missing and putting a disarmed PX4 vehicle that sits in a mode it
+    cannot arm in (OFFBOARD after a landing, LAND, RTL) into AUTO.LOITER. Logs one ``ready``
+    event per vehicle (with the wall seconds since its link opened) and a ``not ready`` event
+    with what is missing when the time is up; never raises for a vehicle that is not ready
+    (the pre-flight checks that follow say what is missing)."""
+    s.phase = "ready"
+    limit = s.opts.wait_ready
+    if limit <= 0:
+        _await_check_data(s, vehicles)
+        return
+    t0 = time.monotonic()
+    deadline = t0 + s.wall(limit)
+    models = _read_models(s, vehicles)
+    next_req = 0.0
+    fixed_mode: set[str] = set()
+    ready_at: dict[str, float] = {}
+    waits: dict[str, list[str]] = {}
+    while True:
+        now = time.monotonic()
+        waits = {vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()}
+        for vid, items in waits.items():
+            if not items and vid not in ready_at:
+                ready_at[vid] = now
+                s.event("ready", vid, after_s=round(now - vehicles[vid].opened, 3))
+            elif items and vid in ready_at:
+                del ready_at[vid]  # it lost something again (a GPS glitch): wait for it anew
+        s.console.status(status_line(s, waits, (now - t0) * s.opts.speedup, limit))
+        if all(not items for items in waits.values()) or now >= deadline:
+            break
+        if now >= next_req:
+            next_req = now + s.wall(REQUEST_PERIOD)
+            for vid, v in vehicles.items():
+                _request_missing(v.link)
+                if vid not in fixed_mode and _px4_needs_loiter(v.link):
+                    fixed_mode.add(vid)
+                    mode = v.link.state.mode
+                    v.link.set_mode("LOITER", **s.command_options())
+                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {mode}, where it cannot arm: switched to LOITER",
+                            mode=mode, to="LOITER")
+        s.hub.pump(0.05)
+    s.console.done()
+    _finish_models(s, models)
+    missing = {vid: items for vid, items in waits.items() if items}
+    if missing:
+        s.event("not ready", say=f"not ready after {limit:g} s: " + "; ".join(f"{v}: {', '.join(i)}" for v, i in missing.items()),
+                missing=missing)
+    else:
+        s.event("all ready", say=f"every vehicle ready after {(time.monotonic() - t0) * s.opts.speedup:.1f} s")
+    _log_vehicle_data(s, vehicles)
+
+
+def _px4_needs_loiter(link: VehicleLink) -> bool:
+    """A disarmed PX4 vehicle in a mode it refuses to arm in (its heartbeat known)."""
+    st = link.state
+    return (st.autopilot == "px4" and st.last_heartbeat is not None and not st.armed
+            and st.mode not in PX4_ARMABLE_MODES)
+
+
+def _request_missing(link: VehicleLink) -> None:
+    st = link.state
+    if st.home is None:
+        link.request_message(message_id("HOME_POSITION"), attempts=1)
+    if st.origin is None:
+        link.request_message(message_id("GPS_GLOBAL_ORIGIN"), attempts=1)
+
+
+def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    """``--wait-ready 0``: wait (up to :data:`DATA_WAIT` vehicle s) only for the data the checks read."""
+    def have_all() -> bool:
+        return all(has_check_data(v.link.state) for v in vehicles.values())
+
+    models = _read_models(s, vehicles)
+    deadline = time.monotonic() + max(s.wall(DATA_WAIT), 3.0)
+    next_req = time.monotonic() + s.wall(REQUEST_PERIOD)
+    while not have_all() and time.monotonic() < deadline:
+        s.hub.pump(0.02)
+        if time.monotonic() >= next_req:
+            next_req = time.monotonic() + s.wall(REQUEST_PERIOD)
+            for v in vehicles.values():
+                _request_missing(v.link)
+    _finish_models(s, models)
+    _log_vehicle_data(s, vehicles)
+
+
+def _read_models(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> dict[str, ParamClient]:
+    """Ask every PX4 vehicle for :data:`SIH_MODEL_PARAMS` (a real PX4 does not answer)."""
+    out = {}
+    for vid, v in vehicles.items():
+        if v.link.state.autopilot == "px4":
+            client = ParamClient(v.link)
+            for name in SIH_MODEL_PARAMS:
+                client.read(name, timeout=s.opts.ack_timeout)
+            out[vid] = client
+    return out
+
+
+def _finish_models(s: Session, models: Mapping[str, ParamClient]) -> None:
+    """Wait (at most :data:`PARAM_WAIT` wall s) for the model parameters; log each vehicle's drag."""
+    s.hub.wait_until(lambda: all(c.all_done() for c in models.values()), PARAM_WAIT)
+    for vid, client in models.items():
+        client.close()
+        drag = sih_drag(client.link.state.params)
+        if drag > 0:
+            s.event("drag feed-forward", vid, say=f"  {vid}: PX4 SIH, linear drag {drag:g} /s fed forward in its setpoints",
+                    drag_per_s=drag, **{k: client.link.state.params.get(k) for k in SIH_MODEL_PARAMS})
+
+
+def _log_vehicle_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
+    for vid, v in vehicles.items():
+        st = v.link.state
+        s.event("vehicle data", vid, home=asdict(st.home) if st.home else None, ekf_origin=asdict(st.origin) if st.origin else None,
+                gps_fix=st.gps_fix_type, battery=st.battery_remaining)
+

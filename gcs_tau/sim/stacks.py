@@ -1,0 +1,373 @@
+"""Real flight stacks as child processes: ArduCopter 4.6 SITL and PX4 1.15 SIH, each with its own
+working folder, home and free ports, always stopped at the end.
+
+The stacks live in a folder holding ``start-arducopter``, ``start-px4``, ``arducopter/`` and
+``px4/`` (see that folder's README): ``GCS_TAU_SITL_DIR``, else ``../shared/sitl`` beside the
+project. :func:`sitl_dir` finds it and :func:`missing_reason` says why it cannot be used.
+
+Each vehicle is started with its launcher, exactly as an operator would:
+
+- **ArduCopter** ``start-arducopter INSTANCE SYSID LAT,LON,ALT,HEADING WORKDIR``: MAVLink on TCP
+  ``5760 + 10 * INSTANCE`` (and SERIAL1/2 on ``+2``/``+3``), RC input on UDP ``5501 + 10 * INSTANCE``.
+  An instance is used only when all four ports are free. The simulation starts when the
+  first TCP client connects; :class:`StackFleet` connects once and leaves (``kick``) so
+  that the vehicle boots while nobody listens, or leaves it to the first ground station.
+- **PX4 SIH** ``start-px4 INSTANCE LAT LON WORKDIR`` (sysid ``INSTANCE + 1``, instances 0-9):
+  it binds UDP 18570, 14580, 14280, 13030 and 19450 (+ INSTANCE) and sends its offboard
+  link to ``127.0.0.1:14540 + INSTANCE``, where the ground station listens
+  (``udpin:127.0.0.1:PORT``); its ground truth (``HIL_STATE_QUATERNION``) goes to
+  ``19410 + INSTANCE``. The instance is used only when those ports are free. PX4's flight
+  logger is stopped once it runs (a flight log of ~10-160 MB per flight is not what the
+  tests are about; nothing of the flight changes).
+
+If the folder's ``px4/bin/px4-*`` client commands are not executable (a copy that turned
+the build's symlinks into text files: the startup script then fails on every ``param``),
+a folder of symlinks to ``px4/bin/px4`` is made in the fleet's temporary folder and put on
+``PATH``; the launcher itself and the read-only stack folder are used unchanged.
+
+Every process is started in its own session with ``PR_SET_PDEATHSIG`` = SIGKILL, so it
+dies with the process that started it even when that one is killed; :meth:`StackFleet.close`
+stops each (SIGTERM to its process group, SIGKILL after 5 s) and removes its folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import random
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+StackKind = Literal["arducopter", "px4"]
+
+SITL_ENV = "GCS_TAU_SITL_DIR"
+PX4_GROUND_ALT = 32.34
+"""m AMSL: PX4 SIH's ground altitude (``SIH_LOC_H0``); the launcher sets only LAT/LON."""
+PX4_INSTANCES = range(10)
+"""PX4 instances gcs-tau uses: above 9 every instance shares offboard port 14549 (``px4-rc.mavlink``)."""
+ARDUCOPTER_INSTANCES = range(10, 100)
+"""ArduCopter instances gcs-tau picks from (ports 5860-6753 TCP, 5601-6491 UDP)."""
+STOP_GRACE = 5.0
+"""s between SIGTERM and SIGKILL when a stack is stopped."""
+
+
+class StackError(Exception):
+    """A stack could not be started (no free instance, it exited, ...)."""
+
+
+def sitl_dir(project_root: str | os.PathLike[str] | None = None) -> Path:
+    """The folder of the real stacks: ``$GCS_TAU_SITL_DIR``, else ``PROJECT/../shared/sitl``."""
+    env = os.environ.get(SITL_ENV, "").strip()
+    if env:
+        return Path(env)
+    root = Path(project_root) if project_root is not None else Path(__file__).resolve().parents[2]
+    return (root.parent / "shared" / "sitl").resolve()
+
+
+def missing_reason(folder: Path, kinds: Iterable[StackKind] = ("arducopter", "px4")) -> str | None:
+    """Why the stacks in ``folder`` cannot be started, or None when they can."""
+    need = {"arducopter": ("start-arducopter", "arducopter/arducopter", "arducopter/copter.parm"),
+            "px4": ("start-px4", "px4/bin/px4", "px4/etc/init.d-posix/rcS")}
+    if not folder.is_dir():
+        return f"no real flight stacks: {folder} does not exist (set {SITL_ENV} to the folder holding start-arducopter and start-px4)"
+    for kind in kinds:
+        for rel in need[kind]:
+            p = folder / rel
+            if not p.exists():
+                return f"no real flight stacks: {p} is missing ({SITL_ENV}={folder})"
+            runnable = rel.startswith("start-") or rel.endswith(("arducopter", "bin/px4"))
+            if runnable and not os.access(p, os.X_OK):
+                return f"no real flight stacks: {p} is not executable"
+    return None
+
+
+# --------------------------------------------------------------------------- ports
+
+
+def _free(port: int, kind: int) -> bool:
+    s = socket.socket(socket.AF_INET, kind)
+    try:
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a TIME_WAIT is not a user
+        s.bind(("0.0.0.0", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def arducopter_ports(instance: int) -> dict[str, int]:
+    """The ports ArduCopter instance ``instance`` binds: MAVLink TCP (SERIAL0-2) and RC input UDP."""
+    base = 5760 + 10 * instance
+    return {"mavlink": base, "serial1": base + 2, "serial2": base + 3, "rc_in": 5501 + 10 * instance}
+
+
+def px4_ports(instance: int) -> dict[str, int]:
+    """The UDP ports PX4 instance ``instance`` binds, and those it sends to (offboard, truth)."""
+    i = instance
+    return {"gcs_local": 18570 + i, "offboard_local": 14580 + i, "payload_local": 14280 + i,
+            "gimbal_local": 13030 + i, "sih_local": 19450 + i, "offboard": 14540 + i, "truth": 19410 + i}
+
+
+def _ports_free(kind: StackKind, instance: int) -> bool:
+    if kind == "arducopter":
+        p = arducopter_ports(instance)
+        return all(_free(p[k], socket.SOCK_STREAM) for k in ("mavlink", "serial1", "serial2")) and _free(p["rc_in"], socket.SOCK_DGRAM)
+    return all(_free(port, socket.SOCK_DGRAM) for port in px4_ports(instance).values())
+
+
+# --------------------------------------------------------------------------- processes
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    """preexec_fn: SIGKILL this child when the process that started it dies (Linux)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+@dataclass(frozen=True)
+class StackSpawn:
+    """One real vehicle to start: ``name``, stack ``kind``, where it stands (``lat``/``lon`` deg,
+    ``alt`` m AMSL: ArduCopter's home altitude; PX4 SIH always stands at :data:`PX4_GROUND_ALT`)
+    and its heading (deg, ArduCopter only)."""
+
+    name: str
+    kind: StackKind
+    lat: float
+    lon: float
+    alt: float = PX4_GROUND_ALT
+    heading_deg: float = 0.0
+
+
+@dataclass
+class RealStack:
+    """One running stack: its spawn, instance, sysid, working folder, process and the
+    pymavlink ``connection`` a ground station uses; ``started`` the monotonic time it was started."""
+
+    spawn: StackSpawn
+    instance: int
+    sysid: int
+    workdir: Path
+    proc: subprocess.Popen[bytes]
+    connection: str
+    ports: dict[str, int]
+    started: float
+    output: Path
+    stopped: bool = False
+
+    @property
+    def name(self) -> str:
+        return self.spawn.name
+
+    @property
+    def kind(self) -> StackKind:
+        return self.spawn.kind
+
+    @property
+    def autopilot(self) -> str:
+        """``ardupilot`` or ``px4`` (what gcs-tau's HEARTBEAT detection says)."""
+        return "ardupilot" if self.kind == "arducopter" else "px4"
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output_tail(self, lines: int = 15) -> str:
+        """The last lines the stack printed (for error messages)."""
+        try:
+            text = self.output.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+    def kill(self) -> None:
+        """SIGKILL the stack's process group at once (a crash, as a test injects it)."""
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=STOP_GRACE)
+
+    def stop(self) -> None:
+        """SIGTERM its process group, SIGKILL after :data:`STOP_GRACE` s; idempotent."""
+        if self.stopped:
+            return
+        self.stopped = True
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=STOP_GRACE)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        # the process group may hold helpers (PX4's startup shell) after the leader exited
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+
+
+@dataclass
+class StackFleet:
+    """Starts and stops real stacks (a context manager; :meth:`close` stops all of them).
+
+    ``folder`` the stacks' folder (:func:`sitl_dir`), ``tmp`` where working folders go
+    (a new temporary folder by default). :meth:`start` starts vehicles at once and returns
+    without waiting for them to boot."""
+
+    folder: Path
+    tmp: Path | None = None
+    stacks: list[RealStack] = field(default_factory=list)
+    _own_tmp: bool = False
+    _shadow: Path | None = None
+    _rng: random.Random = field(default_factory=random.SystemRandom)
+
+    def __post_init__(self) -> None:
+        self.folder = Path(self.folder)
+        if self.tmp is None:
+            self.tmp = Path(tempfile.mkdtemp(prefix="gcs-tau-stacks-"))
+            self._own_tmp = True
+
+    def __enter__(self) -> StackFleet:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- starting
+
+    def start(self, spawns: Sequence[StackSpawn], *, kick: bool = True) -> list[RealStack]:
+        """Start one stack per spawn (each its own free instance, sysid and folder).
+
+        ``kick``: connect once to every ArduCopter and leave, so that it boots now (it waits
+        for its first TCP client otherwise). Returns the new stacks (also in :attr:`stacks`)."""
+        used_sysids = {s.sysid for s in self.stacks}
+        out = []
+        for sp in spawns:
+            out.append(self._start_one(sp, used_sysids))
+            used_sysids.add(out[-1].sysid)
+        if kick:
+            for st in out:
+                if st.kind == "arducopter":
+                    self.kick(st)
+        return out
+
+    def _start_one(self, sp: StackSpawn, used_sysids: set[int]) -> RealStack:
+        assert self.tmp is not None
+        kind = sp.kind
+        pool = list(PX4_INSTANCES if kind == "px4" else ARDUCOPTER_INSTANCES)
+        self._rng.shuffle(pool)
+        taken = {s.instance for s in self.stacks if s.kind == kind}
+        for instance in pool:
+            if instance in taken or not _ports_free(kind, instance):
+                continue
+            sysid = instance + 1 if kind == "px4" else self._ardupilot_sysid(used_sysids)
+            if kind == "px4" and sysid in used_sysids:
+                continue
+            workdir = Path(tempfile.mkdtemp(prefix=f"{kind}-{sp.name}-", dir=self.tmp))
+            output = workdir / "stack-output.txt"
+            if kind == "arducopter":
+                cmd = [str(self.folder / "start-arducopter"), str(instance), str(sysid),
+                       f"{sp.lat:.7f},{sp.lon:.7f},{sp.alt:.2f},{sp.heading_deg:g}", str(workdir / "work")]
+                ports = arducopter_ports(instance)
+                url = f"tcp:127.0.0.1:{ports['mavlink']}"
+                env = dict(os.environ)
+            else:
+                cmd = [str(self.folder / "start-px4"), str(instance), f"{sp.lat:.7f}", f"{sp.lon:.7f}", str(workdir / "work")]
+                ports = px4_ports(instance)
+                url = f"udpin:127.0.0.1:{ports['offboard']}"
+                env = dict(os.environ)
+                shadow = self._px4_client_dir()
+                if shadow is not None:
+                    env["PATH"] = f"{shadow}{os.pathsep}{env.get('PATH', '')}"
+            with open(output, "wb") as fh:
+                proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                        start_new_session=True, preexec_fn=_die_with_parent)
+            st = RealStack(sp, instance, sysid, workdir, proc, url, ports, time.monotonic(), output)
+            self.stacks.append(st)
+            return st
+        raise StackError(f"{sp.name}: no free {kind} instance (every instance's ports are in use)")
+
+    def _ardupilot_sysid(self, used: set[int]) -> int:
+        for sysid in range(11, 250):
+            if sysid not in used:
+                return sysid
+        raise StackError("no free system id")
+
+    def _px4_client_dir(self) -> Path | None:
+        """A folder of ``px4-*`` symlinks to ``px4/bin/px4`` when the stack's own are not executable."""
+        bindir = self.folder / "px4" / "bin"
+        probe = bindir / "px4-param"
+        if probe.exists() and os.access(probe, os.X_OK):
+            return None
+        if self._shadow is None:
+            assert self.tmp is not None
+            shadow = self.tmp / "px4-clients"
+            shadow.mkdir(exist_ok=True)
+            for entry in bindir.iterdir():
+                if entry.name.startswith("px4-") and not entry.name.endswith(".sh"):
+                    link = shadow / entry.name
+                    if not link.exists():
+                        link.symlink_to(bindir / "px4")
+            self._shadow = shadow
+        return self._shadow
+
+    def px4_command(self, st: RealStack, *args: str, timeout: float = 10.0) -> subprocess.CompletedProcess[str]:
+        """Run a PX4 shell command on a running PX4 stack (``px4-<module> --instance N ARGS``)."""
+        if st.kind != "px4":
+            raise ValueError(f"{st.name} is not a PX4 stack")
+        shadow = self._px4_client_dir()
+        exe = (shadow if shadow is not None else self.folder / "px4" / "bin") / f"px4-{args[0]}"
+        return subprocess.run([str(exe), "--instance", str(st.instance), *args[1:]], capture_output=True, text=True,
+                              timeout=timeout, cwd=st.workdir, check=False)
+
+    def kick(self, st: RealStack, timeout: float = 20.0) -> None:
+        """Connect to an ArduCopter stack's MAVLink port once and leave: its simulation starts."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not st.alive():
+                raise StackError(f"{st.name}: ArduCopter exited at start:\n{st.output_tail()}")
+            try:
+                with socket.create_connection(("127.0.0.1", st.ports["mavlink"]), timeout=1.0) as s:
+                    s.settimeout(2.0)
+                    with contextlib.suppress(OSError):
+                        s.recv(64)  # its first HEARTBEAT: it runs
+                return
+            except OSError:
+                time.sleep(0.1)
+        raise StackError(f"{st.name}: nobody accepts on TCP {st.ports['mavlink']} after {timeout:g} s:\n{st.output_tail()}")
+
+    def quiet_px4_logger(self, st: RealStack, timeout: float = 30.0) -> bool:
+        """Stop PX4's flight logger once its startup finished (True when stopped)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and st.alive():
+            if "Startup script returned" in st.output_tail(200):
+                r = self.px4_command(st, "logger", "stop")
+                return r.returncode == 0
+            time.sleep(0.2)
+        return False
+
+    # ---- stopping
+
+    def remove(self, st: RealStack) -> None:
+        """Stop one stack and remove its folder."""
+        st.stop()
+        shutil.rmtree(st.workdir, ignore_errors=True)
+        if st in self.stacks:
+            self.stacks.remove(st)
+
+    def close(self) -> None:
+        """Stop every stack (also those that died) and remove the temporary folders."""
+        for st in list(self.stacks):
+            st.stop()
+        for st in list(self.stacks):
+            shutil.rmtree(st.workdir, ignore_errors=True)
+        self.stacks.clear()
+        if self._own_tmp and self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)

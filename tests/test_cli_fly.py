@@ -16,3 +16,16 @@ def test_cli_refuses_bad_flight_options_before_planning(capsys):
     assert "--rate" in capsys.readouterr().err
     assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:nowhere", "--yes"]) == 2
     assert "'udpin:nowhere' is not a valid connection string" in capsys.readouterr().err
+    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--wait-ready", "-1", "--yes"]) == 2
+    assert "--wait-ready: expected seconds >= 0" in capsys.readouterr().err
+
+
+def test_a_mission_leaving_no_tracking_tolerance_is_never_flown(tmp_path, capsys):
+    # PAZ 2 m, safe_distance 1 m: plans are 1 m apart at least, nothing is left for tracking errors
+    m = tmp_path / "tight.yaml"
+    m.write_text("name: tight\norigin: {lat: 47.4, lon: 8.5, alt: 400.0}\narrival_time: 10.0\nlimits: {vmax: 5.0, amax: 2.0}\n"
+                 "paz: {diameter: 2.0, height: 2.0}\nsafe_distance: 1.0\n"
+                 "vehicles:\n  - {id: a, start: [0, 0, 3], goal: [5, 0, 3]}\n")
+    log = tmp_path / "log"
+    assert main(["fly", str(m), "--sim", "--yes", "--log", str(log)]) == 1
+    assert "tracking_tolerance is 0 m" in capsys.readouterr().err and not log.exists()

@@ -9,7 +9,7 @@ from gcs_tau.core.errors import InputError
 from gcs_tau.flight.checks import preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
-from gcs_tau.flight.options import FlyOptions, default_tracking_limit
+from gcs_tau.flight.options import FlyOptions, tracking_limit
 from gcs_tau.flight.summary import timing_stats
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
@@ -148,10 +148,9 @@ def test_autopilot_option_must_agree_with_the_heartbeat():
     assert checks(good_state(autopilot="px4", heartbeat_autopilot=mavlink.MAV_AUTOPILOT_GENERIC), forced_autopilot="px4")["autopilot"].ok
 
 
-def test_tracking_limit_keeps_safe_distance():
-    assert default_tracking_limit(3.0, 1.0) == pytest.approx(1.0)
-    assert default_tracking_limit(1.2, 1.0) == 0.5
-    assert default_tracking_limit(30.0, 1.0) == 2.0
+def test_the_tracking_limit_is_the_missions_tolerance_unless_given():
+    assert tracking_limit(FlyOptions(), 0.75) == 0.75
+    assert tracking_limit(FlyOptions(max_tracking_error=1.5), 0.75) == 1.5
 
 
 def samples(**pos):

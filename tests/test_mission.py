@@ -51,6 +51,18 @@ def test_precheck_points_outside_the_geofence(mission_data):
     assert "vehicles[1].goal: [10, 10, 25] is outside the geofence" in msg and "z=25 > 20" in msg
 
 
+def test_tracking_tolerance_defaults_to_what_the_paz_leaves_and_must_fit_in_it(mission_data):
+    m = mission_from_dict(mission_data())  # PAZ 3 m: plans 1.5 m apart, safe_distance 1 m
+    assert m.tracking_tolerance == pytest.approx(0.25) and m.separation_margin == pytest.approx(1.5)
+    m = mission_from_dict(mission_data(paz={"diameter": 7.0, "height": 6.0}, tracking_tolerance=1.0))
+    assert m.tracking_tolerance == 1.0 and m.separation_margin == 3.0
+    msg = error_of(mission_data(tracking_tolerance=0.5))
+    assert "tracking_tolerance: 0.5 m needs plans 2 m apart" in msg and "paz.height >= 4 m" in msg and "at most 0.25 m" in msg
+    # a PAZ that only holds the safe distance leaves no tolerance: planned fine, never flown (flyable.prepare_plan)
+    assert mission_from_dict(mission_data(paz={"diameter": 2.0, "height": 2.0})).tracking_tolerance == 0.0
+    assert "tracking_tolerance: Input should be greater than or equal to 0" in error_of(mission_data(tracking_tolerance=-1.0))
+
+
 def test_precheck_safe_distance_must_fit_in_the_paz(mission_data):
     msg = error_of(mission_data(safe_distance=1.6))
     assert "safe_distance: 1.6 m is larger than the PAZ half-size" in msg

@@ -57,8 +57,18 @@ def test_conflict_between_samples_is_caught_with_pair_and_time(make_mission):
     assert not v.ok
     paz = [p for p in v.problems if "PAZ" in p]
     assert paz and paz[0].startswith("a and b: inside each other's PAZ") and "t=2.05" in paz[0]
-    assert any("closer than safe_distance 0.05 m" in p for p in v.problems)
+    # the margin is safe_distance + 2 * tracking_tolerance, the tolerance what the PAZ leaves: (0.1 - 0.05) / 2
+    assert any("closer than safe_distance + 2 * tracking_tolerance = 0.1 m" in p for p in v.problems)
     assert v.min_separation.value < 0.01 and v.min_separation.t == pytest.approx(2.05, abs=1e-3)
+
+
+def test_plans_keep_the_separation_margin_of_the_tracking_tolerance(make_mission):
+    # a and b 10 m apart: fine for a tolerance of 1 m (margin 3 m), not for 4.6 m (margin 10.2 m)
+    assert verify_plan(straight(make_mission(paz={"diameter": 6.0, "height": 6.0}, tracking_tolerance=1.0))).ok
+    # a mission the pre-checks would refuse (its PAZ cannot hold the margin), verified anyway: the margin is checked on its own
+    v = verify_plan(straight(replace(make_mission(), tracking_tolerance=4.6)))
+    assert not v.ok and [p for p in v.problems if "PAZ" in p] == []
+    assert any("closer than safe_distance + 2 * tracking_tolerance = 10.2 m (10 m)" in p for p in v.problems), v.problems
 
 
 def test_limits_use_exact_peaks(make_mission):

@@ -53,7 +53,7 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--start-tolerance", type=float, default=None, metavar="M", help="max horizontal distance from the plan start before takeoff (default 2 m)")
     f.add_argument("--link-timeout", type=float, default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
     f.add_argument("--max-tracking-error", type=float, default=None, metavar="M",
-                   help="abort above this tracking error (default from the plan: (plan min separation - safe_distance)/2, within 0.5-2 m)")
+                   help="abort above this tracking error (default: the mission's tracking_tolerance, the margin its plan keeps)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
     f.add_argument("--wait-ready", type=float, default=None, metavar="S",
                    help="wait up to S seconds for every vehicle to be ready (GPS fix, EKF origin and home, position estimate, "

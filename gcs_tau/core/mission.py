@@ -5,8 +5,8 @@
 metres in the mission frame (``enu`` by default, or ``ned``), relative to ``origin``.
 
 :func:`geometry_problems` is every geometric pre-check (duplicate ids, starts or goals
-inside each other's PAZ, points outside the geofence, a ``safe_distance`` the PAZ does not
-cover); the timing pre-check (arrival time too short for the limits) depends on the tau
+inside each other's PAZ, points outside the geofence, a ``safe_distance`` plus twice the
+``tracking_tolerance`` the PAZ does not cover); the timing pre-check (arrival time too short for the limits) depends on the tau
 law and lives in :func:`gcs_tau.planning.timing.precheck_timing`.
 """
 
@@ -113,6 +113,10 @@ class Mission:
     limits: Limits
     paz: Paz
     safe_distance: float
+    tracking_tolerance: float
+    """m: the tracking error a flight aborts on; the plan keeps every pair at least
+    ``safe_distance + 2 * tracking_tolerance`` apart (:attr:`separation_margin`), so vehicles
+    each within it of their plans never come closer than ``safe_distance``."""
     geofence: Geofence | None
     planner: PlannerSettings
     vehicles: tuple[VehicleSpec, ...]
@@ -121,6 +125,18 @@ class Mission:
     def ids(self) -> tuple[str, ...]:
         """Vehicle ids in mission order."""
         return tuple(v.id for v in self.vehicles)
+
+    @property
+    def separation_margin(self) -> float:
+        """m: the separation every pair of plans keeps, ``safe_distance + 2 * tracking_tolerance``."""
+        return self.safe_distance + 2.0 * self.tracking_tolerance
+
+
+def default_tracking_tolerance(paz: Paz, safe_distance: float) -> float:
+    """The ``tracking_tolerance`` (m) of a mission that does not give one: what the PAZ leaves
+    beyond ``safe_distance``, ``(min(D, L)/2 - safe_distance) / 2`` (the PAZ keeps plans at least
+    ``min(D, L)/2`` apart)."""
+    return (min(paz.diameter, paz.height) / 2.0 - safe_distance) / 2.0
 
 
 def with_planner(m: Mission, **overrides: Any) -> Mission:
@@ -156,6 +172,13 @@ def geometry_problems(m: Mission) -> list[str]:
         problems.append(
             f"safe_distance: {m.safe_distance:g} m is larger than the PAZ half-size min(D, L)/2 = {cover:g} m; "
             "the PAZ (paz.diameter, paz.height) must contain the safe-distance sphere"
+        )
+    elif m.separation_margin > cover * (1.0 + 1e-12):
+        problems.append(
+            f"tracking_tolerance: {m.tracking_tolerance:g} m needs plans {m.separation_margin:g} m apart "
+            f"(safe_distance + 2 * tracking_tolerance), more than the PAZ half-size min(D, L)/2 = {cover:g} m the planner keeps; "
+            f"enlarge the PAZ (paz.diameter, paz.height >= {2 * m.separation_margin:g} m) or lower tracking_tolerance "
+            f"to at most {default_tracking_tolerance(m.paz, m.safe_distance):g} m"
         )
     for which in ("start", "goal"):
         pts = np.array([getattr(v, which) for v in m.vehicles])

@@ -32,6 +32,7 @@ from gcs_tau.core.mission import (
     PlannerSettings,
     Vec3,
     VehicleSpec,
+    default_tracking_tolerance,
     geometry_problems,
 )
 from gcs_tau.core.yamlfile import field_path, node_line, parse_yaml
@@ -97,6 +98,7 @@ class _Mission(_Model):
     limits: _Limits
     paz: _Paz
     safe_distance: Positive
+    tracking_tolerance: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
     geofence: _Geofence | None = None
     planner: _Planner = Field(default_factory=_Planner)
     vehicles: Annotated[list[_Vehicle], Field(min_length=1)]
@@ -163,14 +165,17 @@ def _vec(p: Sequence[float]) -> Vec3:
 
 
 def _from_model(m: _Mission) -> Mission:
+    paz = Paz(float(m.paz.diameter), float(m.paz.height))
+    tol = default_tracking_tolerance(paz, float(m.safe_distance)) if m.tracking_tolerance is None else float(m.tracking_tolerance)
     return Mission(
         name=m.name,
         frame=m.frame,
         origin=None if m.origin is None else Origin(float(m.origin.lat), float(m.origin.lon), float(m.origin.alt)),
         arrival_time=float(m.arrival_time),
         limits=Limits(float(m.limits.vmax), float(m.limits.amax)),
-        paz=Paz(float(m.paz.diameter), float(m.paz.height)),
+        paz=paz,
         safe_distance=float(m.safe_distance),
+        tracking_tolerance=tol,
         geofence=None if m.geofence is None else Geofence(_vec(m.geofence.min), _vec(m.geofence.max)),
         planner=PlannerSettings(m.planner.strategy, m.planner.particles, m.planner.iterations, m.planner.seed),
         vehicles=tuple(
@@ -189,6 +194,7 @@ def mission_to_dict(m: Mission) -> dict[str, Any]:
         "limits": {"vmax": m.limits.vmax, "amax": m.limits.amax},
         "paz": {"diameter": m.paz.diameter, "height": m.paz.height},
         "safe_distance": m.safe_distance,
+        "tracking_tolerance": m.tracking_tolerance,
         "geofence": None if m.geofence is None else {"min": list(m.geofence.min), "max": list(m.geofence.max)},
         "planner": {
             "strategy": m.planner.strategy,

@@ -92,7 +92,7 @@ class Flight:
         self.stream_until = max(self.t_end, self.arrival_time) + self.opts.settle_time
         """Mission s: the plan is streamed (the goal held after its end) until then."""
         self.plan_min_separation = float(verdict.min_separation.value) if verdict is not None else None
-        self.tracking_limit = tracking_limit(self.opts, self.plan_min_separation, float(self.mission.safe_distance))
+        self.tracking_limit = tracking_limit(self.opts, float(self.mission.tracking_tolerance))
         self.status = "running"
         self.reason: str | None = None
         self.connected: dict[str, ConnectedVehicle] = {}

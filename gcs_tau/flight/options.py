@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
@@ -27,7 +25,7 @@ class FlyOptions:
     takeoff. hold_tolerance: every vehicle within this distance (m) of its start before
     the synchronised start. min_battery: percent (0 disables the check). link_timeout:
     abort when a vehicle has been silent this long. max_tracking_error: m, abort above
-    it (None: derived from the plan, :func:`default_tracking_limit`). climb_timeout:
+    it (None: the mission's ``tracking_tolerance``, :func:`tracking_limit`). climb_timeout:
     arm + climb + hold must be done within it. start_delay: epoch this far after every
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
     time. end_timeout: wait for landing this long. connect_timeout, ack_timeout: wall s.
@@ -93,21 +91,10 @@ class FlyOptions:
         return self
 
 
-def default_tracking_limit(plan_min_separation: float, safe_distance: float) -> float:
-    """Tracking-error abort limit (m) implied by the plan.
-
-    If every vehicle stays within ``e`` of its plan, two vehicles are never closer than
-    ``plan_min_separation - 2 e``; keeping that >= ``safe_distance`` gives
-    ``e = (plan_min_separation - safe_distance) / 2``, clipped to [0.5, 2.0] m.
-    """
-    return float(np.clip((plan_min_separation - safe_distance) / 2.0, 0.5, 2.0))
-
-
-def tracking_limit(opts: FlyOptions, plan_min_separation: float | None, safe_distance: float) -> float:
-    """The tracking-error abort limit (m) of a flight: ``--max-tracking-error`` when given,
-    else :func:`default_tracking_limit` of the plan's minimum separation, else 1 m."""
+def tracking_limit(opts: FlyOptions, tracking_tolerance: float) -> float:
+    """The tracking-error abort limit (m) of a flight: ``--max-tracking-error`` when given, else
+    the mission's ``tracking_tolerance`` (the plan keeps every pair ``safe_distance + 2 *
+    tracking_tolerance`` apart, so vehicles within it of their plans keep ``safe_distance``)."""
     if opts.max_tracking_error is not None:
         return float(opts.max_tracking_error)
-    if plan_min_separation is not None:
-        return default_tracking_limit(plan_min_separation, safe_distance)
-    return 1.0
+    return float(tracking_tolerance)

@@ -29,8 +29,9 @@ def prepare_plan(
     ``path`` is a mission YAML (planned now, only when ``allow_mission``; ``overrides``
     are keyword arguments of :func:`gcs_tau.planning.planner.plan_mission`), a plan JSON
     file, or a flight log folder (its ``plan.json``).
-    Raises ``FlightRefused`` when the plan does not verify or its hashes show it or its
-    mission was edited after planning; ``InputError`` for unreadable input.
+    Raises ``FlightRefused`` when the plan does not verify, its hashes show it or its
+    mission was edited after planning, or its mission leaves no tracking tolerance;
+    ``InputError`` for unreadable input.
     """
     p = Path(path)
     if p.is_dir():
@@ -60,6 +61,12 @@ def prepare_plan(
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:
         raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies")
+    m = plan.mission
+    if not m.tracking_tolerance > 0:
+        raise FlightRefused(
+            f"{p}: tracking_tolerance is 0 m: the PAZ (min(D, L)/2 = {min(m.paz.diameter, m.paz.height) / 2:g} m) leaves nothing beyond "
+            f"safe_distance {m.safe_distance:g} m for the vehicles' tracking error; give the mission a tracking_tolerance and a PAZ "
+            "holding safe_distance + 2 * tracking_tolerance")
     verdict = verify_plan(plan)
     if not verdict.ok:
         raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))

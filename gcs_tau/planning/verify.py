@@ -12,8 +12,10 @@
   on a segment every axis moves monotonically from start to goal (the coupled gap
   ``g = u^(1/k)`` decreases from 1 to 0 for every law), so a segment stays in the box
   spanned by its end points;
-- PAZ (Eq. 13) and ``safe_distance`` for every pair over the whole mission, proven
-  between samples (:func:`gcs_tau.planning.conflict.prove_clearance`).
+- PAZ (Eq. 13) and the separation margin ``safe_distance + 2 * tracking_tolerance``
+  (:attr:`gcs_tau.core.mission.Mission.separation_margin`: vehicles each within the tracking
+  tolerance of their plans stay ``safe_distance`` apart) for every pair over the whole
+  mission, proven between samples (:func:`gcs_tau.planning.conflict.prove_clearance`).
 
 Every problem is a sentence naming the vehicle(s), the field and the time.
 """
@@ -114,9 +116,10 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     trajs = list(plan.trajectories.values())
     t_end = max([T] + [tr.t_end for tr in trajs])
     names = list(plan.trajectories)
+    margin = m.separation_margin
     for label, inv in (
         ("PAZ", m.paz.inverse_semi_axes),
-        ("safe_distance", np.full(3, 1.0 / m.safe_distance)),
+        ("separation margin", np.full(3, 1.0 / margin)),
     ):
         proof = conflict.prove_clearance(trajs, inv, t_end, dt=dt)
         for pc in proof.problems:
@@ -124,7 +127,8 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
             if label == "PAZ":
                 what = f"inside each other's PAZ (Eq. 13 value {pc.distance**2:.4g} < 1)"
             else:
-                what = f"closer than safe_distance {m.safe_distance:g} m ({pc.distance * m.safe_distance:.4g} m)"
+                what = (f"closer than safe_distance + 2 * tracking_tolerance = {margin:g} m "
+                        f"({pc.distance * margin:.4g} m)")
             if pc.status == "conflict":
                 problems.append(f"{first} and {second}: {what} at t={pc.t:.4f} s")
             else:

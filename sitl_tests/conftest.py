@@ -5,17 +5,23 @@ process, free loopback ports) and returns it; every fleet a test started is clos
 its process reaped at teardown, also when the test fails. ``plan_fleet(plan, autopilot=...)``
 does the same with one vehicle below each plan start. ``SIM_SPEEDUP`` (environment
 ``GCS_TAU_SIM_SPEEDUP``, default 4) is the speedup used when a test does not choose one.
+
+Real flight stacks (``ardupilot_fleet``, ``px4_fleet``, ``fresh_stacks``): see the section
+below; they are skipped with the reason when the stacks are not there.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import pytest
+from realfleet import RealFleet, describe
 
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
+from gcs_tau.sim.stacks import StackFleet, missing_reason, sitl_dir
 
 SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "4"))
 
@@ -61,3 +67,120 @@ def row_fleet(sim_fleet: Callable[..., SimFleet]) -> Callable[..., SimFleet]:
         return sim_fleet(default_spawns(n, autopilot), **options)
 
     return start
+
+
+# --------------------------------------------------------------------------- real flight stacks
+#
+# The ``test_real_*`` tests fly real ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles
+# (``gcs_tau.sim.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). Their fleets boot
+# while the rest of the suite runs: they are started as soon as collection finished, when a
+# collected test asks for them, and stopped after the last test that uses them (and at the
+# end of the session in any case, also on failure or Ctrl-C). Without the stacks those tests
+# are skipped with the reason.
+
+STACKS_DIR = sitl_dir(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+STACKS_MISSING = missing_reason(STACKS_DIR)
+
+FLEET_LAYOUTS: dict[str, list[tuple[str, str, float]]] = {
+    # id, stack, ring angle (deg): ArduCopter and PX4 vehicles interleaved on one ring
+    "ardupilot_fleet": [("ac1", "arducopter", 0.0), ("ac2", "arducopter", 120.0), ("ac3", "arducopter", 240.0)],
+    "px4_fleet": [("px1", "px4", 60.0), ("px2", "px4", 180.0), ("px3", "px4", 300.0)],
+}
+"""The session's real fleets, by fixture name."""
+
+
+class _RealStacks:
+    """The session's real fleets: started after collection, stopped after their last test."""
+
+    def __init__(self) -> None:
+        self.stacks: StackFleet | None = None
+        self.fleets: dict[str, RealFleet] = {}
+        self.last_user: dict[str, str] = {}
+        self.figures: list[tuple[str, dict]] = []
+
+    def start(self, names: list[str]) -> None:
+        if STACKS_MISSING or not names:
+            return
+        self.stacks = StackFleet(STACKS_DIR)
+        for name in names:
+            self.fleets[name] = RealFleet.start(self.stacks, FLEET_LAYOUTS[name])
+
+    def release(self, name: str) -> None:
+        fleet = self.fleets.pop(name, None)
+        if fleet is not None and self.stacks is not None:
+            for v in fleet.vehicles:
+                self.stacks.remove(v.stack)
+
+    def close(self) -> None:
+        if self.stacks is not None:
+            self.stacks.close()
+        self.fleets.clear()
+
+
+_REAL = _RealStacks()
+atexit.register(_REAL.close)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    wanted: list[str] = []
+    for item in session.items:
+        for name in getattr(item, "fixturenames", ()):
+            if name in FLEET_LAYOUTS:
+                if name not in wanted:
+                    wanted.append(name)
+                _REAL.last_user[name] = item.nodeid
+    _REAL.start(wanted)
+
+
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    for name, last in list(_REAL.last_user.items()):
+        if last == item.nodeid:
+            _REAL.release(name)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    _REAL.close()
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    if _REAL.figures:
+        terminalreporter.section("real flight stacks: figures of each flight")
+        for name, fig in _REAL.figures:
+            terminalreporter.write_line(describe(name, fig))
+
+
+def _real_fleet(name: str) -> RealFleet:
+    if STACKS_MISSING:
+        pytest.skip(STACKS_MISSING)
+    fleet = _REAL.fleets.get(name)
+    if fleet is None:  # asked for after its release (a test selected twice): not started
+        pytest.skip(f"the real fleet {name} was not started for this session")
+    fleet.settle()
+    return fleet
+
+
+@pytest.fixture
+def ardupilot_fleet() -> RealFleet:
+    """Three real ArduCopter 4.6 SITL vehicles (ac1-ac3) on the ground, disarmed, booted."""
+    return _real_fleet("ardupilot_fleet")
+
+
+@pytest.fixture
+def px4_fleet() -> RealFleet:
+    """Three real PX4 1.15 SIH vehicles (px1-px3) on the ground, disarmed, booted."""
+    return _real_fleet("px4_fleet")
+
+
+@pytest.fixture
+def real_figures() -> Callable[[str, dict], None]:
+    """``real_figures(name, figures)``: keep a flight's figures for the session's summary."""
+    return lambda name, fig: _REAL.figures.append((name, fig))
+
+
+@pytest.fixture
+def fresh_stacks() -> Iterator[StackFleet]:
+    """An empty :class:`StackFleet` for stacks a test starts itself (stopped after the test)."""
+    if STACKS_MISSING:
+        pytest.skip(STACKS_MISSING)
+    with StackFleet(STACKS_DIR) as stacks:
+        yield stacks

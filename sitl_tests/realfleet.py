@@ -1,0 +1,283 @@
+"""Real ArduCopter SITL / PX4 SIH fleets for the ``test_real_*`` tests (not a test module).
+
+Every real vehicle stands on a ring of radius :data:`RING` m around :data:`CENTRE` (mission
+ENU frame at :data:`ORIGIN`, ground 32.34 m AMSL, PX4 SIH's ground altitude, given to
+ArduCopter as its home altitude too) at an angle of its own; a crossing mission sends each
+vehicle to the antipode of where it stands, so every path crosses the centre, and lands it
+there: the vehicles keep standing on the ring (at the other end) for the next test.
+
+:class:`Probe` is a small pymavlink client of one vehicle, used between flights (never
+during one: ArduCopter's MAVLink port takes one client at a time, PX4's offboard port is
+bound by the ground station) to read where it is and land and disarm it when a test left
+it in the air. :class:`RealFleet` builds missions from where its vehicles actually stand.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs_tau.core import geo
+from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.log import Track, read_events, read_summary, read_track
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.planning.planfile import load_plan
+from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn
+
+M = mavlink
+ORIGIN = (47.397742, 8.545594, PX4_GROUND_ALT)
+CENTRE = np.array([15.0, 15.0])
+RING = 8.0
+"""m: radius of the ring the vehicles stand on (a crossing flies its diameter, 16 m)."""
+START_ALT = 3.0
+"""m above the ground: every start and goal."""
+
+
+def ring_point(angle_deg: float) -> np.ndarray:
+    """The ground point (3,) of the ring at ``angle_deg`` (from east, counter-clockwise), mission ENU."""
+    a = math.radians(angle_deg)
+    return np.array([CENTRE[0] + RING * math.cos(a), CENTRE[1] + RING * math.sin(a), 0.0])
+
+
+def geodetic(p: np.ndarray) -> tuple[float, float]:
+    lat, lon, _ = geo.local_to_geodetic(np.asarray(p, float)[None, :], ORIGIN, "enu")
+    return float(lat[0]), float(lon[0])
+
+
+def spawn(name: str, kind: str, angle_deg: float) -> StackSpawn:
+    lat, lon = geodetic(ring_point(angle_deg))
+    return StackSpawn(name, kind, lat, lon, PX4_GROUND_ALT)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- a pymavlink probe
+
+
+class Probe:
+    """A pymavlink connection to one real vehicle, for use between flights."""
+
+    def __init__(self, stack: RealStack, timeout: float = 20.0, port: str = "mavlink") -> None:
+        """``port``: ArduCopter's ``mavlink`` (SERIAL0, the ground station's) or ``serial1`` (a
+        second MAVLink port, usable while gcs-tau flies on the first)."""
+        self.stack = stack
+        url = stack.connection if port == "mavlink" else f"tcp:127.0.0.1:{stack.ports[port]}"
+        self.conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, autoreconnect=False)
+        self.sysid = stack.sysid
+        self._hb = 0.0
+        self.heartbeat()
+        hb = self.wait("HEARTBEAT", lambda m: m.get_srcSystem() == self.sysid, timeout)
+        self.last_hb = hb
+        for msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_SYS_STATUS):
+            self.conn.mav.command_long_send(self.sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 2e5, 0, 0, 0, 0, 0)
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> Probe:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def heartbeat(self) -> None:
+        if time.monotonic() - self._hb >= 1.0:
+            self._hb = time.monotonic()
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
+
+    def wait(self, mtype: str | Sequence[str], pred: Any = None, timeout: float = 10.0) -> Any:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            m = self.conn.recv_match(type=mtype, blocking=True, timeout=0.2)
+            if m is None or m.get_srcSystem() != self.sysid:
+                continue
+            if m.get_type() == "HEARTBEAT":
+                if m.get_srcComponent() != 1:
+                    continue
+                self.last_hb = m
+            if pred is None or pred(m):
+                return m
+        raise AssertionError(f"{self.stack.name}: no {mtype} within {timeout:g} s")
+
+    def armed(self) -> bool:
+        return bool(self.wait("HEARTBEAT").base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def mode(self) -> str:
+        return str(mavutil.mode_string_v10(self.wait("HEARTBEAT")))
+
+    def position(self, timeout: float = 90.0) -> np.ndarray:
+        """Where the vehicle is (3,), mission ENU m, from GLOBAL_POSITION_INT, once it has one (a
+        booting vehicle sends none, or lat = lon = 0, until its estimate uses GPS)."""
+        self.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, timeout)
+        # its pre-arm checks pass once the estimate has converged (PX4 SIH's first global positions jump by metres)
+        prearm = M.MAV_SYS_STATUS_PREARM_CHECK
+        self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm, timeout)
+        m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, timeout)
+        return np.asarray(geo.geodetic_to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, ORIGIN, "enu"), float)
+
+    def land(self, timeout: float = 90.0) -> None:
+        """LAND (ArduCopter) / AUTO.LAND (PX4) and wait until it disarmed on the ground; then PX4
+        back to AUTO.LOITER (where it arms again)."""
+        if self.armed():
+            px4 = self.stack.kind == "px4"
+            deadline = time.monotonic() + timeout
+            sent = 0.0
+            while self.armed():
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"{self.stack.name}: still armed {timeout:g} s after LAND")
+                if time.monotonic() - sent > 3.0:
+                    sent = time.monotonic()
+                    if px4:
+                        self.conn.mav.command_long_send(self.sysid, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 6, 0, 0, 0, 0)
+                    else:
+                        self.conn.mav.command_long_send(self.sysid, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 9, 0, 0, 0, 0, 0)
+        self.set_param_if("SIM_WIND_SPD", 0.0)
+
+    def set_param_if(self, name: str, value: float) -> None:
+        """Set an ArduCopter SITL parameter (no-op for PX4)."""
+        if self.stack.kind != "arducopter":
+            return
+        self.conn.mav.param_set_send(self.sysid, 1, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
+        self.wait("PARAM_VALUE", lambda m: str(m.param_id).rstrip("\x00") == name, 5.0)
+
+
+# --------------------------------------------------------------------------- fleets and missions
+
+
+@dataclass
+class RealVehicle:
+    """One real vehicle of a fleet: its id in missions, its stack and where it stands (ENU, m)."""
+
+    id: str
+    stack: RealStack
+    ground: np.ndarray
+
+    @property
+    def connect_arg(self) -> str:
+        return f"{self.id}={self.stack.connection}"
+
+
+@dataclass
+class RealFleet:
+    """Real vehicles started by ``stacks``; missions are built from where they stand."""
+
+    stacks: StackFleet
+    vehicles: list[RealVehicle] = field(default_factory=list)
+
+    @classmethod
+    def start(cls, stacks: StackFleet, layout: Sequence[tuple[str, str, float]], *, kick: bool = True) -> RealFleet:
+        """One stack per ``(id, kind, ring angle in degrees)``, started at once (not waited for)."""
+        started = stacks.start([spawn(vid, kind, a) for vid, kind, a in layout], kick=kick)
+        fleet = cls(stacks, [RealVehicle(vid, st, ring_point(a)) for (vid, _, a), st in zip(layout, started, strict=True)])
+        for st in started:
+            if st.kind == "px4":
+                stacks.quiet_px4_logger(st)
+        return fleet
+
+    def pick(self, *ids: str) -> list[RealVehicle]:
+        by = {v.id: v for v in self.vehicles}
+        return [by[i] for i in ids]
+
+    def connect_args(self, vehicles: Sequence[RealVehicle] | None = None) -> list[str]:
+        out: list[str] = []
+        for v in vehicles if vehicles is not None else self.vehicles:
+            out += ["--connect", v.connect_arg]
+        return out
+
+    def settle(self, vehicles: Sequence[RealVehicle] | None = None, *, timeout: float = 30.0) -> None:
+        """Every vehicle on the ground, disarmed, wind off, with a position estimate (a booting one
+        is waited for); :attr:`RealVehicle.ground` is where it says it stands."""
+        for v in vehicles if vehicles is not None else self.vehicles:
+            if not v.stack.alive():
+                continue
+            with Probe(v.stack, timeout=timeout) as p:
+                p.land()
+                pos = p.position()
+            v.ground = np.array([pos[0], pos[1], 0.0])
+
+    def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, arrival_time: float = 20.0,
+                safe_distance: float = 1.0, seed: int = 1) -> Path:
+        """Write a crossing mission: each of ``vehicles`` from above where it stands to the antipode
+        of its ring position, :data:`START_ALT` m up; PAZ sized for ``tolerance`` (m)."""
+        paz = 2.0 * (safe_distance + 2.0 * tolerance)
+        lines = [f"name: {name}", "frame: enu", f"origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: {ORIGIN[2]}}}",
+                 f"arrival_time: {arrival_time}", "limits: {vmax: 4.0, amax: 2.0}", f"paz: {{diameter: {paz:g}, height: {paz:g}}}",
+                 f"safe_distance: {safe_distance}", f"tracking_tolerance: {tolerance}",
+                 "geofence: {min: [0.0, 0.0, 0.0], max: [30.0, 30.0, 12.0]}",
+                 f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}", "vehicles:"]
+        for v in vehicles:
+            g = v.ground
+            goal = np.array([2 * CENTRE[0] - g[0], 2 * CENTRE[1] - g[1]])
+            lines.append(f"  - {{id: {v.id}, start: [{g[0]:.3f}, {g[1]:.3f}, {START_ALT}], goal: [{goal[0]:.3f}, {goal[1]:.3f}, {START_ALT}]}}")
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+
+# --------------------------------------------------------------------------- figures of a flown log
+
+
+def time_lag(track: Track, plan: Trajectory, t_end: float, span: float = 2.0, step: float = 0.01) -> float | None:
+    """The time shift (s, positive = late) that best aligns a flown ``track`` with its ``plan`` over
+    the mission ``[0, t_end]``: ``argmin_d RMS(track.pos(t) - plan(t - d))``. Unlike the first time
+    within 0.5 m of the goal (the summary's arrival time), it uses the whole flight, so an estimate
+    that wanders 0.3-0.5 m (PX4 SIH with its default EKF2 noise) does not make it jump by seconds."""
+    sel = (track.t >= 0.0) & (track.t <= t_end)
+    if sel.sum() < 10:
+        return None
+    t, p = track.t[sel], track.pos[sel]
+    shifts = np.arange(-span, span + step / 2, step)
+    rms = [float(np.sqrt(np.mean(np.sum((p - plan.state(t - d)[0]) ** 2, axis=1)))) for d in shifts]
+    return float(shifts[int(np.argmin(rms))])
+
+
+def hold_error(track: Track, plan: Trajectory, t0: float) -> float | None:
+    """RMS distance (m) of the track from the plan's start over ``[t0, 0)`` mission s: holding a
+    constant setpoint before the synchronised start (the stack's hold floor, on a short window)."""
+    sel = (track.t >= t0) & (track.t < 0.0)
+    if sel.sum() < 5:
+        return None
+    return float(np.sqrt(np.mean(np.sum((track.pos[sel] - np.asarray(plan.start)) ** 2, axis=1))))
+
+
+def flight_figures(log: Path) -> dict[str, Any]:
+    """The real figures of one flight from its log: per vehicle RMS/max tracking error (m), the error
+    holding its start before the synchronised start (m), its time lag (:func:`time_lag`, s) and time
+    to ready (s); the arrival spread (s, the summary's) and the lag spread (s); flown vs planned
+    minimum separation (m)."""
+    s = read_summary(log)
+    ready = {e["vehicle"]: e["after_s"] for e in read_events(log) if e["event"] == "ready"}
+    plan = load_plan(log / "plan.json")
+    t_end = float(plan.mission.arrival_time)
+    per = {}
+    for vid, v in s["vehicles"].items():
+        tr = read_track(log / "track" / f"{vid}.csv")
+        per[vid] = {"autopilot": v["autopilot"], "rms": v["rms_tracking_error"], "max": v["max_tracking_error"],
+                    "hold": hold_error(tr, plan.trajectories[vid], -float(s["options"]["start_delay"])),
+                    "lag": time_lag(tr, plan.trajectories[vid], t_end),
+                    "arrival_error": v["arrival_time_error"], "end_error": v["position_error_at_arrival"], "ready_s": ready.get(vid)}
+    lags = [v["lag"] for v in per.values() if v["lag"] is not None]
+    return {"status": s["status"], "reason": s["reason"], "vehicles": per, "arrival_spread": s["arrival_spread"],
+            "lag_spread": max(lags) - min(lags) if len(lags) == len(per) and lags else None,
+            "flown_separation": (s["min_separation"] or {}).get("value"), "planned_separation": s["plan_min_separation"],
+            "tracking_limit": s["tracking_limit"], "safe_distance": s["safe_distance"]}
+
+
+def describe(name: str, f: dict[str, Any]) -> str:
+    """One block of text of a flight's figures, for the session's summary."""
+    def num(x: Any, unit: str, fmt: str = ".2f") -> str:
+        return "-" if x is None else f"{x:{fmt}} {unit}"
+
+    lines = [f"{name}: {f['status']}" + (f" ({f['reason']})" if f.get("reason") else "")
+             + f"; arrival spread {num(f['arrival_spread'], 's')}, lag spread {num(f['lag_spread'], 's')}; separation flown "
+             + f"{num(f['flown_separation'], 'm')} vs planned {num(f['planned_separation'], 'm')} "
+             + f"(safe {f['safe_distance']:g} m, tolerance {f['tracking_limit']:g} m)"]
+    for vid, v in f["vehicles"].items():
+        lines.append(f"    {vid:<5} {v['autopilot'] or '?':<9} RMS {num(v['rms'], 'm')}  max {num(v['max'], 'm')}  "
+                     f"hold {num(v['hold'], 'm')}  lag {num(v['lag'], 's', '+.2f')}  arrival {num(v['arrival_error'], 's', '+.2f')}  "
+                     f"end {num(v['end_error'], 'm')}  ready {num(v['ready_s'], 's', '.1f')}")
+    return "\n".join(lines)

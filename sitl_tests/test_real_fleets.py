@@ -1,0 +1,178 @@
+"""Real flight stacks: fleets of ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles fly crossing paths,
+together (mixed), a saved plan again (replay), and abort on a real deviation (wind).
+
+The fleets are booted while the rest of the suite runs (``sitl_tests/conftest.py``); every test
+starts with its vehicles on the ground, disarmed, and builds its mission from where they stand
+(``realfleet.RealFleet.mission``: each to the antipode of its ring position, every path through
+the centre). Each test asserts on its flight log and keeps its figures for the session summary.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from flyhelp import assert_log_complete, event_names, fly_cli
+from realfleet import Probe, flight_figures
+
+from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
+
+pytestmark = pytest.mark.timeout(420)
+
+AC_TOLERANCE = 0.5
+"""m: tracking tolerance of ArduCopter missions (it tracks within ~0.25 m)."""
+PX4_TOLERANCE = 1.5
+"""m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
+estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
+PX4_RMS = 0.6
+"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.44-0.51 m measured; 0.52-0.74 m before the drag feed-forward)."""
+
+
+def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
+    mission = fleet.mission(tmp_path / f"{name}.yaml", name, vehicles, tolerance=tolerance)
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(mission), *fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log), *extra)
+    return code, log
+
+
+def assert_nominal(log, fig, *, rms, tolerance, arrival="arrival_spread"):
+    """A nominal flight: completed, every vehicle on track and arrived together (``arrival``: the
+    summary's arrival spread, or the spread of the vehicles' time lags), separation kept."""
+    s = read_summary(log)
+    assert fig["status"] == "completed", fig["reason"]
+    for vid, v in fig["vehicles"].items():
+        assert v["rms"] <= rms, (vid, v)
+        assert v["max"] <= tolerance, (vid, v)
+        assert v["end_error"] <= tolerance, (vid, v)
+    assert fig[arrival] < 0.5, fig
+    # the flown separation keeps the margin the plan reserved for the tracking tolerance
+    assert fig["flown_separation"] >= s["safe_distance"]
+    assert fig["flown_separation"] >= fig["planned_separation"] - 2 * tolerance
+    assert "landed" in event_names(log)
+    assert_log_complete(log, list(fig["vehicles"]))
+
+
+def test_three_ardupilot_sitl_vehicles_fly_crossing_paths(ardupilot_fleet, tmp_path, real_figures):
+    code, log = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles, tmp_path, "ac-cross", AC_TOLERANCE)
+    fig = flight_figures(log)
+    real_figures("3 ArduCopter SITL, crossing", fig)
+    assert code == 0
+    assert_nominal(log, fig, rms=0.15, tolerance=AC_TOLERANCE)
+    assert {v["autopilot"] for v in fig["vehicles"].values()} == {"ardupilot"}
+    # each vehicle followed the plan in GUIDED
+    for vid in fig["vehicles"]:
+        assert "GUIDED" in set(read_track(log / "track" / f"{vid}.csv").mode)
+
+
+def test_three_px4_sih_vehicles_fly_crossing_paths(px4_fleet, tmp_path, real_figures):
+    code, log = fly_crossing(px4_fleet, px4_fleet.vehicles, tmp_path, "px4-cross", PX4_TOLERANCE)
+    fig = flight_figures(log)
+    real_figures("3 PX4 SIH, crossing", fig)
+    assert code == 0
+    # the estimate's wander makes the first time within 0.5 m of the goal noise: the lags say whether they arrived together
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread")
+    events = read_events(log)
+    # the SIH drag was read from the vehicles and fed forward
+    drag = {e["vehicle"]: e["drag_per_s"] for e in events if e["event"] == "drag feed-forward"}
+    assert set(drag) == set(fig["vehicles"]) and all(d > 0 for d in drag.values())
+    for vid in fig["vehicles"]:
+        assert "OFFBOARD" in set(read_track(log / "track" / f"{vid}.csv").mode)
+
+
+def test_a_mixed_fleet_of_two_ardupilot_and_two_px4_vehicles_flies_one_plan(ardupilot_fleet, px4_fleet, tmp_path, real_figures):
+    ac, px = ardupilot_fleet.pick("ac1", "ac2"), px4_fleet.pick("px1", "px2")
+    vehicles = [ac[0], px[0], ac[1], px[1]]
+    code, log = fly_crossing(ardupilot_fleet, vehicles, tmp_path, "mixed", PX4_TOLERANCE)
+    fig = flight_figures(log)
+    real_figures("2 ArduCopter + 2 PX4, one plan", fig)
+    assert code == 0
+    assert {vid: v["autopilot"] for vid, v in fig["vehicles"].items()} == {"ac1": "ardupilot", "px1": "px4", "ac2": "ardupilot", "px2": "px4"}
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread")
+
+
+def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_figures):
+    from gcs_tau.cli import main
+
+    vehicles = ardupilot_fleet.vehicles
+    mission = ardupilot_fleet.mission(tmp_path / "replay.yaml", "replay", vehicles, tolerance=AC_TOLERANCE)
+    plan = tmp_path / "plan.json"
+    assert main(["plan", str(mission), "-o", str(plan)]) == 0
+    log = tmp_path / "log"
+    code = fly_cli("replay", str(plan), *ardupilot_fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log))
+    fig = flight_figures(log)
+    real_figures("replay of a saved plan, 3 ArduCopter", fig)
+    assert code == 0
+    s = read_summary(log)
+    assert s["command"] == "replay" and (log / "plan.json").read_bytes() == plan.read_bytes()
+    assert_nominal(log, fig, rms=0.15, tolerance=AC_TOLERANCE)
+    # the setpoints sent are the saved plan's, at its mission times
+    from gcs_tau.planning.planfile import load_plan
+
+    saved = load_plan(plan)
+    for vid in fig["vehicles"]:
+        c = read_csv_columns(log / "setpoints" / f"{vid}.csv")
+        rows = [i for i, t in enumerate(c["t"]) if 0.0 <= float(t) <= saved.mission.arrival_time]
+        t = np.array([float(c["t"][i]) for i in rows])
+        sent = np.array([[float(c[k][i]) for k in ("x", "y", "z")] for i in rows])
+        assert len(rows) > 0.95 * saved.mission.arrival_time * 20
+        assert np.allclose(sent, saved.trajectories[vid].state(t)[0], atol=1e-6)
+
+
+def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet, tmp_path, real_figures):
+    """A real deviation: a 12 m/s wind on ac2's simulation (ArduCopter SITL's SIM_WIND_SPD, set over its
+    second MAVLink port while gcs-tau flies) pushes it off its plan; the flight aborts on its tracking
+    error and every vehicle holds (BRAKE)."""
+    vehicles = ardupilot_fleet.vehicles
+    mission = ardupilot_fleet.mission(tmp_path / "wind.yaml", "wind", vehicles, tolerance=AC_TOLERANCE)
+    log = tmp_path / "log"
+    target = ardupilot_fleet.pick("ac2")[0]
+    done = threading.Event()
+    blew: list[float] = []
+
+    def blow() -> None:
+        deadline = time.monotonic() + 240
+        while not done.is_set() and time.monotonic() < deadline:
+            if (log / "events.jsonl").exists() and '"mission start"' in (log / "events.jsonl").read_text():
+                time.sleep(3.0)
+                with Probe(target.stack, port="serial1") as p:
+                    p.set_param_if("SIM_WIND_DIR", 90.0)  # from the east
+                    p.set_param_if("SIM_WIND_SPD", 12.0)
+                blew.append(time.monotonic())
+                return
+            time.sleep(0.1)
+
+    th = threading.Thread(target=blow, daemon=True)
+    th.start()
+    try:
+        code = fly_cli("fly", str(mission), *ardupilot_fleet.connect_args(vehicles), "--yes", "--log", str(log))
+    finally:
+        done.set()
+        th.join(10)
+    fig = flight_figures(log)
+    real_figures("wind on ac2 mid-flight (abort expected)", fig)
+    s = read_summary(log)
+    assert blew and code == 1 and s["status"] == "aborted"
+    assert s["abort_reason"].startswith("tracking error of ac2"), s["abort_reason"]
+    for vid, v in s["vehicles"].items():
+        assert v["abort_action"]["action"] == "hold" and v["abort_action"]["confirmed"], vid
+        assert v["abort_action"]["mode"] == "BRAKE", vid
+
+
+def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_path, real_figures):
+    """The opt-in set-up step (``gcs-tau tune --profile px4-sih``): EKF2 told SIH's real IMU noise and
+    tighter position gains; the same crossing then tracks within 0.2 m RMS. PX4's defaults are
+    written back afterwards (the fleet is shared)."""
+    from gcs_tau.cli import main
+
+    args = px4_fleet.connect_args()
+    assert main(["tune", "--profile", "px4-sih", *args]) == 0
+    try:
+        code, log = fly_crossing(px4_fleet, px4_fleet.vehicles, tmp_path, "px4-tuned", PX4_TOLERANCE)
+        fig = flight_figures(log)
+        real_figures("3 PX4 SIH, crossing, after gcs-tau tune --profile px4-sih", fig)
+    finally:
+        assert main(["tune", "--profile", "px4-defaults", *args]) == 0
+    assert code == 0
+    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE)

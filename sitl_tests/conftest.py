@@ -18,10 +18,10 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import pytest
-from realfleet import RealFleet, describe
+from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet, describe
 
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
-from gcs_tau.sim.stacks import StackFleet, missing_reason, sitl_dir
+from gcs_tau.sim.stacks import StackFleet
 
 SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "4"))
 
@@ -77,9 +77,6 @@ def row_fleet(sim_fleet: Callable[..., SimFleet]) -> Callable[..., SimFleet]:
 # collected test asks for them, and stopped after the last test that uses them (and at the
 # end of the session in any case, also on failure or Ctrl-C). Without the stacks those tests
 # are skipped with the reason.
-
-STACKS_DIR = sitl_dir(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-STACKS_MISSING = missing_reason(STACKS_DIR)
 
 FLEET_LAYOUTS: dict[str, list[tuple[str, str, float]]] = {
     # id, stack, ring angle (deg): ArduCopter and PX4 vehicles interleaved on one ring

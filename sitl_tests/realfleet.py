@@ -28,9 +28,19 @@ from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track, read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.planning.planfile import load_plan
-from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn
+from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn, missing_reason, sitl_dir
 
 M = mavlink
+STACKS_DIR = sitl_dir(Path(__file__).resolve().parent.parent)
+STACKS_MISSING = missing_reason(STACKS_DIR)
+"""Why the real stacks cannot be used (None when they can): every real-stack test skips with it."""
+AC_TOLERANCE = 0.5
+"""m: tracking tolerance of ArduCopter missions (it tracks within ~0.25 m)."""
+PX4_TOLERANCE = 1.5
+"""m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
+estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
+PX4_RMS = 0.6
+"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.44-0.51 m measured; 0.52-0.74 m before the drag feed-forward)."""
 ORIGIN = (47.397742, 8.545594, PX4_GROUND_ALT)
 CENTRE = np.array([15.0, 15.0])
 RING = 8.0
@@ -110,13 +120,16 @@ class Probe:
     def mode(self) -> str:
         return str(mavutil.mode_string_v10(self.wait("HEARTBEAT")))
 
-    def position(self, timeout: float = 90.0) -> np.ndarray:
+    def position(self, timeout: float = 90.0, *, settled: bool = True) -> np.ndarray:
         """Where the vehicle is (3,), mission ENU m, from GLOBAL_POSITION_INT, once it has one (a
-        booting vehicle sends none, or lat = lon = 0, until its estimate uses GPS)."""
-        self.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, timeout)
-        # its pre-arm checks pass once the estimate has converged (PX4 SIH's first global positions jump by metres)
-        prearm = M.MAV_SYS_STATUS_PREARM_CHECK
-        self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm, timeout)
+        booting vehicle sends none, or lat = lon = 0, until its estimate uses GPS); ``settled``:
+        also once its pre-arm checks pass (the estimate converged: PX4 SIH's first global
+        positions jump by metres)."""
+        if settled:
+            self.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, timeout)
+            prearm = M.MAV_SYS_STATUS_PREARM_CHECK
+            self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm,
+                      timeout)
         m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, timeout)
         return np.asarray(geo.geodetic_to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, ORIGIN, "enu"), float)
 

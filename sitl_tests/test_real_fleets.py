@@ -15,20 +15,11 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import Probe, flight_figures
+from realfleet import AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, flight_figures
 
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
 
 pytestmark = pytest.mark.timeout(420)
-
-AC_TOLERANCE = 0.5
-"""m: tracking tolerance of ArduCopter missions (it tracks within ~0.25 m)."""
-PX4_TOLERANCE = 1.5
-"""m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
-estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
-PX4_RMS = 0.6
-"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.44-0.51 m measured; 0.52-0.74 m before the drag feed-forward)."""
-
 
 def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
     mission = fleet.mission(tmp_path / f"{name}.yaml", name, vehicles, tolerance=tolerance)

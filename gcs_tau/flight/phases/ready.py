@@ -28,6 +28,8 @@ DATA_WAIT = 10.0
 """Vehicle s to wait for the data the checks read with ``--wait-ready 0``."""
 REQUEST_PERIOD = 1.0
 """Vehicle s between two requests of a missing HOME_POSITION / GPS_GLOBAL_ORIGIN."""
+MODE_RETRY = 3.0
+"""Vehicle s between two AUTO.LOITER requests to a PX4 vehicle still in a mode it cannot arm in."""
 SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
 """PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
 PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
@@ -48,13 +50,17 @@ def _age(now: float, rx: float | None) -> float:
 
 
 def vehicle_waits(s: Session, link: VehicleLink, now: float | None = None) -> list[str]:
-    """What the vehicle on ``link`` still waits for (:func:`gcs_tau.flight.checks.waiting_for`), ages in vehicle s."""
+    """What the vehicle on ``link`` still waits for (:func:`gcs_tau.flight.checks.waiting_for`, ages
+    in vehicle s); a PX4 vehicle in a mode it cannot arm in is not ``armable`` either."""
     now = time.monotonic() if now is None else now
     st = link.state
     speed = s.opts.speedup
-    return waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
-                       local_age=_age(now, st.local.rx if st.local else None) * speed,
-                       link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
+    out = waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
+                      local_age=_age(now, st.local.rx if st.local else None) * speed,
+                      link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
+    if _px4_needs_loiter(link) and "armable" not in out:
+        out.append("armable")
+    return out
 
 
 def status_line(s: Session, waits: Mapping[str, list[str]], waited: float, limit: float) -> str:
@@ -89,11 +95,19 @@ def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     deadline = t0 + s.wall(limit)
     models = _read_models(s, vehicles)
     next_req = 0.0
-    fixed_mode: set[str] = set()
+    mode_sent: dict[str, float] = {}
     ready_at: dict[str, float] = {}
     waits: dict[str, list[str]] = {}
     while True:
         now = time.monotonic()
+        for vid, v in vehicles.items():
+            if _px4_needs_loiter(v.link) and now - mode_sent.get(vid, -math.inf) >= s.wall(MODE_RETRY):
+                mode = v.link.state.mode
+                if vid not in mode_sent:
+                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {mode}, where it cannot arm: switching it to LOITER",
+                            mode=mode, to="LOITER")
+                mode_sent[vid] = now
+                v.link.set_mode("LOITER", **s.command_options())
         waits = {vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()}
         for vid, items in waits.items():
             if not items and vid not in ready_at:
@@ -106,14 +120,8 @@ def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
             break
         if now >= next_req:
             next_req = now + s.wall(REQUEST_PERIOD)
-            for vid, v in vehicles.items():
+            for v in vehicles.values():
                 _request_missing(v.link)
-                if vid not in fixed_mode and _px4_needs_loiter(v.link):
-                    fixed_mode.add(vid)
-                    mode = v.link.state.mode
-                    v.link.set_mode("LOITER", **s.command_options())
-                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {mode}, where it cannot arm: switched to LOITER",
-                            mode=mode, to="LOITER")
         s.hub.pump(0.05)
     s.console.done()
     _finish_models(s, models)

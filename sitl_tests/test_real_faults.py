@@ -1,0 +1,208 @@
+"""Real flight stacks started with ``gcs-tau fly``, and faults: Ctrl-C to ``fly``, ``fly`` killed
+(the stacks' own failsafes take over), a vehicle's process killed mid-flight.
+
+One fleet of two ArduCopter 4.6 SITL and one PX4 1.15 SIH vehicles serves the module, in file
+order: the first test starts it one second before ``gcs-tau fly`` (which waits for it to be
+ready), the last one kills one of its processes. A test run on its own starts the fleet itself.
+``gcs-tau fly`` runs as its own process, as an operator starts it, so that it can be
+interrupted and killed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from flyhelp import ROOT, assert_log_complete
+from realfleet import PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures
+
+from gcs_tau.flight.log import read_events, read_summary, read_track
+from gcs_tau.mavlink.dialect import mavutil
+from gcs_tau.mavlink.modes import HOLD_MODE
+from gcs_tau.sim.stacks import StackFleet
+
+pytestmark = pytest.mark.timeout(420)
+
+LAYOUT = [("fa1", "arducopter", 30.0), ("fa2", "arducopter", 150.0), ("fp1", "px4", 270.0)]
+
+
+class Fresh:
+    """The module's fleet, started by the first test that needs it."""
+
+    def __init__(self, stacks) -> None:
+        self.stacks = stacks
+        self.fleet: RealFleet | None = None
+
+    def start(self) -> RealFleet:
+        if self.fleet is None:
+            self.fleet = RealFleet.start(self.stacks, LAYOUT, kick=False)
+        return self.fleet
+
+    def ready(self) -> RealFleet:
+        """Started and settled (on the ground, disarmed, where it says it stands)."""
+        fleet = self.start()
+        fleet.settle()
+        return fleet
+
+
+@pytest.fixture(scope="module")
+def fresh():
+    if STACKS_MISSING:
+        pytest.skip(STACKS_MISSING)
+    with StackFleet(STACKS_DIR) as stacks:
+        yield Fresh(stacks)
+
+
+def start_fly(fleet: RealFleet, tmp_path: Path, name: str, *extra: str) -> tuple[subprocess.Popen, Path]:
+    """``python -m gcs_tau fly`` on a crossing of the whole fleet, its own process (stdout/stderr to files)."""
+    mission = fleet.mission(tmp_path / f"{name}.yaml", name, fleet.vehicles, tolerance=PX4_TOLERANCE)
+    log = tmp_path / "log"
+    cmd = [sys.executable, "-m", "gcs_tau", "fly", str(mission), *fleet.connect_args(), "--yes", "--log", str(log), *extra]
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = open(tmp_path / "fly-output.txt", "w")  # noqa: SIM115 - closed with the process, by the caller's wait
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
+    return proc, log
+
+
+def wait_event(log: Path, name: str, proc: subprocess.Popen, timeout: float = 240.0) -> dict:
+    """The first event ``name`` of the flight log, waiting for it (while ``fly`` runs)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for e in read_events(log):
+            if e["event"] == name:
+                return e
+        assert proc.poll() is None, f"fly ended ({proc.returncode}) before {name!r}"
+        time.sleep(0.1)
+    raise AssertionError(f"no {name!r} event within {timeout:g} s")
+
+
+def finish(proc: subprocess.Popen, timeout: float = 240.0) -> int:
+    try:
+        return proc.wait(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def test_fly_completes_against_vehicles_started_a_second_earlier(fresh, tmp_path, real_figures):
+    """Nothing but ``gcs-tau fly``: it waits, with a live status line, until every vehicle is ready."""
+    t0 = time.monotonic()
+    fleet = fresh.start()  # ArduCopter boots on its first client: gcs-tau itself
+    time.sleep(1.0)
+    proc, log = start_fly(fleet, tmp_path, "cold", "--end", "land")
+    code = finish(proc, 300)
+    output = (tmp_path / "fly-output.txt").read_text()
+    fig = flight_figures(log)
+    real_figures(f"cold start, fly 1 s after the stacks ({time.monotonic() - t0:.0f} s in all)", fig)
+    assert code == 0, output[-3000:]
+    assert fig["status"] == "completed"
+    # it waited for them, saying for what
+    assert "[ready]" in output and "position estimate" in output and "every vehicle ready after" in output
+    ready = {vid: v["ready_s"] for vid, v in fig["vehicles"].items()}
+    assert all(r is not None for r in ready.values())
+    assert min(ready["fa1"], ready["fa2"]) > 15.0  # ArduCopter needs its EKF origin (~20 s) and EKF3 on GPS (~42 s)
+    for vid, v in fig["vehicles"].items():
+        assert v["max"] <= PX4_TOLERANCE, (vid, v)
+    assert_log_complete(log, list(fig["vehicles"]))
+
+
+def test_ctrl_c_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, real_figures):
+    fleet = fresh.ready()
+    proc, log = start_fly(fleet, tmp_path, "sigint")
+    try:
+        wait_event(log, "mission start", proc)
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGINT)
+    finally:
+        code = finish(proc)
+    s = read_summary(log)
+    real_figures("SIGINT to fly mid-mission (abort hold expected)", flight_figures(log))
+    assert code == 1 and s["status"] == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)"
+    for vid, v in s["vehicles"].items():
+        ab = v["abort_action"]
+        assert ab["action"] == "hold" and ab["accepted"] and ab["confirmed"], (vid, ab)
+        assert ab["mode"] == HOLD_MODE[v["autopilot"]], (vid, ab)
+    assert_log_complete(log, list(s["vehicles"]))
+
+
+def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
+    """``fly`` SIGKILLed mid-mission: no abort command, no more setpoints or heartbeats. Measured:
+    ArduCopter stays in GUIDED and stops where it is (GUID_TIMEOUT 3 s: it stops following the
+    last setpoint's velocity); PX4 leaves OFFBOARD ~1 s after the last setpoint (COM_OF_LOSS_T)
+    for Position mode (COM_OBL_RC_ACT 0) and, having no RC, lands where it is and disarms."""
+    fleet = fresh.ready()
+    proc, log = start_fly(fleet, tmp_path, "sigkill")
+    try:
+        wait_event(log, "mission start", proc)
+        time.sleep(3.0)
+        proc.kill()
+        killed = time.monotonic()
+    finally:
+        finish(proc)
+    s = read_summary(log)
+    assert s["status"] == "running"  # nothing more was written: the log stops where fly died
+    seen: dict[str, list[tuple[float, str, bool, np.ndarray]]] = {}
+
+    def watch(v) -> None:  # every vehicle at once, for 12 s after the kill
+        with Probe(v.stack, timeout=10.0) as p:
+            rows = []
+            while time.monotonic() < killed + 12.0:
+                hb = p.wait("HEARTBEAT")
+                pos = p.position(timeout=3.0, settled=False)
+                rows.append((time.monotonic() - killed, str(mavutil.mode_string_v10(hb)), bool(hb.base_mode & 128), pos))
+            seen[v.id] = rows
+
+    threads = [threading.Thread(target=watch, args=(v,)) for v in fleet.vehicles]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(30)
+    assert set(seen) == {v.id for v in fleet.vehicles}
+    for vid, rows in seen.items():
+        kind = fleet.pick(vid)[0].stack.kind
+        if kind == "arducopter":
+            assert all(mode == "GUIDED" and armed for _, mode, armed, _ in rows), (vid, rows)
+            last = [pos for t, _, _, pos in rows if t >= rows[-1][0] - 2.0]
+            assert np.ptp(np.array(last)[:, :2], axis=0).max() < 0.3, (vid, last)  # it holds still
+            assert rows[-1][3][2] > 1.5, (vid, rows[-1])  # in the air
+        else:
+            posctl = [t for t, mode, _, _ in rows if mode == "POSCTL"]
+            assert posctl and posctl[0] <= 3.0, (vid, [(round(t, 1), m) for t, m, _, _ in rows])
+            assert not rows[-1][2] and rows[-1][3][2] < 0.5, (vid, rows[-1])  # landed and disarmed
+    fleet.settle()
+
+
+def test_a_vehicle_process_killed_mid_flight_aborts_every_other_within_1_5_s(fresh, tmp_path, real_figures):
+    fleet = fresh.ready()
+    victim = fleet.pick("fa2")[0]
+    proc, log = start_fly(fleet, tmp_path, "crash")
+    try:
+        wait_event(log, "mission start", proc)
+        time.sleep(3.0)
+        victim.stack.kill()
+        code = finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    s = read_summary(log)
+    real_figures("fa2's process killed mid-flight (abort expected)", flight_figures(log))
+    assert code == 1 and s["status"] == "aborted" and s["abort_reason"].startswith("link lost: fa2 silent"), s["abort_reason"]
+    abort_t = next(e["mission_time"] for e in read_events(log) if e["event"] == "abort")
+    for vid, v in s["vehicles"].items():
+        ab = v["abort_action"]
+        if vid == "fa2":
+            assert not ab["acknowledged"]
+            continue
+        assert ab["confirmed"] and ab["mode"] == HOLD_MODE[v["autopilot"]], (vid, ab)
+        tr = read_track(log / "track" / f"{vid}.csv")
+        held = [t for t, mode in zip(tr.t, tr.mode, strict=True) if t >= abort_t and mode == HOLD_MODE[v["autopilot"]]]
+        assert held and held[0] - abort_t <= 1.5, (vid, held[:1], abort_t)
+    assert_log_complete(log, list(s["vehicles"]))

@@ -55,6 +55,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--max-tracking-error", type=float, default=None, metavar="M",
                    help="abort above this tracking error (default: the mission's tracking_tolerance, the margin its plan keeps)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
+    f.add_argument("--forward", action="append", metavar="URL",
+                   help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
+                        "like mavproxy.py --out but one way: what the tools send is dropped; repeatable")
     f.add_argument("--wait-ready", type=float, default=None, metavar="S",
                    help="wait up to S seconds for every vehicle to be ready (GPS fix, EKF origin and home, position estimate, "
                         "armable) before the pre-flight checks (default 120; 0: check at once)")
@@ -100,6 +103,7 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
         kw["speedup"] = SIM_DEFAULT_SPEEDUP
     if "yaw" in kw:
         kw["yaw"] = str(kw["yaw"])
+    kw["forward"] = tuple(getattr(args, "forward", None) or ())
     return FlyOptions(**kw).validate()
 
 

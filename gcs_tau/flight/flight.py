@@ -136,6 +136,8 @@ class Flight:
             self.console.done()
             try:
                 s.flush_rows(final=True)
+                if s.forward is not None:
+                    s.event("forward", outputs=s.forward.counts())
                 summary = self._summary(s)
                 log.write_summary(summary)
                 s.event("log closed", status=self.status)
@@ -143,6 +145,8 @@ class Flight:
                 gc.unfreeze()
                 log.close()
                 s.hub.close()
+                if s.forward is not None:
+                    s.forward.close()
         if crashed is not None:
             raise crashed
         code = 0 if self.status == "completed" else 1

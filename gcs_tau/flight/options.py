@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight import setpoints as sp
+from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
 
 ABORT_ACTIONS = ("hold", "land", "rtl")
@@ -32,6 +33,7 @@ class FlyOptions:
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
     wait_ready: wait this long for every vehicle to be ready (GPS fix, EKF origin, position
     estimate, armable) before the checks; 0: only for the data the checks read.
+    forward: pymavlink URLs every vehicle's MAVLink is relayed to (:mod:`gcs_tau.mavlink.forward`).
     """
 
     rate: float = sp.DEFAULT_RATE_HZ
@@ -54,6 +56,7 @@ class FlyOptions:
     abort_attempts: int = 5
     yaw: str = "hold"
     wait_ready: float = 120.0
+    forward: tuple[str, ...] = ()
     follow_vehicle_clock: bool = False
     """Let the mission clock follow the vehicles' clock when it falls behind (the simulated
     fleet, whose one clock pauses when its process is starved; real vehicles keep real
@@ -77,6 +80,8 @@ class FlyOptions:
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
             if not getattr(self, name) > 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
+        for url in self.forward:
+            validate_connection(url, where="--forward")
         if not (self.wait_ready >= 0 and math.isfinite(self.wait_ready)):
             raise InputError(f"--wait-ready: expected seconds >= 0, got {self.wait_ready!r}")
         if not 0 <= self.min_battery <= 100:

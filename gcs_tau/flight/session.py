@@ -14,6 +14,7 @@ from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.stream import StreamTarget, send_setpoints
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
+from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 
@@ -41,6 +42,8 @@ class Session:
         self.links: dict[str, VehicleLink] = {}
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
         self.streams: dict[str, StreamTarget] = {}
+        self.forward: ForwardRelay | None = None
+        """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
         self._boot = time.monotonic()
 

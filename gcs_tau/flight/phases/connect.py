@@ -10,6 +10,7 @@ from gcs_tau.flight.phases.ready import wait_ready
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
 from gcs_tau.mavlink.dialect import message_id
+from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink
 
 SIGNING_GRACE = 2.0
@@ -33,12 +34,20 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
     """Open every link and wait for every vehicle's HEARTBEAT (``Refused`` when a link
     cannot be opened or a vehicle stays silent, naming a signing mismatch when that is why)."""
     s.phase = "connect"
+    if s.opts.forward:
+        try:
+            s.forward = ForwardRelay(s.opts.forward)
+        except LinkError as err:
+            raise Refused(str(err)) from None
+        s.event("forward", say=f"relaying every vehicle's MAVLink to {', '.join(s.opts.forward)} (one way)", outputs=list(s.opts.forward))
     opened: dict[str, float] = {}
     for v in planned.values():
         try:
-            s.open_link(v)
+            link = s.open_link(v)
         except LinkError as err:
             raise Refused(str(err)) from None
+        if s.forward is not None:
+            s.forward.attach(link)
         opened[v.id] = time.monotonic()
         s.event("link opened", v.id, connection=v.entry.connect)
     links = s.links

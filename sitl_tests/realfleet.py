@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from gcs_tau.core import geo
-from gcs_tau.core.trajectory import Trajectory
-from gcs_tau.flight.log import Track, read_events, read_summary, read_track
+from gcs_tau.flight.figures import hold_error, time_lag
+from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn, missing_reason, sitl_dir
@@ -232,29 +232,6 @@ class RealFleet:
 
 
 # --------------------------------------------------------------------------- figures of a flown log
-
-
-def time_lag(track: Track, plan: Trajectory, t_end: float, span: float = 2.0, step: float = 0.01) -> float | None:
-    """The time shift (s, positive = late) that best aligns a flown ``track`` with its ``plan`` over
-    the mission ``[0, t_end]``: ``argmin_d RMS(track.pos(t) - plan(t - d))``. Unlike the first time
-    within 0.5 m of the goal (the summary's arrival time), it uses the whole flight, so an estimate
-    that wanders 0.3-0.5 m (PX4 SIH with its default EKF2 noise) does not make it jump by seconds."""
-    sel = (track.t >= 0.0) & (track.t <= t_end)
-    if sel.sum() < 10:
-        return None
-    t, p = track.t[sel], track.pos[sel]
-    shifts = np.arange(-span, span + step / 2, step)
-    rms = [float(np.sqrt(np.mean(np.sum((p - plan.state(t - d)[0]) ** 2, axis=1)))) for d in shifts]
-    return float(shifts[int(np.argmin(rms))])
-
-
-def hold_error(track: Track, plan: Trajectory, t0: float) -> float | None:
-    """RMS distance (m) of the track from the plan's start over ``[t0, 0)`` mission s: holding a
-    constant setpoint before the synchronised start (the stack's hold floor, on a short window)."""
-    sel = (track.t >= t0) & (track.t < 0.0)
-    if sel.sum() < 5:
-        return None
-    return float(np.sqrt(np.mean(np.sum((track.pos[sel] - np.asarray(plan.start)) ** 2, axis=1))))
 
 
 def flight_figures(log: Path) -> dict[str, Any]:

@@ -202,10 +202,13 @@ def test_px4_leaves_offboard_after_com_of_loss_t():
     assert s.ap.mode == "OFFBOARD"
     s.run(0.9)
     assert s.ap.mode == "OFFBOARD"
-    s.run(0.3)  # > COM_OF_LOSS_T = 1 s without setpoints: failsafe to Hold
-    assert s.ap.mode == "LOITER" and s.ap.armed
+    s.run(0.3)  # > COM_OF_LOSS_T = 1 s without setpoints: failsafe to Position mode, which without RC lands
+    assert s.ap.mode == "POSCTL" and s.ap.armed
     s.run(3.0)
-    assert abs(s.alt - 5.0) < 0.3
+    assert 1.0 < s.alt < 4.5  # descending
+    s.run(12.0)
+    assert s.ap.landed() and not s.ap.armed
+    assert s.ap.mode == "OFFBOARD"  # disarmed, PX4 reports the mode the landing started from again
 
 
 def test_px4_takeoff_land_and_auto_disarm():

@@ -90,6 +90,8 @@ class FleetDynamics:
         self.vmax_xy = np.full(n, 12.0)
         self.vmax_up = np.full(n, 5.0)
         self.vmax_dn = np.full(n, 3.0)
+        self.c_drag = np.full(n, float(self.prm.c_drag))
+        """linear drag per unit mass (1/s) of each vehicle (``DynamicsParams.c_drag`` unless a personality sets its own)"""
         self._g = np.array([0.0, 0.0, G])
 
     @property
@@ -159,7 +161,7 @@ class FleetDynamics:
         c, s = np.cos(self.yaw), np.sin(self.yaw)
         bx, by, bz = cr * sp, -sr, cr * cp  # body z in the yaw frame
         body_z = np.stack([c * bx - s * by, s * bx + c * by, bz], axis=1)
-        acc = -self.thrust[:, None] * body_z + self._g - prm.c_drag * (self.v - self.wind)
+        acc = -self.thrust[:, None] * body_z + self._g - self.c_drag[:, None] * (self.v - self.wind)
         # ground contact: stay down unless the net force lifts the vehicle
         on_ground = self.landed & (acc[:, 2] >= 0.0)
         acc = np.where(on_ground[:, None], 0.0, acc)

@@ -87,6 +87,9 @@ class SimConfig:
     pos_noise: float = 0.0
     ready_time: float = 1.0
     record_hz: float = 50.0
+    calibrated: bool = False
+    """Each personality as the real stack measured (``docs/simulator.md``): its boot-to-ready
+    sequence (``ready_time`` then unused), its position estimate's slow wander, its drag."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:
@@ -136,7 +139,8 @@ class SimEngine:
             for i, s in enumerate(spawns):
                 cls = AUTOPILOT_MODELS[s.autopilot]
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
-                         heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, ready_time=cfg.ready_time)
+                         heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, ready_time=cfg.ready_time,
+                         calibrated=cfg.calibrated)
                 self.autopilots.append(ap)
                 port = cfg.base_port + i if cfg.base_port else 0
                 out = ((cfg.host, cfg.out_base_port + i),) if cfg.out_base_port else ()

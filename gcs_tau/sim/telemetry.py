@@ -60,6 +60,12 @@ class Telemetry:
         self.i = model.i
         self.rng = rng
         self.pos_noise = float(pos_noise)
+        sig_n, sig_e, sig_d, tau = model.ESTIMATE_WANDER if model.calibrated else (0.0, 0.0, 0.0, 1.0)
+        self.wander_sigma = np.array([sig_n, sig_e, sig_d])
+        self.wander_tau = float(tau)
+        self.wander = self.rng.normal(0.0, 1.0, 3) * self.wander_sigma
+        """the position estimate's error now (3,) m NED, a Gauss-Markov process (calibrated personalities)"""
+        self._wander_t = 0.0
         self.intervals: dict[int, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
         """message id -> interval (sim s) of the messages streamed"""
         self.next_due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
@@ -76,7 +82,7 @@ class Telemetry:
         while ap.texts:
             sev, text = ap.texts.popleft()
             self.mav.send(self.mav.statustext_encode(sev, text.encode()))
-        if not self.sent_home and ap.ready(now):
+        if not self.sent_home and ap.has("origin", now):
             self.sent_home = True
             self.send(M.MAVLINK_MSG_ID_HOME_POSITION, now)
             self.send(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now)
@@ -146,16 +152,23 @@ class Telemetry:
                     self.set_interval(mid, -1, now)
 
     # ------------------------------------------------------------------ shared pieces of the builders
-    def noisy_ned(self) -> np.ndarray:
-        """The vehicle's LOCAL_NED position (3,) m, with the position noise added."""
+    def noisy_ned(self, now: float) -> np.ndarray:
+        """The vehicle's LOCAL_NED position estimate (3,) m at sim time ``now``: the true position
+        plus the estimate's wander (calibrated) and the white position noise."""
         p = self.dyn.p[self.i]
+        if self.wander_sigma.any():
+            dt = max(0.0, now - self._wander_t)
+            self._wander_t = max(now, self._wander_t)
+            phi = np.exp(-dt / self.wander_tau)
+            self.wander = self.wander * phi + self.wander_sigma * np.sqrt(1.0 - phi * phi) * self.rng.standard_normal(3)
+            p = p + self.wander
         if self.pos_noise > 0.0:
             p = p + self.rng.normal(0.0, self.pos_noise, 3)
         return p
 
-    def noisy_global(self) -> tuple[float, float, float]:
-        """The vehicle's position (lat deg, lon deg, alt m AMSL), with the position noise added."""
-        return self.ap.local_to_global(self.noisy_ned())
+    def noisy_global(self, now: float) -> tuple[float, float, float]:
+        """The vehicle's position estimate (lat deg, lon deg, alt m AMSL) at sim time ``now``."""
+        return self.ap.local_to_global(self.noisy_ned(now))
 
 
 def boot_ms(now: float) -> int:
@@ -190,8 +203,11 @@ def _system_time(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
 
 
 def _gps_raw_int(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
-    ready = tm.ap.ready(now)
-    lat, lon, alt = tm.noisy_global()
+    ready = tm.ap.has("gps_fix", now)
+    p = tm.dyn.p[tm.i]  # the receiver's own fix: the true position, with the white noise only (no estimate wander)
+    if tm.pos_noise > 0.0:
+        p = p + tm.rng.normal(0.0, tm.pos_noise, 3)
+    lat, lon, alt = tm.ap.local_to_global(p)
     v = tm.dyn.v[tm.i]
     gs = math.hypot(v[0], v[1])
     cog = int((math.degrees(math.atan2(v[1], v[0])) % 360.0) * 100) if gs > 0.2 else 65535
@@ -201,8 +217,10 @@ def _gps_raw_int(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
                                      int(alt * 1000), 300, 500, 100, 0, 0)
 
 
-def _global_position_int(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
-    lat, lon, alt = tm.noisy_global()
+def _global_position_int(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
+    if not tm.ap.has("global", now):
+        return None
+    lat, lon, alt = tm.noisy_global(now)
     d, i = tm.dyn, tm.i
     v = d.v[i]
     hdg = int((math.degrees(d.yaw[i]) % 360.0) * 100) % 36000
@@ -212,8 +230,10 @@ def _global_position_int(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
                                              round(float(v[2]) * 100), hdg)
 
 
-def _local_position_ned(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
-    p = tm.noisy_ned()
+def _local_position_ned(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
+    if not tm.ap.has("local", now):
+        return None
+    p = tm.noisy_ned(now)
     v = tm.dyn.v[tm.i]
     return tm.mav.local_position_ned_encode(boot_ms(now), float(p[0]), float(p[1]), float(p[2]),
                                             float(v[0]), float(v[1]), float(v[2]))
@@ -251,7 +271,7 @@ def _extended_sys_state(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
 
 
 def _home_position(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
-    if not tm.ap.ready(now):
+    if not tm.ap.has("origin", now):
         return None
     lat, lon, alt = tm.ap.home
     return tm.mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
@@ -259,7 +279,7 @@ def _home_position(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
 
 
 def _gps_global_origin(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
-    if not tm.ap.ready(now):
+    if not tm.ap.has("origin", now):
         return None
     lat, lon, alt = tm.ap.ekf_origin
     return tm.mav.gps_global_origin_encode(round(lat * 1e7), round(lon * 1e7), round(alt * 1000), int(now * 1e6))

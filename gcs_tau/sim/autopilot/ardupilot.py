@@ -7,6 +7,7 @@ Commands in Guided Mode*) are cited in ``docs/simulator.md``.
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -67,6 +68,11 @@ class ArduCopter(AutopilotModel):
     ARM_CHECK_TEXT = "Arm: Throttle too high"
     NOT_ARMABLE_TEXT = "Arm: Mode not armable"
     DISARM_IN_AIR_TEXT = "Disarm refused: vehicle in air"
+    # ArduCopter 4.6 SITL, measured: GPS fix ~10 s after its first connection, EKF origin ~20 s,
+    # LOCAL_POSITION_NED and arming at ~42 s (EKF3 on GPS); it holds within a few cm
+    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
+    ESTIMATE_WANDER = (0.02, 0.02, 0.01, 2.0)
+    DRAG = 0.2
 
     def base_mode(self) -> int:
         flags = super().base_mode() | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

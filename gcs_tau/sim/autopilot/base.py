@@ -57,6 +57,11 @@ CAPABILITIES = (
 )
 """AUTOPILOT_VERSION capabilities both autopilots report (each adds its parameter encoding)."""
 
+BOOT_ITEMS = ("gps_fix", "origin", "global", "local", "armable")
+"""What a booting vehicle gets, in order: a 3D GPS fix (GPS_RAW_INT), its EKF origin and home
+(GPS_GLOBAL_ORIGIN, HOME_POSITION), a global position (GLOBAL_POSITION_INT), a local one
+(LOCAL_POSITION_NED), passing pre-arm checks (arming, position modes)."""
+
 TRACK_LIMITS = (15.0, 6.0, 4.0)
 """Speed limits (horizontal, up, down; m/s) while following external setpoints."""
 
@@ -118,16 +123,29 @@ class AutopilotModel(ABC):
     NOT_ARMABLE_TEXT: ClassVar[str]
     """STATUSTEXT when the mode forbids arming; ``{mode}`` is the mode name."""
     DISARM_IN_AIR_TEXT: ClassVar[str]
+    REAL_BOOT: ClassVar[dict[str, float]]
+    """Sim s from power-on to each :data:`BOOT_ITEMS` on the real stack (measured with
+    ``benchmarks/bench_sim_vs_real.py``): the calibrated boot sequence."""
+    ESTIMATE_WANDER: ClassVar[tuple[float, float, float, float]]
+    """Calibrated: the position estimate's error as a Gauss-Markov process, (sigma north, east,
+    down m, correlation time s), added to every reported position (the controller holds the truth)."""
+    DRAG: ClassVar[float]
+    """Calibrated: the linear drag per unit mass (1/s) the vehicle's position controller has to overcome."""
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
-                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0) -> None:
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
         self.i = i
         self.dyn = dyn
         self.sysid = sysid
         self.home = spawn  # (lat, lon, alt AMSL): home and EKF origin are the spawn point
         self.ekf_origin = spawn
         self.refuse_arm = refuse_arm
-        self.ready_time = ready_time
+        self.calibrated = calibrated
+        self.boot = dict(self.REAL_BOOT) if calibrated else dict.fromkeys(BOOT_ITEMS, float(ready_time))
+        """sim s at which each of :data:`BOOT_ITEMS` becomes available"""
+        self.ready_time = self.boot["armable"]
+        if calibrated:
+            dyn.c_drag[i] = self.DRAG
         self.mode = self.initial_mode
         self.armed = False
         self.changed = True
@@ -149,8 +167,12 @@ class AutopilotModel(ABC):
         self._ground()
 
     # ------------------------------------------------------------------ helpers
+    def has(self, item: str, now: float) -> bool:
+        """Whether boot item ``item`` (:data:`BOOT_ITEMS`) is available at sim time ``now``."""
+        return now >= self.boot[item]
+
     def ready(self, now: float) -> bool:
-        """GPS 3D fix and EKF position estimate available."""
+        """GPS 3D fix and EKF position estimate available: armable, position modes allowed."""
         return now >= self.ready_time
 
     def text(self, severity: int, msg: str) -> None:

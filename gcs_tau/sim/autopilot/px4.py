@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import ClassVar
 
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.modes import PX4_MODES
 from gcs_tau.sim.autopilot.base import (
     ACCEPTED,
     CAPABILITIES,
+    PREARM,
     TEMP_REJECTED,
     TRACK_LIMITS,
     UNSUPPORTED,
@@ -67,12 +69,21 @@ class PX4(AutopilotModel):
     ARM_CHECK_TEXT = "Arming denied: throttle above center"
     NOT_ARMABLE_TEXT = "Arming denied: {mode} mode not armable"
     DISARM_IN_AIR_TEXT = "Disarming denied: not landed"
+    # PX4 1.15 SIH, measured: local position and a GPS fix within ~2 s of start, a global position
+    # and arming after ~25-32 s; with PX4's default EKF2 noise settings its estimate wanders
+    # (worst on the body y axis, east when facing north, SIH's noisiest accelerometer axis)
+    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 2.0, "origin": 3.0, "global": 28.0, "local": 2.0, "armable": 30.0}
+    ESTIMATE_WANDER = (0.15, 0.30, 0.05, 5.0)
+    DRAG = 0.05
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
-                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0) -> None:
-        super().__init__(i, dyn, sysid, spawn, heading=heading, refuse_arm=refuse_arm, ready_time=ready_time)
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
+        super().__init__(i, dyn, sysid, spawn, heading=heading, refuse_arm=refuse_arm, ready_time=ready_time, calibrated=calibrated)
         self.px4_takeoff_target: float | None = None
         """AUTO.TAKEOFF height above home (m), set by NAV_TAKEOFF or the TAKEOFF mode."""
+        self.mode_before_land: str | None = None
+        """The mode a landing (AUTO.LAND, or the offboard-loss failsafe) started from: PX4 1.15
+        reports it again once the vehicle disarmed on the ground (measured on PX4 SIH)."""
 
     def base_mode(self) -> int:
         flags = super().base_mode()
@@ -189,6 +200,22 @@ class PX4(AutopilotModel):
             self.ctl = "track"
             self._limits(*TRACK_LIMITS)
 
+    def arm_refusal(self, now: float) -> str | None:
+        if self.mode == "OFFBOARD" and not self.stream_ok(now):
+            return "Arming denied: Resolve system health failures first"  # OFFBOARD without its setpoint stream
+        return super().arm_refusal(now)
+
+    def sensors_health(self, now: float) -> int:
+        health = super().sensors_health(now)
+        if self.mode == "OFFBOARD" and not self.armed and not self.stream_ok(now):
+            health &= ~PREARM  # its arming checks fail in OFFBOARD without a stream, as PX4 1.15 reports them
+        return health
+
+    def _enter_mode(self, name: str, now: float) -> None:
+        if name == "LAND" and self.mode != "LAND" and self.armed:
+            self.mode_before_land = self.mode
+        super()._enter_mode(name, now)
+
     def takeoff_done(self, now: float) -> None:
         self._set_mode("LOITER")
         self._hold()
@@ -207,21 +234,23 @@ class PX4(AutopilotModel):
         return True
 
     def track_update(self, now: float) -> None:
-        if self.mode != "OFFBOARD":
-            return
+        if self.mode != "OFFBOARD" or not self.armed:
+            return  # disarmed in OFFBOARD (after a landing from it): it sits there, no failsafe
         last = self.sp_times[-1] if self.sp_times else -1e9
         if now - last > self.params["COM_OF_LOSS_T"]:
-            # offboard loss failsafe; COM_OBL_RC_ACT without RC falls back to Hold (AUTO.LOITER)
-            self.text(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated: offboard control lost, holding")
+            # offboard loss failsafe, as PX4 1.15 SIH does it: COM_OBL_RC_ACT 0 is Position mode, and
+            # with no RC (a SITL, COM_RC_IN_MODE 1) the vehicle descends in it, lands and disarms
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated")
             self.sp = None
-            self._set_mode("LOITER")
-            self._hold()
+            self.mode_before_land = self.mode
+            self._set_mode("POSCTL")
+            self._start_land()
             return
         if self.armed:
             self._apply_setpoint(now)
 
     def update(self, now: float, dt: float) -> None:
-        if self.mode == "OFFBOARD" and self.ctl != "track":
+        if self.mode == "OFFBOARD" and self.ctl != "track" and self.armed:
             self.ctl = "track"
         super().update(now, dt)
 
@@ -233,6 +262,9 @@ class PX4(AutopilotModel):
             delay = self.params["COM_DISARM_LAND"]
             if delay > 0 and now - since >= delay:
                 self._disarm("landing detected")
+                if self.mode_before_land is not None:
+                    self._set_mode(self.mode_before_land)
+                    self.mode_before_land = None
         else:
             delay = self.params["COM_DISARM_PRFLT"]
             if delay > 0 and now - self.arm_time >= delay:

@@ -1,0 +1,286 @@
+"""The built-in simulator against the real flight stacks: the same missions on ArduCopter 4.6 SITL,
+PX4 1.15 SIH and the simulator's ArduPilot and PX4 personalities, side by side.
+
+For each stack and its simulated personality it measures, on three vehicles standing on the ring
+of the real-stack tests (``sitl_tests/realfleet.py``):
+
+- the boot-to-ready sequence (s from start: HEARTBEAT, 3D GPS fix, EKF origin, LOCAL_POSITION_NED,
+  GLOBAL_POSITION_INT, pre-arm checks passing), probed from the start as a ground station sees it;
+- the climb (s from NAV_TAKEOFF to within 1 m of the 3 m start altitude);
+- the hold floor (RMS error holding the start for ``--hold`` s before the synchronised start);
+- a crossing (each vehicle to the antipode of its ring position, 16 m, 20 s, vmax 4, amax 2):
+  RMS and max tracking error, time lag (:func:`gcs_tau.flight.figures.time_lag`), error at the
+  arrival time;
+
+and prints one table: the real stack's figure, the simulator's, and their ratio. ``--px4-profile``
+also flies PX4 after ``gcs-tau tune --profile px4-sih`` (and writes PX4's defaults back).
+
+    .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~6 min: boots 6 real stacks, 4-6 flights
+    .venv/bin/python benchmarks/bench_sim_vs_real.py --json out.json --px4-profile
+
+The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sim.stacks``). The
+simulator runs at ``--speedup`` (default 4); every figure is in vehicle seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "sitl_tests"))
+
+from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
+    AC_TOLERANCE,
+    CENTRE,
+    ORIGIN,
+    PX4_TOLERANCE,
+    STACKS_DIR,
+    STACKS_MISSING,
+    RealFleet,
+    ring_point,
+)
+
+from gcs_tau.core import geo  # noqa: E402
+from gcs_tau.flight.figures import climb_times, hold_error, time_lag  # noqa: E402
+from gcs_tau.flight.fleetfile import FleetEntry  # noqa: E402
+from gcs_tau.flight.flight import fly  # noqa: E402
+from gcs_tau.flight.log import read_events, read_summary, read_track  # noqa: E402
+from gcs_tau.flight.options import FlyOptions  # noqa: E402
+from gcs_tau.mavlink.dialect import mavlink, mavutil  # noqa: E402
+from gcs_tau.planning.flyable import prepare_plan  # noqa: E402
+from gcs_tau.sim import SimFleet, VehicleSpawn  # noqa: E402
+from gcs_tau.sim.stacks import StackFleet  # noqa: E402
+
+M = mavlink
+LAYOUTS = {
+    "arducopter": [("ac1", 0.0), ("ac2", 120.0), ("ac3", 240.0)],
+    "px4": [("px1", 60.0), ("px2", 180.0), ("px3", 300.0)],
+}
+PERSONALITY = {"arducopter": "ardupilot", "px4": "px4"}
+BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "local", "global", "armable")
+
+
+# --------------------------------------------------------------------------- boot sequence
+
+
+def probe_boot(url: str, started: float, speedup: float, timeout: float, out: dict[str, float]) -> None:
+    """Record into ``out`` the vehicle seconds from ``started`` (monotonic) to each of :data:`BOOT_ITEMS`."""
+    conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, autoreconnect=False)
+    try:
+        last_hb = 0.0
+        requested = False
+        deadline = started + timeout
+        while time.monotonic() < deadline and len(out) < len(BOOT_ITEMS):
+            now = time.monotonic()
+            if now - last_hb >= 1.0:
+                last_hb = now
+                conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            m = conn.recv_match(blocking=True, timeout=0.1)
+            if m is None:
+                continue
+            t = (time.monotonic() - started) * speedup
+            kind = m.get_type()
+            if kind == "HEARTBEAT" and m.type != M.MAV_TYPE_GCS:
+                out.setdefault("heartbeat", t)
+                if not requested:
+                    requested = True
+                    for mid in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_SYS_STATUS):
+                        conn.mav.command_long_send(m.get_srcSystem(), 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 2e5, 0, 0, 0, 0, 0)
+            elif kind == "GPS_RAW_INT" and m.fix_type >= 3:
+                out.setdefault("gps_fix", t)
+            elif kind == "GPS_GLOBAL_ORIGIN":
+                out.setdefault("origin", t)
+            elif kind == "LOCAL_POSITION_NED":
+                out.setdefault("local", t)
+            elif kind == "GLOBAL_POSITION_INT" and (m.lat != 0 or m.lon != 0):
+                out.setdefault("global", t)
+            elif kind == "SYS_STATUS" and m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK:
+                out.setdefault("armable", t)
+            if "origin" not in out and "heartbeat" in out and int(t) % 2 == 0:
+                conn.mav.command_long_send(m.get_srcSystem(), 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                                           0, 0, 0, 0, 0, 0)
+    finally:
+        conn.close()
+
+
+def boot_all(urls: dict[str, str], started: dict[str, float], speedup: float, timeout: float) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {v: {} for v in urls}
+    threads = [threading.Thread(target=probe_boot, args=(urls[v], started[v], speedup, timeout, out[v])) for v in urls]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout + 30)
+    return out
+
+
+# --------------------------------------------------------------------------- flights
+
+
+def mission_for(kind: str, folder: Path, tolerance: float) -> Path:
+    """The crossing of the fleet of ``kind`` standing at its nominal ring positions."""
+    from realfleet import RealVehicle  # noqa: PLC0415
+
+    vehicles = [RealVehicle(vid, None, ring_point(a)) for vid, a in LAYOUTS[kind]]  # type: ignore[arg-type]
+    return RealFleet(None).mission(folder / f"{kind}.yaml", f"bench-{kind}", vehicles, tolerance=tolerance)  # type: ignore[arg-type]
+
+
+def figures(log: Path, hold: float) -> dict[str, Any]:
+    s = read_summary(log)
+    from gcs_tau.planning.planfile import load_plan
+
+    plan = load_plan(log / "plan.json")
+    t_end = float(plan.mission.arrival_time)
+    climbs = climb_times(read_events(log))
+    per = {}
+    for vid, v in s["vehicles"].items():
+        tr = read_track(log / "track" / f"{vid}.csv")
+        per[vid] = {"rms": v["rms_tracking_error"], "max": v["max_tracking_error"], "end": v["position_error_at_arrival"],
+                    "hold": hold_error(tr, plan.trajectories[vid], -hold), "lag": time_lag(tr, plan.trajectories[vid], t_end),
+                    "climb": climbs.get(vid)}
+    return {"status": s["status"], "reason": s["reason"], "vehicles": per}
+
+
+def fly_real(mission: Path, stacks: list, log: Path, hold: float) -> dict[str, Any]:
+    plan, text, verdict = prepare_plan(mission)
+    entries = {vid: FleetEntry(vid, st.connection) for (vid, _), st in zip(LAYOUTS[stacks[0].kind], stacks, strict=True)}
+    fly(plan, entries, FlyOptions(start_delay=hold, end_action="land"), log, plan_text=text, verdict=verdict)
+    return figures(log, hold)
+
+
+def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: float) -> dict[str, Any]:
+    from gcs_tau.flight.simflight import fly_sim
+
+    plan, text, verdict = prepare_plan(mission)
+    ap = PERSONALITY[kind]
+    fly_sim(plan, FlyOptions(speedup=speedup, start_delay=hold, end_action="land"), log, autopilots=dict.fromkeys(plan.trajectories, ap),
+            plan_text=text, verdict=verdict)
+    return figures(log, hold)
+
+
+def settle(stacks: StackFleet, fleet_stacks: list) -> None:
+    from realfleet import Probe
+
+    for st in fleet_stacks:
+        with Probe(st) as p:
+            p.land()
+
+
+# --------------------------------------------------------------------------- table
+
+
+def mean(values: list[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def summarise(boot: dict[str, dict[str, float]], flight: dict[str, Any]) -> dict[str, float | None]:
+    out: dict[str, float | None] = {f"boot: {k}": mean([b.get(k) for b in boot.values()]) for k in BOOT_ITEMS}
+    per = flight["vehicles"].values()
+    for key, label in (("climb", "climb to 3 m (s)"), ("hold", "hold floor RMS (m)"), ("rms", "crossing RMS (m)"),
+                       ("lag", "time lag (s)"), ("end", "error at arrival (m)")):
+        out[label] = mean([v[key] for v in per])
+    out["crossing max (m)"] = max((v["max"] for v in per if v["max"] is not None), default=None)
+    out["moving RMS / hold floor"] = (out["crossing RMS (m)"] / out["hold floor RMS (m)"]
+                                      if out["crossing RMS (m)"] and out["hold floor RMS (m)"] else None)
+    return out
+
+
+def table(results: dict[str, dict[str, dict[str, float | None]]]) -> str:
+    rows = list(next(iter(next(iter(results.values())).values())))
+    head = "| figure | ArduCopter SITL | sim ardupilot | ratio | PX4 SIH | sim px4 | ratio |"
+    lines = [head, "|---|---|---|---|---|---|---|"]
+
+    def cell(x: float | None) -> str:
+        return "-" if x is None else f"{x:.2f}"
+
+    for r in rows:
+        cells = [r]
+        for kind in ("arducopter", "px4"):
+            real, sim = results[kind]["real"].get(r), results[kind]["sim"].get(r)
+            ratio = sim / real if (real and sim is not None and abs(real) > 1e-9) else None
+            cells += [cell(real), cell(sim), cell(ratio)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hold", type=float, default=10.0, help="s held at the start before the synchronised start (the hold floor)")
+    ap.add_argument("--speedup", type=float, default=4.0, help="the simulator's speedup")
+    ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
+    ap.add_argument("--json", metavar="OUT", help="write every figure to OUT")
+    args = ap.parse_args()
+    if STACKS_MISSING:
+        print(STACKS_MISSING, file=sys.stderr)
+        return 2
+    results: dict[str, dict[str, Any]] = {k: {} for k in LAYOUTS}
+    raw: dict[str, Any] = {}
+    work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
+    missions = {"arducopter": mission_for("arducopter", work, AC_TOLERANCE), "px4": mission_for("px4", work, PX4_TOLERANCE)}
+    # ---- real stacks: boot all six at once, probe, fly each fleet
+    from realfleet import spawn
+
+    with StackFleet(STACKS_DIR) as stacks:
+        started = {}
+        by_kind: dict[str, list] = {}
+        for kind, layout in LAYOUTS.items():
+            sts = stacks.start([spawn(vid, kind, a) for vid, a in layout], kick=False)
+            by_kind[kind] = sts
+            for (vid, _), st in zip(layout, sts, strict=True):
+                started[vid] = st.started
+        for st in by_kind["px4"]:
+            stacks.quiet_px4_logger(st)
+        urls = {vid: st.connection for kind in LAYOUTS for (vid, _), st in zip(LAYOUTS[kind], by_kind[kind], strict=True)}
+        boot = boot_all(urls, started, 1.0, 150.0)
+        raw["real_boot"] = boot
+        for kind in LAYOUTS:
+            flight = fly_real(missions[kind], by_kind[kind], work / f"real-{kind}", args.hold)
+            raw[f"real_{kind}"] = flight
+            results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flight)
+            print(f"real {kind}: {flight['status']} {json.dumps(results[kind]['real'])}", flush=True)
+        if args.px4_profile:
+            from gcs_tau.cli import main as cli
+
+            settle(stacks, by_kind["px4"])
+            con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
+            cli(["tune", "--profile", "px4-sih", *con])
+            try:
+                raw["real_px4_profile"] = fly_real(missions["px4"], by_kind["px4"], work / "real-px4-profile", args.hold)
+            finally:
+                cli(["tune", "--profile", "px4-defaults", *con])
+            print("real px4 with px4-sih:", json.dumps(summarise({}, raw["real_px4_profile"])), flush=True)
+    # ---- the simulator: the same spawns, realistic boot, the same missions
+    spawns = []
+    for kind, layout in LAYOUTS.items():
+        for k, (vid, a) in enumerate(layout):
+            lat, lon, _ = geo.local_to_geodetic(ring_point(a)[None, :], ORIGIN, "enu")
+            spawns.append(VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, float(lat[0]), float(lon[0]), ORIGIN[2], PERSONALITY[kind]))
+    with SimFleet(spawns, speedup=args.speedup, boot="real") as fleet:
+        t0 = time.monotonic()
+        boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
+    raw["sim_boot"] = boot
+    for kind in LAYOUTS:
+        flight = fly_simulated(missions[kind], kind, work / f"sim-{kind}", args.hold, args.speedup)
+        raw[f"sim_{kind}"] = flight
+        results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flight)
+        print(f"sim {kind}: {flight['status']} {json.dumps(results[kind]['sim'])}", flush=True)
+    print()
+    print(table(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summary": results, "raw": raw}, indent=1, default=float))
+    print(f"\nflight logs: {work}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

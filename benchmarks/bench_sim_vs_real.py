@@ -40,13 +40,14 @@ sys.path.insert(0, str(ROOT / "sitl_tests"))
 
 from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     AC_TOLERANCE,
-    CENTRE,
     ORIGIN,
     PX4_TOLERANCE,
     STACKS_DIR,
     STACKS_MISSING,
-    RealFleet,
+    Probe,
+    crossing_mission,
     ring_point,
+    spawn,
 )
 
 from gcs_tau.core import geo  # noqa: E402
@@ -57,6 +58,7 @@ from gcs_tau.flight.log import read_events, read_summary, read_track  # noqa: E4
 from gcs_tau.flight.options import FlyOptions  # noqa: E402
 from gcs_tau.mavlink.dialect import mavlink, mavutil  # noqa: E402
 from gcs_tau.planning.flyable import prepare_plan  # noqa: E402
+from gcs_tau.planning.planfile import load_plan  # noqa: E402
 from gcs_tau.sim import SimFleet, VehicleSpawn  # noqa: E402
 from gcs_tau.sim.stacks import StackFleet  # noqa: E402
 
@@ -128,16 +130,17 @@ def boot_all(urls: dict[str, str], started: dict[str, float], speedup: float, ti
 
 def mission_for(kind: str, folder: Path, tolerance: float) -> Path:
     """The crossing of the fleet of ``kind`` standing at its nominal ring positions."""
-    from realfleet import RealVehicle  # noqa: PLC0415
+    return crossing_mission(folder / f"{kind}.yaml", f"bench-{kind}", [(vid, ring_point(a)) for vid, a in LAYOUTS[kind]],
+                            tolerance=tolerance)
 
-    vehicles = [RealVehicle(vid, None, ring_point(a)) for vid, a in LAYOUTS[kind]]  # type: ignore[arg-type]
-    return RealFleet(None).mission(folder / f"{kind}.yaml", f"bench-{kind}", vehicles, tolerance=tolerance)  # type: ignore[arg-type]
+
+def ground_geodetic(p: np.ndarray) -> tuple[float, float, float]:
+    lat, lon, _ = geo.local_to_geodetic(np.asarray(p, float)[None, :], ORIGIN, "enu")
+    return float(lat[0]), float(lon[0]), ORIGIN[2]
 
 
 def figures(log: Path, hold: float) -> dict[str, Any]:
     s = read_summary(log)
-    from gcs_tau.planning.planfile import load_plan
-
     plan = load_plan(log / "plan.json")
     t_end = float(plan.mission.arrival_time)
     climbs = climb_times(read_events(log))
@@ -158,18 +161,17 @@ def fly_real(mission: Path, stacks: list, log: Path, hold: float) -> dict[str, A
 
 
 def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: float) -> dict[str, Any]:
-    from gcs_tau.flight.simflight import fly_sim
-
     plan, text, verdict = prepare_plan(mission)
     ap = PERSONALITY[kind]
-    fly_sim(plan, FlyOptions(speedup=speedup, start_delay=hold, end_action="land"), log, autopilots=dict.fromkeys(plan.trajectories, ap),
+    spawns = [VehicleSpawn(vid, k + 1, *ground_geodetic(ring_point(a)), ap) for k, (vid, a) in enumerate(LAYOUTS[kind])]
+    with SimFleet(spawns, speedup=speedup, calibrated=True, record_dir=str(log.parent / f"{log.name}-sim")) as fleet:
+        entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
+        fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
             plan_text=text, verdict=verdict)
     return figures(log, hold)
 
 
-def settle(stacks: StackFleet, fleet_stacks: list) -> None:
-    from realfleet import Probe
-
+def settle(fleet_stacks: list) -> None:
     for st in fleet_stacks:
         with Probe(st) as p:
             p.land()
@@ -228,8 +230,6 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
     missions = {"arducopter": mission_for("arducopter", work, AC_TOLERANCE), "px4": mission_for("px4", work, PX4_TOLERANCE)}
     # ---- real stacks: boot all six at once, probe, fly each fleet
-    from realfleet import spawn
-
     with StackFleet(STACKS_DIR) as stacks:
         started = {}
         by_kind: dict[str, list] = {}
@@ -251,7 +251,7 @@ def main() -> int:
         if args.px4_profile:
             from gcs_tau.cli import main as cli
 
-            settle(stacks, by_kind["px4"])
+            settle(by_kind["px4"])
             con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
             cli(["tune", "--profile", "px4-sih", *con])
             try:
@@ -260,12 +260,9 @@ def main() -> int:
                 cli(["tune", "--profile", "px4-defaults", *con])
             print("real px4 with px4-sih:", json.dumps(summarise({}, raw["real_px4_profile"])), flush=True)
     # ---- the simulator: the same spawns, realistic boot, the same missions
-    spawns = []
-    for kind, layout in LAYOUTS.items():
-        for k, (vid, a) in enumerate(layout):
-            lat, lon, _ = geo.local_to_geodetic(ring_point(a)[None, :], ORIGIN, "enu")
-            spawns.append(VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, float(lat[0]), float(lon[0]), ORIGIN[2], PERSONALITY[kind]))
-    with SimFleet(spawns, speedup=args.speedup, boot="real") as fleet:
+    spawns = [VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, *ground_geodetic(ring_point(a)), PERSONALITY[kind])
+              for kind, layout in LAYOUTS.items() for k, (vid, a) in enumerate(layout)]
+    with SimFleet(spawns, speedup=args.speedup, calibrated=True) as fleet:
         t0 = time.monotonic()
         boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     raw["sim_boot"] = boot

@@ -213,22 +213,26 @@ class RealFleet:
                 pos = p.position()
             v.ground = np.array([pos[0], pos[1], 0.0])
 
-    def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, arrival_time: float = 20.0,
-                safe_distance: float = 1.0, seed: int = 1) -> Path:
-        """Write a crossing mission: each of ``vehicles`` from above where it stands to the antipode
-        of its ring position, :data:`START_ALT` m up; PAZ sized for ``tolerance`` (m)."""
-        paz = 2.0 * (safe_distance + 2.0 * tolerance)
-        lines = [f"name: {name}", "frame: enu", f"origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: {ORIGIN[2]}}}",
-                 f"arrival_time: {arrival_time}", "limits: {vmax: 4.0, amax: 2.0}", f"paz: {{diameter: {paz:g}, height: {paz:g}}}",
-                 f"safe_distance: {safe_distance}", f"tracking_tolerance: {tolerance}",
-                 "geofence: {min: [0.0, 0.0, 0.0], max: [30.0, 30.0, 12.0]}",
-                 f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}", "vehicles:"]
-        for v in vehicles:
-            g = v.ground
-            goal = np.array([2 * CENTRE[0] - g[0], 2 * CENTRE[1] - g[1]])
-            lines.append(f"  - {{id: {v.id}, start: [{g[0]:.3f}, {g[1]:.3f}, {START_ALT}], goal: [{goal[0]:.3f}, {goal[1]:.3f}, {START_ALT}]}}")
-        path.write_text("\n".join(lines) + "\n")
-        return path
+    def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, **kw: Any) -> Path:
+        """:func:`crossing_mission` of ``vehicles`` from where they stand."""
+        return crossing_mission(path, name, [(v.id, v.ground) for v in vehicles], tolerance=tolerance, **kw)
+
+
+def crossing_mission(path: Path, name: str, grounds: Sequence[tuple[str, np.ndarray]], *, tolerance: float,
+                     arrival_time: float = 20.0, safe_distance: float = 1.0, seed: int = 1) -> Path:
+    """Write a crossing mission: each vehicle ``(id, ground point)`` from :data:`START_ALT` m above its
+    ground point to the antipode of it on the ring, as high; the PAZ sized for ``tolerance`` (m)."""
+    paz = 2.0 * (safe_distance + 2.0 * tolerance)
+    lines = [f"name: {name}", "frame: enu", f"origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: {ORIGIN[2]}}}",
+             f"arrival_time: {arrival_time}", "limits: {vmax: 4.0, amax: 2.0}", f"paz: {{diameter: {paz:g}, height: {paz:g}}}",
+             f"safe_distance: {safe_distance}", f"tracking_tolerance: {tolerance}",
+             "geofence: {min: [0.0, 0.0, 0.0], max: [30.0, 30.0, 12.0]}",
+             f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}", "vehicles:"]
+    for vid, g in grounds:
+        goal = np.array([2 * CENTRE[0] - g[0], 2 * CENTRE[1] - g[1]])
+        lines.append(f"  - {{id: {vid}, start: [{g[0]:.3f}, {g[1]:.3f}, {START_ALT}], goal: [{goal[0]:.3f}, {goal[1]:.3f}, {START_ALT}]}}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 # --------------------------------------------------------------------------- figures of a flown log

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from gcs_tau.core.errors import InputError
 from gcs_tau.core.missionfile import load_mission
+from gcs_tau.planning.conflict import all_pairs
 from gcs_tau.planning.planfile import Plan, canonical_json, plan_to_dict
 from gcs_tau.planning.planner import TIME_QUANTUM, build_trajectory, plan_mission
+from gcs_tau.planning.problem import forced_pairs, pair_thresholds, problem_for
+from gcs_tau.planning.tuning import Tuning, global_iterations
 from gcs_tau.planning.verify import verify_plan
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -63,7 +68,7 @@ def check_plan(plan):
         assert tr.t_end == m.arrival_time
         assert np.array_equal(tr.start, v.start) and np.array_equal(tr.goal, v.goal)
         assert np.all(tr.peak_velocity() <= m.limits.vmax) and np.all(tr.peak_acceleration() <= m.limits.amax)
-    assert verdict.min_separation.value >= m.paz.diameter / 2
+    assert verdict.min_separation.value >= min(m.paz.diameter, m.paz.height) / 2  # outside the PAZ ellipsoid
     return verdict
 
 
@@ -117,12 +122,14 @@ def test_global_stage_alone_reports_the_unsolved_plan(needs_delay):
         plan_mission(m, stages=("cr-dst",))
 
 
-def test_cr_dst_fails_and_cr_iiw_solves_with_a_waypoint(needs_waypoint):
+def test_a_pair_only_waypoints_can_separate_goes_to_cr_iiw_at_once(needs_waypoint):
+    """The head-on pair is known unsolvable for the global stage and CR-DST: the global stage
+    stops as soon as the rest is solved (patience, not IterMax), CR-DST does not try it."""
     m = needs_waypoint
     plan = plan_mission(m)
     assert plan.solved and plan.stage == "cr-iiw"
     it = plan.metrics["iterations"]
-    assert it["global"] == m.planner.iterations and it["cr-dst"] > 0 and it["cr-iiw"] > 0
+    assert it["global"] < m.planner.iterations and it["cr-dst"] == 0 and it["cr-iiw"] > 0
     moved = [vid for vid, s in plan.metrics["vehicle_stage"].items() if s == "cr-iiw"]
     assert len(moved) == 1
     tr = plan.trajectories[moved[0]]
@@ -165,12 +172,13 @@ def test_oaat_flies_straight_lines_with_delays_then_waypoints(needs_delay, needs
     assert all(s.k[0] == s.k[1] == s.k[2] for tr in swap.trajectories.values() for s in tr.segments)
 
 
-def test_progress_reports_stages_in_order(needs_waypoint):
-    seen = []
-    plan_mission(needs_waypoint, progress=lambda stage, it, cost, conf: seen.append((stage, it, cost, conf)))
-    stages = list(dict.fromkeys(s for s, *_ in seen))
-    assert stages == ["global", "cr-dst", "cr-iiw"]
-    assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
+def test_progress_reports_stages_in_order(needs_delay, needs_waypoint):
+    for mission, expected in ((needs_delay, ["global", "cr-dst"]), (needs_waypoint, ["global", "cr-iiw"])):
+        seen = []
+        plan_mission(mission, progress=lambda stage, it, cost, conf, seen=seen: seen.append((stage, it, cost, conf)))
+        stages = list(dict.fromkeys(s for s, *_ in seen))
+        assert stages == expected  # the head-on pair skips CR-DST: no delay can separate it
+        assert seen[0][1] == 0 and seen[0][3] >= 1 and seen[-1][3] == 0
 
 
 def test_build_trajectory_joins_exactly():
@@ -196,3 +204,72 @@ def test_single_vehicle_and_a_hovering_obstacle_in_ned(case):
     assert plan.solved and plan.stage == "cr-iiw" and plan.metrics["vehicle_stage"]["m"] == "cr-iiw"
     assert plan.trajectories["h"].length() == 0.0
     check_plan(plan)
+
+
+def test_stagnation_exit_hands_a_hopeless_global_stage_to_cr_dst_early(needs_delay):
+    """The global stage cannot delay b: with IterMax 150 it gives up when nothing improves."""
+    plan = plan_mission(needs_delay, iterations=150)
+    assert plan.solved and plan.stage == "cr-dst"
+    assert plan.metrics["iterations"]["global"] < 150
+
+
+def test_global_budget_shrinks_only_for_fleets_beyond_the_papers():
+    t = Tuning()
+    assert [global_iterations(t, 150, n) for n in (2, 10, 11, 20, 50, 500)] == [150, 150, 137, 75, 30, 30]
+    assert global_iterations(t, 20, 100) == 20  # never more than asked
+
+
+def test_forced_pairs_are_exactly_the_ones_that_must_meet_on_a_line():
+    def forced(*routes):
+        return forced_pairs([np.asarray(r, float) for r in routes], all_pairs(len(routes))).tolist()
+
+    swap = ([[0, 0, 0], [10, 0, 0]], [[10, 0.5, 0], [0, 0.5, 0]])  # head-on on x, 0.5 PAZ units across
+    assert forced(*swap) == [True]
+    assert forced([[0, 0, 0], [10, 0, 0]], [[10, 1.5, 0], [0, 1.5, 0]]) == [False]  # lines too far apart
+    assert forced([[0, 0, 0], [10, 0, 0]], [[2, 0, 0], [12, 0, 0]]) == [False]  # same direction: may keep order
+    assert forced([[0, 0, 0], [10, 0, 0]], [[5, 0, 0], [5, 0, 0]]) == [True]  # parked on the line
+    assert forced([[0, 0, 0], [10, 0, 0]], [[10, 0, 0], [0, 0, 3]]) == [False]  # b moves on two axes: can bend
+    assert forced([[0, 0, 0], [10, 0, 0]], [[5, -5, 0], [5, 5, 0]]) == [False]  # crossing lines: timing helps
+    # a route with a via point stays on its line
+    assert forced([[0, 0, 0], [4, 0, 0], [10, 0, 0]], [[10, 0, 0], [0, 0, 0]], [[0, 9, 0], [9, 9, 0]]) == [
+        True, False, False,
+    ]
+
+
+@pytest.mark.parametrize("T", [7000.0, 1.0e6])
+def test_long_missions_solve_the_grid_follows_the_motion(make_mission, T):
+    """Three vehicles 10 m apart, side by side: a long mission is as easy as a short one."""
+    vehicles = [{"id": f"v{i}", "start": [0, 10 * i, 5], "goal": [100, 10 * i, 5]} for i in range(3)]
+    m = make_mission(arrival_time=T, vehicles=vehicles, planner={"particles": 10, "iterations": 20})
+    prob = problem_for(m, "tau-h", Tuning(), None)
+    assert prob.t.size == Tuning().max_samples + 1  # the grid is capped: coarse for such a mission
+    assert prob.threshold > 2.0  # at the limits its margin would be far beyond the PAZ ...
+    slow = pair_thresholds(prob, np.full(1, 1e-9), np.full(1, 1e-9))
+    assert slow[0] == pytest.approx(1.0 + Tuning().margin)  # ... but these vehicles barely accelerate
+    plan = plan_mission(m)
+    assert plan.solved and plan.stage == "global" and plan.metrics["conflicts_left"] == 0
+    assert plan.metrics["min_separation"]["value"] == pytest.approx(10.0, abs=1e-6)
+
+
+def test_short_missions_keep_the_fixed_threshold(make_mission):
+    prob = problem_for(make_mission(), "tau-h", Tuning(), None)
+    assert prob.t.size < Tuning().max_samples
+    assert np.all(pair_thresholds(prob, np.array([0.0, 1e-3, 50.0]), np.zeros(3)) == prob.threshold)
+
+
+def test_a_via_point_equal_to_the_start_is_a_plan(make_mission):
+    m = make_mission(vehicles=[
+        {"id": "a", "start": [0, 0, 5], "via": [[0, 0, 5]], "goal": [10, 0, 5]},
+        {"id": "b", "start": [0, 10, 5], "via": [[10, 10, 5]], "goal": [10, 10, 5]},
+    ])  # fmt: skip
+    plan = plan_mission(m, iterations=20)
+    assert plan.solved
+    for tr in plan.trajectories.values():
+        assert len(tr.segments) == 2 and all(s.duration > 0.0 for s in tr.segments)
+    check_plan(plan)
+
+
+def test_an_arrival_time_beyond_the_limit_is_an_input_error(make_mission):
+    # a mission file cannot hold it (numbers <= 1e9); a Mission built in Python reaches the planner's own limit
+    with pytest.raises(InputError, match="arrival_time: 1e\\+308 s is longer than"):
+        plan_mission(dataclasses.replace(make_mission(), arrival_time=1e308))

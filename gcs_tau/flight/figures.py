@@ -17,27 +17,33 @@ import numpy as np
 
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track
+from gcs_tau.flight.monitor import tracking_errors
 
 
 def time_lag(track: Track, plan: Trajectory, t_end: float, span: float = 2.0, step: float = 0.01) -> float | None:
-    """The time shift ``d`` (s, positive = late) minimising ``RMS(track.pos(t) - plan(t - d))`` over
+    """The time shift ``d`` (s, positive = late) minimising the RMS tracking error against ``plan(t - d)`` over
     the mission ``[0, t_end]`` (``d`` within ``+-span``, on a ``step`` grid); None for < 10 samples."""
     sel = (track.t >= 0.0) & (track.t <= t_end)
     if sel.sum() < 10:
         return None
     t, p = track.t[sel], track.pos[sel]
     shifts = np.arange(-span, span + step / 2, step)
-    rms = [float(np.sqrt(np.mean(np.sum((p - plan.state(t - d)[0]) ** 2, axis=1)))) for d in shifts]
+    rms = [_rms(tracking_errors(t - d, p, plan)) for d in shifts]
     return float(shifts[int(np.argmin(rms))])
 
 
 def hold_error(track: Track, plan: Trajectory, t0: float) -> float | None:
     """RMS distance (m) of the track from the plan's start over mission times ``[t0, 0)``: the vehicle
-    holding a constant setpoint before the synchronised start. None for < 5 samples."""
+    holding a constant setpoint before the synchronised start (the plan is at its start then, so this
+    is the monitor's tracking error, :func:`gcs_tau.flight.monitor.tracking_errors`). None for < 5 samples."""
     sel = (track.t >= t0) & (track.t < 0.0)
     if sel.sum() < 5:
         return None
-    return float(np.sqrt(np.mean(np.sum((track.pos[sel] - np.asarray(plan.start)) ** 2, axis=1))))
+    return _rms(tracking_errors(track.t[sel], track.pos[sel], plan))
+
+
+def _rms(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(errors**2)))
 
 
 def climb_times(events: Sequence[Mapping[str, Any]]) -> dict[str, float]:

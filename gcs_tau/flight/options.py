@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
 
 ABORT_ACTIONS = ("hold", "land", "rtl")
+MAX_WAIT_READY_S = 3600.0
+"""Longest --wait-ready (s): an hour on the pad is past any boot."""
 END_ACTIONS = ("hold", "land")
 ACTION_MODE = {"hold": HOLD_MODE, "land": LAND_MODE, "rtl": RTL_MODE}
 """Abort/end action -> ``{autopilot: mode name}`` the vehicle is switched to."""
@@ -29,7 +31,9 @@ class FlyOptions:
     it (None: the mission's ``tracking_tolerance``, :func:`tracking_limit`). climb_timeout:
     arm + climb + hold must be done within it. start_delay: epoch this far after every
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
-    time. end_timeout: wait for landing this long. connect_timeout, ack_timeout: wall s.
+    time. end_timeout: wait for landing this long. connect_timeout: wall s. ack_timeout: how
+    long a vehicle may take to answer a command (a retry waits at least twice the link's round
+    trip in wall s, :meth:`gcs_tau.flight.session.Session.ack_timeout`).
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
     wait_ready: wait this long for every vehicle to be ready (GPS fix, EKF origin, position
     estimate, armable) before the checks; 0: only for the data the checks read.
@@ -52,7 +56,7 @@ class FlyOptions:
     end_timeout: float = 60.0
     connect_timeout: float = 15.0
     ack_timeout: float = 1.0
-    command_attempts: int = 3
+    command_attempts: int = 5
     abort_attempts: int = 5
     yaw: str = "hold"
     wait_ready: float = 120.0
@@ -66,33 +70,42 @@ class FlyOptions:
     speedup is not mistaken for link loss."""
 
     def validate(self) -> FlyOptions:
-        """Self, or ``InputError`` naming the bad option."""
+        """Self, or ``InputError`` naming the bad option (every number finite and in range)."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("float", "float | None", "int") and value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                    raise InputError(f"--{f.name.replace('_', '-')}: expected a finite number, got {quoted(value)}")
+            elif f.type == "str" and not isinstance(value, str):
+                raise InputError(f"--{f.name.replace('_', '-')}: expected text, got {quoted(value)}")
         try:
             sp.check_rate(self.rate)
         except ValueError as err:
             raise InputError(f"--rate: {err}") from None
         if self.abort_action not in ABORT_ACTIONS:
-            raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {self.abort_action!r}")
+            raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {quoted(self.abort_action)}")
         if self.end_action not in END_ACTIONS:
-            raise InputError(f"--end: expected one of {', '.join(END_ACTIONS)}, got {self.end_action!r}")
-        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise InputError(f"--end: expected one of {', '.join(END_ACTIONS)}, got {quoted(self.end_action)}")
+        if not self.speedup > 0:
             raise InputError(f"--speedup: expected a positive number, got {self.speedup!r}")
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
             if not getattr(self, name) > 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
         for url in self.forward:
             validate_connection(url, where="--forward")
-        if not (self.wait_ready >= 0 and math.isfinite(self.wait_ready)):
-            raise InputError(f"--wait-ready: expected seconds >= 0, got {self.wait_ready!r}")
+        if not 0 <= self.wait_ready <= MAX_WAIT_READY_S:
+            raise InputError(f"--wait-ready: expected seconds 0-{MAX_WAIT_READY_S:g}, got {self.wait_ready!r}")
         if not 0 <= self.min_battery <= 100:
             raise InputError(f"--min-battery: expected a percentage 0-100, got {self.min_battery!r}")
         if self.max_tracking_error is not None and not self.max_tracking_error > 0:
             raise InputError(f"--max-tracking-error: expected a positive distance, got {self.max_tracking_error!r}")
         if self.yaw not in ("hold", "track"):
             try:
-                float(self.yaw)
+                heading = float(self.yaw)
             except ValueError:
-                raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {self.yaw!r}") from None
+                heading = math.nan
+            if not math.isfinite(heading):
+                raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {quoted(self.yaw)}")
         return self
 
 

@@ -11,14 +11,19 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from gcs_tau.core.errors import InputError
+from gcs_tau.core.errors import InputError, listed
 from gcs_tau.planning import planfile
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict, verify_plan
 
 
 class FlightRefused(Exception):
-    """The plan may not be flown (it does not verify, or it was edited after planning)."""
+    """The plan may not be flown (it does not verify, or it was edited after planning);
+    ``mission`` names the mission when the file tells (for the refusal's log folder)."""
+
+    def __init__(self, reason: str, mission: str | None = None) -> None:
+        super().__init__(reason)
+        self.mission = mission
 
 
 def prepare_plan(
@@ -47,27 +52,30 @@ def prepare_plan(
         mission = load_mission(p)
         plan = plan_mission(mission, **dict(overrides or {}))
         if not plan.solved:
-            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})")
+            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})", mission.name)
         # fly exactly what the plan file rebuilds (the text goes into the flight log)
         text = planfile.plan_text(plan)
         plan = planfile.plan_from_dict(json.loads(text), str(p))
     elif p.suffix.lower() == ".json":
         text, data = planfile.read_plan_file(p)  # read once: the text logged is the plan flown
+        if (data.get("format"), data.get("version")) != (planfile.FORMAT, planfile.VERSION):
+            planfile.plan_from_dict(data, str(p))  # not a gcs-tau plan file at all: bad input, named (InputError)
         edited = planfile.integrity_problems(data, str(p))
-        if edited:
-            raise FlightRefused("; ".join(edited))
+        if edited:  # an edited plan is refused as edited, whatever the edit broke
+            named = data.get("mission")
+            raise FlightRefused("; ".join(edited), named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
         plan = planfile.plan_from_dict(data, str(p))
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:
-        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies")
+        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies", plan.mission.name)
     m = plan.mission
     if not m.tracking_tolerance > 0:
         raise FlightRefused(
             f"{p}: tracking_tolerance is 0 m: the PAZ (min(D, L)/2 = {min(m.paz.diameter, m.paz.height) / 2:g} m) leaves nothing beyond "
             f"safe_distance {m.safe_distance:g} m for the vehicles' tracking error; give the mission a tracking_tolerance and a PAZ "
-            "holding safe_distance + 2 * tracking_tolerance")
+            "holding safe_distance + 2 * tracking_tolerance", m.name)
     verdict = verify_plan(plan)
     if not verdict.ok:
-        raise FlightRefused(f"{p}: the plan does not verify: " + "; ".join(verdict.problems))
+        raise FlightRefused(f"{p}: the plan does not verify: " + listed(verdict.problems, "; "), plan.mission.name)
     return plan, text, verdict

@@ -80,58 +80,67 @@ def status_line(s: Session, waits: Mapping[str, list[str]], waited: float, limit
 
 
 def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
-    """Wait until every vehicle is ready or ``wait_ready`` vehicle seconds passed, re-requesting
-    home and EKF origin while missing and putting a disarmed PX4 vehicle that sits in a mode it
-    cannot arm in (OFFBOARD after a landing, LAND, RTL) into AUTO.LOITER. Logs one ``ready``
-    event per vehicle (with the wall seconds since its link opened) and a ``not ready`` event
-    with what is missing when the time is up; never raises for a vehicle that is not ready
-    (the pre-flight checks that follow say what is missing)."""
+    """Wait until every vehicle is ready or ``wait_ready`` vehicle seconds passed (on the
+    vehicles' clock, :meth:`Session.wait`), re-requesting home and EKF origin while missing and
+    putting a disarmed PX4 vehicle that sits in a mode it cannot arm in (OFFBOARD after a
+    landing, LAND, RTL) into AUTO.LOITER. Logs one ``ready`` event per vehicle (with the wall
+    seconds since its link opened) and a ``not ready`` event with what is missing when the time
+    is up; never raises for a vehicle that is not ready (the pre-flight checks that follow say
+    what is missing)."""
     s.phase = "ready"
     limit = s.opts.wait_ready
+    models = _read_models(s, vehicles)
     if limit <= 0:
         _await_check_data(s, vehicles)
-        return
-    t0 = time.monotonic()
-    deadline = t0 + s.wall(limit)
-    models = _read_models(s, vehicles)
+    else:
+        _await_ready(s, vehicles, limit)
+    _finish_models(s, models)
+    _log_vehicle_data(s, vehicles)
+
+
+def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: float) -> None:
     next_req = 0.0
     mode_sent: dict[str, float] = {}
-    ready_at: dict[str, float] = {}
+    ready_at: set[str] = set()
     waits: dict[str, list[str]] = {}
-    while True:
+
+    def every_vehicle_ready() -> bool:
         now = time.monotonic()
-        for vid, v in vehicles.items():
-            if _px4_needs_loiter(v.link) and now - mode_sent.get(vid, -math.inf) >= s.wall(MODE_RETRY):
-                mode = v.link.state.mode
-                if vid not in mode_sent:
-                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {mode}, where it cannot arm: switching it to LOITER",
-                            mode=mode, to="LOITER")
-                mode_sent[vid] = now
-                v.link.set_mode("LOITER", **s.command_options())
-        waits = {vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()}
+        waits.update({vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()})
         for vid, items in waits.items():
             if not items and vid not in ready_at:
-                ready_at[vid] = now
+                ready_at.add(vid)
                 s.event("ready", vid, after_s=round(now - vehicles[vid].opened, 3))
             elif items and vid in ready_at:
-                del ready_at[vid]  # it lost something again (a GPS glitch): wait for it anew
-        s.console.status(status_line(s, waits, (now - t0) * s.opts.speedup, limit))
-        if all(not items for items in waits.values()) or now >= deadline:
-            break
-        if now >= next_req:
-            next_req = now + s.wall(REQUEST_PERIOD)
+                ready_at.discard(vid)  # it lost something again (a GPS glitch): wait for it anew
+        return not any(waits.values())
+
+    def step(waited: float) -> None:
+        nonlocal next_req
+        for vid, v in vehicles.items():
+            if _px4_needs_loiter(v.link) and waited - mode_sent.get(vid, -math.inf) >= MODE_RETRY:
+                if vid not in mode_sent:
+                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {v.link.state.mode}, where it cannot arm: "
+                            "switching it to LOITER", mode=v.link.state.mode, to="LOITER")
+                mode_sent[vid] = waited
+                v.link.set_mode("LOITER", **s.command_options())
+        if waited >= next_req:
+            next_req = waited + REQUEST_PERIOD
             for v in vehicles.values():
                 _request_missing(v.link)
-        s.hub.pump(0.05)
+        s.console.status(status_line(s, waits, waited, limit))
+
+    clock = s.vehicle_clock()
+    t0 = clock()
+    step(0.0)
+    ok = s.wait(every_vehicle_ready, limit, on_step=step)
     s.console.done()
-    _finish_models(s, models)
-    missing = {vid: items for vid, items in waits.items() if items}
-    if missing:
+    if ok:
+        s.event("all ready", say=f"every vehicle ready after {clock() - t0:.1f} s")
+    else:
+        missing = {vid: items for vid, items in waits.items() if items}
         s.event("not ready", say=f"not ready after {limit:g} s: " + "; ".join(f"{v}: {', '.join(i)}" for v, i in missing.items()),
                 missing=missing)
-    else:
-        s.event("all ready", say=f"every vehicle ready after {(time.monotonic() - t0) * s.opts.speedup:.1f} s")
-    _log_vehicle_data(s, vehicles)
 
 
 def _px4_needs_loiter(link: VehicleLink) -> bool:
@@ -151,20 +160,16 @@ def _request_missing(link: VehicleLink) -> None:
 
 def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     """``--wait-ready 0``: wait (up to :data:`DATA_WAIT` vehicle s) only for the data the checks read."""
-    def have_all() -> bool:
-        return all(has_check_data(v.link.state) for v in vehicles.values())
+    next_req = REQUEST_PERIOD
 
-    models = _read_models(s, vehicles)
-    deadline = time.monotonic() + max(s.wall(DATA_WAIT), 3.0)
-    next_req = time.monotonic() + s.wall(REQUEST_PERIOD)
-    while not have_all() and time.monotonic() < deadline:
-        s.hub.pump(0.02)
-        if time.monotonic() >= next_req:
-            next_req = time.monotonic() + s.wall(REQUEST_PERIOD)
+    def request(waited: float) -> None:
+        nonlocal next_req
+        if waited >= next_req:
+            next_req = waited + REQUEST_PERIOD
             for v in vehicles.values():
                 _request_missing(v.link)
-    _finish_models(s, models)
-    _log_vehicle_data(s, vehicles)
+
+    s.wait(lambda: all(has_check_data(v.link.state) for v in vehicles.values()), DATA_WAIT, on_step=request)
 
 
 def _read_models(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> dict[str, ParamClient]:

@@ -128,9 +128,10 @@ def boot_all(urls: dict[str, str], started: dict[str, float], speedup: float, ti
 # --------------------------------------------------------------------------- flights
 
 
-def mission_for(kind: str, folder: Path, tolerance: float) -> Path:
-    """The crossing of the fleet of ``kind`` standing at its nominal ring positions."""
-    return crossing_mission(folder / f"{kind}.yaml", f"bench-{kind}", [(vid, ring_point(a)) for vid, a in LAYOUTS[kind]],
+def mission_for(kind: str, folder: Path, tolerance: float, turn: float = 0.0) -> Path:
+    """The crossing of the fleet of ``kind`` standing at its nominal ring positions turned by ``turn``
+    degrees (180: back from where the first crossing left it)."""
+    return crossing_mission(folder / f"{kind}-{turn:g}.yaml", f"bench-{kind}", [(vid, ring_point(a + turn)) for vid, a in LAYOUTS[kind]],
                             tolerance=tolerance)
 
 
@@ -255,7 +256,8 @@ def main() -> int:
             con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
             cli(["tune", "--profile", "px4-sih", *con])
             try:
-                raw["real_px4_profile"] = fly_real(missions["px4"], by_kind["px4"], work / "real-px4-profile", args.hold)
+                back = mission_for("px4", work, PX4_TOLERANCE, turn=180.0)  # they stand at the antipodes now
+                raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)
             finally:
                 cli(["tune", "--profile", "px4-defaults", *con])
             print("real px4 with px4-sih:", json.dumps(summarise({}, raw["real_px4_profile"])), flush=True)

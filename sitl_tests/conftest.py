@@ -13,13 +13,16 @@ below; they are skipped with the reason when the stacks are not there.
 from __future__ import annotations
 
 import atexit
+import json
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import pytest
 from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet, describe
 
+from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
 from gcs_tau.sim.stacks import StackFleet
 
@@ -93,7 +96,7 @@ class _RealStacks:
         self.stacks: StackFleet | None = None
         self.fleets: dict[str, RealFleet] = {}
         self.last_user: dict[str, str] = {}
-        self.figures: list[tuple[str, dict]] = []
+        self.figures: list[tuple[str, dict, Path]] = []
 
     def start(self, names: list[str]) -> None:
         if STACKS_MISSING or not names:
@@ -142,8 +145,9 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 def pytest_terminal_summary(terminalreporter: Any) -> None:
     if _REAL.figures:
         terminalreporter.section("real flight stacks: figures of each flight")
-        for name, fig in _REAL.figures:
+        for name, fig, path in _REAL.figures:
             terminalreporter.write_line(describe(name, fig))
+            terminalreporter.write_line(f"    ({path})")
 
 
 def _real_fleet(name: str) -> RealFleet:
@@ -169,9 +173,15 @@ def px4_fleet() -> RealFleet:
 
 
 @pytest.fixture
-def real_figures() -> Callable[[str, dict], None]:
-    """``real_figures(name, figures)``: keep a flight's figures for the session's summary."""
-    return lambda name, fig: _REAL.figures.append((name, fig))
+def real_figures(tmp_path: Path) -> Callable[[str, dict], None]:
+    """``real_figures(name, figures)``: keep a flight's figures for the session's summary (printed
+    at its end, captured output or not) and write them to ``figures.json`` in the test's folder."""
+    def keep(name: str, fig: dict) -> None:
+        path = tmp_path / "figures.json"
+        atomic_write_text(path, json.dumps({"name": name, **fig}, indent=1) + "\n")
+        _REAL.figures.append((name, fig, path))
+
+    return keep
 
 
 @pytest.fixture

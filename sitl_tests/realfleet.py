@@ -15,6 +15,7 @@ it in the air. :class:`RealFleet` builds missions from where its vehicles actual
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -40,7 +41,14 @@ PX4_TOLERANCE = 1.5
 """m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
 estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
 PX4_RMS = 0.6
-"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.44-0.51 m measured; 0.52-0.74 m before the drag feed-forward)."""
+"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.42-0.58 m measured; 0.52-0.74 m before the drag feed-forward)."""
+PX4_LAG_SPREAD = 1.0
+"""s: the spread of the time lags of PX4 SIH vehicles with their defaults (0.05-0.63 s measured): their
+estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the other
+stacks keep is not a property of this one (with ``gcs-tau tune --profile px4-sih`` it is: 0.07 s)."""
+AC_RMS = 0.2
+"""m: what a nominal ArduCopter SITL crossing keeps (0.05-0.10 m for vehicles planned below 2 m/s,
+0.14-0.15 m for one the planner sends at 3.8 m/s peak)."""
 ORIGIN = (47.397742, 8.545594, PX4_GROUND_ALT)
 CENTRE = np.array([15.0, 15.0])
 RING = 8.0
@@ -150,6 +158,7 @@ class Probe:
                     else:
                         self.conn.mav.command_long_send(self.sysid, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 9, 0, 0, 0, 0, 0)
         self.set_param_if("SIM_WIND_SPD", 0.0)
+        self.set_param_if("SIM_WIND_T", 0.0)
 
     def set_param_if(self, name: str, value: float) -> None:
         """Set an ArduCopter SITL parameter (no-op for PX4)."""
@@ -204,14 +213,29 @@ class RealFleet:
 
     def settle(self, vehicles: Sequence[RealVehicle] | None = None, *, timeout: float = 30.0) -> None:
         """Every vehicle on the ground, disarmed, wind off, with a position estimate (a booting one
-        is waited for); :attr:`RealVehicle.ground` is where it says it stands."""
-        for v in vehicles if vehicles is not None else self.vehicles:
-            if not v.stack.alive():
-                continue
-            with Probe(v.stack, timeout=timeout) as p:
-                p.land()
-                pos = p.position()
-            v.ground = np.array([pos[0], pos[1], 0.0])
+        is waited for); :attr:`RealVehicle.ground` is where it says it stands. The vehicles are
+        landed and waited for all at once, one probe each."""
+        errors: list[BaseException] = []
+
+        def one(v: RealVehicle) -> None:
+            try:
+                with Probe(v.stack, timeout=timeout) as p:
+                    p.land()
+                    pos = p.position()
+                v.ground = np.array([pos[0], pos[1], 0.0])
+            except BaseException as err:  # raised in the caller's thread below
+                errors.append(err)
+
+        threads = [threading.Thread(target=one, args=(v,), daemon=True)
+                   for v in (vehicles if vehicles is not None else self.vehicles) if v.stack.alive()]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join(timeout + 200.0)  # bounded: a probe's own waits (land 90 s, position 90 s) end first
+        if errors:
+            raise errors[0]
+        if any(th.is_alive() for th in threads):
+            raise AssertionError("settling the fleet did not finish")
 
     def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, **kw: Any) -> Path:
         """:func:`crossing_mission` of ``vehicles`` from where they stand."""

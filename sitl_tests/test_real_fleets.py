@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, flight_figures
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, flight_figures
 
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
 
@@ -28,16 +28,17 @@ def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
     return code, log
 
 
-def assert_nominal(log, fig, *, rms, tolerance, arrival="arrival_spread"):
+def assert_nominal(log, fig, *, rms, tolerance, arrival="arrival_spread", spread=0.5):
     """A nominal flight: completed, every vehicle on track and arrived together (``arrival``: the
-    summary's arrival spread, or the spread of the vehicles' time lags), separation kept."""
+    summary's arrival spread, or the spread of the vehicles' time lags, below ``spread`` s),
+    separation kept."""
     s = read_summary(log)
     assert fig["status"] == "completed", fig["reason"]
     for vid, v in fig["vehicles"].items():
         assert v["rms"] <= rms, (vid, v)
         assert v["max"] <= tolerance, (vid, v)
         assert v["end_error"] <= tolerance, (vid, v)
-    assert fig[arrival] < 0.5, fig
+    assert fig[arrival] < spread, fig
     # the flown separation keeps the margin the plan reserved for the tracking tolerance
     assert fig["flown_separation"] >= s["safe_distance"]
     assert fig["flown_separation"] >= fig["planned_separation"] - 2 * tolerance
@@ -50,7 +51,7 @@ def test_three_ardupilot_sitl_vehicles_fly_crossing_paths(ardupilot_fleet, tmp_p
     fig = flight_figures(log)
     real_figures("3 ArduCopter SITL, crossing", fig)
     assert code == 0
-    assert_nominal(log, fig, rms=0.15, tolerance=AC_TOLERANCE)
+    assert_nominal(log, fig, rms=AC_RMS, tolerance=AC_TOLERANCE)
     assert {v["autopilot"] for v in fig["vehicles"].values()} == {"ardupilot"}
     # each vehicle followed the plan in GUIDED
     for vid in fig["vehicles"]:
@@ -63,7 +64,7 @@ def test_three_px4_sih_vehicles_fly_crossing_paths(px4_fleet, tmp_path, real_fig
     real_figures("3 PX4 SIH, crossing", fig)
     assert code == 0
     # the estimate's wander makes the first time within 0.5 m of the goal noise: the lags say whether they arrived together
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread")
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=PX4_LAG_SPREAD)
     events = read_events(log)
     # the SIH drag was read from the vehicles and fed forward
     drag = {e["vehicle"]: e["drag_per_s"] for e in events if e["event"] == "drag feed-forward"}
@@ -80,7 +81,7 @@ def test_a_mixed_fleet_of_two_ardupilot_and_two_px4_vehicles_flies_one_plan(ardu
     real_figures("2 ArduCopter + 2 PX4, one plan", fig)
     assert code == 0
     assert {vid: v["autopilot"] for vid, v in fig["vehicles"].items()} == {"ac1": "ardupilot", "px1": "px4", "ac2": "ardupilot", "px2": "px4"}
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread")
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=PX4_LAG_SPREAD)
 
 
 def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_figures):
@@ -97,7 +98,7 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
     assert code == 0
     s = read_summary(log)
     assert s["command"] == "replay" and (log / "plan.json").read_bytes() == plan.read_bytes()
-    assert_nominal(log, fig, rms=0.15, tolerance=AC_TOLERANCE)
+    assert_nominal(log, fig, rms=AC_RMS, tolerance=AC_TOLERANCE)
     # the setpoints sent are the saved plan's, at its mission times
     from gcs_tau.planning.planfile import load_plan
 
@@ -112,9 +113,11 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
 
 
 def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet, tmp_path, real_figures):
-    """A real deviation: a 12 m/s wind on ac2's simulation (ArduCopter SITL's SIM_WIND_SPD, set over its
-    second MAVLink port while gcs-tau flies) pushes it off its plan; the flight aborts on its tracking
-    error and every vehicle holds (BRAKE)."""
+    """A real deviation: a 15 m/s wind on ac2's simulation (ArduCopter SITL's SIM_WIND_SPD, set over its
+    second MAVLink port while gcs-tau flies; SIM_WIND_T 1, the same wind at every height: SITL's default
+    profile scales it by sqrt(height / 60 m), a fifth at 3 m, which ArduCopter holds within 0.2 m)
+    pushes it off its plan; the flight aborts on its tracking error and every vehicle holds (BRAKE).
+    The wind stops once the abort is logged."""
     vehicles = ardupilot_fleet.vehicles
     mission = ardupilot_fleet.mission(tmp_path / "wind.yaml", "wind", vehicles, tolerance=AC_TOLERANCE)
     log = tmp_path / "log"
@@ -122,17 +125,25 @@ def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet
     done = threading.Event()
     blew: list[float] = []
 
+    def logged(event: str) -> bool:
+        return (log / "events.jsonl").exists() and f'"{event}"' in (log / "events.jsonl").read_text()
+
     def blow() -> None:
         deadline = time.monotonic() + 240
-        while not done.is_set() and time.monotonic() < deadline:
-            if (log / "events.jsonl").exists() and '"mission start"' in (log / "events.jsonl").read_text():
-                time.sleep(3.0)
-                with Probe(target.stack, port="serial1") as p:
-                    p.set_param_if("SIM_WIND_DIR", 90.0)  # from the east
-                    p.set_param_if("SIM_WIND_SPD", 12.0)
-                blew.append(time.monotonic())
-                return
+        while not done.is_set() and time.monotonic() < deadline and not logged("mission start"):
             time.sleep(0.1)
+        if done.is_set() or time.monotonic() >= deadline:
+            return
+        time.sleep(3.0)
+        with Probe(target.stack, port="serial1") as p:
+            p.set_param_if("SIM_WIND_T", 1.0)  # no height profile
+            p.set_param_if("SIM_WIND_DIR", 90.0)  # from the east
+            p.set_param_if("SIM_WIND_SPD", 15.0)
+            blew.append(time.monotonic())
+            while not done.is_set() and time.monotonic() < deadline and not logged("abort"):
+                p.heartbeat()
+                time.sleep(0.05)
+            p.set_param_if("SIM_WIND_SPD", 0.0)
 
     th = threading.Thread(target=blow, daemon=True)
     th.start()

@@ -65,12 +65,17 @@ class StackError(Exception):
 
 
 def sitl_dir(project_root: str | os.PathLike[str] | None = None) -> Path:
-    """The folder of the real stacks: ``$GCS_TAU_SITL_DIR``, else ``PROJECT/../shared/sitl``."""
+    """The folder of the real stacks: ``$GCS_TAU_SITL_DIR``, else ``PROJECT/../shared/sitl``, else
+    the first ``shared/sitl`` further up (a git worktree below the checkout, ``work/wt/NAME``,
+    finds the checkout's ``work/shared/sitl``); ``PROJECT/../shared/sitl`` when there is none."""
     env = os.environ.get(SITL_ENV, "").strip()
     if env:
         return Path(env)
-    root = Path(project_root) if project_root is not None else Path(__file__).resolve().parents[2]
-    return (root.parent / "shared" / "sitl").resolve()
+    root = (Path(project_root) if project_root is not None else Path(__file__).resolve().parents[2]).resolve()
+    for up in root.parents:
+        if (up / "shared" / "sitl").is_dir():
+            return up / "shared" / "sitl"
+    return root.parent / "shared" / "sitl"
 
 
 def missing_reason(folder: Path, kinds: Iterable[StackKind] = ("arducopter", "px4")) -> str | None:

@@ -271,3 +271,18 @@ def test_link_latency_is_half_the_shortest_timesync_round_trip(peer):
         assert link.latency < 0.05  # loopback, driven from this thread
     finally:
         link.close()
+
+
+def test_a_global_position_of_zeros_is_no_position(peer):
+    """ArduCopter SITL streams GLOBAL_POSITION_INT with lat = lon = 0 until its EKF uses GPS (~42 s):
+    that is no position (it would put every booting vehicle at 0 N 0 E, 0 m from the others)."""
+    link, hub = connect(peer)
+    try:
+        peer.conn.mav.global_position_int_send(1000, 0, 0, 0, 0, 0, 0, 0, 65535)
+        hub.wait_until(lambda: False, 0.3, on_step=peer.step)
+        assert link.state.position is None and link.state.last_rx is not None
+        peer.conn.mav.global_position_int_send(2000, 473977420, 85455940, 488000, 0, 0, 0, 0, 65535)
+        assert hub.wait_until(lambda: link.state.position is not None, 5.0, on_step=peer.step)
+        assert abs(link.state.position.lat - 47.397742) < 1e-9
+    finally:
+        hub.close()

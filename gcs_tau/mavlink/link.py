@@ -308,6 +308,8 @@ class VehicleLink:
             return
         st.last_rx = now
         if mtype == "GLOBAL_POSITION_INT":
+            if msg.lat == 0 and msg.lon == 0:
+                return  # no position yet: ArduPilot sends zeros until its EKF has an origin and uses GPS
             st.position = Position(
                 msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.relative_alt * 1e-3,
                 msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2, msg.time_boot_ms * 1e-3, now,

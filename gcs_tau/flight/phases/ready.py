@@ -33,6 +33,11 @@ MODE_RETRY = 3.0
 SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
 """PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
 PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
+READY_STABLE = 3.0
+"""Vehicle s a vehicle that became ready during the wait must stay ready before the checks: PX4 1.15
+SIH reports its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks pass
+(measured: an arm 0.3 s after it was refused "Resolve system health failures first"). A vehicle
+ready at the first look (booted long ago) is not held back."""
 PARAM_WAIT = 3.0
 """Wall s to wait, after the readiness wait, for the answers to :data:`SIH_MODEL_PARAMS`."""
 
@@ -102,18 +107,26 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
     next_req = 0.0
     mode_sent: dict[str, float] = {}
     ready_at: set[str] = set()
+    became: dict[str, float] = {}
+    """vehicle s at which a vehicle became ready during the wait (absent: ready at the first look)"""
     waits: dict[str, list[str]] = {}
+    clock = s.vehicle_clock()
+    first = True
 
     def every_vehicle_ready() -> bool:
-        now = time.monotonic()
+        nonlocal first
+        now, vnow = time.monotonic(), clock()
         waits.update({vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()})
         for vid, items in waits.items():
             if not items and vid not in ready_at:
                 ready_at.add(vid)
+                if not first:
+                    became[vid] = vnow
                 s.event("ready", vid, after_s=round(now - vehicles[vid].opened, 3))
             elif items and vid in ready_at:
                 ready_at.discard(vid)  # it lost something again (a GPS glitch): wait for it anew
-        return not any(waits.values())
+        first = False
+        return not any(waits.values()) and all(vnow - t >= READY_STABLE for t in became.values())
 
     def step(waited: float) -> None:
         nonlocal next_req
@@ -130,7 +143,6 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
                 _request_missing(v.link)
         s.console.status(status_line(s, waits, waited, limit))
 
-    clock = s.vehicle_clock()
     t0 = clock()
     step(0.0)
     ok = s.wait(every_vehicle_ready, limit, on_step=step)

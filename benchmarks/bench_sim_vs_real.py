@@ -140,7 +140,9 @@ def ground_geodetic(p: np.ndarray) -> tuple[float, float, float]:
     return float(lat[0]), float(lon[0]), ORIGIN[2]
 
 
-def figures(log: Path, hold: float) -> dict[str, Any]:
+def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
+    """Per vehicle: RMS/max tracking error and error at arrival (m), hold floor (m), time lag and climb
+    (vehicle s: the events' wall seconds times ``speedup``)."""
     s = read_summary(log)
     plan = load_plan(log / "plan.json")
     t_end = float(plan.mission.arrival_time)
@@ -150,7 +152,7 @@ def figures(log: Path, hold: float) -> dict[str, Any]:
         tr = read_track(log / "track" / f"{vid}.csv")
         per[vid] = {"rms": v["rms_tracking_error"], "max": v["max_tracking_error"], "end": v["position_error_at_arrival"],
                     "hold": hold_error(tr, plan.trajectories[vid], -hold), "lag": time_lag(tr, plan.trajectories[vid], t_end),
-                    "climb": climbs.get(vid)}
+                    "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
 
 
@@ -169,7 +171,7 @@ def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: flo
         entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
         fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
             plan_text=text, verdict=verdict)
-    return figures(log, hold)
+    return figures(log, hold, speedup)
 
 
 def settle(fleet_stacks: list) -> None:

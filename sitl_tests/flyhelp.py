@@ -43,10 +43,19 @@ def sitl_connections() -> list[str]:
     return [x for x in SITL_ENV.replace(",", " ").split() if x]
 
 
+SIM_TRACKING_LIMIT = 0.5
+"""m: the abort limit of the ``sim`` target's flights (``--max-tracking-error``). paper-5uav's own
+``tracking_tolerance`` is 0.25 m (what its 3 m PAZ leaves beyond safe_distance 1 m); at speedup 4 a
+GCS starved for 0.13 s on a loaded machine leaves a simulated PX4 0.5 vehicle s without setpoints,
+and it holds the last one: 0.3-0.4 m behind its plan (measured). The tests of this target are about
+other things (landing, link loss, replay, signing), so they fly with the margin they had before
+the mission's tolerance existed; the tolerance itself is tested in ``tests/`` and on the real stacks."""
+
+
 def target_args(target: str) -> list[str]:
     """CLI arguments choosing the vehicles of ``target`` (``sim`` or ``sitl``)."""
     if target == "sim":
-        return ["--sim", "--speedup", str(FLY_SPEEDUP)]
+        return ["--sim", "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(SIM_TRACKING_LIMIT)]
     if not SITL_ENV:
         pytest.skip(NO_SITL)
     args: list[str] = []

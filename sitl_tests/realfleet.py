@@ -273,11 +273,11 @@ def flight_figures(log: Path) -> dict[str, Any]:
     t_end = float(plan.mission.arrival_time)
     per = {}
     for vid, v in s["vehicles"].items():
-        tr = read_track(log / "track" / f"{vid}.csv")
-        per[vid] = {"autopilot": v["autopilot"], "rms": v["rms_tracking_error"], "max": v["max_tracking_error"],
-                    "hold": hold_error(tr, plan.trajectories[vid], -float(s["options"]["start_delay"])),
-                    "lag": time_lag(tr, plan.trajectories[vid], t_end),
-                    "arrival_error": v["arrival_time_error"], "end_error": v["position_error_at_arrival"], "ready_s": ready.get(vid)}
+        tr = read_track(log / "track" / f"{vid}.csv") if (log / "track" / f"{vid}.csv").exists() else None  # none when refused
+        per[vid] = {"autopilot": v.get("autopilot"), "rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"),
+                    "hold": hold_error(tr, plan.trajectories[vid], -float(s["options"]["start_delay"])) if tr is not None else None,
+                    "lag": time_lag(tr, plan.trajectories[vid], t_end) if tr is not None else None,
+                    "arrival_error": v.get("arrival_time_error"), "end_error": v.get("position_error_at_arrival"), "ready_s": ready.get(vid)}
     lags = [v["lag"] for v in per.values() if v["lag"] is not None]
     return {"status": s["status"], "reason": s["reason"], "vehicles": per, "arrival_spread": s["arrival_spread"],
             "lag_spread": max(lags) - min(lags) if len(lags) == len(per) and lags else None,

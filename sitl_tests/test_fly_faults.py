@@ -14,6 +14,7 @@ import pytest
 from flyhelp import (
     FLY_SPEEDUP,
     ROOT,
+    SIM_TRACKING_LIMIT,
     assert_log_complete,
     event_names,
     plan_copy,
@@ -34,7 +35,8 @@ from gcs_tau.planning.flyable import prepare_plan
 def flown(tmp_path, abort="hold", **kw):
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action=abort), log, plan_text=text, verdict=verdict, **kw)
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action=abort, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
+                verdict=verdict, **kw)
     return r, log, plan
 
 

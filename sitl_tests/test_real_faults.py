@@ -142,7 +142,7 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
     proc, log = start_fly(fleet, tmp_path, "sigkill")
     try:
         wait_event(log, "mission start", proc)
-        time.sleep(3.0)
+        time.sleep(1.0)  # mid-mission, still slow: ArduCopter keeps the last velocity for GUID_TIMEOUT, and stays near the ring
         proc.kill()
         killed = time.monotonic()
     finally:
@@ -151,20 +151,23 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
     assert s["status"] == "running"  # nothing more was written: the log stops where fly died
     seen: dict[str, list[tuple[float, str, bool, np.ndarray]]] = {}
 
-    def watch(v) -> None:  # every vehicle at once, for 12 s after the kill
+    def watch(v) -> None:  # every vehicle at once: ArduCopter for 12 s after the kill, PX4 until it disarmed (at most 30 s)
         with Probe(v.stack, timeout=10.0) as p:
             rows = []
-            while time.monotonic() < killed + 12.0:
+            px4 = v.stack.kind == "px4"
+            while time.monotonic() < killed + (30.0 if px4 else 12.0):
                 hb = p.wait("HEARTBEAT")
                 pos = p.position(timeout=3.0, settled=False)
                 rows.append((time.monotonic() - killed, str(mavutil.mode_string_v10(hb)), bool(hb.base_mode & 128), pos))
+                if px4 and not rows[-1][2] and rows[-1][0] >= 3.0:
+                    break
             seen[v.id] = rows
 
     threads = [threading.Thread(target=watch, args=(v,)) for v in fleet.vehicles]
     for th in threads:
         th.start()
     for th in threads:
-        th.join(30)
+        th.join(45)
     assert set(seen) == {v.id for v in fleet.vehicles}
     for vid, rows in seen.items():
         kind = fleet.pick(vid)[0].stack.kind

@@ -120,6 +120,13 @@ def test_a_vehicle_reporting_its_prearm_checks_passing_is_armable():
     assert checks(good_state())["armable"].detail == "pre-arm checks not reported"
 
 
+def test_a_px4_vehicle_is_armable_only_when_its_prearm_health_bit_says_so():
+    # PX4 1.15 SIH never sets the PREARM_CHECK present bit, only the health bit once its arming checks pass
+    assert not checks(good_state(autopilot="px4", heartbeat_autopilot=12))["armable"].ok
+    assert checks(good_state(autopilot="px4", heartbeat_autopilot=12, sensors_health=PREARM))["armable"].ok
+    assert "armable" in waits(good_state(autopilot="px4", heartbeat_autopilot=12))
+
+
 def waits(state, position_age=0.1, local_age=0.1, min_battery=30.0):
     return waiting_for(state, position_age=position_age, local_age=local_age, link_timeout=2.0, min_battery=min_battery)
 

@@ -244,3 +244,25 @@ def test_px4_mode_numbers_and_refusals():
         assert s.ap.mode == name and s.ap.custom_mode() == (main << 16) | (sub << 24)
     assert s.cmd(ARM, 1) == TEMP_REJECTED  # LAND is not armable
     assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 9, 0) == UNSUPPORTED
+
+
+def test_calibrated_personalities_boot_and_take_off_as_the_real_stacks_measured():
+    """``calibrated``: arming only once the real stack's boot sequence allows it (ArduCopter 4.6 SITL
+    ~42 s, PX4 1.15 SIH ~36 s) and the climb starting TAKEOFF_DELAY after the takeoff (spool-up,
+    takeoff ramp), as ``benchmarks/bench_sim_vs_real.py`` measured the real stacks."""
+    for cls, takeoff in ((ArduCopter, lambda s: s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)),
+                         (PX4, lambda s: s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, float("nan"), float("nan"), float("nan"), HOME[2] + 3.0))):
+        s = Sim(cls, calibrated=True)
+        s.run(cls.REAL_BOOT["armable"] - 1.0)
+        if cls is ArduCopter:
+            assert s.mode("GUIDED") in (ACCEPTED, FAILED)
+        assert s.cmd(ARM, 1) != ACCEPTED  # still booting
+        s.run(1.5)
+        if cls is ArduCopter:
+            assert s.mode("GUIDED") == ACCEPTED
+        assert s.cmd(ARM, 1) == ACCEPTED
+        assert takeoff(s) == ACCEPTED
+        s.run(cls.TAKEOFF_DELAY - 0.2)
+        assert s.alt < 0.05, cls.__name__  # still on the ground: spooling up
+        s.run(4.0)
+        assert s.alt > 2.0, cls.__name__

@@ -50,8 +50,10 @@ def has_check_data(state: VehicleState) -> bool:
 
 def prearm_ok(state: VehicleState) -> bool | None:
     """Whether the vehicle's own pre-arm checks pass (SYS_STATUS ``PREARM_CHECK`` health), None
-    when it does not report them (no SYS_STATUS yet, or the bit not present)."""
-    if not state.sensors_present & PREARM_BIT:
+    when it does not report them (no SYS_STATUS yet, or the bit not present). PX4 1.15 (SIH,
+    measured) sets the health bit when its arming checks pass but never the present bit: for a
+    PX4 vehicle the health bit alone tells (False before its first SYS_STATUS)."""
+    if not state.sensors_present & PREARM_BIT and state.autopilot != "px4":
         return None
     return bool(state.sensors_health & PREARM_BIT)
 

@@ -73,6 +73,7 @@ class ArduCopter(AutopilotModel):
     REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
     ESTIMATE_WANDER = (0.02, 0.02, 0.01, 2.0)
     DRAG = 0.2
+    TAKEOFF_DELAY = 3.4
 
     def base_mode(self) -> int:
         flags = super().base_mode() | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

@@ -131,6 +131,9 @@ class AutopilotModel(ABC):
     down m, correlation time s), added to every reported position (the controller holds the truth)."""
     DRAG: ClassVar[float]
     """Calibrated: the linear drag per unit mass (1/s) the vehicle's position controller has to overcome."""
+    TAKEOFF_DELAY: ClassVar[float]
+    """Calibrated: sim s from a takeoff to the climb at the takeoff speed (ArduCopter's spool-up and
+    takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
                  heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
@@ -422,7 +425,10 @@ class AutopilotModel(ABC):
     def _start_takeoff(self, alt_rel: float) -> None:
         d, i = self.dyn, self.i
         d.hold_here(i)
-        d.tgt_pos[i, 2] = -alt_rel
+        self.takeoff_alt = alt_rel
+        self.takeoff_since: float | None = None
+        if not self.calibrated:
+            d.tgt_pos[i, 2] = -alt_rel
         self._limits(self.cruise_speed(), self.takeoff_speed(), self.descent_speed())
         self.ctl = "takeoff"
 
@@ -475,7 +481,11 @@ class AutopilotModel(ABC):
         elif self.landed_since is None:
             self.landed_since = now
         if self.ctl == "takeoff":
-            if d.p[i, 2] <= d.tgt_pos[i, 2] + 0.1:
+            if self.calibrated:  # the climb starts TAKEOFF_DELAY after the takeoff
+                self.takeoff_since = now if self.takeoff_since is None else self.takeoff_since
+                if now - self.takeoff_since >= self.TAKEOFF_DELAY:
+                    d.tgt_pos[i, 2] = -self.takeoff_alt
+            if d.p[i, 2] <= -self.takeoff_alt + 0.1:
                 self.takeoff_done(now)
         elif self.ctl == "land":
             if not landed:

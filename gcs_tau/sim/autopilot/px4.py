@@ -72,9 +72,10 @@ class PX4(AutopilotModel):
     # PX4 1.15 SIH, measured: local position and a GPS fix within ~2 s of start, a global position
     # and arming after ~25-32 s; with PX4's default EKF2 noise settings its estimate wanders
     # (worst on the body y axis, east when facing north, SIH's noisiest accelerometer axis)
-    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 2.0, "origin": 3.0, "global": 28.0, "local": 2.0, "armable": 30.0}
+    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
     ESTIMATE_WANDER = (0.15, 0.30, 0.05, 5.0)
     DRAG = 0.05
+    TAKEOFF_DELAY = 4.2
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
                  heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:

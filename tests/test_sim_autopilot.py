@@ -257,6 +257,9 @@ def test_calibrated_personalities_boot_and_take_off_as_the_real_stacks_measured(
         if cls is ArduCopter:
             assert s.mode("GUIDED") in (ACCEPTED, FAILED)
         assert s.cmd(ARM, 1) != ACCEPTED  # still booting
+        # ArduCopter 4.6 SITL reports its pre-arm checks passing (~24 s) long before it can arm (~42 s)
+        prearm = bool(s.ap.sensors_health(s.t) & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+        assert prearm == (cls.REAL_BOOT["prearm"] < s.t), cls.__name__
         s.run(1.5)
         if cls is ArduCopter:
             assert s.mode("GUIDED") == ACCEPTED

@@ -179,7 +179,9 @@ def boot_ms(now: float) -> int:
 # ---------------------------------------------------------------------- builders
 
 
-def _heartbeat(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
+def _heartbeat(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
+    if not tm.ap.has("heartbeat", now):
+        return None  # still starting (calibrated: the real stack's first HEARTBEAT)
     return tm.mav.heartbeat_encode(*tm.ap.heartbeat_fields(now), 3)
 
 

@@ -15,8 +15,9 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import asdict
+from typing import Any
 
-from gcs_tau.flight.checks import has_check_data, refusal_text, waiting_for
+from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, refusal_text, waiting_for
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ConnectedVehicle
 from gcs_tau.mavlink.dialect import message_id
@@ -34,10 +35,12 @@ SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
 """PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
 PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
 READY_STABLE = 3.0
-"""Vehicle s a vehicle that became ready during the wait must stay ready before the checks: PX4 1.15
-SIH reports its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks pass
-(measured: an arm 0.3 s after it was refused "Resolve system health failures first"). A vehicle
-ready at the first look (booted long ago) is not held back."""
+"""Vehicle s a vehicle that became ready during the wait, or sent a new refusal text (``PreArm:``,
+``Preflight Fail:``, ``Arming denied:``), must stay ready before the checks: PX4 1.15 SIH reports
+its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks pass (measured:
+an arm 0.3 s after it was refused "Resolve system health failures first"), and after a landing
+its checks pass, fail ("Preflight Fail: horizontal velocity unstable") and pass again. A vehicle
+ready at the first look (booted long ago) and quiet is not held back."""
 PARAM_WAIT = 3.0
 """Wall s to wait, after the readiness wait, for the answers to :data:`SIH_MODEL_PARAMS`."""
 
@@ -112,11 +115,24 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
     waits: dict[str, list[str]] = {}
     clock = s.vehicle_clock()
     first = True
+    refused: set[str] = set()
+    """vehicles that sent a refusal text since the last look (PX4: "Preflight Fail: horizontal
+    velocity unstable"): not settled yet"""
+
+    def on_text(link: VehicleLink, msg: Any) -> None:
+        if msg.get_type() == "STATUSTEXT" and str(msg.text).startswith(REFUSAL_PREFIXES):
+            refused.add(link.name)
+
+    for v in vehicles.values():
+        v.link.handlers.append(on_text)
 
     def every_vehicle_ready() -> bool:
         nonlocal first
         now, vnow = time.monotonic(), clock()
         waits.update({vid: vehicle_waits(s, v.link, now) for vid, v in vehicles.items()})
+        for vid in refused & set(vehicles):
+            became[vid] = vnow
+        refused.clear()
         for vid, items in waits.items():
             if not items and vid not in ready_at:
                 ready_at.add(vid)
@@ -145,7 +161,11 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
 
     t0 = clock()
     step(0.0)
-    ok = s.wait(every_vehicle_ready, limit, on_step=step)
+    try:
+        ok = s.wait(every_vehicle_ready, limit, on_step=step)
+    finally:
+        for v in vehicles.values():
+            v.link.handlers.remove(on_text)
     s.console.done()
     if ok:
         s.event("all ready", say=f"every vehicle ready after {clock() - t0:.1f} s")

@@ -70,7 +70,7 @@ class ArduCopter(AutopilotModel):
     DISARM_IN_AIR_TEXT = "Disarm refused: vehicle in air"
     # ArduCopter 4.6 SITL, measured: GPS fix ~10 s after its first connection, EKF origin ~20 s,
     # LOCAL_POSITION_NED and arming at ~42 s (EKF3 on GPS); it holds within a few cm
-    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
+    REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.8, "prearm": 24.3, "gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
     ESTIMATE_WANDER = (0.02, 0.02, 0.01, 2.0)
     DRAG = 0.2
     TAKEOFF_DELAY = 3.4

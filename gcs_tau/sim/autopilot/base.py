@@ -57,10 +57,12 @@ CAPABILITIES = (
 )
 """AUTOPILOT_VERSION capabilities both autopilots report (each adds its parameter encoding)."""
 
-BOOT_ITEMS = ("gps_fix", "origin", "global", "local", "armable")
-"""What a booting vehicle gets, in order: a 3D GPS fix (GPS_RAW_INT), its EKF origin and home
-(GPS_GLOBAL_ORIGIN, HOME_POSITION), a global position (GLOBAL_POSITION_INT), a local one
-(LOCAL_POSITION_NED), passing pre-arm checks (arming, position modes)."""
+BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "global", "local", "prearm", "armable")
+"""What a booting vehicle gets: its first MAVLink (HEARTBEAT and telemetry), a 3D GPS fix
+(GPS_RAW_INT), its EKF origin and home (GPS_GLOBAL_ORIGIN, HOME_POSITION), a global position
+(GLOBAL_POSITION_INT), a local one (LOCAL_POSITION_NED), the pre-arm flag in SYS_STATUS
+(``prearm``: ArduCopter 4.6 SITL reports it long before it can arm), arming and position modes
+allowed (``armable``)."""
 
 TRACK_LIMITS = (15.0, 6.0, 4.0)
 """Speed limits (horizontal, up, down; m/s) while following external setpoints."""
@@ -144,7 +146,7 @@ class AutopilotModel(ABC):
         self.ekf_origin = spawn
         self.refuse_arm = refuse_arm
         self.calibrated = calibrated
-        self.boot = dict(self.REAL_BOOT) if calibrated else dict.fromkeys(BOOT_ITEMS, float(ready_time))
+        self.boot = dict(self.REAL_BOOT) if calibrated else {**dict.fromkeys(BOOT_ITEMS, float(ready_time)), "heartbeat": 0.0}
         """sim s at which each of :data:`BOOT_ITEMS` becomes available"""
         self.ready_time = self.boot["armable"]
         if calibrated:
@@ -284,7 +286,7 @@ class AutopilotModel(ABC):
 
     def sensors_health(self, now: float) -> int:
         health = SENSORS if self.ready(now) else SENSORS & ~(mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS)
-        if self.ready(now):  # ``refuse_arm`` fails an arm-time check only: the pre-arm checks pass
+        if self.has("prearm", now):  # ``refuse_arm`` fails an arm-time check only: the pre-arm checks pass
             health |= PREARM
         return health
 

@@ -72,8 +72,8 @@ class PX4(AutopilotModel):
     # PX4 1.15 SIH, measured: local position and a GPS fix within ~2 s of start, a global position
     # and arming after ~25-32 s; with PX4's default EKF2 noise settings its estimate wanders
     # (worst on the body y axis, east when facing north, SIH's noisiest accelerometer axis)
-    REAL_BOOT: ClassVar[dict[str, float]] = {"gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
-    ESTIMATE_WANDER = (0.15, 0.30, 0.05, 5.0)
+    REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.7, "prearm": 36.0, "gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
+    ESTIMATE_WANDER = (0.17, 0.33, 0.05, 5.0)
     DRAG = 0.05
     TAKEOFF_DELAY = 4.2
 

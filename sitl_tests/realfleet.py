@@ -41,8 +41,8 @@ PX4_TOLERANCE = 1.5
 """m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
 estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
 PX4_RMS = 0.8
-"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.42-0.65 m measured in 5 suite runs, when the
-same vehicle held still at 0.08-0.65 m RMS; 0.52-0.74 m before the drag feed-forward)."""
+"""m: what a nominal crossing of PX4 SIH with its defaults keeps (0.33-0.72 m per vehicle measured in four suite runs,
+when the same vehicles held still at 0.08-0.65 m RMS; 0.52-0.74 m before the drag feed-forward)."""
 PX4_LAG_SPREAD = 1.0
 """s: the spread of the time lags of PX4 SIH vehicles with their defaults (0.05-0.63 s measured): their
 estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the other

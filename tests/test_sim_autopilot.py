@@ -202,10 +202,13 @@ def test_px4_leaves_offboard_after_com_of_loss_t():
     assert s.ap.mode == "OFFBOARD"
     s.run(0.9)
     assert s.ap.mode == "OFFBOARD"
-    s.run(0.3)  # > COM_OF_LOSS_T = 1 s without setpoints: failsafe to Hold
-    assert s.ap.mode == "LOITER" and s.ap.armed
+    s.run(0.3)  # > COM_OF_LOSS_T = 1 s without setpoints: failsafe to Position mode, which without RC lands
+    assert s.ap.mode == "POSCTL" and s.ap.armed
     s.run(3.0)
-    assert abs(s.alt - 5.0) < 0.3
+    assert 1.0 < s.alt < 4.5  # descending
+    s.run(12.0)
+    assert s.ap.landed() and not s.ap.armed
+    assert s.ap.mode == "OFFBOARD"  # disarmed, PX4 reports the mode the landing started from again
 
 
 def test_px4_takeoff_land_and_auto_disarm():
@@ -241,3 +244,28 @@ def test_px4_mode_numbers_and_refusals():
         assert s.ap.mode == name and s.ap.custom_mode() == (main << 16) | (sub << 24)
     assert s.cmd(ARM, 1) == TEMP_REJECTED  # LAND is not armable
     assert s.cmd(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 9, 0) == UNSUPPORTED
+
+
+def test_calibrated_personalities_boot_and_take_off_as_the_real_stacks_measured():
+    """``calibrated``: arming only once the real stack's boot sequence allows it (ArduCopter 4.6 SITL
+    ~42 s, PX4 1.15 SIH ~36 s) and the climb starting TAKEOFF_DELAY after the takeoff (spool-up,
+    takeoff ramp), as ``benchmarks/bench_sim_vs_real.py`` measured the real stacks."""
+    for cls, takeoff in ((ArduCopter, lambda s: s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)),
+                         (PX4, lambda s: s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, float("nan"), float("nan"), float("nan"), HOME[2] + 3.0))):
+        s = Sim(cls, calibrated=True)
+        s.run(cls.REAL_BOOT["armable"] - 1.0)
+        if cls is ArduCopter:
+            assert s.mode("GUIDED") in (ACCEPTED, FAILED)
+        assert s.cmd(ARM, 1) != ACCEPTED  # still booting
+        # ArduCopter 4.6 SITL reports its pre-arm checks passing (~24 s) long before it can arm (~42 s)
+        prearm = bool(s.ap.sensors_health(s.t) & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+        assert prearm == (cls.REAL_BOOT["prearm"] < s.t), cls.__name__
+        s.run(1.5)
+        if cls is ArduCopter:
+            assert s.mode("GUIDED") == ACCEPTED
+        assert s.cmd(ARM, 1) == ACCEPTED
+        assert takeoff(s) == ACCEPTED
+        s.run(cls.TAKEOFF_DELAY - 0.2)
+        assert s.alt < 0.05, cls.__name__  # still on the ground: spooling up
+        s.run(4.0)
+        assert s.alt > 2.0, cls.__name__

@@ -31,7 +31,7 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     """The vehicle-connection and flight options shared by ``fly`` and ``replay``."""
     from gcs_tau.commands._values import SEED, real
     from gcs_tau.commands.sim import MAX_LATENCY_MS, MAX_SPEEDUP
-    from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS
+    from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS, MAX_WAIT_READY_S
     from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
 
     g = p.add_argument_group("vehicles (exactly one of)")
@@ -55,8 +55,14 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--start-tolerance", type=real(above=0.0), default=None, metavar="M", help="max horizontal distance from the plan start before takeoff (default 2 m)")
     f.add_argument("--link-timeout", type=real(above=0.0), default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
     f.add_argument("--max-tracking-error", type=real(above=0.0), default=None, metavar="M",
-                   help="abort above this tracking error (default from the plan: (plan min separation - safe_distance)/2, within 0.5-2 m)")
+                   help="abort above this tracking error (default: the mission's tracking_tolerance, the margin its plan keeps)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
+    f.add_argument("--forward", action="append", metavar="URL",
+                   help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
+                        "like mavproxy.py --out but one way: what the tools send is dropped; repeatable")
+    f.add_argument("--wait-ready", type=real(0.0, MAX_WAIT_READY_S), default=None, metavar="S",
+                   help="wait up to S seconds for every vehicle to be ready (GPS fix, EKF origin and home, position estimate, "
+                        "armable) before the pre-flight checks (default 120; 0: check at once)")
     s = p.add_argument_group("simulated fleet (--sim)")
     s.add_argument("--sim-loss", type=real(0.0, below=1.0), default=None, metavar="FRACTION", help="packet loss of the simulated links (default 0)")
     s.add_argument("--sim-latency", type=real(0.0, MAX_LATENCY_MS), default=None, metavar="MS", help="one-way latency of the simulated links (default 0)")
@@ -74,7 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 # ----------------------------------------------------------------------------- helpers
 
 
-OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw")
+OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
+               "wait_ready")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:
@@ -98,6 +105,7 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
         kw["speedup"] = SIM_DEFAULT_SPEEDUP
     if "yaw" in kw:
         kw["yaw"] = str(kw["yaw"])
+    kw["forward"] = tuple(getattr(args, "forward", None) or ())
     return FlyOptions(**kw).validate()
 
 

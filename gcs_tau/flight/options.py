@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-import numpy as np
-
 from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.flight import setpoints as sp
+from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
 
 ABORT_ACTIONS = ("hold", "land", "rtl")
+MAX_WAIT_READY_S = 3600.0
+"""Longest --wait-ready (s): an hour on the pad is past any boot."""
 END_ACTIONS = ("hold", "land")
 ACTION_MODE = {"hold": HOLD_MODE, "land": LAND_MODE, "rtl": RTL_MODE}
 """Abort/end action -> ``{autopilot: mode name}`` the vehicle is switched to."""
@@ -27,13 +28,16 @@ class FlyOptions:
     takeoff. hold_tolerance: every vehicle within this distance (m) of its start before
     the synchronised start. min_battery: percent (0 disables the check). link_timeout:
     abort when a vehicle has been silent this long. max_tracking_error: m, abort above
-    it (None: derived from the plan, :func:`default_tracking_limit`). climb_timeout:
+    it (None: the mission's ``tracking_tolerance``, :func:`tracking_limit`). climb_timeout:
     arm + climb + hold must be done within it. start_delay: epoch this far after every
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
     time. end_timeout: wait for landing this long. connect_timeout: wall s. ack_timeout: how
     long a vehicle may take to answer a command (a retry waits at least twice the link's round
     trip in wall s, :meth:`gcs_tau.flight.session.Session.ack_timeout`).
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
+    wait_ready: wait this long for every vehicle to be ready (GPS fix, EKF origin, position
+    estimate, armable) before the checks; 0: only for the data the checks read.
+    forward: pymavlink URLs every vehicle's MAVLink is relayed to (:mod:`gcs_tau.mavlink.forward`).
     """
 
     rate: float = sp.DEFAULT_RATE_HZ
@@ -55,6 +59,8 @@ class FlyOptions:
     command_attempts: int = 5
     abort_attempts: int = 5
     yaw: str = "hold"
+    wait_ready: float = 120.0
+    forward: tuple[str, ...] = ()
     follow_vehicle_clock: bool = False
     """Let the mission clock follow the vehicles' clock when it falls behind (the simulated
     fleet, whose one clock pauses when its process is starved; real vehicles keep real
@@ -85,6 +91,10 @@ class FlyOptions:
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
             if not getattr(self, name) > 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
+        for url in self.forward:
+            validate_connection(url, where="--forward")
+        if not 0 <= self.wait_ready <= MAX_WAIT_READY_S:
+            raise InputError(f"--wait-ready: expected seconds 0-{MAX_WAIT_READY_S:g}, got {self.wait_ready!r}")
         if not 0 <= self.min_battery <= 100:
             raise InputError(f"--min-battery: expected a percentage 0-100, got {self.min_battery!r}")
         if self.max_tracking_error is not None and not self.max_tracking_error > 0:
@@ -99,21 +109,10 @@ class FlyOptions:
         return self
 
 
-def default_tracking_limit(plan_min_separation: float, safe_distance: float) -> float:
-    """Tracking-error abort limit (m) implied by the plan.
-
-    If every vehicle stays within ``e`` of its plan, two vehicles are never closer than
-    ``plan_min_separation - 2 e``; keeping that >= ``safe_distance`` gives
-    ``e = (plan_min_separation - safe_distance) / 2``, clipped to [0.5, 2.0] m.
-    """
-    return float(np.clip((plan_min_separation - safe_distance) / 2.0, 0.5, 2.0))
-
-
-def tracking_limit(opts: FlyOptions, plan_min_separation: float | None, safe_distance: float) -> float:
-    """The tracking-error abort limit (m) of a flight: ``--max-tracking-error`` when given,
-    else :func:`default_tracking_limit` of the plan's minimum separation, else 1 m."""
+def tracking_limit(opts: FlyOptions, tracking_tolerance: float) -> float:
+    """The tracking-error abort limit (m) of a flight: ``--max-tracking-error`` when given, else
+    the mission's ``tracking_tolerance`` (the plan keeps every pair ``safe_distance + 2 *
+    tracking_tolerance`` apart, so vehicles within it of their plans keep ``safe_distance``)."""
     if opts.max_tracking_error is not None:
         return float(opts.max_tracking_error)
-    if plan_min_separation is not None:
-        return default_tracking_limit(plan_min_separation, safe_distance)
-    return 1.0
+    return float(tracking_tolerance)

@@ -15,6 +15,7 @@ from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.stream import StreamTarget, send_setpoints
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
+from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 
@@ -45,6 +46,8 @@ class Session:
         self.links: dict[str, VehicleLink] = {}
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
         self.streams: dict[str, StreamTarget] = {}
+        self.forward: ForwardRelay | None = None
+        """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
         self._boot = time.monotonic()
 
@@ -140,14 +143,17 @@ class Session:
             return lambda: self._fleet_clock() or 0.0
         return lambda: time.monotonic() * self.opts.speedup
 
-    def wait(self, condition: Callable[[], bool], vehicle_seconds: float) -> bool:
+    def wait(self, condition: Callable[[], bool], vehicle_seconds: float,
+             on_step: Callable[[float], None] | None = None) -> bool:
         """Pump the links until ``condition()`` (True) or ``vehicle_seconds`` passed on the
-        vehicles' clock (:meth:`vehicle_clock`; False). A fleet clock that stops (the simulator
-        gone) ends the wait ``link_timeout`` wall s after it was due."""
+        vehicles' clock (:meth:`vehicle_clock`; False), calling ``on_step(elapsed vehicle s)``
+        after each pump. A fleet clock that stops (the simulator gone) ends the wait
+        ``link_timeout`` wall s after it was due."""
         clock = self.vehicle_clock()
         start = clock()
+        step = None if on_step is None else lambda: on_step(clock() - start)
         self.hub.wait_until(lambda: condition() or clock() - start >= vehicle_seconds,
-                            self.wall(vehicle_seconds) + self.opts.link_timeout)
+                            self.wall(vehicle_seconds) + self.opts.link_timeout, on_step=step)
         return condition()
 
     def silences(self, ids: list[str], now: float) -> dict[str, float]:

@@ -7,6 +7,7 @@ Commands in Guided Mode*) are cited in ``docs/simulator.md``.
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -64,9 +65,15 @@ class ArduCopter(AutopilotModel):
     GLOBAL_INT_ACCELERATION = False  # its GLOBAL_INT handler uses position/velocity only
     ARMED_TEXT = "Arming motors"
     NO_POSITION_TEXT = "PreArm: Need Position Estimate"
-    BATTERY_TEXT = "PreArm: Battery below minimum arming voltage"
+    ARM_CHECK_TEXT = "Arm: Throttle too high"
     NOT_ARMABLE_TEXT = "Arm: Mode not armable"
     DISARM_IN_AIR_TEXT = "Disarm refused: vehicle in air"
+    # ArduCopter 4.6 SITL, measured: GPS fix ~10 s after its first connection, EKF origin ~20 s,
+    # LOCAL_POSITION_NED and arming at ~42 s (EKF3 on GPS); it holds within a few cm
+    REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.8, "prearm": 24.3, "gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
+    ESTIMATE_WANDER = (0.02, 0.02, 0.01, 2.0)
+    DRAG = 0.2
+    TAKEOFF_DELAY = 3.4
 
     def base_mode(self) -> int:
         flags = super().base_mode() | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

@@ -57,6 +57,13 @@ CAPABILITIES = (
 )
 """AUTOPILOT_VERSION capabilities both autopilots report (each adds its parameter encoding)."""
 
+BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "global", "local", "prearm", "armable")
+"""What a booting vehicle gets: its first MAVLink (HEARTBEAT and telemetry), a 3D GPS fix
+(GPS_RAW_INT), its EKF origin and home (GPS_GLOBAL_ORIGIN, HOME_POSITION), a global position
+(GLOBAL_POSITION_INT), a local one (LOCAL_POSITION_NED), the pre-arm flag in SYS_STATUS
+(``prearm``: ArduCopter 4.6 SITL reports it long before it can arm), arming and position modes
+allowed (``armable``)."""
+
 TRACK_LIMITS = (15.0, 6.0, 4.0)
 """Speed limits (horizontal, up, down; m/s) while following external setpoints."""
 
@@ -113,20 +120,37 @@ class AutopilotModel(ABC):
     """Whether SET_POSITION_TARGET_GLOBAL_INT's acceleration is used."""
     ARMED_TEXT: ClassVar[str]
     NO_POSITION_TEXT: ClassVar[str]
-    BATTERY_TEXT: ClassVar[str]
+    ARM_CHECK_TEXT: ClassVar[str]
+    """STATUSTEXT of an arm-time check failing (``refuse_arm``): one the pre-arm checks do not cover."""
     NOT_ARMABLE_TEXT: ClassVar[str]
     """STATUSTEXT when the mode forbids arming; ``{mode}`` is the mode name."""
     DISARM_IN_AIR_TEXT: ClassVar[str]
+    REAL_BOOT: ClassVar[dict[str, float]]
+    """Sim s from power-on to each :data:`BOOT_ITEMS` on the real stack (measured with
+    ``benchmarks/bench_sim_vs_real.py``): the calibrated boot sequence."""
+    ESTIMATE_WANDER: ClassVar[tuple[float, float, float, float]]
+    """Calibrated: the position estimate's error as a Gauss-Markov process, (sigma north, east,
+    down m, correlation time s), added to every reported position (the controller holds the truth)."""
+    DRAG: ClassVar[float]
+    """Calibrated: the linear drag per unit mass (1/s) the vehicle's position controller has to overcome."""
+    TAKEOFF_DELAY: ClassVar[float]
+    """Calibrated: sim s from a takeoff to the climb at the takeoff speed (ArduCopter's spool-up and
+    takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
-                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0) -> None:
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
         self.i = i
         self.dyn = dyn
         self.sysid = sysid
         self.home = spawn  # (lat, lon, alt AMSL): home and EKF origin are the spawn point
         self.ekf_origin = spawn
         self.refuse_arm = refuse_arm
-        self.ready_time = ready_time
+        self.calibrated = calibrated
+        self.boot = dict(self.REAL_BOOT) if calibrated else {**dict.fromkeys(BOOT_ITEMS, float(ready_time)), "heartbeat": 0.0}
+        """sim s at which each of :data:`BOOT_ITEMS` becomes available"""
+        self.ready_time = self.boot["armable"]
+        if calibrated:
+            dyn.c_drag[i] = self.DRAG
         self.mode = self.initial_mode
         self.armed = False
         self.changed = True
@@ -148,8 +172,12 @@ class AutopilotModel(ABC):
         self._ground()
 
     # ------------------------------------------------------------------ helpers
+    def has(self, item: str, now: float) -> bool:
+        """Whether boot item ``item`` (:data:`BOOT_ITEMS`) is available at sim time ``now``."""
+        return now >= self.boot[item]
+
     def ready(self, now: float) -> bool:
-        """GPS 3D fix and EKF position estimate available."""
+        """GPS 3D fix and EKF position estimate available: armable, position modes allowed."""
         return now >= self.ready_time
 
     def text(self, severity: int, msg: str) -> None:
@@ -258,7 +286,7 @@ class AutopilotModel(ABC):
 
     def sensors_health(self, now: float) -> int:
         health = SENSORS if self.ready(now) else SENSORS & ~(mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS)
-        if self.ready(now) and not self.refuse_arm:
+        if self.has("prearm", now):  # ``refuse_arm`` fails an arm-time check only: the pre-arm checks pass
             health |= PREARM
         return health
 
@@ -301,7 +329,7 @@ class AutopilotModel(ABC):
         if not self.ready(now):
             return self.NO_POSITION_TEXT
         if self.refuse_arm:
-            return self.BATTERY_TEXT
+            return self.ARM_CHECK_TEXT
         if self.mode in self.NOT_ARMABLE:
             return self.NOT_ARMABLE_TEXT.format(mode=self.mode)
         return None
@@ -399,7 +427,10 @@ class AutopilotModel(ABC):
     def _start_takeoff(self, alt_rel: float) -> None:
         d, i = self.dyn, self.i
         d.hold_here(i)
-        d.tgt_pos[i, 2] = -alt_rel
+        self.takeoff_alt = alt_rel
+        self.takeoff_since: float | None = None
+        if not self.calibrated:
+            d.tgt_pos[i, 2] = -alt_rel
         self._limits(self.cruise_speed(), self.takeoff_speed(), self.descent_speed())
         self.ctl = "takeoff"
 
@@ -452,7 +483,11 @@ class AutopilotModel(ABC):
         elif self.landed_since is None:
             self.landed_since = now
         if self.ctl == "takeoff":
-            if d.p[i, 2] <= d.tgt_pos[i, 2] + 0.1:
+            if self.calibrated:  # the climb starts TAKEOFF_DELAY after the takeoff
+                self.takeoff_since = now if self.takeoff_since is None else self.takeoff_since
+                if now - self.takeoff_since >= self.TAKEOFF_DELAY:
+                    d.tgt_pos[i, 2] = -self.takeoff_alt
+            if d.p[i, 2] <= -self.takeoff_alt + 0.1:
                 self.takeoff_done(now)
         elif self.ctl == "land":
             if not landed:

@@ -19,6 +19,7 @@ import atexit
 import functools
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -67,6 +68,14 @@ def target_args(target: str) -> list[str]:
 def skip_unless_sim(target: str) -> None:
     if target != "sim":
         pytest.skip("fault injection needs the simulated fleet" if SITL_ENV else NO_SITL)
+
+
+def as_terminal_job() -> None:
+    """``preexec_fn`` of a ``gcs-tau`` process that a test interrupts as a terminal's Ctrl-C would:
+    SIGINT back to its default. A shell starts background jobs (``pytest ... &``, ``nohup``) with
+    SIGINT ignored, their children inherit that, and a Python started with SIGINT ignored never
+    raises KeyboardInterrupt: the test would measure the shell, not gcs-tau."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @functools.cache

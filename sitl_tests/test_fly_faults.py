@@ -15,6 +15,7 @@ from flyhelp import (
     FLY_SPEEDUP,
     ROOT,
     SIM_TRACKING_LIMIT,
+    as_terminal_job,
     assert_log_complete,
     event_names,
     plan_copy,
@@ -131,7 +132,8 @@ def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(target, tmp_path)
     log = tmp_path / "log"
     cmd = [sys.executable, "-m", "gcs_tau", "fly", str(plan_copy(tmp_path)), "--sim", "--speedup", str(FLY_SPEEDUP),
            "--yes", "--log", str(log)]
-    job = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, cwd=ROOT)
+    job = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, cwd=ROOT,
+                           preexec_fn=as_terminal_job)
     try:
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline and job.poll() is None:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from flyhelp import ROOT, assert_log_complete
+from flyhelp import ROOT, as_terminal_job, assert_log_complete
 from realfleet import PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
@@ -67,7 +67,7 @@ def start_fly(fleet: RealFleet, tmp_path: Path, name: str, *extra: str) -> tuple
     cmd = [sys.executable, "-m", "gcs_tau", "fly", str(mission), *fleet.connect_args(), "--yes", "--log", str(log), *extra]
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     out = open(tmp_path / "fly-output.txt", "w")  # noqa: SIM115 - closed with the process, by the caller's wait
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, preexec_fn=as_terminal_job)
     return proc, log
 
 

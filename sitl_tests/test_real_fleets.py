@@ -177,4 +177,6 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     finally:
         assert main(["tune", "--profile", "px4-defaults", *args]) == 0
     assert code == 0
-    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE)
+    # arrived together: the spread of the time lags (0.01-0.07 s measured; the summary's arrival
+    # spread, first time within 0.5 m of the goal, was 0.31-0.40 s quiet and 0.57 s beside two CPU hogs)
+    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=0.5)

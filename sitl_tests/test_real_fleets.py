@@ -179,7 +179,4 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     assert code == 0
     # arrived together: the spread of the time lags (0.01-0.07 s measured; the summary's arrival
     # spread, first time within 0.5 m of the goal, was 0.31-0.40 s quiet and 0.57 s beside two CPU hogs)
-    # within 0.2 m RMS as the fleet's mean (how docs/simulator.md reports it; quiet: 0.10-0.15 m per
-    # vehicle), each vehicle within 0.3 m (one reached 0.27 m beside two CPU hogs: SIH runs in real time)
-    assert_nominal(log, fig, rms=0.3, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=0.5)
-    assert np.mean([v["rms"] for v in fig["vehicles"].values()]) <= 0.2, fig
+    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=0.5)

@@ -237,7 +237,7 @@ def main() -> int:
         started = {}
         by_kind: dict[str, list] = {}
         for kind, layout in LAYOUTS.items():
-            sts = stacks.start([spawn(vid, kind, a) for vid, a in layout], kick=False)
+            sts = stacks.start([spawn(vid, kind, a) for vid, a in layout], hold=False)
             by_kind[kind] = sts
             for (vid, _), st in zip(layout, sts, strict=True):
                 started[vid] = st.started

@@ -75,11 +75,13 @@ def row_fleet(sim_fleet: Callable[..., SimFleet]) -> Callable[..., SimFleet]:
 # --------------------------------------------------------------------------- real flight stacks
 #
 # The ``test_real_*`` tests fly real ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles
-# (``gcs_tau.sim.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). Their fleets boot
-# while the rest of the suite runs: they are started as soon as collection finished, when a
-# collected test asks for them, and stopped after the last test that uses them (and at the
-# end of the session in any case, also on failure or Ctrl-C). Without the stacks those tests
-# are skipped with the reason.
+# (``gcs_tau.sim.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). The session's
+# fleets are started when the first test using one begins (not beside the unit tests or the
+# fleet that ``test_real_faults.py`` boots, whose CPU the PX4 stacks would share), and are
+# stopped after the last test that uses them (and at the end of the session in any case, also
+# on failure or Ctrl-C). Between their tests every ArduCopter is held (``StackFleet.hold``:
+# ArduCopter SITL runs only while a client is connected), during a test its port is the test's.
+# Without the stacks those tests are skipped with the reason.
 
 FLEET_LAYOUTS: dict[str, list[tuple[str, str, float]]] = {
     # id, stack, ring angle (deg): ArduCopter and PX4 vehicles interleaved on one ring
@@ -90,20 +92,37 @@ FLEET_LAYOUTS: dict[str, list[tuple[str, str, float]]] = {
 
 
 class _RealStacks:
-    """The session's real fleets: started after collection, stopped after their last test."""
+    """The session's real fleets: started before their first test, stopped after their last test."""
 
     def __init__(self) -> None:
         self.stacks: StackFleet | None = None
         self.fleets: dict[str, RealFleet] = {}
+        self.wanted: list[str] = []
         self.last_user: dict[str, str] = {}
         self.figures: list[tuple[str, dict, Path]] = []
 
-    def start(self, names: list[str]) -> None:
-        if STACKS_MISSING or not names:
+    def start(self) -> None:
+        if STACKS_MISSING or not self.wanted or self.stacks is not None:
             return
         self.stacks = StackFleet(STACKS_DIR)
-        for name in names:
+        for name in self.wanted:
             self.fleets[name] = RealFleet.start(self.stacks, FLEET_LAYOUTS[name])
+
+    def use(self, name: str) -> RealFleet | None:
+        """The fleet ``name`` for a test: its ArduCopter ports let go for the test's ground station."""
+        fleet = self.fleets.get(name)
+        if fleet is not None and self.stacks is not None:
+            self.stacks.let_go([v.stack for v in fleet.vehicles])
+        return fleet
+
+    def hold_all(self) -> None:
+        """Hold every living ArduCopter of the session's fleets again (after a test)."""
+        if self.stacks is None:
+            return
+        for fleet in self.fleets.values():
+            for v in fleet.vehicles:
+                if v.stack.alive():
+                    self.stacks.hold(v.stack)
 
     def release(self, name: str) -> None:
         fleet = self.fleets.pop(name, None)
@@ -121,25 +140,51 @@ _REAL = _RealStacks()
 atexit.register(_REAL.close)
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The simulated-fleet flights of ``sitl_tests/`` in one xdist group: one worker flies them one
+    after the other (beside the real-stack group, whose flights need little CPU), not beside
+    each other, and, while the longer real-stack group lasts, not beside the CPU-bound unit tests."""
+    here = Path(__file__).resolve().parent
+    for item in items:
+        if Path(str(item.path)).resolve().parent == here and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group("sim-fleet"))
+
+
 def pytest_collection_finish(session: pytest.Session) -> None:
-    wanted: list[str] = []
     for item in session.items:
         for name in getattr(item, "fixturenames", ()):
             if name in FLEET_LAYOUTS:
-                if name not in wanted:
-                    wanted.append(name)
+                if name not in _REAL.wanted:
+                    _REAL.wanted.append(name)
                 _REAL.last_user[name] = item.nodeid
-    _REAL.start(wanted)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if set(FLEET_LAYOUTS) & set(getattr(item, "fixturenames", ())):
+        _REAL.start()
 
 
 def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
     for name, last in list(_REAL.last_user.items()):
         if last == item.nodeid:
             _REAL.release(name)
+    _REAL.hold_all()
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     _REAL.close()
+    workeroutput = getattr(session.config, "workeroutput", None)
+    if workeroutput is not None:  # a pytest-xdist worker: its figures go to the controller's summary
+        workeroutput["real_figures"] = json.dumps([(name, fig, str(path)) for name, fig, path in _REAL.figures])
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node: Any, error: Any) -> None:
+    """pytest-xdist controller: a worker's real-stack figures, for the summary."""
+    for name, fig, path in json.loads(getattr(node, "workeroutput", {}).get("real_figures", "[]")):
+        _REAL.figures.append((name, fig, Path(path)))
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
@@ -153,7 +198,7 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
 def _real_fleet(name: str) -> RealFleet:
     if STACKS_MISSING:
         pytest.skip(STACKS_MISSING)
-    fleet = _REAL.fleets.get(name)
+    fleet = _REAL.use(name)
     if fleet is None:  # asked for after its release (a test selected twice): not started
         pytest.skip(f"the real fleet {name} was not started for this session")
     fleet.settle()

@@ -193,9 +193,10 @@ class RealFleet:
     vehicles: list[RealVehicle] = field(default_factory=list)
 
     @classmethod
-    def start(cls, stacks: StackFleet, layout: Sequence[tuple[str, str, float]], *, kick: bool = True) -> RealFleet:
-        """One stack per ``(id, kind, ring angle in degrees)``, started at once (not waited for)."""
-        started = stacks.start([spawn(vid, kind, a) for vid, kind, a in layout], kick=kick)
+    def start(cls, stacks: StackFleet, layout: Sequence[tuple[str, str, float]], *, hold: bool = True) -> RealFleet:
+        """One stack per ``(id, kind, ring angle in degrees)``, started at once (not waited for);
+        ``hold``: every ArduCopter held (:meth:`StackFleet.hold`), so that it boots now."""
+        started = stacks.start([spawn(vid, kind, a) for vid, kind, a in layout], hold=hold)
         fleet = cls(stacks, [RealVehicle(vid, st, ring_point(a)) for (vid, _, a), st in zip(layout, started, strict=True)])
         for st in started:
             if st.kind == "px4":
@@ -244,18 +245,30 @@ class RealFleet:
 
 
 def crossing_mission(path: Path, name: str, grounds: Sequence[tuple[str, np.ndarray]], *, tolerance: float,
-                     arrival_time: float = 20.0, safe_distance: float = 1.0, seed: int = 1) -> Path:
+                     arrival_time: float | str = 20.0, safe_distance: float = 1.0, seed: int = 1,
+                     via_offset: float | None = None, via_tolerance: float = 1.0) -> Path:
     """Write a crossing mission: each vehicle ``(id, ground point)`` from :data:`START_ALT` m above its
-    ground point to the antipode of it on the ring, as high; the PAZ sized for ``tolerance`` (m)."""
+    ground point to the antipode of it on the ring, as high; the PAZ sized for ``tolerance`` (m).
+    ``via_offset``: each vehicle also flies through (``via_mode: pass``, within ``via_tolerance`` m)
+    the point that far (m) to the left of the centre as seen from its start, as high: two legs
+    instead of one diameter."""
     paz = 2.0 * (safe_distance + 2.0 * tolerance)
     lines = [f"name: {name}", "frame: enu", f"origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: {ORIGIN[2]}}}",
              f"arrival_time: {arrival_time}", "limits: {vmax: 4.0, amax: 2.0}", f"paz: {{diameter: {paz:g}, height: {paz:g}}}",
              f"safe_distance: {safe_distance}", f"tracking_tolerance: {tolerance}",
              "geofence: {min: [0.0, 0.0, 0.0], max: [30.0, 30.0, 12.0]}",
-             f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}", "vehicles:"]
+             f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}"]
+    if via_offset is not None:
+        lines += ["via_mode: pass", f"via_tolerance: {via_tolerance}"]
+    lines.append("vehicles:")
     for vid, g in grounds:
         goal = np.array([2 * CENTRE[0] - g[0], 2 * CENTRE[1] - g[1]])
-        lines.append(f"  - {{id: {vid}, start: [{g[0]:.3f}, {g[1]:.3f}, {START_ALT}], goal: [{goal[0]:.3f}, {goal[1]:.3f}, {START_ALT}]}}")
+        via = ""
+        if via_offset is not None:
+            u = (CENTRE - np.asarray(g[:2], float)) / np.linalg.norm(CENTRE - np.asarray(g[:2], float))
+            q = CENTRE + via_offset * np.array([-u[1], u[0]])
+            via = f", via: [[{q[0]:.3f}, {q[1]:.3f}, {START_ALT}]]"
+        lines.append(f"  - {{id: {vid}, start: [{g[0]:.3f}, {g[1]:.3f}, {START_ALT}]{via}, goal: [{goal[0]:.3f}, {goal[1]:.3f}, {START_ALT}]}}")
     path.write_text("\n".join(lines) + "\n")
     return path
 

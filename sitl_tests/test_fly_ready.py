@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 import time
 
-from flyhelp import FLY_SPEEDUP, plan_copy
+from flyhelp import FLY_SPEEDUP, SIM_TRACKING_LIMIT, plan_copy
 
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
@@ -28,7 +28,7 @@ def test_fly_waits_for_booting_vehicles_and_says_for_what(sim_fleet, tmp_path):
     fleet = sim_fleet(spawns_for_plan(plan, {"uav2": "px4"}), speedup=FLY_SPEEDUP, ready_time=BOOT)
     out = io.StringIO()
     log = tmp_path / "log"
-    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, follow_vehicle_clock=True), log, plan_text=text,
+    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, follow_vehicle_clock=True, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
             verdict=verdict, console=Console(out, every=0.5))
     assert r.status == "completed", r.reason
     ready = {e["vehicle"]: e["after_s"] for e in read_events(log) if e["event"] == "ready"}

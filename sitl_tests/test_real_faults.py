@@ -28,7 +28,7 @@ from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.modes import HOLD_MODE
 from gcs_tau.sim.stacks import StackFleet
 
-pytestmark = pytest.mark.timeout(420)
+pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 LAYOUT = [("fa1", "arducopter", 30.0), ("fa2", "arducopter", 150.0), ("fp1", "px4", 270.0)]
 
@@ -42,7 +42,7 @@ class Fresh:
 
     def start(self) -> RealFleet:
         if self.fleet is None:
-            self.fleet = RealFleet.start(self.stacks, LAYOUT, kick=False)
+            self.fleet = RealFleet.start(self.stacks, LAYOUT, hold=False)
         return self.fleet
 
     def ready(self) -> RealFleet:

@@ -5,6 +5,10 @@ The fleets are booted while the rest of the suite runs (``sitl_tests/conftest.py
 starts with its vehicles on the ground, disarmed, and builds its mission from where they stand
 (``realfleet.RealFleet.mission``: each to the antipode of its ring position, every path through
 the centre). Each test asserts on its flight log and keeps its figures for the session summary.
+
+The order matters: each flight moves its vehicles half way round the ring, and the ArduCopter
+and PX4 vehicles stand 60 deg apart only while both fleets have flown as many times (an even
+difference): the mixed fleet flies after one crossing of each, the tests of one fleet alone after it.
 """
 
 from __future__ import annotations
@@ -15,11 +19,15 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, flight_figures
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures
 
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
+from gcs_tau.planning.planfile import load_plan
 
-pytestmark = pytest.mark.timeout(420)
+AC_PASS_RMS = 0.3
+"""m: what ArduCopter SITL keeps flying the pass mission (its peaks are near the limits)."""
+
+pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
     mission = fleet.mission(tmp_path / f"{name}.yaml", name, vehicles, tolerance=tolerance)
@@ -100,8 +108,6 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
     assert s["command"] == "replay" and (log / "plan.json").read_bytes() == plan.read_bytes()
     assert_nominal(log, fig, rms=AC_RMS, tolerance=AC_TOLERANCE)
     # the setpoints sent are the saved plan's, at its mission times
-    from gcs_tau.planning.planfile import load_plan
-
     saved = load_plan(plan)
     for vid in fig["vehicles"]:
         c = read_csv_columns(log / "setpoints" / f"{vid}.csv")
@@ -110,6 +116,38 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
         sent = np.array([[float(c[k][i]) for k in ("x", "y", "z")] for i in rows])
         assert len(rows) > 0.95 * saved.mission.arrival_time * 20
         assert np.allclose(sent, saved.trajectories[vid].state(t)[0], atol=1e-6)
+
+
+def test_three_ardupilot_sitl_vehicles_fly_through_their_via_points_at_speed(ardupilot_fleet, tmp_path, real_figures):
+    """``via_mode: pass`` on real ArduCopter: each vehicle to its antipode through a via point 3 m to
+    the left of the centre (two 8.5 m legs, a 41 deg turn) in 8.5 s, shorter than any plan that
+    stops there allows (10.03 s bound, 10.1 s the shortest verified; a pass plan verifies from
+    7.2 s): every vehicle flies through its via point, at 2.4-3.8 m/s as planned."""
+    from gcs_tau.core.missionfile import load_mission
+
+    vehicles = ardupilot_fleet.vehicles
+    mission_path = crossing_mission(tmp_path / "ac-pass.yaml", "ac-pass", [(v.id, v.ground) for v in vehicles],
+                                    tolerance=AC_TOLERANCE, arrival_time=8.5, via_offset=3.0)
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(mission_path), *ardupilot_fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log))
+    fig = flight_figures(log)
+    real_figures("3 ArduCopter SITL, through their via points (pass)", fig)
+    assert code == 0
+    # faster than the crossing (3-3.8 m/s, 1.6-1.8 m/s^2 peaks): 0.17-0.22 m RMS measured, max 0.24-0.36 m
+    assert_nominal(log, fig, rms=AC_PASS_RMS, tolerance=AC_TOLERANCE)
+    mission = load_mission(mission_path)
+    plan = load_plan(log / "plan.json")
+    for vs in mission.vehicles:
+        (ps,) = plan.trajectories[vs.id].passes()
+        assert ps.distance <= mission.via_tolerance, vs.id
+        tr = read_track(log / "track" / f"{vs.id}.csv")
+        d = np.linalg.norm(tr.pos - np.asarray(vs.via[0]), axis=1)
+        k = int(np.argmin(d))
+        # the vehicle itself went by its via point within the tolerance plus its tracking error, when
+        # planned, and without stopping (a plan that stops there is at 0 m/s; this one at >= 2.4 m/s)
+        assert d[k] <= mission.via_tolerance + fig["vehicles"][vs.id]["max"], (vs.id, d[k])
+        assert abs(tr.t[k] - ps.t) < 0.5, (vs.id, tr.t[k], ps.t)
+        assert np.linalg.norm(tr.vel[k]) > 1.5, (vs.id, tr.vel[k])
 
 
 def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet, tmp_path, real_figures):

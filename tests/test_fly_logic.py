@@ -9,7 +9,7 @@ from gcs_tau.core.errors import InputError
 from gcs_tau.flight.checks import preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
-from gcs_tau.flight.options import FlyOptions, tracking_limit
+from gcs_tau.flight.options import FlyOptions, hold_limit, tracking_limit
 from gcs_tau.flight.summary import timing_stats
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
@@ -158,6 +158,13 @@ def test_autopilot_option_must_agree_with_the_heartbeat():
 def test_the_tracking_limit_is_the_missions_tolerance_unless_given():
     assert tracking_limit(FlyOptions(), 0.75) == 0.75
     assert tracking_limit(FlyOptions(max_tracking_error=1.5), 0.75) == 1.5
+
+
+def test_every_vehicle_holds_within_half_the_tracking_limit_before_the_start():
+    # it starts with at least half the error the monitor aborts on in hand
+    assert hold_limit(FlyOptions(), 1.5) == 0.75
+    assert hold_limit(FlyOptions(max_tracking_error=0.5), 1.5) == 0.25
+    assert hold_limit(FlyOptions(hold_tolerance=0.3), 1.5) == 0.3
 
 
 def samples(**pos):

@@ -26,7 +26,7 @@ class FlyOptions:
     speedup: vehicle time / wall time (1 for real vehicles; the simulator's speedup).
     start_tolerance: max horizontal distance (m) of a vehicle from its plan start before
     takeoff. hold_tolerance: every vehicle within this distance (m) of its start before
-    the synchronised start. min_battery: percent (0 disables the check). link_timeout:
+    the synchronised start (None: half the tracking limit, :func:`hold_limit`). min_battery: percent (0 disables the check). link_timeout:
     abort when a vehicle has been silent this long. max_tracking_error: m, abort above
     it (None: the mission's ``tracking_tolerance``, :func:`tracking_limit`). climb_timeout:
     arm + climb + hold must be done within it. start_delay: epoch this far after every
@@ -45,7 +45,7 @@ class FlyOptions:
     end_action: str = "hold"
     speedup: float = 1.0
     start_tolerance: float = 2.0
-    hold_tolerance: float = 0.5
+    hold_tolerance: float | None = None
     hold_settle: float = 1.0
     min_battery: float = 30.0
     link_timeout: float = 2.0
@@ -89,7 +89,7 @@ class FlyOptions:
         if not self.speedup > 0:
             raise InputError(f"--speedup: expected a positive number, got {self.speedup!r}")
         for name in ("start_tolerance", "hold_tolerance", "link_timeout", "climb_timeout", "ack_timeout"):
-            if not getattr(self, name) > 0:
+            if getattr(self, name) is not None and not getattr(self, name) > 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {getattr(self, name)!r}")
         for url in self.forward:
             validate_connection(url, where="--forward")
@@ -116,3 +116,13 @@ def tracking_limit(opts: FlyOptions, tracking_tolerance: float) -> float:
     if opts.max_tracking_error is not None:
         return float(opts.max_tracking_error)
     return float(tracking_tolerance)
+
+
+def hold_limit(opts: FlyOptions, tracking_tolerance: float) -> float:
+    """How close (m) every vehicle must hold to its start before the synchronised start:
+    ``hold_tolerance`` when given, else half the tracking limit (:func:`tracking_limit`), so
+    that each vehicle starts with at least half the error the monitor aborts on in hand (a
+    stack whose estimate wanders more needs a mission with a larger ``tracking_tolerance``)."""
+    if opts.hold_tolerance is not None:
+        return float(opts.hold_tolerance)
+    return 0.5 * tracking_limit(opts, tracking_tolerance)

@@ -11,7 +11,7 @@ from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.clock import MissionClock, TickGrid
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.log import FlightLog
-from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.options import FlyOptions, hold_limit
 from gcs_tau.flight.stream import StreamTarget, send_setpoints
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
@@ -52,6 +52,11 @@ class Session:
         self._boot = time.monotonic()
 
     # ------------------------------------------------------------------ helpers
+
+    @property
+    def hold_limit(self) -> float:
+        """m: how close every vehicle holds to its start before the synchronised start (:func:`hold_limit`)."""
+        return hold_limit(self.opts, float(self.mission.tracking_tolerance))
 
     def wall(self, vehicle_seconds: float) -> float:
         """Wall seconds of a vehicle-time duration, with the :attr:`FlyOptions.min_wall_timeout` floor."""

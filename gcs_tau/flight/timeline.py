@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcs_tau.flight.checks import up_component
-from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.options import FlyOptions, hold_limit
 from gcs_tau.planning.planfile import Plan
 
 
@@ -32,7 +32,7 @@ def timeline(plan: Plan, opts: FlyOptions) -> list[str]:
         lines.append(f"{vid}:")
         start = np.asarray(tr.start, float)
         lines.append(f"  takeoff      climb vertically to the start {_point(start)} (height {up_component(start, m.frame):.2f} m in the mission frame)")
-        lines.append(f"  pre-position hold at the start within {opts.hold_tolerance:g} m until every vehicle holds, then t = 0 after {opts.start_delay:g} s")
+        lines.append(f"  pre-position hold at the start within {hold_limit(opts, float(m.tracking_tolerance)):g} m until every vehicle holds, then t = 0 after {opts.start_delay:g} s")
         if tr.t_start > 1e-9:
             lines.append(f"  t = {0.0:6.2f}  delayed start: holds at the start until t = {tr.t_start:.2f} s")
         else:

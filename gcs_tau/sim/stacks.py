@@ -9,9 +9,12 @@ Each vehicle is started with its launcher, exactly as an operator would:
 
 - **ArduCopter** ``start-arducopter INSTANCE SYSID LAT,LON,ALT,HEADING WORKDIR``: MAVLink on TCP
   ``5760 + 10 * INSTANCE`` (and SERIAL1/2 on ``+2``/``+3``), RC input on UDP ``5501 + 10 * INSTANCE``.
-  An instance is used only when all four ports are free. The simulation starts when the
-  first TCP client connects; :class:`StackFleet` connects once and leaves (``kick``) so
-  that the vehicle boots while nobody listens, or leaves it to the first ground station.
+  An instance is used only when all four ports are free. ArduCopter SITL runs only while a
+  client is connected to that port: it waits for the first one before it boots, and stops
+  again, its clock too, whenever the client leaves ("Waiting for connection", measured: no
+  CPU used while it waits). :meth:`StackFleet.hold` keeps a client connected (reading and
+  discarding what it sends) so that the vehicle boots and keeps time while no ground
+  station is connected; :meth:`StackFleet.let_go` leaves the port to the ground station.
 - **PX4 SIH** ``start-px4 INSTANCE LAT LON WORKDIR`` (sysid ``INSTANCE + 1``, instances 0-9):
   it binds UDP 18570, 14580, 14280, 13030 and 19450 (+ INSTANCE) and sends its offboard
   link to ``127.0.0.1:14540 + INSTANCE``, where the ground station listens
@@ -41,6 +44,7 @@ import signal
 import socket
 import subprocess
 import tempfile
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -132,6 +136,13 @@ def _ports_free(kind: StackKind, instance: int) -> bool:
 
 
 # --------------------------------------------------------------------------- processes
+
+
+def _drain(sock: socket.socket) -> None:
+    """Read and discard until the connection is closed (either end)."""
+    with contextlib.suppress(OSError):
+        while sock.recv(4096):
+            pass
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
@@ -232,6 +243,7 @@ class StackFleet:
     _own_tmp: bool = False
     _shadow: Path | None = None
     _rng: random.Random = field(default_factory=random.SystemRandom)
+    _held: dict[str, tuple[socket.socket, threading.Thread]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.folder = Path(self.folder)
@@ -247,20 +259,20 @@ class StackFleet:
 
     # ---- starting
 
-    def start(self, spawns: Sequence[StackSpawn], *, kick: bool = True) -> list[RealStack]:
+    def start(self, spawns: Sequence[StackSpawn], *, hold: bool = True) -> list[RealStack]:
         """Start one stack per spawn (each its own free instance, sysid and folder).
 
-        ``kick``: connect once to every ArduCopter and leave, so that it boots now (it waits
-        for its first TCP client otherwise). Returns the new stacks (also in :attr:`stacks`)."""
+        ``hold``: :meth:`hold` every ArduCopter, so that it boots now (it waits for its first
+        TCP client otherwise). Returns the new stacks (also in :attr:`stacks`)."""
         used_sysids = {s.sysid for s in self.stacks}
         out = []
         for sp in spawns:
             out.append(self._start_one(sp, used_sysids))
             used_sysids.add(out[-1].sysid)
-        if kick:
+        if hold:
             for st in out:
                 if st.kind == "arducopter":
-                    self.kick(st)
+                    self.hold(st)
         return out
 
     def _start_one(self, sp: StackSpawn, used_sysids: set[int]) -> RealStack:
@@ -332,21 +344,43 @@ class StackFleet:
         return subprocess.run([str(exe), "--instance", str(st.instance), *args[1:]], capture_output=True, text=True,
                               timeout=timeout, cwd=st.workdir, check=False)
 
-    def kick(self, st: RealStack, timeout: float = 20.0) -> None:
-        """Connect to an ArduCopter stack's MAVLink port once and leave: its simulation starts."""
+    def hold(self, st: RealStack, timeout: float = 20.0) -> None:
+        """Keep a client connected to an ArduCopter stack's MAVLink port (SERIAL0) until
+        :meth:`let_go`, reading and discarding what it sends: it runs (boots, keeps its clock)
+        while no ground station is connected. A no-op for PX4 and for a stack already held."""
+        if st.kind != "arducopter" or st.name in self._held:
+            return
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        while True:
             if not st.alive():
                 raise StackError(f"{st.name}: ArduCopter exited at start:\n{st.output_tail()}")
             try:
-                with socket.create_connection(("127.0.0.1", st.ports["mavlink"]), timeout=1.0) as s:
-                    s.settimeout(2.0)
-                    with contextlib.suppress(OSError):
-                        s.recv(64)  # its first HEARTBEAT: it runs
-                return
+                sock = socket.create_connection(("127.0.0.1", st.ports["mavlink"]), timeout=1.0)
+                break
             except OSError:
+                if time.monotonic() >= deadline:
+                    raise StackError(f"{st.name}: nobody accepts on TCP {st.ports['mavlink']} after {timeout:g} s:\n"
+                                     f"{st.output_tail()}") from None
                 time.sleep(0.1)
-        raise StackError(f"{st.name}: nobody accepts on TCP {st.ports['mavlink']} after {timeout:g} s:\n{st.output_tail()}")
+        sock.settimeout(None)
+        reader = threading.Thread(target=_drain, args=(sock,), name=f"hold-{st.name}", daemon=True)
+        reader.start()
+        self._held[st.name] = (sock, reader)
+
+    def let_go(self, stacks: Iterable[RealStack] | None = None) -> None:
+        """Close the :meth:`hold` connection of ``stacks`` (default: every held stack), leaving
+        their MAVLink port to a ground station (an ArduCopter stack stops until one connects)."""
+        names = set(self._held) if stacks is None else {st.name for st in stacks} & set(self._held)
+        for name in names:
+            sock, reader = self._held.pop(name)
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+            sock.close()
+            reader.join(2.0)
+
+    def held(self, st: RealStack) -> bool:
+        """True while :meth:`hold` keeps ``st``'s port."""
+        return st.name in self._held
 
     def quiet_px4_logger(self, st: RealStack, timeout: float = 30.0) -> bool:
         """Stop PX4's flight logger once its startup finished (True when stopped)."""
@@ -362,6 +396,7 @@ class StackFleet:
 
     def remove(self, st: RealStack) -> None:
         """Stop one stack and remove its folder."""
+        self.let_go([st])
         st.stop()
         shutil.rmtree(st.workdir, ignore_errors=True)
         if st in self.stacks:
@@ -369,6 +404,7 @@ class StackFleet:
 
     def close(self) -> None:
         """Stop every stack (also those that died) and remove the temporary folders."""
+        self.let_go()
         for st in list(self.stacks):
             st.stop()
         for st in list(self.stacks):

@@ -75,7 +75,7 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
 
 def climb_to_start(loop: FlightLoop) -> None:
     """Stream each vehicle's start once it is near the start altitude (PX4: OFFBOARD after
-    a second of it) until every vehicle follows setpoints and holds within ``hold_tolerance``
+    a second of it) until every vehicle follows setpoints and holds within the hold limit (``Session.hold_limit``)
     of its start for ``hold_settle``; ``FlightAborted`` after ``climb_timeout``."""
     s = loop.s
     vehicles = loop.vehicles
@@ -105,7 +105,7 @@ def climb_to_start(loop: FlightLoop) -> None:
                 v.offboard = True
             if cmd is not None and cmd.done and not cmd.accepted:
                 raise FlightAborted(f"{v.id}: OFFBOARD {cmd.describe()}")
-        return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.opts.hold_tolerance) for v in vehicles.values())
+        return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.hold_limit) for v in vehicles.values())
 
     settled_since: float | None = None
 
@@ -119,7 +119,7 @@ def climb_to_start(loop: FlightLoop) -> None:
         return False
 
     loop.run(settled, s.opts.climb_timeout, "climb to the start points and hold there")
-    s.event("all holding", say=f"every vehicle holds within {s.opts.hold_tolerance:g} m of its start")
+    s.event("all holding", say=f"every vehicle holds within {s.hold_limit:g} m of its start", within_m=s.hold_limit)
 
 
 def _near_start(latest: Sample | None, v: ReadyVehicle, tolerance: float) -> bool:

@@ -1,0 +1,91 @@
+"""``StackFleet.hold`` / ``let_go``: ArduCopter SITL runs only while a client is connected to its
+MAVLink port (one client at a time), so the fleet keeps one connected between ground stations
+and leaves the port when one is to connect. Checked against a TCP server that behaves as that
+port does (serves one client at a time), standing in for the stack's process."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from gcs_tau.sim.stacks import RealStack, StackFleet, StackSpawn
+
+
+class OneClientPort:
+    """A loopback TCP port serving one client at a time, recording each client's connect and close."""
+
+    def __init__(self) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.server.settimeout(0.2)
+        self.port = self.server.getsockname()[1]
+        self.events: list[str] = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.serve, daemon=True)
+        self.thread.start()
+
+    def serve(self) -> None:
+        n = 0
+        while not self.stop.is_set():
+            try:
+                conn, _ = self.server.accept()
+            except TimeoutError:
+                continue
+            n += 1
+            self.events.append(f"connect {n}")
+            conn.settimeout(0.2)
+            with conn:
+                conn.sendall(b"\xfd" * 12)  # a first packet, as the stack's HEARTBEAT (the holder reads it)
+                while not self.stop.is_set():
+                    try:
+                        if not conn.recv(64):
+                            break
+                    except TimeoutError:
+                        continue
+                    except OSError:  # reset by a client that left with data unread
+                        break
+            self.events.append(f"close {n}")
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(2)
+        self.server.close()
+
+
+def wait_for(pred, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return pred()
+
+
+def test_a_held_arducopter_port_is_left_to_the_ground_station_on_let_go(tmp_path: Path) -> None:
+    port = OneClientPort()
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    st = RealStack(StackSpawn("ac1", "arducopter", 0.0, 0.0), 10, 11, tmp_path, proc, f"tcp:127.0.0.1:{port.port}",
+                   {"mavlink": port.port}, time.monotonic(), tmp_path / "out.txt")
+    fleet = StackFleet(tmp_path, tmp=tmp_path)
+    try:
+        fleet.hold(st)
+        assert fleet.held(st) and wait_for(lambda: port.events == ["connect 1"])
+        # a ground station connecting now waits: the port serves the holder
+        gcs = socket.create_connection(("127.0.0.1", port.port), timeout=2.0)
+        time.sleep(0.5)
+        assert port.events == ["connect 1"]
+        fleet.let_go([st])
+        assert not fleet.held(st)
+        assert wait_for(lambda: port.events == ["connect 1", "close 1", "connect 2"])  # the ground station's turn
+        gcs.close()
+        fleet.hold(st)  # held again after the flight
+        assert wait_for(lambda: port.events[-1] == "connect 3")
+    finally:
+        fleet.let_go()
+        proc.kill()
+        proc.wait(5)
+        port.close()
+    assert port.events[-1] == "close 3"

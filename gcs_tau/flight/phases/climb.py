@@ -13,12 +13,19 @@ from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.monitor import Sample
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import PendingCommand
 
 CLIMBED_WITHIN = 1.0
 """m: a vehicle this close to its start altitude gets its start as setpoints."""
 SHOWN_WITHIN = 3.0
 """Vehicle s for an accepted mode change or arming to show in the HEARTBEAT."""
+ARM_RETRIES = 3
+"""Arming answered MAV_RESULT_TEMPORARILY_REJECTED ("retrying later should work", MAVLink) is
+tried again this many times, :data:`ARM_RETRY_WAIT` apart: PX4 1.15 SIH, ready for seconds,
+at times answers one arming so (measured, in a fleet booted a minute before)."""
+ARM_RETRY_WAIT = 1.0
+"""Vehicle s between arming retries."""
 PX4_STREAM_BEFORE_OFFBOARD = 1.0
 """Vehicle s of setpoints before PX4 is switched to OFFBOARD (it refuses OFFBOARD without a stream)."""
 
@@ -48,6 +55,16 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
         v.armed_by_us = True
     s.event("arm", say="arming every vehicle")
     s.hub.wait_commands([c for _, c in arms], timeout=s.ack_wait())
+    for _ in range(ARM_RETRIES):
+        busy = [i for i, (_, c) in enumerate(arms) if c.done and c.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
+        if not busy:
+            break
+        ids = [arms[i][0].id for i in busy]
+        s.event("arm retry", say=f"arming temporarily rejected by {', '.join(ids)}: trying again in {ARM_RETRY_WAIT:g} s", vehicles=ids)
+        s.wait(lambda: False, ARM_RETRY_WAIT)
+        for i in busy:
+            arms[i] = (arms[i][0], arms[i][0].link.arm(**kw))
+        s.hub.wait_commands([arms[i][1] for i in busy], timeout=s.ack_wait())
     s.wait(lambda: all(v.link.state.armed for v, c in arms if c.accepted), SHOWN_WITHIN)
     bad = [(v, c) for v, c in arms if not (c.accepted and v.link.state.armed)]
     if bad:

@@ -26,7 +26,7 @@ from flyhelp import (
 )
 
 from gcs_tau.core import geo
-from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.flight.log import read_csv_columns, read_events
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
@@ -85,6 +85,18 @@ def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(target, tmp
         tr = sim_track(log, vid)
         assert tr["alt"].max() - tr["alt"][0] < 0.05, vid   # nobody left the ground
         assert tr["armed"][-1] == 0, vid                     # and nobody stays armed
+    assert_log_complete(log, list(s["vehicles"]))
+
+
+@pytest.mark.parametrize("target", ["sim", "sitl"])
+def test_an_arming_temporarily_rejected_is_tried_again_and_the_fleet_flies(target, tmp_path):
+    skip_unless_sim(target)
+    # a PX4 vehicle answering its first two armings TEMPORARILY_REJECTED (as PX4 SIH once did a minute after booting)
+    r, log, _ = flown(tmp_path, spawn_changes={"uav4": {"autopilot": "px4", "refuse_arm_times": 2}})
+    s = summary(log)
+    assert r.status == "completed", s["reason"]
+    retries = [e for e in read_events(log) if e["event"] == "arm retry"]
+    assert [e["vehicles"] for e in retries] == [["uav4"], ["uav4"]]
     assert_log_complete(log, list(s["vehicles"]))
 
 

@@ -51,6 +51,8 @@ class VehicleSpawn:
     autopilot: str = "ardupilot"
     heading_deg: float = 0.0
     refuse_arm: bool = False
+    refuse_arm_times: int = 0
+    """Refuse this many arming attempts first, as ``refuse_arm`` does (PX4: TEMPORARILY_REJECTED), then arm."""
     drop_link_at: float | None = None
 
     def __post_init__(self) -> None:
@@ -142,7 +144,7 @@ class SimEngine:
             for i, s in enumerate(spawns):
                 cls = AUTOPILOT_MODELS[s.autopilot]
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
-                         heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, ready_time=cfg.ready_time,
+                         heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, refuse_arm_times=int(s.refuse_arm_times), ready_time=cfg.ready_time,
                          calibrated=cfg.calibrated)
                 self.autopilots.append(ap)
                 port = cfg.base_port + i if cfg.base_port else 0

@@ -138,13 +138,16 @@ class AutopilotModel(ABC):
     takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
-                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False,
+                 refuse_arm_times: int = 0) -> None:
         self.i = i
         self.dyn = dyn
         self.sysid = sysid
         self.home = spawn  # (lat, lon, alt AMSL): home and EKF origin are the spawn point
         self.ekf_origin = spawn
         self.refuse_arm = refuse_arm
+        self.arm_refusals_left = refuse_arm_times
+        """Arming attempts still to refuse as ``refuse_arm`` does (then arming works)."""
         self.calibrated = calibrated
         self.boot = dict(self.REAL_BOOT) if calibrated else {**dict.fromkeys(BOOT_ITEMS, float(ready_time)), "heartbeat": 0.0}
         """sim s at which each of :data:`BOOT_ITEMS` becomes available"""
@@ -328,7 +331,7 @@ class AutopilotModel(ABC):
         """Why arming is refused now (None if allowed)."""
         if not self.ready(now):
             return self.NO_POSITION_TEXT
-        if self.refuse_arm:
+        if self.refuse_arm or self.arm_refusals_left > 0:
             return self.ARM_CHECK_TEXT
         if self.mode in self.NOT_ARMABLE:
             return self.NOT_ARMABLE_TEXT.format(mode=self.mode)
@@ -340,6 +343,8 @@ class AutopilotModel(ABC):
         why = self.arm_refusal(now)
         if why is not None and not (force and self.ready(now) and not self.refuse_arm):
             self.text(mavlink.MAV_SEVERITY_CRITICAL, why)
+            if why == self.ARM_CHECK_TEXT and self.arm_refusals_left > 0:
+                self.arm_refusals_left -= 1
             return self.ARM_REFUSED_RESULT
         self._arm(now)
         return ACCEPTED

@@ -78,8 +78,10 @@ class PX4(AutopilotModel):
     TAKEOFF_DELAY = 4.2
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
-                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False) -> None:
-        super().__init__(i, dyn, sysid, spawn, heading=heading, refuse_arm=refuse_arm, ready_time=ready_time, calibrated=calibrated)
+                 heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False,
+                 refuse_arm_times: int = 0) -> None:
+        super().__init__(i, dyn, sysid, spawn, heading=heading, refuse_arm=refuse_arm, ready_time=ready_time, calibrated=calibrated,
+                         refuse_arm_times=refuse_arm_times)
         self.px4_takeoff_target: float | None = None
         """AUTO.TAKEOFF height above home (m), set by NAV_TAKEOFF or the TAKEOFF mode."""
         self.mode_before_land: str | None = None

@@ -201,6 +201,7 @@ class RealFleet:
         for st in started:
             if st.kind == "px4":
                 stacks.quiet_px4_logger(st)
+                stacks.raise_priority(st)
         return fleet
 
     def pick(self, *ids: str) -> list[RealVehicle]:

@@ -53,7 +53,7 @@ def test_a_px4_vehicle_left_in_offboard_by_its_landing_flies_again(sim_fleet, tm
     the next flight puts it in AUTO.LOITER, where it arms, instead of being refused."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP)
-    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", follow_vehicle_clock=True)
+    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", follow_vehicle_clock=True, max_tracking_error=SIM_TRACKING_LIMIT)
     first = fly(plan, entries(fleet), opts, tmp_path / "first", plan_text=text, verdict=verdict, console=Console(io.StringIO()))
     assert first.status == "completed", first.reason
     deadline = time.monotonic() + 10.0  # on the ground: disarmed COM_DISARM_LAND (2 s) later

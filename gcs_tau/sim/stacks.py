@@ -60,6 +60,9 @@ PX4_INSTANCES = range(10)
 """PX4 instances gcs-tau uses: above 9 every instance shares offboard port 14549 (``px4-rc.mavlink``)."""
 ARDUCOPTER_INSTANCES = range(10, 100)
 """ArduCopter instances gcs-tau picks from (ports 5860-6753 TCP, 5601-6491 UDP)."""
+PX4_NICE = -5
+"""Scheduling priority (nice) of every thread of a booted PX4 SIH, when the user may raise it
+(:meth:`StackFleet.raise_priority`)."""
 STOP_GRACE = 5.0
 """s between SIGTERM and SIGKILL when a stack is stopped."""
 
@@ -391,6 +394,23 @@ class StackFleet:
                 return r.returncode == 0
             time.sleep(0.2)
         return False
+
+    def raise_priority(self, st: RealStack) -> bool:
+        """Run every thread of a booted PX4 SIH at :data:`PX4_NICE` when the user may (root);
+        True when set. SIH simulates the vehicle's sensors inside the autopilot's process:
+        starved by other processes, they time out, and PX4 declares flight termination and
+        disarms in flight (measured beside two CPU hogs: "BARO #0 failed: TIMEOUT!", "Disarmed
+        by lockdown"), where a real vehicle's sensors do not depend on the ground station's
+        machine. Called after the startup script, whose many client processes keep their
+        normal priority."""
+        if st.kind != "px4" or not st.alive():
+            return False
+        try:
+            for task in Path(f"/proc/{st.proc.pid}/task").iterdir():
+                os.setpriority(os.PRIO_PROCESS, int(task.name), PX4_NICE)
+        except OSError:
+            return False
+        return True
 
     # ---- stopping
 

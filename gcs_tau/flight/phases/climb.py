@@ -20,10 +20,13 @@ CLIMBED_WITHIN = 1.0
 """m: a vehicle this close to its start altitude gets its start as setpoints."""
 SHOWN_WITHIN = 3.0
 """Vehicle s for an accepted mode change or arming to show in the HEARTBEAT."""
-ARM_RETRIES = 3
+ARM_RETRIES = 5
 """Arming answered MAV_RESULT_TEMPORARILY_REJECTED ("retrying later should work", MAVLink) is
 tried again this many times, :data:`ARM_RETRY_WAIT` apart: PX4 1.15 SIH, ready for seconds,
-at times answers one arming so (measured, in a fleet booted a minute before)."""
+at times answers one arming so (measured, in a fleet booted a minute before), and after a
+landing it refused for more than 4 s ("Preflight Fail: horizontal velocity unstable"). Not
+more: the vehicles already armed disarm themselves after 10 s on the ground (ArduCopter
+DISARM_DELAY, PX4 COM_DISARM_PRFLT)."""
 ARM_RETRY_WAIT = 1.0
 """Vehicle s between arming retries."""
 PX4_STREAM_BEFORE_OFFBOARD = 1.0

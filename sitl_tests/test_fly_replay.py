@@ -38,9 +38,11 @@ def test_replay_reproduces_the_flight(target, tmp_path):
         # the same setpoints at the same mission times
         ca, cb = commanded(first, vid), commanded(second, vid)
         common = sorted(set(ca) & set(cb))
-        # every tick is in both but for those a starved ground station skipped (counted in the summaries)
+        # up to the arrival time every tick is in both, but for those a starved ground station skipped
+        # (counted in the summaries; after it each flight streams the goal until its own end)
         skipped = a["setpoint_timing"]["skipped_ticks"] + b["setpoint_timing"]["skipped_ticks"]
-        assert len(common) >= max(len(ca), len(cb)) - skipped
+        upto = {t for t in set(ca) | set(cb) if t <= float(a["arrival_time"])}
+        assert len(upto & set(common)) >= len(upto) - skipped
         assert np.allclose([ca[t] for t in common], [cb[t] for t in common], atol=1e-5)
     assert abs(a["min_separation"]["value"] - b["min_separation"]["value"]) < 0.2
     assert_log_complete(second, list(b["vehicles"]))

@@ -21,6 +21,7 @@ import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
 from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures
 
+from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
 from gcs_tau.planning.planfile import load_plan
 
@@ -123,8 +124,6 @@ def test_three_ardupilot_sitl_vehicles_fly_through_their_via_points_at_speed(ard
     the left of the centre (two 8.5 m legs, a 41 deg turn) in 8.5 s, shorter than any plan that
     stops there allows (10.03 s bound, 10.1 s the shortest verified; a pass plan verifies from
     7.2 s): every vehicle flies through its via point, at 2.4-3.8 m/s as planned."""
-    from gcs_tau.core.missionfile import load_mission
-
     vehicles = ardupilot_fleet.vehicles
     mission_path = crossing_mission(tmp_path / "ac-pass.yaml", "ac-pass", [(v.id, v.ground) for v in vehicles],
                                     tolerance=AC_TOLERANCE, arrival_time=8.5, via_offset=3.0)

@@ -109,10 +109,13 @@ class _RealStacks:
             self.fleets[name] = RealFleet.start(self.stacks, FLEET_LAYOUTS[name])
 
     def use(self, name: str) -> RealFleet | None:
-        """The fleet ``name`` for a test: its ArduCopter ports let go for the test's ground station."""
+        """The fleet ``name`` for a test: its ArduCopter ports let go for the test's ground station,
+        its PX4 SIH raised again (:meth:`StackFleet.raise_priority`: threads started since too)."""
         fleet = self.fleets.get(name)
         if fleet is not None and self.stacks is not None:
             self.stacks.let_go([v.stack for v in fleet.vehicles])
+            for v in fleet.vehicles:
+                self.stacks.raise_priority(v.stack)
         return fleet
 
     def hold_all(self) -> None:

@@ -56,6 +56,10 @@ RING = 8.0
 """m: radius of the ring the vehicles stand on (a crossing flies its diameter, 16 m)."""
 START_ALT = 3.0
 """m above the ground: every start and goal."""
+STILL_WINDOW = 3.0
+"""s: how long a PX4 SIH estimate must stand still before a mission is built from it."""
+STILL_SPREAD = 0.5
+"""m: the horizontal spread it stands still within (a mission start may be 2 m off; its hold wander is 0.1-0.5 m)."""
 
 
 def ring_point(angle_deg: float) -> np.ndarray:
@@ -140,7 +144,32 @@ class Probe:
             self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm,
                       timeout)
         m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, timeout)
+        pos = self._local(m)
+        if settled and self.stack.kind == "px4":
+            pos = self.still_position(timeout)
+        return pos
+
+    @staticmethod
+    def _local(m: Any) -> np.ndarray:
         return np.asarray(geo.geodetic_to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, ORIGIN, "enu"), float)
+
+    def still_position(self, timeout: float = 90.0) -> np.ndarray:
+        """The mean position (3,) of :data:`STILL_WINDOW` s of GLOBAL_POSITION_INT once every one of
+        them is within :data:`STILL_SPREAD` m (horizontally) of their mean. PX4 SIH's estimate keeps
+        moving by metres for tens of seconds after its pre-arm checks pass (and after EKF2 parameters
+        change): a mission built from it then had its vehicles 2.25 m from their starts."""
+        deadline = time.monotonic() + timeout
+        recent: list[tuple[float, np.ndarray]] = []
+        while time.monotonic() < deadline:
+            m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, max(0.1, deadline - time.monotonic()))
+            now = time.monotonic()
+            recent = [(t, p) for t, p in recent if t >= now - STILL_WINDOW] + [(now, self._local(m))]
+            pts = np.array([p for _, p in recent])
+            if now - recent[0][0] >= 0.9 * STILL_WINDOW:
+                mean = pts.mean(axis=0)
+                if float(np.linalg.norm(pts[:, :2] - mean[:2], axis=1).max()) <= STILL_SPREAD:
+                    return np.asarray(mean)
+        raise AssertionError(f"{self.stack.name}: its position estimate did not stand still within {timeout:g} s")
 
     def land(self, timeout: float = 90.0) -> None:
         """LAND (ArduCopter) / AUTO.LAND (PX4) and wait until it disarmed on the ground; then PX4
@@ -274,6 +303,49 @@ def crossing_mission(path: Path, name: str, grounds: Sequence[tuple[str, np.ndar
     return path
 
 
+# --------------------------------------------------------------------------- a stack starved by the machine
+
+STARVED_SIGNS = ("No valid data from", "failed: TIMEOUT")
+"""What PX4 SIH says when its own simulated sensors time out ("Preflight Fail: No valid data from
+Baro 0", "BARO #0 failed: TIMEOUT!"): the SIH module, which simulates them inside the autopilot's
+process, was not scheduled in time. It then declares a failsafe and lands or terminates."""
+AGAIN = "log-again"
+"""The log folder of a flight flown again after a stack starved (:func:`fly_real`)."""
+
+
+def stack_starved(log: Path) -> str | None:
+    """The first of :data:`STARVED_SIGNS` a vehicle of the flight in ``log`` said (``"px1: ..."``),
+    or None. Read from each vehicle's tlog: only the stack's own words count."""
+    for tlog in sorted(log.glob("*.tlog")):
+        conn = mavutil.mavlink_connection(str(tlog))
+        try:
+            while (m := conn.recv_match(type="STATUSTEXT", blocking=False)) is not None:
+                text = str(m.text).strip()
+                if any(sign in text for sign in STARVED_SIGNS):
+                    return f"{tlog.stem}: {text}"
+        finally:
+            conn.close()
+    return None
+
+
+def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fly: Any) -> tuple[int, Path]:
+    """``fly(mission_folder, log)`` (a ``gcs-tau fly`` of ``vehicles``, returning its exit code) with
+    the log in ``folder/log``; flown once more, from where the vehicles then stand, when it failed
+    because a stack's own simulated sensors timed out (:func:`stack_starved`): a machine too busy for
+    PX4 SIH, not the ground station. The second flight decides; its log is ``folder/AGAIN`` and its
+    figures say why (:func:`flight_figures`). Returns ``(exit code, log)``."""
+    log = folder / "log"
+    code = fly(folder, log)
+    starved = stack_starved(log) if code != 0 else None
+    if starved is None:
+        return code, log
+    again = folder / AGAIN
+    again.mkdir()
+    (again.parent / "starved.txt").write_text(starved + "\n")
+    fleet.settle(vehicles)
+    return fly(again, again / "log"), again / "log"
+
+
 # --------------------------------------------------------------------------- figures of a flown log
 
 
@@ -294,7 +366,9 @@ def flight_figures(log: Path) -> dict[str, Any]:
                     "lag": time_lag(tr, plan.trajectories[vid], t_end) if tr is not None else None,
                     "arrival_error": v.get("arrival_time_error"), "end_error": v.get("position_error_at_arrival"), "ready_s": ready.get(vid)}
     lags = [v["lag"] for v in per.values() if v["lag"] is not None]
+    starved = log.parent / "starved.txt"
     return {"status": s["status"], "reason": s["reason"], "vehicles": per, "arrival_spread": s["arrival_spread"],
+            "flown_again": starved.read_text().strip() if log.parent.name == AGAIN and starved.exists() else None,
             "lag_spread": max(lags) - min(lags) if len(lags) == len(per) and lags else None,
             "flown_separation": (s["min_separation"] or {}).get("value"), "planned_separation": s["plan_min_separation"],
             "tracking_limit": s["tracking_limit"], "safe_distance": s["safe_distance"]}
@@ -308,7 +382,8 @@ def describe(name: str, f: dict[str, Any]) -> str:
     lines = [f"{name}: {f['status']}" + (f" ({f['reason']})" if f.get("reason") else "")
              + f"; arrival spread {num(f['arrival_spread'], 's')}, lag spread {num(f['lag_spread'], 's')}; separation flown "
              + f"{num(f['flown_separation'], 'm')} vs planned {num(f['planned_separation'], 'm')} "
-             + f"(safe {f['safe_distance']:g} m, tolerance {f['tracking_limit']:g} m)"]
+             + f"(safe {f['safe_distance']:g} m, tolerance {f['tracking_limit']:g} m)"
+             + (f"; flown again after the stack starved ({f['flown_again']})" if f.get("flown_again") else "")]
     for vid, v in f["vehicles"].items():
         lines.append(f"    {vid:<5} {v['autopilot'] or '?':<9} RMS {num(v['rms'], 'm')}  max {num(v['max'], 'm')}  "
                      f"hold {num(v['hold'], 'm')}  lag {num(v['lag'], 's', '+.2f')}  arrival {num(v['arrival_error'], 's', '+.2f')}  "

@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real
 
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
@@ -31,10 +31,13 @@ AC_PASS_RMS = 0.3
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
-    mission = fleet.mission(tmp_path / f"{name}.yaml", name, vehicles, tolerance=tolerance)
-    log = tmp_path / "log"
-    code = fly_cli("fly", str(mission), *fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log), *extra)
-    return code, log
+    """A crossing of ``vehicles`` from where they stand, landed at the goals; flown again once if a
+    stack starved (:func:`realfleet.fly_real`). Returns ``(exit code, log)``."""
+    def fly(folder, log):
+        mission = fleet.mission(folder / f"{name}.yaml", name, vehicles, tolerance=tolerance)
+        return fly_cli("fly", str(mission), *fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log), *extra)
+
+    return fly_real(fleet, vehicles, tmp_path, fly)
 
 
 def assert_nominal(log, fig, *, rms, tolerance, arrival="arrival_spread", spread=0.5):

@@ -227,6 +227,7 @@ def test_timing_stats():
     st = timing_stats(d, sent, 0.05)
     assert st["count"] == 100 and st["late_max_ms"] == pytest.approx(5.0) and st["late_p50_ms"] == pytest.approx(1.0)
     assert st["jitter_max_ms"] == pytest.approx(4.0) and st["jitter_p50_ms"] == pytest.approx(0.0, abs=1e-9)
+    assert st["gap_max_ms"] == pytest.approx(54.0)  # the setpoint sent 4 ms late: 54 ms after the one before
 
 
 def test_a_skipped_tick_is_not_jitter():
@@ -307,3 +308,54 @@ def test_row_k_of_the_setpoint_table_is_tick_k_of_the_scheduler():
         assert table.plan.pos[i] == pytest.approx(traj.state(np.array([t]))[0][0])  # the plan at the tick's time, the goal after it
         sent += 1
     assert sent == 240 and sched.skipped == 0
+
+
+class _ShownSession:
+    """What :func:`wait_shown` uses of a session: the vehicles' clock and ``wait``, here a fake
+    clock where every vehicle sends one HEARTBEAT per second and ``lost`` of them are lost."""
+
+    def __init__(self, vehicles, armed_after: dict[str, int], lost: dict[str, set[int]]) -> None:
+        self.t = 0.0
+        self.vehicles = vehicles
+        self.armed_after = armed_after
+        self.lost = lost
+
+    def vehicle_clock(self):
+        return lambda: self.t
+
+    def wait(self, condition, vehicle_seconds):
+        start = self.t
+        while not condition() and self.t - start < vehicle_seconds:
+            self.t = round(self.t + 0.1, 6)
+            if abs(self.t - round(self.t)) < 1e-9:  # a HEARTBEAT from every vehicle each second
+                k = round(self.t)
+                for v in self.vehicles:
+                    if k not in self.lost.get(v.id, set()):
+                        v.link.state.heartbeats += 1
+                        v.link.state.armed = k >= self.armed_after.get(v.id, 10**9)
+        return condition()
+
+
+def _vehicle(vid: str):
+    from types import SimpleNamespace
+    return SimpleNamespace(id=vid, link=SimpleNamespace(state=SimpleNamespace(heartbeats=0, armed=False)))
+
+
+def test_an_arming_whose_heartbeats_were_lost_is_waited_for_and_one_heartbeats_say_not_armed_is_not():
+    """Arming accepted on a 20 % lossy link: the HEARTBEATs of the first 3 s can all be lost
+    (a flight was refused so). The wait goes on until HEARTBEATs arrive; a vehicle whose two
+    HEARTBEATs since say disarmed is judged not armed after 3 s, not at the 6 s cap."""
+    from gcs_tau.flight.phases.climb import SHOWN_WITHIN, SHOWN_WITHIN_MAX, wait_shown
+
+    a, b = _vehicle("a"), _vehicle("b")
+    s = _ShownSession([a, b], armed_after={"a": 1, "b": 1}, lost={"a": {1, 2, 3}})
+    wait_shown(s, [a, b], lambda v: v.link.state.armed)
+    assert a.link.state.armed and b.link.state.armed and SHOWN_WITHIN < s.t < SHOWN_WITHIN_MAX
+    c = _vehicle("c")
+    s = _ShownSession([c], armed_after={}, lost={})
+    wait_shown(s, [c], lambda v: v.link.state.armed)
+    assert not c.link.state.armed and s.t == pytest.approx(SHOWN_WITHIN)
+    d = _vehicle("d")  # never heard again: the cap ends the wait
+    s = _ShownSession([d], armed_after={}, lost={"d": set(range(100))})
+    wait_shown(s, [d], lambda v: v.link.state.armed)
+    assert not d.link.state.armed and s.t == pytest.approx(SHOWN_WITHIN_MAX)

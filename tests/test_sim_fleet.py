@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 import time
@@ -72,6 +73,10 @@ def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
     assert len(rows) >= 40 and float(rows[-1]["t"]) >= 1.0
     assert float(rows[0]["lat"]) == pytest.approx(47.397742, abs=1e-7)
     assert rows[0]["mode"] == "STABILIZE" and rows[0]["armed"] == "0"
+    # and how its clock kept up with the wall clock (what tells a starved simulator)
+    clock = json.loads((rec / "clock.json").read_text())
+    assert clock["t"] >= 1.0 and clock["steps"] >= 100 and clock["speedup"] == 10.0
+    assert clock["overruns"] >= 0 and clock["longest_late"] >= 0.0 and clock["wall"] > 0
 
 
 def test_fleet_reports_bad_spawns():

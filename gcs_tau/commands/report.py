@@ -66,6 +66,7 @@ class _Timing(_Fields):
     late_p99_ms: Num | None = None
     late_max_ms: Num | None = None
     jitter_p99_ms: Num | None = None
+    gap_max_ms: Num | None = None
     skipped_ticks: int = 0
 
 
@@ -122,7 +123,7 @@ def format_summary(s: dict[str, Any]) -> str:
     if t.get("count"):
         lines.append(f"setpoints: {t['count']} at {t.get('rate_hz')} Hz (speedup {t.get('speedup')}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
                      f"p99 {_f(t.get('late_p99_ms'), ' ms')}, max {_f(t.get('late_max_ms'), ' ms')}; period jitter p99 "
-                     f"{_f(t.get('jitter_p99_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
+                     f"{_f(t.get('jitter_p99_ms'), ' ms')}; longest gap {_f(t.get('gap_max_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
     return "\n".join(lines)
 
 

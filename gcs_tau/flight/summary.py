@@ -142,7 +142,8 @@ def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, floa
 
     ``deadlines`` (n,) when each setpoint was due, ``sent`` (n,) when it was sent,
     ``period`` the nominal wall period. Jitter is ``|sent[i+1] - sent[i] - period|``
-    over consecutive ticks only (a skipped tick is no jitter); lateness is ``sent - deadline``."""
+    over consecutive ticks only (a skipped tick is no jitter); lateness is ``sent - deadline``;
+    ``gap_max_ms`` the longest time between two setpoints sent (a stalled ground station)."""
     d = np.asarray(deadlines, float)
     s = np.asarray(sent, float)
     out: dict[str, float] = {"count": len(s)}
@@ -151,6 +152,7 @@ def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, floa
     late = (s - d) * 1e3
     out.update(late_p50_ms=float(np.percentile(late, 50)), late_p99_ms=float(np.percentile(late, 99)), late_max_ms=float(late.max()))
     if len(s) >= 2:
+        out["gap_max_ms"] = float(np.diff(s).max() * 1e3)
         consecutive = np.isclose(np.diff(d), period, rtol=1e-6, atol=1e-9)
         jit = np.abs(np.diff(s) - period)[consecutive] * 1e3
         if jit.size:
@@ -162,7 +164,12 @@ def streams_timing(streams: Sequence[StreamTarget], period: float) -> dict[str, 
     """:func:`timing_stats` of several streams together (``period`` wall s)."""
     if not streams:
         return timing_stats(np.zeros(0), np.zeros(0), period)
-    return timing_stats(np.concatenate([t.deadlines() for t in streams]), np.concatenate([t.send_times() for t in streams]), period)
+    out = timing_stats(np.concatenate([t.deadlines() for t in streams]), np.concatenate([t.send_times() for t in streams]), period)
+    gaps = [float(np.diff(t.send_times()).max() * 1e3) for t in streams if len(t.sent) >= 2]
+    out.pop("gap_max_ms", None)  # the concatenation's steps from one stream to the next are no gap
+    if gaps:
+        out["gap_max_ms"] = max(gaps)
+    return out
 
 
 # --------------------------------------------------------------------------- summary.json

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import selectors
 import time
 from collections.abc import Callable, Sequence
@@ -29,9 +30,12 @@ from gcs_tau.sim.endpoint import VehicleEndpoint
 
 AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
 
+"""The model simulating each autopilot name a spawn can ask for."""
+
 MAX_CATCHUP_WALL = 0.5
 """Wall s the engine catches up after it was not scheduled (a loaded machine); its clock pauses beyond."""
-"""The model simulating each autopilot name a spawn can ask for."""
+CLOCK_FILE = "clock.json"
+"""The record folder's file of :meth:`SimEngine.clock_stats`."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +143,8 @@ class SimEngine:
         self.dt = 1.0 / cfg.physics_hz
         self.steps = 0
         self.overruns = 0
+        self.longest_late = 0.0
+        """Wall s: the most the loop woke up behind its schedule (a loaded machine); see :data:`MAX_CATCHUP_WALL`."""
         self._t0_wall = time.monotonic()
         try:
             for i, s in enumerate(spawns):
@@ -203,6 +209,8 @@ class SimEngine:
             if duration is not None and self.t >= duration:
                 return
             now_wall = time.monotonic()
+            late = now_wall - (wall0 + (self.t + self.dt) / speed)
+            self.longest_late = max(self.longest_late, late)
             if now_wall - (wall0 + self.t / speed) > MAX_CATCHUP_WALL:
                 # starved for longer than a scheduling hiccup: the sim clock pauses (re-anchored) rather than
                 # run a long burst; a shorter delay is caught up, so the vehicles' clock keeps wall time x speedup
@@ -241,11 +249,18 @@ class SimEngine:
                 "counts": dict(ap.counts), "link": ep.stats, "peers": len(ep.transport.peers),
                 "link_dropped": ep.transport.dropped(ep.now),
             })
-        wall = time.monotonic() - self._t0_wall
-        return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "wall": wall, "vehicles": out}
+        return {**self.clock_stats(), "vehicles": out}
+
+    def clock_stats(self) -> dict[str, float]:
+        """The sim clock against the wall clock: sim ``t`` (s), ``steps``, ``overruns`` (times the clock
+        paused after a starvation longer than :data:`MAX_CATCHUP_WALL`), ``longest_late`` (wall s the loop
+        woke up behind its schedule at most), ``wall`` (s since the loop started), ``speedup``."""
+        return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "longest_late": self.longest_late,
+                "wall": time.monotonic() - self._t0_wall, "speedup": self.cfg.speedup}
 
     def write_record(self) -> list[Path]:
-        """Write ``<record_dir>/<name>.csv`` per vehicle (true state); returns the paths."""
+        """Write ``<record_dir>/<name>.csv`` per vehicle (true state) and :data:`CLOCK_FILE`
+        (:meth:`clock_stats`); returns the paths."""
         if self.recorder is None or self.cfg.record_dir is None:
             return []
         rows = self.recorder.rows
@@ -274,6 +289,9 @@ class SimEngine:
             path = folder / f"{self.spawns[i].name}.csv"
             atomic_write_text(path, buf.getvalue())
             paths.append(path)
+        path = folder / CLOCK_FILE
+        atomic_write_text(path, json.dumps(self.clock_stats(), indent=1) + "\n")
+        paths.append(path)
         return paths
 
     def close(self, write_record: bool = True) -> None:

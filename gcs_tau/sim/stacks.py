@@ -402,15 +402,23 @@ class StackFleet:
         disarms in flight (measured beside two CPU hogs: "BARO #0 failed: TIMEOUT!", "Disarmed
         by lockdown"), where a real vehicle's sensors do not depend on the ground station's
         machine. Called after the startup script, whose many client processes keep their
-        normal priority."""
+        normal priority, and again before each use (threads started since get it too)."""
         if st.kind != "px4" or not st.alive():
             return False
+        raised = False
         try:
-            for task in Path(f"/proc/{st.proc.pid}/task").iterdir():
-                os.setpriority(os.PRIO_PROCESS, int(task.name), PX4_NICE)
+            tasks = list(Path(f"/proc/{st.proc.pid}/task").iterdir())
         except OSError:
             return False
-        return True
+        for task in tasks:
+            try:
+                os.setpriority(os.PRIO_PROCESS, int(task.name), PX4_NICE)
+                raised = True
+            except ProcessLookupError:  # a thread that ended meanwhile (PX4 runs one per client command)
+                continue
+            except OSError:  # not permitted: the user may not raise priorities
+                return False
+        return raised
 
     # ---- stopping
 

@@ -4,7 +4,7 @@ to the start altitudes, then stream the starts (PX4: OFFBOARD once it streams) u
 from __future__ import annotations
 
 import gc
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -19,7 +19,11 @@ from gcs_tau.mavlink.link import PendingCommand
 CLIMBED_WITHIN = 1.0
 """m: a vehicle this close to its start altitude gets its start as setpoints."""
 SHOWN_WITHIN = 3.0
-"""Vehicle s for an accepted mode change or arming to show in the HEARTBEAT."""
+"""Vehicle s an accepted mode change or arming has to show in the HEARTBEAT (see :func:`wait_shown`)."""
+SHOWN_HEARTBEATS = 2
+"""HEARTBEATs received after it (and after :data:`SHOWN_WITHIN`) that do not show it before it counts as not done."""
+SHOWN_WITHIN_MAX = 6.0
+"""Vehicle s: the longest :func:`wait_shown` waits for those HEARTBEATs (armed vehicles disarm after 10 s on the ground)."""
 ARM_RETRIES = 5
 """Arming answered MAV_RESULT_TEMPORARILY_REJECTED ("retrying later should work", MAVLink) is
 tried again this many times, :data:`ARM_RETRY_WAIT` apart: PX4 1.15 SIH, ready for seconds,
@@ -31,6 +35,25 @@ ARM_RETRY_WAIT = 1.0
 """Vehicle s between arming retries."""
 PX4_STREAM_BEFORE_OFFBOARD = 1.0
 """Vehicle s of setpoints before PX4 is switched to OFFBOARD (it refuses OFFBOARD without a stream)."""
+
+
+def wait_shown(s: Session, vehicles: Sequence[ReadyVehicle], shown: Callable[[ReadyVehicle], bool]) -> None:
+    """Pump the links until an accepted change shows in the HEARTBEAT of every one of ``vehicles``
+    (``shown(vehicle)``), or after :data:`SHOWN_WITHIN` vehicle s each vehicle not showing it sent
+    :data:`SHOWN_HEARTBEATS` HEARTBEATs since, or :data:`SHOWN_WITHIN_MAX` passed. A change is
+    judged by HEARTBEATs received, not by their absence: on a lossy link (20 % loss measured in a
+    test) the three HEARTBEATs of 3 s, the one at the change included, can all be lost."""
+    base = {v.id: v.link.state.heartbeats for v in vehicles}
+    clock = s.vehicle_clock()
+    start = clock()
+
+    def judged() -> bool:
+        if all(shown(v) for v in vehicles):
+            return True
+        return clock() - start >= SHOWN_WITHIN and all(
+            shown(v) or v.link.state.heartbeats - base[v.id] >= SHOWN_HEARTBEATS for v in vehicles)
+
+    s.wait(judged, SHOWN_WITHIN_MAX)
 
 
 def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
@@ -49,7 +72,8 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     guided = [(v, v.link.set_mode("GUIDED", **kw)) for v in vehicles.values() if v.autopilot == "ardupilot"]
     s.hub.wait_commands([c for _, c in guided], timeout=s.ack_wait())
     refused = [f"{v.id}: GUIDED {c.describe()}" for v, c in guided if not c.accepted]
-    if not refused and guided and not s.wait(lambda: all(v.link.in_mode("GUIDED") for v, _ in guided), SHOWN_WITHIN):
+    if not refused and guided:
+        wait_shown(s, [v for v, _ in guided], lambda v: v.link.in_mode("GUIDED"))
         refused = [f"{v.id}: still in {v.link.state.mode} after GUIDED was accepted" for v, _ in guided if not v.link.in_mode("GUIDED")]
     if refused:
         raise Refused("mode change refused, nothing armed: " + "; ".join(refused))
@@ -68,7 +92,7 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
         for i in busy:
             arms[i] = (arms[i][0], arms[i][0].link.arm(**kw))
         s.hub.wait_commands([arms[i][1] for i in busy], timeout=s.ack_wait())
-    s.wait(lambda: all(v.link.state.armed for v, c in arms if c.accepted), SHOWN_WITHIN)
+    wait_shown(s, [v for v, c in arms if c.accepted], lambda v: v.link.state.armed)
     bad = [(v, c) for v, c in arms if not (c.accepted and v.link.state.armed)]
     if bad:
         why = "; ".join(f"{v.id}: arming {c.describe()}" + (f" ({v.link.state.statustexts[-1]})" if v.link.state.statustexts else "") for v, c in bad)

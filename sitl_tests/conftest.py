@@ -4,7 +4,7 @@
 process, free loopback ports) and returns it; every fleet a test started is closed and
 its process reaped at teardown, also when the test fails. ``plan_fleet(plan, autopilot=...)``
 does the same with one vehicle below each plan start. ``SIM_SPEEDUP`` (environment
-``GCS_TAU_SIM_SPEEDUP``, default 3) is the speedup used when a test does not choose one.
+``GCS_TAU_SIM_SPEEDUP``, default 2) is the speedup used when a test does not choose one.
 
 Real flight stacks (``ardupilot_fleet``, ``px4_fleet``, ``fresh_stacks``): see the section
 below; they are skipped with the reason when the stacks are not there.
@@ -26,7 +26,7 @@ from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
 from gcs_tau.sim.stacks import StackFleet
 
-SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "3"))
+SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "2"))
 
 
 @pytest.fixture

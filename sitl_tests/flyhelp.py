@@ -4,7 +4,7 @@ Each test flies through the real CLI (``gcs_tau.cli.main``) or the Python API
 (``gcs_tau.flight.simflight.fly_sim``) and asserts on the flight log. Two targets:
 
 - ``sim``: the built-in simulated fleet, with ``--speedup`` ``FLY_SPEEDUP`` (environment
-  ``GCS_TAU_FLY_SPEEDUP``, default 3) so that the suite stays fast and the ground station keeps up on a loaded machine;
+  ``GCS_TAU_FLY_SPEEDUP``, default 2) so that the suite stays fast and the ground station keeps up on a loaded machine;
 - ``sitl``: real SITL vehicles named by the environment variable ``GCS_TAU_SITL``
   (``uav1=udpin:0.0.0.0:14550,uav2=udpin:0.0.0.0:14560,...``, one per vehicle of
   ``missions/paper-5uav.yaml``, each spawned on the ground below its plan start: see
@@ -34,7 +34,7 @@ from gcs_tau.flight.log import read_csv_columns, read_events, read_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER5 = ROOT / "missions" / "paper-5uav.yaml"
-FLY_SPEEDUP = float(os.environ.get("GCS_TAU_FLY_SPEEDUP", "3"))
+FLY_SPEEDUP = float(os.environ.get("GCS_TAU_FLY_SPEEDUP", "2"))
 SITL_ENV = os.environ.get("GCS_TAU_SITL", "").strip()
 NO_SITL = "GCS_TAU_SITL is not set: no real SITL vehicles to fly against (set it to ID=URL,ID=URL,...)"
 
@@ -132,8 +132,11 @@ def true_positions(log: Path, vehicle: str, origin: tuple[float, float, float], 
 
 
 def mavlogdump(tlog: Path, types: str) -> str:
+    """``mavlogdump.py --types TYPES TLOG``'s output, run at nice +10: a CPU-bound check, which must not
+    take the CPU from a flight the other pytest-xdist worker flies meanwhile."""
     tool = Path(sys.executable).parent / "mavlogdump.py"
-    out = subprocess.run([sys.executable, str(tool), "--types", types, str(tlog)], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, str(tool), "--types", types, str(tlog)], capture_output=True, text=True, timeout=120,
+                         preexec_fn=lambda: os.nice(10))
     assert out.returncode == 0, out.stderr
     return out.stdout
 

@@ -31,8 +31,9 @@ def flown_well(log, latency_ms: float) -> dict:
 
 def test_the_user_guide_lossy_example_completes(tmp_path):
     log = tmp_path / "log"
-    # docs/user-guide.md, section 2: the default --sim speedup, 5 % loss, 30 ms latency
-    assert fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-loss", "0.05", "--sim-latency", "30", "--yes", "--log", str(log)) == 0
+    # docs/user-guide.md, section 2: speedup 2, 5 % loss, 30 ms latency
+    assert fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--speedup", "2", "--sim-loss", "0.05", "--sim-latency", "30", "--yes",
+                   "--log", str(log)) == 0
     flown_well(log, 30.0)
 
 

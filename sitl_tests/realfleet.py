@@ -313,9 +313,17 @@ AGAIN = "log-again"
 """The log folder of a flight flown again after a stack starved (:func:`fly_real`)."""
 
 
+ESTIMATE_JUMP = 10.0
+"""m/s^2: a PX4 SIH velocity estimate changing faster than this between two samples (and by 0.8 m/s
+or more) was reset, not flown: the quadrotor tilts at most 35 deg (< 7 m/s^2) and the plans ask
+2 m/s^2. Seen beside two CPU hogs: 1.73 -> 0.42 m/s in 0.09 s, then a 2.2 m "tracking error"
+against an estimate the vehicle no longer flew by, and no STATUSTEXT."""
+
+
 def stack_starved(log: Path) -> str | None:
-    """The first of :data:`STARVED_SIGNS` a vehicle of the flight in ``log`` said (``"px1: ..."``),
-    or None. Read from each vehicle's tlog: only the stack's own words count."""
+    """Why a stack of the flight in ``log`` failed by itself, or None: the first of
+    :data:`STARVED_SIGNS` a vehicle said (``"px1: ..."``, from its tlog: only the stack's own words
+    count), or a PX4 velocity estimate that jumped (:data:`ESTIMATE_JUMP`, from its track)."""
     for tlog in sorted(log.glob("*.tlog")):
         conn = mavutil.mavlink_connection(str(tlog))
         try:
@@ -325,6 +333,16 @@ def stack_starved(log: Path) -> str | None:
                     return f"{tlog.stem}: {text}"
         finally:
             conn.close()
+    for vid, v in read_summary(log)["vehicles"].items():
+        path = log / "track" / f"{vid}.csv"
+        if v.get("autopilot") != "px4" or not path.exists():
+            continue
+        tr = read_track(path)
+        dt, dv = np.diff(tr.t), np.linalg.norm(np.diff(tr.vel, axis=0), axis=1)
+        jump = (dt > 0) & (dv >= 0.8) & (dv > ESTIMATE_JUMP * np.where(dt > 0, dt, 1.0))
+        if jump.any():
+            k = int(np.argmax(jump))
+            return f"{vid}: velocity estimate jumped by {dv[k]:.2f} m/s in {dt[k]:.2f} s at t = {tr.t[k]:.1f} s (an EKF2 reset)"
     return None
 
 

@@ -349,9 +349,10 @@ def stack_starved(log: Path) -> str | None:
 def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fly: Any) -> tuple[int, Path]:
     """``fly(mission_folder, log)`` (a ``gcs-tau fly`` of ``vehicles``, returning its exit code) with
     the log in ``folder/log``; flown once more, from where the vehicles then stand, when it failed
-    because a stack's own simulated sensors timed out (:func:`stack_starved`): a machine too busy for
-    PX4 SIH, not the ground station. The second flight decides; its log is ``folder/AGAIN`` and its
-    figures say why (:func:`flight_figures`). Returns ``(exit code, log)``."""
+    because a stack failed by itself (:func:`stack_starved`: its simulated sensors timed out, or its
+    estimate was reset): a machine too busy for PX4 SIH, not the ground station. The second flight
+    decides; its log is ``folder/AGAIN/log`` and its figures say why (:func:`flight_figures`).
+    Returns ``(exit code, log)``."""
     log = folder / "log"
     code = fly(folder, log)
     starved = stack_starved(log) if code != 0 else None
@@ -359,7 +360,7 @@ def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fl
         return code, log
     again = folder / AGAIN
     again.mkdir()
-    (again.parent / "starved.txt").write_text(starved + "\n")
+    (again / "starved.txt").write_text(starved + "\n")
     fleet.settle(vehicles)
     return fly(again, again / "log"), again / "log"
 

@@ -29,7 +29,6 @@ from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
 from gcs_tau.sim.endpoint import VehicleEndpoint
 
 AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
-
 """The model simulating each autopilot name a spawn can ask for."""
 
 MAX_CATCHUP_WALL = 0.5

@@ -10,7 +10,7 @@ from gcs_tau.flight.checks import preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
 from gcs_tau.flight.options import FlyOptions, hold_limit, tracking_limit
-from gcs_tau.flight.summary import timing_stats
+from gcs_tau.flight.summary import longest_gap_ms, timing_stats
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.state import GeoPoint, Position, VehicleState
@@ -227,7 +227,9 @@ def test_timing_stats():
     st = timing_stats(d, sent, 0.05)
     assert st["count"] == 100 and st["late_max_ms"] == pytest.approx(5.0) and st["late_p50_ms"] == pytest.approx(1.0)
     assert st["jitter_max_ms"] == pytest.approx(4.0) and st["jitter_p50_ms"] == pytest.approx(0.0, abs=1e-9)
-    assert st["gap_max_ms"] == pytest.approx(54.0)  # the setpoint sent 4 ms late: 54 ms after the one before
+    # the setpoint sent 4 ms late: 54 ms after the one before; one stream's end to another's start is no gap
+    assert longest_gap_ms([sent]) == pytest.approx(54.0) and longest_gap_ms([sent[60:], sent[:60]]) == pytest.approx(54.0)
+    assert longest_gap_ms([sent[:1]]) is None
 
 
 def test_a_skipped_tick_is_not_jitter():

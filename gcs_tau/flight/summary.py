@@ -142,8 +142,7 @@ def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, floa
 
     ``deadlines`` (n,) when each setpoint was due, ``sent`` (n,) when it was sent,
     ``period`` the nominal wall period. Jitter is ``|sent[i+1] - sent[i] - period|``
-    over consecutive ticks only (a skipped tick is no jitter); lateness is ``sent - deadline``;
-    ``gap_max_ms`` the longest time between two setpoints sent (a stalled ground station)."""
+    over consecutive ticks only (a skipped tick is no jitter); lateness is ``sent - deadline``."""
     d = np.asarray(deadlines, float)
     s = np.asarray(sent, float)
     out: dict[str, float] = {"count": len(s)}
@@ -152,7 +151,6 @@ def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, floa
     late = (s - d) * 1e3
     out.update(late_p50_ms=float(np.percentile(late, 50)), late_p99_ms=float(np.percentile(late, 99)), late_max_ms=float(late.max()))
     if len(s) >= 2:
-        out["gap_max_ms"] = float(np.diff(s).max() * 1e3)
         consecutive = np.isclose(np.diff(d), period, rtol=1e-6, atol=1e-9)
         jit = np.abs(np.diff(s) - period)[consecutive] * 1e3
         if jit.size:
@@ -160,15 +158,24 @@ def timing_stats(deadlines: Array, sent: Array, period: float) -> dict[str, floa
     return out
 
 
+def longest_gap_ms(sent: Sequence[Array]) -> float | None:
+    """The longest time (ms) between two setpoints sent one after the other on one stream (a
+    stalled ground station); ``sent`` one ``(n,)`` array of send times (wall s) per stream.
+    None without two setpoints on any stream."""
+    gaps = [float(np.diff(s).max()) for s in sent if len(s) >= 2]
+    return max(gaps) * 1e3 if gaps else None
+
+
 def streams_timing(streams: Sequence[StreamTarget], period: float) -> dict[str, float]:
-    """:func:`timing_stats` of several streams together (``period`` wall s)."""
+    """:func:`timing_stats` of several streams together (``period`` wall s), and their
+    ``gap_max_ms`` (:func:`longest_gap_ms`)."""
     if not streams:
         return timing_stats(np.zeros(0), np.zeros(0), period)
-    out = timing_stats(np.concatenate([t.deadlines() for t in streams]), np.concatenate([t.send_times() for t in streams]), period)
-    gaps = [float(np.diff(t.send_times()).max() * 1e3) for t in streams if len(t.sent) >= 2]
-    out.pop("gap_max_ms", None)  # the concatenation's steps from one stream to the next are no gap
-    if gaps:
-        out["gap_max_ms"] = max(gaps)
+    sent = [t.send_times() for t in streams]
+    out = timing_stats(np.concatenate([t.deadlines() for t in streams]), np.concatenate(sent), period)
+    gap = longest_gap_ms(sent)
+    if gap is not None:
+        out["gap_max_ms"] = gap
     return out
 
 

@@ -100,6 +100,8 @@ class _RealStacks:
         self.wanted: list[str] = []
         self.last_user: dict[str, str] = {}
         self.figures: list[tuple[str, dict, Path]] = []
+        self.restarts: list[str] = []
+        """vehicles power-cycled before a test (:meth:`RealFleet.settle`), with why"""
 
     def start(self) -> None:
         if STACKS_MISSING or not self.wanted or self.stacks is not None:
@@ -181,13 +183,16 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     workeroutput = getattr(session.config, "workeroutput", None)
     if workeroutput is not None:  # a pytest-xdist worker: its figures go to the controller's summary
         workeroutput["real_figures"] = json.dumps([(name, fig, str(path)) for name, fig, path in _REAL.figures])
+        workeroutput["real_restarts"] = json.dumps(_REAL.restarts)
 
 
 @pytest.hookimpl(optionalhook=True)
 def pytest_testnodedown(node: Any, error: Any) -> None:
     """pytest-xdist controller: a worker's real-stack figures, for the summary."""
-    for name, fig, path in json.loads(getattr(node, "workeroutput", {}).get("real_figures", "[]")):
+    out = getattr(node, "workeroutput", {})
+    for name, fig, path in json.loads(out.get("real_figures", "[]")):
         _REAL.figures.append((name, fig, Path(path)))
+    _REAL.restarts += json.loads(out.get("real_restarts", "[]"))
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
@@ -196,6 +201,8 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
         for name, fig, path in _REAL.figures:
             terminalreporter.write_line(describe(name, fig))
             terminalreporter.write_line(f"    ({path})")
+    for line in _REAL.restarts:
+        terminalreporter.write_line(f"real stack power-cycled {line}")
 
 
 def _real_fleet(name: str) -> RealFleet:
@@ -204,7 +211,9 @@ def _real_fleet(name: str) -> RealFleet:
     fleet = _REAL.use(name)
     if fleet is None:  # asked for after its release (a test selected twice): not started
         pytest.skip(f"the real fleet {name} was not started for this session")
-    fleet.settle()
+    before = len(fleet.restarted)
+    fleet.settle()  # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead stack)
+    _REAL.restarts += [f"before {os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}: {r}" for r in fleet.restarted[before:]]
     return fleet
 
 

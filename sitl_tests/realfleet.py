@@ -14,6 +14,8 @@ it in the air. :class:`RealFleet` builds missions from where its vehicles actual
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import math
 import threading
 import time
@@ -25,9 +27,12 @@ from typing import Any
 import numpy as np
 
 from gcs_tau.core import geo
+from gcs_tau.flight.checks import in_termination
 from gcs_tau.flight.figures import hold_error, time_lag
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.modes import autopilot_of
+from gcs_tau.mavlink.state import VehicleState
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn, missing_reason, sitl_dir
 
@@ -92,8 +97,12 @@ class Probe:
         self.conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, autoreconnect=False)
         self.sysid = stack.sysid
         self._hb = 0.0
-        self.heartbeat()
-        hb = self.wait("HEARTBEAT", lambda m: m.get_srcSystem() == self.sysid, timeout)
+        try:
+            self.heartbeat()
+            hb = self.wait("HEARTBEAT", lambda m: m.get_srcSystem() == self.sysid, timeout)
+        except BaseException:
+            self.conn.close()  # the port is free for whoever tries next (PX4's offboard port is bound here)
+            raise
         self.last_hb = hb
         for msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_SYS_STATUS):
             self.conn.mav.command_long_send(self.sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 2e5, 0, 0, 0, 0, 0)
@@ -126,6 +135,14 @@ class Probe:
             if pred is None or pred(m):
                 return m
         raise AssertionError(f"{self.stack.name}: no {mtype} within {timeout:g} s")
+
+    def terminated(self) -> bool:
+        """True when the vehicle's HEARTBEAT says it is in flight termination
+        (:func:`gcs_tau.flight.checks.in_termination`)."""
+        hb = self.wait("HEARTBEAT")
+        st = VehicleState(autopilot=autopilot_of(hb.autopilot), last_heartbeat=0.0, custom_mode=hb.custom_mode,
+                          system_status=hb.system_status)
+        return in_termination(st)
 
     def armed(self) -> bool:
         return bool(self.wait("HEARTBEAT").base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -220,6 +237,8 @@ class RealFleet:
 
     stacks: StackFleet
     vehicles: list[RealVehicle] = field(default_factory=list)
+    restarted: list[str] = field(default_factory=list)
+    """``"px2: why"`` for every vehicle :meth:`settle` power-cycled, in order."""
 
     @classmethod
     def start(cls, stacks: StackFleet, layout: Sequence[tuple[str, str, float]], *, hold: bool = True) -> RealFleet:
@@ -246,28 +265,62 @@ class RealFleet:
     def settle(self, vehicles: Sequence[RealVehicle] | None = None, *, timeout: float = 30.0) -> None:
         """Every vehicle on the ground, disarmed, wind off, with a position estimate (a booting one
         is waited for); :attr:`RealVehicle.ground` is where it says it stands. The vehicles are
-        landed and waited for all at once, one probe each."""
+        landed and waited for all at once, one probe each.
+
+        A vehicle that cannot fly the next test by itself is power-cycled
+        (:meth:`StackFleet.restart`) and waited for as it boots: its process died (an earlier
+        test killed it), it is in flight termination (a PX4 SIH starved of CPU declares it and
+        keeps it until a reboot), or landing it or reading its settled position failed. Each
+        is restarted at most once per call; the restarts are listed in :attr:`restarted`."""
         errors: list[BaseException] = []
 
         def one(v: RealVehicle) -> None:
             try:
-                with Probe(v.stack, timeout=timeout) as p:
-                    p.land()
-                    pos = p.position()
+                dead = not v.stack.alive()
+                if dead:
+                    self.restart(v, "its process had exited")
+                try:
+                    pos = self._settle_one(v, timeout)
+                except AssertionError as err:
+                    if dead:
+                        raise
+                    self.restart(v, str(err))
+                    pos = self._settle_one(v, timeout)
                 v.ground = np.array([pos[0], pos[1], 0.0])
             except BaseException as err:  # raised in the caller's thread below
                 errors.append(err)
 
         threads = [threading.Thread(target=one, args=(v,), daemon=True)
-                   for v in (vehicles if vehicles is not None else self.vehicles) if v.stack.alive()]
+                   for v in (vehicles if vehicles is not None else self.vehicles)]
         for th in threads:
             th.start()
         for th in threads:
-            th.join(timeout + 200.0)  # bounded: a probe's own waits (land 90 s, position 90 s) end first
+            th.join(2 * timeout + 400.0)  # bounded: a probe's own waits (land 90 s, position 90 s, twice) end first
         if errors:
             raise errors[0]
         if any(th.is_alive() for th in threads):
             raise AssertionError("settling the fleet did not finish")
+
+    def _settle_one(self, v: RealVehicle, timeout: float) -> np.ndarray:
+        """Land ``v``, then its settled position (3,); AssertionError when it is in flight
+        termination (:attr:`RealVehicle.ground` is then where it lies, for its restart)."""
+        with Probe(v.stack, timeout=timeout) as p:
+            if p.terminated():
+                with contextlib.suppress(AssertionError):
+                    pos = p.position(10.0, settled=False)
+                    v.ground = np.array([pos[0], pos[1], 0.0])
+                raise AssertionError(f"{v.id}: in flight termination (mode {p.mode()})")
+            p.land()
+            return p.position()
+
+    def restart(self, v: RealVehicle, why: str) -> None:
+        """Power-cycle ``v``'s stack (:meth:`StackFleet.restart`) standing where it was last known to
+        stand (:attr:`RealVehicle.ground`: a vehicle booted at its first place could stand on
+        another fleet's vehicle, which missions mixing both fleets cannot fly), noting why in
+        :attr:`restarted`."""
+        self.restarted.append(why if why.startswith(f"{v.id}:") else f"{v.id}: {why}")
+        lat, lon = geodetic(v.ground)
+        self.stacks.restart(v.stack, dataclasses.replace(v.stack.spawn, lat=lat, lon=lon))
 
     def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, **kw: Any) -> Path:
         """:func:`crossing_mission` of ``vehicles`` from where they stand."""
@@ -350,7 +403,8 @@ def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fl
     """``fly(mission_folder, log)`` (a ``gcs-tau fly`` of ``vehicles``, returning its exit code) with
     the log in ``folder/log``; flown once more, from where the vehicles then stand, when it failed
     because a stack failed by itself (:func:`stack_starved`: its simulated sensors timed out, or its
-    estimate was reset): a machine too busy for PX4 SIH, not the ground station. The second flight
+    estimate was reset): a machine too busy for PX4 SIH, not the ground station. A vehicle the
+    failure left in flight termination is power-cycled first (:meth:`RealFleet.settle`). The second flight
     decides; its log is ``folder/AGAIN/log`` and its figures say why (:func:`flight_figures`).
     Returns ``(exit code, log)``."""
     log = folder / "log"
@@ -361,7 +415,10 @@ def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fl
     again = folder / AGAIN
     again.mkdir()
     (again / "starved.txt").write_text(starved + "\n")
-    fleet.settle(vehicles)
+    before = len(fleet.restarted)
+    fleet.settle(vehicles)  # power-cycles a vehicle the failure left in flight termination
+    if fleet.restarted[before:]:
+        (again / "starved.txt").write_text(f"{starved}; restarted {'; '.join(fleet.restarted[before:])}\n")
     return fly(again, again / "log"), again / "log"
 
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.checks import preflight_checks, waiting_for
+from gcs_tau.flight.checks import TERMINATED, preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
 from gcs_tau.flight.options import FlyOptions, hold_limit, tracking_limit
 from gcs_tau.flight.summary import longest_gap_ms, timing_stats
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.modes import mode_name, mode_number
 from gcs_tau.mavlink.state import GeoPoint, Position, VehicleState
 
 
@@ -140,6 +141,19 @@ def test_readiness_names_what_each_vehicle_still_waits_for():
     assert waits(booting, local_age=float("inf"), min_battery=0) == ["EKF origin", "home", "position estimate", "armable"]
     # a stale position (older than the link timeout) is no estimate; no heartbeat, no fix
     assert waits(good_state(gps_fix_type=2, heartbeats=0), position_age=5.0) == ["heartbeat", "GPS fix", "position estimate"]
+
+
+def test_a_vehicle_in_flight_termination_needs_a_reboot_not_a_wait():
+    # PX4 1.15 keeps flight termination (main mode 10, HEARTBEAT custom_mode 655360) until it is rebooted
+    px4 = dict(autopilot="px4", heartbeat_autopilot=12, sensors_health=PREARM)
+    assert mode_name("px4", 655360) == "TERMINATION"
+    terminated = good_state(custom_mode=655360, **px4)
+    assert waits(terminated) == [TERMINATED]
+    armable = checks(terminated)["armable"]
+    assert not armable.ok and "flight termination (mode TERMINATION)" in armable.detail and "reboot" in armable.detail
+    # MAV_STATE_FLIGHT_TERMINATION says the same for any autopilot
+    assert waits(good_state(system_status=mavlink.MAV_STATE_FLIGHT_TERMINATION)) == [TERMINATED]
+    assert waits(good_state(custom_mode=mode_number("px4", "LOITER"), **px4)) == []
 
 
 def test_battery_check_can_be_disabled():

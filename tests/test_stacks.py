@@ -89,3 +89,38 @@ def test_a_held_arducopter_port_is_left_to_the_ground_station_on_let_go(tmp_path
         proc.wait(5)
         port.close()
     assert port.events[-1] == "close 3"
+
+
+FAKE_ARDUCOPTER = """#!{python}
+# start-arducopter INSTANCE SYSID HOME WORKDIR, standing in for the launcher: serves its MAVLink TCP port
+import socket, sys, time
+server = socket.create_server(("127.0.0.1", 5760 + 10 * int(sys.argv[1])))
+while True:
+    conn, _ = server.accept()
+    conn.sendall(b"\\xfd" * 12)
+"""
+
+
+def test_a_stack_restarted_from_a_short_lived_thread_keeps_running(tmp_path: Path) -> None:
+    # RealFleet.settle power-cycles vehicles from one thread each; the stack's PR_SET_PDEATHSIG follows
+    # the thread that started it, so a restart must not die with that thread
+    folder = tmp_path / "stacks"
+    folder.mkdir()
+    launcher = folder / "start-arducopter"
+    launcher.write_text(FAKE_ARDUCOPTER.format(python=sys.executable))
+    launcher.chmod(0o755)
+    with StackFleet(folder) as fleet:
+        (st,) = fleet.start([StackSpawn("ac1", "arducopter", 47.0, 8.0)])
+        first, url, ports = st.proc, st.connection, dict(st.ports)
+        assert fleet.held(st)
+        th = threading.Thread(target=fleet.restart, args=(st,))
+        th.start()
+        th.join(30)
+        assert first.poll() is not None  # the old process was stopped ...
+        assert st.proc is not first and (st.connection, st.ports) == (url, ports)  # ... a new one on the same ports
+        time.sleep(0.5)
+        assert st.alive(), "the restarted stack died with the thread that restarted it"
+        assert fleet.held(st)  # held again, as before the restart
+        fleet.let_go()
+        socket.create_connection(("127.0.0.1", ports["mavlink"]), timeout=2.0).close()
+    assert not st.alive()

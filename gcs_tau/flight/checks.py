@@ -24,6 +24,9 @@ REFUSAL_PREFIXES = ("PreArm", "Arm:", "Arming denied", "Preflight Fail", "Prefli
 """STATUSTEXT starts with which each autopilot says why it cannot arm (ArduPilot ``PreArm: ...``, PX4 ``Preflight Fail: ...``)."""
 READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable")
 """What :func:`waiting_for` reports a vehicle still waits for, in the order a vehicle usually gets them."""
+TERMINATED = "reboot (flight termination)"
+"""What :func:`waiting_for` reports for a vehicle in flight termination: it does not come by waiting
+(PX4 keeps termination until it is rebooted), so the readiness wait ends at once."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,13 @@ def prearm_ok(state: VehicleState) -> bool | None:
     return bool(state.sensors_health & PREARM_BIT)
 
 
+def in_termination(state: VehicleState) -> bool:
+    """True when the vehicle says it is in flight termination: HEARTBEAT ``system_status``
+    ``MAV_STATE_FLIGHT_TERMINATION``, or PX4's TERMINATION mode (PX4 SIH starved of CPU declares it:
+    "Failsafe activated", then disarmed in flight)."""
+    return state.system_status == mavlink.MAV_STATE_FLIGHT_TERMINATION or (state.autopilot == "px4" and state.mode == "TERMINATION")
+
+
 def refusal_text(state: VehicleState) -> str | None:
     """The vehicle's latest STATUSTEXT saying why it cannot arm (``PreArm: ...``), or None."""
     for text in reversed(state.statustexts):
@@ -76,8 +86,11 @@ def waiting_for(state: VehicleState, *, position_age: float, local_age: float, l
     long before LOCAL_POSITION_NED (once EKF3 uses GPS), PX4 SIH sends LOCAL_POSITION_NED at
     once and GLOBAL_POSITION_INT once it has a global fix. ``armable``: the vehicle reports
     its pre-arm checks passing (or does not report them). ``battery`` only when
-    ``min_battery`` > 0 (the battery check needs a level).
+    ``min_battery`` > 0 (the battery check needs a level). A vehicle in flight termination
+    (:func:`in_termination`) waits for :data:`TERMINATED` alone.
     """
+    if state.heartbeats > 0 and in_termination(state):
+        return [TERMINATED]
     out = []
     if state.heartbeats == 0:
         out.append("heartbeat")
@@ -150,7 +163,9 @@ def preflight_checks(
     else:
         add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%)")
     ok = prearm_ok(state)
-    if ok is None:
+    if in_termination(state):
+        add("armable", False, f"in flight termination (mode {state.mode}): it flies again only after a reboot")
+    elif ok is None:
         add("armable", True, "pre-arm checks not reported")
     else:
         why = refusal_text(state)

@@ -159,7 +159,7 @@ class FlightLoop:
                 if v.offboard and not v.link.in_mode(OFFBOARD_MODE[v.autopilot]):
                     modes[v.id] = f"left {OFFBOARD_MODE[v.autopilot]} (now {v.link.state.mode})"
                 elif v.took_off and not v.link.state.armed:
-                    modes[v.id] = "disarmed in flight"
+                    modes[v.id] = f"disarmed in flight (now {v.link.state.mode})"
         a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
                    safe_distance=float(s.mission.safe_distance), max_tracking_error=self.tracking_limit,
                    link_timeout=s.opts.link_timeout)

@@ -23,6 +23,10 @@ PX4_MODES: dict[str, int] = {
     name: (main << 16) | (sub << 24) for name, (_flags, main, sub) in mavutil.px4_map.items()
 }
 """PX4 mode name -> custom_mode (main mode in bits 16-23, sub mode in bits 24-31)."""
+PX4_TERMINATION = 10 << 16
+"""PX4's custom_mode in flight termination (``PX4_CUSTOM_MAIN_MODE_TERMINATION`` = 10, not in
+pymavlink's table): the motors are off and PX4 keeps it until it is rebooted. Named
+``TERMINATION``; not a mode a ground station can set."""
 
 MAV_AUTOPILOT: dict[Autopilot, int] = {
     "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -62,5 +66,7 @@ def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
     """Mode name for a HEARTBEAT custom_mode (``UNKNOWN(n)`` if not in the table)."""
     if autopilot == "ardupilot":
         return mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})")
+    if custom_mode & 0x00FF0000 == PX4_TERMINATION:
+        return "TERMINATION"
     name = mavutil.interpret_px4_mode(0, custom_mode)
     return name if name != "UNKNOWN" else f"UNKNOWN({custom_mode})"

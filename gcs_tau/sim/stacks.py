@@ -29,7 +29,8 @@ a folder of symlinks to ``px4/bin/px4`` is made in the fleet's temporary folder 
 ``PATH``; the launcher itself and the read-only stack folder are used unchanged.
 
 Every process is started in its own session with ``PR_SET_PDEATHSIG`` = SIGKILL, so it
-dies with the process that started it even when that one is killed; :meth:`StackFleet.close`
+dies with the process that started it even when that one is killed (each from one long-lived
+thread: the signal follows the thread that started a child); :meth:`StackFleet.close`
 stops each (SIGTERM to its process group, SIGKILL after 5 s) and removes its folder.
 """
 
@@ -38,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import queue
 import random
 import shutil
 import signal
@@ -47,9 +49,10 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterable, Sequence
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 StackKind = Literal["arducopter", "px4"]
 
@@ -152,6 +155,37 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child between 
     """preexec_fn: SIGKILL this child when the process that started it dies (Linux)."""
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+class _Spawner:
+    """Starts the stacks' processes from one long-lived thread. ``PR_SET_PDEATHSIG`` fires when the
+    *thread* that started a child ends, not the process: a stack started from a short-lived thread
+    (one that restarts a vehicle while others are landed at once) would be killed with it."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.Queue[tuple[list[str], dict[str, Any], Future[subprocess.Popen[bytes]]]] = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    def popen(self, cmd: list[str], **kw: Any) -> subprocess.Popen[bytes]:
+        with self._lock:
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._run, name="stack-spawner", daemon=True)
+                self._thread.start()
+        done: Future[subprocess.Popen[bytes]] = Future()
+        self._jobs.put((cmd, kw, done))
+        return done.result(timeout=60.0)
+
+    def _run(self) -> None:
+        while True:
+            cmd, kw, done = self._jobs.get()
+            try:
+                done.set_result(subprocess.Popen(cmd, **kw))
+            except BaseException as err:  # handed to the caller
+                done.set_exception(err)
+
+
+_SPAWNER = _Spawner()
 
 
 @dataclass(frozen=True)
@@ -279,7 +313,6 @@ class StackFleet:
         return out
 
     def _start_one(self, sp: StackSpawn, used_sysids: set[int]) -> RealStack:
-        assert self.tmp is not None
         kind = sp.kind
         pool = list(PX4_INSTANCES if kind == "px4" else ARDUCOPTER_INSTANCES)
         self._rng.shuffle(pool)
@@ -290,29 +323,69 @@ class StackFleet:
             sysid = instance + 1 if kind == "px4" else self._ardupilot_sysid(used_sysids)
             if kind == "px4" and sysid in used_sysids:
                 continue
-            workdir = Path(tempfile.mkdtemp(prefix=f"{kind}-{sp.name}-", dir=self.tmp))
-            output = workdir / "stack-output.txt"
-            if kind == "arducopter":
-                cmd = [str(self.folder / "start-arducopter"), str(instance), str(sysid),
-                       f"{sp.lat:.7f},{sp.lon:.7f},{sp.alt:.2f},{sp.heading_deg:g}", str(workdir / "work")]
-                ports = arducopter_ports(instance)
-                url = f"tcp:127.0.0.1:{ports['mavlink']}"
-                env = dict(os.environ)
-            else:
-                cmd = [str(self.folder / "start-px4"), str(instance), f"{sp.lat:.7f}", f"{sp.lon:.7f}", str(workdir / "work")]
-                ports = px4_ports(instance)
-                url = f"udpin:127.0.0.1:{ports['offboard']}"
-                env = dict(os.environ)
-                shadow = self._px4_client_dir()
-                if shadow is not None:
-                    env["PATH"] = f"{shadow}{os.pathsep}{env.get('PATH', '')}"
-            with open(output, "wb") as fh:
-                proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                        start_new_session=True, preexec_fn=_die_with_parent)
-            st = RealStack(sp, instance, sysid, workdir, proc, url, ports, time.monotonic(), output)
+            st = self._launch(sp, instance, sysid)
             self.stacks.append(st)
             return st
         raise StackError(f"{sp.name}: no free {kind} instance (every instance's ports are in use)")
+
+    def _launch(self, sp: StackSpawn, instance: int, sysid: int) -> RealStack:
+        """Start the launcher of ``sp`` as ``instance`` with ``sysid`` in a new working folder."""
+        assert self.tmp is not None
+        kind = sp.kind
+        workdir = Path(tempfile.mkdtemp(prefix=f"{kind}-{sp.name}-", dir=self.tmp))
+        output = workdir / "stack-output.txt"
+        env = dict(os.environ)
+        if kind == "arducopter":
+            cmd = [str(self.folder / "start-arducopter"), str(instance), str(sysid),
+                   f"{sp.lat:.7f},{sp.lon:.7f},{sp.alt:.2f},{sp.heading_deg:g}", str(workdir / "work")]
+            ports = arducopter_ports(instance)
+            url = f"tcp:127.0.0.1:{ports['mavlink']}"
+        else:
+            cmd = [str(self.folder / "start-px4"), str(instance), f"{sp.lat:.7f}", f"{sp.lon:.7f}", str(workdir / "work")]
+            ports = px4_ports(instance)
+            url = f"udpin:127.0.0.1:{ports['offboard']}"
+            shadow = self._px4_client_dir()
+            if shadow is not None:
+                env["PATH"] = f"{shadow}{os.pathsep}{env.get('PATH', '')}"
+        with open(output, "wb") as fh:
+            proc = _SPAWNER.popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                  start_new_session=True, preexec_fn=_die_with_parent)
+        return RealStack(sp, instance, sysid, workdir, proc, url, ports, time.monotonic(), output)
+
+    def restart(self, st: RealStack, spawn: StackSpawn | None = None, timeout: float = 10.0) -> RealStack:
+        """Power-cycle one stack: stop it and start it again as the same instance (same ports,
+        connection and sysid), booting afresh in a new working folder (the old one is removed);
+        ``st`` is updated in place, so whoever holds it keeps a valid handle. What a vehicle in
+        flight termination needs (PX4 keeps it until a reboot). An ArduCopter is waited for until
+        it accepts a client, and held again when it was held; a PX4 gets its logger stopped and
+        its priority raised once its startup script ran. ``spawn``: start it elsewhere (same name
+        and kind; default where it was started). Does not wait for the vehicle to become ready.
+        :class:`StackError` when its ports stay taken ``timeout`` s after it stopped."""
+        if spawn is not None and (spawn.name, spawn.kind) != (st.name, st.kind):
+            raise ValueError(f"{st.name}: a restart keeps the stack's name and kind, not {spawn.name} ({spawn.kind})")
+        held = self.held(st)
+        self.let_go([st])
+        st.stop()
+        shutil.rmtree(st.workdir, ignore_errors=True)
+        deadline = time.monotonic() + timeout
+        while not _ports_free(st.kind, st.instance):
+            if time.monotonic() >= deadline:
+                raise StackError(f"{st.name}: the ports of instance {st.instance} are still in use {timeout:g} s after it stopped")
+            time.sleep(0.1)
+        if spawn is not None:
+            st.spawn = spawn
+        new = self._launch(st.spawn, st.instance, st.sysid)
+        for name in ("workdir", "proc", "connection", "ports", "started", "output"):
+            setattr(st, name, getattr(new, name))
+        st.stopped = False
+        if st.kind == "px4":
+            self.quiet_px4_logger(st)
+            self.raise_priority(st)
+        else:
+            self.hold(st)  # waits until it accepts a client
+            if not held:
+                self.let_go([st])
+        return st
 
     def _ardupilot_sysid(self, used: set[int]) -> int:
         for sysid in range(11, 250):

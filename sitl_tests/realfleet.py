@@ -61,6 +61,12 @@ RING = 8.0
 """m: radius of the ring the vehicles stand on (a crossing flies its diameter, 16 m)."""
 START_ALT = 3.0
 """m above the ground: every start and goal."""
+BOOTED = 150.0
+"""s after its start from which a stack counts as booted (ArduCopter is ready ~42 s after its first
+client, PX4 SIH ~25-40 s after start, both later on a busy machine)."""
+FIX_WAIT = 30.0
+"""s a booted stack gets for its 3D fix and pre-arm checks between flights: a PX4 SIH starved
+during a flight once sent no fix for 90 s after, and was power-cycled (:meth:`RealFleet.settle`)."""
 STILL_WINDOW = 3.0
 """s: how long a PX4 SIH estimate must stand still before a mission is built from it."""
 STILL_SPREAD = 0.5
@@ -154,12 +160,14 @@ class Probe:
         """Where the vehicle is (3,), mission ENU m, from GLOBAL_POSITION_INT, once it has one (a
         booting vehicle sends none, or lat = lon = 0, until its estimate uses GPS); ``settled``:
         also once its pre-arm checks pass (the estimate converged: PX4 SIH's first global
-        positions jump by metres)."""
+        positions jump by metres). A stack booted :data:`BOOTED` s ago gets at most
+        :data:`FIX_WAIT` s for its fix and pre-arm checks (one that lost them is not booting)."""
         if settled:
-            self.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, timeout)
+            fix_wait = timeout if time.monotonic() - self.stack.started < BOOTED else min(timeout, FIX_WAIT)
+            self.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, fix_wait)
             prearm = M.MAV_SYS_STATUS_PREARM_CHECK
             self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm,
-                      timeout)
+                      fix_wait)
         m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, timeout)
         pos = self._local(m)
         if settled and self.stack.kind == "px4":

@@ -24,7 +24,7 @@ from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet, describe
 
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
-from gcs_tau.sim.stacks import StackFleet
+from gcs_tau.sim.stacks import PX4_NICE, StackFleet
 
 SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "2"))
 
@@ -100,8 +100,10 @@ class _RealStacks:
         self.wanted: list[str] = []
         self.last_user: dict[str, str] = {}
         self.figures: list[tuple[str, dict, Path]] = []
-        self.restarts: list[str] = []
-        """vehicles power-cycled before a test (:meth:`RealFleet.settle`), with why"""
+        self.notes: list[str] = []
+        """lines for the session summary: vehicles power-cycled before a test (:meth:`RealFleet.settle`),
+        with why; a PX4 SIH left at normal priority"""
+        self.unraised = False
 
     def start(self) -> None:
         if STACKS_MISSING or not self.wanted or self.stacks is not None:
@@ -117,7 +119,10 @@ class _RealStacks:
         if fleet is not None and self.stacks is not None:
             self.stacks.let_go([v.stack for v in fleet.vehicles])
             for v in fleet.vehicles:
-                self.stacks.raise_priority(v.stack)
+                if v.stack.kind == "px4" and not self.stacks.raise_priority(v.stack) and not self.unraised:
+                    self.unraised = True
+                    self.notes.append(f"real stack {v.id} (PX4 SIH) could not be raised to nice {PX4_NICE} "
+                                      "(the user may not raise priorities): its simulated sensors may starve")
         return fleet
 
     def hold_all(self) -> None:
@@ -183,7 +188,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     workeroutput = getattr(session.config, "workeroutput", None)
     if workeroutput is not None:  # a pytest-xdist worker: its figures go to the controller's summary
         workeroutput["real_figures"] = json.dumps([(name, fig, str(path)) for name, fig, path in _REAL.figures])
-        workeroutput["real_restarts"] = json.dumps(_REAL.restarts)
+        workeroutput["real_notes"] = json.dumps(_REAL.notes)
 
 
 @pytest.hookimpl(optionalhook=True)
@@ -192,7 +197,7 @@ def pytest_testnodedown(node: Any, error: Any) -> None:
     out = getattr(node, "workeroutput", {})
     for name, fig, path in json.loads(out.get("real_figures", "[]")):
         _REAL.figures.append((name, fig, Path(path)))
-    _REAL.restarts += json.loads(out.get("real_restarts", "[]"))
+    _REAL.notes += json.loads(out.get("real_notes", "[]"))
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
@@ -201,8 +206,8 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
         for name, fig, path in _REAL.figures:
             terminalreporter.write_line(describe(name, fig))
             terminalreporter.write_line(f"    ({path})")
-    for line in _REAL.restarts:
-        terminalreporter.write_line(f"real stack power-cycled {line}")
+    for line in _REAL.notes:
+        terminalreporter.write_line(line)
 
 
 def _real_fleet(name: str) -> RealFleet:
@@ -213,7 +218,8 @@ def _real_fleet(name: str) -> RealFleet:
         pytest.skip(f"the real fleet {name} was not started for this session")
     before = len(fleet.restarted)
     fleet.settle()  # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead stack)
-    _REAL.restarts += [f"before {os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}: {r}" for r in fleet.restarted[before:]]
+    test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
+    _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in fleet.restarted[before:]]
     return fleet
 
 

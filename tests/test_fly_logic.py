@@ -270,6 +270,18 @@ def test_vehicle_clock_map_removes_receive_jitter_and_follows_a_stall():
     assert m.update(0.6, last_rx + 0.15) == pytest.approx(last_rx + 0.15)
 
 
+def test_vehicle_clock_map_keeps_its_offset_over_a_gap_in_the_messages():
+    # 20 % loss and a GCS read late: no prompt message for longer than the window, then one sent 68 ms late
+    # (a simulator catching up after it was not scheduled): it must not move the offset alone
+    m = VehicleClockMap(speedup=2.0)  # window 0.5 vehicle s = 0.25 wall s
+    for b in np.arange(0.0, 10.0, 0.05):
+        m.update(b, 50.0 + b / 2.0 + 0.001)
+    assert m.update(10.4, 50.0 + 10.4 / 2.0 + 0.069) == pytest.approx(50.0 + 10.4 / 2.0 + 0.001)
+    # ten prompt messages as late say the vehicle clock did fall behind: followed
+    later = [m.update(b, 50.0 + b / 2.0 + 0.069) for b in np.arange(10.5, 11.5, 0.05)]
+    assert later[-1] == pytest.approx(50.0 + 11.45 / 2.0 + 0.069)
+
+
 def test_options_are_validated():
     with pytest.raises(InputError, match="--rate"):
         FlyOptions(rate=100).validate()

@@ -146,18 +146,24 @@ class VehicleClockMap:
     ``rx - boot_s / speedup`` over the last ``window`` vehicle seconds (the least-delayed
     message), so ``sample_time(boot_s) = boot_s / speedup + offset`` is the message's
     time on the GCS clock without the receive jitter, and a vehicle clock that falls
-    behind (a stalled simulator, a drifting crystal) is followed within one window. A
+    behind (a stalled simulator, a drifting crystal) is followed within one window. The
+    window always spans the last ``min_messages`` messages too: after a gap (20 % loss lost
+    every message of a window once) the one message that came, sent late by a simulator
+    catching up, set the offset alone and stamped its position 68 ms late; at 2.7 m/s that
+    read as a 0.37 m tracking error (limit 0.25 m) and aborted a nominal flight. A
     vehicle reboot (boot time going backwards) resets the map. A message the GCS read late
     (``prompt`` False: it may have waited while the GCS was not reading, see
     :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) is mapped but does not move the offset:
     a starved GCS is not a vehicle clock falling behind.
     """
 
-    def __init__(self, speedup: float = 1.0, window: float = 0.5) -> None:
+    def __init__(self, speedup: float = 1.0, window: float = 0.5, min_messages: int = 10) -> None:
         self.speedup = float(speedup)
         self.window = float(window) / self.speedup
+        self.min_messages = int(min_messages)
         self.offset: float | None = None
-        self._recent: deque[tuple[float, float]] = deque()
+        self._recent: deque[tuple[float, float, int]] = deque()
+        self._count = 0
         self.last_boot: float | None = None
         """Vehicle s: the newest ``time_boot`` seen (None before the first message)."""
 
@@ -170,10 +176,11 @@ class VehicleClockMap:
         self.last_boot = boot_s
         if not prompt and self.offset is not None:
             return boot_s / self.speedup + self.offset
-        while self._recent and self._recent[0][0] < rx - self.window:
+        self._count += 1
+        while self._recent and self._recent[0][0] < rx - self.window and self._recent[0][2] <= self._count - self.min_messages:
             self._recent.popleft()
         while self._recent and self._recent[-1][1] >= cand:  # monotonic deque: the front is the window's minimum
             self._recent.pop()
-        self._recent.append((rx, cand))
+        self._recent.append((rx, cand, self._count))
         self.offset = self._recent[0][1]
         return boot_s / self.speedup + self.offset

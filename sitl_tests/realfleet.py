@@ -67,6 +67,8 @@ client, PX4 SIH ~25-40 s after start, both later on a busy machine)."""
 FIX_WAIT = 30.0
 """s a booted stack gets for its 3D fix and pre-arm checks between flights: a PX4 SIH starved
 during a flight once sent no fix for 90 s after, and was power-cycled (:meth:`RealFleet.settle`)."""
+TERMINATION_WAIT = 20.0
+"""s a vehicle in flight termination is given to leave it before it is power-cycled."""
 STILL_WINDOW = 3.0
 """s: how long a PX4 SIH estimate must stand still before a mission is built from it."""
 STILL_SPREAD = 0.5
@@ -142,10 +144,10 @@ class Probe:
                 return m
         raise AssertionError(f"{self.stack.name}: no {mtype} within {timeout:g} s")
 
-    def terminated(self) -> bool:
-        """True when the vehicle's HEARTBEAT says it is in flight termination
+    @staticmethod
+    def terminated(hb: Any) -> bool:
+        """True when a HEARTBEAT says its vehicle is in flight termination
         (:func:`gcs_tau.flight.checks.in_termination`)."""
-        hb = self.wait("HEARTBEAT")
         st = VehicleState(autopilot=autopilot_of(hb.autopilot), last_heartbeat=0.0, custom_mode=hb.custom_mode,
                           system_status=hb.system_status)
         return in_termination(st)
@@ -277,8 +279,8 @@ class RealFleet:
 
         A vehicle that cannot fly the next test by itself is power-cycled
         (:meth:`StackFleet.restart`) and waited for as it boots: its process died (an earlier
-        test killed it), it is in flight termination (a PX4 SIH starved of CPU declares it and
-        keeps it until a reboot), or landing it or reading its settled position failed. Each
+        test killed it), it stays in flight termination (a PX4 SIH starved of CPU declares it; one that
+        does not leave it needs a reboot), or landing it or reading its settled position failed. Each
         is restarted at most once per call; the restarts are listed in :attr:`restarted`."""
         errors: list[BaseException] = []
 
@@ -310,14 +312,18 @@ class RealFleet:
             raise AssertionError("settling the fleet did not finish")
 
     def _settle_one(self, v: RealVehicle, timeout: float) -> np.ndarray:
-        """Land ``v``, then its settled position (3,); AssertionError when it is in flight
-        termination (:attr:`RealVehicle.ground` is then where it lies, for its restart)."""
+        """Land ``v``, then its settled position (3,); AssertionError when it stays in flight
+        termination :data:`TERMINATION_WAIT` s (:attr:`RealVehicle.ground` is then where it lies,
+        for its restart)."""
         with Probe(v.stack, timeout=timeout) as p:
-            if p.terminated():
-                with contextlib.suppress(AssertionError):
-                    pos = p.position(10.0, settled=False)
-                    v.ground = np.array([pos[0], pos[1], 0.0])
-                raise AssertionError(f"{v.id}: in flight termination (mode {p.mode()})")
+            if p.terminated(p.wait("HEARTBEAT")):
+                try:  # PX4 1.15 SIH leaves it by itself once it fell and disarmed (5 s after, measured)
+                    p.wait("HEARTBEAT", lambda m: not p.terminated(m), TERMINATION_WAIT)
+                except AssertionError:
+                    with contextlib.suppress(AssertionError):
+                        pos = p.position(10.0, settled=False)
+                        v.ground = np.array([pos[0], pos[1], 0.0])
+                    raise AssertionError(f"{v.id}: in flight termination for {TERMINATION_WAIT:g} s") from None
             p.land()
             return p.position()
 

@@ -143,14 +143,14 @@ def test_readiness_names_what_each_vehicle_still_waits_for():
     assert waits(good_state(gps_fix_type=2, heartbeats=0), position_age=5.0) == ["heartbeat", "GPS fix", "position estimate"]
 
 
-def test_a_vehicle_in_flight_termination_needs_a_reboot_not_a_wait():
-    # PX4 1.15 keeps flight termination (main mode 10, HEARTBEAT custom_mode 655360) until it is rebooted
+def test_a_vehicle_in_flight_termination_is_not_ready_and_not_armable():
+    # PX4 flight termination: main mode 10, HEARTBEAT custom_mode 655360, system_status MAV_STATE_FLIGHT_TERMINATION
     px4 = dict(autopilot="px4", heartbeat_autopilot=12, sensors_health=PREARM)
     assert mode_name("px4", 655360) == "TERMINATION"
     terminated = good_state(custom_mode=655360, **px4)
     assert waits(terminated) == [TERMINATED]
     armable = checks(terminated)["armable"]
-    assert not armable.ok and "flight termination (mode TERMINATION)" in armable.detail and "reboot" in armable.detail
+    assert not armable.ok and "flight termination (mode TERMINATION)" in armable.detail
     # MAV_STATE_FLIGHT_TERMINATION says the same for any autopilot
     assert waits(good_state(system_status=mavlink.MAV_STATE_FLIGHT_TERMINATION)) == [TERMINATED]
     assert waits(good_state(custom_mode=mode_number("px4", "LOITER"), **px4)) == []

@@ -24,9 +24,10 @@ REFUSAL_PREFIXES = ("PreArm", "Arm:", "Arming denied", "Preflight Fail", "Prefli
 """STATUSTEXT starts with which each autopilot says why it cannot arm (ArduPilot ``PreArm: ...``, PX4 ``Preflight Fail: ...``)."""
 READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable")
 """What :func:`waiting_for` reports a vehicle still waits for, in the order a vehicle usually gets them."""
-TERMINATED = "reboot (flight termination)"
-"""What :func:`waiting_for` reports for a vehicle in flight termination: it does not come by waiting
-(PX4 keeps termination until it is rebooted), so the readiness wait ends at once."""
+TERMINATED = "flight termination"
+"""What :func:`waiting_for` reports for a vehicle in flight termination (alone: nothing else
+matters until it leaves it). PX4 1.15 SIH, terminated 3 m up, fell, disarmed and left
+TERMINATION by itself 5 s later (measured); a vehicle that does not needs a reboot."""
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ def preflight_checks(
         add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%)")
     ok = prearm_ok(state)
     if in_termination(state):
-        add("armable", False, f"in flight termination (mode {state.mode}): it flies again only after a reboot")
+        add("armable", False, f"in flight termination (mode {state.mode}): it flies only once it leaves it (or is rebooted)")
     elif ok is None:
         add("armable", True, "pre-arm checks not reported")
     else:

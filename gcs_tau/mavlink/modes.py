@@ -25,8 +25,8 @@ PX4_MODES: dict[str, int] = {
 """PX4 mode name -> custom_mode (main mode in bits 16-23, sub mode in bits 24-31)."""
 PX4_TERMINATION = 10 << 16
 """PX4's custom_mode in flight termination (``PX4_CUSTOM_MAIN_MODE_TERMINATION`` = 10, not in
-pymavlink's table): the motors are off and PX4 keeps it until it is rebooted. Named
-``TERMINATION``; not a mode a ground station can set."""
+pymavlink's table): the motors are off (PX4 1.15 SIH, terminated 3 m up, left it by itself 5 s
+after it fell and disarmed). Named ``TERMINATION``; not a mode a ground station can set."""
 
 MAV_AUTOPILOT: dict[Autopilot, int] = {
     "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,

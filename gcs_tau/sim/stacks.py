@@ -356,7 +356,7 @@ class StackFleet:
         """Power-cycle one stack: stop it and start it again as the same instance (same ports,
         connection and sysid), booting afresh in a new working folder (the old one is removed);
         ``st`` is updated in place, so whoever holds it keeps a valid handle. What a vehicle in
-        flight termination needs (PX4 keeps it until a reboot). An ArduCopter is waited for until
+        flight termination it does not leave needs. An ArduCopter is waited for until
         it accepts a client, and held again when it was held; a PX4 gets its logger stopped and
         its priority raised once its startup script ran. ``spawn``: start it elsewhere (same name
         and kind; default where it was started). Does not wait for the vehicle to become ready.

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any
 
-from gcs_tau.flight.checks import REFUSAL_PREFIXES, TERMINATED, has_check_data, in_termination, refusal_text, waiting_for
+from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, in_termination, refusal_text, waiting_for
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ConnectedVehicle
 from gcs_tau.mavlink.dialect import message_id
@@ -91,8 +91,8 @@ def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     """Wait until every vehicle is ready or ``wait_ready`` vehicle seconds passed (on the
     vehicles' clock, :meth:`Session.wait`), re-requesting home and EKF origin while missing and
     putting a disarmed PX4 vehicle that sits in a mode it cannot arm in (OFFBOARD after a
-    landing, LAND, RTL) into AUTO.LOITER; a vehicle in flight termination ends the wait at once
-    (it needs a reboot, :data:`gcs_tau.flight.checks.TERMINATED`). Logs one ``ready`` event per vehicle (with the wall
+    landing, LAND, RTL) into AUTO.LOITER (not while it is in flight termination,
+    :data:`gcs_tau.flight.checks.TERMINATED`). Logs one ``ready`` event per vehicle (with the wall
     seconds since its link opened) and a ``not ready`` event with what is missing when the time
     is up; never raises for a vehicle that is not ready (the pre-flight checks that follow say
     what is missing)."""
@@ -143,8 +143,6 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
             elif items and vid in ready_at:
                 ready_at.discard(vid)  # it lost something again (a GPS glitch): wait for it anew
         first = False
-        if any(TERMINATED in items for items in waits.values()):
-            return True  # it does not come by waiting: the checks say so now
         return not any(waits.values()) and all(vnow - t >= READY_STABLE for t in became.values())
 
     def step(waited: float) -> None:
@@ -170,12 +168,11 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
         for v in vehicles.values():
             v.link.handlers.remove(on_text)
     s.console.done()
-    if ok and not any(waits.values()):
+    if ok:
         s.event("all ready", say=f"every vehicle ready after {clock() - t0:.1f} s")
     else:
         missing = {vid: items for vid, items in waits.items() if items}
-        waited = clock() - t0
-        s.event("not ready", say=f"not ready after {waited:.0f} s: " + "; ".join(f"{v}: {', '.join(i)}" for v, i in missing.items()),
+        s.event("not ready", say=f"not ready after {limit:g} s: " + "; ".join(f"{v}: {', '.join(i)}" for v, i in missing.items()),
                 missing=missing)
 
 

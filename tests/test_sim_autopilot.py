@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.sim.autopilot.ardupilot import ArduCopter
@@ -119,6 +120,19 @@ def test_ardupilot_ignores_setpoints_outside_guided():
     assert s.ap.setpoint(Setpoint(s.t, np.array([20.0, 0.0, -10.0]), None, None, None), s.t)
     s.run(12.0)
     assert abs(s.d.p[0, 0] - 20.0) < 0.2
+
+
+def test_ardupilot_guided_targets_follow_the_setpoints_kinematic_path_between_setpoints():
+    # AC_PosControl::input_pos_vel_accel_xy advances GUIDED's position and velocity targets by the
+    # setpoint's acceleration every loop: a ground station that stalls mid-acceleration leaves the
+    # vehicle on its path, not behind it
+    s = _ap_airborne()
+    p0 = s.d.p[0].copy()
+    a = np.array([1.0, 0.0, 0.0])
+    s.ap.setpoint(Setpoint(s.t, p0.copy(), np.zeros(3), a, None), s.t)
+    s.run(2.0)  # no new setpoint for 2 s (< GUID_TIMEOUT)
+    assert s.d.p[0, 0] - p0[0] == pytest.approx(0.5 * 1.0 * 2.0**2, abs=0.25)
+    assert s.d.v[0, 0] == pytest.approx(2.0, abs=0.25)
 
 
 def test_ardupilot_guid_timeout_zeroes_velocity_and_holds():

@@ -158,6 +158,8 @@ class ArduCopter(AutopilotModel):
         return True
 
     def extrapolates(self) -> bool:
+        # AC_PosControl::input_pos_vel_accel_xy/_z "alters the pos and vel to be the kinematic
+        # path based on accel": GUIDED's targets advance every loop until GUID_TIMEOUT
         return True
 
     def track_update(self, now: float) -> None:
@@ -170,7 +172,8 @@ class ArduCopter(AutopilotModel):
             d, i = self.dyn, self.i
             if sp.pos is not None:
                 vel = sp.vel if sp.vel is not None else np.zeros(3)
-                held = sp.pos + vel * timeout
+                acc = sp.acc if sp.acc is not None else np.zeros(3)
+                held = sp.pos + vel * timeout + 0.5 * acc * timeout**2  # where the target had advanced to
             else:
                 held = d.p[i].copy()
             d.tgt_pos[i] = held

@@ -457,22 +457,22 @@ class AutopilotModel(ABC):
         d, i = self.dyn, self.i
         if sp is None:
             return
-        age = now - sp.t
+        age = now - sp.t if self.extrapolates() else 0.0
         vel = sp.vel if sp.vel is not None else np.zeros(3)
         acc = sp.acc if sp.acc is not None else np.zeros(3)
         if sp.pos is not None:
-            pos = sp.pos + (vel * age if self.extrapolates() else 0.0)
-            d.tgt_pos[i] = pos
+            d.tgt_pos[i] = sp.pos + vel * age + 0.5 * acc * age**2
             d.use_pos[i] = True
         else:
             d.use_pos[i] = False
-        d.tgt_vel[i] = vel
+        d.tgt_vel[i] = vel + acc * age
         d.tgt_acc[i] = acc
         if sp.yaw is not None:
             d.tgt_yaw[i] = sp.yaw
 
     def extrapolates(self) -> bool:
-        """Whether the position target advances with the setpoint's velocity between setpoints."""
+        """Whether the targets follow the setpoint's kinematic path between setpoints: position
+        advanced by its velocity and acceleration, velocity by its acceleration."""
         return False
 
     # ------------------------------------------------------------------ periodic

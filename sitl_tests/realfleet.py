@@ -316,14 +316,13 @@ class RealFleet:
         termination :data:`TERMINATION_WAIT` s (:attr:`RealVehicle.ground` is then where it lies,
         for its restart)."""
         with Probe(v.stack, timeout=timeout) as p:
-            if p.terminated(p.wait("HEARTBEAT")):
-                try:  # PX4 1.15 SIH leaves it by itself once it fell and disarmed (5 s after, measured)
-                    p.wait("HEARTBEAT", lambda m: not p.terminated(m), TERMINATION_WAIT)
-                except AssertionError:
-                    with contextlib.suppress(AssertionError):
-                        pos = p.position(10.0, settled=False)
-                        v.ground = np.array([pos[0], pos[1], 0.0])
-                    raise AssertionError(f"{v.id}: in flight termination for {TERMINATION_WAIT:g} s") from None
+            try:  # at once unless terminated; PX4 1.15 SIH leaves it by itself once it fell and disarmed (5 s after, measured)
+                p.wait("HEARTBEAT", lambda m: not p.terminated(m), TERMINATION_WAIT)
+            except AssertionError:
+                with contextlib.suppress(AssertionError):
+                    pos = p.position(10.0, settled=False)
+                    v.ground = np.array([pos[0], pos[1], 0.0])
+                raise AssertionError(f"{v.id}: in flight termination for {TERMINATION_WAIT:g} s") from None
             p.land()
             return p.position()
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-import numpy as np
-
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.modes import ARDUPILOT_MODES
 from gcs_tau.sim.autopilot.base import (
@@ -170,11 +168,8 @@ class ArduCopter(AutopilotModel):
         if now - sp.t > timeout:
             # GUID_TIMEOUT: zero velocity/acceleration and hold the last position target
             d, i = self.dyn, self.i
-            if sp.pos is not None:
-                vel = sp.vel if sp.vel is not None else np.zeros(3)
-                acc = sp.acc if sp.acc is not None else np.zeros(3)
-                held = sp.pos + vel * timeout + 0.5 * acc * timeout**2  # where the target had advanced to
-            else:
+            held, _ = sp.advanced(timeout)  # where the target had advanced to
+            if held is None:
                 held = d.p[i].copy()
             d.tgt_pos[i] = held
             d.use_pos[i] = True

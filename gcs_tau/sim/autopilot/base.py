@@ -87,6 +87,14 @@ class Setpoint:
     acc: np.ndarray | None
     yaw: float | None
 
+    def advanced(self, age: float) -> tuple[np.ndarray | None, np.ndarray]:
+        """Position (None when ignored) and velocity ``age`` s along the setpoint's kinematic path:
+        position advanced by velocity and acceleration, velocity by acceleration (ignored = 0)."""
+        vel = self.vel if self.vel is not None else np.zeros(3)
+        acc = self.acc if self.acc is not None else np.zeros(3)
+        pos = None if self.pos is None else self.pos + vel * age + 0.5 * acc * age**2
+        return pos, vel + acc * age
+
 
 class AutopilotModel(ABC):
     """State machine shared by the simulated autopilots; subclasses set the rules.
@@ -457,16 +465,14 @@ class AutopilotModel(ABC):
         d, i = self.dyn, self.i
         if sp is None:
             return
-        age = now - sp.t if self.extrapolates() else 0.0
-        vel = sp.vel if sp.vel is not None else np.zeros(3)
-        acc = sp.acc if sp.acc is not None else np.zeros(3)
-        if sp.pos is not None:
-            d.tgt_pos[i] = sp.pos + vel * age + 0.5 * acc * age**2
+        pos, vel = sp.advanced(now - sp.t if self.extrapolates() else 0.0)
+        if pos is not None:
+            d.tgt_pos[i] = pos
             d.use_pos[i] = True
         else:
             d.use_pos[i] = False
-        d.tgt_vel[i] = vel + acc * age
-        d.tgt_acc[i] = acc
+        d.tgt_vel[i] = vel
+        d.tgt_acc[i] = sp.acc if sp.acc is not None else 0.0
         if sp.yaw is not None:
             d.tgt_yaw[i] = sp.yaw
 

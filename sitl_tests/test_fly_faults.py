@@ -53,7 +53,7 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     for vid, v in s["vehicles"].items():
         ab = v["abort_action"]
         if vid == "uav3":  # unreachable: commanded, retried, reported
-            assert ab["action"] == abort and not ab["acknowledged"] and ab["attempts"] == 5
+            assert ab["action"] == abort and not ab["acknowledged"] and ab["attempts"] == FlyOptions().abort_attempts
             continue
         ap = v["autopilot"]
         assert ab["action"] == abort and ab["accepted"] and ab["confirmed"], vid

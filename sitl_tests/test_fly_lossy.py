@@ -7,6 +7,8 @@ vehicle already climbing refuses a second takeoff); each link's latency is measu
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from flyhelp import FLY_SPEEDUP, assert_log_complete, fly_cli, plan_copy, sim_track, summary
 
@@ -26,6 +28,8 @@ def flown_well(log, latency_ms: float) -> dict:
     assert s["arrival_spread"] < 0.5
     assert s["min_separation"]["value"] >= s["safe_distance"]
     assert_log_complete(log, list(s["vehicles"]))
+    links = json.loads((log / "sim" / "links.json").read_text())
+    assert all(v["link"]["handler_errors"] == 0 for v in links.values()), links  # nothing the vehicles got was dropped unseen
     return s
 
 

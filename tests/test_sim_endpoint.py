@@ -265,3 +265,21 @@ def test_latency_delays_both_directions_on_the_wall_clock():
         assert h.msgs(0, "COMMAND_ACK", t0)[0].result == M.MAV_RESULT_ACCEPTED
     finally:
         h.close()
+
+
+def test_the_endpoint_journals_every_command_and_counts_what_its_handlers_could_not_take(h, monkeypatch):
+    # what a lossy flight's record must tell: did the vehicle get the command, and what did it answer
+    assert h.command(0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == M.MAV_RESULT_FAILED  # not armed
+    h.gcs[0].mav.command_long_send(1, 1, M.MAV_CMD_NAV_TAKEOFF, 1, 0, 0, 0, 0, 0, 0, 3.0)  # the retry
+    h.pump(0.05)
+    ep = h.engine.endpoints[0]
+    takeoffs = [c for c in ep.commands if c["command"] == "MAV_CMD_NAV_TAKEOFF"]
+    assert [(c["confirmation"], c["result"]) for c in takeoffs] == [(0, "MAV_RESULT_FAILED"), (1, "MAV_RESULT_FAILED")]
+    assert takeoffs[0]["t"] <= takeoffs[1]["t"] <= h.engine.t
+    # a handler that raises drops its message (as a real autopilot would), but it is counted, not hidden
+    monkeypatch.setattr(type(h.engine.autopilots[0]), "command", lambda *_a: 1 / 0)
+    assert h.command(0, M.MAV_CMD_NAV_LAND) is None
+    assert ep.stats["handler_errors"] == 1 and ep.last_handler_error == "COMMAND_LONG: ZeroDivisionError: division by zero"
+    links = h.engine.link_stats()
+    assert links["a"]["link"]["handler_errors"] == 1 and links["p"]["link"]["handler_errors"] == 0
+    assert links["a"]["commands"][-1]["confirmation"] == 1  # the failed LAND got no answer: not journaled and links["a"]["link"]["rx_packets"] > 0

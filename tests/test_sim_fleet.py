@@ -77,6 +77,9 @@ def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
     clock = json.loads((rec / "clock.json").read_text())
     assert clock["t"] >= 1.0 and clock["steps"] >= 100 and clock["speedup"] == 10.0
     assert clock["overruns"] >= 0 and clock["longest_late"] >= 0.0 and clock["wall"] > 0
+    # and what each vehicle's link carried (what tells a lost command from one the vehicle refused)
+    links = json.loads((rec / "links.json").read_text())
+    assert set(links) == {"uav1", "uav2"} and links["uav1"]["commands"] == [] and links["uav1"]["link"]["handler_errors"] == 0
 
 
 def test_fleet_reports_bad_spawns():

@@ -33,7 +33,11 @@ class FlyOptions:
     vehicle holds. settle_time: keep streaming the goal this long after the arrival
     time. end_timeout: wait for landing this long. connect_timeout: wall s. ack_timeout: how
     long a vehicle may take to answer a command (a retry waits at least twice the link's round
-    trip in wall s, :meth:`gcs_tau.flight.session.Session.ack_timeout`).
+    trip in wall s, :meth:`gcs_tau.flight.session.Session.ack_timeout`). command_attempts,
+    abort_attempts: sends of a command in all before it counts as unanswered (8: a command
+    judged by the vehicle's state then fails at 20 % loss only when 8 sends in a row are
+    lost, 3e-6; with 5, 3e-4 per command and vehicle, and a 5-vehicle flight in about 200
+    aborted at takeoff; 8 sends of 1 s still fit ArduCopter's 10 s auto-disarm).
     yaw: ``hold`` (each vehicle keeps its heading), ``track`` or a heading in degrees.
     wait_ready: wait this long for every vehicle to be ready (GPS fix, EKF origin, position
     estimate, armable) before the checks; 0: only for the data the checks read.
@@ -56,8 +60,8 @@ class FlyOptions:
     end_timeout: float = 60.0
     connect_timeout: float = 15.0
     ack_timeout: float = 1.0
-    command_attempts: int = 5
-    abort_attempts: int = 5
+    command_attempts: int = 8
+    abort_attempts: int = 8
     yaw: str = "hold"
     wait_ready: float = 120.0
     forward: tuple[str, ...] = ()

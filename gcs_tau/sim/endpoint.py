@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -31,6 +32,8 @@ from gcs_tau.sim.telemetry import Telemetry
 from gcs_tau.sim.transport import Address, UdpTransport
 
 M = mavlink
+COMMAND_JOURNAL = 256
+"""Commands an endpoint remembers (the most recent; a flight sends a few dozen)."""
 COMMAND_MSGS = {M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT, M.MAVLINK_MSG_ID_SET_MODE}
 SETPOINT_MSGS = {M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT}
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
@@ -89,6 +92,11 @@ class VehicleEndpoint:
             sign_encoder(self.mav, signing_key, self._reject_unsigned)
         self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise)
         self.ignored_other_sysid = 0
+        self.handler_errors = 0
+        """received messages a handler raised on (dropped, as by a real autopilot); :attr:`last_handler_error` tells which"""
+        self.last_handler_error: str | None = None
+        self.commands: deque[dict] = deque(maxlen=COMMAND_JOURNAL)
+        """the commands received: sim time ``t`` (s), ``command`` (MAV_CMD name), ``confirmation``, ``result`` (MAV_RESULT name)"""
 
     # ------------------------------------------------------------------ transport
     @property
@@ -105,8 +113,8 @@ class VehicleEndpoint:
 
     @property
     def stats(self) -> dict[str, int]:
-        """Packet counters of the link (sent, received, lost) and messages ignored for another system id."""
-        return {**self.transport.stats, "ignored_other_sysid": self.ignored_other_sysid}
+        """Packet counters of the link (sent, received, lost), messages ignored for another system id, handler errors."""
+        return {**self.transport.stats, "ignored_other_sysid": self.ignored_other_sysid, "handler_errors": self.handler_errors}
 
     def receive(self) -> None:
         """Read every datagram waiting on the socket (non-blocking) and handle or delay it."""
@@ -126,8 +134,9 @@ class VehicleEndpoint:
                 continue
             try:
                 self.handle(msg)
-            except Exception:  # a message the handlers cannot take is dropped, as by a real autopilot
-                continue
+            except Exception as err:  # a message the handlers cannot take is dropped, as by a real autopilot (and counted)
+                self.handler_errors += 1
+                self.last_handler_error = f"{msg.get_type()}: {type(err).__name__}: {err}"[:200]
 
     def _reject_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
         if msg_id in COMMAND_MSGS:
@@ -164,6 +173,8 @@ class VehicleEndpoint:
             handler(self, msg)
 
     def ack(self, msg: mavlink.MAVLink_message, command: int, result: int) -> None:
+        self.commands.append({"t": round(self.now, 4), "command": _enum_name("MAV_CMD", command),
+                              "confirmation": int(getattr(msg, "confirmation", 0)), "result": _enum_name("MAV_RESULT", result)})
         self.mav.send(self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _command(self, msg: mavlink.MAVLink_message, cmd: int, p: list[float]) -> None:
@@ -301,6 +312,11 @@ class VehicleEndpoint:
         mtype = getattr(msg, "mission_type", 0)
         self.mav.send(self.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(),
                                                   M.MAV_MISSION_ACCEPTED, mtype))
+
+
+def _enum_name(enum: str, value: int) -> str:
+    entry = mavlink.enums[enum].get(value)
+    return entry.name if entry is not None else str(value)
 
 
 def _param_name(raw: object) -> str:

@@ -35,6 +35,8 @@ MAX_CATCHUP_WALL = 0.5
 """Wall s the engine catches up after it was not scheduled (a loaded machine); its clock pauses beyond."""
 CLOCK_FILE = "clock.json"
 """The record folder's file of :meth:`SimEngine.clock_stats`."""
+LINKS_FILE = "links.json"
+"""The record folder's file of :meth:`SimEngine.link_stats`."""
 
 
 @dataclass(frozen=True)
@@ -257,9 +259,16 @@ class SimEngine:
         return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "longest_late": self.longest_late,
                 "wall": time.monotonic() - self._t0_wall, "speedup": self.cfg.speedup}
 
+    def link_stats(self) -> dict[str, dict]:
+        """Per vehicle name: its link's packet counters (``rx_packets``, ``rx_dropped`` lost on the way
+        in, ``tx_packets``, ``tx_dropped``, ``handler_errors``, ...), the last handler error, and the
+        commands it received (sim time, MAV_CMD, confirmation, the MAV_RESULT it answered)."""
+        return {s.name: {"link": ep.stats, "last_handler_error": ep.last_handler_error, "commands": list(ep.commands)}
+                for s, ep in zip(self.spawns, self.endpoints, strict=True)}
+
     def write_record(self) -> list[Path]:
-        """Write ``<record_dir>/<name>.csv`` per vehicle (true state) and :data:`CLOCK_FILE`
-        (:meth:`clock_stats`); returns the paths."""
+        """Write ``<record_dir>/<name>.csv`` per vehicle (true state), :data:`CLOCK_FILE`
+        (:meth:`clock_stats`) and :data:`LINKS_FILE` (:meth:`link_stats`); returns the paths."""
         if self.recorder is None or self.cfg.record_dir is None:
             return []
         rows = self.recorder.rows
@@ -290,6 +299,9 @@ class SimEngine:
             paths.append(path)
         path = folder / CLOCK_FILE
         atomic_write_text(path, json.dumps(self.clock_stats(), indent=1) + "\n")
+        paths.append(path)
+        path = folder / LINKS_FILE
+        atomic_write_text(path, json.dumps(self.link_stats(), indent=1) + "\n")
         paths.append(path)
         return paths
 

@@ -9,7 +9,7 @@ of the real-stack tests (``sitl_tests/realfleet.py``):
 - the climb (s from NAV_TAKEOFF to within 1 m of the 3 m start altitude);
 - the hold floor (RMS error holding the start for ``--hold`` s before the synchronised start);
 - a crossing (each vehicle to the antipode of its ring position, 16 m, 20 s, vmax 4, amax 2):
-  RMS and max tracking error, time lag (:func:`gcs_tau.flight.figures.time_lag`), error at the
+  RMS and max tracking error, time lag (:func:`gcs_tau.flight.summary.time_lag`, the summary's arrival time error), error at the
   arrival time;
 
 and prints one table: the real stack's figure, the simulator's, and their ratio. ``--px4-profile``
@@ -51,11 +51,12 @@ from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
 )
 
 from gcs_tau.core import geo  # noqa: E402
-from gcs_tau.flight.figures import climb_times, hold_error, time_lag  # noqa: E402
+from gcs_tau.flight.figures import climb_times, hold_error  # noqa: E402
 from gcs_tau.flight.fleetfile import FleetEntry  # noqa: E402
 from gcs_tau.flight.flight import fly  # noqa: E402
 from gcs_tau.flight.log import read_events, read_summary, read_track  # noqa: E402
 from gcs_tau.flight.options import FlyOptions  # noqa: E402
+from gcs_tau.flight.summary import time_lag  # noqa: E402
 from gcs_tau.mavlink.dialect import mavlink, mavutil  # noqa: E402
 from gcs_tau.planning.flyable import prepare_plan  # noqa: E402
 from gcs_tau.planning.planfile import load_plan  # noqa: E402

@@ -28,7 +28,7 @@ import numpy as np
 
 from gcs_tau.core import geo
 from gcs_tau.flight.checks import in_termination
-from gcs_tau.flight.figures import hold_error, time_lag
+from gcs_tau.flight.figures import hold_error
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.modes import autopilot_of
@@ -48,10 +48,10 @@ estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
 PX4_RMS = 0.8
 """m: what a nominal crossing of PX4 SIH with its defaults keeps (0.33-0.72 m per vehicle measured in four suite runs,
 when the same vehicles held still at 0.08-0.65 m RMS; 0.52-0.74 m before the drag feed-forward)."""
-PX4_LAG_SPREAD = 1.0
-"""s: the spread of the time lags of PX4 SIH vehicles with their defaults (0.05-0.63 s measured): their
-estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the other
-stacks keep is not a property of this one (with ``gcs-tau tune --profile px4-sih`` it is: 0.07 s)."""
+PX4_ARRIVAL_SPREAD = 1.0
+"""s: the arrival spread (the spread of the time lags) of PX4 SIH vehicles with their defaults (0.05-0.63 s
+measured): their estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the
+other stacks keep is not a property of this one (with ``gcs-tau tune --profile px4-sih`` it is: 0.07 s)."""
 AC_RMS = 0.2
 """m: what a nominal ArduCopter SITL crossing keeps (0.05-0.10 m for vehicles planned below 2 m/s,
 0.14-0.15 m for one the planner sends at 3.8 m/s peak)."""
@@ -440,25 +440,21 @@ def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fl
 
 def flight_figures(log: Path) -> dict[str, Any]:
     """The real figures of one flight from its log: per vehicle RMS/max tracking error (m), the error
-    holding its start before the synchronised start (m), its time lag (:func:`time_lag`, s) and time
-    to ready (s); the arrival spread (s, the summary's) and the lag spread (s); flown vs planned
+    holding its start before the synchronised start (m), its arrival time error (the summary's: its
+    time lag, s), error at arrival (m) and time to ready (s); the arrival spread (s); flown vs planned
     minimum separation (m)."""
     s = read_summary(log)
     ready = {e["vehicle"]: e["after_s"] for e in read_events(log) if e["event"] == "ready"}
     plan = load_plan(log / "plan.json")
-    t_end = float(plan.mission.arrival_time)
     per = {}
     for vid, v in s["vehicles"].items():
         tr = read_track(log / "track" / f"{vid}.csv") if (log / "track" / f"{vid}.csv").exists() else None  # none when refused
         per[vid] = {"autopilot": v.get("autopilot"), "rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"),
                     "hold": hold_error(tr, plan.trajectories[vid], -float(s["options"]["start_delay"])) if tr is not None else None,
-                    "lag": time_lag(tr, plan.trajectories[vid], t_end) if tr is not None else None,
                     "arrival_error": v.get("arrival_time_error"), "end_error": v.get("position_error_at_arrival"), "ready_s": ready.get(vid)}
-    lags = [v["lag"] for v in per.values() if v["lag"] is not None]
     starved = log.parent / "starved.txt"
     return {"status": s["status"], "reason": s["reason"], "vehicles": per, "arrival_spread": s["arrival_spread"],
             "flown_again": starved.read_text().strip() if log.parent.name == AGAIN and starved.exists() else None,
-            "lag_spread": max(lags) - min(lags) if len(lags) == len(per) and lags else None,
             "flown_separation": (s["min_separation"] or {}).get("value"), "planned_separation": s["plan_min_separation"],
             "tracking_limit": s["tracking_limit"], "safe_distance": s["safe_distance"]}
 
@@ -469,12 +465,12 @@ def describe(name: str, f: dict[str, Any]) -> str:
         return "-" if x is None else f"{x:{fmt}} {unit}"
 
     lines = [f"{name}: {f['status']}" + (f" ({f['reason']})" if f.get("reason") else "")
-             + f"; arrival spread {num(f['arrival_spread'], 's')}, lag spread {num(f['lag_spread'], 's')}; separation flown "
+             + f"; arrival spread {num(f['arrival_spread'], 's')}; separation flown "
              + f"{num(f['flown_separation'], 'm')} vs planned {num(f['planned_separation'], 'm')} "
              + f"(safe {f['safe_distance']:g} m, tolerance {f['tracking_limit']:g} m)"
              + (f"; flown again after the stack starved ({f['flown_again']})" if f.get("flown_again") else "")]
     for vid, v in f["vehicles"].items():
         lines.append(f"    {vid:<5} {v['autopilot'] or '?':<9} RMS {num(v['rms'], 'm')}  max {num(v['max'], 'm')}  "
-                     f"hold {num(v['hold'], 'm')}  lag {num(v['lag'], 's', '+.2f')}  arrival {num(v['arrival_error'], 's', '+.2f')}  "
+                     f"hold {num(v['hold'], 'm')}  arrival {num(v['arrival_error'], 's', '+.2f')}  "
                      f"end {num(v['end_error'], 'm')}  ready {num(v['ready_s'], 's', '.1f')}")
     return "\n".join(lines)

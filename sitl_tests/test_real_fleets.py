@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_LAG_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_ARRIVAL_SPREAD, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real
 
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
@@ -40,17 +40,16 @@ def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
     return fly_real(fleet, vehicles, tmp_path, fly)
 
 
-def assert_nominal(log, fig, *, rms, tolerance, arrival="arrival_spread", spread=0.5):
-    """A nominal flight: completed, every vehicle on track and arrived together (``arrival``: the
-    summary's arrival spread, or the spread of the vehicles' time lags, below ``spread`` s),
-    separation kept."""
+def assert_nominal(log, fig, *, rms, tolerance, spread=0.5):
+    """A nominal flight: completed, every vehicle on track and arrived together (the summary's
+    arrival spread below ``spread`` s), separation kept."""
     s = read_summary(log)
     assert fig["status"] == "completed", fig["reason"]
     for vid, v in fig["vehicles"].items():
         assert v["rms"] <= rms, (vid, v)
         assert v["max"] <= tolerance, (vid, v)
         assert v["end_error"] <= tolerance, (vid, v)
-    assert fig[arrival] < spread, fig
+    assert fig["arrival_spread"] < spread, fig
     # the flown separation keeps the margin the plan reserved for the tracking tolerance
     assert fig["flown_separation"] >= s["safe_distance"]
     assert fig["flown_separation"] >= fig["planned_separation"] - 2 * tolerance
@@ -75,8 +74,7 @@ def test_three_px4_sih_vehicles_fly_crossing_paths(px4_fleet, tmp_path, real_fig
     fig = flight_figures(log)
     real_figures("3 PX4 SIH, crossing", fig)
     assert code == 0
-    # the estimate's wander makes the first time within 0.5 m of the goal noise: the lags say whether they arrived together
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=PX4_LAG_SPREAD)
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, spread=PX4_ARRIVAL_SPREAD)
     events = read_events(log)
     # the SIH drag was read from the vehicles and fed forward
     drag = {e["vehicle"]: e["drag_per_s"] for e in events if e["event"] == "drag feed-forward"}
@@ -93,7 +91,7 @@ def test_a_mixed_fleet_of_two_ardupilot_and_two_px4_vehicles_flies_one_plan(ardu
     real_figures("2 ArduCopter + 2 PX4, one plan", fig)
     assert code == 0
     assert {vid: v["autopilot"] for vid, v in fig["vehicles"].items()} == {"ac1": "ardupilot", "px1": "px4", "ac2": "ardupilot", "px2": "px4"}
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=PX4_LAG_SPREAD)
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, spread=PX4_ARRIVAL_SPREAD)
 
 
 def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_figures):
@@ -217,6 +215,5 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     finally:
         assert main(["tune", "--profile", "px4-defaults", *args]) == 0
     assert code == 0
-    # arrived together: the spread of the time lags (0.01-0.07 s measured; the summary's arrival
-    # spread, first time within 0.5 m of the goal, was 0.31-0.40 s quiet and 0.57 s beside two CPU hogs)
-    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE, arrival="lag_spread", spread=0.5)
+    # arrived together: arrival spread 0.01-0.08 s measured
+    assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE)

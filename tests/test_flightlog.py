@@ -9,7 +9,7 @@ import pytest
 
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight.log import FlightLog, Track, read_events, read_summary, read_track
-from gcs_tau.flight.summary import compute_summary, first_crossing, min_separation, vehicle_figures
+from gcs_tau.flight.summary import LAG_SPAN, compute_summary, min_separation, time_lag, vehicle_figures
 
 
 def line(start, goal, t0=0.0, duration=10.0):
@@ -50,12 +50,23 @@ def test_a_torn_last_line_is_skipped(tmp_path):
     assert read_events(tmp_path) == []
 
 
-def test_first_crossing_interpolates():
-    t = np.array([0.0, 1.0, 2.0, 3.0])
-    d = np.array([3.0, 2.0, 1.0, 0.0])
-    assert first_crossing(t, d, 0.5) == pytest.approx(2.5)
-    assert first_crossing(t, d, 5.0) == 0.0
-    assert first_crossing(t, d + 10, 0.5) is None
+def test_the_arrival_time_error_is_how_late_the_plan_was_flown_not_when_the_goal_was_first_near():
+    traj = line([0, 0, 5], [20, 0, 5])
+    assert time_lag(flown(traj, lag=0.37), traj, 10.0) == pytest.approx(0.37, abs=1e-9)  # to the 0.01 s step, off the coarse grid
+    assert time_lag(flown(traj, lag=-1.23), traj, 10.0) == pytest.approx(-1.23, abs=1e-9)
+    assert time_lag(flown(traj, lag=9.0), traj, 10.0) == LAG_SPAN  # later than the span: reported at its edge
+    assert time_lag(flown(traj, t1=0.5), traj, 10.0) is None  # too few samples in the mission
+    # on time, but its estimate wandering up to 0.5 m along the path (PX4 SIH with its defaults):
+    # the tau-guided plan creeps the last metre, so the first time within 0.5 m of the goal moves
+    # by seconds; the arrival time error (the whole flight's lag) does not
+    track = flown(traj)
+    track.pos[:, 0] -= 0.5 * np.sin(track.t / 5.0) ** 2
+    plan_t, plan_p = np.linspace(0, 10, 10001), traj.state(np.linspace(0, 10, 10001))[0]
+    plan_near = plan_t[np.argmax(np.linalg.norm(plan_p - traj.goal, axis=1) <= 0.5)]
+    flown_near = track.t[np.argmax(np.linalg.norm(track.pos - traj.goal, axis=1) <= 0.5)]
+    assert abs(flown_near - plan_near) > 1.0
+    fig = vehicle_figures(track, traj, 10.0, 10.0)
+    assert abs(fig["arrival_time_error"]) <= 0.1 and fig["position_error_at_arrival"] == pytest.approx(0.5 * np.sin(2.0) ** 2, abs=0.01)
 
 
 def test_min_separation_finds_the_pair_and_time():
@@ -75,7 +86,7 @@ def test_a_lagging_vehicle_has_a_positive_arrival_error_and_tracking_error():
     assert exact["arrival_time_error"] == pytest.approx(0.0, abs=0.02)
     assert exact["position_error_at_arrival"] == pytest.approx(0.0, abs=1e-6)
     late = vehicle_figures(flown(traj, lag=0.3), traj, 10.0, 10.0)
-    assert late["arrival_time_error"] == pytest.approx(0.3, abs=0.03)
+    assert late["arrival_time_error"] == pytest.approx(0.3, abs=1e-9)
     peak_speed = float(np.max(np.linalg.norm(traj.state(np.linspace(0, 10, 2001))[1], axis=1)))
     assert 0 < late["max_tracking_error"] <= 0.3 * peak_speed + 1e-6
     off = vehicle_figures(flown(traj, offset=(0, 0.4, 0)), traj, 10.0, 10.0)
@@ -94,6 +105,6 @@ def test_compute_summary_spread_and_separation():
     ta, tb = line([0, 0, 5], [20, 0, 5]), line([0, 3, 5], [20, 3, 5])
     tracks = {"a": flown(ta), "b": flown(tb, lag=0.2)}
     s = compute_summary(tracks, {"a": ta, "b": tb}, 10.0, 10.0)
-    assert s["arrival_spread"] == pytest.approx(0.2, abs=0.03)
+    assert s["arrival_spread"] == pytest.approx(0.2, abs=1e-9)
     assert s["min_separation"]["pair"] == ["a", "b"] and 2.0 < s["min_separation"]["value"] <= 3.0 + 1e-9
     assert json.dumps(s)

@@ -1,11 +1,9 @@
-"""Figures of a flown log beyond the summary's (pure): how far behind its plan a vehicle flew (time lag),
-how well it held still before the start (hold error), how long its climb took.
+"""Figures of a flown log beyond the summary's (pure): how well a vehicle held still before the start
+(hold error), how long its climb took.
 
-They are what ``benchmarks/bench_sim_vs_real.py`` compares between the real flight stacks and the
-simulator, and what the real-stack tests report. The summary's arrival time (the first time within
-0.5 m of the goal, :func:`gcs_tau.flight.summary.vehicle_figures`) is exact for a vehicle whose
-estimate is steady; :func:`time_lag` uses the whole flight, so a position estimate that wanders
-0.3-0.5 m (PX4 SIH with PX4's default EKF2 noise settings) does not make it jump by seconds.
+They are, with the summary's time lag (:func:`gcs_tau.flight.summary.time_lag`, its arrival time
+error), what ``benchmarks/bench_sim_vs_real.py`` compares between the real flight stacks and the
+simulator, and what the real-stack tests report.
 """
 
 from __future__ import annotations
@@ -18,18 +16,6 @@ import numpy as np
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track
 from gcs_tau.flight.monitor import tracking_errors
-
-
-def time_lag(track: Track, plan: Trajectory, t_end: float, span: float = 2.0, step: float = 0.01) -> float | None:
-    """The time shift ``d`` (s, positive = late) minimising the RMS tracking error against ``plan(t - d)`` over
-    the mission ``[0, t_end]`` (``d`` within ``+-span``, on a ``step`` grid); None for < 10 samples."""
-    sel = (track.t >= 0.0) & (track.t <= t_end)
-    if sel.sum() < 10:
-        return None
-    t, p = track.t[sel], track.pos[sel]
-    shifts = np.arange(-span, span + step / 2, step)
-    rms = [_rms(tracking_errors(t - d, p, plan)) for d in shifts]
-    return float(shifts[int(np.argmin(rms))])
 
 
 def hold_error(track: Track, plan: Trajectory, t0: float) -> float | None:

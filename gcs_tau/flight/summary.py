@@ -24,28 +24,34 @@ from gcs_tau.mavlink.link import VehicleLink
 
 Array = NDArray[np.float64]
 
-ARRIVAL_RADIUS = 0.5
-"""m: a vehicle has arrived when it is this close to its goal (see :func:`vehicle_figures`)."""
+LAG_SPAN = 5.0
+"""s: the largest time lag :func:`time_lag` finds (either way); a flight later than that reports this."""
 
 
 # --------------------------------------------------------------------------- flown figures (pure)
 
 
-def first_crossing(t: Array, dist: Array, radius: float) -> float | None:
-    """First time (linear interpolation between samples) at which ``dist`` falls to ``radius``.
+def time_lag(track: Track, plan: Trajectory, t_end: float, span: float = LAG_SPAN, step: float = 0.01) -> float | None:
+    """The time shift ``d`` (s, positive = late) minimising the RMS tracking error against ``plan(t - d)``
+    over the mission ``[0, t_end]``: how late the vehicle flew its plan. ``d`` within ``+-span``, to
+    ``step``: searched on a 10-``step`` grid, then by ``step`` around the best; None for < 10 samples.
 
-    ``t`` (n,) increasing, ``dist`` (n,). None if it never does. If already inside at
-    the first sample, that sample's time.
-    """
-    inside = dist <= radius
-    if not inside.any():
+    It uses the whole flight, weighted by where the plan moves, so a position estimate that
+    wanders 0.3-0.5 m (PX4 SIH with its default EKF2 noise settings) leaves it within ~0.3 s,
+    where the first time within 0.5 m of the goal jumps by seconds (a tau-guided plan creeps
+    the last metre at 0.3 m/s and less)."""
+    sel = (track.t >= 0.0) & (track.t <= t_end)
+    if sel.sum() < 10:
         return None
-    i = int(np.argmax(inside))
-    if i == 0:
-        return float(t[0])
-    d0, d1 = dist[i - 1], dist[i]
-    w = (d0 - radius) / (d0 - d1) if d0 != d1 else 1.0
-    return float(t[i - 1] + w * (t[i] - t[i - 1]))
+    t, p = track.t[sel], track.pos[sel]
+
+    def best(shifts: NDArray[np.floating]) -> float:
+        rms = [np.mean(tracking_errors(t - d, p, plan) ** 2) for d in shifts]
+        return float(shifts[int(np.argmin(rms))])
+
+    coarse = best(np.arange(-span, span + step / 2, 10 * step))
+    fine = best(coarse + np.arange(-10, 11) * step)
+    return float(np.clip(round(fine / step) * step, -span, span))
 
 
 def interp_positions(t: Array, pos: Array, at: Array) -> Array:
@@ -71,25 +77,21 @@ def min_separation(times: Array, positions: Mapping[str, Array]) -> dict[str, An
 
 
 def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: float,
-                    radius: float = ARRIVAL_RADIUS, until: float | None = None) -> dict[str, Any]:
+                    until: float | None = None) -> dict[str, Any]:
     """Per-vehicle figures of a flight flown along ``plan`` (mission frame, mission clock).
 
     Over the mission ``[0, t_end]``, cut at ``until`` (the mission time of an abort: what the
     vehicle did after it is not the plan being flown): ``max_tracking_error`` and
     ``rms_tracking_error`` (m, :func:`gcs_tau.flight.monitor.tracking_errors`, the measure the
     live monitor aborts on); ``position_error_at_arrival`` (m, distance to the goal at
-    ``arrival_time``, from the telemetry interpolated there); ``arrival_time_error`` (s): the
-    time the vehicle came within ``radius`` of its goal minus the time the plan does so
-    (positive = late), so that vehicles arriving together have equal errors; ``arrival_time``
-    is ``arrival_time + arrival_time_error``. Values are None when the telemetry does not
-    cover the moment in question (an aborted flight, for the arrival figures).
+    ``arrival_time``, from the telemetry interpolated there); ``arrival_time_error`` (s, positive
+    = late): the flight's :func:`time_lag`, how late the vehicle flew its plan, so a vehicle that
+    keeps its timing but flies 0.3 m beside its plan arrives on time, 0.3 m off (the position
+    error); ``arrival_time`` is ``arrival_time + arrival_time_error``. The arrival figures are
+    None when the telemetry does not reach ``arrival_time`` or the flight was cut before it.
     """
     goal = np.asarray(plan.goal, float)
     end = t_end if until is None else min(t_end, until)
-
-    def plan_pos(t: Array) -> Array:
-        return plan.state(np.asarray(t, float))[0]
-
     out: dict[str, Any] = {"samples": len(track.t), "max_tracking_error": None, "rms_tracking_error": None,
                            "position_error_at_arrival": None, "arrival_time_error": None, "arrival_time": None}
     sel = (track.t >= 0.0) & (track.t <= end)
@@ -97,30 +99,25 @@ def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: 
         err = tracking_errors(track.t[sel], track.pos[sel], plan)
         out["max_tracking_error"] = float(err.max())
         out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2)))
-    flown = track.t <= (np.inf if until is None else until)
-    t_fl, pos_fl = track.t[flown], track.pos[flown]
-    if len(t_fl) >= 2 and t_fl[0] <= arrival_time <= t_fl[-1]:
-        p = interp_positions(t_fl, pos_fl, np.array([arrival_time]))[0]
+    arrived = until is None or until >= arrival_time
+    if arrived and len(track.t) >= 2 and track.t[0] <= arrival_time <= track.t[-1]:
+        p = interp_positions(track.t, track.pos, np.array([arrival_time]))[0]
         out["position_error_at_arrival"] = float(np.linalg.norm(p - goal))
-    grid = np.linspace(0.0, arrival_time, max(2, int(arrival_time * 1000) + 1))
-    t_plan = first_crossing(grid, np.linalg.norm(plan_pos(grid) - goal, axis=-1), radius)
-    after = t_fl >= 0.0
-    if after.sum() >= 1 and t_plan is not None:
-        t_flown = first_crossing(t_fl[after], np.linalg.norm(pos_fl[after] - goal, axis=-1), radius)
-        if t_flown is not None:
-            out["arrival_time_error"] = t_flown - t_plan
-            out["arrival_time"] = arrival_time + out["arrival_time_error"]
+        lag = time_lag(track, plan, arrival_time)
+        if lag is not None:
+            out["arrival_time_error"] = lag
+            out["arrival_time"] = arrival_time + lag
     return out
 
 
 def compute_summary(tracks: Mapping[str, Track], plans: Mapping[str, Trajectory], arrival_time: float, t_end: float, *,
-                    grid_rate: float = 50.0, radius: float = ARRIVAL_RADIUS, until: float | None = None) -> dict[str, Any]:
+                    grid_rate: float = 50.0, until: float | None = None) -> dict[str, Any]:
     """Per-vehicle figures (:func:`vehicle_figures` of ``tracks[id]`` against ``plans[id]``, cut
     at ``until``, the mission time of an abort), the arrival spread (s, max - min arrival time
     error) and the flown minimum separation over the part of the flight covered by every
     track, after an abort too (``{"value", "t", "pair"}``, from the tracks linearly
     interpolated on a ``grid_rate`` Hz common grid)."""
-    per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, radius, until) for v in sorted(tracks)}
+    per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, until) for v in sorted(tracks)}
     errs = [f["arrival_time_error"] for f in per.values() if f["arrival_time_error"] is not None]
     spread = float(max(errs) - min(errs)) if len(errs) == len(per) and errs else None
     sep = None

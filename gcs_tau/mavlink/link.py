@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tau.mavlink.connection import validate_connection
-from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.dialect import enum_name, mavlink, mavutil
 from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_number
 from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleState
 from gcs_tau.mavlink.tlog import TlogWriter
@@ -101,8 +101,7 @@ class PendingCommand:
 
     @property
     def name(self) -> str:
-        entry = mavlink.enums["MAV_CMD"].get(self.command)
-        return entry.name if entry is not None else str(self.command)
+        return enum_name("MAV_CMD", self.command)
 
     def describe(self) -> str:
         """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries``."""

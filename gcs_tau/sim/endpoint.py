@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.dialect import enum_name, mavlink
 from gcs_tau.mavlink.messages import mask_uses
 from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
@@ -173,8 +173,8 @@ class VehicleEndpoint:
             handler(self, msg)
 
     def ack(self, msg: mavlink.MAVLink_message, command: int, result: int) -> None:
-        self.commands.append({"t": round(self.now, 4), "command": _enum_name("MAV_CMD", command),
-                              "confirmation": int(getattr(msg, "confirmation", 0)), "result": _enum_name("MAV_RESULT", result)})
+        self.commands.append({"t": round(self.now, 4), "command": enum_name("MAV_CMD", command),
+                              "confirmation": int(getattr(msg, "confirmation", 0)), "result": enum_name("MAV_RESULT", result)})
         self.mav.send(self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _command(self, msg: mavlink.MAVLink_message, cmd: int, p: list[float]) -> None:
@@ -312,11 +312,6 @@ class VehicleEndpoint:
         mtype = getattr(msg, "mission_type", 0)
         self.mav.send(self.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(),
                                                   M.MAV_MISSION_ACCEPTED, mtype))
-
-
-def _enum_name(enum: str, value: int) -> str:
-    entry = mavlink.enums[enum].get(value)
-    return entry.name if entry is not None else str(value)
 
 
 def _param_name(raw: object) -> str:

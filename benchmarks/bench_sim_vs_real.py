@@ -56,7 +56,6 @@ from gcs_tau.flight.fleetfile import FleetEntry  # noqa: E402
 from gcs_tau.flight.flight import fly  # noqa: E402
 from gcs_tau.flight.log import read_events, read_summary, read_track  # noqa: E402
 from gcs_tau.flight.options import FlyOptions  # noqa: E402
-from gcs_tau.flight.summary import time_lag  # noqa: E402
 from gcs_tau.mavlink.dialect import mavlink, mavutil  # noqa: E402
 from gcs_tau.planning.flyable import prepare_plan  # noqa: E402
 from gcs_tau.planning.planfile import load_plan  # noqa: E402
@@ -142,17 +141,16 @@ def ground_geodetic(p: np.ndarray) -> tuple[float, float, float]:
 
 
 def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
-    """Per vehicle: RMS/max tracking error and error at arrival (m), hold floor (m), time lag and climb
-    (vehicle s: the events' wall seconds times ``speedup``)."""
+    """Per vehicle: RMS/max tracking error and error at arrival (m), hold floor (m), time lag (the
+    summary's arrival time error) and climb (vehicle s: the events' wall seconds times ``speedup``)."""
     s = read_summary(log)
     plan = load_plan(log / "plan.json")
-    t_end = float(plan.mission.arrival_time)
     climbs = climb_times(read_events(log))
     per = {}
     for vid, v in s["vehicles"].items():
         tr = read_track(log / "track" / f"{vid}.csv")
         per[vid] = {"rms": v["rms_tracking_error"], "max": v["max_tracking_error"], "end": v["position_error_at_arrival"],
-                    "hold": hold_error(tr, plan.trajectories[vid], -hold), "lag": time_lag(tr, plan.trajectories[vid], t_end),
+                    "hold": hold_error(tr, plan.trajectories[vid], -hold), "lag": v["arrival_time_error"],
                     "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
 

@@ -18,7 +18,8 @@ from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.stream import StreamTarget
-from gcs_tau.mavlink.link import PendingCommand, VehicleLink
+from gcs_tau.mavlink.command import PendingCommand
+from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.modes import Autopilot
 
 Array = NDArray[np.float64]

@@ -6,7 +6,8 @@ import select
 import time
 from collections.abc import Callable, Iterable, Sequence
 
-from gcs_tau.mavlink.link import PendingCommand, VehicleLink
+from gcs_tau.mavlink.command import PendingCommand
+from gcs_tau.mavlink.link import VehicleLink
 
 WAITED = 0.0005
 """Wall s: a ``select()`` that returned later than this waited for its data (it arrived then)."""

@@ -21,12 +21,12 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.connection import validate_connection
-from gcs_tau.mavlink.dialect import enum_name, mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_number
 from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleState
 from gcs_tau.mavlink.tlog import TlogWriter
@@ -35,16 +35,6 @@ GCS_SYSTEM_ID = 255
 """The system id gcs-tau uses (the MAVLink convention for a ground station)."""
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 """190, the component id of a ground-station application."""
-
-MAV_RESULT_NAMES = {
-    mavlink.MAV_RESULT_ACCEPTED: "accepted",
-    mavlink.MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
-    mavlink.MAV_RESULT_DENIED: "denied",
-    mavlink.MAV_RESULT_UNSUPPORTED: "unsupported",
-    mavlink.MAV_RESULT_FAILED: "failed",
-    mavlink.MAV_RESULT_IN_PROGRESS: "in progress",
-    6: "cancelled",
-}
 
 TIMESYNC_PERIOD = 0.5
 """Wall s between two TIMESYNC requests (the vehicle answers with its clock; the round trip is the latency)."""
@@ -58,60 +48,6 @@ CLIMB_SHOWN = 0.5
 
 class LinkError(Exception):
     """A link could not be opened or stopped answering (not a user-input error)."""
-
-
-@dataclass
-class PendingCommand:
-    """A COMMAND_LONG waiting for its COMMAND_ACK (retried with ``confirmation`` + 1).
-
-    ``effect`` (optional) tells from the vehicle's state whether the command has taken effect
-    (the mode shown, armed, climbing). Over a lossy link the ACK of a command that worked can
-    be lost, and its retry then refused by a vehicle already doing it (ArduPilot refuses a
-    second NAV_TAKEOFF once in the air): the command is judged by the vehicle's state, not
-    only by its ACK. It counts as done (``by_state``) as soon as the effect shows; a refusal
-    of a *retry* is final only if the effect has not shown one more ``timeout`` later.
-    """
-
-    command: int
-    params: tuple[float, ...]
-    timeout: float
-    attempts_max: int
-    attempts: int = 0
-    sent_at: float = 0.0
-    result: int | None = None
-    progress: int | None = None
-    done: bool = False
-    effect: Callable[[], bool] | None = None
-    by_state: bool = False
-    refused: int | None = None
-    """The result of a refused retry, held until the effect shows or the grace ends."""
-
-    @property
-    def accepted(self) -> bool:
-        return self.done and self.result == mavlink.MAV_RESULT_ACCEPTED
-
-    @property
-    def acknowledged(self) -> bool:
-        """True when a COMMAND_ACK decided it (not the vehicle's state, not a timeout)."""
-        return self.done and self.result is not None and not self.by_state
-
-    def took_effect(self) -> bool:
-        """The vehicle's state shows the command's effect (False without an ``effect``)."""
-        return self.effect is not None and bool(self.effect())
-
-    @property
-    def name(self) -> str:
-        return enum_name("MAV_CMD", self.command)
-
-    def describe(self) -> str:
-        """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries``."""
-        if not self.done:
-            return f"{self.name}: waiting ({self.attempts} sent)"
-        if self.by_state:
-            return f"{self.name}: done (the vehicle shows it; no COMMAND_ACK to {self.attempts} tries)"
-        if self.result is None:
-            return f"{self.name}: no COMMAND_ACK after {self.attempts} tries"
-        return f"{self.name}: {MAV_RESULT_NAMES.get(self.result, str(self.result))}"
 
 
 Handler = Callable[["VehicleLink", Any], None]

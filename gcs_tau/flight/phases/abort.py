@@ -12,7 +12,8 @@ from gcs_tau.flight.options import ACTION_MODE
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, ReadyVehicle
-from gcs_tau.mavlink.link import PendingCommand, VehicleLink
+from gcs_tau.mavlink.command import PendingCommand
+from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.modes import Autopilot
 
 CONFIRM_GRACE = 3.0

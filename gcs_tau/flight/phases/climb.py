@@ -13,8 +13,8 @@ from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.monitor import Sample
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import PendingCommand
 
 CLIMBED_WITHIN = 1.0
 """m: a vehicle this close to its start altitude gets its start as setpoints."""

@@ -9,9 +9,10 @@ from collections.abc import Mapping
 from gcs_tau.flight.phases.ready import wait_ready
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
+from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.forward import ForwardRelay
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, PendingCommand, VehicleLink
+from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, VehicleLink
 
 SIGNING_GRACE = 2.0
 """Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""

@@ -42,9 +42,10 @@ STACKS_MISSING = missing_reason(STACKS_DIR)
 """Why the real stacks cannot be used (None when they can): every real-stack test skips with it."""
 AC_TOLERANCE = 0.5
 """m: tracking tolerance of ArduCopter missions (it tracks within ~0.25 m)."""
-PX4_TOLERANCE = 1.5
+PX4_TOLERANCE = 2.0
 """m: tracking tolerance of missions with PX4 SIH vehicles: with PX4's default EKF2 noise settings their
-estimate wanders 0.3-0.5 m RMS even holding still, up to ~1 m at times."""
+estimate wanders 0.3-0.5 m RMS even holding still, and 1.5 m was exceeded in 2 of ~90 flights (1.54 m and
+1.69 m, at the start of the mission after a 0.7-0.9 m drift during the hold)."""
 PX4_RMS = 0.8
 """m: what a nominal crossing of PX4 SIH with its defaults keeps (0.33-0.72 m per vehicle measured in four suite runs,
 when the same vehicles held still at 0.08-0.65 m RMS; 0.52-0.74 m before the drag feed-forward)."""

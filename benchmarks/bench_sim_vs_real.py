@@ -12,10 +12,15 @@ of the real-stack tests (``sitl_tests/realfleet.py``):
   RMS and max tracking error, time lag (:func:`gcs_tau.flight.summary.time_lag`, the summary's arrival time error), error at the
   arrival time;
 
-and prints one table: the real stack's figure, the simulator's, and their ratio. ``--px4-profile``
-also flies PX4 after ``gcs-tau tune --profile px4-sih`` (and writes PX4's defaults back).
+and prints one table: the real stack's figure, the simulator's, and their ratio. Each fleet flies
+the crossing ``--repeats`` times (default 3; the real ones back and forth from where they landed,
+the simulator with seeds 0, 1, ...), and a figure is the mean over every vehicle of every flight
+(crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
+0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
+to compare within 1.5x. ``--px4-profile`` also flies PX4 after ``gcs-tau tune --profile px4-sih``
+(and writes PX4's defaults back).
 
-    .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~6 min: boots 6 real stacks, 4-6 flights
+    .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~12 min: boots 6 real stacks, 12 flights
     .venv/bin/python benchmarks/bench_sim_vs_real.py --json out.json --px4-profile
 
 The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sim.stacks``). The
@@ -128,10 +133,9 @@ def boot_all(urls: dict[str, str], started: dict[str, float], speedup: float, ti
 # --------------------------------------------------------------------------- flights
 
 
-def mission_for(kind: str, folder: Path, tolerance: float, turn: float = 0.0) -> Path:
-    """The crossing of the fleet of ``kind`` standing at its nominal ring positions turned by ``turn``
-    degrees (180: back from where the first crossing left it)."""
-    return crossing_mission(folder / f"{kind}-{turn:g}.yaml", f"bench-{kind}", [(vid, ring_point(a + turn)) for vid, a in LAYOUTS[kind]],
+def mission_for(kind: str, folder: Path, tolerance: float) -> Path:
+    """The crossing of the fleet of ``kind`` standing at its nominal ring positions."""
+    return crossing_mission(folder / f"{kind}.yaml", f"bench-{kind}", [(vid, ring_point(a)) for vid, a in LAYOUTS[kind]],
                             tolerance=tolerance)
 
 
@@ -147,11 +151,11 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
     plan = load_plan(log / "plan.json")
     climbs = climb_times(read_events(log))
     per = {}
-    for vid, v in s["vehicles"].items():
-        tr = read_track(log / "track" / f"{vid}.csv")
-        per[vid] = {"rms": v["rms_tracking_error"], "max": v["max_tracking_error"], "end": v["position_error_at_arrival"],
-                    "hold": hold_error(tr, plan.trajectories[vid], -hold), "lag": v["arrival_time_error"],
-                    "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
+    for vid, v in s["vehicles"].items():  # a flight refused before take-off has no figures
+        track = log / "track" / f"{vid}.csv"
+        per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"), "end": v.get("position_error_at_arrival"),
+                    "hold": hold_error(read_track(track), plan.trajectories[vid], -hold) if track.exists() else None,
+                    "lag": v.get("arrival_time_error"), "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
 
 
@@ -162,21 +166,47 @@ def fly_real(mission: Path, stacks: list, log: Path, hold: float) -> dict[str, A
     return figures(log, hold)
 
 
-def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: float) -> dict[str, Any]:
+def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
+    """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
+    where the vehicles landed (back across)."""
+    flights = []
+    for k in range(repeats):
+        if k == 0:
+            mission = mission_for(kind, work, tolerance)
+        else:
+            mission = mission_from_here(kind, stacks, work / f"{kind}-{k}.yaml", tolerance)
+        flights.append(fly_real(mission, stacks, work / f"real-{kind}-{k}", hold))
+        print(f"real {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
+    return flights
+
+
+def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: float, seed: int) -> dict[str, Any]:
     plan, text, verdict = prepare_plan(mission)
     ap = PERSONALITY[kind]
     spawns = [VehicleSpawn(vid, k + 1, *ground_geodetic(ring_point(a)), ap) for k, (vid, a) in enumerate(LAYOUTS[kind])]
-    with SimFleet(spawns, speedup=speedup, calibrated=True, record_dir=str(log.parent / f"{log.name}-sim")) as fleet:
+    with SimFleet(spawns, speedup=speedup, calibrated=True, seed=seed, record_dir=str(log.parent / f"{log.name}-sim")) as fleet:
         entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
         fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
             plan_text=text, verdict=verdict)
     return figures(log, hold, speedup)
 
 
-def settle(fleet_stacks: list) -> None:
+def mission_from_here(kind: str, stacks: list, path: Path, tolerance: float) -> Path:
+    """Land the real fleet of ``kind`` (:func:`settle`) and write the crossing from where it stands."""
+    grounds = settle(stacks)
+    return crossing_mission(path, f"bench-{kind}", [(vid, g) for (vid, _), g in zip(LAYOUTS[kind], grounds, strict=True)],
+                            tolerance=tolerance)
+
+
+def settle(fleet_stacks: list) -> list[np.ndarray]:
+    """Land every vehicle; where each then stands (3,) m ENU of the mission origin, on the ground."""
+    grounds = []
     for st in fleet_stacks:
         with Probe(st) as p:
             p.land()
+            pos = p.position()
+        grounds.append(np.array([pos[0], pos[1], 0.0]))
+    return grounds
 
 
 # --------------------------------------------------------------------------- table
@@ -187,13 +217,16 @@ def mean(values: list[float | None]) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-def summarise(boot: dict[str, dict[str, float]], flight: dict[str, Any]) -> dict[str, float | None]:
+def summarise(boot: dict[str, dict[str, float]], flights: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The table's figures: boot steps averaged over the vehicles, flight figures over every vehicle
+    of every flight, the crossing max over the flights' largest."""
     out: dict[str, float | None] = {f"boot: {k}": mean([b.get(k) for b in boot.values()]) for k in BOOT_ITEMS}
-    per = flight["vehicles"].values()
+    per = [v for f in flights for v in f["vehicles"].values()]
     for key, label in (("climb", "climb to 3 m (s)"), ("hold", "hold floor RMS (m)"), ("rms", "crossing RMS (m)"),
                        ("lag", "time lag (s)"), ("end", "error at arrival (m)")):
         out[label] = mean([v[key] for v in per])
-    out["crossing max (m)"] = max((v["max"] for v in per if v["max"] is not None), default=None)
+    out["crossing max (m)"] = mean([max((v["max"] for v in f["vehicles"].values() if v["max"] is not None), default=None)
+                                    for f in flights])
     out["moving RMS / hold floor"] = (out["crossing RMS (m)"] / out["hold floor RMS (m)"]
                                       if out["crossing RMS (m)"] and out["hold floor RMS (m)"] else None)
     return out
@@ -221,6 +254,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hold", type=float, default=10.0, help="s held at the start before the synchronised start (the hold floor)")
     ap.add_argument("--speedup", type=float, default=4.0, help="the simulator's speedup")
+    ap.add_argument("--repeats", type=int, default=3, help="crossings flown by each fleet, real and simulated")
     ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
     ap.add_argument("--json", metavar="OUT", help="write every figure to OUT")
     args = ap.parse_args()
@@ -230,7 +264,7 @@ def main() -> int:
     results: dict[str, dict[str, Any]] = {k: {} for k in LAYOUTS}
     raw: dict[str, Any] = {}
     work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
-    missions = {"arducopter": mission_for("arducopter", work, AC_TOLERANCE), "px4": mission_for("px4", work, PX4_TOLERANCE)}
+    tolerance = {"arducopter": AC_TOLERANCE, "px4": PX4_TOLERANCE}
     # ---- real stacks: boot all six at once, probe, fly each fleet
     with StackFleet(STACKS_DIR) as stacks:
         started = {}
@@ -246,22 +280,21 @@ def main() -> int:
         boot = boot_all(urls, started, 1.0, 150.0)
         raw["real_boot"] = boot
         for kind in LAYOUTS:
-            flight = fly_real(missions[kind], by_kind[kind], work / f"real-{kind}", args.hold)
-            raw[f"real_{kind}"] = flight
-            results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flight)
-            print(f"real {kind}: {flight['status']} {json.dumps(results[kind]['real'])}", flush=True)
+            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats)
+            raw[f"real_{kind}"] = flights
+            results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
+            print(f"real {kind}: {json.dumps(results[kind]['real'])}", flush=True)
         if args.px4_profile:
             from gcs_tau.cli import main as cli
 
-            settle(by_kind["px4"])
+            back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE)
             con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
             cli(["tune", "--profile", "px4-sih", *con])
             try:
-                back = mission_for("px4", work, PX4_TOLERANCE, turn=180.0)  # they stand at the antipodes now
                 raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)
             finally:
                 cli(["tune", "--profile", "px4-defaults", *con])
-            print("real px4 with px4-sih:", json.dumps(summarise({}, raw["real_px4_profile"])), flush=True)
+            print("real px4 with px4-sih:", json.dumps(summarise({}, [raw["real_px4_profile"]])), flush=True)
     # ---- the simulator: the same spawns, realistic boot, the same missions
     spawns = [VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, *ground_geodetic(ring_point(a)), PERSONALITY[kind])
               for kind, layout in LAYOUTS.items() for k, (vid, a) in enumerate(layout)]
@@ -270,10 +303,11 @@ def main() -> int:
         boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     raw["sim_boot"] = boot
     for kind in LAYOUTS:
-        flight = fly_simulated(missions[kind], kind, work / f"sim-{kind}", args.hold, args.speedup)
-        raw[f"sim_{kind}"] = flight
-        results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flight)
-        print(f"sim {kind}: {flight['status']} {json.dumps(results[kind]['sim'])}", flush=True)
+        mission = mission_for(kind, work, tolerance[kind])
+        flights = [fly_simulated(mission, kind, work / f"sim-{kind}-{k}", args.hold, args.speedup, seed=k) for k in range(args.repeats)]
+        raw[f"sim_{kind}"] = flights
+        results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
+        print(f"sim {kind}: {[f['status'] for f in flights]} {json.dumps(results[kind]['sim'])}", flush=True)
     print()
     print(table(results))
     if args.json:

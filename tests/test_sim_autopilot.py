@@ -283,3 +283,47 @@ def test_calibrated_personalities_boot_and_take_off_as_the_real_stacks_measured(
         assert s.alt < 0.05, cls.__name__  # still on the ground: spooling up
         s.run(4.0)
         assert s.alt > 2.0, cls.__name__
+
+
+def _min_jerk(t: float, length: float = 16.0, duration: float = 10.0) -> tuple[float, float, float]:
+    """Rest-to-rest minimum-jerk move: position m, velocity m/s, acceleration m/s^2 at ``t`` s."""
+    s = min(max(t / duration, 0.0), 1.0)
+    return (length * (10 * s**3 - 15 * s**4 + 6 * s**5), length / duration * (30 * s**2 - 60 * s**3 + 30 * s**4),
+            length / duration**2 * (60 * s - 180 * s**2 + 120 * s**3))
+
+
+def _fly_min_jerk(s: Sim) -> np.ndarray:
+    """Stream the :func:`_min_jerk` move north at 20 Hz for 14 s from where ``s`` hovers; rows of
+    (s since the move began, m ahead of the path)."""
+    p0, t0 = s.d.p[0].copy(), s.t
+    along: list[tuple[float, float]] = []
+
+    def stream(sim: Sim) -> None:
+        t = sim.t - t0
+        q, v, a = _min_jerk(t)
+        if round(t / DT) % 5 == 0:
+            target = p0 + np.array([q, 0.0, 0.0])
+            sim.ap.setpoint(Setpoint(sim.t, target, np.array([v, 0.0, 0.0]), np.array([a, 0.0, 0.0]), None), sim.t)
+        along.append((t, float(sim.d.p[0, 0] - p0[0]) - q))
+
+    s.run(14.0, stream)
+    return np.array(along)
+
+
+def test_calibrated_arducopter_lags_its_path_at_speed_and_overshoots_while_slowing_as_the_real_stack():
+    """ArduCopter 4.6 SITL flew the real-stack crossing 0.24 m behind its plan at top speed and then
+    0.25 m ahead of it while slowing down (docs/simulator.md); the calibrated personality does the
+    same on a 16 m move (3 m/s peak at 5 s), the default one tracks it to a few cm."""
+    for calibrated in (True, False):
+        s = Sim(ArduCopter, calibrated=calibrated)
+        s.run(ArduCopter.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
+        assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED
+        assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == ACCEPTED
+        s.run(10.0)
+        e = _fly_min_jerk(s)
+        speeding, slowing = e[(e[:, 0] > 2.0) & (e[:, 0] < 5.0), 1], e[(e[:, 0] > 6.0) & (e[:, 0] < 10.0), 1]
+        if calibrated:
+            assert speeding.min() < -0.1 and slowing.max() > 0.1, (speeding.min(), slowing.max())
+        else:
+            assert np.abs(e[:, 1]).max() < 0.05
+        assert abs(e[-1, 1]) < 0.05  # and both come to rest on the goal

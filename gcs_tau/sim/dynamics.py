@@ -92,6 +92,9 @@ class FleetDynamics:
         self.vmax_dn = np.full(n, 3.0)
         self.c_drag = np.full(n, float(self.prm.c_drag))
         """linear drag per unit mass (1/s) of each vehicle (``DynamicsParams.c_drag`` unless a personality sets its own)"""
+        self.ki_vel_xy = np.full(n, float(self.prm.ki_vel_xy))
+        """horizontal velocity integrator gain (1/s^2) of each vehicle (``DynamicsParams.ki_vel_xy`` unless a
+        personality sets its own)"""
         self._g = np.array([0.0, 0.0, G])
 
     @property
@@ -119,7 +122,7 @@ class FleetDynamics:
         # --- inner loop: velocity -> acceleration command
         verr = vc - self.v
         flying = self.motors & ~self.landed
-        ki = np.array([prm.ki_vel_xy, prm.ki_vel_xy, prm.ki_vel_z])
+        ki = np.column_stack([self.ki_vel_xy, self.ki_vel_xy, np.full(n, prm.ki_vel_z)])
         self.integ = np.where(flying[:, None], np.clip(self.integ + ki * verr * dt, -prm.i_max, prm.i_max), 0.0)
         kv = np.array([prm.kp_vel_xy, prm.kp_vel_xy, prm.kp_vel_z])
         ac = self.tgt_acc + kv * verr + self.integ

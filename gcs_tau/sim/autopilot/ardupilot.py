@@ -70,7 +70,10 @@ class ArduCopter(AutopilotModel):
     # LOCAL_POSITION_NED and arming at ~42 s (EKF3 on GPS); it holds within a few cm
     REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.8, "prearm": 24.3, "gps_fix": 10.0, "origin": 20.0, "global": 10.0, "local": 41.5, "armable": 41.5}
     ESTIMATE_WANDER = (0.02, 0.02, 0.01, 2.0)
-    DRAG = 0.2
+    # at speed it lags its plan by ~0.24 m, then overshoots ~0.25 m ahead while slowing down: an
+    # integrator wound up against the drag (docs/simulator.md)
+    DRAG = 0.6
+    VEL_I_XY = 2.0
     TAKEOFF_DELAY = 3.4
 
     def base_mode(self) -> int:

@@ -141,6 +141,9 @@ class AutopilotModel(ABC):
     down m, correlation time s), added to every reported position (the controller holds the truth)."""
     DRAG: ClassVar[float]
     """Calibrated: the linear drag per unit mass (1/s) the vehicle's position controller has to overcome."""
+    VEL_I_XY: ClassVar[float | None] = None
+    """Calibrated: the horizontal velocity integrator gain (1/s^2), None for ``DynamicsParams.ki_vel_xy``. With
+    :attr:`DRAG` it sets how far the vehicle lags its plan at speed and overshoots it while slowing down."""
     TAKEOFF_DELAY: ClassVar[float]
     """Calibrated: sim s from a takeoff to the climb at the takeoff speed (ArduCopter's spool-up and
     takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
@@ -162,6 +165,8 @@ class AutopilotModel(ABC):
         self.ready_time = self.boot["armable"]
         if calibrated:
             dyn.c_drag[i] = self.DRAG
+            if self.VEL_I_XY is not None:
+                dyn.ki_vel_xy[i] = self.VEL_I_XY
         self.mode = self.initial_mode
         self.armed = False
         self.changed = True

@@ -336,6 +336,27 @@ class RealFleet:
         lat, lon = geodetic(v.ground)
         self.stacks.restart(v.stack, dataclasses.replace(v.stack.spawn, lat=lat, lon=lon))
 
+    def spread_out(self, home: dict[str, np.ndarray], apart: float) -> None:
+        """Power-cycle at its ``home`` ground point (ENU, m) every vehicle standing less than ``apart`` m
+        (horizontally) from another, and wait for it (:meth:`settle`); if that still leaves two too
+        close, the whole fleet. Flights aborted mid-way leave their vehicles nearer the centre
+        each time (ArduCopter flies on for GUID_TIMEOUT after ``fly`` is killed), until a crossing
+        from where they stand cannot be planned: starts inside each other's PAZ."""
+        for everyone in (False, True):
+            close = sorted({(a.id, b.id, float(np.hypot(*(a.ground - b.ground)[:2])))
+                            for a in self.vehicles for b in self.vehicles
+                            if a.id < b.id and np.hypot(*(a.ground - b.ground)[:2]) < apart})
+            if not close:
+                return
+            ids = {v.id for v in self.vehicles} if everyone else {i for a, b, _ in close for i in (a, b)}
+            moved = [v for v in self.vehicles if v.id in ids]
+            for v in moved:
+                a, b, d = next(c for c in close if v.id in c[:2]) if not everyone else close[0]
+                v.ground = np.asarray(home[v.id], float).copy()
+                self.restart(v, f"{a} and {b} stood {d:.2f} m apart (less than {apart:g} m): restarted at its home point")
+            self.settle(moved)
+        raise AssertionError(f"vehicles still closer than {apart:g} m after restarting the fleet at its home points")
+
     def mission(self, path: Path, name: str, vehicles: Sequence[RealVehicle], *, tolerance: float, **kw: Any) -> Path:
         """:func:`crossing_mission` of ``vehicles`` from where they stand."""
         return crossing_mission(path, name, [(v.id, v.ground) for v in vehicles], tolerance=tolerance, **kw)

@@ -53,6 +53,10 @@ PX4_ARRIVAL_SPREAD = 1.0
 """s: the arrival spread (the spread of the time lags) of PX4 SIH vehicles with their defaults (0.05-0.63 s
 measured): their estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the
 other stacks keep is not a property of this one (with ``gcs-tau tune --profile px4-sih`` it is: 0.07 s)."""
+APART = 1.0 + 2.0 * PX4_TOLERANCE + 0.5
+"""m: how far apart vehicles must stand for a crossing of theirs with PX4 SIH to be planned: the PAZ radius
+``safe_distance + 2 * tracking_tolerance`` of :func:`crossing_mission`, and 0.5 m more
+(:meth:`RealFleet.spread_out`)."""
 AC_RMS = 0.2
 """m: what a nominal ArduCopter SITL crossing keeps (0.05-0.10 m for vehicles planned below 2 m/s,
 0.14-0.15 m for one the planner sends at 3.8 m/s peak)."""

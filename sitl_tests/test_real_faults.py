@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, ring_point
+from realfleet import APART, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, ring_point
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
@@ -31,9 +31,6 @@ from gcs_tau.sim.stacks import StackFleet
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 LAYOUT = [("fa1", "arducopter", 30.0), ("fa2", "arducopter", 150.0), ("fp1", "px4", 270.0)]
-APART = 1.0 + 2.0 * PX4_TOLERANCE + 0.5
-"""m: how far apart the vehicles must stand for a crossing of theirs to be planned (the PAZ radius
-``safe_distance + 2 * tracking_tolerance`` of :func:`realfleet.crossing_mission`, and 0.5 m more)."""
 
 
 class Fresh:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import APART, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, ring_point
+from realfleet import AGAIN, APART, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, ring_point, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
@@ -85,6 +85,35 @@ def wait_event(log: Path, name: str, proc: subprocess.Popen, timeout: float = 24
     raise AssertionError(f"no {name!r} event within {timeout:g} s")
 
 
+def fly_to_mission_start(fresh: Fresh, tmp_path: Path, name: str) -> tuple[RealFleet, subprocess.Popen, Path]:
+    """The fleet made ready, and ``fly`` of its crossing started (:func:`start_fly`) and at its mission
+    start, where each fault test strikes. Started once more, from where the vehicles then stand,
+    if ``fly`` ended before that because a stack failed by itself (:func:`realfleet.stack_starved`:
+    a PX4 SIH too starved of CPU for its simulated sensors, which then terminates): a machine too
+    busy, not the fault under test. The second start decides; its log is ``tmp_path/AGAIN/log``."""
+    def started(folder: Path) -> tuple[RealFleet, subprocess.Popen, Path]:
+        fleet = fresh.ready()
+        proc, log = start_fly(fleet, folder, name)
+        try:
+            wait_event(log, "mission start", proc)
+        except BaseException:
+            finish(proc, 10.0)  # ended already, or killed
+            raise
+        return fleet, proc, log
+
+    try:
+        return started(tmp_path)
+    except AssertionError:
+        log = tmp_path / "log"
+        starved = stack_starved(log) if (log / "summary.json").exists() else None
+        if starved is None:
+            raise
+    again = tmp_path / AGAIN
+    again.mkdir()
+    (again / "starved.txt").write_text(starved + "\n")
+    return started(again)  # fresh.ready() power-cycles a vehicle left in flight termination
+
+
 def finish(proc: subprocess.Popen, timeout: float = 240.0) -> int:
     try:
         return proc.wait(timeout=timeout)
@@ -117,10 +146,8 @@ def test_fly_completes_against_vehicles_started_a_second_earlier(fresh, tmp_path
 
 
 def test_ctrl_c_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, real_figures):
-    fleet = fresh.ready()
-    proc, log = start_fly(fleet, tmp_path, "sigint")
+    _fleet, proc, log = fly_to_mission_start(fresh, tmp_path, "sigint")
     try:
-        wait_event(log, "mission start", proc)
         time.sleep(2.0)
         proc.send_signal(signal.SIGINT)
     finally:
@@ -140,10 +167,8 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
     ArduCopter stays in GUIDED and stops where it is (GUID_TIMEOUT 3 s: it stops following the
     last setpoint's velocity); PX4 leaves OFFBOARD ~1 s after the last setpoint (COM_OF_LOSS_T)
     for Position mode (COM_OBL_RC_ACT 0) and, having no RC, lands where it is and disarms."""
-    fleet = fresh.ready()
-    proc, log = start_fly(fleet, tmp_path, "sigkill")
+    fleet, proc, log = fly_to_mission_start(fresh, tmp_path, "sigkill")
     try:
-        wait_event(log, "mission start", proc)
         time.sleep(1.0)  # mid-mission, still slow: ArduCopter keeps the last velocity for GUID_TIMEOUT, and stays near the ring
         proc.kill()
         killed = time.monotonic()
@@ -186,11 +211,9 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
 
 
 def test_a_vehicle_process_killed_mid_flight_aborts_every_other_within_1_5_s(fresh, tmp_path, real_figures):
-    fleet = fresh.ready()
+    fleet, proc, log = fly_to_mission_start(fresh, tmp_path, "crash")
     victim = fleet.pick("fa2")[0]
-    proc, log = start_fly(fleet, tmp_path, "crash")
     try:
-        wait_event(log, "mission start", proc)
         time.sleep(3.0)
         victim.stack.kill()
         code = finish(proc)

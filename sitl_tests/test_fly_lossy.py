@@ -41,11 +41,16 @@ def test_the_user_guide_lossy_example_completes(tmp_path):
     flown_well(log, 30.0)
 
 
-@pytest.mark.parametrize("loss,autopilots", [(0.05, ["--autopilot", "uav2=px4", "--autopilot", "uav4=px4"]), (0.20, [])],
+@pytest.mark.parametrize("loss,autopilots,speedup", [(0.05, ["--autopilot", "uav2=px4", "--autopilot", "uav4=px4"], 1.0),
+                                                      (0.20, [], FLY_SPEEDUP)],
                          ids=["5pct-mixed", "20pct-ardupilot"])
-def test_a_fleet_flies_its_plan_over_lossy_links_with_100_ms_latency(tmp_path, loss, autopilots):
+def test_a_fleet_flies_its_plan_over_lossy_links_with_100_ms_latency(tmp_path, loss, autopilots, speedup):
+    """The mixed fleet flies in real time: PX4 holds its last setpoint, where ArduPilot follows its
+    kinematic path, so a ground station that stalls S wall s leaves a PX4 vehicle behind by S times
+    the speedup of vehicle time. Beside two CPU hogs and the real stacks, `fly` stalled 0.2 s at
+    speedup 2 (35 ticks skipped): uav4 fell 0.49 m behind at 2.5 m/s against paper-5uav's 0.25 m."""
     log = tmp_path / "log"
-    assert fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--speedup", str(FLY_SPEEDUP), "--sim-loss", str(loss),
+    assert fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--speedup", str(speedup), "--sim-loss", str(loss),
                    "--sim-latency", "100", *autopilots, "--yes", "--log", str(log)) == 0
     s = flown_well(log, 100.0)
     if loss >= 0.2:  # the loss was real: commands had to be retried

@@ -412,10 +412,22 @@ or more) was reset, not flown: the quadrotor tilts at most 35 deg (< 7 m/s^2) an
 against an estimate the vehicle no longer flew by, and no STATUSTEXT."""
 
 
+def _sends(tlog: Path, mtype: str) -> bool:
+    """Whether the vehicle of ``tlog`` sent any ``mtype`` message."""
+    conn = mavutil.mavlink_connection(str(tlog))
+    try:
+        return conn.recv_match(type=mtype, blocking=False) is not None
+    finally:
+        conn.close()
+
+
 def stack_starved(log: Path) -> str | None:
     """Why a stack of the flight in ``log`` failed by itself, or None: the first of
     :data:`STARVED_SIGNS` a vehicle said (``"px1: ..."``, from its tlog: only the stack's own words
-    count), or a PX4 velocity estimate that jumped (:data:`ESTIMATE_JUMP`, from its track)."""
+    count), a PX4 refused for pre-arm checks failing without a reason while it sent no
+    BATTERY_STATUS (SIH's battery simulation stopped: seen beside two CPU hogs, its pre-arm
+    checks had passed a minute before), or a PX4 velocity estimate that jumped
+    (:data:`ESTIMATE_JUMP`, from its track)."""
     for tlog in sorted(log.glob("*.tlog")):
         conn = mavutil.mavlink_connection(str(tlog))
         try:
@@ -425,7 +437,15 @@ def stack_starved(log: Path) -> str | None:
                     return f"{tlog.stem}: {text}"
         finally:
             conn.close()
-    for vid, v in read_summary(log)["vehicles"].items():
+    summary = read_summary(log)
+    for check in summary.get("failed_checks") or []:
+        tlog = log / f"{check['vehicle']}.tlog"
+        if (check["check"] == "armable" and "no reason sent" in str(check["detail"])
+                and summary["vehicles"].get(check["vehicle"], {}).get("autopilot") == "px4" and tlog.exists()
+                and not _sends(tlog, "BATTERY_STATUS")):
+            return (f"{check['vehicle']}: pre-arm checks failing with no reason and no BATTERY_STATUS sent "
+                    "(PX4 SIH's simulated battery stopped publishing)")
+    for vid, v in summary["vehicles"].items():
         path = log / "track" / f"{vid}.csv"
         if v.get("autopilot") != "px4" or not path.exists():
             continue

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from realfleet import APART, STACKS_DIR, STACKS_MISSING, RealFleet, describe, ring_point
+from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet, describe
 
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
@@ -218,7 +218,7 @@ def _real_fleet(name: str) -> RealFleet:
         pytest.skip(f"the real fleet {name} was not started for this session")
     before = len(fleet.restarted)
     fleet.settle()  # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead stack)
-    fleet.spread_out({vid: ring_point(a) for vid, _, a in FLEET_LAYOUTS[name]}, APART)  # or too close to another after an abort
+    fleet.spread_out()  # or too close to another after an abort
     test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
     _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in fleet.restarted[before:]]
     return fleet

@@ -235,11 +235,13 @@ class Probe:
 
 @dataclass
 class RealVehicle:
-    """One real vehicle of a fleet: its id in missions, its stack and where it stands (ENU, m)."""
+    """One real vehicle of a fleet: its id in missions, its stack, where it stands and the ring
+    point it was started on (ENU, m)."""
 
     id: str
     stack: RealStack
     ground: np.ndarray
+    home: np.ndarray
 
     @property
     def connect_arg(self) -> str:
@@ -260,7 +262,8 @@ class RealFleet:
         """One stack per ``(id, kind, ring angle in degrees)``, started at once (not waited for);
         ``hold``: every ArduCopter held (:meth:`StackFleet.hold`), so that it boots now."""
         started = stacks.start([spawn(vid, kind, a) for vid, kind, a in layout], hold=hold)
-        fleet = cls(stacks, [RealVehicle(vid, st, ring_point(a)) for (vid, _, a), st in zip(layout, started, strict=True)])
+        fleet = cls(stacks, [RealVehicle(vid, st, ring_point(a), ring_point(a))
+                            for (vid, _, a), st in zip(layout, started, strict=True)])
         for st in started:
             if st.kind == "px4":
                 stacks.quiet_px4_logger(st)
@@ -340,24 +343,22 @@ class RealFleet:
         lat, lon = geodetic(v.ground)
         self.stacks.restart(v.stack, dataclasses.replace(v.stack.spawn, lat=lat, lon=lon))
 
-    def spread_out(self, home: dict[str, np.ndarray], apart: float) -> None:
-        """Power-cycle at its ``home`` ground point (ENU, m) every vehicle standing less than ``apart`` m
+    def spread_out(self, apart: float = APART) -> None:
+        """Power-cycle on its :attr:`RealVehicle.home` every vehicle standing less than ``apart`` m
         (horizontally) from another, and wait for it (:meth:`settle`); if that still leaves two too
         close, the whole fleet. Flights aborted mid-way leave their vehicles nearer the centre
         each time (ArduCopter flies on for GUID_TIMEOUT after ``fly`` is killed), until a crossing
         from where they stand cannot be planned: starts inside each other's PAZ."""
         for everyone in (False, True):
-            close = sorted({(a.id, b.id, float(np.hypot(*(a.ground - b.ground)[:2])))
-                            for a in self.vehicles for b in self.vehicles
-                            if a.id < b.id and np.hypot(*(a.ground - b.ground)[:2]) < apart})
+            close = [(a, b, d) for k, a in enumerate(self.vehicles) for b in self.vehicles[k + 1:]
+                     if (d := float(np.hypot(*(a.ground - b.ground)[:2]))) < apart]
             if not close:
                 return
-            ids = {v.id for v in self.vehicles} if everyone else {i for a, b, _ in close for i in (a, b)}
-            moved = [v for v in self.vehicles if v.id in ids]
+            moved = list(self.vehicles) if everyone else [v for v in self.vehicles if any(v.id in (a.id, b.id) for a, b, _ in close)]
             for v in moved:
-                a, b, d = next(c for c in close if v.id in c[:2]) if not everyone else close[0]
-                v.ground = np.asarray(home[v.id], float).copy()
-                self.restart(v, f"{a} and {b} stood {d:.2f} m apart (less than {apart:g} m): restarted at its home point")
+                a, b, d = next((c for c in close if v.id in (c[0].id, c[1].id)), close[0])
+                v.ground = v.home.copy()
+                self.restart(v, f"{a.id} and {b.id} stood {d:.2f} m apart (less than {apart:g} m): restarted at its home point")
             self.settle(moved)
         raise AssertionError(f"vehicles still closer than {apart:g} m after restarting the fleet at its home points")
 

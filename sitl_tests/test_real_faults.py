@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import AGAIN, APART, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, ring_point, stack_starved
+from realfleet import AGAIN, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
@@ -50,7 +50,7 @@ class Fresh:
         inside each other's PAZ (else power-cycled on the ring: :meth:`RealFleet.spread_out`)."""
         fleet = self.start()
         fleet.settle()
-        fleet.spread_out({vid: ring_point(a) for vid, _, a in LAYOUT}, APART)
+        fleet.spread_out()
         return fleet
 
 

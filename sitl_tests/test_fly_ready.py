@@ -1,4 +1,4 @@
-"""``fly`` waits for readiness: vehicles still booting when it starts, a PX4 left in OFFBOARD by a landing."""
+"""``fly`` waits for readiness: vehicles still booting when it starts, a PX4 fleet still disarming after its landing."""
 
 from __future__ import annotations
 
@@ -12,11 +12,15 @@ from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.flight import fly
 from gcs_tau.flight.log import read_events
 from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
 
 BOOT = 20.0
 """Sim s until the simulated vehicles are ready (fix, origin, position, pre-arm checks)."""
+DISARM_LAND = 6.0
+"""Sim s from touchdown to PX4's disarm (COM_DISARM_LAND, 2 s by default): long enough that a `fly`
+started right after the last one ended finds the vehicles still armed."""
 
 
 def entries(fleet):
@@ -48,27 +52,47 @@ def test_without_waiting_the_checks_say_what_is_missing(sim_fleet, tmp_path):
     assert [e for e in read_events(tmp_path / "log") if e["event"] == "not ready"]
 
 
-def test_a_px4_vehicle_left_in_offboard_by_its_landing_flies_again(sim_fleet, tmp_path):
-    """PX4 reports OFFBOARD again once disarmed after a landing commanded from it (1.15 SIH does):
-    the next flight puts it in AUTO.LOITER, where it arms, instead of being refused."""
+def _set_param(url: str, sysid: int, name: str, value: float) -> None:
+    """PARAM_SET one REAL32 parameter of a simulated vehicle and wait for its PARAM_VALUE."""
+    conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, autoreconnect=False)
+    try:
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            conn.mav.param_set_send(sysid, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)
+            m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if m is not None and str(m.param_id).rstrip("\x00") == name and abs(m.param_value - value) < 1e-6:
+                return
+        raise AssertionError(f"{url}: {name} not set")
+    finally:
+        conn.close()
+
+
+def test_a_px4_fleet_flies_again_at_once_after_its_landing(sim_fleet, tmp_path):
+    """`fly` ends once every vehicle reports it is on the ground; PX4 disarms COM_DISARM_LAND later
+    and then reports OFFBOARD again (1.15 SIH does, after a landing commanded from it). A `fly`
+    started at once waits for the disarm ("disarmed"), puts each vehicle in AUTO.LOITER, where it
+    arms, and flies: neither "armed already" nor "pre-arm checks fail"."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP)
+    for v in fleet.vehicles:
+        _set_param(v.connection, v.sysid, "COM_DISARM_LAND", DISARM_LAND)
     opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", follow_vehicle_clock=True, max_tracking_error=SIM_TRACKING_LIMIT)
     first = fly(plan, entries(fleet), opts, tmp_path / "first", plan_text=text, verdict=verdict, console=Console(io.StringIO()))
     assert first.status == "completed", first.reason
-    deadline = time.monotonic() + 10.0  # on the ground: disarmed COM_DISARM_LAND (2 s) later
-    while any(v["armed"] for v in fleet.stats()["vehicles"]) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    stats = fleet.stats()
-    assert all(v["mode"] == "OFFBOARD" and not v["armed"] for v in stats["vehicles"]), stats["vehicles"]
+    assert all(v["armed"] for v in fleet.stats()["vehicles"])  # on the ground, disarming DISARM_LAND s later
     # they stand at their goals now, far from the plan's starts: the second flight only has to get past
     # arming (start tolerance opened), and then gives up climbing (a short climb timeout) and holds
+    out = io.StringIO()
     second = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, start_tolerance=100.0, climb_timeout=3.0,
                                                   follow_vehicle_clock=True),
-                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(io.StringIO()))
+                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2))
+    assert "disarmed" in out.getvalue()
     events = read_events(tmp_path / "second")
-    switched = [e["vehicle"] for e in events if e["event"] == "mode for arming"]
-    assert sorted(switched) == sorted(plan.trajectories)
+    ready = {e["vehicle"]: e["after_s"] for e in events if e["event"] == "ready"}
+    assert set(ready) == set(plan.trajectories) and all(after * FLY_SPEEDUP >= 0.5 * DISARM_LAND for after in ready.values()), ready
+    switched = {e["vehicle"]: e["mode"] for e in events if e["event"] == "mode for arming"}
+    assert switched == dict.fromkeys(plan.trajectories, "OFFBOARD")
     names = [e["event"] for e in events]
     assert "armed" in names and "takeoff" in names and "arm refused" not in names
     assert second.status == "aborted" and second.reason.startswith("timeout: climb")

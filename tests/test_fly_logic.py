@@ -143,6 +143,18 @@ def test_readiness_names_what_each_vehicle_still_waits_for():
     assert waits(good_state(gps_fix_type=2, heartbeats=0), position_age=5.0) == ["heartbeat", "GPS fix", "position estimate"]
 
 
+def test_a_vehicle_still_armed_after_its_landing_is_waited_for_until_it_disarms():
+    # `fly` ends once every vehicle reports MAV_LANDED_STATE_ON_GROUND; PX4 disarms ~2 s later
+    # (COM_DISARM_LAND): a `fly` started at once waits for that instead of refusing "armed already"
+    ready = dict(sensors_present=PREARM, sensors_health=PREARM)
+    armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert waits(good_state(base_mode=armed, landed_state=mavlink.MAV_LANDED_STATE_ON_GROUND, **ready)) == ["disarmed"]
+    assert waits(good_state(base_mode=0, landed_state=mavlink.MAV_LANDED_STATE_ON_GROUND, **ready)) == []
+    # armed in the air (or not saying): not waited for, the pre-flight checks refuse it
+    in_air = good_state(base_mode=armed, landed_state=mavlink.MAV_LANDED_STATE_IN_AIR, **ready)
+    assert waits(in_air) == [] and not checks(in_air)["not armed"].ok
+
+
 def test_a_vehicle_in_flight_termination_is_not_ready_and_not_armable():
     # PX4 flight termination: main mode 10, HEARTBEAT custom_mode 655360, system_status MAV_STATE_FLIGHT_TERMINATION
     px4 = dict(autopilot="px4", heartbeat_autopilot=12, sensors_health=PREARM)

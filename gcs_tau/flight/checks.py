@@ -22,7 +22,7 @@ PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 """SYS_STATUS sensor bit both autopilots use for "the pre-arm checks pass" (health) when they report it (present)."""
 REFUSAL_PREFIXES = ("PreArm", "Arm:", "Arming denied", "Preflight Fail", "Preflight check")
 """STATUSTEXT starts with which each autopilot says why it cannot arm (ArduPilot ``PreArm: ...``, PX4 ``Preflight Fail: ...``)."""
-READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable")
+READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable", "disarmed")
 """What :func:`waiting_for` reports a vehicle still waits for, in the order a vehicle usually gets them."""
 TERMINATED = "flight termination"
 """What :func:`waiting_for` reports for a vehicle in flight termination (alone: nothing else
@@ -87,7 +87,10 @@ def waiting_for(state: VehicleState, *, position_age: float, local_age: float, l
     long before LOCAL_POSITION_NED (once EKF3 uses GPS), PX4 SIH sends LOCAL_POSITION_NED at
     once and GLOBAL_POSITION_INT once it has a global fix. ``armable``: the vehicle reports
     its pre-arm checks passing (or does not report them). ``battery`` only when
-    ``min_battery`` > 0 (the battery check needs a level). A vehicle in flight termination
+    ``min_battery`` > 0 (the battery check needs a level). ``disarmed``: a vehicle still armed on
+    the ground (MAV_LANDED_STATE_ON_GROUND; a landing has just ended: PX4 disarms ~2 s after
+    touching down, ``COM_DISARM_LAND``) is waited for until it disarms; one armed in the air is
+    not (the pre-flight checks refuse it). A vehicle in flight termination
     (:func:`in_termination`) waits for :data:`TERMINATED` alone.
     """
     if state.heartbeats > 0 and in_termination(state):
@@ -107,6 +110,8 @@ def waiting_for(state: VehicleState, *, position_age: float, local_age: float, l
         out.append("battery")
     if prearm_ok(state) is False:
         out.append("armable")
+    if state.armed and state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+        out.append("disarmed")
     return out
 
 

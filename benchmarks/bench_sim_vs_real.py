@@ -13,8 +13,8 @@ of the real-stack tests (``sitl_tests/realfleet.py``):
   arrival time;
 
 and prints one table: the real stack's figure, the simulator's, and their ratio. Each fleet flies
-the crossing ``--repeats`` times (default 3; the real ones back and forth from where they landed,
-the simulator with seeds 0, 1, ...), and a figure is the mean over every vehicle of every flight
+the crossing ``--repeats`` times (default 3), back and forth from where it landed (PX4 SIH's
+estimate wanders most in the first flight after power-on), and a figure is the mean over every vehicle of every flight
 (crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
 0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
 to compare within 1.5x. ``--px4-profile`` also flies PX4 after ``gcs-tau tune --profile px4-sih``
@@ -166,7 +166,8 @@ def fly_real(mission: Path, stacks: list, log: Path, hold: float) -> dict[str, A
     return figures(log, hold)
 
 
-def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
+def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hold: float, repeats: int,
+                      fleet: StackFleet) -> list[dict[str, Any]]:
     """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
     where the vehicles landed (back across)."""
     flights = []
@@ -174,37 +175,59 @@ def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hol
         if k == 0:
             mission = mission_for(kind, work, tolerance)
         else:
-            mission = mission_from_here(kind, stacks, work / f"{kind}-{k}.yaml", tolerance)
+            mission = mission_from_here(kind, stacks, work / f"{kind}-{k}.yaml", tolerance, fleet)
         flights.append(fly_real(mission, stacks, work / f"real-{kind}-{k}", hold))
         print(f"real {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights
 
 
-def fly_simulated(mission: Path, kind: str, log: Path, hold: float, speedup: float, seed: int) -> dict[str, Any]:
-    plan, text, verdict = prepare_plan(mission)
+def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float, speedup: float, repeats: int) -> list[dict[str, Any]]:
+    """``repeats`` crossings of one calibrated simulated fleet of ``kind`` (seed 0), flown as the real one
+    is: the first from the ring after power-on, each next one from where the vehicles landed (the
+    last position of each in the flight log before)."""
     ap = PERSONALITY[kind]
     spawns = [VehicleSpawn(vid, k + 1, *ground_geodetic(ring_point(a)), ap) for k, (vid, a) in enumerate(LAYOUTS[kind])]
-    with SimFleet(spawns, speedup=speedup, calibrated=True, seed=seed, record_dir=str(log.parent / f"{log.name}-sim")) as fleet:
+    flights = []
+    with SimFleet(spawns, speedup=speedup, calibrated=True, seed=0, record_dir=str(work / f"sim-{kind}-truth")) as fleet:
         entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
-        fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
-            plan_text=text, verdict=verdict)
-    return figures(log, hold, speedup)
+        mission = mission_for(kind, work, tolerance)
+        for k in range(repeats):
+            if k > 0:
+                landed = [read_track(work / f"sim-{kind}-{k - 1}" / "track" / f"{vid}.csv").pos[-1] for vid, _ in LAYOUTS[kind]]
+                mission = crossing_mission(work / f"sim-{kind}-{k}.yaml", f"bench-{kind}",
+                                           [(vid, np.array([p[0], p[1], 0.0])) for (vid, _), p in zip(LAYOUTS[kind], landed, strict=True)],
+                                           tolerance=tolerance)
+            plan, text, verdict = prepare_plan(mission)
+            log = work / f"sim-{kind}-{k}"
+            fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
+                plan_text=text, verdict=verdict)
+            flights.append(figures(log, hold, speedup))
+            print(f"sim {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
+    return flights
 
 
-def mission_from_here(kind: str, stacks: list, path: Path, tolerance: float) -> Path:
+def mission_from_here(kind: str, stacks: list, path: Path, tolerance: float, fleet: StackFleet) -> Path:
     """Land the real fleet of ``kind`` (:func:`settle`) and write the crossing from where it stands."""
-    grounds = settle(stacks)
+    grounds = settle(stacks, fleet)
     return crossing_mission(path, f"bench-{kind}", [(vid, g) for (vid, _), g in zip(LAYOUTS[kind], grounds, strict=True)],
                             tolerance=tolerance)
 
 
-def settle(fleet_stacks: list) -> list[np.ndarray]:
-    """Land every vehicle; where each then stands (3,) m ENU of the mission origin, on the ground."""
+def settle(fleet_stacks: list, fleet: StackFleet) -> list[np.ndarray]:
+    """Land every vehicle; where each then stands (3,) m ENU of the mission origin, on the ground. A
+    vehicle whose position cannot be read, or whose simulated sensors stopped (PX4 SIH, seen once
+    after a landing: ``realfleet.SIH_SENSORS``), is power-cycled on its ring point and read again."""
     grounds = []
     for st in fleet_stacks:
-        with Probe(st) as p:
-            p.land()
-            pos = p.position()
+        try:
+            with Probe(st) as p:
+                p.land()
+                pos = p.position()
+        except AssertionError as err:
+            print(f"{st.name}: {err}: power-cycled", flush=True)
+            fleet.restart(st)
+            with Probe(st, timeout=150.0) as p:
+                pos = p.position(150.0)
         grounds.append(np.array([pos[0], pos[1], 0.0]))
     return grounds
 
@@ -280,14 +303,14 @@ def main() -> int:
         boot = boot_all(urls, started, 1.0, 150.0)
         raw["real_boot"] = boot
         for kind in LAYOUTS:
-            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats)
+            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats, stacks)
             raw[f"real_{kind}"] = flights
             results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
             print(f"real {kind}: {json.dumps(results[kind]['real'])}", flush=True)
         if args.px4_profile:
             from gcs_tau.cli import main as cli
 
-            back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE)
+            back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE, stacks)
             con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
             cli(["tune", "--profile", "px4-sih", *con])
             try:
@@ -303,8 +326,7 @@ def main() -> int:
         boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     raw["sim_boot"] = boot
     for kind in LAYOUTS:
-        mission = mission_for(kind, work, tolerance[kind])
-        flights = [fly_simulated(mission, kind, work / f"sim-{kind}-{k}", args.hold, args.speedup, seed=k) for k in range(args.repeats)]
+        flights = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, args.repeats)
         raw[f"sim_{kind}"] = flights
         results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
         print(f"sim {kind}: {[f['status'] for f in flights]} {json.dumps(results[kind]['sim'])}", flush=True)

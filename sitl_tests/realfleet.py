@@ -99,6 +99,21 @@ def spawn(name: str, kind: str, angle_deg: float) -> StackSpawn:
 # --------------------------------------------------------------------------- a pymavlink probe
 
 
+SIH_SENSORS = {M.MAV_SYS_STATUS_SENSOR_3D_MAG: "compass", M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: "barometer",
+               M.MAV_SYS_STATUS_SENSOR_BATTERY: "battery"}
+"""The sensors PX4 SIH simulates at a low priority (``sensor_mag_sim``, ``sensor_baro_sim``,
+``battery_simulator``). Measured once in a quiet run of ``benchmarks/bench_sim_vs_real.py`` (and
+beside two CPU hogs): 1 s after "Disarmed by landing", one vehicle said "BARO #0 failed: TIMEOUT!"
+and "MAG #0 failed: TIMEOUT!", stopped sending BATTERY_STATUS, and its pre-arm checks kept
+failing (with no reason sent) for minutes, until it was power-cycled."""
+
+
+def sih_sensors_failing(sys_status: Any) -> list[str]:
+    """Which of :data:`SIH_SENSORS` a SYS_STATUS reports present and enabled but unhealthy."""
+    bad = sys_status.onboard_control_sensors_present & sys_status.onboard_control_sensors_enabled & ~sys_status.onboard_control_sensors_health
+    return [name for bit, name in SIH_SENSORS.items() if bad & bit]
+
+
 class Probe:
     """A pymavlink connection to one real vehicle, for use between flights."""
 
@@ -167,7 +182,9 @@ class Probe:
         """Where the vehicle is (3,), mission ENU m, from GLOBAL_POSITION_INT, once it has one (a
         booting vehicle sends none, or lat = lon = 0, until its estimate uses GPS); ``settled``:
         also once its pre-arm checks pass (the estimate converged: PX4 SIH's first global
-        positions jump by metres). A stack booted :data:`BOOTED` s ago gets at most
+        positions jump by metres), and for PX4 its simulated sensors healthy (:data:`SIH_SENSORS`:
+        AssertionError when they stay failing, so :meth:`RealFleet.settle` power-cycles the
+        vehicle). A stack booted :data:`BOOTED` s ago gets at most
         :data:`FIX_WAIT` s for its fix and pre-arm checks (one that lost them is not booting)."""
         if settled:
             fix_wait = timeout if time.monotonic() - self.stack.started < BOOTED else min(timeout, FIX_WAIT)
@@ -175,6 +192,12 @@ class Probe:
             prearm = M.MAV_SYS_STATUS_PREARM_CHECK
             self.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm or not m.onboard_control_sensors_present & prearm,
                       fix_wait)
+            if self.stack.kind == "px4":
+                try:
+                    self.wait("SYS_STATUS", lambda m: not sih_sensors_failing(m), fix_wait)
+                except AssertionError:
+                    raise AssertionError(f"{self.stack.name}: its simulated sensors stopped (SYS_STATUS: "
+                                         f"{', '.join(sih_sensors_failing(self.conn.messages['SYS_STATUS']))} unhealthy)") from None
         m = self.wait("GLOBAL_POSITION_INT", lambda m: m.lat != 0 or m.lon != 0, timeout)
         pos = self._local(m)
         if settled and self.stack.kind == "px4":

@@ -30,10 +30,12 @@ AC_PASS_RMS = 0.3
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
-def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra):
+def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra, prepare=None):
     """A crossing of ``vehicles`` from where they stand, landed at the goals; flown again once if a
-    stack starved (:func:`realfleet.fly_real`). Returns ``(exit code, log)``."""
+    stack starved (:func:`realfleet.fly_real`); ``prepare()`` before each flight. Returns ``(exit code, log)``."""
     def fly(folder, log):
+        if prepare is not None:
+            prepare()
         mission = fleet.mission(folder / f"{name}.yaml", name, vehicles, tolerance=tolerance)
         return fly_cli("fly", str(mission), *fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log), *extra)
 
@@ -207,9 +209,12 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     from gcs_tau.cli import main
 
     args = px4_fleet.connect_args()
-    assert main(["tune", "--profile", "px4-sih", *args]) == 0
+
+    def tune() -> None:  # again before a second flight: a vehicle power-cycled for it boots with PX4's defaults
+        assert main(["tune", "--profile", "px4-sih", *args]) == 0
+
     try:
-        code, log = fly_crossing(px4_fleet, px4_fleet.vehicles, tmp_path, "px4-tuned", PX4_TOLERANCE)
+        code, log = fly_crossing(px4_fleet, px4_fleet.vehicles, tmp_path, "px4-tuned", PX4_TOLERANCE, prepare=tune)
         fig = flight_figures(log)
         real_figures("3 PX4 SIH, crossing, after gcs-tau tune --profile px4-sih", fig)
     finally:

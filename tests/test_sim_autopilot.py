@@ -327,3 +327,28 @@ def test_calibrated_arducopter_lags_its_path_at_speed_and_overshoots_while_slowi
         else:
             assert np.abs(e[:, 1]).max() < 0.05
         assert abs(e[-1, 1]) < 0.05  # and both come to rest on the goal
+
+
+def test_calibrated_px4_acts_on_its_setpoints_late_and_its_estimate_settles_after_the_first_flight():
+    """PX4 1.15 SIH followed its own echoed target 0.045 s late on average and its estimate wandered
+    ~1.3x more in the first 25 s of its first flight after power-on (docs/simulator.md): the calibrated
+    personality acts on the setpoint received SETPOINT_LAG s before, and scales its wander so; the
+    default one acts on the latest setpoint."""
+    for calibrated in (True, False):
+        s = Sim(PX4, calibrated=calibrated)
+        s.run(PX4.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
+        gain, tau = PX4.ESTIMATE_SETTLE
+        assert s.ap.wander_scale(s.t) == pytest.approx(1.0 + gain)  # on the ground before the first flight
+        assert s.cmd(ARM, 1) == ACCEPTED
+        assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, float("nan"), float("nan"), float("nan"), HOME[2] + 3.0) == ACCEPTED
+        s.run(15.0)
+        took_off = s.ap.first_airborne
+        assert took_off is not None and s.ap.wander_scale(took_off + tau) == pytest.approx(1.0 + gain / np.e)
+        hover = s.d.p[0].copy()
+        sps = [Setpoint(s.t + 0.05 * k, hover + np.array([0.1 * k, 0.0, 0.0]), np.zeros(3), None, None) for k in range(4)]
+        s.ap.setpoint(sps[0], s.t)
+        assert s.mode("OFFBOARD") == ACCEPTED
+        for sp in sps[1:]:
+            s.ap.setpoint(sp, sp.t)
+        acted = s.ap.acted_setpoint(sps[-1].t + 0.01)
+        assert acted is (sps[-2] if calibrated else sps[-1])

@@ -63,8 +63,9 @@ class Telemetry:
         sig_n, sig_e, sig_d, tau = model.ESTIMATE_WANDER if model.calibrated else (0.0, 0.0, 0.0, 1.0)
         self.wander_sigma = np.array([sig_n, sig_e, sig_d])
         self.wander_tau = float(tau)
-        self.wander = self.rng.normal(0.0, 1.0, 3) * self.wander_sigma
-        """the position estimate's error now (3,) m NED, a Gauss-Markov process (calibrated personalities)"""
+        self.wander_unit = self.rng.normal(0.0, 1.0, 3)
+        """the position estimate's error now in units of its sigmas (3,): a unit Gauss-Markov process per axis;
+        the error is ``wander_unit * wander_sigma * model.wander_scale(now)`` m NED (calibrated personalities)"""
         self._wander_t = 0.0
         self.intervals: dict[int, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
         """message id -> interval (sim s) of the messages streamed"""
@@ -154,14 +155,15 @@ class Telemetry:
     # ------------------------------------------------------------------ shared pieces of the builders
     def noisy_ned(self, now: float) -> np.ndarray:
         """The vehicle's LOCAL_NED position estimate (3,) m at sim time ``now``: the true position
-        plus the estimate's wander (calibrated) and the white position noise."""
+        plus the estimate's wander (calibrated: larger until the first flight has settled) and the white
+        position noise."""
         p = self.dyn.p[self.i]
         if self.wander_sigma.any():
             dt = max(0.0, now - self._wander_t)
             self._wander_t = max(now, self._wander_t)
             phi = np.exp(-dt / self.wander_tau)
-            self.wander = self.wander * phi + self.wander_sigma * np.sqrt(1.0 - phi * phi) * self.rng.standard_normal(3)
-            p = p + self.wander
+            self.wander_unit = self.wander_unit * phi + np.sqrt(1.0 - phi * phi) * self.rng.standard_normal(3)
+            p = p + self.wander_unit * self.wander_sigma * self.ap.wander_scale(now)
         if self.pos_noise > 0.0:
             p = p + self.rng.normal(0.0, self.pos_noise, 3)
         return p

@@ -14,6 +14,7 @@ its failsafes) live in its subclass: :mod:`~gcs_tau.sim.autopilot.ardupilot`,
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
@@ -139,6 +140,10 @@ class AutopilotModel(ABC):
     ESTIMATE_WANDER: ClassVar[tuple[float, float, float, float]]
     """Calibrated: the position estimate's error as a Gauss-Markov process, (sigma north, east,
     down m, correlation time s), added to every reported position (the controller holds the truth)."""
+    ESTIMATE_SETTLE: ClassVar[tuple[float, float]] = (0.0, 1.0)
+    """Calibrated: (gain, time constant s) of the wander's excess before and after the first takeoff since
+    power-on: :attr:`ESTIMATE_WANDER`'s sigmas times ``1 + gain`` until then, times
+    ``1 + gain * exp(-s since / time constant)`` after (:meth:`wander_scale`)."""
     DRAG: ClassVar[float]
     """Calibrated: the linear drag per unit mass (1/s) the vehicle's position controller has to overcome."""
     VEL_I_XY: ClassVar[float | None] = None
@@ -177,6 +182,8 @@ class AutopilotModel(ABC):
         self.arm_time = 0.0
         self.landed_since: float | None = 0.0
         self.took_off = False
+        self.first_airborne: float | None = None
+        """sim s at which the vehicle first left the ground since power-on (None: not yet)"""
         self.rtl_phase = ""
         self.consumed_mah = 0.0
         self.counts = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0}
@@ -244,6 +251,14 @@ class AutopilotModel(ABC):
 
     def landed(self) -> bool:
         return bool(self.dyn.landed[self.i])
+
+    def wander_scale(self, now: float) -> float:
+        """The factor on :attr:`ESTIMATE_WANDER`'s sigmas at sim time ``now`` (:attr:`ESTIMATE_SETTLE`):
+        PX4 SIH's estimate wanders most on the ground and in the first ~25 s of its first flight."""
+        gain, tau = self.ESTIMATE_SETTLE
+        if self.first_airborne is None:
+            return 1.0 + gain
+        return 1.0 + gain * math.exp(-max(0.0, now - self.first_airborne) / tau)
 
     def altitude(self) -> float:
         """Height above home (m)."""
@@ -466,7 +481,7 @@ class AutopilotModel(ABC):
 
     def _apply_setpoint(self, now: float) -> None:
         """Write the current setpoint (extrapolated when :meth:`extrapolates`) into the dynamics targets."""
-        sp = self.sp
+        sp = self.acted_setpoint(now)
         d, i = self.dyn, self.i
         if sp is None:
             return
@@ -480,6 +495,10 @@ class AutopilotModel(ABC):
         d.tgt_acc[i] = sp.acc if sp.acc is not None else 0.0
         if sp.yaw is not None:
             d.tgt_yaw[i] = sp.yaw
+
+    def acted_setpoint(self, now: float) -> Setpoint | None:
+        """The setpoint the controller acts on at sim time ``now``: the latest one received."""
+        return self.sp
 
     def extrapolates(self) -> bool:
         """Whether the targets follow the setpoint's kinematic path between setpoints: position
@@ -496,6 +515,8 @@ class AutopilotModel(ABC):
         if not landed:
             self.took_off = True
             self.landed_since = None
+            if self.first_airborne is None:
+                self.first_airborne = now
         elif self.landed_since is None:
             self.landed_since = now
         if self.ctl == "takeoff":

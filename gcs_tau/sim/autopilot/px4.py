@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import deque
 from typing import ClassVar
 
 from gcs_tau.mavlink.dialect import mavlink
@@ -71,9 +72,17 @@ class PX4(AutopilotModel):
     DISARM_IN_AIR_TEXT = "Disarming denied: not landed"
     # PX4 1.15 SIH, measured: local position and a GPS fix within ~2 s of start, a global position
     # and arming after ~25-32 s; with PX4's default EKF2 noise settings its estimate wanders
-    # (worst on the body y axis, east when facing north, SIH's noisiest accelerometer axis)
+    # (worst on the body y axis, east when facing north, SIH's noisiest accelerometer axis), by
+    # ~0.35 m RMS horizontally, ~1.3x that in the first 25 s of the first flight after power-on
+    # (measured over 48 vehicle-flights of the suite and the benchmark, 0.29-0.39 m run to run)
     REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.7, "prearm": 36.0, "gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
-    ESTIMATE_WANDER = (0.17, 0.33, 0.05, 5.0)
+    ESTIMATE_WANDER = (0.19, 0.29, 0.10, 5.0)
+    ESTIMATE_SETTLE = (0.75, 15.0)
+    SETPOINT_LAG: ClassVar[float] = 0.05
+    """Calibrated: s from a setpoint's arrival to the controller acting on it. PX4 1.15 SIH's estimate
+    followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on
+    average over 15 vehicle-crossings (-0.16..+0.19 s each), the ground station saw it 0.06-0.08 s
+    late (offboard -> trajectory setpoint -> the 50 Hz position controller)."""
     DRAG = 0.05
     TAKEOFF_DELAY = 4.2
 
@@ -84,6 +93,8 @@ class PX4(AutopilotModel):
                          refuse_arm_times=refuse_arm_times)
         self.px4_takeoff_target: float | None = None
         """AUTO.TAKEOFF height above home (m), set by NAV_TAKEOFF or the TAKEOFF mode."""
+        self.sp_history: deque[Setpoint] = deque(maxlen=16)
+        """the setpoints received lately, oldest first (:meth:`acted_setpoint`)"""
         self.mode_before_land: str | None = None
         """The mode a landing (AUTO.LAND, or the offboard-loss failsafe) started from: PX4 1.15
         reports it again once the vehicle disarmed on the ground (measured on PX4 SIH)."""
@@ -223,12 +234,26 @@ class PX4(AutopilotModel):
         self._set_mode("LOITER")
         self._hold()
 
+    def acted_setpoint(self, now: float) -> Setpoint | None:
+        """Calibrated: the latest setpoint received :attr:`SETPOINT_LAG` s ago or earlier (the oldest one
+        kept while none is that old)."""
+        if not self.calibrated or self.sp is None or not self.sp_history:
+            return self.sp
+        due = now - self.SETPOINT_LAG
+        acted = self.sp_history[0]
+        for sp in self.sp_history:
+            if sp.t > due:
+                break
+            acted = sp
+        return acted
+
     def setpoint(self, sp: Setpoint, now: float) -> bool:
         self.counts["setpoints"] += 1
         self.sp_times.append(now)
         if sp.pos is None and sp.vel is None and sp.acc is None:
             self.counts["setpoints_ignored"] += 1
             return False
+        self.sp_history.append(sp)
         self.sp = sp  # kept outside OFFBOARD too: it is the target once OFFBOARD starts
         if self.mode != "OFFBOARD" or not self.armed:
             self.counts["setpoints_ignored"] += 1

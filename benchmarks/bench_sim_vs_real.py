@@ -12,15 +12,17 @@ of the real-stack tests (``sitl_tests/realfleet.py``):
   RMS and max tracking error, time lag (:func:`gcs_tau.flight.summary.time_lag`, the summary's arrival time error), error at the
   arrival time;
 
-and prints one table: the real stack's figure, the simulator's, and their ratio. Each fleet flies
-the crossing ``--repeats`` times (default 3), back and forth from where it landed (PX4 SIH's
-estimate wanders most in the first flight after power-on), and a figure is the mean over every vehicle of every flight
+and prints one table: the real stack's figure, the simulator's (each a mean with its standard
+error), their ratio and their difference in combined standard errors (z). Each real fleet flies
+the crossing ``--repeats`` times (default 3), the simulated one :data:`SIM_REPEATS` times as
+often, back and forth from where it landed (PX4 SIH's estimate wanders most in the first
+flight after power-on), and a figure is the mean over every vehicle of every flight
 (crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
 0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
 to compare within 1.5x. ``--px4-profile`` also flies PX4 after ``gcs-tau tune --profile px4-sih``
 (and writes PX4's defaults back).
 
-    .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~12 min: boots 6 real stacks, 12 flights
+    .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~13 min: boots 6 real stacks, 6 real and 18 simulated crossings
     .venv/bin/python benchmarks/bench_sim_vs_real.py --json out.json --px4-profile
 
 The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sim.stacks``). The
@@ -74,6 +76,9 @@ LAYOUTS = {
 }
 PERSONALITY = {"arducopter": "ardupilot", "px4": "px4"}
 BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "local", "global", "armable")
+SIM_REPEATS = 3
+"""The simulator flies this many times as many crossings as each real fleet (it is cheap: speedup 4),
+so that the table's noise is mostly the real stacks'."""
 
 
 # --------------------------------------------------------------------------- boot sequence
@@ -151,10 +156,11 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
     plan = load_plan(log / "plan.json")
     climbs = climb_times(read_events(log))
     per = {}
-    for vid, v in s["vehicles"].items():  # a flight refused before take-off has no figures
+    for vid, v in s["vehicles"].items():  # a vehicle that never held its start (refused before take-off) has no hold floor
         track = log / "track" / f"{vid}.csv"
+        held = vid in climbs and track.exists()
         per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"), "end": v.get("position_error_at_arrival"),
-                    "hold": hold_error(read_track(track), plan.trajectories[vid], -hold) if track.exists() else None,
+                    "hold": hold_error(read_track(track), plan.trajectories[vid], -hold) if held else None,
                     "lag": v.get("arrival_time_error"), "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
 
@@ -235,40 +241,54 @@ def settle(fleet_stacks: list, fleet: StackFleet) -> list[np.ndarray]:
 # --------------------------------------------------------------------------- table
 
 
-def mean(values: list[float | None]) -> float | None:
+Stat = tuple[float | None, float | None]
+"""A figure: its mean and the standard error of that mean (None with fewer than two values)."""
+
+
+def stat(values: list[float | None]) -> Stat:
     vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else None
+    if not vals:
+        return None, None
+    return float(np.mean(vals)), (float(np.std(vals, ddof=1) / np.sqrt(len(vals))) if len(vals) > 1 else None)
 
 
-def summarise(boot: dict[str, dict[str, float]], flights: list[dict[str, Any]]) -> dict[str, float | None]:
-    """The table's figures: boot steps averaged over the vehicles, flight figures over every vehicle
-    of every flight, the crossing max over the flights' largest."""
-    out: dict[str, float | None] = {f"boot: {k}": mean([b.get(k) for b in boot.values()]) for k in BOOT_ITEMS}
+def summarise(boot: dict[str, dict[str, float]], flights: list[dict[str, Any]]) -> dict[str, Stat]:
+    """The table's figures: boot steps averaged over the vehicles (the simulated ones are fixed), flight
+    figures over every vehicle of every flight, the crossing max over the flights' largest, each of
+    these with its standard error."""
+    out: dict[str, Stat] = {f"boot: {k}": (stat([b.get(k) for b in boot.values()])[0], None) for k in BOOT_ITEMS}
     per = [v for f in flights for v in f["vehicles"].values()]
     for key, label in (("climb", "climb to 3 m (s)"), ("hold", "hold floor RMS (m)"), ("rms", "crossing RMS (m)"),
                        ("lag", "time lag (s)"), ("end", "error at arrival (m)")):
-        out[label] = mean([v[key] for v in per])
-    out["crossing max (m)"] = mean([max((v["max"] for v in f["vehicles"].values() if v["max"] is not None), default=None)
+        out[label] = stat([v[key] for v in per])
+    out["crossing max (m)"] = stat([max((v["max"] for v in f["vehicles"].values() if v["max"] is not None), default=None)
                                     for f in flights])
-    out["moving RMS / hold floor"] = (out["crossing RMS (m)"] / out["hold floor RMS (m)"]
-                                      if out["crossing RMS (m)"] and out["hold floor RMS (m)"] else None)
+    moving, hold = out["crossing RMS (m)"][0], out["hold floor RMS (m)"][0]
+    out["moving RMS / hold floor"] = (moving / hold if moving and hold else None, None)
     return out
 
 
-def table(results: dict[str, dict[str, dict[str, float | None]]]) -> str:
+def table(results: dict[str, dict[str, dict[str, Stat]]]) -> str:
+    """Markdown: per stack the real figure, the simulator's (mean +- standard error), and
+    ``ratio (z)``: simulator / real, and their difference in combined standard errors."""
     rows = list(next(iter(next(iter(results.values())).values())))
-    head = "| figure | ArduCopter SITL | sim ardupilot | ratio | PX4 SIH | sim px4 | ratio |"
+    head = "| figure | ArduCopter SITL | sim ardupilot | ratio (z) | PX4 SIH | sim px4 | ratio (z) |"
     lines = [head, "|---|---|---|---|---|---|---|"]
 
-    def cell(x: float | None) -> str:
-        return "-" if x is None else f"{x:.2f}"
+    def cell(x: Stat) -> str:
+        m, se = x
+        return "-" if m is None else f"{m:.2f}" + ("" if se is None else f" ± {se:.2f}")
 
     for r in rows:
         cells = [r]
         for kind in ("arducopter", "px4"):
-            real, sim = results[kind]["real"].get(r), results[kind]["sim"].get(r)
-            ratio = sim / real if (real and sim is not None and abs(real) > 1e-9) else None
-            cells += [cell(real), cell(sim), cell(ratio)]
+            real, sim = results[kind]["real"].get(r, (None, None)), results[kind]["sim"].get(r, (None, None))
+            ratio = "-"
+            if real[0] and sim[0] is not None and abs(real[0]) > 1e-9:
+                ratio = f"{sim[0] / real[0]:.2f}"
+                if real[1] is not None and sim[1] is not None and (real[1] > 0 or sim[1] > 0):
+                    ratio += f" ({abs(sim[0] - real[0]) / float(np.hypot(real[1], sim[1])):.1f})"
+            cells += [cell(real), cell(sim), ratio]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -326,7 +346,7 @@ def main() -> int:
         boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     raw["sim_boot"] = boot
     for kind in LAYOUTS:
-        flights = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, args.repeats)
+        flights = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, SIM_REPEATS * args.repeats)
         raw[f"sim_{kind}"] = flights
         results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
         print(f"sim {kind}: {[f['status'] for f in flights]} {json.dumps(results[kind]['sim'])}", flush=True)

@@ -150,6 +150,8 @@ def test_a_vehicle_still_armed_after_its_landing_is_waited_for_until_it_disarms(
     armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert waits(good_state(base_mode=armed, landed_state=mavlink.MAV_LANDED_STATE_ON_GROUND, **ready)) == ["disarmed"]
     assert waits(good_state(base_mode=0, landed_state=mavlink.MAV_LANDED_STATE_ON_GROUND, **ready)) == []
+    # armed, and no EXTENDED_SYS_STATE yet (`fly` looks first 0.05 s after connecting): waited for too
+    assert waits(good_state(base_mode=armed, **ready)) == ["disarmed"]
     # armed in the air (or not saying): not waited for, the pre-flight checks refuse it
     in_air = good_state(base_mode=armed, landed_state=mavlink.MAV_LANDED_STATE_IN_AIR, **ready)
     assert waits(in_air) == [] and not checks(in_air)["not armed"].ok

@@ -89,8 +89,9 @@ def waiting_for(state: VehicleState, *, position_age: float, local_age: float, l
     its pre-arm checks passing (or does not report them). ``battery`` only when
     ``min_battery`` > 0 (the battery check needs a level). ``disarmed``: a vehicle still armed on
     the ground (MAV_LANDED_STATE_ON_GROUND; a landing has just ended: PX4 disarms ~2 s after
-    touching down, ``COM_DISARM_LAND``) is waited for until it disarms; one armed in the air is
-    not (the pre-flight checks refuse it). A vehicle in flight termination
+    touching down, ``COM_DISARM_LAND``), or armed before its first EXTENDED_SYS_STATE said where,
+    is waited for until it disarms; one armed in the air is not (the pre-flight checks refuse
+    it). A vehicle in flight termination
     (:func:`in_termination`) waits for :data:`TERMINATED` alone.
     """
     if state.heartbeats > 0 and in_termination(state):
@@ -110,7 +111,7 @@ def waiting_for(state: VehicleState, *, position_age: float, local_age: float, l
         out.append("battery")
     if prearm_ok(state) is False:
         out.append("armable")
-    if state.armed and state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+    if state.armed and state.landed_state in (None, mavlink.MAV_LANDED_STATE_ON_GROUND):
         out.append("disarmed")
     return out
 

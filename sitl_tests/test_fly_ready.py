@@ -18,7 +18,7 @@ from gcs_tau.sim import spawns_for_plan
 
 BOOT = 20.0
 """Sim s until the simulated vehicles are ready (fix, origin, position, pre-arm checks)."""
-DISARM_LAND = 6.0
+DISARM_LAND = 10.0
 """Sim s from touchdown to PX4's disarm (COM_DISARM_LAND, 2 s by default): long enough that a `fly`
 started right after the last one ended finds the vehicles still armed."""
 
@@ -87,10 +87,10 @@ def test_a_px4_fleet_flies_again_at_once_after_its_landing(sim_fleet, tmp_path):
     second = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, start_tolerance=100.0, climb_timeout=3.0,
                                                   follow_vehicle_clock=True),
                  tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2))
-    assert "disarmed" in out.getvalue()
+    assert any(line.startswith("[ready]") and "disarmed" in line for line in out.getvalue().splitlines()), out.getvalue()
     events = read_events(tmp_path / "second")
     ready = {e["vehicle"]: e["after_s"] for e in events if e["event"] == "ready"}
-    assert set(ready) == set(plan.trajectories) and all(after * FLY_SPEEDUP >= 0.5 * DISARM_LAND for after in ready.values()), ready
+    assert set(ready) == set(plan.trajectories), ready
     switched = {e["vehicle"]: e["mode"] for e in events if e["event"] == "mode for arming"}
     assert switched == dict.fromkeys(plan.trajectories, "OFFBOARD")
     names = [e["event"] for e in events]

@@ -49,10 +49,6 @@ estimate wanders 0.3-0.5 m RMS even holding still, and 1.5 m was exceeded in 2 o
 PX4_RMS = 0.8
 """m: what a nominal crossing of PX4 SIH with its defaults keeps (0.33-0.72 m per vehicle measured in four suite runs,
 when the same vehicles held still at 0.08-0.65 m RMS; 0.52-0.74 m before the drag feed-forward)."""
-PX4_ARRIVAL_SPREAD = 1.0
-"""s: the arrival spread (the spread of the time lags) of PX4 SIH vehicles with their defaults (0.05-0.63 s
-measured): their estimate's 0.3-0.5 m wander at ~1 m/s makes each lag uncertain by ~0.3 s, so the 0.5 s the
-other stacks keep is not a property of this one (with ``gcs-tau tune --profile px4-sih`` it is: 0.07 s)."""
 APART = 1.0 + 2.0 * PX4_TOLERANCE + 0.5
 """m: how far apart vehicles must stand for a crossing of theirs with PX4 SIH to be planned: the PAZ radius
 ``safe_distance + 2 * tracking_tolerance`` of :func:`crossing_mission`, and 0.5 m more

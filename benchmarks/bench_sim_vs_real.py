@@ -51,10 +51,9 @@ from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     PX4_TOLERANCE,
     STACKS_DIR,
     STACKS_MISSING,
-    Probe,
+    RealFleet,
     crossing_mission,
     ring_point,
-    spawn,
 )
 
 from gcs_tau.core import geo  # noqa: E402
@@ -165,15 +164,14 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
 
 
-def fly_real(mission: Path, stacks: list, log: Path, hold: float) -> dict[str, Any]:
+def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[str, Any]:
     plan, text, verdict = prepare_plan(mission)
-    entries = {vid: FleetEntry(vid, st.connection) for (vid, _), st in zip(LAYOUTS[stacks[0].kind], stacks, strict=True)}
+    entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
     fly(plan, entries, FlyOptions(start_delay=hold, end_action="land"), log, plan_text=text, verdict=verdict)
     return figures(log, hold)
 
 
-def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hold: float, repeats: int,
-                      fleet: StackFleet) -> list[dict[str, Any]]:
+def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
     """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
     where the vehicles landed (back across)."""
     flights = []
@@ -181,8 +179,8 @@ def fly_real_repeated(kind: str, stacks: list, work: Path, tolerance: float, hol
         if k == 0:
             mission = mission_for(kind, work, tolerance)
         else:
-            mission = mission_from_here(kind, stacks, work / f"{kind}-{k}.yaml", tolerance, fleet)
-        flights.append(fly_real(mission, stacks, work / f"real-{kind}-{k}", hold))
+            mission = mission_from_here(kind, fleet, work / f"{kind}-{k}.yaml", tolerance)
+        flights.append(fly_real(mission, fleet, work / f"real-{kind}-{k}", hold))
         print(f"real {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights
 
@@ -212,30 +210,16 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
     return flights
 
 
-def mission_from_here(kind: str, stacks: list, path: Path, tolerance: float, fleet: StackFleet) -> Path:
-    """Land the real fleet of ``kind`` (:func:`settle`) and write the crossing from where it stands."""
-    grounds = settle(stacks, fleet)
-    return crossing_mission(path, f"bench-{kind}", [(vid, g) for (vid, _), g in zip(LAYOUTS[kind], grounds, strict=True)],
-                            tolerance=tolerance)
-
-
-def settle(fleet_stacks: list, fleet: StackFleet) -> list[np.ndarray]:
-    """Land every vehicle; where each then stands (3,) m ENU of the mission origin, on the ground. A
-    vehicle whose position cannot be read, or whose simulated sensors stopped (PX4 SIH, seen once
-    after a landing: ``realfleet.SIH_SENSORS``), is power-cycled on its ring point and read again."""
-    grounds = []
-    for st in fleet_stacks:
-        try:
-            with Probe(st) as p:
-                p.land()
-                pos = p.position()
-        except AssertionError as err:
-            print(f"{st.name}: {err}: power-cycled", flush=True)
-            fleet.restart(st)
-            with Probe(st, timeout=150.0) as p:
-                pos = p.position(150.0)
-        grounds.append(np.array([pos[0], pos[1], 0.0]))
-    return grounds
+def mission_from_here(kind: str, fleet: RealFleet, path: Path, tolerance: float) -> Path:
+    """Land the real fleet of ``kind`` and write the crossing from where it stands. A vehicle that
+    cannot fly the next crossing by itself is power-cycled where it lies, as before every
+    real-stack test (:meth:`realfleet.RealFleet.settle`: its process exited, it stays in flight
+    termination, or, PX4 SIH, its simulated sensors stopped, seen once after a landing)."""
+    before = len(fleet.restarted)
+    fleet.settle()
+    for why in fleet.restarted[before:]:
+        print(f"power-cycled: {why}", flush=True)
+    return fleet.mission(path, f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
 
 
 # --------------------------------------------------------------------------- table
@@ -310,28 +294,20 @@ def main() -> int:
     tolerance = {"arducopter": AC_TOLERANCE, "px4": PX4_TOLERANCE}
     # ---- real stacks: boot all six at once, probe, fly each fleet
     with StackFleet(STACKS_DIR) as stacks:
-        started = {}
-        by_kind: dict[str, list] = {}
-        for kind, layout in LAYOUTS.items():
-            sts = stacks.start([spawn(vid, kind, a) for vid, a in layout], hold=False)
-            by_kind[kind] = sts
-            for (vid, _), st in zip(layout, sts, strict=True):
-                started[vid] = st.started
-        for st in by_kind["px4"]:
-            stacks.quiet_px4_logger(st)
-        urls = {vid: st.connection for kind in LAYOUTS for (vid, _), st in zip(LAYOUTS[kind], by_kind[kind], strict=True)}
-        boot = boot_all(urls, started, 1.0, 150.0)
+        by_kind = {kind: RealFleet.start(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
+        vehicles = [v for fleet in by_kind.values() for v in fleet.vehicles]
+        boot = boot_all({v.id: v.stack.connection for v in vehicles}, {v.id: v.stack.started for v in vehicles}, 1.0, 150.0)
         raw["real_boot"] = boot
         for kind in LAYOUTS:
-            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats, stacks)
+            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats)
             raw[f"real_{kind}"] = flights
             results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
             print(f"real {kind}: {json.dumps(results[kind]['real'])}", flush=True)
         if args.px4_profile:
             from gcs_tau.cli import main as cli
 
-            back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE, stacks)
-            con = [x for (vid, _), st in zip(LAYOUTS["px4"], by_kind["px4"], strict=True) for x in ("--connect", f"{vid}={st.connection}")]
+            back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE)
+            con = by_kind["px4"].connect_args()
             cli(["tune", "--profile", "px4-sih", *con])
             try:
                 raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)

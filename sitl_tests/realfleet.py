@@ -32,7 +32,7 @@ from gcs_tau.flight.figures import hold_error
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.modes import autopilot_of
-from gcs_tau.mavlink.state import VehicleState
+from gcs_tau.mavlink.state import VehicleState, unhealthy_sensors
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim.stacks import PX4_GROUND_ALT, RealStack, StackFleet, StackSpawn, missing_reason, sitl_dir
 
@@ -95,19 +95,20 @@ def spawn(name: str, kind: str, angle_deg: float) -> StackSpawn:
 # --------------------------------------------------------------------------- a pymavlink probe
 
 
-SIH_SENSORS = {M.MAV_SYS_STATUS_SENSOR_3D_MAG: "compass", M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: "barometer",
-               M.MAV_SYS_STATUS_SENSOR_BATTERY: "battery"}
+SIH_SENSORS = ("compass", "barometer", "battery")
 """The sensors PX4 SIH simulates at a low priority (``sensor_mag_sim``, ``sensor_baro_sim``,
-``battery_simulator``). Measured once in a quiet run of ``benchmarks/bench_sim_vs_real.py`` (and
-beside two CPU hogs): 1 s after "Disarmed by landing", one vehicle said "BARO #0 failed: TIMEOUT!"
-and "MAG #0 failed: TIMEOUT!", stopped sending BATTERY_STATUS, and its pre-arm checks kept
-failing (with no reason sent) for minutes, until it was power-cycled."""
+``battery_simulator``; names of :data:`gcs_tau.mavlink.state.SENSOR_NAMES`). Measured once in a quiet
+run of ``benchmarks/bench_sim_vs_real.py`` (and beside two CPU hogs): 1 s after "Disarmed by
+landing", one vehicle said "BARO #0 failed: TIMEOUT!" and "MAG #0 failed: TIMEOUT!", stopped
+sending BATTERY_STATUS, and its pre-arm checks kept failing for minutes, until it was
+power-cycled."""
 
 
 def sih_sensors_failing(sys_status: Any) -> list[str]:
     """Which of :data:`SIH_SENSORS` a SYS_STATUS reports present and enabled but unhealthy."""
-    bad = sys_status.onboard_control_sensors_present & sys_status.onboard_control_sensors_enabled & ~sys_status.onboard_control_sensors_health
-    return [name for bit, name in SIH_SENSORS.items() if bad & bit]
+    bad = unhealthy_sensors(sys_status.onboard_control_sensors_present, sys_status.onboard_control_sensors_enabled,
+                            sys_status.onboard_control_sensors_health)
+    return [name for name in bad if name in SIH_SENSORS]
 
 
 class Probe:

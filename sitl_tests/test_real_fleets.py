@@ -19,10 +19,11 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real, sih_sensors_failing
 
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
+from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.planning.planfile import load_plan
 
 AC_PASS_RMS = 0.3
@@ -224,3 +225,30 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     assert code == 0
     # arrived together: arrival spread 0.01-0.08 s measured
     assert_nominal(log, fig, rms=0.2, tolerance=PX4_TOLERANCE)
+
+
+def test_a_px4_whose_simulated_barometer_stopped_is_refused_saying_so_and_flies_again_once_power_cycled(px4_fleet, tmp_path):
+    """PX4 SIH's simulated sensors can stop (:data:`realfleet.SIH_SENSORS`: seen once after a landing,
+    by itself); here px2's ``sensor_baro_sim`` is stopped on purpose. PX4 then says "BARO #0 failed:
+    TIMEOUT!" once and fails its pre-arm checks without a reason a later ground station sees: ``fly``
+    names the sensor from SYS_STATUS and arms nothing, and the fixtures' ``settle`` power-cycles the
+    vehicle, which is then armable again."""
+    px = px4_fleet.pick("px2")[0]
+    done = px4_fleet.stacks.px4_command(px.stack, "sensor_baro_sim", "stop")
+    assert done.returncode == 0, done.stdout + done.stderr
+    with Probe(px.stack) as p:  # PX4 marks its barometer unhealthy ~3 s after the last sample (measured)
+        p.wait("SYS_STATUS", lambda m: "barometer" in sih_sensors_failing(m), 20.0)
+    mission = px4_fleet.mission(tmp_path / "stalled.yaml", "stalled", px4_fleet.vehicles, tolerance=PX4_TOLERANCE)
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(mission), *px4_fleet.connect_args(), "--yes", "--wait-ready", "3", "--log", str(log))
+    assert code == 1 and read_summary(log)["status"] == "refused"
+    failed = {(e["vehicle"], e["check"]): e["detail"] for e in read_events(log) if e["event"] == "check" and not e["ok"]}
+    assert list(failed) == [("px2", "armable")], failed
+    assert "SYS_STATUS reports barometer unhealthy" in failed["px2", "armable"]
+    assert "arm" not in event_names(log)
+    before = len(px4_fleet.restarted)
+    px4_fleet.settle()
+    assert px4_fleet.restarted[before:] == ["px2: its simulated sensors stopped (SYS_STATUS: barometer unhealthy)"]
+    with Probe(px.stack) as p:  # a fresh boot: every simulated sensor healthy, the pre-arm checks pass
+        m = p.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK, 10.0)
+        assert sih_sensors_failing(m) == []

@@ -128,6 +128,20 @@ def test_a_px4_vehicle_is_armable_only_when_its_prearm_health_bit_says_so():
     assert "armable" in waits(good_state(autopilot="px4", heartbeat_autopilot=12))
 
 
+def test_a_px4_whose_prearm_checks_fail_silently_is_told_by_the_sensors_its_sys_status_reports_unhealthy():
+    # SYS_STATUS of a real PX4 1.15 SIH, healthy, then after its simulated barometer stopped (measured):
+    # PX4 said "BARO #0 failed: TIMEOUT!" once, before this GCS connected, and no refusal since
+    px4 = dict(autopilot="px4", heartbeat_autopilot=12)
+    healthy = good_state(**px4, sensors_present=0x220002D, sensors_enabled=0x221002D, sensors_health=0x3220803F)
+    assert healthy.unhealthy_sensors == [] and checks(healthy)["armable"].detail == "pre-arm checks pass"
+    stalled = good_state(**px4, sensors_present=0x200029, sensors_enabled=0x21002D, sensors_health=0x22208033 & ~PREARM)
+    assert checks(stalled)["armable"].detail == "pre-arm checks fail: SYS_STATUS reports barometer unhealthy"
+    stalled.statustexts.append("Preflight Fail: Compass Sensor 0 missing")
+    assert checks(stalled)["armable"].detail == ("pre-arm checks fail: Preflight Fail: Compass Sensor 0 missing; "
+                                                 "SYS_STATUS reports barometer unhealthy")
+    assert checks(good_state(**px4))["armable"].detail == "pre-arm checks fail (no reason sent)"
+
+
 def waits(state, position_age=0.1, local_age=0.1, min_battery=30.0):
     return waiting_for(state, position_age=position_age, local_age=local_age, link_timeout=2.0, min_battery=min_battery)
 

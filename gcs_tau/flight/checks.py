@@ -77,6 +77,21 @@ def refusal_text(state: VehicleState) -> str | None:
     return None
 
 
+def prearm_reason(state: VehicleState) -> str | None:
+    """Why the vehicle's pre-arm checks fail as far as it says: its latest refusal STATUSTEXT
+    (:func:`refusal_text`) and the sensors its SYS_STATUS reports unhealthy
+    (:attr:`VehicleState.unhealthy_sensors`), joined by "; "; None when it says neither. PX4 1.15
+    sends its refusals as STATUSTEXT only when they change, and a GCS that connects later sees none
+    (measured: a PX4 SIH whose simulated barometer stopped sent "BARO #0 failed: TIMEOUT!" once;
+    its SYS_STATUS reports the barometer unhealthy at 1 Hz)."""
+    why = refusal_text(state)
+    parts = [why] if why else []
+    bad = state.unhealthy_sensors
+    if bad:
+        parts.append(f"SYS_STATUS reports {', '.join(bad)} unhealthy")
+    return "; ".join(parts) or None
+
+
 def waiting_for(state: VehicleState, *, position_age: float, local_age: float, link_timeout: float,
                 min_battery: float) -> list[str]:
     """What the vehicle still waits for before it can fly (names from :data:`READINESS_ITEMS`); [] = ready.
@@ -175,7 +190,7 @@ def preflight_checks(
     elif ok is None:
         add("armable", True, "pre-arm checks not reported")
     else:
-        why = refusal_text(state)
+        why = prearm_reason(state)
         add("armable", ok, "pre-arm checks pass" if ok else "pre-arm checks fail" + (f": {why}" if why else " (no reason sent)"))
     add("not armed", not state.armed, "armed already (by someone else?)" if state.armed else "disarmed")
     if position is None:

@@ -57,6 +57,50 @@ class GeoPoint:
     alt: float
 
 
+SENSOR_NAMES: dict[int, str] = {
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO: "gyro",
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL: "accelerometer",
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG: "compass",
+    mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: "barometer",
+    mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE: "airspeed",
+    mavlink.MAV_SYS_STATUS_SENSOR_GPS: "GPS",
+    mavlink.MAV_SYS_STATUS_SENSOR_OPTICAL_FLOW: "optical flow",
+    mavlink.MAV_SYS_STATUS_SENSOR_VISION_POSITION: "vision position",
+    mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION: "laser position",
+    mavlink.MAV_SYS_STATUS_SENSOR_EXTERNAL_GROUND_TRUTH: "external ground truth",
+    mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL: "rate control",
+    mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION: "attitude control",
+    mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION: "yaw control",
+    mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL: "altitude control",
+    mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL: "position control",
+    mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS: "motor outputs",
+    mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER: "RC receiver",
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO2: "gyro 2",
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL2: "accelerometer 2",
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG2: "compass 2",
+    mavlink.MAV_SYS_STATUS_GEOFENCE: "geofence",
+    mavlink.MAV_SYS_STATUS_AHRS: "AHRS",
+    mavlink.MAV_SYS_STATUS_TERRAIN: "terrain",
+    mavlink.MAV_SYS_STATUS_REVERSE_MOTOR: "reverse motor",
+    mavlink.MAV_SYS_STATUS_LOGGING: "logging",
+    mavlink.MAV_SYS_STATUS_SENSOR_BATTERY: "battery",
+    mavlink.MAV_SYS_STATUS_SENSOR_PROXIMITY: "proximity",
+    mavlink.MAV_SYS_STATUS_SENSOR_SATCOM: "satellite link",
+    mavlink.MAV_SYS_STATUS_OBSTACLE_AVOIDANCE: "obstacle avoidance",
+    mavlink.MAV_SYS_STATUS_SENSOR_PROPULSION: "propulsion",
+}
+"""Short names of SYS_STATUS ``onboard_control_sensors_*`` bits (all but ``PREARM_CHECK``, which is
+not a sensor), in bit order."""
+
+
+def unhealthy_sensors(present: int, enabled: int, health: int) -> list[str]:
+    """Names (:data:`SENSOR_NAMES`) of the sensors a SYS_STATUS reports present and enabled but
+    unhealthy, in bit order. Healthy ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles report none
+    (measured over the tlogs of the real-stack benchmark)."""
+    bad = present & enabled & ~health
+    return [name for bit, name in SENSOR_NAMES.items() if bad & bit]
+
+
 @dataclass
 class VehicleState:
     """What the GCS knows about one vehicle, updated by :meth:`VehicleLink.poll`."""
@@ -93,6 +137,11 @@ class VehicleState:
     def armed(self) -> bool:
         """True when the last HEARTBEAT had MAV_MODE_FLAG_SAFETY_ARMED."""
         return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def unhealthy_sensors(self) -> list[str]:
+        """What the last SYS_STATUS reports present and enabled but unhealthy (:func:`unhealthy_sensors`)."""
+        return unhealthy_sensors(self.sensors_present, self.sensors_enabled, self.sensors_health)
 
     @property
     def mode(self) -> str:

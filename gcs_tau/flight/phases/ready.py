@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any
 
-from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, in_termination, refusal_text, waiting_for
+from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, in_termination, prearm_reason, waiting_for
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ConnectedVehicle
 from gcs_tau.mavlink.dialect import message_id
@@ -80,7 +80,7 @@ def status_line(s: Session, waits: Mapping[str, list[str]], waited: float, limit
             continue
         text = ", ".join(items)
         if "armable" in items:
-            why = refusal_text(s.links[vid].state)
+            why = prearm_reason(s.links[vid].state)
             if why:
                 text += f" ({why})"
         parts.append(f"{vid}: {text}")

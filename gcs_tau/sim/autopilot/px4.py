@@ -78,11 +78,13 @@ class PX4(AutopilotModel):
     REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.7, "prearm": 36.0, "gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
     ESTIMATE_WANDER = (0.19, 0.29, 0.10, 5.0)
     ESTIMATE_SETTLE = (0.75, 15.0)
-    SETPOINT_LAG: ClassVar[float] = 0.05
+    SETPOINT_LAG: ClassVar[float] = 0.03
     """Calibrated: s from a setpoint's arrival to the controller acting on it. PX4 1.15 SIH's estimate
     followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on
-    average over 15 vehicle-crossings (-0.16..+0.19 s each), the ground station saw it 0.06-0.08 s
-    late (offboard -> trajectory setpoint -> the 50 Hz position controller)."""
+    average over 15 vehicle-crossings (-0.16..+0.19 s each); the ground station saw it 0.053 s late
+    (the summary's time lag, 54 vehicle-flights of four benchmark runs). Acting 0.05 s late, the
+    simulated PX4 was seen 0.072 s late (78 vehicle-flights), 0.03 s late 0.058 s (30); acting at
+    once, 0.01 s."""
     DRAG = 0.05
     TAKEOFF_DELAY = 4.2
 

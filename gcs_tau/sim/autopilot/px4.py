@@ -83,8 +83,8 @@ class PX4(AutopilotModel):
     followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on
     average over 15 vehicle-crossings (-0.16..+0.19 s each); the ground station saw it 0.053 s late
     (the summary's time lag, 54 vehicle-flights of four benchmark runs). Acting 0.05 s late, the
-    simulated PX4 was seen 0.072 s late (78 vehicle-flights), 0.03 s late 0.058 s (30); acting at
-    once, 0.01 s."""
+    simulated PX4 was seen 0.072 s late (78 vehicle-flights), acting 0.03 s late 0.063 s (60): the
+    figure's noise (standard error ~0.02 s per 30 vehicle-flights) is as large as the difference."""
     DRAG = 0.05
     TAKEOFF_DELAY = 4.2
 

@@ -216,12 +216,27 @@ def _real_fleet(name: str) -> RealFleet:
     fleet = _REAL.use(name)
     if fleet is None:  # asked for after its release (a test selected twice): not started
         pytest.skip(f"the real fleet {name} was not started for this session")
+    return _ready(fleet)
+
+
+def _ready(fleet: RealFleet) -> RealFleet:
+    """``fleet`` settled and spread out for the current test, each power-cycle that took noted for
+    the session summary ("real stack power-cycled before TEST: why")."""
     before = len(fleet.restarted)
     fleet.settle()  # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead stack)
     fleet.spread_out()  # or too close to another after an abort
     test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
     _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in fleet.restarted[before:]]
     return fleet
+
+
+@pytest.fixture(scope="session")
+def ready_fleet() -> Callable[[RealFleet], RealFleet]:
+    """``ready_fleet(fleet)``: a test's own real fleet on the ground, disarmed, where it says it
+    stands, no two vehicles inside each other's PAZ (:meth:`RealFleet.settle`,
+    :meth:`RealFleet.spread_out`), its power-cycles listed in the session summary as the session
+    fleets' are."""
+    return _ready
 
 
 @pytest.fixture

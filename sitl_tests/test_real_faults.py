@@ -36,9 +36,10 @@ LAYOUT = [("fa1", "arducopter", 30.0), ("fa2", "arducopter", 150.0), ("fp1", "px
 class Fresh:
     """The module's fleet, started by the first test that needs it."""
 
-    def __init__(self, stacks) -> None:
+    def __init__(self, stacks, ready_fleet) -> None:
         self.stacks = stacks
         self.fleet: RealFleet | None = None
+        self._ready = ready_fleet
 
     def start(self) -> RealFleet:
         if self.fleet is None:
@@ -47,19 +48,17 @@ class Fresh:
 
     def ready(self) -> RealFleet:
         """Started and settled (on the ground, disarmed, where it says it stands), no two vehicles
-        inside each other's PAZ (else power-cycled on the ring: :meth:`RealFleet.spread_out`)."""
-        fleet = self.start()
-        fleet.settle()
-        fleet.spread_out()
-        return fleet
+        inside each other's PAZ (else power-cycled on the ring: :meth:`RealFleet.spread_out`), its
+        power-cycles in the session summary (the ``ready_fleet`` fixture)."""
+        return self._ready(self.start())
 
 
 @pytest.fixture(scope="module")
-def fresh():
+def fresh(ready_fleet):
     if STACKS_MISSING:
         pytest.skip(STACKS_MISSING)
     with StackFleet(STACKS_DIR) as stacks:
-        yield Fresh(stacks)
+        yield Fresh(stacks, ready_fleet)
 
 
 def start_fly(fleet: RealFleet, tmp_path: Path, name: str, *extra: str) -> tuple[subprocess.Popen, Path]:

@@ -352,3 +352,25 @@ def test_calibrated_px4_acts_on_its_setpoints_late_and_its_estimate_settles_afte
             s.ap.setpoint(sp, sp.t)
         acted = s.ap.acted_setpoint(sps[-1].t + 0.01)
         assert acted is (sps[-2] if calibrated else sps[-1])
+
+
+def test_calibrated_arducopter_acts_on_the_path_its_setpoints_gave_setpoint_lag_s_before():
+    """ArduCopter 4.6 SITL was seen ~0.01 s later than the simulated one (docs/simulator.md): the
+    calibrated personality's GUIDED targets are the kinematic path of its setpoints as it was
+    SETPOINT_LAG s before; the default one's are the path now."""
+    for calibrated in (True, False):
+        s = Sim(ArduCopter, calibrated=calibrated)
+        s.run(ArduCopter.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
+        assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED
+        assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == ACCEPTED
+        s.run(10.0)
+        hover, vel = s.d.p[0].copy(), np.array([2.0, 0.0, 0.0])
+        first = Setpoint(s.t, hover, vel, np.zeros(3), None)
+        assert s.ap.setpoint(first, s.t)
+        second = Setpoint(s.t + 0.05, hover + 0.1 * np.array([1.0, 0.0, 0.0]), vel, np.zeros(3), None)
+        assert s.ap.setpoint(second, second.t)
+        now = second.t + 0.005  # the second one arrived 0.005 s ago: the calibrated vehicle still follows the first
+        s.ap.track_update(now)
+        lag = ArduCopter.SETPOINT_LAG if calibrated else 0.0
+        expected = (first if calibrated else second).advanced(now - lag - (first if calibrated else second).t)[0]
+        assert np.allclose(s.d.tgt_pos[0], expected), (calibrated, s.d.tgt_pos[0], expected)

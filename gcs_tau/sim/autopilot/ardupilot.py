@@ -75,6 +75,11 @@ class ArduCopter(AutopilotModel):
     DRAG = 0.6
     VEL_I_XY = 2.0
     TAKEOFF_DELAY = 3.4
+    SETPOINT_LAG = 0.01
+    """Calibrated (s): ArduCopter 4.6 SITL was seen 0.041-0.043 s late (the summary's time lag, 45
+    vehicle-flights of three benchmark runs), the simulated one acting at once 0.028-0.035 s, acting
+    0.01 s late 0.045 s (crossing RMS 0.092 m against the real 0.086-0.090, its max 0.29 against
+    0.27-0.30): what AC_PosControl's shaping of the commanded path adds, not modelled otherwise."""
 
     def base_mode(self) -> int:
         flags = super().base_mode() | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
@@ -155,6 +160,7 @@ class ArduCopter(AutopilotModel):
             self._hold()
             self.ctl = "track"
             return False
+        self.sp_history.append(sp)
         self._follow(sp, now)
         return True
 

@@ -152,6 +152,9 @@ class AutopilotModel(ABC):
     TAKEOFF_DELAY: ClassVar[float]
     """Calibrated: sim s from a takeoff to the climb at the takeoff speed (ArduCopter's spool-up and
     takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
+    SETPOINT_LAG: ClassVar[float] = 0.0
+    """Calibrated: s from a setpoint's arrival to the controller acting on it (:meth:`acted_setpoint`;
+    0: at once, as the default simulator)."""
 
     def __init__(self, i: int, dyn: FleetDynamics, sysid: int, spawn: tuple[float, float, float],
                  heading: float = 0.0, refuse_arm: bool = False, ready_time: float = 1.0, calibrated: bool = False,
@@ -179,6 +182,8 @@ class AutopilotModel(ABC):
         self.ctl = "ground"
         self.sp: Setpoint | None = None
         self.sp_times: deque[float] = deque(maxlen=16)
+        self.sp_history: deque[Setpoint] = deque(maxlen=16)
+        """the setpoints received lately, oldest first (:meth:`acted_setpoint`)"""
         self.arm_time = 0.0
         self.landed_since: float | None = 0.0
         self.took_off = False
@@ -480,12 +485,13 @@ class AutopilotModel(ABC):
         self._apply_setpoint(now)
 
     def _apply_setpoint(self, now: float) -> None:
-        """Write the current setpoint (extrapolated when :meth:`extrapolates`) into the dynamics targets."""
+        """Write the setpoint acted on (:meth:`acted_setpoint`; extrapolated to :data:`SETPOINT_LAG`
+        s before ``now`` when :meth:`extrapolates`) into the dynamics targets."""
         sp = self.acted_setpoint(now)
         d, i = self.dyn, self.i
         if sp is None:
             return
-        pos, vel = sp.advanced(now - sp.t if self.extrapolates() else 0.0)
+        pos, vel = sp.advanced(max(0.0, now - self._setpoint_lag() - sp.t) if self.extrapolates() else 0.0)
         if pos is not None:
             d.tgt_pos[i] = pos
             d.use_pos[i] = True
@@ -496,9 +502,22 @@ class AutopilotModel(ABC):
         if sp.yaw is not None:
             d.tgt_yaw[i] = sp.yaw
 
+    def _setpoint_lag(self) -> float:
+        return self.SETPOINT_LAG if self.calibrated else 0.0
+
     def acted_setpoint(self, now: float) -> Setpoint | None:
-        """The setpoint the controller acts on at sim time ``now``: the latest one received."""
-        return self.sp
+        """The setpoint the controller acts on at sim time ``now``: the latest one received;
+        calibrated, the latest received :attr:`SETPOINT_LAG` s ago or earlier (the oldest one kept
+        while none is that old). None while there is no current setpoint."""
+        lag = self._setpoint_lag()
+        if lag <= 0 or self.sp is None or not self.sp_history:
+            return self.sp
+        acted = self.sp_history[0]
+        for sp in self.sp_history:
+            if sp.t > now - lag:
+                break
+            acted = sp
+        return acted
 
     def extrapolates(self) -> bool:
         """Whether the targets follow the setpoint's kinematic path between setpoints: position

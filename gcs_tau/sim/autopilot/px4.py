@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import struct
-from collections import deque
 from typing import ClassVar
 
 from gcs_tau.mavlink.dialect import mavlink
@@ -95,8 +94,6 @@ class PX4(AutopilotModel):
                          refuse_arm_times=refuse_arm_times)
         self.px4_takeoff_target: float | None = None
         """AUTO.TAKEOFF height above home (m), set by NAV_TAKEOFF or the TAKEOFF mode."""
-        self.sp_history: deque[Setpoint] = deque(maxlen=16)
-        """the setpoints received lately, oldest first (:meth:`acted_setpoint`)"""
         self.mode_before_land: str | None = None
         """The mode a landing (AUTO.LAND, or the offboard-loss failsafe) started from: PX4 1.15
         reports it again once the vehicle disarmed on the ground (measured on PX4 SIH)."""
@@ -235,19 +232,6 @@ class PX4(AutopilotModel):
     def takeoff_done(self, now: float) -> None:
         self._set_mode("LOITER")
         self._hold()
-
-    def acted_setpoint(self, now: float) -> Setpoint | None:
-        """Calibrated: the latest setpoint received :attr:`SETPOINT_LAG` s ago or earlier (the oldest one
-        kept while none is that old)."""
-        if not self.calibrated or self.sp is None or not self.sp_history:
-            return self.sp
-        due = now - self.SETPOINT_LAG
-        acted = self.sp_history[0]
-        for sp in self.sp_history:
-            if sp.t > due:
-                break
-            acted = sp
-        return acted
 
     def setpoint(self, sp: Setpoint, now: float) -> bool:
         self.counts["setpoints"] += 1

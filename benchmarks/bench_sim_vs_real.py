@@ -19,8 +19,10 @@ often, back and forth from where it landed (PX4 SIH's estimate wanders most in t
 flight after power-on), and a figure is the mean over every vehicle of every flight
 (crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
 0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
-to compare within 1.5x. ``--px4-profile`` also flies PX4 after ``gcs-tau tune --profile px4-sih``
-(and writes PX4's defaults back).
+to compare within 1.5x. Between two flights the real fleet is landed and settled as before every
+real-stack test (:meth:`realfleet.RealFleet.settle`: a vehicle that cannot fly by itself is
+power-cycled where it lies; each such power-cycle is printed). ``--px4-profile`` also flies PX4
+after ``gcs-tau tune --profile px4-sih`` (and writes PX4's defaults back).
 
     .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~13 min: boots 6 real stacks, 6 real and 18 simulated crossings
     .venv/bin/python benchmarks/bench_sim_vs_real.py --json out.json --px4-profile

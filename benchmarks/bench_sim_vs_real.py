@@ -55,7 +55,9 @@ from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     STACKS_MISSING,
     RealFleet,
     crossing_mission,
+    recover,
     ring_point,
+    stack_starved,
 )
 
 from gcs_tau.core import geo  # noqa: E402
@@ -175,14 +177,24 @@ def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[st
 
 def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
     """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
-    where the vehicles landed (back across)."""
+    where the vehicles landed (back across). A flight that failed because a stack failed by itself
+    (:func:`realfleet.stack_starved`) is flown once more after that vehicle's power-cycle
+    (:func:`realfleet.recover`), as the real-stack tests do, and only the second one counts."""
     flights = []
     for k in range(repeats):
         if k == 0:
             mission = mission_for(kind, work, tolerance)
         else:
             mission = mission_from_here(kind, fleet, work / f"{kind}-{k}.yaml", tolerance)
-        flights.append(fly_real(mission, fleet, work / f"real-{kind}-{k}", hold))
+        log = work / f"real-{kind}-{k}"
+        flight = fly_real(mission, fleet, log, hold)
+        starved = stack_starved(log) if flight["status"] != "completed" else None
+        if starved is not None:
+            print(f"real {kind}, flight {k + 1}/{repeats}: {flight['status']}, {starved}: flown again after "
+                  f"{'; '.join(recover(fleet, fleet.vehicles, starved)) or 'settling'}", flush=True)
+            mission = fleet.mission(work / f"{kind}-{k}-again.yaml", f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
+            flight = fly_real(mission, fleet, work / f"real-{kind}-{k}-again", hold)
+        flights.append(flight)
         print(f"real {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights
 

@@ -479,14 +479,31 @@ def stack_starved(log: Path) -> str | None:
     return None
 
 
+def recover(fleet: RealFleet, vehicles: Sequence[RealVehicle], starved: str) -> list[str]:
+    """After a flight in which a stack failed by itself (``starved``, ``"px3: why"`` from
+    :func:`stack_starved`): ``vehicles`` landed and settled (:meth:`RealFleet.settle`), and the
+    vehicle that failed power-cycled where it lies unless settling did. A quiet benchmark run saw
+    why: a PX4 SIH whose simulated vehicle stopped dead at 2.3 m/s mid-flight (its velocity
+    estimate jumped, its attitude froze) landed, reported healthy sensors and passing pre-arm
+    checks, and then never climbed above 1.3 m again. Returns the power-cycles done (``"px3: why"``)."""
+    before = len(fleet.restarted)
+    fleet.settle(vehicles)
+    vid, _, why = starved.partition(": ")
+    failed = [v for v in vehicles if v.id == vid and not any(r.startswith(f"{vid}:") for r in fleet.restarted[before:])]
+    for v in failed:
+        fleet.restart(v, f"its stack failed by itself in the flight before ({why})")
+    if failed:
+        fleet.settle(failed)
+    return fleet.restarted[before:]
+
+
 def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fly: Any) -> tuple[int, Path]:
     """``fly(mission_folder, log)`` (a ``gcs-tau fly`` of ``vehicles``, returning its exit code) with
     the log in ``folder/log``; flown once more, from where the vehicles then stand, when it failed
     because a stack failed by itself (:func:`stack_starved`: its simulated sensors timed out, or its
-    estimate was reset): a machine too busy for PX4 SIH, not the ground station. A vehicle the
-    failure left in flight termination is power-cycled first (:meth:`RealFleet.settle`). The second flight
-    decides; its log is ``folder/AGAIN/log`` and its figures say why (:func:`flight_figures`).
-    Returns ``(exit code, log)``."""
+    estimate was reset): a machine too busy for PX4 SIH, not the ground station. The vehicle that
+    failed is power-cycled first (:func:`recover`). The second flight decides; its log is
+    ``folder/AGAIN/log`` and its figures say why (:func:`flight_figures`). Returns ``(exit code, log)``."""
     log = folder / "log"
     code = fly(folder, log)
     starved = stack_starved(log) if code != 0 else None
@@ -495,10 +512,9 @@ def fly_real(fleet: RealFleet, vehicles: Sequence[RealVehicle], folder: Path, fl
     again = folder / AGAIN
     again.mkdir()
     (again / "starved.txt").write_text(starved + "\n")
-    before = len(fleet.restarted)
-    fleet.settle(vehicles)  # power-cycles a vehicle the failure left in flight termination
-    if fleet.restarted[before:]:
-        (again / "starved.txt").write_text(f"{starved}; restarted {'; '.join(fleet.restarted[before:])}\n")
+    restarted = recover(fleet, vehicles, starved)
+    if restarted:
+        (again / "starved.txt").write_text(f"{starved}; restarted {'; '.join(restarted)}\n")
     return fly(again, again / "log"), again / "log"
 
 

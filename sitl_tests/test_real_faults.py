@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import AGAIN, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, stack_starved
+from realfleet import AGAIN, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, recover, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
@@ -110,7 +110,9 @@ def fly_to_mission_start(fresh: Fresh, tmp_path: Path, name: str) -> tuple[RealF
     again = tmp_path / AGAIN
     again.mkdir()
     (again / "starved.txt").write_text(starved + "\n")
-    return started(again)  # fresh.ready() power-cycles a vehicle left in flight termination
+    if fresh.fleet is not None:
+        recover(fresh.fleet, fresh.fleet.vehicles, starved)  # the vehicle that failed power-cycled
+    return started(again)
 
 
 def finish(proc: subprocess.Popen, timeout: float = 240.0) -> int:

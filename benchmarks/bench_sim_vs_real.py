@@ -225,12 +225,14 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
 
 
 def mission_from_here(kind: str, fleet: RealFleet, path: Path, tolerance: float) -> Path:
-    """Land the real fleet of ``kind`` and write the crossing from where it stands. A vehicle that
-    cannot fly the next crossing by itself is power-cycled where it lies, as before every
-    real-stack test (:meth:`realfleet.RealFleet.settle`: its process exited, it stays in flight
-    termination, or, PX4 SIH, its simulated sensors stopped, seen once after a landing)."""
+    """Land the real fleet of ``kind`` and write the crossing from where it stands. As before every
+    real-stack test, a vehicle that cannot fly the next crossing by itself is power-cycled where it
+    lies (:meth:`realfleet.RealFleet.settle`: its process exited, it stays in flight termination,
+    or, PX4 SIH, its simulated sensors stopped, seen once after a landing), and one standing inside
+    another's PAZ on its ring point (:meth:`realfleet.RealFleet.spread_out`)."""
     before = len(fleet.restarted)
     fleet.settle()
+    fleet.spread_out()  # a flight flown again from mid-way can leave two vehicles inside each other's PAZ
     for why in fleet.restarted[before:]:
         print(f"power-cycled: {why}", flush=True)
     return fleet.mission(path, f"bench-{kind}", fleet.vehicles, tolerance=tolerance)

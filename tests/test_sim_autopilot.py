@@ -310,16 +310,22 @@ def _fly_min_jerk(s: Sim) -> np.ndarray:
     return np.array(along)
 
 
+def _arducopter_hovering_in_guided(calibrated: bool) -> Sim:
+    """A simulated ArduCopter booted, armed in GUIDED and hovering 5 m up (10 s after its takeoff)."""
+    s = Sim(ArduCopter, calibrated=calibrated)
+    s.run(ArduCopter.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
+    assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED
+    assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == ACCEPTED
+    s.run(10.0)
+    return s
+
+
 def test_calibrated_arducopter_lags_its_path_at_speed_and_overshoots_while_slowing_as_the_real_stack():
     """ArduCopter 4.6 SITL flew the real-stack crossing 0.24 m behind its plan at top speed and then
     0.25 m ahead of it while slowing down (docs/simulator.md); the calibrated personality does the
     same on a 16 m move (3 m/s peak at 5 s), the default one tracks it to a few cm."""
     for calibrated in (True, False):
-        s = Sim(ArduCopter, calibrated=calibrated)
-        s.run(ArduCopter.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
-        assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED
-        assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == ACCEPTED
-        s.run(10.0)
+        s = _arducopter_hovering_in_guided(calibrated)
         e = _fly_min_jerk(s)
         speeding, slowing = e[(e[:, 0] > 2.0) & (e[:, 0] < 5.0), 1], e[(e[:, 0] > 6.0) & (e[:, 0] < 10.0), 1]
         if calibrated:
@@ -359,11 +365,7 @@ def test_calibrated_arducopter_acts_on_the_path_its_setpoints_gave_setpoint_lag_
     calibrated personality's GUIDED targets are the kinematic path of its setpoints as it was
     SETPOINT_LAG s before; the default one's are the path now."""
     for calibrated in (True, False):
-        s = Sim(ArduCopter, calibrated=calibrated)
-        s.run(ArduCopter.REAL_BOOT["armable"] + 0.5 if calibrated else 1.5)
-        assert s.mode("GUIDED") == ACCEPTED and s.cmd(ARM, 1) == ACCEPTED
-        assert s.cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == ACCEPTED
-        s.run(10.0)
+        s = _arducopter_hovering_in_guided(calibrated)
         hover, vel = s.d.p[0].copy(), np.array([2.0, 0.0, 0.0])
         first = Setpoint(s.t, hover, vel, np.zeros(3), None)
         assert s.ap.setpoint(first, s.t)

@@ -238,9 +238,11 @@ def test_a_px4_whose_simulated_barometer_stopped_is_refused_saying_so_and_flies_
     assert done.returncode == 0, done.stdout + done.stderr
     with Probe(px.stack) as p:  # PX4 marks its barometer unhealthy ~3 s after the last sample (measured)
         p.wait("SYS_STATUS", lambda m: "barometer" in sih_sensors_failing(m), 20.0)
-    mission = px4_fleet.mission(tmp_path / "stalled.yaml", "stalled", px4_fleet.vehicles, tolerance=PX4_TOLERANCE)
+    # px2 alone: the others have just landed, and PX4 fails its checks for a while after a landing
+    # ("Preflight Fail: horizontal velocity unstable", beside two CPU hogs: longer than 3 s)
+    mission = px4_fleet.mission(tmp_path / "stalled.yaml", "stalled", [px], tolerance=PX4_TOLERANCE)
     log = tmp_path / "log"
-    code = fly_cli("fly", str(mission), *px4_fleet.connect_args(), "--yes", "--wait-ready", "3", "--log", str(log))
+    code = fly_cli("fly", str(mission), *px4_fleet.connect_args([px]), "--yes", "--wait-ready", "3", "--log", str(log))
     assert code == 1 and read_summary(log)["status"] == "refused"
     failed = {(e["vehicle"], e["check"]): e["detail"] for e in read_events(log) if e["event"] == "check" and not e["ok"]}
     assert list(failed) == [("px2", "armable")], failed

@@ -230,10 +230,7 @@ def mission_from_here(kind: str, fleet: RealFleet, path: Path, tolerance: float)
     lies (:meth:`realfleet.RealFleet.settle`: its process exited, it stays in flight termination,
     or, PX4 SIH, its simulated sensors stopped, seen once after a landing), and one standing inside
     another's PAZ on its ring point (:meth:`realfleet.RealFleet.spread_out`)."""
-    before = len(fleet.restarted)
-    fleet.settle()
-    fleet.spread_out()  # a flight flown again from mid-way can leave two vehicles inside each other's PAZ
-    for why in fleet.restarted[before:]:
+    for why in fleet.ready():  # spread out: a flight flown again from mid-way can leave two vehicles inside each other's PAZ
         print(f"power-cycled: {why}", flush=True)
     return fleet.mission(path, f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
 

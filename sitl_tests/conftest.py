@@ -222,11 +222,11 @@ def _real_fleet(name: str) -> RealFleet:
 def _ready(fleet: RealFleet) -> RealFleet:
     """``fleet`` settled and spread out for the current test, each power-cycle that took noted for
     the session summary ("real stack power-cycled before TEST: why")."""
-    before = len(fleet.restarted)
-    fleet.settle()  # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead stack)
-    fleet.spread_out()  # or too close to another after an abort
+    # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead
+    # stack) or too close to another after an abort
+    restarted = fleet.ready()
     test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
-    _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in fleet.restarted[before:]]
+    _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in restarted]
     return fleet
 
 

@@ -354,6 +354,15 @@ class RealFleet:
             p.land()
             return p.position()
 
+    def ready(self) -> list[str]:
+        """:meth:`settle` then :meth:`spread_out`: every vehicle on the ground, disarmed, able to fly,
+        where it says it stands, none inside another's PAZ. Returns the power-cycles this took
+        (``"px2: why"``)."""
+        before = len(self.restarted)
+        self.settle()
+        self.spread_out()
+        return self.restarted[before:]
+
     def restart(self, v: RealVehicle, why: str) -> None:
         """Power-cycle ``v``'s stack (:meth:`StackFleet.restart`) standing where it was last known to
         stand (:attr:`RealVehicle.ground`: a vehicle booted at its first place could stand on

@@ -174,8 +174,7 @@ def preflight_checks(
         problems.append("EKF origin not set (no GPS_GLOBAL_ORIGIN)")
     if state.position is None:
         problems.append("no GLOBAL_POSITION_INT")
-    gps_bit = mavlink.MAV_SYS_STATUS_SENSOR_GPS
-    if state.sensors_present & gps_bit and state.sensors_enabled & gps_bit and not state.sensors_health & gps_bit:
+    if "GPS" in state.unhealthy_sensors:
         problems.append("SYS_STATUS reports GPS unhealthy")
     add("position estimate", not problems, "; ".join(problems) or f"3D fix, {state.gps_satellites if state.gps_satellites is not None else '?'} satellites, EKF origin set")
     if opts.min_battery <= 0:

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import threading
@@ -61,6 +62,7 @@ from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
 )
 
 from gcs_tau.core import geo  # noqa: E402
+from gcs_tau.core.fileio import atomic_write_text  # noqa: E402
 from gcs_tau.flight.figures import climb_times, hold_error  # noqa: E402
 from gcs_tau.flight.fleetfile import FleetEntry  # noqa: E402
 from gcs_tau.flight.flight import fly  # noqa: E402
@@ -249,12 +251,13 @@ def stat(values: list[float | None]) -> Stat:
     return float(np.mean(vals)), (float(np.std(vals, ddof=1) / np.sqrt(len(vals))) if len(vals) > 1 else None)
 
 
-def summarise(boot: dict[str, dict[str, float]], flights: list[dict[str, Any]]) -> dict[str, Stat]:
-    """The table's figures: boot steps averaged over the vehicles (the simulated ones are fixed), flight
-    figures over every vehicle of every flight, the crossing max over the flights' largest, each of
-    these with its standard error."""
-    out: dict[str, Stat] = {f"boot: {k}": (stat([b.get(k) for b in boot.values()])[0], None) for k in BOOT_ITEMS}
+def summarise(boots: list[dict[str, float]], flights: list[dict[str, Any]]) -> dict[str, Stat]:
+    """The table's figures: boot steps averaged over the vehicles' boots (the simulated ones are
+    fixed), flight figures over every vehicle of every flight, the crossing max over the flights'
+    largest, each of these with its standard error; ``vehicle-flights``: how many they are."""
+    out: dict[str, Stat] = {f"boot: {k}": (stat([b.get(k) for b in boots])[0], None) for k in BOOT_ITEMS}
     per = [v for f in flights for v in f["vehicles"].values()]
+    out["vehicle-flights"] = (float(len(per)), None)
     for key, label in (("climb", "climb to 3 m (s)"), ("hold", "hold floor RMS (m)"), ("rms", "crossing RMS (m)"),
                        ("lag", "time lag (s)"), ("end", "error at arrival (m)")):
         out[label] = stat([v[key] for v in per])
@@ -280,6 +283,9 @@ def table(results: dict[str, dict[str, dict[str, Stat]]]) -> str:
         cells = [r]
         for kind in ("arducopter", "px4"):
             real, sim = results[kind]["real"].get(r, (None, None)), results[kind]["sim"].get(r, (None, None))
+            if r == "vehicle-flights":
+                cells += [f"{real[0]:.0f}", f"{sim[0]:.0f}", ""]
+                continue
             ratio = "-"
             if real[0] and sim[0] is not None and abs(real[0]) > 1e-9:
                 ratio = f"{sim[0] / real[0]:.2f}"
@@ -290,32 +296,76 @@ def table(results: dict[str, dict[str, dict[str, Stat]]]) -> str:
     return "\n".join(lines)
 
 
+def tabulate(raws: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Stat]]]:
+    """The table's figures (:func:`summarise`) of one or more runs' raw figures (``--json``'s
+    ``raw``), every vehicle-flight and boot of them pooled."""
+    results: dict[str, dict[str, dict[str, Stat]]] = {}
+    for kind, layout in LAYOUTS.items():
+        results[kind] = {side: summarise([r[f"{side}_boot"][v] for r in raws for v, _ in layout if v in r[f"{side}_boot"]],
+                                         [f for r in raws for f in r[f"{side}_{kind}"]])
+                         for side in ("real", "sim")}
+    return results
+
+
+def commit() -> str:
+    """The code the figures are of: ``git describe --always --dirty`` of this checkout ("unknown" without git)."""
+    try:
+        done = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True, timeout=10)
+    except OSError:
+        return "unknown"
+    return done.stdout.strip() or "unknown"
+
+
+def pooled(paths: list[str]) -> list[dict[str, Any]]:
+    """The raw figures of the runs saved in ``paths`` (``--json``), which must be of one commit:
+    pooling the simulator's figures of two versions of it would compare neither."""
+    raws, commits = [], {}
+    for path in paths:
+        try:
+            data = json.loads(Path(path).read_text())
+            raws.append(data["raw"])
+            commits[path] = data.get("commit", "unknown")
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"{path}: not a run saved by --json ({exc})", file=sys.stderr)
+            raise SystemExit(2) from None
+    if len(set(commits.values())) > 1 or "unknown" in commits.values() or any(c.endswith("-dirty") for c in commits.values()):
+        print("--pool: the runs are not of one clean commit: " + ", ".join(f"{p} {c}" for p, c in commits.items()), file=sys.stderr)
+        raise SystemExit(2)
+    print(f"pooled {len(raws)} runs of {next(iter(commits.values()))}")
+    return raws
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hold", type=float, default=10.0, help="s held at the start before the synchronised start (the hold floor)")
     ap.add_argument("--speedup", type=float, default=4.0, help="the simulator's speedup")
     ap.add_argument("--repeats", type=int, default=3, help="crossings flown by each fleet, real and simulated")
     ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
-    ap.add_argument("--json", metavar="OUT", help="write every figure to OUT")
+    ap.add_argument("--json", metavar="OUT", help="write every figure, and the commit they are of, to OUT")
+    ap.add_argument("--pool", nargs="+", metavar="RUN", help="fly nothing: print the table of these runs (--json) of one commit, pooled")
     args = ap.parse_args()
+    if args.pool:
+        raws = pooled(args.pool)
+        profiles = [r["real_px4_profile"] for r in raws if "real_px4_profile" in r]
+        if profiles:
+            print("real px4 with px4-sih:", json.dumps(summarise([], profiles)))
+        print(table(tabulate(raws)))
+        return 0
     if STACKS_MISSING:
         print(STACKS_MISSING, file=sys.stderr)
         return 2
-    results: dict[str, dict[str, Any]] = {k: {} for k in LAYOUTS}
     raw: dict[str, Any] = {}
+    code = commit()
     work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
     tolerance = {"arducopter": AC_TOLERANCE, "px4": PX4_TOLERANCE}
     # ---- real stacks: boot all six at once, probe, fly each fleet
     with StackFleet(STACKS_DIR) as stacks:
         by_kind = {kind: RealFleet.start(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
         vehicles = [v for fleet in by_kind.values() for v in fleet.vehicles]
-        boot = boot_all({v.id: v.stack.connection for v in vehicles}, {v.id: v.stack.started for v in vehicles}, 1.0, 150.0)
-        raw["real_boot"] = boot
+        raw["real_boot"] = boot_all({v.id: v.stack.connection for v in vehicles}, {v.id: v.stack.started for v in vehicles}, 1.0, 150.0)
         for kind in LAYOUTS:
-            flights = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats)
-            raw[f"real_{kind}"] = flights
-            results[kind]["real"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
-            print(f"real {kind}: {json.dumps(results[kind]['real'])}", flush=True)
+            raw[f"real_{kind}"] = fly_real_repeated(kind, by_kind[kind], work, tolerance[kind], args.hold, args.repeats)
+            print(f"real {kind}: {[f['status'] for f in raw[f'real_{kind}']]}", flush=True)
         if args.px4_profile:
             from gcs_tau.cli import main as cli
 
@@ -326,23 +376,21 @@ def main() -> int:
                 raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)
             finally:
                 cli(["tune", "--profile", "px4-defaults", *con])
-            print("real px4 with px4-sih:", json.dumps(summarise({}, [raw["real_px4_profile"]])), flush=True)
+            print("real px4 with px4-sih:", json.dumps(summarise([], [raw["real_px4_profile"]])), flush=True)
     # ---- the simulator: the same spawns, realistic boot, the same missions
     spawns = [VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, *ground_geodetic(ring_point(a)), PERSONALITY[kind])
               for kind, layout in LAYOUTS.items() for k, (vid, a) in enumerate(layout)]
     with SimFleet(spawns, speedup=args.speedup, calibrated=True) as fleet:
         t0 = time.monotonic()
-        boot = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
-    raw["sim_boot"] = boot
+        raw["sim_boot"] = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     for kind in LAYOUTS:
-        flights = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, SIM_REPEATS * args.repeats)
-        raw[f"sim_{kind}"] = flights
-        results[kind]["sim"] = summarise({v: boot[v] for v, _ in LAYOUTS[kind]}, flights)
-        print(f"sim {kind}: {[f['status'] for f in flights]} {json.dumps(results[kind]['sim'])}", flush=True)
+        raw[f"sim_{kind}"] = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, SIM_REPEATS * args.repeats)
+        print(f"sim {kind}: {[f['status'] for f in raw[f'sim_{kind}']]}", flush=True)
+    results = tabulate([raw])
     print()
     print(table(results))
     if args.json:
-        Path(args.json).write_text(json.dumps({"summary": results, "raw": raw}, indent=1, default=float))
+        atomic_write_text(args.json, json.dumps({"commit": code, "summary": results, "raw": raw}, indent=1, default=float))
     print(f"\nflight logs: {work}")
     return 0
 

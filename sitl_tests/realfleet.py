@@ -454,8 +454,9 @@ def _sends(tlog: Path, mtype: str) -> bool:
 def stack_starved(log: Path) -> str | None:
     """Why a stack of the flight in ``log`` failed by itself, or None: the first of
     :data:`STARVED_SIGNS` a vehicle said (``"px1: ..."``, from its tlog: only the stack's own words
-    count), a PX4 refused for pre-arm checks failing without a reason while it sent no
-    BATTERY_STATUS (SIH's battery simulation stopped: seen beside two CPU hogs, its pre-arm
+    count), a PX4 refused for pre-arm checks failing with no reason but the simulated sensors
+    (:data:`SIH_SENSORS`) its SYS_STATUS reports unhealthy, or with no reason at all while it sent
+    no BATTERY_STATUS (SIH's battery simulation stopped: seen beside two CPU hogs, its pre-arm
     checks had passed a minute before), or a PX4 velocity estimate that jumped
     (:data:`ESTIMATE_JUMP`, from its track)."""
     for tlog in sorted(log.glob("*.tlog")):
@@ -470,9 +471,14 @@ def stack_starved(log: Path) -> str | None:
     summary = read_summary(log)
     for check in summary.get("failed_checks") or []:
         tlog = log / f"{check['vehicle']}.tlog"
-        if (check["check"] == "armable" and "no reason sent" in str(check["detail"])
-                and summary["vehicles"].get(check["vehicle"], {}).get("autopilot") == "px4" and tlog.exists()
-                and not _sends(tlog, "BATTERY_STATUS")):
+        detail = str(check["detail"])
+        if check["check"] != "armable" or summary["vehicles"].get(check["vehicle"], {}).get("autopilot") != "px4":
+            continue
+        head = "pre-arm checks fail: SYS_STATUS reports "
+        said = detail.removeprefix(head).removesuffix(" unhealthy")
+        if detail.startswith(head) and set(said.split(", ")) <= set(SIH_SENSORS):  # no refusal text, only simulated sensors
+            return f"{check['vehicle']}: pre-arm checks failing, SYS_STATUS reports {said} unhealthy (PX4 SIH's simulated sensors stopped)"
+        if "no reason sent" in detail and tlog.exists() and not _sends(tlog, "BATTERY_STATUS"):
             return (f"{check['vehicle']}: pre-arm checks failing with no reason and no BATTERY_STATUS sent "
                     "(PX4 SIH's simulated battery stopped publishing)")
     for vid, v in summary["vehicles"].items():
@@ -484,7 +490,7 @@ def stack_starved(log: Path) -> str | None:
         jump = (dt > 0) & (dv >= 0.8) & (dv > ESTIMATE_JUMP * np.where(dt > 0, dt, 1.0))
         if jump.any():
             k = int(np.argmax(jump))
-            return f"{vid}: velocity estimate jumped by {dv[k]:.2f} m/s in {dt[k]:.2f} s at t = {tr.t[k]:.1f} s (an EKF2 reset)"
+            return f"{vid}: velocity estimate jumped by {dv[k]:.2f} m/s in {dt[k]:.2f} s at t = {tr.t[k]:.1f} s (PX4 SIH's simulated vehicle or its estimate)"
     return None
 
 
@@ -494,7 +500,10 @@ def recover(fleet: RealFleet, vehicles: Sequence[RealVehicle], starved: str) -> 
     vehicle that failed power-cycled where it lies unless settling did. A quiet benchmark run saw
     why: a PX4 SIH whose simulated vehicle stopped dead at 2.3 m/s mid-flight (its velocity
     estimate jumped, its attitude froze) landed, reported healthy sensors and passing pre-arm
-    checks, and then never climbed above 1.3 m again. Returns the power-cycles done (``"px3: why"``)."""
+    checks, and then never climbed above 1.3 m again. The fleet is then spread out
+    (:meth:`RealFleet.spread_out`): a flight that failed mid-way can leave two vehicles inside each
+    other's PAZ, from where the flight again cannot be planned. Returns the power-cycles done
+    (``"px3: why"``)."""
     before = len(fleet.restarted)
     fleet.settle(vehicles)
     vid, _, why = starved.partition(": ")
@@ -503,6 +512,7 @@ def recover(fleet: RealFleet, vehicles: Sequence[RealVehicle], starved: str) -> 
         fleet.restart(v, f"its stack failed by itself in the flight before ({why})")
     if failed:
         fleet.settle(failed)
+    fleet.spread_out()
     return fleet.restarted[before:]
 
 

@@ -56,10 +56,9 @@ from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     STACKS_MISSING,
     RealFleet,
     crossing_mission,
-    recover,
     ring_point,
-    stack_starved,
 )
+from realflight import recover, stack_starved  # noqa: E402
 
 from gcs_tau.core import geo  # noqa: E402
 from gcs_tau.core.fileio import atomic_write_text  # noqa: E402
@@ -180,8 +179,8 @@ def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[st
 def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
     """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
     where the vehicles landed (back across). A flight that failed because a stack failed by itself
-    (:func:`realfleet.stack_starved`) is flown once more after that vehicle's power-cycle
-    (:func:`realfleet.recover`), as the real-stack tests do, and only the second one counts."""
+    (:func:`realflight.stack_starved`) is flown once more after that vehicle's power-cycle
+    (:func:`realflight.recover`), as the real-stack tests do, and only the second one counts."""
     flights = []
     for k in range(repeats):
         if k == 0:
@@ -317,21 +316,27 @@ def commit() -> str:
 
 
 def pooled(paths: list[str]) -> list[dict[str, Any]]:
-    """The raw figures of the runs saved in ``paths`` (``--json``), which must be of one commit:
-    pooling the simulator's figures of two versions of it would compare neither."""
-    raws, commits = [], {}
+    """The raw figures of the runs saved in ``paths`` (``--json``), which must be of one ``gcs_tau/``
+    (the simulator and ``fly``; the commits may differ elsewhere, in tests or docs), each of a clean
+    commit of this repository: pooling the simulator's figures of two versions of it would compare
+    neither."""
+    raws, trees = [], {}
     for path in paths:
         try:
             data = json.loads(Path(path).read_text())
             raws.append(data["raw"])
-            commits[path] = data.get("commit", "unknown")
+            code = str(data.get("commit", "unknown"))
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"{path}: not a run saved by --json ({exc})", file=sys.stderr)
             raise SystemExit(2) from None
-    if len(set(commits.values())) > 1 or "unknown" in commits.values() or any(c.endswith("-dirty") for c in commits.values()):
-        print("--pool: the runs are not of one clean commit: " + ", ".join(f"{p} {c}" for p, c in commits.items()), file=sys.stderr)
+        done = subprocess.run(["git", "rev-parse", "--verify", "-q", f"{code}:gcs_tau"], cwd=ROOT, capture_output=True, text=True)
+        trees[path] = (code, done.stdout.strip() if done.returncode == 0 and not code.endswith("-dirty") else None)
+    if len({tree for _, tree in trees.values()}) != 1 or None in {tree for _, tree in trees.values()}:
+        print("--pool: the runs are not of one gcs_tau/ of a clean commit of this repository: "
+              + ", ".join(f"{p} {c}" for p, (c, _) in trees.items()), file=sys.stderr)
         raise SystemExit(2)
-    print(f"pooled {len(raws)} runs of {next(iter(commits.values()))}")
+    print(f"pooled {len(raws)} runs of gcs_tau/ {next(iter(trees.values()))[1][:10]} (commits "
+          f"{', '.join(sorted({c for c, _ in trees.values()}))})")
     return raws
 
 
@@ -342,7 +347,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3, help="crossings flown by each fleet, real and simulated")
     ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
     ap.add_argument("--json", metavar="OUT", help="write every figure, and the commit they are of, to OUT")
-    ap.add_argument("--pool", nargs="+", metavar="RUN", help="fly nothing: print the table of these runs (--json) of one commit, pooled")
+    ap.add_argument("--pool", nargs="+", metavar="RUN", help="fly nothing: print the table of these runs (--json) of one gcs_tau/, pooled")
     args = ap.parse_args()
     if args.pool:
         raws = pooled(args.pool)

@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet, describe
+from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet
+from realflight import describe
 
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import AGAIN, PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet, flight_figures, recover, stack_starved
+from realfleet import PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet
+from realflight import AGAIN, flight_figures, recover, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
@@ -87,7 +88,7 @@ def wait_event(log: Path, name: str, proc: subprocess.Popen, timeout: float = 24
 def fly_to_mission_start(fresh: Fresh, tmp_path: Path, name: str) -> tuple[RealFleet, subprocess.Popen, Path]:
     """The fleet made ready, and ``fly`` of its crossing started (:func:`start_fly`) and at its mission
     start, where each fault test strikes. Started once more, from where the vehicles then stand,
-    if ``fly`` ended before that because a stack failed by itself (:func:`realfleet.stack_starved`:
+    if ``fly`` ended before that because a stack failed by itself (:func:`realflight.stack_starved`:
     a PX4 SIH too starved of CPU for its simulated sensors, which then terminates): a machine too
     busy, not the fault under test. The second start decides; its log is ``tmp_path/AGAIN/log``."""
     def started(folder: Path) -> tuple[RealFleet, subprocess.Popen, Path]:

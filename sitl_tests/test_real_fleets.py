@@ -19,7 +19,8 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, flight_figures, fly_real, sih_sensors_failing
+from realfleet import AC_RMS, AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, sih_sensors_failing
+from realflight import flight_figures, fly_real
 
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
@@ -33,7 +34,7 @@ pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra, prepare=None):
     """A crossing of ``vehicles`` from where they stand, landed at the goals; flown again once if a
-    stack starved (:func:`realfleet.fly_real`); ``prepare()`` before each flight. Returns ``(exit code, log)``."""
+    stack starved (:func:`realflight.fly_real`); ``prepare()`` before each flight. Returns ``(exit code, log)``."""
     def fly(folder, log):
         if prepare is not None:
             prepare()

@@ -102,9 +102,17 @@ class _RealStacks:
         self.last_user: dict[str, str] = {}
         self.figures: list[tuple[str, dict, Path]] = []
         self.notes: list[str] = []
-        """lines for the session summary: vehicles power-cycled before a test (:meth:`RealFleet.settle`),
-        with why; a PX4 SIH left at normal priority"""
+        """lines for the session summary: vehicles power-cycled before or during a test
+        (:meth:`RealFleet.settle`, :func:`realflight.recover`), with why; a PX4 SIH left at normal priority"""
         self.unraised = False
+        self.watched: dict[int, tuple[RealFleet, int]] = {}
+        """the fleets tests flew (``id`` -> the fleet and how many of its power-cycles are noted)"""
+
+    def note_restarts(self, fleet: RealFleet, when: str) -> None:
+        """Note ``fleet``'s power-cycles not yet noted ("real stack power-cycled WHEN: why")."""
+        _, seen = self.watched.get(id(fleet), (fleet, 0))
+        self.notes += [f"real stack power-cycled {when}: {r}" for r in fleet.restarted[seen:]]
+        self.watched[id(fleet)] = (fleet, len(fleet.restarted))
 
     def start(self) -> None:
         if STACKS_MISSING or not self.wanted or self.stacks is not None:
@@ -178,6 +186,8 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
 
 
 def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    for fleet, _ in list(_REAL.watched.values()):  # a flight flown again, a sensor stopped on purpose
+        _REAL.note_restarts(fleet, f"during {item.nodeid}")
     for name, last in list(_REAL.last_user.items()):
         if last == item.nodeid:
             _REAL.release(name)
@@ -222,12 +232,12 @@ def _real_fleet(name: str) -> RealFleet:
 
 def _ready(fleet: RealFleet) -> RealFleet:
     """``fleet`` settled and spread out for the current test, each power-cycle that took noted for
-    the session summary ("real stack power-cycled before TEST: why")."""
+    the session summary ("real stack power-cycled before TEST: why"; those during the test, when
+    it ends)."""
     # power-cycles a vehicle an earlier test left unable to fly (flight termination, a hung or dead
     # stack) or too close to another after an abort
-    restarted = fleet.ready()
-    test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
-    _REAL.notes += [f"real stack power-cycled before {test}: {r}" for r in restarted]
+    fleet.ready()
+    _REAL.note_restarts(fleet, f"before {os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}")
     return fleet
 
 

@@ -25,7 +25,15 @@ power-cycled where it lies; each such power-cycle is printed). ``--px4-profile``
 after ``gcs-tau tune --profile px4-sih`` (and writes PX4's defaults back).
 
     .venv/bin/python benchmarks/bench_sim_vs_real.py            # ~13 min: boots 6 real stacks, 6 real and 18 simulated crossings
-    .venv/bin/python benchmarks/bench_sim_vs_real.py --json out.json --px4-profile
+    .venv/bin/python benchmarks/bench_sim_vs_real.py --json run1.json --px4-profile --repeats 5   # ~19 min
+    .venv/bin/python benchmarks/bench_sim_vs_real.py --pool run1.json run2.json                   # the table of both runs
+    .venv/bin/python benchmarks/bench_sim_vs_real.py --real run1.json run2.json --repeats 15      # only the simulator flies
+
+One run's figures are a small sample: PX4 SIH's time lag varies by 0.11 s from one
+vehicle-flight to the next, so one run of 15 gives it to +-0.03 s, on a figure of ~0.05 s.
+``--json`` keeps every figure with the commit they are of; ``--pool`` tables several runs of one
+``gcs_tau/``; ``--real`` flies only the simulator against the real figures of saved runs (they
+do not depend on the simulator), for calibrating it.
 
 The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sim.stacks``). The
 simulator runs at ``--speedup`` (default 4); every figure is in vehicle seconds.
@@ -295,14 +303,15 @@ def table(results: dict[str, dict[str, dict[str, Stat]]]) -> str:
     return "\n".join(lines)
 
 
-def tabulate(raws: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Stat]]]:
-    """The table's figures (:func:`summarise`) of one or more runs' raw figures (``--json``'s
-    ``raw``), every vehicle-flight and boot of them pooled."""
+def tabulate(real: list[dict[str, Any]], sim: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Stat]]]:
+    """The table's figures (:func:`summarise`): the real columns of the runs ``real``, the simulated
+    ones of the runs ``sim`` (raw figures, ``--json``'s ``raw``; a run flown with ``--real`` has no
+    real figures of its own), every vehicle-flight and boot of them pooled."""
     results: dict[str, dict[str, dict[str, Stat]]] = {}
     for kind, layout in LAYOUTS.items():
-        results[kind] = {side: summarise([r[f"{side}_boot"][v] for r in raws for v, _ in layout if v in r[f"{side}_boot"]],
-                                         [f for r in raws for f in r[f"{side}_{kind}"]])
-                         for side in ("real", "sim")}
+        results[kind] = {side: summarise([r[f"{side}_boot"][v] for r in raws if f"{side}_boot" in r for v, _ in layout if v in r[f"{side}_boot"]],
+                                         [f for r in raws for f in r.get(f"{side}_{kind}", [])])
+                         for side, raws in (("real", real), ("sim", sim))}
     return results
 
 
@@ -315,20 +324,28 @@ def commit() -> str:
     return done.stdout.strip() or "unknown"
 
 
+def saved(paths: list[str]) -> list[tuple[str, dict[str, Any]]]:
+    """``(commit, raw figures)`` of each run saved in ``paths`` (``--json``); exit 2 naming a file
+    that is not one."""
+    runs = []
+    for path in paths:
+        try:
+            data = json.loads(Path(path).read_text())
+            runs.append((str(data.get("commit", "unknown")), data["raw"]))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"{path}: not a run saved by --json ({exc})", file=sys.stderr)
+            raise SystemExit(2) from None
+    return runs
+
+
 def pooled(paths: list[str]) -> list[dict[str, Any]]:
     """The raw figures of the runs saved in ``paths`` (``--json``), which must be of one ``gcs_tau/``
     (the simulator and ``fly``; the commits may differ elsewhere, in tests or docs), each of a clean
     commit of this repository: pooling the simulator's figures of two versions of it would compare
     neither."""
     raws, trees = [], {}
-    for path in paths:
-        try:
-            data = json.loads(Path(path).read_text())
-            raws.append(data["raw"])
-            code = str(data.get("commit", "unknown"))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            print(f"{path}: not a run saved by --json ({exc})", file=sys.stderr)
-            raise SystemExit(2) from None
+    for path, (code, raw) in zip(paths, saved(paths), strict=True):
+        raws.append(raw)
         done = subprocess.run(["git", "rev-parse", "--verify", "-q", f"{code}:gcs_tau"], cwd=ROOT, capture_output=True, text=True)
         trees[path] = (code, done.stdout.strip() if done.returncode == 0 and not code.endswith("-dirty") else None)
     if len({tree for _, tree in trees.values()}) != 1 or None in {tree for _, tree in trees.values()}:
@@ -340,30 +357,10 @@ def pooled(paths: list[str]) -> list[dict[str, Any]]:
     return raws
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--hold", type=float, default=10.0, help="s held at the start before the synchronised start (the hold floor)")
-    ap.add_argument("--speedup", type=float, default=4.0, help="the simulator's speedup")
-    ap.add_argument("--repeats", type=int, default=3, help="crossings flown by each fleet, real and simulated")
-    ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
-    ap.add_argument("--json", metavar="OUT", help="write every figure, and the commit they are of, to OUT")
-    ap.add_argument("--pool", nargs="+", metavar="RUN", help="fly nothing: print the table of these runs (--json) of one gcs_tau/, pooled")
-    args = ap.parse_args()
-    if args.pool:
-        raws = pooled(args.pool)
-        profiles = [r["real_px4_profile"] for r in raws if "real_px4_profile" in r]
-        if profiles:
-            print("real px4 with px4-sih:", json.dumps(summarise([], profiles)))
-        print(table(tabulate(raws)))
-        return 0
-    if STACKS_MISSING:
-        print(STACKS_MISSING, file=sys.stderr)
-        return 2
+def fly_real_stacks(work: Path, tolerance: dict[str, float], args: argparse.Namespace) -> dict[str, Any]:
+    """Boot the real stacks (all six at once), probe their boot, fly each fleet's crossings, with
+    ``--px4-profile`` one more PX4 flight after ``gcs-tau tune --profile px4-sih``: the raw figures."""
     raw: dict[str, Any] = {}
-    code = commit()
-    work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
-    tolerance = {"arducopter": AC_TOLERANCE, "px4": PX4_TOLERANCE}
-    # ---- real stacks: boot all six at once, probe, fly each fleet
     with StackFleet(STACKS_DIR) as stacks:
         by_kind = {kind: RealFleet.start(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
         vehicles = [v for fleet in by_kind.values() for v in fleet.vehicles]
@@ -382,6 +379,42 @@ def main() -> int:
             finally:
                 cli(["tune", "--profile", "px4-defaults", *con])
             print("real px4 with px4-sih:", json.dumps(summarise([], [raw["real_px4_profile"]])), flush=True)
+    return raw
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hold", type=float, default=10.0, help="s held at the start before the synchronised start (the hold floor)")
+    ap.add_argument("--speedup", type=float, default=4.0, help="the simulator's speedup")
+    ap.add_argument("--repeats", type=int, default=3, help=f"crossings flown by each real fleet ({SIM_REPEATS}x as many by each simulated one)")
+    ap.add_argument("--px4-profile", action="store_true", help="also fly PX4 after gcs-tau tune --profile px4-sih")
+    ap.add_argument("--json", metavar="OUT", help="write every figure, and the commit they are of, to OUT")
+    ap.add_argument("--pool", nargs="+", metavar="RUN", help="fly nothing: print the table of these runs (--json) of one gcs_tau/, pooled")
+    ap.add_argument("--real", nargs="+", metavar="RUN", help="fly only the simulator: the real stacks' figures are those of these "
+                    "runs (--json), pooled (they do not depend on the simulator; calibrating it, its side is what is flown again)")
+    args = ap.parse_args()
+    if args.pool:
+        raws = pooled(args.pool)
+        profiles = [r["real_px4_profile"] for r in raws if "real_px4_profile" in r]
+        if profiles:
+            print("real px4 with px4-sih:", json.dumps(summarise([], profiles)))
+        print(table(tabulate(raws, raws)))
+        return 0
+    if STACKS_MISSING and not args.real:
+        print(STACKS_MISSING, file=sys.stderr)
+        return 2
+    raw: dict[str, Any] = {}
+    code = commit()
+    work = Path(tempfile.mkdtemp(prefix="bench-sim-vs-real-"))
+    tolerance = {"arducopter": AC_TOLERANCE, "px4": PX4_TOLERANCE}
+    if args.real:
+        runs = saved(args.real)
+        real = [r for _, r in runs]
+        raw["real_from"] = [c for c, _ in runs]
+        print(f"real stacks: {len(runs)} saved runs, of {', '.join(raw['real_from'])}", flush=True)
+    else:
+        raw.update(fly_real_stacks(work, tolerance, args))
+        real = [raw]
     # ---- the simulator: the same spawns, realistic boot, the same missions
     spawns = [VehicleSpawn(vid, 40 + 10 * (kind == "px4") + k, *ground_geodetic(ring_point(a)), PERSONALITY[kind])
               for kind, layout in LAYOUTS.items() for k, (vid, a) in enumerate(layout)]
@@ -391,7 +424,7 @@ def main() -> int:
     for kind in LAYOUTS:
         raw[f"sim_{kind}"] = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, SIM_REPEATS * args.repeats)
         print(f"sim {kind}: {[f['status'] for f in raw[f'sim_{kind}']]}", flush=True)
-    results = tabulate([raw])
+    results = tabulate(real, [raw])
     print()
     print(table(results))
     if args.json:

@@ -77,13 +77,14 @@ class PX4(AutopilotModel):
     REAL_BOOT: ClassVar[dict[str, float]] = {"heartbeat": 1.7, "prearm": 36.0, "gps_fix": 1.0, "origin": 1.7, "global": 34.0, "local": 0.9, "armable": 36.0}
     ESTIMATE_WANDER = (0.19, 0.29, 0.10, 5.0)
     ESTIMATE_SETTLE = (0.75, 15.0)
-    SETPOINT_LAG: ClassVar[float] = 0.03
+    SETPOINT_LAG: ClassVar[float] = 0.015
     """Calibrated: s from a setpoint's arrival to the controller acting on it. PX4 1.15 SIH's estimate
     followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on
-    average over 15 vehicle-crossings (-0.16..+0.19 s each); the ground station saw it 0.053 s late
-    (the summary's time lag, 54 vehicle-flights of four benchmark runs). Acting 0.05 s late, the
-    simulated PX4 was seen 0.072 s late (78 vehicle-flights), acting 0.03 s late 0.063 s (60): the
-    figure's noise (standard error ~0.02 s per 30 vehicle-flights) is as large as the difference."""
+    average over 15 vehicle-crossings (-0.16..+0.19 s each). The ground station saw it 0.050 s late
+    (the summary's time lag, 165 vehicle-flights of eleven runs of the benchmark's crossing), 0.041 s
+    with PX4 raised to nice -5 as the tests and the benchmark run it (96); acting 0.03 s late, the
+    simulated PX4 was seen 0.063 s late (180): one figure's standard error is ~0.02 s per 30
+    vehicle-flights, so it is fitted pooled (docs/simulator.md)."""
     DRAG = 0.05
     TAKEOFF_DELAY = 4.2
 

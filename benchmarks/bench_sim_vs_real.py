@@ -14,9 +14,9 @@ of the real-stack tests (``sitl_tests/realfleet.py``):
 
 and prints one table: the real stack's figure, the simulator's (each a mean with its standard
 error), their ratio and their difference in combined standard errors (z). Each real fleet flies
-the crossing ``--repeats`` times (default 3), the simulated one :data:`SIM_REPEATS` times as
-often, back and forth from where it landed (PX4 SIH's estimate wanders most in the first
-flight after power-on), and a figure is the mean over every vehicle of every flight
+the crossing ``--repeats`` times (default 3) back and forth from where it landed, and so do
+:data:`SIM_REPEATS` simulated fleets, each from its own power-on (PX4 SIH's estimate wanders
+most in the first flight after it), and a figure is the mean over every vehicle of every flight
 (crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
 0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
 to compare within 1.5x. Between two flights the real fleet is landed and settled as before every
@@ -89,8 +89,8 @@ LAYOUTS = {
 PERSONALITY = {"arducopter": "ardupilot", "px4": "px4"}
 BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "local", "global", "armable")
 SIM_REPEATS = 3
-"""The simulator flies this many times as many crossings as each real fleet (it is cheap: speedup 4),
-so that the table's noise is mostly the real stacks'."""
+"""Simulated fleets per real one, each flying as many crossings from its power-on as the real fleet
+(it is cheap: speedup 4), so that the table's noise is mostly the real stacks'."""
 
 
 # --------------------------------------------------------------------------- boot sequence
@@ -209,27 +209,30 @@ def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float,
 
 
 def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float, speedup: float, repeats: int) -> list[dict[str, Any]]:
-    """``repeats`` crossings of one calibrated simulated fleet of ``kind`` (seed 0), flown as the real one
-    is: the first from the ring after power-on, each next one from where the vehicles landed (the
-    last position of each in the flight log before)."""
+    """:data:`SIM_REPEATS` calibrated simulated fleets of ``kind`` (seeds 0, 1, ...), each flying
+    ``repeats`` crossings as the real one does: the first from the ring after power-on, each next
+    one from where the vehicles landed (the last position of each in the flight log before). A
+    fleet per real one's power-on: PX4 SIH's estimate wanders most in the first flight after it,
+    and a simulated battery lasts ~18 crossings (then ``fly`` refuses it, as it would a real one)."""
     ap = PERSONALITY[kind]
     spawns = [VehicleSpawn(vid, k + 1, *ground_geodetic(ring_point(a)), ap) for k, (vid, a) in enumerate(LAYOUTS[kind])]
     flights = []
-    with SimFleet(spawns, speedup=speedup, calibrated=True, seed=0, record_dir=str(work / f"sim-{kind}-truth")) as fleet:
-        entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
-        mission = mission_for(kind, work, tolerance)
-        for k in range(repeats):
-            if k > 0:
-                landed = [read_track(work / f"sim-{kind}-{k - 1}" / "track" / f"{vid}.csv").pos[-1] for vid, _ in LAYOUTS[kind]]
-                mission = crossing_mission(work / f"sim-{kind}-{k}.yaml", f"bench-{kind}",
-                                           [(vid, np.array([p[0], p[1], 0.0])) for (vid, _), p in zip(LAYOUTS[kind], landed, strict=True)],
-                                           tolerance=tolerance)
-            plan, text, verdict = prepare_plan(mission)
-            log = work / f"sim-{kind}-{k}"
-            fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), log,
-                plan_text=text, verdict=verdict)
-            flights.append(figures(log, hold, speedup))
-            print(f"sim {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
+    for seed in range(SIM_REPEATS):
+        with SimFleet(spawns, speedup=speedup, calibrated=True, seed=seed, record_dir=str(work / f"sim-{kind}-truth-{seed}")) as fleet:
+            entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
+            mission, last = mission_for(kind, work, tolerance), None
+            for k in range(repeats):
+                if last is not None:
+                    landed = [read_track(last / "track" / f"{vid}.csv").pos[-1] for vid, _ in LAYOUTS[kind]]
+                    mission = crossing_mission(work / f"sim-{kind}-{seed}-{k}.yaml", f"bench-{kind}",
+                                               [(vid, np.array([p[0], p[1], 0.0])) for (vid, _), p in zip(LAYOUTS[kind], landed, strict=True)],
+                                               tolerance=tolerance)
+                plan, text, verdict = prepare_plan(mission)
+                last = work / f"sim-{kind}-{seed}-{k}"
+                fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), last,
+                    plan_text=text, verdict=verdict)
+                flights.append(figures(last, hold, speedup))
+                print(f"sim {kind}, fleet {seed + 1}/{SIM_REPEATS}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights
 
 
@@ -422,7 +425,7 @@ def main() -> int:
         t0 = time.monotonic()
         raw["sim_boot"] = boot_all({v.name: v.connection for v in fleet.vehicles}, {v.name: t0 for v in fleet.vehicles}, args.speedup, 150.0)
     for kind in LAYOUTS:
-        raw[f"sim_{kind}"] = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, SIM_REPEATS * args.repeats)
+        raw[f"sim_{kind}"] = fly_simulated_repeated(kind, work, tolerance[kind], args.hold, args.speedup, args.repeats)
         print(f"sim {kind}: {[f['status'] for f in raw[f'sim_{kind}']]}", flush=True)
     results = tabulate(real, [raw])
     print()

@@ -81,7 +81,7 @@ class PX4(AutopilotModel):
     """Calibrated: s from a setpoint's arrival to the controller acting on it. PX4 1.15 SIH's estimate
     followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on
     average over 15 vehicle-crossings (-0.16..+0.19 s each). The ground station saw it 0.050 s late
-    (the summary's time lag, 165 vehicle-flights of eleven runs of the benchmark's crossing), 0.041 s
+    (the summary's time lag, 165 vehicle-flights of ten runs of the benchmark's crossing), 0.041 s
     with PX4 raised to nice -5 as the tests and the benchmark run it (96); acting 0.03 s late, the
     simulated PX4 was seen 0.063 s late (180): one figure's standard error is ~0.02 s per 30
     vehicle-flights, so it is fitted pooled (docs/simulator.md)."""

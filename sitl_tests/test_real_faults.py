@@ -208,7 +208,8 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
         else:
             posctl = [t for t, mode, _, _ in rows if mode == "POSCTL"]
             assert posctl and posctl[0] <= 3.0, (vid, [(round(t, 1), m) for t, m, _, _ in rows])
-            assert not rows[-1][2] and rows[-1][3][2] < 0.5, (vid, rows[-1])  # landed and disarmed
+            descent = [(round(t, 1), m, armed, round(float(pos[2]), 2)) for t, m, armed, pos in rows[-12:]]
+            assert not rows[-1][2] and rows[-1][3][2] < 0.5, (vid, descent)  # landed and disarmed
     fleet.settle()
 
 

@@ -216,11 +216,11 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
     and a simulated battery lasts ~18 crossings (then ``fly`` refuses it, as it would a real one)."""
     ap = PERSONALITY[kind]
     spawns = [VehicleSpawn(vid, k + 1, *ground_geodetic(ring_point(a)), ap) for k, (vid, a) in enumerate(LAYOUTS[kind])]
-    flights = []
+    flights, from_ring = [], mission_for(kind, work, tolerance)
     for seed in range(SIM_REPEATS):
         with SimFleet(spawns, speedup=speedup, calibrated=True, seed=seed, record_dir=str(work / f"sim-{kind}-truth-{seed}")) as fleet:
             entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
-            mission, last = mission_for(kind, work, tolerance), None
+            mission, last = from_ring, None
             for k in range(repeats):
                 if last is not None:
                     landed = [read_track(last / "track" / f"{vid}.csv").pos[-1] for vid, _ in LAYOUTS[kind]]
@@ -310,11 +310,12 @@ def tabulate(real: list[dict[str, Any]], sim: list[dict[str, Any]]) -> dict[str,
     """The table's figures (:func:`summarise`): the real columns of the runs ``real``, the simulated
     ones of the runs ``sim`` (raw figures, ``--json``'s ``raw``; a run flown with ``--real`` has no
     real figures of its own), every vehicle-flight and boot of them pooled."""
-    results: dict[str, dict[str, dict[str, Stat]]] = {}
-    for kind, layout in LAYOUTS.items():
-        results[kind] = {side: summarise([r[f"{side}_boot"][v] for r in raws if f"{side}_boot" in r for v, _ in layout if v in r[f"{side}_boot"]],
-                                         [f for r in raws for f in r.get(f"{side}_{kind}", [])])
-                         for side, raws in (("real", real), ("sim", sim))}
+    results: dict[str, dict[str, dict[str, Stat]]] = {kind: {} for kind in LAYOUTS}
+    for side, raws in (("real", real), ("sim", sim)):
+        boots = [r.get(f"{side}_boot", {}) for r in raws]
+        for kind, layout in LAYOUTS.items():
+            results[kind][side] = summarise([b[v] for b in boots for v, _ in layout if v in b],
+                                            [f for r in raws for f in r.get(f"{side}_{kind}", [])])
     return results
 
 

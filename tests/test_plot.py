@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import struct
 import subprocess
 import sys
@@ -95,12 +94,9 @@ def test_plot_plan_png_svg_html(plan: Plan, tmp_path: Path) -> None:
     root = ET.parse(svg).getroot()
     assert root.tag.endswith("svg")
     assert svg.stat().st_size > 100_000
-    page = plot_plan(plan, tmp_path / "p.html").read_text()
+    page = plot_plan(plan, tmp_path / "p.html").read_text()  # the interactive page: tests/test_plot_page.py
     assert page.startswith("<!DOCTYPE html>")
     assert "plot-test" in page and "minimum separation" in page
-    data = page.split("data:image/png;base64,", 1)[1].split('"', 1)[0]
-    assert _png_size(base64.b64decode(data)) == (1500, 1700)
-    assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page  # self-contained
     with pytest.raises(Exception, match="unsupported file type"):
         plot_plan(plan, tmp_path / "p.pdf")
 

@@ -15,8 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", type=Path, metavar="PLAN.json|LOGDIR",
                         help="a plan file (gcs-tau plan) or a flight log folder (gcs-tau fly --log)")
     parser.add_argument("-o", "--output", type=Path, default=None, metavar="FILE",
-                        help="output .png, .svg or .html (self-contained page); default PLAN.png next to the "
-                             "plan, or LOGDIR/flight.png")
+                        help="output .png, .svg or .html (an interactive page in one self-contained file: 3D at "
+                             "true scale, a time slider moving every vehicle with its PAZ; opens without network); "
+                             "default PLAN.png next to the plan, or LOGDIR/flight.png")
 
 
 def default_output(source: Path) -> Path:

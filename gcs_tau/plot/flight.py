@@ -176,8 +176,15 @@ def flight_facts(data: FlightData) -> list[tuple[str, str]]:
 
 
 def plot_flight(logdir: str | Path, out_path: str | Path) -> Path:
-    """Draw a flight log folder (see :func:`flight_figure`) to ``out_path`` (``.png``, ``.svg``, ``.html``)."""
-    output_format(out_path)
+    """Draw a flight log folder (see :func:`flight_figure`) to ``out_path`` (``.png``, ``.svg``); ``.html``
+    is the interactive page (:mod:`gcs_tau.plot.interactive`)."""
+    fmt = output_format(out_path)
     data = load_flight(logdir)
+    if fmt == ".html":
+        from gcs_tau.plot.interactive import write_page
+        from gcs_tau.plot.pagedata import flight_page_data
+
+        title = f"flight of {data.plan.mission.name}: {data.summary.get('status', 'unknown status')}"
+        return write_page(flight_page_data(data.plan, data.tracks, data.summary, title, flight_facts(data)), out_path)
     fig = flight_figure(data)
-    return save_figure(fig, out_path, f"flight of {data.plan.mission.name}", flight_facts(data))
+    return save_figure(fig, out_path)

@@ -199,15 +199,12 @@ def plan_figure(plan: Plan) -> tuple[Figure, PlanSeries]:
     return fig, s
 
 
-def plan_facts(plan: Plan, series: PlanSeries) -> list[tuple[str, str]]:
-    """Short key/value facts shown in the HTML page."""
+def plan_facts(plan: Plan) -> list[tuple[str, str]]:
+    """Short key/value facts of the interactive page (its figures show the separation, its table the vehicles)."""
     m = plan.mission
-    facts = [("mission", m.name), ("strategy", str(plan.strategy)), ("vehicles", str(len(series.ids))),
-             ("solved", str(plan.solved)), ("stage", str(plan.stage)), ("arrival time", f"{m.arrival_time:g} s")]
-    if len(series.ids) > 1:
-        k = int(np.argmin(series.min_sep))
-        facts.append(("minimum separation (sampled)", f"{series.min_sep[k]:.3f} m at t = {series.t[k]:.2f} s"))
-        facts.append(("most endangered vehicle", series.ids[series.endangered]))
+    facts = [("mission", m.name), ("strategy", str(plan.strategy)), ("vehicles", str(len(plan.trajectories))),
+             ("solved", str(plan.solved)), ("stage", str(plan.stage)), ("arrival time", f"{m.arrival_time:g} s"),
+             ("frame", m.frame.upper())]
     passing = [tr for tr in plan.trajectories.values() if tr.via_mode != "stop"]
     if passing:
         worst = max((ps.distance for tr in passing for ps in tr.passes()), default=0.0)
@@ -219,7 +216,12 @@ def plan_facts(plan: Plan, series: PlanSeries) -> list[tuple[str, str]]:
 
 
 def plot_plan(plan: Plan, out_path: str | Path) -> Path:
-    """Draw a plan (see :func:`plan_figure`) to ``out_path`` (``.png``, ``.svg`` or ``.html``)."""
-    output_format(out_path)
-    fig, series = plan_figure(plan)
-    return save_figure(fig, out_path, plan_title(plan), plan_facts(plan, series))
+    """Draw a plan (see :func:`plan_figure`) to ``out_path`` (``.png``, ``.svg``); ``.html`` is the
+    interactive page (:mod:`gcs_tau.plot.interactive`)."""
+    if output_format(out_path) == ".html":
+        from gcs_tau.plot.interactive import write_page
+        from gcs_tau.plot.pagedata import plan_page_data
+
+        return write_page(plan_page_data(plan, plan_title(plan), plan_facts(plan)), out_path)
+    fig, _ = plan_figure(plan)
+    return save_figure(fig, out_path)

@@ -1,4 +1,4 @@
-"""Figures to files: PNG, SVG or a self-contained HTML page, written atomically.
+"""Figures to files: PNG or SVG, written atomically (``.html`` is the interactive page, :mod:`gcs_tau.plot.interactive`).
 
 Rendering uses matplotlib's object-oriented API (:class:`matplotlib.figure.Figure` drawn
 by the Agg/SVG canvases), never ``pyplot``: nothing needs a display, no global backend is
@@ -7,10 +7,7 @@ switched, and a GUI program importing gcs-tau keeps its own backend.
 
 from __future__ import annotations
 
-import base64
-import html
 import io
-from collections.abc import Sequence
 from pathlib import Path
 
 from matplotlib.figure import Figure
@@ -44,32 +41,14 @@ def render(fig: Figure, fmt: str) -> bytes:
     return buf.getvalue()
 
 
-def html_page(title: str, png: bytes, facts: Sequence[tuple[str, str]]) -> str:
-    """A self-contained HTML page: the facts as a table and the PNG embedded as a data URI."""
-    rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in facts)
-    data = base64.b64encode(png).decode("ascii")
-    return (
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-        f"<title>{html.escape(title)}</title>\n"
-        "<style>body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse;margin-bottom:1em}"
-        "th,td{border:1px solid #ccc;padding:3px 8px;text-align:left}img{max-width:100%}</style>\n"
-        "</head>\n<body>\n"
-        f"<h1>{html.escape(title)}</h1>\n<table>\n{rows}\n</table>\n"
-        f"<img alt=\"{html.escape(title)}\" src=\"data:image/png;base64,{data}\">\n"
-        "<p><small>made by gcs-tau plot</small></p>\n</body>\n</html>\n"
-    )
+def save_figure(fig: Figure, out_path: str | Path) -> Path:
+    """Write ``fig`` to ``out_path`` as ``.png`` or ``.svg`` (from the suffix), atomically; returns the path.
 
-
-def save_figure(fig: Figure, out_path: str | Path, title: str = "", facts: Sequence[tuple[str, str]] = ()) -> Path:
-    """Write ``fig`` to ``out_path`` (format from the suffix), atomically; returns the path.
-
-    ``title`` and ``facts`` (key, value) are the heading and table of an ``.html`` page.
-    """
+    ``.html`` is not a figure: it is the interactive page (:mod:`gcs_tau.plot.interactive`)."""
     out = Path(out_path)
     fmt = output_format(out)
     if fmt == ".html":
-        data = html_page(title, render(fig, ".png"), facts).encode("utf-8")
-    else:
-        data = render(fig, fmt)
-    atomic_write_bytes(out, data)
+        raise InputError(f"output {str(out)!r}: this figure is written as .png or .svg (.html is the interactive "
+                         "page of a plan or a flight)")
+    atomic_write_bytes(out, render(fig, fmt))
     return out

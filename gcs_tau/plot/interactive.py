@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.plot.pagedata import PageData, VehicleRow
-from gcs_tau.plot.style import vehicle_colors, xyz
+from gcs_tau.plot.style import vehicle_colors_hex, xyz_array
 
 Array = NDArray[np.float64]
 
@@ -52,15 +52,9 @@ def ellipsoid_mesh(longitudes: int, rings: int) -> tuple[Array, NDArray[np.intp]
     return verts, np.concatenate(faces).astype(np.intp)
 
 
-def _hex_colors(n: int) -> list[str]:
-    from matplotlib.colors import to_hex
-
-    return [to_hex(c) for c in vehicle_colors(n)]
-
-
 def _disp(frame: str, pts: Array) -> NDArray[np.float32]:
     """Mission-frame points (..., 3) -> display (east, north, up) as float32 (the page's size)."""
-    return np.stack(xyz(frame, np.asarray(pts, float)), axis=-1).astype(np.float32)
+    return xyz_array(frame, np.asarray(pts, float)).astype(np.float32)
 
 
 def _labels(frame: str) -> tuple[str, str, str]:
@@ -92,7 +86,7 @@ def figure_3d(d: PageData) -> Any:
     """The 3D view with its slider frames (a ``plotly.graph_objects.Figure``)."""
     import plotly.graph_objects as go
 
-    colors = _hex_colors(len(d.ids))
+    colors = vehicle_colors_hex(len(d.ids))
     unit, faces = ellipsoid_mesh(12, 5) if len(d.ids) <= SMALL_FLEET else ellipsoid_mesh(8, 3)
     verts = (unit * d.paz_semi_axes).astype(np.float32)  # semi-axes (D/2, D/2, L/2): same in ENU and NED display
     fig = go.Figure()
@@ -173,7 +167,7 @@ def figure_2d(d: PageData) -> Any:
                   row=1, col=1)
     fig.add_hline(y=d.safe_distance, line={"color": "black", "dash": "dash"},
                   annotation_text=f"safe distance {d.safe_distance:g} m", row=1, col=1)
-    colors = _hex_colors(len(d.ids))
+    colors = vehicle_colors_hex(len(d.ids))
     for k, vid in enumerate(d.ids):
         f = d.flown.get(vid)
         if f is not None:

@@ -29,6 +29,13 @@ def vehicle_colors(n: int) -> list[Any]:
     return [cmap(x) for x in np.linspace(0.0, 1.0, n)]
 
 
+def vehicle_colors_hex(n: int) -> list[str]:
+    """:func:`vehicle_colors` as ``#rrggbb`` strings (the interactive page and the fleet view)."""
+    from matplotlib.colors import to_hex
+
+    return [to_hex(c) for c in vehicle_colors(n)]
+
+
 def axis_labels(frame: str) -> tuple[str, str, str]:
     """Axis labels of the mission frame (``enu`` or ``ned``)."""
     if frame == "ned":
@@ -50,6 +57,11 @@ def xyz(frame: str, pts: Array) -> tuple[Array, Array, Array]:
     if frame == "ned":
         return pts[..., 1], pts[..., 0], -pts[..., 2]
     return pts[..., 0], pts[..., 1], pts[..., 2]
+
+
+def xyz_array(frame: str, pts: Array) -> Array:
+    """:func:`xyz` as one array: mission-frame points (..., 3) -> display ``[east, north, up]`` (..., 3)."""
+    return np.stack(xyz(frame, pts), axis=-1)
 
 
 def top_view(ax: Axes, frame: str) -> None:

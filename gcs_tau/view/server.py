@@ -1,0 +1,146 @@
+"""The fleet view's web server: the standard library's ``http.server`` in a daemon thread, read-only.
+
+Routes (GET only; anything else is refused by ``http.server`` with 501): ``/`` the page,
+``/plotly.min.js`` plotly's JavaScript from the installed package (nothing from the
+network), ``/layout.json`` and ``/state.json`` the source's
+:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`.
+The page commands nothing: no route changes anything anywhere.
+
+Bound to a loopback address it answers anyone on this machine; bound to any other address
+it needs ``?token=TOKEN`` on every request (403 otherwise; the token is printed on the
+console with the address, and the page passes it on to its JSON requests).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import secrets
+import threading
+from functools import cache
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+from gcs_tau.core.errors import InputError
+from gcs_tau.view.page import page_html
+from gcs_tau.view.state import ViewState
+
+DEFAULT_HOST = "127.0.0.1"
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def parse_bind(text: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when omitted, ``[::1]:PORT`` for IPv6; port 0
+    picks a free one. ``InputError`` naming ``--port`` otherwise."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = DEFAULT_HOST, text
+    host = host.strip("[]") or DEFAULT_HOST
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise InputError(f"--port: expected [HOST:]PORT with PORT 0-65535, got {text!r}")
+    return host, int(port)
+
+
+@cache
+def _plotly_js() -> bytes:
+    from plotly.offline import get_plotlyjs
+
+    return str(get_plotlyjs()).encode("utf-8")
+
+
+class ViewServer:
+    """Serve ``source`` on ``host:port`` (port 0: a free one) from a daemon thread until :meth:`stop`.
+
+    ``token`` is required on every request when given; :func:`ViewServer.for_address`
+    makes one for a non-loopback address. Use as a context manager or call :meth:`stop`."""
+
+    def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None) -> None:
+        self.source, self.token = source, token
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, format: str, *args: Any) -> None:
+                pass  # quiet: the console belongs to the command
+
+            def do_GET(self) -> None:
+                server._answer(self)
+
+        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        self.httpd.daemon_threads = True
+        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
+                                       name="gcs-tau-view", daemon=True)
+
+    @classmethod
+    def for_address(cls, source: ViewState, host: str, port: int) -> ViewServer:
+        """A server on ``host:port``, with a fresh token unless ``host`` is a loopback address."""
+        return cls(source, host, port, None if is_loopback(host) else secrets.token_urlsafe(16))
+
+    @property
+    def address(self) -> tuple[str, int]:
+        host, port = self.httpd.server_address[:2]
+        return str(host), int(port)
+
+    @property
+    def url(self) -> str:
+        """The page's address (with the token when one is needed)."""
+        host, port = self.address
+        shown = f"[{host}]" if ":" in host else host
+        return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
+
+    def start(self) -> ViewServer:
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and close the socket (waits for the serving thread)."""
+        if self.thread.is_alive():
+            self.httpd.shutdown()
+            self.thread.join(timeout=5.0)
+        self.httpd.server_close()
+
+    def __enter__(self) -> ViewServer:
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    def _answer(self, h: BaseHTTPRequestHandler) -> None:
+        parts = urlsplit(h.path)
+        if self.token is not None:
+            given = parse_qs(parts.query).get("token", [""])[0]
+            if not secrets.compare_digest(given.encode(), self.token.encode()):
+                self._send(h, 403, "text/plain; charset=utf-8", b"403: this view needs the token printed on the console\n")
+                return
+        try:
+            if parts.path == "/":
+                self._send(h, 200, "text/html; charset=utf-8", page_html().encode("utf-8"))
+            elif parts.path == "/plotly.min.js":
+                self._send(h, 200, "application/javascript; charset=utf-8", _plotly_js(), cache=True)
+            elif parts.path == "/layout.json":
+                self._send(h, 200, "application/json", json.dumps(self.source.layout(), allow_nan=False).encode())
+            elif parts.path == "/state.json":
+                self._send(h, 200, "application/json", json.dumps(self.source.snapshot(), allow_nan=False).encode())
+            else:
+                self._send(h, 404, "text/plain; charset=utf-8", b"404: not here\n")
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the page went away mid-answer
+
+    @staticmethod
+    def _send(h: BaseHTTPRequestHandler, code: int, kind: str, body: bytes, cache: bool = False) -> None:
+        h.send_response(code)
+        h.send_header("Content-Type", kind)
+        h.send_header("Content-Length", str(len(body)))
+        h.send_header("Cache-Control", "max-age=3600" if cache else "no-store")
+        h.send_header("X-Content-Type-Options", "nosniff")
+        h.end_headers()
+        h.wfile.write(body)

@@ -87,6 +87,11 @@ def test_the_replay_moves_at_its_speed_and_holds_the_end(logdir: Path) -> None:
     assert src.layout()["speed"] == 4.0 and src.layout()["ids"] == list(straight_plan().trajectories)
     with pytest.raises(InputError, match="--speed"):
         ReplaySource(LogReplay(logdir), speed=0.0)
+    later = ReplaySource(LogReplay(logdir), speed=1.0, start=3.0, clock=lambda: now[0])
+    assert later.now() == 3.0
+    assert ReplaySource(LogReplay(logdir), start=-50.0, clock=lambda: now[0]).now() == -2.0  # not before the log
+    with pytest.raises(InputError, match="--start"):
+        ReplaySource(LogReplay(logdir), start=13.0)
 
 
 def test_bind_addresses() -> None:
@@ -128,7 +133,7 @@ def test_the_server_serves_the_page_and_the_state_read_only(logdir: Path) -> Non
 
 def test_a_token_guards_every_route(logdir: Path) -> None:
     with ViewServer(ReplaySource(LogReplay(logdir)), "127.0.0.1", 0, token="s3cret") as server:
-        host, port = server.address
+        port = server.address[1]
         assert server.url == f"http://127.0.0.1:{port}/?token=s3cret"
         for path in ("", "state.json", "layout.json", "plotly.min.js"):
             assert _get(f"http://127.0.0.1:{port}/{path}")[0] == 403

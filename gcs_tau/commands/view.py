@@ -18,6 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("logdir", type=Path, metavar="LOGDIR", help="a flight log folder (gcs-tau fly --log)")
     parser.add_argument("--speed", type=real(above=0.0, high=1000.0), default=1.0, metavar="X",
                         help="replay at X times the mission clock (default 1)")
+    parser.add_argument("--start", type=real(), default=None, metavar="T",
+                        help="start the replay at mission time T s (default: the log's first telemetry, before the "
+                             "synchronised start)")
     parser.add_argument("--port", default=str(DEFAULT_PORT), metavar="[HOST:]PORT",
                         help=f"where to serve (default 127.0.0.1:{DEFAULT_PORT}; port 0 picks a free one); bound to an "
                              "address other than loopback the page needs the token printed on the console")
@@ -29,14 +32,14 @@ def run(args: argparse.Namespace) -> int:
     from gcs_tau.view.server import ViewServer, parse_bind
 
     host, port = parse_bind(args.port)
-    source = ReplaySource(LogReplay(args.logdir), args.speed)
+    source = ReplaySource(LogReplay(args.logdir), args.speed, args.start)
     try:
         server = ViewServer.for_address(source, host, port)
     except OSError as err:
         raise InputError(f"--port {args.port}: cannot listen there: {err.strerror or err}") from None
     with server:
-        t0, t1 = source.replay.t_span
-        print(f"replaying {args.logdir} (mission time {t0:.1f} to {t1:.1f} s at x{args.speed:g}); "
+        t1 = source.replay.t_span[1]
+        print(f"replaying {args.logdir} (mission time {source.t_start:.1f} to {t1:.1f} s at x{args.speed:g}); "
               f"read-only view at {server.url}", flush=True)
         if server.token:
             print(f"token: {server.token} (every request needs it; it is in the address above)", flush=True)

@@ -251,9 +251,9 @@ def page_html(d: PageData) -> str:
     return (
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
         f"<title>{html.escape(d.title)}</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
+        f"<pre id=\"gcs-tau-drawn\">{html.escape(json.dumps({'frame': None}))}</pre>\n"
         f"<h1>{html.escape(d.title)}</h1>\n{abort}<table class=\"facts\">\n{facts}\n</table>\n"
         f"{div3}\n{div2}\n<h2>vehicles</h2>\n{table_html(d.rows, bool(d.flown))}\n"
-        f"<pre id=\"gcs-tau-drawn\">{html.escape(json.dumps({'frame': None}))}</pre>\n"
         "<p><small>made by gcs-tau plot; the PNG/SVG figure: gcs-tau plot ... -o FILE.png</small></p>\n"
         "</body>\n</html>\n"
     )

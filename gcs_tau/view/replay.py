@@ -157,19 +157,24 @@ class LogReplay:
 
 
 class ReplaySource:
-    """A :class:`LogReplay` played at ``speed`` x the mission clock from its first telemetry, holding the end
-    (a :class:`~gcs_tau.view.state.ViewState`). ``clock`` (s, monotonic) is injectable for tests."""
+    """A :class:`LogReplay` played at ``speed`` x the mission clock from mission time ``start`` (s; default
+    its first telemetry, and never before it), holding the end (a :class:`~gcs_tau.view.state.ViewState`).
+    ``clock`` (s, monotonic) is injectable for tests."""
 
-    def __init__(self, replay: LogReplay, speed: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, replay: LogReplay, speed: float = 1.0, start: float | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if not (math.isfinite(speed) and speed > 0):
             raise InputError(f"--speed: expected a positive number, got {speed:g}")
+        t0, t1 = replay.t_span
+        if start is not None and not (math.isfinite(start) and start <= t1):
+            raise InputError(f"--start: expected a mission time up to the log's last telemetry {t1:.2f} s, got {start:g}")
         self.replay, self.speed, self.clock = replay, float(speed), clock
+        self.t_start = t0 if start is None else max(t0, float(start))
         self.started = clock()
 
     def now(self) -> float:
         """The replayed mission time (s)."""
-        t0, t1 = self.replay.t_span
-        return min(t1, t0 + (self.clock() - self.started) * self.speed)
+        return min(self.replay.t_span[1], self.t_start + (self.clock() - self.started) * self.speed)
 
     def layout(self) -> dict[str, Any]:
         return {**self.replay.layout(), "speed": self.speed}

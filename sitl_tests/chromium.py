@@ -1,0 +1,137 @@
+"""Headless Chromium for the browser tests (not a test module): find it, run it bounded in time, kill what it started.
+
+Chromium is the Debian package ``chromium`` (``.ci/run`` installs it when it is missing;
+``$GCS_TAU_CHROMIUM`` names another binary). Where it cannot be had, or cannot start here,
+the tests that need it are skipped with the reason. Every run gets its own profile folder,
+its own process group (killed at the end, whatever happened), a virtual time budget (the
+page's clock runs as fast as the page can be drawn, so a loaded machine makes it slower,
+never wrong) and a wall-clock bound. WebGL (plotly's 3D) is drawn by SwiftShader, on the CPU.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import html
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+WALL_LIMIT_S = 240.0
+"""The longest one browser run may take (a loaded 2-core machine took 35-48 s for a 5.4 MB page)."""
+
+FLAGS = (
+    "--headless=new", "--no-sandbox",  # the tests run as root in CI: Chromium's sandbox refuses root
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # WebGL on the CPU (no GPU here)
+    "--no-first-run", "--no-default-browser-check", "--disable-extensions", "--disable-background-networking",
+    "--disable-sync", "--disable-component-update", "--mute-audio", "--hide-scrollbars",
+    # no network but loopback: every request to elsewhere goes to a proxy that does not exist
+    # (Chromium never proxies loopback addresses, so a page served on 127.0.0.1 still loads)
+    "--proxy-server=127.0.0.1:1",
+)
+
+
+def chromium_binary() -> str | None:
+    """The Chromium to run, or None."""
+    named = os.environ.get("GCS_TAU_CHROMIUM")
+    if named:
+        return shutil.which(named) or (named if Path(named).is_file() else None)
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+@functools.cache
+def can_unshare_network() -> bool:
+    """Whether ``unshare -n`` (a new network namespace: no network at all, loopback down) works here."""
+    tool = shutil.which("unshare")
+    if tool is None:
+        return False
+    try:
+        return subprocess.run([tool, "-n", "true"], capture_output=True, timeout=10).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@dataclass(frozen=True)
+class Run:
+    """One browser run: the DOM after the page ran (``--dump-dom``) and the screenshot's path (or None)."""
+
+    dom: str
+    screenshot: Path | None
+
+    def json_in(self, element_id: str) -> Any:
+        """The JSON text of the element ``<pre id=element_id>`` of the DOM, parsed."""
+        m = re.search(rf'<pre id="{re.escape(element_id)}"[^>]*>(.*?)</pre>', self.dom, re.S)
+        assert m is not None, f"no #{element_id} in the page's DOM"
+        return json.loads(html.unescape(m.group(1)))
+
+
+def run_chromium(url: str, *, budget_ms: int, screenshot: Path | None = None, size: tuple[int, int] = (1300, 1000),
+                 no_network: bool = False) -> Run:
+    """Open ``url`` headless for ``budget_ms`` ms of page time; return its DOM (and a PNG at ``screenshot``).
+
+    ``no_network`` runs it in a new network namespace too (when ``unshare -n`` works here).
+    Skips the test when there is no Chromium; fails it when Chromium does not finish in
+    :data:`WALL_LIMIT_S`. Every process it started is killed before it returns."""
+    binary = chromium_binary()
+    if binary is None:
+        pytest.skip("no Chromium (the Debian package chromium; .ci/run installs it): the browser tests need one")
+    profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
+    cmd = [binary, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
+           f"--virtual-time-budget={budget_ms}", "--dump-dom"]
+    if screenshot is not None:
+        cmd.append(f"--screenshot={screenshot}")
+    cmd.append(url)
+    if no_network and can_unshare_network():
+        cmd = [str(shutil.which("unshare")), "-n", *cmd]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            cwd=profile, preexec_fn=lambda: os.nice(10))
+    try:
+        out, err = proc.communicate(timeout=WALL_LIMIT_S)
+    except subprocess.TimeoutExpired:
+        out, err = "", ""
+        pytest.fail(f"Chromium did not finish {url} within {WALL_LIMIT_S:g} s")
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # its zygote, GPU and renderer processes too
+        proc.wait(timeout=10)
+        shutil.rmtree(profile, ignore_errors=True)
+    if proc.returncode != 0 or not out.strip():
+        tail = "\n".join(err.strip().splitlines()[-5:])
+        if "Running as root without --no-sandbox" in err or "cannot open display" in err:
+            pytest.skip(f"Chromium cannot start here: {tail}")
+        pytest.fail(f"Chromium exited {proc.returncode} on {url}: {tail}")
+    return Run(out, screenshot if screenshot is not None and screenshot.exists() else None)
+
+
+def changed_fraction(a: Path, b: Path, box: tuple[int, int, int, int] | None = None) -> float:
+    """The fraction of pixels that differ between two screenshots of one size (inside ``box``, left, top, right, bottom)."""
+    import numpy as np
+    from PIL import Image
+
+    ia, ib = (np.asarray(Image.open(p).convert("RGB"), dtype=np.int16) for p in (a, b))
+    assert ia.shape == ib.shape
+    if box is not None:
+        ia, ib = (x[box[1]:box[3], box[0]:box[2]] for x in (ia, ib))
+    return float((np.abs(ia - ib).sum(axis=-1) > 30).mean())
+
+
+def drawn_fraction(a: Path) -> float:
+    """The fraction of a screenshot's pixels that are not (nearly) white: an empty page is ~0."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(a).convert("RGB"), dtype=np.int16)
+    return float((img.sum(axis=-1) < 3 * 235).mean())

@@ -1,0 +1,134 @@
+"""In a real browser (headless Chromium): the interactive plan page and the replay view draw every vehicle,
+move them, and need no network.
+
+Chromium runs one page at a time at nice +10 (see ``chromium.py``); the tests are skipped with
+the reason where Chromium cannot be had.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import selectors
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from chromium import changed_fraction, drawn_fraction, run_chromium
+from flyhelp import ROOT, fly_cli, plan_copy, target_args
+
+from gcs_tau.planning.planfile import load_plan
+
+PAGE_BUDGET_MS = 15000
+"""Page time for the plan page (5.4 MB, WebGL on the CPU) to load, draw and jump to its #t."""
+
+VIEW_BUDGET_MS = 3000
+"""Page time the replay view runs for: 30 polls at its 100 ms."""
+
+
+def test_the_plan_page_draws_every_vehicle_and_moves_them_offline(tmp_path: Path) -> None:
+    plan_file = plan_copy(tmp_path)
+    plan = load_plan(plan_file)
+    page = tmp_path / "view.html"
+    assert fly_cli("plot", str(plan_file), "-o", str(page)) == 0
+    runs = {}
+    for t in (5.0, 25.0):
+        runs[t] = run_chromium(f"{page.as_uri()}#t={t:g}", budget_ms=PAGE_BUDGET_MS, screenshot=tmp_path / f"t{t:g}.png",
+                               no_network=True)
+    ids = list(plan.trajectories)
+    positions = {}
+    for t, run in runs.items():
+        drawn = run.json_in("gcs-tau-drawn")
+        assert drawn["frame"] == f"{t:.2f}"
+        assert drawn["vehicles"] == ids
+        for name in [*ids, "vehicles (planned position)", "PAZ (Eq. 13 ellipsoid)", "start", "goal"]:
+            assert name in drawn["traces"]
+        assert any(n.startswith("closest pair uav") for n in drawn["traces"])
+        # each vehicle drawn where its plan is at t (ENU: display = mission frame; float32 in the page)
+        want = np.stack([tr.state(np.array([t]))[0][0] for tr in plan.trajectories.values()])
+        positions[t] = np.array(drawn["positions"], float)
+        assert np.allclose(positions[t], want, atol=1e-3)
+        # nothing loaded from elsewhere
+        assert not re.search(r"""<(script|link|img|iframe)[^>]*\s(src|href)\s*=\s*["']?(https?:)?//""", run.dom)
+        assert run.screenshot is not None and drawn_fraction(run.screenshot) > 0.02
+    assert (np.linalg.norm(positions[25.0] - positions[5.0], axis=1) > 1.0).all()
+    assert changed_fraction(runs[5.0].screenshot, runs[25.0].screenshot) > 0.002
+
+
+def test_the_network_is_really_off_for_the_browser(tmp_path: Path) -> None:
+    """The control for the test above: a page that needs plotly from the network gets nothing here."""
+    probe = tmp_path / "probe.html"
+    probe.write_text('<!DOCTYPE html><html><head><script src="https://cdn.plot.ly/plotly-3.0.1.min.js"></script></head>'
+                     '<body><pre id="probe"></pre><script>document.getElementById("probe").textContent = '
+                     'JSON.stringify({plotly: typeof Plotly !== "undefined"});</script></body></html>')
+    run = run_chromium(probe.as_uri(), budget_ms=3000, no_network=True)
+    assert run.json_in("probe") == {"plotly": False}
+
+
+def _serve(log: Path, *args: str) -> tuple[subprocess.Popen[str], str]:
+    """``gcs-tau view LOG --port 0 ...`` in its own process group, and the address it printed."""
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tau", "view", str(log), "--port", "0", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True, cwd=ROOT)
+    assert proc.stdout is not None
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + 60.0
+    seen = ""
+    while time.monotonic() < deadline:
+        if not sel.select(timeout=1.0):
+            if proc.poll() is not None:
+                break
+            continue
+        line = proc.stdout.readline()
+        if not line:
+            break
+        seen += line
+        m = re.search(r"view at (http://127\.0\.0\.1:\d+/)", line)
+        if m:
+            sel.close()
+            return proc, m.group(1)
+    sel.close()
+    _stop(proc)
+    pytest.fail(f"gcs-tau view printed no address in 60 s: {seen[-1000:]}")
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+    if proc.stdout is not None:
+        proc.stdout.close()
+
+
+def test_the_replay_view_shows_every_vehicle_and_moves(tmp_path: Path) -> None:
+    plan_file = plan_copy(tmp_path)
+    log = tmp_path / "log"
+    assert fly_cli("fly", str(plan_file), *target_args("sim"), "--yes", "--log", str(log)) == 0
+    ids = list(load_plan(plan_file).trajectories)
+    # from the mission's 5th second at a quarter of its pace: mid-flight for the two runs below
+    proc, url = _serve(log, "--start", "5", "--speed", "0.25")
+    try:
+        first = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view1.png", no_network=False)
+        second = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view2.png", no_network=False)
+    finally:
+        _stop(proc)
+    a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
+    for drawn in (a, b):
+        assert drawn["vehicles"] == ids and drawn["reported"] == ids  # every vehicle, at its reported position
+        assert 5.0 <= drawn["t"] < 40.0 and drawn["abort"] is None
+        # it polls at >= 5 Hz of page time (100 ms apart, each answer drawn before the next request)
+        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000
+    assert b["t"] > a["t"]
+    moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
+    assert (moved > 0.1).all()
+    assert first.screenshot is not None and second.screenshot is not None
+    assert drawn_fraction(first.screenshot) > 0.02
+    assert changed_fraction(first.screenshot, second.screenshot) > 0.001

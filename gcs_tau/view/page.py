@@ -24,7 +24,7 @@ _PAGE = """<!DOCTYPE html>
 body{font-family:sans-serif;margin:0.8em 1.2em}
 h1{font-size:1.3em;margin:0.2em 0}
 #abort{color:#c00;font-weight:bold;font-size:1.1em}
-#row{display:flex;gap:1em;flex-wrap:wrap}
+#row{display:flex;gap:1.5em;flex-wrap:wrap;align-items:flex-start}#side{flex:1;min-width:320px}
 #top{width:560px;height:500px}#alt{width:100%;height:230px}
 table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:2px 7px;text-align:left;font-variant-numeric:tabular-nums}
 .bad{color:#c00;font-weight:bold}
@@ -38,7 +38,7 @@ table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:2px 7px;text-
 <div id="abort"></div>
 <div id="row">
 <div id="top"></div>
-<div><table id="vehicles"></table><p id="separation"></p></div>
+<div id="side"><table id="vehicles"></table><p id="separation"></p></div>
 </div>
 <div id="alt"></div>
 <h2 style="font-size:1em">events</h2>
@@ -73,11 +73,11 @@ function init(layout) {
   var m = {l: 55, r: 10, t: 30, b: 45};
   Plotly.newPlot('top', top, {title: {text: 'top view'}, margin: m, xaxis: {title: {text: 'east (m)'}},
                  yaxis: {title: {text: 'north (m)'}, scaleanchor: 'x'}, legend: {orientation: 'h'}},
-                 {displaylogo: false});
+                 {displaylogo: false, displayModeBar: false});
   Plotly.newPlot('alt', alt, {title: {text: 'altitude'}, margin: m, showlegend: false,
                  xaxis: {title: {text: 'mission time (s)'}, range: L.t_span}, yaxis: {title: {text: 'up (m)'}},
                  shapes: [{type: 'line', xref: 'x', yref: 'paper', x0: 0, x1: 0, y0: 0, y1: 1,
-                           line: {color: 'grey', width: 1}}]}, {displaylogo: false});
+                           line: {color: 'grey', width: 1}}]}, {displaylogo: false, displayModeBar: false});
 }
 function update(s) {
   var px = [], py = [], pu = [], rx = [], ry = [], ru = [], tt = [], drawn = [], rows = [];

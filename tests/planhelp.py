@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 from gcs_tau.core.missionfile import load_mission, mission_from_dict, mission_to_dict
 from gcs_tau.core.trajectory import Segment, Trajectory
@@ -54,3 +55,20 @@ def pass_parallel_plan() -> Plan:
                                Segment.straight("tau-h", half - 6.0, half + 6.0, v.via[0], v.goal, 0.4)), "pass")
              for v in mission.vehicles}
     return Plan(mission, "tau-h", 1, True, "global", trajs, {})
+
+
+PLOT_MISSION: dict[str, Any] = {
+    "name": "plot-test",
+    "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
+    "arrival_time": 10.0,
+    "limits": {"vmax": 5.0, "amax": 2.0},
+    "paz": {"diameter": 3.0, "height": 3.0},
+    "safe_distance": 1.0,
+    "planner": {"particles": 10, "iterations": 10, "seed": 3},
+    "vehicles": [
+        {"id": "a", "start": [0.0, 0.0, 3.0], "via": [[5.0, 3.0, 5.0]], "goal": [10.0, 6.0, 4.0]},
+        {"id": "b", "start": [10.0, 0.0, 3.0], "via": [[5.0, 6.5, 5.0]], "goal": [0.0, 6.0, 4.0]},
+        {"id": "c", "start": [5.0, -4.0, 3.0], "via": [[8.0, 4.0, 6.0]], "goal": [5.0, 10.0, 3.0]},
+    ],
+}
+"""The 3-vehicle mission of the figure tests (crossing routes, one via point each)."""

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planhelp import PLOT_MISSION
 
 from gcs_tau import cli
 from gcs_tau.core.missionfile import mission_from_dict
@@ -20,20 +21,7 @@ from gcs_tau.plot.flight import flight_figure, plot_flight
 from gcs_tau.plot.plan import plan_figure, plot_plan
 from gcs_tau.plot.series import most_endangered, pairwise_distances
 
-MISSION = {
-    "name": "plot-test",
-    "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
-    "arrival_time": 10.0,
-    "limits": {"vmax": 5.0, "amax": 2.0},
-    "paz": {"diameter": 3.0, "height": 3.0},
-    "safe_distance": 1.0,
-    "planner": {"particles": 10, "iterations": 10, "seed": 3},
-    "vehicles": [
-        {"id": "a", "start": [0.0, 0.0, 3.0], "via": [[5.0, 3.0, 5.0]], "goal": [10.0, 6.0, 4.0]},
-        {"id": "b", "start": [10.0, 0.0, 3.0], "via": [[5.0, 6.5, 5.0]], "goal": [0.0, 6.0, 4.0]},
-        {"id": "c", "start": [5.0, -4.0, 3.0], "via": [[8.0, 4.0, 6.0]], "goal": [5.0, 10.0, 3.0]},
-    ],
-}
+MISSION = PLOT_MISSION
 
 
 @pytest.fixture(scope="module")

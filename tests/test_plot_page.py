@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from planhelp import straight_plan
+from planhelp import PLOT_MISSION, straight_plan
 
 from gcs_tau import cli
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
@@ -21,20 +21,8 @@ from gcs_tau.planning.verify import verify_plan
 from gcs_tau.plot.interactive import ellipsoid_mesh, figure_3d, page_html
 from gcs_tau.plot.pagedata import MAX_FRAMES, flight_page_data, frame_times, plan_page_data
 
-MISSION = {
-    "name": "page-test",
-    "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
-    "arrival_time": 12.0,
-    "limits": {"vmax": 5.0, "amax": 2.0},
-    "paz": {"diameter": 3.0, "height": 2.0},
-    "safe_distance": 0.8,
-    "planner": {"particles": 10, "iterations": 10, "seed": 5},
-    "vehicles": [
-        {"id": "a", "start": [0.0, 0.0, 3.0], "via": [[5.0, 3.0, 5.0]], "goal": [10.0, 6.0, 4.0]},
-        {"id": "b", "start": [10.0, 0.0, 3.0], "via": [[5.0, 6.5, 5.0]], "goal": [0.0, 6.0, 4.0]},
-        {"id": "c", "start": [5.0, -4.0, 3.0], "via": [[8.0, 4.0, 6.0]], "goal": [5.0, 10.0, 3.0]},
-    ],
-}
+MISSION = {**PLOT_MISSION, "name": "page-test", "paz": {"diameter": 3.0, "height": 2.0}, "safe_distance": 0.8}
+"""The figure tests' mission with an ellipsoidal PAZ (D != L)."""
 
 
 @pytest.fixture(scope="module")

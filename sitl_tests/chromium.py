@@ -40,6 +40,9 @@ FLAGS = (
 )
 
 
+NO_CHROMIUM = "no Chromium (the Debian package chromium; .ci/run installs it, $GCS_TAU_CHROMIUM names another): the browser tests need one"
+
+
 def chromium_binary() -> str | None:
     """The Chromium to run, or None."""
     named = os.environ.get("GCS_TAU_CHROMIUM")
@@ -87,7 +90,7 @@ def run_chromium(url: str, *, budget_ms: int, screenshot: Path | None = None, si
     :data:`WALL_LIMIT_S`. Every process it started is killed before it returns."""
     binary = chromium_binary()
     if binary is None:
-        pytest.skip("no Chromium (the Debian package chromium; .ci/run installs it): the browser tests need one")
+        pytest.skip(NO_CHROMIUM)
     profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
     cmd = [binary, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
            f"--virtual-time-budget={budget_ms}", "--dump-dom"]

@@ -18,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import changed_fraction, drawn_fraction, run_chromium
+from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fraction, run_chromium
 from flyhelp import ROOT, fly_cli, plan_copy, target_args
 
 from gcs_tau.planning.planfile import load_plan
+
+pytestmark = pytest.mark.skipif(chromium_binary() is None, reason=NO_CHROMIUM)
 
 PAGE_BUDGET_MS = 15000
 """Page time for the plan page (5.4 MB, WebGL on the CPU) to load, draw and jump to its #t."""

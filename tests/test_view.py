@@ -149,3 +149,13 @@ def test_view_command_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFi
     with pytest.raises(SystemExit) as e:
         cli.main(["view", str(tmp_path), "--speed", "nan"])
     assert e.value.code == 2
+
+
+def test_a_damaged_log_is_bad_input(logdir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (logdir / "summary.json").write_text('{"status": "aborted", "status": "completed"}')
+    assert cli.main(["view", str(logdir), "--port", "0"]) == 2
+    assert "summary.json" in capsys.readouterr().err
+    (logdir / "summary.json").write_text("{}")
+    (logdir / "track" / "uav1.csv").write_text("t,x,y,z,vx,vy,vz,mode,armed\n0.0,1.0,oops,3,0,0,0,GUIDED,1\n")
+    assert cli.main(["view", str(logdir), "--port", "0", "--start", "500"]) == 2
+    assert "uav1.csv: line 2: column y" in capsys.readouterr().err

@@ -1,8 +1,8 @@
 """The fleet view's page: HTML and the few lines of JavaScript that poll the server and hand plotly the data.
 
 The page loads ``/plotly.min.js`` from the server (the installed plotly package's copy),
-reads ``/layout.json`` once, then ``/state.json`` every :data:`POLL_MS` ms (the next request
-leaves when the last answer is drawn, so a slow machine draws less often, never piles up).
+reads ``/layout.json`` once, then ``/state.json`` every :data:`POLL_MS` ms (10 Hz; the next
+request leaves when the last answer is drawn, so a slow machine draws less often, never piles up).
 Drawn: the top view (each plan dotted, the planned position now as a ring, the reported
 position as a dot) and the altitude strip over mission time (the same, with a line at now),
 per-vehicle status (phase, mode, armed, tracking error, red past the abort limit), the
@@ -13,7 +13,8 @@ in red. What it drew last goes as JSON into ``<pre id="view-drawn">`` (read by t
 from __future__ import annotations
 
 POLL_MS = 100
-"""ms between the end of one state request and the next (10 Hz when the machine keeps up)."""
+"""ms from one state request to the next (10 Hz when the answer and its drawing take less; a state
+answer took 6-16 ms for 5 vehicles on a loaded 2-core machine)."""
 
 _PAGE = """<!DOCTYPE html>
 <html lang="en">
@@ -110,8 +111,9 @@ function update(s) {
        positions: s.vehicles.map(function (v) { return v.reported; }), abort: s.abort_reason}));
 }
 function poll() {
+  var started = Date.now();
   get('state.json').then(update).catch(function (e) { text('status', 'no answer from gcs-tau view: ' + e); })
-    .then(function () { setTimeout(poll, __POLL_MS__); });
+    .then(function () { setTimeout(poll, Math.max(0, __POLL_MS__ - (Date.now() - started))); });
 }
 // plotly's script comes from the server too, with the token when there is one
 var script = document.createElement('script');

@@ -3,7 +3,7 @@
 The page loads ``/plotly.min.js`` from the server (the installed plotly package's copy),
 reads ``/layout.json`` once, then ``/state.json`` every :data:`POLL_MS` ms (10 Hz; the next
 request leaves when the last answer is drawn, so a slow machine draws less often, never piles up).
-Drawn: the top view (each plan dotted, the planned position now as a ring, the reported
+Drawn: the top view (each plan as a thin line, the planned position now as a ring, the reported
 position as a dot) and the altitude strip over mission time (the same, with a line at now),
 per-vehicle status (phase, mode, armed, tracking error, red past the abort limit), the
 fleet's minimum separation (red below the safe distance), the events, and the abort reason
@@ -58,7 +58,7 @@ function init(layout) {
   text('title', L.title + (L.speed ? ' (x' + L.speed + ')' : ''));
   var top = [], alt = [];
   for (var k = 0; k < N; k++) {
-    var line = {color: L.colors[k], dash: 'dot', width: 1};
+    var line = {color: L.colors[k], width: 1};  // solid: a dotted line costs each redraw far more
     top.push({type: 'scatter', mode: 'lines', x: L.plans[k].east, y: L.plans[k].north, line: line,
               showlegend: false, hoverinfo: 'skip'});
     alt.push({type: 'scatter', mode: 'lines', x: L.plan_t, y: L.plans[k].up, line: line,
@@ -67,9 +67,9 @@ function init(layout) {
   var ring = {symbol: 'circle-open', size: 13, color: L.colors, line: {width: 2}};
   var dot = {size: 9, color: L.colors};
   [top, alt].forEach(function (traces) {
-    traces.push({type: 'scatter', mode: 'markers', x: [], y: [], name: 'planned now', marker: ring});
-    traces.push({type: 'scatter', mode: 'markers+text', x: [], y: [], text: L.ids, textposition: 'top center',
-                 name: 'reported', marker: dot});
+    traces.push({type: 'scatter', mode: 'markers', x: [], y: [], name: 'planned now', marker: ring, hoverinfo: 'skip'});
+    traces.push({type: 'scatter', mode: traces === top ? 'markers+text' : 'markers', x: [], y: [], text: L.ids,
+                 textposition: 'top center', name: 'reported', marker: dot});
   });
   var m = {l: 55, r: 10, t: 30, b: 45};
   Plotly.newPlot('top', top, {title: {text: 'top view'}, margin: m, xaxis: {title: {text: 'east (m)'}},
@@ -94,8 +94,7 @@ function update(s) {
               (bad ? ' class="bad"' : '') + '>' + fmt(v.tracking_error, 2) + '</td></tr>');
   });
   Plotly.restyle('top', {x: [px, rx], y: [py, ry]}, [N, N + 1]);
-  Plotly.restyle('alt', {x: [tt, tt], y: [pu, ru]}, [N, N + 1]);
-  Plotly.relayout('alt', {'shapes[0].x0': s.t, 'shapes[0].x1': s.t});
+  Plotly.update('alt', {x: [tt, tt], y: [pu, ru]}, {'shapes[0].x0': s.t, 'shapes[0].x1': s.t}, [N, N + 1]);
   document.getElementById('vehicles').innerHTML = rows.join('');
   var sep = s.min_separation, ps = s.planned_min_separation;
   var low = sep && sep.value < L.safe_distance;

@@ -29,7 +29,7 @@ from gcs_tau.plot.style import vehicle_colors_hex, xyz_array
 
 Array = NDArray[np.float64]
 
-LAYOUT_SAMPLES = 401
+LAYOUT_SAMPLES = 201
 """Samples of each plan drawn by the page."""
 
 

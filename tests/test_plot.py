@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import struct
 import subprocess
 import sys
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planhelp import PLOT_MISSION
 
 from gcs_tau import cli
 from gcs_tau.core.missionfile import mission_from_dict
@@ -21,20 +21,7 @@ from gcs_tau.plot.flight import flight_figure, plot_flight
 from gcs_tau.plot.plan import plan_figure, plot_plan
 from gcs_tau.plot.series import most_endangered, pairwise_distances
 
-MISSION = {
-    "name": "plot-test",
-    "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
-    "arrival_time": 10.0,
-    "limits": {"vmax": 5.0, "amax": 2.0},
-    "paz": {"diameter": 3.0, "height": 3.0},
-    "safe_distance": 1.0,
-    "planner": {"particles": 10, "iterations": 10, "seed": 3},
-    "vehicles": [
-        {"id": "a", "start": [0.0, 0.0, 3.0], "via": [[5.0, 3.0, 5.0]], "goal": [10.0, 6.0, 4.0]},
-        {"id": "b", "start": [10.0, 0.0, 3.0], "via": [[5.0, 6.5, 5.0]], "goal": [0.0, 6.0, 4.0]},
-        {"id": "c", "start": [5.0, -4.0, 3.0], "via": [[8.0, 4.0, 6.0]], "goal": [5.0, 10.0, 3.0]},
-    ],
-}
+MISSION = PLOT_MISSION
 
 
 @pytest.fixture(scope="module")
@@ -95,12 +82,9 @@ def test_plot_plan_png_svg_html(plan: Plan, tmp_path: Path) -> None:
     root = ET.parse(svg).getroot()
     assert root.tag.endswith("svg")
     assert svg.stat().st_size > 100_000
-    page = plot_plan(plan, tmp_path / "p.html").read_text()
+    page = plot_plan(plan, tmp_path / "p.html").read_text()  # the interactive page: tests/test_plot_page.py
     assert page.startswith("<!DOCTYPE html>")
     assert "plot-test" in page and "minimum separation" in page
-    data = page.split("data:image/png;base64,", 1)[1].split('"', 1)[0]
-    assert _png_size(base64.b64decode(data)) == (1500, 1700)
-    assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page  # self-contained
     with pytest.raises(Exception, match="unsupported file type"):
         plot_plan(plan, tmp_path / "p.pdf")
 

@@ -361,26 +361,34 @@ def test_the_file_run_as_arducopter_runs_it_schedules_the_glue(lua):
 
 
 @RUNTIMES
-def test_one_playing_tick_stays_well_inside_arducopters_instruction_budget(lua, plans):
-    """ArduPilot aborts a script callback past SCR_VM_I_COUNT VM instructions (10,000 by default)."""
-    traj = plans["pass per-axis"]
+@pytest.mark.parametrize("kind", ["pass chained", "150 stop legs"])
+def test_every_glue_call_stays_well_inside_arducopters_instruction_budget(lua, plans, kind):
+    """ArduPilot aborts a script call past SCR_VM_I_COUNT VM instructions (10,000 by default): loading
+    (hashing, parsing) is spread over calls, and one playing tick is small."""
+    if kind == "pass chained":
+        traj = plans[kind]
+    else:
+        pts = np.cumsum(np.full((151, 3), 0.5), axis=0)
+        traj = Trajectory.from_points("tau-h", pts, np.arange(151) * 0.5, np.full((150, 3), 0.7))
     text = legs_text("uav1", traj, frame())
     h = text.split()[-1]
     car = Vehicle(lua)
     car.F.files["scripts/tau_legs.txt"] = text
     car.F.files["scripts/tau_start.txt"] = _start_file(h, 3000)
-    counted = car.rt.execute("""
+    worst = car.rt.execute("""
         local F = ...
-        local worst = 0
-        for i = 1, 700 do
-          local n = 0
+        local worst = {}
+        for i = 1, 3000 do
+          local n, state = 0, F.glue.state
           debug.sethook(function() n = n + 1 end, "", 1)
           local d = F.step()
           debug.sethook()
-          if n > worst then worst = n end
-          if d == nil then break end
+          worst[state] = math.max(worst[state] or 0, n)
+          if d == nil or #F.calls >= 200 then break end
           F.clock = F.clock + d
         end
         return worst""", car.F)
-    assert len(car.F.calls) > 100
-    assert counted < 5000, counted
+    got = {k: int(v) for k, v in worst.items()}
+    print(f"{lua.__name__} {kind} ({len(text)} bytes): most VM instructions in one call, by state: {got}")
+    assert len(car.F.calls) >= 200 and set(got) == {"load", "wait", "play"}
+    assert max(got.values()) < 5000, got

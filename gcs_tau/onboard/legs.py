@@ -34,8 +34,8 @@ Array = NDArray[np.float64]
 LEGS_FORMAT = "gcs-tau-legs"
 LEGS_VERSION = 1
 HASH_NAME = "fnv1a32"
-MAX_LEGS = 1000
-"""Legs a file may hold (a plan has one per via point and inserted waypoint; the player's memory is small)."""
+MAX_LEGS = 400
+"""Legs a file may hold (as the player: a vehicle has at most 100 via points, plus inserted waypoints)."""
 MAX_LEGS_BYTES = 256 * 1024
 _ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _FNV_OFFSET = 0x811C9DC5

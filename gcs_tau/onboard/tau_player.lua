@@ -23,9 +23,10 @@ P.START_FILES = { "scripts/tau_start.txt", "APM/scripts/tau_start.txt" }
 P.GUIDED = 4            -- ArduCopter's GUIDED mode number
 P.PERIOD_MS = 20        -- 50 Hz while playing
 P.POLL_MS = 1000        -- legs and start files looked for once a second
-P.HASH_CHUNK = 400      -- bytes hashed per call while loading (ArduPilot bounds a call's VM instructions)
+P.HASH_CHUNK = 300      -- bytes hashed per call while loading (ArduPilot bounds a call's VM instructions)
+P.PARSE_LEGS = 6        -- legs parsed per call while loading
 P.HOLD_S = 1.0          -- the goal is commanded this long after the end, then the player is done
-P.MAX_LEGS = 1000
+P.MAX_LEGS = 400
 
 local sin, byte, fmt = math.sin, string.byte, string.format
 local TWO_PI = 2.0 * math.pi
@@ -91,63 +92,99 @@ function P.split(text)
   return payload, want
 end
 
---- Parse a legs file into a plan table, or nil and a message naming the line.
--- h: the FNV-1a of the payload if already computed (the glue hashes in chunks).
-function P.parse(text, h)
+--- A parser of a legs file that works in steps: step(n) reads the header (first call) and up to
+-- n legs, and returns false while legs are left, the plan table when done, or nil and a message
+-- naming the line. h: the FNV-1a of the payload if already computed (the glue hashes in chunks).
+-- ArduPilot bounds the VM instructions of one script call, so the glue parses a few legs a call.
+function P.parser(text, h)
   local payload, want = P.split(text)
-  if payload == nil then return nil, want end
+  if payload == nil then return function() return nil, want end end
   local got = P.hex(h or P.fnv1a32(payload))
   if got ~= want then
-    return nil, "tau legs: hash does not match: the file says " .. want .. ", its contents hash to " .. got .. " (corrupted or edited)"
+    local msg = "tau legs: hash does not match: the file says " .. want .. ", its contents hash to " .. got .. " (corrupted or edited)"
+    return function() return nil, msg end
   end
-  local lines = {}
-  for line in string.gmatch(payload, "([^\n]*)\n") do lines[#lines + 1] = line end
-  local function bad(i, msg) return nil, fmt("tau legs: line %d: %s", i, msg) end
-  if #lines < 6 then return nil, fmt("tau legs: %d lines before the hash; expected a header of 5 and the legs", #lines) end
-  local w = words(lines[1])
-  if #w ~= 2 or w[1] ~= P.FORMAT or w[2] ~= tostring(P.VERSION) then
-    return bad(1, "expected '" .. P.FORMAT .. " " .. P.VERSION .. "'")
+  local pos, lineno, plan, n = 1, 0, nil, nil
+  local function nextline()
+    local e = string.find(payload, "\n", pos, true)
+    if e == nil then return nil end
+    local line = string.sub(payload, pos, e - 1)
+    pos, lineno = e + 1, lineno + 1
+    return line
   end
-  w = words(lines[2])
-  if #w ~= 2 or w[1] ~= "vehicle" then return bad(2, "expected 'vehicle <id>'") end
-  local plan = { vehicle = w[2], hash = got, legs = {} }
-  w = words(lines[3])
-  if #w ~= 2 or w[1] ~= "via_mode" or (w[2] ~= "stop" and w[2] ~= "pass") then
-    return bad(3, "expected 'via_mode stop' or 'via_mode pass'")
+  local function bad(msg) return nil, fmt("tau legs: line %d: %s", lineno, msg) end
+
+  local function header()
+    local w = words(nextline() or "")
+    if #w ~= 2 or w[1] ~= P.FORMAT or w[2] ~= tostring(P.VERSION) then
+      return bad("expected '" .. P.FORMAT .. " " .. P.VERSION .. "'")
+    end
+    w = words(nextline() or "")
+    if #w ~= 2 or w[1] ~= "vehicle" then return bad("expected 'vehicle <id>'") end
+    local p = { vehicle = w[2], hash = got, legs = {} }
+    w = words(nextline() or "")
+    if #w ~= 2 or w[1] ~= "via_mode" or (w[2] ~= "stop" and w[2] ~= "pass") then
+      return bad("expected 'via_mode stop' or 'via_mode pass'")
+    end
+    p.mode = w[2]
+    w = words(nextline() or "")
+    if w[1] ~= "frame" then return bad("expected 'frame' and 12 numbers") end
+    local fr, err = numbers(w, 2, 12, fmt("tau legs: line %d (frame)", lineno))
+    if fr == nil then return nil, err end
+    p.M = { fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7], fr[8], fr[9] }
+    p.B = { fr[10], fr[11], fr[12] }
+    w = words(nextline() or "")
+    n = (#w == 2 and w[1] == "legs") and math.tointeger(tonumber(w[2])) or nil
+    if n == nil or n < 1 or n > P.MAX_LEGS then return bad("expected 'legs <1-" .. P.MAX_LEGS .. ">'") end
+    return p
   end
-  plan.mode = w[2]
-  w = words(lines[4])
-  if w[1] ~= "frame" then return bad(4, "expected 'frame' and 12 numbers") end
-  local fr, err = numbers(w, 2, 12, "tau legs: line 4 (frame)")
-  if fr == nil then return nil, err end
-  plan.M = { fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7], fr[8], fr[9] }
-  plan.B = { fr[10], fr[11], fr[12] }
-  w = words(lines[5])
-  local n = (#w == 2 and w[1] == "legs") and math.tointeger(tonumber(w[2])) or nil
-  if n == nil or n < 1 or n > P.MAX_LEGS then return bad(5, "expected 'legs <1-" .. P.MAX_LEGS .. ">'") end
-  if #lines ~= 5 + n then return nil, fmt("tau legs: 'legs %d' but %d leg lines", n, #lines - 5) end
-  for i = 6, 5 + n do
-    w = words(lines[i])
-    local where = fmt("tau legs: line %d (leg %d)", i, i - 5)
+
+  local function leg(line)
+    local w = words(line)
+    local where = fmt("tau legs: line %d (leg %d)", lineno, #plan.legs + 1)
     local kmax = LAW_K_MAX[w[2] or ""]
     if w[1] ~= "leg" or kmax == nil then return nil, where .. ": expected 'leg tau-h|tau-g|tau-j' and 11 numbers" end
-    local x
-    x, err = numbers(w, 3, 11, where)
+    local x, err = numbers(w, 3, 11, where)
     if x == nil then return nil, err end
     if not (x[2] > 0.0) then return nil, where .. ": duration must be > 0 s" end
-    local leg = { law = w[2], t0 = x[1], T = x[2], t1 = x[1] + x[2],
-                  start = { x[3], x[4], x[5] }, goal = { x[6], x[7], x[8] }, k = { x[9], x[10], x[11] }, nd = {} }
+    local l = { law = w[2], t0 = x[1], T = x[2], t1 = x[1] + x[2],
+                start = { x[3], x[4], x[5] }, goal = { x[6], x[7], x[8] }, k = { x[9], x[10], x[11] }, nd = {} }
     for a = 1, 3 do
-      local k = leg.k[a]
+      local k = l.k[a]
       if not (k >= K_FLOOR and (k < kmax or (kmax == 1.0 and k == 1.0))) then
-        return nil, fmt("%s: k = %.17g outside the admissible range of %s", where, k, leg.law)
+        return nil, fmt("%s: k = %.17g outside the admissible range of %s", where, k, l.law)
       end
-      leg.nd[a] = -(leg.goal[a] - leg.start[a])
+      l.nd[a] = -(l.goal[a] - l.start[a])
     end
-    plan.legs[#plan.legs + 1] = leg
+    return l
   end
-  plan.t_end = plan.legs[#plan.legs].t1
-  return plan
+
+  return function(budget)
+    if plan == nil then
+      local p, err = header()
+      if p == nil then return nil, err end
+      plan = p
+    end
+    for _ = 1, budget do
+      if #plan.legs == n then break end
+      local line = nextline()
+      if line == nil then return nil, fmt("tau legs: 'legs %d' but %d leg lines", n, #plan.legs) end
+      local l, err = leg(line)
+      if l == nil then return nil, err end
+      plan.legs[#plan.legs + 1] = l
+    end
+    if #plan.legs < n then return false end
+    local extra = 0
+    while nextline() ~= nil do extra = extra + 1 end
+    if extra > 0 then return nil, fmt("tau legs: 'legs %d' but %d leg lines", n, n + extra) end
+    plan.t_end = plan.legs[#plan.legs].t1
+    return plan
+  end
+end
+
+--- Parse a whole legs file at once: the plan table, or nil and a message naming the line.
+function P.parse(text, h)
+  return P.parser(text, h)(P.MAX_LEGS)
 end
 
 -- ------------------------------------------------------------------ the tau laws (core/tau.py)
@@ -291,7 +328,7 @@ function P.glue(env)
   local G = { state = "load", plan = nil, start_ms = nil, said = nil }
   local out = {}
   local pos, vel, acc = env.Vector3f(), env.Vector3f(), env.Vector3f()
-  local text, hash, at, refused
+  local text, hash, at, parse, refused
 
   local function say(sev, msg)
     if msg ~= G.said then env.gcs:send_text(sev, "tau: " .. msg) end
@@ -311,6 +348,16 @@ function P.glue(env)
   end
 
   local function load()
+    if parse ~= nil then  -- hashed: a few legs a call
+      local plan, err = parse(P.PARSE_LEGS)
+      if plan == false then return P.PERIOD_MS end
+      parse = nil
+      if plan == nil then say(3, err); return P.POLL_MS end
+      G.plan = plan
+      G.state = "wait"
+      say(6, fmt("%s %d %s legs hash %s", plan.vehicle, #plan.legs, plan.mode, plan.hash))
+      return P.POLL_MS
+    end
     if text == nil then
       text = read_first(env.legs_files)
       if text == nil then say(4, "no legs file yet"); return P.POLL_MS end
@@ -321,14 +368,11 @@ function P.glue(env)
     local j = math.min(at + P.HASH_CHUNK - 1, #payload)
     hash = P.fnv1a32(payload, hash, at, j)
     at = j + 1
-    if at <= #payload then return P.PERIOD_MS end
-    local plan, err = P.parse(text, hash)
-    text = nil
-    if plan == nil then say(3, err); return P.POLL_MS end
-    G.plan = plan
-    G.state = "wait"
-    say(6, fmt("%s %d %s legs hash %s", plan.vehicle, #plan.legs, plan.mode, plan.hash))
-    return P.POLL_MS
+    if at > #payload then
+      parse = P.parser(text, hash)
+      text = nil
+    end
+    return P.PERIOD_MS
   end
 
   local function wait()

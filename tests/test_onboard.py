@@ -300,6 +300,9 @@ def test_glue_waits_for_legs_and_start_then_plays_in_guided_and_stops_on_a_mode_
     car.F.files["scripts/tau_start.txt"] = _start_file("0badf00d", 9000)  # a start for other legs
     car.run_until(8000)
     assert any("tau start: for legs 0badf00d" in x for x in car.texts()) and len(car.F.calls) == 0
+    car.F.files["scripts/tau_start.txt"] = _start_file(h, 7000)  # already 1 s past: flying it would jump
+    car.run_until(10_000)
+    assert "tau start: start_ms 7000 already past: refused" in car.texts() and len(car.F.calls) == 0
     start = 12_000
     car.F.files["scripts/tau_start.txt"] = _start_file(h, start)
     car.run_until(start - 1)
@@ -374,7 +377,7 @@ def test_every_glue_call_stays_well_inside_arducopters_instruction_budget(lua, p
     h = text.split()[-1]
     car = Vehicle(lua)
     car.F.files["scripts/tau_legs.txt"] = text
-    car.F.files["scripts/tau_start.txt"] = _start_file(h, 3000)
+    car.F.files["scripts/tau_start.txt"] = _start_file(h, 60_000)  # after the loading
     worst = car.rt.execute("""
         local F = ...
         local worst = {}

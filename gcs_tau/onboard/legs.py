@@ -60,7 +60,7 @@ def fnv1a32(data: bytes) -> int:
     return h
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Legs:
     """One vehicle's legs as the file holds them: ``m`` (3, 3), ``b`` (3,) its frame; ``hash`` 8 hex digits."""
 
@@ -142,8 +142,8 @@ def parse_legs(text: str, source: str = "legs file") -> Legs:
         raise InputError(f"{source}: {len(lines)} lines before the hash; expected a header of 5 and the legs")
 
     def field(i: int, key: str) -> list[str]:
-        w = lines[i].split(" ")
-        if w[0] != key or len(w) < 2:
+        w = lines[i].split()  # any run of blanks, as the Lua player's %S+
+        if len(w) < 2 or w[0] != key:
             raise InputError(f"{source}: line {i + 1}: expected '{key} ...'")
         return w[1:]
 

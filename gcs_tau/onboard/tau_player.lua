@@ -26,6 +26,7 @@ P.POLL_MS = 1000        -- legs and start files looked for once a second
 P.HASH_CHUNK = 300      -- bytes hashed per call while loading (ArduPilot bounds a call's VM instructions)
 P.PARSE_LEGS = 6        -- legs parsed per call while loading
 P.HOLD_S = 1.0          -- the goal is commanded this long after the end, then the player is done
+P.LATE_MS = 500         -- a start read later than this after its time is refused (the plan would jump)
 P.MAX_LEGS = 400
 
 local sin, byte, fmt = math.sin, string.byte, string.format
@@ -330,8 +331,8 @@ function P.glue(env)
   local pos, vel, acc = env.Vector3f(), env.Vector3f(), env.Vector3f()
   local text, hash, at, parse, refused
 
-  local function say(sev, msg)
-    if msg ~= G.said then env.gcs:send_text(sev, "tau: " .. msg) end
+  local function say(sev, msg)  -- STATUSTEXT; ArduPilot sends a text past 50 characters in chunks (id, chunk_seq)
+    if msg ~= G.said then env.gcs:send_text(sev, (string.sub(msg, 1, 3) == "tau") and msg or ("tau: " .. msg)) end
     G.said = msg
   end
   local function read_first(paths)
@@ -380,6 +381,11 @@ function P.glue(env)
       local start, err = P.parse_start(read_first(env.start_files), G.plan.hash)
       if start == nil then
         if err ~= "tau start: no text" then say(3, err) end
+        return P.POLL_MS
+      end
+      local late = now_ms() - start
+      if late > P.LATE_MS then
+        say(3, fmt("tau start: start_ms %d already past: refused", start))
         return P.POLL_MS
       end
       G.start_ms = start

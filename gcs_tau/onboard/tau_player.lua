@@ -329,7 +329,7 @@ function P.glue(env)
   local G = { state = "load", plan = nil, start_ms = nil, said = nil }
   local out = {}
   local pos, vel, acc = env.Vector3f(), env.Vector3f(), env.Vector3f()
-  local text, hash, at, parse, refused
+  local text, payload, hash, at, parse, refused
 
   local function say(sev, msg)  -- STATUSTEXT; ArduPilot sends a text past 50 characters in chunks (id, chunk_seq)
     if msg ~= G.said then env.gcs:send_text(sev, (string.sub(msg, 1, 3) == "tau") and msg or ("tau: " .. msg)) end
@@ -362,16 +362,17 @@ function P.glue(env)
     if text == nil then
       text = read_first(env.legs_files)
       if text == nil then say(4, "no legs file yet"); return P.POLL_MS end
+      local want
+      payload, want = P.split(text)
+      if payload == nil then say(3, want); text = nil; return P.POLL_MS end
       hash, at = nil, 1
     end
-    local payload, want = P.split(text)
-    if payload == nil then say(3, want); text = nil; return P.POLL_MS end
     local j = math.min(at + P.HASH_CHUNK - 1, #payload)
     hash = P.fnv1a32(payload, hash, at, j)
     at = j + 1
     if at > #payload then
       parse = P.parser(text, hash)
-      text = nil
+      text, payload = nil, nil
     end
     return P.PERIOD_MS
   end

@@ -171,7 +171,7 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
     for vid, v in s["vehicles"].items():  # a vehicle that never held its start (refused before take-off) has no hold floor
         track = log / "track" / f"{vid}.csv"
         held = vid in climbs and track.exists()
-        per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"), "end": v.get("position_error_at_arrival"),
+        per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("peak_tracking_error"), "end": v.get("position_error_at_arrival"),
                     "hold": hold_error(read_track(track), plan.trajectories[vid], -hold) if held else None,
                     "lag": v.get("arrival_time_error"), "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}

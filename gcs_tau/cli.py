@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import os
 import pkgutil
 import sys
 from collections.abc import Sequence
 
 from gcs_tau import __version__, commands
+from gcs_tau.commands._stdio import detach_stdout
 from gcs_tau.core.errors import InputError
 
 
@@ -78,12 +78,6 @@ def _say(text: str) -> None:
     """One line on stderr, unless stderr is gone too."""
     with contextlib.suppress(OSError):
         print(text, file=sys.stderr)
-
-
-def detach_stdout() -> None:
-    """Point stdout at /dev/null after its reader went away (later writes and the final flush succeed)."""
-    with contextlib.suppress(OSError, ValueError):
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -147,7 +147,7 @@ def flight_figures(log: Path) -> dict[str, Any]:
     per = {}
     for vid, v in s["vehicles"].items():
         tr = read_track(log / "track" / f"{vid}.csv") if (log / "track" / f"{vid}.csv").exists() else None  # none when refused
-        per[vid] = {"autopilot": v.get("autopilot"), "rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"),
+        per[vid] = {"autopilot": v.get("autopilot"), "rms": v.get("rms_tracking_error"), "max": v.get("peak_tracking_error"),
                     "hold": hold_error(tr, plan.trajectories[vid], -float(s["options"]["start_delay"])) if tr is not None else None,
                     "arrival_error": v.get("arrival_time_error"), "end_error": v.get("position_error_at_arrival"), "ready_s": ready.get(vid)}
     starved = log.parent / "starved.txt"

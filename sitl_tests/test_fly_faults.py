@@ -66,7 +66,7 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     # up to T while the vehicles held where they braked; no arrival figures for a flight that did not arrive
     assert 0.0 < s["abort_mission_time"] < s["arrival_time"]
     for vid, v in s["vehicles"].items():
-        assert v["max_tracking_error"] <= s["tracking_limit"], vid
+        assert v["peak_tracking_error"] <= s["tracking_limit"], vid
         assert v["position_error_at_arrival"] is None and v["arrival_time_error"] is None, vid
     # the vehicles were flying when it happened
     assert all(sim_track(log, v)["alt"].max() > 488.0 + 1.5 for v in s["vehicles"])
@@ -130,7 +130,7 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
         # and the vehicle really went where the plan says (true state from the simulator)
         final = true_positions(log, vid, o)[-1]
         assert np.linalg.norm(final - np.asarray(tr.goal)) <= 0.5, vid
-        assert s["vehicles"][vid]["max_tracking_error"] < 0.5, vid
+        assert s["vehicles"][vid]["peak_tracking_error"] < 0.5, vid
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])

@@ -21,7 +21,7 @@ def flown_well(log, latency_ms: float) -> dict:
     assert s["status"] == "completed", s["reason"]
     for vid, v in s["vehicles"].items():
         assert v["position_error_at_arrival"] <= 0.5, vid
-        assert v["max_tracking_error"] <= s["tracking_limit"], vid  # the monitor's measure: never above the limit it flew with
+        assert v["peak_tracking_error"] <= s["tracking_limit"], vid  # the monitor's measure: never above the limit it flew with
         # the link's one-way latency, measured: the simulated latency plus the processes' own delays
         assert latency_ms * 0.9 <= v["link_latency_ms"] <= latency_ms + 60.0, (vid, v["link_latency_ms"])
         assert OFFBOARD_MODE[v["autopilot"]] in set(sim_track(log, vid)["mode"]), vid

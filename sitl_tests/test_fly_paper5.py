@@ -33,7 +33,7 @@ def test_paper_5uav_mission_end_to_end(target, tmp_path):
     for vid, v in s["vehicles"].items():
         assert v["position_error_at_arrival"] <= 0.5, vid
         assert abs(v["arrival_time_error"]) < 0.5, vid
-        assert v["max_tracking_error"] <= s["tracking_limit"], vid
+        assert v["peak_tracking_error"] <= s["tracking_limit"], vid
     assert s["arrival_spread"] < 0.5
     assert s["min_separation"]["value"] >= mission.safe_distance
     assert_log_complete(log, ids)
@@ -42,7 +42,7 @@ def test_paper_5uav_mission_end_to_end(target, tmp_path):
     tracks = {v: read_track(log / "track" / f"{v}.csv") for v in ids}
     again = compute_summary(tracks, plan.trajectories, mission.arrival_time, mission.arrival_time)
     for v in ids:
-        for key in ("max_tracking_error", "position_error_at_arrival", "arrival_time_error"):
+        for key in ("peak_tracking_error", "position_error_at_arrival", "arrival_time_error"):
             assert again["vehicles"][v][key] == pytest.approx(s["vehicles"][v][key], abs=1e-4), (v, key)
     names = event_names(log)
     for e in ("connected", "checks passed", "armed", "takeoff", "all holding", "epoch", "mission start", "mission complete", "end"):

@@ -38,7 +38,7 @@ def test_pass_mode_plan_flies_through_the_slots(target, tmp_path):
     assert {tr.via_mode for tr in plan.trajectories.values()} == {"pass"}
     for vid, v in s["vehicles"].items():
         assert v["position_error_at_arrival"] <= 0.5, vid
-        assert v["max_tracking_error"] <= s["tracking_limit"], vid
+        assert v["peak_tracking_error"] <= s["tracking_limit"], vid
     assert s["min_separation"]["value"] >= mission.safe_distance
     assert_log_complete(log, list(mission.ids))
     for vs in mission.vehicles:
@@ -54,7 +54,7 @@ def test_pass_mode_plan_flies_through_the_slots(target, tmp_path):
             o = mission.origin
             p = true_positions(log, vs.id, (o.lat, o.lon, o.alt))
             closest = float(np.min(np.linalg.norm(p - np.asarray(vs.via[0]), axis=1)))
-            assert closest <= mission.via_tolerance + s["vehicles"][vs.id]["max_tracking_error"], vs.id
+            assert closest <= mission.via_tolerance + s["vehicles"][vs.id]["peak_tracking_error"], vs.id
 
 
 def test_a_version_1_plan_file_flies_unchanged(tmp_path):

@@ -33,7 +33,7 @@ def test_replay_reproduces_the_flight(target, tmp_path):
         assert abs(va["arrival_time_error"] - vb["arrival_time_error"]) < 0.2
         # the same tracking: within the limit both flew with (the peak is one sample's timing
         # jitter, x speedup on a loaded machine: not a property of the plan), and the same RMS
-        assert va["max_tracking_error"] <= a["tracking_limit"] and vb["max_tracking_error"] <= b["tracking_limit"]
+        assert va["peak_tracking_error"] <= a["tracking_limit"] and vb["peak_tracking_error"] <= b["tracking_limit"]
         assert abs(va["rms_tracking_error"] - vb["rms_tracking_error"]) < 0.1
         # the same setpoints at the same mission times
         ca, cb = commanded(first, vid), commanded(second, vid)

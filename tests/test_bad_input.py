@@ -144,7 +144,7 @@ def test_output_paths_are_checked_before_planning(tmp_path, capsys):
     ({"status": 5}, "status: Input should be a valid string (got 5)"),
     ({"vehicles": "ab"}, "vehicles: Input should be a valid dictionary (got 'ab')"),
     ({"min_separation": {"value": 1}}, "min_separation.t: Field required"),
-    ({"vehicles": {"a": {"max_tracking_error": "far"}}}, "vehicles.a.max_tracking_error"),
+    ({"vehicles": {"a": {"peak_tracking_error": "far"}}}, "vehicles.a.peak_tracking_error"),
     ({"failed_checks": [{"vehicle": 1}]}, "failed_checks[0].vehicle"),
 ])
 def test_report_refuses_a_malformed_summary_naming_the_field(tmp_path, capsys, summary, field):

@@ -82,15 +82,15 @@ def test_min_separation_finds_the_pair_and_time():
 def test_a_lagging_vehicle_has_a_positive_arrival_error_and_tracking_error():
     traj = line([0, 0, 5], [20, 0, 5])
     exact = vehicle_figures(flown(traj), traj, 10.0, 10.0)
-    assert exact["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
+    assert exact["peak_tracking_error"] == pytest.approx(0.0, abs=1e-9)
     assert exact["arrival_time_error"] == pytest.approx(0.0, abs=0.02)
     assert exact["position_error_at_arrival"] == pytest.approx(0.0, abs=1e-6)
     late = vehicle_figures(flown(traj, lag=0.3), traj, 10.0, 10.0)
     assert late["arrival_time_error"] == pytest.approx(0.3, abs=1e-9)
     peak_speed = float(np.max(np.linalg.norm(traj.state(np.linspace(0, 10, 2001))[1], axis=1)))
-    assert 0 < late["max_tracking_error"] <= 0.3 * peak_speed + 1e-6
+    assert 0 < late["peak_tracking_error"] <= 0.3 * peak_speed + 1e-6
     off = vehicle_figures(flown(traj, offset=(0, 0.4, 0)), traj, 10.0, 10.0)
-    assert off["max_tracking_error"] == pytest.approx(0.4) and off["rms_tracking_error"] == pytest.approx(0.4)
+    assert off["peak_tracking_error"] == pytest.approx(0.4) and off["rms_tracking_error"] == pytest.approx(0.4)
     assert off["position_error_at_arrival"] == pytest.approx(0.4)
 
 
@@ -98,7 +98,7 @@ def test_figures_are_none_when_the_track_stops_before_arrival():
     traj = line([0, 0, 5], [20, 0, 5])
     fig = vehicle_figures(flown(traj, t1=4.0), traj, 10.0, 10.0)
     assert fig["position_error_at_arrival"] is None and fig["arrival_time_error"] is None
-    assert fig["max_tracking_error"] == pytest.approx(0.0, abs=1e-9)
+    assert fig["peak_tracking_error"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_compute_summary_spread_and_separation():

@@ -218,7 +218,7 @@ def off_plan(samples_, targets):
     return {v: float(np.linalg.norm(samples_[v].pos - np.asarray(p, float))) for v, p in targets.items()}
 
 
-KW = dict(safe_distance=1.0, max_tracking_error=1.0, link_timeout=2.0)
+KW = dict(safe_distance=1.0, tracking_limit=1.0, link_timeout=2.0)
 
 
 def test_monitor_quiet_flight():

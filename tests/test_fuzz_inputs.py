@@ -428,7 +428,7 @@ def test_fuzz_flight_summaries(runner: Runner) -> None:
     log_refusal(src, mission="m", reason="edited")
     base = json.loads((src / "summary.json").read_text())
     base.update(status="aborted", min_separation={"value": 1.2, "t": 3.0, "pair": ["uav1", "uav2"]}, arrival_spread=0.1,
-                vehicles={"uav1": {"autopilot": "px4", "max_tracking_error": 0.2, "setpoints_sent": 3,
+                vehicles={"uav1": {"autopilot": "px4", "peak_tracking_error": 0.2, "setpoints_sent": 3,
                                    "abort_action": {"action": "hold", "command": "x", "confirmed": True}}},
                 setpoint_timing={"count": 3, "rate_hz": 20.0, "late_p50_ms": 1.0}, options={"rate": 20.0, "yaw": "hold"})
     text = json.dumps(base)

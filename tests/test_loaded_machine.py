@@ -148,7 +148,7 @@ def heard(s: Session, vid: str, boot: float, rx: float) -> None:
 
 def lost(s: Session, now: float) -> str | None:
     silent = s.silences(list(s.links), now)
-    return assess(0.0, {}, {}, silent_for=silent, mode_problems={}, safe_distance=1.0, max_tracking_error=1.0,
+    return assess(0.0, {}, {}, silent_for=silent, mode_problems={}, safe_distance=1.0, tracking_limit=1.0,
                   link_timeout=s.opts.link_timeout).abort
 
 
@@ -191,13 +191,13 @@ def test_the_monitor_judges_every_sample_not_only_the_latest(session):
         s.telemetry["uav1"].rows.append(TrackRow(s.clock.wall_at(t), pos, np.zeros(3), "GUIDED", 1))
     errors = loop._tracking()
     assert errors["uav1"] == pytest.approx(0.8, abs=1e-6)
-    a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, max_tracking_error=0.5, link_timeout=2.0)
+    a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, tracking_limit=0.5, link_timeout=2.0)
     assert a.abort == "tracking error of uav1 is 0.80 m (limit 0.5 m)"
     assert loop._tracking() == {}  # each sample is judged once
     # the summary measures the same samples with the same measure
     tel = s.telemetry["uav1"]
     track = Track(np.array(tel.times), np.array([r.pos for r in tel.rows]), np.zeros((len(tel.rows), 3)))
-    assert vehicle_figures(track, traj, 40.0, 40.0)["max_tracking_error"] == pytest.approx(errors["uav1"])
+    assert vehicle_figures(track, traj, 40.0, 40.0)["peak_tracking_error"] == pytest.approx(errors["uav1"])
 
 
 def test_after_an_abort_the_tracking_figures_stop_at_the_abort():
@@ -207,6 +207,6 @@ def test_after_an_abort_the_tracking_figures_stop_at_the_abort():
     track = Track(t, flown, np.zeros_like(flown))
     whole = vehicle_figures(track, traj, 40.0, 40.0)
     cut = vehicle_figures(track, traj, 40.0, 40.0, until=5.0)
-    assert whole["max_tracking_error"] > 10.0  # against the plan up to T while the vehicle sat braked
-    assert cut["max_tracking_error"] < 1e-9 and cut["rms_tracking_error"] < 1e-9
+    assert whole["peak_tracking_error"] > 10.0  # against the plan up to T while the vehicle sat braked
+    assert cut["peak_tracking_error"] < 1e-9 and cut["rms_tracking_error"] < 1e-9
     assert cut["position_error_at_arrival"] is None and cut["arrival_time_error"] is None

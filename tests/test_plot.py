@@ -14,7 +14,7 @@ import pytest
 
 from gcs_tau import cli
 from gcs_tau.core.missionfile import mission_from_dict
-from gcs_tau.flight.log import load_flight
+from gcs_tau.flight.logfolder import load_flight
 from gcs_tau.planning.planfile import Plan, save_plan
 from gcs_tau.planning.planner import plan_mission
 from gcs_tau.plot.flight import flight_figure, plot_flight

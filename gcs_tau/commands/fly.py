@@ -148,10 +148,9 @@ def sim_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> None:
     """Every flight option checked before any work (planning, connecting): ``InputError`` naming the bad one."""
-    from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
     from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args
-    from gcs_tau.flight.log import SUMMARY
+    from gcs_tau.flight.log import refuse_existing_log
 
     check_vehicle_choice(args)
     flight_options(args, option_defaults)
@@ -163,9 +162,7 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
     if args.fleet:
         load_fleet(args.fleet)
     if args.log:
-        log = check_output_dir(args.log, "--log")
-        if (log / SUMMARY).exists():
-            raise InputError(f"--log {log}: the folder already holds a flight log; choose a new folder")
+        refuse_existing_log(check_output_dir(args.log, "--log"))
 
 
 def refusal(args: argparse.Namespace, err: Exception, *, command: str, source: str, mission: str | None) -> int:
@@ -250,7 +247,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         print(format_summary(result.summary))
         print(f"flight log: {result.log_dir}", flush=True)
     except OSError:  # nobody reads our output any more (| tee gone with the Ctrl-C): the log has it all
-        from gcs_tau.cli import detach_stdout
+        from gcs_tau.commands._stdio import detach_stdout
 
         detach_stdout()
     return result.exit_code

@@ -40,7 +40,7 @@ class _Vehicle(_Fields):
     autopilot: str | None = None
     arrival_time_error: Num | None = None
     position_error_at_arrival: Num | None = None
-    max_tracking_error: Num | None = None
+    peak_tracking_error: Num | None = None
     rms_tracking_error: Num | None = None
     setpoints_sent: int = 0
     abort_action: _Abort | None = None
@@ -111,7 +111,7 @@ def format_summary(s: dict[str, Any]) -> str:
             abort = "-" if not ab else ((ab.get("action") or "?") + (": " + ab["command"] if ab.get("command") else "") +
                                          ("" if ab.get("action") == "none" else (", confirmed" if ab.get("confirmed") else ", NOT confirmed")))
             lines.append(f"{vid:<10} {v.get('autopilot') or '-'!s:<9} {_f(v.get('arrival_time_error'), ' s'):>11} "
-                         f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('max_tracking_error'), ' m'):>9} "
+                         f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('peak_tracking_error'), ' m'):>9} "
                          f"{_f(v.get('rms_tracking_error'), ' m'):>9} {v.get('setpoints_sent', 0):>9}  {abort}")
     sep = s.get("min_separation")
     if sep:
@@ -120,8 +120,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if s.get("arrival_spread") is not None:
         lines.append(f"arrival spread: {s['arrival_spread']:.3f} s (arrival time {s.get('arrival_time')} s)")
     t = s.get("setpoint_timing") or {}
+    opts = s.get("options")
+    opts = opts if isinstance(opts, dict) else {}
     if t.get("count"):
-        lines.append(f"setpoints: {t['count']} at {t.get('rate_hz')} Hz (speedup {t.get('speedup')}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
+        rate, speedup = t.get("rate_hz", opts.get("rate")), t.get("speedup", opts.get("speedup"))  # rate_hz, speedup: older logs
+        lines.append(f"setpoints: {t['count']} at {rate} Hz (speedup {speedup}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
                      f"p99 {_f(t.get('late_p99_ms'), ' ms')}, max {_f(t.get('late_max_ms'), ' ms')}; period jitter p99 "
                      f"{_f(t.get('jitter_p99_ms'), ' ms')}; longest gap {_f(t.get('gap_max_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
     return "\n".join(lines)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, REFUSAL_PREFIXES
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.state import VehicleState
 
@@ -20,8 +21,6 @@ KNOWN_HEARTBEAT_AUTOPILOTS = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_A
 """HEARTBEAT ``autopilot`` values that name the autopilot (3 ArduPilot, 12 PX4)."""
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 """SYS_STATUS sensor bit both autopilots use for "the pre-arm checks pass" (health) when they report it (present)."""
-REFUSAL_PREFIXES = ("PreArm", "Arm:", "Arming denied", "Preflight Fail", "Preflight check")
-"""STATUSTEXT starts with which each autopilot says why it cannot arm (ArduPilot ``PreArm: ...``, PX4 ``Preflight Fail: ...``)."""
 READINESS_ITEMS = ("heartbeat", "GPS fix", "EKF origin", "home", "position estimate", "battery", "armable", "disarmed")
 """What :func:`waiting_for` reports a vehicle still waits for, in the order a vehicle usually gets them."""
 TERMINATED = "flight termination"
@@ -54,19 +53,21 @@ def has_check_data(state: VehicleState) -> bool:
 
 def prearm_ok(state: VehicleState) -> bool | None:
     """Whether the vehicle's own pre-arm checks pass (SYS_STATUS ``PREARM_CHECK`` health), None
-    when it does not report them (no SYS_STATUS yet, or the bit not present). PX4 1.15 (SIH,
-    measured) sets the health bit when its arming checks pass but never the present bit: for a
-    PX4 vehicle the health bit alone tells (False before its first SYS_STATUS)."""
-    if not state.sensors_present & PREARM_BIT and state.autopilot != "px4":
+    when it does not report them (:meth:`gcs_tau.mavlink.autopilots.AutopilotType.prearm_reported`;
+    an unknown autopilot reports them by the present bit)."""
+    ap = AUTOPILOTS.get(state.autopilot) if state.autopilot is not None else None
+    reported = ap.prearm_reported(state) if ap is not None else bool(state.sensors_present & PREARM_BIT)
+    if not reported:
         return None
     return bool(state.sensors_health & PREARM_BIT)
 
 
 def in_termination(state: VehicleState) -> bool:
-    """True when the vehicle says it is in flight termination: HEARTBEAT ``system_status``
-    ``MAV_STATE_FLIGHT_TERMINATION``, or PX4's TERMINATION mode (PX4 SIH starved of CPU declares it:
-    "Failsafe activated", then disarmed in flight)."""
-    return state.system_status == mavlink.MAV_STATE_FLIGHT_TERMINATION or (state.autopilot == "px4" and state.mode == "TERMINATION")
+    """True when the vehicle says it is in flight termination (HEARTBEAT ``system_status``
+    ``MAV_STATE_FLIGHT_TERMINATION``, or as its autopilot shows it: PX4's TERMINATION mode)."""
+    if state.autopilot is not None:
+        return AUTOPILOTS[state.autopilot].in_termination(state)
+    return state.system_status == mavlink.MAV_STATE_FLIGHT_TERMINATION
 
 
 def refusal_text(state: VehicleState) -> str | None:

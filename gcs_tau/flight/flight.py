@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tau import __version__
-from gcs_tau.core.errors import FlightAborted, InputError
+from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
-from gcs_tau.flight.log import SUMMARY, FlightLog
+from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import FlyOptions, tracking_limit
 from gcs_tau.flight.phases.abort import abort
@@ -35,7 +35,7 @@ from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
 from gcs_tau.flight.session import Refused, Session
-from gcs_tau.flight.summary import compute_summary, streams_timing, vehicle_summary
+from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict
@@ -106,8 +106,6 @@ class Flight:
 
     def run(self) -> FlightResult:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
-        if (self.log_dir / SUMMARY).exists():
-            raise InputError(f"--log {self.log_dir}: the folder already holds a flight log; choose a new folder")
         log = FlightLog(self.log_dir, list(self.planned))
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key)
         if self.plan_text is not None:
@@ -189,34 +187,17 @@ class Flight:
                 v, link=s.links.get(vid), autopilot=r.autopilot if r is not None else (c.autopilot if c is not None else None),
                 stream=s.streams.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
                 signing=self.signing_key is not None)
-        return {
-            "format": "gcs-tau-flight",
-            "version": 1,
-            "gcs_tau": __version__,
-            "status": self.status,
-            "reason": self.reason,
-            "abort_reason": self.reason if self.status in ("aborted", "crashed") else None,
-            "abort_mission_time": self.abort_time,
-            "mission": self.mission.name,
-            "frame": self.mission.frame,
-            "arrival_time": self.arrival_time,
-            "safe_distance": float(self.mission.safe_distance),
-            "plan_min_separation": self.plan_min_separation,
-            "tracking_limit": self.tracking_limit,
-            "options": asdict(self.opts),
-            "started_unix": self._started_unix,
-            "ended_unix": time.time() if self.status != "running" else None,
-            "signing": self.signing_key is not None,
-            "failed_checks": [asdict(c) for c in self.failed_checks],
-            "arrival_spread": flown["arrival_spread"],
-            "min_separation": flown["min_separation"],
-            "setpoint_timing": {**streams_timing(list(s.streams.values()), period),
-                                "skipped_ticks": self.loop.sched.skipped if self.loop is not None else 0,
-                                "rate_hz": s.grid.rate, "speedup": self.opts.speedup,
-                                "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
-            "vehicles": vehicles,
-            **self.extra,
-        }
+        return flight_summary(
+            self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
+            running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
+            arrival_time=self.arrival_time, safe_distance=float(self.mission.safe_distance),
+            plan_min_separation=self.plan_min_separation, tracking_limit=self.tracking_limit,
+            signing=self.signing_key is not None, failed_checks=[asdict(c) for c in self.failed_checks],
+            arrival_spread=flown["arrival_spread"], min_separation=flown["min_separation"],
+            setpoint_timing={**streams_timing(list(s.streams.values()), period),
+                             "skipped_ticks": self.loop.sched.skipped if self.loop is not None else 0,
+                             "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
+            vehicles=vehicles, **self.extra)
 
 
 def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: FlyOptions | None = None,
@@ -226,15 +207,8 @@ def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: 
     ``refused`` and the reason, and ``events.jsonl`` (start, refused, log closed). Nothing
     else: nothing was connected or sent."""
     root = Path(log_dir)
-    if (root / SUMMARY).exists():
-        raise InputError(f"--log {root}: the folder already holds a flight log; choose a new folder")
-    now = time.time()
-    summary: dict[str, Any] = {
-        "format": "gcs-tau-flight", "version": 1, "gcs_tau": __version__, "status": "refused", "reason": reason,
-        "abort_reason": None, "abort_mission_time": None, "mission": mission,
-        "options": asdict(opts) if opts is not None else None, "started_unix": now, "ended_unix": now,
-        "failed_checks": [], "arrival_spread": None, "min_separation": None, "vehicles": {}, **dict(extra or {}),
-    }
+    summary = flight_summary("refused", reason, mission=mission, options=asdict(opts) if opts is not None else None,
+                             started_unix=time.time(), **dict(extra or {}))
     with FlightLog(root, []) as log:
         log.event("start", mission=mission, version=__version__, **dict(extra or {}))
         log.event("refused", reason=reason)

@@ -21,8 +21,8 @@ Layout of ``LOGDIR/``::
 The files that grow during the flight are appended line by line and flushed several
 times a second; ``summary.json`` and ``plan.json`` are replaced atomically. The figures
 of ``summary.json`` are computed in :mod:`gcs_tau.flight.summary`. Reading back:
-:func:`read_track`, :func:`read_events`, :func:`read_summary`, and :func:`load_flight`
-for a whole folder (plan, tracks, attitude and thrust from the tlogs).
+:func:`read_track`, :func:`read_events`, :func:`read_summary`; a whole folder:
+:func:`gcs_tau.flight.logfolder.load_flight`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,9 +43,6 @@ from numpy.typing import NDArray
 from gcs_tau.core.fileio import atomic_write_text, check_name, read_text_file, safe_file_name
 from gcs_tau.core.jsonfile import parse_json, read_json_file
 from gcs_tau.core.limits import MAX_LOG_CSV_BYTES, MAX_SUMMARY_BYTES
-
-if TYPE_CHECKING:
-    from gcs_tau.planning.planfile import Plan
 
 Array = NDArray[np.float64]
 
@@ -68,6 +65,16 @@ def default_log_dir(base: str | Path = "flights", name: str = "flight") -> Path:
         i += 1
         p = Path(f"{root}-{i}")
     return p
+
+
+def refuse_existing_log(root: str | Path) -> Path:
+    """``root`` as a path, or ``InputError`` when it holds a flight log already (a log is never overwritten)."""
+    from gcs_tau.core.errors import InputError
+
+    path = Path(root)
+    if (path / SUMMARY).exists():
+        raise InputError(f"--log {path}: the folder already holds a flight log; choose a new folder")
+    return path
 
 
 class _CsvStream:
@@ -112,7 +119,7 @@ class FlightLog:
     """
 
     def __init__(self, root: str | Path, vehicle_ids: Sequence[str]) -> None:
-        self.root = Path(root)
+        self.root = refuse_existing_log(root)
         self.vehicle_ids = [check_name(v, "vehicle id") for v in vehicle_ids]
         self.root.mkdir(parents=True, exist_ok=True)
         self._events: TextIO | None = open(self.root / EVENTS, "a", encoding="utf-8")  # noqa: SIM115 (closed by close())
@@ -279,133 +286,15 @@ def read_summary(logdir: str | Path) -> dict[str, Any]:
     _, data = read_json_file(path, "flight summary", MAX_SUMMARY_BYTES)
     if not isinstance(data, dict):
         raise InputError(f"{path}: a flight summary is a JSON object, got {type(data).__name__}")
+    return upgrade_summary(data)
+
+
+def upgrade_summary(data: dict[str, Any]) -> dict[str, Any]:
+    """A summary written by an older gcs-tau in today's names: a vehicle's measured
+    ``max_tracking_error`` is ``peak_tracking_error`` (the limit is ``tracking_limit``)."""
+    vehicles = data.get("vehicles")
+    if isinstance(vehicles, dict):
+        for v in vehicles.values():
+            if isinstance(v, dict) and "max_tracking_error" in v and "peak_tracking_error" not in v:
+                v["peak_tracking_error"] = v.pop("max_tracking_error")
     return data
-
-
-# --------------------------------------------------------------------------- reading a whole folder (plan, tracks, tlogs)
-
-@dataclass(frozen=True)
-class Telemetry:
-    """Attitude and thrust of one vehicle from its ``.tlog``, on the mission clock.
-
-    ``t_att`` (n,) s, ``roll``/``pitch`` (n,) rad (ATTITUDE); ``t_thr`` (m,) s, ``thrust``
-    (m,) percent (VFR_HUD.throttle, as ArduPilot and PX4 report it; ATTITUDE_TARGET.thrust
-    x 100 when no VFR_HUD is logged); ``thrust_source`` names the message used ("" if none).
-    """
-
-    t_att: Array
-    roll: Array
-    pitch: Array
-    t_thr: Array
-    thrust: Array
-    thrust_source: str
-
-
-@dataclass(frozen=True)
-class FlightData:
-    """A flight log folder read back (:func:`load_flight`): the flown plan, tracks, telemetry and summary."""
-
-    plan: Plan
-    tracks: dict[str, Track]
-    telemetry: dict[str, Telemetry]
-    summary: dict[str, Any]
-    clock_known: bool
-    """True when the tlog times could be put on the mission clock (the flight reached its epoch)."""
-
-
-def mission_clock(events: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> tuple[float, float] | None:
-    """``(epoch_unix, speedup)`` of a flight: mission time = ``(unix - epoch_unix) * speedup``.
-
-    From the ``epoch`` event and the flight options (``speedup`` 1 for real vehicles);
-    None when the flight never reached its synchronised start.
-    """
-    from gcs_tau.core.errors import InputError, quoted
-
-    def number(value: Any, where: str, default: float) -> float:
-        if value is None:
-            return default
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise InputError(f"{where}: expected a finite number, got {quoted(value)}")
-        return float(value)
-
-    options = summary.get("options")
-    speedup = number(options.get("speedup") if isinstance(options, dict) else None, "summary.json: options.speedup", 1.0)
-    for ev in events:
-        if ev.get("event") == "start" and isinstance(ev.get("options"), dict):
-            speedup = number(ev["options"].get("speedup"), "events.jsonl: start: options.speedup", speedup)
-    if not speedup > 0:
-        raise InputError(f"options.speedup: expected a positive number, got {speedup:g}")
-    for ev in events:
-        if ev.get("event") == "epoch" and ev.get("epoch_unix") is not None:
-            return number(ev["epoch_unix"], "events.jsonl: epoch: epoch_unix", 0.0), speedup
-    return None
-
-
-def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
-    """Roll, pitch (ATTITUDE) and thrust (VFR_HUD, else ATTITUDE_TARGET) from a ``.tlog``.
-
-    Times: mission clock when ``clock`` is given, else seconds since the first record.
-    """
-    from gcs_tau.mavlink.dialect import mavutil
-
-    att_t, roll, pitch, thr_t, thr, tgt_t, tgt = [], [], [], [], [], [], []
-    conn = mavutil.mavlink_connection(str(path))
-    try:
-        while True:
-            msg = conn.recv_match(type=["ATTITUDE", "VFR_HUD", "ATTITUDE_TARGET"], blocking=False)
-            if msg is None:
-                break
-            kind = msg.get_type()
-            ts = float(getattr(msg, "_timestamp", 0.0))
-            if kind == "ATTITUDE":
-                att_t.append(ts)
-                roll.append(msg.roll)
-                pitch.append(msg.pitch)
-            elif kind == "VFR_HUD":
-                thr_t.append(ts)
-                thr.append(float(msg.throttle))
-            else:
-                tgt_t.append(ts)
-                tgt.append(100.0 * float(msg.thrust))
-    finally:
-        conn.close()
-    source = "VFR_HUD.throttle" if thr else ("ATTITUDE_TARGET.thrust" if tgt else "")
-    if not thr:
-        thr_t, thr = tgt_t, tgt
-    t0 = min([x[0] for x in (att_t, thr_t) if x] or [0.0])
-
-    def clocked(ts: list[float]) -> Array:
-        a = np.asarray(ts, dtype=float)
-        return (a - clock[0]) * clock[1] if clock else a - t0
-
-    return Telemetry(clocked(att_t), np.asarray(roll, float), np.asarray(pitch, float), clocked(thr_t),
-                     np.asarray(thr, float), source)
-
-
-def load_flight(logdir: str | Path) -> FlightData:
-    """Read a flight log folder (layout: the module docstring); ``InputError`` if it is not one."""
-    from gcs_tau.core.errors import InputError
-    from gcs_tau.planning.planfile import load_plan
-
-    root = Path(logdir)
-    if not root.is_dir():
-        raise InputError(f"{logdir}: not a folder")
-    if not (root / PLAN).exists():
-        raise InputError(f"{logdir}: not a flight log folder (no {PLAN}; see gcs-tau fly --log)")
-    plan = load_plan(root / PLAN)
-    summary: dict[str, Any] = {}
-    if (root / SUMMARY).exists():
-        try:
-            summary = read_summary(root)
-        except (OSError, ValueError) as err:
-            raise InputError(f"{root / SUMMARY}: unreadable flight summary: {err}") from None
-    clock = mission_clock(read_events(root), summary)
-    tracks, telemetry = {}, {}
-    for vid in plan.trajectories:
-        tp = root / "track" / f"{vid}.csv"
-        if tp.exists():
-            tracks[vid] = read_track(tp)
-        tl = root / f"{vid}.tlog"
-        if tl.exists():
-            telemetry[vid] = read_tlog(tl, clock)
-    return FlightData(plan, tracks, telemetry, summary, clock is not None)

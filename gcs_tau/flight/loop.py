@@ -28,7 +28,6 @@ from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import ReadyVehicle
-from gcs_tau.mavlink.modes import OFFBOARD_MODE
 
 MONITOR_PERIOD = 0.1
 """Vehicle seconds between two runs of the monitor (at most 0.05 wall s)."""
@@ -156,12 +155,12 @@ class FlightLoop:
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():
-                if v.offboard and not v.link.in_mode(OFFBOARD_MODE[v.autopilot]):
-                    modes[v.id] = f"left {OFFBOARD_MODE[v.autopilot]} (now {v.link.state.mode})"
+                if v.offboard and not v.link.in_mode(v.ap.offboard_mode):
+                    modes[v.id] = f"left {v.ap.offboard_mode} (now {v.link.state.mode})"
                 elif v.took_off and not v.link.state.armed:
                     modes[v.id] = f"disarmed in flight (now {v.link.state.mode})"
         a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
-                   safe_distance=float(s.mission.safe_distance), max_tracking_error=self.tracking_limit,
+                   safe_distance=float(s.mission.safe_distance), tracking_limit=self.tracking_limit,
                    link_timeout=s.opts.link_timeout)
         self._display(a)
         if a.abort is not None:

@@ -81,7 +81,7 @@ def assess(
     silent_for: Mapping[str, float],
     mode_problems: Mapping[str, str],
     safe_distance: float,
-    max_tracking_error: float,
+    tracking_limit: float,
     link_timeout: float,
 ) -> Assessment:
     """The live monitor (pure). ``errors`` the largest :func:`tracking_errors` of each vehicle
@@ -92,7 +92,7 @@ def assess(
     errors = dict(errors)
     worst = max(errors.items(), key=lambda kv: kv[1]) if errors else None
     sep = closest_pair(predicted(samples, t))
-    on_track = sum(1 for e in errors.values() if e <= 0.5 * max_tracking_error)
+    on_track = sum(1 for e in errors.values() if e <= 0.5 * tracking_limit)
     abort = None
     lost = sorted(v for v, age in silent_for.items() if age > link_timeout)
     if lost:
@@ -101,6 +101,6 @@ def assess(
         abort = "; ".join(f"{v} {why}" for v, why in sorted(mode_problems.items()))
     elif sep is not None and sep[0] < safe_distance:
         abort = f"separation {sep[0]:.2f} m between {sep[1][0]} and {sep[1][1]} below safe_distance {safe_distance:g} m"
-    elif worst is not None and worst[1] > max_tracking_error:
-        abort = f"tracking error of {worst[0]} is {worst[1]:.2f} m (limit {max_tracking_error:g} m)"
+    elif worst is not None and worst[1] > tracking_limit:
+        abort = f"tracking error of {worst[0]} is {worst[1]:.2f} m (limit {tracking_limit:g} m)"
     return Assessment(t, errors, worst, sep, on_track, abort)

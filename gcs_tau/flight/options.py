@@ -8,14 +8,11 @@ from dataclasses import dataclass, fields
 from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.mavlink.connection import validate_connection
-from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE, RTL_MODE
 
 ABORT_ACTIONS = ("hold", "land", "rtl")
 MAX_WAIT_READY_S = 3600.0
 """Longest --wait-ready (s): an hour on the pad is past any boot."""
 END_ACTIONS = ("hold", "land")
-ACTION_MODE = {"hold": HOLD_MODE, "land": LAND_MODE, "rtl": RTL_MODE}
-"""Abort/end action -> ``{autopilot: mode name}`` the vehicle is switched to."""
 
 
 @dataclass(frozen=True)

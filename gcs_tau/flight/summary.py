@@ -8,6 +8,7 @@ tracks and the plan, so ``gcs-tau report`` and ``gcs-tau fly`` always agree.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs_tau import __version__
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track
 from gcs_tau.flight.monitor import tracking_errors
@@ -81,7 +83,7 @@ def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: 
     """Per-vehicle figures of a flight flown along ``plan`` (mission frame, mission clock).
 
     Over the mission ``[0, t_end]``, cut at ``until`` (the mission time of an abort: what the
-    vehicle did after it is not the plan being flown): ``max_tracking_error`` and
+    vehicle did after it is not the plan being flown): ``peak_tracking_error`` and
     ``rms_tracking_error`` (m, :func:`gcs_tau.flight.monitor.tracking_errors`, the measure the
     live monitor aborts on); ``position_error_at_arrival`` (m, distance to the goal at
     ``arrival_time``, from the telemetry interpolated there); ``arrival_time_error`` (s, positive
@@ -92,12 +94,12 @@ def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: 
     """
     goal = np.asarray(plan.goal, float)
     end = t_end if until is None else min(t_end, until)
-    out: dict[str, Any] = {"samples": len(track.t), "max_tracking_error": None, "rms_tracking_error": None,
+    out: dict[str, Any] = {"samples": len(track.t), "peak_tracking_error": None, "rms_tracking_error": None,
                            "position_error_at_arrival": None, "arrival_time_error": None, "arrival_time": None}
     sel = (track.t >= 0.0) & (track.t <= end)
     if sel.any():
         err = tracking_errors(track.t[sel], track.pos[sel], plan)
-        out["max_tracking_error"] = float(err.max())
+        out["peak_tracking_error"] = float(err.max())
         out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2)))
     arrived = until is None or until >= arrival_time
     if arrived and len(track.t) >= 2 and track.t[0] <= arrival_time <= track.t[-1]:
@@ -197,4 +199,20 @@ def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: s
         **flown,
         "abort_action": abort.record() if abort is not None else None,
         "signing": link.signing_counts if (link is not None and signing) else None,
+    }
+
+
+def flight_summary(status: str, reason: str | None, *, mission: str | None, options: Mapping[str, Any] | None,
+                   started_unix: float, running: bool = False, **fields: Any) -> dict[str, Any]:
+    """``summary.json`` of a flight (layout: :mod:`gcs_tau.flight.log`), flown or refused before
+    any vehicle was connected: the common head, then ``fields`` (the flown figures, vehicles,
+    timing, the caller's extra keys); every figure not given is null (vehicles: none)."""
+    return {
+        "format": "gcs-tau-flight", "version": 1, "gcs_tau": __version__,
+        "status": status, "reason": reason,
+        "abort_reason": reason if status in ("aborted", "crashed") else None, "abort_mission_time": None,
+        "mission": mission, "options": dict(options) if options is not None else None,
+        "started_unix": started_unix, "ended_unix": None if running else time.time(),
+        "failed_checks": [], "arrival_spread": None, "min_separation": None, "vehicles": {},
+        **fields,
     }

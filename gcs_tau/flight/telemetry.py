@@ -1,5 +1,5 @@
 """What the GCS hears from one vehicle during a flight (live), in the mission frame and on the mission clock
-(the attitude and thrust read back from a flight's tlogs are :class:`gcs_tau.flight.log.Telemetry`)."""
+(the attitude and thrust read back from a flight's tlogs are :class:`gcs_tau.flight.logfolder.Telemetry`)."""
 
 from __future__ import annotations
 

@@ -18,9 +18,9 @@ from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.stream import StreamTarget
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot, AutopilotType
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.modes import Autopilot
 
 Array = NDArray[np.float64]
 
@@ -82,6 +82,11 @@ class ReadyVehicle:
     @property
     def link(self) -> VehicleLink:
         return self.stream.link
+
+    @property
+    def ap(self) -> AutopilotType:
+        """Its autopilot's rules."""
+        return AUTOPILOTS[self.autopilot]
 
 
 @dataclass(frozen=True)

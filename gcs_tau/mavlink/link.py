@@ -24,10 +24,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot, autopilot_of
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.connection import validate_connection
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.mavlink.modes import Autopilot, autopilot_of, mode_number
 from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleState
 from gcs_tau.mavlink.tlog import TlogWriter
 
@@ -379,20 +379,16 @@ class VehicleLink:
 
         ArduPilot: param2 = Copter mode number. PX4: param2 = main mode, param3 = sub mode
         (``custom_mode = main << 16 | sub << 24``)."""
-        ap = self.require_autopilot()
-        cm = mode_number(ap, mode)
-        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        shown = lambda: self.in_mode(mode)
-        if ap == "px4":
-            return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, supersede=True,
-                                      effect=shown, **kw)
-        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, flag, cm, supersede=True, effect=shown, **kw)
+        ap = AUTOPILOTS[self.require_autopilot()]
+        params = ap.set_mode_params(ap.mode_number(mode))
+        return self.start_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *params, supersede=True,
+                                  effect=lambda: self.in_mode(mode), **kw)
 
     def in_mode(self, mode: str) -> bool:
         """True when the last HEARTBEAT reports ``mode`` (PX4: main and sub mode)."""
         if self.state.autopilot is None or self.state.last_heartbeat is None:
             return False
-        return self.state.custom_mode == mode_number(self.state.autopilot, mode)
+        return self.state.custom_mode == AUTOPILOTS[self.state.autopilot].mode_number(mode)
 
     def arm(self, **kw: Any) -> PendingCommand:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1 (normal arming checks apply)."""
@@ -409,19 +405,19 @@ class VehicleLink:
         relative_alt, else HOME_POSITION); PX4 takes
         param7 AMSL with lat/lon NaN (take off where it stands). It has taken effect once the
         vehicle is armed and climbing (:meth:`_climbing`)."""
-        ap = self.require_autopilot()
+        ap = AUTOPILOTS[self.require_autopilot()]
         kw.setdefault("effect", self._climbing())
-        if ap == "ardupilot":
-            pos = self.state.position
-            if pos is not None:
-                home_alt = pos.alt - pos.relative_alt  # the home the vehicle uses now (ArduPilot resets it when arming)
-            elif self.state.home is not None:
-                home_alt = self.state.home.alt
-            else:
-                raise LinkError(f"vehicle {self.name}: home position unknown; cannot compute takeoff altitude")
-            rel = altitude_amsl - home_alt
-            return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, rel, **kw)
-        return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan, math.nan, altitude_amsl, **kw)
+        pos = self.state.position
+        home_alt = None
+        if pos is not None:
+            home_alt = pos.alt - pos.relative_alt  # the home the vehicle uses now (ArduPilot resets it when arming)
+        elif self.state.home is not None:
+            home_alt = self.state.home.alt
+        try:
+            params = ap.takeoff_params(altitude_amsl, home_alt)
+        except ValueError as err:
+            raise LinkError(f"vehicle {self.name}: {err}") from None
+        return self.start_command(mavlink.MAV_CMD_NAV_TAKEOFF, *params, **kw)
 
     def _climbing(self) -> Callable[[], bool]:
         """Whether the vehicle, armed, has climbed :data:`CLIMB_SHOWN` m above where it was now,

@@ -13,6 +13,7 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs_tau.mavlink.autopilots import autopilot_type
 from gcs_tau.mavlink.dialect import mavlink
 
 POS_IGNORE = (
@@ -58,19 +59,10 @@ def type_mask(
     PX4 (OFFBOARD) uses every non-empty combination of position/velocity/acceleration
     (acceleration as feed-forward). Yaw and yaw rate are independent bits.
     """
-    ap = str(autopilot).lower()
-    if ap not in ("ardupilot", "px4"):
-        raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
+    ap = autopilot_type(str(autopilot))
     if frame not in ("local", "global"):
         raise ValueError(f"frame must be 'local' or 'global', got {frame!r}")
-    if ap == "ardupilot" and frame == "global":
-        acceleration = False
-        if not (position or velocity):
-            raise ValueError("ArduPilot's SET_POSITION_TARGET_GLOBAL_INT needs position and/or velocity")
-    if not (position or velocity or acceleration):
-        raise ValueError("a setpoint needs at least one of position, velocity, acceleration")
-    if ap == "ardupilot" and position and acceleration and not velocity:
-        raise ValueError("ArduPilot Copter stops on position+acceleration without velocity; send velocity too")
+    position, velocity, acceleration = ap.setpoint_fields(frame, position, velocity, acceleration)
     mask = 0
     if not position:
         mask |= POS_IGNORE

@@ -10,30 +10,13 @@ parameter arrives; an unknown name gets no answer on either autopilot, so it end
 
 from __future__ import annotations
 
-import struct
 import time
 from dataclasses import dataclass
 from typing import Any
 
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import VehicleLink
-
-INT_TYPES = (mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
-             mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT32)
-
-
-def encode(autopilot: str, value: float, param_type: int) -> float:
-    """The ``param_value`` float that carries ``value`` of ``param_type`` to ``autopilot``."""
-    if param_type in INT_TYPES and autopilot == "px4":
-        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
-    return float(value)
-
-
-def decode(autopilot: str, raw: float, param_type: int) -> float:
-    """The value carried as ``raw`` in a PARAM_VALUE of ``param_type`` from ``autopilot``."""
-    if param_type in INT_TYPES and autopilot == "px4":
-        return float(struct.unpack("<i", struct.pack("<f", raw))[0])
-    return float(raw)
 
 
 @dataclass
@@ -90,8 +73,8 @@ class ParamClient:
         if req.set_to is None:
             msg = self.link.conn.mav.param_request_read_encode(sysid, compid, name, -1)
         else:
-            ap = self.link.state.autopilot or "ardupilot"
-            msg = self.link.conn.mav.param_set_encode(sysid, compid, name, encode(ap, req.set_to, req.param_type), req.param_type)
+            ap = AUTOPILOTS[self.link.state.autopilot or "ardupilot"]
+            msg = self.link.conn.mav.param_set_encode(sysid, compid, name, ap.encode_param(req.set_to, req.param_type), req.param_type)
         self.link.send(msg)
         req.attempts += 1
         req.sent_at = time.monotonic()
@@ -114,9 +97,9 @@ class ParamClient:
         req = self.pending.get(name)
         if req is None or req.value is not None:
             return
-        ap = self.link.state.autopilot or "ardupilot"
+        ap = AUTOPILOTS[self.link.state.autopilot or "ardupilot"]
         req.answered_type = int(msg.param_type)
-        req.value = decode(ap, float(msg.param_value), int(msg.param_type))
+        req.value = ap.decode_param(float(msg.param_value), int(msg.param_type))
         self.link.state.params[name] = req.value
 
     def close(self) -> None:

@@ -2,7 +2,7 @@
 
 :func:`flight_figure` draws planned vs flown tracks (3D and top view), roll, pitch and
 thrust from the vehicles' telemetry logs, the tracking error over time and the flown
-minimum separation. The folder is read by :func:`gcs_tau.flight.log.load_flight`.
+minimum separation. The folder is read by :func:`gcs_tau.flight.logfolder.load_flight`.
 
 Positions are in the mission frame (m), times on the mission clock (s).
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from gcs_tau.flight.log import FlightData, load_flight
+from gcs_tau.flight.logfolder import FlightData, load_flight
 from gcs_tau.flight.summary import interp_positions
 from gcs_tau.plot.render import DPI, output_format, save_figure
 from gcs_tau.plot.series import MAX_SAMPLES, pairwise_distances, time_grid
@@ -168,8 +168,8 @@ def flight_facts(data: FlightData) -> list[tuple[str, str]]:
     if s.get("arrival_spread") is not None:
         facts.append(("arrival spread", f"{s['arrival_spread']:.3f} s"))
     for vid, v in (s.get("vehicles") or {}).items():
-        if isinstance(v, dict) and v.get("max_tracking_error") is not None:
-            facts.append((f"{vid} max tracking error", f"{v['max_tracking_error']:.3f} m"))
+        if isinstance(v, dict) and v.get("peak_tracking_error") is not None:
+            facts.append((f"{vid} peak tracking error", f"{v['peak_tracking_error']:.3f} m"))
     sources = sorted({t.thrust_source for t in data.telemetry.values() if t.thrust_source})
     facts.append(("thrust from", ", ".join(sources) or "not in the telemetry"))
     return facts

@@ -8,13 +8,12 @@ import time
 from collections.abc import Mapping
 
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import ACTION_MODE
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, ReadyVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.modes import Autopilot
 
 CONFIRM_GRACE = 3.0
 """Vehicle s, after the commands' retries, to see each vehicle in its abort mode."""
@@ -46,7 +45,7 @@ def abort(
 def _confirmed(link: VehicleLink, autopilot: Autopilot, act: str) -> bool:
     if act == "disarm":
         return not link.state.armed
-    return link.in_mode(ACTION_MODE[act][autopilot])
+    return link.in_mode(AUTOPILOTS[autopilot].action_mode(act))
 
 
 def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping[str, ReadyVehicle],
@@ -69,7 +68,7 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
         if not took_off:
             cmds[vid] = ("disarm", ap, c.link.disarm(**kw))
         else:
-            cmds[vid] = (action, ap, c.link.set_mode(ACTION_MODE[action][ap], **kw))
+            cmds[vid] = (action, ap, c.link.set_mode(AUTOPILOTS[ap].action_mode(action), **kw))
     for vid, (act, _, _) in cmds.items():
         s.event("abort command", vid, action=act)
     budget = s.ack_wait(s.opts.abort_attempts)

@@ -33,8 +33,6 @@ more: the vehicles already armed disarm themselves after 10 s on the ground (Ard
 DISARM_DELAY, PX4 COM_DISARM_PRFLT)."""
 ARM_RETRY_WAIT = 1.0
 """Vehicle s between arming retries."""
-PX4_STREAM_BEFORE_OFFBOARD = 1.0
-"""Vehicle s of setpoints before PX4 is switched to OFFBOARD (it refuses OFFBOARD without a stream)."""
 
 
 def wait_shown(s: Session, vehicles: Sequence[ReadyVehicle], shown: Callable[[ReadyVehicle], bool]) -> None:
@@ -68,13 +66,14 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     gc.collect()
     gc.freeze()
     kw = s.command_options()
-    # ArduPilot: GUIDED before arming (it takes off with NAV_TAKEOFF in GUIDED only)
-    guided = [(v, v.link.set_mode("GUIDED", **kw)) for v in vehicles.values() if v.autopilot == "ardupilot"]
-    s.hub.wait_commands([c for _, c in guided], timeout=s.ack_wait())
-    refused = [f"{v.id}: GUIDED {c.describe()}" for v, c in guided if not c.accepted]
+    # the mode an autopilot must be in before arming (ArduPilot: GUIDED, it takes off with NAV_TAKEOFF there only)
+    guided = [(v, v.ap.arming_mode, v.link.set_mode(v.ap.arming_mode, **kw)) for v in vehicles.values() if v.ap.arming_mode is not None]
+    s.hub.wait_commands([c for _, _, c in guided], timeout=s.ack_wait())
+    refused = [f"{v.id}: {m} {c.describe()}" for v, m, c in guided if not c.accepted]
     if not refused and guided:
-        wait_shown(s, [v for v, _ in guided], lambda v: v.link.in_mode("GUIDED"))
-        refused = [f"{v.id}: still in {v.link.state.mode} after GUIDED was accepted" for v, _ in guided if not v.link.in_mode("GUIDED")]
+        want = {v.id: m for v, m, _ in guided}
+        wait_shown(s, [v for v, _, _ in guided], lambda v: v.link.in_mode(want[v.id]))
+        refused = [f"{v.id}: still in {v.link.state.mode} after {m} was accepted" for v, m, _ in guided if not v.link.in_mode(m)]
     if refused:
         raise Refused("mode change refused, nothing armed: " + "; ".join(refused))
     arms = [(v, v.link.arm(**kw)) for v in vehicles.values()]
@@ -139,16 +138,17 @@ def climb_to_start(loop: FlightLoop) -> None:
                 v.stream.streaming = True
                 streaming_since[v.id] = now
                 s.event("holding start", v.id)
-            if (v.autopilot == "px4" and v.stream.streaming and not v.offboard and v.id not in offboard_cmds
-                    and now - streaming_since[v.id] >= PX4_STREAM_BEFORE_OFFBOARD):
-                offboard_cmds[v.id] = v.link.set_mode("OFFBOARD", **kw)
-            if v.autopilot == "ardupilot" and v.stream.streaming:
-                v.offboard = v.offboard or v.link.in_mode("GUIDED")
+            lead = v.ap.stream_before_offboard
+            if (lead is not None and v.stream.streaming and not v.offboard and v.id not in offboard_cmds
+                    and now - streaming_since[v.id] >= lead):
+                offboard_cmds[v.id] = v.link.set_mode(v.ap.offboard_mode, **kw)
+            if lead is None and v.stream.streaming:  # in its offboard mode since before arming
+                v.offboard = v.offboard or v.link.in_mode(v.ap.offboard_mode)
             cmd = offboard_cmds.get(v.id)
-            if cmd is not None and v.link.in_mode("OFFBOARD"):
+            if cmd is not None and v.link.in_mode(v.ap.offboard_mode):
                 v.offboard = True
             if cmd is not None and cmd.done and not cmd.accepted:
-                raise FlightAborted(f"{v.id}: OFFBOARD {cmd.describe()}")
+                raise FlightAborted(f"{v.id}: {v.ap.offboard_mode} {cmd.describe()}")
         return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.hold_limit) for v in vehicles.values())
 
     settled_since: float | None = None

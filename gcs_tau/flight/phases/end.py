@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import ACTION_MODE
 from gcs_tau.mavlink.dialect import mavlink
 
 SWITCH_TIMEOUT = 10.0
@@ -18,7 +17,7 @@ def end(loop: FlightLoop) -> None:
     vehicles = loop.vehicles
     s.phase = "end"
     action = s.opts.end_action
-    modes = {vid: ACTION_MODE[action][v.autopilot] for vid, v in vehicles.items()}
+    modes = {vid: v.ap.action_mode(action) for vid, v in vehicles.items()}
     cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}
     loop.watch_modes = False
     s.event("end", say=f"end action: {action}", action=action)

@@ -17,12 +17,12 @@ from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any
 
-from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, in_termination, prearm_reason, waiting_for
+from gcs_tau.flight.checks import has_check_data, prearm_reason, waiting_for
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ConnectedVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, REFUSAL_PREFIXES
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.modes import PX4_ARMABLE_MODES
 from gcs_tau.mavlink.params import ParamClient
 
 DATA_WAIT = 10.0
@@ -30,7 +30,7 @@ DATA_WAIT = 10.0
 REQUEST_PERIOD = 1.0
 """Vehicle s between two requests of a missing HOME_POSITION / GPS_GLOBAL_ORIGIN."""
 MODE_RETRY = 3.0
-"""Vehicle s between two AUTO.LOITER requests to a PX4 vehicle still in a mode it cannot arm in."""
+"""Vehicle s between two requests of its arming mode to a vehicle still in a mode it cannot arm in (PX4: AUTO.LOITER)."""
 SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
 """PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
 PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
@@ -66,7 +66,7 @@ def vehicle_waits(s: Session, link: VehicleLink, now: float | None = None) -> li
     out = waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
                       local_age=_age(now, st.local.rx if st.local else None) * speed,
                       link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
-    if _px4_needs_loiter(link) and "armable" not in out:
+    if _needs_arming_mode(link) and "armable" not in out:
         out.append("armable")
     return out
 
@@ -148,12 +148,16 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
     def step(waited: float) -> None:
         nonlocal next_req
         for vid, v in vehicles.items():
-            if _px4_needs_loiter(v.link) and waited - mode_sent.get(vid, -math.inf) >= MODE_RETRY:
+            if _needs_arming_mode(v.link) and waited - mode_sent.get(vid, -math.inf) >= MODE_RETRY:
+                ap = AUTOPILOTS[v.link.require_autopilot()]
+                to = ap.arming_fallback
+                if to is None:
+                    continue
                 if vid not in mode_sent:
-                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {v.link.state.mode}, where it cannot arm: "
-                            "switching it to LOITER", mode=v.link.state.mode, to="LOITER")
+                    s.event("mode for arming", vid, say=f"  {vid}: {ap.label} disarmed in {v.link.state.mode}, where it "
+                            f"cannot arm: switching it to {to}", mode=v.link.state.mode, to=to)
                 mode_sent[vid] = waited
-                v.link.set_mode("LOITER", **s.command_options())
+                v.link.set_mode(to, **s.command_options())
         if waited >= next_req:
             next_req = waited + REQUEST_PERIOD
             for v in vehicles.values():
@@ -176,11 +180,10 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
                 missing=missing)
 
 
-def _px4_needs_loiter(link: VehicleLink) -> bool:
-    """A disarmed PX4 vehicle in a mode it refuses to arm in (its heartbeat known)."""
+def _needs_arming_mode(link: VehicleLink) -> bool:
+    """A disarmed vehicle in a mode its autopilot refuses to arm in (its heartbeat known)."""
     st = link.state
-    return (st.autopilot == "px4" and st.last_heartbeat is not None and not st.armed
-            and st.mode not in PX4_ARMABLE_MODES and not in_termination(st))
+    return st.autopilot is not None and AUTOPILOTS[st.autopilot].cannot_arm_in(st)
 
 
 def _request_missing(link: VehicleLink) -> None:

@@ -1,0 +1,49 @@
+"""ArduPilot Copter as the ground station flies it: GUIDED before arming, NAV_TAKEOFF relative to home."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar, Literal
+
+from gcs_tau.mavlink.autopilots.base import Autopilot, AutopilotType
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+
+
+class ArduPilot(AutopilotType):
+    """ArduPilot Copter: custom_mode is the Copter mode number (pymavlink's ``mode_mapping_acm``)."""
+
+    name: ClassVar[Autopilot] = "ardupilot"
+    label: ClassVar[str] = "ArduPilot"
+    mav_autopilot: ClassVar[int] = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    modes: ClassVar[dict[str, int]] = {name: num for num, name in mavutil.mode_mapping_acm.items()}
+    offboard_mode: ClassVar[str] = "GUIDED"
+    arming_mode: ClassVar[str | None] = "GUIDED"
+    """It takes off with NAV_TAKEOFF in GUIDED only."""
+    hold_mode: ClassVar[str] = "BRAKE"
+    refusal_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm:")
+
+    def mode_name(self, custom_mode: int) -> str:
+        return str(mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})"))
+
+    def set_mode_params(self, custom_mode: int) -> tuple[float, ...]:
+        return (custom_mode,)
+
+    def takeoff_params(self, altitude_amsl: float, home_alt: float | None) -> tuple[float, ...]:
+        """param7 relative to home (ArduPilot resets home when arming)."""
+        if home_alt is None:
+            raise ValueError("home position unknown; cannot compute takeoff altitude")
+        return (0, 0, 0, math.nan, 0, 0, altitude_amsl - home_alt)
+
+    def setpoint_fields(self, frame: Literal["local", "global"], position: bool, velocity: bool,
+                        acceleration: bool) -> tuple[bool, bool, bool]:
+        """GUIDED (``GCS_Mavlink.cpp``, "Copter Commands in Guided Mode"): LOCAL_NED follows position,
+        velocity, acceleration, pos+vel, vel+acc, pos+vel+acc, and *stops* on position+acceleration
+        (refused here); GLOBAL_INT uses pos, vel or pos+vel and drops acceleration (ignored)."""
+        if frame == "global":
+            acceleration = False
+            if not (position or velocity):
+                raise ValueError("ArduPilot's SET_POSITION_TARGET_GLOBAL_INT needs position and/or velocity")
+        super().setpoint_fields(frame, position, velocity, acceleration)
+        if position and acceleration and not velocity:
+            raise ValueError("ArduPilot Copter stops on position+acceleration without velocity; send velocity too")
+        return position, velocity, acceleration

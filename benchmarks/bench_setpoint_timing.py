@@ -1,7 +1,7 @@
 """Setpoint timing of ``gcs-tau fly`` on loopback: 10 and 50 vehicles at 20 and 50 Hz.
 
-Runs the flight's own streaming path (``MissionClock``, ``TickScheduler``,
-``send_setpoints``, ``pump_until_tick`` over a ``LinkHub`` of ``VehicleLink``s) for
+Runs the flight's own streaming object (:class:`gcs_tau.flight.streaming.SetpointStreamer`:
+``tick`` and ``pump`` over a ``LinkHub`` of ``VehicleLink``s, as the flight loop drives it) for
 ``--seconds`` per case, against either
 
 - ``--target sim`` (default): the simulated fleet in its own process at real time
@@ -29,9 +29,10 @@ import numpy as np
 
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight import setpoints as sp
-from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler
-from gcs_tau.flight.stream import SetpointTable, StreamTarget, pump_until_tick, send_setpoints
+from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.summary import timing_stats
+from gcs_tau.flight.table import SetpointTable, TickGrid
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import STREAM_RATES_HZ, VehicleLink
@@ -67,21 +68,21 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
             hub.wait_until(lambda: all(link.state.heartbeats for link in links), 10.0)
             cmds = [link.request_message_interval(message_id(m), hz) for link in links for m, hz in STREAM_RATES_HZ.items()]
             hub.wait_commands(cmds, 20.0)
-        grid = TickGrid(rate)
-        table = hold_table(grid, 10.0)
+        streamer = SetpointStreamer(MissionClock(1.0), rate)
+        table = hold_table(streamer.grid, 10.0)
         mask = type_mask("ardupilot", "local")
-        targets = [StreamTarget(link, table, mask, streaming=True) for link in links]
-        clock = MissionClock(1.0)
-        sched = TickScheduler(clock, grid)
+        for link in links:
+            streamer.add(link.name, link, table, mask)
+            streamer.hold_start(link.name)
+        targets = list(streamer.targets.values())
         gc.collect()
         gc.freeze()
+        streamer.begin()
         end = time.monotonic() + seconds
         cpu0 = time.process_time()
         while time.monotonic() < end:
-            due = sched.due(time.monotonic())
-            if due is not None:
-                send_setpoints(targets, due[0], due[1], mission=False, boot_ms=int(time.monotonic() * 1000))
-            pump_until_tick(hub, sched)
+            streamer.tick(time.monotonic())
+            streamer.pump(hub)
         cpu = (time.process_time() - cpu0) / seconds
         gc.unfreeze()
         period = 1.0 / rate
@@ -89,7 +90,7 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         allst = timing_stats(np.concatenate([t.deadlines() for t in targets]), np.concatenate([t.send_times() for t in targets]), period)
         jit = np.concatenate([np.abs(np.diff(t.send_times()) - period)[np.isclose(np.diff(t.deadlines()), period)] for t in targets]) * 1e3
         return {
-            "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": sched.skipped,
+            "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": streamer.skipped,
             "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),
             "late_p50": allst["late_p50_ms"], "late_p99": allst["late_p99_ms"], "late_max": allst["late_max_ms"], "cpu": cpu,
             "rx": sum(link.state.heartbeats for link in links),

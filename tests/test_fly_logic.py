@@ -7,10 +7,12 @@ import pytest
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.checks import TERMINATED, preflight_checks, waiting_for
-from gcs_tau.flight.clock import MissionClock, TickGrid, TickScheduler, VehicleClockMap
+from gcs_tau.flight.clock import MissionClock, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
 from gcs_tau.flight.options import FlyOptions, hold_limit, tracking_limit
+from gcs_tau.flight.streaming import TickScheduler
 from gcs_tau.flight.summary import longest_gap_ms, timing_stats
+from gcs_tau.flight.table import TickGrid
 from gcs_tau.flight.timeline import timeline
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.modes import mode_name, mode_number
@@ -341,7 +343,7 @@ def test_timeline_lists_delays_via_points_and_arrival(tmp_path):
 def test_row_k_of_the_setpoint_table_is_tick_k_of_the_scheduler():
     from gcs_tau.core.trajectory import Segment, Trajectory
     from gcs_tau.flight import setpoints as sp
-    from gcs_tau.flight.stream import SetpointTable
+    from gcs_tau.flight.table import SetpointTable
 
     grid = TickGrid(20.0)
     traj = Trajectory((Segment.straight("tau-h", 1.0, 9.0, (0, 0, 5), (10, 0, 5), 0.5),))

@@ -55,7 +55,7 @@ def export_plan(plan: Plan, rate: float, out_dir: str | Path, yaw: float | Liter
     """Write ``<out_dir>/<vehicle id>.csv`` for every vehicle of ``plan``; returns the paths."""
     from gcs_tau.core.fileio import atomic_write_text, check_name
     from gcs_tau.flight import setpoints as sp
-    from gcs_tau.flight.stream import mission_frame
+    from gcs_tau.flight.setpoints import mission_frame
 
     mission = plan.mission
     frame = mission_frame(str(mission.frame).lower())

@@ -1,4 +1,4 @@
-"""The clocks of a flight: the mission clock, the tick grid, the tick scheduler, each vehicle's clock map.
+"""The clocks of a flight: the mission clock and each vehicle's clock map.
 
 Everything the vehicles do is expressed in *vehicle time* (seconds as the vehicle's own
 clock counts them). For real vehicles that is the wall clock; against the simulated
@@ -13,16 +13,12 @@ vehicles report it (:meth:`gcs_tau.flight.session.Session.vehicle_clock`).
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from gcs_tau.flight import setpoints as sp
 
 Array = NDArray[np.float64]
 
@@ -58,84 +54,6 @@ class MissionClock:
         """Set the final epoch (monotonic s)."""
         self.epoch = float(epoch)
         self.fixed = True
-
-
-@dataclass(frozen=True)
-class TickGrid:
-    """The setpoint ticks of a flight: tick ``k`` is due at mission time ``k / rate`` (s).
-
-    The one owner of the setpoint rate (Hz, 1-50): :class:`TickScheduler` sends tick ``k``
-    at :meth:`time` ``(k)``, row ``k`` of every vehicle's setpoint table
-    (:class:`gcs_tau.flight.stream.SetpointTable`) is the plan at that time, and the log
-    numbers a sent setpoint by :meth:`tick` of its mission time.
-    """
-
-    rate: float
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rate", sp.check_rate(self.rate))
-
-    @property
-    def period(self) -> float:
-        """Vehicle seconds between two ticks."""
-        return 1.0 / self.rate
-
-    def time(self, k: int) -> float:
-        """Mission time (s) of tick ``k``."""
-        return k / self.rate
-
-    def tick(self, t: float) -> int:
-        """The tick nearest to mission time ``t``."""
-        return round(t * self.rate)
-
-    def first_at(self, t: float) -> int:
-        """The first tick at or after mission time ``t``."""
-        return math.ceil(t * self.rate - 1e-9)
-
-    def last_at(self, t: float) -> int:
-        """The last tick at or before mission time ``t``."""
-        return math.floor(t * self.rate + 1e-9)
-
-    def times(self, t_end: float) -> Array:
-        """Mission times (s) of ticks ``0 .. first_at(t_end)``: ``(n,)``, covering ``[0, t_end]``."""
-        if not (math.isfinite(t_end) and t_end >= 0.0):
-            raise ValueError(f"need a finite t_end >= 0, got {t_end}")
-        return np.arange(self.first_at(t_end) + 1) / self.rate
-
-
-class TickScheduler:
-    """The ticks of a :class:`TickGrid` on a :class:`MissionClock`.
-
-    :meth:`due` returns the tick to send now, or None. When the caller wakes up late
-    past several ticks, only the latest one is returned (``skipped`` counts the rest):
-    setpoints are never sent in bursts, and the tick grid never drifts because it is
-    computed from the epoch, not accumulated from sleeps.
-    """
-
-    def __init__(self, clock: MissionClock, grid: TickGrid) -> None:
-        self.clock = clock
-        self.grid = grid
-        self.next_k = grid.first_at(clock.mission_time())
-        self.skipped = 0
-
-    def deadline(self, k: int | None = None) -> float:
-        """Monotonic time of tick ``k`` (default the next one)."""
-        return self.clock.wall_at(self.grid.time(self.next_k if k is None else k))
-
-    def due(self, wall: float) -> tuple[int, float] | None:
-        """``(k, deadline)`` of the tick to send at monotonic time ``wall``, or None."""
-        if wall < self.deadline():
-            return None
-        k = max(self.next_k, self.grid.last_at(self.clock.mission_time(wall)))
-        self.skipped += k - self.next_k
-        self.next_k = k + 1
-        return k, self.deadline(k)
-
-    def shift_epoch(self, ticks: int) -> None:
-        """Move the epoch later by a whole number of ticks: the next tick keeps its
-        deadline, and is numbered ``ticks`` lower."""
-        self.clock.delay(self.clock.wall_span(self.grid.time(ticks)))
-        self.next_k -= ticks
 
 
 class VehicleClockMap:

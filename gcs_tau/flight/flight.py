@@ -172,20 +172,20 @@ class Flight:
         self.aborts = abort(s, reason, self.connected, self.ready, self.loop)
 
     def _summary(self, s: Session) -> dict[str, Any]:
-        started = self.loop is not None and self.loop.started
+        started = s.delivery.started
         if started and self.status != "running":
             tracks = {vid: s.telemetry[vid].track() for vid in self.planned}
             flown = compute_summary(tracks, {vid: v.traj for vid, v in self.planned.items()}, self.arrival_time,
                                     max(self.t_end, self.arrival_time), until=self.abort_time)
         else:
             flown = {"vehicles": {}, "arrival_spread": None, "min_separation": None}
-        period = s.clock.wall_span(s.grid.period)
+        period = s.clock.wall_span(s.streamer.grid.period)
         vehicles = {}
         for vid, v in self.planned.items():
             r, c = self.ready.get(vid), self.connected.get(vid)
             vehicles[vid] = vehicle_summary(
                 v, link=s.links.get(vid), autopilot=r.autopilot if r is not None else (c.autopilot if c is not None else None),
-                stream=s.streams.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
+                stream=s.streamer.targets.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
                 signing=self.signing_key is not None)
         return flight_summary(
             self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
@@ -194,8 +194,8 @@ class Flight:
             plan_min_separation=self.plan_min_separation, tracking_limit=self.tracking_limit,
             signing=self.signing_key is not None, failed_checks=[asdict(c) for c in self.failed_checks],
             arrival_spread=flown["arrival_spread"], min_separation=flown["min_separation"],
-            setpoint_timing={**streams_timing(list(s.streams.values()), period),
-                             "skipped_ticks": self.loop.sched.skipped if self.loop is not None else 0,
+            setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),
+                             "skipped_ticks": s.streamer.skipped,
                              "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
             vehicles=vehicles, **self.extra)
 

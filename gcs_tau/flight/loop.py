@@ -23,10 +23,8 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
-from gcs_tau.flight.clock import TickScheduler
 from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
-from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import ReadyVehicle
 
 MONITOR_PERIOD = 0.1
@@ -47,19 +45,19 @@ class FlightLoop:
     with a mission time in ``[0, measure_until]`` is checked against ``tracking_limit`` (the
     range the summary reports). ``started`` once the synchronised start fixed the epoch;
     ``clock_lag`` vehicle seconds the mission clock was held back to follow the vehicles.
+    Creating the loop starts the session's plan delivery (:meth:`PlanDelivery.begin`).
     """
 
     def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float,
                  measure_until: float | None = None) -> None:
         self.s = s
         self.vehicles = vehicles
-        self.sched = TickScheduler(s.clock, s.grid)
+        s.delivery.begin()
         self.tracking_limit = tracking_limit
         self.arrival_time = arrival_time
         self.measure_until = arrival_time if measure_until is None else measure_until
         self.watch_modes = True
         self.watch_tracking = False
-        self.started = False
         self.clock_lag = 0.0
         self._ref_offset: float | None = None
         self._last_flush = time.monotonic()
@@ -75,9 +73,7 @@ class FlightLoop:
         while True:
             now = time.monotonic()
             self._follow_vehicle_clock()
-            due = self.sched.due(now)
-            if due is not None:
-                s.send_tick(*due)
+            if s.delivery.tick(now):
                 now = time.monotonic()
             if now >= next_monitor:
                 next_monitor = now + min(0.05, s.clock.wall_span(MONITOR_PERIOD))
@@ -90,7 +86,14 @@ class FlightLoop:
                     s.flush_rows()
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
-            pump_until_tick(s.hub, self.sched)
+            s.delivery.pump(s.hub)
+
+    def watch(self, *, modes: bool | None = None, tracking: bool | None = None) -> None:
+        """Turn the monitor's mode watch (``modes``) or tracking watch (``tracking``) on or off."""
+        if modes is not None:
+            self.watch_modes = modes
+        if tracking is not None:
+            self.watch_tracking = tracking
 
     def _follow_vehicle_clock(self) -> None:
         """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
@@ -113,8 +116,7 @@ class FlightLoop:
         lag = ref - self._ref_offset
         if lag > CLOCK_STEP:
             s.flush_rows()  # rows written so far keep the mission times they had
-            s.clock.delay(lag)
-            self.sched.next_k = min(self.sched.next_k, s.grid.first_at(s.clock.mission_time()))
+            s.delivery.follow(lag)
             self._ref_offset = ref
             self.clock_lag += lag * s.opts.speedup
 
@@ -149,7 +151,7 @@ class FlightLoop:
         samples: dict[str, Sample] = {}
         for v in self.vehicles.values():
             latest = s.telemetry[v.id].latest
-            if latest is not None and (v.took_off or v.stream.streaming):
+            if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
                 samples[v.id] = latest
         silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
         modes: dict[str, str] = {}

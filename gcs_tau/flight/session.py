@@ -8,11 +8,12 @@ from typing import Any
 
 from gcs_tau.core.mission import Mission
 from gcs_tau.flight.checks import CheckResult
-from gcs_tau.flight.clock import MissionClock, TickGrid
+from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
+from gcs_tau.flight.delivery import PlanDelivery
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.options import FlyOptions, hold_limit
-from gcs_tau.flight.stream import StreamTarget, send_setpoints
+from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.forward import ForwardRelay
@@ -26,9 +27,9 @@ MIN_ACK_WAIT = 0.05
 class Session:
     """The shared state of one flight's phases.
 
-    ``clock`` the mission clock, ``grid`` the setpoint ticks, ``hub`` drives every link
-    opened (``links``), ``telemetry`` what each vehicle reported, ``streams`` the setpoint
-    streams of the vehicles past the checks. ``phase`` names the current phase (for the
+    ``delivery`` how the plan reaches the vehicles (:class:`gcs_tau.flight.delivery.PlanDelivery`;
+    ``streamer``, the setpoint streams, is it today) and its mission ``clock``; ``hub`` drives every
+    link opened (``links``), ``telemetry`` what each vehicle reported. ``phase`` names the current phase (for the
     status line). Track and setpoint rows reach the log through :meth:`flush_rows` once
     their mission times are final.
     """
@@ -40,16 +41,15 @@ class Session:
         self.log = log
         self.console = console
         self.signing_key = signing_key
-        self.clock = MissionClock(opts.speedup)
-        self.grid = TickGrid(opts.rate)
+        self.streamer = SetpointStreamer(MissionClock(opts.speedup), opts.rate)
+        self.delivery: PlanDelivery = self.streamer
+        self.clock = self.delivery.clock
         self.hub = LinkHub([])
         self.links: dict[str, VehicleLink] = {}
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
-        self.streams: dict[str, StreamTarget] = {}
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
-        self._boot = time.monotonic()
 
     # ------------------------------------------------------------------ helpers
 
@@ -97,12 +97,6 @@ class Session:
         self.hub.links.append(link)
         return link
 
-    def send_tick(self, k: int, deadline: float) -> None:
-        """Send tick ``k`` to every streaming vehicle (the plan from t = 0, ahead by each link's
-        latency, the start before)."""
-        send_setpoints(self.streams.values(), k, deadline, mission=self.clock.fixed,
-                       boot_ms=int((time.monotonic() - self._boot) * 1000), ticks_per_wall_s=self.grid.rate * self.opts.speedup)
-
     def stamp_rows(self) -> None:
         """Give every new track row its mission time, once (the epoch may move later), and
         hand it to the log (buffered); only once the epoch is fixed."""
@@ -122,12 +116,8 @@ class Session:
         if not self.clock.fixed:
             return
         self.stamp_rows()
-        for vid, st in self.streams.items():
-            for rec in st.sent[st.written:]:
-                t = self.grid.time(rec.tick) if rec.mission else self.clock.mission_time(rec.deadline)
-                self.log.setpoint(vid, (self.grid.tick(t), t, self.clock.mission_time(rec.sent), (rec.sent - rec.deadline) * 1e3,
-                                        *st.table.logged(rec.mission, rec.row)))
-            st.written = len(st.sent)
+        for vid, row in self.delivery.setpoint_rows():
+            self.log.setpoint(vid, row)
         self.log.flush()
 
     # ------------------------------------------------------------------ vehicle time

@@ -172,6 +172,15 @@ def sample_times(t0: float, t1: float, rate: float) -> Array:
     return t
 
 
+def mission_frame(name: str) -> MissionFrameName:
+    """A mission's ``frame`` (``enu``/``ned``) as the setpoint code types it (``ValueError`` otherwise)."""
+    if name == "enu":
+        return "enu"
+    if name == "ned":
+        return "ned"
+    raise ValueError(f"mission frame must be 'enu' or 'ned', got {name!r}")
+
+
 def check_rate(rate: float) -> float:
     """``rate`` as float if within [1, 50] Hz, else ``ValueError`` naming the range."""
     r = float(rate)

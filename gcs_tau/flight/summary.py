@@ -20,7 +20,7 @@ from gcs_tau import __version__
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.log import Track
 from gcs_tau.flight.monitor import tracking_errors
-from gcs_tau.flight.stream import StreamTarget
+from gcs_tau.flight.streaming import StreamTarget
 from gcs_tau.flight.vehicle import AbortOutcome, PlannedVehicle
 from gcs_tau.mavlink.link import VehicleLink
 

@@ -14,7 +14,6 @@ from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.clock import MissionClock, VehicleClockMap
 from gcs_tau.flight.log import Track
 from gcs_tau.flight.monitor import Sample
-from gcs_tau.flight.stream import mission_frame
 from gcs_tau.mavlink.link import VehicleLink
 
 Array = NDArray[np.float64]
@@ -30,7 +29,7 @@ def mission_position(mission: Mission, lat: float, lon: float, alt: float) -> Ar
     o = mission.origin
     if o is None:
         raise ValueError(f"mission {mission.name!r} has no origin")
-    return np.asarray(geo.geodetic_to_local(lat, lon, alt, (o.lat, o.lon, o.alt), mission_frame(mission.frame)), np.float64)
+    return np.asarray(geo.geodetic_to_local(lat, lon, alt, (o.lat, o.lon, o.alt), sp.mission_frame(mission.frame)), np.float64)
 
 
 class TrackRow(NamedTuple):

@@ -17,7 +17,6 @@ from numpy.typing import NDArray
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.fleetfile import FleetEntry
-from gcs_tau.flight.stream import StreamTarget
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot, AutopilotType
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.link import VehicleLink
@@ -60,8 +59,8 @@ class ConnectedVehicle:
 class ReadyVehicle:
     """A vehicle past the pre-flight checks.
 
-    ``frame`` converts between the mission frame and its MAVLink frames, ``stream`` is
-    its setpoint stream (link, table, type_mask), ``takeoff_alt`` the altitude of its
+    ``frame`` converts between the mission frame and its MAVLink frames, ``link`` is its
+    link (the plan reaches it through the session's delivery), ``takeoff_alt`` the altitude of its
     plan start (m AMSL). The flags record the flight's progress with it: armed by us,
     took off, and following setpoints in its offboard mode (GUIDED / OFFBOARD).
     """
@@ -69,7 +68,7 @@ class ReadyVehicle:
     plan: PlannedVehicle
     autopilot: Autopilot
     frame: sp.VehicleFrame
-    stream: StreamTarget
+    link: VehicleLink
     takeoff_alt: float
     armed_by_us: bool = False
     took_off: bool = False
@@ -78,10 +77,6 @@ class ReadyVehicle:
     @property
     def id(self) -> str:
         return self.plan.id
-
-    @property
-    def link(self) -> VehicleLink:
-        return self.stream.link
 
     @property
     def ap(self) -> AutopilotType:

@@ -9,7 +9,6 @@ from collections.abc import Mapping
 
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.session import Session
-from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, ReadyVehicle
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot
 from gcs_tau.mavlink.command import PendingCommand
@@ -51,7 +50,7 @@ def _confirmed(link: VehicleLink, autopilot: Autopilot, act: str) -> bool:
 def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping[str, ReadyVehicle],
            loop: FlightLoop | None) -> dict[str, AbortOutcome]:
     if loop is not None:
-        loop.watch_modes = loop.watch_tracking = False
+        loop.watch(modes=False, tracking=False)
     action = s.opts.abort_action
     kw = s.command_options(s.opts.abort_attempts)
     out: dict[str, AbortOutcome] = {}
@@ -74,27 +73,18 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
     budget = s.ack_wait(s.opts.abort_attempts)
     t0 = time.monotonic()
 
-    def stop_streaming(vid: str) -> None:
-        r = ready.get(vid)
-        if r is not None:
-            r.stream.streaming = False
-
     def done() -> bool:
         for vid, (act, ap, cmd) in cmds.items():
             if cmd.done or _confirmed(connected[vid].link, ap, act):
-                stop_streaming(vid)
+                s.delivery.stop(vid)
         return all(cmd.done for _, _, cmd in cmds.values()) and all(
             _confirmed(connected[vid].link, ap, act) or not cmd.accepted for vid, (act, ap, cmd) in cmds.items())
 
-    sched = loop.sched if loop is not None else None
     while not done() and time.monotonic() - t0 < budget + s.wall(CONFIRM_GRACE):
-        if sched is not None:
-            due = sched.due(time.monotonic())
-            if due is not None:
-                s.send_tick(*due)
-        pump_until_tick(s.hub, sched)
+        s.delivery.tick(time.monotonic())  # the others keep their setpoints meanwhile
+        s.delivery.pump(s.hub)
     for vid in connected:
-        stop_streaming(vid)
+        s.delivery.stop(vid)
     for vid, (act, ap, cmd) in cmds.items():
         link = connected[vid].link
         o = out[vid] = AbortOutcome(act, cmd, _confirmed(link, ap, act), link.state.mode)

@@ -134,15 +134,15 @@ def climb_to_start(loop: FlightLoop) -> None:
     def holding() -> bool:
         now = clock()
         for v in vehicles.values():
-            if not v.stream.streaming and climbed(v):
-                v.stream.streaming = True
+            if not s.delivery.delivering(v.id) and climbed(v):
+                s.delivery.hold_start(v.id)
                 streaming_since[v.id] = now
                 s.event("holding start", v.id)
             lead = v.ap.stream_before_offboard
-            if (lead is not None and v.stream.streaming and not v.offboard and v.id not in offboard_cmds
+            if (lead is not None and s.delivery.delivering(v.id) and not v.offboard and v.id not in offboard_cmds
                     and now - streaming_since[v.id] >= lead):
                 offboard_cmds[v.id] = v.link.set_mode(v.ap.offboard_mode, **kw)
-            if lead is None and v.stream.streaming:  # in its offboard mode since before arming
+            if lead is None and s.delivery.delivering(v.id):  # in its offboard mode since before arming
                 v.offboard = v.offboard or v.link.in_mode(v.ap.offboard_mode)
             cmd = offboard_cmds.get(v.id)
             if cmd is not None and v.link.in_mode(v.ap.offboard_mode):

@@ -19,13 +19,13 @@ def end(loop: FlightLoop) -> None:
     action = s.opts.end_action
     modes = {vid: v.ap.action_mode(action) for vid, v in vehicles.items()}
     cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}
-    loop.watch_modes = False
+    loop.watch(modes=False)
     s.event("end", say=f"end action: {action}", action=action)
 
     def switched() -> bool:
         for vid, v in vehicles.items():
-            if v.stream.streaming and (v.link.in_mode(modes[vid]) or cmds[vid].done):
-                v.stream.streaming = False
+            if s.delivery.delivering(vid) and (v.link.in_mode(modes[vid]) or cmds[vid].done):
+                s.delivery.stop(vid)
         return all(c.done for c in cmds.values()) and all(v.link.in_mode(modes[vid]) for vid, v in vehicles.items())
 
     try:
@@ -34,7 +34,7 @@ def end(loop: FlightLoop) -> None:
         if not err.reason.startswith("timeout"):
             raise
     for vid, v in vehicles.items():
-        v.stream.streaming = False
+        s.delivery.stop(vid)
         s.event("end action", vid, command=cmds[vid].describe(), mode=v.link.state.mode)
     bad = [f"{vid}: {cmds[vid].describe()}, mode {v.link.state.mode}" for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
     if bad:

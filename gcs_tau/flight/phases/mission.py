@@ -12,15 +12,12 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     then stream the plan with the tracking monitor on until mission time ``stream_until``."""
     s = loop.s
     s.phase = "start"
-    # epoch: start_delay ahead, on the current tick grid
-    loop.sched.shift_epoch(s.grid.first_at(s.clock.mission_time() + s.opts.start_delay))
-    s.clock.fix(s.clock.epoch)
-    loop.started = True
+    s.delivery.start_mission(s.opts.start_delay)
     s.event("epoch", say=f"synchronised start in {s.opts.start_delay:g} s", epoch_unix=time.time() + s.clock.wall_span(-s.clock.mission_time()))
     s.flush_rows()
     loop.run(lambda: s.clock.mission_time() >= 0.0, s.opts.start_delay + 5.0, "synchronised start")
     s.phase = "mission"
-    loop.watch_tracking = True
+    loop.watch(tracking=True)
     s.event("mission start", say="mission started")
     loop.run(lambda: s.clock.mission_time() >= stream_until, stream_until + 10.0, "mission")
     s.event("mission complete", say=f"mission complete at t = {s.clock.mission_time():.1f} s")

@@ -1,4 +1,4 @@
-"""Pre-flight: every vehicle's checks, its frame and setpoint table, the operator's confirmation."""
+"""Pre-flight: every vehicle's checks, its frame, its plan prepared for delivery, the operator's confirmation."""
 
 from __future__ import annotations
 
@@ -12,10 +12,9 @@ from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.checks import CheckResult, checks_table, preflight_checks
 from gcs_tau.flight.phases.ready import sih_drag
 from gcs_tau.flight.session import Refused, Session
-from gcs_tau.flight.stream import SetpointTable, StreamTarget, mission_frame
 from gcs_tau.flight.telemetry import mission_position
 from gcs_tau.flight.vehicle import ConnectedVehicle, ReadyVehicle
-from gcs_tau.mavlink.messages import type_mask
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 
 
 def preflight(
@@ -25,7 +24,7 @@ def preflight(
     stream_until: float,
     confirm: Callable[[str], bool] | None,
 ) -> dict[str, ReadyVehicle]:
-    """Check every vehicle and prepare its setpoints (ticks ``0 .. stream_until`` mission s);
+    """Check every vehicle and prepare its plan's delivery (until ``stream_until`` mission s);
     ask ``confirm`` (None: do not ask) and check again after the answer.
 
     ``Refused`` (with the failed checks) when the mission has no origin, a check fails or
@@ -49,7 +48,6 @@ def preflight(
         raise Refused("pre-flight checks failed, nothing armed: " + "; ".join(f"{c.vehicle}: {c.check}: {c.detail}" for c in failed), failed)
     s.event("checks passed", say="pre-flight checks passed for every vehicle")
     ready = {vid: _ready(s, v, frames[vid], stream_until) for vid, v in vehicles.items()}
-    s.streams.update({vid: r.stream for vid, r in ready.items()})
     if confirm is not None:
         text = (f"Arm and fly {len(vehicles)} vehicles ({', '.join(vehicles)}), arrival at t = {s.mission.arrival_time:g} s, "
                 f"abort action {s.opts.abort_action}, end action {s.opts.end_action}?")
@@ -76,7 +74,7 @@ def run_checks(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> list[Che
 
 
 def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_until: float) -> ReadyVehicle:
-    """The vehicle's autopilot, type_mask, heading and setpoint table (it passed the checks; a PX4
+    """The vehicle's autopilot and heading, its plan prepared for delivery (it passed the checks; a PX4
     SIH vehicle's drag fed forward, :func:`gcs_tau.flight.phases.ready.sih_drag`)."""
     ap = v.link.require_autopilot()
     yaw: float | Literal["track"]
@@ -88,8 +86,7 @@ def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_unti
         yaw = "track"
     else:
         yaw = math.radians(float(s.opts.yaw))
-    table = SetpointTable.build(s.grid, v.plan.traj, vframe, t_end=stream_until, yaw=yaw, frame=mission_frame(s.mission.frame),
-                                drag=sih_drag(v.link.state.params))
-    mask = type_mask(ap, "local", position=True, velocity=True, acceleration=True, yaw=True)
+    s.delivery.prepare(v.id, v.link, v.plan.traj, vframe, autopilot=AUTOPILOTS[ap], yaw=yaw, until=stream_until,
+                       drag=sih_drag(v.link.state.params))
     _, _, alt = vframe.to_global(v.plan.start[None, :])
-    return ReadyVehicle(v.plan, ap, vframe, StreamTarget(v.link, table, mask), float(np.asarray(alt)[0]))
+    return ReadyVehicle(v.plan, ap, vframe, v.link, float(np.asarray(alt)[0]))

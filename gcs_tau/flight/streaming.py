@@ -1,0 +1,195 @@
+"""Streaming setpoints from the ground station (:class:`SetpointStreamer`, the one
+:class:`gcs_tau.flight.delivery.PlanDelivery` today): tick ``k`` of the grid sends row ``k`` of
+every streaming vehicle's setpoint table (ahead by the link's latency); the start before the
+mission. A missed tick is skipped, never sent late in a burst."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.setpoints import VehicleFrame
+from gcs_tau.flight.table import SetpointTable, TickGrid
+from gcs_tau.mavlink.autopilots import AutopilotType
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.messages import local_ned_message, type_mask
+
+Array = NDArray[np.float64]
+
+PUMP_LONGEST = 0.01
+"""Wall s the links are pumped at most between two looks at the clock."""
+
+
+class TickScheduler:
+    """The ticks of a :class:`TickGrid` on a :class:`MissionClock`.
+
+    :meth:`due` returns the tick to send now, or None. When the caller wakes up late
+    past several ticks, only the latest one is returned (``skipped`` counts the rest):
+    setpoints are never sent in bursts, and the tick grid never drifts because it is
+    computed from the epoch, not accumulated from sleeps.
+    """
+
+    def __init__(self, clock: MissionClock, grid: TickGrid) -> None:
+        self.clock = clock
+        self.grid = grid
+        self.next_k = grid.first_at(clock.mission_time())
+        self.skipped = 0
+
+    def deadline(self, k: int | None = None) -> float:
+        """Monotonic time of tick ``k`` (default the next one)."""
+        return self.clock.wall_at(self.grid.time(self.next_k if k is None else k))
+
+    def due(self, wall: float) -> tuple[int, float] | None:
+        """``(k, deadline)`` of the tick to send at monotonic time ``wall``, or None."""
+        if wall < self.deadline():
+            return None
+        k = max(self.next_k, self.grid.last_at(self.clock.mission_time(wall)))
+        self.skipped += k - self.next_k
+        self.next_k = k + 1
+        return k, self.deadline(k)
+
+    def shift_epoch(self, ticks: int) -> None:
+        """Move the epoch later by a whole number of ticks: the next tick keeps its
+        deadline, and is numbered ``ticks`` lower."""
+        self.clock.delay(self.clock.wall_span(self.grid.time(ticks)))
+        self.next_k -= ticks
+
+
+class SentSetpoint(NamedTuple):
+    """One setpoint sent: its ``deadline`` and ``sent`` time (monotonic s), whether it was
+    a ``mission`` row (else the hold), which ``row``, and the ``tick`` it is for (the tick
+    sent, plus the link's lead)."""
+
+    deadline: float
+    sent: float
+    mission: bool
+    row: int
+    tick: int
+
+
+@dataclass
+class StreamTarget:
+    """One vehicle's setpoint stream: ``link``, ``table``, the ``mask`` sent, whether it is
+    ``streaming`` now; ``sent`` records every setpoint sent, ``written`` how many are logged."""
+
+    link: VehicleLink
+    table: SetpointTable
+    mask: int
+    streaming: bool = False
+    sent: list[SentSetpoint] = field(default_factory=list)
+    written: int = 0
+
+    def deadlines(self) -> Array:
+        """``(n,)`` monotonic s at which each setpoint sent was due."""
+        return np.array([r.deadline for r in self.sent], float)
+
+    def send_times(self) -> Array:
+        """``(n,)`` monotonic s at which each setpoint was sent."""
+        return np.array([r.sent for r in self.sent], float)
+
+
+class SetpointStreamer:
+    """The one owner of streaming: the mission ``clock``, the tick ``grid`` (``rate`` Hz), the
+    scheduler and each vehicle's :class:`StreamTarget` (``targets``). Phases ask it
+    (:class:`gcs_tau.flight.delivery.PlanDelivery`); nobody else writes its fields."""
+
+    def __init__(self, clock: MissionClock, rate: float) -> None:
+        self.clock = clock
+        self.grid = TickGrid(rate)
+        self.targets: dict[str, StreamTarget] = {}
+        self.started = False
+        self._sched: TickScheduler | None = None
+        self._boot = time.monotonic()
+
+    @property
+    def skipped(self) -> int:
+        """Ticks skipped because the loop woke up late."""
+        return self._sched.skipped if self._sched is not None else 0
+
+    def add(self, vid: str, link: VehicleLink, table: SetpointTable, mask: int) -> None:
+        """Stream ``table`` to ``link`` under type_mask ``mask`` (not yet: :meth:`hold_start`)."""
+        self.targets[vid] = StreamTarget(link, table, mask)
+
+    def prepare(self, vid: str, link: VehicleLink, traj: Trajectory, vframe: VehicleFrame, *, autopilot: AutopilotType,
+                yaw: float | Literal["track"], until: float, drag: float = 0.0) -> None:
+        """The setpoint table of ``traj`` over ticks ``0 .. grid.first_at(until)`` in ``vframe``
+        (``drag`` 1/s fed forward, :func:`gcs_tau.flight.setpoints.to_vehicle`), position, velocity,
+        acceleration and yaw in the type_mask."""
+        table = SetpointTable.build(self.grid, traj, vframe, t_end=until, yaw=yaw, frame=vframe.mission_frame, drag=drag)
+        self.add(vid, link, table, type_mask(autopilot.name, "local", position=True, velocity=True, acceleration=True, yaw=True))
+
+    def begin(self) -> None:
+        self._sched = TickScheduler(self.clock, self.grid)
+
+    def hold_start(self, vid: str) -> None:
+        self.targets[vid].streaming = True
+
+    def delivering(self, vid: str) -> bool:
+        t = self.targets.get(vid)
+        return t is not None and t.streaming
+
+    def stop(self, vid: str) -> None:
+        t = self.targets.get(vid)
+        if t is not None:
+            t.streaming = False
+
+    def start_mission(self, delay: float) -> None:
+        """The epoch on the current tick grid, ``delay`` vehicle s ahead: the next tick keeps
+        its deadline and is numbered as many ticks below 0."""
+        assert self._sched is not None, "begin() first"
+        self._sched.shift_epoch(self.grid.first_at(self.clock.mission_time() + delay))
+        self.clock.fix(self.clock.epoch)
+        self.started = True
+
+    def follow(self, lag: float) -> None:
+        """Move the epoch ``lag`` wall s later; the next tick is the one due on the moved clock (no gap)."""
+        self.clock.delay(lag)
+        if self._sched is not None:
+            self._sched.next_k = min(self._sched.next_k, self.grid.first_at(self.clock.mission_time()))
+
+    def tick(self, now: float) -> bool:
+        """Send the tick due at ``now`` (if any) to every streaming vehicle: during the mission the
+        plan at tick ``k + lead``, ``lead`` the link's one-way latency in ticks, so that it reaches
+        the vehicle when it is due there; the start before."""
+        due = self._sched.due(now) if self._sched is not None else None
+        if due is None:
+            return False
+        k, deadline = due
+        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
+        ticks_per_wall_s = self.grid.rate * self.clock.speedup
+        for v in self.targets.values():
+            if not v.streaming or v.link.closed:
+                continue
+            tick = k + round(v.link.latency * ticks_per_wall_s)
+            plan = self.clock.fixed and tick >= 0
+            rows, i = (v.table.vehicle, min(tick, len(v.table.vehicle) - 1)) if plan else (v.table.hold, 0)
+            sysid, compid = v.link.target
+            v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
+            v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
+        return True
+
+    def pump(self, hub: LinkHub, longest: float = PUMP_LONGEST) -> None:
+        if self._sched is None:
+            hub.pump(longest)
+            return
+        deadline = self._sched.deadline()
+        hub.pump(max(0.0, min(longest, deadline - time.monotonic())), stop_at=deadline)
+
+    def setpoint_rows(self) -> Iterator[tuple[str, tuple[float, ...]]]:
+        """Log rows (:data:`gcs_tau.flight.log.SETPOINT_COLUMNS`) of the setpoints sent since the last call."""
+        if not self.clock.fixed:
+            return
+        for vid, st in self.targets.items():
+            for rec in st.sent[st.written:]:
+                t = self.grid.time(rec.tick) if rec.mission else self.clock.mission_time(rec.deadline)
+                yield vid, (self.grid.tick(t), t, self.clock.mission_time(rec.sent), (rec.sent - rec.deadline) * 1e3,
+                            *st.table.logged(rec.mission, rec.row))
+            st.written = len(st.sent)

@@ -59,6 +59,7 @@ sys.path.insert(0, str(ROOT / "sitl_tests"))
 from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     AC_TOLERANCE,
     ORIGIN,
+    PX4_SIH_DRAG,
     PX4_TOLERANCE,
     STACKS_DIR,
     STACKS_MISSING,
@@ -179,7 +180,8 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
 
 def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[str, Any]:
     plan, text, verdict = prepare_plan(mission)
-    entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
+    entries = {v.id: FleetEntry(v.id, v.stack.connection, drag=PX4_SIH_DRAG if v.stack.spawn.kind == "px4" else 0.0)
+               for v in fleet.vehicles}  # the opt-in drag feed-forward of PX4 SIH, as the real-stack tests fly it
     fly(plan, entries, FlyOptions(start_delay=hold, end_action="land"), log, plan_text=text, verdict=verdict)
     return figures(log, hold)
 
@@ -376,7 +378,7 @@ def fly_real_stacks(work: Path, tolerance: dict[str, float], args: argparse.Name
             from gcs_tau.cli import main as cli
 
             back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE)
-            con = by_kind["px4"].connect_args()
+            con = by_kind["px4"].connect_args(drag=False)
             cli(["tune", "--profile", "px4-sih", *con])
             try:
                 raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)

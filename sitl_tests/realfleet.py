@@ -50,6 +50,9 @@ APART = 1.0 + 2.0 * PX4_TOLERANCE + 0.5
 """m: how far apart vehicles must stand for a crossing of theirs with PX4 SIH to be planned: the PAZ radius
 ``safe_distance + 2 * tracking_tolerance`` of :func:`crossing_mission`, and 0.5 m more
 (:meth:`RealFleet.spread_out`)."""
+PX4_SIH_DRAG = 1.0
+"""1/s: PX4 SIH's quadrotor airframe drag per unit mass (SIH_KDV 1 N/(m/s) on SIH_MASS 1 kg, PX4 1.15's
+defaults, which airframe 10040_sihsim_quadx keeps), fed forward in its setpoints (docs/user-guide.md section 6)."""
 AC_RMS = 0.2
 """m: what a nominal ArduCopter SITL crossing keeps (0.05-0.10 m for vehicles planned below 2 m/s,
 0.14-0.15 m for one the planner sends at 3.8 m/s peak)."""
@@ -291,10 +294,14 @@ class RealFleet:
         by = {v.id: v for v in self.vehicles}
         return [by[i] for i in ids]
 
-    def connect_args(self, vehicles: Sequence[RealVehicle] | None = None) -> list[str]:
+    def connect_args(self, vehicles: Sequence[RealVehicle] | None = None, *, drag: bool = True) -> list[str]:
+        """``--connect ID=URL`` of each vehicle, and (``drag``: for ``fly``) the opt-in ``--drag-feed-forward
+        ID=PER_S`` of each PX4 SIH (:data:`PX4_SIH_DRAG`, what ``gcs-tau tune --profile px4-sih`` prints for it)."""
         out: list[str] = []
         for v in vehicles if vehicles is not None else self.vehicles:
             out += ["--connect", v.connect_arg]
+            if drag and v.stack.spawn.kind == "px4":
+                out += ["--drag-feed-forward", f"{v.id}={PX4_SIH_DRAG:g}"]
         return out
 
     def settle(self, vehicles: Sequence[RealVehicle] | None = None, *, timeout: float = 30.0) -> None:

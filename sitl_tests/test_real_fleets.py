@@ -82,7 +82,7 @@ def test_three_px4_sih_vehicles_fly_crossing_paths(px4_fleet, tmp_path, real_fig
     assert code == 0
     assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE)
     events = read_events(log)
-    # the SIH drag was read from the vehicles and fed forward
+    # the airframe drag given with --drag-feed-forward was fed forward
     drag = {e["vehicle"]: e["drag_per_s"] for e in events if e["event"] == "drag feed-forward"}
     assert set(drag) == set(fig["vehicles"]) and all(d > 0 for d in drag.values())
     for vid in fig["vehicles"]:
@@ -212,7 +212,7 @@ def test_px4_sih_with_the_px4_sih_profile_tracks_within_0_2_m(px4_fleet, tmp_pat
     written back afterwards (the fleet is shared)."""
     from gcs_tau.cli import main
 
-    args = px4_fleet.connect_args()
+    args = px4_fleet.connect_args(drag=False)
 
     def tune() -> None:  # again before a second flight: a vehicle power-cycled for it boots with PX4's defaults
         assert main(["tune", "--profile", "px4-sih", *args]) == 0

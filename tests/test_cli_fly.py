@@ -14,6 +14,7 @@ def test_cli_refuses_bad_flight_options_before_planning(capsys):
     assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--connect", "uav1=udpin:0.0.0.0:14550", "--yes"]) == 2
     assert "got --connect, --sim" in capsys.readouterr().err
     assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:0.0.0.0:14550", "--speedup", "4", "--yes"]) == 2
+    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--drag-feed-forward", "1", "--yes"]) == 2  # no airframe drag there
     assert "--speedup: only with --sim" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:  # argparse: usage, the option and what it takes
         main(["fly", "missions/paper-5uav.yaml", "--sim", "--rate", "80", "--yes"])

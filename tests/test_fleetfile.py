@@ -11,6 +11,7 @@ from gcs_tau.flight.fleetfile import (
     match_fleet,
     parse_autopilot_args,
     parse_connect_args,
+    parse_drag_args,
     parse_fleet,
 )
 
@@ -82,3 +83,20 @@ def test_fleet_must_match_the_plan():
         match_fleet(fleet, ["uav1", "uav2"], "--connect")
     assert "no connection for plan vehicle(s) uav2" in str(err.value) and "uav7 not in the plan" in str(err.value)
     match_fleet(parse_connect_args(["uav1=udpin:0.0.0.0:1"]), ["uav1"], "--connect")
+
+
+def test_drag_feed_forward_is_opt_in_per_vehicle_or_for_all(tmp_path):
+    f = tmp_path / "fleet.yaml"
+    f.write_text("vehicles:\n  px1: {connect: 'tcp:127.0.0.1:5760', drag_feed_forward: 1.0}\n  ac1: tcp:127.0.0.1:5770\n")
+    fleet = load_fleet(f)
+    assert fleet["px1"].drag == 1.0 and fleet["ac1"].drag == 0.0  # nothing fed forward unless asked
+    assert parse_drag_args(["px1=0.5"], ["px1", "ac1"]) == {"px1": 0.5}
+    assert parse_drag_args(["px1=0.5", "2"], ["px1", "ac1"]) == {"px1": 0.5, "ac1": 2.0}
+    for bad in (["-1"], ["px1=far"], ["=1"], ["px1=inf"]):
+        with pytest.raises(InputError, match="--drag-feed-forward"):
+            parse_drag_args(bad, ["px1"])
+    with pytest.raises(InputError, match="no vehicle 'px9'"):
+        parse_drag_args(["px9=1"], ["px1"])
+    f.write_text("vehicles:\n  px1: {connect: 'tcp:127.0.0.1:5760', drag_feed_forward: -1}\n")
+    with pytest.raises(InputError, match="vehicles.px1.drag_feed_forward"):
+        load_fleet(f)

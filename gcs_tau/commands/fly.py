@@ -43,6 +43,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--rate", type=real(MIN_RATE_HZ, MAX_RATE_HZ), default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
     f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
                    help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
+    f.add_argument("--drag-feed-forward", action="append", metavar="[ID=]PER_S",
+                   help="feed an airframe's linear drag per unit mass (1/s) forward in its acceleration setpoints "
+                        "(PX4 SIH: printed by gcs-tau tune --profile px4-sih); default none; repeatable")
     f.add_argument("--abort", dest="abort_action", choices=ABORT_ACTIONS, default=None, help="what every vehicle does on abort (default hold)")
     f.add_argument("--end", dest="end_action", choices=END_ACTIONS, default=None, help="what every vehicle does after arriving (default hold)")
     f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase, at least 8 characters (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
@@ -148,8 +151,9 @@ def sim_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> None:
     """Every flight option checked before any work (planning, connecting): ``InputError`` naming the bad one."""
+    from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
-    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args
+    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args, parse_drag_args
     from gcs_tau.flight.log import refuse_existing_log
 
     check_vehicle_choice(args)
@@ -157,6 +161,9 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
     signing_key(args)
     sim_options(args)
     check_autopilot_names(args.autopilot)
+    parse_drag_args(getattr(args, "drag_feed_forward", None), None)
+    if args.sim and getattr(args, "drag_feed_forward", None):
+        raise InputError("--drag-feed-forward: not with --sim (the simulated vehicles have no airframe drag to feed forward)")
     if args.connect:
         parse_connect_args(args.connect)
     if args.fleet:
@@ -214,6 +221,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         match_fleet,
         parse_autopilot_args,
         parse_connect_args,
+        parse_drag_args,
     )
     from gcs_tau.flight.flight import fly
     from gcs_tau.flight.log import default_log_dir
@@ -241,6 +249,8 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         match_fleet(fleet, ids, source)
         check_drivers(fleet, source)
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
+        drags = parse_drag_args(getattr(args, "drag_feed_forward", None), ids)
+        fleet = {v: (replace(e, drag=drags[v]) if v in drags else e) for v, e in fleet.items()}
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
     try:

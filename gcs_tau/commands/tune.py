@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.core.errors import InputError
     from gcs_tau.flight.fleetfile import load_fleet, parse_connect_args
-    from gcs_tau.flight.vehicle_setup import PROFILES
+    from gcs_tau.flight.vehicle_setup import PROFILES, drag_per_mass
     from gcs_tau.mavlink.hub import LinkHub
     from gcs_tau.mavlink.link import LinkError, VehicleLink
     from gcs_tau.mavlink.params import ParamClient
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
             print("gcs-tau tune: nothing written: " + "; ".join(problems), file=sys.stderr)
             return 1
         clients = {vid: ParamClient(link) for vid, link in links.items()}
-        names = list(profile.params) + ([profile.requires] if profile.requires else [])
+        names = list(dict.fromkeys([*profile.params, *([profile.requires] if profile.requires else []), *(profile.drag or ())]))
         for c in clients.values():
             for name in names:
                 c.read(name)
@@ -89,6 +89,11 @@ def run(args: argparse.Namespace) -> int:
                 good = req.ok
                 ok &= good
                 print(f"  {vid:<8} {name:<18} {old[vid][name]:g} -> {value:g}" + ("" if good else f"  NOT SET (vehicle says {req.value})"))
+        if profile.drag is not None:
+            drags = {vid: drag_per_mass(*(c.pending[n].value for n in profile.drag)) for vid, c in clients.items()}
+            given = " ".join(f"--drag-feed-forward {vid}={d:g}" for vid, d in drags.items() if d is not None)
+            if given:
+                print(f"airframe drag ({' / '.join(profile.drag)}): fly these vehicles with {given}")
         return 0 if ok else 1
     finally:
         hub.close()

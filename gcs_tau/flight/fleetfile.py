@@ -20,6 +20,7 @@ and what was expected.
 from __future__ import annotations
 
 import importlib.util
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,8 @@ from gcs_tau.mavlink.modes import Autopilot
 
 AUTOPILOT_NAMES: dict[str, Autopilot] = {"ardupilot": "ardupilot", "px4": "px4"}
 """The ``--autopilot`` / fleet-file ``autopilot`` values."""
+MAX_DRAG_PER_S = 100.0
+"""1/s: the largest drag per unit mass fed forward (a quadrotor's is below 1)."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,8 @@ class FleetEntry:
     autopilot: Autopilot | None = None
     sysid: int | None = None
     baud: int = 115200
+    drag: float = 0.0
+    """1/s: the airframe's linear drag per unit mass fed forward in its setpoints (``drag_feed_forward``; 0: none)."""
 
 
 class _Vehicle(BaseModel):
@@ -55,6 +60,7 @@ class _Vehicle(BaseModel):
     autopilot: Autopilot | None = None
     sysid: int | None = Field(default=None, ge=1, le=254)
     baud: int = Field(default=115200, gt=0)
+    drag_feed_forward: float = Field(default=0.0, ge=0.0, le=MAX_DRAG_PER_S, allow_inf_nan=False)
 
     @field_validator("connect")
     @classmethod
@@ -97,7 +103,7 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         loc = field_path(tuple(x for x in e["loc"] if x not in ("function-after", "function-before")))
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
-            msg = "unknown key (expected one of: connect, autopilot, sysid, baud)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
+            msg = "unknown key (expected one of: connect, autopilot, sysid, baud, drag_feed_forward)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and "got" not in msg:
             msg += f" (got {quoted(e['input'])})"
         lines.append(f"{source}: {loc}: {msg}")
@@ -120,7 +126,7 @@ def parse_fleet(data: Any, source: str = "fleet") -> dict[str, FleetEntry]:
                 "each vehicle needs its own connection"
             )
         seen[v.connect] = vid
-    return {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud) for vid, v in model.vehicles.items()}
+    return {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud, v.drag_feed_forward) for vid, v in model.vehicles.items()}
 
 
 def load_fleet(path: str | Path) -> dict[str, FleetEntry]:
@@ -162,6 +168,31 @@ def parse_autopilot_args(items: list[str] | None, vehicle_ids: list[str]) -> dic
         if vid not in vehicle_ids:
             raise InputError(f"--autopilot {item!r}: no vehicle {vid!r} in the plan (vehicles: {', '.join(vehicle_ids)})")
         out[vid] = ap
+    return out
+
+
+def parse_drag_args(items: list[str] | None, vehicle_ids: list[str] | None) -> dict[str, float]:
+    """``--drag-feed-forward PER_S`` (every vehicle) / ``ID=PER_S`` -> ``{id: 1/s}`` (``vehicle_ids``
+    None: only the values are checked, before the plan is known)."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        vid, sep, text = item.partition("=")
+        if not sep:
+            vid, text = "", item
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not 0.0 <= value <= MAX_DRAG_PER_S or (sep and not vid.strip()):
+            raise InputError(f"--drag-feed-forward {item!r}: expected a drag per unit mass 0-{MAX_DRAG_PER_S:g} /s, optionally ID=PER_S")
+        if vehicle_ids is None:
+            continue
+        if not vid:
+            out.update({v: value for v in vehicle_ids if v not in out})
+        elif vid not in vehicle_ids:
+            raise InputError(f"--drag-feed-forward {item!r}: no vehicle {vid!r} in the plan (vehicles: {', '.join(vehicle_ids)})")
+        else:
+            out[vid] = value
     return out
 
 

@@ -13,11 +13,13 @@ when facing north), and the position controller (``MPC_XY_P`` 0.95 /s) follows t
 with a lag. The profile sets the two noise parameters to SIH's noise (at their maxima,
 1.0 and 0.1) and raises the position-controller gains; holding a setpoint the error falls
 from ~0.4 m to ~0.1 m RMS. ``px4-defaults`` writes PX4 1.15's defaults of the same
-parameters back.
+parameters back. ``px4-sih`` also reads SIH's airframe drag (``SIH_KDV`` / ``SIH_MASS``, 1/s) and
+prints the ``fly --drag-feed-forward ID=PER_S`` that feeds it forward (:func:`drag_per_mass`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -38,6 +40,8 @@ class Profile:
     params: Mapping[str, float]
     requires: str | None
     summary: str
+    drag: tuple[str, str] | None = None
+    """(linear drag N/(m/s), mass kg) parameters read to print the drag to feed forward (None: none)."""
 
 
 PROFILES: dict[str, Profile] = {
@@ -46,8 +50,15 @@ PROFILES: dict[str, Profile] = {
         {"EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1,
          "MPC_XY_P": 1.8, "MPC_XY_VEL_P_ACC": 3.0, "MPC_XY_VEL_I_ACC": 1.5, "MPC_Z_P": 1.5, "MPC_Z_VEL_P_ACC": 6.0},
         "SIH_KDV",
-        "PX4 SIH: EKF2 IMU noise set to what SIH simulates, tighter position-controller gains"),
+        "PX4 SIH: EKF2 IMU noise set to what SIH simulates, tighter position-controller gains", ("SIH_KDV", "SIH_MASS")),
     "px4-defaults": Profile(
         "px4-defaults", "px4", PX4_1_15_DEFAULTS, None,
         "PX4 1.15's defaults of the parameters px4-sih changes"),
 }
+
+
+def drag_per_mass(kdv: float | None, mass: float | None) -> float | None:
+    """Drag per unit mass (1/s) of a linear drag ``kdv`` (N/(m/s)) on ``mass`` (kg); None when unknown or not physical."""
+    if kdv is None or mass is None or not (mass > 0 and kdv >= 0 and math.isfinite(kdv / mass)):
+        return None
+    return float(kdv / mass)

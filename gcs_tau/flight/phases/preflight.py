@@ -10,7 +10,6 @@ import numpy as np
 
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.checks import CheckResult, checks_table, preflight_checks
-from gcs_tau.flight.phases.ready import sih_drag
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.telemetry import mission_position
 from gcs_tau.flight.vehicle import ConnectedVehicle, ReadyVehicle
@@ -74,8 +73,8 @@ def run_checks(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> list[Che
 
 
 def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_until: float) -> ReadyVehicle:
-    """The vehicle's autopilot and heading, its plan prepared for delivery (it passed the checks; a PX4
-    SIH vehicle's drag fed forward, :func:`gcs_tau.flight.phases.ready.sih_drag`)."""
+    """The vehicle's autopilot and heading, its plan prepared for delivery (it passed the checks; the
+    airframe drag its fleet entry gives fed forward, ``--drag-feed-forward``)."""
     ap = v.link.require_autopilot()
     yaw: float | Literal["track"]
     if s.opts.yaw == "hold":
@@ -87,6 +86,9 @@ def _ready(s: Session, v: ConnectedVehicle, vframe: sp.VehicleFrame, stream_unti
     else:
         yaw = math.radians(float(s.opts.yaw))
     s.delivery.prepare(v.id, v.link, v.plan.traj, vframe, autopilot=AUTOPILOTS[ap], yaw=yaw, until=stream_until,
-                       drag=sih_drag(v.link.state.params))
+                       drag=v.plan.entry.drag)
+    if v.plan.entry.drag > 0:
+        s.event("drag feed-forward", v.id, say=f"  {v.id}: linear drag {v.plan.entry.drag:g} /s fed forward in its setpoints",
+                drag_per_s=v.plan.entry.drag)
     _, _, alt = vframe.to_global(v.plan.start[None, :])
     return ReadyVehicle(v.plan, ap, vframe, v.link, float(np.asarray(alt)[0]))

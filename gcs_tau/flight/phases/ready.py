@@ -23,7 +23,6 @@ from gcs_tau.flight.vehicle import ConnectedVehicle
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, REFUSAL_PREFIXES
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.params import ParamClient
 
 DATA_WAIT = 10.0
 """Vehicle s to wait for the data the checks read with ``--wait-ready 0``."""
@@ -31,9 +30,6 @@ REQUEST_PERIOD = 1.0
 """Vehicle s between two requests of a missing HOME_POSITION / GPS_GLOBAL_ORIGIN."""
 MODE_RETRY = 3.0
 """Vehicle s between two requests of its arming mode to a vehicle still in a mode it cannot arm in (PX4: AUTO.LOITER)."""
-SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
-"""PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
-PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
 READY_STABLE = 3.0
 """Vehicle s a vehicle that became ready during the wait, or sent a new refusal text (``PreArm:``,
 ``Preflight Fail:``, ``Arming denied:``), must stay ready before the checks: PX4 1.15 SIH reports
@@ -41,16 +37,6 @@ its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks 
 an arm 0.3 s after it was refused "Resolve system health failures first"), and after a landing
 its checks pass, fail ("Preflight Fail: horizontal velocity unstable") and pass again. A vehicle
 ready at the first look (booted long ago) and quiet is not held back."""
-PARAM_WAIT = 3.0
-"""Wall s to wait, after the readiness wait, for the answers to :data:`SIH_MODEL_PARAMS`."""
-
-
-def sih_drag(params: Mapping[str, float]) -> float:
-    """Drag per unit mass (1/s) of a PX4 SIH vehicle from its parameters, 0 for any other vehicle."""
-    kdv, mass = params.get("SIH_KDV"), params.get("SIH_MASS")
-    if kdv is None or mass is None or not (mass > 0 and kdv >= 0 and math.isfinite(kdv / mass)):
-        return 0.0
-    return float(kdv / mass)
 
 
 def _age(now: float, rx: float | None) -> float:
@@ -98,12 +84,10 @@ def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     what is missing)."""
     s.phase = "ready"
     limit = s.opts.wait_ready
-    models = _read_models(s, vehicles)
     if limit <= 0:
         _await_check_data(s, vehicles)
     else:
         _await_ready(s, vehicles, limit)
-    _finish_models(s, models)
     _log_vehicle_data(s, vehicles)
 
 
@@ -206,29 +190,6 @@ def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> N
                 _request_missing(v.link)
 
     s.wait(lambda: all(has_check_data(v.link.state) for v in vehicles.values()), DATA_WAIT, on_step=request)
-
-
-def _read_models(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> dict[str, ParamClient]:
-    """Ask every PX4 vehicle for :data:`SIH_MODEL_PARAMS` (a real PX4 does not answer)."""
-    out = {}
-    for vid, v in vehicles.items():
-        if v.link.state.autopilot == "px4":
-            client = ParamClient(v.link)
-            for name in SIH_MODEL_PARAMS:
-                client.read(name, timeout=s.opts.ack_timeout)
-            out[vid] = client
-    return out
-
-
-def _finish_models(s: Session, models: Mapping[str, ParamClient]) -> None:
-    """Wait (at most :data:`PARAM_WAIT` wall s) for the model parameters; log each vehicle's drag."""
-    s.hub.wait_until(lambda: all(c.all_done() for c in models.values()), PARAM_WAIT)
-    for vid, client in models.items():
-        client.close()
-        drag = sih_drag(client.link.state.params)
-        if drag > 0:
-            s.event("drag feed-forward", vid, say=f"  {vid}: PX4 SIH, linear drag {drag:g} /s fed forward in its setpoints",
-                    drag_per_s=drag, **{k: client.link.state.params.get(k) for k in SIH_MODEL_PARAMS})
 
 
 def _log_vehicle_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:

@@ -231,8 +231,8 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
                                                tolerance=tolerance)
                 plan, text, verdict = prepare_plan(mission)
                 last = work / f"sim-{kind}-{seed}-{k}"
-                fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), last,
-                    plan_text=text, verdict=verdict)
+                fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land"), last,
+                    plan_text=text, verdict=verdict, follow_vehicle_clock=True)
                 flights.append(figures(last, hold, speedup))
                 print(f"sim {kind}, fleet {seed + 1}/{SIM_REPEATS}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights

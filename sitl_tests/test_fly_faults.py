@@ -27,7 +27,7 @@ from flyhelp import (
 
 from gcs_tau.core import geo
 from gcs_tau.flight.log import read_csv_columns, read_events
-from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.options import ABORT_ATTEMPTS, FlyOptions
 from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
 from gcs_tau.planning.flyable import prepare_plan
@@ -53,7 +53,7 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     for vid, v in s["vehicles"].items():
         ab = v["abort_action"]
         if vid == "uav3":  # unreachable: commanded, retried, reported
-            assert ab["action"] == abort and not ab["acknowledged"] and ab["attempts"] == FlyOptions().abort_attempts
+            assert ab["action"] == abort and not ab["acknowledged"] and ab["attempts"] == ABORT_ATTEMPTS
             continue
         ap = v["autopilot"]
         assert ab["action"] == abort and ab["accepted"] and ab["confirmed"], vid

@@ -32,8 +32,8 @@ def test_fly_waits_for_booting_vehicles_and_says_for_what(sim_fleet, tmp_path):
     fleet = sim_fleet(spawns_for_plan(plan, {"uav2": "px4"}), speedup=FLY_SPEEDUP, ready_time=BOOT)
     out = io.StringIO()
     log = tmp_path / "log"
-    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, follow_vehicle_clock=True, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
-            verdict=verdict, console=Console(out, every=0.5))
+    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
+            verdict=verdict, console=Console(out, every=0.5), follow_vehicle_clock=True)
     assert r.status == "completed", r.reason
     ready = {e["vehicle"]: e["after_s"] for e in read_events(log) if e["event"] == "ready"}
     assert set(ready) == set(plan.trajectories)
@@ -45,8 +45,8 @@ def test_fly_waits_for_booting_vehicles_and_says_for_what(sim_fleet, tmp_path):
 def test_without_waiting_the_checks_say_what_is_missing(sim_fleet, tmp_path):
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     fleet = sim_fleet(spawns_for_plan(plan), speedup=FLY_SPEEDUP, ready_time=10 * BOOT)
-    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, wait_ready=5.0, follow_vehicle_clock=True), tmp_path / "log",
-            plan_text=text, verdict=verdict, console=Console(io.StringIO()))
+    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, wait_ready=5.0), tmp_path / "log",
+            plan_text=text, verdict=verdict, console=Console(io.StringIO()), follow_vehicle_clock=True)
     assert r.status == "refused"
     assert "pre-flight checks failed" in r.reason and "EKF origin not set" in r.reason and "armable: pre-arm checks fail" in r.reason
     assert [e for e in read_events(tmp_path / "log") if e["event"] == "not ready"]
@@ -77,16 +77,16 @@ def test_a_px4_fleet_flies_again_at_once_after_its_landing(sim_fleet, tmp_path):
     fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP)
     for v in fleet.vehicles:
         _set_param(v.connection, v.sysid, "COM_DISARM_LAND", DISARM_LAND)
-    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", follow_vehicle_clock=True, max_tracking_error=SIM_TRACKING_LIMIT)
-    first = fly(plan, entries(fleet), opts, tmp_path / "first", plan_text=text, verdict=verdict, console=Console(io.StringIO()))
+    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", max_tracking_error=SIM_TRACKING_LIMIT)
+    first = fly(plan, entries(fleet), opts, tmp_path / "first", plan_text=text, verdict=verdict, console=Console(io.StringIO()),
+                follow_vehicle_clock=True)
     assert first.status == "completed", first.reason
     assert all(v["armed"] for v in fleet.stats()["vehicles"])  # on the ground, disarming DISARM_LAND s later
     # they stand at their goals now, far from the plan's starts: the second flight only has to get past
     # arming (start tolerance opened), and then gives up climbing (a short climb timeout) and holds
     out = io.StringIO()
-    second = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, start_tolerance=100.0, climb_timeout=3.0,
-                                                  follow_vehicle_clock=True),
-                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2))
+    second = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, start_tolerance=100.0, climb_timeout=3.0),
+                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2), follow_vehicle_clock=True)
     assert any(line.startswith("[ready]") and "disarmed" in line for line in out.getvalue().splitlines()), out.getvalue()
     events = read_events(tmp_path / "second")
     ready = {e["vehicle"]: e["after_s"] for e in events if e["event"] == "ready"}

@@ -98,5 +98,5 @@ def test_drag_feed_forward_is_opt_in_per_vehicle_or_for_all(tmp_path):
     with pytest.raises(InputError, match="no vehicle 'px9'"):
         parse_drag_args(["px9=1"], ["px1"])
     f.write_text("vehicles:\n  px1: {connect: 'tcp:127.0.0.1:5760', drag_feed_forward: -1}\n")
-    with pytest.raises(InputError, match="vehicles.px1.drag_feed_forward"):
+    with pytest.raises(InputError, match=r"vehicles\.px1\.drag_feed_forward"):
         load_fleet(f)

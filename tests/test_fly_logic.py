@@ -9,7 +9,7 @@ from gcs_tau.core.errors import InputError
 from gcs_tau.flight.checks import TERMINATED, preflight_checks, waiting_for
 from gcs_tau.flight.clock import MissionClock, VehicleClockMap
 from gcs_tau.flight.monitor import Sample, assess, closest_pair, predicted
-from gcs_tau.flight.options import FlyOptions, hold_limit, tracking_limit
+from gcs_tau.flight.options import FlightLimits, FlyOptions
 from gcs_tau.flight.streaming import TickScheduler
 from gcs_tau.flight.summary import longest_gap_ms, timing_stats
 from gcs_tau.flight.table import TickGrid
@@ -200,15 +200,14 @@ def test_autopilot_option_must_agree_with_the_heartbeat():
 
 
 def test_the_tracking_limit_is_the_missions_tolerance_unless_given():
-    assert tracking_limit(FlyOptions(), 0.75) == 0.75
-    assert tracking_limit(FlyOptions(max_tracking_error=1.5), 0.75) == 1.5
+    assert FlightLimits.of(FlyOptions(), 0.75).tracking == 0.75
+    assert FlightLimits.of(FlyOptions(max_tracking_error=1.5), 0.75).tracking == 1.5
 
 
 def test_every_vehicle_holds_within_half_the_tracking_limit_before_the_start():
     # it starts with at least half the error the monitor aborts on in hand
-    assert hold_limit(FlyOptions(), 1.5) == 0.75
-    assert hold_limit(FlyOptions(max_tracking_error=0.5), 1.5) == 0.25
-    assert hold_limit(FlyOptions(hold_tolerance=0.3), 1.5) == 0.3
+    assert FlightLimits.of(FlyOptions(), 1.5).hold == 0.75
+    assert FlightLimits.of(FlyOptions(max_tracking_error=0.5), 1.5).hold == 0.25
 
 
 def samples(**pos):
@@ -314,11 +313,15 @@ def test_vehicle_clock_map_keeps_its_offset_over_a_gap_in_the_messages():
 
 def test_options_are_validated():
     with pytest.raises(InputError, match="--rate"):
-        FlyOptions(rate=100).validate()
+        FlyOptions(rate=100)
     with pytest.raises(InputError, match="--abort"):
-        FlyOptions(abort_action="explode").validate()
+        FlyOptions(abort_action="explode")
     with pytest.raises(InputError, match="--yaw"):
-        FlyOptions(yaw="north").validate()
+        FlyOptions(yaw="north")
+    with pytest.raises(InputError, match="--climb-timeout: expected a finite number"):
+        FlyOptions(climb_timeout=True)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="--start-delay"):
+        FlyOptions(start_delay=-1.0)
 
 
 def test_timeline_lists_delays_via_points_and_arrival(tmp_path):

@@ -125,10 +125,11 @@ def session(tmp_path: Path) -> Iterator[Callable[..., Session]]:
     link per vehicle whose state the test sets by hand; closed at teardown."""
     made: list[Session] = []
 
-    def make(**opts: Any) -> Session:
+    def make(follow_vehicle_clock: bool = False, **opts: Any) -> Session:
         plan = parallel_plan()
         ids = list(plan.trajectories)
-        s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / f"log{len(made)}", ids), Console(quiet=True), None)
+        s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / f"log{len(made)}", ids), Console(quiet=True), None,
+                    follow_vehicle_clock=follow_vehicle_clock)
         for vid in ids:
             s.links[vid] = VehicleLink(vid, "udpout:127.0.0.1:9")
             s.hub.links.append(s.links[vid])
@@ -179,12 +180,12 @@ def test_real_vehicles_silence_is_wall_time(session):
 
 
 def test_the_monitor_judges_every_sample_not_only_the_latest(session):
-    s = session()
+    s = session(max_tracking_error=0.5)
     plan = parallel_plan()
     vehicles = {vid: SimpleNamespace(id=vid, plan=SimpleNamespace(traj=tr)) for vid, tr in plan.trajectories.items()}
-    loop = FlightLoop(s, vehicles, tracking_limit=0.5, arrival_time=40.0)
+    loop = FlightLoop(s, vehicles, arrival_time=40.0)
     s.clock.fix(s.clock.epoch)
-    loop.watch_tracking = True
+    loop.watch(tracking=True)
     traj = plan.trajectories["uav1"]
     for t in np.arange(1.0, 2.0, 0.1):  # ten samples since the last look, one of them 0.8 m off
         pos = traj.state(np.array([t]))[0][0] + (np.array([0.0, 0.8, 0.0]) if abs(t - 1.5) < 1e-9 else 0.0)

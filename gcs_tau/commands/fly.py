@@ -59,6 +59,10 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--link-timeout", type=real(above=0.0), default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
     f.add_argument("--max-tracking-error", type=real(above=0.0), default=None, metavar="M",
                    help="abort above this tracking error (default: the mission's tracking_tolerance, the margin its plan keeps)")
+    f.add_argument("--climb-timeout", type=real(above=0.0), default=None, metavar="S",
+                   help="abort when arming, the climb and the hold at the starts take longer (default 90 s)")
+    f.add_argument("--start-delay", type=real(0.0), default=None, metavar="S",
+                   help="hold at the starts this long once every vehicle holds, then start the mission (default 3 s)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
     f.add_argument("--forward", action="append", metavar="URL",
                    help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
@@ -84,7 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
-               "wait_ready")
+               "wait_ready", "climb_timeout", "start_delay")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:
@@ -109,7 +113,7 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
     if "yaw" in kw:
         kw["yaw"] = str(kw["yaw"])
     kw["forward"] = tuple(getattr(args, "forward", None) or ())
-    return FlyOptions(**kw).validate()
+    return FlyOptions(**kw)
 
 
 def signing_key(args: argparse.Namespace) -> str | None:

@@ -43,7 +43,7 @@ def recorded_options(src: Path, sim: bool) -> dict[str, Any] | None:
     if not sim:
         defaults.pop("speedup", None)
     try:
-        FlyOptions(**{k: v for k, v in defaults.items() if v is not None}).validate()
+        FlyOptions(**{k: v for k, v in defaults.items() if v is not None})
     except InputError as err:
         raise InputError(f"{src / SUMMARY}: recorded options: {err}") from None
     return defaults

@@ -27,7 +27,7 @@ from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import FlyOptions, tracking_limit
+from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.flight.phases.abort import abort
 from gcs_tau.flight.phases.climb import arm_and_take_off, climb_to_start
 from gcs_tau.flight.phases.connect import connect, set_up
@@ -59,7 +59,8 @@ class Flight:
     ``confirm(text) -> bool`` is asked after the checks (None: no prompt, like ``--yes``);
     ``verdict`` the plan's verification (its minimum separation sets the default
     tracking limit); ``plan_text`` goes to the log as ``plan.json``; ``extra`` into the
-    summary. The state the flight reached is kept phase by phase: ``connected``,
+    summary; ``follow_vehicle_clock`` the fleet runs on one clock (the simulated fleet,
+    :class:`gcs_tau.flight.session.Session`). The state the flight reached is kept phase by phase: ``connected``,
     ``ready`` (past the checks), ``loop`` (setpoints flowing), ``aborts``.
     """
 
@@ -76,10 +77,11 @@ class Flight:
         plan_text: str | None = None,
         verdict: Verdict | None = None,
         extra: Mapping[str, Any] | None = None,
+        follow_vehicle_clock: bool = False,
     ) -> None:
         self.plan = plan
         self.mission = plan.mission
-        self.opts = opts.validate()
+        self.opts = opts
         self.log_dir = Path(log_dir)
         self.signing_key = signing_key
         self.confirm = confirm
@@ -89,10 +91,11 @@ class Flight:
         self.planned = {vid: PlannedVehicle.of(vid, fleet[vid], tr) for vid, tr in plan.trajectories.items()}
         self.t_end = float(max(tr.t_end for tr in plan.trajectories.values()))
         self.arrival_time = float(self.mission.arrival_time)
-        self.stream_until = max(self.t_end, self.arrival_time) + self.opts.settle_time
+        self.stream_until = max(self.t_end, self.arrival_time) + SETTLE_TIME
         """Mission s: the plan is streamed (the goal held after its end) until then."""
         self.plan_min_separation = float(verdict.min_separation.value) if verdict is not None else None
-        self.tracking_limit = tracking_limit(self.opts, float(self.mission.tracking_tolerance))
+        self.limits = FlightLimits.of(opts, float(self.mission.tracking_tolerance))
+        self.follow_vehicle_clock = follow_vehicle_clock
         self.status = "running"
         self.reason: str | None = None
         self.connected: dict[str, ConnectedVehicle] = {}
@@ -107,7 +110,8 @@ class Flight:
     def run(self) -> FlightResult:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
         log = FlightLog(self.log_dir, list(self.planned))
-        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key)
+        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
+                    follow_vehicle_clock=self.follow_vehicle_clock)
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))
@@ -157,7 +161,7 @@ class Flight:
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
         arm_and_take_off(s, self.ready)
-        self.loop = FlightLoop(s, self.ready, tracking_limit=self.tracking_limit, arrival_time=self.arrival_time,
+        self.loop = FlightLoop(s, self.ready, arrival_time=self.arrival_time,
                                measure_until=max(self.t_end, self.arrival_time))
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
@@ -191,7 +195,7 @@ class Flight:
             self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
             running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
             arrival_time=self.arrival_time, safe_distance=float(self.mission.safe_distance),
-            plan_min_separation=self.plan_min_separation, tracking_limit=self.tracking_limit,
+            plan_min_separation=self.plan_min_separation, tracking_limit=self.limits.tracking,
             signing=self.signing_key is not None, failed_checks=[asdict(c) for c in self.failed_checks],
             arrival_spread=flown["arrival_spread"], min_separation=flown["min_separation"],
             setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),

@@ -6,7 +6,7 @@ GCS or of the simulator must not look like a vehicle problem:
 - before the monitor judges, the links are drained: after a GCS stall the messages that
   arrived meanwhile are read first, so a vehicle is never taken for silent because the GCS
   did not look;
-- a fleet on one clock (the simulated fleet, ``follow_vehicle_clock``) has its silences and
+- a fleet on one clock (the simulated fleet, ``follow_vehicle_clock`` of the session) has its silences and
   timeouts measured on that clock (the newest ``time_boot_ms`` the fleet reported), so a
   starved simulator, whose clock stops, is not a lost link; a vehicle silent while the
   others report is measured against them, and the whole fleet silent on the wall clock, as
@@ -39,7 +39,7 @@ class FlightLoop:
     """Streams the tick grid to ``vehicles`` (every vehicle of the flight, past the checks).
 
     :meth:`run` pumps the links, sends each due tick, follows the vehicles' clock (with
-    ``follow_vehicle_clock``), runs the monitor (abort: ``FlightAborted``) and the status
+    ``follow_vehicle_clock`` of the session), runs the monitor (abort: ``FlightAborted``) and the status
     line until a condition holds. ``watch_modes``: a vehicle leaving its offboard mode or
     disarming in flight aborts; ``watch_tracking``: the tracking error of every track sample
     with a mission time in ``[0, measure_until]`` is checked against ``tracking_limit`` (the
@@ -48,12 +48,11 @@ class FlightLoop:
     Creating the loop starts the session's plan delivery (:meth:`PlanDelivery.begin`).
     """
 
-    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float,
+    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, arrival_time: float,
                  measure_until: float | None = None) -> None:
         self.s = s
         self.vehicles = vehicles
         s.delivery.begin()
-        self.tracking_limit = tracking_limit
         self.arrival_time = arrival_time
         self.measure_until = arrival_time if measure_until is None else measure_until
         self.watch_modes = True
@@ -96,7 +95,7 @@ class FlightLoop:
             self.watch_tracking = tracking
 
     def _follow_vehicle_clock(self) -> None:
-        """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
+        """With ``follow_vehicle_clock`` of the session: when the vehicles' clock (the median of their clock
         maps' offsets) has fallen behind (a simulator starved for longer than it catches up
         pauses its clock), move the epoch later by as much, so that setpoints continue from
         where the vehicles are instead of running ahead of them; the next tick is then the one
@@ -104,7 +103,7 @@ class FlightLoop:
         offsets only follow messages read promptly (:class:`gcs_tau.flight.clock.VehicleClockMap`),
         so a GCS that was not reading does not move the clock."""
         s = self.s
-        if not s.opts.follow_vehicle_clock:
+        if not s.follow_vehicle_clock:
             return
         offs = [o for o in (s.telemetry[v].clockmap.offset for v in self.vehicles) if o is not None]
         if not offs:
@@ -162,7 +161,7 @@ class FlightLoop:
                 elif v.took_off and not v.link.state.armed:
                     modes[v.id] = f"disarmed in flight (now {v.link.state.mode})"
         a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
-                   safe_distance=float(s.mission.safe_distance), tracking_limit=self.tracking_limit,
+                   safe_distance=float(s.mission.safe_distance), tracking_limit=s.limits.tracking,
                    link_timeout=s.opts.link_timeout)
         self._display(a)
         if a.abort is not None:

@@ -12,7 +12,7 @@ from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.delivery import PlanDelivery
 from gcs_tau.flight.log import FlightLog
-from gcs_tau.flight.options import FlyOptions, hold_limit
+from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, MIN_WALL_TIMEOUT, FlightLimits, FlyOptions
 from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
@@ -35,9 +35,12 @@ class Session:
     """
 
     def __init__(self, mission: Mission, vehicle_ids: list[str], opts: FlyOptions, log: FlightLog, console: Console,
-                 signing_key: bytes | None) -> None:
+                 signing_key: bytes | None, *, limits: FlightLimits | None = None, follow_vehicle_clock: bool = False) -> None:
         self.mission = mission
         self.opts = opts
+        self.limits = limits if limits is not None else FlightLimits.of(opts, float(mission.tracking_tolerance))
+        self.follow_vehicle_clock = follow_vehicle_clock
+        """The fleet runs on one clock (the simulated fleet): timeouts, silences and the mission clock follow it."""
         self.log = log
         self.console = console
         self.signing_key = signing_key
@@ -53,31 +56,26 @@ class Session:
 
     # ------------------------------------------------------------------ helpers
 
-    @property
-    def hold_limit(self) -> float:
-        """m: how close every vehicle holds to its start before the synchronised start (:func:`hold_limit`)."""
-        return hold_limit(self.opts, float(self.mission.tracking_tolerance))
-
     def wall(self, vehicle_seconds: float) -> float:
-        """Wall seconds of a vehicle-time duration, with the :attr:`FlyOptions.min_wall_timeout` floor."""
-        return max(self.clock.wall_span(vehicle_seconds), self.opts.min_wall_timeout)
+        """Wall seconds of a vehicle-time duration, with the :data:`gcs_tau.flight.options.MIN_WALL_TIMEOUT` floor."""
+        return max(self.clock.wall_span(vehicle_seconds), MIN_WALL_TIMEOUT)
 
     def ack_timeout(self) -> float:
-        """Wall s to wait for a COMMAND_ACK before a retry: ``ack_timeout`` vehicle s (how long the
+        """Wall s to wait for a COMMAND_ACK before a retry: ``ACK_TIMEOUT`` vehicle s (how long the
         vehicle may take to answer), but at least twice the slowest link's round trip (TIMESYNC),
         so that a slow radio is not retried before its answer could be back, nor a simulated
         vehicle at a speedup retried only when it has long given up (ArduPilot disarms an armed
         vehicle that does not take off within 10 s)."""
         rtt = max((2.0 * link.latency for link in self.links.values()), default=0.0)
-        return max(self.opts.ack_timeout / self.opts.speedup, 2.0 * rtt + MIN_ACK_WAIT)
+        return max(ACK_TIMEOUT / self.opts.speedup, 2.0 * rtt + MIN_ACK_WAIT)
 
     def command_options(self, attempts: int | None = None) -> dict[str, Any]:
-        """Keyword arguments of a link command: the ack timeout and ``attempts`` (default ``command_attempts``)."""
-        return {"timeout": self.ack_timeout(), "attempts": self.opts.command_attempts if attempts is None else attempts}
+        """Keyword arguments of a link command: the ack timeout and ``attempts`` (default :data:`gcs_tau.flight.options.COMMAND_ATTEMPTS`)."""
+        return {"timeout": self.ack_timeout(), "attempts": COMMAND_ATTEMPTS if attempts is None else attempts}
 
     def ack_wait(self, attempts: int | None = None) -> float:
         """Wall seconds to wait for the acknowledgement of a batch of commands (every retry and one more)."""
-        return self.ack_timeout() * ((self.opts.command_attempts if attempts is None else attempts) + 1)
+        return self.ack_timeout() * ((COMMAND_ATTEMPTS if attempts is None else attempts) + 1)
 
     def event(self, name: str, vehicle: str | None = None, say: str | None = None, **detail: Any) -> None:
         """Log an event (with the mission time once the epoch is fixed); ``say`` it on the console."""
@@ -124,8 +122,8 @@ class Session:
 
     def _fleet_clock(self) -> float | None:
         """Vehicle s: the newest ``time_boot_ms`` any vehicle reported, when the fleet runs on
-        one clock (``follow_vehicle_clock``: the simulated fleet); else None."""
-        if not self.opts.follow_vehicle_clock:
+        one clock (:attr:`follow_vehicle_clock`: the simulated fleet); else None."""
+        if not self.follow_vehicle_clock:
             return None
         boots = [b for b in (tel.clockmap.last_boot for tel in self.telemetry.values()) if b is not None]
         return max(boots) if boots else None

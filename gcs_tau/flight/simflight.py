@@ -48,7 +48,6 @@ def fly_sim(
             ch.setdefault("autopilot", autopilots[s.name])
         changed.append(replace(s, **ch) if ch else s)
     vehicle_key = signing_key if sim_signing_key is True else (sim_signing_key or None)
-    opts = replace(opts, follow_vehicle_clock=True)
     log_dir = Path(log_dir)
     with SimFleet(changed, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
                   signing_key=vehicle_key, record_dir=str(log_dir / "sim")) as fleet:
@@ -57,4 +56,4 @@ def fly_sim(
         summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed,
                                 "spawns": [asdict(s) for s in changed], "signing": vehicle_key is not None}
         return fly(plan, entries, opts, log_dir, signing_key=signing_key_bytes(signing_key) if signing_key else None,
-                   extra=summary_extra, **kw)
+                   extra=summary_extra, follow_vehicle_clock=True, **kw)

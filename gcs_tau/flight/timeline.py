@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcs_tau.flight.checks import up_component
-from gcs_tau.flight.options import FlyOptions, hold_limit
+from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.planning.planfile import Plan
 
 
@@ -32,7 +32,7 @@ def timeline(plan: Plan, opts: FlyOptions) -> list[str]:
         lines.append(f"{vid}:")
         start = np.asarray(tr.start, float)
         lines.append(f"  takeoff      climb vertically to the start {_point(start)} (height {up_component(start, m.frame):.2f} m in the mission frame)")
-        lines.append(f"  pre-position hold at the start within {hold_limit(opts, float(m.tracking_tolerance)):g} m until every vehicle holds, then t = 0 after {opts.start_delay:g} s")
+        lines.append(f"  pre-position hold at the start within {FlightLimits.of(opts, float(m.tracking_tolerance)).hold:g} m until every vehicle holds, then t = 0 after {opts.start_delay:g} s")
         if tr.t_start > 1e-9:
             lines.append(f"  t = {0.0:6.2f}  delayed start: holds at the start until t = {tr.t_start:.2f} s")
         else:
@@ -43,5 +43,5 @@ def timeline(plan: Plan, opts: FlyOptions) -> list[str]:
             kind = "via point" if any(np.allclose(joint, q, atol=1e-6) for q in via) else "waypoint (inserted by the planner)"
             lines.append(f"  t = {seg.t1:6.2f}  {kind} {_point(joint)}")
         lines.append(f"  t = {tr.t_end:6.2f}  arrival at the goal {_point(np.asarray(tr.goal, float))}")
-        lines.append(f"  t = {max(tr.t_end, m.arrival_time) + opts.settle_time:6.2f}  end action: {opts.end_action}")
+        lines.append(f"  t = {max(tr.t_end, m.arrival_time) + SETTLE_TIME:6.2f}  end action: {opts.end_action}")
     return lines

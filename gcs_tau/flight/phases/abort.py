@@ -8,6 +8,7 @@ import time
 from collections.abc import Mapping
 
 from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.options import ABORT_ATTEMPTS
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, ReadyVehicle
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot
@@ -52,7 +53,7 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
     if loop is not None:
         loop.watch(modes=False, tracking=False)
     action = s.opts.abort_action
-    kw = s.command_options(s.opts.abort_attempts)
+    kw = s.command_options(ABORT_ATTEMPTS)
     out: dict[str, AbortOutcome] = {}
     cmds: dict[str, tuple[str, Autopilot, PendingCommand]] = {}
     for vid, c in connected.items():
@@ -70,7 +71,7 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
             cmds[vid] = (action, ap, c.link.set_mode(AUTOPILOTS[ap].action_mode(action), **kw))
     for vid, (act, _, _) in cmds.items():
         s.event("abort command", vid, action=act)
-    budget = s.ack_wait(s.opts.abort_attempts)
+    budget = s.ack_wait(ABORT_ATTEMPTS)
     t0 = time.monotonic()
 
     def done() -> bool:

@@ -11,6 +11,7 @@ import numpy as np
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.monitor import Sample
+from gcs_tau.flight.options import HOLD_SETTLE
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ReadyVehicle
 from gcs_tau.mavlink.command import PendingCommand
@@ -118,8 +119,8 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
 
 def climb_to_start(loop: FlightLoop) -> None:
     """Stream each vehicle's start once it is near the start altitude (PX4: OFFBOARD after
-    a second of it) until every vehicle follows setpoints and holds within the hold limit (``Session.hold_limit``)
-    of its start for ``hold_settle``; ``FlightAborted`` after ``climb_timeout``."""
+    a second of it) until every vehicle follows setpoints and holds within the hold limit (``Session.limits.hold``)
+    of its start for :data:`gcs_tau.flight.options.HOLD_SETTLE`; ``FlightAborted`` after ``climb_timeout``."""
     s = loop.s
     vehicles = loop.vehicles
     kw = s.command_options()
@@ -149,7 +150,7 @@ def climb_to_start(loop: FlightLoop) -> None:
                 v.offboard = True
             if cmd is not None and cmd.done and not cmd.accepted:
                 raise FlightAborted(f"{v.id}: {v.ap.offboard_mode} {cmd.describe()}")
-        return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.hold_limit) for v in vehicles.values())
+        return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.limits.hold) for v in vehicles.values())
 
     settled_since: float | None = None
 
@@ -158,12 +159,12 @@ def climb_to_start(loop: FlightLoop) -> None:
         if holding():
             if settled_since is None:
                 settled_since = clock()
-            return clock() - settled_since >= s.opts.hold_settle
+            return clock() - settled_since >= HOLD_SETTLE
         settled_since = None
         return False
 
     loop.run(settled, s.opts.climb_timeout, "climb to the start points and hold there")
-    s.event("all holding", say=f"every vehicle holds within {s.hold_limit:g} m of its start", within_m=s.hold_limit)
+    s.event("all holding", say=f"every vehicle holds within {s.limits.hold:g} m of its start", within_m=s.limits.hold)
 
 
 def _near_start(latest: Sample | None, v: ReadyVehicle, tolerance: float) -> bool:

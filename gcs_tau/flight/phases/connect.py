@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
+from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, CONNECT_TIMEOUT
 from gcs_tau.flight.phases.ready import wait_ready
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
@@ -66,10 +67,10 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
         # signed traffic we cannot accept: known after a couple of seconds, no need to wait longer
         return time.monotonic() - t_open >= SIGNING_GRACE and all(diagnosis(vid) for vid in missing)
 
-    s.hub.wait_until(connected, s.opts.connect_timeout)
+    s.hub.wait_until(connected, CONNECT_TIMEOUT)
     missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
     if missing:
-        detail = "; ".join(diagnosis(m) or f"{m}: no HEARTBEAT on {planned[m].entry.connect} within {s.opts.connect_timeout:g} s" for m in missing)
+        detail = "; ".join(diagnosis(m) or f"{m}: no HEARTBEAT on {planned[m].entry.connect} within {CONNECT_TIMEOUT:g} s" for m in missing)
         raise Refused(f"no heartbeat: {detail}")
     out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot, opened[vid]) for vid, v in planned.items()}
     for vid, c in out.items():
@@ -103,7 +104,7 @@ def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> 
         for name in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
             cmds.append((vid, v.link.request_message(message_id(name), **kw)))
     per_link = max(1, len(cmds) // max(1, len(vehicles)))
-    s.hub.wait_commands([c for _, c in cmds], timeout=s.opts.ack_timeout * s.opts.command_attempts * per_link + 1.0)
+    s.hub.wait_commands([c for _, c in cmds], timeout=ACK_TIMEOUT * COMMAND_ATTEMPTS * per_link + 1.0)
     for vid, c in cmds:
         if not c.accepted:
             s.event("command", vid, command=c.name, result=c.describe(), param1=c.params[0] if c.params else None)

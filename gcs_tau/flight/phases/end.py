@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.options import ABORT_ATTEMPTS, END_TIMEOUT
 from gcs_tau.mavlink.dialect import mavlink
 
 SWITCH_TIMEOUT = 10.0
@@ -18,7 +19,7 @@ def end(loop: FlightLoop) -> None:
     s.phase = "end"
     action = s.opts.end_action
     modes = {vid: v.ap.action_mode(action) for vid, v in vehicles.items()}
-    cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}
+    cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(ABORT_ATTEMPTS)) for vid, v in vehicles.items()}
     loop.watch(modes=False)
     s.event("end", say=f"end action: {action}", action=action)
 
@@ -42,5 +43,5 @@ def end(loop: FlightLoop) -> None:
     if action == "land":
         s.phase = "landing"
         loop.run(lambda: all(not v.link.state.armed or v.link.state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-                             for v in vehicles.values()), s.opts.end_timeout, "landing")
+                             for v in vehicles.values()), END_TIMEOUT, "landing")
         s.event("landed", say="every vehicle landed")

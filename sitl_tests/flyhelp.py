@@ -65,11 +65,6 @@ def target_args(target: str) -> list[str]:
     return args
 
 
-def skip_unless_sim(target: str) -> None:
-    if target != "sim":
-        pytest.skip("fault injection needs the simulated fleet" if SITL_ENV else NO_SITL)
-
-
 def as_terminal_job() -> None:
     """``preexec_fn`` of a ``gcs-tau`` process that a test interrupts as a terminal's Ctrl-C would:
     SIGINT back to its default. A shell starts background jobs (``pytest ... &``, ``nohup``) with

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,7 +21,6 @@ from flyhelp import (
     event_names,
     plan_copy,
     sim_track,
-    skip_unless_sim,
     summary,
     true_positions,
 )
@@ -31,20 +31,22 @@ from gcs_tau.flight.options import ABORT_ATTEMPTS, FlyOptions
 from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
 from gcs_tau.planning.flyable import prepare_plan
+from gcs_tau.sim import spawns_for_plan
 
 
-def flown(tmp_path, abort="hold", **kw):
+def flown(tmp_path, abort="hold", spawn_changes=None, **kw):
+    """The 5-vehicle plan flown on the simulated fleet, ``spawn_changes`` ``{id: {VehicleSpawn field: value}}``
+    injecting each vehicle's fault (``drop_link_at``, ``refuse_arm``, ...)."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     log = tmp_path / "log"
+    spawns = [replace(s, **(spawn_changes or {}).get(s.name, {})) for s in spawns_for_plan(plan)]
     r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action=abort, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
-                verdict=verdict, **kw)
+                verdict=verdict, spawns=spawns, **kw)
     return r, log, plan
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
 @pytest.mark.parametrize("abort", ["hold", "land"])
-def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
-    skip_unless_sim(target)
+def test_link_loss_mid_flight_aborts_every_vehicle(abort, tmp_path):
     # uav3 falls silent (and deaf) 35 sim seconds after the fleet started: in the air
     r, log, _ = flown(tmp_path, abort=abort, spawn_changes={"uav3": {"drop_link_at": 35.0}})
     s = summary(log)
@@ -72,9 +74,7 @@ def test_link_loss_mid_flight_aborts_every_vehicle(target, abort, tmp_path):
     assert all(sim_track(log, v)["alt"].max() > 488.0 + 1.5 for v in s["vehicles"])
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(target, tmp_path):
-    skip_unless_sim(target)
+def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(tmp_path):
     r, log, _ = flown(tmp_path, spawn_changes={"uav4": {"refuse_arm": True}})
     s = summary(log)
     assert r.status == "refused" and r.exit_code == 1
@@ -88,9 +88,7 @@ def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(target, tmp
     assert_log_complete(log, list(s["vehicles"]))
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_an_arming_temporarily_rejected_is_tried_again_and_the_fleet_flies(target, tmp_path):
-    skip_unless_sim(target)
+def test_an_arming_temporarily_rejected_is_tried_again_and_the_fleet_flies(tmp_path):
     # a PX4 vehicle answering its first two armings TEMPORARILY_REJECTED (as PX4 SIH once did a minute after booting)
     r, log, _ = flown(tmp_path, spawn_changes={"uav4": {"autopilot": "px4", "refuse_arm_times": 2}})
     s = summary(log)
@@ -100,9 +98,7 @@ def test_an_arming_temporarily_rejected_is_tried_again_and_the_fleet_flies(targe
     assert_log_complete(log, list(s["vehicles"]))
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right_paths(target, tmp_path):
-    skip_unless_sim(target)
+def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right_paths(tmp_path):
     plan, _, _ = prepare_plan(plan_copy(tmp_path))
     m = plan.mission
     o = (m.origin.lat, m.origin.lon, m.origin.alt)
@@ -133,14 +129,12 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
         assert s["vehicles"][vid]["peak_tracking_error"] < 0.5, vid
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(target, tmp_path):
+def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(tmp_path):
     """Ctrl-C as a terminal sends it: SIGINT to the whole foreground job (``gcs-tau fly`` and every
     process it started), whose output goes through ``| tee``, which dies of the same Ctrl-C. The
     simulated fleet outlives it, every vehicle gets and confirms the abort, and the events reach
     the log although nobody reads the output any more. Only the job's own process group is
     signalled, never the test runner."""
-    skip_unless_sim(target)
     log = tmp_path / "log"
     cmd = [sys.executable, "-m", "gcs_tau", "fly", str(plan_copy(tmp_path)), "--sim", "--speedup", str(FLY_SPEEDUP),
            "--yes", "--log", str(log)]

@@ -13,16 +13,17 @@ from flyhelp import (
     fly_cli,
     plan_copy,
     sim_track,
-    skip_unless_sim,
     summary,
     target_args,
 )
 
+from gcs_tau.flight.fleetfile import FleetEntry
+from gcs_tau.flight.flight import fly
 from gcs_tau.flight.options import FlyOptions
-from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.signing import signing_key_bytes
 from gcs_tau.planning.flyable import prepare_plan
+from gcs_tau.sim import spawns_for_plan
 
 
 @pytest.mark.parametrize("target", ["sim", "sitl"])
@@ -55,10 +56,14 @@ def test_signed_flight_works(target, tmp_path):
     assert n > 100 and signed == n
 
 
-def refused(tmp_path, gcs_key, vehicle_key):
+def refused(sim_fleet, tmp_path, gcs_key, vehicle_key):
+    """The plan flown with ``gcs_key`` against simulated vehicles signing with ``vehicle_key`` (None: not signing)."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP), log, signing_key=gcs_key, sim_signing_key=vehicle_key, plan_text=text, verdict=verdict)
+    fleet = sim_fleet(spawns_for_plan(plan), speedup=FLY_SPEEDUP, signing_key=vehicle_key, record_dir=str(log / "sim"))
+    entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
+    r = fly(plan, entries, FlyOptions(speedup=FLY_SPEEDUP), log, signing_key=signing_key_bytes(gcs_key), plan_text=text, verdict=verdict,
+            follow_vehicle_clock=True)
     assert r.status == "refused" and r.exit_code == 1
     names = event_names(log)
     assert "arm" not in names and "armed" not in names and "takeoff" not in names
@@ -67,16 +72,12 @@ def refused(tmp_path, gcs_key, vehicle_key):
     return summary(log)
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_a_wrong_key_is_refused_before_anything_arms(target, tmp_path):
-    skip_unless_sim(target)
-    s = refused(tmp_path, "fleet key", "another key")
+def test_a_wrong_key_is_refused_before_anything_arms(sim_fleet, tmp_path):
+    s = refused(sim_fleet, tmp_path, "fleet key", "another key")
     assert "wrong signing key" in s["reason"]
     assert all(v in s["reason"] for v in ("uav1", "uav5"))
 
 
-@pytest.mark.parametrize("target", ["sim", "sitl"])
-def test_a_vehicle_without_signing_is_reported_not_flown_unsigned(target, tmp_path):
-    skip_unless_sim(target)
-    s = refused(tmp_path, "fleet key", None)
+def test_a_vehicle_without_signing_is_reported_not_flown_unsigned(sim_fleet, tmp_path):
+    s = refused(sim_fleet, tmp_path, "fleet key", None)
     assert "signing is not set up on the vehicle" in s["reason"]

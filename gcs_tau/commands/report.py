@@ -173,12 +173,46 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
     return s
 
 
+def start_figures(logdir: Path, s: dict[str, Any]) -> dict[str, dict[str, float | None]]:
+    """Per vehicle, before the mission: ``climb_s`` (wall s from the takeoff command to its first setpoint
+    at its start) and ``hold_rms_m`` (RMS distance from its start over the ``start_delay`` before t = 0),
+    :mod:`gcs_tau.flight.figures`; {} when the log has no plan or tracks."""
+    from gcs_tau.flight.figures import climb_times, hold_error
+    from gcs_tau.flight.log import read_events, read_track
+    from gcs_tau.planning import planfile
+
+    if not (logdir / "plan.json").exists():
+        return {}
+    plan = planfile.load_plan(logdir / "plan.json")
+    opts = s.get("options") if isinstance(s.get("options"), dict) else {}
+    delay = opts.get("start_delay", 3.0) if opts else 3.0  # logs before start_delay was a flag: its default
+    delay = float(delay) if isinstance(delay, (int, float)) and not isinstance(delay, bool) else 3.0
+    climbs = climb_times(read_events(logdir)) if (logdir / "events.jsonl").exists() else {}
+    out: dict[str, dict[str, float | None]] = {}
+    for vid, traj in plan.trajectories.items():
+        track = logdir / "track" / f"{vid}.csv"
+        hold = hold_error(read_track(track), traj, -delay) if track.exists() else None
+        if hold is not None or vid in climbs:
+            out[vid] = {"climb_s": climbs.get(vid), "hold_rms_m": hold}
+    return out
+
+
+def format_start(figures: dict[str, dict[str, float | None]]) -> str:
+    """``before the start: uav1 climb 8.2 s, hold 0.03 m RMS; ...``."""
+    parts = [f"{vid} climb {_f(f['climb_s'], ' s', 1)}, hold {_f(f['hold_rms_m'], ' m RMS')}" for vid, f in figures.items()]
+    return "before the start: " + "; ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
     logdir = Path(args.logdir)
     s = load_or_rebuild(logdir)
-    print(json.dumps(s, indent=2) if args.json else format_summary(s))
+    start = start_figures(logdir, s)
+    if args.json:
+        print(json.dumps({**s, "start": start} if start else s, indent=2))
+    else:
+        print(format_summary(s) + (f"\n{format_start(start)}" if start else ""))
     if args.plot is not None:
         from gcs_tau.core.fileio import check_output_file
         from gcs_tau.plot.flight import plot_flight

@@ -1,9 +1,8 @@
 """Figures of a flown log beyond the summary's (pure): how well a vehicle held still before the start
 (hold error), how long its climb took.
 
-They are, with the summary's time lag (:func:`gcs_tau.flight.summary.time_lag`, its arrival time
-error), what ``benchmarks/bench_sim_vs_real.py`` compares between the real flight stacks and the
-simulator, and what the real-stack tests report.
+``gcs-tau report`` prints them (its "before the start" line); ``benchmarks/bench_sim_vs_real.py``
+compares them between the real flight stacks and the simulator.
 """
 
 from __future__ import annotations

@@ -64,6 +64,7 @@ def refused(sim_fleet, tmp_path, gcs_key, vehicle_key):
     entries = {v.name: FleetEntry(v.name, v.connection, None, v.sysid) for v in fleet.vehicles}
     r = fly(plan, entries, FlyOptions(speedup=FLY_SPEEDUP), log, signing_key=signing_key_bytes(gcs_key), plan_text=text, verdict=verdict,
             follow_vehicle_clock=True)
+    fleet.close()  # the simulator writes its record of the vehicles' true state
     assert r.status == "refused" and r.exit_code == 1
     names = event_names(log)
     assert "arm" not in names and "armed" not in names and "takeoff" not in names

@@ -124,3 +124,61 @@ def test_a_stack_restarted_from_a_short_lived_thread_keeps_running(tmp_path: Pat
         fleet.let_go()
         socket.create_connection(("127.0.0.1", ports["mavlink"]), timeout=2.0).close()
     assert not st.alive()
+
+
+def _fake_stacks(folder: Path) -> Path:
+    """A stacks' folder whose ArduCopter launcher is a process that runs until stopped (its pid in ``folder/pids``)."""
+    (folder / "arducopter").mkdir(parents=True)
+    for name in ("start-arducopter", "arducopter/arducopter"):
+        (folder / name).write_text(f"#!/bin/sh\necho $$ >> {folder / 'pids'}\nexec sleep 600\n")
+        (folder / name).chmod(0o755)
+    (folder / "arducopter" / "copter.parm").write_text("")
+    return folder
+
+
+def test_gcs_tau_sitl_starts_a_stack_below_each_start_writes_the_fleet_file_and_stops_them_on_ctrl_c(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    from gcs_tau.flight.fleetfile import load_fleet
+
+    root = Path(__file__).resolve().parent.parent
+    fleet_file = tmp_path / "fleet.yaml"
+    cmd = [sys.executable, "-m", "gcs_tau", "sitl", str(root / "missions" / "paper-5uav.yaml"), "--sitl-dir",
+           str(_fake_stacks(tmp_path / "stacks")), "--fleet-out", str(fleet_file)]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        assert wait_for(fleet_file.exists, 30.0), proc.stdout.read().decode() if proc.poll() is not None else "no fleet file"
+        fleet = load_fleet(fleet_file)
+        assert sorted(fleet) == [f"uav{i}" for i in range(1, 6)]
+        assert all(e.connect.startswith("tcp:127.0.0.1:") and e.autopilot == "ardupilot" for e in fleet.values())
+        assert len({e.sysid for e in fleet.values()}) == 5
+        pids_file = tmp_path / "stacks" / "pids"
+        assert wait_for(lambda: pids_file.exists() and len(pids_file.read_text().split()) == 5, 10.0)  # one stack per vehicle
+        pids = [int(p) for p in pids_file.read_text().split()]
+        assert all(_running(p) for p in pids)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+        assert wait_for(lambda: not any(_running(p) for p in pids), 15.0)  # every stack stopped
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
+def _running(pid: int) -> bool:
+    """The process ``pid`` exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def test_gcs_tau_sitl_without_the_stacks_says_where_it_looked(tmp_path: Path, capsys) -> None:
+    from gcs_tau.cli import main
+
+    assert main(["sitl", "missions/paper-5uav.yaml", "--sitl-dir", str(tmp_path / "none"), "--fleet-out", str(tmp_path / "f.yaml")]) == 2
+    assert "does not exist" in capsys.readouterr().err and not (tmp_path / "f.yaml").exists()

@@ -59,20 +59,12 @@ class MissionClock:
 class VehicleClockMap:
     """Maps a vehicle's boot clock (``time_boot_ms``) to the GCS monotonic clock.
 
-    A telemetry message stamped ``boot_s`` on the vehicle arrives at ``rx`` (monotonic s)
-    after a variable link and GCS delay. The map's ``offset`` is the smallest
-    ``rx - boot_s / speedup`` over the last ``window`` vehicle seconds (the least-delayed
-    message), so ``sample_time(boot_s) = boot_s / speedup + offset`` is the message's
-    time on the GCS clock without the receive jitter, and a vehicle clock that falls
-    behind (a stalled simulator, a drifting crystal) is followed within one window. The
-    window always spans the last ``min_messages`` messages too: after a gap (20 % loss lost
-    every message of a window once) the one message that came, sent late by a simulator
-    catching up, set the offset alone and stamped its position 68 ms late; at 2.7 m/s that
-    read as a 0.37 m tracking error (limit 0.25 m) and aborted a nominal flight. A
-    vehicle reboot (boot time going backwards) resets the map. A message the GCS read late
-    (``prompt`` False: it may have waited while the GCS was not reading, see
-    :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) is mapped but does not move the offset:
-    a starved GCS is not a vehicle clock falling behind.
+    ``offset`` is the smallest ``rx - boot_s / speedup`` (``rx`` monotonic s of arrival) over the
+    last ``window`` vehicle s and at least the last ``min_messages`` messages, so a message's time is
+    ``boot_s / speedup + offset`` without the receive jitter, and a vehicle clock falling behind is
+    followed within one window. A reboot (boot time going back) resets the map; a message read late
+    (``prompt`` False, :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) does not move the offset.
+    Why ``min_messages``: docs/simulator.md, "Flight-side constants".
     """
 
     def __init__(self, speedup: float = 1.0, window: float = 0.5, min_messages: int = 10) -> None:

@@ -31,12 +31,9 @@ REQUEST_PERIOD = 1.0
 MODE_RETRY = 3.0
 """Vehicle s between two requests of its arming mode to a vehicle still in a mode it cannot arm in (PX4: AUTO.LOITER)."""
 READY_STABLE = 3.0
-"""Vehicle s a vehicle that became ready during the wait, or sent a new refusal text (``PreArm:``,
-``Preflight Fail:``, ``Arming denied:``), must stay ready before the checks: PX4 1.15 SIH reports
-its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks pass (measured:
-an arm 0.3 s after it was refused "Resolve system health failures first"), and after a landing
-its checks pass, fail ("Preflight Fail: horizontal velocity unstable") and pass again. A vehicle
-ready at the first look (booted long ago) and quiet is not held back."""
+"""Vehicle s a vehicle that became ready during the wait, or sent a new refusal text, must stay ready
+before the checks (one ready at the first look and quiet is not held back). Why: docs/simulator.md,
+"Flight-side constants"."""
 
 
 def _age(now: float, rx: float | None) -> float:

@@ -153,15 +153,16 @@ def sim_options(args: argparse.Namespace) -> dict[str, Any]:
     return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0}
 
 
-def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> None:
-    """Every flight option checked before any work (planning, connecting): ``InputError`` naming the bad one."""
+def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> FlyOptions:
+    """Every flight option checked before any work (planning, connecting): ``InputError`` naming the
+    bad one; the flight's options (built once, :func:`run_flight` takes them)."""
     from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
     from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args, parse_drag_args
     from gcs_tau.flight.log import refuse_existing_log
 
     check_vehicle_choice(args)
-    flight_options(args, option_defaults)
+    opts = flight_options(args, option_defaults)
     signing_key(args)
     sim_options(args)
     check_autopilot_names(args.autopilot)
@@ -174,6 +175,7 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
         load_fleet(args.fleet)
     if args.log:
         refuse_existing_log(check_output_dir(args.log, "--log"))
+    return opts
 
 
 def refusal(args: argparse.Namespace, err: Exception, *, command: str, source: str, mission: str | None) -> int:
@@ -215,7 +217,7 @@ def check_vehicle_choice(args: argparse.Namespace) -> None:
                          (f" (got {', '.join(chosen)})" if chosen else ""))
 
 
-def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
+def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, opts: FlyOptions, *,
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
@@ -233,7 +235,6 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     from gcs_tau.mavlink.signing import signing_key_bytes
 
     check_vehicle_choice(args)
-    opts = flight_options(args, option_defaults)
     ids = list(plan.trajectories)
     autopilots = parse_autopilot_args(args.autopilot, ids)
     key = signing_key(args)
@@ -291,9 +292,9 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.planning.flyable import FlightRefused
 
-    check_flight_arguments(args)  # bad options fail before any planning
+    opts = check_flight_arguments(args)  # bad options fail before any planning
     try:
         plan, text, verdict = load_flyable(args.input, args)
     except FlightRefused as err:
         return refusal(args, err, command="fly", source=args.input, mission=err.mission)
-    return run_flight(plan, text, verdict, args)
+    return run_flight(plan, text, verdict, args, opts)

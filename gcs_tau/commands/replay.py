@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         sim_options(args)
         check_autopilot_names(args.autopilot)
     else:
-        check_flight_arguments(args, defaults)  # bad options fail before anything is read or connected
+        opts = check_flight_arguments(args, defaults)  # bad options fail before anything is read or connected
     try:
         plan, text, verdict = prepare_plan(src, None, allow_mission=False)
     except FlightRefused as err:
@@ -80,4 +80,4 @@ def run(args: argparse.Namespace) -> int:
         print("\n".join(timeline(plan, opts)))
         print("dry run: nothing was sent")
         return 0
-    return run_flight(plan, text, verdict, args, option_defaults=defaults, command="replay", extra={"replay_of": str(src)})
+    return run_flight(plan, text, verdict, args, opts, command="replay", extra={"replay_of": str(src)})

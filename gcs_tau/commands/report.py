@@ -174,7 +174,7 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
 
 
 def start_figures(logdir: Path, s: dict[str, Any]) -> dict[str, dict[str, float | None]]:
-    """Per vehicle, before the mission: ``climb_s`` (wall s from the takeoff command to its first setpoint
+    """Per vehicle, before the mission: ``climb_s`` (vehicle s from the takeoff command to its first setpoint
     at its start) and ``hold_rms_m`` (RMS distance from its start over the ``start_delay`` before t = 0),
     :mod:`gcs_tau.flight.figures`; {} when the log has no plan or tracks."""
     from gcs_tau.flight.figures import climb_times, hold_error
@@ -187,7 +187,10 @@ def start_figures(logdir: Path, s: dict[str, Any]) -> dict[str, dict[str, float 
     opts = s.get("options") if isinstance(s.get("options"), dict) else {}
     delay = opts.get("start_delay", 3.0) if opts else 3.0  # logs before start_delay was a flag: its default
     delay = float(delay) if isinstance(delay, (int, float)) and not isinstance(delay, bool) else 3.0
-    climbs = climb_times(read_events(logdir)) if (logdir / "events.jsonl").exists() else {}
+    speedup = opts.get("speedup", 1.0) if opts else 1.0
+    speedup = float(speedup) if isinstance(speedup, (int, float)) and not isinstance(speedup, bool) and speedup > 0 else 1.0
+    walls = climb_times(read_events(logdir)) if (logdir / "events.jsonl").exists() else {}
+    climbs = {vid: wall * speedup for vid, wall in walls.items()}  # vehicle s
     out: dict[str, dict[str, float | None]] = {}
     for vid, traj in plan.trajectories.items():
         track = logdir / "track" / f"{vid}.csv"

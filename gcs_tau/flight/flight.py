@@ -2,10 +2,10 @@
 
 Sequence of :meth:`Flight.run` (each step in :mod:`gcs_tau.flight.phases`): connect
 (heartbeat, autopilot, SET_MESSAGE_INTERVAL, home and EKF origin) -> pre-flight checks
-of every vehicle -> confirmation -> ArduPilot to GUIDED, arm all (one refuses: disarm
-all, nobody takes off) -> NAV_TAKEOFF to the start altitude -> position setpoints at
-the start (PX4: streaming first, then OFFBOARD) -> every vehicle within
-``hold_tolerance`` of its start -> epoch ``start_delay`` ahead -> stream the plan ->
+of every vehicle -> confirmation -> each autopilot's arming mode (ArduPilot GUIDED), arm all
+(one refuses: disarm all, nobody takes off) -> NAV_TAKEOFF to the start altitude -> the start
+delivered (PX4: streaming first, then OFFBOARD) -> every vehicle within the hold limit of its
+start -> epoch ``start_delay`` ahead -> the plan delivered (:mod:`gcs_tau.flight.delivery`) ->
 end action. Any abort condition sends the abort action to every armed vehicle,
 retried until acknowledged. Every flight leaves its log folder complete
 (:mod:`gcs_tau.flight.log`), also when it is refused, aborted or crashes.

@@ -59,6 +59,7 @@ sys.path.insert(0, str(ROOT / "sitl_tests"))
 from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
     AC_TOLERANCE,
     ORIGIN,
+    PX4_SIH_DRAG,
     PX4_TOLERANCE,
     STACKS_DIR,
     STACKS_MISSING,
@@ -171,7 +172,7 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
     for vid, v in s["vehicles"].items():  # a vehicle that never held its start (refused before take-off) has no hold floor
         track = log / "track" / f"{vid}.csv"
         held = vid in climbs and track.exists()
-        per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("max_tracking_error"), "end": v.get("position_error_at_arrival"),
+        per[vid] = {"rms": v.get("rms_tracking_error"), "max": v.get("peak_tracking_error"), "end": v.get("position_error_at_arrival"),
                     "hold": hold_error(read_track(track), plan.trajectories[vid], -hold) if held else None,
                     "lag": v.get("arrival_time_error"), "climb": None if climbs.get(vid) is None else climbs[vid] * speedup}
     return {"status": s["status"], "reason": s["reason"], "vehicles": per}
@@ -179,7 +180,8 @@ def figures(log: Path, hold: float, speedup: float = 1.0) -> dict[str, Any]:
 
 def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[str, Any]:
     plan, text, verdict = prepare_plan(mission)
-    entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
+    entries = {v.id: FleetEntry(v.id, v.stack.connection, drag=PX4_SIH_DRAG if v.stack.spawn.kind == "px4" else 0.0)
+               for v in fleet.vehicles}  # the opt-in drag feed-forward of PX4 SIH, as the real-stack tests fly it
     fly(plan, entries, FlyOptions(start_delay=hold, end_action="land"), log, plan_text=text, verdict=verdict)
     return figures(log, hold)
 
@@ -229,8 +231,8 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
                                                tolerance=tolerance)
                 plan, text, verdict = prepare_plan(mission)
                 last = work / f"sim-{kind}-{seed}-{k}"
-                fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land", follow_vehicle_clock=True), last,
-                    plan_text=text, verdict=verdict)
+                fly(plan, entries, FlyOptions(speedup=speedup, start_delay=hold, end_action="land"), last,
+                    plan_text=text, verdict=verdict, follow_vehicle_clock=True)
                 flights.append(figures(last, hold, speedup))
                 print(f"sim {kind}, fleet {seed + 1}/{SIM_REPEATS}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
     return flights
@@ -376,7 +378,7 @@ def fly_real_stacks(work: Path, tolerance: dict[str, float], args: argparse.Name
             from gcs_tau.cli import main as cli
 
             back = mission_from_here("px4", by_kind["px4"], work / "px4-profile.yaml", PX4_TOLERANCE)
-            con = by_kind["px4"].connect_args()
+            con = by_kind["px4"].connect_args(drag=False)
             cli(["tune", "--profile", "px4-sih", *con])
             try:
                 raw["real_px4_profile"] = fly_real(back, by_kind["px4"], work / "real-px4-profile", args.hold)

@@ -125,10 +125,11 @@ def session(tmp_path: Path) -> Iterator[Callable[..., Session]]:
     link per vehicle whose state the test sets by hand; closed at teardown."""
     made: list[Session] = []
 
-    def make(**opts: Any) -> Session:
+    def make(follow_vehicle_clock: bool = False, **opts: Any) -> Session:
         plan = parallel_plan()
         ids = list(plan.trajectories)
-        s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / f"log{len(made)}", ids), Console(quiet=True), None)
+        s = Session(plan.mission, ids, FlyOptions(**opts), FlightLog(tmp_path / f"log{len(made)}", ids), Console(quiet=True), None,
+                    follow_vehicle_clock=follow_vehicle_clock)
         for vid in ids:
             s.links[vid] = VehicleLink(vid, "udpout:127.0.0.1:9")
             s.hub.links.append(s.links[vid])
@@ -148,7 +149,7 @@ def heard(s: Session, vid: str, boot: float, rx: float) -> None:
 
 def lost(s: Session, now: float) -> str | None:
     silent = s.silences(list(s.links), now)
-    return assess(0.0, {}, {}, silent_for=silent, mode_problems={}, safe_distance=1.0, max_tracking_error=1.0,
+    return assess(0.0, {}, {}, silent_for=silent, mode_problems={}, safe_distance=1.0, tracking_limit=1.0,
                   link_timeout=s.opts.link_timeout).abort
 
 
@@ -179,25 +180,25 @@ def test_real_vehicles_silence_is_wall_time(session):
 
 
 def test_the_monitor_judges_every_sample_not_only_the_latest(session):
-    s = session()
+    s = session(max_tracking_error=0.5)
     plan = parallel_plan()
     vehicles = {vid: SimpleNamespace(id=vid, plan=SimpleNamespace(traj=tr)) for vid, tr in plan.trajectories.items()}
-    loop = FlightLoop(s, vehicles, tracking_limit=0.5, arrival_time=40.0)
+    loop = FlightLoop(s, vehicles, arrival_time=40.0)
     s.clock.fix(s.clock.epoch)
-    loop.watch_tracking = True
+    loop.watch(tracking=True)
     traj = plan.trajectories["uav1"]
     for t in np.arange(1.0, 2.0, 0.1):  # ten samples since the last look, one of them 0.8 m off
         pos = traj.state(np.array([t]))[0][0] + (np.array([0.0, 0.8, 0.0]) if abs(t - 1.5) < 1e-9 else 0.0)
         s.telemetry["uav1"].rows.append(TrackRow(s.clock.wall_at(t), pos, np.zeros(3), "GUIDED", 1))
     errors = loop._tracking()
     assert errors["uav1"] == pytest.approx(0.8, abs=1e-6)
-    a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, max_tracking_error=0.5, link_timeout=2.0)
+    a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, tracking_limit=0.5, link_timeout=2.0)
     assert a.abort == "tracking error of uav1 is 0.80 m (limit 0.5 m)"
     assert loop._tracking() == {}  # each sample is judged once
     # the summary measures the same samples with the same measure
     tel = s.telemetry["uav1"]
     track = Track(np.array(tel.times), np.array([r.pos for r in tel.rows]), np.zeros((len(tel.rows), 3)))
-    assert vehicle_figures(track, traj, 40.0, 40.0)["max_tracking_error"] == pytest.approx(errors["uav1"])
+    assert vehicle_figures(track, traj, 40.0, 40.0)["peak_tracking_error"] == pytest.approx(errors["uav1"])
 
 
 def test_after_an_abort_the_tracking_figures_stop_at_the_abort():
@@ -207,6 +208,6 @@ def test_after_an_abort_the_tracking_figures_stop_at_the_abort():
     track = Track(t, flown, np.zeros_like(flown))
     whole = vehicle_figures(track, traj, 40.0, 40.0)
     cut = vehicle_figures(track, traj, 40.0, 40.0, until=5.0)
-    assert whole["max_tracking_error"] > 10.0  # against the plan up to T while the vehicle sat braked
-    assert cut["max_tracking_error"] < 1e-9 and cut["rms_tracking_error"] < 1e-9
+    assert whole["peak_tracking_error"] > 10.0  # against the plan up to T while the vehicle sat braked
+    assert cut["peak_tracking_error"] < 1e-9 and cut["rms_tracking_error"] < 1e-9
     assert cut["position_error_at_arrival"] is None and cut["arrival_time_error"] is None

@@ -43,6 +43,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--rate", type=real(MIN_RATE_HZ, MAX_RATE_HZ), default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
     f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
                    help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
+    f.add_argument("--drag-feed-forward", action="append", metavar="[ID=]PER_S",
+                   help="feed an airframe's linear drag per unit mass (1/s) forward in its acceleration setpoints "
+                        "(PX4 SIH: printed by gcs-tau tune --profile px4-sih); default none; repeatable")
     f.add_argument("--abort", dest="abort_action", choices=ABORT_ACTIONS, default=None, help="what every vehicle does on abort (default hold)")
     f.add_argument("--end", dest="end_action", choices=END_ACTIONS, default=None, help="what every vehicle does after arriving (default hold)")
     f.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing passphrase, at least 8 characters (SHA-256, as MAVProxy/QGC); every link signed, unsigned vehicles refused")
@@ -56,6 +59,10 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--link-timeout", type=real(above=0.0), default=None, metavar="S", help="abort when a vehicle is silent this long (default 2 s)")
     f.add_argument("--max-tracking-error", type=real(above=0.0), default=None, metavar="M",
                    help="abort above this tracking error (default: the mission's tracking_tolerance, the margin its plan keeps)")
+    f.add_argument("--climb-timeout", type=real(above=0.0), default=None, metavar="S",
+                   help="abort when arming, the climb and the hold at the starts take longer (default 90 s)")
+    f.add_argument("--start-delay", type=real(0.0), default=None, metavar="S",
+                   help="hold at the starts this long once every vehicle holds, then start the mission (default 3 s)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
     f.add_argument("--forward", action="append", metavar="URL",
                    help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
@@ -81,7 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
-               "wait_ready")
+               "wait_ready", "climb_timeout", "start_delay")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:
@@ -106,7 +113,7 @@ def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = N
     if "yaw" in kw:
         kw["yaw"] = str(kw["yaw"])
     kw["forward"] = tuple(getattr(args, "forward", None) or ())
-    return FlyOptions(**kw).validate()
+    return FlyOptions(**kw)
 
 
 def signing_key(args: argparse.Namespace) -> str | None:
@@ -146,26 +153,29 @@ def sim_options(args: argparse.Namespace) -> dict[str, Any]:
     return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0}
 
 
-def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> None:
-    """Every flight option checked before any work (planning, connecting): ``InputError`` naming the bad one."""
+def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> FlyOptions:
+    """Every flight option checked before any work (planning, connecting): ``InputError`` naming the
+    bad one; the flight's options (built once, :func:`run_flight` takes them)."""
     from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
-    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args
-    from gcs_tau.flight.log import SUMMARY
+    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args, parse_drag_args
+    from gcs_tau.flight.log import refuse_existing_log
 
     check_vehicle_choice(args)
-    flight_options(args, option_defaults)
+    opts = flight_options(args, option_defaults)
     signing_key(args)
     sim_options(args)
     check_autopilot_names(args.autopilot)
+    parse_drag_args(getattr(args, "drag_feed_forward", None), None)
+    if args.sim and getattr(args, "drag_feed_forward", None):
+        raise InputError("--drag-feed-forward: not with --sim (the simulated vehicles have no airframe drag to feed forward)")
     if args.connect:
         parse_connect_args(args.connect)
     if args.fleet:
         load_fleet(args.fleet)
     if args.log:
-        log = check_output_dir(args.log, "--log")
-        if (log / SUMMARY).exists():
-            raise InputError(f"--log {log}: the folder already holds a flight log; choose a new folder")
+        refuse_existing_log(check_output_dir(args.log, "--log"))
+    return opts
 
 
 def refusal(args: argparse.Namespace, err: Exception, *, command: str, source: str, mission: str | None) -> int:
@@ -207,7 +217,7 @@ def check_vehicle_choice(args: argparse.Namespace) -> None:
                          (f" (got {', '.join(chosen)})" if chosen else ""))
 
 
-def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, *, option_defaults: dict[str, Any] | None = None,
+def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, opts: FlyOptions, *,
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
@@ -217,6 +227,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         match_fleet,
         parse_autopilot_args,
         parse_connect_args,
+        parse_drag_args,
     )
     from gcs_tau.flight.flight import fly
     from gcs_tau.flight.log import default_log_dir
@@ -224,7 +235,6 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     from gcs_tau.mavlink.signing import signing_key_bytes
 
     check_vehicle_choice(args)
-    opts = flight_options(args, option_defaults)
     ids = list(plan.trajectories)
     autopilots = parse_autopilot_args(args.autopilot, ids)
     key = signing_key(args)
@@ -244,13 +254,15 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         match_fleet(fleet, ids, source)
         check_drivers(fleet, source)
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
+        drags = parse_drag_args(getattr(args, "drag_feed_forward", None), ids)
+        fleet = {v: (replace(e, drag=drags[v]) if v in drags else e) for v, e in fleet.items()}
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
     try:
         print(format_summary(result.summary))
         print(f"flight log: {result.log_dir}", flush=True)
     except OSError:  # nobody reads our output any more (| tee gone with the Ctrl-C): the log has it all
-        from gcs_tau.cli import detach_stdout
+        from gcs_tau.commands._stdio import detach_stdout
 
         detach_stdout()
     return result.exit_code
@@ -280,9 +292,9 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.planning.flyable import FlightRefused
 
-    check_flight_arguments(args)  # bad options fail before any planning
+    opts = check_flight_arguments(args)  # bad options fail before any planning
     try:
         plan, text, verdict = load_flyable(args.input, args)
     except FlightRefused as err:
         return refusal(args, err, command="fly", source=args.input, mission=err.mission)
-    return run_flight(plan, text, verdict, args)
+    return run_flight(plan, text, verdict, args, opts)

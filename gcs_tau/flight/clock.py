@@ -1,4 +1,4 @@
-"""The clocks of a flight: the mission clock, the tick grid, the tick scheduler, each vehicle's clock map.
+"""The clocks of a flight: the mission clock and each vehicle's clock map.
 
 Everything the vehicles do is expressed in *vehicle time* (seconds as the vehicle's own
 clock counts them). For real vehicles that is the wall clock; against the simulated
@@ -13,16 +13,12 @@ vehicles report it (:meth:`gcs_tau.flight.session.Session.vehicle_clock`).
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from gcs_tau.flight import setpoints as sp
 
 Array = NDArray[np.float64]
 
@@ -60,101 +56,15 @@ class MissionClock:
         self.fixed = True
 
 
-@dataclass(frozen=True)
-class TickGrid:
-    """The setpoint ticks of a flight: tick ``k`` is due at mission time ``k / rate`` (s).
-
-    The one owner of the setpoint rate (Hz, 1-50): :class:`TickScheduler` sends tick ``k``
-    at :meth:`time` ``(k)``, row ``k`` of every vehicle's setpoint table
-    (:class:`gcs_tau.flight.stream.SetpointTable`) is the plan at that time, and the log
-    numbers a sent setpoint by :meth:`tick` of its mission time.
-    """
-
-    rate: float
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rate", sp.check_rate(self.rate))
-
-    @property
-    def period(self) -> float:
-        """Vehicle seconds between two ticks."""
-        return 1.0 / self.rate
-
-    def time(self, k: int) -> float:
-        """Mission time (s) of tick ``k``."""
-        return k / self.rate
-
-    def tick(self, t: float) -> int:
-        """The tick nearest to mission time ``t``."""
-        return round(t * self.rate)
-
-    def first_at(self, t: float) -> int:
-        """The first tick at or after mission time ``t``."""
-        return math.ceil(t * self.rate - 1e-9)
-
-    def last_at(self, t: float) -> int:
-        """The last tick at or before mission time ``t``."""
-        return math.floor(t * self.rate + 1e-9)
-
-    def times(self, t_end: float) -> Array:
-        """Mission times (s) of ticks ``0 .. first_at(t_end)``: ``(n,)``, covering ``[0, t_end]``."""
-        if not (math.isfinite(t_end) and t_end >= 0.0):
-            raise ValueError(f"need a finite t_end >= 0, got {t_end}")
-        return np.arange(self.first_at(t_end) + 1) / self.rate
-
-
-class TickScheduler:
-    """The ticks of a :class:`TickGrid` on a :class:`MissionClock`.
-
-    :meth:`due` returns the tick to send now, or None. When the caller wakes up late
-    past several ticks, only the latest one is returned (``skipped`` counts the rest):
-    setpoints are never sent in bursts, and the tick grid never drifts because it is
-    computed from the epoch, not accumulated from sleeps.
-    """
-
-    def __init__(self, clock: MissionClock, grid: TickGrid) -> None:
-        self.clock = clock
-        self.grid = grid
-        self.next_k = grid.first_at(clock.mission_time())
-        self.skipped = 0
-
-    def deadline(self, k: int | None = None) -> float:
-        """Monotonic time of tick ``k`` (default the next one)."""
-        return self.clock.wall_at(self.grid.time(self.next_k if k is None else k))
-
-    def due(self, wall: float) -> tuple[int, float] | None:
-        """``(k, deadline)`` of the tick to send at monotonic time ``wall``, or None."""
-        if wall < self.deadline():
-            return None
-        k = max(self.next_k, self.grid.last_at(self.clock.mission_time(wall)))
-        self.skipped += k - self.next_k
-        self.next_k = k + 1
-        return k, self.deadline(k)
-
-    def shift_epoch(self, ticks: int) -> None:
-        """Move the epoch later by a whole number of ticks: the next tick keeps its
-        deadline, and is numbered ``ticks`` lower."""
-        self.clock.delay(self.clock.wall_span(self.grid.time(ticks)))
-        self.next_k -= ticks
-
-
 class VehicleClockMap:
     """Maps a vehicle's boot clock (``time_boot_ms``) to the GCS monotonic clock.
 
-    A telemetry message stamped ``boot_s`` on the vehicle arrives at ``rx`` (monotonic s)
-    after a variable link and GCS delay. The map's ``offset`` is the smallest
-    ``rx - boot_s / speedup`` over the last ``window`` vehicle seconds (the least-delayed
-    message), so ``sample_time(boot_s) = boot_s / speedup + offset`` is the message's
-    time on the GCS clock without the receive jitter, and a vehicle clock that falls
-    behind (a stalled simulator, a drifting crystal) is followed within one window. The
-    window always spans the last ``min_messages`` messages too: after a gap (20 % loss lost
-    every message of a window once) the one message that came, sent late by a simulator
-    catching up, set the offset alone and stamped its position 68 ms late; at 2.7 m/s that
-    read as a 0.37 m tracking error (limit 0.25 m) and aborted a nominal flight. A
-    vehicle reboot (boot time going backwards) resets the map. A message the GCS read late
-    (``prompt`` False: it may have waited while the GCS was not reading, see
-    :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) is mapped but does not move the offset:
-    a starved GCS is not a vehicle clock falling behind.
+    ``offset`` is the smallest ``rx - boot_s / speedup`` (``rx`` monotonic s of arrival) over the
+    last ``window`` vehicle s and at least the last ``min_messages`` messages, so a message's time is
+    ``boot_s / speedup + offset`` without the receive jitter, and a vehicle clock falling behind is
+    followed within one window. A reboot (boot time going back) resets the map; a message read late
+    (``prompt`` False, :attr:`gcs_tau.mavlink.link.VehicleLink.read_delay`) does not move the offset.
+    Why ``min_messages``: docs/simulator.md, "Flight-side constants".
     """
 
     def __init__(self, speedup: float = 1.0, window: float = 0.5, min_messages: int = 10) -> None:

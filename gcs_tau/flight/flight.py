@@ -2,10 +2,10 @@
 
 Sequence of :meth:`Flight.run` (each step in :mod:`gcs_tau.flight.phases`): connect
 (heartbeat, autopilot, SET_MESSAGE_INTERVAL, home and EKF origin) -> pre-flight checks
-of every vehicle -> confirmation -> ArduPilot to GUIDED, arm all (one refuses: disarm
-all, nobody takes off) -> NAV_TAKEOFF to the start altitude -> position setpoints at
-the start (PX4: streaming first, then OFFBOARD) -> every vehicle within
-``hold_tolerance`` of its start -> epoch ``start_delay`` ahead -> stream the plan ->
+of every vehicle -> confirmation -> each autopilot's arming mode (ArduPilot GUIDED), arm all
+(one refuses: disarm all, nobody takes off) -> NAV_TAKEOFF to the start altitude -> the start
+delivered (PX4: streaming first, then OFFBOARD) -> every vehicle within the hold limit of its
+start -> epoch ``start_delay`` ahead -> the plan delivered (:mod:`gcs_tau.flight.delivery`) ->
 end action. Any abort condition sends the abort action to every armed vehicle,
 retried until acknowledged. Every flight leaves its log folder complete
 (:mod:`gcs_tau.flight.log`), also when it is refused, aborted or crashes.
@@ -21,13 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tau import __version__
-from gcs_tau.core.errors import FlightAborted, InputError
+from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
-from gcs_tau.flight.log import SUMMARY, FlightLog
+from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import FlyOptions, tracking_limit
+from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.flight.phases.abort import abort
 from gcs_tau.flight.phases.climb import arm_and_take_off, climb_to_start
 from gcs_tau.flight.phases.connect import connect, set_up
@@ -35,7 +35,7 @@ from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
 from gcs_tau.flight.session import Refused, Session
-from gcs_tau.flight.summary import compute_summary, streams_timing, vehicle_summary
+from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict
@@ -59,7 +59,8 @@ class Flight:
     ``confirm(text) -> bool`` is asked after the checks (None: no prompt, like ``--yes``);
     ``verdict`` the plan's verification (its minimum separation sets the default
     tracking limit); ``plan_text`` goes to the log as ``plan.json``; ``extra`` into the
-    summary. The state the flight reached is kept phase by phase: ``connected``,
+    summary; ``follow_vehicle_clock`` the fleet runs on one clock (the simulated fleet,
+    :class:`gcs_tau.flight.session.Session`). The state the flight reached is kept phase by phase: ``connected``,
     ``ready`` (past the checks), ``loop`` (setpoints flowing), ``aborts``.
     """
 
@@ -76,10 +77,11 @@ class Flight:
         plan_text: str | None = None,
         verdict: Verdict | None = None,
         extra: Mapping[str, Any] | None = None,
+        follow_vehicle_clock: bool = False,
     ) -> None:
         self.plan = plan
         self.mission = plan.mission
-        self.opts = opts.validate()
+        self.opts = opts
         self.log_dir = Path(log_dir)
         self.signing_key = signing_key
         self.confirm = confirm
@@ -89,10 +91,11 @@ class Flight:
         self.planned = {vid: PlannedVehicle.of(vid, fleet[vid], tr) for vid, tr in plan.trajectories.items()}
         self.t_end = float(max(tr.t_end for tr in plan.trajectories.values()))
         self.arrival_time = float(self.mission.arrival_time)
-        self.stream_until = max(self.t_end, self.arrival_time) + self.opts.settle_time
+        self.stream_until = max(self.t_end, self.arrival_time) + SETTLE_TIME
         """Mission s: the plan is streamed (the goal held after its end) until then."""
         self.plan_min_separation = float(verdict.min_separation.value) if verdict is not None else None
-        self.tracking_limit = tracking_limit(self.opts, float(self.mission.tracking_tolerance))
+        self.limits = FlightLimits.of(opts, float(self.mission.tracking_tolerance))
+        self.follow_vehicle_clock = follow_vehicle_clock
         self.status = "running"
         self.reason: str | None = None
         self.connected: dict[str, ConnectedVehicle] = {}
@@ -106,10 +109,9 @@ class Flight:
 
     def run(self) -> FlightResult:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
-        if (self.log_dir / SUMMARY).exists():
-            raise InputError(f"--log {self.log_dir}: the folder already holds a flight log; choose a new folder")
         log = FlightLog(self.log_dir, list(self.planned))
-        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key)
+        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
+                    follow_vehicle_clock=self.follow_vehicle_clock)
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))
@@ -159,7 +161,7 @@ class Flight:
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
         arm_and_take_off(s, self.ready)
-        self.loop = FlightLoop(s, self.ready, tracking_limit=self.tracking_limit, arrival_time=self.arrival_time,
+        self.loop = FlightLoop(s, self.ready, arrival_time=self.arrival_time,
                                measure_until=max(self.t_end, self.arrival_time))
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
@@ -174,49 +176,32 @@ class Flight:
         self.aborts = abort(s, reason, self.connected, self.ready, self.loop)
 
     def _summary(self, s: Session) -> dict[str, Any]:
-        started = self.loop is not None and self.loop.started
+        started = s.delivery.started
         if started and self.status != "running":
             tracks = {vid: s.telemetry[vid].track() for vid in self.planned}
             flown = compute_summary(tracks, {vid: v.traj for vid, v in self.planned.items()}, self.arrival_time,
                                     max(self.t_end, self.arrival_time), until=self.abort_time)
         else:
             flown = {"vehicles": {}, "arrival_spread": None, "min_separation": None}
-        period = s.clock.wall_span(s.grid.period)
+        period = s.clock.wall_span(s.streamer.grid.period)
         vehicles = {}
         for vid, v in self.planned.items():
             r, c = self.ready.get(vid), self.connected.get(vid)
             vehicles[vid] = vehicle_summary(
                 v, link=s.links.get(vid), autopilot=r.autopilot if r is not None else (c.autopilot if c is not None else None),
-                stream=s.streams.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
+                stream=s.streamer.targets.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
                 signing=self.signing_key is not None)
-        return {
-            "format": "gcs-tau-flight",
-            "version": 1,
-            "gcs_tau": __version__,
-            "status": self.status,
-            "reason": self.reason,
-            "abort_reason": self.reason if self.status in ("aborted", "crashed") else None,
-            "abort_mission_time": self.abort_time,
-            "mission": self.mission.name,
-            "frame": self.mission.frame,
-            "arrival_time": self.arrival_time,
-            "safe_distance": float(self.mission.safe_distance),
-            "plan_min_separation": self.plan_min_separation,
-            "tracking_limit": self.tracking_limit,
-            "options": asdict(self.opts),
-            "started_unix": self._started_unix,
-            "ended_unix": time.time() if self.status != "running" else None,
-            "signing": self.signing_key is not None,
-            "failed_checks": [asdict(c) for c in self.failed_checks],
-            "arrival_spread": flown["arrival_spread"],
-            "min_separation": flown["min_separation"],
-            "setpoint_timing": {**streams_timing(list(s.streams.values()), period),
-                                "skipped_ticks": self.loop.sched.skipped if self.loop is not None else 0,
-                                "rate_hz": s.grid.rate, "speedup": self.opts.speedup,
-                                "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
-            "vehicles": vehicles,
-            **self.extra,
-        }
+        return flight_summary(
+            self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
+            running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
+            arrival_time=self.arrival_time, safe_distance=float(self.mission.safe_distance),
+            plan_min_separation=self.plan_min_separation, tracking_limit=self.limits.tracking,
+            signing=self.signing_key is not None, failed_checks=[asdict(c) for c in self.failed_checks],
+            arrival_spread=flown["arrival_spread"], min_separation=flown["min_separation"],
+            setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),
+                             "skipped_ticks": s.streamer.skipped,
+                             "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
+            vehicles=vehicles, **self.extra)
 
 
 def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: FlyOptions | None = None,
@@ -226,15 +211,8 @@ def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: 
     ``refused`` and the reason, and ``events.jsonl`` (start, refused, log closed). Nothing
     else: nothing was connected or sent."""
     root = Path(log_dir)
-    if (root / SUMMARY).exists():
-        raise InputError(f"--log {root}: the folder already holds a flight log; choose a new folder")
-    now = time.time()
-    summary: dict[str, Any] = {
-        "format": "gcs-tau-flight", "version": 1, "gcs_tau": __version__, "status": "refused", "reason": reason,
-        "abort_reason": None, "abort_mission_time": None, "mission": mission,
-        "options": asdict(opts) if opts is not None else None, "started_unix": now, "ended_unix": now,
-        "failed_checks": [], "arrival_spread": None, "min_separation": None, "vehicles": {}, **dict(extra or {}),
-    }
+    summary = flight_summary("refused", reason, mission=mission, options=asdict(opts) if opts is not None else None,
+                             started_unix=time.time(), **dict(extra or {}))
     with FlightLog(root, []) as log:
         log.event("start", mission=mission, version=__version__, **dict(extra or {}))
         log.event("refused", reason=reason)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import ACTION_MODE
+from gcs_tau.flight.options import ABORT_ATTEMPTS, END_TIMEOUT
 from gcs_tau.mavlink.dialect import mavlink
 
 SWITCH_TIMEOUT = 10.0
@@ -18,15 +18,15 @@ def end(loop: FlightLoop) -> None:
     vehicles = loop.vehicles
     s.phase = "end"
     action = s.opts.end_action
-    modes = {vid: ACTION_MODE[action][v.autopilot] for vid, v in vehicles.items()}
-    cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(s.opts.abort_attempts)) for vid, v in vehicles.items()}
-    loop.watch_modes = False
+    modes = {vid: v.ap.action_mode(action) for vid, v in vehicles.items()}
+    cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(ABORT_ATTEMPTS)) for vid, v in vehicles.items()}
+    loop.watch(modes=False)
     s.event("end", say=f"end action: {action}", action=action)
 
     def switched() -> bool:
         for vid, v in vehicles.items():
-            if v.stream.streaming and (v.link.in_mode(modes[vid]) or cmds[vid].done):
-                v.stream.streaming = False
+            if s.delivery.delivering(vid) and (v.link.in_mode(modes[vid]) or cmds[vid].done):
+                s.delivery.stop(vid)
         return all(c.done for c in cmds.values()) and all(v.link.in_mode(modes[vid]) for vid, v in vehicles.items())
 
     try:
@@ -35,7 +35,7 @@ def end(loop: FlightLoop) -> None:
         if not err.reason.startswith("timeout"):
             raise
     for vid, v in vehicles.items():
-        v.stream.streaming = False
+        s.delivery.stop(vid)
         s.event("end action", vid, command=cmds[vid].describe(), mode=v.link.state.mode)
     bad = [f"{vid}: {cmds[vid].describe()}, mode {v.link.state.mode}" for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
     if bad:
@@ -43,5 +43,5 @@ def end(loop: FlightLoop) -> None:
     if action == "land":
         s.phase = "landing"
         loop.run(lambda: all(not v.link.state.armed or v.link.state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-                             for v in vehicles.values()), s.opts.end_timeout, "landing")
+                             for v in vehicles.values()), END_TIMEOUT, "landing")
         s.event("landed", say="every vehicle landed")

@@ -17,40 +17,23 @@ from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any
 
-from gcs_tau.flight.checks import REFUSAL_PREFIXES, has_check_data, in_termination, prearm_reason, waiting_for
+from gcs_tau.flight.checks import has_check_data, prearm_reason, waiting_for
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ConnectedVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, REFUSAL_PREFIXES
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.modes import PX4_ARMABLE_MODES
-from gcs_tau.mavlink.params import ParamClient
 
 DATA_WAIT = 10.0
 """Vehicle s to wait for the data the checks read with ``--wait-ready 0``."""
 REQUEST_PERIOD = 1.0
 """Vehicle s between two requests of a missing HOME_POSITION / GPS_GLOBAL_ORIGIN."""
 MODE_RETRY = 3.0
-"""Vehicle s between two AUTO.LOITER requests to a PX4 vehicle still in a mode it cannot arm in."""
-SIH_MODEL_PARAMS = ("SIH_KDV", "SIH_MASS")
-"""PX4 SIH's linear drag (N/(m/s)) and mass (kg): only a simulated PX4 has them; read once per
-PX4 vehicle so that the setpoints feed its drag forward (:func:`sih_drag`)."""
+"""Vehicle s between two requests of its arming mode to a vehicle still in a mode it cannot arm in (PX4: AUTO.LOITER)."""
 READY_STABLE = 3.0
-"""Vehicle s a vehicle that became ready during the wait, or sent a new refusal text (``PreArm:``,
-``Preflight Fail:``, ``Arming denied:``), must stay ready before the checks: PX4 1.15 SIH reports
-its pre-arm checks passing (SYS_STATUS, 1 Hz) a moment before its arming checks pass (measured:
-an arm 0.3 s after it was refused "Resolve system health failures first"), and after a landing
-its checks pass, fail ("Preflight Fail: horizontal velocity unstable") and pass again. A vehicle
-ready at the first look (booted long ago) and quiet is not held back."""
-PARAM_WAIT = 3.0
-"""Wall s to wait, after the readiness wait, for the answers to :data:`SIH_MODEL_PARAMS`."""
-
-
-def sih_drag(params: Mapping[str, float]) -> float:
-    """Drag per unit mass (1/s) of a PX4 SIH vehicle from its parameters, 0 for any other vehicle."""
-    kdv, mass = params.get("SIH_KDV"), params.get("SIH_MASS")
-    if kdv is None or mass is None or not (mass > 0 and kdv >= 0 and math.isfinite(kdv / mass)):
-        return 0.0
-    return float(kdv / mass)
+"""Vehicle s a vehicle that became ready during the wait, or sent a new refusal text, must stay ready
+before the checks (one ready at the first look and quiet is not held back). Why: docs/simulator.md,
+"Flight-side constants"."""
 
 
 def _age(now: float, rx: float | None) -> float:
@@ -66,7 +49,7 @@ def vehicle_waits(s: Session, link: VehicleLink, now: float | None = None) -> li
     out = waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
                       local_age=_age(now, st.local.rx if st.local else None) * speed,
                       link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
-    if _px4_needs_loiter(link) and "armable" not in out:
+    if _needs_arming_mode(link) and "armable" not in out:
         out.append("armable")
     return out
 
@@ -98,12 +81,10 @@ def wait_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:
     what is missing)."""
     s.phase = "ready"
     limit = s.opts.wait_ready
-    models = _read_models(s, vehicles)
     if limit <= 0:
         _await_check_data(s, vehicles)
     else:
         _await_ready(s, vehicles, limit)
-    _finish_models(s, models)
     _log_vehicle_data(s, vehicles)
 
 
@@ -148,12 +129,16 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
     def step(waited: float) -> None:
         nonlocal next_req
         for vid, v in vehicles.items():
-            if _px4_needs_loiter(v.link) and waited - mode_sent.get(vid, -math.inf) >= MODE_RETRY:
+            if _needs_arming_mode(v.link) and waited - mode_sent.get(vid, -math.inf) >= MODE_RETRY:
+                ap = AUTOPILOTS[v.link.require_autopilot()]
+                to = ap.arming_fallback
+                if to is None:
+                    continue
                 if vid not in mode_sent:
-                    s.event("mode for arming", vid, say=f"  {vid}: PX4 disarmed in {v.link.state.mode}, where it cannot arm: "
-                            "switching it to LOITER", mode=v.link.state.mode, to="LOITER")
+                    s.event("mode for arming", vid, say=f"  {vid}: {ap.label} disarmed in {v.link.state.mode}, where it "
+                            f"cannot arm: switching it to {to}", mode=v.link.state.mode, to=to)
                 mode_sent[vid] = waited
-                v.link.set_mode("LOITER", **s.command_options())
+                v.link.set_mode(to, **s.command_options())
         if waited >= next_req:
             next_req = waited + REQUEST_PERIOD
             for v in vehicles.values():
@@ -176,11 +161,10 @@ def _await_ready(s: Session, vehicles: Mapping[str, ConnectedVehicle], limit: fl
                 missing=missing)
 
 
-def _px4_needs_loiter(link: VehicleLink) -> bool:
-    """A disarmed PX4 vehicle in a mode it refuses to arm in (its heartbeat known)."""
+def _needs_arming_mode(link: VehicleLink) -> bool:
+    """A disarmed vehicle in a mode its autopilot refuses to arm in (its heartbeat known)."""
     st = link.state
-    return (st.autopilot == "px4" and st.last_heartbeat is not None and not st.armed
-            and st.mode not in PX4_ARMABLE_MODES and not in_termination(st))
+    return st.autopilot is not None and AUTOPILOTS[st.autopilot].cannot_arm_in(st)
 
 
 def _request_missing(link: VehicleLink) -> None:
@@ -203,29 +187,6 @@ def _await_check_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> N
                 _request_missing(v.link)
 
     s.wait(lambda: all(has_check_data(v.link.state) for v in vehicles.values()), DATA_WAIT, on_step=request)
-
-
-def _read_models(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> dict[str, ParamClient]:
-    """Ask every PX4 vehicle for :data:`SIH_MODEL_PARAMS` (a real PX4 does not answer)."""
-    out = {}
-    for vid, v in vehicles.items():
-        if v.link.state.autopilot == "px4":
-            client = ParamClient(v.link)
-            for name in SIH_MODEL_PARAMS:
-                client.read(name, timeout=s.opts.ack_timeout)
-            out[vid] = client
-    return out
-
-
-def _finish_models(s: Session, models: Mapping[str, ParamClient]) -> None:
-    """Wait (at most :data:`PARAM_WAIT` wall s) for the model parameters; log each vehicle's drag."""
-    s.hub.wait_until(lambda: all(c.all_done() for c in models.values()), PARAM_WAIT)
-    for vid, client in models.items():
-        client.close()
-        drag = sih_drag(client.link.state.params)
-        if drag > 0:
-            s.event("drag feed-forward", vid, say=f"  {vid}: PX4 SIH, linear drag {drag:g} /s fed forward in its setpoints",
-                    drag_per_s=drag, **{k: client.link.state.params.get(k) for k in SIH_MODEL_PARAMS})
 
 
 def _log_vehicle_data(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> None:

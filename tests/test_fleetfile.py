@@ -41,9 +41,38 @@ def test_errors_name_the_field_path(data, path):
     assert f"fleet.yaml: {path}:" in str(err.value)
 
 
-def test_two_vehicles_on_one_listening_connection_is_an_error():
-    with pytest.raises(InputError, match="also used by vehicle uav1"):
-        parse_fleet({"vehicles": {"uav1": "udpin:0.0.0.0:14550", "uav2": "udpin:0.0.0.0:14550"}})
+def test_vehicles_on_one_connection_share_it_each_with_its_sysid():
+    fleet = parse_fleet({"vehicles": {"uav1": {"connect": "udpin:0.0.0.0:14550", "sysid": 1},
+                                      "uav2": {"connect": "udpin:0.0.0.0:14550", "sysid": 2, "capacity": 5000}}})
+    assert [(e.connect, e.sysid) for e in fleet.values()] == [("udpin:0.0.0.0:14550", 1), ("udpin:0.0.0.0:14550", 2)]
+    assert fleet["uav2"].capacity == 5000
+
+
+def test_a_shared_connection_needs_every_sysid():
+    with pytest.raises(InputError, match=r"vehicles\.uav2: 'udpin:0.0.0.0:14550' is shared with uav1: .*needs its sysid"):
+        parse_fleet({"vehicles": {"uav1": {"connect": "udpin:0.0.0.0:14550", "sysid": 1}, "uav2": "udpin:0.0.0.0:14550"}}, "f.yaml")
+
+
+def test_two_vehicles_with_one_sysid_on_one_link_are_refused_naming_both():
+    with pytest.raises(InputError, match=r"vehicles uav1 and uav3 both have sysid 1 on 'udpin:0.0.0.0:14550'"):
+        parse_fleet({"vehicles": {"uav1": {"connect": "udpin:0.0.0.0:14550", "sysid": 1},
+                                  "uav2": {"connect": "udpin:0.0.0.0:14550", "sysid": 2},
+                                  "uav3": {"connect": "udpin:0.0.0.0:14550", "sysid": 1}}})
+    with pytest.raises(InputError, match="--connect: a: vehicles b and a both have sysid 7"):
+        parse_connect_args(["b=udpin:127.0.0.1:14550@7", "a=udpin:127.0.0.1:14550@7"])
+
+
+def test_one_sysid_on_two_links_is_fine_and_connect_takes_a_sysid():
+    fleet = parse_connect_args(["a=udpin:127.0.0.1:14550@1", "b=udpin:127.0.0.1:14551@1"])
+    assert [(e.connect, e.sysid) for e in fleet.values()] == [("udpin:127.0.0.1:14550", 1), ("udpin:127.0.0.1:14551", 1)]
+    with pytest.raises(InputError, match="@SYSID must be a system id 1-254"):
+        parse_connect_args(["a=udpin:127.0.0.1:14550@0"])
+
+
+def test_a_shared_link_gives_one_capacity():
+    with pytest.raises(InputError, match=r"capacity: vehicles a, b share .* different capacity values"):
+        parse_fleet({"vehicles": {"a": {"connect": "udpin:0.0.0.0:1", "sysid": 1, "capacity": 100},
+                                  "b": {"connect": "udpin:0.0.0.0:1", "sysid": 2, "capacity": 200}}})
 
 
 def test_yaml_syntax_error_names_the_line(tmp_path):

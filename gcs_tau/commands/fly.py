@@ -74,6 +74,8 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--sim-loss", type=real(0.0, below=1.0), default=None, metavar="FRACTION", help="packet loss of the simulated links (default 0)")
     s.add_argument("--sim-latency", type=real(0.0, MAX_LATENCY_MS), default=None, metavar="MS", help="one-way latency of the simulated links (default 0)")
     s.add_argument("--sim-seed", type=SEED, default=None, metavar="N", help="seed of the simulated fleet (default 0)")
+    s.add_argument("--sim-shared-port", action="store_true", default=None,
+                   help="every simulated vehicle on one UDP port (distinct sysids, as a WiFi swarm): the flight shares one link")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -141,16 +143,17 @@ def signing_key(args: argparse.Namespace) -> str | None:
 
 
 def sim_options(args: argparse.Namespace) -> dict[str, Any]:
-    """``--sim-loss --sim-latency --sim-seed`` as keyword arguments of :func:`fly_sim` (``InputError``
+    """``--sim-loss --sim-latency --sim-seed --sim-shared-port`` as keyword arguments of :func:`fly_sim` (``InputError``
     when given without ``--sim``: they would be ignored)."""
     from gcs_tau.core.errors import InputError
 
-    given = {k: getattr(args, k, None) for k in ("sim_loss", "sim_latency", "sim_seed")}
+    given = {k: getattr(args, k, None) for k in ("sim_loss", "sim_latency", "sim_seed", "sim_shared_port")}
     if not args.sim:
         extra = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is not None]
         if extra:
             raise InputError(f"{', '.join(extra)}: only with --sim (the simulated fleet)")
-    return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0}
+    return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0,
+            "sim_shared_port": bool(given["sim_shared_port"])}
 
 
 def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> FlyOptions:

@@ -36,6 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--base-port", type=integer(0, 65535), default=0, metavar="P", help="vehicle i binds port P+i (default: free ports)")
     parser.add_argument("--out-base-port", type=PORT, default=None, metavar="Q",
                         help="vehicle i also sends to 127.0.0.1:Q+i (for a GCS using udpin)")
+    parser.add_argument("--shared-port", action="store_true",
+                        help="every vehicle on one UDP port (P, else a free one; sending to Q), distinct sysids: a WiFi swarm on one link")
     parser.add_argument("--speedup", type=real(above=0.0, high=MAX_SPEEDUP), default=1.0, metavar="S",
                         help=f"sim time runs S x wall time (at most {MAX_SPEEDUP:g})")
     parser.add_argument("--loss", type=real(0.0, below=1.0), default=0.0, metavar="FRACTION", help="packet loss, both directions")
@@ -117,14 +119,14 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None:
         check_output_dir(args.record, "--record")
     spawns = build_spawns(args)
-    last_port = max(args.base_port, args.out_base_port or 0) + len(spawns) - 1
+    last_port = max(args.base_port, args.out_base_port or 0) + (0 if args.shared_port else len(spawns) - 1)
     if (args.base_port or args.out_base_port) and last_port > 65535:
         raise InputError(f"--base-port/--out-base-port: {len(spawns)} vehicles need ports up to {last_port}, beyond 65535")
     try:
         cfg = SimConfig(speedup=args.speedup, loss=args.loss, latency_ms=args.latency, seed=args.seed,
                         signing_key=args.signing_key, record_dir=args.record, base_port=args.base_port,
                         out_base_port=args.out_base_port, wind=tuple(args.wind), gust_sigma=args.gusts,
-                        pos_noise=args.noise)
+                        pos_noise=args.noise, shared_port=args.shared_port)
     except ValueError as err:
         raise InputError(str(err)) from None
     try:

@@ -5,13 +5,18 @@ vehicles:
   uav1: udpin:0.0.0.0:14550                 # short form: just the connection string
   uav2: {connect: "tcp:192.168.1.12:5760", autopilot: px4}
   uav3: {connect: /dev/ttyUSB0, baud: 57600, sysid: 3}
+  r1: {connect: "udpin:0.0.0.0:14660", sysid: 11, capacity: 5000}   # two vehicles on one link
+  r2: {connect: "udpin:0.0.0.0:14660", sysid: 12}
 ```
 
 Each vehicle id must be a vehicle of the plan. ``connect`` is a pymavlink connection
 string (see ``gcs_tau.mavlink.connection.validate_connection``); ``autopilot`` (``ardupilot`` or
 ``px4``) is only needed when the HEARTBEAT does not tell (and is checked against it
-when it does); ``sysid`` picks one system when the connection carries several;
-``baud`` is for serial ports (which need the optional ``pyserial`` package). Unknown and
+when it does); ``sysid`` picks one system when the connection carries several: vehicles
+whose ``connect`` strings are equal share one link (one socket or serial port) and each needs
+its own ``sysid`` there; ``baud`` is for serial ports (which need the optional ``pyserial``
+package); ``capacity`` (B/s, both directions together) is what the link carries (default: a
+serial link's baud / 10, else unlimited), given once per link. Unknown and
 duplicate keys are errors; the file holds at most 1 MiB and 1,000 vehicles
 (:mod:`gcs_tau.core.limits`). Every error names the field path (``vehicles.uav2.autopilot``)
 and what was expected.
@@ -51,6 +56,8 @@ class FleetEntry:
     baud: int = 115200
     drag: float = 0.0
     """1/s: the airframe's linear drag per unit mass fed forward in its setpoints (``drag_feed_forward``; 0: none)."""
+    capacity: float | None = None
+    """B/s both directions together of this vehicle's link (``capacity``; None: from the baud of a serial link, else unlimited)."""
 
 
 class _Vehicle(BaseModel):
@@ -61,6 +68,7 @@ class _Vehicle(BaseModel):
     sysid: int | None = Field(default=None, ge=1, le=254)
     baud: int = Field(default=115200, gt=0)
     drag_feed_forward: float = Field(default=0.0, ge=0.0, le=MAX_DRAG_PER_S, allow_inf_nan=False)
+    capacity: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
 
     @field_validator("connect")
     @classmethod
@@ -103,7 +111,7 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         loc = field_path(tuple(x for x in e["loc"] if x not in ("function-after", "function-before")))
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
-            msg = "unknown key (expected one of: connect, autopilot, sysid, baud, drag_feed_forward)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
+            msg = "unknown key (expected one of: connect, autopilot, sysid, baud, drag_feed_forward, capacity)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and "got" not in msg:
             msg += f" (got {quoted(e['input'])})"
         lines.append(f"{source}: {loc}: {msg}")
@@ -118,15 +126,44 @@ def parse_fleet(data: Any, source: str = "fleet") -> dict[str, FleetEntry]:
         model = _Fleet.model_validate(data)
     except ValidationError as err:
         raise InputError(format_validation_error(err, source)) from None
-    seen: dict[str, str] = {}
-    for vid, v in model.vehicles.items():
-        if v.connect in seen and not v.connect.startswith("udpout:"):
-            raise InputError(
-                f"{source}: vehicles.{vid}.connect: {v.connect!r} is also used by vehicle {seen[v.connect]}; "
-                "each vehicle needs its own connection"
-            )
-        seen[v.connect] = vid
-    return {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud, v.drag_feed_forward) for vid, v in model.vehicles.items()}
+    fleet = {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud, v.drag_feed_forward, v.capacity)
+             for vid, v in model.vehicles.items()}
+    check_shared_links(fleet, source, "vehicles.{}")
+    return fleet
+
+
+def shared_links(fleet: Mapping[str, FleetEntry]) -> dict[str, list[FleetEntry]]:
+    """``{connection string: its vehicles}`` in fleet order (equal strings are one link)."""
+    out: dict[str, list[FleetEntry]] = {}
+    for e in fleet.values():
+        out.setdefault(e.connect, []).append(e)
+    return out
+
+
+def check_shared_links(fleet: Mapping[str, FleetEntry], source: str, where: str) -> None:
+    """On a link carrying several vehicles, each needs a sysid of its own, and the link's
+    ``baud``/``capacity`` must agree (``InputError`` naming the vehicles; ``where`` formats a
+    vehicle id into its field path, e.g. ``vehicles.{}``)."""
+    for url, entries in shared_links(fleet).items():
+        if len(entries) < 2:
+            continue
+        for e in entries:
+            if e.sysid is None:
+                others = ", ".join(x.id for x in entries if x is not e)
+                raise InputError(f"{source}: {where.format(e.id)}: {url!r} is shared with {others}: each vehicle on a shared "
+                                 "link needs its sysid (the system id it sends with)")
+        by_sysid: dict[int, str] = {}
+        for e in entries:
+            assert e.sysid is not None
+            if e.sysid in by_sysid:
+                raise InputError(f"{source}: {where.format(e.id)}: vehicles {by_sysid[e.sysid]} and {e.id} both have sysid "
+                                 f"{e.sysid} on {url!r}; on one link every vehicle needs its own system id")
+            by_sysid[e.sysid] = e.id
+        for name in ("baud", "capacity"):
+            values = {getattr(e, name) for e in entries if name == "baud" or e.capacity is not None}
+            if len(values) > 1:
+                raise InputError(f"{source}: {where.format(entries[-1].id)}.{name}: vehicles {', '.join(e.id for e in entries)} "
+                                 f"share {url!r} but give different {name} values ({', '.join(f'{x:g}' for x in sorted(values))})")
 
 
 def load_fleet(path: str | Path) -> dict[str, FleetEntry]:
@@ -138,16 +175,24 @@ def load_fleet(path: str | Path) -> dict[str, FleetEntry]:
 
 
 def parse_connect_args(items: list[str] | None) -> dict[str, FleetEntry]:
-    """``--connect ID=URL`` options into ``{id: FleetEntry}`` (``InputError`` naming the bad one)."""
+    """``--connect ID=URL[@SYSID]`` options into ``{id: FleetEntry}`` (``InputError`` naming the bad
+    one). Equal URLs are one shared link; each vehicle there needs its ``@SYSID``."""
     out: dict[str, FleetEntry] = {}
     for item in items or []:
         vid, sep, url = item.partition("=")
         vid = vid.strip()
         if not sep or not vid or not url.strip():
-            raise InputError(f"--connect {item!r}: expected ID=CONNECTION, e.g. uav1=udpin:0.0.0.0:14550")
+            raise InputError(f"--connect {item!r}: expected ID=CONNECTION[@SYSID], e.g. uav1=udpin:0.0.0.0:14550")
         if vid in out:
             raise InputError(f"--connect: vehicle {vid} given twice")
-        out[vid] = FleetEntry(vid, validate_connection(url, where=f"--connect {vid}"))
+        sysid = None
+        if "@" in url:
+            url, _, text = url.rpartition("@")
+            if not text.strip().isdigit() or not 1 <= int(text) <= 254:
+                raise InputError(f"--connect {item!r}: @SYSID must be a system id 1-254, got {text!r}")
+            sysid = int(text)
+        out[vid] = FleetEntry(vid, validate_connection(url, where=f"--connect {vid}"), sysid=sysid)
+    check_shared_links(out, "--connect", "{}")
     return out
 
 

@@ -18,7 +18,8 @@ from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
-from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.link import LinkError, VehicleLink
+from gcs_tau.mavlink.port import LinkPort, PortError
 
 MIN_ACK_WAIT = 0.05
 """Wall s added to the round trip before a command is retried (the vehicle's own handling)."""
@@ -49,6 +50,8 @@ class Session:
         self.clock = self.delivery.clock
         self.hub = LinkHub([])
         self.links: dict[str, VehicleLink] = {}
+        self.ports: dict[str, LinkPort] = {}
+        """the physical links by connection string (vehicles with equal strings share one)"""
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
@@ -87,9 +90,17 @@ class Session:
     # ------------------------------------------------------------------ links and setpoints
 
     def open_link(self, v: PlannedVehicle) -> VehicleLink:
-        """Open the link of ``v`` (``LinkError`` if it cannot be), its telemetry recorded and its tlog written."""
-        link = VehicleLink(v.id, v.entry.connect, sysid=v.entry.sysid, autopilot=v.entry.autopilot, signing_key=self.signing_key,
-                           tlog=self.log.tlog_path(v.id), heartbeat_period=max(0.05, 1.0 / self.opts.speedup), baud=v.entry.baud)
+        """Open the link of ``v`` (``LinkError`` if it cannot be), its telemetry recorded and its tlog
+        written; a vehicle whose connection string another vehicle already opened joins that link."""
+        url = v.entry.connect
+        port = self.ports.get(url)
+        if port is None:
+            try:
+                port = LinkPort(url, baud=v.entry.baud, signing_key=self.signing_key, heartbeat_period=max(0.05, 1.0 / self.opts.speedup))
+            except PortError as err:
+                raise LinkError(f"vehicle {v.id}: {err}") from None
+            self.ports[url] = port
+        link = VehicleLink(v.id, url, sysid=v.entry.sysid, autopilot=v.entry.autopilot, tlog=self.log.tlog_path(v.id), port=port)
         link.handlers.append(self.telemetry[v.id].on_message)
         self.links[v.id] = link
         self.hub.links.append(link)

@@ -27,6 +27,7 @@ def fly_sim(
     sim_loss: float = 0.0,
     sim_latency_ms: float = 0.0,
     sim_seed: int = 0,
+    sim_shared_port: bool = False,
     extra: Mapping[str, Any] | None = None,
     **kw: Any,
 ) -> FlightResult:
@@ -34,7 +35,8 @@ def fly_sim(
 
     ``spawns`` the simulated vehicles (default :func:`gcs_tau.sim.spawns_for_plan`: one on the ground
     below each plan start, its home and EKF origin there; ``autopilots`` ``{id: ardupilot|px4}``,
-    default ardupilot); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
+    default ardupilot); ``sim_shared_port``: every vehicle on one UDP port (the GCS then flies them
+through one shared link, each by its sysid); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
     simulator records each vehicle's true state in ``LOG_DIR/sim``. ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
     from gcs_tau.mavlink.signing import signing_key_bytes
@@ -45,10 +47,10 @@ def fly_sim(
     chosen = [replace(s, autopilot=autopilots[s.name]) if s.name in autopilots else s for s in chosen]
     log_dir = Path(log_dir)
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
-                  signing_key=signing_key, record_dir=str(log_dir / "sim")) as fleet:
+                  signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port) as fleet:
         entries = {info.name: FleetEntry(info.name, info.connection, None, info.sysid) for info in fleet.vehicles}
         summary_extra = dict(extra or {})
-        summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed,
+        summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed, "shared_port": sim_shared_port,
                                 "spawns": [asdict(s) for s in chosen], "signing": signing_key is not None}
         return fly(plan, entries, opts, log_dir, signing_key=signing_key_bytes(signing_key) if signing_key else None,
                    extra=summary_extra, follow_vehicle_clock=True, **kw)

@@ -1,4 +1,4 @@
-"""One thread driving a fleet's GCS links: ``select()`` over their descriptors, heartbeats, retries."""
+"""One thread driving a fleet's GCS links: ``select()`` over their ports' descriptors (one per physical link), heartbeats, retries."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterable, Sequence
 
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.port import LinkPort
 
 WAITED = 0.0005
 """Wall s: a ``select()`` that returned later than this waited for its data (it arrived then)."""
@@ -26,20 +27,22 @@ class LinkHub:
         yet read when the monotonic time passes ``stop_at`` are left for the next call
         (so that a setpoint deadline is not missed behind a burst of telemetry).
 
-        Each link read is told how long its data may have waited unread
-        (:attr:`VehicleLink.read_delay`): since the link was last found empty, when this
+        Each port read (shared by its vehicles) is told how long its data may have waited unread
+        (:attr:`LinkPort.read_delay`): since the link was last found empty, when this
         ``select()`` found the data already there (the GCS was busy or not scheduled); about 0
         when ``select()`` waited for it."""
-        fds = {}
-        no_fd = []
+        ports: dict[int, LinkPort] = {}
         for link in self.links:
-            if link.closed:
-                continue
-            fd = link.fileno()
+            if not link.closed:
+                ports.setdefault(id(link.port), link.port)
+        fds: dict[int, LinkPort] = {}
+        no_fd = []
+        for port in ports.values():
+            fd = port.fileno()
             if fd is None:
-                no_fd.append(link)
+                no_fd.append(port)
             else:
-                fds[fd] = link
+                fds[fd] = port
         if no_fd:
             timeout = min(timeout, 0.005)
         if fds:
@@ -50,22 +53,24 @@ class LinkHub:
                 ready = list(fds)
             returned = self.clock()
             waited = returned - called >= WAITED
-            for fd, link in fds.items():
+            for fd, port in fds.items():
                 if fd not in ready:
-                    link.watched_until = returned  # nothing waiting on it: what comes next is new
+                    port.watched_until = returned  # nothing waiting on it: what comes next is new
             for fd in ready:
-                link = fds[fd]
+                port = fds[fd]
                 # data select waited for arrived then; data found at once may have waited since we last looked
-                link.read_delay = self.clock() - (returned if waited else min(link.watched_until, called))
-                link.poll()
-                link.watched_until = self.clock()
+                port.read_delay = self.clock() - (returned if waited else min(port.watched_until, called))
+                port.poll()
+                port.watched_until = self.clock()
                 if stop_at is not None and self.clock() >= stop_at:
                     break
         elif timeout > 0:
             time.sleep(timeout)
-        for link in no_fd:
-            link.poll()
+        for port in no_fd:
+            port.poll()
         now = self.clock()
+        for port in ports.values():
+            port.service(now)
         for link in self.links:
             link.service(now)
 

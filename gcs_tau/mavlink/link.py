@@ -1,8 +1,9 @@
 """The GCS side of one vehicle link (MAVLink 2 over UDP, TCP or serial).
 
-A :class:`VehicleLink` owns one pymavlink connection to one vehicle. It is driven
+A :class:`VehicleLink` is one vehicle on a physical link (:class:`~gcs_tau.mavlink.port.LinkPort`:
+its own, or one shared with other vehicles of other system ids). It is driven
 by a single-threaded event loop (:class:`~gcs_tau.mavlink.hub.LinkHub`): ``select()``
-over every link's file descriptor, :meth:`VehicleLink.poll` to read what arrived, and
+over every port's file descriptor, :meth:`VehicleLink.poll` to read what arrived, and
 :meth:`VehicleLink.service` to send the GCS heartbeat and retry unacknowledged
 commands. Nothing blocks on one vehicle while another needs attention, so a fleet
 can be commanded in parallel and setpoints keep streaming while commands wait for
@@ -27,17 +28,14 @@ from typing import Any
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot, autopilot_of
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.connection import validate_connection
-from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.port import GCS_COMPONENT_ID, GCS_SYSTEM_ID, NOT_VEHICLES, TIMESYNC_PERIOD, LinkPort, PortError
 from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleState
 from gcs_tau.mavlink.tlog import TlogWriter
+from gcs_tau.mavlink.traffic import Traffic
 
-GCS_SYSTEM_ID = 255
-"""The system id gcs-tau uses (the MAVLink convention for a ground station)."""
-GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-"""190, the component id of a ground-station application."""
+__all__ = ["GCS_COMPONENT_ID", "GCS_SYSTEM_ID", "STREAM_RATES_HZ", "TIMESYNC_PERIOD", "LinkError", "VehicleLink"]
 
-TIMESYNC_PERIOD = 0.5
-"""Wall s between two TIMESYNC requests (the vehicle answers with its clock; the round trip is the latency)."""
 RTT_SAMPLES = 20
 """TIMESYNC round trips the latency is the shortest of (the last 10 wall s)."""
 MAX_RTT = 5.0
@@ -60,13 +58,16 @@ class VehicleLink:
     ----------
     name : the vehicle id (used in messages and logs).
     url : a pymavlink connection string (validated, see :func:`validate_connection`).
-    sysid : the vehicle's system id if known; else the first vehicle HEARTBEAT sets it.
+    sysid : the vehicle's system id if known; else the first vehicle HEARTBEAT sets it (a
+        shared ``port`` needs it).
     autopilot : ``ardupilot``/``px4`` to use when the HEARTBEAT cannot tell (or to check it).
     signing_key : 32-byte key; every packet is signed and unsigned/wrongly signed
         traffic from the vehicle is rejected and counted.
     tlog : path of the ``.tlog`` to write (both directions), or None.
     heartbeat_period : seconds between GCS heartbeats (1.0 for real vehicles).
     clock : the monotonic clock (s).
+    port : the physical link when shared with other vehicles (None: a link of its own is opened,
+        ``url``, ``baud``, ``signing_key`` and ``heartbeat_period`` apply to it).
     """
 
     def __init__(
@@ -81,6 +82,7 @@ class VehicleLink:
         heartbeat_period: float = 1.0,
         clock: Callable[[], float] = time.monotonic,
         baud: int = 115200,
+        port: LinkPort | None = None,
     ) -> None:
         self.name = name
         self.url = validate_connection(url, where=f"vehicle {name}")
@@ -91,103 +93,77 @@ class VehicleLink:
         self.handlers: list[Handler] = []
         self.pending: dict[int, PendingCommand] = {}
         self._queued: list[PendingCommand] = []
-        self.unsigned_rejected = 0
-        self.read_delay = 0.0
-        """Wall s a message handled now may have waited unread (set by the hub before each read:
-        how long nobody watched the link; about 0 when the read followed its arrival at once)."""
-        self.watched_until = -math.inf
-        """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
-        self._last_gcs_heartbeat = -math.inf
-        self._next_timesync = -math.inf
+        self.traffic = Traffic.new()
+        """this vehicle's bytes: what was sent to it (broadcasts on its link included) and what it sent"""
         self._rtts: deque[float] = deque(maxlen=RTT_SAMPLES)
+        if port is not None and port.links and sysid is None:
+            raise LinkError(f"vehicle {name}: shares {port.url} with {', '.join(x.name for x in port.links)}: its sysid is needed")
         self.tlog = TlogWriter(tlog) if tlog is not None else None
-        try:
-            self.conn = mavutil.mavlink_connection(
-                self.url,
-                baud=baud,
-                source_system=GCS_SYSTEM_ID,
-                source_component=GCS_COMPONENT_ID,
-                autoreconnect=False,
-                retries=2,
-                reconnect_delay=0.2,
-            )
-        except (OSError, ValueError) as err:
-            if self.tlog is not None:
-                self.tlog.close()
-            raise LinkError(f"vehicle {name}: cannot open {self.url}: {err}") from err
-        self.signing_key = signing_key
-        if signing_key is not None:
-            self.conn.setup_signing(
-                signing_key, sign_outgoing=True, allow_unsigned_callback=self._unsigned_callback
-            )
-        # udpout/tcp: the vehicle learns about us from our first packet.
-        self.send_heartbeat()
+        if port is None:
+            try:
+                port = LinkPort(self.url, baud=baud, signing_key=signing_key, heartbeat_period=heartbeat_period, clock=clock)
+            except PortError as err:
+                if self.tlog is not None:
+                    self.tlog.close()
+                raise LinkError(f"vehicle {name}: {err}") from err
+        self.port = port
+        port.attach(self)
+        self.signing_key = port.signing_key
+        if len(port.links) == 1:  # udpout/tcp: the vehicle learns about us from our first packet.
+            port.send_heartbeat()
 
     # ---- I/O primitives -----------------------------------------------------------
 
-    def fileno(self) -> int | None:
-        """The file descriptor to ``select()`` on (None for ports without one)."""
-        return getattr(self.conn, "fd", None)
+    @property
+    def conn(self) -> Any:
+        """The pymavlink connection of the physical link (shared with the other vehicles on it)."""
+        return self.port.conn
 
-    def _unsigned_callback(self, _mav: Any, _msg_id: int) -> bool:
-        self.unsigned_rejected += 1
-        return False
+    @property
+    def read_delay(self) -> float:
+        """Wall s a message handled now may have waited unread (set by the hub on the port before each
+        read: how long nobody watched the link; about 0 when the read followed its arrival at once)."""
+        return self.port.read_delay
+
+    def fileno(self) -> int | None:
+        """The file descriptor to ``select()`` on (the port's; None for ports without one)."""
+        return self.port.fileno()
 
     @property
     def signing_counts(self) -> dict[str, int]:
-        """good/bad signature counts and unsigned packets rejected (signing on only)."""
-        s = self.conn.mav.signing
-        bad = int(s.badsig_count)
-        return {
-            "good": int(s.goodsig_count),
-            "bad_signature": bad,
-            "unsigned": max(0, self.unsigned_rejected - bad),
-        }
+        """good/bad signature counts and unsigned packets rejected on the link (signing on only)."""
+        return self.port.signing_counts
 
     def send(self, msg: Any) -> None:
-        """Pack (sign when signing is on) and send one message; logged in the tlog."""
+        """Pack (sign when signing is on) and send one message to this vehicle; logged in its tlog."""
         if self.closed:
             return
-        self.conn.mav.send(msg)
+        self.port.send(msg, self)
+
+    def sent(self, buf: bytes, now: float) -> None:
+        """Count and log a packet the port sent to this vehicle (or to every vehicle on it)."""
+        self.traffic.up.add(len(buf), now)
         if self.tlog is not None:
-            self.tlog.write(msg.get_msgbuf())
+            self.tlog.write(buf)
 
     def send_heartbeat(self) -> None:
-        """Send the GCS HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
-        self._last_gcs_heartbeat = self.clock()
-        self.send(
-            self.conn.mav.heartbeat_encode(
-                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
-            )
-        )
+        """Send the GCS HEARTBEAT on the link (once for every vehicle on it)."""
+        self.port.send_heartbeat()
 
     def poll(self) -> int:
-        """Read and handle every message waiting on the link; return how many."""
+        """Read and route every message waiting on the link (every vehicle's on a shared one); return how many."""
         if self.closed:
             return 0
-        n = 0
-        for _ in range(1000):  # bounded: never starve the other links
-            try:
-                msg = self.conn.recv_msg()
-            except (OSError, ConnectionError):
-                break
-            if msg is None:
-                break
-            n += 1
-            self._handle(msg)
-        return n
+        return self.port.poll()
 
     def service(self, now: float | None = None) -> None:
-        """Send the GCS heartbeat and the TIMESYNC request when due and retry commands whose ACK is late."""
+        """Send the GCS heartbeat and the TIMESYNC request when due (the port's, once for the link) and
+        retry commands whose ACK is late."""
         if self.closed:
             return
         now = self.clock() if now is None else now
-        if now - self._last_gcs_heartbeat >= self.heartbeat_period:
-            self.send_heartbeat()
-        if now >= self._next_timesync:
-            self._next_timesync = now + TIMESYNC_PERIOD
-            self.send(self.conn.mav.timesync_encode(0, int(now * 1e9)))
+        self.port.service(now)
         for pc in list(self.pending.values()):
             if pc.done:
                 continue
@@ -200,26 +176,29 @@ class VehicleLink:
                     self._send_command(pc, now)
 
     def close(self) -> None:
-        """Close the port and the tlog (idempotent)."""
+        """Close the tlog, and the port once no other vehicle uses it (idempotent)."""
         if self.closed:
             return
         self.closed = True
         with contextlib.suppress(OSError):
-            self.conn.close()
+            self.port.close_if_unused()
         if self.tlog is not None:
             self.tlog.close()
 
     # ---- incoming -----------------------------------------------------------------
 
-    def _handle(self, msg: Any) -> None:
-        mtype = msg.get_type()
-        if mtype == "BAD_DATA":
-            return
+    def received(self, msg: Any, now: float) -> None:
+        """Count, log and handle one message the port routed to this vehicle (received at ``now``)."""
+        buf = msg.get_msgbuf()
+        self.traffic.down.add(len(buf), now)
         if self.tlog is not None:
-            self.tlog.write(msg.get_msgbuf())
+            self.tlog.write(buf)
+        self._handle(msg, now)
+
+    def _handle(self, msg: Any, now: float) -> None:
+        mtype = msg.get_type()
         src = msg.get_srcSystem()
         st = self.state
-        now = self.clock()
         if mtype == "HEARTBEAT":
             if not self._is_vehicle_heartbeat(msg):
                 return
@@ -241,6 +220,8 @@ class VehicleLink:
             st.heartbeat_signed = bool(msg.get_signed())
         if st.sysid is None or src != st.sysid:
             return
+        if st.compid is not None and msg.get_srcComponent() != st.compid and mtype != "COMMAND_ACK":
+            return  # a camera, gimbal or companion computer of this system: not its autopilot's telemetry
         st.last_rx = now
         if mtype == "GLOBAL_POSITION_INT":
             if msg.lat == 0 and msg.lon == 0:
@@ -283,10 +264,7 @@ class VehicleLink:
             h(self, msg)
 
     def _is_vehicle_heartbeat(self, msg: Any) -> bool:
-        if msg.type in (
-            mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
-            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_CAMERA,
-        ):
+        if msg.type in NOT_VEHICLES:
             return False
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
             return False

@@ -29,7 +29,7 @@ from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.dynamics import FleetDynamics
 from gcs_tau.sim.telemetry import Telemetry
-from gcs_tau.sim.transport import Address, UdpTransport
+from gcs_tau.sim.transport import Address, SharedSocket, UdpTransport
 
 M = mavlink
 COMMAND_JOURNAL = 256
@@ -75,6 +75,7 @@ class VehicleEndpoint:
         rng: np.random.Generator | None = None,
         pos_noise: float = 0.0,
         wall: Callable[[], float] = time.monotonic,
+        shared: SharedSocket | None = None,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -83,7 +84,7 @@ class VehicleEndpoint:
         self.now = 0.0
         rng = rng or np.random.default_rng(0)
         self.transport = UdpTransport(host=host, port=port, out=out, loss=loss, latency_ms=latency_ms,
-                                      drop_link_at=drop_link_at, rng=rng, wall=wall)
+                                      drop_link_at=drop_link_at, rng=rng, wall=wall, shared=shared, sysid=ap.sysid)
         self.mav = mavlink.MAVLink(_Writer(self), srcSystem=self.sysid, srcComponent=1)
         self.mav.robust_parsing = True
         self.rejected = {"commands": 0, "setpoints": 0, "other": 0}
@@ -119,6 +120,10 @@ class VehicleEndpoint:
     def receive(self) -> None:
         """Read every datagram waiting on the socket (non-blocking) and handle or delay it."""
         self.transport.receive(self.now, self._datagram)
+
+    def datagram(self, data: bytes) -> None:
+        """Handle one datagram the fleet's shared socket read for this vehicle (faults already applied)."""
+        self._datagram(data)
 
     def flush_delayed(self) -> float | None:
         """Deliver delayed packets that are due; returns the wall time of the next one (or None)."""

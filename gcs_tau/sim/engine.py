@@ -27,6 +27,7 @@ from gcs_tau.sim.autopilot.base import AutopilotModel
 from gcs_tau.sim.autopilot.px4 import PX4
 from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
 from gcs_tau.sim.endpoint import VehicleEndpoint
+from gcs_tau.sim.transport import SharedSocket
 
 AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
 """The model simulating each autopilot name a spawn can ask for."""
@@ -97,6 +98,9 @@ class SimConfig:
     pos_noise: float = 0.0
     ready_time: float = 1.0
     record_hz: float = 50.0
+    shared_port: bool = False
+    """Every vehicle on one UDP socket (``base_port``, else a free one), distinct sysids: a WiFi
+    swarm talking to one GCS port; incoming datagrams go to the vehicles they target."""
     calibrated: bool = False
     """Each personality as the real stack measured (``docs/simulator.md``): its boot-to-ready
     sequence (``ready_time`` then unused), its position estimate's slow wander, its drag."""
@@ -119,6 +123,18 @@ class _Recorder:
     every: int
     rows: list[tuple] = field(default_factory=list)
     count: int = 0
+
+
+class _SharedReceiver:
+    """Reads the fleet's shared socket for the engine loop (the ``receive()`` an endpoint has)."""
+
+    def __init__(self, shared: SharedSocket, endpoints: Sequence[VehicleEndpoint]) -> None:
+        self.shared = shared
+        self.by_sysid = {ep.sysid: ep for ep in endpoints}
+
+    def receive(self) -> None:
+        now = next(iter(self.by_sysid.values())).now
+        self.shared.receive(now, lambda sysid, data: self.by_sysid[sysid].datagram(data))
 
 
 class SimEngine:
@@ -147,25 +163,32 @@ class SimEngine:
         self.longest_late = 0.0
         """Wall s: the most the loop woke up behind its schedule (a loaded machine); see :data:`MAX_CATCHUP_WALL`."""
         self._t0_wall = time.monotonic()
+        self.shared: SharedSocket | None = None
         try:
+            if cfg.shared_port:
+                self.shared = SharedSocket(cfg.host, cfg.base_port)
             for i, s in enumerate(spawns):
                 cls = AUTOPILOT_MODELS[s.autopilot]
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
                          heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, refuse_arm_times=int(s.refuse_arm_times), ready_time=cfg.ready_time,
                          calibrated=cfg.calibrated)
                 self.autopilots.append(ap)
-                port = cfg.base_port + i if cfg.base_port else 0
-                out = ((cfg.host, cfg.out_base_port + i),) if cfg.out_base_port else ()
+                port = cfg.base_port + i if cfg.base_port and self.shared is None else 0
+                out = ((cfg.host, cfg.out_base_port + (0 if self.shared else i)),) if cfg.out_base_port else ()
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
                                      loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
-                                     rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise)
+                                     rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
+                                     shared=self.shared)
                 self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)
             raise
         self.selector = selectors.DefaultSelector()
-        for ep in self.endpoints:
-            self.selector.register(ep.transport.sock, selectors.EVENT_READ, ep)
+        if self.shared is not None:
+            self.selector.register(self.shared.sock, selectors.EVENT_READ, _SharedReceiver(self.shared, self.endpoints))
+        else:
+            for ep in self.endpoints:
+                self.selector.register(ep.transport.sock, selectors.EVENT_READ, ep)
         rec_every = max(1, round(cfg.physics_hz / cfg.record_hz))
         self.recorder = _Recorder(rec_every) if cfg.record_dir else None
         self._closed = False

@@ -5,10 +5,16 @@ recent :data:`MAX_PEERS`), plus fixed ``out`` addresses it sends to from the sta
 Faults: each packet is lost with probability ``loss``, delayed by ``latency_ms`` (wall
 clock: it is the network), and from sim time ``drop_link_at`` on the vehicle is silent
 and deaf.
+
+With ``shared`` (:class:`SharedSocket`, ``gcs-tau sim --shared-port``) every vehicle of the fleet
+sends from one socket and one peer table (a WiFi swarm all talking to the GCS's one port); the
+shared socket reads each datagram once and hands it to the vehicles it targets
+(:meth:`SharedSocket.receive`), each applying its own faults (:meth:`UdpTransport.incoming`).
 """
 
 from __future__ import annotations
 
+import functools
 import heapq
 import socket
 import time
@@ -16,17 +22,74 @@ from collections.abc import Callable
 
 import numpy as np
 
+from gcs_tau.mavlink.dialect import mavlink
+
 MAX_PEERS = 8
 """Most recent peers served (a real UDP link keeps answering its peer; old ones are dropped past this)."""
 
 Address = tuple[str, int]
 
 
+class SharedSocket:
+    """One UDP socket and peer table for a whole simulated fleet (its vehicles' transports attach)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+        self.sock = _bind(host, port)
+        self.host, self.port = self.sock.getsockname()[:2]
+        self.peers: dict[Address, float] = {}
+        self.transports: dict[int, UdpTransport] = {}
+        """sysid -> the vehicle's transport"""
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.closed = False
+
+    def targets(self, data: bytes) -> list[int]:
+        """System ids a datagram is for: the ``target_system`` of its messages, every vehicle for a
+        broadcast (0, none, or unparsable: each vehicle's own parser then judges it)."""
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # malformed: let the vehicles' parsers drop it
+            msgs = []
+        out: set[int] = set()
+        for m in msgs:
+            t = getattr(m, "target_system", 0) if m.get_type() != "BAD_DATA" else 0
+            if not t:
+                return list(self.transports)
+            out.add(int(t))
+        return sorted(out) if out else list(self.transports)
+
+    def receive(self, now: float, deliver: Callable[[int, bytes], None]) -> None:
+        """Read every datagram waiting; ``deliver(sysid, data)`` for each vehicle it targets (faults applied)."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except OSError:
+                break
+            for sysid in self.targets(data):
+                t = self.transports.get(sysid)
+                if t is not None:
+                    t.incoming(addr, data, now, functools.partial(deliver, sysid))
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.sock.close()
+
+
+def _bind(host: str, port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    sock.bind((host, port))
+    sock.setblocking(False)
+    return sock
+
+
 class UdpTransport:
     """A vehicle's UDP socket with loss, latency and drop-off.
 
     ``rng`` draws the losses (the endpoint shares it, so that a seed fixes every random
-    draw of one vehicle); ``wall`` is the clock of the latency queues (s).
+    draw of one vehicle); ``wall`` is the clock of the latency queues (s). ``shared`` (with this
+    vehicle's ``sysid``): send from the fleet's one socket instead of a socket of its own.
     """
 
     def __init__(
@@ -40,15 +103,20 @@ class UdpTransport:
         drop_link_at: float | None = None,
         rng: np.random.Generator,
         wall: Callable[[], float] = time.monotonic,
+        shared: SharedSocket | None = None,
+        sysid: int = 0,
     ) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind((host, port))
-        self.sock.setblocking(False)
+        self.shared = shared
+        if shared is None:
+            self.sock = _bind(host, port)
+            self.peers: dict[Address, float] = {}
+            """peer address -> wall time of its last packet (the fleet's, on a shared socket)"""
+        else:
+            self.sock = shared.sock
+            self.peers = shared.peers
+            shared.transports[sysid] = self
         self.host, self.port = self.sock.getsockname()[:2]
         self.out = tuple(out)
-        self.peers: dict[Address, float] = {}
-        """peer address -> wall time of its last packet"""
         self.loss = float(loss)
         self.latency = float(latency_ms) / 1000.0
         self.drop_link_at = drop_link_at
@@ -98,11 +166,15 @@ class UdpTransport:
                 data, addr = self.sock.recvfrom(65535)
             except OSError:  # BlockingIOError: nothing more waiting
                 break
-            self.stats["rx_packets"] += 1
-            if self.dropped(now) or self._lost():
-                self.stats["rx_dropped"] += 1
-            elif not self._delay(self._delayed_in, addr, data):
-                self._arrive(addr, data, deliver)
+            self.incoming(addr, data, now, deliver)
+
+    def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None]) -> None:
+        """One datagram from ``addr`` for this vehicle at sim time ``now``: lost, delayed or delivered."""
+        self.stats["rx_packets"] += 1
+        if self.dropped(now) or self._lost():
+            self.stats["rx_dropped"] += 1
+        elif not self._delay(self._delayed_in, addr, data):
+            self._arrive(addr, data, deliver)
 
     def flush_delayed(self, deliver: Callable[[bytes], None]) -> float | None:
         """Send and ``deliver`` the delayed packets that are due; the wall time of the next one (or None)."""
@@ -128,4 +200,8 @@ class UdpTransport:
         return len(self._delayed_out), len(self._delayed_in)
 
     def close(self) -> None:
-        self.sock.close()
+        """Close the socket (a shared one: :meth:`SharedSocket.close`, once for the fleet)."""
+        if self.shared is None:
+            self.sock.close()
+        else:
+            self.shared.close()

@@ -32,6 +32,16 @@ def signing_diagnosis(vid: str, link: VehicleLink) -> str | None:
     return None
 
 
+def silent(vid: str, link: VehicleLink) -> str:
+    """Why ``vid`` is not connected: no HEARTBEAT on its link; on a shared link, from its sysid,
+    naming the system ids that were seen there."""
+    if not link.port.shared:
+        return f"{vid}: no HEARTBEAT on {link.url} within {CONNECT_TIMEOUT:g} s"
+    seen = sorted(link.port.seen_sysids)
+    there = f"sysids seen there: {', '.join(map(str, seen))}" if seen else "no vehicle seen there"
+    return f"{vid}: no HEARTBEAT from sysid {link.state.sysid} on the shared link {link.url} within {CONNECT_TIMEOUT:g} s ({there})"
+
+
 def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, ConnectedVehicle]:
     """Open every link and wait for every vehicle's HEARTBEAT (``Refused`` when a link
     cannot be opened or a vehicle stays silent, naming a signing mismatch when that is why)."""
@@ -70,7 +80,7 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
     s.hub.wait_until(connected, CONNECT_TIMEOUT)
     missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
     if missing:
-        detail = "; ".join(diagnosis(m) or f"{m}: no HEARTBEAT on {planned[m].entry.connect} within {CONNECT_TIMEOUT:g} s" for m in missing)
+        detail = "; ".join(diagnosis(m) or silent(m, links[m]) for m in missing)
         raise Refused(f"no heartbeat: {detail}")
     out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot, opened[vid]) for vid, v in planned.items()}
     for vid, c in out.items():

@@ -64,6 +64,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--start-delay", type=real(0.0), default=None, metavar="S",
                    help="hold at the starts this long once every vehicle holds, then start the mission (default 3 s)")
     f.add_argument("--yaw", default=None, metavar="hold|track|DEG", help="heading during the flight: hold (default), track, or degrees from north")
+    f.add_argument("--link-capacity", action="append", metavar="[LINK=]B/S",
+                   help="bytes per second a link carries, both directions together (every link, or the link of connection LINK); "
+                        "default: a serial link's baud / 10, else unlimited. A flight needing more than 80 %% is refused")
     f.add_argument("--forward", action="append", metavar="URL",
                    help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
                         "like mavproxy.py --out but one way: what the tools send is dropped; repeatable")
@@ -161,7 +164,13 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
     bad one; the flight's options (built once, :func:`run_flight` takes them)."""
     from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
-    from gcs_tau.flight.fleetfile import check_autopilot_names, load_fleet, parse_connect_args, parse_drag_args
+    from gcs_tau.flight.fleetfile import (
+        check_autopilot_names,
+        load_fleet,
+        parse_connect_args,
+        parse_drag_args,
+        parse_link_capacity_args,
+    )
     from gcs_tau.flight.log import refuse_existing_log
 
     check_vehicle_choice(args)
@@ -170,6 +179,7 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
     sim_options(args)
     check_autopilot_names(args.autopilot)
     parse_drag_args(getattr(args, "drag_feed_forward", None), None)
+    parse_link_capacity_args(getattr(args, "link_capacity", None))
     if args.sim and getattr(args, "drag_feed_forward", None):
         raise InputError("--drag-feed-forward: not with --sim (the simulated vehicles have no airframe drag to feed forward)")
     if args.connect:
@@ -225,12 +235,14 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
     from gcs_tau.flight.fleetfile import (
+        apply_link_capacity,
         check_drivers,
         load_fleet,
         match_fleet,
         parse_autopilot_args,
         parse_connect_args,
         parse_drag_args,
+        parse_link_capacity_args,
     )
     from gcs_tau.flight.flight import fly
     from gcs_tau.flight.log import default_log_dir
@@ -244,8 +256,9 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     log_dir = Path(args.log) if args.log else default_log_dir("flights", plan.mission.name)
     confirm = confirm_on_terminal(args.yes)
     extra = {"command": command, **(extra or {})}
+    caps = parse_link_capacity_args(getattr(args, "link_capacity", None))
     if args.sim:
-        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, **sim_options(args), confirm=confirm,
+        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, **sim_options(args), link_capacity=caps, confirm=confirm,
                          plan_text=plan_text, verdict=verdict, extra=extra)
     else:
         if args.connect:
@@ -259,6 +272,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         drags = parse_drag_args(getattr(args, "drag_feed_forward", None), ids)
         fleet = {v: (replace(e, drag=drags[v]) if v in drags else e) for v, e in fleet.items()}
+        fleet = apply_link_capacity(fleet, caps)
         result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
                      plan_text=plan_text, verdict=verdict, extra=extra)
     try:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import importlib.util
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -238,6 +238,37 @@ def parse_drag_args(items: list[str] | None, vehicle_ids: list[str] | None) -> d
             raise InputError(f"--drag-feed-forward {item!r}: no vehicle {vid!r} in the plan (vehicles: {', '.join(vehicle_ids)})")
         else:
             out[vid] = value
+    return out
+
+
+def parse_link_capacity_args(items: list[str] | None) -> dict[str | None, float]:
+    """``--link-capacity B/s`` (every link) / ``LINK=B/s`` (the link of connection string LINK) ->
+    ``{connection or None: B/s}`` (``InputError`` naming the bad one)."""
+    out: dict[str | None, float] = {}
+    for item in items or []:
+        link, sep, text = item.rpartition("=")
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0) or (sep and not link.strip()):
+            raise InputError(f"--link-capacity {item!r}: expected bytes per second > 0, optionally LINK=B/s "
+                             "(LINK a connection string of the fleet)")
+        out[validate_connection(link, where=f"--link-capacity {item!r}") if sep else None] = value
+    return out
+
+
+def apply_link_capacity(fleet: Mapping[str, FleetEntry], caps: Mapping[str | None, float]) -> dict[str, FleetEntry]:
+    """``fleet`` with the ``--link-capacity`` values (:func:`parse_link_capacity_args`) as its links' capacities
+    (``InputError`` for a LINK that is no vehicle's connection)."""
+    urls = {e.connect for e in fleet.values()}
+    unknown = [u for u in caps if u is not None and u not in urls]
+    if unknown:
+        raise InputError(f"--link-capacity {unknown[0]}=...: no vehicle uses that connection (links: {', '.join(sorted(urls))})")
+    out = {}
+    for vid, e in fleet.items():
+        cap = caps.get(e.connect, caps.get(None, e.capacity))
+        out[vid] = replace(e, capacity=cap)
     return out
 
 

@@ -29,6 +29,7 @@ from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.flight.phases.abort import abort
+from gcs_tau.flight.phases.budget import check_link_budget
 from gcs_tau.flight.phases.climb import arm_and_take_off, climb_to_start
 from gcs_tau.flight.phases.connect import connect, set_up
 from gcs_tau.flight.phases.end import end
@@ -157,6 +158,7 @@ class Flight:
         return FlightResult(self.status, code, self.log_dir, summary, self.reason)
 
     def _phases(self, s: Session) -> None:
+        check_link_budget(s, self.planned)
         self.connected = connect(s, self.planned)
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
@@ -185,12 +187,13 @@ class Flight:
             flown = {"vehicles": {}, "arrival_spread": None, "min_separation": None}
         period = s.clock.wall_span(s.streamer.grid.period)
         vehicles = {}
+        traffic, links = s.traffic_figures()
         for vid, v in self.planned.items():
             r, c = self.ready.get(vid), self.connected.get(vid)
             vehicles[vid] = vehicle_summary(
                 v, link=s.links.get(vid), autopilot=r.autopilot if r is not None else (c.autopilot if c is not None else None),
                 stream=s.streamer.targets.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
-                signing=self.signing_key is not None)
+                signing=self.signing_key is not None, traffic=traffic.get(vid))
         return flight_summary(
             self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
             running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
@@ -201,7 +204,7 @@ class Flight:
             setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),
                              "skipped_ticks": s.streamer.skipped,
                              "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
-            vehicles=vehicles, **self.extra)
+            vehicles=vehicles, links=links, **self.extra)
 
 
 def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: FlyOptions | None = None,

@@ -181,4 +181,7 @@ class FlightLoop:
         ages = [v.link.heartbeat_age() * s.opts.speedup for v in self.vehicles.values()]
         if ages:
             parts.append(f"hb age max {max(ages):.1f} s")
+        traffic = s.traffic_status()
+        if traffic:
+            parts.append(traffic)
         s.console.status("  ".join(parts))

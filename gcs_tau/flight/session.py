@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from gcs_tau.core.mission import Mission
+from gcs_tau.flight.budget import LinkNeed
 from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
@@ -20,6 +21,7 @@ from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import LinkError, VehicleLink
 from gcs_tau.mavlink.port import LinkPort, PortError
+from gcs_tau.mavlink.traffic import span_rates
 
 MIN_ACK_WAIT = 0.05
 """Wall s added to the round trip before a command is retried (the vehicle's own handling)."""
@@ -52,6 +54,10 @@ class Session:
         self.links: dict[str, VehicleLink] = {}
         self.ports: dict[str, LinkPort] = {}
         """the physical links by connection string (vehicles with equal strings share one)"""
+        self.budget: list[LinkNeed] = []
+        """what the flight was predicted to need of each link (:mod:`gcs_tau.flight.budget`)"""
+        self.traffic_marks: dict[str, dict[str, tuple[float, int, int]]] = {}
+        """mark name -> {vehicle id or connection string: (monotonic s, up bytes, down bytes)}"""
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
@@ -105,6 +111,39 @@ class Session:
         self.links[v.id] = link
         self.hub.links.append(link)
         return link
+
+    def mark_traffic(self, name: str) -> None:
+        """Remember every vehicle's and link's byte counts now (``mission start``, ``mission complete``)."""
+        now = time.monotonic()
+        marks = {vid: (now, *link.traffic.snapshot()) for vid, link in self.links.items()}
+        marks.update({url: (now, *port.traffic.snapshot()) for url, port in self.ports.items()})
+        self.traffic_marks[name] = marks
+
+    def traffic_figures(self) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+        """(per vehicle, per link) byte figures for the summary: totals, mean and peak B/s over the
+        flight (``up``/``down``), and the mean B/s of the mission (``mission``, from its start to its end)."""
+        start, end = self.traffic_marks.get("mission start", {}), self.traffic_marks.get("mission complete", {})
+        vehicles = {vid: {**link.traffic.figures(), "mission": span_rates(start.get(vid), end.get(vid))}
+                    for vid, link in self.links.items()}
+        needs = {n.link: n.record() for n in self.budget}
+        links = {url: {"vehicles": [x.name for x in port.links], **port.traffic.figures(),
+                       "mission": span_rates(start.get(url), end.get(url)), "predicted": needs.get(url)}
+                 for url, port in self.ports.items()}
+        return vehicles, links
+
+    def traffic_status(self) -> str | None:
+        """The live status line's part: B/s up and down over the last second, every link together,
+        and the busiest link's share of its capacity when one is known."""
+        if not self.ports:
+            return None
+        up = sum(p.traffic.up.last_window for p in self.ports.values())
+        down = sum(p.traffic.down.last_window for p in self.ports.values())
+        text = f"link {up / 1e3:.1f}/{down / 1e3:.1f} kB/s up/down"
+        caps = {n.link: n.capacity for n in self.budget if n.capacity}
+        shares = [(p.traffic.up.last_window + p.traffic.down.last_window) / caps[url] for url, p in self.ports.items() if url in caps]
+        if shares:
+            text += f" ({max(shares):.0%} of capacity)"
+        return text
 
     def stamp_rows(self) -> None:
         """Give every new track row its mission time, once (the epoch may move later), and

@@ -7,7 +7,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gcs_tau.flight.fleetfile import FleetEntry
+from gcs_tau.flight.fleetfile import FleetEntry, apply_link_capacity
 from gcs_tau.flight.flight import FlightResult, fly
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.planning.planfile import Plan
@@ -28,6 +28,7 @@ def fly_sim(
     sim_latency_ms: float = 0.0,
     sim_seed: int = 0,
     sim_shared_port: bool = False,
+    link_capacity: Mapping[str | None, float] | None = None,
     extra: Mapping[str, Any] | None = None,
     **kw: Any,
 ) -> FlightResult:
@@ -36,7 +37,8 @@ def fly_sim(
     ``spawns`` the simulated vehicles (default :func:`gcs_tau.sim.spawns_for_plan`: one on the ground
     below each plan start, its home and EKF origin there; ``autopilots`` ``{id: ardupilot|px4}``,
     default ardupilot); ``sim_shared_port``: every vehicle on one UDP port (the GCS then flies them
-through one shared link, each by its sysid); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
+through one shared link, each by its sysid); ``link_capacity`` the ``--link-capacity`` values
+(:func:`gcs_tau.flight.fleetfile.parse_link_capacity_args`); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
     simulator records each vehicle's true state in ``LOG_DIR/sim``. ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
     from gcs_tau.mavlink.signing import signing_key_bytes
@@ -49,6 +51,7 @@ through one shared link, each by its sysid); with ``signing_key`` (the GCS passp
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
                   signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port) as fleet:
         entries = {info.name: FleetEntry(info.name, info.connection, None, info.sysid) for info in fleet.vehicles}
+        entries = apply_link_capacity(entries, link_capacity or {})
         summary_extra = dict(extra or {})
         summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed, "shared_port": sim_shared_port,
                                 "spawns": [asdict(s) for s in chosen], "signing": signing_key is not None}

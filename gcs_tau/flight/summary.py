@@ -182,10 +182,12 @@ def streams_timing(streams: Sequence[StreamTarget], period: float) -> dict[str, 
 
 
 def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: str | None, stream: StreamTarget | None,
-                    period: float, flown: Mapping[str, Any], abort: AbortOutcome | None, signing: bool) -> dict[str, Any]:
+                    period: float, flown: Mapping[str, Any], abort: AbortOutcome | None, signing: bool,
+                    traffic: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """One vehicle's entry of ``summary.json``: connection, sysid, autopilot, home and EKF
     origin, the link's one-way latency (ms, TIMESYNC), setpoints sent and their timing (``period`` wall s), its :func:`vehicle_figures`
-    (``flown``), its abort action and, with ``signing``, the link's signing counts."""
+    (``flown``), its abort action, with ``signing`` the link's signing counts, and its ``traffic``
+    (bytes, packets, mean and peak B/s both ways, :meth:`gcs_tau.flight.session.Session.traffic_figures`)."""
     st = link.state if link is not None else None
     return {
         "connection": v.entry.connect,
@@ -199,6 +201,7 @@ def vehicle_summary(v: PlannedVehicle, *, link: VehicleLink | None, autopilot: s
         **flown,
         "abort_action": abort.record() if abort is not None else None,
         "signing": link.signing_counts if (link is not None and signing) else None,
+        "traffic": dict(traffic) if traffic is not None else None,
     }
 
 

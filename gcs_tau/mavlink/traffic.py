@@ -23,6 +23,8 @@ class RateMeter:
     last: float = math.nan
     peak: float = 0.0
     """B/s: the most bytes of one closed :data:`WINDOW`."""
+    last_window: float = 0.0
+    """B/s of the last closed :data:`WINDOW` (the live figure)."""
     _window_start: float = math.nan
     _window_bytes: int = 0
 
@@ -33,6 +35,7 @@ class RateMeter:
         if now - self._window_start >= WINDOW:
             self.peak = max(self.peak, self._window_bytes / WINDOW)
             skipped = math.floor((now - self._window_start) / WINDOW)
+            self.last_window = self._window_bytes / WINDOW if skipped == 1 else 0.0
             self._window_start += skipped * WINDOW
             self._window_bytes = 0
         self._window_bytes += nbytes
@@ -74,3 +77,11 @@ class Traffic:
     def snapshot(self) -> tuple[int, int]:
         """(up bytes, down bytes) so far: the difference of two snapshots is a span's traffic."""
         return self.up.bytes, self.down.bytes
+
+
+def span_rates(start: tuple[float, int, int] | None, end: tuple[float, int, int] | None) -> dict[str, float] | None:
+    """``{"up_Bps", "down_Bps", "seconds"}`` between two marks ``(monotonic s, up bytes, down bytes)`` (None without both)."""
+    if start is None or end is None or end[0] <= start[0]:
+        return None
+    dt = end[0] - start[0]
+    return {"up_Bps": round((end[1] - start[1]) / dt, 1), "down_Bps": round((end[2] - start[2]) / dt, 1), "seconds": round(dt, 2)}

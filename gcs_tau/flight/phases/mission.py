@@ -19,5 +19,7 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     s.phase = "mission"
     loop.watch(tracking=True)
     s.event("mission start", say="mission started")
+    s.mark_traffic("mission start")
     loop.run(lambda: s.clock.mission_time() >= stream_until, stream_until + 10.0, "mission")
+    s.mark_traffic("mission complete")
     s.event("mission complete", say=f"mission complete at t = {s.clock.mission_time():.1f} s")

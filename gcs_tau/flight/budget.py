@@ -1,0 +1,155 @@
+"""What a flight needs of each link, in bytes per second, predicted before anything is armed.
+
+Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED at the setpoint
+rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
+:data:`~gcs_tau.mavlink.port.TIMESYNC_PERIOD` wall s), once for every vehicle on it. Per vehicle,
+down: the telemetry gcs-tau requests (:data:`~gcs_tau.mavlink.link.STREAM_RATES_HZ`), the
+vehicle's HEARTBEAT, the messages autopilots stream without being asked
+(:data:`UNREQUESTED_HZ`) and its TIMESYNC answers. Commands are a burst before the mission
+(:func:`command_burst`), not a rate. Each packet counts its encoded size: MAVLink 2 framing
+(:data:`FRAME_BYTES`) + the full payload (MAVLink 2 may truncate trailing zero bytes: the
+prediction is an upper bound) + :data:`SIGNATURE_BYTES` when signing is on.
+
+A link's capacity is both directions together (a telemetry radio is half duplex); a flight is
+refused when a link needs more than :data:`HEADROOM` of it. Rates in Hz of vehicle time are
+multiplied by the speedup (a simulated fleet faster than real time); bytes per second are wall.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import STREAM_RATES_HZ
+from gcs_tau.mavlink.port import TIMESYNC_PERIOD
+
+FRAME_BYTES = 12
+"""MAVLink 2 header (10) and checksum (2)."""
+SIGNATURE_BYTES = 13
+"""MAVLink 2 signature: link id, 6-byte timestamp, 6-byte signature."""
+HEADROOM = 0.8
+"""Fraction of a link's capacity a flight may plan to use (the rest: retries, bursts, other traffic)."""
+BITS_PER_BYTE = 10
+"""A serial byte on the wire: start bit, 8 data bits, stop bit."""
+GCS_HEARTBEAT_HZ = 1.0
+VEHICLE_HEARTBEAT_HZ = 1.0
+UNREQUESTED_HZ: dict[str, float] = {"SYSTEM_TIME": 1.0, "VFR_HUD": 2.0}
+"""Streams an autopilot sends without being asked and gcs-tau does not turn off (the simulated
+personalities' defaults; a real ArduPilot's SRn_ rates / PX4's mavlink mode may send more)."""
+SETUP_COMMANDS = len(STREAM_RATES_HZ) + 2 + 4
+"""COMMAND_LONGs a vehicle gets before its mission: the stream requests, HOME_POSITION and
+GPS_GLOBAL_ORIGIN, mode, arm, takeoff, and one more mode change."""
+_SERIAL_BAUD = re.compile(r",(\d+)$")
+
+
+def payload_bytes(name: str) -> int:
+    """Bytes of the full payload of MAVLink message ``name`` (extensions included)."""
+    return int(getattr(mavlink, f"MAVLink_{name.lower()}_message").unpacker.size)
+
+
+def packet_bytes(name: str, signed: bool) -> int:
+    """Bytes of one MAVLink 2 packet of ``name`` on the wire."""
+    return FRAME_BYTES + payload_bytes(name) + (SIGNATURE_BYTES if signed else 0)
+
+
+def link_capacity(url: str, baud: int, given: float | None) -> float | None:
+    """B/s a link carries: ``given``, else a serial port's baud / :data:`BITS_PER_BYTE` (the
+    ``,BAUD`` of the connection string, else ``baud``), else None (a network link: unlimited)."""
+    if given is not None:
+        return float(given)
+    if url.startswith(("udp", "tcp")):
+        return None
+    m = _SERIAL_BAUD.search(url)
+    return (int(m.group(1)) if m else baud) / BITS_PER_BYTE
+
+
+@dataclass(frozen=True)
+class LinkNeed:
+    """One link's predicted need (B/s, wall) and capacity; ``setpoint_Bps_per_hz`` how much each Hz
+    of setpoint rate adds to it (for :meth:`fitting_rate`)."""
+
+    link: str
+    vehicles: tuple[str, ...]
+    up: float
+    down: float
+    capacity: float | None
+    setpoint_Bps_per_hz: float
+    rate_hz: float
+
+    @property
+    def total(self) -> float:
+        return self.up + self.down
+
+    @property
+    def available(self) -> float | None:
+        """B/s the flight may use: :data:`HEADROOM` of the capacity (None: unlimited)."""
+        return None if self.capacity is None else HEADROOM * self.capacity
+
+    @property
+    def fits(self) -> bool:
+        return self.available is None or self.total <= self.available
+
+    def fitting_rate(self) -> float:
+        """The highest setpoint rate (Hz, vehicle time) at which the link fits; 0 when even no setpoints would not."""
+        if self.available is None:
+            return math.inf
+        rest = self.total - self.setpoint_Bps_per_hz * self.rate_hz
+        return max(0.0, (self.available - rest) / self.setpoint_Bps_per_hz)
+
+    def record(self) -> dict[str, object]:
+        """JSON-ready figures (B/s)."""
+        return {"vehicles": list(self.vehicles), "up_Bps": round(self.up, 1), "down_Bps": round(self.down, 1),
+                "total_Bps": round(self.total, 1), "capacity_Bps": self.capacity,
+                "available_Bps": None if self.available is None else round(self.available, 1),
+                "fitting_rate_hz": None if self.available is None else round(self.fitting_rate(), 2)}
+
+
+def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0) -> tuple[float, float]:
+    """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart)."""
+    up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
+    down_hz = {**UNREQUESTED_HZ, **STREAM_RATES_HZ, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
+    down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
+    down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
+    return up, down
+
+
+def link_rates(signed: bool, speedup: float = 1.0) -> float:
+    """Up B/s a link needs whatever its vehicles: the GCS HEARTBEAT and TIMESYNC request."""
+    return GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed) + packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD
+
+
+def command_burst(signed: bool) -> int:
+    """Bytes both ways of one vehicle's commands before its mission (each COMMAND_LONG and its COMMAND_ACK once)."""
+    return SETUP_COMMANDS * (packet_bytes("COMMAND_LONG", signed) + packet_bytes("COMMAND_ACK", signed))
+
+
+def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float | None], *, rate_hz: float, signed: bool,
+            speedup: float = 1.0) -> list[LinkNeed]:
+    """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``."""
+    up1, down1 = vehicle_rates(rate_hz, signed, speedup)
+    per_hz = speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
+    out = []
+    for url, ids in links.items():
+        n = len(ids)
+        out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + n * up1, n * down1, capacities.get(url),
+                            n * per_hz, rate_hz))
+    return out
+
+
+def refusal(needs: Sequence[LinkNeed]) -> str | None:
+    """Why the flight does not fit its links (one clause per link over its budget), or None."""
+    over = [n for n in needs if not n.fits]
+    if not over:
+        return None
+    parts = []
+    for n in over:
+        assert n.capacity is not None and n.available is not None
+        fit = n.fitting_rate()
+        hint = (f"setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)" if fit >= 1.0
+                else "even no setpoints would not fit: fewer vehicles on this link")
+        parts.append(f"{n.link} ({', '.join(n.vehicles)}) needs {n.total:.0f} B/s ({n.up:.0f} up, {n.down:.0f} down) at "
+                     f"{n.rate_hz:g} Hz setpoints, {HEADROOM:.0%} of its {n.capacity:.0f} B/s is {n.available:.0f} B/s; {hint}")
+    return "link budget: " + "; ".join(parts)

@@ -1,0 +1,26 @@
+"""The link budget, before any link is opened: what each link will carry (:mod:`gcs_tau.flight.budget`),
+refused when a link needs more than its capacity allows."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from gcs_tau.flight.budget import link_capacity, predict, refusal
+from gcs_tau.flight.fleetfile import shared_links
+from gcs_tau.flight.session import Refused, Session
+from gcs_tau.flight.vehicle import PlannedVehicle
+
+
+def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle]) -> None:
+    """Predict every link's need at the flight's setpoint rate, log it (event ``link budget``) and
+    keep it for the summary; ``Refused`` naming need, capacity and a rate that would fit when a link
+    needs more than :data:`gcs_tau.flight.budget.HEADROOM` of its capacity."""
+    entries = {vid: v.entry for vid, v in planned.items()}
+    links = {url: [e.id for e in es] for url, es in shared_links(entries).items()}
+    caps = {url: link_capacity(url, es[0].baud, next((e.capacity for e in es if e.capacity is not None), None))
+            for url, es in shared_links(entries).items()}
+    s.budget = predict(links, caps, rate_hz=s.opts.rate, signed=s.signing_key is not None, speedup=s.opts.speedup)
+    s.event("link budget", links={n.link: n.record() for n in s.budget})
+    reason = refusal(s.budget)
+    if reason is not None:
+        raise Refused(reason)

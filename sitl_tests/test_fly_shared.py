@@ -1,0 +1,158 @@
+"""Several vehicles on one link (a WiFi swarm on one UDP port) and the byte budget per link,
+against the simulated fleet with every vehicle on one shared port (``--sim-shared-port``)."""
+
+from __future__ import annotations
+
+import socket
+import threading
+from collections import Counter
+from pathlib import Path
+
+from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cli, plan_copy, sim_track, summary
+
+from gcs_tau.core.missionfile import load_mission
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.planning.planfile import load_plan
+from gcs_tau.sim import spawns_for_plan
+
+PREDICTION_WITHIN = 0.25
+"""The budget's prediction of a link's mission traffic is within this fraction of what was counted."""
+
+
+def tlog_traffic(path: Path) -> tuple[Counter[int], Counter[object], Counter[int]]:
+    """(packets by source system, GCS packets by target system (None: no target), HEARTBEATs by source) of a tlog."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    sources: Counter[int] = Counter()
+    targets: Counter[object] = Counter()
+    heartbeats: Counter[int] = Counter()
+    for _ in range(10**6):
+        m = log.recv_match()
+        if m is None:
+            break
+        sources[m.get_srcSystem()] += 1
+        if m.get_srcSystem() == 255:
+            targets[getattr(m, "target_system", None)] += 1
+        elif m.get_type() == "HEARTBEAT":
+            heartbeats[m.get_srcSystem()] += 1
+    log.close()
+    return sources, targets, heartbeats
+
+
+class Listener:
+    """A tool on a UDP port (``--forward udpout:...``): counts the vehicle HEARTBEATs relayed to it, by sysid."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.heartbeats: Counter[int] = Counter()
+        self.stop = threading.Event()
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                data = self.sock.recv(65535)
+            except OSError:
+                continue
+            for m in self.parser.parse_buffer(data) or []:
+                if m.get_type() == "HEARTBEAT" and m.type != mavlink.MAV_TYPE_GCS:
+                    self.heartbeats[m.get_srcSystem()] += 1
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+        self.sock.close()
+
+
+def test_the_paper_fleet_flies_through_one_shared_port_each_tlog_its_own_and_the_budget_holds(tmp_path):
+    log = tmp_path / "log"
+    tool = Listener()
+    try:
+        code = fly_cli("fly", str(PAPER5), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
+                       "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--forward", f"udpout:127.0.0.1:{tool.port}",
+                       "--yes", "--log", str(log))
+    finally:
+        tool.close()
+    s = summary(log)
+    assert code == 0 and s["status"] == "completed", s["reason"]
+    mission = load_mission(PAPER5)
+    ids = [v.id for v in mission.vehicles]
+    for vid in ids:
+        assert s["vehicles"][vid]["peak_tracking_error"] <= s["tracking_limit"], vid
+    # one physical link carries the fleet
+    assert len({s["vehicles"][v]["connection"] for v in ids}) == 1
+    (link,) = s["links"].values()
+    assert link["vehicles"] == ids
+    sysids = {vid: s["vehicles"][vid]["sysid"] for vid in ids}
+    assert sorted(sysids.values()) == [1, 2, 3, 4, 5]
+    for vid, sysid in sysids.items():
+        sources, targets, heartbeats = tlog_traffic(log / f"{vid}.tlog")
+        # only this vehicle's traffic: what it sent, and what the GCS sent to it (or to every vehicle on the link)
+        assert set(sources) == {sysid, 255}, (vid, sources)
+        assert set(targets) <= {sysid, 0, None}, (vid, targets)
+        assert targets[sysid] > 500, (vid, targets)  # its setpoints and commands
+        # --forward relayed each vehicle once: never more of its HEARTBEATs than it sent
+        assert 0 < tool.heartbeats[sysid] <= heartbeats[sysid], (vid, tool.heartbeats, heartbeats)
+    # bytes per vehicle during the mission: both ways, plausible (a setpoint is 65 bytes at 20 Hz x speedup)
+    setpoint_Bps = 65 * 20 * FLY_SPEEDUP
+    for vid in ids:
+        t = s["vehicles"][vid]["traffic"]
+        assert 0.8 * setpoint_Bps <= t["mission"]["up_Bps"] <= 1.5 * setpoint_Bps, (vid, t)
+        assert t["mission"]["down_Bps"] > 0.5 * setpoint_Bps, (vid, t)
+        assert t["up"]["peak_Bps"] >= t["mission"]["up_Bps"] * 0.9 and t["up"]["packets"] > 0, (vid, t)
+    # the link is the sum of its vehicles (the broadcasts once), and the prediction matches what was counted
+    mission_link = link["mission"]
+    assert mission_link["up_Bps"] <= sum(s["vehicles"][v]["traffic"]["mission"]["up_Bps"] for v in ids)
+    predicted = link["predicted"]
+    for way in ("up", "down"):
+        counted, said = mission_link[f"{way}_Bps"], predicted[f"{way}_Bps"]
+        assert abs(said - counted) <= PREDICTION_WITHIN * counted, (way, said, counted)
+
+
+def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_is_armed(tmp_path):
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
+                   "--link-capacity", "2000", "--yes", "--log", str(log))
+    s = summary(log)
+    assert code == 1 and s["status"] == "refused"
+    reason = s["reason"]
+    assert reason.startswith("link budget: ") and "(uav1, uav2, uav3, uav4, uav5) needs " in reason
+    assert "80% of its 2000 B/s is 1600 B/s" in reason
+    names = event_names(log)
+    assert "link budget" in names and "link opened" not in names and "armed" not in names
+    for vid in ("uav1", "uav5"):
+        assert not sim_track(log, vid)["armed"].any(), vid
+
+
+def test_the_refusal_names_the_setpoint_rate_that_would_fit(tmp_path):
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", "1",
+                   "--link-capacity", "15000", "--yes", "--log", str(log))
+    s = summary(log)
+    assert code == 1 and s["status"] == "refused"
+    # 5 vehicles need 14787 B/s at 20 Hz; 80 % of 15000 leaves room for 11.4 Hz of setpoints
+    assert "needs 14787 B/s (6577 up, 8210 down) at 20 Hz setpoints" in s["reason"]
+    assert "setpoints at 11.4 Hz would fit (--rate)" in s["reason"]
+    assert s["links"] == {}  # refused before any link was opened
+
+
+def test_a_vehicle_missing_from_its_shared_link_is_named_with_the_sysids_seen(tmp_path, sim_fleet):
+    plan_path = plan_copy(tmp_path)
+    spawns = spawns_for_plan(load_plan(plan_path))[:4]  # uav5 never powers on
+    fleet = sim_fleet(spawns, speedup=1.0, shared_port=True)  # a fleet file flies real time
+    url = fleet.vehicles[0].connection
+    assert all(v.connection == url for v in fleet.vehicles)
+    lines = ["vehicles:"] + [f"  uav{k}: {{connect: \"{url}\", sysid: {k}}}" for k in range(1, 6)]
+    (tmp_path / "fleet.yaml").write_text("\n".join(lines) + "\n")
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(plan_path), "--fleet", str(tmp_path / "fleet.yaml"), "--yes", "--log", str(log))
+    s = summary(log)
+    assert code == 1 and s["status"] == "refused"
+    assert f"uav5: no HEARTBEAT from sysid 5 on the shared link {url}" in s["reason"]
+    assert "(sysids seen there: 1, 2, 3, 4)" in s["reason"]
+    assert "uav1" not in s["reason"]

@@ -11,7 +11,8 @@ from pathlib import Path
 from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cli, plan_copy, sim_track, summary
 
 from gcs_tau.core.missionfile import load_mission
-from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.tlog import tlog_messages
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim import spawns_for_plan
 
@@ -21,20 +22,15 @@ PREDICTION_WITHIN = 0.25
 
 def tlog_traffic(path: Path) -> tuple[Counter[int], Counter[object], Counter[int]]:
     """(packets by source system, GCS packets by target system (None: no target), HEARTBEATs by source) of a tlog."""
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     sources: Counter[int] = Counter()
     targets: Counter[object] = Counter()
     heartbeats: Counter[int] = Counter()
-    for _ in range(10**6):
-        m = log.recv_match()
-        if m is None:
-            break
+    for m in tlog_messages(path):
         sources[m.get_srcSystem()] += 1
         if m.get_srcSystem() == 255:
             targets[getattr(m, "target_system", None)] += 1
         elif m.get_type() == "HEARTBEAT":
             heartbeats[m.get_srcSystem()] += 1
-    log.close()
     return sources, targets, heartbeats
 
 

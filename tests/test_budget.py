@@ -14,6 +14,7 @@ from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.port import LinkPort
 from gcs_tau.mavlink.signing import sign_encoder
+from gcs_tau.mavlink.tlog import tlog_messages
 from gcs_tau.mavlink.traffic import RateMeter
 
 RADIO = "/dev/ttyUSB0,57600"
@@ -132,12 +133,5 @@ def test_one_shared_port_routes_each_sysid_to_its_vehicle_and_ignores_other_comp
             c.close()
     assert port.closed
     for name, sysid in (("a", 1), ("b", 2)):
-        log = mavutil.mavlink_connection(str(tmp_path / f"{name}.tlog"), dialect="ardupilotmega")
-        sources = set()
-        for _ in range(10**5):
-            m = log.recv_match()
-            if m is None:
-                break
-            sources.add(m.get_srcSystem())
-        log.close()
+        sources = {m.get_srcSystem() for m in tlog_messages(tmp_path / f"{name}.tlog")}
         assert sources == {sysid, 255}, (name, sources)

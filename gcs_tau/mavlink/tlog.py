@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import struct
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+from gcs_tau.mavlink.dialect import mavutil
 
 
 class TlogWriter:
@@ -37,3 +40,16 @@ class TlogWriter:
             self._fh.flush()
             self._fh.close()
             self._fh = None
+
+
+def tlog_messages(path: str | Path, limit: int = 10**7) -> Iterator[Any]:
+    """Every MAVLink message of a ``.tlog`` in order (pymavlink messages, both directions), at most ``limit``."""
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    try:
+        for _ in range(limit):
+            m = conn.recv_match()
+            if m is None:
+                return
+            yield m
+    finally:
+        conn.close()

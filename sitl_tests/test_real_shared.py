@@ -1,6 +1,11 @@
 """Real flight stacks on one link: three ArduCopter 4.6 SITL behind one MAVProxy (its three
 ``--master`` links, one ``--out``), flown by gcs-tau through that single connection, each vehicle
-told apart by its sysid (issue 25)."""
+told apart by its sysid (issue 25).
+
+MAVProxy runs with ``--streamrate -1``: by default it asks its first vehicle for every stream at
+4 Hz (REQUEST_DATA_STREAM), which resets the 10 Hz position stream gcs-tau asked for to 4 Hz and
+adds ~2 kB/s of streams nobody reads (measured: that vehicle's downlink 4.3 kB/s against 2.5 kB/s
+for the other two, its position 4 Hz and 210 ms late, and the flight aborted at 0.52 m)."""
 
 from __future__ import annotations
 
@@ -35,7 +40,7 @@ def test_three_ardupilot_sitl_behind_one_mavproxy_fly_through_one_connection(ard
     url = f"udpin:127.0.0.1:{port}"
     masters = [a for v in vehicles for a in ("--master", v.stack.connection)]
     router = subprocess.Popen([sys.executable, str(MAVPROXY), *masters, "--out", f"udp:127.0.0.1:{port}", "--daemon",
-                               "--non-interactive", "--state-basedir", str(tmp_path / "mavproxy")],
+                               "--non-interactive", "--streamrate", "-1", "--state-basedir", str(tmp_path / "mavproxy")],
                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
     log = tmp_path / "log"
     try:

@@ -65,13 +65,13 @@ class Listener:
         self.sock.close()
 
 
-def test_the_paper_fleet_flies_through_one_shared_port_each_tlog_its_own_and_the_budget_holds(tmp_path):
+def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_and_the_budget_holds(tmp_path):
     log = tmp_path / "log"
     tool = Listener()
     try:
         code = fly_cli("fly", str(PAPER5), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
                        "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--forward", f"udpout:127.0.0.1:{tool.port}",
-                       "--yes", "--log", str(log))
+                       "--signing-key", "one key for the swarm", "--yes", "--log", str(log))
     finally:
         tool.close()
     s = summary(log)
@@ -94,8 +94,11 @@ def test_the_paper_fleet_flies_through_one_shared_port_each_tlog_its_own_and_the
         assert targets[sysid] > 500, (vid, targets)  # its setpoints and commands
         # --forward relayed each vehicle once: never more of its HEARTBEATs than it sent
         assert 0 < tool.heartbeats[sysid] <= heartbeats[sysid], (vid, tool.heartbeats, heartbeats)
-    # bytes per vehicle during the mission: both ways, plausible (a setpoint is 65 bytes at 20 Hz x speedup)
-    setpoint_Bps = 65 * 20 * FLY_SPEEDUP
+    # signing on the one link: every vehicle's packets checked with the link's key, none rejected
+    for vid in ids:
+        assert s["vehicles"][vid]["signing"]["good"] > 0 and s["vehicles"][vid]["signing"]["bad_signature"] == 0, vid
+    # bytes per vehicle during the mission: both ways, plausible (a signed setpoint is 78 bytes at 20 Hz x speedup)
+    setpoint_Bps = 78 * 20 * FLY_SPEEDUP
     for vid in ids:
         t = s["vehicles"][vid]["traffic"]
         assert 0.8 * setpoint_Bps <= t["mission"]["up_Bps"] <= 1.5 * setpoint_Bps, (vid, t)

@@ -39,17 +39,23 @@ def run(args: argparse.Namespace) -> int:
     from gcs_tau.mavlink.hub import LinkHub
     from gcs_tau.mavlink.link import LinkError, VehicleLink
     from gcs_tau.mavlink.params import ParamClient
+    from gcs_tau.mavlink.port import LinkPort, PortError, port_for
 
     if bool(args.connect) == bool(args.fleet):
         raise InputError("which vehicles? give exactly one of --connect ID=URL ... or --fleet FLEET.yaml")
     fleet = parse_connect_args(args.connect) if args.connect else load_fleet(args.fleet)
     profile = PROFILES[args.profile]
     links: dict[str, VehicleLink] = {}
+    ports: dict[str, LinkPort] = {}
     hub = LinkHub([])
     try:
         for vid, e in fleet.items():
             try:
-                links[vid] = VehicleLink(vid, e.connect, sysid=e.sysid, autopilot=e.autopilot, baud=e.baud)
+                port = port_for(ports, e.connect, baud=e.baud)  # vehicles on one connection share its link
+                links[vid] = VehicleLink(vid, e.connect, sysid=e.sysid, autopilot=e.autopilot, port=port)
+            except PortError as err:
+                print(f"gcs-tau tune: vehicle {vid}: {err}", file=sys.stderr)
+                return 1
             except LinkError as err:
                 print(f"gcs-tau tune: {err}", file=sys.stderr)
                 return 1

@@ -20,7 +20,7 @@ from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import LinkError, VehicleLink
-from gcs_tau.mavlink.port import LinkPort, PortError
+from gcs_tau.mavlink.port import LinkPort, PortError, port_for
 from gcs_tau.mavlink.traffic import span_rates
 
 MIN_ACK_WAIT = 0.05
@@ -99,13 +99,11 @@ class Session:
         """Open the link of ``v`` (``LinkError`` if it cannot be), its telemetry recorded and its tlog
         written; a vehicle whose connection string another vehicle already opened joins that link."""
         url = v.entry.connect
-        port = self.ports.get(url)
-        if port is None:
-            try:
-                port = LinkPort(url, baud=v.entry.baud, signing_key=self.signing_key, heartbeat_period=max(0.05, 1.0 / self.opts.speedup))
-            except PortError as err:
-                raise LinkError(f"vehicle {v.id}: {err}") from None
-            self.ports[url] = port
+        try:
+            port = port_for(self.ports, url, baud=v.entry.baud, signing_key=self.signing_key,
+                            heartbeat_period=max(0.05, 1.0 / self.opts.speedup))
+        except PortError as err:
+            raise LinkError(f"vehicle {v.id}: {err}") from None
         link = VehicleLink(v.id, url, sysid=v.entry.sysid, autopilot=v.entry.autopilot, tlog=self.log.tlog_path(v.id), port=port)
         link.handlers.append(self.telemetry[v.id].on_message)
         self.links[v.id] = link

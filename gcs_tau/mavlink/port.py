@@ -182,3 +182,12 @@ class LinkPort:
         self.closed = True
         with contextlib.suppress(OSError):
             self.conn.close()
+
+
+def port_for(ports: dict[str, LinkPort], url: str, **kw: Any) -> LinkPort:
+    """The link of connection string ``url`` in ``ports`` (vehicles with equal strings share it),
+    opened with ``kw`` (:class:`LinkPort`) and added when there is none yet; ``PortError`` if it cannot be."""
+    port = ports.get(url)
+    if port is None:
+        port = ports[url] = LinkPort(url, **kw)
+    return port

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cli, plan_copy, sim_track, summary
 
+from gcs_tau.commands.report import format_summary
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.tlog import tlog_messages
@@ -111,6 +112,8 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
     for way in ("up", "down"):
         counted, said = mission_link[f"{way}_Bps"], predicted[f"{way}_Bps"]
         assert abs(said - counted) <= PREDICTION_WITHIN * counted, (way, said, counted)
+    # gcs-tau report shows the link's figures
+    assert f"link {s['vehicles']['uav1']['connection']} (uav1, uav2, uav3, uav4, uav5): mission " in format_summary(s)
 
 
 def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_is_armed(tmp_path):

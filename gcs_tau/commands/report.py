@@ -127,7 +127,26 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(f"setpoints: {t['count']} at {rate} Hz (speedup {speedup}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
                      f"p99 {_f(t.get('late_p99_ms'), ' ms')}, max {_f(t.get('late_max_ms'), ' ms')}; period jitter p99 "
                      f"{_f(t.get('jitter_p99_ms'), ' ms')}; longest gap {_f(t.get('gap_max_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
+    lines += _link_lines(s.get("links"))
     return "\n".join(lines)
+
+
+def _link_lines(links: object) -> list[str]:
+    """One line per link of ``summary.json``'s ``links``: its vehicles, the mission's mean B/s up and
+    down, the flight's peak, and what was predicted against its capacity."""
+    if not isinstance(links, dict):
+        return []
+    out = []
+    for url, link in links.items():
+        if not isinstance(link, dict):
+            continue
+        m = link.get("mission") or {}
+        up, down, pred = link.get("up") or {}, link.get("down") or {}, link.get("predicted") or {}
+        cap = pred.get("capacity_Bps")
+        out.append(f"link {url} ({', '.join(link.get('vehicles') or [])}): mission {_f(m.get('up_Bps'), '', 0)}/{_f(m.get('down_Bps'), '', 0)} B/s "
+                   f"up/down, peak {_f(up.get('peak_Bps'), '', 0)}/{_f(down.get('peak_Bps'), '', 0)} B/s; predicted "
+                   f"{_f(pred.get('total_Bps'), '', 0)} B/s" + (f" of {cap:g} B/s capacity" if cap else ""))
+    return out
 
 
 def check_summary(s: dict[str, Any], source: str) -> dict[str, Any]:

@@ -283,3 +283,46 @@ def test_the_endpoint_journals_every_command_and_counts_what_its_handlers_could_
     links = h.engine.link_stats()
     assert links["a"]["link"]["handler_errors"] == 1 and links["p"]["link"]["handler_errors"] == 0
     assert links["a"]["commands"][-1]["confirmation"] == 1  # the failed LAND got no answer: not journaled and links["a"]["link"]["rx_packets"] > 0
+
+
+def test_a_fleet_on_one_shared_port_answers_one_gcs_each_vehicle_by_its_sysid():
+    engine = SimEngine([VehicleSpawn("a", 1, *HOME, "ardupilot"), VehicleSpawn("p", 2, HOME[0], HOME[1] + 1e-4, HOME[2], "px4")],
+                       SimConfig(shared_port=True))
+    urls = {v.connection for v in engine.vehicles}
+    assert len(urls) == 1
+    gcs = mavutil.mavlink_connection(urls.pop(), source_system=255, source_component=190)
+    got: list = []
+
+    def pump(seconds: float) -> None:
+        for _ in range(max(1, round(seconds / engine.dt))):
+            for key, _ev in engine.selector.select(0):  # the engine loop's own read of the shared socket
+                key.data.receive()
+            engine.step()
+            engine.service()
+            for _ in range(1000):
+                m = gcs.recv_msg()
+                if m is None:
+                    break
+                if m.get_type() != "BAD_DATA":
+                    got.append((engine.t, m))
+
+    def acks(since: float, cmd: int) -> dict[int, int]:
+        return {m.get_srcSystem(): m.result for t, m in got if t > since and m.get_type() == "COMMAND_ACK" and m.command == cmd}
+
+    try:
+        gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        pump(1.5)
+        assert {m.get_srcSystem() for _t, m in got if m.get_type() == "HEARTBEAT"} == {1, 2}
+        t0 = engine.t
+        gcs.mav.command_long_send(2, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 50_000, 0, 0, 0, 0, 0)
+        pump(0.1)
+        assert acks(t0, M.MAV_CMD_SET_MESSAGE_INTERVAL) == {2: M.MAV_RESULT_ACCEPTED}
+        # demultiplexed by target system: vehicle 1 never saw it (not even to ignore it)
+        assert engine.endpoints[0].stats["ignored_other_sysid"] == 0 and engine.endpoints[0].stats["rx_packets"] == 1
+        t1 = engine.t
+        gcs.mav.timesync_send(0, 123)  # no target: every vehicle answers
+        pump(0.1)
+        assert {m.get_srcSystem() for t, m in got if t > t1 and m.get_type() == "TIMESYNC" and m.ts1 == 123} == {1, 2}
+    finally:
+        gcs.close()
+        engine.close()

@@ -84,6 +84,8 @@ def test_the_peak_is_the_busiest_one_second_window():
     assert m.bytes == 11001 and m.packets == 21
     assert m.peak_rate() == 10000.0
     assert m.mean() == pytest.approx(11001 / 2.5)
+    assert m.recent(2.6) == 10000.0  # the window [1, 2) was the last one closed
+    assert m.recent(3.2) == 1.0 and m.recent(4.1) == 0.0  # then [2, 3) with 1 B; then nothing
 
 
 def test_link_capacity_options_set_every_link_or_one():

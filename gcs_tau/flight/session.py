@@ -134,11 +134,12 @@ class Session:
         and the busiest link's share of its capacity when one is known."""
         if not self.ports:
             return None
-        up = sum(p.traffic.up.last_window for p in self.ports.values())
-        down = sum(p.traffic.down.last_window for p in self.ports.values())
+        now = time.monotonic()
+        up = sum(p.traffic.up.recent(now) for p in self.ports.values())
+        down = sum(p.traffic.down.recent(now) for p in self.ports.values())
         text = f"link {up / 1e3:.1f}/{down / 1e3:.1f} kB/s up/down"
         caps = {n.link: n.capacity for n in self.budget if n.capacity}
-        shares = [(p.traffic.up.last_window + p.traffic.down.last_window) / caps[url] for url, p in self.ports.items() if url in caps]
+        shares = [(p.traffic.up.recent(now) + p.traffic.down.recent(now)) / caps[url] for url, p in self.ports.items() if url in caps]
         if shares:
             text += f" ({max(shares):.0%} of capacity)"
         return text

@@ -87,7 +87,6 @@ class VehicleLink:
         self.name = name
         self.url = validate_connection(url, where=f"vehicle {name}")
         self.clock = clock
-        self.heartbeat_period = heartbeat_period
         self.forced_autopilot = autopilot
         self.state = VehicleState(sysid=sysid)
         self.handlers: list[Handler] = []

@@ -50,6 +50,14 @@ class RateMeter:
         span = end - start
         return self.bytes / span if span > 0 and self.bytes else 0.0
 
+    def recent(self, now: float) -> float:
+        """B/s of the last closed window before ``now`` (0 once a whole window passed without a packet)."""
+        if math.isnan(self._window_start) or now - self._window_start >= 2 * WINDOW:
+            return 0.0
+        if now - self._window_start >= WINDOW:  # the open window has ended: it is the last one
+            return self._window_bytes / WINDOW
+        return self.last_window
+
     def peak_rate(self) -> float:
         """B/s: the peak window, the open one counted as if it were closed now (a short flight has one window)."""
         return max(self.peak, self._window_bytes / WINDOW)

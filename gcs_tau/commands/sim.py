@@ -140,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         for v in engine.vehicles:
             print(f"{v.name} sysid={v.sysid} {v.autopilot} {v.connection} {v.mavsdk_url}", flush=True)
-        print(f"# {len(spawns)} vehicle(s), speedup {cfg.speedup:g}; the GCS speaks first on udpout "
+        shared = " on one shared port (one connection, tell them apart by sysid)" if cfg.shared_port else ""
+        print(f"# {len(spawns)} vehicle(s){shared}, speedup {cfg.speedup:g}; the GCS speaks first on udpout "
               "(send a HEARTBEAT); Ctrl-C stops", file=sys.stderr, flush=True)
         with contextlib.suppress(KeyboardInterrupt):
             engine.run(stop.is_set, duration=args.duration)

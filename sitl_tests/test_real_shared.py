@@ -10,7 +10,6 @@ for the other two, its position 4 Hz and 210 ms late, and the flight aborted at 
 from __future__ import annotations
 
 import shutil
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -19,18 +18,13 @@ import pytest
 from flyhelp import fly_cli
 from realfleet import AC_RMS, AC_TOLERANCE
 from realflight import flight_figures
+from test_fly_forward import free_udp_port
 
 from gcs_tau.flight.log import read_summary
 from gcs_tau.mavlink.tlog import tlog_messages
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.mark.skipif(shutil.which(str(MAVPROXY)) is None and not MAVPROXY.exists(), reason="mavproxy.py is not installed (pip install mavproxy)")

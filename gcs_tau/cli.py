@@ -3,6 +3,9 @@
 Exit codes: 0 success, 1 the job ran but failed (no collision-free plan, plan
 invalid, flight aborted, a file could not be written), 2 bad input (message on stderr,
 no traceback), 130 interrupted (Ctrl-C), 141 the output pipe was closed (``| head``).
+``fly`` and ``replay`` take Ctrl-C, SIGTERM and SIGHUP as an operator interrupt: an abort
+(in the air) or a refusal (before arming), logged with the signal named, exit 1 like any
+abort or refusal; ``sim`` stops on them with exit 0 (:mod:`gcs_tau.flight.interrupt`).
 """
 
 from __future__ import annotations

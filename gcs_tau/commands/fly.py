@@ -14,6 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gcs_tau.commands._signals import interruptible
+
 if TYPE_CHECKING:
     from gcs_tau.flight.options import FlyOptions
     from gcs_tau.planning.planfile import Plan
@@ -229,6 +231,7 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     autopilots = parse_autopilot_args(args.autopilot, ids)
     key = signing_key(args)
     log_dir = Path(args.log) if args.log else default_log_dir("flights", plan.mission.name)
+    args.log = str(log_dir)  # [issue 26 hook] the folder a later signal finds (commands/_signals.py), never a second one
     confirm = confirm_on_terminal(args.yes)
     extra = {"command": command, **(extra or {})}
     if args.sim:
@@ -277,6 +280,7 @@ def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mis
         bar.close()
 
 
+@interruptible("fly", "input")  # [issue 26 hook] SIGINT/SIGTERM/SIGHUP: abort, or a refusal log before arming
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.planning.flyable import FlightRefused
 

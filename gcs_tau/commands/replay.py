@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs_tau.commands._signals import interruptible
+
 NAME = "replay"
 HELP = "fly a saved plan verbatim (refused if edited or not verifying); --dry-run prints the timeline"
 
@@ -49,6 +51,7 @@ def recorded_options(src: Path, sim: bool) -> dict[str, Any] | None:
     return defaults
 
 
+@interruptible("replay", "plan")  # [issue 26 hook] SIGINT/SIGTERM/SIGHUP: abort, or a refusal log before arming
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.commands.fly import check_flight_arguments, flight_options, refusal, run_flight, signing_key, sim_options
     from gcs_tau.flight.fleetfile import check_autopilot_names

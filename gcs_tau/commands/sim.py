@@ -1,4 +1,4 @@
-"""``gcs-tau sim``: run a simulated ArduPilot/PX4 fleet on UDP loopback until Ctrl-C.
+"""``gcs-tau sim``: run a simulated ArduPilot/PX4 fleet on UDP loopback until Ctrl-C, SIGTERM or SIGHUP (exit 0).
 
 Each vehicle is its own MAVLink 2 endpoint with its own system id; one line per vehicle
 gives its id, sysid, autopilot and the connection strings to use (pymavlink and MAVSDK).
@@ -104,11 +104,11 @@ def build_spawns(args: argparse.Namespace) -> list[VehicleSpawn]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import signal
     import threading
 
     from gcs_tau.core.errors import InputError
     from gcs_tau.core.fileio import check_output_dir
+    from gcs_tau.flight.interrupt import operator_signals
     from gcs_tau.mavlink.signing import signing_key_bytes
     from gcs_tau.sim import SimConfig, SimEngine
 
@@ -134,14 +134,15 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, OverflowError) as err:
         raise InputError(f"--base-port {args.base_port}: cannot bind ({err})") from None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    try:
-        for v in engine.vehicles:
-            print(f"{v.name} sysid={v.sysid} {v.autopilot} {v.connection} {v.mavsdk_url}", flush=True)
-        print(f"# {len(spawns)} vehicle(s), speedup {cfg.speedup:g}; the GCS speaks first on udpout "
-              "(send a HEARTBEAT); Ctrl-C stops", file=sys.stderr, flush=True)
-        with contextlib.suppress(KeyboardInterrupt):
-            engine.run(stop.is_set, duration=args.duration)
-    finally:
-        engine.close()
+    # [issue 26 hook] Ctrl-C, SIGTERM, SIGHUP (SIGINT even when inherited ignored) end the run loop: sockets closed, record written
+    with operator_signals(lambda _signum: stop.set()):
+        try:
+            for v in engine.vehicles:
+                print(f"{v.name} sysid={v.sysid} {v.autopilot} {v.connection} {v.mavsdk_url}", flush=True)
+            print(f"# {len(spawns)} vehicle(s), speedup {cfg.speedup:g}; the GCS speaks first on udpout "
+                  "(send a HEARTBEAT); Ctrl-C, SIGTERM or SIGHUP stops", file=sys.stderr, flush=True)
+            with contextlib.suppress(KeyboardInterrupt):
+                engine.run(stop.is_set, duration=args.duration)
+        finally:
+            engine.close()
     return 0

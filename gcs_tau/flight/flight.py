@@ -25,6 +25,7 @@ from gcs_tau.core.errors import FlightAborted, InputError
 from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
+from gcs_tau.flight.interrupt import anything_armed, hold_signals, interrupt_reason
 from gcs_tau.flight.log import SUMMARY, FlightLog
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import FlyOptions, tracking_limit
@@ -121,13 +122,13 @@ class Flight:
             self.status = "completed"
         except FlightAborted as err:
             self._abort(s, err.reason)
-        except KeyboardInterrupt:
-            self._abort(s, "operator interrupt (Ctrl-C)")
+        except KeyboardInterrupt as err:  # [issue 26 hook] Ctrl-C, SIGTERM, SIGHUP: refused before arming, else an abort
+            if anything_armed(self.ready):
+                self._abort(s, interrupt_reason(err))
+            else:
+                self._refuse(s, Refused(f"{interrupt_reason(err)} before arming: no vehicle was armed"))
         except Refused as err:
-            self.status = "refused"
-            self.reason = str(err)
-            self.failed_checks = err.failed_checks
-            s.event("refused", reason=self.reason, say=f"refused: {self.reason}")
+            self._refuse(s, err)
         except Exception as err:  # a bug or an I/O failure: still abort cleanly, then re-raise
             crashed = err
             try:
@@ -135,20 +136,22 @@ class Flight:
             finally:
                 self.status = "crashed"
         finally:
-            self.console.done()
-            try:
-                s.flush_rows(final=True)
-                if s.forward is not None:
-                    s.event("forward", outputs=s.forward.counts())
-                summary = self._summary(s)
-                log.write_summary(summary)
-                s.event("log closed", status=self.status)
-            finally:
-                gc.unfreeze()
-                log.close()
-                s.hub.close()
-                if s.forward is not None:
-                    s.forward.close()
+            # [issue 26 hook] a signal now (a second one, or the first after the end) does not cut the log short
+            with hold_signals(lambda label: self.console.line(f"{label}: the flight log is being finished, not cut short, please wait")):
+                self.console.done()
+                try:
+                    s.flush_rows(final=True)
+                    if s.forward is not None:
+                        s.event("forward", outputs=s.forward.counts())
+                    summary = self._summary(s)
+                    log.write_summary(summary)
+                    s.event("log closed", status=self.status)
+                finally:
+                    gc.unfreeze()
+                    log.close()
+                    s.hub.close()
+                    if s.forward is not None:
+                        s.forward.close()
         if crashed is not None:
             raise crashed
         code = 0 if self.status == "completed" else 1
@@ -164,6 +167,12 @@ class Flight:
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
         end(self.loop)
+
+    def _refuse(self, s: Session, err: Refused) -> None:
+        self.status = "refused"
+        self.reason = str(err)
+        self.failed_checks = err.failed_checks
+        s.event("refused", reason=self.reason, say=f"refused: {self.reason}")
 
     def _abort(self, s: Session, reason: str) -> None:
         self.status = "aborted"

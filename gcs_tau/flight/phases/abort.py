@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
 from collections.abc import Mapping
 
+from gcs_tau.flight.interrupt import hold_signals
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import ACTION_MODE
 from gcs_tau.flight.session import Session
@@ -30,17 +29,12 @@ def abort(
     """Command the abort action to every connected vehicle that is armed or was armed by us
     (a vehicle that never took off is disarmed), keep streaming ticks to the others until
     each vehicle acknowledged and is seen in its mode (or its retries ran out), and return
-    what happened to each. Ctrl-C is ignored meanwhile (it would leave vehicles unsure)."""
+    what happened to each. Ctrl-C, SIGTERM and SIGHUP are only said meanwhile (they would leave vehicles unsure)."""
     s.console.done()
     s.event("abort", reason=reason, say=f"ABORT: {reason}")
-    restore = None
-    if threading.current_thread() is threading.main_thread():
-        restore = signal.signal(signal.SIGINT, lambda *_: s.console.line("abort in progress: every vehicle is being commanded, please wait"))
-    try:
+    # [issue 26 hook] Ctrl-C, SIGTERM, SIGHUP only said meanwhile
+    with hold_signals(lambda label: s.console.line(f"{label}: abort in progress, not cut short: every vehicle is being commanded, please wait")):
         return _abort(s, connected, ready, loop)
-    finally:
-        if restore is not None:
-            signal.signal(signal.SIGINT, restore)
 
 
 def _confirmed(link: VehicleLink, autopilot: Autopilot, act: str) -> bool:

@@ -1,4 +1,4 @@
-"""Real flight stacks started with ``gcs-tau fly``, and faults: Ctrl-C to ``fly``, ``fly`` killed
+"""Real flight stacks started with ``gcs-tau fly``, and faults: Ctrl-C and SIGTERM to ``fly``, ``fly`` killed
 (the stacks' own failsafes take over), a vehicle's process killed mid-flight.
 
 One fleet of two ArduCopter 4.6 SITL and one PX4 1.15 SIH vehicles serves the module, in file
@@ -147,21 +147,32 @@ def test_fly_completes_against_vehicles_started_a_second_earlier(fresh, tmp_path
     assert_log_complete(log, list(fig["vehicles"]))
 
 
-def test_ctrl_c_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, real_figures):
-    _fleet, proc, log = fly_to_mission_start(fresh, tmp_path, "sigint")
+def interrupt_mid_mission(fresh: Fresh, tmp_path: Path, real_figures, sig: signal.Signals, reason: str) -> None:
+    """``fly`` sent ``sig`` mid-mission: exit 1, the log finished as an abort for ``reason``, every vehicle
+    in its hold mode, confirmed."""
+    _fleet, proc, log = fly_to_mission_start(fresh, tmp_path, sig.name.lower())
     try:
         time.sleep(2.0)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
     finally:
         code = finish(proc)
     s = read_summary(log)
-    real_figures("SIGINT to fly mid-mission (abort hold expected)", flight_figures(log))
-    assert code == 1 and s["status"] == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)"
+    real_figures(f"{sig.name} to fly mid-mission (abort hold expected)", flight_figures(log))
+    assert code == 1 and s["status"] == "aborted" and s["abort_reason"] == reason, (code, s["status"], s["abort_reason"])
     for vid, v in s["vehicles"].items():
         ab = v["abort_action"]
         assert ab["action"] == "hold" and ab["accepted"] and ab["confirmed"], (vid, ab)
         assert ab["mode"] == HOLD_MODE[v["autopilot"]], (vid, ab)
     assert_log_complete(log, list(s["vehicles"]))
+
+
+def test_ctrl_c_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, real_figures):
+    interrupt_mid_mission(fresh, tmp_path, real_figures, signal.SIGINT, "operator interrupt (Ctrl-C)")
+
+
+def test_sigterm_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, real_figures):
+    """What ``kill``, ``timeout``, systemd and CI runners send: the same abort as Ctrl-C, the signal named."""
+    interrupt_mid_mission(fresh, tmp_path, real_figures, signal.SIGTERM, "operator interrupt (SIGTERM)")
 
 
 def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):

@@ -11,6 +11,7 @@ import numpy as np
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.monitor import Sample
+from gcs_tau.flight.phases.climbwatch import ClimbWatch
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ReadyVehicle
 from gcs_tau.mavlink.command import PendingCommand
@@ -120,13 +121,15 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
 def climb_to_start(loop: FlightLoop) -> None:
     """Stream each vehicle's start once it is near the start altitude (PX4: OFFBOARD after
     a second of it) until every vehicle follows setpoints and holds within the hold limit (``Session.hold_limit``)
-    of its start for ``hold_settle``; ``FlightAborted`` after ``climb_timeout``."""
+    of its start for ``hold_settle``; ``FlightAborted`` as soon as a vehicle will not hold
+    (:mod:`gcs_tau.flight.holdwatch`), or after ``climb_timeout``."""
     s = loop.s
     vehicles = loop.vehicles
     kw = s.command_options()
     offboard_cmds: dict[str, PendingCommand] = {}
     streaming_since: dict[str, float] = {}
     clock = s.vehicle_clock()  # vehicle s: a PX4 stream and the hold are timed as the vehicles see them
+    watch = ClimbWatch(s, vehicles, clock())  # [issue 26 hook] a hold that cannot pass is called early, explained
 
     def climbed(v: ReadyVehicle) -> bool:
         p = v.link.state.position
@@ -149,6 +152,7 @@ def climb_to_start(loop: FlightLoop) -> None:
                 v.offboard = True
             if cmd is not None and cmd.done and not cmd.accepted:
                 raise FlightAborted(f"{v.id}: OFFBOARD {cmd.describe()}")
+        watch.check(now)  # [issue 26 hook] FlightAborted: a vehicle will not hold, or the climb timed out (explained)
         return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.hold_limit) for v in vehicles.values())
 
     settled_since: float | None = None

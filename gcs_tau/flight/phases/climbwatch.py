@@ -1,0 +1,60 @@
+"""The climb's watch: each vehicle's hold error fed to :class:`gcs_tau.flight.holdwatch.HoldWatch` once it follows
+setpoints at its start, and the abort as soon as one will not pass, or at the climb's timeout, explained."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from gcs_tau.core.errors import FlightAborted
+from gcs_tau.flight.holdwatch import HoldWatch, cannot_hold_reason, limit_origin, timeout_reason
+from gcs_tau.flight.monitor import Sample
+from gcs_tau.flight.session import Session
+from gcs_tau.flight.vehicle import ReadyVehicle
+
+
+class ClimbWatch:
+    """Judges the climb of ``vehicles`` (the flight's, past the checks) on vehicle time: call :meth:`check` with the
+    vehicle clock's ``now`` (s) after each look at the links; the climb's timeout (``climb_timeout``) runs from ``start``."""
+
+    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], start: float) -> None:
+        self.s = s
+        self.vehicles = vehicles
+        self.watch = HoldWatch(s.hold_limit, s.opts.hold_settle)
+        self.deadline = start + s.opts.climb_timeout
+        self._seen: dict[str, Sample] = {}
+        self.origin = limit_origin(hold_tolerance=s.opts.hold_tolerance, max_tracking_error=s.opts.max_tracking_error,
+                                   tracking_tolerance=float(s.mission.tracking_tolerance))
+
+    def check(self, now: float) -> None:
+        """Record every new hold error; ``FlightAborted`` when a vehicle will not pass or the timeout is reached."""
+        for v in self.vehicles.values():
+            latest = self.s.telemetry[v.id].latest
+            if v.offboard and latest is not None and latest is not self._seen.get(v.id):
+                self._seen[v.id] = latest
+                self.watch.add(v.id, now, float(np.linalg.norm(latest.pos - v.plan.start)))
+        px4 = [v.id for v in self.vehicles.values() if v.autopilot == "px4"]
+        failing = self.watch.failing(now)
+        if failing:
+            self.s.event("hold cannot pass", figures={f.vehicle: {"median_m": f.median, "min_m": f.minimum, "window_s": f.span,
+                                                                 "longest_within_s": f.longest_within} for f in failing},
+                         limit_m=self.watch.limit)
+            raise FlightAborted(cannot_hold_reason(failing, self.watch.limit, self.watch.settle, self.origin,
+                                                   [f.vehicle for f in failing if f.vehicle in px4]))
+        if now >= self.deadline:
+            raise FlightAborted(timeout_reason(self.s.opts.climb_timeout, self.watch, now, self._not_following(), self.origin, px4))
+
+    def _not_following(self) -> dict[str, str]:
+        """``{vehicle: why}`` of the vehicles not following setpoints at their starts yet."""
+        out = {}
+        for v in self.vehicles.values():
+            if v.offboard:
+                continue
+            p = v.link.state.position
+            if not v.stream.streaming:
+                where = f" (at {p.alt - v.takeoff_alt:+.1f} m from it)" if p is not None else ""
+                out[v.id] = f"did not reach its start altitude{where}"
+            else:
+                out[v.id] = f"did not take its setpoints (mode {v.link.state.mode})"
+        return out

@@ -1,0 +1,41 @@
+"""Real PX4 1.15 SIH with PX4's defaults cannot hold within a 0.125 m hold limit: the hold is called early
+and explained (issue 26's case: three of them on a mission with a 3 m PAZ, tracking_tolerance 0.25 m)."""
+
+from __future__ import annotations
+
+import pytest
+from flyhelp import fly_cli
+from realflight import flight_figures, fly_real
+
+from gcs_tau.flight.log import read_events, read_summary
+
+pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
+
+CALLED_WITHIN = 20.0
+"""s from the fleet's reaching its start altitude to the abort: the issue's target (real vehicles: vehicle time is wall time)."""
+
+
+def test_three_px4_sih_with_their_defaults_are_called_within_20_s_of_their_start_altitude(px4_fleet, tmp_path, real_figures):
+    def fly(folder, log):
+        mission = px4_fleet.mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)  # PAZ 3 m
+        return fly_cli("fly", str(mission), *px4_fleet.connect_args(), "--yes", "--log", str(log))
+
+    code, log = fly_real(px4_fleet, px4_fleet.vehicles, tmp_path, fly)
+    s = read_summary(log)
+    events = read_events(log)
+    reached = [e["t"] for e in events if e["event"] == "holding start"]
+    aborted = next((e["t"] for e in events if e["event"] == "abort"), None)
+    after = None if aborted is None or not reached else aborted - max(reached)
+    real_figures(f"3 PX4 SIH, PX4 defaults, hold limit 0.125 m (early call expected): called "
+                 f"{'-' if after is None else f'{after:.1f}'} s after the fleet reached its start altitude", flight_figures(log))
+    assert code == 1 and s["status"] == "aborted", (code, s["status"], s["reason"])
+    called = next((e for e in events if e["event"] == "hold cannot pass"), None)
+    assert called is not None, s["reason"]
+    names = list(called["figures"])
+    assert s["reason"].startswith(", ".join(names) + " cannot hold still"), s["reason"]
+    for text in ("hold limit 0.125 m (half the mission's tracking_tolerance 0.25 m)", "`gcs-tau tune --profile px4-sih`",
+                 "a larger tracking_tolerance", "PAZ large enough"):
+        assert text in s["reason"], (text, s["reason"])
+    assert after is not None and after <= CALLED_WITHIN, after
+    for vid, v in s["vehicles"].items():
+        assert v["abort_action"]["confirmed"] and v["abort_action"]["mode"] == "LOITER", (vid, v["abort_action"])

@@ -41,9 +41,9 @@ def test_a_px4_fleet_whose_estimate_wanders_is_called_within_20_s_of_its_start_a
     # the reason: each vehicle called with its error, the limit and where it comes from, both remedies
     reason = r.reason
     assert reason.startswith(", ".join(figures) + " cannot hold still"), reason
-    for vid, f in figures.items():
-        assert f"{vid} {f['median_m']:.2f} m from its start (median; at best {f['min_m']:.2f} m" in reason
-    assert "hold limit 0.125 m (half the mission's tracking_tolerance 0.25 m)" in reason
+    for vid, f in {**figures, **called["outside"]}.items():  # the vehicles called, and those outside the limit too (not called yet)
+        assert f"{vid} {f['median_m']:.2f} m (median; at best {f['min_m']:.2f} m" in reason
+    assert "the hold limit is 0.125 m (half the mission's tracking_tolerance 0.25 m)" in reason
     assert "`gcs-tau tune --profile px4-sih`" in reason and "a larger tracking_tolerance" in reason and "PAZ large enough" in reason
     assert f"ABORT: {reason}" in out.getvalue()
     assert "mission start" not in event_names(log)

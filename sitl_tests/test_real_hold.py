@@ -8,11 +8,24 @@ from flyhelp import fly_cli
 from realflight import flight_figures, fly_real
 
 from gcs_tau.flight.log import read_events, read_summary
+from gcs_tau.mavlink.dialect import mavutil
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
 CALLED_WITHIN = 20.0
 """s from the fleet's reaching its start altitude to the abort: the issue's target (real vehicles: vehicle time is wall time)."""
+
+
+def last_position_report(tlog) -> float | None:
+    """Unix time of the last GLOBAL_POSITION_INT in ``tlog`` (None: none)."""
+    conn = mavutil.mavlink_connection(str(tlog))
+    last = None
+    try:
+        while (m := conn.recv_match(type="GLOBAL_POSITION_INT", blocking=False)) is not None:
+            last = m._timestamp
+    finally:
+        conn.close()
+    return last
 
 
 def test_three_px4_sih_with_their_defaults_are_called_within_20_s_of_their_start_altitude(px4_fleet, tmp_path, real_figures):
@@ -33,9 +46,16 @@ def test_three_px4_sih_with_their_defaults_are_called_within_20_s_of_their_start
     assert called is not None, s["reason"]
     names = list(called["figures"])
     assert s["reason"].startswith(", ".join(names) + " cannot hold still"), s["reason"]
-    for text in ("hold limit 0.125 m (half the mission's tracking_tolerance 0.25 m)", "`gcs-tau tune --profile px4-sih`",
+    assert all(vid in s["reason"] for vid in called["outside"]), s["reason"]  # outside the limit too, not called yet
+    for text in ("the hold limit is 0.125 m (half the mission's tracking_tolerance 0.25 m)", "`gcs-tau tune --profile px4-sih`",
                  "a larger tracking_tolerance", "PAZ large enough"):
         assert text in s["reason"], (text, s["reason"])
     assert after is not None and after <= CALLED_WITHIN, after
     for vid, v in s["vehicles"].items():
-        assert v["abort_action"]["confirmed"] and v["abort_action"]["mode"] == "LOITER", (vid, v["abort_action"])
+        ab = v["abort_action"]
+        last = last_position_report(log / f"{vid}.tlog")
+        if not ab["acknowledged"] and last is not None and last < aborted - 1.0:
+            # its stack hung by itself before the abort (seen once at load 11 on 2 cores: position and attitude
+            # streams stopped, heartbeats went on, no command answered): not the ground station's doing
+            continue
+        assert ab["confirmed"] and ab["mode"] == "LOITER", (vid, ab)

@@ -109,12 +109,16 @@ def test_the_reason_names_each_vehicle_its_error_the_limit_its_origin_and_both_r
     assert [f.vehicle for f in failing] == ["fp1", "fa1"]
     origin = limit_origin(hold_tolerance=None, max_tracking_error=None, tracking_tolerance=0.25)
     text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1"])
-    assert text.startswith("fp1, fa1 cannot hold still at their starts: fp1 0.31 m from its start (median; at best 0.29 m")
-    assert "fa1 0.45 m from its start" in text and "over the last 8 s" in text
-    assert "hold limit 0.125 m (half the mission's tracking_tolerance 0.25 m)" in text
+    assert text.startswith("fp1, fa1 cannot hold still at their starts: distance from the start over the last 8 s: "
+                           "fp1 0.31 m (median; at best 0.29 m, never within the limit), fa1 0.45 m (median; at best 0.45 m")
+    assert "the hold limit is 0.125 m (half the mission's tracking_tolerance 0.25 m)" in text
     assert "`gcs-tau tune --profile px4-sih` on the PX4 SIH vehicles (fp1)" in text
     assert "a larger tracking_tolerance" in text and "PAZ large enough" in text
     assert "fp2" not in text
+    # a vehicle outside the limit now but not called yet is named too, after them
+    w.add("fp3", 12.8, 0.2)
+    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1", "fp3"], w.outside(now, but=["fp1", "fa1"]))
+    assert "; outside the limit too: fp3 0.20 m (median" in text and "PX4 SIH vehicles (fp1, fp3)" in text
     # the limit from --max-tracking-error: that is what to raise
     origin = limit_origin(hold_tolerance=None, max_tracking_error=0.5, tracking_tolerance=0.25)
     assert origin == "half --max-tracking-error 0.5 m"
@@ -130,4 +134,5 @@ def test_the_timeout_reason_keeps_its_words_and_says_who_was_where():
     origin = limit_origin(hold_tolerance=None, max_tracking_error=None, tracking_tolerance=0.25)
     text = timeout_reason(90.0, w, 4.9, {"uav3": "did not reach its start altitude (at -1.4 m from it)"}, origin, ["uav2"])
     assert text.startswith("timeout: climb to the start points and hold there not done within 90 s: uav3 did not reach")
-    assert "uav2 0.20 m from its start" in text and "uav1" not in text and "0.125 m" in text and "tune" in text
+    assert "; outside the hold limit at the end, distance from the start over the last 5 s: uav2 0.20 m (median" in text
+    assert "uav1" not in text and "the hold limit is 0.125 m" in text and "tune" in text

@@ -120,6 +120,10 @@ class HoldWatch:
             sel = np.ones(len(t), bool)
         return hold_figures(vehicle, t[sel], e[sel], self.limit)
 
+    def outside(self, now: float, but: Sequence[str] = ()) -> list[HoldFigures]:
+        """The figures of the vehicles (other than ``but``) whose latest hold error is outside the limit."""
+        return [self.figures(v, now) for v in self._t if v not in but and not self.holding(v)]
+
     def holding(self, vehicle: str) -> bool:
         """Whether ``vehicle``'s latest hold error is within the limit."""
         e = self._e.get(vehicle, [])
@@ -152,19 +156,26 @@ def remedies(origin: str, px4: Sequence[str]) -> str:
     return "; or ".join(out)
 
 
-def _figures_text(f: HoldFigures, limit: float) -> str:
-    within = f"never within {limit:g} m" if f.minimum > limit else f"within {limit:g} m for {f.longest_within:.1f} s at most"
-    return f"{f.vehicle} {f.median:.2f} m from its start (median; at best {f.minimum:.2f} m, {within}) over the last {f.span:.0f} s"
+def _figures_text(figures: Sequence[HoldFigures], limit: float) -> str:
+    """``uav2 0.80 m (median; at best 0.48 m, never within the limit), uav1 ...``."""
+    return ", ".join(f"{f.vehicle} {f.median:.2f} m (median; at best {f.minimum:.2f} m" + (", never within the limit)" if f.minimum > limit else ")")
+                     for f in figures)
 
 
-def cannot_hold_reason(failing: Sequence[HoldFigures], limit: float, settle: float, origin: str, px4: Sequence[str]) -> str:
-    """The abort reason when :meth:`HoldWatch.failing` called ``failing``: per vehicle the error seen, the limit and where
-    it comes from, what to do."""
+def _span(figures: Sequence[HoldFigures]) -> str:
+    return f"{max(f.span for f in figures):.0f} s"
+
+
+def cannot_hold_reason(failing: Sequence[HoldFigures], limit: float, settle: float, origin: str, px4: Sequence[str],
+                       others: Sequence[HoldFigures] = ()) -> str:
+    """The abort reason when :meth:`HoldWatch.failing` called ``failing`` (``others``: vehicles outside the limit too,
+    not called yet): per vehicle the error seen, the limit and where it comes from, what to do (``px4``: the PX4 ones
+    among them)."""
     who = ", ".join(f.vehicle for f in failing)
-    seen = "; ".join(_figures_text(f, limit) for f in failing)
-    return (f"{who} cannot hold still at {'its start' if len(failing) == 1 else 'their starts'}: {seen}; "
-            f"every vehicle must hold within the hold limit {limit:g} m ({origin}) for {settle:g} s before the start. "
-            f"To fly: {remedies(origin, px4)}")
+    also = f"; outside the limit too: {_figures_text(others, limit)}" if others else ""
+    return (f"{who} cannot hold still at {'its start' if len(failing) == 1 else 'their starts'}: distance from the start over "
+            f"the last {_span(failing)}: {_figures_text(failing, limit)}{also}; the hold limit is {limit:g} m ({origin}), and "
+            f"every vehicle must hold within it for {settle:g} s before the start. To fly: {remedies(origin, px4)}")
 
 
 def timeout_reason(timeout: float, watch: HoldWatch, now: float, not_following: Mapping[str, str], origin: str,
@@ -173,8 +184,10 @@ def timeout_reason(timeout: float, watch: HoldWatch, now: float, not_following: 
     ``{vehicle: why}`` for those not yet following setpoints at their starts, and the hold figures of those outside the
     limit now."""
     parts = [f"{vid} {why}" for vid, why in not_following.items()]
-    outside = [watch.figures(v, now) for v in watch.following() if not watch.holding(v)]
-    parts += [_figures_text(f, watch.limit) for f in outside]
+    outside = watch.outside(now)
+    if outside:
+        parts.append(f"outside the hold limit at the end, distance from the start over the last {_span(outside)}: "
+                     f"{_figures_text(outside, watch.limit)}")
     text = f"timeout: climb to the start points and hold there not done within {timeout:g} s"
     if parts:
         text += ": " + "; ".join(parts)

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
-from gcs_tau.flight.holdwatch import HoldWatch, cannot_hold_reason, limit_origin, timeout_reason
+from gcs_tau.flight.holdwatch import HoldFigures, HoldWatch, cannot_hold_reason, limit_origin, timeout_reason
 from gcs_tau.flight.monitor import Sample
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ReadyVehicle
@@ -37,11 +37,10 @@ class ClimbWatch:
         px4 = [v.id for v in self.vehicles.values() if v.autopilot == "px4"]
         failing = self.watch.failing(now)
         if failing:
-            self.s.event("hold cannot pass", figures={f.vehicle: {"median_m": f.median, "min_m": f.minimum, "window_s": f.span,
-                                                                 "longest_within_s": f.longest_within} for f in failing},
-                         limit_m=self.watch.limit)
+            others = self.watch.outside(now, but=[f.vehicle for f in failing])
+            self.s.event("hold cannot pass", figures=_record(failing), outside=_record(others), limit_m=self.watch.limit)
             raise FlightAborted(cannot_hold_reason(failing, self.watch.limit, self.watch.settle, self.origin,
-                                                   [f.vehicle for f in failing if f.vehicle in px4]))
+                                                   [v for v in px4 if v in {f.vehicle for f in (*failing, *others)}], others))
         if now >= self.deadline:
             raise FlightAborted(timeout_reason(self.s.opts.climb_timeout, self.watch, now, self._not_following(), self.origin, px4))
 
@@ -58,3 +57,9 @@ class ClimbWatch:
             else:
                 out[v.id] = f"did not take its setpoints (mode {v.link.state.mode})"
         return out
+
+
+def _record(figures: list[HoldFigures]) -> dict[str, dict[str, float]]:
+    """Hold figures as the event records them (m, s)."""
+    return {f.vehicle: {"median_m": f.median, "min_m": f.minimum, "window_s": f.span, "longest_within_s": f.longest_within}
+            for f in figures}

@@ -59,3 +59,30 @@ def test_three_px4_sih_with_their_defaults_are_called_within_20_s_of_their_start
             # streams stopped, heartbeats went on, no command answered): not the ground station's doing
             continue
         assert ab["confirmed"] and ab["mode"] == "LOITER", (vid, ab)
+
+
+def test_three_px4_sih_tuned_hold_within_the_same_limit_and_are_not_called(px4_fleet, tmp_path, real_figures):
+    """After ``gcs-tau tune --profile px4-sih`` (0.07-0.15 m hold) the same 0.125 m hold limit passes: no early call,
+    the mission starts (what it tracks afterwards against its 0.25 m tolerance is not this test's). PX4's defaults are
+    written back afterwards (the fleet is shared)."""
+    from gcs_tau.cli import main
+
+    args = px4_fleet.connect_args()
+
+    def fly(folder, log):
+        assert main(["tune", "--profile", "px4-sih", *args]) == 0  # again before a second flight: a power-cycled vehicle has the defaults
+        mission = px4_fleet.mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)
+        return fly_cli("fly", str(mission), *args, "--yes", "--end", "land", "--log", str(log))
+
+    try:
+        _code, log = fly_real(px4_fleet, px4_fleet.vehicles, tmp_path, fly)
+    finally:
+        assert main(["tune", "--profile", "px4-defaults", *args]) == 0
+    events = read_events(log)
+    names = [e["event"] for e in events]
+    reached = max(e["t"] for e in events if e["event"] == "holding start")
+    held = next((e["t"] for e in events if e["event"] == "all holding"), None)
+    real_figures(f"3 PX4 SIH after tune --profile px4-sih, hold limit 0.125 m (no early call expected): every vehicle holding "
+                 f"{'-' if held is None else f'{held - reached:.1f}'} s after the fleet reached its start altitude", flight_figures(log))
+    assert "hold cannot pass" not in names, read_summary(log)["reason"]
+    assert held is not None and "mission start" in names, read_summary(log)["reason"]

@@ -117,8 +117,13 @@ def test_the_reason_names_each_vehicle_its_error_the_limit_its_origin_and_both_r
     assert "fp2" not in text
     # a vehicle outside the limit now but not called yet is named too, after them
     w.add("fp3", 12.8, 0.2)
-    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1", "fp3"], w.outside(now, but=["fp1", "fa1"]))
-    assert "; outside the limit too: fp3 0.20 m (median" in text and "PX4 SIH vehicles (fp1, fp3)" in text
+    for k in range(129):
+        w.add("fp4", k * DT, 0.05)
+    w.add("fp4", 12.9, 0.2)  # outside now, but within most of the window
+    others = w.outside(now, but=["fp1", "fa1"], mostly=True)
+    assert [f.vehicle for f in others] == ["fp3"] and [f.vehicle for f in w.outside(now, but=["fp1", "fa1"])] == ["fp3", "fp4"]
+    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1", "fp3"], others)
+    assert "; mostly outside the limit too: fp3 0.20 m (median" in text and "PX4 SIH vehicles (fp1, fp3)" in text
     # the limit from --max-tracking-error: that is what to raise
     origin = limit_origin(hold_tolerance=None, max_tracking_error=0.5, tracking_tolerance=0.25)
     assert origin == "half --max-tracking-error 0.5 m"

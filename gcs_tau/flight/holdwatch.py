@@ -120,9 +120,11 @@ class HoldWatch:
             sel = np.ones(len(t), bool)
         return hold_figures(vehicle, t[sel], e[sel], self.limit)
 
-    def outside(self, now: float, but: Sequence[str] = ()) -> list[HoldFigures]:
-        """The figures of the vehicles (other than ``but``) whose latest hold error is outside the limit."""
-        return [self.figures(v, now) for v in self._t if v not in but and not self.holding(v)]
+    def outside(self, now: float, but: Sequence[str] = (), *, mostly: bool = False) -> list[HoldFigures]:
+        """The figures of the vehicles (other than ``but``) whose latest hold error is outside the limit
+        (``mostly``: and their median over the last :data:`HOLD_WINDOW` s)."""
+        out = [self.figures(v, now) for v in self._t if v not in but and not self.holding(v)]
+        return [f for f in out if f.median > self.limit] if mostly else out
 
     def holding(self, vehicle: str) -> bool:
         """Whether ``vehicle``'s latest hold error is within the limit."""
@@ -168,11 +170,11 @@ def _span(figures: Sequence[HoldFigures]) -> str:
 
 def cannot_hold_reason(failing: Sequence[HoldFigures], limit: float, settle: float, origin: str, px4: Sequence[str],
                        others: Sequence[HoldFigures] = ()) -> str:
-    """The abort reason when :meth:`HoldWatch.failing` called ``failing`` (``others``: vehicles outside the limit too,
-    not called yet): per vehicle the error seen, the limit and where it comes from, what to do (``px4``: the PX4 ones
+    """The abort reason when :meth:`HoldWatch.failing` called ``failing`` (``others``: vehicles mostly outside the limit
+    too, not called yet): per vehicle the error seen, the limit and where it comes from, what to do (``px4``: the PX4 ones
     among them)."""
     who = ", ".join(f.vehicle for f in failing)
-    also = f"; outside the limit too: {_figures_text(others, limit)}" if others else ""
+    also = f"; mostly outside the limit too: {_figures_text(others, limit)}" if others else ""
     return (f"{who} cannot hold still at {'its start' if len(failing) == 1 else 'their starts'}: distance from the start over "
             f"the last {_span(failing)}: {_figures_text(failing, limit)}{also}; the hold limit is {limit:g} m ({origin}), and "
             f"every vehicle must hold within it for {settle:g} s before the start. To fly: {remedies(origin, px4)}")

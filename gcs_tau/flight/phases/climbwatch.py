@@ -37,7 +37,7 @@ class ClimbWatch:
         px4 = [v.id for v in self.vehicles.values() if v.autopilot == "px4"]
         failing = self.watch.failing(now)
         if failing:
-            others = self.watch.outside(now, but=[f.vehicle for f in failing])
+            others = self.watch.outside(now, but=[f.vehicle for f in failing], mostly=True)
             self.s.event("hold cannot pass", figures=_record(failing), outside=_record(others), limit_m=self.watch.limit)
             raise FlightAborted(cannot_hold_reason(failing, self.watch.limit, self.watch.settle, self.origin,
                                                    [v for v in px4 if v in {f.vehicle for f in (*failing, *others)}], others))

@@ -41,6 +41,8 @@ class AutopilotType:
     land_mode: ClassVar[str] = "LAND"
     rtl_mode: ClassVar[str] = "RTL"
     refusal_prefixes: ClassVar[tuple[str, ...]]
+    hold_profile: ClassVar[str | None] = None
+    """The ``gcs-tau tune`` profile that steadies a vehicle that cannot hold its start (None: none helps)."""
 
     def __repr__(self) -> str:
         return f"<autopilot {self.name}>"

@@ -33,6 +33,7 @@ class PX4(AutopilotType):
     hold_mode: ClassVar[str] = "LOITER"
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("Arming denied", "Preflight Fail", "Preflight check")
     arming_fallback: ClassVar[str | None] = "LOITER"
+    hold_profile: ClassVar[str | None] = "px4-sih"
 
     def mode_name(self, custom_mode: int) -> str:
         if custom_mode & 0x00FF0000 == PX4_TERMINATION:

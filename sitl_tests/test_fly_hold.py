@@ -31,7 +31,7 @@ def test_a_px4_fleet_whose_estimate_wanders_is_called_within_20_s_of_its_start_a
     log = tmp_path / "log"
     fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP, calibrated=True, record_dir=str(log / "sim"))
     out = io.StringIO()
-    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, follow_vehicle_clock=True), log, plan_text=text, verdict=verdict,
+    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP), log, plan_text=text, verdict=verdict, follow_vehicle_clock=True,
             console=Console(out))
     fleet.close()  # the simulator writes its record as it stops
     assert r.status == "aborted" and r.exit_code == 1

@@ -122,14 +122,14 @@ def test_a_second_signal_does_not_cut_the_abort_short(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=["sigterm", "sighup", "sigint-while-ignored"])
 def test_a_signal_before_arming_ends_fly_with_a_refusal_log_naming_it(sig, tmp_path):
-    """The vehicles' link stays silent (a socket that never answers): fly waits for their heartbeats,
+    """The vehicles' shared link stays silent (a socket that never answers): fly waits for their heartbeats,
     nothing can have been armed when the signal comes."""
     log = tmp_path / "log"
     plan = plan_copy(tmp_path)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
         silent.bind(("127.0.0.1", 0))
         url = f"udpout:127.0.0.1:{silent.getsockname()[1]}"
-        connect = [a for v in range(1, 6) for a in ("--connect", f"uav{v}={url}")]
+        connect = [a for v in range(1, 6) for a in ("--connect", f"uav{v}={url}@{v}")]  # one shared, silent link
         cmd = [sys.executable, "-m", "gcs_tau", "fly", str(plan), *connect, "--yes", "--log", str(log)]
         job = start_job(cmd, tmp_path / "out.txt", sigint_ignored=sig == signal.SIGINT)
         try:

@@ -76,7 +76,7 @@ def test_a_flight_page_puts_the_track_beside_its_plan() -> None:
         tracks[vid] = Track(t, p, np.zeros_like(p))
     del tracks["uav5"]  # a vehicle without telemetry
     summary = {"tracking_limit": 0.5, "abort_reason": "tracking error of uav2 is 0.6 m (limit 0.5 m)",
-               "vehicles": {"uav1": {"rms_tracking_error": 0.3, "max_tracking_error": 0.31, "position_error_at_arrival": 0.3,
+               "vehicles": {"uav1": {"rms_tracking_error": 0.3, "peak_tracking_error": 0.31, "position_error_at_arrival": 0.3,
                                      "arrival_time_error": 0.05}}}
     d = flight_page_data(plan, tracks, summary, "flight")
     assert set(d.flown) == {"uav1", "uav2", "uav3", "uav4"}

@@ -216,7 +216,7 @@ def flight_page_data(plan: Plan, tracks: Mapping[str, Any], summary: Mapping[str
         v = per.get(r.id) if isinstance(per, dict) else None
         v = v if isinstance(v, dict) else {}
         rows.append(VehicleRow(r.id, r.length, r.delay, r.peak_v, r.peak_a, r.stage, _number(v.get("rms_tracking_error")),
-                               _number(v.get("max_tracking_error")), _number(v.get("position_error_at_arrival")),
+                               _number(v.get("peak_tracking_error")), _number(v.get("position_error_at_arrival")),
                                _number(v.get("arrival_time_error"))))
     reason = summary.get("abort_reason")
     return replace(base, rows=tuple(rows), flown=flown, frame_flown=positions_at(tracks, base.ids, base.frame_t),

@@ -22,7 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.log import PLAN, SUMMARY, Track, mission_clock, read_events, read_summary, read_track
+from gcs_tau.flight.log import PLAN, SUMMARY, Track, read_events, read_summary, read_track
+from gcs_tau.flight.logfolder import mission_clock
 from gcs_tau.planning.planfile import Plan, load_plan
 from gcs_tau.plot.style import xyz_array
 from gcs_tau.view.state import min_separation, plan_layout, planned_positions

@@ -165,6 +165,7 @@ def _plan_fixed(mission: Mission, progress: ProgressCallback | None, tuning: Tun
     iterations_used["global"] = result.iterations
     stage = "global"
     status = grid_status(prob, routes)
+    stage_conflicts = {"global": status.n_conflicts}
     for name, resolve in (("cr-dst", cr_dst), ("cr-iiw", cr_iiw)):
         if status.feasible or name not in stages or (name == "cr-dst" and strat == "oaat"):
             continue
@@ -173,6 +174,7 @@ def _plan_fixed(mission: Mission, progress: ProgressCallback | None, tuning: Tun
         wall[name] = time.perf_counter() - t0
         stage = name
         status = grid_status(prob, routes)
+        stage_conflicts[name] = status.n_conflicts
     trajectories = {
         v.id: build_trajectory(prob.law, r.points, r.times, r.k, r.overlap, v.via_mode)
         for v, r in zip(mission.vehicles, routes, strict=True)
@@ -182,6 +184,7 @@ def _plan_fixed(mission: Mission, progress: ProgressCallback | None, tuning: Tun
         "iterations": iterations_used,
         "vehicle_stage": {v.id: r.stage for v, r in zip(mission.vehicles, routes, strict=True)},
         "conflicts_left": status.n_conflicts,
+        "stage_conflicts": stage_conflicts,
         "planning_grid": {"samples": int(prob.t.size), "dt": float(prob.t[1] - prob.t[0]), "threshold": prob.threshold},
     }
     plan = Plan(

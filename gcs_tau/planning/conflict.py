@@ -89,81 +89,118 @@ class Closest:
     interval: IntArray
 
 
+BOX_CHUNK = 1 << 17
+"""Boxes (particle x vehicle x window) swept at once by :func:`closest_approach`: its
+temporaries grow with the candidates of one chunk of particles, not of the whole swarm."""
+
+
 def closest_approach(
     q: Array,
     pairs: tuple[IntArray, IntArray],
     reach: float,
     *,
     window: int = DEFAULT_WINDOW,
+    boxes: tuple[Array, Array] | None = None,
 ) -> Closest:
     """Closest chord approach of every pair in every particle, with the windowed broad phase.
 
     ``q``: scaled positions ``(P, N, S, 3)`` on a common time grid. ``reach``: windows
     whose boxes are more than ``reach`` apart on an axis are skipped (their distance
     is then certainly > ``reach``; pass the largest distance you care about).
+    ``boxes``: ``q``'s window boxes from :func:`window_boxes`, when already known.
+    Particles are swept a chunk at a time (:data:`BOX_CHUNK` boxes).
     """
-    P, _, S, _ = q.shape
+    P, N, S, _ = q.shape
     a, b = pairs
     n_pairs = a.size
+    out = _empty(P, n_pairs)
     if n_pairs == 0 or S < 2:
-        return _empty(P, n_pairs)
+        return out
     widx = _window_index(S, window)  # (W, window+1)
-    lo, hi = window_boxes(q, window)  # (P, N, W, 3)
-    pi, ki, wi = _sweep_and_prune(lo, hi, reach, n_pairs, a, b)
-    sidx = widx[wi]  # (c, window+1)
-    rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
-    return _reduce(P, n_pairs, S, window, pi, ki, wi, rel)
+    lo, hi = window_boxes(q, window) if boxes is None else boxes  # (P, N, W, 3)
+    W = lo.shape[2]
+    sweep = _Sweep.of(lo, hi, reach, a, b)
+    step = max(1, BOX_CHUNK // max(N * W, 1))
+    for p0 in range(0, P, step):
+        p1 = min(P, p0 + step)
+        pi, ki, wi = sweep.candidates(lo, hi, p0, p1)
+        sidx = widx[wi]  # (c, window+1)
+        rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
+        part = _reduce(p1 - p0, n_pairs, S, window, pi - p0, ki, wi, rel)
+        out.distance[p0:p1] = part.distance
+        out.interval[p0:p1] = part.interval
+    return out
 
 
-def _sweep_and_prune(
-    lo: Array, hi: Array, reach: float, n_pairs: int, a: IntArray, b: IntArray
-) -> tuple[IntArray, IntArray, IntArray]:
-    """(particle, pair, window) whose boxes ``lo, hi`` ``(P, N, W, 3)`` are within ``reach``.
+@dataclass(frozen=True)
+class _Sweep:
+    """The sort-and-sweep of :func:`closest_approach`: (particle, pair, window) whose boxes
+    ``lo, hi`` ``(P, N, W, 3)`` are within ``reach``.
 
-    Sort-and-sweep per (particle, window) along the axis where the boxes spread most:
-    after sorting by the lower edge, box ``i`` can only touch the boxes that follow it
-    up to ``hi_i + reach``; those candidates are then tested on the other two axes.
-    Output sorted by (particle, pair, window). Work ~ P W N log N + x-overlapping pairs.
-    """
-    P, N, W, _ = lo.shape
-    centre = 0.5 * (lo + hi)
-    axis = int(np.argmax(centre.reshape(-1, 3).max(axis=0) - centre.reshape(-1, 3).min(axis=0)))
-    others = [ax for ax in range(3) if ax != axis]
-    # boxes flattened group-major: element e = ((p * W) + w) * N + vehicle
-    lo_g = np.moveaxis(lo, 1, 2).reshape(-1, 3)
-    hi_g = np.moveaxis(hi, 1, 2).reshape(-1, 3)
-    L, H = lo_g[:, axis], hi_g[:, axis]
-    lo1, lo2 = np.ascontiguousarray(lo_g[:, others[0]]), np.ascontiguousarray(lo_g[:, others[1]])
-    hi1, hi2 = np.ascontiguousarray(hi_g[:, others[0]]), np.ascontiguousarray(hi_g[:, others[1]])
-    span = float(max(np.abs(L).max(), np.abs(H).max())) + reach + 1.0
-    off = np.repeat(np.arange(P * W) * (4.0 * span), N)
-    order = np.argsort(L + off, kind="stable")
-    keys = (L + off)[order]
-    ends = np.searchsorted(keys, (H + reach + off)[order], side="left")
-    first = np.arange(order.size) + 1
-    count = np.maximum(ends - first, 0)
-    total = int(count.sum())
-    empty = np.zeros(0, dtype=np.intp)
-    if total == 0:
-        return empty, empty, empty
-    src = np.repeat(np.arange(order.size), count)
-    step = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-    e1 = order[src]
-    e2 = order[first[src] + step]
-    # the other two axes, one at a time (1-D gathers are cheap; each test shrinks the set)
-    ok = (lo1[e1] - hi1[e2] < reach) & (lo1[e2] - hi1[e1] < reach)
-    e1, e2 = e1[ok], e2[ok]
-    ok = (lo2[e1] - hi2[e2] < reach) & (lo2[e2] - hi2[e1] < reach)
-    e1, e2 = e1[ok], e2[ok]
-    g = e1 // N
-    v1, v2 = e1 % N, e2 % N
-    p, w = g // W, g % W
-    i, j = np.minimum(v1, v2), np.maximum(v1, v2)
-    pair_id = np.full((N, N), -1, dtype=np.intp)
-    pair_id[a, b] = np.arange(n_pairs)
-    k = pair_id[i, j]
-    srt = np.lexsort((w, k, p))
-    return p[srt], k[srt], w[srt]
+    Per (particle, window) along the axis where the box centres spread most (fixed for
+    the whole swarm): after sorting by the lower edge, box ``i`` can only touch the boxes
+    that follow it up to ``hi_i + reach``; those candidates are then tested on the other
+    two axes. Work ~ P W N log N + x-overlapping pairs. Holds the sweep axis, the other
+    two, the key offset between (particle, window) groups, ``reach`` and the pair index of
+    every vehicle pair."""
+
+    axis: int
+    others: tuple[int, int]
+    span: float
+    reach: float
+    pair_id: IntArray
+
+    @classmethod
+    def of(cls, lo: Array, hi: Array, reach: float, a: IntArray, b: IntArray) -> _Sweep:
+        N = lo.shape[1]
+        cmin = np.minimum(lo.min(axis=(0, 1, 2)), hi.min(axis=(0, 1, 2)))
+        cmax = np.maximum(lo.max(axis=(0, 1, 2)), hi.max(axis=(0, 1, 2)))
+        centre_lo = 0.5 * (lo + hi).reshape(-1, 3).min(axis=0)
+        centre_hi = 0.5 * (lo + hi).reshape(-1, 3).max(axis=0)
+        axis = int(np.argmax(centre_hi - centre_lo))
+        o1, o2 = (ax for ax in range(3) if ax != axis)
+        span = float(max(np.abs(cmin[axis]), np.abs(cmax[axis]))) + reach + 1.0
+        pair_id = np.full((N, N), -1, dtype=np.intp)
+        pair_id[a, b] = np.arange(a.size)
+        return cls(axis, (o1, o2), span, reach, pair_id)
+
+    def candidates(self, lo: Array, hi: Array, p0: int, p1: int) -> tuple[IntArray, IntArray, IntArray]:
+        """(particle, pair, window) of particles ``p0 <= p < p1`` whose boxes are within reach
+        (the class doc), sorted by (particle, pair, window)."""
+        _, N, W, _ = lo.shape
+        reach, axis = self.reach, self.axis
+        # boxes flattened group-major: element e = ((p * W) + w) * N + vehicle, p from p0
+        lo_g = np.moveaxis(lo[p0:p1], 1, 2).reshape(-1, 3)
+        hi_g = np.moveaxis(hi[p0:p1], 1, 2).reshape(-1, 3)
+        L, H = lo_g[:, axis], hi_g[:, axis]
+        lo1, lo2 = np.ascontiguousarray(lo_g[:, self.others[0]]), np.ascontiguousarray(lo_g[:, self.others[1]])
+        hi1, hi2 = np.ascontiguousarray(hi_g[:, self.others[0]]), np.ascontiguousarray(hi_g[:, self.others[1]])
+        off = np.repeat(np.arange(p0 * W, p1 * W) * (4.0 * self.span), N)  # the groups' keys never mix
+        order = np.argsort(L + off, kind="stable")
+        keys = (L + off)[order]
+        ends = np.searchsorted(keys, (H + reach + off)[order], side="left")
+        first = np.arange(order.size) + 1
+        count = np.maximum(ends - first, 0)
+        total = int(count.sum())
+        empty = np.zeros(0, dtype=np.intp)
+        if total == 0:
+            return empty, empty, empty
+        src = np.repeat(np.arange(order.size), count)
+        step = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+        e1 = order[src]
+        e2 = order[first[src] + step]
+        # the other two axes, one at a time (1-D gathers are cheap; each test shrinks the set)
+        ok = (lo1[e1] - hi1[e2] < reach) & (lo1[e2] - hi1[e1] < reach)
+        e1, e2 = e1[ok], e2[ok]
+        ok = (lo2[e1] - hi2[e2] < reach) & (lo2[e2] - hi2[e1] < reach)
+        e1, e2 = e1[ok], e2[ok]
+        g = e1 // N
+        v1, v2 = e1 % N, e2 % N
+        p, w = g // W + p0, g % W
+        k = self.pair_id[np.minimum(v1, v2), np.maximum(v1, v2)]
+        srt = np.lexsort((w, k, p))
+        return p[srt], k[srt], w[srt]
+
 
 def closest_to_fixed(
     qm: Array,
@@ -172,43 +209,62 @@ def closest_to_fixed(
     *,
     window: int = DEFAULT_WINDOW,
     fixed_boxes: tuple[Array, Array] | None = None,
+    moving_boxes: tuple[Array, Array] | None = None,
 ) -> Closest:
     """Closest chord approach of one moving vehicle (``qm`` ``(P, S, 3)``, one per particle)
     to ``F`` fixed vehicles (``qf`` ``(F, S, 3)``): ``Closest`` of shape ``(P, F)``.
 
-    ``fixed_boxes``: the fixed vehicles' window boxes from :func:`window_boxes` (reused
-    across calls when the fixed vehicles do not change).
+    ``fixed_boxes``, ``moving_boxes``: the window boxes of ``qf`` and ``qm`` from
+    :func:`window_boxes`, when already known (the fixed vehicles' are reused across calls).
+    Broad phase: the fixed windows within ``reach`` of the union of the particles' boxes
+    (one test per fixed window, not per particle: a window beyond reach of the union is
+    beyond reach of every particle), then each particle's box against those, one axis at
+    a time; the (particle, vehicle, window) candidates are exactly those of testing every
+    particle against every fixed window.
     """
     P, S, _ = qm.shape
     F = qf.shape[0]
     if F == 0 or S < 2:
         return _empty(P, F)
     widx = _window_index(S, window)
-    lo_m, hi_m = window_boxes(qm, window)
+    lo_m, hi_m = moving_boxes if moving_boxes is not None else window_boxes(qm, window)
     lo_f, hi_f = fixed_boxes if fixed_boxes is not None else window_boxes(qf, window)
-    # box test one axis at a time, the one where the fixed boxes spread most first (on the
-    # whole (P, F, W) grid), the other two on the survivors only; (p, f, w) order is kept
-    spread = np.max(hi_f, axis=(0, 1)) - np.min(lo_f, axis=(0, 1))
+    lo_u, hi_u = lo_m.min(axis=0), hi_m.max(axis=0)  # (W, 3)
+    near = np.all((lo_u[None] - hi_f < reach) & (lo_f - hi_u[None] < reach), axis=-1)  # (F, W)
+    fc, wc = np.nonzero(near)
+    lo_c, hi_c = lo_f[fc, wc], hi_f[fc, wc]  # (c, 3): the fixed windows left
+    spread = np.ptp(np.concatenate([lo_c, hi_c]), axis=0) if fc.size else np.zeros(3)
     first, *rest = (int(a) for a in np.argsort(-spread, kind="stable"))
-    ok = (lo_m[:, None, :, first] - hi_f[None, :, :, first] < reach) & (
-        lo_f[None, :, :, first] - hi_m[:, None, :, first] < reach
-    )
-    pi, ki, wi = np.nonzero(ok)
+    ok = (lo_m[:, wc, first] - hi_c[None, :, first] < reach) & (lo_c[None, :, first] - hi_m[:, wc, first] < reach)
+    pi, ci = np.nonzero(ok)
     for ax in rest:
-        keep = (lo_m[pi, wi, ax] - hi_f[ki, wi, ax] < reach) & (lo_f[ki, wi, ax] - hi_m[pi, wi, ax] < reach)
-        pi, ki, wi = pi[keep], ki[keep], wi[keep]
+        w = wc[ci]
+        keep = (lo_m[pi, w, ax] - hi_c[ci, ax] < reach) & (lo_c[ci, ax] - hi_m[pi, w, ax] < reach)
+        pi, ci = pi[keep], ci[keep]
+    ki, wi = fc[ci], wc[ci]
     sidx = widx[wi]
     rel = qm[pi[:, None], sidx] - qf[ki[:, None], sidx]
     return _reduce(P, F, S, window, pi, ki, wi, rel)
 
 
 def window_boxes(q: Array, window: int = DEFAULT_WINDOW) -> tuple[Array, Array]:
-    """Per-window axis-aligned boxes of sampled positions ``q`` ``(..., S, 3)``: lo, hi ``(..., W, 3)``."""
+    """Per-window axis-aligned boxes of sampled positions ``q`` ``(..., S, 3)``: lo, hi ``(..., W, 3)``.
+
+    Window ``w`` holds samples ``w window`` to ``(w + 1) window`` (its end sample too); the
+    last one ends at sample ``S - 1``.
+    """
     S = q.shape[-2]
-    starts = np.arange(0, max(S - 1, 1), window)
-    last = q[..., np.minimum(starts + window, S - 1), :]  # each window also holds its end sample
-    lo = np.minimum(np.minimum.reduceat(q, starts, axis=-2), last)
-    hi = np.maximum(np.maximum.reduceat(q, starts, axis=-2), last)
+    full = (S - 1) // window  # windows whose samples are all inside
+    lo = q[..., 0 : full * window : window, :].copy()
+    hi = lo.copy()
+    for j in range(1, window + 1):  # the j-th sample of every full window at once
+        x = q[..., j : full * window + 1 : window, :]
+        np.minimum(lo, x, out=lo)
+        np.maximum(hi, x, out=hi)
+    if full * window < S - 1 or full == 0:
+        rest = q[..., full * window :, :]
+        lo = np.concatenate([lo, rest.min(axis=-2, keepdims=True)], axis=-2)
+        hi = np.concatenate([hi, rest.max(axis=-2, keepdims=True)], axis=-2)
     return lo, hi
 
 

@@ -102,30 +102,40 @@ class RouteBatch:
         """``goal - start`` of every segment, ``(P, N, M, 3)``."""
         return self.points[:, :, 1:] - self.points[:, :, :-1]
 
-    def positions(self, t: Array) -> Array:
+    def positions(self, t: Array, *, shared_timing: bool = True) -> Array:
         """Positions ``(P, N, S, 3)`` at mission times ``t`` ``(S,)``.
 
         ``p(t) = start + sum_j delta_j (1 - g(s_j(t)))`` with ``s_j = (t - t0_j) / T_j``: a
         segment not yet started (``s_j <= 0``) contributes 0, a finished one (``s_j >= 1``)
         its whole ``delta_j``, and only the samples inside a segment's window evaluate the
         tau law. Segment windows may overlap (every active segment adds its share).
+        ``shared_timing``: when every particle and vehicle has the same segment times, evaluate
+        the intrinsic gap once for all (False: always segment by segment, so that a vehicle's
+        positions do not depend on which other routes share its batch).
         """
         P, N, M = self.t0.shape
         S = t.shape[0]
-        if np.all(self.t0 == self.t0[:1, :1]) and np.all(self.duration == self.duration[:1, :1]):
-            # the same timing for every particle and vehicle (e.g. the global stage without
-            # delays or via points): evaluate the intrinsic gap once and broadcast it
-            s1 = np.clip((t[None, :] - self.t0[0, 0, :, None]) / self.duration[0, 0, :, None], 0.0, 1.0)  # (M,S)
-            u = tau.intrinsic_gap(self.law, s1)
-            with np.errstate(divide="ignore"):
-                g = u[None, None, :, None, :] ** (1.0 / self.k[..., None])  # (P,N,M,3,S); = tau.coupled_gap's g
-            moved = np.einsum("pnmc,pnmcs->pnsc", self.delta, 1.0 - g)
-            return self.points[:, :, 0, None, :] + moved
+        shared = (
+            shared_timing and np.all(self.t0 == self.t0[:1, :1]) and np.all(self.duration == self.duration[:1, :1])
+        )
         out = np.empty((P, N, S, 3))
         step = max(1, _CHUNK // max(N * M * S, 1))  # particles per block: bounded temporaries
         for p0 in range(0, P, step):
-            out[p0 : p0 + step] = self._positions_block(slice(p0, p0 + step), t)
+            sel = slice(p0, p0 + step)
+            out[sel] = self._shared_block(sel, t) if shared else self._positions_block(sel, t)
         return out
+
+    def _shared_block(self, sel: slice, t: Array) -> Array:
+        """:meth:`positions` of the particles ``sel`` when every particle and vehicle has the
+        same segment times (e.g. the global stage without delays or via points): the
+        intrinsic gap is evaluated once and broadcast."""
+        s1 = np.clip((t[None, :] - self.t0[0, 0, :, None]) / self.duration[0, 0, :, None], 0.0, 1.0)  # (M,S)
+        u = tau.intrinsic_gap(self.law, s1)
+        with np.errstate(divide="ignore"):
+            log_u = np.log(u)  # g = u^(1/k) = exp(log(u) / k): one log per sample, SIMD exp per axis
+        g = np.exp(log_u[None, None, :, None, :] * (1.0 / self.k[sel, ..., None]))  # (p,N,M,3,S); tau.coupled_gap's g
+        moved = np.einsum("pnmc,pnmcs->pnsc", self.delta[sel], 1.0 - g)
+        return self.points[sel, :, 0, None, :] + moved
 
     def _positions_block(self, sel: slice, t: Array) -> Array:
         """:meth:`positions` of the particles ``sel``, segment by segment inside its window."""
@@ -134,16 +144,30 @@ class RouteBatch:
         S = t.shape[0]
         s = (t[None, None, None, :] - t0[..., None]) / dur[..., None]  # (P,N,M,S)
         done = s >= 1.0
-        out = np.repeat(self.points[sel, :, 0, None, :], S, axis=2)  # (P,N,S,3)
-        for m in range(M):  # finished segments: their whole delta
-            out += delta[:, :, m, None, :] * done[:, :, m, :, None]
-        live = np.flatnonzero((s > 0.0) & ~done)  # inside the window: the law is evaluated here only
+        starts = self.points[sel, :, 0, None, :]
+        if M > 1 and not np.any(done[:, :, 1:] & ~done[:, :, :-1]):
+            # segments finish in order (every route but a padded pass route): the finished
+            # ones add up to a prefix sum of their deltas, gathered by how many have finished
+            cum = np.empty((P, N, M + 1, 3))
+            cum[:, :, 0] = starts[:, :, 0]
+            for m in range(M):  # the same additions, in the same order, as segment by segment
+                cum[:, :, m + 1] = cum[:, :, m] + delta[:, :, m]
+            row = np.arange(P * N).reshape(P, N, 1) * (M + 1) + done.sum(axis=2)  # (P,N,S): row of cum
+            out = np.take(cum.reshape(-1, 3), row.ravel(), axis=0).reshape(P, N, S, 3)
+        else:
+            out = np.repeat(starts, S, axis=2)  # (P,N,S,3)
+            for m in range(M):  # finished segments: their whole delta
+                out += delta[:, :, m, None, :] * done[:, :, m, :, None]
+        inside = (s > 0.0) & ~done  # inside the window: the law is evaluated here only
+        live = np.flatnonzero(inside)
         if live.size:
-            seg = live // S  # flat (p, n, m)
+            seg, at = np.divmod(live, S)  # flat (p, n, m), sample
             u = tau.intrinsic_gap(self.law, s.ravel()[live])
-            g = u[:, None] ** np.take(1.0 / k.reshape(-1, 3), seg, axis=0)  # (c, 3)
+            with np.errstate(divide="ignore"):
+                log_u = np.log(u)
+            g = np.exp(log_u[:, None] * np.take(1.0 / k.reshape(-1, 3), seg, axis=0))  # (c, 3): u^(1/k)
             part = np.take(delta.reshape(-1, 3), seg, axis=0) * (1.0 - g)
-            dest = (seg // M) * S + live % S  # flat (p, n, sample)
+            dest = (seg // M) * S + at  # flat (p, n, sample)
             flat = out.reshape(-1, 3)
             for c in range(3):
                 flat[:, c] += np.bincount(dest, weights=part[:, c], minlength=P * N * S)

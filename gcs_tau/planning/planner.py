@@ -65,9 +65,10 @@ from gcs_tau.core.errors import InputError
 from gcs_tau.core.limits import MAX_MAGNITUDE
 from gcs_tau.core.mission import STRATEGIES, Mission, with_arrival_time, with_planner
 from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.planning.fleet import grid_status
 from gcs_tau.planning.global_stage import global_stage
 from gcs_tau.planning.planfile import STAGES, Plan
-from gcs_tau.planning.problem import ProgressCallback, grid_status, problem_for
+from gcs_tau.planning.problem import ProgressCallback, problem_for
 from gcs_tau.planning.resolution import cr_dst, cr_iiw
 from gcs_tau.planning.timing import arrival_bound, precheck_timing
 from gcs_tau.planning.tuning import Tuning

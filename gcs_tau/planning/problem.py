@@ -5,8 +5,8 @@ bound of :mod:`gcs_tau.planning.conflict` is ``Tuning.margin`` PAZ units for a p
 acceleration limit), the conservative peak table, ``L0``, the k box, the fastest time of
 every route segment, the pairs only waypoints can separate, the PSO settings and the one
 seeded random generator. A :class:`Route` is one vehicle's current solution;
-:func:`grid_status` judges a set of routes (conflicts on the grid, limits from the peak
-table): a plan is *feasible* when it has neither.
+:class:`GridStatus` is how a set of routes is judged there (conflicts on the grid, limits from
+the peak table; computed by :mod:`gcs_tau.planning.fleet`): a plan is *feasible* when it has neither.
 
 The grid follows the motion, not the mission length: a pair is in conflict when its
 closest chord approach on the grid is below ``1 + (A_i + A_j) dt^2 / 8`` PAZ units (at
@@ -268,23 +268,3 @@ class GridStatus:
     def feasible(self) -> bool:
         """No conflict and every vehicle within the limits."""
         return self.n_conflicts == 0 and not self.over_limit.any()
-
-
-def grid_status(prob: Problem, routes: list[Route]) -> GridStatus:
-    """Judge ``routes`` (one per vehicle, mission order) on the planning grid."""
-    m = max(r.k.shape[0] for r in routes)
-    batch = route_batch(prob, *stack_routes(routes, m))
-    q = batch.positions(prob.t)
-    q *= prob.inv_axes
-    fv, fa, accel = limit_penalties(prob, batch)
-    a, b = prob.pairs
-    limit = pair_thresholds(prob, accel[:, a], accel[:, b])
-    close = conflict.closest_approach(q, prob.pairs, float(limit.max(initial=1.0)), window=prob.tuning.window)
-    flags = close.distance[0] < limit[0]
-    n = len(routes)
-    C = conflict.conflict_matrix(flags, prob.pairs, n)
-    tc = np.full((n, n), np.inf)
-    tt = np.where(flags, prob.t[np.maximum(close.interval[0], 0)], np.inf)
-    tc[a, b] = tt
-    tc[b, a] = tt
-    return GridStatus(C, tc, (fv[0] > 0.0) | (fa[0] > 0.0), batch.lengths()[0])

@@ -18,16 +18,15 @@ from numpy.typing import NDArray
 
 from gcs_tau.planning import conflict
 from gcs_tau.planning.cost import collision_penalty, total_cost
+from gcs_tau.planning.fleet import Fleet, against, fleet_for
 from gcs_tau.planning.layout import Layout, encode, layout_for, routes_from
 from gcs_tau.planning.problem import (
     GridStatus,
     Problem,
     Route,
-    grid_status,
     limit_penalties,
     pair_thresholds,
     route_batch,
-    stack_routes,
     stage_progress,
 )
 from gcs_tau.planning.pso import Evaluation, minimize
@@ -37,32 +36,26 @@ Array = NDArray[np.float64]
 
 def _local(
     prob: Problem,
-    routes: list[Route],
+    fleet: Fleet,
     i: int,
     stage: str,
     layout: Layout,
     seed_z: Array | None,
     others_conflicts: int,
 ) -> tuple[Route | None, int]:
-    """Local PSO for vehicle ``i`` (others fixed). Returns (new route if feasible, iterations)."""
-    others = [j for j in range(len(routes)) if j != i]
-    if others:
-        m = max(routes[j].k.shape[0] for j in others)
-        fixed = route_batch(prob, *stack_routes([routes[j] for j in others], m))
-        qf = fixed.positions(prob.t)[0] * prob.inv_axes  # (F, S, 3)
-        accel_f = limit_penalties(prob, fixed)[2][0]  # (F,)
-    else:  # a single vehicle (over its limits): nothing to avoid
-        qf = np.zeros((0, prob.t.size, 3))
-        accel_f = np.zeros(0)
-    boxes = conflict.window_boxes(qf, prob.tuning.window)
+    """Local PSO for vehicle ``i`` (the others fixed, as ``fleet`` has them). Returns (new
+    route if feasible, iterations)."""
+    fixed = fleet.v
+    accel_f = np.delete(fixed.accel, i)  # (N - 1,): the others in mission order
 
     def objective(z: Array) -> Evaluation:
         pts, times, k, f_T, overlap = layout.decode(z[:, None, :], prob.T)
         batch = route_batch(prob, pts, times, k, overlap)
         qm = batch.positions(prob.t)[:, 0] * prob.inv_axes
         fv, fa, accel = limit_penalties(prob, batch)
-        limit = pair_thresholds(prob, accel[:, :1], accel_f[None, :])  # (P, F)
-        close = conflict.closest_to_fixed(qm, qf, float(limit.max(initial=1.0)), window=prob.tuning.window, fixed_boxes=boxes)
+        limit = pair_thresholds(prob, accel[:, :1], accel_f[None, :])  # (P, N - 1)
+        boxes = conflict.window_boxes(qm, prob.tuning.window)
+        close = against(prob, qm, boxes, fixed, i, float(limit.max(initial=1.0)))
         f_c, flags = collision_penalty(close.distance, limit)
         cost = total_cost(batch.lengths()[:, 0], f_c, fv[:, 0], fa[:, 0], f_T[:, 0], prob.L0, prob.tuning.weights)
         nconf = flags.sum(axis=1)
@@ -89,32 +82,32 @@ def _pick(status: GridStatus, done: set[int]) -> int | None:
 
 def _resolve(
     prob: Problem,
-    routes: list[Route],
+    fleet: Fleet,
     stage: str,
     prepare: Callable[[int, Route, GridStatus], tuple[Layout, Array | None]],
     skip: frozenset[int] = frozenset(),
-) -> tuple[list[Route], int, GridStatus]:
+) -> tuple[int, GridStatus]:
     """The inner loop of Alg. 2 and Alg. 3: replan the vehicle with the most conflicts (each
     at most once, never one in ``skip``) by a local PSO on ``prepare(i, route, status) ->
-    (layout, seed)``; keep the new trajectory only if it is feasible; stop when the plan is
-    feasible or every conflicting vehicle has been replanned."""
-    routes = list(routes)
+    (layout, seed)``; keep the new trajectory only if it is feasible (``fleet`` is updated
+    in place: that vehicle's pairs only); stop when the plan is feasible or every
+    conflicting vehicle has been replanned."""
     done: set[int] = set(skip)
     iters = 0
-    status = grid_status(prob, routes)
+    status = fleet.status()
     while not status.feasible:
         i = _pick(status, done)
         if i is None:
             break
         done.add(i)
-        layout, seed = prepare(i, routes[i], status)
+        layout, seed = prepare(i, fleet.routes[i], status)
         own = int(status.C[i].sum())
-        new, it = _local(prob, routes, i, stage, layout, seed, status.n_conflicts - own)
+        new, it = _local(prob, fleet, i, stage, layout, seed, status.n_conflicts - own)
         iters += it
         if new is not None:
-            routes[i] = new
-            status = grid_status(prob, routes)
-    return routes, iters, status
+            fleet.replace(i, new)
+            status = fleet.status()
+    return iters, status
 
 
 def cr_dst(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
@@ -131,8 +124,9 @@ def cr_dst(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
     # leave it to CR-IIW at once (its partner may still be replanned here)
     a, b = prob.pairs
     forced = frozenset(a[prob.forced].tolist()) | frozenset(b[prob.forced].tolist())
-    routes, iters, _ = _resolve(prob, routes, "cr-dst", prepare, forced)
-    return routes, iters
+    fleet = fleet_for(prob, routes)
+    iters, _ = _resolve(prob, fleet, "cr-dst", prepare, forced)
+    return fleet.routes, iters
 
 
 def _mission_segment(route: Route, t: float) -> int:
@@ -145,6 +139,7 @@ def _mission_segment(route: Route, t: float) -> int:
 def cr_iiw(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
     """Alg. 3: N_w = 1, 2, ... waypoints inserted into the leg of the vehicle's first conflict."""
     iters = 0
+    fleet = fleet_for(prob, routes)
     for n_way in range(1, prob.tuning.max_waypoints + 1):
 
         def prepare(i: int, r: Route, status: GridStatus, n_way: int = n_way) -> tuple[Layout, Array | None]:
@@ -153,11 +148,11 @@ def cr_iiw(prob: Problem, routes: list[Route]) -> tuple[list[Route], int]:
             lay = layout_for(prob, [i], delay=True, insert=(seg, n_way))
             return lay, _iiw_seed(prob, lay, r, seg, n_way)
 
-        routes, it, status = _resolve(prob, routes, "cr-iiw", prepare)
+        it, status = _resolve(prob, fleet, "cr-iiw", prepare)
         iters += it
         if status.feasible:
             break
-    return routes, iters
+    return fleet.routes, iters
 
 
 def _iiw_seed(prob: Problem, lay: Layout, route: Route, seg: int, n_way: int) -> Array:

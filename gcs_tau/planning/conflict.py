@@ -108,28 +108,37 @@ def closest_approach(
     whose boxes are more than ``reach`` apart on an axis are skipped (their distance
     is then certainly > ``reach``; pass the largest distance you care about).
     ``boxes``: ``q``'s window boxes from :func:`window_boxes`, when already known.
-    Particles are swept a chunk at a time (:data:`BOX_CHUNK` boxes).
     """
+    return closest_pairs(q, pairs, reach, window=window, boxes=boxes).dense(q.shape[0], pairs[0].size)
+
+
+def closest_pairs(
+    q: Array,
+    pairs: tuple[IntArray, IntArray],
+    reach: float,
+    *,
+    window: int = DEFAULT_WINDOW,
+    boxes: tuple[Array, Array] | None = None,
+) -> SparseClosest:
+    """:func:`closest_approach` for the (particle, pair) combinations within ``reach`` only
+    (memory ~ close pairs, not particles x pairs). Particles are swept a chunk at a time
+    (:data:`BOX_CHUNK` boxes)."""
     P, N, S, _ = q.shape
     a, b = pairs
-    n_pairs = a.size
-    out = _empty(P, n_pairs)
-    if n_pairs == 0 or S < 2:
-        return out
+    if a.size == 0 or S < 2:
+        return SparseClosest.empty()
     widx = _window_index(S, window)  # (W, window+1)
     lo, hi = window_boxes(q, window) if boxes is None else boxes  # (P, N, W, 3)
     W = lo.shape[2]
     sweep = _Sweep.of(lo, hi, reach, a, b)
     step = max(1, BOX_CHUNK // max(N * W, 1))
+    parts = []
     for p0 in range(0, P, step):
-        p1 = min(P, p0 + step)
-        pi, ki, wi = sweep.candidates(lo, hi, p0, p1)
+        pi, ki, wi = sweep.candidates(lo, hi, p0, min(P, p0 + step))
         sidx = widx[wi]  # (c, window+1)
         rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
-        part = _reduce(p1 - p0, n_pairs, S, window, pi - p0, ki, wi, rel)
-        out.distance[p0:p1] = part.distance
-        out.interval[p0:p1] = part.interval
-    return out
+        parts.append(_reduce_sparse(S, window, pi, ki, wi, rel))
+    return SparseClosest.concatenate(parts)
 
 
 @dataclass(frozen=True)
@@ -276,24 +285,55 @@ def _reduce(
     P: int, n: int, S: int, window: int, pi: IntArray, ki: IntArray, wi: IntArray, rel: Array
 ) -> Closest:
     """Chord minima of candidate windows ``rel`` ``(c, window+1, 3)``, reduced per (particle, pair)."""
-    out = _empty(P, n)
+    return _reduce_sparse(S, window, pi, ki, wi, rel).dense(P, n)
+
+
+def _reduce_sparse(S: int, window: int, pi: IntArray, ki: IntArray, wi: IntArray, rel: Array) -> SparseClosest:
+    """:func:`_reduce` as a :class:`SparseClosest` (the candidates come sorted by (particle, pair, window))."""
     if pi.size == 0:
-        return out
+        return SparseClosest.empty()
     d, _ = chord_min(rel[:, :-1], rel[:, 1:])  # (c, window)
     j = np.argmin(d, axis=1)
     dmin = d[np.arange(d.shape[0]), j]
     interval = np.minimum(wi * window + j, S - 2)
-    # candidates come sorted by (particle, pair, window) from np.nonzero
-    key = pi * n + ki
-    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    new = np.concatenate([[True], (pi[1:] != pi[:-1]) | (ki[1:] != ki[:-1])])
+    starts = np.flatnonzero(new)
     best = np.minimum.reduceat(dmin, starts)
-    group = np.repeat(np.arange(starts.size), np.diff(np.append(starts, key.size)))
+    group = np.repeat(np.arange(starts.size), np.diff(np.append(starts, pi.size)))
     hits = np.flatnonzero(dmin == best[group])
     _, first = np.unique(group[hits], return_index=True)
-    ukey = key[starts]
-    out.distance.reshape(-1)[ukey] = best
-    out.interval.reshape(-1)[ukey] = interval[hits[first]]
-    return out
+    return SparseClosest(pi[starts], ki[starts], best, interval[hits[first]])
+
+
+@dataclass(frozen=True)
+class SparseClosest:
+    """:class:`Closest` of the (particle, pair) combinations the broad phase kept, sorted by
+    (particle, pair): ``particle``, ``pair``, ``distance``, ``interval``, each ``(c,)``;
+    every other combination is farther than the reach."""
+
+    particle: IntArray
+    pair: IntArray
+    distance: Array
+    interval: IntArray
+
+    @classmethod
+    def empty(cls) -> SparseClosest:
+        none = np.zeros(0, dtype=np.intp)
+        return cls(none, none, np.zeros(0), none)
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[SparseClosest]) -> SparseClosest:
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(x, f) for x in parts]) for f in ("particle", "pair", "distance", "interval")))
+
+    def dense(self, P: int, n: int) -> Closest:
+        """The :class:`Closest` ``(P, n)`` (``inf`` and -1 where the broad phase rejected)."""
+        out = _empty(P, n)
+        key = self.particle * n + self.pair
+        out.distance.reshape(-1)[key] = self.distance
+        out.interval.reshape(-1)[key] = self.interval
+        return out
 
 
 def conflict_matrix(conflicting: NDArray[np.bool_], pairs: tuple[IntArray, IntArray], n: int) -> NDArray[np.bool_]:

@@ -203,6 +203,18 @@ def collision_penalty(distance: Array, threshold: float | Array) -> tuple[Array,
     return np.where(conflict, 1.0 + depth, 0.0).sum(axis=-1), conflict
 
 
+def collision_penalty_sparse(
+    particle: NDArray[np.intp], distance: Array, threshold: Array, n_particles: int
+) -> tuple[Array, NDArray[np.bool_]]:
+    """:func:`collision_penalty` of the pairs the broad phase kept (the others are farther than
+    any threshold): ``particle``, ``distance``, ``threshold`` ``(c,)`` -> per-particle penalty
+    ``(n_particles,)`` and the flags ``(c,)``."""
+    conflict = distance < threshold
+    depth = 1.0 - np.minimum(distance[conflict], threshold[conflict]) / threshold[conflict]
+    penalty = np.bincount(particle[conflict], weights=1.0 + depth, minlength=n_particles).astype(np.float64)
+    return penalty, conflict
+
+
 def total_cost(
     length: Array,
     f_c: Array,

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.planning import conflict
-from gcs_tau.planning.cost import RouteBatch, collision_penalty, total_cost
+from gcs_tau.planning.cost import RouteBatch, collision_penalty_sparse, total_cost
 from gcs_tau.planning.layout import encode, layout_for, routes_from
 from gcs_tau.planning.problem import (
     Problem,
@@ -70,15 +70,19 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
         batch, f_T = decode_all(z)
         q = batch.positions(prob.t)
         q *= prob.inv_axes  # in place: (P, N, S, 3) is the largest array of the planner
+        P = q.shape[0]
         fv, fa, accel = limit_penalties(prob, batch)
-        limit = pair_thresholds(prob, accel[:, a], accel[:, b])  # (P, n_pairs)
-        close = conflict.closest_approach(q, prob.pairs, float(limit.max(initial=1.0)), window=prob.tuning.window)
-        f_c, flags = collision_penalty(close.distance, limit)
+        # the largest pair threshold (it grows with the pair's summed accelerations): the broad phase's reach
+        top = np.sort(accel, axis=1)[:, -2:]
+        reach = float(pair_thresholds(prob, top[:, -1], top[:, 0]).max()) if n > 1 else 1.0
+        close = conflict.closest_pairs(q, prob.pairs, reach, window=prob.tuning.window)  # the close pairs only
+        limit = pair_thresholds(prob, accel[close.particle, a[close.pair]], accel[close.particle, b[close.pair]])
+        f_c, flags = collision_penalty_sparse(close.particle, close.distance, limit, P)
         fv, fa = fv.sum(axis=1), fa.sum(axis=1)
         cost = total_cost(batch.lengths().sum(axis=1), f_c, fv, fa, f_T, prob.L0, prob.tuning.weights)
-        nconf = flags.sum(axis=1)
+        nconf = np.bincount(close.particle[flags], minlength=P)
         # pairs only waypoints can separate (CR-IIW) do not keep this stage from finishing
-        solvable = (flags & ~prob.forced).sum(axis=1)
+        solvable = np.bincount(close.particle[flags & ~prob.forced[close.pair]], minlength=P)
         return Evaluation(cost, (solvable == 0) & (fv == 0.0) & (fa == 0.0), nconf)
 
     lo = np.full(offsets[-1], prob.k_lo)

@@ -136,3 +136,16 @@ def test_sweeping_a_few_particles_at_a_time_changes_nothing(monkeypatch):
     chunked = conflict.closest_approach(q, pairs, 1.3)
     assert np.isfinite(whole.distance).sum() > 10
     assert np.array_equal(whole.distance, chunked.distance) and np.array_equal(whole.interval, chunked.interval)
+
+
+def test_a_crowded_plan_through_the_cr_stages_is_the_same_bytes_twice_and_verifies():
+    from gcs_tau.core.mission import with_planner
+    from gcs_tau.planning.planfile import canonical_json, plan_to_dict
+    from gcs_tau.planning.planner import plan_mission
+
+    m = with_planner(crowded(10, 4), particles=8, iterations=3)
+    first, second = plan_mission(m), plan_mission(m)
+    assert set(first.metrics["iterations"]) >= {"global", "cr-dst"}  # the CR stages ran
+    assert first.metrics["stage_conflicts"]["global"] > 0
+    assert canonical_json(plan_to_dict(first)) == canonical_json(plan_to_dict(second))
+    assert first.solved == (first.metrics["conflicts_left"] == 0 and not first.metrics["problems"])

@@ -50,7 +50,7 @@ from scipy.optimize import linear_sum_assignment
 
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
-from gcs_tau.study.scenario import SCENARIO, arrival_time, case_rng, make_case, planner_seed
+from gcs_tau.study.scenario import SCENARIO, arrival_time, case_rng, make_case
 
 Array = NDArray[np.float64]
 
@@ -136,7 +136,7 @@ def paper_like_mission(n: int) -> Mission:
     via = slots[cols[np.argsort(rows)]]
     T = arrival_time(np.stack([starts, via, goals], axis=1))
     vehicles = [{"id": f"uav{i + 1:04d}", "start": starts[i], "via": [via[i]], "goal": goals[i]} for i in range(n)]
-    return _mission(f"paper-like-{n}uav", T, np.full(3, side), vehicles, planner_seed(PAPER_LIKE_SEED, n, 0))
+    return _mission(f"paper-like-{n}uav", T, np.full(3, side), vehicles, 1)  # mission files take seeds <= 1e9
 
 
 def swap_mission(n: int, arc: float = SWAP_ARC) -> Mission:

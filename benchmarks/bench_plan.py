@@ -1,30 +1,37 @@
-"""The whole ``gcs-tau plan`` command at fleet scale: wall, CPU, planner time, stage, peak RSS.
+"""The whole ``gcs-tau plan`` command at fleet scale: wall, CPU, peak RSS, stages, each plan checked.
 
-    .venv/bin/python benchmarks/bench_plan.py [--repeats 3] [--families paper swap]
-        [--sizes 10 20 50 100 200] [--large] [--tree DIR] [--out DIR]
+    .venv/bin/python benchmarks/bench_plan.py [--family paper-like swap] [--n 10 50 100]
+        [--repeats 1] [--timeout S] [--tree DIR] [--out DIR] [--help-time]
 
 Families (every mission is generated here, deterministically, and written as YAML):
 
-- ``paper``: the paper's section-5 case (:func:`gcs_tau.study.scenario.make_case`, case 0,
-  campaign seed 1: start -> slot near a common middle point -> goal, 1.5 x time slack) in
-  the paper's 30 m cube up to N = 100; above that the cube grows as ``N^(1/3)`` so the
-  density stays that of N = 100 (the rejection sampler cannot place 3 N points 3 m apart
-  in 30 m any more).
-- ``swap``: an antipodal swap: N vehicles evenly spaced on a circle (3.5 m apart on the arc,
-  radius at least 12 m) at 10 m altitude each fly to the opposite point; every straight
-  path crosses the centre at the same instant, and when 4 divides N two pairs meet head-on
-  on an axis-aligned line (only CR-IIW can separate them).
+- ``paper-like`` (issue 27): N vehicles fly start -> one slot -> goal, all arriving together, in
+  a cube of constant density: 10 vehicles per 30 m cube (the paper's largest case), side
+  ``30 (N/10)^(1/3)`` m. The slots are the N points of a 4 m grid nearest a middle point M
+  (M uniform in the cube, the grid inside it), as in ``missions/paper-5uav.yaml`` (slots 4 m
+  around M); starts and goals uniform in the cube, 3 m from each other and from the slots
+  (rejection sampling), slots assigned by minimum route length (Hungarian algorithm), the
+  arrival time 1.5 x the slowest straight flight (:func:`gcs_tau.study.scenario.arrival_time`),
+  the paper's limits and PAZ; seed 1.
+- ``swap`` (issue 27): N vehicles evenly on one circle at 10 m altitude, 9.4 m apart along it,
+  each flying to the antipodal point (every path crosses the centre); arrival time by the
+  same rule; when 4 divides N two pairs meet head-on on an axis-aligned line (only CR-IIW
+  can separate them).
+- ``paper``: the study's section-5 case (:func:`gcs_tau.study.scenario.make_case`, case 0,
+  campaign seed 1) in the paper's 30 m cube up to N = 100, the cube growing as ``N^(1/3)``
+  above; ``swap-3.5``: the earlier swap (3.5 m on the arc, radius >= 12 m, T = 2.5 radius s).
 
-Each mission is planned by a fresh ``python -m gcs_tau plan MISSION -o PLAN --timings``
-process (``--allow-unsolved``, so unsolved plans are reported too): wall time of the whole
-command, its CPU time (user + system), its peak RSS, and, from the plan file, the planner's
-own time (``metrics.wall_time_s.total``), the stage, the iterations per stage, the total
-path length and the verified minimum separation. ``--help`` is timed the same way. Wall
-times are the median over ``--repeats`` runs; the load average (1 min) beside each figure
-says how busy the machine was. ``--tree DIR`` runs another source tree (e.g. a checkout of
-an older commit) with the same missions; ``--out DIR`` keeps the plan files (to compare
-plans byte for byte). The last column is the ratio of the median wall time to the figure
-kept in ``docs/benchmarks.md`` (table "Planner at fleet scale", column "before").
+Each mission is planned by a fresh ``python -m gcs_tau plan MISSION -o PLAN --timings -q
+--allow-unsolved`` process (the whole command), then checked by a fresh ``gcs-tau check PLAN
+--mission MISSION`` (the verifier, from the file alone). Printed per case: wall time of the
+command, its CPU time (user + system) and peak RSS (``wait4``: ``ru_maxrss``), the planner's and
+the verifier's own seconds (``metrics.wall_time_s``), the 1-minute load average, the stage, the
+check's verdict and seconds, the total path length, the verified minimum separation, the ratio
+to the "before" column of ``docs/benchmarks.md``'s first plan table, the iterations per stage
+and the conflicts left after each stage (``metrics.stage_conflicts``). ``--repeats`` runs the
+missions below N = 200 that many times (median wall time); ``--timeout`` kills a planning
+that runs longer; ``--tree DIR`` runs another source tree (e.g. a checkout of an older commit);
+``--out DIR`` keeps the missions and plans (to compare plans byte for byte).
 """
 
 from __future__ import annotations

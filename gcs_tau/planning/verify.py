@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs_tau.core import tau
 from gcs_tau.core.mission import STRATEGIES, law_of
 from gcs_tau.planning import conflict
 from gcs_tau.planning.planfile import Plan
@@ -65,9 +66,31 @@ def _fmt(p: Any) -> str:
     return "[" + ", ".join(f"{float(x):.6g}" for x in p) + "]"
 
 
+PEAK_BATCH = 256
+"""Coupling coefficients whose exact peak factors are computed together (bounds the temporaries)."""
+
+
+def _warm_peak_factors(plan: Plan) -> None:
+    """Exact peak factors of every segment's k, a batch at a time, into the per-(law, k) cache
+    of :func:`gcs_tau.core.tau.peak_factors` that the per-vehicle checks read (each k's value
+    does not depend on its batch). A k outside its law's range is left to those checks."""
+    by_law: dict[str, list[float]] = {}
+    for traj in plan.trajectories.values():
+        for seg in traj.segments:
+            by_law.setdefault(seg.law, []).extend(seg.k)
+    for law, ks in by_law.items():
+        k = np.unique(np.asarray(ks, dtype=float))
+        try:
+            for c in range(0, k.size, PEAK_BATCH):
+                tau.peak_factors(law, k[c : c + PEAK_BATCH])
+        except ValueError:
+            return
+
+
 def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     """Verify ``plan`` (see the module doc); ``dt`` (s) is the proof's initial sample step."""
     m = plan.mission
+    _warm_peak_factors(plan)
     problems: list[str] = []
     ids = list(plan.trajectories)
     if tuple(ids) != m.ids:

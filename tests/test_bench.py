@@ -106,3 +106,53 @@ def test_bench_paper_compares_the_pass_method_and_the_shortest_arrival_times(tmp
     assert "## Beyond the paper: flying through the slots, and the shortest arrival time" in summary
     assert f"| tau-H-PSO, pass | {times['tau-h-pass']:.2f} |" in summary
     assert "--methods tau-h,tau-h-pass --experiments whole,arrival" in summary
+
+
+def test_bench_paper_reports_intervals_paired_tests_and_seed_variance(tmp_path: Path) -> None:
+    out = tmp_path / "stats"
+    code = cli.main(["bench", "paper", "--cases", "4", "--uavs", "2", "--methods", "tau-g,tau-h", "--seeds", "2",
+                     "--iterations", "8", "--convergence-iterations", "8", "--particles", "6", "--workers", "1",
+                     "--no-progress", "-o", str(out)])
+    assert code == 0
+    records = read_records(out)
+    assert {r["replicate"] for r in records} == {0, 1}
+    # a second seed is another PSO run of the same case (same arrival time, other planner seed)
+    whole = {(r["strategy"], r["case"], r["replicate"]): r for r in records if r["experiment"] == "whole"}
+    a, b = whole[("tau-h", 0, 0)], whole[("tau-h", 0, 1)]
+    assert a["arrival_time"] == b["arrival_time"] and a["planner_seed"] == b["planner_seed"]
+    assert a["job"] != b["job"]
+    # tau-G leaves rest with a step in acceleration, tau-H does not (Eqs. 4, 6-7)
+    assert all(r["accel_start"] > 0.1 for r in records if r["experiment"] == "whole" and r["strategy"] == "tau-g")
+    assert all(r["accel_start"] < 1e-9 for r in records if r["experiment"] == "whole" and r["strategy"] == "tau-h")
+    summary = (out / "summary.md").read_text()
+    assert "## Paired comparisons between methods on the same cases" in summary
+    assert "solved by the whole method (McNemar" in summary and "| tau-G-PSO vs tau-H-PSO | " in summary
+    assert "## Within- and between-case variance (2 PSO seeds per case)" in summary
+    assert "## Flyability of the plans" in summary
+    assert "| tau-H-PSO | 0.000 [0.000, 0.000] |" in summary  # initial acceleration of tau-H, with its interval
+    # seeded statistics: rebuilding the report gives the same text
+    (out / "summary.md").unlink()
+    assert cli.main(["bench", "paper", "--report-only", "-o", str(out)]) == 0
+    assert (out / "summary.md").read_text() == summary
+
+
+def test_bench_paper_sweeps_the_time_slack_on_the_common_middle_point(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    code = cli.main(["bench", "paper", "--cases", "2", "--uavs", "3", "--methods", "tau-g,tau-h",
+                     "--experiments", "whole", "--scenario", "common-middle", "--time-slack", "1.2,2",
+                     "--iterations", "8", "--particles", "6", "--workers", "1", "--no-progress", "-o", str(out)])
+    assert code in (0, 1)
+    records = read_records(out)
+    assert sorted({r["time_slack"] for r in records}) == [1.2, 2.0]
+    assert all(r["scenario"] == "common-middle" and r["name"].startswith("paper-cm-") for r in records)
+    # every vehicle passes the same middle point
+    from gcs_tau.study.scenario import PaperScenario, make_case
+
+    case = make_case(3, 0, 1, PaperScenario(layout="common-middle"))
+    assert len({v.via for v in case.mission.vehicles}) == 1
+    summary = (out / "summary.md").read_text()
+    assert "## Sweep: solve rate against the time slack" in summary
+    assert (out / "fig13_sweep_time_slack.png").stat().st_size > 0
+    # the larger slack gives the later arrival on the same case
+    t = {r["time_slack"]: r["arrival_time"] for r in records if r["case"] == 0 and r["strategy"] == "tau-h"}
+    assert t[2.0] > t[1.2]

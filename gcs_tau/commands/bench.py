@@ -23,7 +23,7 @@ from gcs_tau.core.jsonfile import read_json_file
 from gcs_tau.core.limits import MAX_SUMMARY_BYTES
 
 if TYPE_CHECKING:  # the study (pydantic missions, scipy) is imported by this command only, in its functions
-    from gcs_tau.study import campaign, records
+    from gcs_tau.study import campaign, report
     from gcs_tau.study.job import Record
 
 NAME = "bench"
@@ -59,9 +59,23 @@ def _choices(allowed: tuple[str, ...], what: str) -> Callable[[str], tuple[str, 
     return parse
 
 
+def _reals(low: float, high: float | None = None) -> Callable[[str], tuple[float, ...]]:
+    """argparse type: comma-separated finite numbers in ``[low, high]``, in the order given, no repeats."""
+    one = real(low, high)
+
+    def parse(text: str) -> tuple[float, ...]:
+        vals = tuple(dict.fromkeys(one(x.strip()) for x in text.split(",") if x.strip()))
+        if not vals:
+            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
+        return vals
+
+    parse.__name__ = "numbers"
+    return parse
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from gcs_tau.study import campaign, scenario
-    from gcs_tau.study.job import EXPERIMENTS
+    from gcs_tau.study.job import ARRIVALS, EXPERIMENTS
 
     sub = parser.add_subparsers(dest="suite", metavar="SUITE", required=True)
     p = sub.add_parser("paper", help="the paper's study: OAAT-PSO, tau-G-PSO, tau-H-PSO on random 2-10 UAV cases",
@@ -94,8 +108,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"campaign seed: the same seed gives the same cases and results (default {d.seed})")
     p.add_argument("--spacing", type=real(0.1), default=d.spacing, metavar="M",
                    help=f"minimum distance between starts, goals and slots, m (default {d.spacing:g})")
-    p.add_argument("--time-slack", type=real(1.0), default=d.time_slack, metavar="X",
-                   help=f"arrival time / fastest straight-leg flight of the slowest vehicle (default {d.time_slack:g})")
+    p.add_argument("--time-slack", "--slack", dest="time_slacks", type=_reals(1.0, 100.0), default=d.time_slacks,
+                   metavar="X[,X]", help="arrival time / fastest straight-leg flight of the slowest vehicle (with "
+                                         "--arrival per-law: / the method's own shortest verified arrival time); "
+                                         "several values sweep it (the solve-rate curve); default "
+                                         f"{d.time_slacks[0]:g}")
+    p.add_argument("--scenario", choices=scenario.LAYOUTS, default=d.layout,
+                   help="slots: a slot per vehicle around the middle point (default); common-middle: every vehicle "
+                        "passes the middle point itself, one after another in an order the timing chooses")
+    p.add_argument("--arrival", choices=ARRIVALS, default=d.arrival,
+                   help="shared: every method gets the case's arrival time (default, the paper); per-law: each "
+                        "method its own shortest verified arrival time (arrival_time: auto) times --slack")
+    p.add_argument("--k-low", dest="k_lows", type=_reals(0.001, 0.5), default=d.k_lows, metavar="K[,K]",
+                   help=f"the planner's coupling floor, smallest k searched; several values sweep it "
+                        f"(default {d.k_lows[0]:g})")
+    p.add_argument("--seeds", type=integer(1, 100), default=d.seeds, metavar="K",
+                   help="PSO seeds per case (default 1): the report splits the variance into within-case "
+                        "(optimiser) and between-case parts")
     p.add_argument("--seed-particle", action="store_true",
                    help="start every swarm with gcs-tau's straight-line particle (the planner's default); "
                         "without it every particle is random, as the paper's Algorithm 1")
@@ -116,14 +145,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> records.Aggregate:
+def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> report.Report:
     """Everything of a campaign folder but ``records.jsonl``: the raw CSVs, summary.md, campaign.json, the figures."""
     from gcs_tau.plot.study import write_figures
     from gcs_tau.study import report
 
-    agg = report.write_report(out, recs, cfg, run_info)
-    write_figures(out, agg)
-    return agg
+    rep = report.write_report(out, recs, cfg, run_info)
+    write_figures(out, rep.agg, rep.inf, rep.sweeps)
+    return rep
 
 
 def _report_only(out: Path) -> int:
@@ -135,14 +164,16 @@ def _report_only(out: Path) -> int:
         cfg, run_info = dict(meta["config"]), dict(meta["run"])
     except (KeyError, TypeError, ValueError) as err:
         raise InputError(f"{out}/campaign.json: not a campaign record ({type(err).__name__}: {quoted(str(err))})") from None
-    agg = write_outputs(out, recs, cfg, run_info)
+    rep = write_outputs(out, recs, cfg, run_info)
     print(f"rebuilt {out}/summary.md and the figures from {len(recs)} records")
-    print(report.table1_markdown(agg))
+    print(report.table1_markdown(rep.agg, rep.inf))
     return 0
 
 
 def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None) -> str:
     """The ``gcs-tau bench paper`` command that runs campaign ``cfg`` (every option explicit)."""
+    from gcs_tau.study.job import K_LOW_DEFAULT
+
     uavs = cfg.uavs
     contiguous = list(uavs) == list(range(uavs[0], uavs[-1] + 1))
     parts = ["gcs-tau", "bench", "paper", "--cases", str(cfg.cases),
@@ -150,7 +181,15 @@ def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None)
              "--methods", ",".join(cfg.methods), "--experiments", ",".join(cfg.experiments),
              "--iterations", str(cfg.iterations), "--convergence-iterations", str(cfg.convergence_iterations),
              "--particles", str(cfg.particles), "--seed", str(cfg.seed),
-             "--spacing", f"{cfg.spacing:g}", "--time-slack", f"{cfg.time_slack:g}"]
+             "--spacing", f"{cfg.spacing:g}", "--time-slack", ",".join(f"{x:g}" for x in cfg.time_slacks)]
+    if cfg.layout != "slots":
+        parts += ["--scenario", cfg.layout]
+    if cfg.arrival != "shared":
+        parts += ["--arrival", cfg.arrival]
+    if cfg.k_lows != (K_LOW_DEFAULT,):
+        parts += ["--k-low", ",".join(f"{x:g}" for x in cfg.k_lows)]
+    if cfg.seeds != 1:
+        parts += ["--seeds", str(cfg.seeds)]
     if cfg.seed_particle:
         parts.append("--seed-particle")
     if scheduler:
@@ -167,8 +206,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = campaign.CampaignConfig(
         cases=args.cases, uavs=args.uavs, methods=args.methods, iterations=args.iterations,
         convergence_iterations=args.convergence_iterations, particles=args.particles, seed=args.seed,
-        experiments=args.experiments, spacing=args.spacing, time_slack=args.time_slack,
-        seed_particle=args.seed_particle,
+        experiments=args.experiments, spacing=args.spacing, time_slacks=args.time_slacks,
+        seed_particle=args.seed_particle, seeds=args.seeds, layout=args.scenario, arrival=args.arrival,
+        k_lows=args.k_lows,
     )
     out: Path = check_output_dir(args.output, "-o")
     if args.report_only:
@@ -185,8 +225,10 @@ def run(args: argparse.Namespace) -> int:
     todo = [j for j in jobs if j.id not in kept]
     workers = None if args.scheduler else (args.workers or campaign.default_workers())
     where = f"Dask cluster {args.scheduler}" if args.scheduler else f"{workers} local worker process(es)"
+    sweeps = "".join(f" x {n} {what}" for n, what in ((cfg.seeds, "seeds"), (len(cfg.time_slacks), "slacks"),
+                                                       (len(cfg.k_lows), "k_low values")) if n > 1)
     print(f"gcs-tau bench paper: {len(jobs)} plannings ({cfg.cases} cases x {len(cfg.uavs)} fleet sizes x "
-          f"{len(cfg.methods)} methods x {len(cfg.experiments)} experiments) on {where}"
+          f"{len(cfg.methods)} methods x {len(cfg.experiments)} experiments{sweeps}) on {where}"
           + (f"; {len(kept)} kept from {rec_path}" if kept else ""), file=sys.stderr)
     from tqdm import tqdm
 
@@ -225,10 +267,11 @@ def run(args: argparse.Namespace) -> int:
         "failed_jobs": failed,
         "gcs_tau_version": __import__("gcs_tau").__version__,
     }
-    agg = write_outputs(out, recs, campaign.config_dict(cfg), run_info)
+    rep = write_outputs(out, recs, campaign.config_dict(cfg), run_info)
+    agg = rep.agg
     print(f"wrote {out}/summary.md, cases.csv, histories.csv and the figures "
           f"({wall:.1f} s, {plannings_per_min:.1f} plannings/min)", file=sys.stdout)
     if agg.table1 and any(agg.table1.values()):
         print("Table 1 (global PSO iterations until the mean normalised cost dropped by 90 %):")
-        print(report.table1_markdown(agg))
+        print(report.table1_markdown(agg, rep.inf))
     return 1 if failed else 0

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.study.job import PAPER_EXPERIMENTS, Job, Record, run_job
+from gcs_tau.study.job import K_LOW_DEFAULT, PAPER_EXPERIMENTS, Job, Record, run_job
 from gcs_tau.study.records import sort_records
 from gcs_tau.study.scenario import PAPER_STRATEGIES, SCENARIO, UAV_COUNTS, PaperScenario
 
@@ -27,7 +27,10 @@ class CampaignConfig:
     """What a campaign runs. ``uavs``: fleet sizes; ``methods``: planner strategies and
     ``tau-h-pass`` (:data:`gcs_tau.study.scenario.METHODS`); ``iterations``: IterMax of the
     whole method (and of every planning of the arrival search); ``convergence_iterations``:
-    global iterations of the convergence experiment."""
+    global iterations of the convergence experiment. Beyond the paper: ``seeds`` PSO seeds
+    per case; ``layout`` (scenario family), ``arrival`` (``shared``/``per-law``); the
+    sweeps ``time_slacks`` and ``k_lows`` (every job runs at every value: one value each is
+    the paper's study)."""
 
     cases: int = 100
     uavs: tuple[int, ...] = UAV_COUNTS
@@ -38,14 +41,19 @@ class CampaignConfig:
     seed: int = 1
     experiments: tuple[str, ...] = PAPER_EXPERIMENTS
     spacing: float = SCENARIO.spacing
-    time_slack: float = SCENARIO.time_slack
+    time_slacks: tuple[float, ...] = (SCENARIO.time_slack,)
     seed_particle: bool = False
     """Put gcs-tau's straight-line particle in every swarm (planner default); off = the paper's
     Algorithm 1, every particle random."""
+    seeds: int = 1
+    layout: str = SCENARIO.layout
+    arrival: str = "shared"
+    k_lows: tuple[float, ...] = (K_LOW_DEFAULT,)
 
     @property
     def scenario(self) -> PaperScenario:
-        return PaperScenario(spacing=self.spacing, time_slack=self.time_slack)
+        """The scenario of the first time slack (every value makes the same geometry)."""
+        return PaperScenario(spacing=self.spacing, time_slack=self.time_slacks[0], layout=self.layout)
 
 
 def config_dict(cfg: CampaignConfig) -> dict[str, Any]:
@@ -54,6 +62,8 @@ def config_dict(cfg: CampaignConfig) -> dict[str, Any]:
     d["uavs"] = ",".join(map(str, cfg.uavs))
     d["methods"] = ",".join(cfg.methods)
     d["experiments"] = ",".join(cfg.experiments)
+    d["time_slacks"] = ",".join(f"{x:g}" for x in cfg.time_slacks)
+    d["k_lows"] = ",".join(f"{x:g}" for x in cfg.k_lows)
     return d
 
 
@@ -63,10 +73,13 @@ def make_jobs(cfg: CampaignConfig) -> list[Job]:
     for exp in cfg.experiments:
         iters = cfg.convergence_iterations if exp == "convergence" else cfg.iterations
         for n in sorted(cfg.uavs, reverse=True):
-            for c in range(cfg.cases):
-                for s in cfg.methods:
-                    jobs.append(Job(exp, s, n, c, cfg.seed, iters, cfg.particles, cfg.spacing, cfg.time_slack,
-                                    cfg.seed_particle))
+            for slack in cfg.time_slacks:
+                for k_low in cfg.k_lows:
+                    for c in range(cfg.cases):
+                        for r in range(cfg.seeds):
+                            for s in cfg.methods:
+                                jobs.append(Job(exp, s, n, c, cfg.seed, iters, cfg.particles, cfg.spacing, slack,
+                                                cfg.seed_particle, cfg.layout, cfg.arrival, k_low, r))
     return jobs
 
 

@@ -12,6 +12,12 @@ Two experiments as in the paper, and one beyond it:
   gives a verified plan, found by ``arrival_time: auto`` with slack 1
   (:func:`gcs_tau.planning.planner.search_arrival_time`), with the peaks of that plan.
 
+Scenario families and sweeps (beyond the paper): a job's ``layout`` (``slots`` or
+``common-middle``, :data:`gcs_tau.study.scenario.LAYOUTS`), ``arrival`` (``shared``: the
+case's arrival time, the same for every method; ``per-law``: each method's own shortest
+verified arrival time times ``time_slack``, by ``arrival_time: auto``), the planner's
+coupling floor ``k_low`` and ``replicate`` (the r-th PSO seed of the case, ``--seeds K``).
+
 A job's ``strategy`` is a *method* (:data:`gcs_tau.study.scenario.METHODS`): a planner
 strategy, or ``tau-h-pass`` (tau-H with every vehicle flying through its slot).
 
@@ -39,6 +45,10 @@ if TYPE_CHECKING:
     from gcs_tau.planning.tuning import Tuning
 
 EXPERIMENTS: tuple[str, ...] = ("convergence", "whole", "arrival")
+ARRIVALS: tuple[str, ...] = ("shared", "per-law")
+"""How a whole-method job's arrival time is set (see the module docstring)."""
+K_LOW_DEFAULT = 0.05
+"""The planner's default coupling floor (:attr:`gcs_tau.planning.tuning.Tuning.k_low`)."""
 PAPER_EXPERIMENTS: tuple[str, ...] = ("convergence", "whole")
 """The paper's two experiments (a campaign's default)."""
 
@@ -60,16 +70,21 @@ class Job:
     spacing: float = scenario.SCENARIO.spacing
     time_slack: float = scenario.SCENARIO.time_slack
     seed_particle: bool = False
-
-    @property
-    def key(self) -> tuple[str, str, int, int]:
-        return (self.experiment, self.strategy, self.n_uav, self.case)
+    layout: str = "slots"
+    arrival: str = "shared"
+    k_low: float = K_LOW_DEFAULT
+    replicate: int = 0
 
     @property
     def id(self) -> str:
-        """Every field in one string: names the job's record (resume) and its Dask task."""
+        """Every field in one string: names the job's record (resume) and its Dask task
+        (the fields beyond the paper's only where they differ from their defaults)."""
+        extra = "".join([f"-{self.layout}" if self.layout != "slots" else "",
+                         f"-{self.arrival}" if self.arrival != "shared" else "",
+                         f"-kl{self.k_low!r}" if self.k_low != K_LOW_DEFAULT else "",
+                         f"-r{self.replicate}" if self.replicate else ""])
         return (f"{self.experiment}-{self.strategy}-n{self.n_uav}-c{self.case}-seed{self.seed}-it{self.iterations}"
-                f"-p{self.particles}-sp{self.spacing!r}-sl{self.time_slack!r}-init{int(self.seed_particle)}")
+                f"-p{self.particles}-sp{self.spacing!r}-sl{self.time_slack!r}-init{int(self.seed_particle)}{extra}")
 
 
 def _base_record(job: Job, case: scenario.Case | None) -> Record:
@@ -78,7 +93,8 @@ def _base_record(job: Job, case: scenario.Case | None) -> Record:
         "name": case.name if case else "", "campaign_seed": job.seed,
         "planner_seed": case.mission.planner.seed if case else "",
         "arrival_time": case.mission.arrival_time if case else "", "particles": job.particles,
-        "iter_max": job.iterations, "error": "", "job": job.id,
+        "iter_max": job.iterations, "error": "", "job": job.id, "scenario": job.layout, "arrival": job.arrival,
+        "time_slack": job.time_slack, "k_low": job.k_low, "replicate": job.replicate,
     }  # fmt: skip
 
 
@@ -87,7 +103,7 @@ def planner_tuning(job: Job, *, patience: int | None = None) -> Tuning:
     initialisation (``seed_particle``) and, for the convergence runs, a termination patience."""
     from gcs_tau.planning.tuning import Tuning
 
-    base = Tuning()
+    base = replace(Tuning(), k_low=job.k_low)
     if patience is None:
         return replace(base, seed_initial=job.seed_particle)
     # every iteration runs: no stagnation exit, no smaller global budget for large fleets
@@ -100,14 +116,22 @@ def method_mission(job: Job, case: scenario.Case) -> tuple[Mission, str]:
     from gcs_tau.core.mission import with_via_mode
 
     strategy, via_mode = scenario.method_parts(job.strategy)
-    return (case.mission if via_mode == "stop" else with_via_mode(case.mission, via_mode)), strategy
+    mission = case.mission if via_mode == "stop" else with_via_mode(case.mission, via_mode)
+    if job.replicate:
+        seed = scenario.planner_seed(job.seed, job.n_uav, job.case, job.replicate)
+        mission = replace(mission, planner=replace(mission.planner, seed=seed))
+    return mission, strategy
 
 
 def _plan_figures(plan: Plan) -> Record:
-    """Fleet-wide figures of a plan: largest per-axis peaks, path length, farthest via pass."""
+    """Fleet-wide figures of a plan: largest per-axis peaks, path length, farthest via pass,
+    and the flyability figures of :func:`gcs_tau.study.flyability.plan_flyability`."""
+    from gcs_tau.study.flyability import plan_flyability
+
     m = plan.metrics
     passes = [p["distance"] for ps in m.get("via_passes", {}).values() for p in ps]
     return {
+        **plan_flyability(plan.trajectories.values()),
         "total_length": float(sum(m.get("length", {}).values())),
         "peak_velocity": max((max(v) for v in m.get("peak_velocity", {}).values()), default=""),
         "peak_acceleration": max((max(v) for v in m.get("peak_acceleration", {}).values()), default=""),
@@ -148,9 +172,16 @@ def _run_whole(job: Job, case: scenario.Case, rec: Record) -> None:
     from gcs_tau.planning.planner import plan_mission
 
     mission, strategy = method_mission(job, case)
+    if job.arrival == "per-law":  # this method's own shortest verified time x the slack
+        mission = replace(mission, arrival_time=math.inf, arrival_slack=job.time_slack)
     plan = plan_mission(mission, strategy=strategy, iterations=job.iterations, particles=job.particles,
                         tuning=planner_tuning(job))
     m = plan.metrics
+    search = m.get("arrival_search")
+    if search:
+        rec["arrival_time"] = plan.mission.arrival_time
+        rec["min_arrival_time"] = search["minimum"] if search["minimum"] is not None else ""
+        rec["arrival_plannings"] = len(search["plannings"])
     its = m.get("iterations", {})
     wall = m.get("wall_time_s", {})
     sep = m.get("min_separation") or {}
@@ -204,7 +235,7 @@ def run_job(job: Job) -> Record:
     A failure (e.g. a planner exception) is recorded in ``error`` instead of raised, so
     one bad case never loses a campaign.
     """
-    sc = scenario.PaperScenario(spacing=job.spacing, time_slack=job.time_slack)
+    sc = scenario.PaperScenario(spacing=job.spacing, time_slack=job.time_slack, layout=job.layout)
     case = None
     rec = _base_record(job, None)
     try:

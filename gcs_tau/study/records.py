@@ -21,11 +21,12 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.study import scenario
-from gcs_tau.study.job import EXPERIMENTS, Record
+from gcs_tau.study.flyability import FLYABILITY_COLUMNS
+from gcs_tau.study.job import EXPERIMENTS, K_LOW_DEFAULT, Record
 
 CASE_COLUMNS: tuple[str, ...] = (
     "experiment", "strategy", "n_uav", "case", "name", "campaign_seed", "planner_seed", "arrival_time",
-    "particles", "iter_max", "job", "error",
+    "particles", "iter_max", "job", "error", "scenario", "arrival", "time_slack", "k_low", "replicate",
     # convergence
     "global_iterations", "final_cost", "conflicts_at_end", "first_collision_free", "global_time_s",
     # whole
@@ -33,20 +34,35 @@ CASE_COLUMNS: tuple[str, ...] = (
     "min_separation", "min_separation_t", "min_separation_pair", "total_length", "max_delay",
     "time_global_s", "time_cr_dst_s", "time_cr_iiw_s", "time_verify_s", "time_total_s",
     # whole and arrival: the plan's figures
-    "peak_velocity", "peak_acceleration", "max_pass_distance",
+    "peak_velocity", "peak_acceleration", "max_pass_distance", *FLYABILITY_COLUMNS,
     # arrival
     "min_arrival_time", "arrival_bound", "arrival_plannings", "time_arrival_s",
 )  # fmt: skip
 """Columns of ``cases.csv`` (one row per job; empty where a field does not apply)."""
 
-HISTORY_KEY = ("experiment", "strategy", "n_uav", "case")
+HISTORY_KEY = ("experiment", "strategy", "n_uav", "case", "time_slack", "k_low", "replicate")
 """The columns that name a job in ``histories.csv`` (its cost columns follow: c0, c1, ...)."""
+_OLD_HISTORY_KEY = HISTORY_KEY[:4]
+"""The key of files from a gcs-tau without sweeps and seeds."""
+DEFAULTS: dict[str, Any] = {"scenario": "slots", "arrival": "shared", "time_slack": 1.5, "k_low": K_LOW_DEFAULT,
+                            "replicate": 0}
+"""Values of the sweep and seed columns in records from a gcs-tau without them."""
+
+
+def _sweep_key(r: Record) -> tuple[float, float, int]:
+    return (float(r.get("time_slack", DEFAULTS["time_slack"]) or DEFAULTS["time_slack"]),
+            float(r.get("k_low", K_LOW_DEFAULT) or K_LOW_DEFAULT), int(r.get("replicate", 0) or 0))
 
 
 def sort_records(records: Iterable[Record]) -> list[Record]:
-    """Records in report order: experiment, strategy, fleet size, case."""
+    """Records in report order: experiment, strategy, fleet size, time slack, k_low, case, replicate."""
     order = {e: i for i, e in enumerate(EXPERIMENTS)}
-    return sorted(records, key=lambda r: (order.get(r["experiment"], 99), r["strategy"], r["n_uav"], r["case"]))
+
+    def key(r: Record) -> tuple[Any, ...]:
+        slack, k_low, rep = _sweep_key(r)
+        return (order.get(r["experiment"], 99), r["strategy"], r["n_uav"], slack, k_low, r["case"], rep)
+
+    return sorted(records, key=key)
 
 
 def deterministic(rec: Record) -> Record:
@@ -85,7 +101,8 @@ def histories_csv(records: Sequence[Record]) -> str:
     w.writerow(list(HISTORY_KEY) + [f"c{i}" for i in range(width)])
     for r in records:
         h = r.get("history", [])
-        w.writerow([r[k] for k in HISTORY_KEY] + [repr(float(x)) for x in h] + [""] * (width - len(h)))
+        w.writerow([_cell(r.get(k, DEFAULTS.get(k, ""))) for k in HISTORY_KEY] + [repr(float(x)) for x in h]
+                   + [""] * (width - len(h)))
     return buf.getvalue()
 
 
@@ -114,18 +131,25 @@ def read_records(folder: str | Path) -> list[Record]:
             hrows = list(csv.reader(fh))
     except FileNotFoundError as err:
         raise InputError(f"{folder}: not a campaign folder ({err.filename} missing)") from None
-    hist = {}
+    hist: dict[tuple[Any, ...], list[float]] = {}
+    width = len(HISTORY_KEY) if hrows and tuple(hrows[0][:len(HISTORY_KEY)]) == HISTORY_KEY else len(_OLD_HISTORY_KEY)
     for hrow in hrows[1:]:
-        key = (hrow[0], hrow[1], int(hrow[2]), int(hrow[3]))
-        hist[key] = [float(x) for x in hrow[4:] if x != ""]
+        key: tuple[Any, ...] = (hrow[0], hrow[1], int(hrow[2]), int(hrow[3]))
+        if width == len(HISTORY_KEY):
+            key += (float(hrow[4]), float(hrow[5]), int(hrow[6]))
+        hist[key] = [float(x) for x in hrow[width:] if x != ""]
     out = []
     for row in rows:
         rec = {k: _parse(v) for k, v in row.items()}
         for k in CASE_COLUMNS:  # files from an older gcs-tau may lack newer columns
-            rec.setdefault(k, "")
-        for k in ("name", "strategy", "experiment", "stage", "last_stage", "min_separation_pair", "error", "job"):
-            rec[k] = row.get(k, "")
-        rec["history"] = hist.get((rec["experiment"], rec["strategy"], rec["n_uav"], rec["case"]), [])
+            rec.setdefault(k, DEFAULTS.get(k, ""))
+            if rec[k] == "" and k in DEFAULTS:
+                rec[k] = DEFAULTS[k]
+        for k in ("name", "strategy", "experiment", "stage", "last_stage", "min_separation_pair", "error", "job",
+                  "scenario", "arrival"):
+            rec[k] = row.get(k, "") or DEFAULTS.get(k, "")
+        rkey: tuple[Any, ...] = (rec["experiment"], rec["strategy"], rec["n_uav"], rec["case"])
+        rec["history"] = hist.get(rkey + _sweep_key(rec) if width == len(HISTORY_KEY) else rkey, [])
         out.append(rec)
     return sort_records(out)
 
@@ -166,6 +190,8 @@ class Aggregate:
     verified arrival time / tau-H-PSO's (with stops), in the arrival experiment."""
     arrival_cases: dict[str, dict[int, int]] = field(default_factory=dict)
     """Cases behind :attr:`arrival_ratio`."""
+    curve_se: dict[str, dict[int, NDArray[np.float64]]] = field(default_factory=dict)
+    """Standard error over the runs of :attr:`mean_curve`, per iteration (Fig. 10's bands)."""
 
 
 FIGURE_COLUMNS: tuple[str, ...] = ("total_length", "peak_velocity", "peak_acceleration", "max_pass_distance",
@@ -196,8 +222,11 @@ def aggregate(records: Sequence[Record]) -> Aggregate:
             agg.counts[s]["whole"][n] = len(whole)
             if conv:
                 length = max(len(r["history"]) for r in conv)
-                curve = scenario.normalised_costs([r["history"] for r in conv], length).mean(axis=0)
+                norm = scenario.normalised_costs([r["history"] for r in conv], length)
+                curve = norm.mean(axis=0)
                 agg.mean_curve[s][n] = curve
+                if len(conv) > 1:
+                    agg.curve_se.setdefault(s, {})[n] = norm.std(axis=0, ddof=1) / np.sqrt(len(conv))
                 agg.table1[s][n] = scenario.iterations_to_drop(curve)
                 times = [float(r["global_time_s"]) * 100.0 / max(int(r["global_iterations"]), 1)
                          for r in conv if r.get("global_time_s") not in ("", None)]

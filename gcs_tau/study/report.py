@@ -10,15 +10,19 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.study import report_stats as rs
+from gcs_tau.study.inference import SWEEPS, Inference, SweepPoint, infer, sweep, sweep_values
 from gcs_tau.study.job import Record
 from gcs_tau.study.records import Aggregate, aggregate, cases_csv, histories_csv, sort_records
 from gcs_tau.study.scenario import PAPER_TABLE1, STRATEGY_LABELS, UAV_COUNTS
 
-FIGURES: dict[str, str] = {"fig10": "fig10_convergence.png", "fig11": "fig11_time.png", "fig12": "fig12_whole.png"}
+FIGURES: dict[str, str] = {"fig10": "fig10_convergence.png", "fig11": "fig11_time.png", "fig12": "fig12_whole.png",
+                           "time_slack": "fig13_sweep_time_slack.png", "k_low": "fig14_sweep_k_low.png"}
 """File names of the study figures in a campaign folder (linked from ``summary.md``)."""
 
 DIFFERENCES: tuple[str, ...] = (
@@ -52,14 +56,23 @@ def _label(strategy: str) -> str:
     return STRATEGY_LABELS.get(strategy, strategy)
 
 
-def table1_markdown(agg: Aggregate) -> str:
-    """Table 1, ours beside the paper's, as a Markdown table."""
+def _t1_cell(agg: Aggregate, inf: Inference | None, s: str, u: int) -> str:
+    v = _fmt_int(agg.table1.get(s, {}).get(u))
+    iv = inf.table1.get(s, {}).get(u) if inf else None
+    if iv is None or not math.isfinite(iv.low):
+        return v
+    hi = f">{inf.iterations - 1}" if inf and iv.high >= inf.iterations else f"{iv.high:.0f}"
+    return f"{v} [{iv.low:.0f}, {hi}]"
+
+
+def table1_markdown(agg: Aggregate, inf: Inference | None = None) -> str:
+    """Table 1, ours (with its 95 % bootstrap interval over cases when ``inf``) beside the paper's."""
     head = "| method | source | " + " | ".join(str(u) for u in agg.uavs) + " |"
     sep = "|---|---|" + "---|" * len(agg.uavs)
     rows = [head, sep]
     for s in agg.strategies:
         label = _label(s)
-        rows.append(f"| {label} | gcs-tau | " + " | ".join(_fmt_int(agg.table1.get(s, {}).get(u)) for u in agg.uavs) + " |")
+        rows.append(f"| {label} | gcs-tau | " + " | ".join(_t1_cell(agg, inf, s, u) for u in agg.uavs) + " |")
         if s in PAPER_TABLE1:
             paper = dict(zip(UAV_COUNTS, PAPER_TABLE1[s], strict=True))
             rows.append(f"| {label} | paper | " + " | ".join(_fmt_int(paper.get(u)) for u in agg.uavs) + " |")
@@ -161,8 +174,16 @@ def beyond_markdown(agg: Aggregate) -> list[str]:
     return L
 
 
-def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -> str:
-    """``summary.md``: configuration, Table 1 beside the paper, figure links, Fig. 11/12 tables, notes."""
+def _means(inf: Inference, exp: str, col: str) -> dict[str, dict[int, Any]]:
+    return inf.means.get((exp, col), {})
+
+
+def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any], inf: Inference | None = None,
+                     sweeps: dict[str, list[SweepPoint]] | None = None) -> str:
+    """``summary.md``: configuration, Table 1 beside the paper, figure links, Fig. 11/12 tables with
+    95 % intervals, paired tests, variance components, sweeps, notes."""
+    inf = inf or infer([], agg.strategies)
+    m, u = agg.strategies, agg.uavs
     L = ["# gcs-tau bench paper: reproduction of section 5 of the tau-H-PSO paper", ""]
     L += [f"Command: `{run.get('command', '')}`", ""]
     L += ["| setting | value |", "|---|---|"]
@@ -171,29 +192,53 @@ def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -
     for k, v in run.items():
         if k != "command":
             L.append(f"| {k} | {v} |")
-    L += ["", "## Table 1: global PSO iterations until the mean normalised cost has dropped by 90 %", "",
+    L += ["", "Every value in brackets is a 95 % interval over the cases: percentile bootstrap (2000 seeded "
+          "resamples of whole cases) for means and Table 1, exact Clopper-Pearson for % solved; 'all' pools "
+          "every fleet size. Paired tests are in their own section.", ""]
+    if sweeps:
+        L += ["The tables below are those of the first sweep point "
+              + ", ".join(f"{SWEEPS[k]} {v}" for k, v in main_point(cfg).items()) + "; the sweeps follow.", ""]
+    L += ["## Table 1: global PSO iterations until the mean normalised cost has dropped by 90 %", "",
           "Convergence experiment: the global PSO alone, exactly "
           f"{cfg.get('convergence_iterations')} iterations per case; '-' = never reached.", "",
-          table1_markdown(agg), "",
+          table1_markdown(agg, inf), "",
           "Penalty-free view of the same runs: the mean first iteration whose best solution is "
           "collision-free (over the runs that found one)", "",
-          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.first_free.get(s, {}).get(u), 1)), "",
+          rs.interval_table(_means(inf, "convergence", "first_collision_free"), m, u, 1), "",
           "and the % of runs whose best solution was collision-free at the end", "",
-          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.free_share.get(s, {}).get(u), 0)), "",
+          _table(agg, "method \\ N_UAV", lambda s, n: _fmt_f(agg.free_share.get(s, {}).get(n), 0)), "",
           f"![Fig. 10]({FIGURES['fig10']})", "",
           "## Fig. 11: mean time of 100 global iterations (s)", "",
-          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.time100.get(s, {}).get(u), 3)), "",
+          rs.interval_table(_means(inf, "convergence", "time100"), m, u, 3), "",
           f"![Fig. 11]({FIGURES['fig11']})", "",
           "## Fig. 12: the whole method (IterMax "
           f"{cfg.get('iterations')}, stop 5 iterations after a collision-free solution stops improving)", ""]
     for stage, title in (("global", "(a) % solved in the global PSO"), ("cr-dst", "(c) % solved by CR-DST"),
                          ("cr-iiw", "(d) % solved by CR-IIW"), ("unsolved", "% not solved by any stage")):
-        L += [f"{title}", "", _share_table(agg, stage), ""]
+        L += [f"{title}", "", rs.interval_table(inf.rates.get(stage, {}), m, u, 0, 100.0), ""]
     L += ["(b) mean global PSO iterations per case", "",
-          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.iters.get(s, {}).get(u), 1)), "",
+          rs.interval_table(_means(inf, "whole", "iter_global"), m, u, 1), "",
           "Mean verified minimum separation of the solved plans (m)", "",
-          _table(agg, "method \\ N_UAV", lambda s, u: _fmt_f(agg.min_sep.get(s, {}).get(u), 2)), "",
-          f"![Fig. 12]({FIGURES['fig12']})", "", "## Comparison with the paper (computed from the numbers above)", ""]
+          rs.interval_table(_means(inf, "whole", "min_separation"), m, u, 2), "",
+          f"![Fig. 12]({FIGURES['fig12']})", ""]
+    if _means(inf, "whole", "peak_jerk"):
+        L += ["## Flyability of the plans (beyond the paper)", "",
+              "Means over the solved plans of the fleet's largest per-axis value (gcs_tau.study.flyability): "
+              "the acceleration at the first instant of motion (tau-H: 0 by Eq. 6-7; tau-G: 2|x0|/(k T^2)), at the "
+              "arrival, the largest acceleration step at a leg's start or end (via stops included), and the peak "
+              "jerk inside the legs (finite differences of the analytic acceleration, 2001 points per piece; for "
+              "tau-G with k > 1/3 the jerk is unbounded at a leg's end, so its value is the grid's).", ""]
+        for col, title, nd in (("accel_start", "initial acceleration (m/s^2)", 3),
+                               ("accel_end", "final acceleration (m/s^2)", 3),
+                               ("accel_step", "largest acceleration step at a leg end (m/s^2)", 3),
+                               ("peak_jerk", "peak jerk (m/s^3)", 1)):
+            L += [title, "", rs.interval_table(_means(inf, "whole", col), m, u, nd), ""]
+    L += rs.paired_markdown(inf, u)
+    L += rs.components_markdown(inf, m, u)
+    for param, points in (sweeps or {}).items():
+        L += rs.sweep_markdown(param, points, m, sorted({n for pt in points for s in pt.solved
+                                                         for n in pt.solved[s] if n}), FIGURES[param])
+    L += ["## Comparison with the paper (computed from the numbers above)", ""]
     L += [f"- {n}" for n in comparison_notes(agg)]
     beyond = beyond_markdown(agg)
     if beyond:
@@ -209,7 +254,37 @@ def summary_markdown(agg: Aggregate, cfg: dict[str, Any], run: dict[str, Any]) -
     return "\n".join(L)
 
 
-def write_report(folder: str | Path, records: Sequence[Record], cfg: dict[str, Any], run: dict[str, Any]) -> Aggregate:
+def main_point(cfg: dict[str, Any]) -> dict[str, float]:
+    """The sweep point the main tables show: the first value of each swept parameter."""
+    out = {}
+    for param, key in (("time_slack", "time_slacks"), ("k_low", "k_lows")):
+        vals = str(cfg.get(key, "")).split(",")
+        if vals and vals[0]:
+            out[param] = float(vals[0])
+    return out
+
+
+def split_sweeps(records: Sequence[Record], cfg: dict[str, Any]) -> tuple[list[Record], dict[str, list[SweepPoint]]]:
+    """The records of the main sweep point, and each swept parameter's points (the other
+    parameters at their main value)."""
+    main = main_point(cfg)
+    methods = sorted({r["strategy"] for r in records})
+    from gcs_tau.study.records import strategy_order
+
+    methods = strategy_order(methods)
+    sweeps = {}
+    for param in SWEEPS:
+        if len(sweep_values(records, param)) > 1:
+            others = {k: v for k, v in main.items() if k != param}
+            sweeps[param] = sweep(records, param, methods,
+                                  lambda r, o=others: all(float(r.get(k, v)) == v for k, v in o.items()))  # type: ignore[misc]
+    if not sweeps:
+        return list(records), {}
+    kept = [r for r in records if all(float(r.get(k, v)) == v for k, v in main.items())]
+    return kept, sweeps
+
+
+def write_report(folder: str | Path, records: Sequence[Record], cfg: dict[str, Any], run: dict[str, Any]) -> Report:
     """Write ``cases.csv``, ``histories.csv``, ``summary.md`` and ``campaign.json`` into ``folder``
     (each atomically); returns the aggregate the figures are drawn from (:func:`gcs_tau.plot.study.write_figures`)."""
     root = Path(folder)
@@ -217,7 +292,18 @@ def write_report(folder: str | Path, records: Sequence[Record], cfg: dict[str, A
     records = sort_records(records)
     atomic_write_text(root / "cases.csv", cases_csv(records))
     atomic_write_text(root / "histories.csv", histories_csv(records))
-    agg = aggregate(records)
-    atomic_write_text(root / "summary.md", summary_markdown(agg, cfg, run))
+    main, sweeps = split_sweeps(records, cfg)
+    agg = aggregate(main)
+    inf = infer(main, agg.strategies)
+    atomic_write_text(root / "summary.md", summary_markdown(agg, cfg, run, inf, sweeps))
     atomic_write_text(root / "campaign.json", json.dumps({"config": cfg, "run": run}, indent=2) + "\n")
-    return agg
+    return Report(agg, inf, sweeps)
+
+
+@dataclass
+class Report:
+    """What the figures are drawn from: the main sweep point's aggregate and intervals, and the sweeps."""
+
+    agg: Aggregate
+    inf: Inference
+    sweeps: dict[str, list[SweepPoint]]

@@ -32,6 +32,12 @@ How a case is made (:func:`make_case`, deterministic in ``(seed, n_uav, index)``
 
 The paper does not say how its cases or arrival times were made; these choices are ours.
 
+Scenario families (:attr:`PaperScenario.layout`, :data:`LAYOUTS`): ``slots`` is the above;
+``common-middle`` gives every vehicle the same via point M itself (the paper's "common
+middle point"): no two PAZs fit at M together, so the planner must pass the vehicles
+through M one after another, in the order its timing chooses (starts and goals are kept
+``spacing`` from M and each other as above).
+
 Statistics (:func:`normalised_costs`, :func:`iterations_to_drop`, :func:`stage_shares`)
 follow the paper's definitions where it gives them; see ``docs/benchmarks.md``.
 """
@@ -54,6 +60,9 @@ if TYPE_CHECKING:
     from gcs_tau.planning.cost import PeakTable
 
 Array = NDArray[np.float64]
+
+LAYOUTS: tuple[str, ...] = ("slots", "common-middle")
+"""The scenario families of a case (see the module docstring)."""
 
 UAV_COUNTS: tuple[int, ...] = tuple(range(2, 11))
 """The paper's fleet sizes."""
@@ -103,6 +112,8 @@ class PaperScenario:
     """Arrival time / fastest straight-leg time of the slowest vehicle."""
     max_draws: int = 100000
     """Rejection-sampling budget per point before the case generator gives up."""
+    layout: str = "slots"
+    """``slots`` (a slot per vehicle around M) or ``common-middle`` (every vehicle through M)."""
 
 
 SCENARIO = PaperScenario()
@@ -125,9 +136,12 @@ def case_rng(seed: int, n_uav: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(entropy=int(seed), spawn_key=(int(n_uav), int(index))))
 
 
-def planner_seed(seed: int, n_uav: int, index: int) -> int:
-    """The PSO seed of a case (the same for every strategy: paired comparison), < 2**63."""
-    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(n_uav), int(index), 1))
+def planner_seed(seed: int, n_uav: int, index: int, replicate: int = 0) -> int:
+    """The PSO seed of a case (the same for every strategy: paired comparison), < 2**63.
+
+    ``replicate`` r > 0 gives the case's r-th other PSO seed (``bench paper --seeds K``)."""
+    key = (int(n_uav), int(index), 1) + ((int(replicate),) if replicate else ())
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=key)
     return int(ss.generate_state(2, dtype=np.uint32) @ np.array([1, 2**32], dtype=np.uint64)) & (2**63 - 1)
 
 
@@ -211,8 +225,12 @@ def make_case(n_uav: int, index: int, seed: int, sc: PaperScenario = SCENARIO) -
 
     if n_uav < 1:
         raise ValueError(f"n_uav must be >= 1, got {n_uav}")
+    if sc.layout not in LAYOUTS:
+        raise ValueError(f"unknown scenario {sc.layout!r}; expected one of {', '.join(LAYOUTS)}")
     rng = case_rng(seed, n_uav, index)
     offsets = slot_offsets(n_uav, sc.spacing, rng)
+    if sc.layout == "common-middle":
+        offsets = np.zeros_like(offsets)  # the rotation is still drawn: the same M, starts, goals stream
     r = float(np.max(np.linalg.norm(offsets, axis=1)))
     margin_m = r + sc.paz_radius
     middle = rng.uniform(margin_m, sc.cube - margin_m, size=3)
@@ -234,7 +252,7 @@ def make_case(n_uav: int, index: int, seed: int, sc: PaperScenario = SCENARIO) -
     via = slots[cols[np.argsort(rows)]]
     routes = np.stack([S, via, G], axis=1)
     T = arrival_time(routes, sc)
-    name = f"paper-n{n_uav:02d}-c{index:03d}"
+    name = f"{'paper' if sc.layout == 'slots' else 'paper-cm'}-n{n_uav:02d}-c{index:03d}"
     r3 = lambda p: [round(float(x), 6) for x in p]  # readable missions, exact same input everywhere
     data = {
         "name": name,

@@ -27,9 +27,10 @@ FIGURES: dict[str, str] = {"fig10": "fig10_convergence.png", "fig11": "fig11_tim
 
 DIFFERENCES: tuple[str, ...] = (
     "Cases: the paper does not publish its cases or how it made them; ours come from "
-    "`gcs_tau.study.scenario.make_case` (seeded; documented in docs/benchmarks.md): slots around M instead of one "
-    "common middle point, all starts/goals/slots at least the spacing apart, arrival time = slack x the "
-    "fastest straight-leg flight. Absolute numbers therefore cannot match; the comparison is between methods.",
+    "`gcs_tau.study.scenario.make_case` (seeded; documented in docs/benchmarks.md): by default slots around M "
+    "(--scenario common-middle: one common middle point), all starts/goals/slots at least the spacing apart, "
+    "arrival time = slack x the fastest straight-leg flight (--arrival per-law: each method's own shortest "
+    "verified time x the slack). Absolute numbers therefore cannot match; the comparison is between methods.",
     "Normalised cost: per case (f(m) - f(IterMax)) / (f(0) - f(IterMax)), averaged over cases; Table 1 is the "
     "first iteration where that mean is <= 0.1. The paper cites [24] for its normalisation without restating it.",
     "PSO: swarm size, inertia schedule (0.9 -> 0.4), phi1 = phi2 = 2, velocity clamp and cost weights are the "

@@ -38,9 +38,10 @@ def fmt_ci(iv: stats.Interval | None, nd: int = 2, scale: float = 1.0) -> str:
 
 
 def fmt_p(p: float) -> str:
+    """``p=0.014``, ``p<0.001``, ``p=-`` (no test)."""
     if not math.isfinite(p):
-        return "-"
-    return f"{p:.2g}" if p >= 0.001 else "<0.001"
+        return "p=-"
+    return f"p={p:.2g}" if p >= 0.001 else "p<0.001"
 
 
 def _cols(sizes: Sequence[int]) -> list[int]:
@@ -69,8 +70,8 @@ def _paired_cell(p: stats.Paired | None, nd: int) -> str:
     if p is None or p.pairs == 0:
         return "-"
     if p.test == "mcnemar":
-        return f"{p.a_only}/{p.b_only}, p={fmt_p(p.p)}"
-    return f"{p.median_diff:+.{nd}f}, p={fmt_p(p.p)} ({p.pairs})"
+        return f"{p.a_only}/{p.b_only}, {fmt_p(p.p)}"
+    return f"{p.median_diff:+.{nd}f}, {fmt_p(p.p)} ({p.pairs})"
 
 
 def paired_markdown(inf: Inference, sizes: Sequence[int]) -> list[str]:

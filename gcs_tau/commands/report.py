@@ -40,7 +40,7 @@ class _Vehicle(_Fields):
     autopilot: str | None = None
     arrival_time_error: Num | None = None
     position_error_at_arrival: Num | None = None
-    max_tracking_error: Num | None = None
+    peak_tracking_error: Num | None = None
     rms_tracking_error: Num | None = None
     setpoints_sent: int = 0
     abort_action: _Abort | None = None
@@ -111,7 +111,7 @@ def format_summary(s: dict[str, Any]) -> str:
             abort = "-" if not ab else ((ab.get("action") or "?") + (": " + ab["command"] if ab.get("command") else "") +
                                          ("" if ab.get("action") == "none" else (", confirmed" if ab.get("confirmed") else ", NOT confirmed")))
             lines.append(f"{vid:<10} {v.get('autopilot') or '-'!s:<9} {_f(v.get('arrival_time_error'), ' s'):>11} "
-                         f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('max_tracking_error'), ' m'):>9} "
+                         f"{_f(v.get('position_error_at_arrival'), ' m'):>10} {_f(v.get('peak_tracking_error'), ' m'):>9} "
                          f"{_f(v.get('rms_tracking_error'), ' m'):>9} {v.get('setpoints_sent', 0):>9}  {abort}")
     sep = s.get("min_separation")
     if sep:
@@ -120,8 +120,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if s.get("arrival_spread") is not None:
         lines.append(f"arrival spread: {s['arrival_spread']:.3f} s (arrival time {s.get('arrival_time')} s)")
     t = s.get("setpoint_timing") or {}
+    opts = s.get("options")
+    opts = opts if isinstance(opts, dict) else {}
     if t.get("count"):
-        lines.append(f"setpoints: {t['count']} at {t.get('rate_hz')} Hz (speedup {t.get('speedup')}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
+        rate, speedup = t.get("rate_hz", opts.get("rate")), t.get("speedup", opts.get("speedup"))  # rate_hz, speedup: older logs
+        lines.append(f"setpoints: {t['count']} at {rate} Hz (speedup {speedup}), lateness p50 {_f(t.get('late_p50_ms'), ' ms')}, "
                      f"p99 {_f(t.get('late_p99_ms'), ' ms')}, max {_f(t.get('late_max_ms'), ' ms')}; period jitter p99 "
                      f"{_f(t.get('jitter_p99_ms'), ' ms')}; longest gap {_f(t.get('gap_max_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
     return "\n".join(lines)
@@ -170,12 +173,49 @@ def load_or_rebuild(logdir: Path) -> dict[str, Any]:
     return s
 
 
+def start_figures(logdir: Path, s: dict[str, Any]) -> dict[str, dict[str, float | None]]:
+    """Per vehicle, before the mission: ``climb_s`` (vehicle s from the takeoff command to its first setpoint
+    at its start) and ``hold_rms_m`` (RMS distance from its start over the ``start_delay`` before t = 0),
+    :mod:`gcs_tau.flight.figures`; {} when the log has no plan or tracks."""
+    from gcs_tau.flight.figures import climb_times, hold_error
+    from gcs_tau.flight.log import read_events, read_track
+    from gcs_tau.planning import planfile
+
+    if not (logdir / "plan.json").exists():
+        return {}
+    plan = planfile.load_plan(logdir / "plan.json")
+    opts = s.get("options") if isinstance(s.get("options"), dict) else {}
+    delay = opts.get("start_delay", 3.0) if opts else 3.0  # logs before start_delay was a flag: its default
+    delay = float(delay) if isinstance(delay, (int, float)) and not isinstance(delay, bool) else 3.0
+    speedup = opts.get("speedup", 1.0) if opts else 1.0
+    speedup = float(speedup) if isinstance(speedup, (int, float)) and not isinstance(speedup, bool) and speedup > 0 else 1.0
+    walls = climb_times(read_events(logdir)) if (logdir / "events.jsonl").exists() else {}
+    climbs = {vid: wall * speedup for vid, wall in walls.items()}  # vehicle s
+    out: dict[str, dict[str, float | None]] = {}
+    for vid, traj in plan.trajectories.items():
+        track = logdir / "track" / f"{vid}.csv"
+        hold = hold_error(read_track(track), traj, -delay) if track.exists() else None
+        if hold is not None or vid in climbs:
+            out[vid] = {"climb_s": climbs.get(vid), "hold_rms_m": hold}
+    return out
+
+
+def format_start(figures: dict[str, dict[str, float | None]]) -> str:
+    """``before the start: uav1 climb 8.2 s, hold 0.03 m RMS; ...``."""
+    parts = [f"{vid} climb {_f(f['climb_s'], ' s', 1)}, hold {_f(f['hold_rms_m'], ' m RMS')}" for vid, f in figures.items()]
+    return "before the start: " + "; ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
     logdir = Path(args.logdir)
     s = load_or_rebuild(logdir)
-    print(json.dumps(s, indent=2) if args.json else format_summary(s))
+    start = start_figures(logdir, s)
+    if args.json:
+        print(json.dumps({**s, "start": start} if start else s, indent=2))
+    else:
+        print(format_summary(s) + (f"\n{format_start(start)}" if start else ""))
     if args.plot is not None:
         from gcs_tau.core.fileio import check_output_file
         from gcs_tau.plot.flight import plot_flight

@@ -6,7 +6,7 @@ GCS or of the simulator must not look like a vehicle problem:
 - before the monitor judges, the links are drained: after a GCS stall the messages that
   arrived meanwhile are read first, so a vehicle is never taken for silent because the GCS
   did not look;
-- a fleet on one clock (the simulated fleet, ``follow_vehicle_clock``) has its silences and
+- a fleet on one clock (the simulated fleet, ``follow_vehicle_clock`` of the session) has its silences and
   timeouts measured on that clock (the newest ``time_boot_ms`` the fleet reported), so a
   starved simulator, whose clock stops, is not a lost link; a vehicle silent while the
   others report is measured against them, and the whole fleet silent on the wall clock, as
@@ -23,12 +23,9 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
-from gcs_tau.flight.clock import TickScheduler
 from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
-from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import ReadyVehicle
-from gcs_tau.mavlink.modes import OFFBOARD_MODE
 
 MONITOR_PERIOD = 0.1
 """Vehicle seconds between two runs of the monitor (at most 0.05 wall s)."""
@@ -42,25 +39,24 @@ class FlightLoop:
     """Streams the tick grid to ``vehicles`` (every vehicle of the flight, past the checks).
 
     :meth:`run` pumps the links, sends each due tick, follows the vehicles' clock (with
-    ``follow_vehicle_clock``), runs the monitor (abort: ``FlightAborted``) and the status
+    ``follow_vehicle_clock`` of the session), runs the monitor (abort: ``FlightAborted``) and the status
     line until a condition holds. ``watch_modes``: a vehicle leaving its offboard mode or
     disarming in flight aborts; ``watch_tracking``: the tracking error of every track sample
     with a mission time in ``[0, measure_until]`` is checked against ``tracking_limit`` (the
     range the summary reports). ``started`` once the synchronised start fixed the epoch;
     ``clock_lag`` vehicle seconds the mission clock was held back to follow the vehicles.
+    Creating the loop starts the session's plan delivery (:meth:`PlanDelivery.begin`).
     """
 
-    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, tracking_limit: float, arrival_time: float,
+    def __init__(self, s: Session, vehicles: Mapping[str, ReadyVehicle], *, arrival_time: float,
                  measure_until: float | None = None) -> None:
         self.s = s
         self.vehicles = vehicles
-        self.sched = TickScheduler(s.clock, s.grid)
-        self.tracking_limit = tracking_limit
+        s.delivery.begin()
         self.arrival_time = arrival_time
         self.measure_until = arrival_time if measure_until is None else measure_until
         self.watch_modes = True
         self.watch_tracking = False
-        self.started = False
         self.clock_lag = 0.0
         self._ref_offset: float | None = None
         self._last_flush = time.monotonic()
@@ -76,9 +72,7 @@ class FlightLoop:
         while True:
             now = time.monotonic()
             self._follow_vehicle_clock()
-            due = self.sched.due(now)
-            if due is not None:
-                s.send_tick(*due)
+            if s.delivery.tick(now):
                 now = time.monotonic()
             if now >= next_monitor:
                 next_monitor = now + min(0.05, s.clock.wall_span(MONITOR_PERIOD))
@@ -91,10 +85,17 @@ class FlightLoop:
                     s.flush_rows()
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
-            pump_until_tick(s.hub, self.sched)
+            s.delivery.pump(s.hub)
+
+    def watch(self, *, modes: bool | None = None, tracking: bool | None = None) -> None:
+        """Turn the monitor's mode watch (``modes``) or tracking watch (``tracking``) on or off."""
+        if modes is not None:
+            self.watch_modes = modes
+        if tracking is not None:
+            self.watch_tracking = tracking
 
     def _follow_vehicle_clock(self) -> None:
-        """With ``follow_vehicle_clock``: when the vehicles' clock (the median of their clock
+        """With ``follow_vehicle_clock`` of the session: when the vehicles' clock (the median of their clock
         maps' offsets) has fallen behind (a simulator starved for longer than it catches up
         pauses its clock), move the epoch later by as much, so that setpoints continue from
         where the vehicles are instead of running ahead of them; the next tick is then the one
@@ -102,7 +103,7 @@ class FlightLoop:
         offsets only follow messages read promptly (:class:`gcs_tau.flight.clock.VehicleClockMap`),
         so a GCS that was not reading does not move the clock."""
         s = self.s
-        if not s.opts.follow_vehicle_clock:
+        if not s.follow_vehicle_clock:
             return
         offs = [o for o in (s.telemetry[v].clockmap.offset for v in self.vehicles) if o is not None]
         if not offs:
@@ -114,8 +115,7 @@ class FlightLoop:
         lag = ref - self._ref_offset
         if lag > CLOCK_STEP:
             s.flush_rows()  # rows written so far keep the mission times they had
-            s.clock.delay(lag)
-            self.sched.next_k = min(self.sched.next_k, s.grid.first_at(s.clock.mission_time()))
+            s.delivery.follow(lag)
             self._ref_offset = ref
             self.clock_lag += lag * s.opts.speedup
 
@@ -150,18 +150,18 @@ class FlightLoop:
         samples: dict[str, Sample] = {}
         for v in self.vehicles.values():
             latest = s.telemetry[v.id].latest
-            if latest is not None and (v.took_off or v.stream.streaming):
+            if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
                 samples[v.id] = latest
         silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():
-                if v.offboard and not v.link.in_mode(OFFBOARD_MODE[v.autopilot]):
-                    modes[v.id] = f"left {OFFBOARD_MODE[v.autopilot]} (now {v.link.state.mode})"
+                if v.offboard and not v.link.in_mode(v.ap.offboard_mode):
+                    modes[v.id] = f"left {v.ap.offboard_mode} (now {v.link.state.mode})"
                 elif v.took_off and not v.link.state.armed:
                     modes[v.id] = f"disarmed in flight (now {v.link.state.mode})"
         a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
-                   safe_distance=float(s.mission.safe_distance), max_tracking_error=self.tracking_limit,
+                   safe_distance=float(s.mission.safe_distance), tracking_limit=s.limits.tracking,
                    link_timeout=s.opts.link_timeout)
         self._display(a)
         if a.abort is not None:

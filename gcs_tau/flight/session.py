@@ -8,11 +8,12 @@ from typing import Any
 
 from gcs_tau.core.mission import Mission
 from gcs_tau.flight.checks import CheckResult
-from gcs_tau.flight.clock import MissionClock, TickGrid
+from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
+from gcs_tau.flight.delivery import PlanDelivery
 from gcs_tau.flight.log import FlightLog
-from gcs_tau.flight.options import FlyOptions, hold_limit
-from gcs_tau.flight.stream import StreamTarget, send_setpoints
+from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, MIN_WALL_TIMEOUT, FlightLimits, FlyOptions
+from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.forward import ForwardRelay
@@ -26,58 +27,55 @@ MIN_ACK_WAIT = 0.05
 class Session:
     """The shared state of one flight's phases.
 
-    ``clock`` the mission clock, ``grid`` the setpoint ticks, ``hub`` drives every link
-    opened (``links``), ``telemetry`` what each vehicle reported, ``streams`` the setpoint
-    streams of the vehicles past the checks. ``phase`` names the current phase (for the
+    ``delivery`` how the plan reaches the vehicles (:class:`gcs_tau.flight.delivery.PlanDelivery`;
+    ``streamer``, the setpoint streams, is it today) and its mission ``clock``; ``hub`` drives every
+    link opened (``links``), ``telemetry`` what each vehicle reported. ``phase`` names the current phase (for the
     status line). Track and setpoint rows reach the log through :meth:`flush_rows` once
     their mission times are final.
     """
 
     def __init__(self, mission: Mission, vehicle_ids: list[str], opts: FlyOptions, log: FlightLog, console: Console,
-                 signing_key: bytes | None) -> None:
+                 signing_key: bytes | None, *, limits: FlightLimits | None = None, follow_vehicle_clock: bool = False) -> None:
         self.mission = mission
         self.opts = opts
+        self.limits = limits if limits is not None else FlightLimits.of(opts, float(mission.tracking_tolerance))
+        self.follow_vehicle_clock = follow_vehicle_clock
+        """The fleet runs on one clock (the simulated fleet): timeouts, silences and the mission clock follow it."""
         self.log = log
         self.console = console
         self.signing_key = signing_key
-        self.clock = MissionClock(opts.speedup)
-        self.grid = TickGrid(opts.rate)
+        self.streamer = SetpointStreamer(MissionClock(opts.speedup), opts.rate)
+        self.delivery: PlanDelivery = self.streamer
+        self.clock = self.delivery.clock
         self.hub = LinkHub([])
         self.links: dict[str, VehicleLink] = {}
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
-        self.streams: dict[str, StreamTarget] = {}
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
-        self._boot = time.monotonic()
 
     # ------------------------------------------------------------------ helpers
 
-    @property
-    def hold_limit(self) -> float:
-        """m: how close every vehicle holds to its start before the synchronised start (:func:`hold_limit`)."""
-        return hold_limit(self.opts, float(self.mission.tracking_tolerance))
-
     def wall(self, vehicle_seconds: float) -> float:
-        """Wall seconds of a vehicle-time duration, with the :attr:`FlyOptions.min_wall_timeout` floor."""
-        return max(self.clock.wall_span(vehicle_seconds), self.opts.min_wall_timeout)
+        """Wall seconds of a vehicle-time duration, with the :data:`gcs_tau.flight.options.MIN_WALL_TIMEOUT` floor."""
+        return max(self.clock.wall_span(vehicle_seconds), MIN_WALL_TIMEOUT)
 
     def ack_timeout(self) -> float:
-        """Wall s to wait for a COMMAND_ACK before a retry: ``ack_timeout`` vehicle s (how long the
+        """Wall s to wait for a COMMAND_ACK before a retry: ``ACK_TIMEOUT`` vehicle s (how long the
         vehicle may take to answer), but at least twice the slowest link's round trip (TIMESYNC),
         so that a slow radio is not retried before its answer could be back, nor a simulated
         vehicle at a speedup retried only when it has long given up (ArduPilot disarms an armed
         vehicle that does not take off within 10 s)."""
         rtt = max((2.0 * link.latency for link in self.links.values()), default=0.0)
-        return max(self.opts.ack_timeout / self.opts.speedup, 2.0 * rtt + MIN_ACK_WAIT)
+        return max(ACK_TIMEOUT / self.opts.speedup, 2.0 * rtt + MIN_ACK_WAIT)
 
     def command_options(self, attempts: int | None = None) -> dict[str, Any]:
-        """Keyword arguments of a link command: the ack timeout and ``attempts`` (default ``command_attempts``)."""
-        return {"timeout": self.ack_timeout(), "attempts": self.opts.command_attempts if attempts is None else attempts}
+        """Keyword arguments of a link command: the ack timeout and ``attempts`` (default :data:`gcs_tau.flight.options.COMMAND_ATTEMPTS`)."""
+        return {"timeout": self.ack_timeout(), "attempts": COMMAND_ATTEMPTS if attempts is None else attempts}
 
     def ack_wait(self, attempts: int | None = None) -> float:
         """Wall seconds to wait for the acknowledgement of a batch of commands (every retry and one more)."""
-        return self.ack_timeout() * ((self.opts.command_attempts if attempts is None else attempts) + 1)
+        return self.ack_timeout() * ((COMMAND_ATTEMPTS if attempts is None else attempts) + 1)
 
     def event(self, name: str, vehicle: str | None = None, say: str | None = None, **detail: Any) -> None:
         """Log an event (with the mission time once the epoch is fixed); ``say`` it on the console."""
@@ -96,12 +94,6 @@ class Session:
         self.links[v.id] = link
         self.hub.links.append(link)
         return link
-
-    def send_tick(self, k: int, deadline: float) -> None:
-        """Send tick ``k`` to every streaming vehicle (the plan from t = 0, ahead by each link's
-        latency, the start before)."""
-        send_setpoints(self.streams.values(), k, deadline, mission=self.clock.fixed,
-                       boot_ms=int((time.monotonic() - self._boot) * 1000), ticks_per_wall_s=self.grid.rate * self.opts.speedup)
 
     def stamp_rows(self) -> None:
         """Give every new track row its mission time, once (the epoch may move later), and
@@ -122,20 +114,16 @@ class Session:
         if not self.clock.fixed:
             return
         self.stamp_rows()
-        for vid, st in self.streams.items():
-            for rec in st.sent[st.written:]:
-                t = self.grid.time(rec.tick) if rec.mission else self.clock.mission_time(rec.deadline)
-                self.log.setpoint(vid, (self.grid.tick(t), t, self.clock.mission_time(rec.sent), (rec.sent - rec.deadline) * 1e3,
-                                        *st.table.logged(rec.mission, rec.row)))
-            st.written = len(st.sent)
+        for vid, row in self.delivery.setpoint_rows():
+            self.log.setpoint(vid, row)
         self.log.flush()
 
     # ------------------------------------------------------------------ vehicle time
 
     def _fleet_clock(self) -> float | None:
         """Vehicle s: the newest ``time_boot_ms`` any vehicle reported, when the fleet runs on
-        one clock (``follow_vehicle_clock``: the simulated fleet); else None."""
-        if not self.opts.follow_vehicle_clock:
+        one clock (:attr:`follow_vehicle_clock`: the simulated fleet); else None."""
+        if not self.follow_vehicle_clock:
             return None
         boots = [b for b in (tel.clockmap.last_boot for tel in self.telemetry.values()) if b is not None]
         return max(boots) if boots else None

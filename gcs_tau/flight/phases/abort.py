@@ -8,13 +8,12 @@ import time
 from collections.abc import Mapping
 
 from gcs_tau.flight.loop import FlightLoop
-from gcs_tau.flight.options import ACTION_MODE
+from gcs_tau.flight.options import ABORT_ATTEMPTS
 from gcs_tau.flight.session import Session
-from gcs_tau.flight.stream import pump_until_tick
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, ReadyVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, Autopilot
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.modes import Autopilot
 
 CONFIRM_GRACE = 3.0
 """Vehicle s, after the commands' retries, to see each vehicle in its abort mode."""
@@ -46,15 +45,15 @@ def abort(
 def _confirmed(link: VehicleLink, autopilot: Autopilot, act: str) -> bool:
     if act == "disarm":
         return not link.state.armed
-    return link.in_mode(ACTION_MODE[act][autopilot])
+    return link.in_mode(AUTOPILOTS[autopilot].action_mode(act))
 
 
 def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping[str, ReadyVehicle],
            loop: FlightLoop | None) -> dict[str, AbortOutcome]:
     if loop is not None:
-        loop.watch_modes = loop.watch_tracking = False
+        loop.watch(modes=False, tracking=False)
     action = s.opts.abort_action
-    kw = s.command_options(s.opts.abort_attempts)
+    kw = s.command_options(ABORT_ATTEMPTS)
     out: dict[str, AbortOutcome] = {}
     cmds: dict[str, tuple[str, Autopilot, PendingCommand]] = {}
     for vid, c in connected.items():
@@ -69,33 +68,24 @@ def _abort(s: Session, connected: Mapping[str, ConnectedVehicle], ready: Mapping
         if not took_off:
             cmds[vid] = ("disarm", ap, c.link.disarm(**kw))
         else:
-            cmds[vid] = (action, ap, c.link.set_mode(ACTION_MODE[action][ap], **kw))
+            cmds[vid] = (action, ap, c.link.set_mode(AUTOPILOTS[ap].action_mode(action), **kw))
     for vid, (act, _, _) in cmds.items():
         s.event("abort command", vid, action=act)
-    budget = s.ack_wait(s.opts.abort_attempts)
+    budget = s.ack_wait(ABORT_ATTEMPTS)
     t0 = time.monotonic()
-
-    def stop_streaming(vid: str) -> None:
-        r = ready.get(vid)
-        if r is not None:
-            r.stream.streaming = False
 
     def done() -> bool:
         for vid, (act, ap, cmd) in cmds.items():
             if cmd.done or _confirmed(connected[vid].link, ap, act):
-                stop_streaming(vid)
+                s.delivery.stop(vid)
         return all(cmd.done for _, _, cmd in cmds.values()) and all(
             _confirmed(connected[vid].link, ap, act) or not cmd.accepted for vid, (act, ap, cmd) in cmds.items())
 
-    sched = loop.sched if loop is not None else None
     while not done() and time.monotonic() - t0 < budget + s.wall(CONFIRM_GRACE):
-        if sched is not None:
-            due = sched.due(time.monotonic())
-            if due is not None:
-                s.send_tick(*due)
-        pump_until_tick(s.hub, sched)
+        s.delivery.tick(time.monotonic())  # the others keep their setpoints meanwhile
+        s.delivery.pump(s.hub)
     for vid in connected:
-        stop_streaming(vid)
+        s.delivery.stop(vid)
     for vid, (act, ap, cmd) in cmds.items():
         link = connected[vid].link
         o = out[vid] = AbortOutcome(act, cmd, _confirmed(link, ap, act), link.state.mode)

@@ -1,5 +1,5 @@
-"""In a real browser (headless Chromium): the interactive plan page and the replay view draw every vehicle,
-move them, and need no network.
+"""In a real browser (headless Chromium): the interactive plan page, the replay view and the live view of a
+simulated flight draw every vehicle, move them, and need no network.
 
 Chromium runs one page at a time at nice +10 (see ``chromium.py``); the tests are skipped with
 the reason where Chromium cannot be had.
@@ -7,6 +7,7 @@ the reason where Chromium cannot be had.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import selectors
@@ -14,12 +15,13 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fraction, run_chromium
-from flyhelp import ROOT, fly_cli, plan_copy, target_args
+from flyhelp import ROOT, SIM_TRACKING_LIMIT, fly_cli, plan_copy, target_args
 
 from gcs_tau.planning.planfile import load_plan
 
@@ -73,7 +75,12 @@ def test_the_network_is_really_off_for_the_browser(tmp_path: Path) -> None:
 
 def _serve(log: Path, *args: str) -> tuple[subprocess.Popen[str], str]:
     """``gcs-tau view LOG --port 0 ...`` in its own process group, and the address it printed."""
-    proc = subprocess.Popen([sys.executable, "-m", "gcs_tau", "view", str(log), "--port", "0", *args],
+    return _started(["view", str(log), "--port", "0", *args], r"view at (http://127\.0\.0\.1:\d+/)")
+
+
+def _started(argv: list[str], printed: str) -> tuple[subprocess.Popen[str], str]:
+    """``gcs-tau ARGV`` in its own process group, and the address it printed (regex ``printed``, group 1)."""
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tau", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True, cwd=ROOT)
     assert proc.stdout is not None
     sel = selectors.DefaultSelector()
@@ -89,13 +96,13 @@ def _serve(log: Path, *args: str) -> tuple[subprocess.Popen[str], str]:
         if not line:
             break
         seen += line
-        m = re.search(r"view at (http://127\.0\.0\.1:\d+/)", line)
+        m = re.search(printed, line)
         if m:
             sel.close()
             return proc, m.group(1)
     sel.close()
     _stop(proc)
-    pytest.fail(f"gcs-tau view printed no address in 60 s: {seen[-1000:]}")
+    pytest.fail(f"gcs-tau {argv[0]} printed no address in 60 s: {seen[-1000:]}")
 
 
 def _stop(proc: subprocess.Popen[str]) -> None:
@@ -134,3 +141,40 @@ def test_the_replay_view_shows_every_vehicle_and_moves(tmp_path: Path) -> None:
     assert first.screenshot is not None and second.screenshot is not None
     assert drawn_fraction(first.screenshot) > 0.02
     assert changed_fraction(first.screenshot, second.screenshot) > 0.001
+
+
+def _state(url: str) -> dict[str, object]:
+    with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+        return dict(json.loads(r.read()))
+
+
+def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Path) -> None:
+    """``fly --view 127.0.0.1:0``: mid-flight, the page draws every vehicle where it reported it was, and they move."""
+    plan_file = plan_copy(tmp_path)
+    ids = list(load_plan(plan_file).trajectories)
+    log = tmp_path / "log"
+    # the mission in real time (about 40 s): room for two browser runs mid-flight on a loaded machine
+    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "1", "--max-tracking-error", str(SIM_TRACKING_LIMIT),
+                          "--yes", "--log", str(log), "--view", "127.0.0.1:0"], r"live view \(read-only\) at (http://127\.0\.0\.1:\d+/)")
+    try:
+        deadline = time.monotonic() + 120.0
+        while _state(url)["status"] != "mission":  # the synchronised start happened
+            assert proc.poll() is None and time.monotonic() < deadline, "the flight never reached its mission"
+            time.sleep(0.2)
+        first = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "live1.png", no_network=False)
+        second = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "live2.png", no_network=False)
+        assert proc.wait(timeout=180) == 0  # the flight completed, the view did not get in its way
+    finally:
+        _stop(proc)
+    a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
+    for drawn in (a, b):
+        assert drawn["vehicles"] == ids and drawn["reported"] == ids and drawn["abort"] is None
+        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000  # >= 5 Hz of page time
+    assert 0.0 <= a["t"] < b["t"]
+    moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
+    assert (moved > 0.1).all()
+    assert first.screenshot is not None and second.screenshot is not None
+    assert drawn_fraction(first.screenshot) > 0.02
+    assert changed_fraction(first.screenshot, second.screenshot) > 0.001
+    # the live fields a replay does not have
+    assert b"link age s" in (second.dom.encode()) and b"battery %" in second.dom.encode()

@@ -1,4 +1,5 @@
-"""`gcs-tau view` without a browser: a flight log replayed at any time, the read-only server, its token."""
+"""`gcs-tau view` and `fly --view` without a browser: a flight log replayed at any time, the live source's events,
+the read-only server, its token."""
 
 from __future__ import annotations
 
@@ -15,8 +16,9 @@ from gcs_tau import cli
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.planning.planfile import plan_text
+from gcs_tau.view.live import LiveState
 from gcs_tau.view.replay import LogReplay, ReplaySource
-from gcs_tau.view.server import ViewServer, is_loopback, parse_bind
+from gcs_tau.view.server import ViewServer, is_loopback, parse_bind, token_for
 
 OFFSET = np.array([0.0, 0.2, 0.0])
 
@@ -159,3 +161,35 @@ def test_a_damaged_log_is_bad_input(logdir: Path, capsys: pytest.CaptureFixture[
     (logdir / "track" / "uav1.csv").write_text("t,x,y,z,vx,vy,vz,mode,armed\n0.0,1.0,oops,3,0,0,0,GUIDED,1\n")
     assert cli.main(["view", str(logdir), "--port", "0", "--start", "500"]) == 2
     assert "uav1.csv: line 2: column y" in capsys.readouterr().err
+
+
+def test_a_server_bound_elsewhere_than_loopback_needs_a_token() -> None:
+    for host in ("0.0.0.0", "192.168.1.2", "::"):
+        token = token_for(host)
+        assert token is not None and len(token) >= 16 and token != token_for(host)  # fresh each time
+    assert token_for("127.0.0.1") is None and token_for("::1") is None and token_for("localhost") is None
+    with ViewServer.for_address(LiveState(straight_plan(), (-3.0, 12.0)), "127.0.0.1", 0) as server:
+        assert server.token is None and _get(server.url + "state.json")[0] == 200
+
+
+def test_the_live_source_shows_the_flight_before_its_first_status_and_its_abort_in_the_events() -> None:
+    plan = straight_plan()
+    live = LiveState(plan, (-3.0, 12.0), tracking_limit=0.5)
+    layout = live.layout()
+    assert layout["ids"] == list(plan.trajectories) and layout["source"] == "live" and layout["tracking_limit"] == 0.5
+    snap = live.snapshot()
+    assert snap["status"] == "connecting" and snap["abort_reason"] is None and snap["events"] == []
+    starts = [tr.state(np.array([tr.t_start]))[0][0] for tr in plan.trajectories.values()]
+    assert np.allclose([v["planned"] for v in snap["vehicles"]], starts)  # ENU: display = mission frame
+    assert all(v["reported"] is None for v in snap["vehicles"])
+    live.event("mission start", None, 0.0, {})
+    live.event("abort", None, 4.5, {"reason": "separation 0.8 m between uav1 and uav2 below safe_distance 1 m"})
+    with ViewServer(live, "127.0.0.1", 0, token="s3cret") as server:
+        assert _get(server.url.replace("s3cret", "wrong") + "")[0] == 403
+        port = server.address[1]
+        code, body = _get(f"http://127.0.0.1:{port}/state.json?token=s3cret")
+    state = json.loads(body)
+    assert code == 200 and state["status"] == "aborted"
+    assert state["abort_reason"] == "separation 0.8 m between uav1 and uav2 below safe_distance 1 m"
+    assert state["events"][-1].endswith("fleet: abort (reason=separation 0.8 m between uav1 and uav2 below safe_distance 1 m)")
+    assert "+4.50 s" in state["events"][-1]

@@ -15,9 +15,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from gcs_tau.flight.flight import FlightResult
     from gcs_tau.flight.options import FlyOptions
+    from gcs_tau.mavlink.modes import Autopilot
     from gcs_tau.planning.planfile import Plan
     from gcs_tau.planning.verify import Verdict
+    from gcs_tau.view.live import LiveState
+    from gcs_tau.view.server import ViewServer
 
 NAME = "fly"
 HELP = "fly a mission or plan with a fleet over MAVLink (--connect, --fleet or the simulated fleet --sim)"
@@ -70,6 +74,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--wait-ready", type=real(0.0, MAX_WAIT_READY_S), default=None, metavar="S",
                    help="wait up to S seconds for every vehicle to be ready (GPS fix, EKF origin and home, position estimate, "
                         "armable) before the pre-flight checks (default 120; 0: check at once)")
+    f.add_argument("--view", metavar="[HOST:]PORT", default=None,
+                   help="serve a read-only live page of the flight there (the page of gcs-tau view; HOST default 127.0.0.1, "
+                        "port 0 picks a free one); bound to an address other than loopback it needs the token printed on the console")
     s = p.add_argument_group("simulated fleet (--sim)")
     s.add_argument("--sim-loss", type=real(0.0, below=1.0), default=None, metavar="FRACTION", help="packet loss of the simulated links (default 0)")
     s.add_argument("--sim-latency", type=real(0.0, MAX_LATENCY_MS), default=None, metavar="MS", help="one-way latency of the simulated links (default 0)")
@@ -175,6 +182,10 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
         load_fleet(args.fleet)
     if args.log:
         refuse_existing_log(check_output_dir(args.log, "--log"))
+    if getattr(args, "view", None) is not None:
+        from gcs_tau.view.server import parse_bind
+
+        parse_bind(args.view)
     return opts
 
 
@@ -221,18 +232,8 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
                command: str = "fly", extra: dict[str, Any] | None = None) -> int:
     """Connect (or start the simulated fleet), fly, print the summary; the exit code."""
     from gcs_tau.commands.report import format_summary
-    from gcs_tau.flight.fleetfile import (
-        check_drivers,
-        load_fleet,
-        match_fleet,
-        parse_autopilot_args,
-        parse_connect_args,
-        parse_drag_args,
-    )
-    from gcs_tau.flight.flight import fly
+    from gcs_tau.flight.fleetfile import parse_autopilot_args
     from gcs_tau.flight.log import default_log_dir
-    from gcs_tau.flight.simflight import fly_sim
-    from gcs_tau.mavlink.signing import signing_key_bytes
 
     check_vehicle_choice(args)
     ids = list(plan.trajectories)
@@ -241,9 +242,66 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     log_dir = Path(args.log) if args.log else default_log_dir("flights", plan.mission.name)
     confirm = confirm_on_terminal(args.yes)
     extra = {"command": command, **(extra or {})}
+    server, live = start_view(getattr(args, "view", None), plan, opts)
+    try:
+        result = _fly(plan, plan_text, verdict, args, opts, log_dir, autopilots, key, confirm, extra, live)
+    finally:
+        if server is not None:
+            server.stop()
+    try:
+        print(format_summary(result.summary))
+        print(f"flight log: {result.log_dir}", flush=True)
+    except OSError:  # nobody reads our output any more (| tee gone with the Ctrl-C): the log has it all
+        from gcs_tau.commands._stdio import detach_stdout
+
+        detach_stdout()
+    return result.exit_code
+
+
+def start_view(where: str | None, plan: Plan, opts: FlyOptions) -> tuple[ViewServer | None, LiveState | None]:
+    """``--view [HOST:]PORT``: the live view's source and its server, started, its address printed on the
+    console (stderr); (None, None) without ``--view``. ``InputError`` when it cannot listen there."""
+    if where is None:
+        return None, None
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.flight.options import FlightLimits
+    from gcs_tau.view.live import LiveState
+    from gcs_tau.view.server import ViewServer, parse_bind
+
+    host, port = parse_bind(where)
+    t_end = max([plan.mission.arrival_time] + [tr.t_end for tr in plan.trajectories.values()])
+    limits = FlightLimits.of(opts, float(plan.mission.tracking_tolerance))
+    live = LiveState(plan, (-float(opts.start_delay), float(t_end)), limits.tracking)
+    try:
+        server = ViewServer.for_address(live, host, port)
+    except OSError as err:
+        raise InputError(f"--view {where}: cannot listen there: {err.strerror or err}") from None
+    server.start()
+    print(f"live view (read-only) at {server.url}", file=sys.stderr, flush=True)
+    if server.token:
+        print(f"live view token: {server.token} (every request needs it; it is in the address above)", file=sys.stderr, flush=True)
+    return server, live
+
+
+def _fly(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, opts: FlyOptions, log_dir: Path,
+         autopilots: dict[str, Autopilot], key: str | None, confirm: Callable[[str], bool] | None, extra: dict[str, Any],
+         live: LiveState | None) -> FlightResult:
+    """The flight itself, on the simulated fleet or the vehicles of --connect/--fleet."""
+    from gcs_tau.flight.fleetfile import (
+        check_drivers,
+        load_fleet,
+        match_fleet,
+        parse_connect_args,
+        parse_drag_args,
+    )
+    from gcs_tau.flight.flight import fly
+    from gcs_tau.flight.simflight import fly_sim
+    from gcs_tau.mavlink.signing import signing_key_bytes
+
+    ids = list(plan.trajectories)
     if args.sim:
-        result = fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, **sim_options(args), confirm=confirm,
-                         plan_text=plan_text, verdict=verdict, extra=extra)
+        return fly_sim(plan, opts, log_dir, autopilots=autopilots, signing_key=key, **sim_options(args), confirm=confirm,
+                       plan_text=plan_text, verdict=verdict, extra=extra, observer=live)
     else:
         if args.connect:
             fleet = parse_connect_args(args.connect)
@@ -256,16 +314,8 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         drags = parse_drag_args(getattr(args, "drag_feed_forward", None), ids)
         fleet = {v: (replace(e, drag=drags[v]) if v in drags else e) for v, e in fleet.items()}
-        result = fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
-                     plan_text=plan_text, verdict=verdict, extra=extra)
-    try:
-        print(format_summary(result.summary))
-        print(f"flight log: {result.log_dir}", flush=True)
-    except OSError:  # nobody reads our output any more (| tee gone with the Ctrl-C): the log has it all
-        from gcs_tau.commands._stdio import detach_stdout
-
-        detach_stdout()
-    return result.exit_code
+        return fly(plan, fleet, opts, log_dir, signing_key=signing_key_bytes(key) if key else None, confirm=confirm,
+                   plan_text=plan_text, verdict=verdict, extra=extra, observer=live)
 
 
 def load_flyable(path: str, args: argparse.Namespace | None = None, *, allow_mission: bool = True) -> tuple[Plan, str, Verdict]:

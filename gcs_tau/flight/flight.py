@@ -27,6 +27,7 @@ from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
 from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.flight.phases.abort import abort
 from gcs_tau.flight.phases.climb import arm_and_take_off, climb_to_start
@@ -78,6 +79,7 @@ class Flight:
         verdict: Verdict | None = None,
         extra: Mapping[str, Any] | None = None,
         follow_vehicle_clock: bool = False,
+        observer: FlightObserver | None = None,  # live-view hook (issue 28)
     ) -> None:
         self.plan = plan
         self.mission = plan.mission
@@ -96,6 +98,7 @@ class Flight:
         self.plan_min_separation = float(verdict.min_separation.value) if verdict is not None else None
         self.limits = FlightLimits.of(opts, float(self.mission.tracking_tolerance))
         self.follow_vehicle_clock = follow_vehicle_clock
+        self.observer = observer  # live-view hook (issue 28)
         self.status = "running"
         self.reason: str | None = None
         self.connected: dict[str, ConnectedVehicle] = {}
@@ -112,6 +115,7 @@ class Flight:
         log = FlightLog(self.log_dir, list(self.planned))
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
                     follow_vehicle_clock=self.follow_vehicle_clock)
+        s.observer = self.observer  # live-view hook (issue 28)
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))

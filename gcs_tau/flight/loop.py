@@ -182,3 +182,5 @@ class FlightLoop:
         if ages:
             parts.append(f"hb age max {max(ages):.1f} s")
         s.console.status("  ".join(parts))
+        if s.observer is not None:  # live-view hook (issue 28): returns at once but at its own rate
+            s.observer.status(self, a)

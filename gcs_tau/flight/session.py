@@ -12,6 +12,7 @@ from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.delivery import PlanDelivery
 from gcs_tau.flight.log import FlightLog
+from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
 from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, MIN_WALL_TIMEOUT, FlightLimits, FlyOptions
 from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.telemetry import LiveTelemetry
@@ -53,6 +54,7 @@ class Session:
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
+        self.observer: FlightObserver | None = None  # live-view hook (issue 28): told the status and events
 
     # ------------------------------------------------------------------ helpers
 
@@ -81,6 +83,8 @@ class Session:
         """Log an event (with the mission time once the epoch is fixed); ``say`` it on the console."""
         self.log.mission_time = self.clock.mission_time() if self.clock.fixed else None
         self.log.event(name, vehicle, **detail)
+        if self.observer is not None:  # live-view hook (issue 28)
+            self.observer.event(name, vehicle, self.log.mission_time, detail)
         if say:
             self.console.line(say)
 

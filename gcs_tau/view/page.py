@@ -5,7 +5,8 @@ reads ``/layout.json`` once, then ``/state.json`` every :data:`POLL_MS` ms (10 H
 request leaves when the last answer is drawn, so a slow machine draws less often, never piles up).
 Drawn: the top view (each plan as a thin line, the planned position now as a ring, the reported
 position as a dot) and the altitude strip over mission time (the same, with a line at now),
-per-vehicle status (phase, mode, armed, tracking error, red past the abort limit), the
+per-vehicle status (phase, mode, armed, tracking error, red past the abort limit; and link age,
+battery, B/s on the link when the source has them: a live flight), the
 fleet's minimum separation (red below the safe distance), the events, and the abort reason
 in red. What it drew last goes as JSON into ``<pre id="view-drawn">`` (read by the browser tests).
 """
@@ -82,7 +83,11 @@ function init(layout) {
 }
 function update(s) {
   var px = [], py = [], pu = [], rx = [], ry = [], ru = [], tt = [], drawn = [], rows = [];
-  rows.push('<tr><th>vehicle</th><th>phase</th><th>mode</th><th>armed</th><th>tracking error m</th></tr>');
+  // fields only a live flight has (a replay does not): shown when present
+  var extra = [['link_age', 'link age s', 1], ['battery', 'battery %', 0], ['bytes_per_s', 'B/s', 0]].filter(function (f) {
+    return s.vehicles.some(function (v) { return v[f[0]] !== undefined; }); });
+  rows.push('<tr><th>vehicle</th><th>phase</th><th>mode</th><th>armed</th><th>tracking error m</th>' +
+            extra.map(function (f) { return '<th>' + f[1] + '</th>'; }).join('') + '</tr>');
   s.vehicles.forEach(function (v, k) {
     px.push(v.planned[0]); py.push(v.planned[1]); pu.push(v.planned[2]); tt.push(s.t);
     var r = v.reported || [null, null, null];
@@ -91,7 +96,8 @@ function update(s) {
     var bad = L.tracking_limit !== null && v.tracking_error !== null && v.tracking_error > L.tracking_limit;
     rows.push('<tr><td style="color:' + L.colors[k] + '">&#9679; ' + v.id + '</td><td>' + v.phase + '</td><td>' +
               (v.mode || '-') + '</td><td>' + (v.armed === null ? '-' : (v.armed ? 'yes' : 'no')) + '</td><td' +
-              (bad ? ' class="bad"' : '') + '>' + fmt(v.tracking_error, 2) + '</td></tr>');
+              (bad ? ' class="bad"' : '') + '>' + fmt(v.tracking_error, 2) + '</td>' +
+              extra.map(function (f) { return '<td>' + fmt(v[f[0]], f[2]) + '</td>'; }).join('') + '</tr>');
   });
   Plotly.restyle('top', {x: [px, rx], y: [py, ry]}, [N, N + 1]);
   Plotly.update('alt', {x: [tt, tt], y: [pu, ru]}, {'shapes[0].x0': s.t, 'shapes[0].x1': s.t}, [N, N + 1]);
@@ -111,7 +117,7 @@ function update(s) {
 }
 function poll() {
   var started = Date.now();
-  get('state.json').then(update).catch(function (e) { text('status', 'no answer from gcs-tau view: ' + e); })
+  get('state.json').then(update).catch(function (e) { text('status', 'no answer from gcs-tau: ' + e); })
     .then(function () { setTimeout(poll, Math.max(0, __POLL_MS__ - (Date.now() - started))); });
 }
 // plotly's script comes from the server too, with the token when there is one

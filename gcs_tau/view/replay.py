@@ -22,7 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.log import PLAN, SUMMARY, Track, mission_clock, read_events, read_summary, read_track
+from gcs_tau.flight.log import PLAN, SUMMARY, Track, read_events, read_summary, read_track
+from gcs_tau.flight.logfolder import mission_clock
 from gcs_tau.planning.planfile import Plan, load_plan
 from gcs_tau.plot.style import xyz_array
 from gcs_tau.view.state import min_separation, plan_layout, planned_positions
@@ -50,7 +51,8 @@ class _Event:
     text: str
 
 
-def _event_text(ev: Mapping[str, Any], t: float | None) -> str:
+def event_text(ev: Mapping[str, Any], t: float | None) -> str:
+    """One line of the event log shown by the view: mission time, who, the event and its plain details."""
     detail = ", ".join(f"{k}={v}" for k, v in ev.items() if k not in _QUIET and not isinstance(v, (dict, list)))
     when = f"{t:+8.2f} s" if t is not None else "       - "
     return f"{when}  {ev.get('vehicle') or 'fleet'}: {ev.get('event')}" + (f" ({detail})" if detail else "")
@@ -92,7 +94,7 @@ class LogReplay:
         elif isinstance(ev.get("mission_time"), (int, float)):
             t = float(ev["mission_time"])
         vehicle = ev.get("vehicle") if isinstance(ev.get("vehicle"), str) else None
-        return _Event(t, vehicle, str(ev.get("event")), _event_text(ev, t))
+        return _Event(t, vehicle, str(ev.get("event")), event_text(ev, t))
 
     def layout(self) -> dict[str, Any]:
         """The view's :meth:`~gcs_tau.view.state.ViewState.layout` of this log."""

@@ -51,6 +51,11 @@ def parse_bind(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def token_for(host: str) -> str | None:
+    """The token a server bound to ``host`` requires: None on a loopback address, a fresh random one elsewhere."""
+    return None if is_loopback(host) else secrets.token_urlsafe(16)
+
+
 @cache
 def _plotly_js() -> bytes:
     from plotly.offline import get_plotlyjs
@@ -82,8 +87,8 @@ class ViewServer:
 
     @classmethod
     def for_address(cls, source: ViewState, host: str, port: int) -> ViewServer:
-        """A server on ``host:port``, with a fresh token unless ``host`` is a loopback address."""
-        return cls(source, host, port, None if is_loopback(host) else secrets.token_urlsafe(16))
+        """A server on ``host:port``, with :func:`token_for` ``host``."""
+        return cls(source, host, port, token_for(host))
 
     @property
     def address(self) -> tuple[str, int]:

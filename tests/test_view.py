@@ -19,6 +19,7 @@ from gcs_tau.planning.planfile import plan_text
 from gcs_tau.view.live import LiveState
 from gcs_tau.view.replay import LogReplay, ReplaySource
 from gcs_tau.view.server import ViewServer, is_loopback, parse_bind, token_for
+from gcs_tau.view.state import planned_positions
 
 OFFSET = np.array([0.0, 0.2, 0.0])
 
@@ -193,3 +194,10 @@ def test_the_live_source_shows_the_flight_before_its_first_status_and_its_abort_
     assert state["abort_reason"] == "separation 0.8 m between uav1 and uav2 below safe_distance 1 m"
     assert state["events"][-1].endswith("fleet: abort (reason=separation 0.8 m between uav1 and uav2 below safe_distance 1 m)")
     assert "+4.50 s" in state["events"][-1]
+
+
+def test_the_live_source_keeps_the_plan_where_it_is_at_any_time() -> None:
+    plan = straight_plan()
+    live = LiveState(plan, (-3.0, 12.0))
+    for t in (-5.0, 0.0, 0.37, 3.21, 7.5, 1e3):
+        assert np.allclose(live.planned_at(t), planned_positions(plan, t), atol=0.01)

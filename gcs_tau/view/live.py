@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.plot.style import xyz_array
@@ -32,6 +33,10 @@ if TYPE_CHECKING:
 
 PUBLISH_PERIOD = 0.1
 """Wall s between two snapshots built by the flight loop (10 Hz: the page polls at 10 Hz)."""
+PLANNED_STEP = 0.05
+"""Mission s between the samples of each plan kept for the planned position now (linear between them:
+a few mm off for the accelerations a plan has; evaluating the plan itself took ~2 ms per snapshot
+for 5 vehicles on a loaded 2-core machine, a fifth of a setpoint period at --speedup 5)."""
 
 
 def _xyz(frame: str, p: Any) -> list[float]:
@@ -62,6 +67,10 @@ class LiveState:
         self._next = -math.inf
         self._errors: dict[str, float] = {}
         start = planned_positions(plan, -math.inf)
+        trajs = list(plan.trajectories.values())
+        t0, t1 = min(tr.t_start for tr in trajs), max(tr.t_end for tr in trajs)
+        self._grid = np.linspace(t0, t1, max(2, math.ceil((t1 - t0) / PLANNED_STEP) + 1))
+        self._planned = np.stack([tr.state(np.clip(self._grid, tr.t_start, tr.t_end))[0] for tr in trajs])  # (N, S, 3)
         self._last: dict[str, Any] = {
             "t": float(t_span[0]),
             "vehicles": [{"id": vid, "planned": _xyz(self.frame, start[k]), "reported": None, "phase": "connecting",
@@ -105,18 +114,27 @@ class LiveState:
         with self._lock:
             self._last = snap
 
+    def planned_at(self, t: float) -> NDArray[np.float64]:
+        """Every vehicle's planned position (N, 3) at mission time ``t`` (s), mission frame, from the
+        samples kept every :data:`PLANNED_STEP` s (the start before them, the goal after)."""
+        g = self._grid
+        i = int(np.clip(np.searchsorted(g, t), 1, len(g) - 1))
+        w = float(np.clip((t - g[i - 1]) / (g[i] - g[i - 1]), 0.0, 1.0))
+        return np.asarray(self._planned[:, i - 1] * (1.0 - w) + self._planned[:, i] * w, np.float64)
+
     def _build(self, loop: FlightLoop, a: Assessment) -> dict[str, Any]:
         s = loop.s
         fixed = s.clock.fixed
         t = float(a.t) if fixed else self._last["t"]
-        planned = planned_positions(self.plan, t if fixed else -math.inf)
+        planned = self.planned_at(t if fixed else -math.inf)
+        shown = np.round(xyz_array(self.frame, planned), 3).tolist()
         vehicles = []
         for k, vid in enumerate(self.ids):
             latest = s.telemetry[vid].latest if vid in s.telemetry else None
             link = s.links.get(vid)
             error = self._errors.pop(vid, None)
             v: dict[str, Any] = {
-                "id": vid, "planned": _xyz(self.frame, planned[k]),
+                "id": vid, "planned": shown[k],
                 "reported": _xyz(self.frame, latest.pos) if latest is not None else None,
                 "phase": s.phase, "mode": None, "armed": None,
                 "tracking_error": round(error, 3) if error is not None else None,

@@ -24,6 +24,8 @@ def test_cli_refuses_bad_flight_options_before_planning(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["fly", "missions/paper-5uav.yaml", "--sim", "--wait-ready", "-1", "--yes"])
     assert exc.value.code == 2 and "--wait-ready: expected a finite number >= 0 and <= 3600, got '-1'" in capsys.readouterr().err
+    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--view", "127.0.0.1:http", "--yes"]) == 2  # before planning
+    assert "--view: expected [HOST:]PORT with PORT 0-65535, got '127.0.0.1:http'" in capsys.readouterr().err
 
 
 def test_a_mission_leaving_no_tracking_tolerance_is_never_flown(tmp_path, capsys):

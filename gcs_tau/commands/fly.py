@@ -185,7 +185,7 @@ def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, 
     if getattr(args, "view", None) is not None:
         from gcs_tau.view.server import parse_bind
 
-        parse_bind(args.view)
+        parse_bind(args.view, "--view")
     return opts
 
 
@@ -268,7 +268,7 @@ def start_view(where: str | None, plan: Plan, opts: FlyOptions) -> tuple[ViewSer
     from gcs_tau.view.live import LiveState
     from gcs_tau.view.server import ViewServer, parse_bind
 
-    host, port = parse_bind(where)
+    host, port = parse_bind(where, "--view")
     t_end = max([plan.mission.arrival_time] + [tr.t_end for tr in plan.trajectories.values()])
     limits = FlightLimits.of(opts, float(plan.mission.tracking_tolerance))
     live = LiveState(plan, (-float(opts.start_delay), float(t_end)), limits.tracking)

@@ -39,15 +39,15 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def parse_bind(text: str) -> tuple[str, int]:
+def parse_bind(text: str, option: str = "--port") -> tuple[str, int]:
     """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when omitted, ``[::1]:PORT`` for IPv6; port 0
-    picks a free one. ``InputError`` naming ``--port`` otherwise."""
+    picks a free one. ``InputError`` naming ``option`` otherwise."""
     host, sep, port = text.rpartition(":")
     if not sep:
         host, port = DEFAULT_HOST, text
     host = host.strip("[]") or DEFAULT_HOST
     if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise InputError(f"--port: expected [HOST:]PORT with PORT 0-65535, got {text!r}")
+        raise InputError(f"{option}: expected [HOST:]PORT with PORT 0-65535, got {text!r}")
     return host, int(port)
 
 

@@ -1,7 +1,8 @@
-"""The fleet view: a read-only web page of the fleet against its plan (``gcs-tau view LOGDIR``).
+"""The fleet view: a read-only web page of the fleet against its plan (``gcs-tau view LOGDIR``, ``gcs-tau fly --view``).
 
 :mod:`gcs_tau.view.state` says what the page shows (the :class:`~gcs_tau.view.state.ViewState`
 source interface and the plan's drawing), :mod:`gcs_tau.view.replay` replays a flight log
-through it, :mod:`gcs_tau.view.server` serves it (standard library ``http.server`` in a
-thread, JSON polled by the page), :mod:`gcs_tau.view.page` is the page.
+through it, :mod:`gcs_tau.view.live` shows a flight in progress through it,
+:mod:`gcs_tau.view.server` serves it (standard library ``http.server`` in a thread, JSON
+polled by the page), :mod:`gcs_tau.view.page` is the page.
 """

@@ -185,3 +185,5 @@ class FlightLoop:
         if traffic:
             parts.append(traffic)
         s.console.status("  ".join(parts))
+        if s.observer is not None:  # live-view hook (issue 28): returns at once but at its own rate
+            s.observer.status(self, a)

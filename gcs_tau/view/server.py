@@ -39,16 +39,21 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def parse_bind(text: str) -> tuple[str, int]:
+def parse_bind(text: str, option: str = "--port") -> tuple[str, int]:
     """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when omitted, ``[::1]:PORT`` for IPv6; port 0
-    picks a free one. ``InputError`` naming ``--port`` otherwise."""
+    picks a free one. ``InputError`` naming ``option`` otherwise."""
     host, sep, port = text.rpartition(":")
     if not sep:
         host, port = DEFAULT_HOST, text
     host = host.strip("[]") or DEFAULT_HOST
     if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise InputError(f"--port: expected [HOST:]PORT with PORT 0-65535, got {text!r}")
+        raise InputError(f"{option}: expected [HOST:]PORT with PORT 0-65535, got {text!r}")
     return host, int(port)
+
+
+def token_for(host: str) -> str | None:
+    """The token a server bound to ``host`` requires: None on a loopback address, a fresh random one elsewhere."""
+    return None if is_loopback(host) else secrets.token_urlsafe(16)
 
 
 @cache
@@ -82,8 +87,8 @@ class ViewServer:
 
     @classmethod
     def for_address(cls, source: ViewState, host: str, port: int) -> ViewServer:
-        """A server on ``host:port``, with a fresh token unless ``host`` is a loopback address."""
-        return cls(source, host, port, None if is_loopback(host) else secrets.token_urlsafe(16))
+        """A server on ``host:port``, with :func:`token_for` ``host``."""
+        return cls(source, host, port, token_for(host))
 
     @property
     def address(self) -> tuple[str, int]:

@@ -29,7 +29,7 @@ from gcs_tau.flight.setpoints import VehicleFrame
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.onboard import PLAYER_NAME, player_source
 from gcs_tau.onboard.legs import write_legs
-from gcs_tau.sim.stacks import arducopter_ports, missing_reason, sitl_dir
+from gcs_tau.sitl.stacks import arducopter_ports, missing_reason, sitl_dir
 
 HOME = (47.397742, 8.545594, 488.0)
 PLAN = Trajectory((Segment("tau-h", 0.0, 12.0, (0, 0, 5), (8, 4, 8), (0.9, 0.7, 1.0)),

@@ -2,7 +2,7 @@
 PX4 1.15 SIH and the simulator's ArduPilot and PX4 personalities, side by side.
 
 For each stack and its simulated personality it measures, on three vehicles standing on the ring
-of the real-stack tests (``sitl_tests/realfleet.py``):
+of the real-stack tests (``gcs_tau/sitl/ring.py``):
 
 - the boot-to-ready sequence (s from start: HEARTBEAT, 3D GPS fix, EKF origin, LOCAL_POSITION_NED,
   GLOBAL_POSITION_INT, pre-arm checks passing), probed from the start as a ground station sees it;
@@ -20,7 +20,7 @@ most in the first flight after it), and a figure is the mean over every vehicle 
 (crossing max: the mean over the flights of each flight's largest): PX4 SIH's estimate wanders
 0.3-0.5 m with a correlation time of seconds, so one flight of three vehicles is a sample too small
 to compare within 1.5x. Between two flights the real fleet is landed and settled as before every
-real-stack test (:meth:`realfleet.RealFleet.settle`: a vehicle that cannot fly by itself is
+real-stack test (:meth:`gcs_tau.sitl.fleet.RealFleet.settle`: a vehicle that cannot fly by itself is
 power-cycled where it lies; each such power-cycle is printed). ``--px4-profile`` also flies PX4
 after ``gcs-tau tune --profile px4-sih`` (and writes PX4's defaults back).
 
@@ -35,7 +35,7 @@ vehicle-flight to the next, so one run of 15 gives it to +-0.03 s, on a figure o
 ``gcs_tau/``; ``--real`` flies only the simulator against the real figures of saved runs (they
 do not depend on the simulator), for calibrating it.
 
-The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sim.stacks``). The
+The stacks come from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl`` (``gcs_tau.sitl.stacks``). The
 simulator runs at ``--speedup`` (default 4); every figure is in vehicle seconds.
 """
 
@@ -53,34 +53,24 @@ from typing import Any
 
 import numpy as np
 
+from gcs_tau.core import geo
+from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.flight.figures import climb_times, hold_error
+from gcs_tau.flight.fleetfile import FleetEntry
+from gcs_tau.flight.flight import fly
+from gcs_tau.flight.log import read_events, read_summary, read_track
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.dialect import mavlink, mavutil
+from gcs_tau.planning.flyable import prepare_plan
+from gcs_tau.planning.planfile import load_plan
+from gcs_tau.sim import SimFleet, VehicleSpawn
+from gcs_tau.sitl.fleet import RealFleet, recover, stack_starved
+from gcs_tau.sitl.ring import AC_TOLERANCE, ORIGIN, PX4_SIH_DRAG, PX4_TOLERANCE, crossing_mission, ring_mission, ring_point, start_ring
+from gcs_tau.sitl.stacks import StackFleet, missing_reason, sitl_dir
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "sitl_tests"))
-
-from realfleet import (  # noqa: E402  (the test fleets' ring and missions)
-    AC_TOLERANCE,
-    ORIGIN,
-    PX4_SIH_DRAG,
-    PX4_TOLERANCE,
-    STACKS_DIR,
-    STACKS_MISSING,
-    RealFleet,
-    crossing_mission,
-    ring_point,
-)
-from realflight import recover, stack_starved  # noqa: E402
-
-from gcs_tau.core import geo  # noqa: E402
-from gcs_tau.core.fileio import atomic_write_text  # noqa: E402
-from gcs_tau.flight.figures import climb_times, hold_error  # noqa: E402
-from gcs_tau.flight.fleetfile import FleetEntry  # noqa: E402
-from gcs_tau.flight.flight import fly  # noqa: E402
-from gcs_tau.flight.log import read_events, read_summary, read_track  # noqa: E402
-from gcs_tau.flight.options import FlyOptions  # noqa: E402
-from gcs_tau.mavlink.dialect import mavlink, mavutil  # noqa: E402
-from gcs_tau.planning.flyable import prepare_plan  # noqa: E402
-from gcs_tau.planning.planfile import load_plan  # noqa: E402
-from gcs_tau.sim import SimFleet, VehicleSpawn  # noqa: E402
-from gcs_tau.sim.stacks import StackFleet  # noqa: E402
+STACKS_DIR = sitl_dir(ROOT)
+STACKS_MISSING = missing_reason(STACKS_DIR)
 
 M = mavlink
 LAYOUTS = {
@@ -189,8 +179,8 @@ def fly_real(mission: Path, fleet: RealFleet, log: Path, hold: float) -> dict[st
 def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float, hold: float, repeats: int) -> list[dict[str, Any]]:
     """``repeats`` crossings of the real fleet of ``kind``: the first from the ring, each next one from
     where the vehicles landed (back across). A flight that failed because a stack failed by itself
-    (:func:`realflight.stack_starved`) is flown once more after that vehicle's power-cycle
-    (:func:`realflight.recover`), as the real-stack tests do, and only the second one counts."""
+    (:func:`gcs_tau.sitl.fleet.stack_starved`) is flown once more after that vehicle's power-cycle
+    (:func:`gcs_tau.sitl.fleet.recover`), as the real-stack tests do, and only the second one counts."""
     flights = []
     for k in range(repeats):
         if k == 0:
@@ -203,7 +193,7 @@ def fly_real_repeated(kind: str, fleet: RealFleet, work: Path, tolerance: float,
         if starved is not None:
             print(f"real {kind}, flight {k + 1}/{repeats}: {flight['status']}, {starved}: flown again after "
                   f"{'; '.join(recover(fleet, fleet.vehicles, starved)) or 'settling'}", flush=True)
-            mission = fleet.mission(work / f"{kind}-{k}-again.yaml", f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
+            mission = ring_mission(work / f"{kind}-{k}-again.yaml", f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
             flight = fly_real(mission, fleet, work / f"real-{kind}-{k}-again", hold)
         flights.append(flight)
         print(f"real {kind}, flight {k + 1}/{repeats}: {flights[-1]['status']}", flush=True)
@@ -241,12 +231,12 @@ def fly_simulated_repeated(kind: str, work: Path, tolerance: float, hold: float,
 def mission_from_here(kind: str, fleet: RealFleet, path: Path, tolerance: float) -> Path:
     """Land the real fleet of ``kind`` and write the crossing from where it stands. As before every
     real-stack test, a vehicle that cannot fly the next crossing by itself is power-cycled where it
-    lies (:meth:`realfleet.RealFleet.settle`: its process exited, it stays in flight termination,
+    lies (:meth:`gcs_tau.sitl.fleet.RealFleet.settle`: its process exited, it stays in flight termination,
     or, PX4 SIH, its simulated sensors stopped, seen once after a landing), and one standing inside
-    another's PAZ on its ring point (:meth:`realfleet.RealFleet.spread_out`)."""
+    another's PAZ on its ring point (:meth:`gcs_tau.sitl.fleet.RealFleet.spread_out`)."""
     for why in fleet.ready():  # spread out: a flight flown again from mid-way can leave two vehicles inside each other's PAZ
         print(f"power-cycled: {why}", flush=True)
-    return fleet.mission(path, f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
+    return ring_mission(path, f"bench-{kind}", fleet.vehicles, tolerance=tolerance)
 
 
 # --------------------------------------------------------------------------- table
@@ -368,7 +358,7 @@ def fly_real_stacks(work: Path, tolerance: dict[str, float], args: argparse.Name
     ``--px4-profile`` one more PX4 flight after ``gcs-tau tune --profile px4-sih``: the raw figures."""
     raw: dict[str, Any] = {}
     with StackFleet(STACKS_DIR) as stacks:
-        by_kind = {kind: RealFleet.start(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
+        by_kind = {kind: start_ring(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
         vehicles = [v for fleet in by_kind.values() for v in fleet.vehicles]
         raw["real_boot"] = boot_all({v.id: v.stack.connection for v in vehicles}, {v.id: v.stack.started for v in vehicles}, 1.0, 150.0)
         for kind in LAYOUTS:

@@ -20,12 +20,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from realfleet import STACKS_DIR, STACKS_MISSING, RealFleet
+from realfleet import STACKS_DIR, STACKS_MISSING
 from realflight import describe
 
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.sim import SimFleet, VehicleSpawn, default_spawns, spawns_for_plan
-from gcs_tau.sim.stacks import PX4_NICE, StackFleet
+from gcs_tau.sitl.fleet import RealFleet
+from gcs_tau.sitl.ring import start_ring
+from gcs_tau.sitl.stacks import PX4_NICE, StackFleet
 
 SIM_SPEEDUP = float(os.environ.get("GCS_TAU_SIM_SPEEDUP", "2"))
 
@@ -76,7 +78,7 @@ def row_fleet(sim_fleet: Callable[..., SimFleet]) -> Callable[..., SimFleet]:
 # --------------------------------------------------------------------------- real flight stacks
 #
 # The ``test_real_*`` tests fly real ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles
-# (``gcs_tau.sim.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). The session's
+# (``gcs_tau.sitl.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). The session's
 # fleets are started when the first test using one begins (not beside the unit tests or the
 # fleet that ``test_real_faults.py`` boots, whose CPU the PX4 stacks would share), and are
 # stopped after the last test that uses them (and at the end of the session in any case, also
@@ -103,7 +105,7 @@ class _RealStacks:
         self.figures: list[tuple[str, dict, Path]] = []
         self.notes: list[str] = []
         """lines for the session summary: vehicles power-cycled before or during a test
-        (:meth:`RealFleet.settle`, :func:`realflight.recover`), with why; a PX4 SIH left at normal priority"""
+        (:meth:`RealFleet.settle`, :func:`gcs_tau.sitl.fleet.recover`), with why; a PX4 SIH left at normal priority"""
         self.unraised = False
         self.watched: dict[int, tuple[RealFleet, int]] = {}
         """the fleets tests flew (``id`` -> the fleet and how many of its power-cycles are noted)"""
@@ -119,7 +121,7 @@ class _RealStacks:
             return
         self.stacks = StackFleet(STACKS_DIR)
         for name in self.wanted:
-            self.fleets[name] = RealFleet.start(self.stacks, FLEET_LAYOUTS[name])
+            self.fleets[name] = start_ring(self.stacks, FLEET_LAYOUTS[name])
 
     def use(self, name: str) -> RealFleet | None:
         """The fleet ``name`` for a test: its ArduCopter ports let go for the test's ground station,

@@ -21,13 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import PX4_TOLERANCE, STACKS_DIR, STACKS_MISSING, Probe, RealFleet
+from realfleet import STACKS_DIR, STACKS_MISSING
 from realflight import AGAIN, flight_figures, recover, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.modes import HOLD_MODE
-from gcs_tau.sim.stacks import StackFleet
+from gcs_tau.sitl.fleet import RealFleet
+from gcs_tau.sitl.probe import Probe
+from gcs_tau.sitl.ring import ORIGIN, PX4_TOLERANCE, ring_mission, start_ring
+from gcs_tau.sitl.stacks import StackFleet
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
@@ -44,7 +47,7 @@ class Fresh:
 
     def start(self) -> RealFleet:
         if self.fleet is None:
-            self.fleet = RealFleet.start(self.stacks, LAYOUT, hold=False)
+            self.fleet = start_ring(self.stacks, LAYOUT, hold=False)
         return self.fleet
 
     def ready(self) -> RealFleet:
@@ -64,7 +67,7 @@ def fresh(ready_fleet):
 
 def start_fly(fleet: RealFleet, tmp_path: Path, name: str, *extra: str) -> tuple[subprocess.Popen, Path]:
     """``python -m gcs_tau fly`` on a crossing of the whole fleet, its own process (stdout/stderr to files)."""
-    mission = fleet.mission(tmp_path / f"{name}.yaml", name, fleet.vehicles, tolerance=PX4_TOLERANCE)
+    mission = ring_mission(tmp_path / f"{name}.yaml", name, fleet.vehicles, tolerance=PX4_TOLERANCE)
     log = tmp_path / "log"
     cmd = [sys.executable, "-m", "gcs_tau", "fly", str(mission), *fleet.connect_args(), "--yes", "--log", str(log), *extra]
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
@@ -192,7 +195,7 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
     seen: dict[str, list[tuple[float, str, bool, np.ndarray]]] = {}
 
     def watch(v) -> None:  # every vehicle at once: ArduCopter for 12 s after the kill, PX4 until it disarmed (at most 30 s)
-        with Probe(v.stack, timeout=10.0) as p:
+        with Probe(v.stack, ORIGIN, timeout=10.0) as p:
             rows = []
             px4 = v.stack.kind == "px4"
             while time.monotonic() < killed + (30.0 if px4 else 12.0):

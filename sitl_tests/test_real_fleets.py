@@ -19,13 +19,15 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE, PX4_RMS, PX4_TOLERANCE, Probe, crossing_mission, sih_sensors_failing
+from realfleet import AC_RMS, PX4_RMS
 from realflight import flight_figures, fly_real
 
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_csv_columns, read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.planning.planfile import load_plan
+from gcs_tau.sitl.probe import Probe, sih_sensors_failing
+from gcs_tau.sitl.ring import AC_TOLERANCE, ORIGIN, PX4_TOLERANCE, crossing_mission, ring_mission
 
 AC_PASS_RMS = 0.3
 """m: what ArduCopter SITL keeps flying the pass mission (its peaks are near the limits)."""
@@ -38,7 +40,7 @@ def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra, prepare=Non
     def fly(folder, log):
         if prepare is not None:
             prepare()
-        mission = fleet.mission(folder / f"{name}.yaml", name, vehicles, tolerance=tolerance)
+        mission = ring_mission(folder / f"{name}.yaml", name, vehicles, tolerance=tolerance)
         return fly_cli("fly", str(mission), *fleet.connect_args(vehicles), "--yes", "--end", "land", "--log", str(log), *extra)
 
     return fly_real(fleet, vehicles, tmp_path, fly)
@@ -104,7 +106,7 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
     from gcs_tau.cli import main
 
     vehicles = ardupilot_fleet.vehicles
-    mission = ardupilot_fleet.mission(tmp_path / "replay.yaml", "replay", vehicles, tolerance=AC_TOLERANCE)
+    mission = ring_mission(tmp_path / "replay.yaml", "replay", vehicles, tolerance=AC_TOLERANCE)
     plan = tmp_path / "plan.json"
     assert main(["plan", str(mission), "-o", str(plan)]) == 0
     log = tmp_path / "log"
@@ -163,7 +165,7 @@ def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet
     pushes it off its plan; the flight aborts on its tracking error and every vehicle holds (BRAKE).
     The wind stops once the abort is logged."""
     vehicles = ardupilot_fleet.vehicles
-    mission = ardupilot_fleet.mission(tmp_path / "wind.yaml", "wind", vehicles, tolerance=AC_TOLERANCE)
+    mission = ring_mission(tmp_path / "wind.yaml", "wind", vehicles, tolerance=AC_TOLERANCE)
     log = tmp_path / "log"
     target = ardupilot_fleet.pick("ac2")[0]
     done = threading.Event()
@@ -179,7 +181,7 @@ def test_wind_blowing_one_vehicle_off_its_path_aborts_the_flight(ardupilot_fleet
         if done.is_set() or time.monotonic() >= deadline:
             return
         time.sleep(3.0)
-        with Probe(target.stack, port="serial1") as p:
+        with Probe(target.stack, ORIGIN, port="serial1") as p:
             p.set_param_if("SIM_WIND_T", 1.0)  # no height profile
             p.set_param_if("SIM_WIND_DIR", 90.0)  # from the east
             p.set_param_if("SIM_WIND_SPD", 15.0)
@@ -237,11 +239,11 @@ def test_a_px4_whose_simulated_barometer_stopped_is_refused_saying_so_and_flies_
     px = px4_fleet.pick("px2")[0]
     done = px4_fleet.stacks.px4_command(px.stack, "sensor_baro_sim", "stop")
     assert done.returncode == 0, done.stdout + done.stderr
-    with Probe(px.stack) as p:  # PX4 marks its barometer unhealthy ~3 s after the last sample (measured)
+    with Probe(px.stack, ORIGIN) as p:  # PX4 marks its barometer unhealthy ~3 s after the last sample (measured)
         p.wait("SYS_STATUS", lambda m: "barometer" in sih_sensors_failing(m), 20.0)
     # px2 alone: the others have just landed, and PX4 fails its checks for a while after a landing
     # ("Preflight Fail: horizontal velocity unstable", beside two CPU hogs: longer than 3 s)
-    mission = px4_fleet.mission(tmp_path / "stalled.yaml", "stalled", [px], tolerance=PX4_TOLERANCE)
+    mission = ring_mission(tmp_path / "stalled.yaml", "stalled", [px], tolerance=PX4_TOLERANCE)
     log = tmp_path / "log"
     code = fly_cli("fly", str(mission), *px4_fleet.connect_args([px]), "--yes", "--wait-ready", "3", "--log", str(log))
     assert code == 1 and read_summary(log)["status"] == "refused"
@@ -252,6 +254,6 @@ def test_a_px4_whose_simulated_barometer_stopped_is_refused_saying_so_and_flies_
     before = len(px4_fleet.restarted)
     px4_fleet.settle()
     assert px4_fleet.restarted[before:] == ["px2: its simulated sensors stopped (SYS_STATUS: barometer unhealthy)"]
-    with Probe(px.stack) as p:  # a fresh boot: every simulated sensor healthy, the pre-arm checks pass
+    with Probe(px.stack, ORIGIN) as p:  # a fresh boot: every simulated sensor healthy, the pre-arm checks pass
         m = p.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK, 10.0)
         assert sih_sensors_failing(m) == []

@@ -9,6 +9,7 @@ from realflight import flight_figures, fly_real
 
 from gcs_tau.flight.log import read_events, read_summary
 from gcs_tau.mavlink.dialect import mavutil
+from gcs_tau.sitl.ring import ring_mission
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 
@@ -30,7 +31,7 @@ def last_position_report(tlog) -> float | None:
 
 def test_three_px4_sih_with_their_defaults_are_called_within_20_s_of_their_start_altitude(px4_fleet, tmp_path, real_figures):
     def fly(folder, log):
-        mission = px4_fleet.mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)  # PAZ 3 m
+        mission = ring_mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)  # PAZ 3 m
         return fly_cli("fly", str(mission), *px4_fleet.connect_args(), "--yes", "--log", str(log))
 
     code, log = fly_real(px4_fleet, px4_fleet.vehicles, tmp_path, fly)
@@ -71,7 +72,7 @@ def test_three_px4_sih_tuned_hold_within_the_same_limit_and_are_not_called(px4_f
 
     def fly(folder, log):
         assert main(["tune", "--profile", "px4-sih", *args]) == 0  # again before a second flight: a power-cycled vehicle has the defaults
-        mission = px4_fleet.mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)
+        mission = ring_mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)
         return fly_cli("fly", str(mission), *args, "--yes", "--end", "land", "--log", str(log))
 
     try:

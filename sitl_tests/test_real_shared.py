@@ -16,12 +16,13 @@ from pathlib import Path
 
 import pytest
 from flyhelp import fly_cli
-from realfleet import AC_RMS, AC_TOLERANCE
+from realfleet import AC_RMS
 from realflight import flight_figures
 from test_fly_forward import free_udp_port
 
 from gcs_tau.flight.log import read_summary
 from gcs_tau.mavlink.tlog import tlog_messages
+from gcs_tau.sitl.ring import AC_TOLERANCE, ring_mission
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
@@ -38,7 +39,7 @@ def test_three_ardupilot_sitl_behind_one_mavproxy_fly_through_one_connection(ard
                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
     log = tmp_path / "log"
     try:
-        mission = ardupilot_fleet.mission(tmp_path / "ac-shared.yaml", "ac-shared", vehicles, tolerance=AC_TOLERANCE)
+        mission = ring_mission(tmp_path / "ac-shared.yaml", "ac-shared", vehicles, tolerance=AC_TOLERANCE)
         args = [a for v in vehicles for a in ("--connect", f"{v.id}={url}@{v.stack.sysid}")]
         code = fly_cli("fly", str(mission), *args, "--yes", "--end", "land", "--log", str(log))
     finally:

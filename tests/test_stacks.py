@@ -12,7 +12,7 @@ import threading
 import time
 from pathlib import Path
 
-from gcs_tau.sim.stacks import RealStack, StackFleet, StackSpawn
+from gcs_tau.sitl.stacks import RealStack, StackFleet, StackSpawn
 
 
 class OneClientPort:
@@ -145,7 +145,7 @@ def test_gcs_tau_sitl_starts_a_stack_below_each_start_writes_the_fleet_file_and_
     root = Path(__file__).resolve().parent.parent
     fleet_file = tmp_path / "fleet.yaml"
     cmd = [sys.executable, "-m", "gcs_tau", "sitl", str(root / "missions" / "paper-5uav.yaml"), "--sitl-dir",
-           str(_fake_stacks(tmp_path / "stacks")), "--fleet-out", str(fleet_file)]
+           str(_fake_stacks(tmp_path / "stacks")), "--fleet-out", str(fleet_file), "--no-wait"]
     env = {**os.environ, "PYTHONPATH": str(root)}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -167,6 +167,26 @@ def test_gcs_tau_sitl_starts_a_stack_below_each_start_writes_the_fleet_file_and_
             proc.kill()
             proc.wait()
         proc.stdout.close()
+
+
+def test_gcs_tau_sitl_writes_no_fleet_file_while_a_vehicle_never_becomes_ready(tmp_path: Path) -> None:
+    """By default the fleet file is written only once every vehicle answers; a stack that never
+    accepts a ground station is reported (exit 1) and stopped."""
+    import os
+
+    root = Path(__file__).resolve().parent.parent
+    mission = tmp_path / "one.yaml"
+    mission.write_text("name: one\norigin: {lat: 47.397742, lon: 8.545594, alt: 32.34}\narrival_time: 10.0\n"
+                       "limits: {vmax: 4.0, amax: 2.0}\npaz: {diameter: 2.0, height: 2.0}\nsafe_distance: 1.0\n"
+                       "vehicles: [{id: ac1, start: [0, 0, 3], goal: [0, 8, 3]}]\n")
+    fleet_file = tmp_path / "fleet.yaml"
+    stacks = _fake_stacks(tmp_path / "stacks")
+    cmd = [sys.executable, "-m", "gcs_tau", "sitl", str(mission), "--sitl-dir", str(stacks), "--fleet-out", str(fleet_file)]
+    r = subprocess.run(cmd, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    assert "ac1: nobody accepts on TCP" in r.stderr and not fleet_file.exists()
+    pids = [int(p) for p in (stacks / "pids").read_text().split()]
+    assert pids and wait_for(lambda: not any(_running(p) for p in pids), 15.0)  # the stack was stopped
 
 
 def _running(pid: int) -> bool:

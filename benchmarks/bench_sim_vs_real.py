@@ -66,7 +66,7 @@ from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim import SimFleet, VehicleSpawn
 from gcs_tau.sitl.fleet import RealFleet, recover, stack_starved
 from gcs_tau.sitl.ring import AC_TOLERANCE, ORIGIN, PX4_SIH_DRAG, PX4_TOLERANCE, crossing_mission, ring_mission, ring_point, start_ring
-from gcs_tau.sitl.stacks import StackFleet, missing_reason, sitl_dir
+from gcs_tau.sitl.stacks import StackFleet, StackKind, missing_reason, sitl_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 STACKS_DIR = sitl_dir(ROOT)
@@ -78,6 +78,7 @@ LAYOUTS = {
     "px4": [("px1", 60.0), ("px2", 180.0), ("px3", 300.0)],
 }
 PERSONALITY = {"arducopter": "ardupilot", "px4": "px4"}
+STACK_KIND: dict[str, StackKind] = {"arducopter": "arducopter", "px4": "px4"}
 BOOT_ITEMS = ("heartbeat", "gps_fix", "origin", "local", "global", "armable")
 SIM_REPEATS = 3
 """Simulated fleets per real one, each flying as many crossings from its power-on as the real fleet
@@ -358,7 +359,7 @@ def fly_real_stacks(work: Path, tolerance: dict[str, float], args: argparse.Name
     ``--px4-profile`` one more PX4 flight after ``gcs-tau tune --profile px4-sih``: the raw figures."""
     raw: dict[str, Any] = {}
     with StackFleet(STACKS_DIR) as stacks:
-        by_kind = {kind: start_ring(stacks, [(vid, kind, a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
+        by_kind = {kind: start_ring(stacks, [(vid, STACK_KIND[kind], a) for vid, a in layout], hold=False) for kind, layout in LAYOUTS.items()}
         vehicles = [v for fleet in by_kind.values() for v in fleet.vehicles]
         raw["real_boot"] = boot_all({v.id: v.stack.connection for v in vehicles}, {v.id: v.stack.started for v in vehicles}, 1.0, 150.0)
         for kind in LAYOUTS:

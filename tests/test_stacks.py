@@ -202,3 +202,12 @@ def test_gcs_tau_sitl_without_the_stacks_says_where_it_looked(tmp_path: Path, ca
 
     assert main(["sitl", "missions/paper-5uav.yaml", "--sitl-dir", str(tmp_path / "none"), "--fleet-out", str(tmp_path / "f.yaml")]) == 2
     assert "does not exist" in capsys.readouterr().err and not (tmp_path / "f.yaml").exists()
+
+
+def test_gcs_tau_sitl_warns_when_the_mission_asks_a_closer_track_than_a_stack_keeps() -> None:
+    from gcs_tau.commands.sitl import tolerance_warnings
+
+    warned = tolerance_warnings(0.5, {"arducopter", "px4"})
+    assert len(warned) == 1 and "PX4 SIH" in warned[0] and "2 m" in warned[0]
+    assert tolerance_warnings(2.0, {"arducopter", "px4"}) == []
+    assert "ArduCopter SITL" in tolerance_warnings(0.25, {"arducopter"})[0]

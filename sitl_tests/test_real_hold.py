@@ -68,17 +68,17 @@ def test_three_px4_sih_tuned_hold_within_the_same_limit_and_are_not_called(px4_f
     written back afterwards (the fleet is shared)."""
     from gcs_tau.cli import main
 
-    args = px4_fleet.connect_args()
+    tune_args = px4_fleet.connect_args(drag=False)  # tune takes the connections only
 
     def fly(folder, log):
-        assert main(["tune", "--profile", "px4-sih", *args]) == 0  # again before a second flight: a power-cycled vehicle has the defaults
+        assert main(["tune", "--profile", "px4-sih", *tune_args]) == 0  # again before a second flight: a power-cycled vehicle has the defaults
         mission = ring_mission(folder / "hold.yaml", "hold", px4_fleet.vehicles, tolerance=0.25)
-        return fly_cli("fly", str(mission), *args, "--yes", "--end", "land", "--log", str(log))
+        return fly_cli("fly", str(mission), *px4_fleet.connect_args(), "--yes", "--end", "land", "--log", str(log))
 
     try:
         _code, log = fly_real(px4_fleet, px4_fleet.vehicles, tmp_path, fly)
     finally:
-        assert main(["tune", "--profile", "px4-defaults", *args]) == 0
+        assert main(["tune", "--profile", "px4-defaults", *tune_args]) == 0
     events = read_events(log)
     names = [e["event"] for e in events]
     reached = max(e["t"] for e in events if e["event"] == "holding start")

@@ -24,6 +24,10 @@ from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.sitl.probe import SIH_SENSORS, TERMINATION_WAIT, Probe
 from gcs_tau.sitl.stacks import RealStack, StackFleet, StackSpawn
 
+RECHARGE_BELOW = 50
+"""%: a vehicle whose battery reports less when it is settled is power-cycled, a fresh battery (``fly``
+refuses below 30 %; a simulated battery drains a few % each flight)."""
+
 
 @dataclass
 class RealVehicle:
@@ -96,7 +100,8 @@ class RealFleet:
         A vehicle that cannot fly the next test by itself is power-cycled
         (:meth:`StackFleet.restart`) and waited for as it boots: its process died (an earlier
         test killed it), it stays in flight termination (a PX4 SIH starved of CPU declares it; one that
-        does not leave it needs a reboot), or landing it or reading its settled position failed. Each
+        does not leave it needs a reboot), its battery is below :data:`RECHARGE_BELOW` (a fresh one),
+        or landing it or reading its settled position failed. Each
         is restarted at most once per call; the restarts are listed in :attr:`restarted`."""
         errors: list[BaseException] = []
 
@@ -140,7 +145,11 @@ class RealFleet:
                     v.ground = np.array([pos[0], pos[1], 0.0])
                 raise AssertionError(f"{v.id}: in flight termination for {TERMINATION_WAIT:g} s") from None
             p.land()
-            return p.position()
+            pos = p.position()
+            left = p.battery()
+            if left is not None and left < RECHARGE_BELOW:  # a simulated battery drains flight after flight
+                raise AssertionError(f"{v.id}: battery {left} % (below {RECHARGE_BELOW} %): a fresh one")
+            return pos
 
     def ready(self) -> list[str]:
         """:meth:`settle` then :meth:`spread_out`: every vehicle on the ground, disarmed, able to fly,

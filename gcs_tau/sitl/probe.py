@@ -113,6 +113,11 @@ class Probe:
     def armed(self) -> bool:
         return bool(self.wait("HEARTBEAT").base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
+    def battery(self, timeout: float = 5.0) -> int | None:
+        """Battery remaining (%) of its SYS_STATUS; None when it does not say (-1)."""
+        left = int(self.wait("SYS_STATUS", None, timeout).battery_remaining)
+        return left if left >= 0 else None
+
     def mode(self) -> str:
         return str(mavutil.mode_string_v10(self.wait("HEARTBEAT")))
 

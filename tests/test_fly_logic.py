@@ -97,7 +97,7 @@ def test_a_good_vehicle_passes_every_check():
 
 @pytest.mark.parametrize("change,check,text", [
     (dict(rx_age=5.0), "link", "5.0 s"),
-    (dict(state=dict(autopilot=None, heartbeat_autopilot=0)), "autopilot", "--autopilot uav1="),
+    (dict(state=dict(autopilot=None, heartbeat_autopilot=0)), "autopilot", "neither ArduPilot nor PX4"),
     (dict(state=dict(gps_fix_type=2)), "position estimate", "GPS fix type 2"),
     (dict(state=dict(origin=None)), "position estimate", "EKF origin not set"),
     (dict(state=dict(sensors_present=mavlink.MAV_SYS_STATUS_SENSOR_GPS, sensors_enabled=mavlink.MAV_SYS_STATUS_SENSOR_GPS, sensors_health=0)), "position estimate", "unhealthy"),

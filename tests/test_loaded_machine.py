@@ -160,11 +160,11 @@ def test_a_starved_simulator_is_not_a_lost_link_but_a_silent_vehicle_among_talki
     # the whole fleet silent 1 wall s (4 vehicle s at speedup 4): the simulator's clock stopped
     assert lost(s, 501.0) is None
     # ... a real link loss when it lasts longer than the link timeout on the wall clock
-    assert lost(s, 502.1) == "link lost: uav1 silent for 2.1 s, uav2 silent for 2.1 s, uav3 silent for 2.1 s (timeout 2 s)"
+    assert lost(s, 502.1).startswith("link lost: uav1 silent for 2.1 s, uav2 silent for 2.1 s, uav3 silent for 2.1 s (timeout 2 s: --link-timeout); ")
     # one vehicle silent while the others report: measured on their clock, in vehicle seconds
     heard(s, "uav1", 12.5, 500.6)
     heard(s, "uav2", 12.5, 500.6)
-    assert lost(s, 500.61) == "link lost: uav3 silent for 2.5 s (timeout 2 s)"
+    assert lost(s, 500.61).startswith("link lost: uav3 silent for 2.5 s (timeout 2 s: --link-timeout); ")
 
 
 def test_real_vehicles_silence_is_wall_time(session):
@@ -173,7 +173,7 @@ def test_real_vehicles_silence_is_wall_time(session):
         heard(s, vid, 10.0, 500.0)
     heard(s, "uav1", 10.4, 500.4)
     heard(s, "uav2", 10.4, 500.4)
-    assert lost(s, 500.41) == "link lost: uav3 silent for 0.4 s (timeout 0.3 s)"
+    assert lost(s, 500.41).startswith("link lost: uav3 silent for 0.4 s (timeout 0.3 s: --link-timeout); ")
 
 
 # --------------------------------------------------------------------------- one tracking measure
@@ -193,7 +193,7 @@ def test_the_monitor_judges_every_sample_not_only_the_latest(session):
     errors = loop._tracking()
     assert errors["uav1"] == pytest.approx(0.8, abs=1e-6)
     a = assess(2.0, {}, errors, silent_for={}, mode_problems={}, safe_distance=1.0, tracking_limit=0.5, link_timeout=2.0)
-    assert a.abort == "tracking error of uav1 is 0.80 m (limit 0.5 m)"
+    assert a.abort.startswith("tracking error of uav1 is 0.80 m (limit 0.5 m: the mission's tracking_tolerance); to fly: ")
     assert loop._tracking() == {}  # each sample is judged once
     # the summary measures the same samples with the same measure
     tel = s.telemetry["uav1"]

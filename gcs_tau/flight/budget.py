@@ -148,8 +148,9 @@ def refusal(needs: Sequence[LinkNeed]) -> str | None:
     for n in over:
         assert n.capacity is not None and n.available is not None
         fit = n.fitting_rate()
-        hint = (f"setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)" if fit >= 1.0
-                else "even no setpoints would not fit: fewer vehicles on this link")
+        hint = (f"to fly: setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)" if fit >= 1.0
+                else "even no setpoints would not fit: to fly, fewer vehicles on this link")
+        hint += " (or its measured --link-capacity, if the link is faster)"
         parts.append(f"{n.link} ({', '.join(n.vehicles)}) needs {n.total:.0f} B/s ({n.up:.0f} up, {n.down:.0f} down) at "
                      f"{n.rate_hz:g} Hz setpoints, {HEADROOM:.0%} of its {n.capacity:.0f} B/s is {n.available:.0f} B/s; {hint}")
     return "link budget: " + "; ".join(parts)

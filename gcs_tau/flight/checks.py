@@ -29,6 +29,19 @@ matters until it leaves it). PX4 1.15 SIH, terminated 3 m up, fell, disarmed and
 TERMINATION by itself 5 s later (measured); a vehicle that does not needs a reboot."""
 
 
+CHECK_REMEDIES = {
+    "link": "check its radio or cable and its connect: in the fleet file, or a longer --link-timeout",
+    "autopilot": "pass --autopilot {vehicle}=ardupilot|px4",
+    "position estimate": "wait outdoors for a 3D GPS fix and the EKF origin (a longer --wait-ready)",
+    "battery": "charge or swap its battery, or a lower --min-battery",
+    "armable": "fix what the vehicle reports (its pre-arm messages are in the log)",
+    "not armed": "disarm it (make sure nobody else is flying it)",
+    "at start": "put it at its plan start, or a larger --start-tolerance",
+    "start above": "put it on the ground below its start, or plan a higher start",
+}
+"""What to do about each failed pre-flight check (one place: :func:`failure_text` adds it)."""
+
+
 @dataclass(frozen=True)
 class CheckResult:
     """One pre-flight check of one vehicle."""
@@ -158,10 +171,11 @@ def preflight_checks(
     def add(check: str, ok: bool, detail: str) -> None:
         out.append(CheckResult(vehicle, check, bool(ok), detail))
 
-    add("link", rx_age <= opts.link_timeout, f"last message {rx_age:.1f} s ago" if math.isfinite(rx_age) else "no message received")
+    add("link", rx_age <= opts.link_timeout, (f"last message {rx_age:.1f} s ago" if math.isfinite(rx_age) else "no message received")
+        + f" (limit {opts.link_timeout:g} s: --link-timeout)")
     ap = state.autopilot
     if ap is None:
-        add("autopilot", False, f"HEARTBEAT autopilot={state.heartbeat_autopilot} is neither ArduPilot nor PX4; pass --autopilot {vehicle}=ardupilot|px4")
+        add("autopilot", False, f"HEARTBEAT autopilot={state.heartbeat_autopilot} is neither ArduPilot nor PX4")
     elif forced_autopilot is not None and forced_autopilot != ap and state.heartbeat_autopilot in KNOWN_HEARTBEAT_AUTOPILOTS:
         add("autopilot", False, f"HEARTBEAT says {ap} but --autopilot says {forced_autopilot}")
     else:
@@ -183,7 +197,7 @@ def preflight_checks(
     elif state.battery_remaining is None or state.battery_remaining < 0:
         add("battery", False, "battery level unknown (SYS_STATUS/BATTERY_STATUS report -1); pass --min-battery 0 to fly without it")
     else:
-        add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%)")
+        add("battery", state.battery_remaining >= opts.min_battery, f"{state.battery_remaining}% (minimum {opts.min_battery:g}%: --min-battery)")
     ok = prearm_ok(state)
     if in_termination(state):
         add("armable", False, f"in flight termination (mode {state.mode}): it flies only once it leaves it (or is rebooted)")
@@ -197,10 +211,16 @@ def preflight_checks(
         add("at start", False, "position unknown")
     else:
         d = float(np.hypot(*(np.asarray(position)[:2] - np.asarray(start)[:2])))
-        add("at start", d <= opts.start_tolerance, f"{d:.2f} m horizontally from its plan start (tolerance {opts.start_tolerance:g} m)")
+        add("at start", d <= opts.start_tolerance, f"{d:.2f} m horizontally from its plan start (tolerance {opts.start_tolerance:g} m: --start-tolerance)")
         climb = up_component(np.asarray(start), frame) - up_component(np.asarray(position), frame)
         add("start above", climb >= 1.0, f"climb of {climb:.2f} m to the start" + ("" if climb >= 1.0 else " (the start must be at least 1 m above the vehicle)"))
     return out
+
+
+def failure_text(c: CheckResult) -> str:
+    """One failed check in a refusal: ``uav2: battery: 20% (minimum 30%: --min-battery); to fly: ...``."""
+    remedy = CHECK_REMEDIES.get(c.check)
+    return f"{c.vehicle}: {c.check}: {c.detail}" + (f"; to fly: {remedy.format(vehicle=c.vehicle)}" if remedy else "")
 
 
 def checks_table(checks: Sequence[CheckResult], vehicles: Sequence[str]) -> str:

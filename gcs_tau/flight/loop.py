@@ -26,6 +26,7 @@ from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.flight.wording import disarmed_in_flight, left_mode
 
 MONITOR_PERIOD = 0.1
 """Vehicle seconds between two runs of the monitor (at most 0.05 wall s)."""
@@ -157,12 +158,12 @@ class FlightLoop:
         if self.watch_modes:
             for v in self.vehicles.values():
                 if v.offboard and not v.link.in_mode(v.ap.offboard_mode):
-                    modes[v.id] = f"left {v.ap.offboard_mode} (now {v.link.state.mode})"
+                    modes[v.id] = left_mode(v.ap.offboard_mode, v.link.state.mode)
                 elif v.took_off and not v.link.state.armed:
-                    modes[v.id] = f"disarmed in flight (now {v.link.state.mode})"
+                    modes[v.id] = disarmed_in_flight(v.link.state.mode)
         a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
                    safe_distance=float(s.mission.safe_distance), tracking_limit=s.limits.tracking,
-                   link_timeout=s.opts.link_timeout)
+                   link_timeout=s.opts.link_timeout, tracking_from=s.limits.tracking_from)
         self._display(a)
         if a.abort is not None:
             raise FlightAborted(a.abort)

@@ -22,6 +22,16 @@ PREDICTION_HORIZON = 0.5
 """s: the monitor extrapolates a vehicle's last position at most this far ahead."""
 
 
+LINK_LOST_REMEDY = "to fly: bring the vehicles within range of a steadier link (antenna, fewer vehicles per link), or a longer --link-timeout"
+"""What helps when a vehicle falls silent."""
+SEPARATION_REMEDY = ("the vehicles left their plan: to fly, make them track it (`gcs-tau tune`, a slower mission) or plan with a "
+                     "larger tracking_tolerance")
+"""What helps when two vehicles come closer than the mission allows."""
+TRACKING_REMEDY = ("to fly: make the vehicle track closer (`gcs-tau tune`, a slower mission), or plan with a larger "
+                   "tracking_tolerance (or fly with --max-tracking-error)")
+"""What helps when a vehicle is too far from where its plan is."""
+
+
 @dataclass(frozen=True)
 class Sample:
     """Latest telemetry of one vehicle: ``t`` mission time (s), ``pos``/``vel`` (3,) mission frame."""
@@ -83,12 +93,14 @@ def assess(
     safe_distance: float,
     tracking_limit: float,
     link_timeout: float,
+    tracking_from: str = "the mission's tracking_tolerance",
 ) -> Assessment:
     """The live monitor (pure). ``errors`` the largest :func:`tracking_errors` of each vehicle
     over the samples since the last assessment (empty before the mission); ``samples`` the
     latest of each (for the separation); ``silent_for`` seconds since each vehicle's last
     message; ``mode_problems`` vehicles that left their mode. Abort reasons in order: link
-    loss, mode, separation, tracking error."""
+    loss, mode, separation, tracking error; each names the vehicles, the figure against its limit
+    (and where the limit comes from: ``tracking_from``) and what to do."""
     errors = dict(errors)
     worst = max(errors.items(), key=lambda kv: kv[1]) if errors else None
     sep = closest_pair(predicted(samples, t))
@@ -96,11 +108,13 @@ def assess(
     abort = None
     lost = sorted(v for v, age in silent_for.items() if age > link_timeout)
     if lost:
-        abort = "link lost: " + ", ".join(f"{v} silent for {silent_for[v]:.1f} s" for v in lost) + f" (timeout {link_timeout:g} s)"
+        abort = ("link lost: " + ", ".join(f"{v} silent for {silent_for[v]:.1f} s" for v in lost) + f" (timeout {link_timeout:g} s: --link-timeout)"
+                 + f"; {LINK_LOST_REMEDY}")
     elif mode_problems:
         abort = "; ".join(f"{v} {why}" for v, why in sorted(mode_problems.items()))
     elif sep is not None and sep[0] < safe_distance:
-        abort = f"separation {sep[0]:.2f} m between {sep[1][0]} and {sep[1][1]} below safe_distance {safe_distance:g} m"
+        abort = (f"separation {sep[0]:.2f} m between {sep[1][0]} and {sep[1][1]} below safe_distance {safe_distance:g} m "
+                 f"(the mission's safe_distance); {SEPARATION_REMEDY}")
     elif worst is not None and worst[1] > tracking_limit:
-        abort = f"tracking error of {worst[0]} is {worst[1]:.2f} m (limit {tracking_limit:g} m)"
+        abort = f"tracking error of {worst[0]} is {worst[1]:.2f} m (limit {tracking_limit:g} m: {tracking_from}); {TRACKING_REMEDY}"
     return Assessment(t, errors, worst, sep, on_track, abort)

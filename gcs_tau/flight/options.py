@@ -110,8 +110,11 @@ class FlightLimits:
 
     tracking: float
     hold: float
+    tracking_from: str = "the mission's tracking_tolerance"
+    """Where ``tracking`` comes from, as messages name it."""
 
     @classmethod
     def of(cls, opts: FlyOptions, tracking_tolerance: float) -> FlightLimits:
-        tracking = float(opts.max_tracking_error if opts.max_tracking_error is not None else tracking_tolerance)
-        return cls(tracking, 0.5 * tracking)
+        if opts.max_tracking_error is not None:
+            return cls(float(opts.max_tracking_error), 0.5 * float(opts.max_tracking_error), "--max-tracking-error")
+        return cls(float(tracking_tolerance), 0.5 * float(tracking_tolerance))

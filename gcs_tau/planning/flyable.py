@@ -16,6 +16,11 @@ from gcs_tau.planning import planfile
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict, verify_plan
 
+UNSOLVED_REMEDY = "to fly: give the mission more room (a later arrival_time, a smaller safe_distance) and plan it again"
+"""What helps a mission the planner could not solve."""
+REPLAN_REMEDY = "to fly: plan the mission again (`gcs-tau plan`) and fly the new plan"
+"""What helps a plan that was edited or does not verify."""
+
 
 class FlightRefused(Exception):
     """The plan may not be flown (it does not verify, or it was edited after planning);
@@ -52,7 +57,7 @@ def prepare_plan(
         mission = load_mission(p)
         plan = plan_mission(mission, **dict(overrides or {}))
         if not plan.solved:
-            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage})", mission.name)
+            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage}); {UNSOLVED_REMEDY}", mission.name)
         # fly exactly what the plan file rebuilds (the text goes into the flight log)
         text = planfile.plan_text(plan)
         plan = planfile.plan_from_dict(json.loads(text), str(p))
@@ -64,12 +69,12 @@ def prepare_plan(
         edited = planfile.integrity_problems(data, str(p))
         if edited:  # an edited plan is refused as edited, whatever the edit broke
             named = data.get("mission")
-            raise FlightRefused("; ".join(edited), named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
+            raise FlightRefused("; ".join(edited) + f"; {REPLAN_REMEDY}", named.get("name") if isinstance(named, dict) and isinstance(named.get("name"), str) else None)
         plan = planfile.plan_from_dict(data, str(p))
     else:
         raise InputError(f"{p}: expected a mission (.yaml) or a plan file (.json)")
     if not plan.solved:
-        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies", plan.mission.name)
+        raise FlightRefused(f"{p}: the plan is marked unsolved (written with --allow-unsolved); it never flies; {UNSOLVED_REMEDY}", plan.mission.name)
     m = plan.mission
     if not m.tracking_tolerance > 0:
         raise FlightRefused(
@@ -78,5 +83,5 @@ def prepare_plan(
             "holding safe_distance + 2 * tracking_tolerance", m.name)
     verdict = verify_plan(plan)
     if not verdict.ok:
-        raise FlightRefused(f"{p}: the plan does not verify: " + listed(verdict.problems, "; "), plan.mission.name)
+        raise FlightRefused(f"{p}: the plan does not verify: " + listed(verdict.problems, "; ") + f"; {REPLAN_REMEDY}", plan.mission.name)
     return plan, text, verdict

@@ -15,6 +15,7 @@ from gcs_tau.flight.options import HOLD_SETTLE
 from gcs_tau.flight.phases.climbwatch import ClimbWatch
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ReadyVehicle
+from gcs_tau.flight.wording import arming_failure, mode_not_shown, mode_refused, offboard_refused, takeoff_refused
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import mavlink
 
@@ -68,16 +69,19 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     gc.collect()
     gc.freeze()
     kw = s.command_options()
+    clock = s.vehicle_clock()
     # the mode an autopilot must be in before arming (ArduPilot: GUIDED, it takes off with NAV_TAKEOFF there only)
     guided = [(v, v.ap.arming_mode, v.link.set_mode(v.ap.arming_mode, **kw)) for v in vehicles.values() if v.ap.arming_mode is not None]
     s.hub.wait_commands([c for _, _, c in guided], timeout=s.ack_wait())
-    refused = [f"{v.id}: {m} {c.describe()}" for v, m, c in guided if not c.accepted]
+    refused = [mode_refused(v.id, m, c) for v, m, c in guided if not c.accepted]
     if not refused and guided:
         want = {v.id: m for v, m, _ in guided}
+        shown_from = clock()
         wait_shown(s, [v for v, _, _ in guided], lambda v: v.link.in_mode(want[v.id]))
-        refused = [f"{v.id}: still in {v.link.state.mode} after {m} was accepted" for v, m, _ in guided if not v.link.in_mode(m)]
+        refused = [mode_not_shown(v.id, m, v.link.state.mode, clock() - shown_from) for v, m, _ in guided if not v.link.in_mode(m)]
     if refused:
         raise Refused("mode change refused, nothing armed: " + "; ".join(refused))
+    arm_sent = clock()
     arms = [(v, v.link.arm(**kw)) for v in vehicles.values()]
     for v, _ in arms:
         v.armed_by_us = True
@@ -96,7 +100,9 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     wait_shown(s, [v for v, c in arms if c.accepted], lambda v: v.link.state.armed)
     bad = [(v, c) for v, c in arms if not (c.accepted and v.link.state.armed)]
     if bad:
-        why = "; ".join(f"{v.id}: arming {c.describe()}" + (f" ({v.link.state.statustexts[-1]})" if v.link.state.statustexts else "") for v, c in bad)
+        waited = clock() - arm_sent
+        why = "; ".join(arming_failure(v.id, c, armed=v.link.state.armed, waited=waited, ap=v.ap,
+                                       statustext=v.link.state.statustexts[-1] if v.link.state.statustexts else None) for v, c in bad)
         s.event("arm refused", say=f"arming refused: {why}; disarming every vehicle, none takes off", detail=why)
         disarms = [v.link.disarm(**kw) for v in vehicles.values() if v.link.state.armed]
         s.hub.wait_commands(disarms, timeout=s.ack_wait())
@@ -113,7 +119,7 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
         v.took_off = True
     s.event("takeoff", say="taking off to the start altitudes", targets={v.id: v.takeoff_alt for v, _ in takeoffs})
     s.hub.wait_commands([c for _, c in takeoffs], timeout=s.ack_wait())
-    bad_takeoffs = [f"{v.id}: {c.describe()}" for v, c in takeoffs if not c.accepted]
+    bad_takeoffs = [takeoff_refused(v.id, c, v.takeoff_alt) for v, c in takeoffs if not c.accepted]
     if bad_takeoffs:
         raise FlightAborted("takeoff refused: " + "; ".join(bad_takeoffs))
 
@@ -152,7 +158,7 @@ def climb_to_start(loop: FlightLoop) -> None:
             if cmd is not None and v.link.in_mode(v.ap.offboard_mode):
                 v.offboard = True
             if cmd is not None and cmd.done and not cmd.accepted:
-                raise FlightAborted(f"{v.id}: {v.ap.offboard_mode} {cmd.describe()}")
+                raise FlightAborted(offboard_refused(v.id, v.ap.offboard_mode, cmd, now - streaming_since[v.id] if v.id in streaming_since else None))
         watch.check(now)  # FlightAborted: a vehicle will not hold, or the climb timed out (explained)
         return all(v.offboard and _near_start(s.telemetry[v.id].latest, v, s.limits.hold) for v in vehicles.values())
 

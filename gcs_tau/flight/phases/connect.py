@@ -15,6 +15,10 @@ from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, VehicleLink
 
+SIGNING_REMEDY = "to fly: set up signing on the vehicle with the same passphrase (--signing-key)"
+"""What helps when a vehicle's signing does not match ours."""
+SILENT_REMEDY = "to fly: check the vehicle is powered, the connect: string in the fleet file (address, port, who speaks first)"
+"""What helps when nothing is heard on a vehicle's link."""
 SIGNING_GRACE = 2.0
 """Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""
 
@@ -26,9 +30,9 @@ def signing_diagnosis(vid: str, link: VehicleLink) -> str | None:
     if c["good"] > 0 and link.state.heartbeats > 0:
         return None
     if c["bad_signature"] > 0:
-        return f"{vid}: its packets fail the signature check ({c['bad_signature']} rejected): wrong signing key"
+        return f"{vid}: its packets fail the signature check ({c['bad_signature']} rejected, 0 accepted): wrong signing key; {SIGNING_REMEDY}"
     if c["unsigned"] > 0:
-        return f"{vid}: sends unsigned MAVLink ({c['unsigned']} packets rejected): signing is not set up on the vehicle"
+        return f"{vid}: sends unsigned MAVLink ({c['unsigned']} packets rejected, 0 signed): signing is not set up on the vehicle; {SIGNING_REMEDY}"
     return None
 
 
@@ -36,10 +40,10 @@ def silent(vid: str, link: VehicleLink) -> str:
     """Why ``vid`` is not connected: no HEARTBEAT on its link; on a shared link, from its sysid,
     naming the system ids that were seen there."""
     if not link.port.shared:
-        return f"{vid}: no HEARTBEAT on {link.url} within {CONNECT_TIMEOUT:g} s"
+        return f"{vid}: no HEARTBEAT on {link.url} within {CONNECT_TIMEOUT:g} s; {SILENT_REMEDY}"
     seen = sorted(link.port.seen_sysids)
     there = f"sysids seen there: {', '.join(map(str, seen))}" if seen else "no vehicle seen there"
-    return f"{vid}: no HEARTBEAT from sysid {link.state.sysid} on the shared link {link.url} within {CONNECT_TIMEOUT:g} s ({there})"
+    return f"{vid}: no HEARTBEAT from sysid {link.state.sysid} on the shared link {link.url} within {CONNECT_TIMEOUT:g} s ({there}); to fly: give it its sysid in the fleet file, or its own link"
 
 
 def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, ConnectedVehicle]:
@@ -120,4 +124,4 @@ def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> 
             s.event("command", vid, command=c.name, result=c.describe(), param1=c.params[0] if c.params else None)
     unanswered = sorted({vid for vid, c in cmds if c.result is None})
     if unanswered and s.signing_key is not None:
-        raise Refused("signing: " + "; ".join(f"{vid}: no COMMAND_ACK to signed commands (the vehicle does not accept this key?)" for vid in unanswered))
+        raise Refused("signing: " + "; ".join(f"{vid}: no COMMAND_ACK to signed commands ({COMMAND_ATTEMPTS} tries each): the vehicle does not accept this key?; {SIGNING_REMEDY}" for vid in unanswered))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import ABORT_ATTEMPTS, END_TIMEOUT
+from gcs_tau.flight.wording import end_not_performed
 from gcs_tau.mavlink.dialect import mavlink
 
 SWITCH_TIMEOUT = 10.0
@@ -37,7 +38,7 @@ def end(loop: FlightLoop) -> None:
     for vid, v in vehicles.items():
         s.delivery.stop(vid)
         s.event("end action", vid, command=cmds[vid].describe(), mode=v.link.state.mode)
-    bad = [f"{vid}: {cmds[vid].describe()}, mode {v.link.state.mode}" for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
+    bad = [end_not_performed(vid, action, modes[vid], cmds[vid], v.link.state.mode) for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
     if bad:
         raise FlightAborted("end action not performed: " + "; ".join(bad))
     if action == "land":

@@ -9,7 +9,7 @@ from typing import Literal
 import numpy as np
 
 from gcs_tau.flight import setpoints as sp
-from gcs_tau.flight.checks import CheckResult, checks_table, preflight_checks
+from gcs_tau.flight.checks import CheckResult, checks_table, failure_text, preflight_checks
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.telemetry import mission_position
 from gcs_tau.flight.vehicle import ConnectedVehicle, ReadyVehicle
@@ -44,7 +44,7 @@ def preflight(
         s.event("check", c.vehicle, check=c.check, ok=c.ok, detail=c.detail)
     s.console.line(checks_table(checks, list(vehicles)))
     if failed:
-        raise Refused("pre-flight checks failed, nothing armed: " + "; ".join(f"{c.vehicle}: {c.check}: {c.detail}" for c in failed), failed)
+        raise Refused("pre-flight checks failed, nothing armed: " + "; ".join(failure_text(c) for c in failed), failed)
     s.event("checks passed", say="pre-flight checks passed for every vehicle")
     ready = {vid: _ready(s, v, frames[vid], stream_until) for vid, v in vehicles.items()}
     if confirm is not None:
@@ -57,7 +57,7 @@ def preflight(
         s.hub.wait_until(lambda: False, s.wall(1.0))
         again = [c for c in run_checks(s, vehicles) if not c.ok]
         if again:
-            raise Refused("pre-flight checks failed after the confirmation, nothing armed: " + "; ".join(f"{c.vehicle}: {c.check}: {c.detail}" for c in again))
+            raise Refused("pre-flight checks failed after the confirmation, nothing armed: " + "; ".join(failure_text(c) for c in again))
     return ready
 
 

@@ -21,6 +21,7 @@ class ArduPilot(AutopilotType):
     """It takes off with NAV_TAKEOFF in GUIDED only."""
     hold_mode: ClassVar[str] = "BRAKE"
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm:")
+    auto_disarm_param: ClassVar[str] = "DISARM_DELAY"
 
     def mode_name(self, custom_mode: int) -> str:
         return str(mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})"))

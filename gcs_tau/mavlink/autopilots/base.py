@@ -43,6 +43,14 @@ class AutopilotType:
     refusal_prefixes: ClassVar[tuple[str, ...]]
     hold_profile: ClassVar[str | None] = None
     """The ``gcs-tau tune`` profile that steadies a vehicle that cannot hold its start (None: none helps)."""
+    auto_disarm_param: ClassVar[str]
+    """The parameter after which an armed vehicle still on the ground disarms itself."""
+    auto_disarm_default: ClassVar[float] = 10.0
+    """s: that parameter's default."""
+
+    def auto_disarm(self) -> str:
+        """How messages name its auto disarm: ``DISARM_DELAY, 10 s by default``."""
+        return f"{self.label} {self.auto_disarm_param}, {self.auto_disarm_default:g} s by default"
 
     def __repr__(self) -> str:
         return f"<autopilot {self.name}>"

@@ -34,6 +34,7 @@ class PX4(AutopilotType):
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("Arming denied", "Preflight Fail", "Preflight check")
     arming_fallback: ClassVar[str | None] = "LOITER"
     hold_profile: ClassVar[str | None] = "px4-sih"
+    auto_disarm_param: ClassVar[str] = "COM_DISARM_PRFLT"
 
     def mode_name(self, custom_mode: int) -> str:
         if custom_mode & 0x00FF0000 == PX4_TERMINATION:

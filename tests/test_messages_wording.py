@@ -19,6 +19,7 @@ from gcs_tau.flight.wording import (
     arming_failure,
     disarmed_in_flight,
     end_not_performed,
+    landing_timeout,
     left_mode,
     mode_not_shown,
     mode_refused,
@@ -135,6 +136,12 @@ def test_an_end_action_not_performed_names_the_mode_wanted_and_shown_and_what_to
     text = end_not_performed("uav5", "land", "LAND", command(mavlink.MAV_CMD_DO_SET_MODE, result=None, attempts=5), "GUIDED")
     four_parts(text, vehicles=["uav5"], failed="end action land (mode LAND) no answer", figures=["5 of 3 tries", "in GUIDED"],
                remedy="take control of it")
+
+
+def test_a_landing_timeout_names_the_vehicles_still_in_the_air_the_timeout_and_what_to_do():
+    text = landing_timeout(60.0, {"uav2": "LAND", "uav4": "LOITER"})
+    four_parts(text, vehicles=["uav2", "uav4"], failed="timeout: landing not done", figures=["within 60 s", "(mode LOITER)"],
+               remedy="take control of them")
 
 
 # ---------------------------------------------------------------- the live monitor

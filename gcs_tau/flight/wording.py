@@ -91,3 +91,11 @@ def disarmed_in_flight(now: str) -> str:
     """A vehicle that took off and is no longer armed (the monitor puts its id first)."""
     return (f"disarmed in flight (now {now}; armed required until the end): a crash, a failsafe or its pilot; "
             f"inspect the vehicle and read its messages in the log before flying again")
+
+
+def landing_timeout(timeout: float, airborne: dict[str, str]) -> str:
+    """The landing not seen within ``timeout`` vehicle s; ``airborne`` the vehicles still armed and
+    not on the ground, with the mode each shows."""
+    who = ", ".join(f"{vid} (mode {mode})" for vid, mode in airborne.items())
+    return (f"timeout: landing not done within {timeout:g} s: still armed in the air: {who}; "
+            f"watch them land, or take control of them (the pilot's radio or another ground station)")

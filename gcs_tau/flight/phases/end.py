@@ -5,7 +5,7 @@ from __future__ import annotations
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.options import ABORT_ATTEMPTS, END_TIMEOUT
-from gcs_tau.flight.wording import end_not_performed
+from gcs_tau.flight.wording import end_not_performed, landing_timeout
 from gcs_tau.mavlink.dialect import mavlink
 
 SWITCH_TIMEOUT = 10.0
@@ -43,6 +43,14 @@ def end(loop: FlightLoop) -> None:
         raise FlightAborted("end action not performed: " + "; ".join(bad))
     if action == "land":
         s.phase = "landing"
-        loop.run(lambda: all(not v.link.state.armed or v.link.state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-                             for v in vehicles.values()), END_TIMEOUT, "landing")
+        def airborne() -> dict[str, str]:
+            return {vid: v.link.state.mode for vid, v in vehicles.items()
+                    if v.link.state.armed and v.link.state.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND}
+
+        try:
+            loop.run(lambda: not airborne(), END_TIMEOUT, "landing")
+        except FlightAborted as err:
+            if not err.reason.startswith("timeout"):
+                raise
+            raise FlightAborted(landing_timeout(END_TIMEOUT, airborne())) from None
         s.event("landed", say="every vehicle landed")

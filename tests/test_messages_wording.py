@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_fly_logic import good_state as ready_state
 
 from gcs_tau.flight.budget import predict, refusal
 from gcs_tau.flight.checks import CHECK_REMEDIES, failure_text, preflight_checks
@@ -29,7 +30,6 @@ from gcs_tau.flight.wording import (
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.state import GeoPoint, Position, VehicleState
 from gcs_tau.planning.flyable import FlightRefused, prepare_plan
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
@@ -51,15 +51,6 @@ def command(cmd: int = ARM, *, result: int | None, attempts: int = 3, by_state: 
 
 
 # ---------------------------------------------------------------- pre-flight checks
-
-
-def ready_state(**kw: object) -> VehicleState:
-    st = VehicleState(sysid=1, compid=1, autopilot="ardupilot", heartbeat_autopilot=3, last_heartbeat=1.0, last_rx=1.0, heartbeats=3,
-                      position=Position(47.0, 8.0, 488.0, 0.0, 0, 0, 0, 1.0, 1.0), gps_fix_type=3, gps_satellites=10,
-                      battery_remaining=90, origin=GeoPoint(47.0, 8.0, 488.0), home=GeoPoint(47.0, 8.0, 488.0))
-    for k, v in kw.items():
-        setattr(st, k, v)
-    return st
 
 
 @pytest.mark.parametrize("state,position,rx_age,check,figures,remedy", [

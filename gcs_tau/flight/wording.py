@@ -7,7 +7,7 @@ budget's messages are built next to their judgement (:mod:`.checks`, :mod:`.moni
 from __future__ import annotations
 
 from gcs_tau.mavlink.autopilots.base import AutopilotType
-from gcs_tau.mavlink.command import MAV_RESULT_NAMES, PendingCommand
+from gcs_tau.mavlink.command import PendingCommand
 
 SLOW_LINK_REMEDY = ("a faster or less lossy link, fewer vehicles per link, a lower setpoint rate (--rate), "
                     "or the link's measured --link-capacity so that the budget refuses a link this slow")
@@ -24,13 +24,10 @@ def tries(cmd: PendingCommand) -> str:
 def answer(cmd: PendingCommand) -> str:
     """How the vehicle answered ``cmd``, in words, with its tries: ``denied after 1 of 3 tries`` /
     ``no answer (COMMAND_ACK) to 3 of 3 tries, 1.5 s each`` / ``done (no COMMAND_ACK; the vehicle shows it)``."""
-    if not cmd.done:
-        return f"still unanswered after {tries(cmd)}"
-    if cmd.by_state:
-        return f"done (the vehicle shows it; no COMMAND_ACK to {tries(cmd)})"
-    if cmd.result is None:
-        return f"no answer (COMMAND_ACK) to {tries(cmd)}, {cmd.timeout:g} s each"
-    return f"{MAV_RESULT_NAMES.get(cmd.result, str(cmd.result))} after {tries(cmd)}"
+    words = {"waiting": f"still unanswered after {tries(cmd)}",
+             "shown": f"done (the vehicle shows it; no COMMAND_ACK to {tries(cmd)})",
+             "unanswered": f"no answer (COMMAND_ACK) to {tries(cmd)}, {cmd.timeout:g} s each"}
+    return words.get(cmd.outcome, f"{cmd.outcome} after {tries(cmd)}")
 
 
 def _remedy(cmd: PendingCommand) -> str:

@@ -67,12 +67,19 @@ class PendingCommand:
     def name(self) -> str:
         return enum_name("MAV_CMD", self.command)
 
-    def describe(self) -> str:
-        """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries``."""
+    @property
+    def outcome(self) -> str:
+        """``waiting`` (not done), ``shown`` (done by the vehicle's state, no COMMAND_ACK), ``unanswered``
+        (no COMMAND_ACK to any try), or the MAV_RESULT in words (``accepted``, ``denied``, ...)."""
         if not self.done:
-            return f"{self.name}: waiting ({self.attempts} sent)"
+            return "waiting"
         if self.by_state:
-            return f"{self.name}: done (the vehicle shows it; no COMMAND_ACK to {self.attempts} tries)"
-        if self.result is None:
-            return f"{self.name}: no COMMAND_ACK after {self.attempts} tries"
-        return f"{self.name}: {MAV_RESULT_NAMES.get(self.result, str(self.result))}"
+            return "shown"
+        return "unanswered" if self.result is None else MAV_RESULT_NAMES.get(self.result, str(self.result))
+
+    def describe(self) -> str:
+        """``MAV_CMD_X: accepted`` / ``...: denied`` / ``...: no COMMAND_ACK after N tries`` (the log's words)."""
+        words = {"waiting": f"waiting ({self.attempts} sent)",
+                 "shown": f"done (the vehicle shows it; no COMMAND_ACK to {self.attempts} tries)",
+                 "unanswered": f"no COMMAND_ACK after {self.attempts} tries"}
+        return f"{self.name}: {words.get(self.outcome, self.outcome)}"

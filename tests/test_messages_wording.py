@@ -98,7 +98,7 @@ def test_an_arming_accepted_then_auto_disarmed_says_so_with_the_wait_the_tries_t
 def test_an_arming_denied_or_unanswered_names_the_answer_its_tries_and_the_remedy():
     denied = arming_failure("uav2", command(result=mavlink.MAV_RESULT_DENIED, attempts=1), armed=False,
                             statustext="PreArm: Throttle below failsafe", waited=0.4, ap=AUTOPILOTS["ardupilot"])
-    four_parts(denied, vehicles=["uav2"], failed="arming denied", figures=["1 of 3 tries"], remedy="to fly: fix what the vehicle reports")
+    four_parts(denied, vehicles=["uav2"], failed="arming denied after 1 try", figures=[], remedy="to fly: fix what the vehicle reports")
     assert "(it said: PreArm: Throttle below failsafe)" in denied
     silent = arming_failure("uav2", command(result=None), armed=False, statustext=None, waited=6.0, ap=None)
     four_parts(silent, vehicles=["uav2"], failed="arming no answer (COMMAND_ACK)", figures=["3 of 3 tries", "1.5 s each"],
@@ -107,20 +107,20 @@ def test_an_arming_denied_or_unanswered_names_the_answer_its_tries_and_the_remed
 
 def test_a_mode_change_refused_or_not_shown_names_the_mode_the_answer_and_the_remedy():
     text = mode_refused("ac1", "GUIDED", command(mavlink.MAV_CMD_DO_SET_MODE, result=mavlink.MAV_RESULT_FAILED, attempts=1))
-    four_parts(text, vehicles=["ac1"], failed="mode change to GUIDED failed", figures=["1 of 3 tries"], remedy="to fly: ")
+    four_parts(text, vehicles=["ac1"], failed="mode change to GUIDED failed", figures=["after 1 try"], remedy="to fly: ")
     text = mode_not_shown("ac1", "GUIDED", "STABILIZE", 3.2)
     four_parts(text, vehicles=["ac1"], failed="accepted but still in STABILIZE", figures=["3.2 s"], remedy="to fly: ")
 
 
 def test_a_takeoff_refused_names_the_altitude_the_answer_and_the_remedy():
     text = takeoff_refused("ac2", command(mavlink.MAV_CMD_NAV_TAKEOFF, result=mavlink.MAV_RESULT_DENIED, attempts=1), 498.25)
-    four_parts(text, vehicles=["ac2"], failed="takeoff to 498.2 m AMSL denied", figures=["1 of 3 tries"], remedy="to fly: fix what")
+    four_parts(text, vehicles=["ac2"], failed="takeoff to 498.2 m AMSL denied", figures=["after 1 try"], remedy="to fly: fix what")
 
 
 def test_an_offboard_refusal_names_the_mode_the_setpoints_streamed_and_the_remedy():
     text = offboard_refused("px1", "OFFBOARD", command(mavlink.MAV_CMD_DO_SET_MODE, result=mavlink.MAV_RESULT_DENIED, attempts=1), 1.04)
     four_parts(text, vehicles=["px1"], failed="switch to OFFBOARD (following the plan's setpoints) denied",
-               figures=["1 of 3 tries", "after 1.0 s of setpoints"], remedy="to fly: ")
+               figures=["after 1 try", "after 1.0 s of setpoints"], remedy="to fly: ")
 
 
 def test_an_end_action_not_performed_names_the_mode_wanted_and_shown_and_what_to_do():

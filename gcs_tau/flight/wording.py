@@ -22,12 +22,12 @@ def tries(cmd: PendingCommand) -> str:
 
 
 def answer(cmd: PendingCommand) -> str:
-    """How the vehicle answered ``cmd``, in words, with its tries: ``denied after 1 of 3 tries`` /
+    """How the vehicle answered ``cmd``, in words, with its tries: ``denied after 1 try`` /
     ``no answer (COMMAND_ACK) to 3 of 3 tries, 1.5 s each`` / ``done (no COMMAND_ACK; the vehicle shows it)``."""
     words = {"waiting": f"still unanswered after {tries(cmd)}",
              "shown": f"done (the vehicle shows it; no COMMAND_ACK to {tries(cmd)})",
              "unanswered": f"no answer (COMMAND_ACK) to {tries(cmd)}, {cmd.timeout:g} s each"}
-    return words.get(cmd.outcome, f"{cmd.outcome} after {tries(cmd)}")
+    return words.get(cmd.outcome, f"{cmd.outcome} after {cmd.attempts} {'try' if cmd.attempts == 1 else 'tries'}")
 
 
 def _remedy(cmd: PendingCommand) -> str:

@@ -88,6 +88,18 @@ def test_a_vehicle_refusing_to_arm_keeps_every_vehicle_on_the_ground(tmp_path):
     assert_log_complete(log, list(s["vehicles"]))
 
 
+def test_an_arming_undone_by_the_vehicles_auto_disarm_is_refused_as_such(tmp_path):
+    # uav1 disarms itself 2 s after arming (DISARM_DELAY 2) while uav4's arming is retried (TEMPORARILY_REJECTED 3 times)
+    r, log, _ = flown(tmp_path, spawn_changes={"uav1": {"params": (("DISARM_DELAY", 2),)},
+                                               "uav4": {"autopilot": "px4", "refuse_arm_times": 3}})
+    s = summary(log)
+    assert r.status == "refused" and s["reason"].startswith("arming refused, no vehicle took off: uav1: arming was accepted but "
+                                                            "the vehicle disarmed itself on the ground (auto disarm"), s["reason"]
+    assert "ArduPilot DISARM_DELAY" in s["reason"] and "to fly: a faster or less lossy link" in s["reason"]
+    assert "uav4" not in s["reason"] and "or a longer DISARM_DELAY" in s["reason"]
+    assert "takeoff" not in [e["event"] for e in read_events(log)]
+
+
 def test_an_arming_temporarily_rejected_is_tried_again_and_the_fleet_flies(tmp_path):
     # a PX4 vehicle answering its first two armings TEMPORARILY_REJECTED (as PX4 SIH once did a minute after booting)
     r, log, _ = flown(tmp_path, spawn_changes={"uav4": {"autopilot": "px4", "refuse_arm_times": 2}})

@@ -90,9 +90,9 @@ def test_an_arming_accepted_then_auto_disarmed_says_so_with_the_wait_the_tries_t
     four_parts(text, vehicles=["uav3"], failed="arming was accepted but the vehicle disarmed itself on the ground",
                figures=["11.4 s since arming was sent", "2 of 3 tries", "ArduPilot DISARM_DELAY, 10 s by default"],
                remedy="a faster or less lossy link, fewer vehicles per link, a lower setpoint rate (--rate)")
-    assert "--link-capacity" in text and "auto disarm" in text
+    assert "--link-capacity" in text and "auto disarm" in text and text.endswith(", or a longer DISARM_DELAY")
     px4 = arming_failure("uav4", cmd, armed=False, statustext=None, waited=10.2, ap=AUTOPILOTS["px4"])
-    assert "PX4 COM_DISARM_PRFLT, 10 s by default" in px4 and "(it said" not in px4
+    assert "PX4 COM_DISARM_PRFLT, 10 s by default" in px4 and "(it said" not in px4 and px4.endswith("a longer COM_DISARM_PRFLT")
 
 
 def test_an_arming_denied_or_unanswered_names_the_answer_its_tries_and_the_remedy():

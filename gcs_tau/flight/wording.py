@@ -53,9 +53,10 @@ def arming_failure(vid: str, cmd: PendingCommand, *, armed: bool, statustext: st
     said = f" (it said: {statustext})" if statustext else ""
     if cmd.accepted and not armed:
         limit = ap.auto_disarm() if ap is not None else "its auto disarm, 10 s by default"
+        longer = f", or a longer {ap.auto_disarm_param}" if ap is not None else ""
         return (f"{vid}: arming was accepted but the vehicle disarmed itself on the ground (auto disarm: armed too long "
-                f"before takeoff; {waited:.1f} s since arming was sent, arming took {tries(cmd)}, limit {limit}){said}; "
-                f"to fly: {SLOW_LINK_REMEDY}")
+                f"before takeoff, which waits for the slowest arming of the fleet; {waited:.1f} s since arming was sent, "
+                f"arming took {tries(cmd)}, limit {limit}){said}; to fly: {SLOW_LINK_REMEDY}{longer}")
     return f"{vid}: arming {answer(cmd)}{said}; to fly: {_remedy(cmd)}"
 
 

@@ -60,6 +60,8 @@ class VehicleSpawn:
     refuse_arm_times: int = 0
     """Refuse this many arming attempts first, as ``refuse_arm`` does (PX4: TEMPORARILY_REJECTED), then arm."""
     drop_link_at: float | None = None
+    params: tuple[tuple[str, float], ...] = ()
+    """Parameters set before it starts, over its defaults (``(("DISARM_DELAY", 2),)``); an unknown name is a ``ValueError``."""
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_MODELS:
@@ -172,6 +174,10 @@ class SimEngine:
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
                          heading=np.radians(s.heading_deg), refuse_arm=s.refuse_arm, refuse_arm_times=int(s.refuse_arm_times), ready_time=cfg.ready_time,
                          calibrated=cfg.calibrated)
+                for name, value in s.params:
+                    if name not in ap.params:
+                        raise ValueError(f"{s.name}: the simulated {s.autopilot} has no parameter {name!r}")
+                    ap.params[name] = float(value)
                 self.autopilots.append(ap)
                 port = cfg.base_port + i if cfg.base_port and self.shared is None else 0
                 out = ((cfg.host, cfg.out_base_port + (0 if self.shared else i)),) if cfg.out_base_port else ()

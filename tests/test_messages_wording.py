@@ -124,8 +124,8 @@ def test_an_offboard_refusal_names_the_mode_the_setpoints_streamed_and_the_remed
 
 
 def test_an_end_action_not_performed_names_the_mode_wanted_and_shown_and_what_to_do():
-    text = end_not_performed("uav5", "land", "LAND", command(mavlink.MAV_CMD_DO_SET_MODE, result=None, attempts=5), "GUIDED")
-    four_parts(text, vehicles=["uav5"], failed="end action land (mode LAND) no answer", figures=["5 of 3 tries", "in GUIDED"],
+    text = end_not_performed("uav5", "land", "LAND", command(mavlink.MAV_CMD_DO_SET_MODE, result=None, attempts=3), "GUIDED")
+    four_parts(text, vehicles=["uav5"], failed="end action land (mode LAND) no answer", figures=["3 of 3 tries", "1.5 s each", "in GUIDED"],
                remedy="take control of it")
 
 

@@ -12,7 +12,9 @@ from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cl
 
 from gcs_tau.commands.report import format_summary
 from gcs_tau.core.missionfile import load_mission
+from gcs_tau.flight.log import read_events
 from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.tlog import tlog_messages
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim import spawns_for_plan
@@ -114,6 +116,29 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
         assert abs(said - counted) <= PREDICTION_WITHIN * counted, (way, said, counted)
     # gcs-tau report shows the link's figures
     assert f"link {s['vehicles']['uav1']['connection']} (uav1, uav2, uav3, uav4, uav5): mission " in format_summary(s)
+
+
+def test_px4s_default_streams_are_turned_down_for_the_flight_and_put_back_and_the_budget_holds(tmp_path):
+    """The simulated PX4 streams what PX4 1.15's offboard link does (~14 kB/s a vehicle unasked):
+    the flight turns it down to what it reads, predicts that, and puts the defaults back at the end."""
+    log = tmp_path / "log"
+    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--autopilot", "px4",
+                   "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--yes", "--log", str(log))
+    s = summary(log)
+    assert code == 0 and s["status"] == "completed", s["reason"]
+    (link,) = s["links"].values()
+    for way in ("up", "down"):
+        counted, said = link["mission"][f"{way}_Bps"], link["predicted"][f"{way}_Bps"]
+        assert abs(said - counted) <= PREDICTION_WITHIN * counted, (way, said, counted)
+    events = read_events(log)
+    quieted = {e["vehicle"]: e for e in events if e["event"] == "streams quieted"}
+    restored = {e["vehicle"]: e for e in events if e["event"] == "streams restored"}
+    ids = list(s["vehicles"])
+    assert set(quieted) == set(restored) == set(ids)
+    for vid in ids:
+        assert {"ODOMETRY", "HIGHRES_IMU", "ATTITUDE_QUATERNION"} <= set(quieted[vid]["accepted"]), quieted[vid]
+        # what was set is back at the autopilot's defaults (the simulated PX4 refuses the messages it never sends)
+        assert set(quieted[vid]["accepted"]) | set(STREAM_RATES_HZ) <= set(restored[vid]["accepted"]), restored[vid]
 
 
 def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_is_armed(tmp_path):

@@ -7,8 +7,9 @@ import socket
 import pytest
 
 from gcs_tau.core.errors import InputError
-from gcs_tau.flight.budget import link_capacity, packet_bytes, predict, refusal
+from gcs_tau.flight.budget import command_burst, link_capacity, packet_bytes, predict, refusal
 from gcs_tau.flight.fleetfile import FleetEntry, apply_link_capacity, parse_link_capacity_args
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
@@ -137,3 +138,16 @@ def test_one_shared_port_routes_each_sysid_to_its_vehicle_and_ignores_other_comp
     for name, sysid in (("a", 1), ("b", 2)):
         sources = {m.get_srcSystem() for m in tlog_messages(tmp_path / f"{name}.tlog")}
         assert sources == {sysid, 255}, (name, sources)
+
+
+def test_the_downlink_counts_what_each_autopilot_still_sends_unasked_and_the_larger_when_unknown():
+    url = "udpin:0.0.0.0:1"
+    ap, px4 = AUTOPILOTS["ardupilot"], AUTOPILOTS["px4"]
+    by = {name: predict({url: ["a"]}, {}, rate_hz=20.0, signed=False, autopilots={"a": a})[0]
+          for name, a in (("ardupilot", ap), ("px4", px4), ("unknown", None))}
+    extra = sum(hz * packet_bytes(n, False) for n, hz in px4.unrequested_hz.items()) - sum(
+        hz * packet_bytes(n, False) for n, hz in ap.unrequested_hz.items())
+    assert by["px4"].down == pytest.approx(by["ardupilot"].down + extra) and extra > 0
+    assert by["unknown"].down == by["px4"].down and by["px4"].up == by["ardupilot"].up
+    # the turned-down streams cost their commands once, before the mission
+    assert command_burst(False, px4) > command_burst(False, ap)

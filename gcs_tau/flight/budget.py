@@ -4,8 +4,9 @@ Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED a
 rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
 :data:`~gcs_tau.mavlink.port.TIMESYNC_PERIOD` wall s), once for every vehicle on it. Per vehicle,
 down: the telemetry gcs-tau requests (:data:`~gcs_tau.mavlink.link.STREAM_RATES_HZ`), the
-vehicle's HEARTBEAT, the messages autopilots stream without being asked
-(:data:`UNREQUESTED_HZ`) and its TIMESYNC answers. Commands are a burst before the mission
+vehicle's HEARTBEAT, the messages its autopilot still streams without being asked once its
+other default streams are turned down (``AutopilotType.unrequested_hz``, the larger of them
+when the autopilot is not known before connecting) and its TIMESYNC answers. Commands are a burst before the mission
 (:func:`command_burst`), not a rate. Each packet counts its encoded size: MAVLink 2 framing
 (:data:`FRAME_BYTES`) + the full payload (MAVLink 2 may truncate trailing zero bytes: the
 prediction is an upper bound) + :data:`SIGNATURE_BYTES` when signing is on.
@@ -22,6 +23,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD
@@ -36,12 +38,10 @@ BITS_PER_BYTE = 10
 """A serial byte on the wire: start bit, 8 data bits, stop bit."""
 GCS_HEARTBEAT_HZ = 1.0
 VEHICLE_HEARTBEAT_HZ = 1.0
-UNREQUESTED_HZ: dict[str, float] = {"SYSTEM_TIME": 1.0, "VFR_HUD": 2.0}
-"""Streams an autopilot sends without being asked and gcs-tau does not turn off (the simulated
-personalities' defaults; a real ArduPilot's SRn_ rates / PX4's mavlink mode may send more)."""
 SETUP_COMMANDS = len(STREAM_RATES_HZ) + 2 + 4
 """COMMAND_LONGs a vehicle gets before its mission: the stream requests, HOME_POSITION and
-GPS_GLOBAL_ORIGIN, mode, arm, takeoff, and one more mode change."""
+GPS_GLOBAL_ORIGIN, mode, arm, takeoff, and one more mode change (and its autopilot's
+``quiet_streams``, :func:`command_burst`)."""
 _SERIAL_BAUD = re.compile(r",(\d+)$")
 
 
@@ -107,10 +107,22 @@ class LinkNeed:
                 "fitting_rate_hz": None if self.available is None else round(self.fitting_rate(), 2)}
 
 
-def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0) -> tuple[float, float]:
+def unrequested_Bps(ap: AutopilotType, signed: bool) -> float:
+    """B/s (vehicle time) ``ap`` sends unasked once its quiet streams are turned down."""
+    return sum(hz * packet_bytes(name, signed) for name, hz in ap.unrequested_hz.items() if name not in STREAM_RATES_HZ)
+
+
+def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
+    """What ``ap`` streams unasked (Hz); for an unknown autopilot (None) the autopilot that sends most."""
+    if ap is None:
+        ap = max(AUTOPILOTS.values(), key=lambda a: unrequested_Bps(a, signed))
+    return ap.unrequested_hz
+
+
+def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None) -> tuple[float, float]:
     """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart)."""
     up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
-    down_hz = {**UNREQUESTED_HZ, **STREAM_RATES_HZ, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
+    down_hz = {**unrequested_of(autopilot, signed), **STREAM_RATES_HZ, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
     down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
     down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
     return up, down
@@ -121,21 +133,22 @@ def link_rates(signed: bool, speedup: float = 1.0) -> float:
     return GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed) + packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD
 
 
-def command_burst(signed: bool) -> int:
+def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:
     """Bytes both ways of one vehicle's commands before its mission (each COMMAND_LONG and its COMMAND_ACK once)."""
-    return SETUP_COMMANDS * (packet_bytes("COMMAND_LONG", signed) + packet_bytes("COMMAND_ACK", signed))
+    quiet = len(autopilot.quiet_streams) if autopilot is not None else max(len(a.quiet_streams) for a in AUTOPILOTS.values())
+    return (SETUP_COMMANDS + quiet) * (packet_bytes("COMMAND_LONG", signed) + packet_bytes("COMMAND_ACK", signed))
 
 
 def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float | None], *, rate_hz: float, signed: bool,
-            speedup: float = 1.0) -> list[LinkNeed]:
-    """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``."""
-    up1, down1 = vehicle_rates(rate_hz, signed, speedup)
+            speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None) -> list[LinkNeed]:
+    """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``,
+    ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet)."""
     per_hz = speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
     out = []
     for url, ids in links.items():
-        n = len(ids)
-        out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + n * up1, n * down1, capacities.get(url),
-                            n * per_hz, rate_hz))
+        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid)) for vid in ids]
+        out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + sum(r[0] for r in rates), sum(r[1] for r in rates),
+                            capacities.get(url), len(ids) * per_hz, rate_hz))
     return out
 
 

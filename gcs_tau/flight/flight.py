@@ -36,6 +36,7 @@ from gcs_tau.flight.phases.connect import connect, set_up
 from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
+from gcs_tau.flight.phases.streams import restore_streams
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
@@ -143,6 +144,10 @@ class Flight:
             with hold_signals(lambda label: self.console.line(f"{label}: the flight log is being finished, not cut short, please wait")):
                 self.console.done()
                 try:
+                    try:
+                        restore_streams(s, self.connected)
+                    except Exception as err:  # a broken link: the log still gets finished
+                        s.event("streams restored", error=f"{type(err).__name__}: {err}")
                     s.flush_rows(final=True)
                     if s.forward is not None:
                         s.event("forward", outputs=s.forward.counts())

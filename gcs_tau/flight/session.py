@@ -55,6 +55,8 @@ class Session:
         self.ports: dict[str, LinkPort] = {}
         """the physical links by connection string (vehicles with equal strings share one)"""
         self.budget: list[LinkNeed] = []
+        self.streams_set: dict[str, list[str]] = {}
+        """vehicle id -> the messages whose rate the flight set and puts back at the end (:mod:`.phases.streams`)"""
         """what the flight was predicted to need of each link (:mod:`gcs_tau.flight.budget`)"""
         self.traffic_marks: dict[str, dict[str, tuple[float, int, int]]] = {}
         """mark name -> {vehicle id or connection string: (monotonic s, up bytes, down bytes)}"""

@@ -41,6 +41,7 @@ through one shared link, each by its sysid); ``link_capacity`` the ``--link-capa
 (:func:`gcs_tau.flight.fleetfile.parse_link_capacity_args`); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
     simulator records each vehicle's true state in ``LOG_DIR/sim``. ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
+    from gcs_tau.mavlink.autopilots import Autopilot, autopilot_type
     from gcs_tau.mavlink.signing import signing_key_bytes
     from gcs_tau.sim import SimFleet, spawns_for_plan
 
@@ -50,7 +51,8 @@ through one shared link, each by its sysid); ``link_capacity`` the ``--link-capa
     log_dir = Path(log_dir)
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
                   signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port) as fleet:
-        entries = {info.name: FleetEntry(info.name, info.connection, None, info.sysid) for info in fleet.vehicles}
+        kinds: dict[str, Autopilot] = {sp.name: autopilot_type(sp.autopilot).name for sp in chosen}
+        entries = {info.name: FleetEntry(info.name, info.connection, kinds.get(info.name), info.sysid) for info in fleet.vehicles}
         entries = apply_link_capacity(entries, link_capacity or {})
         summary_extra = dict(extra or {})
         summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed, "shared_port": sim_shared_port,

@@ -347,6 +347,10 @@ class VehicleLink:
         interval_us = 1e6 / rate_hz if rate_hz > 0 else -1
         return self.start_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us, **kw)
 
+    def default_message_interval(self, msg_id: int, **kw: Any) -> PendingCommand:
+        """MAV_CMD_SET_MESSAGE_INTERVAL interval 0: ``msg_id`` back at the autopilot's default rate."""
+        return self.start_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0, **kw)
+
     def request_message(self, msg_id: int, **kw: Any) -> PendingCommand:
         """MAV_CMD_REQUEST_MESSAGE: ask the vehicle to send ``msg_id`` once."""
         return self.start_command(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, **kw)

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.dialect import mavlink, message_id
 from gcs_tau.sim.autopilot.base import ACCEPTED, PREARM, SENSORS, UNSUPPORTED, AutopilotModel
 from gcs_tau.sim.dynamics import FleetDynamics
 
@@ -67,7 +67,9 @@ class Telemetry:
         """the position estimate's error now in units of its sigmas (3,): a unit Gauss-Markov process per axis;
         the error is ``wander_unit * wander_sigma * model.wander_scale(now)`` m NED (calibrated personalities)"""
         self._wander_t = 0.0
-        self.intervals: dict[int, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        self.default_rates: dict[int, float] = {**DEFAULT_RATES_HZ, **{message_id(n): hz for n, hz in model.EXTRA_RATES_HZ.items()}}
+        """message id -> Hz (sim time) it streams unasked (its personality's defaults)"""
+        self.intervals: dict[int, float] = {k: 1.0 / v for k, v in self.default_rates.items()}
         """message id -> interval (sim s) of the messages streamed"""
         self.next_due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
         self._next_any = 0.0
@@ -129,12 +131,12 @@ class Telemetry:
             self.next_due.pop(msg_id, None)
         else:
             if interval_us == 0:
-                if msg_id not in DEFAULT_RATES_HZ:
+                if msg_id not in self.default_rates:
                     self.intervals.pop(msg_id, None)
                     self.next_due.pop(msg_id, None)
                     self._next_any = 0.0
                     return ACCEPTED
-                interval = 1.0 / DEFAULT_RATES_HZ[msg_id]
+                interval = 1.0 / self.default_rates[msg_id]
             else:
                 interval = max(interval_us * 1e-6, 0.001)
             self.intervals[msg_id] = interval
@@ -261,6 +263,25 @@ def _attitude_quaternion(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
     return tm.mav.attitude_quaternion_encode(boot_ms(now), *q, float(r[0]), float(r[1]), float(r[2]))
 
 
+def _odometry(tm: Telemetry, now: float) -> mavlink.MAVLink_message | None:
+    if not tm.ap.has("local", now):
+        return None
+    p, v = tm.noisy_ned(now), tm.dyn.v[tm.i]
+    q = _attitude_quaternion(tm, now)
+    nan21 = [math.nan] * 21
+    return tm.mav.odometry_encode(boot_ms(now) * 1000, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
+                                  float(p[0]), float(p[1]), float(p[2]), [q.q1, q.q2, q.q3, q.q4],
+                                  float(v[0]), float(v[1]), float(v[2]), q.rollspeed, q.pitchspeed, q.yawspeed,
+                                  nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+
+
+def _highres_imu(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
+    d, i = tm.dyn, tm.i
+    a, r = d.a[i], d.rates[i]
+    return tm.mav.highres_imu_encode(boot_ms(now) * 1000, float(a[0]), float(a[1]), float(a[2]) - 9.81,
+                                     float(r[0]), float(r[1]), float(r[2]), 0.2, 0.0, 0.4, 1013.0, 0.0, 0.0, 20.0, 0x1FFF, 0)
+
+
 def _vfr_hud(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
     d, i = tm.dyn, tm.i
     v = d.v[i]
@@ -307,6 +328,8 @@ _BUILDERS: dict[int, Callable[[Telemetry, float], mavlink.MAVLink_message | None
     M.MAVLINK_MSG_ID_ATTITUDE: _attitude,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
     M.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
+    M.MAVLINK_MSG_ID_ODOMETRY: _odometry,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: _highres_imu,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: _extended_sys_state,
     M.MAVLINK_MSG_ID_HOME_POSITION: _home_position,
     M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: _gps_global_origin,

@@ -9,6 +9,7 @@ from gcs_tau.flight.budget import link_capacity, predict, refusal
 from gcs_tau.flight.fleetfile import shared_links
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import PlannedVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 
 
 def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle]) -> None:
@@ -19,7 +20,8 @@ def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle]) -> None
     links = {url: [e.id for e in es] for url, es in shared_links(entries).items()}
     caps = {url: link_capacity(url, es[0].baud, next((e.capacity for e in es if e.capacity is not None), None))
             for url, es in shared_links(entries).items()}
-    s.budget = predict(links, caps, rate_hz=s.opts.rate, signed=s.signing_key is not None, speedup=s.opts.speedup)
+    aps = {vid: AUTOPILOTS[e.autopilot] if e.autopilot is not None else None for vid, e in entries.items()}
+    s.budget = predict(links, caps, rate_hz=s.opts.rate, signed=s.signing_key is not None, speedup=s.opts.speedup, autopilots=aps)
     s.event("link budget", links={n.link: n.record() for n in s.budget})
     reason = refusal(s.budget)
     if reason is not None:

@@ -8,12 +8,13 @@ from collections.abc import Mapping
 
 from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, CONNECT_TIMEOUT
 from gcs_tau.flight.phases.ready import wait_ready
+from gcs_tau.flight.phases.streams import log_quieted, stream_requests
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.vehicle import ConnectedVehicle, PlannedVehicle
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.forward import ForwardRelay
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, LinkError, VehicleLink
+from gcs_tau.mavlink.link import LinkError, VehicleLink
 
 SIGNING_GRACE = 2.0
 """Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""
@@ -107,14 +108,18 @@ def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> 
     """Telemetry streams at the rates the flight needs, home and EKF origin (``Refused`` when
     a signed link gets no acknowledgement at all: the vehicle does not accept the key)."""
     cmds: list[tuple[str, PendingCommand]] = []
+    quiet: dict[str, dict[str, PendingCommand]] = {}
     kw = s.command_options()
     for vid, v in vehicles.items():
-        for name, hz in STREAM_RATES_HZ.items():
-            cmds.append((vid, v.link.request_message_interval(message_id(name), hz, **kw)))
+        wanted, quiet[vid] = stream_requests(s, vid, v)
+        cmds.extend((vid, c) for c in wanted)
         for name in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
             cmds.append((vid, v.link.request_message(message_id(name), **kw)))
-    per_link = max(1, len(cmds) // max(1, len(vehicles)))
-    s.hub.wait_commands([c for _, c in cmds], timeout=ACK_TIMEOUT * COMMAND_ATTEMPTS * per_link + 1.0)
+    per_link = max(1, (len(cmds) + sum(map(len, quiet.values()))) // max(1, len(vehicles)))
+    s.hub.wait_commands([c for _, c in cmds] + [c for q in quiet.values() for c in q.values()],
+                        timeout=ACK_TIMEOUT * COMMAND_ATTEMPTS * per_link + 1.0)
+    for vid, q in quiet.items():
+        log_quieted(s, vid, q)
     for vid, c in cmds:
         if not c.accepted:
             s.event("command", vid, command=c.name, result=c.describe(), param1=c.params[0] if c.params else None)

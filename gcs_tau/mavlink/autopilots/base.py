@@ -43,6 +43,14 @@ class AutopilotType:
     refusal_prefixes: ClassVar[tuple[str, ...]]
     hold_profile: ClassVar[str | None] = None
     """The ``gcs-tau tune`` profile that steadies a vehicle that cannot hold its start (None: none helps)."""
+    quiet_streams: ClassVar[dict[str, float]] = {}
+    """Streams it sends unasked on the ground station's link that the flight does not read, set for
+    the flight with MAV_CMD_SET_MESSAGE_INTERVAL (Hz, vehicle time; 0: off, interval -1)."""
+    restores_defaults: ClassVar[bool] = False
+    """At the end, every stream the flight set (requested and quieted) is put back to the autopilot's
+    default rate (SET_MESSAGE_INTERVAL interval 0)."""
+    unrequested_hz: ClassVar[dict[str, float]] = {"SYSTEM_TIME": 1.0, "VFR_HUD": 2.0}
+    """What it still sends unasked during the flight (Hz, vehicle time), for the link budget."""
 
     def __repr__(self) -> str:
         return f"<autopilot {self.name}>"

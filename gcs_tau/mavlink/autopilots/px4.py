@@ -34,6 +34,23 @@ class PX4(AutopilotType):
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("Arming denied", "Preflight Fail", "Preflight check")
     arming_fallback: ClassVar[str | None] = "LOITER"
     hold_profile: ClassVar[str | None] = "px4-sih"
+    quiet_streams: ClassVar[dict[str, float]] = {
+        **dict.fromkeys(("ODOMETRY", "HIGHRES_IMU", "POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT",
+                         "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET", "ATTITUDE_QUATERNION", "ALTITUDE", "DISTANCE_SENSOR",
+                         "TIMESYNC", "ESTIMATOR_STATUS", "SCALED_PRESSURE", "VIBRATION", "PING",
+                         "OPEN_DRONE_ID_LOCATION", "OPEN_DRONE_ID_SYSTEM", "UTM_GLOBAL_POSITION", "GPS2_RAW",
+                         "NAV_CONTROLLER_OUTPUT", "ADSB_VEHICLE", "COLLISION"), 0.0),
+        "VFR_HUD": 2.0,
+    }
+    """PX4 1.15's offboard link (``mavlink start -m onboard``, udp 14540+i) streams ~16.7 kB/s before any
+    request (measured on SIH: ODOMETRY 30 Hz 7.5 kB/s, HIGHRES_IMU 50 Hz 3.8 kB/s, ...); these are off
+    for the flight but VFR_HUD (the thrust of the flight plots) at 2 Hz. TIMESYNC here is PX4's own
+    request stream; it still answers the ground station's."""
+    restores_defaults: ClassVar[bool] = True
+    unrequested_hz: ClassVar[dict[str, float]] = {"VFR_HUD": 2.0, "SYSTEM_TIME": 1.0, "HOME_POSITION": 0.5,
+                                                  "MISSION_CURRENT": 1.0}
+    """Left after the quieting (measured on SIH; also ~1 Hz of LINK_NODE_STATUS and CURRENT_MODE and ~0.5 Hz
+    of message ids 380 and 411, ~90 B/s, outside the dialect gcs-tau uses)."""
 
     def mode_name(self, custom_mode: int) -> str:
         if custom_mode & 0x00FF0000 == PX4_TERMINATION:

@@ -127,6 +127,8 @@ class AutopilotModel(ABC):
     """``command`` of the COMMAND_ACK answering a SET_MODE message."""
     GLOBAL_INT_ACCELERATION: ClassVar[bool]
     """Whether SET_POSITION_TARGET_GLOBAL_INT's acceleration is used."""
+    EXTRA_RATES_HZ: ClassVar[dict[str, float]] = {}
+    """Default streams beyond :data:`gcs_tau.sim.telemetry.DEFAULT_RATES_HZ` (message name -> Hz, sim time)."""
     ARMED_TEXT: ClassVar[str]
     NO_POSITION_TEXT: ClassVar[str]
     ARM_CHECK_TEXT: ClassVar[str]

@@ -97,21 +97,14 @@ def run(args: argparse.Namespace) -> int:
                 stacks.let_go()  # the checks' clients, then the ground station's, keep it running
                 print(f"waiting until {', '.join(ids)} are ready (about a minute)", file=sys.stderr, flush=True)
                 fleet.settle()
-        except (StackError, AssertionError, OSError) as err:
-            print(f"gcs-tau sitl: {err}", file=sys.stderr)
-            return 1
-        except KeyboardInterrupt:
-            print("stopping every vehicle", file=sys.stderr)
-            return 0
-        for r in fleet.restarted:
-            print(f"power-cycled {r}", file=sys.stderr)
-        text = fleet_text({v.id: (v.stack.connection, v.stack.autopilot, v.stack.sysid) for v in fleet.vehicles})
-        atomic_write_text(out, text)
-        print(text, end="")
-        ready = "" if args.no_wait else "every vehicle is ready; "
-        print(f"fleet file: {out}\n{ready}fly them with: gcs-tau fly {args.mission} --fleet {out}   "
-              "(Ctrl-C here stops every vehicle)", flush=True)
-        try:
+            for r in fleet.restarted:
+                print(f"power-cycled {r}", file=sys.stderr)
+            text = fleet_text({v.id: (v.stack.connection, v.stack.autopilot, v.stack.sysid) for v in fleet.vehicles})
+            atomic_write_text(out, text)
+            print(text, end="")
+            ready = "" if args.no_wait else "every vehicle is ready; "
+            print(f"fleet file: {out}\n{ready}fly them with: gcs-tau fly {args.mission} --fleet {out}   "
+                  "(Ctrl-C here stops every vehicle)", flush=True)
             while True:
                 dead = [v for v in fleet.vehicles if not v.stack.alive()]
                 if dead:

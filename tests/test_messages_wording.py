@@ -219,3 +219,18 @@ def test_an_edited_plan_is_refused_naming_what_changed_and_the_remedy(tmp_path: 
         prepare_plan(path)
     four_parts(str(err.value), vehicles=[], failed="the plan was edited", figures=["edited.json"],
                remedy="to fly: plan the mission again (`gcs-tau plan`)")
+
+
+def test_a_mission_the_planner_cannot_solve_is_refused_with_the_conflicts_left_and_what_to_do(tmp_path):
+    from test_cli_plan import UNSOLVABLE
+
+    from gcs_tau.planning.flyable import FlightRefused, prepare_plan
+
+    mission = tmp_path / "corridor.yaml"
+    mission.write_text(UNSOLVABLE)
+    with pytest.raises(FlightRefused) as refused:
+        prepare_plan(mission)
+    text = str(refused.value)
+    assert "\n" not in text and "no collision-free plan" in text
+    assert "conflicting pair(s) left after stage " in text and "a flyable plan has 0" in text  # the figure and its limit
+    assert "to fly: give the mission more room" in text

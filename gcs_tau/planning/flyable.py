@@ -57,7 +57,9 @@ def prepare_plan(
         mission = load_mission(p)
         plan = plan_mission(mission, **dict(overrides or {}))
         if not plan.solved:
-            raise FlightRefused(f"{p}: the planner found no collision-free plan (stage {plan.stage}); {UNSOLVED_REMEDY}", mission.name)
+            left = plan.metrics.get("conflicts_left")
+            figure = f"{left} conflicting pair(s) left after stage {plan.stage}, a flyable plan has 0" if left else f"stage {plan.stage}"
+            raise FlightRefused(f"{p}: the planner found no collision-free plan ({figure}); {UNSOLVED_REMEDY}", mission.name)
         # fly exactly what the plan file rebuilds (the text goes into the flight log)
         text = planfile.plan_text(plan)
         plan = planfile.plan_from_dict(json.loads(text), str(p))

@@ -259,14 +259,6 @@ def test_a_fleet_file_with_a_duplicate_vehicle_is_refused(tmp_path, capsys):
     assert code == 2 and "duplicate key 'uav1' (first at line 2)" in error_line(err)
 
 
-@pytest.mark.skipif(__import__("importlib.util").util.find_spec("serial") is not None, reason="pyserial is installed here")
-def test_a_serial_vehicle_without_pyserial_is_a_clear_error(plan_file, tmp_path, capsys):
-    code, err = run(capsys, "fly", str(plan_file), "--connect", "uav1=/dev/x,57600", "--connect", "uav2=udpin:0.0.0.0:14551",
-                    "--connect", "uav3=udpin:0.0.0.0:14552", "--yes", "--log", str(tmp_path / "log"))
-    assert code == 2 and "uav1 on a serial port, which needs the pyserial package" in error_line(err)
-    assert not (tmp_path / "log").exists()
-
-
 # --------------------------------------------------------------------------- 11: a closed pipe
 
 

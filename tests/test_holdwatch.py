@@ -108,7 +108,7 @@ def test_the_reason_names_each_vehicle_its_error_the_limit_its_origin_and_both_r
     failing = w.failing(now)
     assert [f.vehicle for f in failing] == ["fp1", "fa1"]
     origin = limit_origin(max_tracking_error=None, tracking_tolerance=0.25)
-    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1"])
+    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, {"px4-sih": ["fp1"]})
     assert text.startswith("fp1, fa1 cannot hold still at their starts: distance from the start over the last 8 s: "
                            "fp1 0.31 m (median; at best 0.29 m, never within the limit), fa1 0.45 m (median; at best 0.45 m")
     assert "the hold limit is 0.125 m (half the mission's tracking_tolerance 0.25 m)" in text
@@ -122,13 +122,13 @@ def test_the_reason_names_each_vehicle_its_error_the_limit_its_origin_and_both_r
     w.add("fp4", 12.9, 0.2)  # outside now, but within most of the window
     others = w.outside(now, but=["fp1", "fa1"], mostly=True)
     assert [f.vehicle for f in others] == ["fp3"] and [f.vehicle for f in w.outside(now, but=["fp1", "fa1"])] == ["fp3", "fp4"]
-    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, ["fp1", "fp3"], others)
+    text = cannot_hold_reason(failing, LIMIT, 1.0, origin, {"px4-sih": ["fp1", "fp3"]}, others)
     assert "; mostly outside the limit too: fp3 0.20 m (median" in text and "PX4 SIH vehicles (fp1, fp3)" in text
     # the limit from --max-tracking-error: that is what to raise
     origin = limit_origin(max_tracking_error=0.5, tracking_tolerance=0.25)
     assert origin == "half --max-tracking-error 0.5 m"
-    assert "a larger --max-tracking-error" in cannot_hold_reason(failing, 0.25, 1.0, origin, [])
-    assert "tune" not in cannot_hold_reason(failing, 0.25, 1.0, origin, [])
+    assert "a larger --max-tracking-error" in cannot_hold_reason(failing, 0.25, 1.0, origin, {})
+    assert "tune" not in cannot_hold_reason(failing, 0.25, 1.0, origin, {})
 
 
 def test_the_timeout_reason_keeps_its_words_and_says_who_was_where():
@@ -137,7 +137,7 @@ def test_the_timeout_reason_keeps_its_words_and_says_who_was_where():
         w.add("uav1", k * DT, 0.02)
         w.add("uav2", k * DT, 0.2)
     origin = limit_origin(max_tracking_error=None, tracking_tolerance=0.25)
-    text = timeout_reason(90.0, w, 4.9, {"uav3": "did not reach its start altitude (at -1.4 m from it)"}, origin, ["uav2"])
+    text = timeout_reason(90.0, w, 4.9, {"uav3": "did not reach its start altitude (at -1.4 m from it)"}, origin, {"px4-sih": ["uav2"]})
     assert text.startswith("timeout: climb to the start points and hold there not done within 90 s: uav3 did not reach")
     assert "; outside the hold limit at the end, distance from the start over the last 5 s: uav2 0.20 m (median" in text
     assert "uav1" not in text and "the hold limit is 0.125 m" in text and "tune" in text

@@ -188,10 +188,10 @@ def test_hold_cannot_pass_and_climb_timeout_name_vehicles_errors_limit_origin_an
         w.add("fp1", k * 0.1, 0.31)
         w.add("fp2", k * 0.1, 0.05)
     origin = limit_origin(max_tracking_error=None, tracking_tolerance=0.25)
-    text = cannot_hold_reason(w.failing(12.9), 0.125, 1.0, origin, ["fp1"])
+    text = cannot_hold_reason(w.failing(12.9), 0.125, 1.0, origin, {"px4-sih": ["fp1"]})
     four_parts(text, vehicles=["fp1"], failed="cannot hold still at its start", figures=["0.31 m", "0.125 m", "tracking_tolerance 0.25 m"],
                remedy="gcs-tau tune --profile px4-sih")
-    text = timeout_reason(90.0, w, 12.9, {}, origin, ["fp1"])
+    text = timeout_reason(90.0, w, 12.9, {}, origin, {"px4-sih": ["fp1"]})
     four_parts(text, vehicles=["fp1"], failed="timeout: climb to the start points and hold there", figures=["90 s", "0.31 m", "0.125 m"],
                remedy="To fly: ")
 

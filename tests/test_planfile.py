@@ -113,10 +113,19 @@ def test_mission_problems_compares_with_a_mission_file(plan):
         (lambda d: d["mission"]["vehicles"][0].update(goal=[1, 2]), "mission: invalid mission"),
         (lambda d: d.update(stage="magic"), "stage: expected global, cr-dst or cr-iiw"),
         (lambda d: d.update(solved="yes"), "solved: expected true or false"),
+        (lambda d: d.update(seed=-1), "seed: expected an integer 0 to 9223372036854775807, got -1"),
+        (lambda d: d.update(seed=2**63), "seed: expected an integer 0 to 9223372036854775807, got 9223372036854775808"),
     ],
 )
 def test_malformed_plans_name_the_field(plan, tmp_path, edit, expected):
     assert expected in load_error(plan, edit, tmp_path)
+
+
+def test_a_plan_of_the_largest_seed_loads_and_verifies(plan, tmp_path):
+    """Any seed ``--seed`` and the mission accept (up to 2**63 - 1) gives a plan file ``check`` and ``fly`` read."""
+    p = tmp_path / "p.json"
+    save_plan(replace(plan, seed=2**63 - 1), p)
+    assert load_plan(p).seed == 2**63 - 1 and integrity_of(p) == []
 
 
 def load_error(plan, edit, tmp_path) -> str:

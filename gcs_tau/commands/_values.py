@@ -10,6 +10,8 @@ import argparse
 import math
 from collections.abc import Callable
 
+from gcs_tau.core.limits import MAX_SEED
+
 
 def real(low: float | None = None, high: float | None = None, *, above: float | None = None,
          below: float | None = None) -> Callable[[str], float]:
@@ -50,7 +52,7 @@ def integer(low: int | None = None, high: int | None = None) -> Callable[[str], 
     return parse
 
 
-SEED = integer(0, 2**63 - 1)
+SEED = integer(0, MAX_SEED)
 """A random seed."""
 PORT = integer(1, 65535)
 """A UDP/TCP port."""

@@ -306,7 +306,6 @@ def _fly(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace,
     """The flight itself, on the simulated fleet or the vehicles of --connect/--fleet."""
     from gcs_tau.flight.fleetfile import (
         apply_link_capacity,
-        check_drivers,
         load_fleet,
         match_fleet,
         parse_connect_args,
@@ -328,7 +327,6 @@ def _fly(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace,
             fleet = load_fleet(args.fleet)
             source = str(args.fleet)
         match_fleet(fleet, ids, source)
-        check_drivers(fleet, source)
         fleet = {v: (replace(e, autopilot=autopilots[v]) if v in autopilots else e) for v, e in fleet.items()}
         drags = parse_drag_args(getattr(args, "drag_feed_forward", None), ids)
         fleet = {v: (replace(e, drag=drags[v]) if v in drags else e) for v, e in fleet.items()}

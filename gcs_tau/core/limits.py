@@ -36,6 +36,8 @@ MAX_QUOTE_CHARS = 80
 """An error message quotes at most this much of a bad value."""
 MAX_LISTED = 20
 """An error message lists at most this many problems (and says how many more)."""
+MAX_SEED = 2**63 - 1
+"""The largest planner seed (mission ``planner.seed``, ``--seed``, a plan file's ``seed``): numpy's seeds are 64-bit, JSON readers keep 63."""
 MAX_MAGNITUDE = 1e9
 """The largest magnitude of a number in a mission or plan (m, s, m/s...): far beyond any flight,
 far below where squares and products overflow, and times stay exact as multiples of 2^-20 s

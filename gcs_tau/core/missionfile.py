@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, PlainValidator, ValidationErr
 from pydantic_core import ErrorDetails
 
 from gcs_tau.core.errors import InputError, listed, quoted
-from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_MISSION_BYTES, MAX_VEHICLES, MAX_VIA_POINTS
+from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_MISSION_BYTES, MAX_SEED, MAX_VEHICLES, MAX_VIA_POINTS
 from gcs_tau.core.mission import (
     DEFAULT_ARRIVAL_SLACK,
     DEFAULT_ITERATIONS,
@@ -98,7 +98,7 @@ class _Planner(_Model):
     strategy: Literal["tau-h", "tau-g", "tau-j", "oaat"] = "tau-h"
     particles: Annotated[int, Field(ge=2, le=100000)] = DEFAULT_PARTICLES
     iterations: Annotated[int, Field(ge=1, le=1000000)] = DEFAULT_ITERATIONS
-    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)] = 0
 
 
 class _Vehicle(_Model):

@@ -14,8 +14,7 @@ string (see ``gcs_tau.mavlink.connection.validate_connection``); ``autopilot`` (
 ``px4``) is only needed when the HEARTBEAT does not tell (and is checked against it
 when it does); ``sysid`` picks one system when the connection carries several: vehicles
 whose ``connect`` strings are equal share one link (one socket or serial port) and each needs
-its own ``sysid`` there; ``baud`` is for serial ports (which need the optional ``pyserial``
-package); ``capacity`` (B/s, both directions together) is what the link carries (default: a
+its own ``sysid`` there; ``baud`` is for serial ports; ``capacity`` (B/s, both directions together) is what the link carries (default: a
 serial link's baud / 10, else unlimited), given once per link. Unknown and
 duplicate keys are errors; the file holds at most 1 MiB and 1,000 vehicles
 (:mod:`gcs_tau.core.limits`). Every error names the field path (``vehicles.uav2.autopilot``)
@@ -24,7 +23,6 @@ and what was expected.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -93,15 +91,6 @@ class _Fleet(BaseModel):
                 raise ValueError("two vehicle ids are the same once read as text (e.g. 1 and '1')")
             return out
         return v
-
-
-def check_drivers(fleet: Mapping[str, FleetEntry], source: str) -> None:
-    """``InputError`` when a vehicle of ``fleet`` is on a serial port and the pyserial package
-    that pymavlink opens serial ports with (an optional dependency) is not installed."""
-    serial = [e.id for e in fleet.values() if not e.connect.startswith(("udp", "tcp"))]
-    if serial and importlib.util.find_spec("serial") is None:
-        raise InputError(f"{source}: {', '.join(serial)} on a serial port, which needs the pyserial package "
-                         "(not installed): pip install pyserial")
 
 
 def format_validation_error(err: ValidationError, source: str) -> str:

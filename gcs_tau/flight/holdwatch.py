@@ -139,19 +139,29 @@ def limit_origin(*, max_tracking_error: float | None, tracking_tolerance: float)
     return f"half the mission's tracking_tolerance {tracking_tolerance:g} m"
 
 
-def remedies(origin: str, px4: Sequence[str]) -> str:
+def remedies(origin: str, tunable: Mapping[str, Sequence[str]]) -> str:
     """What to do about vehicles that cannot hold within the limit of ``origin`` (:func:`limit_origin`);
-    ``px4``: those of them that are PX4 (SIH: the estimator profile helps)."""
+    ``tunable``: ``gcs-tau tune`` profile name -> those of them it helps (their autopilot's ``hold_profile``)."""
+    from gcs_tau.flight.vehicle_setup import PROFILES
+
     out = []
-    if px4:
-        out.append(f"run `gcs-tau tune --profile px4-sih` on the PX4 SIH vehicles ({', '.join(px4)}): with PX4's default "
-                   "estimator settings their position wanders 0.3-0.5 m, tuned 0.07-0.15 m")
+    for name, vehicles in tunable.items():
+        if vehicles:
+            note = PROFILES[name].hold_note
+            what, _, why = note.partition(": ")
+            out.append(f"run `gcs-tau tune --profile {name}` on {what or 'the vehicles'} ({', '.join(vehicles)})"
+                       + (f": {why}" if why else ""))
     if "--max-tracking-error" in origin:
         out.append("fly with a larger --max-tracking-error (the hold limit is half of it), within the mission's tracking_tolerance")
     else:
         out.append("give the mission a larger tracking_tolerance (the hold limit is half of it) and a PAZ large enough for it "
                    "(the plan keeps every pair safe_distance + 2 x tracking_tolerance apart)")
     return "; or ".join(out)
+
+
+def among(tunable: Mapping[str, Sequence[str]], vehicles: set[str]) -> dict[str, list[str]]:
+    """``tunable`` (profile -> vehicles) kept to ``vehicles``."""
+    return {name: [v for v in vs if v in vehicles] for name, vs in tunable.items()}
 
 
 def _figures_text(figures: Sequence[HoldFigures], limit: float) -> str:
@@ -164,20 +174,21 @@ def _span(figures: Sequence[HoldFigures]) -> str:
     return f"{max(f.span for f in figures):.0f} s"
 
 
-def cannot_hold_reason(failing: Sequence[HoldFigures], limit: float, settle: float, origin: str, px4: Sequence[str],
+def cannot_hold_reason(failing: Sequence[HoldFigures], limit: float, settle: float, origin: str,
+                       tunable: Mapping[str, Sequence[str]],
                        others: Sequence[HoldFigures] = ()) -> str:
     """The abort reason when :meth:`HoldWatch.failing` called ``failing`` (``others``: vehicles mostly outside the limit
-    too, not called yet): per vehicle the error seen, the limit and where it comes from, what to do (``px4``: the PX4 ones
-    among them)."""
+    too, not called yet): per vehicle the error seen, the limit and where it comes from, what to do (``tunable``: profile
+    -> the vehicles among them it helps, :func:`remedies`)."""
     who = ", ".join(f.vehicle for f in failing)
     also = f"; mostly outside the limit too: {_figures_text(others, limit)}" if others else ""
     return (f"{who} cannot hold still at {'its start' if len(failing) == 1 else 'their starts'}: distance from the start over "
             f"the last {_span(failing)}: {_figures_text(failing, limit)}{also}; the hold limit is {limit:g} m ({origin}), and "
-            f"every vehicle must hold within it for {settle:g} s before the start. To fly: {remedies(origin, px4)}")
+            f"every vehicle must hold within it for {settle:g} s before the start. To fly: {remedies(origin, tunable)}")
 
 
 def timeout_reason(timeout: float, watch: HoldWatch, now: float, not_following: Mapping[str, str], origin: str,
-                   px4: Sequence[str]) -> str:
+                   tunable: Mapping[str, Sequence[str]]) -> str:
     """The abort reason when the climb and hold were not done within ``timeout`` (vehicle s): ``not_following``
     ``{vehicle: why}`` for those not yet following setpoints at their starts, and the hold figures of those outside the
     limit now."""
@@ -191,5 +202,5 @@ def timeout_reason(timeout: float, watch: HoldWatch, now: float, not_following: 
         text += ": " + "; ".join(parts)
     if outside:
         text += (f"; the hold limit is {watch.limit:g} m ({origin}), held for {watch.settle:g} s. "
-                 f"To fly: {remedies(origin, [v for v in px4 if v in {f.vehicle for f in outside}])}")
+                 f"To fly: {remedies(origin, among(tunable, {f.vehicle for f in outside}))}")
     return text

@@ -42,6 +42,8 @@ class Profile:
     summary: str
     drag: tuple[str, str] | None = None
     """(linear drag N/(m/s), mass kg) parameters read to print the drag to feed forward (None: none)."""
+    hold_note: str = ""
+    """Which vehicles it is for and what it changes about holding still, for a refusal that names it as a remedy."""
 
 
 PROFILES: dict[str, Profile] = {
@@ -50,7 +52,8 @@ PROFILES: dict[str, Profile] = {
         {"EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1,
          "MPC_XY_P": 1.8, "MPC_XY_VEL_P_ACC": 3.0, "MPC_XY_VEL_I_ACC": 1.5, "MPC_Z_P": 1.5, "MPC_Z_VEL_P_ACC": 6.0},
         "SIH_KDV",
-        "PX4 SIH: EKF2 IMU noise set to what SIH simulates, tighter position-controller gains", ("SIH_KDV", "SIH_MASS")),
+        "PX4 SIH: EKF2 IMU noise set to what SIH simulates, tighter position-controller gains", ("SIH_KDV", "SIH_MASS"),
+        "the PX4 SIH vehicles: with PX4's default estimator settings their position wanders 0.3-0.5 m, tuned 0.07-0.15 m"),
     "px4-defaults": Profile(
         "px4-defaults", "px4", PX4_1_15_DEFAULTS, None,
         "PX4 1.15's defaults of the parameters px4-sih changes"),

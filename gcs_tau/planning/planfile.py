@@ -38,7 +38,7 @@ from gcs_tau.core import tau
 from gcs_tau.core.errors import InputError, quoted
 from gcs_tau.core.fileio import atomic_write_text
 from gcs_tau.core.jsonfile import read_json_file
-from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_PLAN_BYTES
+from gcs_tau.core.limits import MAX_MAGNITUDE, MAX_PLAN_BYTES, MAX_SEED
 from gcs_tau.core.mission import Mission
 from gcs_tau.core.missionfile import mission_from_dict, mission_to_dict
 from gcs_tau.core.trajectory import VIA_MODES, Segment, Trajectory
@@ -188,13 +188,15 @@ def mission_problems(plan: Plan, mission: Mission) -> list[str]:
     return [f"the mission differs from the one the plan was made for (fields: {', '.join(fields)})"]
 
 
-def _need(obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, source: str) -> Any:
+def _need(obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, source: str,
+          magnitude: float = MAX_MAGNITUDE) -> Any:
+    """``obj[key]``, of ``kind`` and at most ``magnitude`` in magnitude when a number, or ``InputError`` naming it."""
     if key not in obj:
         raise InputError(f"{source}: {where}{'.' if where else ''}{key}: required field is missing")
     value = obj[key]
     ok = isinstance(value, kind) and not (isinstance(value, bool) and kind in (int, float, (int, float)))
-    if ok and isinstance(value, (int, float)) and not isinstance(value, bool) and not abs(value) <= MAX_MAGNITUDE:
-        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: {quoted(value)} is beyond {MAX_MAGNITUDE:g} in magnitude")
+    if ok and isinstance(value, (int, float)) and not isinstance(value, bool) and not abs(value) <= magnitude:
+        raise InputError(f"{source}: {where}{'.' if where else ''}{key}: {quoted(value)} is beyond {magnitude:g} in magnitude")
     if not ok:
         raise InputError(f"{source}: {where}{'.' if where else ''}{key}: expected {_kind(kind)}, got {quoted(value)}")
     return value
@@ -231,7 +233,9 @@ def plan_from_dict(data: dict[str, Any], source: str = "<plan>") -> Plan:
     if mission.auto_arrival:
         raise InputError(f"{source}: mission.arrival_time: a plan's mission holds the arrival time chosen, not 'auto'")
     strategy = _need(data, "strategy", str, "", source)
-    seed = _need(data, "seed", int, "", source)
+    seed = _need(data, "seed", int, "", source, magnitude=float("inf"))
+    if not 0 <= seed <= MAX_SEED:
+        raise InputError(f"{source}: seed: expected an integer 0 to {MAX_SEED}, got {seed}")
     solved = _need(data, "solved", bool, "", source)
     stage = _need(data, "stage", str, "", source)
     if stage not in STAGES:

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
-from gcs_tau.flight.holdwatch import HoldFigures, HoldWatch, cannot_hold_reason, limit_origin, timeout_reason
+from gcs_tau.flight.holdwatch import HoldFigures, HoldWatch, among, cannot_hold_reason, limit_origin, timeout_reason
 from gcs_tau.flight.monitor import Sample
 from gcs_tau.flight.options import HOLD_SETTLE
 from gcs_tau.flight.session import Session
@@ -34,15 +34,18 @@ class ClimbWatch:
             if v.offboard and latest is not None and latest is not self._seen.get(v.id):
                 self._seen[v.id] = latest
                 self.watch.add(v.id, now, float(np.linalg.norm(latest.pos - v.plan.start)))
-        px4 = [v.id for v in self.vehicles.values() if v.ap.hold_profile is not None]
+        tunable: dict[str, list[str]] = {}
+        for v in self.vehicles.values():
+            if v.ap.hold_profile is not None:
+                tunable.setdefault(v.ap.hold_profile, []).append(v.id)
         failing = self.watch.failing(now)
         if failing:
             others = self.watch.outside(now, but=[f.vehicle for f in failing], mostly=True)
             self.s.event("hold cannot pass", figures=_record(failing), outside=_record(others), limit_m=self.watch.limit)
             raise FlightAborted(cannot_hold_reason(failing, self.watch.limit, self.watch.settle, self.origin,
-                                                   [v for v in px4 if v in {f.vehicle for f in (*failing, *others)}], others))
+                                                   among(tunable, {f.vehicle for f in (*failing, *others)}), others))
         if now >= self.deadline:
-            raise FlightAborted(timeout_reason(self.s.opts.climb_timeout, self.watch, now, self._not_following(), self.origin, px4))
+            raise FlightAborted(timeout_reason(self.s.opts.climb_timeout, self.watch, now, self._not_following(), self.origin, tunable))
 
     def _not_following(self) -> dict[str, str]:
         """``{vehicle: why}`` of the vehicles not following setpoints at their starts yet."""

@@ -147,3 +147,18 @@ def assert_log_complete(log: Path, vehicles: list[str]) -> None:
         assert (log / f"{v}.tlog").stat().st_size > 0
         assert "HEARTBEAT" in mavlogdump(log / f"{v}.tlog", "HEARTBEAT")
         assert (log / "track" / f"{v}.csv").exists() and (log / "setpoints" / f"{v}.csv").exists()
+
+
+def assert_refused_by_the_link_budget(log: Path, code: int, capacity: str, available: str) -> None:
+    """The paper fleet's flight (log ``log``, exit ``code``) was refused by the link budget before anything
+    connected or armed, naming its need and ``80% of its {capacity} B/s is {available} B/s``."""
+    s = summary(log)
+    assert code == 1 and s["status"] == "refused"
+    reason = s["reason"]
+    assert reason.startswith("link budget: ") and "(uav1, uav2, uav3, uav4, uav5) needs " in reason
+    assert f"80% of its {capacity} B/s is {available} B/s" in reason
+    names = event_names(log)
+    assert "link budget" in names and "link opened" not in names and "armed" not in names
+    for vid in ("uav1", "uav2", "uav3", "uav4", "uav5"):
+        assert not sim_track(log, vid)["armed"].any(), vid
+

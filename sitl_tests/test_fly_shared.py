@@ -9,7 +9,15 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cli, plan_copy, sim_track, summary
+from flyhelp import (
+    FLY_SPEEDUP,
+    PAPER5,
+    SIM_TRACKING_LIMIT,
+    assert_refused_by_the_link_budget,
+    fly_cli,
+    plan_copy,
+    summary,
+)
 
 from gcs_tau.commands.report import format_summary
 from gcs_tau.core.missionfile import load_mission
@@ -150,15 +158,7 @@ def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_i
     log = tmp_path / "log"
     code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
                    "--link-capacity", "2000", "--yes", "--log", str(log))
-    s = summary(log)
-    assert code == 1 and s["status"] == "refused"
-    reason = s["reason"]
-    assert reason.startswith("link budget: ") and "(uav1, uav2, uav3, uav4, uav5) needs " in reason
-    assert "80% of its 2000 B/s is 1600 B/s" in reason
-    names = event_names(log)
-    assert "link budget" in names and "link opened" not in names and "armed" not in names
-    for vid in ("uav1", "uav5"):
-        assert not sim_track(log, vid)["armed"].any(), vid
+    assert_refused_by_the_link_budget(log, code, "2000", "1600")
 
 
 def test_the_refusal_names_the_setpoint_rate_that_would_fit(tmp_path):

@@ -39,3 +39,47 @@ def test_a_mission_leaving_no_tracking_tolerance_is_never_flown(tmp_path, capsys
     assert "tracking_tolerance is 0 m" in capsys.readouterr().err
     summary = read_summary(log)  # a refused flight leaves its log, with nothing connected
     assert summary["status"] == "refused" and "tracking_tolerance is 0 m" in summary["reason"] and not (log / "track").exists()
+
+
+def test_the_simulated_radio_and_calibration_options_are_checked_before_planning(capsys):
+    assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:0.0.0.0:14550", "--sim-radio", "57600", "--yes"]) == 2
+    assert "--sim-radio: only with --sim" in capsys.readouterr().err
+    assert main(["fly", "missions/paper-5uav.yaml", "--connect", "uav1=udpin:0.0.0.0:14550", "--sim-calibrated", "--yes"]) == 2
+    assert "--sim-calibrated: only with --sim" in capsys.readouterr().err
+    assert main(["fly", "missions/paper-5uav.yaml", "--sim", "--sim-radio-buffer", "4000", "--yes"]) == 2
+    assert "--sim-radio-buffer: only with --sim-radio BAUD" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "missions/paper-5uav.yaml", "--sim", "--sim-radio", "300", "--yes"])
+    assert exc.value.code == 2 and "--sim-radio: expected an integer >= 1200 <= 2000000, got '300'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "missions/paper-5uav.yaml", "--sim", "--sim-radio", "57600", "--sim-radio-buffer", "100", "--yes"])
+    assert exc.value.code == 2 and "--sim-radio-buffer: expected an integer >= 280" in capsys.readouterr().err
+
+
+def test_the_simulated_radio_and_calibration_reach_the_simulated_fleets_config():
+    import argparse
+
+    from gcs_tau.commands import fly
+    from gcs_tau.sim import SimConfig
+
+    p = argparse.ArgumentParser()
+    fly.add_arguments(p)
+    args = p.parse_args(["m.yaml", "--sim", "--sim-radio", "57600", "--sim-radio-latency", "20", "--sim-radio-loss", "0.01",
+                         "--sim-calibrated"])
+    config = fly.sim_options(args)["sim_config"]
+    assert config == {"calibrated": True, "radio_baud": 57600, "radio_buffer": 1850, "radio_latency_ms": 20.0, "radio_loss": 0.01}
+    cfg = SimConfig(speedup=4.0, shared_port=True, **config)
+    radio = cfg.radio(0)
+    assert (radio.rate, radio.latency, radio.loss) == (4 * 5760.0, 0.02, 0.01)  # 4x faster in wall time, latency in sim s
+    assert fly.sim_options(p.parse_args(["m.yaml", "--sim"]))["sim_config"] == {
+        "calibrated": False, "radio_baud": None, "radio_buffer": 1850, "radio_latency_ms": 0.0, "radio_loss": 0.0}
+
+
+def test_gcs_tau_sim_runs_a_calibrated_fleet_behind_one_radio_and_prints_its_figures(capsys):
+    assert main(["sim", "--vehicles", "2", "--shared-port", "--radio", "57600", "--calibrated", "--duration", "0.5", "--speedup", "5"]) == 0
+    err = capsys.readouterr().err
+    assert "2 vehicle(s) on one shared port" in err and ", calibrated;" in err
+    assert "# one radio for the fleet: 57600 baud = 5760 B/s both ways together, half duplex, 1850-byte buffer each end" in err
+    assert "# radio udpout:127.0.0.1:" in err and " B up / " in err and "peak " in err
+    assert main(["sim", "--vehicles", "2", "--radio-latency", "5"]) == 2
+    assert "--radio-latency: only with --radio BAUD" in capsys.readouterr().err

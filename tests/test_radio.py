@@ -38,3 +38,43 @@ def test_more_offered_than_the_rate_carries_is_capped_at_the_rate():
 def test_a_packet_without_bytes_is_refused():
     with pytest.raises(ValueError):
         Radio(57600).offer(0, 0.0)
+
+
+def test_each_end_has_its_own_buffer_but_both_share_the_airtime():
+    r = Radio(57600, buffer_bytes=1000)
+    assert all(r.offer(100, 0.0, "down") is not None for _ in range(10))
+    assert r.offer(100, 0.0, "down") is None  # the air side's buffer is full
+    up = r.offer(100, 0.0, "up")  # the ground radio's is not: it goes, after the downlink on the air
+    assert up == pytest.approx(1100 / 5760)
+    f = r.figures()
+    assert f["down"]["dropped"] == 1 and f["up"]["dropped"] == 0 and (f["up"]["bytes"], f["down"]["bytes"]) == (100, 1000)
+    assert f["peak_queue_s"] == pytest.approx(1000 / 5760, abs=1e-4)
+
+
+def test_a_faster_simulation_runs_the_radio_as_much_faster_and_its_figures_stay_in_radio_time():
+    slow, fast = Radio(57600, latency=0.05), Radio(57600, latency=0.05, speedup=4.0)
+    assert fast.rate == pytest.approx(4 * slow.rate)
+    t_slow, t_fast = slow.offer(576, 0.0), fast.offer(576, 0.0)
+    assert t_slow == pytest.approx(0.15) and t_fast == pytest.approx(0.15 / 4)
+    slow.offer(576, 0.0)
+    fast.offer(576, 0.0)
+    assert slow.figures()["peak_queue_s"] == pytest.approx(fast.figures()["peak_queue_s"]) == pytest.approx(0.1)
+    assert fast.figures(elapsed=1.0)["down"]["Bps"] == pytest.approx(1152 / 4.0, abs=0.1)  # per radio second
+
+
+def test_losses_on_the_air_are_seeded_and_use_their_airtime():
+    def run(seed: int) -> list[bool]:
+        r = Radio(57600, buffer_bytes=100_000, loss=0.3, seed=seed)
+        return [r.offer(50, 0.0) is None for _ in range(200)]
+
+    a = run(1)
+    assert a == run(1) and a != run(2)
+    assert 30 <= sum(a) <= 90
+    r = Radio(57600, loss=0.999999, seed=0)
+    assert r.offer(576, 0.0) is None and r.busy_until == pytest.approx(0.1) and r.figures()["down"]["lost"] == 1
+
+
+@pytest.mark.parametrize("kw", [{"baud": 0}, {"buffer_bytes": 100}, {"latency": -1.0}, {"loss": 1.0}, {"speedup": 0.0}])
+def test_a_radio_that_cannot_be_is_refused_naming_what(kw):
+    with pytest.raises(ValueError, match="radio"):
+        Radio(**kw)

@@ -36,7 +36,7 @@ vehicle time) then takes about 15 s."""
 def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     """The vehicle-connection and flight options shared by ``fly`` and ``replay``."""
     from gcs_tau.commands._values import SEED, real
-    from gcs_tau.commands.sim import MAX_LATENCY_MS, MAX_SPEEDUP
+    from gcs_tau.commands.sim import MAX_LATENCY_MS, MAX_SPEEDUP, add_radio_arguments
     from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS, MAX_WAIT_READY_S
     from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
 
@@ -88,6 +88,7 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--sim-seed", type=SEED, default=None, metavar="N", help="seed of the simulated fleet (default 0)")
     s.add_argument("--sim-shared-port", action="store_true", default=None,
                    help="every simulated vehicle on one UDP port (distinct sysids, as a WiFi swarm): the flight shares one link")
+    add_radio_arguments(s.add_argument, "--sim-")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -154,18 +155,23 @@ def signing_key(args: argparse.Namespace) -> str | None:
     return key
 
 
+SIM_RADIO_KEYS = ("sim_radio", "sim_radio_buffer", "sim_radio_latency", "sim_radio_loss", "sim_calibrated")
+"""The ``fly --sim-radio ... --sim-calibrated`` options (``gcs_tau.commands.sim.add_radio_arguments``)."""
+
+
 def sim_options(args: argparse.Namespace) -> dict[str, Any]:
-    """``--sim-loss --sim-latency --sim-seed --sim-shared-port`` as keyword arguments of :func:`fly_sim` (``InputError``
-    when given without ``--sim``: they would be ignored)."""
+    """``--sim-loss --sim-latency --sim-seed --sim-shared-port --sim-radio ... --sim-calibrated`` as keyword
+    arguments of :func:`fly_sim` (``InputError`` when given without ``--sim``: they would be ignored)."""
+    from gcs_tau.commands.sim import radio_options
     from gcs_tau.core.errors import InputError
 
-    given = {k: getattr(args, k, None) for k in ("sim_loss", "sim_latency", "sim_seed", "sim_shared_port")}
+    given = {k: getattr(args, k, None) for k in ("sim_loss", "sim_latency", "sim_seed", "sim_shared_port", *SIM_RADIO_KEYS)}
     if not args.sim:
         extra = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is not None]
         if extra:
             raise InputError(f"{', '.join(extra)}: only with --sim (the simulated fleet)")
     return {"sim_loss": given["sim_loss"] or 0.0, "sim_latency_ms": given["sim_latency"] or 0.0, "sim_seed": given["sim_seed"] or 0,
-            "sim_shared_port": bool(given["sim_shared_port"])}
+            "sim_shared_port": bool(given["sim_shared_port"]), "sim_config": radio_options(args, "sim_")}
 
 
 def check_flight_arguments(args: argparse.Namespace, option_defaults: dict[str, Any] | None = None) -> FlyOptions:

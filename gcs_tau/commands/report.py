@@ -128,7 +128,24 @@ def format_summary(s: dict[str, Any]) -> str:
                      f"p99 {_f(t.get('late_p99_ms'), ' ms')}, max {_f(t.get('late_max_ms'), ' ms')}; period jitter p99 "
                      f"{_f(t.get('jitter_p99_ms'), ' ms')}; longest gap {_f(t.get('gap_max_ms'), ' ms')}; skipped ticks {t.get('skipped_ticks', 0)}")
     lines += _link_lines(s.get("links"))
+    lines += _radio_lines(s.get("sim"))
     return "\n".join(lines)
+
+
+def _radio_lines(sim: object) -> list[str]:
+    """One line per simulated radio of ``summary.json``'s ``sim.radio`` (``fly --sim --sim-radio``)."""
+    from gcs_tau.sim.radio import figures_line
+
+    radios = sim.get("radio") if isinstance(sim, dict) else None
+    if not isinstance(radios, dict):
+        return []
+    out = []
+    for url, fig in radios.items():
+        try:
+            out.append(f"simulated radio {url} ({fig['baud']} baud): {figures_line(fig)}")
+        except (KeyError, TypeError, ValueError):
+            out.append(f"simulated radio {url}: (figures unreadable)")
+    return out
 
 
 def _link_lines(links: object) -> list[str]:

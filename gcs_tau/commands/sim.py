@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from gcs_tau.sim import VehicleSpawn
@@ -24,6 +25,31 @@ MAX_SPEEDUP = 100.0
 """The fastest the simulated fleet runs (sim time / wall time)."""
 MAX_LATENCY_MS = 10_000.0
 """The longest simulated one-way latency."""
+MIN_RADIO_BAUD = 1200
+MAX_RADIO_BAUD = 2_000_000
+"""The serial bauds a simulated radio may have (SiK's lowest 1200 to a fast router's 2 Mbaud)."""
+MAX_RADIO_BUFFER = 1_000_000
+"""The largest buffer (bytes) a simulated radio's end may have."""
+
+
+def add_radio_arguments(add: Callable[..., Any], prefix: str = "--") -> None:
+    """The radio and calibration options (``--radio BAUD`` ... for ``gcs-tau sim``; with ``prefix``
+    ``--sim-`` the same options of ``fly --sim``), None when not given (:func:`radio_options`)."""
+    from gcs_tau.commands._values import integer, real
+    from gcs_tau.sim.radio import DEFAULT_BAUD, DEFAULT_BUFFER, MIN_BUFFER
+
+    add(f"{prefix}radio", type=integer(MIN_RADIO_BAUD, MAX_RADIO_BAUD), default=None, metavar="BAUD",
+        help=f"a half-duplex telemetry radio of this serial baud between the GCS and the fleet (SiK default {DEFAULT_BAUD}): "
+             "BAUD/10 B/s both ways together, one radio for the fleet with the shared port, else one per vehicle")
+    add(f"{prefix}radio-buffer", type=integer(MIN_BUFFER, MAX_RADIO_BUFFER), default=None, metavar="BYTES",
+        help=f"bytes each end of the radio queues before it drops packets (default {DEFAULT_BUFFER}, a SiK radio's serial buffer)")
+    add(f"{prefix}radio-latency", type=real(0.0, MAX_LATENCY_MS), default=None, metavar="MS",
+        help="ms the radio adds to every packet after its airtime (vehicle time; default 0)")
+    add(f"{prefix}radio-loss", type=real(0.0, below=1.0), default=None, metavar="FRACTION",
+        help="fraction of the packets on the radio's air that are lost (default 0)")
+    add(f"{prefix}calibrated", action="store_true", default=None,
+        help="each personality as the real stack was measured: ArduCopter 4.6 SITL / PX4 1.15 SIH boot sequence, "
+             "estimate wander, setpoint lag, drag, takeoff delay (docs/simulator.md)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drop-link", default=[], action="append", metavar="ID=T",
                         help="vehicle ID drops off the link at sim time T s (repeatable)")
     parser.add_argument("--duration", type=real(above=0.0), default=None, metavar="T", help="stop after T sim seconds")
+    add_radio_arguments(parser.add_argument)
 
 
 def _autopilots(text: str) -> str | dict[str, str]:
@@ -118,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
         signing_key_bytes(args.signing_key)  # an empty or too weak passphrase is refused, not flown unsigned
     if args.record is not None:
         check_output_dir(args.record, "--record")
+    radio = radio_options(args)
     spawns = build_spawns(args)
     last_port = max(args.base_port, args.out_base_port or 0) + (0 if args.shared_port else len(spawns) - 1)
     if (args.base_port or args.out_base_port) and last_port > 65535:
@@ -126,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = SimConfig(speedup=args.speedup, loss=args.loss, latency_ms=args.latency, seed=args.seed,
                         signing_key=args.signing_key, record_dir=args.record, base_port=args.base_port,
                         out_base_port=args.out_base_port, wind=tuple(args.wind), gust_sigma=args.gusts,
-                        pos_noise=args.noise, shared_port=args.shared_port)
+                        pos_noise=args.noise, shared_port=args.shared_port, **radio)
     except ValueError as err:
         raise InputError(str(err)) from None
     try:
@@ -142,10 +170,47 @@ def run(args: argparse.Namespace) -> int:
             for v in engine.vehicles:
                 print(f"{v.name} sysid={v.sysid} {v.autopilot} {v.connection} {v.mavsdk_url}", flush=True)
             shared = " on one shared port (one connection, tell them apart by sysid)" if cfg.shared_port else ""
-            print(f"# {len(spawns)} vehicle(s){shared}, speedup {cfg.speedup:g}; the GCS speaks first on udpout "
-                  "(send a HEARTBEAT); Ctrl-C, SIGTERM or SIGHUP stops", file=sys.stderr, flush=True)
+            print(f"# {len(spawns)} vehicle(s){shared}, speedup {cfg.speedup:g}{', calibrated' if cfg.calibrated else ''}; "
+                  "the GCS speaks first on udpout (send a HEARTBEAT); Ctrl-C, SIGTERM or SIGHUP stops", file=sys.stderr, flush=True)
+            if cfg.radio_baud is not None:
+                print(f"# {radio_line(cfg, len(engine.radios))}", file=sys.stderr, flush=True)
             with contextlib.suppress(KeyboardInterrupt):
                 engine.run(stop.is_set, duration=args.duration)
         finally:
-            engine.close()
+            try:
+                from gcs_tau.sim.radio import figures_line
+
+                for url, fig in engine.radio_stats().items():
+                    print(f"# radio {url}: {figures_line(fig)}", file=sys.stderr, flush=True)
+            finally:
+                engine.close()
     return 0
+
+
+def radio_options(args: argparse.Namespace, prefix: str = "") -> dict[str, Any]:
+    """``--radio --radio-buffer --radio-latency --radio-loss --calibrated`` (``prefix`` ``sim_``: the
+    ``fly --sim-...`` ones) as :class:`gcs_tau.sim.SimConfig` keywords; ``InputError`` for a radio option
+    without ``--radio`` (there would be no radio to apply it to)."""
+    from gcs_tau.core.errors import InputError
+    from gcs_tau.sim.radio import DEFAULT_BUFFER
+
+    def get(name: str) -> Any:
+        return getattr(args, prefix + name, None)
+
+    flag = "--" + prefix.replace("_", "-")
+    if get("radio") is None:
+        given = [f"{flag}radio-{k}" for k in ("buffer", "latency", "loss") if get(f"radio_{k}") is not None]
+        if given:
+            raise InputError(f"{', '.join(given)}: only with {flag}radio BAUD (there is no radio without it)")
+    buffer, latency, loss = get("radio_buffer"), get("radio_latency"), get("radio_loss")
+    return {"calibrated": bool(get("calibrated")), "radio_baud": get("radio"),
+            "radio_buffer": DEFAULT_BUFFER if buffer is None else buffer,
+            "radio_latency_ms": 0.0 if latency is None else latency, "radio_loss": 0.0 if loss is None else loss}
+
+
+def radio_line(cfg: Any, count: int) -> str:
+    """What the radio of ``cfg`` (a :class:`gcs_tau.sim.SimConfig`) is, in one line."""
+    which = "one radio for the fleet" if cfg.shared_port else f"one radio per vehicle ({count})"
+    return (f"{which}: {cfg.radio_baud} baud = {cfg.radio_baud / 10:g} B/s both ways together, half duplex, "
+            f"{cfg.radio_buffer}-byte buffer each end, latency {cfg.radio_latency_ms:g} ms, loss {cfg.radio_loss:g}"
+            + (f" (at speedup {cfg.speedup:g} it runs {cfg.speedup:g}x faster, as the fleet's clock)" if cfg.speedup != 1 else ""))

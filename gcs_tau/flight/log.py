@@ -160,7 +160,7 @@ class FlightLog:
 
     def write_summary(self, summary: Mapping[str, Any]) -> None:
         """Replace ``summary.json`` atomically."""
-        atomic_write_text(self.root / SUMMARY, json.dumps(plain_json(summary), indent=2, allow_nan=False) + "\n")
+        write_summary(self.root, summary)
 
     def write_plan_text(self, text: str) -> None:
         """Store the flown plan file's text as ``plan.json`` (atomically)."""
@@ -179,6 +179,11 @@ class FlightLog:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def write_summary(root: Path, summary: Mapping[str, Any]) -> None:
+    """Replace ``root/summary.json`` atomically (also once the flight's log is closed: figures added after it)."""
+    atomic_write_text(root / SUMMARY, json.dumps(plain_json(summary), indent=2, allow_nan=False) + "\n")
 
 
 def plain_json(o: Any) -> Any:

@@ -28,6 +28,7 @@ from gcs_tau.mavlink.messages import mask_uses
 from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.dynamics import FleetDynamics
+from gcs_tau.sim.radio import Radio
 from gcs_tau.sim.telemetry import Telemetry
 from gcs_tau.sim.transport import Address, SharedSocket, UdpTransport
 
@@ -76,6 +77,7 @@ class VehicleEndpoint:
         pos_noise: float = 0.0,
         wall: Callable[[], float] = time.monotonic,
         shared: SharedSocket | None = None,
+        radio: Radio | None = None,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -84,7 +86,8 @@ class VehicleEndpoint:
         self.now = 0.0
         rng = rng or np.random.default_rng(0)
         self.transport = UdpTransport(host=host, port=port, out=out, loss=loss, latency_ms=latency_ms,
-                                      drop_link_at=drop_link_at, rng=rng, wall=wall, shared=shared, sysid=ap.sysid)
+                                      drop_link_at=drop_link_at, rng=rng, wall=wall, shared=shared, sysid=ap.sysid,
+                                      radio=radio)
         self.mav = mavlink.MAVLink(_Writer(self), srcSystem=self.sysid, srcComponent=1)
         self.mav.robust_parsing = True
         self.rejected = {"commands": 0, "setpoints": 0, "other": 0}
@@ -127,7 +130,7 @@ class VehicleEndpoint:
 
     def flush_delayed(self) -> float | None:
         """Deliver delayed packets that are due; returns the wall time of the next one (or None)."""
-        return self.transport.flush_delayed(self._datagram)
+        return self.transport.flush_delayed(self._datagram, self.now)
 
     def _datagram(self, data: bytes) -> None:
         try:

@@ -27,6 +27,7 @@ from gcs_tau.sim.autopilot.base import AutopilotModel
 from gcs_tau.sim.autopilot.px4 import PX4
 from gcs_tau.sim.dynamics import DynamicsParams, FleetDynamics
 from gcs_tau.sim.endpoint import VehicleEndpoint
+from gcs_tau.sim.radio import DEFAULT_BUFFER, Radio
 from gcs_tau.sim.transport import SharedSocket
 
 AUTOPILOT_MODELS: dict[str, type[AutopilotModel]] = {"ardupilot": ArduCopter, "px4": PX4}
@@ -38,6 +39,8 @@ CLOCK_FILE = "clock.json"
 """The record folder's file of :meth:`SimEngine.clock_stats`."""
 LINKS_FILE = "links.json"
 """The record folder's file of :meth:`SimEngine.link_stats`."""
+RADIO_FILE = "radio.json"
+"""The record folder's file of :meth:`SimEngine.radio_stats` (with a radio only)."""
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,15 @@ class SimConfig:
     calibrated: bool = False
     """Each personality as the real stack measured (``docs/simulator.md``): its boot-to-ready
     sequence (``ready_time`` then unused), its position estimate's slow wander, its drag."""
+    radio_baud: int | None = None
+    """A half-duplex radio of this serial baud between the GCS and the fleet (:mod:`gcs_tau.sim.radio`):
+    the fleet's one radio with ``shared_port``, else one per vehicle's link; None: no radio."""
+    radio_buffer: int = DEFAULT_BUFFER
+    """Bytes each end of a radio queues before it drops."""
+    radio_latency_ms: float = 0.0
+    """Sim ms a radio adds to every packet after its airtime."""
+    radio_loss: float = 0.0
+    """Probability a packet on a radio's air is lost."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:
@@ -116,6 +128,15 @@ class SimConfig:
             raise ValueError(f"latency_ms must be >= 0, got {self.latency_ms}")
         if not 50.0 <= self.physics_hz <= 1000.0:
             raise ValueError(f"physics_hz must be within 50-1000, got {self.physics_hz}")
+        if self.radio_baud is not None:
+            self.radio(0)  # its own checks (baud, buffer, latency, loss)
+
+    def radio(self, k: int) -> Radio:
+        """The ``k``-th radio of the fleet (seeded from ``seed`` and ``k``), at the fleet's speedup."""
+        if self.radio_baud is None:
+            raise ValueError("no radio_baud: the fleet has no radio")
+        return Radio(int(self.radio_baud), int(self.radio_buffer), self.radio_latency_ms / 1000.0, float(self.radio_loss),
+                     speedup=self.speedup, seed=self.seed * 1000 + k)
 
 
 @dataclass
@@ -135,8 +156,17 @@ class _SharedReceiver:
         self.by_sysid = {ep.sysid: ep for ep in endpoints}
 
     def receive(self) -> None:
-        now = next(iter(self.by_sysid.values())).now
-        self.shared.receive(now, lambda sysid, data: self.by_sysid[sysid].datagram(data))
+        self.shared.receive(self._now(), self._deliver)
+
+    def flush_radio(self) -> float | None:
+        """Hand on what the fleet's radio delivered; the wall time of its next delivery (or None)."""
+        return self.shared.flush_radio(self._now(), self._deliver) if self.shared.radio is not None else None
+
+    def _now(self) -> float:
+        return next(iter(self.by_sysid.values())).now
+
+    def _deliver(self, sysid: int, data: bytes) -> None:
+        self.by_sysid[sysid].datagram(data)
 
 
 class SimEngine:
@@ -168,7 +198,7 @@ class SimEngine:
         self.shared: SharedSocket | None = None
         try:
             if cfg.shared_port:
-                self.shared = SharedSocket(cfg.host, cfg.base_port)
+                self.shared = SharedSocket(cfg.host, cfg.base_port, radio=cfg.radio(0) if cfg.radio_baud is not None else None)
             for i, s in enumerate(spawns):
                 cls = AUTOPILOT_MODELS[s.autopilot]
                 ap = cls(i, self.dyn, int(s.sysid), (float(s.lat), float(s.lon), float(s.alt)),
@@ -184,14 +214,16 @@ class SimEngine:
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
                                      loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
-                                     shared=self.shared)
+                                     shared=self.shared,
+                                     radio=cfg.radio(i) if cfg.radio_baud is not None and self.shared is None else None)
                 self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)
             raise
         self.selector = selectors.DefaultSelector()
+        self._shared_rx = _SharedReceiver(self.shared, self.endpoints) if self.shared is not None else None
         if self.shared is not None:
-            self.selector.register(self.shared.sock, selectors.EVENT_READ, _SharedReceiver(self.shared, self.endpoints))
+            self.selector.register(self.shared.sock, selectors.EVENT_READ, self._shared_rx)
         else:
             for ep in self.endpoints:
                 self.selector.register(ep.transport.sock, selectors.EVENT_READ, ep)
@@ -255,8 +287,10 @@ class SimEngine:
                 self.service()  # what is due now, stamped now: telemetry is never sent late with an old stamp
             next_step_wall = wall0 + (self.t + self.dt) / speed
             timeout = next_step_wall - time.monotonic()
-            for ep in self.endpoints:
-                due = ep.flush_delayed()
+            dues = [ep.flush_delayed() for ep in self.endpoints]
+            if self._shared_rx is not None:
+                dues.append(self._shared_rx.flush_radio())
+            for due in dues:
                 if due is not None:
                     timeout = min(timeout, due - time.monotonic())
             for key, _ev in self.selector.select(max(0.0, timeout)):
@@ -279,7 +313,20 @@ class SimEngine:
                 "counts": dict(ap.counts), "link": ep.stats, "peers": len(ep.transport.peers),
                 "link_dropped": ep.transport.dropped(ep.now),
             })
-        return {**self.clock_stats(), "vehicles": out}
+        return {**self.clock_stats(), "vehicles": out, "radio": self.radio_stats()}
+
+    @property
+    def radios(self) -> dict[str, Radio]:
+        """The fleet's radios by the link they are on (``udpout:HOST:PORT`` as the GCS connects to it)."""
+        if self.shared is not None:
+            return {} if self.shared.radio is None else {self.endpoints[0].connection: self.shared.radio}
+        return {ep.connection: ep.transport.radio for ep in self.endpoints if ep.transport.radio is not None}
+
+    def radio_stats(self) -> dict[str, dict]:
+        """Per link with a radio: :meth:`gcs_tau.sim.radio.Radio.figures` over the wall time the loop ran
+        (bytes and packets each way, drops, losses, the peak queue delay in sim s); empty without a radio."""
+        elapsed = time.monotonic() - self._t0_wall
+        return {url: r.figures(elapsed) for url, r in self.radios.items()}
 
     def clock_stats(self) -> dict[str, float]:
         """The sim clock against the wall clock: sim ``t`` (s), ``steps``, ``overruns`` (times the clock
@@ -332,6 +379,10 @@ class SimEngine:
         path = folder / LINKS_FILE
         atomic_write_text(path, json.dumps(self.link_stats(), indent=1) + "\n")
         paths.append(path)
+        if self.radios:
+            path = folder / RADIO_FILE
+            atomic_write_text(path, json.dumps(self.radio_stats(), indent=1) + "\n")
+            paths.append(path)
         return paths
 
     def close(self, write_record: bool = True) -> None:

@@ -10,6 +10,12 @@ With ``shared`` (:class:`SharedSocket`, ``gcs-tau sim --shared-port``) every veh
 sends from one socket and one peer table (a WiFi swarm all talking to the GCS's one port); the
 shared socket reads each datagram once and hands it to the vehicles it targets
 (:meth:`SharedSocket.receive`), each applying its own faults (:meth:`UdpTransport.incoming`).
+
+With a ``radio`` (:class:`gcs_tau.sim.radio.Radio`, ``gcs-tau sim --radio BAUD``) every packet both
+ways goes through it: offered once as it is sent (downlink) or read (uplink), held until the radio
+delivers it, dropped when the radio drops it. A shared socket has one radio for the fleet (a
+multipoint ground radio on one air channel); a vehicle with a socket of its own has a radio of
+its own (a radio pair per vehicle). The radio comes before the vehicle's own loss and latency.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from collections.abc import Callable
 import numpy as np
 
 from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.sim.radio import Radio
 
 MAX_PEERS = 8
 """Most recent peers served (a real UDP link keeps answering its peer; old ones are dropped past this)."""
@@ -30,11 +37,45 @@ MAX_PEERS = 8
 Address = tuple[str, int]
 
 
+class RadioUplink:
+    """The datagrams a GCS sent, on the air of a radio until it delivers them (wall ``wall()`` times)."""
+
+    def __init__(self, radio: Radio, wall: Callable[[], float]) -> None:
+        self.radio = radio
+        self.wall = wall
+        self._held: list[tuple[float, int, Address, bytes]] = []
+        self._seq = 0
+
+    def hold(self, addr: Address, data: bytes) -> None:
+        """Offer a datagram read now to the radio: held until it arrives, or dropped as the radio says."""
+        at = self.radio.offer(len(data), self.wall(), "up")
+        if at is not None:
+            self._seq += 1
+            heapq.heappush(self._held, (at, self._seq, addr, data))
+
+    def due(self) -> list[tuple[Address, bytes]]:
+        """The datagrams that have arrived by now, in order (and no longer held)."""
+        now, out = self.wall(), []
+        while self._held and self._held[0][0] <= now:
+            _t, _s, addr, data = heapq.heappop(self._held)
+            out.append((addr, data))
+        return out
+
+    @property
+    def next(self) -> float | None:
+        """Wall time of the next arrival (None: nothing on the air)."""
+        return self._held[0][0] if self._held else None
+
+
 class SharedSocket:
     """One UDP socket and peer table for a whole simulated fleet (its vehicles' transports attach)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, radio: Radio | None = None,
+                 wall: Callable[[], float] = time.monotonic) -> None:
         self.sock = _bind(host, port)
+        self.radio = radio
+        """the fleet's one radio between it and the GCS (None: none)"""
+        self.uplink = RadioUplink(radio, wall) if radio is not None else None
         self.host, self.port = self.sock.getsockname()[:2]
         self.peers: dict[Address, float] = {}
         self.transports: dict[int, UdpTransport] = {}
@@ -59,16 +100,31 @@ class SharedSocket:
         return sorted(out) if out else list(self.transports)
 
     def receive(self, now: float, deliver: Callable[[int, bytes], None]) -> None:
-        """Read every datagram waiting; ``deliver(sysid, data)`` for each vehicle it targets (faults applied)."""
+        """Read every datagram waiting; ``deliver(sysid, data)`` for each vehicle it targets (faults applied;
+        through the radio first, if any: then :meth:`flush_radio` delivers it when it arrives)."""
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
             except OSError:
                 break
-            for sysid in self.targets(data):
-                t = self.transports.get(sysid)
-                if t is not None:
-                    t.incoming(addr, data, now, functools.partial(deliver, sysid))
+            if self.uplink is None:
+                self._dispatch(addr, data, now, deliver)
+            else:
+                self.uplink.hold(addr, data)
+
+    def flush_radio(self, now: float, deliver: Callable[[int, bytes], None]) -> float | None:
+        """Hand on the datagrams the radio has delivered by now (sim time ``now``); the wall time of the next (or None)."""
+        if self.uplink is None:
+            return None
+        for addr, data in self.uplink.due():
+            self._dispatch(addr, data, now, deliver)
+        return self.uplink.next
+
+    def _dispatch(self, addr: Address, data: bytes, now: float, deliver: Callable[[int, bytes], None]) -> None:
+        for sysid in self.targets(data):
+            t = self.transports.get(sysid)
+            if t is not None:
+                t.incoming(addr, data, now, functools.partial(deliver, sysid))
 
     def close(self) -> None:
         if not self.closed:
@@ -89,7 +145,8 @@ class UdpTransport:
 
     ``rng`` draws the losses (the endpoint shares it, so that a seed fixes every random
     draw of one vehicle); ``wall`` is the clock of the latency queues (s). ``shared`` (with this
-    vehicle's ``sysid``): send from the fleet's one socket instead of a socket of its own.
+    vehicle's ``sysid``): send from the fleet's one socket instead of a socket of its own (and through
+    its radio, if it has one). ``radio``: this vehicle's own radio (a socket of its own only).
     """
 
     def __init__(
@@ -105,8 +162,12 @@ class UdpTransport:
         wall: Callable[[], float] = time.monotonic,
         shared: SharedSocket | None = None,
         sysid: int = 0,
+        radio: Radio | None = None,
     ) -> None:
+        if shared is not None and radio is not None:
+            raise ValueError("a vehicle on the fleet's shared socket uses the fleet's radio, not one of its own")
         self.shared = shared
+        self.radio = shared.radio if shared is not None else radio
         if shared is None:
             self.sock = _bind(host, port)
             self.peers: dict[Address, float] = {}
@@ -124,6 +185,8 @@ class UdpTransport:
         self.wall = wall
         self._delayed_out: list[tuple[float, int, Address, bytes]] = []
         self._delayed_in: list[tuple[float, int, Address, bytes]] = []
+        self.uplink = RadioUplink(radio, wall) if radio is not None and shared is None else None
+        """the datagrams from the GCS on this vehicle's own radio (the fleet's radio: :attr:`SharedSocket.uplink`)"""
         self._seq = 0
         self.stats = {"rx_packets": 0, "tx_packets": 0, "rx_dropped": 0, "tx_dropped": 0}
 
@@ -134,22 +197,29 @@ class UdpTransport:
     def _lost(self) -> bool:
         return self.loss > 0.0 and bool(self.rng.random() < self.loss)
 
-    def _delay(self, queue: list[tuple[float, int, Address, bytes]], addr: Address, data: bytes) -> bool:
-        """Queue ``data`` for ``latency`` wall seconds; False (deliver now) without latency."""
-        if self.latency <= 0.0:
+    def _delay(self, queue: list[tuple[float, int, Address, bytes]], addr: Address, data: bytes, at: float | None = None) -> bool:
+        """Queue ``data`` until wall ``at`` (the radio's delivery, None: now) plus ``latency``; False (deliver
+        now) when that is now."""
+        if self.latency <= 0.0 and at is None:
             return False
         self._seq += 1
-        heapq.heappush(queue, (self.wall() + self.latency, self._seq, addr, data))
+        heapq.heappush(queue, ((self.wall() if at is None else at) + self.latency, self._seq, addr, data))
         return True
 
     def send(self, buf: bytes, now: float) -> None:
-        """Send one packet to every peer and ``out`` address (sim time ``now``), faults applied."""
+        """Send one packet to every peer and ``out`` address (sim time ``now``), faults applied (the radio
+        carries it once, whatever the number of peers)."""
         if self.dropped(now):
             return
+        at = None
+        if self.radio is not None:
+            at = self.radio.offer(len(buf), self.wall(), "down")
+            if at is None:
+                return
         for addr in [*self.peers, *self.out]:
             if self._lost():
                 self.stats["tx_dropped"] += 1
-            elif not self._delay(self._delayed_out, addr, buf):
+            elif not self._delay(self._delayed_out, addr, buf, at):
                 self._sendto(buf, addr)
 
     def _sendto(self, buf: bytes, addr: Address) -> None:
@@ -166,7 +236,10 @@ class UdpTransport:
                 data, addr = self.sock.recvfrom(65535)
             except OSError:  # BlockingIOError: nothing more waiting
                 break
-            self.incoming(addr, data, now, deliver)
+            if self.uplink is None:
+                self.incoming(addr, data, now, deliver)
+            else:
+                self.uplink.hold(addr, data)
 
     def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None]) -> None:
         """One datagram from ``addr`` for this vehicle at sim time ``now``: lost, delayed or delivered."""
@@ -176,9 +249,12 @@ class UdpTransport:
         elif not self._delay(self._delayed_in, addr, data):
             self._arrive(addr, data, deliver)
 
-    def flush_delayed(self, deliver: Callable[[bytes], None]) -> float | None:
-        """Send and ``deliver`` the delayed packets that are due; the wall time of the next one (or None)."""
+    def flush_delayed(self, deliver: Callable[[bytes], None], now: float | None = None) -> float | None:
+        """Send and ``deliver`` the delayed packets that are due (and hand on what this vehicle's radio
+        delivered, at sim time ``now``); the wall time of the next one (or None)."""
         now_wall = self.wall()
+        for addr, data in self.uplink.due() if self.uplink is not None else ():
+            self.incoming(addr, data, 0.0 if now is None else now, deliver)
         while self._delayed_out and self._delayed_out[0][0] <= now_wall:
             _t, _s, addr, buf = heapq.heappop(self._delayed_out)
             self._sendto(buf, addr)
@@ -186,6 +262,8 @@ class UdpTransport:
             _t, _s, addr, data = heapq.heappop(self._delayed_in)
             self._arrive(addr, data, deliver)
         nxt = [q[0][0] for q in (self._delayed_out, self._delayed_in) if q]
+        if self.uplink is not None and self.uplink.next is not None:
+            nxt.append(self.uplink.next)
         return min(nxt) if nxt else None
 
     def _arrive(self, addr: Address, data: bytes, deliver: Callable[[bytes], None]) -> None:

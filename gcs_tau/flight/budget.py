@@ -27,6 +27,7 @@ from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD
+from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 
 FRAME_BYTES = 12
 """MAVLink 2 header (10) and checksum (2)."""
@@ -34,8 +35,6 @@ SIGNATURE_BYTES = 13
 """MAVLink 2 signature: link id, 6-byte timestamp, 6-byte signature."""
 HEADROOM = 0.8
 """Fraction of a link's capacity a flight may plan to use (the rest: retries, bursts, other traffic)."""
-BITS_PER_BYTE = 10
-"""A serial byte on the wire: start bit, 8 data bits, stop bit."""
 GCS_HEARTBEAT_HZ = 1.0
 VEHICLE_HEARTBEAT_HZ = 1.0
 SETUP_COMMANDS = len(STREAM_RATES_HZ) + 2 + 4

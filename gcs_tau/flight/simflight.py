@@ -7,11 +7,11 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gcs_tau.flight.budget import BITS_PER_BYTE
 from gcs_tau.flight.fleetfile import FleetEntry, apply_link_capacity
 from gcs_tau.flight.flight import FlightResult, fly
 from gcs_tau.flight.log import SUMMARY, write_summary
 from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 from gcs_tau.planning.planfile import Plan
 
 if TYPE_CHECKING:

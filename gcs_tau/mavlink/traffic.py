@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 WINDOW = 1.0
 """Wall s of one peak window."""
+BITS_PER_BYTE = 10
+"""A serial byte on the wire: start bit, 8 data bits, stop bit (a serial link or radio carries baud / 10 B/s)."""
 
 
 @dataclass

@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from gcs_tau.flight.budget import BITS_PER_BYTE
+from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 
 Direction = Literal["up", "down"]
 """``up``: ground station to vehicle; ``down``: vehicle to ground station."""

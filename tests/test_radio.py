@@ -59,7 +59,9 @@ def test_a_faster_simulation_runs_the_radio_as_much_faster_and_its_figures_stay_
     slow.offer(576, 0.0)
     fast.offer(576, 0.0)
     assert slow.figures()["peak_queue_s"] == pytest.approx(fast.figures()["peak_queue_s"]) == pytest.approx(0.1)
-    assert fast.figures(elapsed=1.0)["down"]["Bps"] == pytest.approx(1152 / 4.0, abs=0.1)  # per radio second
+    assert fast.figures(now=1.0)["down"]["Bps"] == pytest.approx(1152 / 4.0, abs=0.1)  # per radio second
+    # a queue not yet drained: the mean is over the time it takes, never above the rate
+    assert slow.figures(now=0.01)["busy"] == pytest.approx(1.0) and slow.figures(now=0.4)["busy"] == pytest.approx(0.5)
 
 
 def test_losses_on_the_air_are_seeded_and_use_their_airtime():

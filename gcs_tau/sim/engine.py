@@ -323,10 +323,10 @@ class SimEngine:
         return {ep.connection: ep.transport.radio for ep in self.endpoints if ep.transport.radio is not None}
 
     def radio_stats(self) -> dict[str, dict]:
-        """Per link with a radio: :meth:`gcs_tau.sim.radio.Radio.figures` over the wall time the loop ran
-        (bytes and packets each way, drops, losses, the peak queue delay in sim s); empty without a radio."""
-        elapsed = time.monotonic() - self._t0_wall
-        return {url: r.figures(elapsed) for url, r in self.radios.items()}
+        """Per link with a radio: :meth:`gcs_tau.sim.radio.Radio.figures` until now (bytes and packets each
+        way, drops, losses, the queue delay in sim s, mean rates); empty without a radio."""
+        now = time.monotonic()
+        return {url: r.figures(now) for url, r in self.radios.items()}
 
     def clock_stats(self) -> dict[str, float]:
         """The sim clock against the wall clock: sim ``t`` (s), ``steps``, ``overruns`` (times the clock

@@ -87,6 +87,8 @@ class Radio:
     seed: int = 0
     busy_until: float = 0.0
     """wall s when the channel has sent everything offered so far"""
+    first_offer: float | None = None
+    """wall s of the first packet offered (the start of :meth:`figures`' mean rates)"""
     ends: dict[str, _End] = field(default_factory=lambda: {"up": _End(), "down": _End()})
     _rng: np.random.Generator = field(init=False, repr=False)
 
@@ -133,6 +135,8 @@ class Radio:
         if nbytes <= 0:
             raise ValueError(f"a packet has at least one byte, got {nbytes}")
         end = self.ends[direction]
+        if self.first_offer is None:
+            self.first_offer = now
         if end.waiting(now, self.rate) + nbytes > self.buffer_bytes:
             end.dropped += 1
             end.dropped_bytes += nbytes
@@ -155,25 +159,27 @@ class Radio:
         """Radio s the longest a packet (either direction) waited for the channel."""
         return max(e.peak_wait for e in self.ends.values())
 
-    def figures(self, elapsed: float | None = None) -> dict[str, object]:
+    def figures(self, now: float | None = None) -> dict[str, object]:
         """JSON-ready figures: ``baud``, ``capacity_Bps`` (radio time), ``peak_queue_s`` (radio s the
-        longest a packet waited for the channel), per direction ``packets`` and ``bytes`` put on the air,
+        longest a packet waited for the channel), per direction ``packets`` and ``bytes`` taken for the air (sent or queued),
         ``dropped`` (full buffer) and ``lost`` packets, the queue delay's ``queue_p50_s``, ``queue_p99_s``
-        and ``peak_queue_s``; with ``elapsed`` (wall s) also the mean ``Bps`` per direction (radio time)
-        and ``busy`` (fraction of the time the channel was on the air)."""
+        and ``peak_queue_s``; with ``now`` (wall s) also the mean ``Bps`` per direction (radio time) and
+        ``busy`` (fraction of the time on the air), from the first packet offered to ``now`` or, if later,
+        to when what was offered is all on the air."""
         out: dict[str, object] = {"baud": self.baud, "capacity_Bps": self.baud / BITS_PER_BYTE, "buffer_bytes": self.buffer_bytes,
                                   "latency_s": self.latency, "loss": self.loss, "speedup": self.speedup,
                                   "peak_queue_s": round(self.peak_wait, 4)}
+        span = None if now is None or self.first_offer is None else max(now, self.busy_until) - self.first_offer
         for name, e in self.ends.items():
             d: dict[str, object] = {"packets": e.packets, "bytes": e.bytes, "dropped": e.dropped,
                                     "dropped_bytes": e.dropped_bytes, "lost": e.lost,
                                     "queue_p50_s": round(e.wait_quantile(0.5), 4), "queue_p99_s": round(e.wait_quantile(0.99), 4),
                                     "peak_queue_s": round(e.peak_wait, 4)}
-            if elapsed:
-                d["Bps"] = round(e.bytes / (elapsed * self.speedup), 1)
+            if span:
+                d["Bps"] = round(e.bytes / (span * self.speedup), 1)
             out[name] = d
-        if elapsed:
-            out["busy"] = round(sum(e.bytes for e in self.ends.values()) / (elapsed * self.rate), 3)
+        if span:
+            out["busy"] = round(sum(e.bytes for e in self.ends.values()) / (span * self.rate), 3)
         return out
 
 

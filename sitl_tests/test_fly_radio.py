@@ -10,6 +10,8 @@ from flyhelp import FLY_SPEEDUP, SIM_TRACKING_LIMIT, assert_refused_by_the_link_
 from gcs_tau.commands.report import format_summary
 
 IDS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
+RELAY_SPEEDUP = 4.0
+"""The relay's flight: twice the suite's speedup (half the time); its tracking is not what it checks."""
 
 
 def radio_of(s: dict) -> tuple[str, dict]:
@@ -38,11 +40,12 @@ def test_the_paper_fleet_flies_through_one_57600_baud_radio_within_its_own_track
 
 
 def test_every_packet_of_a_flight_goes_through_the_fleets_one_radio_and_its_figures_are_in_the_summary(tmp_path):
-    """The relay itself, on a radio the default flight fits today (4x a SiK's default baud). What is asserted
-    holds for a flight that aborted too (a starved machine): it armed, took off and streamed through the radio."""
+    """The relay itself, on a radio the default flight fits today (4x a SiK's default baud), at speedup 4 (the
+    radio 4x faster too). What is asserted holds for a flight that aborted too (a starved machine): it armed,
+    took off and streamed through the radio."""
     log = tmp_path / "log"
     fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--sim-radio", "230400",
-            "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(4 * SIM_TRACKING_LIMIT), "--yes", "--log", str(log))
+            "--speedup", str(RELAY_SPEEDUP), "--max-tracking-error", str(4 * SIM_TRACKING_LIMIT), "--yes", "--log", str(log))
     s = summary(log)
     assert s["status"] in ("completed", "aborted") and s["setpoint_timing"]["count"] > 0, s["reason"]
     url, radio = radio_of(s)
@@ -54,7 +57,7 @@ def test_every_packet_of_a_flight_goes_through_the_fleets_one_radio_and_its_figu
     assert down["bytes"] >= link["down"]["bytes"] > 0
     assert up["dropped"] + down["dropped"] < 0.01 * (up["packets"] + down["packets"]) and 0 < radio["peak_queue_s"] < 1.0
     # the budget knew the radio's capacity: baud / 10, at the fleet's speedup (wall B/s)
-    assert link["predicted"]["capacity_Bps"] == pytest.approx(23040 * FLY_SPEEDUP)
+    assert link["predicted"]["capacity_Bps"] == pytest.approx(23040 * RELAY_SPEEDUP)
     assert f"simulated radio {url} (230400 baud): {radio['up']['bytes']} B up / {radio['down']['bytes']} B down" in format_summary(s)
     assert (log / "sim" / "radio.json").exists()
 

@@ -80,3 +80,14 @@ def test_losses_on_the_air_are_seeded_and_use_their_airtime():
 def test_a_radio_that_cannot_be_is_refused_naming_what(kw):
     with pytest.raises(ValueError, match="radio"):
         Radio(**kw)
+
+
+def test_the_uplink_enters_at_the_serial_rate_and_overflows_only_while_the_downlink_holds_the_channel():
+    r = Radio(57600, buffer_bytes=1000)
+    times = [r.offer(100, 0.0, "up") for _ in range(30)]  # a burst of commands: paced, none lost
+    assert None not in times and times[-1] == pytest.approx(3000 / 5760) and r.dropped == 0
+    r = Radio(57600, buffer_bytes=1000)
+    assert None not in [r.offer(100, 0.0, "down") for _ in range(10)]  # the air side holds the channel 0.17 s
+    up = [r.offer(100, 0.0, "up") for _ in range(12)]
+    assert [t is None for t in up] == [False] * 10 + [True, False]  # the ground radio's buffer filled meanwhile
+    assert r.figures()["up"]["dropped"] == 1 and r.figures()["down"]["dropped"] == 0

@@ -11,7 +11,7 @@ import pytest
 
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.sim.radio import Radio
-from gcs_tau.sim.transport import SharedSocket, UdpTransport
+from gcs_tau.sim.transport import RadioUplink, SharedSocket, UdpTransport
 
 
 class Clock:
@@ -138,3 +138,19 @@ def test_a_vehicle_on_the_shared_socket_cannot_have_a_radio_of_its_own():
             UdpTransport(shared=shared, sysid=1, rng=np.random.default_rng(0), radio=Radio(9600))
     finally:
         shared.close()
+
+
+def test_datagrams_a_starved_simulator_reads_late_are_offered_over_the_gap_not_in_one_burst():
+    def offer_batch(gap: float) -> dict:
+        clock = Clock()
+        radio = Radio(9600, buffer_bytes=1850)  # 960 B/s: 96 bytes take 0.1 s
+        up = RadioUplink(radio, clock)
+        up.due()  # the loop looked at t = 0
+        clock.t = gap
+        up.hold([(("127.0.0.1", 1), bytes(96))] * 20)
+        return radio.figures()["up"]
+
+    at_once, late = offer_batch(0.0), offer_batch(1.0)
+    assert at_once["dropped"] == late["dropped"] == 0  # the ground station's serial port paces them
+    assert at_once["peak_queue_s"] == pytest.approx(1.9)  # the last waits for the 19 before it
+    assert late["peak_queue_s"] == pytest.approx(0.95)  # they came over the 1 s the loop was away: the last waits less

@@ -9,6 +9,12 @@ radio's for ``up``, the air side's for ``down``, as a SiK radio's serial receive
 packet that would overflow its end's buffer is dropped whole. A packet that went on the air is
 lost with probability ``loss`` (seeded: it used its airtime, then failed its CRC).
 
+The ground station reaches its radio over a serial port of the same baud: the uplink enters the
+ground radio no faster than ``baud / 10`` B/s (a burst of commands waits in the ground station's
+serial driver, whose writes block rather than lose: pymavlink's serial port), so the ground radio's
+buffer fills only while the downlink holds the channel. The downlink is not paced: what the air side
+cannot take is dropped (an autopilot skips the messages its link has no room for).
+
 Time scale: ``speedup`` S runs the radio S times faster than real time, for a simulated fleet
 whose clock runs at S x wall time: the times given and returned are wall seconds, the channel
 carries ``S x baud / 10`` wall B/s and ``latency`` is in radio (vehicle) seconds, so that per
@@ -87,6 +93,8 @@ class Radio:
     seed: int = 0
     busy_until: float = 0.0
     """wall s when the channel has sent everything offered so far"""
+    serial_free: float = 0.0
+    """wall s when the ground station's serial port has passed everything offered up to the ground radio"""
     first_offer: float | None = None
     """wall s of the first packet offered (the start of :meth:`figures`' mean rates)"""
     ends: dict[str, _End] = field(default_factory=lambda: {"up": _End(), "down": _End()})
@@ -137,11 +145,15 @@ class Radio:
         end = self.ends[direction]
         if self.first_offer is None:
             self.first_offer = now
-        if end.waiting(now, self.rate) + nbytes > self.buffer_bytes:
+        entry = now
+        if direction == "up":  # the ground station's serial port paces it into the ground radio
+            entry = max(now, self.serial_free)
+            self.serial_free = entry + nbytes / self.rate
+        if end.waiting(entry, self.rate) + nbytes > self.buffer_bytes:
             end.dropped += 1
             end.dropped_bytes += nbytes
             return None
-        start = max(now, self.busy_until)
+        start = max(entry, self.busy_until)
         wait = (start - now) * self.speedup
         end.peak_wait = max(end.peak_wait, wait)
         end.wait_hist[min(WAIT_BINS - 1, int(wait / WAIT_BIN_S))] += 1

@@ -38,24 +38,38 @@ Address = tuple[str, int]
 
 
 class RadioUplink:
-    """The datagrams a GCS sent, on the air of a radio until it delivers them (wall ``wall()`` times)."""
+    """The datagrams a GCS sent, on the air of a radio until it delivers them (wall ``wall()`` times).
+
+    The engine loop looks at it every iteration (:meth:`due`); datagrams read together after a longer
+    gap (the simulator was not scheduled: a loaded machine) reached the socket during that gap, so they
+    are offered to the radio spread evenly over it, not all at once: a starved simulator does not fill
+    the ground radio's buffer with a burst the real radio would have drained as it came."""
 
     def __init__(self, radio: Radio, wall: Callable[[], float]) -> None:
         self.radio = radio
         self.wall = wall
         self._held: list[tuple[float, int, Address, bytes]] = []
         self._seq = 0
+        self._looked: float | None = None
+        """wall s the loop last looked (read or flushed)"""
 
-    def hold(self, addr: Address, data: bytes) -> None:
-        """Offer a datagram read now to the radio: held until it arrives, or dropped as the radio says."""
-        at = self.radio.offer(len(data), self.wall(), "up")
-        if at is not None:
-            self._seq += 1
-            heapq.heappush(self._held, (at, self._seq, addr, data))
+    def hold(self, batch: list[tuple[Address, bytes]]) -> None:
+        """Offer the datagrams read now (in the order read) to the radio: each held until it arrives, or
+        dropped as the radio says."""
+        now = self.wall()
+        gap = 0.0 if self._looked is None else max(0.0, now - self._looked)
+        n = len(batch)
+        for k, (addr, data) in enumerate(batch):
+            at = self.radio.offer(len(data), now - gap * (n - 1 - k) / n, "up")
+            if at is not None:
+                self._seq += 1
+                heapq.heappush(self._held, (at, self._seq, addr, data))
+        self._looked = now
 
     def due(self) -> list[tuple[Address, bytes]]:
         """The datagrams that have arrived by now, in order (and no longer held)."""
         now, out = self.wall(), []
+        self._looked = now
         while self._held and self._held[0][0] <= now:
             _t, _s, addr, data = heapq.heappop(self._held)
             out.append((addr, data))
@@ -102,15 +116,12 @@ class SharedSocket:
     def receive(self, now: float, deliver: Callable[[int, bytes], None]) -> None:
         """Read every datagram waiting; ``deliver(sysid, data)`` for each vehicle it targets (faults applied;
         through the radio first, if any: then :meth:`flush_radio` delivers it when it arrives)."""
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except OSError:
-                break
-            if self.uplink is None:
-                self._dispatch(addr, data, now, deliver)
-            else:
-                self.uplink.hold(addr, data)
+        batch = _read_all(self.sock)
+        if self.uplink is not None:
+            self.uplink.hold(batch)
+            return
+        for addr, data in batch:
+            self._dispatch(addr, data, now, deliver)
 
     def flush_radio(self, now: float, deliver: Callable[[int, bytes], None]) -> float | None:
         """Hand on the datagrams the radio has delivered by now (sim time ``now``); the wall time of the next (or None)."""
@@ -130,6 +141,17 @@ class SharedSocket:
         if not self.closed:
             self.closed = True
             self.sock.close()
+
+
+def _read_all(sock: socket.socket) -> list[tuple[Address, bytes]]:
+    """Every datagram waiting on ``sock`` (non-blocking), with its sender, in the order they came."""
+    out: list[tuple[Address, bytes]] = []
+    while True:
+        try:
+            data, addr = sock.recvfrom(65535)
+        except OSError:  # BlockingIOError: nothing more waiting
+            return out
+        out.append((addr, data))
 
 
 def _bind(host: str, port: int) -> socket.socket:
@@ -231,15 +253,12 @@ class UdpTransport:
 
     def receive(self, now: float, deliver: Callable[[bytes], None]) -> None:
         """Read every datagram waiting (non-blocking) at sim time ``now``; ``deliver`` those not lost or delayed."""
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except OSError:  # BlockingIOError: nothing more waiting
-                break
-            if self.uplink is None:
-                self.incoming(addr, data, now, deliver)
-            else:
-                self.uplink.hold(addr, data)
+        batch = _read_all(self.sock)
+        if self.uplink is not None:
+            self.uplink.hold(batch)
+            return
+        for addr, data in batch:
+            self.incoming(addr, data, now, deliver)
 
     def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None]) -> None:
         """One datagram from ``addr`` for this vehicle at sim time ``now``: lost, delayed or delivered."""

@@ -116,12 +116,7 @@ class SharedSocket:
     def receive(self, now: float, deliver: Callable[[int, bytes], None]) -> None:
         """Read every datagram waiting; ``deliver(sysid, data)`` for each vehicle it targets (faults applied;
         through the radio first, if any: then :meth:`flush_radio` delivers it when it arrives)."""
-        batch = _read_all(self.sock)
-        if self.uplink is not None:
-            self.uplink.hold(batch)
-            return
-        for addr, data in batch:
-            self._dispatch(addr, data, now, deliver)
+        _receive(self.sock, self.uplink, lambda addr, data: self._dispatch(addr, data, now, deliver))
 
     def flush_radio(self, now: float, deliver: Callable[[int, bytes], None]) -> float | None:
         """Hand on the datagrams the radio has delivered by now (sim time ``now``); the wall time of the next (or None)."""
@@ -152,6 +147,16 @@ def _read_all(sock: socket.socket) -> list[tuple[Address, bytes]]:
         except OSError:  # BlockingIOError: nothing more waiting
             return out
         out.append((addr, data))
+
+
+def _receive(sock: socket.socket, uplink: RadioUplink | None, handle: Callable[[Address, bytes], None]) -> None:
+    """Every datagram waiting on ``sock``: onto the radio's air (``uplink``), else to ``handle`` at once."""
+    batch = _read_all(sock)
+    if uplink is not None:
+        uplink.hold(batch)
+        return
+    for addr, data in batch:
+        handle(addr, data)
 
 
 def _bind(host: str, port: int) -> socket.socket:
@@ -253,12 +258,7 @@ class UdpTransport:
 
     def receive(self, now: float, deliver: Callable[[bytes], None]) -> None:
         """Read every datagram waiting (non-blocking) at sim time ``now``; ``deliver`` those not lost or delayed."""
-        batch = _read_all(self.sock)
-        if self.uplink is not None:
-            self.uplink.hold(batch)
-            return
-        for addr, data in batch:
-            self.incoming(addr, data, now, deliver)
+        _receive(self.sock, self.uplink, lambda addr, data: self.incoming(addr, data, now, deliver))
 
     def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None]) -> None:
         """One datagram from ``addr`` for this vehicle at sim time ``now``: lost, delayed or delivered."""

@@ -6,22 +6,35 @@ from __future__ import annotations
 import socket
 import threading
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cli, plan_copy, sim_track, summary
 
 from gcs_tau.commands.report import format_summary
 from gcs_tau.core.missionfile import load_mission
-from gcs_tau.flight.log import read_events
+from gcs_tau.flight.log import read_events, read_track
+from gcs_tau.flight.options import ABORT_ATTEMPTS, FlyOptions
+from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.link import STREAM_RATES_HZ
+from gcs_tau.mavlink.modes import HOLD_MODE
 from gcs_tau.mavlink.tlog import tlog_messages
+from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim import spawns_for_plan
 
 PREDICTION_WITHIN = 0.25
 """The budget's prediction of a link's mission traffic is within this fraction of what was counted."""
+LOSS_TRACKING_LIMIT = 1.0
+"""m: the abort limit of the link-loss flights, twice :data:`flyhelp.SIM_TRACKING_LIMIT`: these flights are
+about the link, the abort must be its loss (on a loaded machine, load 9 on 2 cores, a GCS stall put one
+vehicle 0.51 m behind before any fault)."""
+LOST_AT = 20.0
+"""Sim s after the fleet started when uav3 is lost: in the air, ~12 s into the 40 s mission (measured: the
+abort at mission time 13.5-14.2 s, a --link-timeout later)."""
 
 
 def tlog_traffic(path: Path) -> tuple[Counter[int], Counter[object], Counter[int]]:
@@ -188,3 +201,49 @@ def test_a_vehicle_missing_from_its_shared_link_is_named_with_the_sysids_seen(tm
     assert f"uav5: no HEARTBEAT from sysid 5 on the shared link {url}" in s["reason"]
     assert "(sysids seen there: 1, 2, 3, 4)" in s["reason"]
     assert "uav1" not in s["reason"]
+
+
+@pytest.mark.parametrize("fault", ["silent", "heartbeats only"])
+def test_a_shared_link_that_loses_one_vehicle_aborts_naming_it_and_the_others_are_judged_unaffected(fault, tmp_path):
+    """Issue 25 test 6(d): five simulated vehicles on one UDP port; in the mission, uav3 falls silent (and deaf), or keeps sending its HEARTBEATs (and hearing) but no
+    telemetry: no position, so it cannot be monitored and counts as lost too. The link stays alive
+    (the others keep speaking on it) and the monitor judges each vehicle by its own sysid's
+    traffic: the flight aborts naming uav3 alone, the others take the abort action and confirm it,
+    and their tracking is measured to the abort without a gap."""
+    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+    change = {"drop_link_at": LOST_AT} if fault == "silent" else {"mute_streams_at": LOST_AT}
+    spawns = [replace(s, **change) if s.name == "uav3" else s for s in spawns_for_plan(plan)]
+    log = tmp_path / "log"
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action="hold", max_tracking_error=LOSS_TRACKING_LIMIT), log,
+                plan_text=text, verdict=verdict, spawns=spawns, sim_shared_port=True)
+    s = summary(log)
+    assert r.status == "aborted" and r.exit_code == 1
+    (link,) = s["links"].values()
+    ids = list(s["vehicles"])
+    assert link["vehicles"] == ids and len({v["connection"] for v in s["vehicles"].values()}) == 1
+    # only the lost vehicle is named lost
+    lost = s["abort_reason"].split(" (timeout")[0]
+    said = "silent for " if fault == "silent" else "reports no position for "
+    assert lost.startswith(f"link lost: uav3 {said}") and [v for v in ids if v in lost] == ["uav3"], s["abort_reason"]
+    t_abort = s["abort_mission_time"]
+    assert 0.0 < t_abort < s["arrival_time"]
+    for vid, v in s["vehicles"].items():
+        ab = v["abort_action"]
+        assert ab["action"] == "hold", vid
+        if vid == "uav3" and fault == "silent":  # unreachable: commanded, retried, reported
+            assert not ab["acknowledged"] and ab["attempts"] == ABORT_ATTEMPTS
+            continue
+        # the others (and a uav3 that still hears) heard the abort on the same link and hold
+        assert ab["accepted"] and ab["confirmed"] and ab["mode"] == HOLD_MODE[v["autopilot"]], vid
+        assert HOLD_MODE[v["autopilot"]] in set(sim_track(log, vid)["mode"]), vid
+        if vid != "uav3":  # and were tracked as before, within the limit
+            assert v["peak_tracking_error"] <= s["tracking_limit"] and v["rms_tracking_error"] is not None, vid
+    for vid in ids:
+        t = read_track(log / "track" / f"{vid}.csv").t
+        flown = t[(t >= 0.0) & (t <= t_abort)]
+        if vid == "uav3":  # its track ends when its reports stopped, a link timeout before the abort
+            assert flown[-1] < t_abort - 1.0, (vid, flown[-1], t_abort)
+            continue
+        # samples to the abort without a gap
+        assert flown[-1] > t_abort - 0.5 and np.diff(flown).max() < 0.5, (vid, np.diff(flown).max())
+    assert event_names(log).count("abort result") == 5

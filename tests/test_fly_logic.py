@@ -248,6 +248,20 @@ def test_monitor_abort_reasons():
     assert assess(1.0, s, {}, silent_for={}, mode_problems={}, **KW).abort is None
 
 
+def test_a_vehicle_speaking_without_positions_is_lost_and_the_others_are_not():
+    # on a shared link b still sends HEARTBEATs (not silent) but no position for 3 s: it cannot be
+    # monitored, so it is lost as a silent one is; a is judged by its own reports and not named
+    s = samples(a=[0, 0, 0], b=[5, 0, 0])
+    plan = off_plan(s, {"a": [0, 0, 0], "b": [5, 0, 0]})
+    a = assess(1.0, s, plan, silent_for={"a": 0.1, "b": 0.4}, unreported_for={"a": 0.1, "b": 3.0}, mode_problems={}, **KW)
+    assert a.abort.startswith("link lost: b reports no position for 3.0 s (it still speaks) (timeout 2 s: --link-timeout); ")
+    assert "GLOBAL_POSITION_INT" in a.abort and "a " not in a.abort.split(";")[0]
+    # silent and unreported: named once, as silent; the reports of a vehicle within the timeout are no abort
+    both = assess(1.0, s, plan, silent_for={"a": 0.1, "b": 3.0}, unreported_for={"a": 1.9, "b": 3.0}, mode_problems={}, **KW)
+    assert both.abort.startswith("link lost: b silent for 3.0 s (timeout 2 s") and "reports no position" not in both.abort
+    assert assess(1.0, s, plan, silent_for={"a": 0.1}, unreported_for={"a": 1.9}, mode_problems={}, **KW).abort is None
+
+
 def test_separation_uses_positions_extrapolated_to_now():
     s = {"a": Sample(0.0, np.zeros(3), np.array([5.0, 0, 0])), "b": Sample(0.0, np.array([4.0, 0, 0]), np.zeros(3))}
     a = assess(0.3, s, {}, silent_for={}, mode_problems={}, **KW)

@@ -33,6 +33,7 @@ from gcs_tau.flight.telemetry import TrackRow
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.state import Position
 from gcs_tau.sim import SimConfig, SimEngine, default_spawns
 from gcs_tau.sim import engine as engine_module
 
@@ -148,9 +149,9 @@ def heard(s: Session, vid: str, boot: float, rx: float) -> None:
 
 
 def lost(s: Session, now: float) -> str | None:
-    silent = s.silences(list(s.links), now)
-    return assess(0.0, {}, {}, silent_for=silent, mode_problems={}, safe_distance=1.0, tracking_limit=1.0,
-                  link_timeout=s.opts.link_timeout).abort
+    ids = list(s.links)
+    return assess(0.0, {}, {}, silent_for=s.silences(ids, now), unreported_for=s.unreported(ids, now), mode_problems={},
+                  safe_distance=1.0, tracking_limit=1.0, link_timeout=s.opts.link_timeout).abort
 
 
 def test_a_starved_simulator_is_not_a_lost_link_but_a_silent_vehicle_among_talking_ones_is(session):
@@ -174,6 +175,36 @@ def test_real_vehicles_silence_is_wall_time(session):
     heard(s, "uav1", 10.4, 500.4)
     heard(s, "uav2", 10.4, 500.4)
     assert lost(s, 500.41).startswith("link lost: uav3 silent for 0.4 s (timeout 0.3 s: --link-timeout); ")
+
+
+def located(s: Session, vid: str, boot: float, rx: float) -> None:
+    """``vid`` reported its position at vehicle time ``boot``, received at ``rx``."""
+    s.links[vid].state.position = Position(47.0, 8.0, 500.0, 3.0, 0.0, 0.0, 0.0, boot, rx)
+
+
+def test_a_vehicle_that_only_speaks_is_unreported_on_either_clock(session):
+    # real vehicles: uav3's last position is 2.5 s old although its HEARTBEATs still arrive
+    s = session()
+    for vid in s.links:
+        heard(s, vid, 10.4, 500.4)
+        located(s, vid, 10.4, 500.4)
+    located(s, "uav3", 7.9, 497.9)
+    assert s.unreported(list(s.links), 500.41) == pytest.approx({"uav1": 0.01, "uav2": 0.01, "uav3": 2.51})
+    assert max(s.silences(list(s.links), 500.41).values()) < 0.1
+    # a fleet on one clock: measured against the fleet's newest report, in vehicle time
+    f = session(speedup=2.0, follow_vehicle_clock=True)
+    for vid in f.links:
+        heard(f, vid, 20.0, 500.0)
+        located(f, vid, 20.0, 500.0)
+    heard(f, "uav3", 17.0, 498.5)
+    located(f, "uav3", 17.0, 498.5)
+    assert f.unreported(list(f.links), 500.0) == pytest.approx({"uav1": 0.0, "uav2": 0.0, "uav3": 3.0})
+    assert f.silences(["uav3"], 500.0) == pytest.approx({"uav3": 3.0})  # nothing since: silent too
+    f.links["uav3"].state.last_rx = 499.9  # a HEARTBEAT (no clock in it) since: it speaks, in vehicle s
+    assert f.silences(["uav3"], 500.0) == pytest.approx({"uav3": 0.2})
+    assert lost(f, 500.0).startswith("link lost: uav3 reports no position for 3.0 s (it still speaks) (timeout 2 s: --link-timeout); ")
+    s.links["uav2"].state.position = None  # no position yet: not judged by it
+    assert set(s.unreported(list(s.links), 500.41)) == {"uav1", "uav3"}
 
 
 # --------------------------------------------------------------------------- one tracking measure

@@ -76,6 +76,8 @@ class VehicleClockMap:
         self._count = 0
         self.last_boot: float | None = None
         """Vehicle s: the newest ``time_boot`` seen (None before the first message)."""
+        self.last_rx: float | None = None
+        """Monotonic s: when the message of :attr:`last_boot` arrived."""
 
     def update(self, boot_s: float, rx: float, prompt: bool = True) -> float:
         """Add one message; return its time on the GCS monotonic clock."""
@@ -84,6 +86,7 @@ class VehicleClockMap:
             self._recent.clear()
             self.offset = None
         self.last_boot = boot_s
+        self.last_rx = rx
         if not prompt and self.offset is not None:
             return boot_s / self.speedup + self.offset
         self._count += 1

@@ -153,7 +153,8 @@ class FlightLoop:
             latest = s.telemetry[v.id].latest
             if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
                 samples[v.id] = latest
-        silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
+        flying = [v.id for v in self.vehicles.values() if v.took_off]
+        silent, unreported = s.silences(flying, now), s.unreported(flying, now)
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():
@@ -161,7 +162,7 @@ class FlightLoop:
                     modes[v.id] = left_mode(v.ap.offboard_mode, v.link.state.mode)
                 elif v.took_off and not v.link.state.armed:
                     modes[v.id] = disarmed_in_flight(v.link.state.mode)
-        a = assess(t, samples, self._tracking(), silent_for=silent, mode_problems=modes,
+        a = assess(t, samples, self._tracking(), silent_for=silent, unreported_for=unreported, mode_problems=modes,
                    safe_distance=float(s.mission.safe_distance), tracking_limit=s.limits.tracking,
                    link_timeout=s.opts.link_timeout, tracking_from=s.limits.tracking_from)
         self._display(a)

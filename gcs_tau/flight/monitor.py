@@ -24,6 +24,9 @@ PREDICTION_HORIZON = 0.5
 
 LINK_LOST_REMEDY = "to fly: bring the vehicles within range of a steadier link (antenna, fewer vehicles per link), or a longer --link-timeout"
 """What helps when a vehicle falls silent."""
+UNREPORTED_REMEDY = ("a vehicle that still speaks but reports no position cannot be monitored: look for what stops its "
+                     "GLOBAL_POSITION_INT (another ground station or script changing its streams, a router dropping them)")
+"""What helps when a vehicle keeps sending HEARTBEATs (or other messages) but no position."""
 SEPARATION_REMEDY = ("the vehicles left their plan: to fly, make them track it (`gcs-tau tune`, a slower mission) or plan with a "
                      "larger tracking_tolerance")
 """What helps when two vehicles come closer than the mission allows."""
@@ -90,6 +93,7 @@ def assess(
     *,
     silent_for: Mapping[str, float],
     mode_problems: Mapping[str, str],
+    unreported_for: Mapping[str, float] | None = None,
     safe_distance: float,
     tracking_limit: float,
     link_timeout: float,
@@ -98,18 +102,25 @@ def assess(
     """The live monitor (pure). ``errors`` the largest :func:`tracking_errors` of each vehicle
     over the samples since the last assessment (empty before the mission); ``samples`` the
     latest of each (for the separation); ``silent_for`` seconds since each vehicle's last
-    message; ``mode_problems`` vehicles that left their mode. Abort reasons in order: link
-    loss, mode, separation, tracking error; each names the vehicles, the figure against its limit
-    (and where the limit comes from: ``tracking_from``) and what to do."""
+    message; ``unreported_for`` seconds since its last position report; ``mode_problems`` vehicles
+    that left their mode. Abort reasons in order: link loss (a vehicle silent, or speaking but
+    reporting no position: heartbeats alone do not keep a vehicle monitored), mode, separation,
+    tracking error; each names the vehicles, the figure against its limit (and where the limit
+    comes from: ``tracking_from``) and what to do. Judged per vehicle: on a link shared with
+    others, one vehicle lost is named alone while the others keep the link alive."""
     errors = dict(errors)
     worst = max(errors.items(), key=lambda kv: kv[1]) if errors else None
     sep = closest_pair(predicted(samples, t))
     on_track = sum(1 for e in errors.values() if e <= 0.5 * tracking_limit)
     abort = None
-    lost = sorted(v for v, age in silent_for.items() if age > link_timeout)
-    if lost:
-        abort = ("link lost: " + ", ".join(f"{v} silent for {silent_for[v]:.1f} s" for v in lost) + f" (timeout {link_timeout:g} s: --link-timeout)"
-                 + f"; {LINK_LOST_REMEDY}")
+    unreported = dict(unreported_for or {})
+    silent = {v for v, age in silent_for.items() if age > link_timeout}
+    mute = {v for v, age in unreported.items() if age > link_timeout} - silent
+    if silent or mute:
+        said = [f"{v} silent for {silent_for[v]:.1f} s" if v in silent else
+                f"{v} reports no position for {unreported[v]:.1f} s (it still speaks)" for v in sorted(silent | mute)]
+        abort = (f"link lost: {', '.join(said)} (timeout {link_timeout:g} s: --link-timeout); {LINK_LOST_REMEDY}"
+                 + (f"; {UNREPORTED_REMEDY}" if mute else ""))
     elif mode_problems:
         abort = "; ".join(f"{v} {why}" for v, why in sorted(mode_problems.items()))
     elif sep is not None and sep[0] < safe_distance:

@@ -211,16 +211,37 @@ class Session:
         vehicle time (wall time at speedup 1). A fleet on one clock: how far its last report
         trails the newest report of the fleet, in vehicle time, and at least the wall time
         since the fleet as a whole last spoke (the fleet silent together is a lost link as on
-        a real radio, not a stopped clock to be waited for)."""
+        a real radio, not a stopped clock to be waited for); one that spoke after its last report
+        carrying its clock (HEARTBEATs only, say) is as silent as that on the wall clock, as a
+        real vehicle: whether its position is reported is :meth:`unreported`'s."""
         fleet = self._fleet_clock()
         if fleet is None:
             return {v: self.links[v].rx_age(now) * self.opts.speedup for v in ids}
         fleet_age = min(link.rx_age(now) for link in self.links.values())
         out = {}
         for v in ids:
-            boot = self.telemetry[v].clockmap.last_boot
-            behind = fleet - boot if boot is not None else self.links[v].rx_age(now) * self.opts.speedup
+            cm, spoke = self.telemetry[v].clockmap, self.links[v].state.last_rx
+            wall_age = self.links[v].rx_age(now) * self.opts.speedup
+            behind = fleet - cm.last_boot if cm.last_boot is not None else wall_age
+            if spoke is not None and cm.last_rx is not None and spoke > cm.last_rx:
+                behind = min(behind, wall_age)
             out[v] = max(behind, fleet_age)
+        return out
+
+    def unreported(self, ids: list[str], now: float) -> dict[str, float]:
+        """Seconds since each vehicle of ``ids`` last reported its position (GLOBAL_POSITION_INT), in
+        vehicle time as :meth:`silences` (a fleet on one clock: how far its last position trails the
+        fleet's newest report, at least the wall time the whole fleet has been silent). A vehicle
+        still speaking (HEARTBEATs, acknowledgements) but reporting no position cannot be monitored:
+        the monitor judges it as lost. Vehicles without a position yet are left out."""
+        fleet = self._fleet_clock()
+        fleet_age = min(link.rx_age(now) for link in self.links.values()) if fleet is not None else 0.0
+        out = {}
+        for v in ids:
+            p = self.links[v].state.position
+            if p is None:
+                continue
+            out[v] = (now - p.rx) * self.opts.speedup if fleet is None else max(fleet - p.time_boot_s, fleet_age)
         return out
 
 

@@ -72,6 +72,7 @@ class VehicleEndpoint:
         loss: float = 0.0,
         latency_ms: float = 0.0,
         drop_link_at: float | None = None,
+        mute_streams_at: float | None = None,
         rng: np.random.Generator | None = None,
         pos_noise: float = 0.0,
         wall: Callable[[], float] = time.monotonic,
@@ -91,7 +92,7 @@ class VehicleEndpoint:
         """unsigned or wrongly signed packets dropped, by kind (signing on only)"""
         if signing_key is not None:
             sign_encoder(self.mav, signing_key, self._reject_unsigned)
-        self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise)
+        self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise, mute_at=mute_streams_at)
         self.ignored_other_sysid = 0
         self.handler_errors = 0
         """received messages a handler raised on (dropped, as by a real autopilot); :attr:`last_handler_error` tells which"""

@@ -60,6 +60,9 @@ class VehicleSpawn:
     refuse_arm_times: int = 0
     """Refuse this many arming attempts first, as ``refuse_arm`` does (PX4: TEMPORARILY_REJECTED), then arm."""
     drop_link_at: float | None = None
+    mute_streams_at: float | None = None
+    """Sim seconds after start from which the vehicle sends only its HEARTBEAT (and answers commands):
+    its telemetry streams, positions included, stop while its link stays up."""
     params: tuple[tuple[str, float], ...] = ()
     """Parameters set before it starts, over its defaults (``(("DISARM_DELAY", 2),)``); an unknown name is a ``ValueError``."""
 
@@ -182,7 +185,7 @@ class SimEngine:
                 port = cfg.base_port + i if cfg.base_port and self.shared is None else 0
                 out = ((cfg.host, cfg.out_base_port + (0 if self.shared else i)),) if cfg.out_base_port else ()
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
-                                     loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
+                                     loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at, mute_streams_at=s.mute_streams_at,
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
                                      shared=self.shared)
                 self.endpoints.append(ep)

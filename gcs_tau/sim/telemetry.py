@@ -49,12 +49,13 @@ class Telemetry:
     """Telemetry of one vehicle: ``model`` drives row ``model.i`` of ``dyn``; packets go out through ``mav``.
 
     ``pos_noise`` (m, standard deviation) is added to the reported positions with draws
-    from ``rng``.
+    from ``rng``. From sim time ``mute_at`` on only HEARTBEATs are sent (a fault: the streams stop).
     """
 
     def __init__(self, mav: mavlink.MAVLink, model: AutopilotModel, dyn: FleetDynamics, *,
-                 rng: np.random.Generator, pos_noise: float = 0.0) -> None:
+                 rng: np.random.Generator, pos_noise: float = 0.0, mute_at: float | None = None) -> None:
         self.mav = mav
+        self.mute_at = mute_at
         self.ap = model
         self.dyn = dyn
         self.i = model.i
@@ -111,7 +112,9 @@ class Telemetry:
         return None if build is None else build(self, now)
 
     def send(self, msg_id: int, now: float) -> bool:
-        """Send one message by id now; False if this vehicle cannot produce it (yet)."""
+        """Send one message by id now; False if this vehicle cannot produce it (yet) or is muted (:attr:`mute_at`)."""
+        if self.mute_at is not None and now >= self.mute_at and msg_id != M.MAVLINK_MSG_ID_HEARTBEAT:
+            return False
         msg = self.build(msg_id, now)
         if msg is None:
             return False

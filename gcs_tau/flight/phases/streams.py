@@ -25,8 +25,11 @@ def stream_requests(s: Session, vid: str, v: ConnectedVehicle) -> tuple[list[Pen
     ap = AUTOPILOTS.get(v.autopilot) if v.autopilot is not None else None
     quiet = {name: hz for name, hz in (ap.quiet_streams if ap is not None else {}).items() if name not in STREAM_RATES_HZ}
     kw = s.command_options()
-    wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in STREAM_RATES_HZ.items()]
+    # the autopilot's unread streams first (one SET_MESSAGE_INTERVAL at a time: each waits for its ACK): PX4's
+    # offboard link sends ~27 kB/s by default, ODOMETRY and HIGHRES_IMU alone 11 kB/s, which floods a router
+    # (MAVProxy) or a slow link that the ACKs of the later requests must come back through
     quieted = {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in quiet.items()}
+    wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in STREAM_RATES_HZ.items()]
     if ap is not None and ap.restores_defaults:
         s.streams_set[vid] = [*STREAM_RATES_HZ, *quiet]
     return wanted, quieted

@@ -73,6 +73,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--link-capacity", action="append", metavar="[LINK=]B/S",
                    help="bytes per second a link carries, both directions together (every link, or the link of connection LINK); "
                         "default: a serial link's baud / 10, else unlimited. A flight needing more than 80 %% is refused")
+    f.add_argument("--playback", choices=("stream", "onboard"), default=None,
+                   help="how the plan reaches every vehicle: stream setpoints (default), or onboard: upload it to ArduPilot's "
+                        "Lua player over MAVLink FTP (needs SCR_ENABLE 1; PX4 stays streamed); default: each vehicle's playback: in the fleet file")
     f.add_argument("--forward", action="append", metavar="URL",
                    help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
                         "like mavproxy.py --out but one way: what the tools send is dropped; repeatable")
@@ -102,7 +105,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
-               "wait_ready", "climb_timeout", "start_delay")
+               "wait_ready", "climb_timeout", "start_delay", "playback")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:

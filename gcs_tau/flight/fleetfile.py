@@ -29,9 +29,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from gcs_tau.core.errors import InputError, listed, quoted
 from gcs_tau.core.limits import MAX_FLEET_BYTES, MAX_VEHICLES
@@ -58,6 +58,8 @@ class FleetEntry:
     """1/s: the airframe's linear drag per unit mass fed forward in its setpoints (``drag_feed_forward``; 0: none)."""
     capacity: float | None = None
     """B/s both directions together of this vehicle's link (``capacity``; None: from the baud of a serial link, else unlimited)."""
+    playback: Literal["stream", "onboard"] = "stream"
+    """How its plan reaches it (``playback``): streamed setpoints, or played on board (ArduPilot, docs/onboard.md)."""
 
 
 class _Vehicle(BaseModel):
@@ -69,6 +71,13 @@ class _Vehicle(BaseModel):
     baud: int = Field(default=115200, gt=0)
     drag_feed_forward: float = Field(default=0.0, ge=0.0, le=MAX_DRAG_PER_S, allow_inf_nan=False)
     capacity: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    playback: Literal["stream", "onboard"] = "stream"
+
+    @model_validator(mode="after")
+    def _playback(self) -> _Vehicle:
+        if self.playback == "onboard" and self.autopilot == "px4":
+            raise ValueError("playback onboard is for ArduPilot (its Lua player); a PX4 vehicle is streamed: playback: stream")
+        return self
 
     @field_validator("connect")
     @classmethod
@@ -111,7 +120,7 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         loc = field_path(tuple(x for x in e["loc"] if x not in ("function-after", "function-before")))
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
-            msg = "unknown key (expected one of: connect, autopilot, sysid, baud, drag_feed_forward, capacity)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
+            msg = "unknown key (expected one of: connect, autopilot, sysid, baud, drag_feed_forward, capacity, playback)" if loc.count(".") >= 2 else "unknown key (expected: vehicles)"
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and "got" not in msg:
             msg += f" (got {quoted(e['input'])})"
         lines.append(f"{source}: {loc}: {msg}")
@@ -126,7 +135,7 @@ def parse_fleet(data: Any, source: str = "fleet") -> dict[str, FleetEntry]:
         model = _Fleet.model_validate(data)
     except ValidationError as err:
         raise InputError(format_validation_error(err, source)) from None
-    fleet = {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud, v.drag_feed_forward, v.capacity)
+    fleet = {vid: FleetEntry(vid, v.connect, v.autopilot, v.sysid, v.baud, v.drag_feed_forward, v.capacity, v.playback)
              for vid, v in model.vehicles.items()}
     check_shared_links(fleet, source, "vehicles.{}")
     return fleet

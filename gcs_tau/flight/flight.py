@@ -119,6 +119,11 @@ class Flight:
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
                     follow_vehicle_clock=self.follow_vehicle_clock)
         s.observer = self.observer  # live-view hook (issue 28)
+        wanted = {vid: self.opts.playback or v.entry.playback for vid, v in self.planned.items()}
+        if "onboard" in wanted.values():
+            from gcs_tau.flight.onboard import OnboardPlayback
+
+            s.delivery = OnboardPlayback(s.streamer, wanted, s.hub, s.wait, lambda name, vid, text: s.event(name, vid, say=text))
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))
@@ -222,7 +227,13 @@ class Flight:
             setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),
                              "skipped_ticks": s.streamer.skipped,
                              "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
-            vehicles=vehicles, links=links, **self.extra)
+            vehicles=vehicles, links=links, **self._onboard_record(s), **self.extra)
+
+    @staticmethod
+    def _onboard_record(s: Session) -> dict[str, Any]:
+        """``onboard``: per vehicle played on board, what went on board and when it started (docs/onboard.md)."""
+        record = getattr(s.delivery, "record", None)
+        return {"onboard": record()} if record is not None else {}
 
 
 def log_refusal(log_dir: str | Path, *, mission: str | None, reason: str, opts: FlyOptions | None = None,

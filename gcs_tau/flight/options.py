@@ -12,6 +12,8 @@ from gcs_tau.mavlink.connection import validate_connection
 
 ABORT_ACTIONS = ("hold", "land", "rtl")
 END_ACTIONS = ("hold", "land")
+PLAYBACKS = ("stream", "onboard")
+"""How a plan reaches a vehicle: streamed setpoints, or played on board (docs/onboard.md)."""
 MAX_WAIT_READY_S = 3600.0
 """Longest --wait-ready (s): an hour on the pad is past any boot."""
 
@@ -58,6 +60,8 @@ class FlyOptions:
     hold within it. start_delay: the epoch this long after every vehicle holds. yaw: ``hold``,
     ``track`` or degrees from north. wait_ready: wait this long for every vehicle to be ready (0: only
     for the data the checks read). forward: pymavlink URLs every vehicle's MAVLink is relayed to.
+    playback: ``stream`` or ``onboard`` for every vehicle (None: each as its fleet entry says;
+    ``onboard`` plays the plan on board ArduPilot vehicles, PX4 ones stay streamed).
     """
 
     rate: float = sp.DEFAULT_RATE_HZ
@@ -73,6 +77,7 @@ class FlyOptions:
     yaw: str = "hold"
     wait_ready: float = 120.0
     forward: tuple[str, ...] = ()
+    playback: str | None = None
 
     def __post_init__(self) -> None:
         _number("rate", self.rate, low=sp.MIN_RATE_HZ, high=sp.MAX_RATE_HZ,
@@ -97,6 +102,8 @@ class FlyOptions:
                 heading = math.nan
             if not math.isfinite(heading):
                 raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {quoted(self.yaw)}")
+        if self.playback not in (None, *PLAYBACKS):
+            raise InputError(f"--playback: expected one of {', '.join(PLAYBACKS)}, got {quoted(self.playback)}")
         for url in self.forward:
             validate_connection(url, where="--forward")
 

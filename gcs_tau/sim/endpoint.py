@@ -28,6 +28,7 @@ from gcs_tau.mavlink.messages import mask_uses
 from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.dynamics import FleetDynamics
+from gcs_tau.sim.playback import SimScripting
 from gcs_tau.sim.telemetry import Telemetry
 from gcs_tau.sim.transport import Address, SharedSocket, UdpTransport
 
@@ -76,6 +77,7 @@ class VehicleEndpoint:
         pos_noise: float = 0.0,
         wall: Callable[[], float] = time.monotonic,
         shared: SharedSocket | None = None,
+        corrupt_ftp: bool = False,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -92,6 +94,8 @@ class VehicleEndpoint:
         if signing_key is not None:
             sign_encoder(self.mav, signing_key, self._reject_unsigned)
         self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise)
+        self.scripting = SimScripting(ap, self.mav, corrupt_ftp=corrupt_ftp) if ap.kind == "ardupilot" else None
+        """Lua scripting and MAVLink FTP (ArduPilot only): the tau player played on board (:mod:`gcs_tau.sim.playback`)"""
         self.ignored_other_sysid = 0
         self.handler_errors = 0
         """received messages a handler raised on (dropped, as by a real autopilot); :attr:`last_handler_error` tells which"""
@@ -155,6 +159,8 @@ class VehicleEndpoint:
     def service(self, now: float) -> None:
         """Send every telemetry message that is due at sim time ``now`` (and a HEARTBEAT on change)."""
         self.now = now
+        if self.scripting is not None:
+            self.scripting.service(now)
         self.telemetry.service(now)
 
     def close(self) -> None:
@@ -208,6 +214,9 @@ class VehicleEndpoint:
                 return
             self.ack(msg, cmd, ACCEPTED)
             self.mav.send(reply)
+            return
+        if cmd == M.MAV_CMD_SCRIPTING:
+            self.ack(msg, cmd, self.scripting.command(p, now) if self.scripting is not None else UNSUPPORTED)
             return
         self.ack(msg, cmd, self.ap.command(cmd, p, now))
 
@@ -263,6 +272,10 @@ class VehicleEndpoint:
         # target becomes "nothing used", which makes it stop)
         acc = np.array([msg.afx, msg.afy, msg.afz], float) if use_acc and self.ap.GLOBAL_INT_ACCELERATION else None
         self.ap.setpoint(Setpoint(self.now, pos, vel, acc, _yaw(msg)), self.now)
+
+    def on_file_transfer_protocol(self, msg: mavlink.MAVLink_message) -> None:
+        if self.scripting is not None:
+            self.scripting.on_ftp(msg)
 
     def on_timesync(self, msg: mavlink.MAVLink_message) -> None:
         if msg.tc1 == 0:
@@ -337,6 +350,7 @@ _HANDLERS: dict[str, Callable[[VehicleEndpoint, mavlink.MAVLink_message], None]]
     "SET_POSITION_TARGET_LOCAL_NED": VehicleEndpoint.on_local_ned,
     "SET_POSITION_TARGET_GLOBAL_INT": VehicleEndpoint.on_global_int,
     "TIMESYNC": VehicleEndpoint.on_timesync,
+    "FILE_TRANSFER_PROTOCOL": VehicleEndpoint.on_file_transfer_protocol,
     "PARAM_REQUEST_LIST": VehicleEndpoint.on_param_request_list,
     "PARAM_REQUEST_READ": VehicleEndpoint.on_param_request_read,
     "PARAM_SET": VehicleEndpoint.on_param_set,

@@ -62,6 +62,8 @@ class VehicleSpawn:
     drop_link_at: float | None = None
     params: tuple[tuple[str, float], ...] = ()
     """Parameters set before it starts, over its defaults (``(("DISARM_DELAY", 2),)``); an unknown name is a ``ValueError``."""
+    corrupt_ftp: bool = False
+    """A fault: every file written over MAVLink FTP has one byte changed (ArduPilot only; :mod:`gcs_tau.sim.ftp`)."""
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_MODELS:
@@ -184,7 +186,7 @@ class SimEngine:
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
                                      loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
-                                     shared=self.shared)
+                                     shared=self.shared, corrupt_ftp=s.corrupt_ftp)
                 self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)

@@ -36,6 +36,7 @@ ARDUPILOT_PARAMS: dict[str, tuple[float, int]] = {
     "ANGLE_MAX": (3000, mavlink.MAV_PARAM_TYPE_INT16),
     "FS_GCS_ENABLE": (0, mavlink.MAV_PARAM_TYPE_INT8),
     "BATT_CAPACITY": (5000, mavlink.MAV_PARAM_TYPE_INT32),
+    "SCR_ENABLE": (1, mavlink.MAV_PARAM_TYPE_INT8),  # the simulator plays the tau player (sim/playback.py); 0 to refuse it
 }
 
 GUIDED_TARGETS = {(True, False, False), (False, True, False), (False, False, True), (True, True, False),

@@ -1,0 +1,222 @@
+"""On-board playback (``fly --playback onboard``, fleet key ``playback: onboard``): a
+:class:`gcs_tau.flight.delivery.PlanDelivery` beside :class:`gcs_tau.flight.streaming.SetpointStreamer`.
+
+Each ArduPilot vehicle set to ``onboard`` gets the player and its verified legs before arming
+(:func:`gcs_tau.onboard.upload.upload`, in :meth:`OnboardPlayback.prepare`); its start is streamed
+while it climbs and holds, as today; at the synchronised start the epoch is mapped into the
+vehicle's own clock (``time_boot_ms`` = the vehicle's ``millis()``) from its TIMESYNC answers, the
+start file (``start_ms``) is written over MAVLink FTP ``start_delay`` ahead, and the hold stream
+stops one tick before the epoch: during the mission the ground station sends it no setpoints. The
+monitor watches tracking and separation as for a streamed vehicle; an abort or the end takes it out
+of GUIDED, and the player stops whenever the mode is not GUIDED. Every other vehicle (PX4, or
+``playback: stream``) is streamed by the wrapped streamer, so one fleet mixes both.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from gcs_tau.core.errors import FlightAborted
+from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.session import Refused
+from gcs_tau.flight.setpoints import VehicleFrame
+from gcs_tau.flight.streaming import SetpointStreamer
+from gcs_tau.mavlink.autopilots import AutopilotType
+from gcs_tau.mavlink.ftp import FtpClient, FtpError
+from gcs_tau.mavlink.hub import LinkHub
+from gcs_tau.mavlink.link import VehicleLink
+from gcs_tau.mavlink.statustext import StatusTexts
+from gcs_tau.onboard.legs import legs_text
+from gcs_tau.onboard.upload import OnboardRefused, Uploaded, start_text, upload
+
+REPORT_TIMEOUT = 30.0
+"""Vehicle s for the player's report after scripting restarts (ArduPilot SITL: ~3 s; a loaded machine more)."""
+MIN_START_LEAD = 3.0
+"""Vehicle s: the start file is written at least this long before the epoch (the player looks once a second)."""
+TIMESYNC_SAMPLES = 6
+"""TIMESYNC answers the clock map chooses from (the link asks every 0.5 wall s)."""
+
+
+@dataclass
+class ClockSync:
+    """One vehicle's boot clock against the GCS monotonic clock from its TIMESYNC answers: of the
+    last :data:`TIMESYNC_SAMPLES` answers, the one with the shortest round trip gives ``offset`` =
+    GCS s at the vehicle's boot (its ``tc1`` taken at the round trip's middle; vehicle s / ``speedup``).
+    Recent answers only: a simulator that stalled (its clock stops) moved its offset since."""
+
+    speedup: float
+    recent: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TIMESYNC_SAMPLES))
+    """(round trip s, offset s) of the latest answers"""
+    samples: int = 0
+
+    def on_message(self, _link: Any, msg: Any) -> None:
+        if msg.get_type() != "TIMESYNC" or msg.tc1 == 0:
+            return
+        now = time.monotonic()
+        sent = msg.ts1 * 1e-9
+        rtt = now - sent
+        if not 0.0 <= rtt <= 1.0:
+            return
+        self.samples += 1
+        self.recent.append((rtt, 0.5 * (sent + now) - msg.tc1 * 1e-9 / self.speedup))
+
+    @property
+    def rtt(self) -> float | None:
+        return min(self.recent)[0] if self.recent else None
+
+    @property
+    def offset(self) -> float | None:
+        return min(self.recent)[1] if self.recent else None
+
+    def boot_ms(self, wall: float) -> int | None:
+        """The vehicle's ``millis()`` at GCS monotonic time ``wall`` (None before a TIMESYNC answer)."""
+        off = self.offset
+        return None if off is None else round((wall - off) * self.speedup * 1000.0)
+
+
+@dataclass
+class OnboardVehicle:
+    """One vehicle playing on board: its ``link``, what was ``uploaded``, its clock ``sync``, the
+    ``start_ms`` written, the player's reports (``texts``)."""
+
+    link: VehicleLink
+    uploaded: Uploaded
+    sync: ClockSync
+    texts: StatusTexts
+    start_ms: int | None = None
+    playing: bool = False
+    reports: list[str] = field(default_factory=list)
+
+
+class OnboardPlayback:
+    """The flight's plan delivery when some vehicle plays on board (``wanted``: id -> ``stream``|``onboard``).
+
+    ``streamer`` streams every vehicle's start and every streamed vehicle's plan; ``wait(condition,
+    vehicle_s)`` pumps the links (the session's), ``say`` tells the console and the log."""
+
+    def __init__(self, streamer: SetpointStreamer, wanted: Mapping[str, str], hub: LinkHub,
+                 wait: Callable[[Callable[[], bool], float], bool], say: Callable[[str, str | None, str], None]) -> None:
+        self.streamer = streamer
+        self.clock: MissionClock = streamer.clock
+        self.wanted = dict(wanted)
+        self.hub = hub
+        self._wait_vehicle = wait
+        self.say = say
+        self.vehicles: dict[str, OnboardVehicle] = {}
+
+    @property
+    def started(self) -> bool:
+        """True once :meth:`start_mission` fixed the epoch (the streamer's)."""
+        return self.streamer.started
+
+    @started.setter
+    def started(self, value: bool) -> None:
+        self.streamer.started = value
+
+    # ------------------------------------------------------------------ waits that keep the streams going
+    def wait_wall(self, condition: Callable[[], bool], wall_s: float) -> bool:
+        """Pump the links (and keep the streamed vehicles' setpoints going) until ``condition()`` or ``wall_s``."""
+        end = time.monotonic() + wall_s
+        while not condition():
+            now = time.monotonic()
+            if now >= end:
+                return condition()
+            self.streamer.tick(now)
+            self.streamer.pump(self.hub, min(0.01, end - now))
+        return True
+
+    # ------------------------------------------------------------------ PlanDelivery
+    def prepare(self, vid: str, link: VehicleLink, traj: Trajectory, vframe: VehicleFrame, *, autopilot: AutopilotType,
+                yaw: float | Literal["track"], until: float, drag: float = 0.0) -> None:
+        """Stream table as always (the start is streamed while climbing); for an ``onboard`` ArduPilot
+        vehicle, the player and its legs uploaded and verified (``OnboardRefused`` otherwise)."""
+        self.streamer.prepare(vid, link, traj, vframe, autopilot=autopilot, yaw=yaw, until=until, drag=drag)
+        if self.wanted.get(vid, "stream") != "onboard":
+            return
+        if autopilot.name != "ardupilot":
+            self.wanted[vid] = "stream"
+            self.say("playback streamed", vid, f"  {vid}: {autopilot.label} has no on-board player: its plan is streamed")
+            return
+        sync = ClockSync(self.clock.speedup)
+        link.handlers.append(sync.on_message)
+        report_wall = max(self.clock.wall_span(REPORT_TIMEOUT), 5.0)
+        try:
+            up = upload(vid, link, legs_text(vid, traj, vframe), self.wait_wall, report_timeout=report_wall,
+                        ftp_timeout=max(0.5, 4.0 * link.latency + 0.2))
+        except OnboardRefused as err:
+            raise Refused(f"on-board playback refused, nothing armed: {err}") from None
+        self.vehicles[vid] = OnboardVehicle(link, up, sync, StatusTexts(link))
+        self.say("onboard ready", vid, f"  {vid}: player and legs on board ({up.folder}/, {up.bytes} bytes, {up.requests} FTP "
+                                       f"requests, {up.seconds:.1f} s), legs hash {up.hash} reported")
+
+    def begin(self) -> None:
+        self.streamer.begin()
+
+    def hold_start(self, vid: str) -> None:
+        self.streamer.hold_start(vid)
+
+    def delivering(self, vid: str) -> bool:
+        ob = self.vehicles.get(vid)
+        return self.streamer.delivering(vid) or (ob is not None and ob.playing)
+
+    def start_mission(self, delay: float) -> None:
+        """The epoch ``max(delay, MIN_START_LEAD)`` vehicle s ahead; each on-board vehicle's start file
+        written with the epoch in its own clock (``FlightAborted`` when one cannot be)."""
+        self.streamer.start_mission(max(delay, MIN_START_LEAD))
+        epoch = self.clock.wall_at(0.0)
+        for vid, ob in self.vehicles.items():
+            if ob.sync.offset is None:
+                self.wait_wall(lambda ob=ob: ob.sync.offset is not None, 1.0)  # type: ignore[misc]
+            ms = ob.sync.boot_ms(epoch)
+            if ms is None:
+                raise FlightAborted(f"vehicle {vid}: no TIMESYNC answer: its clock cannot be mapped for the synchronised start")
+            ftp = FtpClient(ob.link, self.wait_wall, timeout=max(0.3, 4.0 * ob.link.latency + 0.1))
+            try:
+                ftp.write_file(ob.uploaded.start_path, start_text(ob.uploaded.hash, ms).encode("ascii"))
+            except FtpError as err:
+                raise FlightAborted(f"vehicle {vid}: writing its start file failed: {err}") from None
+            finally:
+                ftp.close()
+            ob.start_ms = ms
+            ob.playing = True
+            self.say("onboard start", vid, f"  {vid}: start file written: start_ms {ms} (its clock; TIMESYNC round trip "
+                                          f"{(ob.sync.rtt or 0.0) * 1e3:.1f} ms)")
+
+    def follow(self, lag: float) -> None:
+        self.streamer.follow(lag)
+
+    def tick(self, now: float) -> bool:
+        """The streamer's tick, after the on-board vehicles' hold stream stopped one tick before the epoch."""
+        if self.streamer.clock.fixed and self.vehicles:
+            t = self.clock.mission_time(now)
+            if t >= -self.streamer.grid.period:
+                for vid in self.vehicles:
+                    target = self.streamer.targets.get(vid)
+                    if target is not None:
+                        target.streaming = False
+        return self.streamer.tick(now)
+
+    def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
+        self.streamer.pump(hub, longest)
+
+    def stop(self, vid: str) -> None:
+        self.streamer.stop(vid)
+        ob = self.vehicles.get(vid)
+        if ob is not None:
+            ob.playing = False
+
+    def setpoint_rows(self) -> Iterator[tuple[str, tuple[float, ...]]]:
+        return self.streamer.setpoint_rows()
+
+    def record(self) -> dict[str, Any]:
+        """Summary figures per on-board vehicle: folder, hash, upload, start_ms, the player's reports."""
+        return {vid: {"folder": ob.uploaded.folder, "legs_hash": ob.uploaded.hash, "upload_bytes": ob.uploaded.bytes,
+                      "upload_requests": ob.uploaded.requests, "upload_s": round(ob.uploaded.seconds, 3), "start_ms": ob.start_ms,
+                      "timesync_rtt_ms": None if ob.sync.rtt is None else round(ob.sync.rtt * 1e3, 3),
+                      "reports": [t for t in ob.texts.texts if t.startswith("tau")][-8:]}
+                for vid, ob in self.vehicles.items()}

@@ -1,0 +1,87 @@
+"""On-board playback on the simulated fleet (issue 30 items 1, 2, 5): ``fly --playback onboard``
+uploads the player and each vehicle's legs over MAVLink FTP, starts every player on one clock and
+sends no setpoints during the mission; a PX4 vehicle in the same fleet stays streamed; an upload
+that does not read back as written, or a vehicle without scripting, is refused before arming."""
+
+from __future__ import annotations
+
+import numpy as np
+from flyhelp import (
+    FLY_SPEEDUP,
+    PAPER5,
+    SIM_TRACKING_LIMIT,
+    event_names,
+    fly_cli,
+    plan_copy,
+    sim_track,
+    summary,
+    target_args,
+    true_positions,
+)
+
+from gcs_tau.core.missionfile import load_mission
+from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.flight.simflight import fly_sim
+from gcs_tau.planning.flyable import prepare_plan
+from gcs_tau.sim import spawns_for_plan
+
+ONBOARD_UP_BPS = 200.0
+"""Wall B/s up per on-board vehicle during the mission: the GCS HEARTBEAT and TIMESYNC only (~90 measured at
+speedup 2; a streamed vehicle gets ~2.4 kB/s there)."""
+
+
+def test_the_paper_mission_flown_on_board_with_one_px4_streamed(tmp_path):
+    log = tmp_path / "log"
+    assert fly_cli("fly", str(PAPER5), *target_args("sim"), "--playback", "onboard", "--autopilot", "uav5=px4",
+                   "--yes", "--log", str(log)) == 0
+    s = summary(log)
+    assert s["status"] == "completed", s["reason"]
+    onboard = s["onboard"]
+    assert sorted(onboard) == ["uav1", "uav2", "uav3", "uav4"]  # the PX4 vehicle stayed streamed
+    starts = [v["start_ms"] for v in onboard.values()]
+    assert max(starts) - min(starts) <= 20  # one simulated clock: every player starts within one 50 Hz period
+    for vid, ob in onboard.items():
+        assert ob["folder"] == "scripts"
+        assert f"tau: start at {ob['start_ms']} ms, hash {ob['legs_hash']}" in ob["reports"], vid
+        assert s["vehicles"][vid]["traffic"]["mission"]["up_Bps"] < ONBOARD_UP_BPS, vid
+        sp = read_csv_columns(log / "setpoints" / f"{vid}.csv")
+        assert max(float(t) for t in sp["t"]) < 0.0, vid  # the hold before the start only: nothing streamed in the mission
+    assert s["vehicles"]["uav5"]["traffic"]["mission"]["up_Bps"] > 10 * ONBOARD_UP_BPS
+    assert s["arrival_spread"] < 0.1
+    mission = load_mission(PAPER5)
+    for vid, v in s["vehicles"].items():
+        assert v["peak_tracking_error"] <= SIM_TRACKING_LIMIT, vid
+        assert abs(v["arrival_time_error"]) < 0.5, vid
+    o = mission.origin
+    for vs in mission.vehicles:
+        final = true_positions(log, vs.id, (o.lat, o.lon, o.alt))[-1]
+        assert np.linalg.norm(final - np.asarray(vs.goal)) <= 0.5, vs.id
+    names = event_names(log)
+    assert names.count("onboard ready") == 4 and names.index("onboard ready") < names.index("armed")
+    assert names.count("onboard start") == 4 and "playback streamed" in names
+
+
+def _refused(tmp_path, changes):
+    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+    from dataclasses import replace
+
+    spawns = [replace(s, **changes.get(s.name, {})) for s in spawns_for_plan(plan)]
+    log = tmp_path / "log"
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=SIM_TRACKING_LIMIT, playback="onboard"), log,
+                plan_text=text, verdict=verdict, spawns=spawns)
+    assert r.status == "refused"
+    for v in plan.trajectories:
+        assert not sim_track(log, v)["armed"].any(), v  # nothing armed
+    return r, log
+
+
+def test_an_upload_that_does_not_read_back_as_written_is_refused_before_arming(tmp_path):
+    r, log = _refused(tmp_path, {"uav3": {"corrupt_ftp": True}})
+    assert "vehicle uav3" in r.reason and "read back does not match what was written" in r.reason
+    assert "armed" not in event_names(log)
+
+
+def test_a_vehicle_without_scripting_is_refused_naming_what_to_set(tmp_path):
+    r, _ = _refused(tmp_path, {"uav2": {"params": (("SCR_ENABLE", 0),)}})
+    assert "vehicle uav2: Lua scripting is off (SCR_ENABLE 0): set SCR_ENABLE 1" in r.reason

@@ -1,0 +1,135 @@
+"""MAVLink FTP (client and the simulator's server), STATUSTEXT chunks joined, the upload's
+checks and the ``playback`` key/flag (issue 30 item 1). Loopback-free: a fake link hands each
+request to the simulated server and its reply back to the client's handlers."""
+
+from __future__ import annotations
+
+import pytest
+
+from gcs_tau.core.errors import InputError
+from gcs_tau.flight.fleetfile import parse_fleet
+from gcs_tau.flight.options import FlyOptions
+from gcs_tau.mavlink.ftp import DATA_MAX, FtpClient, FtpError, FtpPacket
+from gcs_tau.mavlink.statustext import StatusTexts
+from gcs_tau.onboard import player_source
+from gcs_tau.onboard.upload import OnboardRefused, _verify
+from gcs_tau.sim.ftp import SimFtpServer
+
+
+class _Msg:
+    def __init__(self, kind, **fields):
+        self._kind = kind
+        self.__dict__.update(fields)
+
+    def get_type(self):
+        return self._kind
+
+
+class FakeLink:
+    """Requests go to ``server``; its replies reach the handlers; ``drop`` replies are lost first."""
+
+    name = "uav1"
+    target = (1, 1)
+
+    def __init__(self, server, drop=0):
+        self.server = server
+        self.handlers = []
+        self.drop = drop
+        self.sent = 0
+
+    def send(self, msg):
+        self.sent += 1
+        reply = self.server.handle(FtpPacket.unpack(msg.payload))
+        if reply is None:
+            return
+        if self.drop > 0:
+            self.drop -= 1
+            return
+        for h in list(self.handlers):
+            h(self, _Msg("FILE_TRANSFER_PROTOCOL", payload=list(reply.pack())))
+
+
+def _wait(cond, _wall):
+    return cond()
+
+
+def test_a_file_written_over_ftp_reads_back_byte_for_byte_and_can_be_removed():
+    server = SimFtpServer()
+    ftp = FtpClient(FakeLink(server), _wait)
+    data = player_source().encode("ascii")
+    assert len(data) > 10 * DATA_MAX  # many chunks
+    ftp.write_file("scripts/tau_player.lua", data)
+    assert server.files["scripts/tau_player.lua"] == data
+    assert ftp.read_file("scripts/tau_player.lua") == data
+    ftp.write_file("scripts/tau_player.lua", b"short")  # CreateFile truncates
+    assert ftp.read_file("scripts/tau_player.lua") == b"short"
+    ftp.remove_file("scripts/tau_player.lua")
+    assert "scripts/tau_player.lua" not in server.files
+    ftp.remove_file("scripts/tau_player.lua")  # missing is fine
+    with pytest.raises(FtpError, match="file not found"):
+        ftp.read_file("scripts/nothing.txt")
+    with pytest.raises(FtpError, match="file not found") as err:
+        ftp.write_file("APM/scripts/x.txt", b"x")  # no such folder on the simulator
+    assert err.value.code == 10
+
+
+def test_a_lost_reply_is_asked_again_with_the_same_seq_and_the_write_happens_once():
+    server = SimFtpServer()
+    link = FakeLink(server, drop=3)
+    ftp = FtpClient(link, _wait, attempts=5)
+    ftp.write_file("scripts/a.txt", b"x" * 500)
+    assert server.files["scripts/a.txt"] == b"x" * 500
+    assert ftp.requests == link.sent > 6  # retries went out, the file is still right
+
+
+def test_no_ftp_answer_names_what_to_check():
+    class Deaf(FakeLink):
+        def send(self, msg):
+            self.sent += 1
+
+    ftp = FtpClient(Deaf(None), _wait, attempts=2)
+    with pytest.raises(FtpError, match=r"no FTP answer from vehicle uav1.*MAVLink FTP"):
+        ftp.write_file("scripts/a.txt", b"x")
+
+
+def test_a_corrupted_upload_is_refused_by_the_read_back():
+    server = SimFtpServer(corrupt=True)
+    ftp = FtpClient(FakeLink(server), _wait)
+    data = b"gcs-tau-legs 1\n" * 40
+    ftp.write_file("scripts/tau_legs.txt", data)
+    with pytest.raises(OnboardRefused, match="read back does not match what was written"):
+        _verify(ftp, "uav1", "scripts/tau_legs.txt", data)
+
+
+def test_the_listing_names_each_file_with_its_size():
+    server = SimFtpServer()
+    link = FakeLink(server)
+    ftp = FtpClient(link, _wait)
+    ftp.write_file("scripts/b.txt", b"12345")
+    got = ftp.request(3, data=b"scripts")  # ListDirectory
+    assert got.data == b"Fb.txt\t5\0"
+
+
+def test_statustext_chunks_are_joined_into_one_text():
+    link = FakeLink(None)
+    texts = StatusTexts(link)
+    full = "tau: uav1 12 pass legs hash 0123abcd and a tail that makes it long"
+    for seq, i in enumerate(range(0, len(full), 50)):
+        for h in link.handlers:
+            h(link, _Msg("STATUSTEXT", text=full[i:i + 50], id=7, chunk_seq=seq, severity=6))
+    for h in link.handlers:
+        h(link, _Msg("STATUSTEXT", text="tau: player loaded", id=0, chunk_seq=0, severity=6))
+    assert texts.texts == [full, "tau: player loaded"]
+
+
+def test_the_playback_key_and_flag():
+    fleet = parse_fleet({"vehicles": {"a": {"connect": "udpin:127.0.0.1:14550", "playback": "onboard"},
+                                      "b": {"connect": "udpin:127.0.0.1:14560"}}})
+    assert fleet["a"].playback == "onboard" and fleet["b"].playback == "stream"
+    with pytest.raises(InputError, match="playback onboard is for ArduPilot"):
+        parse_fleet({"vehicles": {"a": {"connect": "udpin:127.0.0.1:14550", "autopilot": "px4", "playback": "onboard"}}})
+    with pytest.raises(InputError, match=r"vehicles\.a\.playback"):
+        parse_fleet({"vehicles": {"a": {"connect": "udpin:127.0.0.1:14550", "playback": "lua"}}})
+    with pytest.raises(InputError, match="--playback: expected one of stream, onboard"):
+        FlyOptions(playback="lua")
+

@@ -133,3 +133,36 @@ def test_the_playback_key_and_flag():
     with pytest.raises(InputError, match="--playback: expected one of stream, onboard"):
         FlyOptions(playback="lua")
 
+
+
+def test_a_repeated_open_whose_reply_was_late_is_answered_as_the_first():
+    """The reply to CreateFile names the new session, the request session 0: a repeat is still the same request."""
+    server = SimFtpServer()
+
+    class Late(FakeLink):
+        def send(self, msg):  # every request reaches the server twice, as after a late reply
+            pkt = FtpPacket.unpack(msg.payload)
+            self.server.handle(pkt)
+            super().send(msg)
+
+    ftp = FtpClient(Late(server), _wait)
+    ftp.write_file("scripts/a.txt", b"abc" * 100)
+    assert ftp.read_file("scripts/a.txt") == b"abc" * 100
+
+
+def test_a_px4_vehicle_asked_to_play_on_board_stays_streamed():
+    from gcs_tau.core.trajectory import Segment, Trajectory
+    from gcs_tau.flight.clock import MissionClock
+    from gcs_tau.flight.onboard import OnboardPlayback
+    from gcs_tau.flight.setpoints import VehicleFrame
+    from gcs_tau.flight.streaming import SetpointStreamer
+    from gcs_tau.mavlink.autopilots import AUTOPILOTS
+
+    said = []
+    streamer = SetpointStreamer(MissionClock(1.0), 20.0)
+    d = OnboardPlayback(streamer, {"px1": "onboard"}, None, lambda c, t: c(), lambda *a: said.append(a))
+    traj = Trajectory((Segment("tau-h", 0.0, 5.0, (0, 0, 3), (4, 0, 3), (0.5, 0.5, 0.5)),), "stop")
+    vf = VehicleFrame.build("enu", (47.0, 8.0, 400.0), (47.0, 8.0, 400.0))
+    d.prepare("px1", FakeLink(None), traj, vf, autopilot=AUTOPILOTS["px4"], yaw=0.0, until=7.0)
+    assert d.wanted["px1"] == "stream" and not d.vehicles and "px1" in streamer.targets
+    assert said[0][:2] == ("playback streamed", "px1") and "PX4 has no on-board player" in said[0][2]

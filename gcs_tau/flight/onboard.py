@@ -38,6 +38,8 @@ REPORT_TIMEOUT = 30.0
 """Vehicle s for the player's report after scripting restarts (ArduPilot SITL: ~3 s; a loaded machine more)."""
 MIN_START_LEAD = 3.0
 """Vehicle s: the start file is written at least this long before the epoch (the player looks once a second)."""
+EPOCH_MEASURE = 1.0
+"""Mission s at which each vehicle's clock offset is taken again to measure where its start fell."""
 TIMESYNC_SAMPLES = 6
 """TIMESYNC answers the clock map chooses from (the link asks every 0.5 wall s)."""
 
@@ -89,6 +91,10 @@ class OnboardVehicle:
     sync: ClockSync
     texts: StatusTexts
     start_ms: int | None = None
+    start_offset: float | None = None
+    """the clock map's offset (GCS s at the vehicle's boot) the start was computed with"""
+    epoch_offset: float | None = None
+    """the clock map's offset 1 s (vehicle) after the epoch: where the player's start is measured"""
     playing: bool = False
     reports: list[str] = field(default_factory=list)
 
@@ -182,7 +188,7 @@ class OnboardPlayback:
                 raise FlightAborted(f"vehicle {vid}: writing its start file failed: {err}") from None
             finally:
                 ftp.close()
-            ob.start_ms = ms
+            ob.start_ms, ob.start_offset = ms, ob.sync.offset
             ob.playing = True
             self.say("onboard start", vid, f"  {vid}: start file written: start_ms {ms} (its clock; TIMESYNC round trip "
                                           f"{(ob.sync.rtt or 0.0) * 1e3:.1f} ms)")
@@ -195,10 +201,12 @@ class OnboardPlayback:
         if self.streamer.clock.fixed and self.vehicles:
             t = self.clock.mission_time(now)
             if t >= -self.streamer.grid.period:
-                for vid in self.vehicles:
+                for vid, ob in self.vehicles.items():
                     target = self.streamer.targets.get(vid)
                     if target is not None:
                         target.streaming = False
+                    if t >= EPOCH_MEASURE and ob.epoch_offset is None:
+                        ob.epoch_offset = ob.sync.offset
         return self.streamer.tick(now)
 
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
@@ -214,9 +222,21 @@ class OnboardPlayback:
         return self.streamer.setpoint_rows()
 
     def record(self) -> dict[str, Any]:
-        """Summary figures per on-board vehicle: folder, hash, upload, start_ms, the player's reports."""
-        return {vid: {"folder": ob.uploaded.folder, "legs_hash": ob.uploaded.hash, "upload_bytes": ob.uploaded.bytes,
-                      "upload_requests": ob.uploaded.requests, "upload_s": round(ob.uploaded.seconds, 3), "start_ms": ob.start_ms,
-                      "timesync_rtt_ms": None if ob.sync.rtt is None else round(ob.sync.rtt * 1e3, 3),
-                      "reports": [t for t in ob.texts.texts if t.startswith("tau")][-8:]}
-                for vid, ob in self.vehicles.items()}
+        """Summary figures: ``vehicles``, per on-board vehicle its folder, hash, upload, ``start_ms``,
+        TIMESYNC round trip, its clock's drift against the GCS over the flight (``clock_drift_ms``: the
+        offset at the end less the one the start used) and the player's reports; ``start_spread_ms``:
+        how far apart the players' starts fell on the GCS clock, each mapped with its vehicle's offset
+        :data:`EPOCH_MEASURE` s after the epoch (each within half its round trip)."""
+        out: dict[str, Any] = {}
+        starts = []
+        for vid, ob in self.vehicles.items():
+            now_off = ob.sync.offset
+            drift = None if now_off is None or ob.start_offset is None else round((now_off - ob.start_offset) * 1e3, 3)
+            if ob.epoch_offset is not None and ob.start_ms is not None:
+                starts.append(ob.epoch_offset + ob.start_ms / 1000.0 / self.clock.speedup)
+            out[vid] = {"folder": ob.uploaded.folder, "legs_hash": ob.uploaded.hash, "upload_bytes": ob.uploaded.bytes,
+                        "upload_requests": ob.uploaded.requests, "upload_s": round(ob.uploaded.seconds, 3), "start_ms": ob.start_ms,
+                        "timesync_rtt_ms": None if ob.sync.rtt is None else round(ob.sync.rtt * 1e3, 3), "clock_drift_ms": drift,
+                        "reports": [t for t in ob.texts.texts if t.startswith("tau")][-8:]}
+        spread = round((max(starts) - min(starts)) * 1e3 * self.clock.speedup, 3) if len(starts) >= 2 else None
+        return {"vehicles": out, "start_spread_ms": spread}

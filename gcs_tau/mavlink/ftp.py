@@ -28,7 +28,7 @@ _HEAD = struct.Struct("<HBBBBBxI")
 
 OP_NONE, OP_TERMINATE, OP_RESET, OP_LIST, OP_OPEN_RO, OP_READ, OP_CREATE, OP_WRITE, OP_REMOVE = 0, 1, 2, 3, 4, 5, 6, 7, 8
 OP_ACK, OP_NACK = 128, 129
-ERR_EOF, ERR_FILE_NOT_FOUND = 6, 10
+ERR_FAIL, ERR_EOF, ERR_FILE_NOT_FOUND = 1, 6, 10
 ERRORS = {0: "none", 1: "failed", 2: "failed (errno)", 3: "invalid data size", 4: "invalid session", 5: "no sessions available",
           6: "end of file", 7: "unknown command", 8: "file exists", 9: "file protected", 10: "file not found"}
 
@@ -131,10 +131,21 @@ class FtpClient:
 
     # ------------------------------------------------------------------ files
 
+    def _open(self, opcode: int, path: str) -> FtpPacket:
+        """A session on ``path`` (sessions reset first). A server that took a repeated open for a
+        new one (its reply was late) answers Fail, the file being open: reset and open once more."""
+        self.request(OP_RESET)
+        try:
+            return self.request(opcode, data=path.encode("ascii"))
+        except FtpError as err:
+            if err.code != ERR_FAIL:
+                raise
+        self.request(OP_RESET)
+        return self.request(opcode, data=path.encode("ascii"))
+
     def write_file(self, path: str, data: bytes) -> None:
         """Create (or truncate) ``path`` and write ``data`` into it."""
-        self.request(OP_RESET)
-        opened = self.request(OP_CREATE, data=path.encode("ascii"))
+        opened = self._open(OP_CREATE, path)
         try:
             for off in range(0, len(data), DATA_MAX):
                 self.request(OP_WRITE, session=opened.session, offset=off, data=data[off:off + DATA_MAX])
@@ -143,8 +154,7 @@ class FtpClient:
 
     def read_file(self, path: str) -> bytes:
         """The whole content of ``path``."""
-        self.request(OP_RESET)
-        opened = self.request(OP_OPEN_RO, data=path.encode("ascii"))
+        opened = self._open(OP_OPEN_RO, path)
         size = struct.unpack_from("<I", opened.data.ljust(4, b"\0"))[0]
         out = bytearray()
         try:

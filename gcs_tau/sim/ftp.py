@@ -17,6 +17,7 @@ import struct
 from gcs_tau.mavlink.ftp import (
     DATA_MAX,
     ERR_EOF,
+    ERR_FAIL,
     ERR_FILE_NOT_FOUND,
     OP_ACK,
     OP_CREATE,
@@ -32,7 +33,7 @@ from gcs_tau.mavlink.ftp import (
 )
 
 FOLDERS = ("scripts", "@SYS")
-ERR_FAIL, ERR_SESSION, ERR_UNKNOWN = 1, 4, 7
+ERR_SESSION, ERR_UNKNOWN = 4, 7
 
 
 class SimFtpServer:
@@ -43,7 +44,8 @@ class SimFtpServer:
         self.corrupt = corrupt
         self._open: tuple[str, str] | None = None  # (path, "r"|"w")
         self._session = 0
-        self._last: FtpPacket | None = None
+        self._last: tuple[tuple[int, int, int], FtpPacket] | None = None
+        """(the request's seq, session, opcode) and the reply sent to it"""
         self.writes = 0
         """files closed after writing"""
 
@@ -58,10 +60,11 @@ class SimFtpServer:
         """The reply to ``req`` (None: an Ack/Nack sent to us, eaten)."""
         if req.opcode in (OP_ACK, OP_NACK):
             return None
-        last = self._last
-        if last is not None and req.seq + 1 == last.seq and req.session == last.session and req.opcode == last.req_opcode:
-            return last
-        self._last = reply = self._answer(req)
+        key = (req.seq, req.session, req.opcode)
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        reply = self._answer(req)
+        self._last = (key, reply)
         return reply
 
     def _reply(self, req: FtpPacket, *, ack: bool = True, data: bytes = b"", offset: int = 0, session: int | None = None) -> FtpPacket:

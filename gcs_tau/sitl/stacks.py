@@ -62,6 +62,10 @@ PX4_GROUND_ALT = 32.34
 PX4_INSTANCES = range(10)
 """PX4 instances gcs-tau uses: above 9 every instance shares offboard port 14549 (``px4-rc.mavlink``)."""
 ARDUCOPTER_INSTANCES = range(10, 100)
+ARDUCOPTER_EXTRA_PARAMS = {"SCR_ENABLE": 1}
+"""Set at every ArduCopter's boot (an extra parameter file): Lua scripting on, so that a flight can
+play its plan on board (``fly --playback onboard``, docs/onboard.md); a streamed flight does not notice.
+The default heap (SCR_HEAP_SIZE) holds the player and a plan of a few dozen legs."""
 """ArduCopter instances gcs-tau picks from (ports 5860-6753 TCP, 5601-6491 UDP)."""
 PX4_NICE = -5
 """Scheduling priority (nice) of every thread of a booted PX4 SIH, when the user may raise it
@@ -336,8 +340,11 @@ class StackFleet:
         output = workdir / "stack-output.txt"
         env = dict(os.environ)
         if kind == "arducopter":
+            extra = workdir / "extra.parm"
+            extra.write_text("".join(f"{k} {v}\n" for k, v in ARDUCOPTER_EXTRA_PARAMS.items()), encoding="ascii")
+            (workdir / "work" / "scripts").mkdir(parents=True)
             cmd = [str(self.folder / "start-arducopter"), str(instance), str(sysid),
-                   f"{sp.lat:.7f},{sp.lon:.7f},{sp.alt:.2f},{sp.heading_deg:g}", str(workdir / "work")]
+                   f"{sp.lat:.7f},{sp.lon:.7f},{sp.alt:.2f},{sp.heading_deg:g}", str(workdir / "work"), str(extra)]
             ports = arducopter_ports(instance)
             url = f"tcp:127.0.0.1:{ports['mavlink']}"
         else:

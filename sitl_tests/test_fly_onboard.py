@@ -22,12 +22,15 @@ from flyhelp import (
 )
 
 from gcs_tau.core.missionfile import load_mission
-from gcs_tau.flight.log import read_csv_columns
+from gcs_tau.flight.log import read_csv_columns, read_events
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
 
+CUT_TRACKING_LIMIT = 1.0
+"""m: the link-cut flight's abort limit: it is about the cut; on a machine loaded past ~15 a GCS read
+0.3-0.8 vehicle s apart was seen to judge a vehicle 0.55 m off (its true track was on plan)."""
 ONBOARD_UP_BPS = 200.0
 """Wall B/s up per on-board vehicle during the mission: the GCS HEARTBEAT and TIMESYNC only (~90 measured at
 speedup 2; a streamed vehicle gets ~2.4 kB/s there)."""
@@ -86,3 +89,29 @@ def test_an_upload_that_does_not_read_back_as_written_is_refused_before_arming(t
 def test_a_vehicle_without_scripting_is_refused_naming_what_to_set(tmp_path):
     r, _ = _refused(tmp_path, {"uav2": {"params": (("SCR_ENABLE", 0),)}})
     assert "vehicle uav2: Lua scripting is off (SCR_ENABLE 0): set SCR_ENABLE 1" in r.reason
+
+
+def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_on_and_the_fleet_too(tmp_path):
+    """Issue 30 item 4 / 6 b in the simulator: ``--on-link-loss continue``; uav3 silent and deaf from 8 s to 18 s."""
+    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
+    from dataclasses import replace
+
+    spawns = [replace(s, link_cut=(8.0, 10.0)) if s.name == "uav3" else s for s in spawns_for_plan(plan)]
+    log = tmp_path / "log"
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=CUT_TRACKING_LIMIT, playback="onboard",
+                                 on_link_loss="continue"), log, plan_text=text, verdict=verdict, spawns=spawns)
+    assert r.status == "completed", r.reason
+    s = summary(log)
+    events = [(e["event"], e.get("vehicle"), e.get("mission_time")) for e in read_events(log)]
+    lost = [t for name, vid, t in events if name == "link lost" and vid == "uav3"]
+    back = [t for name, vid, t in events if name == "link back" and vid == "uav3"]
+    assert len(lost) == 1 and 8.0 < lost[0] < 12.0 and len(back) == 1 and 17.0 < back[0] < 22.0, events
+    reports = s["onboard"]["vehicles"]["uav3"]["reports"]
+    assert any(t.endswith("flying the plan on (link_loss continue)") for t in reports), reports
+    assert "tau: GCS seen again" in reports
+    mission = load_mission(PAPER5)
+    o = mission.origin
+    for vs in mission.vehicles:
+        final = true_positions(log, vs.id, (o.lat, o.lon, o.alt))[-1]
+        assert np.linalg.norm(final - np.asarray(vs.goal)) <= 0.5, vs.id
+    assert s["arrival_spread"] < 0.1

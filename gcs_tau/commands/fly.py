@@ -76,6 +76,9 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--playback", choices=("stream", "onboard"), default=None,
                    help="how the plan reaches every vehicle: stream setpoints (default), or onboard: upload it to ArduPilot's "
                         "Lua player over MAVLink FTP (needs SCR_ENABLE 1; PX4 stays streamed); default: each vehicle's playback: in the fleet file")
+    f.add_argument("--on-link-loss", choices=("continue", "hold", "land"), default=None,
+                   help="--playback onboard: what a player that hears no ground station for 3 s (or --link-timeout) does: "
+                        "continue its certified plan to the end (default), hold, or land; the ground station does not abort the fleet for it")
     f.add_argument("--forward", action="append", metavar="URL",
                    help="relay every vehicle's MAVLink to URL (pymavlink style, e.g. udpout:127.0.0.1:14550 for QGroundControl), "
                         "like mavproxy.py --out but one way: what the tools send is dropped; repeatable")
@@ -105,7 +108,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 OPTION_KEYS = ("rate", "abort_action", "end_action", "speedup", "min_battery", "start_tolerance", "link_timeout", "max_tracking_error", "yaw",
-               "wait_ready", "climb_timeout", "start_delay", "playback")
+               "wait_ready", "climb_timeout", "start_delay", "playback", "on_link_loss")
 
 
 def flight_options(args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> FlyOptions:

@@ -55,6 +55,9 @@ class PlanDelivery(Protocol):
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         """Handle link traffic until the next :meth:`tick` is due (at most ``longest`` wall s)."""
 
+    def autonomous(self, vid: str) -> bool:
+        """Whether vehicle ``vid`` flies its plan now without the link (its silence is not a reason to abort the fleet)."""
+
     def stop(self, vid: str) -> None:
         """Vehicle ``vid`` gets nothing more (it switched to its end or abort mode)."""
 

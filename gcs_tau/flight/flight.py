@@ -29,7 +29,7 @@ from gcs_tau.flight.interrupt import anything_armed, hold_signals, interrupt_rea
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
-from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
+from gcs_tau.flight.options import LINK_LOSS_MIN, SETTLE_TIME, FlightLimits, FlyOptions
 from gcs_tau.flight.phases.abort import abort
 from gcs_tau.flight.phases.budget import check_link_budget
 from gcs_tau.flight.phases.climb import arm_and_take_off, climb_to_start
@@ -123,7 +123,9 @@ class Flight:
         if "onboard" in wanted.values():
             from gcs_tau.flight.onboard import OnboardPlayback
 
-            s.delivery = OnboardPlayback(s.streamer, wanted, s.hub, s.wait, lambda name, vid, text: s.event(name, vid, say=text))
+            s.delivery = OnboardPlayback(s.streamer, wanted, s.hub, s.wait, lambda name, vid, text: s.event(name, vid, say=text),
+                                         link_loss=self.opts.on_link_loss,
+                                         link_loss_after=max(LINK_LOSS_MIN, self.opts.link_timeout))
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))

@@ -62,6 +62,8 @@ class FlightLoop:
         self._ref_offset: float | None = None
         self._last_flush = time.monotonic()
         self._assessed = dict.fromkeys(vehicles, 0)
+        self._lost: set[str] = set()
+        """vehicles flying on without the link whose silence was said (:meth:`_autonomous_silences`)"""
 
     def run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
         """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never),
@@ -154,6 +156,7 @@ class FlightLoop:
             if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
                 samples[v.id] = latest
         silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
+        self._autonomous_silences(silent)
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():
@@ -167,6 +170,20 @@ class FlightLoop:
         self._display(a)
         if a.abort is not None:
             raise FlightAborted(a.abort)
+
+    def _autonomous_silences(self, silent: dict[str, float]) -> None:
+        """Take out of ``silent`` the vehicles flying on without the link (on-board playback): a silence
+        of one is said once ("link lost") and its end ("link back"), not a reason to abort the fleet."""
+        s = self.s
+        for vid in [v for v in silent if s.delivery.autonomous(v)]:
+            gone = silent.pop(vid) > s.opts.link_timeout
+            if gone and vid not in self._lost:
+                self._lost.add(vid)
+                s.event("link lost", vid, say=f"  {vid}: silent for more than {s.opts.link_timeout:g} s: it plays its plan on "
+                                              f"board (--on-link-loss {s.opts.on_link_loss}); the fleet flies on")
+            elif not gone and vid in self._lost:
+                self._lost.discard(vid)
+                s.event("link back", vid, say=f"  {vid}: heard again")
 
     def _display(self, a: Assessment) -> None:
         s = self.s

@@ -23,6 +23,7 @@ from typing import Any, Literal
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.options import LINK_LOSS_MIN
 from gcs_tau.flight.session import Refused
 from gcs_tau.flight.setpoints import VehicleFrame
 from gcs_tau.flight.streaming import SetpointStreamer
@@ -106,7 +107,8 @@ class OnboardPlayback:
     vehicle_s)`` pumps the links (the session's), ``say`` tells the console and the log."""
 
     def __init__(self, streamer: SetpointStreamer, wanted: Mapping[str, str], hub: LinkHub,
-                 wait: Callable[[Callable[[], bool], float], bool], say: Callable[[str, str | None, str], None]) -> None:
+                 wait: Callable[[Callable[[], bool], float], bool], say: Callable[[str, str | None, str], None], *,
+                 link_loss: str = "continue", link_loss_after: float = LINK_LOSS_MIN) -> None:
         self.streamer = streamer
         self.clock: MissionClock = streamer.clock
         self.wanted = dict(wanted)
@@ -114,6 +116,9 @@ class OnboardPlayback:
         self._wait_vehicle = wait
         self.say = say
         self.vehicles: dict[str, OnboardVehicle] = {}
+        self.link_loss = link_loss
+        """what each player does once it heard no GCS for ``link_loss_after`` vehicle s"""
+        self.link_loss_after = link_loss_after
 
     @property
     def started(self) -> bool:
@@ -183,7 +188,8 @@ class OnboardPlayback:
                 raise FlightAborted(f"vehicle {vid}: no TIMESYNC answer: its clock cannot be mapped for the synchronised start")
             ftp = FtpClient(ob.link, self.wait_wall, timeout=max(0.3, 4.0 * ob.link.latency + 0.1))
             try:
-                ftp.write_file(ob.uploaded.start_path, start_text(ob.uploaded.hash, ms).encode("ascii"))
+                text = start_text(ob.uploaded.hash, ms, self.link_loss, round(self.link_loss_after * 1000.0))
+                ftp.write_file(ob.uploaded.start_path, text.encode("ascii"))
             except FtpError as err:
                 raise FlightAborted(f"vehicle {vid}: writing its start file failed: {err}") from None
             finally:
@@ -211,6 +217,11 @@ class OnboardPlayback:
 
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         self.streamer.pump(hub, longest)
+
+    def autonomous(self, vid: str) -> bool:
+        """From the epoch on, while playing: the player flies on without the link (``--on-link-loss``)."""
+        ob = self.vehicles.get(vid)
+        return ob is not None and ob.playing and self.clock.fixed and self.clock.mission_time() >= 0.0
 
     def stop(self, vid: str) -> None:
         self.streamer.stop(vid)

@@ -13,6 +13,10 @@ from gcs_tau.mavlink.connection import validate_connection
 ABORT_ACTIONS = ("hold", "land", "rtl")
 END_ACTIONS = ("hold", "land")
 PLAYBACKS = ("stream", "onboard")
+LINK_LOSS_POLICIES = ("continue", "hold", "land")
+"""What an on-board player does when it hears no GCS (docs/onboard.md)."""
+LINK_LOSS_MIN = 3.0
+"""Vehicle s: the shortest silence an on-board player takes for a lost link (three GCS HEARTBEATs)."""
 """How a plan reaches a vehicle: streamed setpoints, or played on board (docs/onboard.md)."""
 MAX_WAIT_READY_S = 3600.0
 """Longest --wait-ready (s): an hour on the pad is past any boot."""
@@ -61,7 +65,9 @@ class FlyOptions:
     ``track`` or degrees from north. wait_ready: wait this long for every vehicle to be ready (0: only
     for the data the checks read). forward: pymavlink URLs every vehicle's MAVLink is relayed to.
     playback: ``stream`` or ``onboard`` for every vehicle (None: each as its fleet entry says;
-    ``onboard`` plays the plan on board ArduPilot vehicles, PX4 ones stay streamed).
+    ``onboard`` plays the plan on board ArduPilot vehicles, PX4 ones stay streamed). on_link_loss:
+    what an on-board player does once it heard no GCS for ``max(LINK_LOSS_MIN, link_timeout)`` s:
+    ``continue`` (fly the certified plan to its end and hold), ``hold``, ``land``.
     """
 
     rate: float = sp.DEFAULT_RATE_HZ
@@ -78,6 +84,7 @@ class FlyOptions:
     wait_ready: float = 120.0
     forward: tuple[str, ...] = ()
     playback: str | None = None
+    on_link_loss: str = "continue"
 
     def __post_init__(self) -> None:
         _number("rate", self.rate, low=sp.MIN_RATE_HZ, high=sp.MAX_RATE_HZ,
@@ -102,6 +109,8 @@ class FlyOptions:
                 heading = math.nan
             if not math.isfinite(heading):
                 raise InputError(f"--yaw: expected hold, track or a heading in degrees, got {quoted(self.yaw)}")
+        if self.on_link_loss not in LINK_LOSS_POLICIES:
+            raise InputError(f"--on-link-loss: expected one of {', '.join(LINK_LOSS_POLICIES)}, got {quoted(self.on_link_loss)}")
         if self.playback not in (None, *PLAYBACKS):
             raise InputError(f"--playback: expected one of {', '.join(PLAYBACKS)}, got {quoted(self.playback)}")
         for url in self.forward:

@@ -136,6 +136,10 @@ class SetpointStreamer:
         t = self.targets.get(vid)
         return t is not None and t.streaming
 
+    def autonomous(self, vid: str) -> bool:
+        """Never: a streamed vehicle needs its link."""
+        return False
+
     def stop(self, vid: str) -> None:
         t = self.targets.get(vid)
         if t is not None:

@@ -28,6 +28,10 @@ P.PARSE_LEGS = 6        -- legs parsed per call while loading
 P.HOLD_S = 1.0          -- the goal is commanded this long after the end, then the player is done
 P.LATE_MS = 500         -- a start read later than this after its time is refused (the plan would jump)
 P.MAX_LEGS = 400
+P.LINK_LOSS = "continue"  -- no GCS seen for LINK_LOSS_MS while playing: fly on (the plan is certified), hold, or land
+P.LINK_LOSS_MS = 3000
+P.LINK_LOSS_POLICIES = { continue = true, hold = true, land = true }
+P.LAND = 9              -- ArduCopter's LAND mode number
 
 local sin, byte, fmt = math.sin, string.byte, string.format
 local TWO_PI = 2.0 * math.pi
@@ -311,15 +315,24 @@ function P.state_ned(plan, t, out)
   return out
 end
 
---- The start file: 'gcs-tau-start 1', 'hash <the legs' hash>', 'start_ms <the vehicle's millis() at mission time 0>'.
+--- The start file: 'gcs-tau-start 1', 'hash <the legs' hash>', 'start_ms <the vehicle's millis() at mission time 0>',
+-- optionally 'link_loss continue|hold|land <ms>' (what to do when no GCS was seen for that long; default continue, 3000).
+-- Returns start_ms, policy, timeout_ms (or nil and a message).
 function P.parse_start(text, hash)
   if type(text) ~= "string" then return nil, "tau start: no text" end
-  local v, h, ms = string.match(text, "^gcs%-tau%-start (%d+)\nhash (%x+)\nstart_ms (%d+)\n$")
-  if v ~= tostring(P.VERSION) then return nil, "tau start: expected 'gcs-tau-start 1', 'hash <8 hex>', 'start_ms <integer>'" end
+  local v, h, ms, rest = string.match(text, "^gcs%-tau%-start (%d+)\nhash (%x+)\nstart_ms (%d+)\n(.*)$")
+  local policy, after = P.LINK_LOSS, P.LINK_LOSS_MS
+  if v == tostring(P.VERSION) and rest ~= "" then
+    local pol, lms = string.match(rest, "^link_loss (%a+) (%d+)\n$")
+    if pol == nil or P.LINK_LOSS_POLICIES[pol] == nil then v = nil else policy, after = pol, math.tointeger(tonumber(lms)) end
+  end
+  if v ~= tostring(P.VERSION) then
+    return nil, "tau start: expected 'gcs-tau-start 1', 'hash <8 hex>', 'start_ms <integer>' [, 'link_loss continue|hold|land <ms>']"
+  end
   if h ~= hash then return nil, "tau start: for legs " .. h .. ", but the legs loaded are " .. hash end
   local start = math.tointeger(tonumber(ms))
-  if start == nil then return nil, "tau start: start_ms out of range" end
-  return start
+  if start == nil or after == nil then return nil, "tau start: start_ms out of range" end
+  return start, policy, after
 end
 
 -- ------------------------------------------------------------------ the vehicle glue
@@ -346,6 +359,14 @@ function P.glue(env)
   local function stop(msg)
     say(6, msg)
     G.state = "stopped"
+  end
+  -- ms since a GCS (SYSID_MYGCS) was last seen, when longer than the start file's link_loss time; else nil
+  local function link_lost()
+    if env.gcs.last_seen == nil then return nil end
+    local seen = env.gcs:last_seen():toint()
+    local since = now_ms() - seen
+    if seen > 0 and since > (G.link_loss_ms or P.LINK_LOSS_MS) then return since end
+    return nil
   end
 
   local function load()
@@ -379,7 +400,7 @@ function P.glue(env)
 
   local function wait()
     if G.start_ms == nil then
-      local start, err = P.parse_start(read_first(env.start_files), G.plan.hash)
+      local start, err, after = P.parse_start(read_first(env.start_files), G.plan.hash)
       if start == nil then
         if err ~= "tau start: no text" then say(3, err) end
         return P.POLL_MS
@@ -389,7 +410,7 @@ function P.glue(env)
         say(3, fmt("tau start: start_ms %d already past: refused", start))
         return P.POLL_MS
       end
-      G.start_ms = start
+      G.start_ms, G.link_loss, G.link_loss_ms = start, err, after
       say(6, fmt("start at %d ms, hash %s", start, G.plan.hash))
     end
     local left = G.start_ms - now_ms()
@@ -404,6 +425,23 @@ function P.glue(env)
     local t = (now_ms() - G.start_ms) / 1000.0
     if t > G.plan.t_end + P.HOLD_S then stop("done, hash " .. G.plan.hash); return nil end
     local o = P.state_ned(G.plan, t, out)
+    local lost = link_lost()
+    if lost and G.link_loss ~= "continue" then
+      if G.link_loss == "land" then
+        env.vehicle:set_mode(P.LAND)
+        stop(fmt("no GCS for %d ms: landing (link_loss land)", lost))
+        return nil
+      end
+      for a = 4, 9 do o[a] = 0.0 end  -- hold: the plan's position now, at rest; the vehicle keeps it
+      G.state = "stopped"
+      say(4, fmt("no GCS for %d ms: holding (link_loss hold)", lost))
+    elseif lost and not G.lost_said then
+      G.lost_said = true
+      say(4, fmt("no GCS for %d ms: flying the plan on (link_loss continue)", lost))
+    elseif not lost and G.lost_said then
+      G.lost_said = false
+      say(6, "GCS seen again")
+    end
     pos:x(o[1]); pos:y(o[2]); pos:z(o[3])
     vel:x(o[4]); vel:y(o[5]); vel:z(o[6])
     acc:x(o[7]); acc:y(o[8]); acc:z(o[9])
@@ -411,6 +449,7 @@ function P.glue(env)
       if not refused then say(4, "set_target_posvelaccel_NED refused") end
       refused = true
     end
+    if G.state == "stopped" then return nil end
     return P.PERIOD_MS
   end
 

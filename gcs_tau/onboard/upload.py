@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from gcs_tau.flight.options import LINK_LOSS_POLICIES
 from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.ftp import ERR_FILE_NOT_FOUND, FtpClient, FtpError
 from gcs_tau.mavlink.params import ParamClient
@@ -61,9 +62,17 @@ def player_report(vehicle_id: str, n_legs: int, via_mode: str, legs_hash: str) -
     return f"tau: {vehicle_id} {n_legs} {via_mode} legs hash {legs_hash}"
 
 
-def start_text(legs_hash: str, start_ms: int) -> str:
-    """The start file (docs/onboard.md): the legs it is for, the vehicle's ``millis()`` at mission time 0."""
-    return f"gcs-tau-start 1\nhash {legs_hash}\nstart_ms {int(start_ms)}\n"
+
+
+def start_text(legs_hash: str, start_ms: int, link_loss: str | None = None, link_loss_ms: int = 3000) -> str:
+    """The start file (docs/onboard.md): the legs it is for, the vehicle's ``millis()`` at mission time 0,
+    and (``link_loss``) what the player does once no GCS was seen for ``link_loss_ms``."""
+    text = f"gcs-tau-start 1\nhash {legs_hash}\nstart_ms {int(start_ms)}\n"
+    if link_loss is None:
+        return text
+    if link_loss not in LINK_LOSS_POLICIES:
+        raise ValueError(f"link_loss {link_loss!r}: expected one of {', '.join(LINK_LOSS_POLICIES)}")
+    return text + f"link_loss {link_loss} {int(link_loss_ms)}\n"
 
 
 def check_scripting(vid: str, link: Any, wait: Wait, timeout: float = 1.0) -> None:

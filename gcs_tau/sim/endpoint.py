@@ -78,6 +78,7 @@ class VehicleEndpoint:
         wall: Callable[[], float] = time.monotonic,
         shared: SharedSocket | None = None,
         corrupt_ftp: bool = False,
+        link_cut: tuple[float, float] | None = None,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -94,7 +95,8 @@ class VehicleEndpoint:
         if signing_key is not None:
             sign_encoder(self.mav, signing_key, self._reject_unsigned)
         self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise)
-        self.scripting = SimScripting(ap, self.mav, corrupt_ftp=corrupt_ftp) if ap.kind == "ardupilot" else None
+        self.scripting = SimScripting(ap, self.mav, corrupt_ftp=corrupt_ftp, link_cut=link_cut,
+                                      cut_link=self._cut_link) if ap.kind == "ardupilot" else None
         """Lua scripting and MAVLink FTP (ArduPilot only): the tau player played on board (:mod:`gcs_tau.sim.playback`)"""
         self.ignored_other_sysid = 0
         self.handler_errors = 0
@@ -166,6 +168,10 @@ class VehicleEndpoint:
     def close(self) -> None:
         self.transport.close()
 
+    def _cut_link(self, cut: bool) -> None:
+        """The link silent and deaf from now (``cut``), or restored (the scripting's ``link_cut`` fault)."""
+        self.transport.drop_link_at = self.now if cut else None
+
     # ------------------------------------------------------------------ incoming
     def handle(self, msg: mavlink.MAVLink_message) -> None:
         """Dispatch one received message (already signature-checked)."""
@@ -179,6 +185,8 @@ class VehicleEndpoint:
         tcomp = getattr(msg, "target_component", None)
         if tcomp is not None and tcomp not in (0, 1) and mtype != "SET_MODE":
             return
+        if self.scripting is not None and mtype == "HEARTBEAT":
+            self.scripting.heard(msg, self.now)
         handler = _HANDLERS.get(mtype)
         if handler is not None:
             handler(self, msg)

@@ -63,6 +63,8 @@ class VehicleSpawn:
     params: tuple[tuple[str, float], ...] = ()
     """Parameters set before it starts, over its defaults (``(("DISARM_DELAY", 2),)``); an unknown name is a ``ValueError``."""
     corrupt_ftp: bool = False
+    link_cut: tuple[float, float] | None = None
+    """A fault: ``(mission s after its on-board start, seconds)``, the link silent and deaf then, restored after (ArduPilot only)."""
     """A fault: every file written over MAVLink FTP has one byte changed (ArduPilot only; :mod:`gcs_tau.sim.ftp`)."""
 
     def __post_init__(self) -> None:
@@ -186,7 +188,8 @@ class SimEngine:
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
                                      loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at,
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
-                                     shared=self.shared, corrupt_ftp=s.corrupt_ftp)
+                                     shared=self.shared, corrupt_ftp=s.corrupt_ftp,
+                                     link_cut=None if s.link_cut is None else (float(s.link_cut[0]), float(s.link_cut[1])))
                 self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)

@@ -16,6 +16,7 @@ go out in chunks (``id``, ``chunk_seq``), as ArduPilot sends them.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -34,14 +35,15 @@ POLL_MS = 1000
 HOLD_S = 1.0
 LATE_MS = 500
 CHUNK = 50
-_START = re.compile(r"^gcs-tau-start (\d+)\nhash ([0-9a-f]+)\nstart_ms (\d+)\n$")
+_START = re.compile(r"^gcs-tau-start (\d+)\nhash ([0-9a-f]+)\nstart_ms (\d+)\n(?:link_loss (continue|hold|land) (\d+)\n)?$")
 
 
 class SimScripting:
     """Lua scripting of one simulated ArduPilot: ``ftp`` its files, ``state`` the player's
     (``off``, ``load``, ``wait``, ``play``, ``stopped``), ``commanded`` the targets it sent."""
 
-    def __init__(self, ap: AutopilotModel, mav: Any, *, corrupt_ftp: bool = False) -> None:
+    def __init__(self, ap: AutopilotModel, mav: Any, *, corrupt_ftp: bool = False, link_cut: tuple[float, float] | None = None,
+                 cut_link: Callable[[bool], None] | None = None) -> None:
         self.ap = ap
         self.mav = mav
         self.ftp = SimFtpServer(corrupt=corrupt_ftp)
@@ -52,6 +54,14 @@ class SimScripting:
         self._next = 0.0
         self._said: str | None = None
         self._text_id = 0
+        self.gcs_seen: float | None = None
+        """sim s of the last GCS HEARTBEAT (ArduPilot's ``gcs:last_seen()``)"""
+        self.link_loss, self.link_loss_ms = "continue", 3000
+        self._lost_said = False
+        self.link_cut = link_cut
+        """a fault: (mission s after the start, s) the link is cut (``cut_link(True)``, then ``cut_link(False)``)"""
+        self._cut_link = cut_link
+        self._cut_state = 0
 
     # ------------------------------------------------------------------ MAVLink
     def on_ftp(self, msg: Any) -> None:
@@ -61,6 +71,11 @@ class SimScripting:
         reply = self.ftp.handle(FtpPacket.unpack(msg.payload))
         if reply is not None:
             self.mav.send(self.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply.pack())))
+
+    def heard(self, msg: Any, now: float) -> None:
+        """A HEARTBEAT: a GCS's sets :attr:`gcs_seen`."""
+        if msg.type == mavlink.MAV_TYPE_GCS:
+            self.gcs_seen = now
 
     def command(self, p: list[float], now: float) -> int:
         """MAV_CMD_SCRIPTING: param1 2 stops every script, 3 stops and starts them again."""
@@ -101,9 +116,10 @@ class SimScripting:
 
     def service(self, now: float) -> None:
         """Do what the player does at sim time ``now`` (s)."""
+        ms = int(now * 1000.0)
+        self._fault(ms)
         if self.state in ("off", "stopped") or now < self._next:
             return
-        ms = int(now * 1000.0)
         if self.state == "load":
             self._next = now + POLL_MS / 1000.0
             text = self._read("tau_legs.txt")
@@ -135,12 +151,25 @@ class SimScripting:
                     self._say(3, f"tau start: start_ms {start} already past: refused")
                     return
                 self.start_ms = start
+                if m.group(4) is not None:
+                    self.link_loss, self.link_loss_ms = m.group(4), int(m.group(5))
                 self._say(6, f"tau: start at {start} ms, hash {self.legs.hash}")
             if ms < self.start_ms:
                 self._next = min(now + POLL_MS / 1000.0, self.start_ms / 1000.0)
                 return
             self.state = "play"
         self._play(now, ms)
+
+    def _fault(self, ms: int) -> None:
+        if self.link_cut is None or self.start_ms is None or self._cut_link is None or self._cut_state == 2:
+            return
+        t = (ms - self.start_ms) / 1000.0
+        if self._cut_state == 0 and t >= self.link_cut[0]:
+            self._cut_state = 1
+            self._cut_link(True)
+        elif self._cut_state == 1 and t >= self.link_cut[0] + self.link_cut[1]:
+            self._cut_state = 2
+            self._cut_link(False)
 
     def _play(self, now: float, ms: int) -> None:
         assert self.legs is not None and self.start_ms is not None
@@ -157,6 +186,23 @@ class SimScripting:
             return
         p, v, a = (np.asarray(x, float).reshape(3) for x in traj.state(np.array([t])))
         m, b = self.legs.m, self.legs.b
+        lost = None if self.gcs_seen is None else ms - int(self.gcs_seen * 1000.0)
+        if lost is not None and lost > self.link_loss_ms:
+            if self.link_loss == "land":
+                self.ap.request_mode("LAND", now)
+                self._say(6, f"tau: no GCS for {lost} ms: landing (link_loss land)")
+                self.state = "stopped"
+                return
+            if self.link_loss == "hold":
+                v, a = np.zeros(3), np.zeros(3)
+                self.state = "stopped"
+                self._say(4, f"tau: no GCS for {lost} ms: holding (link_loss hold)")
+            elif not self._lost_said:
+                self._lost_said = True
+                self._say(4, f"tau: no GCS for {lost} ms: flying the plan on (link_loss continue)")
+        elif self._lost_said:
+            self._lost_said = False
+            self._say(6, "tau: GCS seen again")
         self.ap.setpoint(Setpoint(now, m @ p + b, m @ v, m @ a, None), now)
         self.commanded += 1
         self._next = now + PERIOD_MS / 1000.0

@@ -1,20 +1,22 @@
-"""On-board playback on real ArduCopter 4.6 SITL (issue 30 item 6 a, d): the session's ArduCopter
+"""On-board playback on real ArduCopter 4.6 SITL (issue 30 item 6 a, b, d): the session's ArduCopter
 fleet boots with ``SCR_ENABLE 1`` (:data:`gcs_tau.sitl.stacks.ARDUCOPTER_EXTRA_PARAMS`); the
-3-vehicle crossing is flown streamed and then on board in the same test, and an upload that does
-not match is refused before arming (by the read-back, and by the player itself)."""
+3-vehicle crossing is flown streamed and then on board in the same test; an upload that does not
+match is refused before arming (by the read-back, and by the player itself); a vehicle whose link
+is cut for 10 s flies its plan on (``--on-link-loss continue``)."""
 
 from __future__ import annotations
 
 import pytest
-from flyhelp import event_names
+from cutrelay import CutRelay, cut_after_mission_start
+from flyhelp import event_names, fly_cli
 from realfleet import AC_RMS
-from realflight import flight_figures
+from realflight import flight_figures, fly_real
 from test_real_fleets import assert_nominal, fly_crossing
 
-from gcs_tau.flight.log import read_summary
+from gcs_tau.flight import onboard_upload as upload_module
+from gcs_tau.flight.log import read_events, read_summary
 from gcs_tau.mavlink.ftp import FtpClient
-from gcs_tau.onboard import upload as upload_module
-from gcs_tau.sitl.ring import AC_TOLERANCE
+from gcs_tau.sitl.ring import AC_TOLERANCE, ring_mission
 
 pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("real-stacks")]
 
@@ -66,19 +68,53 @@ def test_an_upload_that_does_not_match_is_refused_before_arming(ardupilot_fleet,
         write(self, path, data)
 
     monkeypatch.setattr(FtpClient, "write_file", corrupting)
-    (tmp_path / "readback").mkdir()
-    code, log = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles[:1], tmp_path / "readback", "ac-bad", AC_TOLERANCE,
-                             "--playback", "onboard")
-    s = read_summary(log)
-    assert code != 0 and s["status"] == "refused"
-    assert "read back does not match what was written" in s["reason"]
-    assert "armed" not in event_names(log)
+
+    def refused(name, why):
+        (tmp_path / name).mkdir()
+        code, log = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles[:1], tmp_path / name, f"ac-{name}", AC_TOLERANCE,
+                                 "--playback", "onboard")
+        s = read_summary(log)
+        assert code != 0 and s["status"] == "refused" and why in s["reason"], s["reason"]
+        assert "armed" not in event_names(log)
+
+    refused("readback", "read back does not match what was written")
     # the read-back not asked: the player on the vehicle refuses the file by its own hash
     monkeypatch.setattr(upload_module, "_verify", lambda *a: None)
-    (tmp_path / "player").mkdir()
-    code, log = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles[:1], tmp_path / "player", "ac-bad2", AC_TOLERANCE,
-                             "--playback", "onboard")
-    s = read_summary(log)
-    assert code != 0 and s["status"] == "refused"
-    assert "the player refused its legs: tau legs: hash does not match" in s["reason"]
-    assert "armed" not in event_names(log)
+    refused("player", "the player refused its legs: tau legs: hash does not match")
+
+
+def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_to_the_goal(ardupilot_fleet, tmp_path, real_figures):
+    """Issue 30 item 6 b: ac2's link (a relay keeping both TCP ends open) drops every byte from 6 s to 16 s
+    of the mission; ``--on-link-loss continue``: it arrives on time at its goal, the others are unaffected."""
+    vehicles = ardupilot_fleet.vehicles
+    cut_id = vehicles[1].id
+    relay = CutRelay(vehicles[1].stack.ports["mavlink"])
+    try:
+        def fly(folder, log):
+            mission = ring_mission(folder / "ac-cut.yaml", "ac-cut", vehicles, tolerance=AC_TOLERANCE)
+            args = []
+            for v in vehicles:
+                args += ["--connect", f"{v.id}={relay.url}" if v.id == cut_id else v.connect_arg]
+            cut_after_mission_start(relay, log, 6.0, 10.0)
+            return fly_cli("fly", str(mission), *args, "--yes", "--end", "land", "--log", str(log),
+                           "--playback", "onboard", "--on-link-loss", "continue")
+
+        code, log = fly_real(ardupilot_fleet, vehicles, tmp_path, fly)
+    finally:
+        relay.close()
+    fig, s = _figures(log)
+    fig["dropped_bytes"] = relay.dropped
+    real_figures("3 ArduCopter SITL on board, ac2's link cut 10 s", fig)
+    assert code == 0, s["reason"]
+    assert relay.dropped > 10_000
+    events = read_events(log)
+    lost = [e["mission_time"] for e in events if e["event"] == "link lost" and e["vehicle"] == cut_id]
+    back = [e["mission_time"] for e in events if e["event"] == "link back" and e["vehicle"] == cut_id]
+    assert len(lost) == 1 and 6.0 < lost[0] < 10.0 and len(back) == 1 and 15.0 < back[0] < 20.0, (lost, back)
+    reports = s["onboard"]["vehicles"][cut_id]["reports"]
+    assert any(t.endswith("flying the plan on (link_loss continue)") for t in reports), reports
+    for vid, v in fig["vehicles"].items():
+        assert v["end_error"] <= AC_TOLERANCE, (vid, v)
+        assert abs(s["vehicles"][vid]["arrival_time_error"]) < 0.5, vid
+        if vid != cut_id:
+            assert v["max"] <= AC_TOLERANCE and v["rms"] <= AC_RMS, (vid, v)

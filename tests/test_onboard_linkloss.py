@@ -9,8 +9,8 @@ import pytest
 from test_onboard import RUNTIMES, Vehicle, frame, python_ned
 
 from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.flight.onboard_upload import start_text
 from gcs_tau.onboard.legs import legs_text
-from gcs_tau.onboard.upload import start_text
 
 PLAN = Trajectory((Segment("tau-h", 0.0, 10.0, (0, 0, 3), (8, 4, 5), (0.6, 0.7, 0.8)),), "stop")
 SEEN = """

@@ -8,11 +8,11 @@ import pytest
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.fleetfile import parse_fleet
+from gcs_tau.flight.onboard_upload import OnboardRefused, _verify
 from gcs_tau.flight.options import FlyOptions
 from gcs_tau.mavlink.ftp import DATA_MAX, FtpClient, FtpError, FtpPacket
 from gcs_tau.mavlink.statustext import StatusTexts
 from gcs_tau.onboard import player_source
-from gcs_tau.onboard.upload import OnboardRefused, _verify
 from gcs_tau.sim.ftp import SimFtpServer
 
 

@@ -2,7 +2,7 @@
 :class:`gcs_tau.flight.delivery.PlanDelivery` beside :class:`gcs_tau.flight.streaming.SetpointStreamer`.
 
 Each ArduPilot vehicle set to ``onboard`` gets the player and its verified legs before arming
-(:func:`gcs_tau.onboard.upload.upload`, in :meth:`OnboardPlayback.prepare`); its start is streamed
+(:func:`gcs_tau.flight.onboard_upload.upload`, in :meth:`OnboardPlayback.prepare`); its start is streamed
 while it climbs and holds, as today; at the synchronised start the epoch is mapped into the
 vehicle's own clock (``time_boot_ms`` = the vehicle's ``millis()``) from its TIMESYNC answers, the
 start file (``start_ms``) is written over MAVLink FTP ``start_delay`` ahead, and the hold stream
@@ -23,6 +23,7 @@ from typing import Any, Literal
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.onboard_upload import OnboardRefused, Uploaded, start_text, upload
 from gcs_tau.flight.options import LINK_LOSS_MIN
 from gcs_tau.flight.session import Refused
 from gcs_tau.flight.setpoints import VehicleFrame
@@ -33,7 +34,6 @@ from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.statustext import StatusTexts
 from gcs_tau.onboard.legs import legs_text
-from gcs_tau.onboard.upload import OnboardRefused, Uploaded, start_text, upload
 
 REPORT_TIMEOUT = 30.0
 """Vehicle s for the player's report after scripting restarts (ArduPilot SITL: ~3 s; a loaded machine more)."""

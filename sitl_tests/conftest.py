@@ -277,6 +277,18 @@ def real_figures(tmp_path: Path) -> Callable[[str, dict], None]:
 
 
 @pytest.fixture
+def flown_figures() -> Callable[[str], tuple[dict, Path] | None]:
+    """``flown_figures(name)``: the figures (and their ``figures.json``) of a flight an earlier test of
+    this worker kept with :func:`real_figures` under ``name`` (the last one), or None: a test compares
+    with a flight the session flew anyway instead of flying it again."""
+    def find(name: str) -> tuple[dict, Path] | None:
+        found = [(fig, path) for n, fig, path in _REAL.figures if n == name]
+        return found[-1] if found else None
+
+    return find
+
+
+@pytest.fixture
 def fresh_stacks() -> Iterator[StackFleet]:
     """An empty :class:`StackFleet` for stacks a test starts itself (stopped after the test)."""
     if STACKS_MISSING:

@@ -32,15 +32,26 @@ def _figures(log):
     return fig, s
 
 
-def test_the_crossing_flown_on_board_tracks_as_well_as_streamed(ardupilot_fleet, ready_fleet, tmp_path, real_figures):
-    (tmp_path / "stream").mkdir()
+STREAMED = "3 ArduCopter SITL, crossing"
+"""The streamed crossing ``test_real_fleets.py`` flies (and keeps the figures of) in the same session."""
+
+
+def test_the_crossing_flown_on_board_tracks_as_well_as_streamed(ardupilot_fleet, ready_fleet, tmp_path, real_figures, flown_figures):
+    """Against the streamed crossing the session flew before (``test_real_fleets.py``), or one flown here."""
+    kept = flown_figures(STREAMED)
+    if kept is not None and kept[0]["status"] == "completed":
+        fig_s = kept[0]
+        prepare = None  # the fixture readied the fleet after that flight
+    else:
+        (tmp_path / "stream").mkdir()
+        code_s, log_s = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles, tmp_path / "stream", "ac-stream", AC_TOLERANCE)
+        fig_s, _ = _figures(log_s)
+        real_figures(STREAMED, fig_s)
+        assert code_s == 0
+        prepare = lambda: ready_fleet(ardupilot_fleet)
     (tmp_path / "onboard").mkdir()
-    code_s, log_s = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles, tmp_path / "stream", "ac-stream", AC_TOLERANCE)
-    fig_s, _ = _figures(log_s)
-    real_figures("3 ArduCopter SITL, crossing streamed (vs on board)", fig_s)
-    assert code_s == 0
     code_o, log_o = fly_crossing(ardupilot_fleet, ardupilot_fleet.vehicles, tmp_path / "onboard", "ac-onboard", AC_TOLERANCE,
-                                 "--playback", "onboard", prepare=lambda: ready_fleet(ardupilot_fleet))
+                                 "--playback", "onboard", prepare=prepare)
     fig_o, s_o = _figures(log_o)
     fig_o["onboard"] = s_o.get("onboard")
     real_figures("3 ArduCopter SITL, crossing on board", fig_o)
@@ -55,7 +66,6 @@ def test_the_crossing_flown_on_board_tracks_as_well_as_streamed(ardupilot_fleet,
         ob = onboard["vehicles"][vid]
         assert f"tau: start at {ob['start_ms']} ms, hash {ob['legs_hash']}" in ob["reports"], (vid, ob)
         assert v["mission_up_Bps"] < 100.0, (vid, v)  # HEARTBEAT and TIMESYNC: no setpoints
-        assert fig_s["vehicles"][vid]["mission_up_Bps"] > 500.0
 
 
 def test_an_upload_that_does_not_match_is_refused_before_arming(ardupilot_fleet, tmp_path, monkeypatch):

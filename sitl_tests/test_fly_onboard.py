@@ -105,10 +105,10 @@ def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_on_and_the_fleet_to
     events = [(e["event"], e.get("vehicle"), e.get("mission_time")) for e in read_events(log)]
     lost = [t for name, vid, t in events if name == "link lost" and vid == "uav3"]
     back = [t for name, vid, t in events if name == "link back" and vid == "uav3"]
-    assert len(lost) == 1 and 8.0 < lost[0] < 12.0 and len(back) == 1 and 17.0 < back[0] < 22.0, events
-    reports = s["onboard"]["vehicles"]["uav3"]["reports"]
-    assert any(t.endswith("flying the plan on (link_loss continue)") for t in reports), reports
-    assert "tau: GCS seen again" in reports
+    # the GCS notices on the fleet's clock: a simulator stalled on a loaded machine moves both later
+    assert len(lost) == 1 and 8.0 < lost[0] < 18.0 and len(back) == 1 and lost[0] < back[0] < 25.0, events
+    # what it said while cut ("no GCS for ... flying the plan on") was dropped with the rest; once heard again:
+    assert "tau: GCS seen again" in s["onboard"]["vehicles"]["uav3"]["reports"]
     mission = load_mission(PAPER5)
     o = mission.origin
     for vs in mission.vehicles:

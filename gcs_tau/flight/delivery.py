@@ -55,6 +55,10 @@ class PlanDelivery(Protocol):
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         """Handle link traffic until the next :meth:`tick` is due (at most ``longest`` wall s)."""
 
+    def vehicle_time(self, vid: str, boot_s: float) -> float | None:
+        """Mission s at vehicle ``vid``'s own time ``boot_s`` (s since its boot) when it flies the plan on
+        its own clock (on board), else None (the GCS's mission clock dates its samples)."""
+
     def autonomous(self, vid: str) -> bool:
         """Whether vehicle ``vid`` flies its plan now without the link (its silence is not a reason to abort the fleet)."""
 

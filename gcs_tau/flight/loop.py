@@ -157,6 +157,8 @@ class FlightLoop:
                 samples[v.id] = latest
         silent = s.silences([v.id for v in self.vehicles.values() if v.took_off], now)
         self._autonomous_silences(silent)
+        for vid in self._lost:  # where it was when last heard is not where it is: no separation from it
+            samples.pop(vid, None)
         modes: dict[str, str] = {}
         if self.watch_modes:
             for v in self.vehicles.values():

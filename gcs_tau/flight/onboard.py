@@ -218,6 +218,13 @@ class OnboardPlayback:
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         self.streamer.pump(hub, longest)
 
+    def vehicle_time(self, vid: str, boot_s: float) -> float | None:
+        """Mission s on the player's own clock, ``boot_s - start_ms`` (its vehicle's: what it flies), once started."""
+        ob = self.vehicles.get(vid)
+        if ob is None or ob.start_ms is None:
+            return None
+        return boot_s - ob.start_ms / 1000.0
+
     def autonomous(self, vid: str) -> bool:
         """From the epoch on, while playing: the player flies on without the link (``--on-link-loss``)."""
         ob = self.vehicles.get(vid)

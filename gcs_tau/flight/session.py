@@ -152,12 +152,15 @@ class Session:
 
     def stamp_rows(self) -> None:
         """Give every new track row its mission time, once (the epoch may move later), and
-        hand it to the log (buffered); only once the epoch is fixed."""
+        hand it to the log (buffered); only once the epoch is fixed. A vehicle flying its plan on its
+        own clock (on board) has it from its own stamp (:meth:`PlanDelivery.vehicle_time`): a GCS or
+        simulator that stalled does not shift it."""
         if not self.clock.fixed:
             return
         for vid, tel in self.telemetry.items():
             for row in tel.unwritten():
-                t = self.clock.mission_time(row.wall)
+                own = None if row.boot is None else self.delivery.vehicle_time(vid, row.boot)
+                t = self.clock.mission_time(row.wall) if own is None else own
                 tel.times.append(t)
                 self.log.track(vid, (t, *row.pos, *row.vel, row.mode, row.armed))
 

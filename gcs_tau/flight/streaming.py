@@ -136,6 +136,10 @@ class SetpointStreamer:
         t = self.targets.get(vid)
         return t is not None and t.streaming
 
+    def vehicle_time(self, vid: str, boot_s: float) -> float | None:
+        """None: a streamed vehicle flies on the GCS's clock."""
+        return None
+
     def autonomous(self, vid: str) -> bool:
         """Never: a streamed vehicle needs its link."""
         return False

@@ -36,13 +36,14 @@ class TrackRow(NamedTuple):
     """One GLOBAL_POSITION_INT: ``wall`` when it was taken on the GCS monotonic clock (s, the
     vehicle's stamp mapped by the clock map, less the link's one-way latency), ``pos`` (3,) m
     and ``vel`` (3,) m/s in the mission frame,
-    the vehicle's ``mode`` and ``armed`` (1/0)."""
+    the vehicle's ``mode`` and ``armed`` (1/0); ``boot`` the vehicle's own stamp (s since its boot)."""
 
     wall: float
     pos: Array
     vel: Array
     mode: str
     armed: int
+    boot: float | None = None
 
 
 class LiveTelemetry:
@@ -85,7 +86,7 @@ class LiveTelemetry:
         wall = self.clockmap.update(p.time_boot_s, p.rx, link.read_delay <= PROMPT_READ) - link.latency
         self.latest = Sample(self.clock.mission_time(wall), pos, vel)
         st = link.state
-        self.rows.append(TrackRow(wall, pos, vel, st.mode, 1 if st.armed else 0))
+        self.rows.append(TrackRow(wall, pos, vel, st.mode, 1 if st.armed else 0, p.time_boot_s))
 
     def unwritten(self) -> list[TrackRow]:
         """The rows not yet in the log."""

@@ -28,8 +28,8 @@ from gcs_tau.mavlink.messages import mask_uses
 from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.dynamics import FleetDynamics
-from gcs_tau.sim.radio import Radio
 from gcs_tau.sim.playback import SimScripting
+from gcs_tau.sim.radio import Radio
 from gcs_tau.sim.telemetry import Telemetry
 from gcs_tau.sim.transport import Address, SharedSocket, UdpTransport
 

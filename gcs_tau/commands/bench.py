@@ -27,7 +27,7 @@ if TYPE_CHECKING:  # the study (pydantic missions, scipy) is imported by this co
     from gcs_tau.study.job import Record
 
 NAME = "bench"
-HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5)"
+HELP = "benchmark campaigns: `bench paper` reproduces the paper's simulation study (section 5), `bench flyability` flies its plans"
 
 
 def _uavs(text: str) -> tuple[int, ...]:
@@ -143,6 +143,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="plan nothing: rebuild Table 1, the figures and summary.md in DIR from its cases.csv, "
                         "histories.csv and campaign.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from gcs_tau.commands import _flyability
+
+    _flyability.add_parser(sub, _choices(scenario.METHODS, "methods"), SEED)
 
 
 def write_outputs(out: Path, recs: Sequence[Record], cfg: dict[str, Any], run_info: dict[str, Any]) -> report.Report:
@@ -201,6 +204,10 @@ def command_line(cfg: campaign.CampaignConfig, out: Path, scheduler: str | None)
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.study import campaign, report, scenario
 
+    if args.suite == "flyability":
+        from gcs_tau.commands import _flyability
+
+        return _flyability.run(args)
     if args.suite != "paper":  # pragma: no cover - argparse enforces the choice
         raise InputError(f"unknown suite {args.suite!r}")
     cfg = campaign.CampaignConfig(

@@ -30,6 +30,14 @@ def test_the_reason_names_the_signal_and_ctrl_c_keeps_its_words():
     assert signal_label(signal.SIGHUP) == "SIGHUP"
 
 
+@pytest.fixture(autouse=True)
+def hup_not_ignored():
+    """SIGHUP at its default for every test here, as in a terminal (a suite started under ``nohup`` inherits it ignored)."""
+    old = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    yield
+    signal.signal(signal.SIGHUP, old)
+
+
 def test_the_first_signal_interrupts_later_ones_are_only_said_and_the_handlers_come_back(capsys):
     before = {sig: signal.getsignal(sig) for sig in SIGNALS}
     with operator_signals():

@@ -32,7 +32,8 @@ from typing import Any
 from gcs_tau.core.fileio import atomic_write_text
 
 PLAN_SEED_LIMIT = 10**9
-"""A plan file holds PSO seeds below this; a ``bench paper`` case's own seed (up to 2^63) is taken modulo it."""
+"""A ``bench paper`` case's own PSO seed (up to 2^63) is taken modulo this for its flown plans: plan files
+held seeds below it when R6 (``docs/study.md``) was flown, and the modulo keeps R6 remakeable."""
 PLAN_NICE = 10
 """Niceness of the planning child process."""
 RING_LAYOUT: tuple[tuple[str, float], ...] = (("ac1", 0.0), ("ac2", 120.0), ("ac3", 240.0))

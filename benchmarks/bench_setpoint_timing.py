@@ -27,6 +27,13 @@ prints each flight's ``setpoint_timing`` from its ``summary.json``, each pair's 
 medians:
 
     .venv/bin/python benchmarks/bench_setpoint_timing.py --view PLAN.json [--rounds 3] [--poller chromium|http]
+
+``--view-design PLAN.json`` isolates the view's design from the simulator and the browser: the
+streaming loop alone (5 vehicles at 100 Hz to sinks), without a view, with the view in the loop's
+process (a server thread: the design before the child process) and with ``fly --view``'s feed and
+child process, each polled at 10 Hz by another process, alternately, ``--seconds`` each:
+
+    .venv/bin/python benchmarks/bench_setpoint_timing.py --view-design PLAN.json --seconds 15 [--rounds 3]
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ import tempfile
 import threading
 import time
 import urllib.request
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +76,7 @@ def hold_table(grid: TickGrid, z: float) -> SetpointTable:
     return SetpointTable.build(grid, traj, sp.VehicleFrame.build("enu", o, o), t_end=1.0, yaw=0.0, frame="enu")
 
 
-def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, float]:
+def run_case(n: int, rate: float, seconds: float, target: str, hook: Callable[[], None] | None = None) -> dict[str, float]:
     fleet = None
     sinks: list[socket.socket] = []
     if target == "sim":
@@ -105,6 +113,8 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         while time.monotonic() < end:
             streamer.tick(time.monotonic())
             streamer.pump(hub)
+            if hook is not None:
+                hook()
         cpu = (time.process_time() - cpu0) / seconds
         gc.unfreeze()
         period = 1.0 / rate
@@ -213,6 +223,70 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int, li
     return 0
 
 
+def _poller(url: str) -> subprocess.Popen[bytes]:
+    """A process fetching ``url`` state.json every 100 ms from the start of the last (keep-alive), as the page does."""
+    code = ("import http.client, time, urllib.parse\n"
+            f"u = urllib.parse.urlsplit({url!r})\n"
+            "c = http.client.HTTPConnection(u.hostname, u.port, timeout=10)\n"
+            "while True:\n"
+            "    t = time.monotonic()\n"
+            "    c.request('GET', '/state.json')\n"
+            "    c.getresponse().read()\n"
+            "    time.sleep(max(0.0, 0.1 - (time.monotonic() - t)))\n")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def view_design(plan_file: str, mode: str, seconds: float) -> dict[str, float]:
+    """``--view-design``: the streaming loop alone (5 vehicles at 100 Hz to sinks: a 10 ms period, as
+    ``fly --sim --speedup 5``) with the live view as ``mode`` says, polled at 10 Hz by another process:
+    ``none``; ``thread`` the view in the loop's process (the snapshot built on the loop's thread every
+    0.1 s, the server and its JSON in a thread: the design before the child process); ``child`` the
+    feed of ``fly --view`` (one frame pickled to the child's pipe every 0.1 s, the rest in the child)."""
+    from gcs_tau.planning.planfile import load_plan
+    from gcs_tau.view.feed import LiveFeed
+    from gcs_tau.view.live import LiveFrame, LiveState, VehicleReport
+    from gcs_tau.view.server import ViewServer
+
+    plan = load_plan(plan_file)
+    ids = list(plan.trajectories)
+    clock = [time.monotonic()]
+
+    def frame() -> LiveFrame:
+        t = time.monotonic() - clock[0]
+        return LiveFrame(t % 40.0, "mission", tuple(VehicleReport((t % 30.0, 2.0 + k, 10.0), "GUIDED", True, 0.1, 100, 12000, 0.05)
+                                                      for k in range(len(ids))), (1.8, ids[0], ids[1]))
+
+    def every_tenth(act: Callable[[], None]) -> Callable[[], None]:
+        due = [0.0]
+
+        def hook() -> None:
+            now = time.monotonic()
+            if now >= due[0]:
+                due[0] = now + 0.1
+                act()
+        return hook
+
+    poller = None
+    try:
+        if mode == "thread":
+            live = LiveState(plan, (-5.0, 40.0), 0.5)
+            server = ViewServer(live).start()
+            poller = _poller(server.url)
+            try:
+                return run_case(5, 100.0, seconds, "sink", every_tenth(lambda: live.update(frame())))
+            finally:
+                server.stop()
+        if mode == "child":
+            with LiveFeed(plan, (-5.0, 40.0), 0.5, "127.0.0.1", 0) as feed:
+                poller = _poller(feed.url)
+                return run_case(5, 100.0, seconds, "sink", every_tenth(lambda: feed.send(("frame", frame()), droppable=True)))
+        return run_case(5, 100.0, seconds, "sink")
+    finally:
+        if poller is not None:
+            poller.kill()
+            poller.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="streaming time per case (s)")
@@ -225,7 +299,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--poller", choices=("chromium", "http"), default="chromium", help="--view: what opens the page")
     ap.add_argument("--nice", type=int, default=10, help="--view: niceness of the browser (the tests run it at 10)")
     ap.add_argument("--max-tracking-error", type=float, default=5.0, help="--view: the flights' abort limit (m)")
+    ap.add_argument("--view-design", metavar="PLAN.json", help="the streaming loop alone without a view, with the view in its "
+                    "process and with the view's child process, alternately (see view_design)")
     a = ap.parse_args(argv)
+    if a.view_design:
+        print(f"streaming loop, 5 vehicles at 100 Hz to sinks, {a.seconds:g} s per case, the view polled at 10 Hz, "
+              f"{a.rounds} rounds, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+        print(f"{'view':>6} {'sent':>6} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'loop CPU':>8} {'load':>5}")
+        got: dict[str, list[float]] = {"none": [], "thread": [], "child": []}
+        for _ in range(a.rounds):
+            for mode in got:
+                r = view_design(a.view_design, mode, a.seconds)
+                got[mode].append(r["late_p99"])
+                print(f"{mode:>6} {r['sent']:>6} {r['skipped']:>7} {r['late_p50']:>7.2f}ms {r['late_p99']:>7.2f}ms "
+                      f"{r['late_max']:>7.2f}ms {100 * r['cpu']:>7.1f}% {os.getloadavg()[0]:>5.2f}", flush=True)
+        base = float(np.median(got["none"]))
+        for mode in ("thread", "child"):
+            print(f"median late_p99 with the view's {mode}: {float(np.median(got[mode])):.2f} ms, without a view {base:.2f} ms "
+                  f"(ratio {float(np.median(got[mode])) / base:.2f})")
+        return 0
     if a.view:
         return view_cost(a.view, a.rounds, a.speedup, a.poller, a.nice, a.max_tracking_error)
     print(f"setpoint timing, target {a.target}, {a.seconds:g} s per case, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")

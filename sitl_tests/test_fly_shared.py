@@ -14,8 +14,8 @@ from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, event_names, fly_cl
 from gcs_tau.commands.report import format_summary
 from gcs_tau.core.missionfile import load_mission
 from gcs_tau.flight.log import read_events
+from gcs_tau.flight.streamrates import CHECK_RATES_HZ
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.tlog import tlog_messages
 from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sim import spawns_for_plan
@@ -101,12 +101,14 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
     # signing on the one link: every vehicle's packets checked with the link's key, none rejected
     for vid in ids:
         assert s["vehicles"][vid]["signing"]["good"] > 0 and s["vehicles"][vid]["signing"]["bad_signature"] == 0, vid
-    # bytes per vehicle during the mission: both ways, plausible (a signed setpoint is 78 bytes at 20 Hz x speedup,
+    # bytes per vehicle during the mission: both ways, plausible (a signed setpoint is 78 bytes at the rate flown x speedup,
     # less the ticks a starved ground station skipped: one scheduler for the fleet, never sent late in a burst)
     skipped = s["setpoint_timing"]["skipped_ticks"]
     sent = float(np.mean([s["vehicles"][v]["setpoints_sent"] for v in ids]))
     sent_fraction = sent / (sent + skipped)
-    setpoint_Bps = 78 * 20 * FLY_SPEEDUP * sent_fraction
+    rate = s["options"]["rate"]
+    assert s["options"]["rate_choice"]["source"] == "plan"
+    setpoint_Bps = 78 * rate * FLY_SPEEDUP * sent_fraction
     for vid in ids:
         t = s["vehicles"][vid]["traffic"]
         assert 0.8 * setpoint_Bps <= t["mission"]["up_Bps"] <= 1.5 * setpoint_Bps, (vid, t)
@@ -143,7 +145,7 @@ def test_px4s_default_streams_are_turned_down_for_the_flight_and_put_back_and_th
     for vid in ids:
         assert {"ODOMETRY", "HIGHRES_IMU", "ATTITUDE_QUATERNION"} <= set(quieted[vid]["accepted"]), quieted[vid]
         # what was set is back at the autopilot's defaults (the simulated PX4 refuses the messages it never sends)
-        assert set(quieted[vid]["accepted"]) | set(STREAM_RATES_HZ) <= set(restored[vid]["accepted"]), restored[vid]
+        assert set(quieted[vid]["accepted"]) | set(CHECK_RATES_HZ) <= set(restored[vid]["accepted"]), restored[vid]
 
 
 def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_is_armed(tmp_path):
@@ -163,13 +165,13 @@ def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_i
 
 def test_the_refusal_names_the_setpoint_rate_that_would_fit(tmp_path):
     log = tmp_path / "log"
-    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", "1",
-                   "--link-capacity", "15000", "--yes", "--log", str(log))
+    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", "1", "--rate", "20",
+                   "--link-capacity", "4000", "--yes", "--log", str(log))
     s = summary(log)
     assert code == 1 and s["status"] == "refused"
-    # 5 vehicles need 14787 B/s at 20 Hz; 80 % of 15000 leaves room for 11.4 Hz of setpoints
-    assert "needs 14787 B/s (6577 up, 8210 down) at 20 Hz setpoints" in s["reason"]
-    assert "setpoints at 11.4 Hz would fit (--rate)" in s["reason"]
+    # 5 vehicles need 8529 B/s at --rate 20 (their telemetry 1980 B/s down); 80 % of 4000 leaves room for 3.6 Hz of setpoints
+    assert "needs 8529 B/s (6549 up, 1980 down) at 20 Hz setpoints" in s["reason"]
+    assert "setpoints at 3.6 Hz would fit (--rate)" in s["reason"]
     assert s["links"] == {}  # refused before any link was opened
 
 

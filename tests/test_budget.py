@@ -9,6 +9,7 @@ import pytest
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.budget import command_burst, link_capacity, packet_bytes, predict, refusal
 from gcs_tau.flight.fleetfile import FleetEntry, apply_link_capacity, parse_link_capacity_args
+from gcs_tau.flight.streamrates import TelemetryPlan
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.hub import LinkHub
@@ -19,6 +20,8 @@ from gcs_tau.mavlink.tlog import tlog_messages
 from gcs_tau.mavlink.traffic import RateMeter
 
 RADIO = "/dev/ttyUSB0,57600"
+STREAMS = TelemetryPlan(4.0).flight
+"""The telemetry of a flight whose position streams at 4 Hz (the paper mission's, :mod:`gcs_tau.flight.streamrates`)."""
 
 
 class _Sink:
@@ -47,31 +50,34 @@ def test_a_serial_links_capacity_is_its_baud_over_ten_bits_and_a_network_link_is
     assert link_capacity("udpin:0.0.0.0:14550", 115200, 3000.0) == 3000.0
 
 
-def test_one_vehicle_fits_a_57600_baud_radio_two_do_not_and_the_refusal_names_a_rate_that_fits():
-    one = predict({RADIO: ["a"]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False)
-    assert one[0].fits and refusal(one) is None
-    two = predict({RADIO: ["a", "b"]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False)
-    need = two[0]
+def test_at_20_hz_two_vehicles_fit_a_57600_baud_radio_three_do_not_and_the_refusal_names_a_rate_that_fits():
+    two = predict({RADIO: ["a", "b"]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False, streams=STREAMS)
+    assert two[0].fits and refusal(two) is None
+    three = predict({RADIO: ["a", "b", "c"]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False, streams=STREAMS)
+    need = three[0]
     assert not need.fits and need.total > 0.8 * 5760.0
     # the setpoints are 65 B x 20 Hz per vehicle; at the fitting rate the link is at 80 % exactly
     fit = need.fitting_rate()
-    again = predict({RADIO: ["a", "b"]}, {RADIO: 5760.0}, rate_hz=fit, signed=False)[0]
+    again = predict({RADIO: ["a", "b", "c"]}, {RADIO: 5760.0}, rate_hz=fit, signed=False, streams=STREAMS)[0]
     assert again.total == pytest.approx(0.8 * 5760.0)
-    text = refusal(two)
-    assert text is not None and f"{RADIO} (a, b) needs {need.total:.0f} B/s" in text
+    text = refusal(three)
+    assert text is not None and f"{RADIO} (a, b, c) needs {need.total:.0f} B/s" in text
     assert "80% of its 5760 B/s is 4608 B/s" in text and f"setpoints at {int(fit * 10) / 10:g} Hz would fit" in text
 
 
-def test_the_paper_fleet_on_one_57600_baud_radio_cannot_fit_at_any_rate():
-    need = predict({RADIO: [f"uav{k}" for k in range(1, 6)]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False)[0]
-    assert need.total > 2.5 * 5760.0 and need.fitting_rate() == 0.0
+def test_the_paper_fleet_fits_one_57600_baud_radio_at_2_hz_and_twelve_vehicles_at_no_rate():
+    paper = predict({RADIO: [f"uav{k}" for k in range(1, 6)]}, {RADIO: 5760.0}, rate_hz=2.0, signed=False, streams=STREAMS)[0]
+    assert paper.fits and paper.total < 4000.0
+    assert not predict({RADIO: [f"uav{k}" for k in range(1, 6)]}, {RADIO: 5760.0}, rate_hz=20.0, signed=False, streams=STREAMS)[0].fits
+    need = predict({RADIO: [f"uav{k}" for k in range(1, 13)]}, {RADIO: 5760.0}, rate_hz=2.0, signed=False, streams=STREAMS)[0]
+    assert need.fitting_rate() == 0.0
     assert "even no setpoints would not fit" in (refusal([need]) or "")
 
 
 def test_signing_and_speedup_raise_the_need_links_without_capacity_always_fit():
-    plain = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=False)[0]
-    signed = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=True)[0]
-    fast = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=False, speedup=2.0)[0]
+    plain = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=False, streams=STREAMS)[0]
+    signed = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=True, streams=STREAMS)[0]
+    fast = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=20.0, signed=False, speedup=2.0, streams=STREAMS)[0]
     assert signed.total > plain.total and fast.up > 1.9 * plain.up - 100 and plain.fits and plain.capacity is None
 
 
@@ -143,7 +149,7 @@ def test_one_shared_port_routes_each_sysid_to_its_vehicle_and_ignores_other_comp
 def test_the_downlink_counts_what_each_autopilot_still_sends_unasked_and_the_larger_when_unknown():
     url = "udpin:0.0.0.0:1"
     ap, px4 = AUTOPILOTS["ardupilot"], AUTOPILOTS["px4"]
-    by = {name: predict({url: ["a"]}, {}, rate_hz=20.0, signed=False, autopilots={"a": a})[0]
+    by = {name: predict({url: ["a"]}, {}, rate_hz=20.0, signed=False, autopilots={"a": a}, streams=STREAMS)[0]
           for name, a in (("ardupilot", ap), ("px4", px4), ("unknown", None))}
     extra = sum(hz * packet_bytes(n, False) for n, hz in px4.unrequested_hz.items()) - sum(
         hz * packet_bytes(n, False) for n, hz in ap.unrequested_hz.items())

@@ -16,6 +16,7 @@ from gcs_tau.flight.checks import CHECK_REMEDIES, failure_text, preflight_checks
 from gcs_tau.flight.holdwatch import HoldWatch, cannot_hold_reason, limit_origin, timeout_reason
 from gcs_tau.flight.monitor import Sample, assess
 from gcs_tau.flight.options import FlightLimits, FlyOptions
+from gcs_tau.flight.streamrates import TelemetryPlan
 from gcs_tau.flight.wording import (
     arming_failure,
     disarmed_in_flight,
@@ -200,9 +201,10 @@ def test_hold_cannot_pass_and_climb_timeout_name_vehicles_errors_limit_origin_an
 
 
 def test_link_budget_names_the_link_its_vehicles_need_and_capacity_and_the_remedy():
-    text = refusal(predict({"serial:/dev/ttyUSB0": ["a", "b"]}, {"serial:/dev/ttyUSB0": 5760.0}, rate_hz=20.0, signed=False))
+    text = refusal(predict({"serial:/dev/ttyUSB0": ["a", "b", "c"]}, {"serial:/dev/ttyUSB0": 5760.0}, rate_hz=20.0, signed=False,
+                           streams=TelemetryPlan(4.0).flight))
     assert text is not None
-    four_parts(text, vehicles=["a", "b"], failed="link budget: serial:/dev/ttyUSB0 (a, b) needs ",
+    four_parts(text, vehicles=["a", "b", "c"], failed="link budget: serial:/dev/ttyUSB0 (a, b, c) needs ",
                figures=["80% of its 5760 B/s is 4608 B/s", "at 20 Hz setpoints"], remedy="to fly: setpoints at")
     assert "--link-capacity" in text
 

@@ -38,7 +38,8 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     from gcs_tau.commands._values import SEED, real
     from gcs_tau.commands.sim import MAX_LATENCY_MS, MAX_SPEEDUP
     from gcs_tau.flight.options import ABORT_ACTIONS, END_ACTIONS, MAX_WAIT_READY_S
-    from gcs_tau.flight.setpoints import DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_RATE_HZ
+    from gcs_tau.flight.rate import LADDER_HZ
+    from gcs_tau.flight.setpoints import MAX_RATE_HZ, MIN_RATE_HZ
 
     g = p.add_argument_group("vehicles (exactly one of)")
     g.add_argument("--connect", action="append", metavar="ID=URL",
@@ -46,7 +47,10 @@ def add_connection_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fleet", metavar="FLEET.yaml", help="fleet file: vehicle id -> connection (and optional autopilot, sysid, baud)")
     g.add_argument("--sim", action="store_true", help="start the built-in simulated fleet (one vehicle below each plan start) and fly against it")
     f = p.add_argument_group("flight")
-    f.add_argument("--rate", type=real(MIN_RATE_HZ, MAX_RATE_HZ), default=None, metavar="HZ", help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default {DEFAULT_RATE_HZ:g})")
+    f.add_argument("--rate", type=real(MIN_RATE_HZ, MAX_RATE_HZ), default=None, metavar="HZ",
+                   help=f"setpoint rate, {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz (default: chosen from the plan, the lowest of "
+                        f"{', '.join(f'{r:g}' for r in LADDER_HZ)} Hz at which each autopilot stays within 20 %% of the tracking "
+                        "tolerance between setpoints; printed before the flight)")
     f.add_argument("--autopilot", action="append", metavar="[ID=]ardupilot|px4",
                    help="autopilot of vehicles whose HEARTBEAT does not tell; with --sim, the simulated personality (default ardupilot); repeatable")
     f.add_argument("--drag-feed-forward", action="append", metavar="[ID=]PER_S",

@@ -3,7 +3,7 @@
 Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED at the setpoint
 rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
 :data:`~gcs_tau.mavlink.port.TIMESYNC_PERIOD` wall s), once for every vehicle on it. Per vehicle,
-down: the telemetry gcs-tau requests (:data:`~gcs_tau.mavlink.link.STREAM_RATES_HZ`), the
+down: the telemetry gcs-tau requests in flight (``streams``: :meth:`gcs_tau.flight.streamrates.TelemetryPlan.flight`), the
 vehicle's HEARTBEAT, the messages its autopilot still streams without being asked once its
 other default streams are turned down (``AutopilotType.unrequested_hz``, the larger of them
 when the autopilot is not known before connecting) and its TIMESYNC answers. Commands are a burst before the mission
@@ -23,9 +23,9 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from gcs_tau.flight.streamrates import CHECK_RATES_HZ, IN_FLIGHT_LOW_HZ
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD
 
 FRAME_BYTES = 12
@@ -38,10 +38,10 @@ BITS_PER_BYTE = 10
 """A serial byte on the wire: start bit, 8 data bits, stop bit."""
 GCS_HEARTBEAT_HZ = 1.0
 VEHICLE_HEARTBEAT_HZ = 1.0
-SETUP_COMMANDS = len(STREAM_RATES_HZ) + 2 + 4
-"""COMMAND_LONGs a vehicle gets before its mission: the stream requests, HOME_POSITION and
-GPS_GLOBAL_ORIGIN, mode, arm, takeoff, and one more mode change (and its autopilot's
-``quiet_streams``, :func:`command_burst`)."""
+SETUP_COMMANDS = len(CHECK_RATES_HZ) + len(IN_FLIGHT_LOW_HZ) + 1 + 2 + 4
+"""COMMAND_LONGs a vehicle gets before its mission: the stream requests of the checks, those changed at
+arming (at most the low ones and the position), HOME_POSITION and GPS_GLOBAL_ORIGIN, mode, arm, takeoff,
+and one more mode change (and its autopilot's ``quiet_streams``, :func:`command_burst`)."""
 _SERIAL_BAUD = re.compile(r",(\d+)$")
 
 
@@ -109,7 +109,7 @@ class LinkNeed:
 
 def unrequested_Bps(ap: AutopilotType, signed: bool) -> float:
     """B/s (vehicle time) ``ap`` sends unasked once its quiet streams are turned down."""
-    return sum(hz * packet_bytes(name, signed) for name, hz in ap.unrequested_hz.items() if name not in STREAM_RATES_HZ)
+    return sum(hz * packet_bytes(name, signed) for name, hz in ap.unrequested_hz.items() if name not in CHECK_RATES_HZ)
 
 
 def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
@@ -119,10 +119,12 @@ def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
     return ap.unrequested_hz
 
 
-def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None) -> tuple[float, float]:
-    """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart)."""
+def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None, *,
+                  streams: Mapping[str, float]) -> tuple[float, float]:
+    """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart);
+    ``streams`` the telemetry requested in flight (Hz, vehicle time)."""
     up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
-    down_hz = {**unrequested_of(autopilot, signed), **STREAM_RATES_HZ, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
+    down_hz = {**unrequested_of(autopilot, signed), **streams, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
     down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
     down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
     return up, down
@@ -140,13 +142,15 @@ def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:
 
 
 def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float | None], *, rate_hz: float, signed: bool,
-            speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None) -> list[LinkNeed]:
+            speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None,
+            streams: Mapping[str, float]) -> list[LinkNeed]:
     """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``,
-    ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet)."""
+    ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet), ``streams`` the telemetry
+    requested in flight (Hz, vehicle time)."""
     per_hz = speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
     out = []
     for url, ids in links.items():
-        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid)) for vid in ids]
+        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid), streams=streams) for vid in ids]
         out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + sum(r[0] for r in rates), sum(r[1] for r in rates),
                             capacities.get(url), len(ids) * per_hz, rate_hz))
     return out

@@ -16,7 +16,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,10 +37,13 @@ from gcs_tau.flight.phases.connect import connect, set_up
 from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
-from gcs_tau.flight.phases.streams import restore_streams
+from gcs_tau.flight.phases.streams import enter_flight, restore_streams
+from gcs_tau.flight.rate import RateChoice, choose_rate
 from gcs_tau.flight.session import Refused, Session
+from gcs_tau.flight.streamrates import TelemetryPlan, telemetry_plan
 from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict
 
@@ -86,7 +89,13 @@ class Flight:
     ) -> None:
         self.plan = plan
         self.mission = plan.mission
-        self.opts = opts
+        trajs = list(plan.trajectories.values())
+        tolerance = float(self.mission.tracking_tolerance)
+        known = {vid: AUTOPILOTS[e.autopilot] if e.autopilot is not None else None for vid, e in fleet.items() if vid in plan.trajectories}
+        self.rate_choice: RateChoice = choose_rate(trajs, tolerance, known, opts.rate)
+        """the fleet's setpoint rate: ``--rate``, else chosen from the plan (:mod:`gcs_tau.flight.rate`)"""
+        self.streams: TelemetryPlan = telemetry_plan(trajs, tolerance)
+        self.opts = opts = replace(opts, rate=self.rate_choice.rate_hz)
         self.log_dir = Path(log_dir)
         self.signing_key = signing_key
         self.confirm = confirm
@@ -117,13 +126,17 @@ class Flight:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
         log = FlightLog(self.log_dir, list(self.planned))
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
-                    follow_vehicle_clock=self.follow_vehicle_clock)
+                    follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams)
         s.observer = self.observer  # live-view hook (issue 28)
         if self.plan_text is not None:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))
         s.event("start", say=f"gcs-tau fly: mission {self.mission.name!r}, {len(self.planned)} vehicles, log {self.log_dir}",
-                mission=self.mission.name, options=asdict(self.opts), version=__version__, **self.extra)
+                mission=self.mission.name, options=self._options(), version=__version__, **self.extra)
+        s.event("setpoint rate", say=f"  {self.rate_choice.reason()}", **self.rate_choice.record())
+        flight_hz = self.streams.flight
+        s.event("telemetry", say="  telemetry in flight: " + ", ".join(f"{n} {hz:g} Hz" for n, hz in flight_hz.items()),
+                **self.streams.record())
         crashed: BaseException | None = None
         try:
             self._phases(s)
@@ -172,14 +185,32 @@ class Flight:
     def _phases(self, s: Session) -> None:
         check_link_budget(s, self.planned)
         self.connected = connect(s, self.planned)
+        self._check_rate(s)
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
+        enter_flight(s, self.ready)
         arm_and_take_off(s, self.ready)
         self.loop = FlightLoop(s, self.ready, arrival_time=self.arrival_time,
                                measure_until=max(self.t_end, self.arrival_time))
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
         end(self.loop)
+
+    def _check_rate(self, s: Session) -> None:
+        """``Refused`` when a rate chosen from the plan is too low for an autopilot the HEARTBEATs revealed
+        (the fleet file named another one)."""
+        if self.rate_choice.source != "plan":
+            return
+        found = {vid: AUTOPILOTS[c.autopilot] if c.autopilot is not None else None for vid, c in self.connected.items()}
+        need = choose_rate(list(self.plan.trajectories.values()), float(self.mission.tracking_tolerance), found)
+        if need.rate_hz > self.rate_choice.rate_hz:
+            raise Refused(f"setpoint rate: chosen at {self.rate_choice.rate_hz:g} Hz for the autopilots the fleet file names, but a "
+                          f"{need.decided_by} vehicle answered, which needs {need.rate_hz:g} Hz: to fly, correct the autopilot: of the fleet "
+                          f"file (the connected ones: {', '.join(f'{v} {c.autopilot}' for v, c in self.connected.items())}) or pass --rate {need.rate_hz:g}")
+
+    def _options(self) -> dict[str, Any]:
+        """The flight's options as recorded (``rate`` the one flown) and how the rate was chosen (``rate_choice``)."""
+        return {**asdict(self.opts), "rate_choice": self.rate_choice.record()}
 
     def _refuse(self, s: Session, err: Refused) -> None:
         self.status = "refused"
@@ -213,7 +244,7 @@ class Flight:
                 stream=s.streamer.targets.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
                 signing=self.signing_key is not None, traffic=traffic.get(vid))
         return flight_summary(
-            self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
+            self.status, self.reason, mission=self.mission.name, options=self._options(), started_unix=self._started_unix,
             running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
             arrival_time=self.arrival_time, safe_distance=float(self.mission.safe_distance),
             plan_min_separation=self.plan_min_separation, tracking_limit=self.limits.tracking,

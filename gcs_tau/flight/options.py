@@ -50,7 +50,7 @@ class FlyOptions:
     """What a user sets for one flight (``gcs-tau fly`` flags; ``InputError`` naming the flag when
     built with a bad value). Durations in vehicle seconds.
 
-    rate: setpoint rate (Hz, 1-50). abort_action: hold|land|rtl. end_action: hold|land. speedup:
+    rate: setpoint rate (Hz, 1-50; None: chosen from the plan, :func:`gcs_tau.flight.rate.choose_rate`). abort_action: hold|land|rtl. end_action: hold|land. speedup:
     vehicle time / wall time (1 for real vehicles, ``--sim``'s speedup). start_tolerance: m, largest
     horizontal distance from the plan start before takeoff. min_battery: percent (0: no check).
     link_timeout: abort when a vehicle is silent this long. max_tracking_error: m, the abort limit
@@ -60,7 +60,7 @@ class FlyOptions:
     for the data the checks read). forward: pymavlink URLs every vehicle's MAVLink is relayed to.
     """
 
-    rate: float = sp.DEFAULT_RATE_HZ
+    rate: float | None = None
     abort_action: str = "hold"
     end_action: str = "hold"
     speedup: float = 1.0
@@ -75,8 +75,9 @@ class FlyOptions:
     forward: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        _number("rate", self.rate, low=sp.MIN_RATE_HZ, high=sp.MAX_RATE_HZ,
-                what=f"a rate within {sp.MIN_RATE_HZ:g}-{sp.MAX_RATE_HZ:g} Hz")
+        if self.rate is not None:
+            _number("rate", self.rate, low=sp.MIN_RATE_HZ, high=sp.MAX_RATE_HZ,
+                    what=f"a rate within {sp.MIN_RATE_HZ:g}-{sp.MAX_RATE_HZ:g} Hz")
         if self.abort_action not in ABORT_ACTIONS:
             raise InputError(f"--abort: expected one of {', '.join(ABORT_ACTIONS)}, got {quoted(self.abort_action)}")
         if self.end_action not in END_ACTIONS:

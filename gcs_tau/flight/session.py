@@ -15,7 +15,9 @@ from gcs_tau.flight.delivery import PlanDelivery
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
 from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, MIN_WALL_TIMEOUT, FlightLimits, FlyOptions
+from gcs_tau.flight.rate import LADDER_HZ
 from gcs_tau.flight.streaming import SetpointStreamer
+from gcs_tau.flight.streamrates import POSITION_LADDER_HZ, TelemetryPlan
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
 from gcs_tau.mavlink.forward import ForwardRelay
@@ -39,7 +41,8 @@ class Session:
     """
 
     def __init__(self, mission: Mission, vehicle_ids: list[str], opts: FlyOptions, log: FlightLog, console: Console,
-                 signing_key: bytes | None, *, limits: FlightLimits | None = None, follow_vehicle_clock: bool = False) -> None:
+                 signing_key: bytes | None, *, limits: FlightLimits | None = None, follow_vehicle_clock: bool = False,
+                 streams: TelemetryPlan | None = None) -> None:
         self.mission = mission
         self.opts = opts
         self.limits = limits if limits is not None else FlightLimits.of(opts, float(mission.tracking_tolerance))
@@ -48,7 +51,10 @@ class Session:
         self.log = log
         self.console = console
         self.signing_key = signing_key
-        self.streamer = SetpointStreamer(MissionClock(opts.speedup), opts.rate)
+        self.streams = streams if streams is not None else TelemetryPlan(POSITION_LADDER_HZ[-1])
+        """the telemetry the flight asks for (:mod:`gcs_tau.flight.streamrates`; without one, the fastest)"""
+        # the rate the flight chose (:class:`gcs_tau.flight.flight.Flight`), else the top of the ladder
+        self.streamer = SetpointStreamer(MissionClock(opts.speedup), opts.rate if opts.rate is not None else LADDER_HZ[-1])
         self.delivery: PlanDelivery = self.streamer
         self.clock = self.delivery.clock
         self.hub = LinkHub([])

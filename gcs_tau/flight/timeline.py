@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike
 
 from gcs_tau.flight.checks import up_component
 from gcs_tau.flight.options import SETTLE_TIME, FlightLimits, FlyOptions
+from gcs_tau.flight.rate import choose_rate
 from gcs_tau.planning.planfile import Plan
 
 
@@ -15,14 +16,16 @@ def _point(p: ArrayLike) -> str:
 
 
 def timeline(plan: Plan, opts: FlyOptions) -> list[str]:
-    """The flight a replay would make, as text lines (pure; sends nothing).
+    """The flight a replay would make, as text lines (pure; sends nothing); the setpoint rate ``--rate`` or,
+    the autopilots not known yet, the one the plan needs on any (:func:`gcs_tau.flight.rate.choose_rate`).
 
     Per vehicle: takeoff (vertical climb to the start), pre-positioning (hold at the
     start until the synchronised start), a delayed start, the via points and inserted
     waypoints with their mission times, the arrival, the end action."""
     m = plan.mission
+    rate = choose_rate(list(plan.trajectories.values()), float(m.tracking_tolerance), dict.fromkeys(plan.trajectories), opts.rate)
     lines = [f"mission {m.name!r}: {len(plan.trajectories)} vehicles, frame {m.frame}, arrival at t = {m.arrival_time:g} s, "
-             f"setpoints at {opts.rate:g} Hz, abort {opts.abort_action}, end {opts.end_action}"]
+             f"setpoints at {rate.rate_hz:g} Hz, abort {opts.abort_action}, end {opts.end_action}"]
     if m.origin is not None:
         lines.append(f"origin lat {m.origin.lat:.7f} lon {m.origin.lon:.7f} alt {m.origin.alt:g} m AMSL")
     else:

@@ -34,10 +34,10 @@ from gcs_tau.mavlink.state import GeoPoint, LocalPosition, Position, VehicleStat
 from gcs_tau.mavlink.tlog import TlogWriter
 from gcs_tau.mavlink.traffic import Traffic
 
-__all__ = ["GCS_COMPONENT_ID", "GCS_SYSTEM_ID", "STREAM_RATES_HZ", "TIMESYNC_PERIOD", "LinkError", "VehicleLink"]
+__all__ = ["GCS_COMPONENT_ID", "GCS_SYSTEM_ID", "TIMESYNC_PERIOD", "LinkError", "VehicleLink"]
 
-RTT_SAMPLES = 20
-"""TIMESYNC round trips the latency is the shortest of (the last 10 wall s)."""
+RTT_SAMPLES = 10
+"""TIMESYNC round trips the latency is the shortest of (the last 10 wall s at :data:`TIMESYNC_PERIOD`)."""
 MAX_RTT = 5.0
 """Wall s: a longer round trip is a stale answer, not a measurement."""
 CLIMB_SHOWN = 0.5
@@ -454,18 +454,3 @@ class VehicleLink:
         if self.state.last_rx is None:
             return math.inf
         return (self.clock() if now is None else now) - self.state.last_rx
-
-
-STREAM_RATES_HZ: dict[str, float] = {
-    "GLOBAL_POSITION_INT": 10.0,
-    "LOCAL_POSITION_NED": 10.0,
-    "GPS_RAW_INT": 2.0,
-    "SYS_STATUS": 1.0,
-    "BATTERY_STATUS": 1.0,
-    "EXTENDED_SYS_STATE": 2.0,
-    "ATTITUDE": 10.0,
-}
-"""Telemetry gcs-tau requests with MAV_CMD_SET_MESSAGE_INTERVAL (Hz, vehicle time):
-position at 10 Hz for tracking and separation monitoring, attitude for the flight
-plots, the rest for the checks."""
-

@@ -34,8 +34,9 @@ GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 NOT_VEHICLES = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_CAMERA)
 """HEARTBEAT types that are not a vehicle's autopilot."""
-TIMESYNC_PERIOD = 0.5
-"""Wall s between two TIMESYNC requests (each vehicle answers with its clock; the round trip is its latency).
+TIMESYNC_PERIOD = 1.0
+"""Wall s between two TIMESYNC requests (a request and its answer cost ~25-30 B each way: 1 s keeps them
+within the byte budget of a vehicle, issue 25) (each vehicle answers with its clock; the round trip is its latency).
 TIMESYNC has no target system: one request per link, every vehicle on it answers."""
 MAX_READS = 1000
 """Messages read per :meth:`LinkPort.poll` (bounded: never starve the other links)."""

@@ -13,7 +13,7 @@ from gcs_tau.mavlink.autopilots import AUTOPILOTS
 
 
 def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle]) -> None:
-    """Predict every link's need at the flight's setpoint rate, log it (event ``link budget``) and
+    """Predict every link's need at the flight's setpoint rate and its in-flight telemetry, log it (event ``link budget``) and
     keep it for the summary; ``Refused`` naming need, capacity and a rate that would fit when a link
     needs more than :data:`gcs_tau.flight.budget.HEADROOM` of its capacity."""
     entries = {vid: v.entry for vid, v in planned.items()}
@@ -21,7 +21,8 @@ def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle]) -> None
     caps = {url: link_capacity(url, es[0].baud, next((e.capacity for e in es if e.capacity is not None), None))
             for url, es in shared_links(entries).items()}
     aps = {vid: AUTOPILOTS[e.autopilot] if e.autopilot is not None else None for vid, e in entries.items()}
-    s.budget = predict(links, caps, rate_hz=s.opts.rate, signed=s.signing_key is not None, speedup=s.opts.speedup, autopilots=aps)
+    s.budget = predict(links, caps, rate_hz=s.streamer.grid.rate, signed=s.signing_key is not None, speedup=s.opts.speedup,
+                       autopilots=aps, streams=s.streams.flight)
     s.event("link budget", links={n.link: n.record() for n in s.budget})
     reason = refusal(s.budget)
     if reason is not None:

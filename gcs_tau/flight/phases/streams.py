@@ -1,7 +1,9 @@
-"""The telemetry a flight asks for: the streams the monitor reads at its rates
-(:data:`~gcs_tau.mavlink.link.STREAM_RATES_HZ`), the autopilot's other default streams on the
-link turned down (:attr:`~gcs_tau.mavlink.autopilots.base.AutopilotType.quiet_streams`), and,
-at the end, what was set put back to the autopilot's defaults where it says so
+"""The telemetry a flight asks for: the streams the checks read at their rates
+(:meth:`gcs_tau.flight.streamrates.TelemetryPlan.checks`) from the connection, those of the flight
+(:meth:`~gcs_tau.flight.streamrates.TelemetryPlan.flight`) from arming on (:func:`enter_flight`), the
+autopilot's other default streams on the link turned down
+(:attr:`~gcs_tau.mavlink.autopilots.base.AutopilotType.quiet_streams`), and, at the end, what was set
+put back to the autopilot's defaults where it says so
 (:attr:`~gcs_tau.mavlink.autopilots.base.AutopilotType.restores_defaults`)."""
 
 from __future__ import annotations
@@ -9,27 +11,43 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from gcs_tau.flight.session import Session
-from gcs_tau.flight.vehicle import ConnectedVehicle
+from gcs_tau.flight.vehicle import ConnectedVehicle, ReadyVehicle
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import message_id
-from gcs_tau.mavlink.link import STREAM_RATES_HZ
 
 RESTORE_TIMEOUT = 5.0
 """Wall s the end waits for the acknowledgements of the restored streams (then the links close anyway)."""
 
 
 def stream_requests(s: Session, vid: str, v: ConnectedVehicle) -> tuple[list[PendingCommand], dict[str, PendingCommand]]:
-    """SET_MESSAGE_INTERVAL for the monitor's streams and (by name) the autopilot's quieted ones of
+    """SET_MESSAGE_INTERVAL for the checks' streams and (by name) the autopilot's quieted ones of
     vehicle ``vid``; remembers them in ``s.streams_set`` when its autopilot puts its defaults back."""
     ap = AUTOPILOTS.get(v.autopilot) if v.autopilot is not None else None
-    quiet = {name: hz for name, hz in (ap.quiet_streams if ap is not None else {}).items() if name not in STREAM_RATES_HZ}
+    checks = s.streams.checks
+    quiet = {name: hz for name, hz in (ap.quiet_streams if ap is not None else {}).items() if name not in checks}
     kw = s.command_options()
-    wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in STREAM_RATES_HZ.items()]
+    wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in checks.items()]
     quieted = {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in quiet.items()}
     if ap is not None and ap.restores_defaults:
-        s.streams_set[vid] = [*STREAM_RATES_HZ, *quiet]
+        s.streams_set[vid] = [*checks, *quiet]
     return wanted, quieted
+
+
+def enter_flight(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
+    """Before arming: every vehicle's streams at their flight rates
+    (:meth:`gcs_tau.flight.streamrates.TelemetryPlan.changed`), acknowledgements awaited
+    (:meth:`Session.ack_wait`); event ``flight streams`` with the rates and what was not accepted (a
+    vehicle that refuses keeps streaming faster: more bytes, nothing else)."""
+    changed = s.streams.changed()
+    if not changed:
+        return
+    kw = s.command_options()
+    cmds = {vid: {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in changed.items()}
+            for vid, v in vehicles.items()}
+    s.hub.wait_commands([c for cs in cmds.values() for c in cs.values()], timeout=s.ack_wait() * len(changed))
+    refused = {vid: {n: c.describe() for n, c in cs.items() if not c.accepted} for vid, cs in cmds.items()}
+    s.event("flight streams", rates_hz=changed, not_accepted={vid: r for vid, r in refused.items() if r})
 
 
 def log_quieted(s: Session, vid: str, quieted: Mapping[str, PendingCommand]) -> None:

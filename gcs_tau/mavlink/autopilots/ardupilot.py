@@ -22,6 +22,12 @@ class ArduPilot(AutopilotType):
     hold_mode: ClassVar[str] = "BRAKE"
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm:")
     auto_disarm_param: ClassVar[str] = "DISARM_DELAY"
+    extrapolates_setpoints: ClassVar[bool] = True
+    """ArduCopter 4.6 GUIDED ``posvelaccel_control_run``: ``input_pos_vel_accel_NE_cm`` advances the last
+    target by its velocity and acceleration every loop (``update_pos_vel_accel``) until the next one."""
+    min_setpoint_hz: ClassVar[float] = 2.0
+    """Two setpoints lost in a row leave it extrapolating 1.5 s, half its GUID_TIMEOUT (3 s, after which it
+    zeroes the target velocity and acceleration)."""
 
     def mode_name(self, custom_mode: int) -> str:
         return str(mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})"))

@@ -51,6 +51,12 @@ class AutopilotType:
     default rate (SET_MESSAGE_INTERVAL interval 0)."""
     unrequested_hz: ClassVar[dict[str, float]] = {"SYSTEM_TIME": 1.0, "VFR_HUD": 2.0}
     """What it still sends unasked during the flight (Hz, vehicle time), for the link budget."""
+    extrapolates_setpoints: ClassVar[bool] = False
+    """Between two position setpoints it moves the target on with their velocity and acceleration
+    (ArduCopter GUIDED); False: it holds the position setpoint, the velocity fed forward (PX4 OFFBOARD).
+    :mod:`gcs_tau.flight.rate` models its error between setpoints from this."""
+    min_setpoint_hz: ClassVar[float] = 4.0
+    """Hz: the lowest setpoint rate it keeps following at (one lost setpoint included)."""
     auto_disarm_param: ClassVar[str]
     """The parameter after which an armed vehicle still on the ground disarms itself."""
     auto_disarm_default: ClassVar[float] = 10.0

@@ -35,6 +35,9 @@ class PX4(AutopilotType):
     arming_fallback: ClassVar[str | None] = "LOITER"
     hold_profile: ClassVar[str | None] = "px4-sih"
     auto_disarm_param: ClassVar[str] = "COM_DISARM_PRFLT"
+    min_setpoint_hz: ClassVar[float] = 4.0
+    """PX4 1.15 OFFBOARD needs setpoints above 2 Hz (its commander's offboard timeout is 0.5 s): at 4 Hz one
+    lost setpoint still leaves a gap of 0.5 s at most."""
     quiet_streams: ClassVar[dict[str, float]] = {
         **dict.fromkeys(("ODOMETRY", "HIGHRES_IMU", "POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT",
                          "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET", "ATTITUDE_QUATERNION", "ALTITUDE", "DISTANCE_SENSOR",

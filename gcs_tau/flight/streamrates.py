@@ -1,0 +1,85 @@
+"""The telemetry a flight asks each vehicle for (pure): what the checks, the monitor, the flight log and
+the plots read, at the rates they need (issue 25 item 3). Rates in Hz of vehicle time.
+
+Who reads what (``mavlink/link.py`` ``VehicleLink._handle`` fills the vehicle state):
+
+- ``GLOBAL_POSITION_INT``: the tracking samples (monitor, ``track/*.csv``, summary, plots), separation,
+  the start and hold checks, the climb. Its rate is :func:`position_rate`.
+- ``LOCAL_POSITION_NED``: readiness only (the EKF uses GPS: ``checks.waiting_for``).
+- ``GPS_RAW_INT``, ``SYS_STATUS``, ``BATTERY_STATUS``: the pre-flight checks (fix, sensors, pre-arm,
+  battery); in flight only the live view's battery figure.
+- ``EXTENDED_SYS_STATE``: landed state (takeoff seen, the end's landing, the checks).
+- ``ATTITUDE``: roll and pitch of the flight plots (from the ``.tlog``) and the clock map.
+
+Two sets: :data:`CHECK_RATES_HZ` from the connection to the pre-flight checks, then (from arming to
+the end, :func:`gcs_tau.flight.phases.streams.enter_flight`) :meth:`TelemetryPlan.flight`: the
+position at its rate, the check streams down to :data:`IN_FLIGHT_LOW_HZ`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.rate import ERROR_SHARE, between_setpoints_error
+
+POSITION = "GLOBAL_POSITION_INT"
+CHECK_RATES_HZ: dict[str, float] = {
+    "GLOBAL_POSITION_INT": 2.0,
+    "LOCAL_POSITION_NED": 1.0,
+    "GPS_RAW_INT": 1.0,
+    "SYS_STATUS": 1.0,
+    "BATTERY_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 1.0,
+    "ATTITUDE": 1.0,
+}
+"""Before arming: every stream the readiness wait and the pre-flight checks read, each often enough that
+a position estimate counts as streaming within ``--link-timeout`` (2 s) with one report lost."""
+IN_FLIGHT_LOW_HZ: dict[str, float] = {"LOCAL_POSITION_NED": 0.2, "GPS_RAW_INT": 0.2, "SYS_STATUS": 0.2, "BATTERY_STATUS": 0.2}
+"""From arming on: the streams only the checks (and the live view's battery) read."""
+POSITION_LADDER_HZ: tuple[float, ...] = (2.0, 4.0, 5.0, 10.0)
+"""GLOBAL_POSITION_INT rates (Hz) :func:`position_rate` picks from."""
+
+
+def position_rate(trajectories: Sequence[Trajectory], tolerance: float) -> float:
+    """GLOBAL_POSITION_INT rate (Hz) in flight: the lowest of :data:`POSITION_LADDER_HZ` at which the
+    monitor's extrapolation of a report with its velocity (:func:`gcs_tau.flight.monitor.predicted`)
+    stays within :data:`gcs_tau.flight.rate.ERROR_SHARE` of the tracking ``tolerance`` (m) over a report
+    period, for a vehicle flying the plan (:func:`gcs_tau.flight.rate.between_setpoints_error`, held
+    position and velocity); the top of the ladder when none does."""
+    limit = ERROR_SHARE * float(tolerance)
+    for hz in POSITION_LADDER_HZ:
+        if between_setpoints_error(trajectories, hz, extrapolates=False) <= limit:
+            return hz
+    return POSITION_LADDER_HZ[-1]
+
+
+@dataclass(frozen=True)
+class TelemetryPlan:
+    """The streams of one flight: ``position_hz`` GLOBAL_POSITION_INT in flight (Hz)."""
+
+    position_hz: float
+
+    @property
+    def checks(self) -> dict[str, float]:
+        """Requested at the connection, up to arming (Hz)."""
+        return dict(CHECK_RATES_HZ)
+
+    @property
+    def flight(self) -> dict[str, float]:
+        """From arming to the end (Hz): what the budget of the mission counts."""
+        return {**CHECK_RATES_HZ, **IN_FLIGHT_LOW_HZ, POSITION: self.position_hz}
+
+    def changed(self) -> dict[str, float]:
+        """The streams whose rate arming changes, at their flight rate (Hz)."""
+        return {name: hz for name, hz in self.flight.items() if hz != CHECK_RATES_HZ[name]}
+
+    def record(self) -> dict[str, Any]:
+        return {"checks_hz": self.checks, "flight_hz": self.flight}
+
+
+def telemetry_plan(trajectories: Sequence[Trajectory], tolerance: float) -> TelemetryPlan:
+    """The streams a flight of ``trajectories`` with tracking ``tolerance`` (m) asks for."""
+    return TelemetryPlan(position_rate(trajectories, tolerance))

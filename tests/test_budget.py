@@ -72,6 +72,10 @@ def test_the_paper_fleet_fits_one_57600_baud_radio_at_2_hz_and_twelve_vehicles_a
     need = predict({RADIO: [f"uav{k}" for k in range(1, 13)]}, {RADIO: 5760.0}, rate_hz=2.0, signed=False, streams=STREAMS)[0]
     assert need.fitting_rate() == 0.0
     assert "even no setpoints would not fit" in (refusal([need]) or "")
+    # ten fit only below the rate their autopilots follow (PX4 >= 4 Hz, an unknown autopilot counts as PX4): no rate is offered
+    ten = predict({RADIO: [f"uav{k}" for k in range(1, 11)]}, {RADIO: 5760.0}, rate_hz=4.0, signed=False, streams=STREAMS)[0]
+    assert 0.0 < ten.fitting_rate() < ten.min_rate_hz == 4.0
+    assert "below the 4 Hz its autopilots need: to fly, fewer vehicles on this link" in (refusal([ten]) or "")
 
 
 def test_signing_and_speedup_raise_the_need_links_without_capacity_always_fit():

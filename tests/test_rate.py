@@ -10,7 +10,7 @@ import pytest
 
 from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight.budget import VEHICLE_HEARTBEAT_HZ, packet_bytes, predict
-from gcs_tau.flight.rate import ERROR_SHARE, LADDER_HZ, between_setpoints_error, choose_rate
+from gcs_tau.flight.rate import ERROR_SHARE, LADDER_HZ, between_setpoints_error, choose_rate, held_setpoint_lag
 from gcs_tau.flight.streamrates import CHECK_RATES_HZ, POSITION, TelemetryPlan, position_rate, telemetry_plan
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD
@@ -44,14 +44,17 @@ def test_a_slow_plan_gets_the_lowest_rate_and_a_high_jerk_plan_a_higher_one():
     assert choose_rate(BRISK, 0.1, {"a": AP}).rate_hz > brisk.rate_hz
 
 
-def test_the_arducopter_error_is_the_jerk_term_the_px4_error_the_acceleration_term():
+def test_the_arducopter_error_is_the_jerk_term_px4s_the_held_setpoints_lag_the_monitors_the_acceleration_term():
     tr = BRISK[0]
     t = np.linspace(0.0, 3.0, 3001)
-    _, _, a = tr.state(t)
+    _, v, a = tr.state(t)
     jerk = np.abs(np.gradient(a[:, 0], t)).max()
     dt = 1.0 / 5.0
     assert between_setpoints_error(BRISK, 5.0, extrapolates=True) == pytest.approx(jerk * dt**3 / 6, rel=0.35)
     assert between_setpoints_error(BRISK, 5.0, extrapolates=False) == pytest.approx(np.abs(a).max() * dt**2 / 2, rel=0.35)
+    assert held_setpoint_lag(BRISK, 5.0) == pytest.approx(np.abs(v).max() * dt / 2, rel=0.1)
+    # PX4, holding, needs more than ArduPilot, extrapolating, on the same plan
+    assert choose_rate(BRISK, 2.0, {"a": PX4}).rate_hz > choose_rate(BRISK, 2.0, {"a": AP}).rate_hz
 
 
 def test_px4_never_streams_at_2_hz_or_less_and_a_fleet_gets_the_rate_its_most_demanding_vehicle_needs():
@@ -101,14 +104,15 @@ def test_at_the_default_settings_a_paper_vehicle_needs_at_most_600_bytes_a_secon
     trajs = list(plan.trajectories.values())
     tol = plan.mission.tracking_tolerance
     ids = list(plan.trajectories)
-    for ap in (AP, None):
-        rate = choose_rate(trajs, tol, dict.fromkeys(ids, ap))
-        streams = telemetry_plan(trajs, tol).flight
-        own = predict({f"udpin:0.0.0.0:{k}": [vid] for k, vid in enumerate(ids)}, {}, rate_hz=rate.rate_hz, signed=False,
-                      autopilots=dict.fromkeys(ids, ap), streams=streams)
-        shared = predict({"radio": ids}, {}, rate_hz=rate.rate_hz, signed=False, autopilots=dict.fromkeys(ids, ap), streams=streams)[0]
-        if ap is AP:
-            assert rate.rate_hz == 2.0 and streams[POSITION] == 4.0
-            assert all(n.total <= 600.0 for n in own), [n.total for n in own]
-        # the five on one 57600-baud radio: within its 4608 B/s (80 %), under 4000 B/s
-        assert shared.total < 4000.0, (ap, shared.total)
+    aps = dict.fromkeys(ids, AP)
+    rate = choose_rate(trajs, tol, aps)
+    streams = telemetry_plan(trajs, tol).flight
+    own = predict({f"udpin:0.0.0.0:{k}": [vid] for k, vid in enumerate(ids)}, {}, rate_hz=rate.rate_hz, signed=False,
+                  autopilots=aps, streams=streams)
+    shared = predict({"radio": ids}, {}, rate_hz=rate.rate_hz, signed=False, autopilots=aps, streams=streams)[0]
+    assert rate.rate_hz == 2.0 and streams[POSITION] == 4.0
+    assert all(n.total <= 600.0 for n in own), [n.total for n in own]
+    # the five on one 57600-baud radio: within its 4608 B/s (80 %), under 4000 B/s
+    assert shared.total < 4000.0, shared.total
+    # PX4 holds its setpoint: this plan's 0.25 m tolerance asks the top of the ladder of it
+    assert choose_rate(trajs, tol, dict.fromkeys(ids, PX4)).rate_hz == LADDER_HZ[-1]

@@ -42,6 +42,9 @@ def recorded_options(src: Path, sim: bool) -> dict[str, Any] | None:
     if not isinstance(recorded, dict):
         raise InputError(f"{src / SUMMARY}: options: expected an object, got {type(recorded).__name__}")
     defaults = {k: recorded.get(k) for k in OPTION_KEYS}
+    choice = recorded.get("rate_choice")
+    if isinstance(choice, dict) and choice.get("source") == "plan":
+        defaults.pop("rate", None)  # chosen from the plan, not given: chosen again for this fleet
     if not sim:
         defaults.pop("speedup", None)
     try:

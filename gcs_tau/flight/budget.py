@@ -78,6 +78,8 @@ class LinkNeed:
     capacity: float | None
     setpoint_Bps_per_hz: float
     rate_hz: float
+    min_rate_hz: float = 1.0
+    """Hz: the lowest setpoint rate every autopilot on the link follows (``AutopilotType.min_setpoint_hz``)."""
 
     @property
     def total(self) -> float:
@@ -151,8 +153,10 @@ def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float |
     out = []
     for url, ids in links.items():
         rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid), streams=streams) for vid in ids]
+        aps = [(autopilots or {}).get(vid) for vid in ids]
+        floor = max((ap.min_setpoint_hz for ap in (AUTOPILOTS.values() if None in aps else aps) if ap is not None), default=1.0)
         out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + sum(r[0] for r in rates), sum(r[1] for r in rates),
-                            capacities.get(url), len(ids) * per_hz, rate_hz))
+                            capacities.get(url), len(ids) * per_hz, rate_hz, floor))
     return out
 
 
@@ -165,8 +169,13 @@ def refusal(needs: Sequence[LinkNeed]) -> str | None:
     for n in over:
         assert n.capacity is not None and n.available is not None
         fit = n.fitting_rate()
-        hint = (f"to fly: setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)" if fit >= 1.0
-                else "even no setpoints would not fit: to fly, fewer vehicles on this link")
+        if fit >= n.min_rate_hz:
+            hint = f"to fly: setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)"
+        elif fit > 0.0:
+            hint = (f"setpoints would fit at {math.floor(fit * 10) / 10:g} Hz, below the {n.min_rate_hz:g} Hz its autopilots need: "
+                    "to fly, fewer vehicles on this link")
+        else:
+            hint = "even no setpoints would not fit: to fly, fewer vehicles on this link"
         hint += " (or its measured --link-capacity, if the link is faster)"
         parts.append(f"{n.link} ({', '.join(n.vehicles)}) needs {n.total:.0f} B/s ({n.up:.0f} up, {n.down:.0f} down) at "
                      f"{n.rate_hz:g} Hz setpoints, {HEADROOM:.0%} of its {n.capacity:.0f} B/s is {n.available:.0f} B/s; {hint}")

@@ -42,6 +42,7 @@ from gcs_tau.flight.rate import RateChoice, choose_rate
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.streamrates import TelemetryPlan, telemetry_plan
 from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
+from gcs_tau.flight.table import TickGrid
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.planning.planfile import Plan
@@ -133,7 +134,9 @@ class Flight:
         log.write_summary(self._summary(s))
         s.event("start", say=f"gcs-tau fly: mission {self.mission.name!r}, {len(self.planned)} vehicles, log {self.log_dir}",
                 mission=self.mission.name, options=self._options(), version=__version__, **self.extra)
-        s.event("setpoint rate", say=f"  {self.rate_choice.reason()}", **self.rate_choice.record())
+        unknown = any(e.autopilot is None for e in self.planned_entries())
+        s.event("setpoint rate", say=f"  {'autopilots not known yet (chosen again once connected): ' if unknown else ''}{self.rate_choice.reason()}",
+                **self.rate_choice.record())
         flight_hz = self.streams.flight
         s.event("telemetry", say="  telemetry in flight: " + ", ".join(f"{n} {hz:g} Hz" for n, hz in flight_hz.items()),
                 **self.streams.record())
@@ -185,7 +188,7 @@ class Flight:
     def _phases(self, s: Session) -> None:
         check_link_budget(s, self.planned)
         self.connected = connect(s, self.planned)
-        self._check_rate(s)
+        self._settle_rate(s)
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
         enter_flight(s, self.ready)
@@ -196,17 +199,25 @@ class Flight:
         fly_mission(self.loop, self.stream_until)
         end(self.loop)
 
-    def _check_rate(self, s: Session) -> None:
-        """``Refused`` when a rate chosen from the plan is too low for an autopilot the HEARTBEATs revealed
-        (the fleet file named another one)."""
+    def _settle_rate(self, s: Session) -> None:
+        """A rate chosen from the plan chosen again for the autopilots the HEARTBEATs told (before connecting an
+        unknown one counted as the one that needs most, or the fleet file named another): when it differs, the
+        tick grid takes it (nothing streamed yet) and the link budget is checked again (``Refused`` over it)."""
         if self.rate_choice.source != "plan":
             return
         found = {vid: AUTOPILOTS[c.autopilot] if c.autopilot is not None else None for vid, c in self.connected.items()}
-        need = choose_rate(list(self.plan.trajectories.values()), float(self.mission.tracking_tolerance), found)
-        if need.rate_hz > self.rate_choice.rate_hz:
-            raise Refused(f"setpoint rate: chosen at {self.rate_choice.rate_hz:g} Hz for the autopilots the fleet file names, but a "
-                          f"{need.decided_by} vehicle answered, which needs {need.rate_hz:g} Hz: to fly, correct the autopilot: of the fleet "
-                          f"file (the connected ones: {', '.join(f'{v} {c.autopilot}' for v, c in self.connected.items())}) or pass --rate {need.rate_hz:g}")
+        again = choose_rate(list(self.plan.trajectories.values()), float(self.mission.tracking_tolerance), found)
+        if again.rate_hz == self.rate_choice.rate_hz:
+            return
+        self.rate_choice = again
+        self.opts = s.opts = replace(self.opts, rate=again.rate_hz)
+        s.streamer.grid = TickGrid(again.rate_hz)
+        s.event("setpoint rate", say=f"  the autopilots known: {again.reason()}", **again.record())
+        check_link_budget(s, self.planned, found)
+
+    def planned_entries(self) -> list[FleetEntry]:
+        """The fleet entries of the plan's vehicles."""
+        return [v.entry for v in self.planned.values()]
 
     def _options(self) -> dict[str, Any]:
         """The flight's options as recorded (``rate`` the one flown) and how the rate was chosen (``rate_choice``)."""

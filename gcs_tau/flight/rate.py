@@ -7,13 +7,18 @@ What each autopilot does between two SET_POSITION_TARGET_LOCAL_NED (position, ve
   (``ModeGuided::posvelaccel_control_run`` -> ``AC_PosControl::input_pos_vel_accel_NE_cm`` ->
   ``update_pos_vel_accel``): after ``tau`` s it aims at ``p + v tau + a tau^2 / 2``, so it is off the plan
   by about ``max|jerk| tau^3 / 6``.
-- **PX4 1.15 OFFBOARD** holds the position setpoint, its velocity fed forward: it is off the plan by the
-  plan's change of position less what the velocity term covers, ``|p(t + tau) - p(t) - v tau|`` (about
-  ``max|a| tau^2 / 2``).
+- **PX4 1.15 OFFBOARD** holds the position setpoint, its velocity fed forward: the velocity command is
+  ``v_ff + K (p_held - p)``, so the vehicle follows the held staircase of positions, which lags the plan
+  by ``|p(t + tau) - p(t)|``; the velocity term moves it on, the position term pulls it back: in steady
+  flight it settles on the staircase's mean lag, about ``|v| dt / 2`` (measured on PX4 1.15 SIH: RMS
+  0.39 m at 20 Hz, 0.60 m at 5 Hz on one crossing at ~4 m/s, docs/benchmarks.md).
+- **The monitor** extrapolates a position report with its velocity (:func:`gcs_tau.flight.monitor.predicted`):
+  off by ``|p(t + tau) - p(t) - v tau|`` (about ``max|a| tau^2 / 2``) until the next report
+  (:func:`gcs_tau.flight.streamrates.position_rate`).
 
-:func:`between_setpoints_error` evaluates these exactly on the plan's trajectories (every tick of the
-grid, :data:`SUBSTEPS` points of each period, vectorised), steps of the acceleration (a tau-G start,
-a joint) included. **The rule** (:func:`choose_rate`): the lowest rate of :data:`LADDER_HZ`, at or above
+:func:`autopilot_error` evaluates these on the plan's trajectories (every tick of the grid,
+:data:`SUBSTEPS` points of each period, vectorised), steps of the acceleration (a tau-G start, a joint)
+included. **The rule** (:func:`choose_rate`): the lowest rate of :data:`LADDER_HZ`, at or above
 every autopilot's ``min_setpoint_hz``, at which that error stays within :data:`ERROR_SHARE` (20 %) of
 the mission's tracking tolerance for every vehicle; the top of the ladder when none does.
 
@@ -46,11 +51,10 @@ SUBSTEPS = 9
 
 
 def between_setpoints_error(trajectories: Sequence[Trajectory], rate_hz: float, extrapolates: bool) -> float:
-    """The largest distance (m) between the plan and what the autopilot aims at between two setpoints
+    """The largest distance (m) between the plan and what is aimed at between two setpoints (or reports)
     sent at ``rate_hz`` on the mission's tick grid (ticks at ``k / rate_hz`` s), over ``trajectories``:
     ``extrapolates`` the target moved on with the last velocity and acceleration (ArduCopter), else
-    the position held with the velocity fed forward (PX4, and the monitor's own extrapolation of a
-    position report, :func:`gcs_tau.flight.monitor.predicted`)."""
+    the position moved on with the last velocity alone (the monitor's extrapolation of a report)."""
     period = 1.0 / float(rate_hz)
     tau = np.linspace(0.0, period, SUBSTEPS)
     worst = 0.0
@@ -103,12 +107,35 @@ def fleet_autopilots(autopilots: Mapping[str, AutopilotType | None]) -> list[Aut
     return [known[n] for n in sorted(known)]
 
 
+def held_setpoint_lag(trajectories: Sequence[Trajectory], rate_hz: float) -> float:
+    """The largest mean lag (m) of a held position setpoint over one period, over ``trajectories``: the
+    mean over the period of ``|p(t_k + tau) - p(t_k)|``, the largest over the ticks ``t_k = k / rate_hz``
+    (about ``max|v| / (2 rate_hz)``): where an autopilot that holds the position (PX4) settles."""
+    period = 1.0 / float(rate_hz)
+    tau = np.linspace(0.0, period, SUBSTEPS)
+    worst = 0.0
+    for tr in trajectories:
+        ticks = np.arange(0.0, float(tr.t_end) + period, period)
+        p0 = tr.state(ticks)[0]
+        later = tr.state((ticks[:, None] + tau[None, :]).ravel())[0].reshape(len(ticks), len(tau), 3)
+        worst = max(worst, float(np.linalg.norm(later - p0[:, None, :], axis=-1).mean(axis=1).max()))
+    return worst
+
+
+def autopilot_error(trajectories: Sequence[Trajectory], rate_hz: float, ap: AutopilotType) -> float:
+    """How far (m) ``ap`` is off the plan between setpoints at ``rate_hz``: :func:`between_setpoints_error`
+    of an autopilot that extrapolates, else :func:`held_setpoint_lag`."""
+    if ap.extrapolates_setpoints:
+        return between_setpoints_error(trajectories, rate_hz, extrapolates=True)
+    return held_setpoint_lag(trajectories, rate_hz)
+
+
 def _need(trajectories: Sequence[Trajectory], ap: AutopilotType, limit: float) -> tuple[float, float]:
     """(rate Hz, error m) ``ap`` needs: the lowest ladder rate at or above its floor within ``limit``."""
     rates = [r for r in LADDER_HZ if r >= ap.min_setpoint_hz] or [LADDER_HZ[-1]]
     err = 0.0
     for r in rates:
-        err = between_setpoints_error(trajectories, r, ap.extrapolates_setpoints)
+        err = autopilot_error(trajectories, r, ap)
         if err <= limit:
             return r, err
     return rates[-1], err
@@ -122,7 +149,7 @@ def choose_rate(trajectories: Sequence[Trajectory], tolerance: float, autopilots
     limit = ERROR_SHARE * float(tolerance)
     aps = fleet_autopilots(autopilots)
     if given is not None:
-        errs = {ap.label: between_setpoints_error(trajectories, given, ap.extrapolates_setpoints) for ap in aps}
+        errs = {ap.label: autopilot_error(trajectories, given, ap) for ap in aps}
         label = max(errs, key=lambda k: errs[k])
         floor = next(ap.min_setpoint_hz for ap in aps if ap.label == label)
         return RateChoice(float(given), "--rate", errs[label], limit, label, floor)

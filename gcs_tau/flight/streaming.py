@@ -158,11 +158,14 @@ class SetpointStreamer:
     def tick(self, now: float) -> bool:
         """Send the tick due at ``now`` (if any) to every streaming vehicle: during the mission the
         plan at tick ``k + lead``, ``lead`` the link's one-way latency in ticks, so that it reaches
-        the vehicle when it is due there; the start before."""
+        the vehicle when it is due there, moved on by how late the tick is sent (vehicle s); the start before."""
         due = self._sched.due(now) if self._sched is not None else None
         if due is None:
             return False
         k, deadline = due
+        # a tick sent late says where the plan is now: at a low rate the vehicle extrapolates (ArduCopter) or
+        # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
+        late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
         ticks_per_wall_s = self.grid.rate * self.clock.speedup
         for v in self.targets.values():
@@ -172,7 +175,8 @@ class SetpointStreamer:
             plan = self.clock.fixed and tick >= 0
             rows, i = (v.table.vehicle, min(tick, len(v.table.vehicle) - 1)) if plan else (v.table.hold, 0)
             sysid, compid = v.link.target
-            v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask))
+            v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask,
+                                          ahead=late if plan else 0.0))
             v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
         return True
 

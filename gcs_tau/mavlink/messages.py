@@ -121,9 +121,14 @@ def local_ned_message(
     target_system: int,
     target_component: int = 1,
     mask: int,
+    ahead: float = 0.0,
 ) -> mavlink.MAVLink_set_position_target_local_ned_message:
-    """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED) for row ``i`` of ``sp``."""
+    """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED) for row ``i`` of ``sp``, moved ``ahead`` s (vehicle
+    time) along its own kinematics (position by velocity and acceleration, velocity by acceleration): a row
+    sent that late says where the plan is when it is sent."""
     p, v, a = sp.ned[i], sp.vel[i], sp.acc[i]
+    if ahead > 0.0:
+        p, v = p + v * ahead + 0.5 * a * ahead * ahead, v + a * ahead
     return mavlink.MAVLink_set_position_target_local_ned_message(
         int(time_boot_ms) & 0xFFFFFFFF,
         int(target_system),

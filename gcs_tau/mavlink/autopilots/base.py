@@ -53,7 +53,8 @@ class AutopilotType:
     """What it still sends unasked during the flight (Hz, vehicle time), for the link budget."""
     extrapolates_setpoints: ClassVar[bool] = False
     """Between two position setpoints it moves the target on with their velocity and acceleration
-    (ArduCopter GUIDED); False: it holds the position setpoint, the velocity fed forward (PX4 OFFBOARD).
+    (ArduCopter GUIDED); False: it holds the position setpoint, the velocity fed forward (PX4 OFFBOARD),
+    and lags the plan by the held setpoint's mean lag.
     :mod:`gcs_tau.flight.rate` models its error between setpoints from this."""
     min_setpoint_hz: ClassVar[float] = 4.0
     """Hz: the lowest setpoint rate it keeps following at (one lost setpoint included)."""

@@ -73,9 +73,7 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
     log = tmp_path / "log"
     tool = Listener()
     try:
-        # --rate 20: at the plan's 2 Hz this signed flight with --forward tracks 0.4-0.9 m on the loaded machine
-        # (unsigned with --forward, or signed without it, 0.05-0.08 m): not understood yet (issue 25 note)
-        code = fly_cli("fly", str(PAPER5), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP), "--rate", "20",
+        code = fly_cli("fly", str(PAPER5), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
                        "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--forward", f"udpout:127.0.0.1:{tool.port}",
                        "--signing-key", "one key for the swarm", "--yes", "--log", str(log))
     finally:
@@ -97,7 +95,7 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
         # only this vehicle's traffic: what it sent, and what the GCS sent to it (or to every vehicle on the link)
         assert set(sources) == {sysid, 255}, (vid, sources)
         assert set(targets) <= {sysid, 0, None}, (vid, targets)
-        assert targets[sysid] > 500, (vid, targets)  # its setpoints and commands
+        assert targets[sysid] >= s["vehicles"][vid]["setpoints_sent"] > 50, (vid, targets)  # its setpoints and commands
         # --forward relayed each vehicle once: never more of its HEARTBEATs than it sent
         assert 0 < tool.heartbeats[sysid] <= heartbeats[sysid], (vid, tool.heartbeats, heartbeats)
     # signing on the one link: every vehicle's packets checked with the link's key, none rejected
@@ -109,7 +107,7 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
     sent = float(np.mean([s["vehicles"][v]["setpoints_sent"] for v in ids]))
     sent_fraction = sent / (sent + skipped)
     rate = s["options"]["rate"]
-    assert s["options"]["rate_choice"]["source"] == "--rate"
+    assert s["options"]["rate_choice"]["source"] == "plan"
     setpoint_Bps = 78 * rate * FLY_SPEEDUP * sent_fraction
     for vid in ids:
         t = s["vehicles"][vid]["traffic"]

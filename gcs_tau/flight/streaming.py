@@ -5,6 +5,7 @@ mission. A missed tick is skipped, never sent late in a burst."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -157,8 +158,10 @@ class SetpointStreamer:
 
     def tick(self, now: float) -> bool:
         """Send the tick due at ``now`` (if any) to every streaming vehicle: during the mission the
-        plan at tick ``k + lead``, ``lead`` the link's one-way latency in ticks, so that it reaches
-        the vehicle when it is due there, moved on by how late the tick is sent (vehicle s); the start before."""
+        plan at tick ``k + lead``, ``lead`` the whole ticks of the link's one-way latency, its row moved on
+        along its own kinematics by the rest of the latency and by how late the tick is sent (vehicle s), so
+        that it says where the plan is when it reaches the vehicle (at 2 Hz a 100 ms link is 0 whole
+        ticks but 0.2 m at 2 m/s); the start before."""
         due = self._sched.due(now) if self._sched is not None else None
         if due is None:
             return False
@@ -167,16 +170,17 @@ class SetpointStreamer:
         # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
         late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
-        ticks_per_wall_s = self.grid.rate * self.clock.speedup
         for v in self.targets.values():
             if not v.streaming or v.link.closed:
                 continue
-            tick = k + round(v.link.latency * ticks_per_wall_s)
+            lead_s = v.link.latency * self.clock.speedup
+            whole = math.floor(lead_s * self.grid.rate + 1e-9)
+            tick = k + whole
             plan = self.clock.fixed and tick >= 0
             rows, i = (v.table.vehicle, min(tick, len(v.table.vehicle) - 1)) if plan else (v.table.hold, 0)
             sysid, compid = v.link.target
             v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask,
-                                          ahead=late if plan else 0.0))
+                                          ahead=late + lead_s - whole / self.grid.rate if plan else 0.0))
             v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
         return True
 

@@ -61,11 +61,12 @@ from gcs_tau.core.trajectory import Segment, Trajectory
 from gcs_tau.flight import setpoints as sp
 from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.streaming import SetpointStreamer
+from gcs_tau.flight.streamrates import CHECK_RATES_HZ
 from gcs_tau.flight.summary import timing_stats
 from gcs_tau.flight.table import SetpointTable, TickGrid
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.hub import LinkHub
-from gcs_tau.mavlink.link import STREAM_RATES_HZ, VehicleLink
+from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.messages import type_mask
 
 
@@ -96,7 +97,7 @@ def run_case(n: int, rate: float, seconds: float, target: str, hook: Callable[[]
     try:
         if fleet is not None:
             hub.wait_until(lambda: all(link.state.heartbeats for link in links), 10.0)
-            cmds = [link.request_message_interval(message_id(m), hz) for link in links for m, hz in STREAM_RATES_HZ.items()]
+            cmds = [link.request_message_interval(message_id(m), hz) for link in links for m, hz in CHECK_RATES_HZ.items()]
             hub.wait_commands(cmds, 20.0)
         streamer = SetpointStreamer(MissionClock(1.0), rate)
         table = hold_table(streamer.grid, 10.0)

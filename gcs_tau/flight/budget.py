@@ -3,7 +3,7 @@
 Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED at the setpoint
 rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
 :data:`~gcs_tau.mavlink.port.TIMESYNC_PERIOD` wall s), once for every vehicle on it. Per vehicle,
-down: the telemetry gcs-tau requests (:data:`~gcs_tau.mavlink.link.STREAM_RATES_HZ`), the
+down: the telemetry gcs-tau requests in flight (``streams``: :meth:`gcs_tau.flight.streamrates.TelemetryPlan.flight`), the
 vehicle's HEARTBEAT, the messages its autopilot still streams without being asked once its
 other default streams are turned down (``AutopilotType.unrequested_hz``, the larger of them
 when the autopilot is not known before connecting) and its TIMESYNC answers. Commands are a burst before the mission
@@ -23,9 +23,9 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from gcs_tau.flight.streamrates import CHECK_RATES_HZ, IN_FLIGHT_LOW_HZ
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.link import STREAM_RATES_HZ
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD
 from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 
@@ -37,10 +37,10 @@ HEADROOM = 0.8
 """Fraction of a link's capacity a flight may plan to use (the rest: retries, bursts, other traffic)."""
 GCS_HEARTBEAT_HZ = 1.0
 VEHICLE_HEARTBEAT_HZ = 1.0
-SETUP_COMMANDS = len(STREAM_RATES_HZ) + 2 + 4
-"""COMMAND_LONGs a vehicle gets before its mission: the stream requests, HOME_POSITION and
-GPS_GLOBAL_ORIGIN, mode, arm, takeoff, and one more mode change (and its autopilot's
-``quiet_streams``, :func:`command_burst`)."""
+SETUP_COMMANDS = len(CHECK_RATES_HZ) + len(IN_FLIGHT_LOW_HZ) + 1 + 2 + 4
+"""COMMAND_LONGs a vehicle gets before its mission: the stream requests of the checks, those changed at
+arming (at most the low ones and the position), HOME_POSITION and GPS_GLOBAL_ORIGIN, mode, arm, takeoff,
+and one more mode change (and its autopilot's ``quiet_streams``, :func:`command_burst`)."""
 _SERIAL_BAUD = re.compile(r",(\d+)$")
 
 
@@ -77,6 +77,8 @@ class LinkNeed:
     capacity: float | None
     setpoint_Bps_per_hz: float
     rate_hz: float
+    min_rate_hz: float = 1.0
+    """Hz: the lowest setpoint rate every autopilot on the link follows (``AutopilotType.min_setpoint_hz``)."""
 
     @property
     def total(self) -> float:
@@ -108,7 +110,7 @@ class LinkNeed:
 
 def unrequested_Bps(ap: AutopilotType, signed: bool) -> float:
     """B/s (vehicle time) ``ap`` sends unasked once its quiet streams are turned down."""
-    return sum(hz * packet_bytes(name, signed) for name, hz in ap.unrequested_hz.items() if name not in STREAM_RATES_HZ)
+    return sum(hz * packet_bytes(name, signed) for name, hz in ap.unrequested_hz.items() if name not in CHECK_RATES_HZ)
 
 
 def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
@@ -118,10 +120,12 @@ def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
     return ap.unrequested_hz
 
 
-def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None) -> tuple[float, float]:
-    """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart)."""
+def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None, *,
+                  streams: Mapping[str, float]) -> tuple[float, float]:
+    """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart);
+    ``streams`` the telemetry requested in flight (Hz, vehicle time)."""
     up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
-    down_hz = {**unrequested_of(autopilot, signed), **STREAM_RATES_HZ, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
+    down_hz = {**unrequested_of(autopilot, signed), **streams, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
     down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
     down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
     return up, down
@@ -139,15 +143,19 @@ def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:
 
 
 def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float | None], *, rate_hz: float, signed: bool,
-            speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None) -> list[LinkNeed]:
+            speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None,
+            streams: Mapping[str, float]) -> list[LinkNeed]:
     """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``,
-    ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet)."""
+    ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet), ``streams`` the telemetry
+    requested in flight (Hz, vehicle time)."""
     per_hz = speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
     out = []
     for url, ids in links.items():
-        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid)) for vid in ids]
+        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid), streams=streams) for vid in ids]
+        aps = [(autopilots or {}).get(vid) for vid in ids]
+        floor = max((ap.min_setpoint_hz for ap in (AUTOPILOTS.values() if None in aps else aps) if ap is not None), default=1.0)
         out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + sum(r[0] for r in rates), sum(r[1] for r in rates),
-                            capacities.get(url), len(ids) * per_hz, rate_hz))
+                            capacities.get(url), len(ids) * per_hz, rate_hz, floor))
     return out
 
 
@@ -160,8 +168,13 @@ def refusal(needs: Sequence[LinkNeed]) -> str | None:
     for n in over:
         assert n.capacity is not None and n.available is not None
         fit = n.fitting_rate()
-        hint = (f"to fly: setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)" if fit >= 1.0
-                else "even no setpoints would not fit: to fly, fewer vehicles on this link")
+        if fit >= n.min_rate_hz:
+            hint = f"to fly: setpoints at {math.floor(fit * 10) / 10:g} Hz would fit (--rate)"
+        elif fit > 0.0:
+            hint = (f"setpoints would fit at {math.floor(fit * 10) / 10:g} Hz, below the {n.min_rate_hz:g} Hz its autopilots need: "
+                    "to fly, fewer vehicles on this link")
+        else:
+            hint = "even no setpoints would not fit: to fly, fewer vehicles on this link"
         hint += " (or its measured --link-capacity, if the link is faster)"
         parts.append(f"{n.link} ({', '.join(n.vehicles)}) needs {n.total:.0f} B/s ({n.up:.0f} up, {n.down:.0f} down) at "
                      f"{n.rate_hz:g} Hz setpoints, {HEADROOM:.0%} of its {n.capacity:.0f} B/s is {n.available:.0f} B/s; {hint}")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,10 +37,14 @@ from gcs_tau.flight.phases.connect import connect, set_up
 from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
-from gcs_tau.flight.phases.streams import restore_streams
+from gcs_tau.flight.phases.streams import enter_flight, restore_streams
+from gcs_tau.flight.rate import RateChoice, choose_rate
 from gcs_tau.flight.session import Refused, Session
+from gcs_tau.flight.streamrates import TelemetryPlan, telemetry_plan
 from gcs_tau.flight.summary import compute_summary, flight_summary, streams_timing, vehicle_summary
+from gcs_tau.flight.table import TickGrid
 from gcs_tau.flight.vehicle import AbortOutcome, ConnectedVehicle, PlannedVehicle, ReadyVehicle
+from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.planning.verify import Verdict
 
@@ -86,7 +90,13 @@ class Flight:
     ) -> None:
         self.plan = plan
         self.mission = plan.mission
-        self.opts = opts
+        trajs = list(plan.trajectories.values())
+        tolerance = float(self.mission.tracking_tolerance)
+        known = {vid: AUTOPILOTS[e.autopilot] if e.autopilot is not None else None for vid, e in fleet.items() if vid in plan.trajectories}
+        self.rate_choice: RateChoice = choose_rate(trajs, tolerance, known, opts.rate)
+        """the fleet's setpoint rate: ``--rate``, else chosen from the plan (:mod:`gcs_tau.flight.rate`)"""
+        self.streams: TelemetryPlan = telemetry_plan(trajs, tolerance)
+        self.opts = opts = replace(opts, rate=self.rate_choice.rate_hz)
         self.log_dir = Path(log_dir)
         self.signing_key = signing_key
         self.confirm = confirm
@@ -117,7 +127,7 @@ class Flight:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
         log = FlightLog(self.log_dir, list(self.planned))
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
-                    follow_vehicle_clock=self.follow_vehicle_clock)
+                    follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams)
         s.observer = self.observer  # live-view hook (issue 28)
         wanted = {vid: self.opts.playback or v.entry.playback for vid, v in self.planned.items()}
         if "onboard" in wanted.values():
@@ -130,7 +140,13 @@ class Flight:
             log.write_plan_text(self.plan_text)
         log.write_summary(self._summary(s))
         s.event("start", say=f"gcs-tau fly: mission {self.mission.name!r}, {len(self.planned)} vehicles, log {self.log_dir}",
-                mission=self.mission.name, options=asdict(self.opts), version=__version__, **self.extra)
+                mission=self.mission.name, options=self._options(), version=__version__, **self.extra)
+        unknown = any(e.autopilot is None for e in self.planned_entries())
+        s.event("setpoint rate", say=f"  {'autopilots not known yet (chosen again once connected): ' if unknown else ''}{self.rate_choice.reason()}",
+                **self.rate_choice.record())
+        flight_hz = self.streams.flight
+        s.event("telemetry", say="  telemetry in flight: " + ", ".join(f"{n} {hz:g} Hz" for n, hz in flight_hz.items()),
+                **self.streams.record())
         crashed: BaseException | None = None
         try:
             self._phases(s)
@@ -179,14 +195,40 @@ class Flight:
     def _phases(self, s: Session) -> None:
         check_link_budget(s, self.planned)
         self.connected = connect(s, self.planned)
+        self._settle_rate(s)
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
+        enter_flight(s, self.ready)
         arm_and_take_off(s, self.ready)
         self.loop = FlightLoop(s, self.ready, arrival_time=self.arrival_time,
                                measure_until=max(self.t_end, self.arrival_time))
         climb_to_start(self.loop)
         fly_mission(self.loop, self.stream_until)
         end(self.loop)
+
+    def _settle_rate(self, s: Session) -> None:
+        """A rate chosen from the plan chosen again for the autopilots the HEARTBEATs told (before connecting an
+        unknown one counted as the one that needs most, or the fleet file named another): when it differs, the
+        tick grid takes it (nothing streamed yet) and the link budget is checked again (``Refused`` over it)."""
+        if self.rate_choice.source != "plan":
+            return
+        found = {vid: AUTOPILOTS[c.autopilot] if c.autopilot is not None else None for vid, c in self.connected.items()}
+        again = choose_rate(list(self.plan.trajectories.values()), float(self.mission.tracking_tolerance), found)
+        if again.rate_hz == self.rate_choice.rate_hz:
+            return
+        self.rate_choice = again
+        self.opts = s.opts = replace(self.opts, rate=again.rate_hz)
+        s.streamer.grid = TickGrid(again.rate_hz)
+        s.event("setpoint rate", say=f"  the autopilots known: {again.reason()}", **again.record())
+        check_link_budget(s, self.planned, found)
+
+    def planned_entries(self) -> list[FleetEntry]:
+        """The fleet entries of the plan's vehicles."""
+        return [v.entry for v in self.planned.values()]
+
+    def _options(self) -> dict[str, Any]:
+        """The flight's options as recorded (``rate`` the one flown) and how the rate was chosen (``rate_choice``)."""
+        return {**asdict(self.opts), "rate_choice": self.rate_choice.record()}
 
     def _refuse(self, s: Session, err: Refused) -> None:
         self.status = "refused"
@@ -220,7 +262,7 @@ class Flight:
                 stream=s.streamer.targets.get(vid), period=period, flown=flown["vehicles"].get(vid, {}), abort=self.aborts.get(vid),
                 signing=self.signing_key is not None, traffic=traffic.get(vid))
         return flight_summary(
-            self.status, self.reason, mission=self.mission.name, options=asdict(self.opts), started_unix=self._started_unix,
+            self.status, self.reason, mission=self.mission.name, options=self._options(), started_unix=self._started_unix,
             running=self.status == "running", abort_mission_time=self.abort_time, frame=self.mission.frame,
             arrival_time=self.arrival_time, safe_distance=float(self.mission.safe_distance),
             plan_min_separation=self.plan_min_separation, tracking_limit=self.limits.tracking,

@@ -157,6 +157,8 @@ class FlightLoop:
                 samples[v.id] = latest
         flying = [v.id for v in self.vehicles.values() if v.took_off]
         silent, unreported = s.silences(flying, now), s.unreported(flying, now)
+        for vid in [v for v in unreported if s.delivery.autonomous(v)]:  # playing on board: unmonitored is unheard
+            silent[vid] = max(silent.get(vid, 0.0), unreported.pop(vid))
         self._autonomous_silences(silent)
         for vid in self._lost:  # where it was when last heard is not where it is: no separation from it
             samples.pop(vid, None)
@@ -175,14 +177,15 @@ class FlightLoop:
             raise FlightAborted(a.abort)
 
     def _autonomous_silences(self, silent: dict[str, float]) -> None:
-        """Take out of ``silent`` the vehicles flying on without the link (on-board playback): a silence
-        of one is said once ("link lost") and its end ("link back"), not a reason to abort the fleet."""
+        """Take out of ``silent`` the vehicles flying on without the link (on-board playback; their silence
+        is the longer of unheard and no position reported): a silence of one is said once ("link lost") and
+        its end ("link back"), not a reason to abort the fleet."""
         s = self.s
         for vid in [v for v in silent if s.delivery.autonomous(v)]:
             gone = silent.pop(vid) > s.opts.link_timeout
             if gone and vid not in self._lost:
                 self._lost.add(vid)
-                s.event("link lost", vid, say=f"  {vid}: silent for more than {s.opts.link_timeout:g} s: it plays its plan on "
+                s.event("link lost", vid, say=f"  {vid}: no position heard for more than {s.opts.link_timeout:g} s: it plays its plan on "
                                               f"board (--on-link-loss {s.opts.on_link_loss}); the fleet flies on")
             elif not gone and vid in self._lost:
                 self._lost.discard(vid)

@@ -1,69 +1,84 @@
-"""How often the fleet view's replay page really updates: headless Chromium on ``gcs-tau view``'s page, in real time.
+"""How often the fleet view's page really updates: headless Chromium on ``gcs-tau view``'s page, in real time.
 
 Serves ``LOGDIR`` (a flight log, e.g. from ``gcs-tau fly missions/paper-5uav.yaml --sim --yes
---log LOGDIR``) at ``--speed`` with the view's own server, opens the page in headless Chromium
-in real time (no virtual time: the page's clock is the wall clock; sitl_tests/chromium.py's
-``LiveBrowser``) and reads the page's own accounting (``#view-drawn``: updates drawn, page time
-from the first to the last, the time one update takes to draw) once a second until the replay
-reached its end; ``--rounds`` such replays, one after the other.
+--log LOGDIR``) with the view's own server, opens the page in headless Chromium (no virtual
+time: the wall clock) for ``--seconds``, counts the ``/state.json`` requests the page makes
+(it sends the next one when the last answer is drawn, so requests per second = updates
+per second) and prints the rate after the first 5 s, and the server's answer time.
 
-    .venv/bin/python benchmarks/bench_view_rate.py LOGDIR [--speed 4] [--rounds 3] [--nice 10]
+    .venv/bin/python benchmarks/bench_view_rate.py LOGDIR [--seconds 30] [--nice 10]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import shutil
+import signal
+import subprocess
 import sys
+import tempfile
 import time
+from typing import Any
+
+import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "sitl_tests"))
-from chromium import LiveBrowser, chromium_binary  # the browser tests' flags, from sitl_tests/
+from chromium import FLAGS, chromium_binary  # the browser tests' flags, from sitl_tests/
 
 from gcs_tau.view.replay import LogReplay, ReplaySource
 from gcs_tau.view.server import ViewServer
 
-DRAWN = "document.getElementById('view-drawn').textContent"
 
+class Counting:
+    """A ViewState that records when each snapshot was asked for and how long it took."""
 
-def one_replay(logdir: str, speed: float, nice: int, limit: float) -> dict[str, object]:
-    """One replay of ``logdir`` at ``speed`` in a fresh browser: the page's accounting when it ended."""
-    src = ReplaySource(LogReplay(logdir), speed=speed)
-    with ViewServer(src, "127.0.0.1", 0) as server, LiveBrowser(server.url, nice=nice) as browser:
-        deadline = time.monotonic() + limit
-        drawn: dict[str, object] = {}
-        while time.monotonic() < deadline:
-            time.sleep(1.0)
-            text = browser.evaluate(DRAWN)
-            drawn = json.loads(text) if text else {}
-            if drawn.get("ended"):
-                break
-        return drawn
+    def __init__(self, source: ReplaySource) -> None:
+        self.source, self.asked, self.took = source, [], []
+
+    def layout(self) -> dict[str, Any]:
+        return self.source.layout()
+
+    def snapshot(self) -> dict[str, Any]:
+        t0 = time.monotonic()
+        out = self.source.snapshot()
+        self.asked.append(t0)
+        self.took.append(time.monotonic() - t0)
+        return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("logdir")
-    ap.add_argument("--speed", type=float, default=4.0, help="the replay's speed (x the mission clock)")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--nice", type=int, default=10, help="niceness of the browser (the tests run it at 10)")
-    ap.add_argument("--limit", type=float, default=300.0, help="wall s one replay may take")
     args = ap.parse_args()
-    if chromium_binary() is None:
+    binary = chromium_binary()
+    if binary is None:
         print("no Chromium: install the Debian package chromium")
         return 1
-    span = LogReplay(args.logdir).t_span
-    print(f"replay of {args.logdir} (mission time {span[0]:.1f} to {span[1]:.1f} s) at x{args.speed:g}, "
-          f"headless Chromium at nice {args.nice}, real time, {os.cpu_count()} CPUs")
-    print(f"{'round':>5} {'updates':>7} {'page s':>7} {'updates/s':>9} {'ended':>5} {'draw mean':>9} {'draw max':>9} {'load':>5}")
-    for k in range(args.rounds):
-        d = one_replay(args.logdir, args.speed, args.nice, args.limit)
-        draw = d.get("draw_ms") or {}
-        assert isinstance(draw, dict)
-        print(f"{k + 1:>5} {d.get('updates', 0):>7} {float(d.get('page_s') or 0):>7.1f} {float(d.get('rate') or 0):>9.2f} "
-              f"{'yes' if d.get('ended') else 'no':>5} {float(draw.get('mean', 0)):>7.1f}ms {float(draw.get('max', 0)):>7.1f}ms "
-              f"{os.getloadavg()[0]:>5.2f}", flush=True)
+    src = Counting(ReplaySource(LogReplay(args.logdir), speed=0.5))
+    profile = tempfile.mkdtemp(prefix="gcs-tau-bench-view-")
+    with ViewServer(src, "127.0.0.1", 0) as server:
+        proc = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", server.url],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=lambda: os.nice(args.nice))
+        try:
+            time.sleep(args.seconds)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+            shutil.rmtree(profile, ignore_errors=True)
+    t = np.asarray(src.asked)
+    w = t[t >= t[0] + 5.0] if t.size else t
+    if w.size < 3:
+        print(f"only {t.size} state requests in {args.seconds:g} s")
+        return 1
+    rate = (w.size - 1) / (w[-1] - w[0])
+    took = np.asarray(src.took) * 1e3
+    print(f"{t.size} state requests; after the first 5 s: {rate:.1f} updates/s over {w[-1] - w[0]:.1f} s "
+          f"(browser at nice {args.nice}); snapshot p50 {np.percentile(took, 50):.2f} ms, max {took.max():.2f} ms; "
+          f"load average {os.getloadavg()[0]:.1f}")
     return 0
 
 

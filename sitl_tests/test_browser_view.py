@@ -1,6 +1,5 @@
 """In a real browser (headless Chromium): the interactive plan page, the replay view and the live view of a
-simulated flight draw every vehicle, move them, and need no network; the replay reaches its end, and both
-views update at >= 5 Hz of page time by the page's own count.
+simulated flight draw every vehicle, move them, and need no network.
 
 Chromium runs one page at a time at nice +10 (see ``chromium.py``); the tests are skipped with
 the reason where Chromium cannot be had.
@@ -25,7 +24,6 @@ from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fract
 from flyhelp import ROOT, SIM_TRACKING_LIMIT, fly_cli, plan_copy, target_args
 
 from gcs_tau.planning.planfile import load_plan
-from gcs_tau.view.replay import LogReplay
 
 pytestmark = pytest.mark.skipif(chromium_binary() is None, reason=NO_CHROMIUM)
 
@@ -33,7 +31,7 @@ PAGE_BUDGET_MS = 15000
 """Page time for the plan page (5.4 MB, WebGL on the CPU) to load, draw and jump to its #t."""
 
 VIEW_BUDGET_MS = 3000
-"""Page time a view runs for mid-flight: 30 updates at its 100 ms."""
+"""Page time the replay view runs for: 30 polls at its 100 ms."""
 
 
 def test_the_plan_page_draws_every_vehicle_and_moves_them_offline(tmp_path: Path) -> None:
@@ -119,38 +117,25 @@ def _stop(proc: subprocess.Popen[str]) -> None:
         proc.stdout.close()
 
 
-REPLAY_SPEED = 8.0
-"""The replay tests' speed: the ~50 s of a simulated flight's log in ~6 s of page time."""
-REPLAY_END_BUDGET_MS = 9000
-"""Page time for the replay at REPLAY_SPEED to reach the log's end (and a margin)."""
-
-
-def test_the_replay_view_shows_every_vehicle_moves_and_reaches_the_end(tmp_path: Path) -> None:
-    """``gcs-tau view LOG``: the page plays the log by its own clock: every vehicle at its reported position,
-    moving, at >= 5 updates per second of page time (its own accounting), to the log's last telemetry."""
+def test_the_replay_view_shows_every_vehicle_and_moves(tmp_path: Path) -> None:
     plan_file = plan_copy(tmp_path)
     log = tmp_path / "log"
-    # a log is all this needs: a loaded machine's tracking or link stalls must not end the flight early
-    assert fly_cli("fly", str(plan_file), *target_args("sim"), "--max-tracking-error", "5", "--link-timeout", "10",
-                   "--yes", "--log", str(log)) == 0
+    assert fly_cli("fly", str(plan_file), *target_args("sim"), "--yes", "--log", str(log)) == 0
     ids = list(load_plan(plan_file).trajectories)
-    replay = LogReplay(log)
-    proc, url = _serve(log, "--speed", f"{REPLAY_SPEED:g}")
+    # from the mission's 5th second at a quarter of its pace: mid-flight for the two runs below
+    proc, url = _serve(log, "--start", "5", "--speed", "0.25")
     try:
         first = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view1.png", no_network=False)
-        second = run_chromium(url, budget_ms=REPLAY_END_BUDGET_MS, screenshot=tmp_path / "view2.png", no_network=False)
+        second = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view2.png", no_network=False)
     finally:
         _stop(proc)
     a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
     for drawn in (a, b):
         assert drawn["vehicles"] == ids and drawn["reported"] == ids  # every vehicle, at its reported position
-        assert drawn["abort"] is None
-        assert drawn["rate"] >= 5.0  # updates per second of page time, the page's own count
-    assert not a["ended"] and replay.t_span[0] < a["t"] < replay.t_span[1]
-    assert b["ended"] and b["t"] == pytest.approx(replay.t_span[1], abs=1e-3)  # the end of the log, held
-    assert b["updates"] >= 5 * (replay.t_span[1] - replay.t_span[0]) / REPLAY_SPEED
-    end = replay.state_at(replay.t_span[1])
-    assert np.allclose(np.array(b["positions"], float), [v["reported"] for v in end["vehicles"]], atol=1e-3)
+        assert 5.0 <= drawn["t"] < 40.0 and drawn["abort"] is None
+        # it polls at >= 5 Hz of page time (100 ms apart, each answer drawn before the next request)
+        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000
+    assert b["t"] > a["t"]
     moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
     assert (moved > 0.1).all()
     assert first.screenshot is not None and second.screenshot is not None
@@ -168,9 +153,8 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
     plan_file = plan_copy(tmp_path)
     ids = list(load_plan(plan_file).trajectories)
     log = tmp_path / "log"
-    # the mission at half its pace (about 80 s): room for two browser runs mid-flight on a loaded machine
-    # (one took 44 s at load 10: Chromium at nice +10 loading plotly.js and drawing on the CPU)
-    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "0.5", "--max-tracking-error", str(SIM_TRACKING_LIMIT),
+    # the mission in real time (about 40 s): room for two browser runs mid-flight on a loaded machine
+    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "1", "--max-tracking-error", str(SIM_TRACKING_LIMIT),
                           "--yes", "--log", str(log), "--view", "127.0.0.1:0"], r"live view \(read-only\) at (http://127\.0\.0\.1:\d+/)")
     try:
         deadline = time.monotonic() + 120.0
@@ -185,7 +169,7 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
     a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
     for drawn in (a, b):
         assert drawn["vehicles"] == ids and drawn["reported"] == ids and drawn["abort"] is None
-        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000 and drawn["rate"] >= 5.0  # >= 5 Hz of page time
+        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000  # >= 5 Hz of page time
     assert 0.0 <= a["t"] < b["t"]
     moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
     assert (moved > 0.1).all()

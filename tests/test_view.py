@@ -1,11 +1,9 @@
-"""`gcs-tau view` and `fly --view` without a browser: a flight log replayed at any time and as the page's frames,
-the live source's frames and events, the live feed's child process, the read-only server, its token."""
+"""`gcs-tau view` and `fly --view` without a browser: a flight log replayed at any time, the live source's events,
+the read-only server, its token."""
 
 from __future__ import annotations
 
 import json
-import os
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -18,11 +16,10 @@ from gcs_tau import cli
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.planning.planfile import plan_text
-from gcs_tau.view.feed import LiveFeed
-from gcs_tau.view.live import LiveFrame, LiveState, VehicleReport
+from gcs_tau.view.live import LiveState
 from gcs_tau.view.replay import LogReplay, ReplaySource
 from gcs_tau.view.server import ViewServer, is_loopback, parse_bind, token_for
-from gcs_tau.view.state import min_separation, min_separations, planned_positions
+from gcs_tau.view.state import planned_positions
 
 OFFSET = np.array([0.0, 0.2, 0.0])
 
@@ -204,86 +201,3 @@ def test_the_live_source_keeps_the_plan_where_it_is_at_any_time() -> None:
     live = LiveState(plan, (-3.0, 12.0))
     for t in (-5.0, 0.0, 0.37, 3.21, 7.5, 1e3):
         assert np.allclose(live.planned_at(t), planned_positions(plan, t), atol=0.01)
-
-
-def test_the_replay_frames_are_its_states_every_tenth_of_a_page_second(logdir: Path) -> None:
-    """What the page plays by its own clock: frames 0.1 page s apart at the replay's speed, the last one at the
-    log's end, each the replay's state at its time; served once as /frames.json."""
-    src = ReplaySource(LogReplay(logdir), speed=4.0, start=1.0)
-    f = src.frames()
-    t = np.array([fr["t"] for fr in f["frames"]])
-    assert f["step"] == pytest.approx(0.4) and f["t_start"] == 1.0 and t[0] == 1.0 and t[-1] == 12.0 == f["t_end"]
-    assert np.allclose(np.diff(t)[:-1], 0.4, atol=1e-3) and 0 < t[-1] - t[-2] <= 0.4 + 1e-3
-    for k in (0, 10, len(t) - 1):
-        want = src.replay.state_at(float(t[k]))
-        assert f["frames"][k] == {key: v for key, v in want.items() if key != "events"}
-    assert f["frames"][-1]["status"] == "aborted" and "uav2 is 0.6 m" in f["frames"][-1]["abort_reason"]
-    assert [e["text"] for e in f["events"] if e["t"] is None or e["t"] <= 12.0][-1].endswith("(reason=tracking error of uav2 is 0.6 m (limit 0.5 m))")
-    with ViewServer(src, "127.0.0.1", 0) as server:
-        code, body = _get(server.url + "frames.json")
-    assert code == 200 and json.loads(body)["frames"] == json.loads(json.dumps(f["frames"]))
-    with ViewServer(LiveState(straight_plan(), (-3.0, 12.0)), "127.0.0.1", 0) as server:
-        assert _get(server.url + "frames.json")[0] == 404  # a live flight has no frames in advance
-
-
-def test_min_separations_is_min_separation_of_every_frame() -> None:
-    rng = np.random.default_rng(3)
-    pos = rng.uniform(0.0, 10.0, (300, 4, 3))
-    pos[5, 1] = np.nan
-    pos[7, :3] = np.nan  # one position left: no pair
-    ids = ["a", "b", "c", "d"]
-    got = min_separations(ids, pos)
-    for j in (0, 5, 7, 299):
-        ok = [k for k in range(4) if np.isfinite(pos[j, k]).all()]
-        pairs = [(np.linalg.norm(pos[j, a] - pos[j, b]), [ids[a], ids[b]]) for i, a in enumerate(ok) for b in ok[i + 1:]]
-        want = min(pairs, key=lambda p: p[0]) if pairs else None
-        assert got[j] == (None if want is None else {"value": round(float(want[0]), 3), "pair": want[1]})
-        assert got[j] == min_separation(ids, pos[j])
-
-
-def _frame(plan_ids: list[str], t: float | None, x: float) -> LiveFrame:
-    return LiveFrame(t, "mission", tuple(VehicleReport((x + k, 2.0, 3.0), "GUIDED", True, 0.25, 80, 1200, 0.1 * k)
-                                          for k in range(len(plan_ids))), (1.5, "uav1", "uav2"))
-
-
-def test_the_live_state_shows_a_frame_of_the_flight() -> None:
-    plan = straight_plan()
-    ids = list(plan.trajectories)
-    live = LiveState(plan, (-3.0, 12.0), tracking_limit=0.5)
-    live.update(_frame(ids, 4.0, 1.0))
-    s = live.snapshot()
-    assert s["t"] == 4.0 and [v["id"] for v in s["vehicles"]] == ids
-    v = s["vehicles"][1]
-    assert v["reported"] == [2.0, 2.0, 3.0] and v["mode"] == "GUIDED" and v["armed"] is True and v["battery"] == 80
-    assert v["link_age"] == 0.25 and v["bytes_per_s"] == 1200 and v["tracking_error"] == 0.1 and v["phase"] == "mission"
-    assert np.allclose([u["planned"] for u in s["vehicles"]], planned_positions(plan, 4.0), atol=0.01)
-    assert s["min_separation"] == {"value": 1.5, "pair": ["uav1", "uav2"]}
-    live.update(_frame(ids, None, 1.0))  # before the synchronised start: the plan's start, the last time
-    assert live.snapshot()["t"] == 4.0
-
-
-def test_the_live_feed_serves_the_page_from_its_own_process_and_never_blocks_the_flight() -> None:
-    """``fly --view``'s feed: the page and its JSON come from the child process, which shows the frames and
-    events the flight sent; a child that is gone costs the flight nothing (sending returns)."""
-    plan = straight_plan()
-    ids = list(plan.trajectories)
-    with LiveFeed(plan, (-3.0, 12.0), 0.5, "127.0.0.1", 0) as feed:
-        assert feed.token is None and feed.child.pid != os.getpid()
-        feed.event("mission start", None, 0.0, {"sim": {"x": 1}})
-        feed.send(("frame", _frame(ids, 2.5, 5.0)), droppable=True)
-        for _ in range(600):  # the child is up and has read both (bounded: 60 s on a loaded machine)
-            code, body = _get(feed.url + "state.json")
-            state = json.loads(body)
-            if state["t"] == 2.5 and state["events"]:
-                break
-            time.sleep(0.1)
-        assert code == 200 and state["status"] == "mission" and state["vehicles"][0]["reported"] == [5.0, 2.0, 3.0]
-        assert state["events"][-1].endswith("fleet: mission start")
-        assert _get(feed.url)[0] == 200 and _get(feed.url + "layout.json")[0] == 200
-        feed.child.kill()
-        feed.child.wait(timeout=10)
-        for k in range(50):  # the view is gone: the flight's side returns at once, and stops feeding
-            feed.send(("frame", _frame(ids, 3.0 + k, 5.0)), droppable=True)
-            feed.event("note", None, 3.0, {})
-    with pytest.raises(OSError):
-        LiveFeed(plan, (-3.0, 12.0), 0.5, "192.0.2.1", 0)  # not an address of this machine

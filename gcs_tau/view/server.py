@@ -3,13 +3,8 @@
 Routes (GET only; anything else is refused by ``http.server`` with 501): ``/`` the page,
 ``/plotly.min.js`` plotly's JavaScript from the installed package (nothing from the
 network), ``/layout.json`` and ``/state.json`` the source's
-:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`,
-``/frames.json`` every frame of a source that has them (:class:`~gcs_tau.view.state.FrameSource`:
-a replay, encoded once; 404 otherwise). The page commands nothing: no route changes anything anywhere.
-HTTP/1.1 with keep-alive: a polling page reuses one connection.
-
-A live flight serves this from a child process (:mod:`gcs_tau.view.feed`), so that none of it runs
-in the flight's process; ``gcs-tau view`` serves a replay from its own.
+:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`.
+The page commands nothing: no route changes anything anywhere.
 
 Bound to a loopback address it answers anyone on this machine; bound to any other address
 it needs ``?token=TOKEN`` on every request (403 otherwise; the token is printed on the
@@ -21,7 +16,6 @@ from __future__ import annotations
 import ipaddress
 import json
 import secrets
-import socket
 import threading
 from functools import cache
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -30,7 +24,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.view.page import page_html
-from gcs_tau.view.state import FrameSource, ViewState
+from gcs_tau.view.state import ViewState
 
 DEFAULT_HOST = "127.0.0.1"
 
@@ -62,12 +56,6 @@ def token_for(host: str) -> str | None:
     return None if is_loopback(host) else secrets.token_urlsafe(16)
 
 
-def page_url(host: str, port: int, token: str | None) -> str:
-    """The page's address on ``host:port`` (with ``?token=`` when one is needed)."""
-    shown = f"[{host}]" if ":" in host else host
-    return f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
-
-
 @cache
 def _plotly_js() -> bytes:
     from plotly.offline import get_plotlyjs
@@ -79,32 +67,20 @@ class ViewServer:
     """Serve ``source`` on ``host:port`` (port 0: a free one) from a daemon thread until :meth:`stop`.
 
     ``token`` is required on every request when given; :func:`ViewServer.for_address`
-    makes one for a non-loopback address. ``sock``: serve on this listening socket instead of binding
-    ``host:port`` (the live view's child process gets its socket from the flight's process).
-    Use as a context manager or call :meth:`stop`."""
+    makes one for a non-loopback address. Use as a context manager or call :meth:`stop`."""
 
-    def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None,
-                 sock: socket.socket | None = None) -> None:
+    def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None) -> None:
         self.source, self.token = source, token
-        self._frames: bytes | None = None
         server = self
 
         class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.1"  # keep-alive: every answer has its Content-Length
-
             def log_message(self, format: str, *args: Any) -> None:
                 pass  # quiet: the console belongs to the command
 
             def do_GET(self) -> None:
                 server._answer(self)
 
-        if sock is None:
-            self.httpd = ThreadingHTTPServer((host, port), Handler)
-        else:
-            self.httpd = ThreadingHTTPServer(sock.getsockname()[:2], Handler, bind_and_activate=False)
-            self.httpd.socket.close()
-            self.httpd.socket = sock
-            self.httpd.server_address = sock.getsockname()
+        self.httpd = ThreadingHTTPServer((host, port), Handler)
         self.httpd.daemon_threads = True
         self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
                                        name="gcs-tau-view", daemon=True)
@@ -122,7 +98,9 @@ class ViewServer:
     @property
     def url(self) -> str:
         """The page's address (with the token when one is needed)."""
-        return page_url(*self.address, self.token)
+        host, port = self.address
+        shown = f"[{host}]" if ":" in host else host
+        return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
 
     def start(self) -> ViewServer:
         self.thread.start()
@@ -157,10 +135,6 @@ class ViewServer:
                 self._send(h, 200, "application/json", json.dumps(self.source.layout(), allow_nan=False).encode())
             elif parts.path == "/state.json":
                 self._send(h, 200, "application/json", json.dumps(self.source.snapshot(), allow_nan=False).encode())
-            elif parts.path == "/frames.json" and isinstance(self.source, FrameSource):
-                if self._frames is None:
-                    self._frames = json.dumps(self.source.frames(), allow_nan=False, separators=(",", ":")).encode()
-                self._send(h, 200, "application/json", self._frames)
             else:
                 self._send(h, 404, "text/plain; charset=utf-8", b"404: not here\n")
         except (BrokenPipeError, ConnectionResetError):

@@ -181,12 +181,12 @@ def test_a_fleet_needing_more_than_its_link_carries_is_refused_before_anything_i
 def test_the_refusal_names_the_setpoint_rate_that_would_fit(tmp_path):
     log = tmp_path / "log"
     code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--speedup", "1", "--rate", "20",
-                   "--link-capacity", "4000", "--yes", "--log", str(log))
+                   "--link-capacity", "4500", "--yes", "--log", str(log))
     s = summary(log)
     assert code == 1 and s["status"] == "refused"
-    # 5 vehicles need 8529 B/s at --rate 20 (their telemetry 1980 B/s down); 80 % of 4000 leaves room for 3.6 Hz of setpoints
+    # 5 vehicles need 8529 B/s at --rate 20 (their telemetry 1980 B/s down); 80 % of 4500 leaves room for 4.8 Hz (at or above ArduCopter's 4 Hz) of setpoints
     assert "needs 8529 B/s (6549 up, 1980 down) at 20 Hz setpoints" in s["reason"]
-    assert "setpoints at 3.6 Hz would fit (--rate)" in s["reason"]
+    assert "setpoints at 4.8 Hz would fit (--rate)" in s["reason"]
     assert s["links"] == {}  # refused before any link was opened
 
 

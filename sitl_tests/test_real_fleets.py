@@ -124,7 +124,7 @@ def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_f
         rows = [i for i, t in enumerate(c["t"]) if 0.0 <= float(t) <= saved.mission.arrival_time]
         t = np.array([float(c["t"][i]) for i in rows])
         sent = np.array([[float(c[k][i]) for k in ("x", "y", "z")] for i in rows])
-        assert len(rows) > 0.95 * saved.mission.arrival_time * 20
+        assert len(rows) > 0.95 * saved.mission.arrival_time * float(s["options"]["rate"])  # the rate the flight chose
         assert np.allclose(sent, saved.trajectories[vid].state(t)[0], atol=1e-6)
 
 

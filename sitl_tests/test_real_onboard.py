@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 from cutrelay import CutRelay, cut_after_mission_start
-from flyhelp import event_names, fly_cli
+from flyhelp import BEYOND_SUITE, event_names, fly_cli
 from realfleet import AC_RMS
 from realflight import flight_figures, fly_real
 from test_real_fleets import assert_nominal, fly_crossing
@@ -18,7 +18,7 @@ from gcs_tau.flight.log import read_events, read_summary
 from gcs_tau.mavlink.ftp import FtpClient
 from gcs_tau.sitl.ring import AC_TOLERANCE, ring_mission
 
-pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("real-stacks")]
+pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("real-stacks"), BEYOND_SUITE]
 
 START_SPREAD_MS = 50.0
 """The start spread this test holds (issue 30's target is 20 ms, reported in docs/benchmarks.md: 3-20 ms
@@ -120,7 +120,7 @@ def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_to_the_goal(ardupil
     fig["dropped_bytes"] = relay.dropped
     real_figures("3 ArduCopter SITL on board, ac2's link cut 10 s", fig)
     assert code == 0, s["reason"]
-    assert relay.dropped > 10_000
+    assert relay.dropped > 2_000  # 10 s of a link carrying ~350 B/s both ways (docs/benchmarks.md, bytes per link)
     events = read_events(log)
     lost = [e["mission_time"] for e in events if e["event"] == "link lost" and e["vehicle"] == cut_id]
     back = [e["mission_time"] for e in events if e["event"] == "link back" and e["vehicle"] == cut_id]

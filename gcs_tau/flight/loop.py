@@ -156,7 +156,9 @@ class FlightLoop:
             if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
                 samples[v.id] = latest
         flying = [v.id for v in self.vehicles.values() if v.took_off]
-        silent, unreported = s.silences(flying, now), s.unreported(flying, now)
+        silent = s.silences(flying, now)
+        # no position while it still speaks (heard within half the timeout); else it is silent, not unreported
+        unreported = {v: t for v, t in s.unreported(flying, now).items() if silent.get(v, 0.0) < s.opts.link_timeout / 2}
         for vid in [v for v in unreported if s.delivery.autonomous(v)]:  # playing on board: unmonitored is unheard
             silent[vid] = max(silent.get(vid, 0.0), unreported.pop(vid))
         self._autonomous_silences(silent)

@@ -42,7 +42,7 @@ from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 
 Array = NDArray[np.float64]
 
-LADDER_HZ: tuple[float, ...] = (2.0, 4.0, 5.0, 10.0, 20.0)
+LADDER_HZ: tuple[float, ...] = (4.0, 5.0, 10.0, 20.0)
 """Setpoint rates (Hz) the choice picks from; 20 Hz, gcs-tau's rate before the choice, is the top."""
 ERROR_SHARE = 0.2
 """The between-setpoint error may use this share of the tracking tolerance (the rest is the vehicle's own)."""

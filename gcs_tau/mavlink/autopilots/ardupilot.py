@@ -25,9 +25,11 @@ class ArduPilot(AutopilotType):
     extrapolates_setpoints: ClassVar[bool] = True
     """ArduCopter 4.6 GUIDED ``posvelaccel_control_run``: ``input_pos_vel_accel_NE_cm`` advances the last
     target by its velocity and acceleration every loop (``update_pos_vel_accel``) until the next one."""
-    min_setpoint_hz: ClassVar[float] = 2.0
-    """Two setpoints lost in a row leave it extrapolating 1.5 s, half its GUID_TIMEOUT (3 s, after which it
-    zeroes the target velocity and acceleration)."""
+    min_setpoint_hz: ClassVar[float] = 4.0
+    """Measured on ArduCopter 4.6 SITL, three vehicles through their via points at speed (pass legs): at 2 Hz
+    aborted at 0.54 m (the extrapolation model predicted 0.05 m between setpoints), at 4 Hz RMS 0.18-0.22 m,
+    max 0.28-0.32 m, at 20 Hz 0.17-0.20 / 0.23-0.26 m (docs/benchmarks.md); and two setpoints lost in a row
+    leave it extrapolating 0.75 s, a quarter of its GUID_TIMEOUT (3 s)."""
 
     def mode_name(self, custom_mode: int) -> str:
         return str(mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})"))

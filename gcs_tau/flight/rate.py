@@ -50,18 +50,25 @@ SUBSTEPS = 9
 """Points of each setpoint period at which the error is evaluated (both ends included)."""
 
 
+def _over_periods(tr: Trajectory, rate_hz: float) -> tuple[Array, tuple[Array, Array, Array], Array]:
+    """``tau`` (:data:`SUBSTEPS` offsets over one period, s), the state ``(p, v, a)`` of ``tr`` at each tick
+    ``k / rate_hz`` (``(K, 3)`` each) and its position ``tau`` later (``(K, SUBSTEPS, 3)``, m)."""
+    period = 1.0 / float(rate_hz)
+    tau = np.linspace(0.0, period, SUBSTEPS)
+    ticks = np.arange(0.0, float(tr.t_end) + period, period)
+    p0, v0, a0 = tr.state(ticks)
+    later = tr.state((ticks[:, None] + tau[None, :]).ravel())[0].reshape(len(ticks), len(tau), 3)
+    return tau, (p0, v0, a0), later
+
+
 def between_setpoints_error(trajectories: Sequence[Trajectory], rate_hz: float, extrapolates: bool) -> float:
     """The largest distance (m) between the plan and what is aimed at between two setpoints (or reports)
     sent at ``rate_hz`` on the mission's tick grid (ticks at ``k / rate_hz`` s), over ``trajectories``:
     ``extrapolates`` the target moved on with the last velocity and acceleration (ArduCopter), else
     the position moved on with the last velocity alone (the monitor's extrapolation of a report)."""
-    period = 1.0 / float(rate_hz)
-    tau = np.linspace(0.0, period, SUBSTEPS)
     worst = 0.0
     for tr in trajectories:
-        ticks = np.arange(0.0, float(tr.t_end) + period, period)
-        p0, v0, a0 = tr.state(ticks)
-        later = tr.state((ticks[:, None] + tau[None, :]).ravel())[0].reshape(len(ticks), len(tau), 3)
+        tau, (p0, v0, a0), later = _over_periods(tr, rate_hz)
         aimed = p0[:, None, :] + v0[:, None, :] * tau[None, :, None]
         if extrapolates:
             aimed = aimed + 0.5 * a0[:, None, :] * (tau * tau)[None, :, None]
@@ -111,13 +118,9 @@ def held_setpoint_lag(trajectories: Sequence[Trajectory], rate_hz: float) -> flo
     """The largest mean lag (m) of a held position setpoint over one period, over ``trajectories``: the
     mean over the period of ``|p(t_k + tau) - p(t_k)|``, the largest over the ticks ``t_k = k / rate_hz``
     (about ``max|v| / (2 rate_hz)``): where an autopilot that holds the position (PX4) settles."""
-    period = 1.0 / float(rate_hz)
-    tau = np.linspace(0.0, period, SUBSTEPS)
     worst = 0.0
     for tr in trajectories:
-        ticks = np.arange(0.0, float(tr.t_end) + period, period)
-        p0 = tr.state(ticks)[0]
-        later = tr.state((ticks[:, None] + tau[None, :]).ravel())[0].reshape(len(ticks), len(tau), 3)
+        _, (p0, _, _), later = _over_periods(tr, rate_hz)
         worst = max(worst, float(np.linalg.norm(later - p0[:, None, :], axis=-1).mean(axis=1).max()))
     return worst
 

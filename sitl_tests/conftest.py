@@ -163,13 +163,14 @@ atexit.register(_REAL.close)
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The simulated-fleet flights of ``sitl_tests/`` in one xdist group: one worker flies them one
-    after the other (beside the real-stack group, whose flights need little CPU), not beside
-    each other, and, while the longer real-stack group lasts, not beside the CPU-bound unit tests."""
+    """Each simulated-fleet test file of ``sitl_tests/`` its own xdist group (its flights one after the other, by
+    one worker): the two workers beside the real-stack group's take the files as they free up, so at most two
+    simulated flights (at the tests' speed-up, ~40 % of a core each) fly at once beside the real stacks."""
     here = Path(__file__).resolve().parent
     for item in items:
-        if Path(str(item.path)).resolve().parent == here and item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group("sim-fleet"))
+        path = Path(str(item.path)).resolve()
+        if path.parent == here and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(f"sim-fleet:{path.stem}"))
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:

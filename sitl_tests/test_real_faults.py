@@ -223,7 +223,9 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
             posctl = [t for t, mode, _, _ in rows if mode == "POSCTL"]
             assert posctl and posctl[0] <= 3.0, (vid, [(round(t, 1), m) for t, m, _, _ in rows])
             descent = [(round(t, 1), m, armed, round(float(pos[2]), 2)) for t, m, armed, pos in rows[-12:]]
-            assert not rows[-1][2] and rows[-1][3][2] < 0.5, (vid, descent)  # landed and disarmed
+            # landed and disarmed: PX4's land detector disarmed it on the ground, where SIH's altitude estimate
+            # drifts (0.65-0.82 m seen on CI after a landing from 2.5 m)
+            assert not rows[-1][2] and rows[-1][3][2] < 1.0, (vid, descent)
     fleet.settle()
 
 

@@ -184,9 +184,9 @@ def test_the_refusal_names_the_setpoint_rate_that_would_fit(tmp_path):
                    "--link-capacity", "4500", "--yes", "--log", str(log))
     s = summary(log)
     assert code == 1 and s["status"] == "refused"
-    # 5 vehicles need 8529 B/s at --rate 20 (their telemetry 1980 B/s down); 80 % of 4500 leaves room for 4.8 Hz (at or above ArduCopter's 4 Hz) of setpoints
-    assert "needs 8529 B/s (6549 up, 1980 down) at 20 Hz setpoints" in s["reason"]
-    assert "setpoints at 4.8 Hz would fit (--rate)" in s["reason"]
+    # 5 vehicles need 7955 B/s at --rate 20 (their telemetry 1428 B/s down); 80 % of 4500 leaves room for 6.6 Hz (at or above ArduCopter's 4 Hz) of setpoints
+    assert "needs 7955 B/s (6527 up, 1428 down) at 20 Hz setpoints" in s["reason"]
+    assert "setpoints at 6.6 Hz would fit (--rate)" in s["reason"]
     assert s["links"] == {}  # refused before any link was opened
 
 

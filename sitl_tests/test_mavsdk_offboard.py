@@ -20,6 +20,7 @@ from mavsdk.asyncio.plugins.offboard import (
 )
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.sim import VehicleSpawn
 
 SPEEDUP = 2.0  # MAVSDK streams offboard setpoints at 20 Hz wall: 10 Hz on the sim clock
@@ -45,6 +46,13 @@ async def _until(gen, pred, timeout: float):
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_mavsdk_arms_takes_off_and_flies_offboard(sim_fleet, autopilot):
     fleet = sim_fleet([VehicleSpawn("uav1", 1, *HOME, autopilot)], speedup=SPEEDUP)
+    if autopilot == "ardupilot":
+        # ArduPilot streams nothing but its HEARTBEAT until asked (as ArduCopter 4.6 SITL) and MAVSDK 4 does not ask:
+        # another GCS on the link asks for every stream group, as MAVProxy does (or a vehicle's SRn_ parameters)
+        side = mavutil.mavlink_connection(fleet.vehicles[0].connection, source_system=254, source_component=190)
+        side.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        side.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 5, 1)
+        side.close()
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
         await mavsdk.add_any_connection(fleet.vehicles[0].mavsdk_url)

@@ -21,8 +21,15 @@ def _connect(url: str, speak_first: bool = True):
     conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
     if speak_first:  # udpout: the GCS speaks first, like QGroundControl's 1 Hz heartbeat
         conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    assert conn.wait_heartbeat(timeout=10) is not None
+    _ask_streams(conn, conn.wait_heartbeat(timeout=10))
     return conn
+
+
+def _ask_streams(conn, hb) -> None:
+    """ArduPilot streams nothing but its HEARTBEAT until asked: ask for every stream group, as MAVProxy does."""
+    assert hb is not None
+    if hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        conn.mav.request_data_stream_send(hb.get_srcSystem(), 1, M.MAV_DATA_STREAM_ALL, 5, 1)
 
 
 def _ack(conn, command: int, timeout: float = 5.0):
@@ -127,6 +134,7 @@ def test_listening_gcs_discovers_a_vehicle_that_speaks_first(sim_fleet):
         sim_fleet([VehicleSpawn("uav1", 1, *HOME)], out_base_port=port)
         hb = conn.wait_heartbeat(timeout=10)  # nothing sent by the GCS
         assert hb is not None and hb.get_srcSystem() == 1
+        _ask_streams(conn, hb)
         _ready(conn)
         conn.set_mode("GUIDED")
         assert _ack(conn, M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED

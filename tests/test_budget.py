@@ -116,6 +116,26 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def test_timesync_is_asked_every_second_then_every_five_once_in_flight_as_the_budget_counts():
+    now = [0.0]
+    port = LinkPort(f"udpout:127.0.0.1:{_free_port()}", clock=lambda: now[0], heartbeat_period=1e9)
+    asked: list[float] = []
+    port.send = lambda msg, to=None: asked.append(now[0]) if msg.get_type() == "TIMESYNC" else None  # type: ignore[method-assign]
+    try:
+        for k in range(41):  # 0-20 s, every 0.5 s; in flight from 3.5 s
+            now[0] = 0.5 * k
+            if now[0] == 3.5:
+                port.timesync_in_flight()
+            port.service(now[0])
+    finally:
+        port.conn.close()
+    assert asked == [0.0, 1.0, 2.0, 3.0, 8.0, 13.0, 18.0]
+    # in flight the link's request and each vehicle's answer cost one packet per TIMESYNC_FLIGHT_PERIOD
+    (need,) = predict({"udpin:0.0.0.0:1": ["a"]}, {}, rate_hz=4.0, signed=False, autopilots={"a": AUTOPILOTS["ardupilot"]},
+                      streams=STREAMS)
+    assert need.up == pytest.approx(4.0 * 65 + packet_bytes("HEARTBEAT", False) + packet_bytes("TIMESYNC", False) / 5.0)
+
+
 def test_one_shared_port_routes_each_sysid_to_its_vehicle_and_ignores_other_components(tmp_path):
     port_no = _free_port()
     port = LinkPort(f"udpin:127.0.0.1:{port_no}", heartbeat_period=0.05)

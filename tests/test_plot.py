@@ -126,7 +126,8 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
     assert data.clock_known
     assert set(data.tracks) == set(data.telemetry) == {"a", "b", "c"}
     tel = data.telemetry["a"]
-    assert tel.t_att.size > 20 and tel.thrust.size > 5 and tel.thrust_source == "VFR_HUD.throttle"
+    # the simulated ArduPilot sends VFR_HUD only when asked, as ArduCopter 4.6 SITL: no thrust in its tlog
+    assert tel.t_att.size >= 10 and tel.thrust.size == 0 and tel.thrust_source == ""  # ATTITUDE at the flight's 1 Hz
     # attitude samples cover the mission on the mission clock
     assert tel.t_att.min() < 0.0 < MISSION["arrival_time"] < tel.t_att.max()
     assert np.all(np.abs(tel.roll) < np.radians(45.0))
@@ -136,9 +137,25 @@ def test_plot_flight_log(flight_log: Path, tmp_path: Path) -> None:
     out = plot_flight(flight_log, tmp_path / "flight.png")
     assert _png_size(out.read_bytes()) == (1500, 1400)
     page = plot_flight(flight_log, tmp_path / "flight.html").read_text()
-    assert "flown minimum separation" in page and "VFR_HUD.throttle" in page
+    assert "flown minimum separation" in page and "not in the telemetry" in page
     assert cli.main(["plot", str(flight_log)]) == 0
     assert (flight_log / "flight.png").stat().st_size > 50_000
+
+
+def test_the_thrust_is_vfr_hud_throttle_when_the_tlog_has_it(tmp_path: Path) -> None:
+    from gcs_tau.flight.logfolder import read_tlog
+    from gcs_tau.mavlink.dialect import mavlink
+    from gcs_tau.mavlink.tlog import TlogWriter
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    tlog = TlogWriter(tmp_path / "p.tlog")
+    for k in range(4):  # what PX4 sends (VFR_HUD, the flight's 2 Hz) beside ATTITUDE
+        tlog.write(mav.attitude_encode(k * 500, 0.1, -0.1, 0.0, 0.0, 0.0, 0.0).pack(mav), 1000.0 + k * 0.5)
+        tlog.write(mav.vfr_hud_encode(0.0, 0.0, 0, 40 + k, 3.0, 0.0).pack(mav), 1000.0 + k * 0.5)
+    tlog.close()
+    tel = read_tlog(tmp_path / "p.tlog", (1000.0, 1.0))
+    assert tel.thrust_source == "VFR_HUD.throttle" and list(tel.thrust) == [40.0, 41.0, 42.0, 43.0]
+    assert np.allclose(tel.t_thr, [0.0, 0.5, 1.0, 1.5]) and np.allclose(tel.roll, 0.1)
 
 
 def test_inserted_waypoints_and_delays_are_drawn(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ from gcs_tau.flight.budget import VEHICLE_HEARTBEAT_HZ, packet_bytes, predict
 from gcs_tau.flight.rate import ERROR_SHARE, LADDER_HZ, between_setpoints_error, choose_rate, held_setpoint_lag
 from gcs_tau.flight.streamrates import CHECK_RATES_HZ, POSITION, TelemetryPlan, position_rate, telemetry_plan
 from gcs_tau.mavlink.autopilots import AUTOPILOTS
-from gcs_tau.mavlink.port import TIMESYNC_PERIOD
+from gcs_tau.mavlink.port import TIMESYNC_FLIGHT_PERIOD
 from gcs_tau.planning.planfile import load_plan
 
 AP, PX4 = AUTOPILOTS["ardupilot"], AUTOPILOTS["px4"]
@@ -90,16 +90,16 @@ def test_the_budget_counts_exactly_the_streams_requested_in_flight():
     url = "udpin:0.0.0.0:1"
     (need,) = predict({url: ["a"]}, {}, rate_hz=2.0, signed=False, autopilots={"a": AP}, streams=streams)
     requested = sum(hz * packet_bytes(n, False) for n, hz in streams.items())
-    unasked = sum(hz * packet_bytes(n, False) for n, hz in AP.unrequested_hz.items())
-    timesync = packet_bytes("TIMESYNC", False) / TIMESYNC_PERIOD
-    assert need.down == pytest.approx(requested + unasked + VEHICLE_HEARTBEAT_HZ * packet_bytes("HEARTBEAT", False) + timesync)
+    assert AP.unrequested_hz == {}  # ArduCopter sends nothing unasked but its HEARTBEAT
+    timesync = packet_bytes("TIMESYNC", False) / TIMESYNC_FLIGHT_PERIOD
+    assert need.down == pytest.approx(requested + VEHICLE_HEARTBEAT_HZ * packet_bytes("HEARTBEAT", False) + timesync)
     assert need.up == pytest.approx(2.0 * 65 + packet_bytes("HEARTBEAT", False) + timesync)
     # a faster position stream costs its packets, nothing else
     (faster,) = predict({url: ["a"]}, {}, rate_hz=2.0, signed=False, autopilots={"a": AP}, streams=TelemetryPlan(10.0).flight)
     assert faster.down - need.down == pytest.approx(6.0 * packet_bytes(POSITION, False))
 
 
-def test_at_the_default_settings_a_paper_vehicle_needs_about_700_bytes_a_second_and_the_fleet_fits_one_radio():
+def test_at_the_default_settings_a_paper_vehicle_needs_at_most_600_bytes_a_second_and_the_fleet_fits_one_radio():
     plan = load_plan(PAPER_PLAN)
     trajs = list(plan.trajectories.values())
     tol = plan.mission.tracking_tolerance
@@ -111,7 +111,7 @@ def test_at_the_default_settings_a_paper_vehicle_needs_about_700_bytes_a_second_
                   autopilots=aps, streams=streams)
     shared = predict({"radio": ids}, {}, rate_hz=rate.rate_hz, signed=False, autopilots=aps, streams=streams)[0]
     assert rate.rate_hz == AP.min_setpoint_hz == 4.0 and streams[POSITION] == 4.0
-    assert all(n.total <= 710.0 for n in own), [n.total for n in own]  # 309 up, 396 down (issue 25 asks 600)
+    assert all(n.total <= 600.0 for n in own), [n.total for n in own]  # 287 up, 286 down (issue 25)
     # the five on one 57600-baud radio: within its 4608 B/s (80 %), under 4000 B/s
     assert shared.total < 4000.0, shared.total
     # PX4 holds its setpoint: this plan's 0.25 m tolerance asks the top of the ladder of it

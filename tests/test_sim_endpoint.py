@@ -8,6 +8,7 @@ import pytest
 from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.signing import signing_key_bytes
 from gcs_tau.sim import SimConfig, SimEngine, VehicleSpawn
+from gcs_tau.sim.telemetry import DEFAULT_RATES_HZ
 
 HOME = (47.397742, 8.545594, 488.0)
 M = mavlink
@@ -48,6 +49,13 @@ class Harness:
     def hello(self, k: int = 0) -> None:
         self.gcs[k].mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
+    def ask_streams(self, k: int) -> None:
+        """Ask vehicle ``k`` for every default stream of the simulator at its default rate, as a GCS asks ArduPilot."""
+        g = self.gcs[k]
+        for mid, hz in DEFAULT_RATES_HZ.items():
+            g.mav.command_long_send(self.engine.spawns[k].sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 1e6 / hz, 0, 0, 0, 0, 0)
+        self.pump(0.05)
+
     def msgs(self, k: int, mtype: str, since: float = -1.0) -> list:
         return [m for t, m in self.got[k] if m.get_type() == mtype and t > since]
 
@@ -67,6 +75,7 @@ def h():
     harness.hello(0)
     harness.hello(1)
     harness.pump(1.5)
+    harness.ask_streams(0)  # ArduPilot streams only what it is asked for
     yield harness
     harness.close()
 
@@ -99,6 +108,21 @@ def test_heartbeat_is_sent_at_once_on_mode_and_arming_change(h):
     assert h.engine.t - t1 < 0.1
 
 
+def test_the_simulated_ardupilot_sends_only_its_heartbeat_until_asked_as_arducopter_sitl():
+    h = Harness([VehicleSpawn("a", 1, *HOME, "ardupilot")])
+    try:
+        h.hello()
+        h.pump(2.0)
+        # no stream; home and the EKF origin once when they are set, as ArduPilot announces them
+        assert {m.get_type() for _t, m in h.got[0]} <= {"HEARTBEAT", "HOME_POSITION", "GPS_GLOBAL_ORIGIN"}
+        t0 = h.engine.t
+        h.gcs[0].mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 4, 1)
+        h.pump(1.0)
+        assert 3 <= len(h.msgs(0, "GLOBAL_POSITION_INT", t0)) <= 5 and not h.msgs(0, "VFR_HUD")
+    finally:
+        h.close()
+
+
 def test_telemetry_content_and_default_rates(h):
     t0 = h.engine.t
     h.pump(2.0)
@@ -127,9 +151,13 @@ def test_set_message_interval_request_message_and_other_sysids(h):
     t1 = h.engine.t
     h.pump(1.0)
     assert not h.msgs(0, "ATTITUDE", t1)
-    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
+    assert h.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, -1) == M.MAV_RESULT_ACCEPTED
+    assert h.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, 0) == M.MAV_RESULT_ACCEPTED
+    assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT, 0) == M.MAV_RESULT_ACCEPTED
+    t1 = h.engine.t
     h.pump(1.0)
-    assert 9 <= len(h.msgs(0, "ATTITUDE", t1 + 1.0)) <= 11  # back to the default 10 Hz
+    assert 1 <= len(h.msgs(1, "VFR_HUD", t1 + 0.1)) <= 3  # back to PX4's default 2 Hz
+    assert not h.msgs(0, "GPS_RAW_INT", t1 + 0.1)  # ArduPilot's default on the GCS link: not streamed
     assert h.command(0, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000) == M.MAV_RESULT_UNSUPPORTED
     t2 = h.engine.t
     assert h.command(1, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == M.MAV_RESULT_ACCEPTED
@@ -216,7 +244,8 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed_traffic():
 
 
 def test_faults_loss_and_drop_off():
-    h = Harness([VehicleSpawn("a", 1, *HOME, drop_link_at=3.0), VehicleSpawn("b", 2, HOME[0] + 1e-4, HOME[1], HOME[2])],
+    # PX4 personalities: they stream unasked, so the loss is measured on many packets
+    h = Harness([VehicleSpawn("a", 1, *HOME, "px4", drop_link_at=3.0), VehicleSpawn("b", 2, HOME[0] + 1e-4, HOME[1], HOME[2], "px4")],
                 loss=0.3, seed=4)
     try:
         for _ in range(4):
@@ -245,7 +274,8 @@ def test_latency_delays_both_directions_on_the_wall_clock():
     link.wall = lambda: clock["t"]
     try:
         h.hello()
-        h.pump(1.5)  # the hello waits in the inbound queue: no peer yet, nothing received
+        h.gcs[0].mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 100_000, 0, 0, 0, 0, 0)
+        h.pump(1.5)  # the hello (and the ATTITUDE request) wait in the inbound queue: no peer yet, nothing received
         assert not h.got[0] and not link.peers
         clock["t"] += 0.21
         h.pump(0.5)  # hello delivered: the vehicle now answers, 200 ms later

@@ -2,7 +2,7 @@
 
 Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED at the setpoint
 rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
-:data:`~gcs_tau.mavlink.port.TIMESYNC_PERIOD` wall s), once for every vehicle on it. Per vehicle,
+:data:`~gcs_tau.mavlink.port.TIMESYNC_FLIGHT_PERIOD` wall s once the mission is under way), once for every vehicle on it. Per vehicle,
 down: the telemetry gcs-tau requests in flight (``streams``: :meth:`gcs_tau.flight.streamrates.TelemetryPlan.flight`), the
 vehicle's HEARTBEAT, the messages its autopilot still streams without being asked once its
 other default streams are turned down (``AutopilotType.unrequested_hz``, the larger of them
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from gcs_tau.flight.streamrates import CHECK_RATES_HZ, IN_FLIGHT_LOW_HZ
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.port import TIMESYNC_PERIOD
+from gcs_tau.mavlink.port import TIMESYNC_FLIGHT_PERIOD
 from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 
 FRAME_BYTES = 12
@@ -127,13 +127,13 @@ def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot:
     up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
     down_hz = {**unrequested_of(autopilot, signed), **streams, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
     down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
-    down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
+    down += packet_bytes("TIMESYNC", signed) / TIMESYNC_FLIGHT_PERIOD  # its answer to every request on the link
     return up, down
 
 
 def link_rates(signed: bool, speedup: float = 1.0) -> float:
-    """Up B/s a link needs whatever its vehicles: the GCS HEARTBEAT and TIMESYNC request."""
-    return GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed) + packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD
+    """Up B/s a link needs in flight whatever its vehicles: the GCS HEARTBEAT and TIMESYNC request."""
+    return GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed) + packet_bytes("TIMESYNC", signed) / TIMESYNC_FLIGHT_PERIOD
 
 
 def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:

@@ -41,20 +41,21 @@ MIN_START_LEAD = 3.0
 """Vehicle s: the start file is written at least this long before the epoch (the player looks once a second)."""
 EPOCH_MEASURE = 1.0
 """Mission s at which each vehicle's clock offset is taken again to measure where its start fell."""
-TIMESYNC_SAMPLES = 6
-"""TIMESYNC answers the clock map chooses from (the link asks every 0.5 wall s)."""
+TIMESYNC_WINDOW = 6.0
+"""Wall s of TIMESYNC answers the clock map chooses from, the newest always (6 answers at the link's 1 s
+before the mission, 1-2 at its in-flight 5 s: :data:`gcs_tau.mavlink.port.TIMESYNC_FLIGHT_PERIOD`)."""
 
 
 @dataclass
 class ClockSync:
     """One vehicle's boot clock against the GCS monotonic clock from its TIMESYNC answers: of the
-    last :data:`TIMESYNC_SAMPLES` answers, the one with the shortest round trip gives ``offset`` =
+    answers of the last :data:`TIMESYNC_WINDOW` wall s, the one with the shortest round trip gives ``offset`` =
     GCS s at the vehicle's boot (its ``tc1`` taken at the round trip's middle; vehicle s / ``speedup``).
     Recent answers only: a simulator that stalled (its clock stops) moved its offset since."""
 
     speedup: float
-    recent: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TIMESYNC_SAMPLES))
-    """(round trip s, offset s) of the latest answers"""
+    recent: deque[tuple[float, float, float]] = field(default_factory=deque)
+    """(round trip s, offset s, arrival monotonic s) of the latest answers"""
     samples: int = 0
 
     def on_message(self, _link: Any, msg: Any) -> None:
@@ -66,7 +67,9 @@ class ClockSync:
         if not 0.0 <= rtt <= 1.0:
             return
         self.samples += 1
-        self.recent.append((rtt, 0.5 * (sent + now) - msg.tc1 * 1e-9 / self.speedup))
+        self.recent.append((rtt, 0.5 * (sent + now) - msg.tc1 * 1e-9 / self.speedup, now))
+        while self.recent[0][2] < now - TIMESYNC_WINDOW:
+            self.recent.popleft()
 
     @property
     def rtt(self) -> float | None:

@@ -37,7 +37,8 @@ from gcs_tau.mavlink.traffic import Traffic
 __all__ = ["GCS_COMPONENT_ID", "GCS_SYSTEM_ID", "TIMESYNC_PERIOD", "LinkError", "VehicleLink"]
 
 RTT_SAMPLES = 10
-"""TIMESYNC round trips the latency is the shortest of (the last 10 wall s at :data:`TIMESYNC_PERIOD`)."""
+"""TIMESYNC round trips the latency is the shortest of (the last 10 wall s at :data:`TIMESYNC_PERIOD`, 50 in
+flight at :data:`gcs_tau.mavlink.port.TIMESYNC_FLIGHT_PERIOD`)."""
 MAX_RTT = 5.0
 """Wall s: a longer round trip is a stale answer, not a measurement."""
 CLIMB_SHOWN = 0.5

@@ -35,9 +35,13 @@ NOT_VEHICLES = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_CAMERA)
 """HEARTBEAT types that are not a vehicle's autopilot."""
 TIMESYNC_PERIOD = 1.0
-"""Wall s between two TIMESYNC requests (a request and its answer cost ~25-30 B each way: 1 s keeps them
-within the byte budget of a vehicle, issue 25) (each vehicle answers with its clock; the round trip is its latency).
+"""Wall s between two TIMESYNC requests up to the mission's first seconds (each vehicle answers with its clock;
+the round trip is its latency, and the on-board player's start is mapped into its clock from the answers).
 TIMESYNC has no target system: one request per link, every vehicle on it answers."""
+TIMESYNC_FLIGHT_PERIOD = 5.0
+"""Wall s between two TIMESYNC requests once the mission is under way (:meth:`LinkPort.timesync_in_flight`):
+a request and its answer cost 30 B each way, 60 B/s of a vehicle's budget at 1 s, 12 at 5 s (issue 25);
+what reads them then (the link latency, the on-board player's clock drift) changes over tens of seconds."""
 MAX_READS = 1000
 """Messages read per :meth:`LinkPort.poll` (bounded: never starve the other links)."""
 
@@ -76,7 +80,9 @@ class LinkPort:
         """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
         self._last_heartbeat = -math.inf
-        self._next_timesync = -math.inf
+        self.timesync_period = TIMESYNC_PERIOD
+        """Wall s between two TIMESYNC requests (:data:`TIMESYNC_PERIOD`, :data:`TIMESYNC_FLIGHT_PERIOD` in flight)."""
+        self._last_timesync = -math.inf
         try:
             self.conn = mavutil.mavlink_connection(url, baud=baud, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,
                                                    autoreconnect=False, retries=2, reconnect_delay=0.2)
@@ -136,9 +142,13 @@ class LinkPort:
             return
         if now - self._last_heartbeat >= self.heartbeat_period:
             self.send_heartbeat()
-        if now >= self._next_timesync:
-            self._next_timesync = now + TIMESYNC_PERIOD
+        if now - self._last_timesync >= self.timesync_period:
+            self._last_timesync = now
             self.send(self.conn.mav.timesync_encode(0, int(now * 1e9)))
+
+    def timesync_in_flight(self) -> None:
+        """From now on a TIMESYNC request every :data:`TIMESYNC_FLIGHT_PERIOD` wall s (the next one that long after the last)."""
+        self.timesync_period = TIMESYNC_FLIGHT_PERIOD
 
     # ---- receiving ----------------------------------------------------------------
 

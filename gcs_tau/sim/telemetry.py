@@ -1,6 +1,7 @@
 """What one simulated vehicle sends: per-message intervals on the sim clock, and the message builders.
 
-Telemetry is scheduled per message id (defaults :data:`DEFAULT_RATES_HZ`, changed by
+Telemetry is scheduled per message id (defaults :data:`DEFAULT_RATES_HZ`, or only the HEARTBEAT for a
+personality that streams nothing unasked (``STREAMS_UNASKED``: ArduPilot), changed by
 MAV_CMD_SET_MESSAGE_INTERVAL and the legacy REQUEST_DATA_STREAM groups). A HEARTBEAT
 also goes out at once when the mode or arming changes, STATUSTEXTs as soon as the
 autopilot queues them, HOME_POSITION and GPS_GLOBAL_ORIGIN once the position estimate is
@@ -32,8 +33,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 2.0,
 }
-"""Telemetry sent without being asked (Hz, sim time): the rates of ArduPilot's default
-stream rates / PX4's ``mavlink start -m normal`` order of magnitude."""
+"""Telemetry sent without being asked (Hz, sim time) by a personality that streams unasked (PX4: ``mavlink
+start -m normal``'s order of magnitude; its own ``EXTRA_RATES_HZ`` on top); the rates of ``interval 0``."""
 
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
@@ -68,7 +69,8 @@ class Telemetry:
         """the position estimate's error now in units of its sigmas (3,): a unit Gauss-Markov process per axis;
         the error is ``wander_unit * wander_sigma * model.wander_scale(now)`` m NED (calibrated personalities)"""
         self._wander_t = 0.0
-        self.default_rates: dict[int, float] = {**DEFAULT_RATES_HZ, **{message_id(n): hz for n, hz in model.EXTRA_RATES_HZ.items()}}
+        unasked = DEFAULT_RATES_HZ if model.STREAMS_UNASKED else {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
+        self.default_rates: dict[int, float] = {**unasked, **{message_id(n): hz for n, hz in model.EXTRA_RATES_HZ.items()}}
         """message id -> Hz (sim time) it streams unasked (its personality's defaults)"""
         self.intervals: dict[int, float] = {k: 1.0 / v for k, v in self.default_rates.items()}
         """message id -> interval (sim s) of the messages streamed"""
@@ -313,6 +315,10 @@ def _gps_global_origin(tm: Telemetry, now: float) -> mavlink.MAVLink_message | N
     return tm.mav.gps_global_origin_encode(round(lat * 1e7), round(lon * 1e7), round(alt * 1000), int(now * 1e6))
 
 
+def _mission_current(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
+    return tm.mav.mission_current_encode(0, 0, M.MISSION_STATE_NO_MISSION, 0)  # no mission stored (MISSION_COUNT 0)
+
+
 def _autopilot_version(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
     ap = tm.ap
     uid = 0x6763735F74617500 | ap.sysid
@@ -336,5 +342,6 @@ _BUILDERS: dict[int, Callable[[Telemetry, float], mavlink.MAVLink_message | None
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: _extended_sys_state,
     M.MAVLINK_MSG_ID_HOME_POSITION: _home_position,
     M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: _gps_global_origin,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: _mission_current,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _autopilot_version,
 }

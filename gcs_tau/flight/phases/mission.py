@@ -1,15 +1,22 @@
-"""The mission: the synchronised start (epoch ``start_delay`` ahead, on the tick grid), then the plan streamed."""
+"""The mission: the synchronised start (epoch ``start_delay`` ahead, on the tick grid), then the plan streamed;
+TIMESYNC slower from :data:`IN_FLIGHT_SYNC_AT` on (:data:`gcs_tau.mavlink.port.TIMESYNC_FLIGHT_PERIOD`)."""
 
 from __future__ import annotations
 
 import time
 
 from gcs_tau.flight.loop import FlightLoop
+from gcs_tau.flight.onboard import EPOCH_MEASURE
+
+IN_FLIGHT_SYNC_AT = EPOCH_MEASURE
+"""Mission s from which every link asks TIMESYNC at its in-flight period: the on-board players' start has
+been measured against their clocks (:data:`gcs_tau.flight.onboard.EPOCH_MEASURE`) with the 1 s answers."""
 
 
 def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     """Fix the epoch ``start_delay`` vehicle s ahead on the current tick grid, wait for it,
-    then stream the plan with the tracking monitor on until mission time ``stream_until``."""
+    then stream the plan with the tracking monitor on until mission time ``stream_until`` (TIMESYNC at its
+    in-flight period from :data:`IN_FLIGHT_SYNC_AT` on)."""
     s = loop.s
     s.phase = "start"
     s.delivery.start_mission(s.opts.start_delay)
@@ -20,6 +27,9 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     loop.watch(tracking=True)
     s.event("mission start", say="mission started")
     s.mark_traffic("mission start")
+    loop.run(lambda: s.clock.mission_time() >= min(IN_FLIGHT_SYNC_AT, stream_until), stream_until + 10.0, "mission")
+    for port in s.ports.values():
+        port.timesync_in_flight()
     loop.run(lambda: s.clock.mission_time() >= stream_until, stream_until + 10.0, "mission")
     s.mark_traffic("mission complete")
     s.event("mission complete", say=f"mission complete at t = {s.clock.mission_time():.1f} s")

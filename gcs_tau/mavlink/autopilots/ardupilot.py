@@ -22,6 +22,9 @@ class ArduPilot(AutopilotType):
     hold_mode: ClassVar[str] = "BRAKE"
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm:")
     auto_disarm_param: ClassVar[str] = "DISARM_DELAY"
+    unrequested_hz: ClassVar[dict[str, float]] = {}
+    """Nothing: ArduCopter 4.6 SITL sends only its HEARTBEAT on the link until a stream is asked for (and
+    answers TIMESYNC, counted apart), so only what the flight requests (docs/benchmarks.md, "Bytes per link")."""
     extrapolates_setpoints: ClassVar[bool] = True
     """ArduCopter 4.6 GUIDED ``posvelaccel_control_run``: ``input_pos_vel_accel_NE_cm`` advances the last
     target by its velocity and acceleration every loop (``update_pos_vel_accel``) until the next one."""

@@ -49,7 +49,7 @@ class AutopilotType:
     restores_defaults: ClassVar[bool] = False
     """At the end, every stream the flight set (requested and quieted) is put back to the autopilot's
     default rate (SET_MESSAGE_INTERVAL interval 0)."""
-    unrequested_hz: ClassVar[dict[str, float]] = {"SYSTEM_TIME": 1.0, "VFR_HUD": 2.0}
+    unrequested_hz: ClassVar[dict[str, float]] = {}
     """What it still sends unasked during the flight (Hz, vehicle time), for the link budget."""
     extrapolates_setpoints: ClassVar[bool] = False
     """Between two position setpoints it moves the target on with their velocity and acceleration

@@ -62,6 +62,9 @@ class ArduCopter(AutopilotModel):
     UNKNOWN_MODE_RESULT = FAILED
     SET_MODE_ACK_COMMAND = mavlink.MAVLINK_MSG_ID_SET_MODE  # ArduPilot acks SET_MODE with the message id
     GLOBAL_INT_ACCELERATION = False  # its GLOBAL_INT handler uses position/velocity only
+    STREAMS_UNASKED = False
+    """ArduCopter 4.6 SITL sends only its HEARTBEAT on a GCS link until asked (its stream rates SRn_* are 0 there):
+    no SYSTEM_TIME or VFR_HUD unless requested."""
     ARMED_TEXT = "Arming motors"
     NO_POSITION_TEXT = "PreArm: Need Position Estimate"
     ARM_CHECK_TEXT = "Arm: Throttle too high"

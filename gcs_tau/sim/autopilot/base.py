@@ -127,6 +127,9 @@ class AutopilotModel(ABC):
     """``command`` of the COMMAND_ACK answering a SET_MODE message."""
     GLOBAL_INT_ACCELERATION: ClassVar[bool]
     """Whether SET_POSITION_TARGET_GLOBAL_INT's acceleration is used."""
+    STREAMS_UNASKED: ClassVar[bool] = True
+    """It streams :data:`gcs_tau.sim.telemetry.DEFAULT_RATES_HZ` before any request; False: only its HEARTBEAT
+    until a stream is asked for (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM)."""
     EXTRA_RATES_HZ: ClassVar[dict[str, float]] = {}
     """Default streams beyond :data:`gcs_tau.sim.telemetry.DEFAULT_RATES_HZ` (message name -> Hz, sim time)."""
     ARMED_TEXT: ClassVar[str]

@@ -78,8 +78,11 @@ class PX4(AutopilotModel):
     ESTIMATE_WANDER = (0.19, 0.29, 0.10, 5.0)
     ESTIMATE_SETTLE = (0.75, 15.0)
     EXTRA_RATES_HZ: ClassVar[dict[str, float]] = {"ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "ATTITUDE_QUATERNION": 50.0,
-                                                   "ATTITUDE": 100.0, "GLOBAL_POSITION_INT": 50.0, "LOCAL_POSITION_NED": 30.0}
-    """The bulk of PX4 1.15's offboard link (``mavlink start -m onboard``): ~14 kB/s unasked, as the real SIH."""
+                                                   "ATTITUDE": 100.0, "GLOBAL_POSITION_INT": 50.0, "LOCAL_POSITION_NED": 30.0,
+                                                   "HOME_POSITION": 0.5, "MISSION_CURRENT": 1.0}
+    """The bulk of PX4 1.15's offboard link (``mavlink start -m onboard``): ~14 kB/s unasked, as the real SIH; and
+    HOME_POSITION and MISSION_CURRENT, which the real one keeps sending once the rest is turned down (the budget's
+    ``unrequested_hz``)."""
     SETPOINT_LAG: ClassVar[float] = 0.015
     """Calibrated: s from a setpoint's arrival to the controller acting on it. PX4 1.15 SIH's estimate
     followed its own echoed target (POSITION_TARGET_LOCAL_NED, both on its clock) 0.045 s late on

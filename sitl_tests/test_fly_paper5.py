@@ -52,11 +52,11 @@ def test_paper_5uav_mission_end_to_end(target, tmp_path):
     assert "SET_POSITION_TARGET_LOCAL_NED" in mavlogdump(log / "uav1.tlog", "SET_POSITION_TARGET_LOCAL_NED")
     if target == "sim":
         # at the default settings (setpoint rate and telemetry chosen from the plan) a vehicle needs at most
-        # the 705 B/s predicted up and down together during the mission (vehicle time: the counts are wall, at the speedup)
+        # 600 B/s up and down together during the mission (issue 25; 572 predicted; vehicle time: the counts are wall, at the speedup)
         assert s["options"]["rate_choice"]["source"] == "plan"
         for vid in ids:
             m = s["vehicles"][vid]["traffic"]["mission"]
-            assert (m["up_Bps"] + m["down_Bps"]) / s["options"]["speedup"] <= 705.0, (vid, m)
+            assert (m["up_Bps"] + m["down_Bps"]) / s["options"]["speedup"] <= 600.0, (vid, m)
         # independent of the GCS's telemetry: the simulator's true state ends at the goals
         o = mission.origin
         for vs in mission.vehicles:

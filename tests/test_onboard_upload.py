@@ -8,9 +8,9 @@ import pytest
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.flight.fleetfile import parse_fleet
-from gcs_tau.flight.onboard_upload import OnboardRefused, _verify
+from gcs_tau.flight.onboard_upload import OnboardRefused, _present, _verify
 from gcs_tau.flight.options import FlyOptions
-from gcs_tau.mavlink.ftp import DATA_MAX, FtpClient, FtpError, FtpPacket
+from gcs_tau.mavlink.ftp import DATA_MAX, OP_CRC32, FtpClient, FtpError, FtpPacket, ap_crc32
 from gcs_tau.mavlink.statustext import StatusTexts
 from gcs_tau.onboard import player_source
 from gcs_tau.sim.ftp import SimFtpServer
@@ -92,13 +92,57 @@ def test_no_ftp_answer_names_what_to_check():
         ftp.write_file("scripts/a.txt", b"x")
 
 
-def test_a_corrupted_upload_is_refused_by_the_read_back():
-    server = SimFtpServer(corrupt=True)
-    ftp = FtpClient(FakeLink(server), _wait)
+class NoCrcServer(SimFtpServer):
+    """A server without CalcFileCRC32 (Nack: unknown command)."""
+
+    def _answer(self, req):
+        return self._nack(req, 7) if req.opcode == OP_CRC32 else super()._answer(req)
+
+
+def test_a_corrupted_upload_is_refused_by_its_crc_on_board_or_by_the_read_back_without_one():
     data = b"gcs-tau-legs 1\n" * 40
-    ftp.write_file("scripts/tau_legs.txt", data)
-    with pytest.raises(OnboardRefused, match="read back does not match what was written"):
-        _verify(ftp, "uav1", "scripts/tau_legs.txt", data)
+    for server, why in ((SimFtpServer(corrupt=True), "on board does not match what was written"),
+                        (NoCrcServer(corrupt=True), "read back does not match what was written")):
+        link = FakeLink(server)
+        ftp = FtpClient(link, _wait)
+        ftp.write_file("scripts/tau_legs.txt", data)
+        sent = link.sent
+        with pytest.raises(OnboardRefused, match=why):
+            _verify(ftp, "uav1", "scripts/tau_legs.txt", data)
+        if why.startswith("on board"):
+            assert link.sent == sent + 1  # one CalcFileCRC32, nothing read over the link
+
+
+def test_the_crc_on_board_is_ardupilots_and_a_player_already_there_is_not_written_again():
+    def bitwise(b):  # AP_Math crc_crc32(0, ...): reflected 0xEDB88320, start 0, no final XOR
+        c = 0
+        for x in b:
+            c ^= x
+            for _ in range(8):
+                c = (c >> 1) ^ 0xEDB88320 if c & 1 else c >> 1
+        return c
+
+    player = player_source().encode("ascii")
+    assert ap_crc32(b"123456789") == bitwise(b"123456789") == 0x2DFD2D88
+    assert ap_crc32(player[:1000]) == bitwise(player[:1000])
+    server = SimFtpServer()
+    ftp = FtpClient(FakeLink(server), _wait)
+    assert _present(ftp, "tau_player.lua", player) is None  # not there: FailErrno ENOENT, as ArduPilot says
+    with pytest.raises(FtpError, match=r"failed \(errno\) 2"):
+        ftp.crc32("scripts/tau_player.lua")
+    server.files["scripts/tau_player.lua"] = player
+    assert ftp.crc32("scripts/tau_player.lua") == ap_crc32(player)
+    assert _present(ftp, "tau_player.lua", player) == "scripts"
+    assert _present(ftp, "tau_player.lua", player + b"-- edited\n") is None
+    assert _present(FtpClient(FakeLink(NoCrcServer()), _wait), "tau_player.lua", player) is None
+
+
+def test_a_slow_link_waits_longer_for_ftp_replies_before_asking_again():
+    ftp = FtpClient(FakeLink(SimFtpServer()), _wait, timeout=0.3)
+    assert ftp.wait_s == 0.3
+    for rtt in (0.5, 0.6, 0.55, 0.5):
+        ftp._measured(rtt)
+    assert 0.6 < ftp.wait_s < 1.5  # the measured round trip and its spread, not 0.3 s
 
 
 def test_the_listing_names_each_file_with_its_size():

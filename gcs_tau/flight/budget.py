@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 from gcs_tau.flight.streamrates import CHECK_RATES_HZ, IN_FLIGHT_LOW_HZ
 from gcs_tau.mavlink.autopilots import AUTOPILOTS, AutopilotType
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.port import TIMESYNC_PERIOD
+from gcs_tau.mavlink.port import timesync_period
 from gcs_tau.mavlink.traffic import BITS_PER_BYTE
 
 FRAME_BYTES = 12
@@ -41,6 +41,9 @@ SETUP_COMMANDS = len(CHECK_RATES_HZ) + len(IN_FLIGHT_LOW_HZ) + 1 + 2 + 4
 """COMMAND_LONGs a vehicle gets before its mission: the stream requests of the checks, those changed at
 arming (at most the low ones and the position), HOME_POSITION and GPS_GLOBAL_ORIGIN, mode, arm, takeoff,
 and one more mode change (and its autopilot's ``quiet_streams``, :func:`command_burst`)."""
+ONBOARD_HOLD_HZ = 0.2
+"""Hz (vehicle time): how often a vehicle that plays its plan on board is sent its start while it holds
+there before the epoch (ArduPilot GUIDED holds a position target until the next one)."""
 _SERIAL_BAUD = re.compile(r",(\d+)$")
 
 
@@ -121,19 +124,22 @@ def unrequested_of(ap: AutopilotType | None, signed: bool) -> dict[str, float]:
 
 
 def vehicle_rates(rate_hz: float, signed: bool, speedup: float = 1.0, autopilot: AutopilotType | None = None, *,
-                  streams: Mapping[str, float]) -> tuple[float, float]:
+                  streams: Mapping[str, float], quiet: Collection[str] = (), on_link: int = 1) -> tuple[float, float]:
     """(up, down) B/s one vehicle adds to its link during the mission (the per-link packets apart);
-    ``streams`` the telemetry requested in flight (Hz, vehicle time)."""
+    ``streams`` the telemetry requested in flight (Hz, vehicle time), ``quiet`` what is turned off of what
+    the autopilot sends unasked, ``on_link`` the vehicles on its link (the TIMESYNC period)."""
     up = rate_hz * speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
-    down_hz = {**unrequested_of(autopilot, signed), **streams, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
+    unasked = {name: hz for name, hz in unrequested_of(autopilot, signed).items() if name not in quiet}
+    down_hz = {**unasked, **streams, "HEARTBEAT": VEHICLE_HEARTBEAT_HZ}
     down = sum(hz * speedup * packet_bytes(name, signed) for name, hz in down_hz.items())
-    down += packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD  # its answer to every request on the link
+    down += packet_bytes("TIMESYNC", signed) / timesync_period(on_link)  # its answer to every request on the link
     return up, down
 
 
-def link_rates(signed: bool, speedup: float = 1.0) -> float:
-    """Up B/s a link needs whatever its vehicles: the GCS HEARTBEAT and TIMESYNC request."""
-    return GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed) + packet_bytes("TIMESYNC", signed) / TIMESYNC_PERIOD
+def link_rates(signed: bool, speedup: float = 1.0, vehicles: int = 1) -> float:
+    """Up B/s a link of ``vehicles`` needs whatever they fly: the GCS HEARTBEAT and TIMESYNC request."""
+    return (GCS_HEARTBEAT_HZ * speedup * packet_bytes("HEARTBEAT", signed)
+            + packet_bytes("TIMESYNC", signed) / timesync_period(vehicles))
 
 
 def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:
@@ -144,18 +150,23 @@ def command_burst(signed: bool, autopilot: AutopilotType | None = None) -> int:
 
 def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float | None], *, rate_hz: float, signed: bool,
             speedup: float = 1.0, autopilots: Mapping[str, AutopilotType | None] | None = None,
-            streams: Mapping[str, float]) -> list[LinkNeed]:
+            streams: Mapping[str, float], on_board: Collection[str] = (), quiet: Collection[str] = ()) -> list[LinkNeed]:
     """Every link's need: ``links`` ``{connection: vehicle ids}``, ``capacities`` ``{connection: B/s or None}``,
     ``autopilots`` ``{vehicle id: its autopilot}`` (missing or None: not known yet), ``streams`` the telemetry
-    requested in flight (Hz, vehicle time)."""
+    requested in flight (Hz, vehicle time), ``quiet`` the unasked streams turned off; ``on_board`` the vehicles
+    that play their plan on board: no setpoints during the mission, their hold before it at
+    :data:`ONBOARD_HOLD_HZ` (counted: the larger)."""
     per_hz = speedup * packet_bytes("SET_POSITION_TARGET_LOCAL_NED", signed)
     out = []
     for url, ids in links.items():
-        rates = [vehicle_rates(rate_hz, signed, speedup, (autopilots or {}).get(vid), streams=streams) for vid in ids]
+        rates = [vehicle_rates(ONBOARD_HOLD_HZ if vid in on_board else rate_hz, signed, speedup, (autopilots or {}).get(vid),
+                               streams=streams, quiet=quiet, on_link=len(ids))
+                 for vid in ids]
         aps = [(autopilots or {}).get(vid) for vid in ids]
         floor = max((ap.min_setpoint_hz for ap in (AUTOPILOTS.values() if None in aps else aps) if ap is not None), default=1.0)
-        out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup) + sum(r[0] for r in rates), sum(r[1] for r in rates),
-                            capacities.get(url), len(ids) * per_hz, rate_hz, floor))
+        streamed = sum(1 for vid in ids if vid not in on_board)
+        out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup, len(ids)) + sum(r[0] for r in rates), sum(r[1] for r in rates),
+                            capacities.get(url), max(streamed, 1e-9) * per_hz, rate_hz, floor))
     return out
 
 

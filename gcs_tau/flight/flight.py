@@ -119,6 +119,8 @@ class Flight:
         self.ready: dict[str, ReadyVehicle] = {}
         self.loop: FlightLoop | None = None
         self.aborts: dict[str, AbortOutcome] = {}
+        self.on_board: list[str] = []
+        """the vehicles asked to play on board (``--playback onboard``, ``playback:``)"""
         self.abort_time: float | None = None
         """Mission time (s) of the abort, once the epoch was fixed (the summary measures up to it)."""
         self._started_unix = time.time()
@@ -130,6 +132,7 @@ class Flight:
                     follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams)
         s.observer = self.observer  # live-view hook (issue 28)
         wanted = {vid: self.opts.playback or v.entry.playback for vid, v in self.planned.items()}
+        self.on_board = [vid for vid, w in wanted.items() if w == "onboard"]
         if "onboard" in wanted.values():
             from gcs_tau.flight.onboard import OnboardPlayback
 
@@ -193,7 +196,7 @@ class Flight:
         return FlightResult(self.status, code, self.log_dir, summary, self.reason)
 
     def _phases(self, s: Session) -> None:
-        check_link_budget(s, self.planned)
+        check_link_budget(s, self.planned, on_board=self.on_board)
         self.connected = connect(s, self.planned)
         self._settle_rate(s)
         set_up(s, self.connected)
@@ -215,12 +218,14 @@ class Flight:
         found = {vid: AUTOPILOTS[c.autopilot] if c.autopilot is not None else None for vid, c in self.connected.items()}
         again = choose_rate(list(self.plan.trajectories.values()), float(self.mission.tracking_tolerance), found)
         if again.rate_hz == self.rate_choice.rate_hz:
+            if self.on_board:  # the autopilots known: who plays on board (a PX4 vehicle is streamed)
+                check_link_budget(s, self.planned, found, on_board=self.on_board)
             return
         self.rate_choice = again
         self.opts = s.opts = replace(self.opts, rate=again.rate_hz)
         s.streamer.grid = TickGrid(again.rate_hz)
         s.event("setpoint rate", say=f"  the autopilots known: {again.reason()}", **again.record())
-        check_link_budget(s, self.planned, found)
+        check_link_budget(s, self.planned, found, on_board=self.on_board)
 
     def planned_entries(self) -> list[FleetEntry]:
         """The fleet entries of the plan's vehicles."""

@@ -23,6 +23,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from gcs_tau.core.errors import FlightAborted
+from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.vehicle import ReadyVehicle
@@ -34,6 +35,15 @@ ROW_FLUSH_PERIOD = 0.25
 """Wall seconds between two writes of the buffered rows to the log."""
 CLOCK_STEP = 0.001
 """Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
+
+
+def on_plan(sample: Sample, traj: Trajectory, t: float) -> Sample:
+    """Where a vehicle playing its plan on board is at mission time ``t``: the plan there, off it by what its
+    latest ``sample`` was off it (its position reported slowly over a shared radio: a report 1 s old moved on with
+    its velocity alone misses 1 m at the plan's 2 m/s^2, which the separation check would take for a conflict)."""
+    p_then = traj.state(np.array([sample.t]))[0].reshape(3)
+    p_now, v_now, _ = (np.asarray(x, float).reshape(3) for x in traj.state(np.array([max(t, sample.t)])))
+    return Sample(max(t, sample.t), p_now + (sample.pos - p_then), v_now)
 
 
 class FlightLoop:
@@ -154,11 +164,12 @@ class FlightLoop:
         for v in self.vehicles.values():
             latest = s.telemetry[v.id].latest
             if latest is not None and (v.took_off or s.delivery.delivering(v.id)):
-                samples[v.id] = latest
+                samples[v.id] = on_plan(latest, v.plan.traj, t) if s.delivery.autonomous(v.id) else latest
         flying = [v.id for v in self.vehicles.values() if v.took_off]
         silent = s.silences(flying, now)
+        timeout = s.streams.flight_report_timeout(s.opts.link_timeout)  # longer with telemetry scaled to a slow shared link
         # no position while it still speaks (heard within half the timeout); else it is silent, not unreported
-        unreported = {v: t for v, t in s.unreported(flying, now).items() if silent.get(v, 0.0) < s.opts.link_timeout / 2}
+        unreported = {v: t for v, t in s.unreported(flying, now).items() if silent.get(v, 0.0) < timeout / 2}
         for vid in [v for v in unreported if s.delivery.autonomous(v)]:  # playing on board: unmonitored is unheard
             silent[vid] = max(silent.get(vid, 0.0), unreported.pop(vid))
         self._autonomous_silences(silent)
@@ -173,7 +184,7 @@ class FlightLoop:
                     modes[v.id] = disarmed_in_flight(v.link.state.mode)
         a = assess(t, samples, self._tracking(), silent_for=silent, unreported_for=unreported, mode_problems=modes,
                    safe_distance=float(s.mission.safe_distance), tracking_limit=s.limits.tracking,
-                   link_timeout=s.opts.link_timeout, tracking_from=s.limits.tracking_from)
+                   link_timeout=timeout, tracking_from=s.limits.tracking_from)
         self._display(a)
         if a.abort is not None:
             raise FlightAborted(a.abort)
@@ -183,11 +194,12 @@ class FlightLoop:
         is the longer of unheard and no position reported): a silence of one is said once ("link lost") and
         its end ("link back"), not a reason to abort the fleet."""
         s = self.s
+        timeout = s.streams.flight_report_timeout(s.opts.link_timeout)
         for vid in [v for v in silent if s.delivery.autonomous(v)]:
-            gone = silent.pop(vid) > s.opts.link_timeout
+            gone = silent.pop(vid) > timeout
             if gone and vid not in self._lost:
                 self._lost.add(vid)
-                s.event("link lost", vid, say=f"  {vid}: no position heard for more than {s.opts.link_timeout:g} s: it plays its plan on "
+                s.event("link lost", vid, say=f"  {vid}: no position heard for more than {timeout:g} s: it plays its plan on "
                                               f"board (--on-link-loss {s.opts.on_link_loss}); the fleet flies on")
             elif not gone and vid in self._lost:
                 self._lost.discard(vid)

@@ -22,6 +22,7 @@ from typing import Any, Literal
 
 from gcs_tau.core.errors import FlightAborted
 from gcs_tau.core.trajectory import Trajectory
+from gcs_tau.flight.budget import ONBOARD_HOLD_HZ
 from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.onboard_upload import OnboardRefused, Uploaded, start_text, upload
 from gcs_tau.flight.options import LINK_LOSS_MIN
@@ -39,42 +40,76 @@ REPORT_TIMEOUT = 30.0
 """Vehicle s for the player's report after scripting restarts (ArduPilot SITL: ~3 s; a loaded machine more)."""
 MIN_START_LEAD = 3.0
 """Vehicle s: the start file is written at least this long before the epoch (the player looks once a second)."""
+START_FILE_REQUESTS = 4
+"""FTP requests of one start file: ResetSessions, CreateFile, WriteFile, TerminateSession."""
 EPOCH_MEASURE = 1.0
 """Mission s at which each vehicle's clock offset is taken again to measure where its start fell."""
 TIMESYNC_SAMPLES = 6
-"""TIMESYNC answers the clock map chooses from (the link asks every 0.5 wall s)."""
+"""TIMESYNC answers the clock map keeps (the link asks every 1 wall s, every 10 s with 50 vehicles on it)."""
+MAX_RTT = 5.0
+"""Wall s: a longer TIMESYNC round trip is a stale answer (a radio queue holds answers up to ~1 s)."""
+BOOT_SAMPLES = 40
+"""Messages with ``time_boot_ms`` the clock map keeps (their arrival bounds the offset from above)."""
 
 
 @dataclass
 class ClockSync:
-    """One vehicle's boot clock against the GCS monotonic clock from its TIMESYNC answers: of the
-    last :data:`TIMESYNC_SAMPLES` answers, the one with the shortest round trip gives ``offset`` =
-    GCS s at the vehicle's boot (its ``tc1`` taken at the round trip's middle; vehicle s / ``speedup``).
-    Recent answers only: a simulator that stalled (its clock stops) moved its offset since."""
+    """One vehicle's boot clock against the GCS monotonic clock: ``offset`` = GCS s at the vehicle's boot
+    (vehicle s / ``speedup``), bounded by what arrived recently. A TIMESYNC answer's ``tc1`` was taken after
+    its request left (``sent - tc1`` is a lower bound of the offset, :data:`TIMESYNC_SAMPLES` answers kept)
+    and before the answer arrived; any message's ``time_boot_ms`` was taken before it arrived (``rx - boot``
+    is an upper bound, :data:`BOOT_SAMPLES` kept). The offset is the middle of the tightest bounds: on one
+    radio shared by many vehicles the answers to one TIMESYNC request queue behind each other (the last of
+    50 waits ~0.25 s, so half its round trip is no estimate), while the vehicle's telemetry, interleaved
+    with the others', comes through at its airtime now and then. Bounds that cross (a clock that moved:
+    a simulator that stalled) fall back to the answer of the shortest round trip, its ``tc1`` at the middle."""
 
     speedup: float
     recent: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TIMESYNC_SAMPLES))
-    """(round trip s, offset s) of the latest answers"""
+    """(round trip s, offset s at the round trip's middle) of the latest answers"""
+    lower: deque[float] = field(default_factory=lambda: deque(maxlen=TIMESYNC_SAMPLES))
+    upper: deque[float] = field(default_factory=lambda: deque(maxlen=BOOT_SAMPLES))
     samples: int = 0
+    clock: Callable[[], float] = time.monotonic
+    """the GCS clock messages are received on (monotonic s)"""
 
     def on_message(self, _link: Any, msg: Any) -> None:
+        now = self.clock()
+        boot = getattr(msg, "time_boot_ms", None)
+        if boot is not None and msg.get_type() != "SET_POSITION_TARGET_LOCAL_NED":
+            self.upper.append(now - boot * 1e-3 / self.speedup)
+            return
         if msg.get_type() != "TIMESYNC" or msg.tc1 == 0:
             return
-        now = time.monotonic()
         sent = msg.ts1 * 1e-9
         rtt = now - sent
-        if not 0.0 <= rtt <= 1.0:
+        if not 0.0 <= rtt <= MAX_RTT:
             return
         self.samples += 1
-        self.recent.append((rtt, 0.5 * (sent + now) - msg.tc1 * 1e-9 / self.speedup))
+        tc1 = msg.tc1 * 1e-9 / self.speedup
+        self.recent.append((rtt, 0.5 * (sent + now) - tc1))
+        self.lower.append(sent - tc1)
+        self.upper.append(now - tc1)
 
     @property
     def rtt(self) -> float | None:
         return min(self.recent)[0] if self.recent else None
 
     @property
+    def bounds(self) -> tuple[float, float] | None:
+        """(lower, upper) GCS s of the vehicle's boot from the kept samples (None before a TIMESYNC answer)."""
+        if not self.lower:
+            return None
+        return max(self.lower), min(self.upper)
+
+    @property
     def offset(self) -> float | None:
-        return min(self.recent)[1] if self.recent else None
+        b = self.bounds
+        if b is None:
+            return None
+        if b[0] <= b[1]:
+            return 0.5 * (b[0] + b[1])
+        return min(self.recent)[1]
 
     def boot_ms(self, wall: float) -> int | None:
         """The vehicle's ``millis()`` at GCS monotonic time ``wall`` (None before a TIMESYNC answer)."""
@@ -98,6 +133,12 @@ class OnboardVehicle:
     """the clock map's offset 1 s (vehicle) after the epoch: where the player's start is measured"""
     playing: bool = False
     reports: list[str] = field(default_factory=list)
+    holding: bool = False
+    """held at its start before the epoch: sent its start at :data:`gcs_tau.flight.budget.ONBOARD_HOLD_HZ`"""
+    next_hold: float = 0.0
+    """monotonic s: when its start is sent again"""
+    start_lead_s: float | None = None
+    """vehicle s from the moment its start file was written to its start"""
 
 
 class OnboardPlayback:
@@ -169,24 +210,30 @@ class OnboardPlayback:
         self.streamer.begin()
 
     def hold_start(self, vid: str) -> None:
-        self.streamer.hold_start(vid)
+        """A streamed vehicle's start streamed at the fleet's rate; an on-board one's sent at
+        :data:`ONBOARD_HOLD_HZ` (its position target held in GUIDED until the next: a fleet on one slow radio)."""
+        ob = self.vehicles.get(vid)
+        if ob is None:
+            self.streamer.hold_start(vid)
+        elif not ob.playing:
+            ob.holding = True
 
     def delivering(self, vid: str) -> bool:
         ob = self.vehicles.get(vid)
-        return self.streamer.delivering(vid) or (ob is not None and ob.playing)
+        return self.streamer.delivering(vid) or (ob is not None and (ob.playing or ob.holding))
 
     def start_mission(self, delay: float) -> None:
         """The epoch ``max(delay, MIN_START_LEAD)`` vehicle s ahead; each on-board vehicle's start file
         written with the epoch in its own clock (``FlightAborted`` when one cannot be)."""
-        self.streamer.start_mission(max(delay, MIN_START_LEAD))
+        self.streamer.start_mission(max(delay, self.start_lead()))
         epoch = self.clock.wall_at(0.0)
         for vid, ob in self.vehicles.items():
-            if ob.sync.offset is None:
-                self.wait_wall(lambda ob=ob: ob.sync.offset is not None, 1.0)  # type: ignore[misc]
+            if ob.sync.offset is None:  # its next answer: a link of many vehicles asks every n / 5 s
+                self.wait_wall(lambda ob=ob: ob.sync.offset is not None, ob.link.port.timesync_period + 1.0)  # type: ignore[misc]
             ms = ob.sync.boot_ms(epoch)
             if ms is None:
                 raise FlightAborted(f"vehicle {vid}: no TIMESYNC answer: its clock cannot be mapped for the synchronised start")
-            ftp = FtpClient(ob.link, self.wait_wall, timeout=max(0.3, 4.0 * ob.link.latency + 0.1))
+            ftp = FtpClient(ob.link, self.wait_wall, timeout=max(0.3, 4.0 * ob.link.latency + 0.1), rtt=ob.uploaded.ftp_rtt)
             try:
                 text = start_text(ob.uploaded.hash, ms, self.link_loss, round(self.link_loss_after * 1000.0))
                 ftp.write_file(ob.uploaded.start_path, text.encode("ascii"))
@@ -196,24 +243,41 @@ class OnboardPlayback:
                 ftp.close()
             ob.start_ms, ob.start_offset = ms, ob.sync.offset
             ob.playing = True
+            ob.start_lead_s = round(self.clock.speedup * (epoch - time.monotonic()), 3)
             self.say("onboard start", vid, f"  {vid}: start file written: start_ms {ms} (its clock; TIMESYNC round trip "
                                           f"{(ob.sync.rtt or 0.0) * 1e3:.1f} ms)")
+
+    def start_lead(self) -> float:
+        """Vehicle s from now to the epoch: :data:`MIN_START_LEAD` (the player looks once a second) plus twice
+        the time the start files take to write one after the other (:data:`START_FILE_REQUESTS` FTP round
+        trips each, at the round trip its upload measured): 50 vehicles on one radio take seconds."""
+        writes = sum(START_FILE_REQUESTS * max(ob.uploaded.ftp_rtt, 2.0 * ob.link.latency) for ob in self.vehicles.values())
+        return MIN_START_LEAD + 2.0 * self.clock.speedup * writes
 
     def follow(self, lag: float) -> None:
         self.streamer.follow(lag)
 
     def tick(self, now: float) -> bool:
-        """The streamer's tick, after the on-board vehicles' hold stream stopped one tick before the epoch."""
-        if self.streamer.clock.fixed and self.vehicles:
-            t = self.clock.mission_time(now)
-            if t >= -self.streamer.grid.period:
-                for vid, ob in self.vehicles.items():
-                    target = self.streamer.targets.get(vid)
-                    if target is not None:
-                        target.streaming = False
-                    if t >= EPOCH_MEASURE and ob.epoch_offset is None:
-                        ob.epoch_offset = ob.sync.offset
-        return self.streamer.tick(now)
+        """The streamer's tick; each on-board vehicle holding its start is in it once every
+        1 / :data:`ONBOARD_HOLD_HZ` vehicle s, and none from one tick before the epoch on."""
+        t = self.clock.mission_time(now) if self.clock.fixed else None
+        holds = []
+        for ob_id, ob in self.vehicles.items():
+            target = self.streamer.targets.get(ob_id)
+            if t is not None and t >= -self.streamer.grid.period:
+                ob.holding = False
+                if t >= EPOCH_MEASURE and ob.epoch_offset is None:
+                    ob.epoch_offset = ob.sync.offset
+            if target is not None:
+                target.streaming = ob.holding and now >= ob.next_hold
+                if target.streaming:
+                    holds.append((ob, target))
+        sent = self.streamer.tick(now)
+        for ob, target in holds:
+            target.streaming = False
+            if sent:
+                ob.next_hold = now + self.clock.wall_span(1.0 / ONBOARD_HOLD_HZ)
+        return sent
 
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         self.streamer.pump(hub, longest)
@@ -234,7 +298,7 @@ class OnboardPlayback:
         self.streamer.stop(vid)
         ob = self.vehicles.get(vid)
         if ob is not None:
-            ob.playing = False
+            ob.playing = ob.holding = False
 
     def setpoint_rows(self) -> Iterator[tuple[str, tuple[float, ...]]]:
         return self.streamer.setpoint_rows()
@@ -253,7 +317,9 @@ class OnboardPlayback:
             if ob.epoch_offset is not None and ob.start_ms is not None:
                 starts.append(ob.epoch_offset + ob.start_ms / 1000.0 / self.clock.speedup)
             out[vid] = {"folder": ob.uploaded.folder, "legs_hash": ob.uploaded.hash, "upload_bytes": ob.uploaded.bytes,
-                        "upload_requests": ob.uploaded.requests, "upload_s": round(ob.uploaded.seconds, 3), "start_ms": ob.start_ms,
+                        "upload_requests": ob.uploaded.requests, "upload_s": round(ob.uploaded.seconds, 3),
+                        "upload_retries": ob.uploaded.retries, "player_kept": ob.uploaded.player_kept, "start_ms": ob.start_ms,
+                        "start_lead_s": ob.start_lead_s,
                         "timesync_rtt_ms": None if ob.sync.rtt is None else round(ob.sync.rtt * 1e3, 3), "clock_drift_ms": drift,
                         "reports": [t for t in ob.texts.texts if t.startswith("tau")][-8:]}
         spread = round((max(starts) - min(starts)) * 1e3 * self.clock.speedup, 3) if len(starts) >= 2 else None

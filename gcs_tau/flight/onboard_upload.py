@@ -19,7 +19,7 @@ from typing import Any
 
 from gcs_tau.flight.options import LINK_LOSS_POLICIES
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.mavlink.ftp import ERR_FILE_NOT_FOUND, FtpClient, FtpError
+from gcs_tau.mavlink.ftp import ERR_FILE_NOT_FOUND, ERR_UNKNOWN_COMMAND, FtpClient, FtpError, ap_crc32
 from gcs_tau.mavlink.params import ParamClient
 from gcs_tau.mavlink.statustext import StatusTexts
 from gcs_tau.onboard import PLAYER_NAME, player_source
@@ -33,6 +33,9 @@ SCRIPTING_PARAM = "SCR_ENABLE"
 SCRIPTING_RESTART = 3
 """MAV_CMD_SCRIPTING's SCRIPTING_CMD_STOP_AND_RESTART: every script is loaded again."""
 
+PARAM_TIMEOUT, PARAM_ATTEMPTS = 1.5, 5
+"""Wall s the ``SCR_ENABLE`` read waits for its answer before asking again, and how many times it asks."""
+
 Wait = Callable[[Callable[[], bool], float], bool]
 """``wait(condition, wall_s)``: pump the links until ``condition()`` (True) or the time is up."""
 
@@ -44,13 +47,19 @@ class OnboardRefused(Exception):
 @dataclass(frozen=True)
 class Uploaded:
     """What is on board one vehicle: its ``folder``, the legs' ``hash`` the player reported, the FTP
-    ``requests`` it took and the ``bytes`` written, ``seconds`` wall from the first request to the report."""
+    ``requests`` it took and the ``bytes`` written, ``seconds`` wall from the first request to the report;
+    ``player_kept``: the player was already there, byte for byte (not written again)."""
 
     folder: str
     hash: str
     requests: int
     bytes: int
     seconds: float
+    player_kept: bool = False
+    retries: int = 0
+    """FTP requests sent again (no reply in time)"""
+    ftp_rtt: float = 0.0
+    """wall s: the FTP requests' smoothed round trip"""
 
     @property
     def start_path(self) -> str:
@@ -78,9 +87,10 @@ def start_text(legs_hash: str, start_ms: int, link_loss: str | None = None, link
 def check_scripting(vid: str, link: Any, wait: Wait, timeout: float = 1.0) -> None:
     """``OnboardRefused`` unless the vehicle has ``SCR_ENABLE`` set (read over MAVLink)."""
     params = ParamClient(link)
-    try:
-        req = params.read(SCRIPTING_PARAM, timeout=timeout, attempts=3)
-        wait(params.all_done, 4 * timeout)
+    try:  # a radio shared by many vehicles holds an answer up to ~1 s in its queue: wait that long before asking again
+        wait_s = max(timeout, PARAM_TIMEOUT)
+        req = params.read(SCRIPTING_PARAM, timeout=wait_s, attempts=PARAM_ATTEMPTS)
+        wait(params.all_done, (PARAM_ATTEMPTS + 1) * wait_s)
     finally:
         params.close()
     if req.value is None:
@@ -105,6 +115,18 @@ def _put(ftp: FtpClient, vid: str, name: str, data: bytes) -> str:
 
 
 def _verify(ftp: FtpClient, vid: str, path: str, data: bytes) -> None:
+    """``OnboardRefused`` unless ``path`` on board is ``data``: its CRC-32 computed by the vehicle
+    (CalcFileCRC32: one request), or, on a server without it, the file read back and its FNV-1a hash and length compared."""
+    try:
+        got_crc = ftp.crc32(path)
+    except FtpError as err:
+        if err.code not in (ERR_UNKNOWN_COMMAND, None):
+            raise OnboardRefused(f"vehicle {vid}: the CRC-32 of {path} on board failed: {err}") from None
+    else:
+        if got_crc != ap_crc32(data):
+            raise OnboardRefused(f"vehicle {vid}: {path} on board does not match what was written (its CRC-32 {got_crc:08x}, "
+                                 f"written {ap_crc32(data):08x}): upload refused, nothing armed")
+        return
     try:
         back = ftp.read_file(path)
     except FtpError as err:
@@ -113,6 +135,19 @@ def _verify(ftp: FtpClient, vid: str, path: str, data: bytes) -> None:
     if want != got or len(back) != len(data):
         raise OnboardRefused(f"vehicle {vid}: {path} read back does not match what was written (hash {got:08x}, "
                              f"{len(back)} bytes; written {want:08x}, {len(data)} bytes): upload refused, nothing armed")
+
+
+def _present(ftp: FtpClient, name: str, data: bytes) -> str | None:
+    """The scripts folder where ``name`` already is, byte for byte ``data`` (its CRC-32 on board), or None
+    (not there, different, or a server without CalcFileCRC32): then it is written."""
+    for folder in FOLDERS:
+        try:
+            if ftp.crc32(f"{folder}/{name}") == ap_crc32(data):
+                return folder
+        except FtpError as err:
+            if err.code is None or err.code == ERR_UNKNOWN_COMMAND:
+                return None
+    return None
 
 
 def upload(vid: str, link: Any, legs: str, wait: Wait, *, report_timeout: float, ftp_timeout: float = 1.0,
@@ -131,13 +166,15 @@ def upload(vid: str, link: Any, legs: str, wait: Wait, *, report_timeout: float,
     ftp = FtpClient(link, wait, timeout=ftp_timeout)
     texts = StatusTexts(link)
     try:
+        present = _present(ftp, PLAYER_NAME, player_bytes)
         try:
-            folder = _put(ftp, vid, PLAYER_NAME, player_bytes)
+            folder = present if present is not None else _put(ftp, vid, PLAYER_NAME, player_bytes)
             ftp.remove_file(f"{folder}/{START_NAME}")
             ftp.write_file(f"{folder}/{LEGS_NAME}", legs_bytes)
         except FtpError as err:
             raise OnboardRefused(f"vehicle {vid}: MAVLink FTP: {err}") from None
-        _verify(ftp, vid, f"{folder}/{PLAYER_NAME}", player_bytes)
+        if present is None:
+            _verify(ftp, vid, f"{folder}/{PLAYER_NAME}", player_bytes)
         _verify(ftp, vid, f"{folder}/{LEGS_NAME}", legs_bytes)
         seen = len(texts.texts)
         link.start_command(mavlink.MAV_CMD_SCRIPTING, SCRIPTING_RESTART, timeout=ftp_timeout, attempts=3)
@@ -154,7 +191,9 @@ def upload(vid: str, link: Any, legs: str, wait: Wait, *, report_timeout: float,
             heard = f" (it said: {'; '.join(got[-3:])})" if got else ""
             raise OnboardRefused(f"vehicle {vid}: the player did not report legs hash {legs_hash} within "
                                  f"{report_timeout:g} s after scripting restarted{heard}: is SCR_HEAP_SIZE large enough?")
-        return Uploaded(folder, legs_hash, ftp.requests, len(player_bytes) + len(legs_bytes), time.monotonic() - t0)
+        written = len(legs_bytes) + (len(player_bytes) if present is None else 0)
+        return Uploaded(folder, legs_hash, ftp.requests, written, time.monotonic() - t0, present is not None, ftp.retries,
+                        ftp.srtt or 0.0)
     finally:
         ftp.close()
         texts.close()

@@ -20,6 +20,7 @@ from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.streamrates import POSITION_LADDER_HZ, TelemetryPlan
 from gcs_tau.flight.telemetry import LiveTelemetry
 from gcs_tau.flight.vehicle import PlannedVehicle
+from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.forward import ForwardRelay
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import LinkError, VehicleLink
@@ -63,6 +64,8 @@ class Session:
         """the physical links by connection string (vehicles with equal strings share one)"""
         self.budget: list[LinkNeed] = []
         self.streams_set: dict[str, list[str]] = {}
+        self.stream_commands: dict[str, tuple[list[PendingCommand], dict[str, PendingCommand]]] = {}
+        """vehicle id -> its stream requests sent as soon as it was heard (a scaled flight, :mod:`.phases.connect`)"""
         """vehicle id -> the messages whose rate the flight set and puts back at the end (:mod:`.phases.streams`)"""
         """what the flight was predicted to need of each link (:mod:`gcs_tau.flight.budget`)"""
         self.traffic_marks: dict[str, dict[str, tuple[float, int, int]]] = {}

@@ -41,6 +41,17 @@ IN_FLIGHT_LOW_HZ: dict[str, float] = {"LOCAL_POSITION_NED": 0.2, "GPS_RAW_INT": 
 """From arming on: the streams only the checks (and the live view's battery) read."""
 POSITION_LADDER_HZ: tuple[float, ...] = (2.0, 4.0, 5.0, 10.0)
 """GLOBAL_POSITION_INT rates (Hz) :func:`position_rate` picks from."""
+MIN_SCALE = 0.05
+"""The lowest share of the nominal rates a link's telemetry is scaled to (:meth:`TelemetryPlan.scaled`)."""
+MIN_POSITION_HZ = 0.5
+"""Hz: the slowest GLOBAL_POSITION_INT a scaled flight asks for (the monitor's tracking samples; separation from
+vehicles playing on board is judged on their plan, off it by what their latest report was: ``flight.loop.on_plan``)."""
+REPORTS_PER_TIMEOUT = 2.5
+"""A stream counts as streaming while its last report is younger than this many of its periods (one lost report
+and some queueing), or ``--link-timeout`` when that is longer."""
+SCALED_QUIET: tuple[str, ...] = ("SYSTEM_TIME", "VFR_HUD")
+"""What a scaled flight also turns off (nothing reads them; the autopilots send them unasked,
+``AutopilotType.unrequested_hz``): SET_MESSAGE_INTERVAL -1, put back (interval 0) at the end."""
 
 
 def position_rate(trajectories: Sequence[Trajectory], tolerance: float) -> float:
@@ -58,26 +69,51 @@ def position_rate(trajectories: Sequence[Trajectory], tolerance: float) -> float
 
 @dataclass(frozen=True)
 class TelemetryPlan:
-    """The streams of one flight: ``position_hz`` GLOBAL_POSITION_INT in flight (Hz)."""
+    """The streams of one flight: ``position_hz`` GLOBAL_POSITION_INT in flight (Hz); every rate times
+    ``scale`` (a slow link shared by many vehicles, :meth:`scaled`), and ``quiet`` turned off."""
 
     position_hz: float
+    scale: float = 1.0
+    quiet: tuple[str, ...] = ()
 
     @property
     def checks(self) -> dict[str, float]:
         """Requested at the connection, up to arming (Hz)."""
-        return dict(CHECK_RATES_HZ)
+        return {name: hz * self.scale for name, hz in CHECK_RATES_HZ.items()}
 
     @property
     def flight(self) -> dict[str, float]:
         """From arming to the end (Hz): what the budget of the mission counts."""
-        return {**CHECK_RATES_HZ, **IN_FLIGHT_LOW_HZ, POSITION: self.position_hz}
+        rates = {name: hz * self.scale for name, hz in {**CHECK_RATES_HZ, **IN_FLIGHT_LOW_HZ}.items()}
+        position = self.position_hz if self.scale >= 1.0 else max(MIN_POSITION_HZ, self.position_hz * self.scale)
+        return {**rates, POSITION: min(position, self.position_hz)}
 
     def changed(self) -> dict[str, float]:
         """The streams whose rate arming changes, at their flight rate (Hz)."""
-        return {name: hz for name, hz in self.flight.items() if hz != CHECK_RATES_HZ[name]}
+        checks = self.checks
+        return {name: hz for name, hz in self.flight.items() if hz != checks[name]}
+
+    def scaled(self, scale: float) -> TelemetryPlan:
+        """The same streams at ``scale`` (clipped to [:data:`MIN_SCALE`, 1]) of their rates (the position in
+        flight not below :data:`MIN_POSITION_HZ`), :data:`SCALED_QUIET` off."""
+        scale = min(1.0, max(MIN_SCALE, float(scale)))
+        return TelemetryPlan(self.position_hz, scale, SCALED_QUIET if scale < 1.0 else ())
+
+    def report_timeout(self, link_timeout: float) -> float:
+        """Vehicle s after which the readiness wait no longer counts a position estimate as streaming:
+        ``link_timeout``, or :data:`REPORTS_PER_TIMEOUT` periods of the slower position stream when longer."""
+        checks = self.checks
+        slowest = min(checks[POSITION], checks["LOCAL_POSITION_NED"])
+        return max(float(link_timeout), REPORTS_PER_TIMEOUT / slowest)
+
+    def flight_report_timeout(self, link_timeout: float) -> float:
+        """Vehicle s of silence, or without a position report, after which the monitor takes a vehicle in flight as
+        lost: ``link_timeout``, or :data:`REPORTS_PER_TIMEOUT` periods of its position stream when longer (a scaled
+        flight: a 57600-baud radio of 50 vehicles queues their HEARTBEATs up to ~1 s behind the others' traffic)."""
+        return max(float(link_timeout), REPORTS_PER_TIMEOUT / self.flight[POSITION])
 
     def record(self) -> dict[str, Any]:
-        return {"checks_hz": self.checks, "flight_hz": self.flight}
+        return {"checks_hz": self.checks, "flight_hz": self.flight, "scale": self.scale, "quiet": list(self.quiet)}
 
 
 def telemetry_plan(trajectories: Sequence[Trajectory], tolerance: float) -> TelemetryPlan:

@@ -10,12 +10,16 @@ reply is retried safely. A Nack's ``data[0]`` is an error code (:data:`ERRORS`).
 :class:`FtpClient` does one request at a time and waits for its reply by pumping the links
 (the hub's ``wait_until``), so the rest of the fleet's traffic is handled meanwhile. It uses the
 operations ArduPilot's server and gcs-tau's simulated one both implement: ResetSessions,
-OpenFileRO, ReadFile, CreateFile, WriteFile, TerminateSession, RemoveFile, ListDirectory.
+OpenFileRO, ReadFile, CreateFile, WriteFile, TerminateSession, RemoveFile, ListDirectory,
+CalcFileCRC32 (the file's :func:`ap_crc32` computed by the vehicle: one request tells whether a
+file on board is what would be written, without reading it over the link).
 """
 
 from __future__ import annotations
 
 import struct
+import time
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -27,10 +31,18 @@ DATA_MAX = 239
 _HEAD = struct.Struct("<HBBBBBxI")
 
 OP_NONE, OP_TERMINATE, OP_RESET, OP_LIST, OP_OPEN_RO, OP_READ, OP_CREATE, OP_WRITE, OP_REMOVE = 0, 1, 2, 3, 4, 5, 6, 7, 8
+OP_CRC32 = 14
+"""CalcFileCRC32: the path in ``data``; the Ack's ``data`` is the file's :func:`ap_crc32`, 4 bytes little-endian."""
 OP_ACK, OP_NACK = 128, 129
-ERR_FAIL, ERR_EOF, ERR_FILE_NOT_FOUND = 1, 6, 10
+ERR_FAIL, ERR_EOF, ERR_UNKNOWN_COMMAND, ERR_FILE_NOT_FOUND = 1, 6, 7, 10
 ERRORS = {0: "none", 1: "failed", 2: "failed (errno)", 3: "invalid data size", 4: "invalid session", 5: "no sessions available",
           6: "end of file", 7: "unknown command", 8: "file exists", 9: "file protected", 10: "file not found"}
+
+
+def ap_crc32(data: bytes) -> int:
+    """The CRC-32 ArduPilot's FTP server returns for a file (``AP_Math``'s ``crc_crc32(0, ...)``: the reflected
+    IEEE polynomial 0xEDB88320 started at 0, no final XOR; zlib's CRC-32 starts at and XORs with 0xFFFFFFFF)."""
+    return zlib.crc32(data, 0xFFFFFFFF) ^ 0xFFFFFFFF
 
 
 @dataclass(frozen=True)
@@ -83,12 +95,16 @@ class FtpClient:
     """MAVLink FTP to one vehicle over ``link`` (a :class:`gcs_tau.mavlink.link.VehicleLink`).
 
     ``wait(condition, wall_s)`` pumps the links until ``condition()`` or the time is up (the
-    hub's ``wait_until``). Each request waits ``timeout`` wall s for its reply and is sent
-    ``attempts`` times at most (same ``seq``: the server answers a repeat with its last reply).
+    hub's ``wait_until``). Each request waits for its reply and is sent ``attempts`` times at most
+    (same ``seq``: the server answers a repeat with its last reply). The wait is ``timeout`` wall s
+    (``rtt``: a round trip measured before on this link, taken as the first measurement),
+    or longer on a link whose replies take longer: the smoothed round trip of the requests answered at
+    the first try plus four times its mean deviation (TCP's retransmission timer, RFC 6298), so that
+    a slow shared radio, whose queue holds a reply for a few tenths of a second, is not asked twice.
     """
 
     def __init__(self, link: Any, wait: Callable[[Callable[[], bool], float], bool], *,
-                 timeout: float = 1.0, attempts: int = 5) -> None:
+                 timeout: float = 1.0, attempts: int = 5, rtt: float | None = None) -> None:
         self.link = link
         self.wait = wait
         self.timeout = timeout
@@ -97,6 +113,13 @@ class FtpClient:
         self._reply: FtpPacket | None = None
         self.requests = 0
         """requests sent (retries included)"""
+        self.retries = 0
+        """requests sent again (no reply within the wait)"""
+        self.srtt: float | None = None
+        """wall s: the smoothed round trip of the requests answered at their first try"""
+        self._rttvar = 0.0
+        if rtt:  # a round trip measured before on this link (an earlier client's ``srtt``)
+            self._measured(rtt)
         link.handlers.append(self._on_message)
 
     def close(self) -> None:
@@ -111,15 +134,33 @@ class FtpClient:
         if pkt.seq == (self._seq + 1) & 0xFFFF and pkt.opcode in (OP_ACK, OP_NACK):
             self._reply = pkt
 
+    @property
+    def wait_s(self) -> float:
+        """Wall s a request waits for its reply before it is sent again."""
+        if self.srtt is None:
+            return self.timeout
+        return max(self.timeout, self.srtt + 4.0 * self._rttvar)
+
+    def _measured(self, rtt: float) -> None:
+        if self.srtt is None:
+            self.srtt, self._rttvar = rtt, rtt / 2.0
+            return
+        self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self.srtt - rtt)
+        self.srtt = 0.875 * self.srtt + 0.125 * rtt
+
     def request(self, opcode: int, *, session: int = 0, offset: int = 0, data: bytes = b"", size: int | None = None) -> FtpPacket:
         """Send one request and return its Ack; ``FtpError`` on a Nack or no answer."""
         self._seq = (self._seq + 2) & 0xFFFF
         pkt = FtpPacket(self._seq, session, opcode, len(data) if size is None else size, 0, 0, offset, data)
         self._reply = None
-        for _ in range(self.attempts):
+        for attempt in range(self.attempts):
             self.link.send(ftp_message(pkt, self.link.target))
             self.requests += 1
-            if self.wait(lambda: self._reply is not None, self.timeout):
+            self.retries += attempt > 0
+            sent = time.monotonic()
+            if self.wait(lambda: self._reply is not None, self.wait_s):
+                if attempt == 0:
+                    self._measured(time.monotonic() - sent)
                 break
         reply = self._reply
         if reply is None:
@@ -171,6 +212,14 @@ class FtpClient:
         finally:
             self.request(OP_TERMINATE, session=opened.session)
         return bytes(out)
+
+    def crc32(self, path: str) -> int:
+        """The vehicle's :func:`ap_crc32` of ``path`` (CalcFileCRC32); ``FtpError`` on a Nack (ArduPilot: a
+        missing file is ``failed (errno) 2``; a server without the operation: ``unknown command``)."""
+        got = self.request(OP_CRC32, data=path.encode("ascii"))
+        if got.size < 4:
+            raise FtpError(f"CalcFileCRC32 of {path}: {got.size} bytes in the answer, 4 expected", ERR_FAIL)
+        return int(struct.unpack_from("<I", got.data.ljust(4, b"\0"))[0])
 
     def remove_file(self, path: str, missing_ok: bool = True) -> None:
         """Remove ``path`` (a file not there is fine with ``missing_ok``)."""

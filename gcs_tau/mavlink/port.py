@@ -38,6 +38,9 @@ TIMESYNC_PERIOD = 1.0
 """Wall s between two TIMESYNC requests (a request and its answer cost ~25-30 B each way: 1 s keeps them
 within the byte budget of a vehicle, issue 25) (each vehicle answers with its clock; the round trip is its latency).
 TIMESYNC has no target system: one request per link, every vehicle on it answers."""
+TIMESYNC_ANSWERS = 5.0
+"""Answers per wall s a link's TIMESYNC request may cost at most: a link with more vehicles asks less often
+(:meth:`LinkPort.timesync_period`; 50 vehicles on one radio: every 10 s, ~150 B/s of answers, not 1.5 kB/s)."""
 MAX_READS = 1000
 """Messages read per :meth:`LinkPort.poll` (bounded: never starve the other links)."""
 
@@ -137,8 +140,14 @@ class LinkPort:
         if now - self._last_heartbeat >= self.heartbeat_period:
             self.send_heartbeat()
         if now >= self._next_timesync:
-            self._next_timesync = now + TIMESYNC_PERIOD
+            self._next_timesync = now + self.timesync_period
             self.send(self.conn.mav.timesync_encode(0, int(now * 1e9)))
+
+    @property
+    def timesync_period(self) -> float:
+        """Wall s between two TIMESYNC requests: :data:`TIMESYNC_PERIOD`, longer on a link with more than
+        :data:`TIMESYNC_ANSWERS` vehicles (each answers every request: TIMESYNC has no target system)."""
+        return timesync_period(len(self.links))
 
     # ---- receiving ----------------------------------------------------------------
 
@@ -183,6 +192,11 @@ class LinkPort:
         self.closed = True
         with contextlib.suppress(OSError):
             self.conn.close()
+
+
+def timesync_period(vehicles: int) -> float:
+    """Wall s between two TIMESYNC requests on a link carrying ``vehicles`` (:attr:`LinkPort.timesync_period`)."""
+    return TIMESYNC_PERIOD * max(1.0, vehicles / TIMESYNC_ANSWERS)
 
 
 def port_for(ports: dict[str, LinkPort], url: str, **kw: Any) -> LinkPort:

@@ -82,6 +82,7 @@ class VehicleEndpoint:
         radio: Radio | None = None,
         corrupt_ftp: bool = False,
         link_cut: tuple[float, float] | None = None,
+        player_installed: bool = False,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -100,7 +101,7 @@ class VehicleEndpoint:
             sign_encoder(self.mav, signing_key, self._reject_unsigned)
         self.telemetry = Telemetry(self.mav, ap, dyn, rng=rng, pos_noise=pos_noise, mute_at=mute_streams_at)
         self.scripting = SimScripting(ap, self.mav, corrupt_ftp=corrupt_ftp, link_cut=link_cut,
-                                      cut_link=self._cut_link) if ap.kind == "ardupilot" else None
+                                      cut_link=self._cut_link, player_installed=player_installed) if ap.kind == "ardupilot" else None
         """Lua scripting and MAVLink FTP (ArduPilot only): the tau player played on board (:mod:`gcs_tau.sim.playback`)"""
         self.ignored_other_sysid = 0
         self.handler_errors = 0

@@ -72,6 +72,8 @@ class VehicleSpawn:
     """A fault: every file written over MAVLink FTP has one byte changed (ArduPilot only; :mod:`gcs_tau.sim.ftp`)."""
     link_cut: tuple[float, float] | None = None
     """A fault: ``(mission s after its on-board start, seconds)``, the link silent and deaf then, restored after (ArduPilot only)."""
+    player_installed: bool = False
+    """The tau player is in its scripts folder from the start, as on an SD card of an earlier flight (ArduPilot only)."""
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_MODELS:
@@ -221,7 +223,7 @@ class SimEngine:
                 ep = VehicleEndpoint(ap, self.dyn, host=cfg.host, port=port, out=out, signing_key=cfg.signing_key,
                                      loss=cfg.loss, latency_ms=cfg.latency_ms, drop_link_at=s.drop_link_at, mute_streams_at=s.mute_streams_at,
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
-                                     shared=self.shared, corrupt_ftp=s.corrupt_ftp,
+                                     shared=self.shared, corrupt_ftp=s.corrupt_ftp, player_installed=s.player_installed,
                                      link_cut=None if s.link_cut is None else (float(s.link_cut[0]), float(s.link_cut[1])),
                                      radio=cfg.radio(i) if cfg.radio_baud is not None and self.shared is None else None)
                 self.endpoints.append(ep)

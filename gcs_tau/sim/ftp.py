@@ -3,7 +3,8 @@
 It answers what :class:`gcs_tau.mavlink.ftp.FtpClient` (and pymavlink's ``mavftp`` for these
 operations) sends, as ArduPilot's ``GCS_FTP.cpp`` does: ResetSessions, OpenFileRO (Ack with the
 size), ReadFile, CreateFile (truncates), WriteFile, TerminateSession, RemoveFile, ListDirectory
-(``F<name>\\t<size>\\0`` / ``D<name>\\0`` entries from ``offset``). A reply carries the request's
+(``F<name>\\t<size>\\0`` / ``D<name>\\0`` entries from ``offset``), CalcFileCRC32 (the file's
+:func:`gcs_tau.mavlink.ftp.ap_crc32`; a missing file ``failed (errno) 2``, as ArduPilot answers). A reply carries the request's
 ``seq`` + 1, and a repeated request (same ``seq``) gets the last reply again. One file open at a
 time. The folders are fixed: ``scripts`` (the simulator's, as SITL's ``WORKDIR/scripts/``) and
 ``@SYS``; a path in another folder is FileNotFound. ``corrupt``: every file written has one byte
@@ -20,6 +21,7 @@ from gcs_tau.mavlink.ftp import (
     ERR_FAIL,
     ERR_FILE_NOT_FOUND,
     OP_ACK,
+    OP_CRC32,
     OP_CREATE,
     OP_LIST,
     OP_NACK,
@@ -30,10 +32,12 @@ from gcs_tau.mavlink.ftp import (
     OP_TERMINATE,
     OP_WRITE,
     FtpPacket,
+    ap_crc32,
 )
 
 FOLDERS = ("scripts", "@SYS")
-ERR_SESSION, ERR_UNKNOWN = 4, 7
+ERR_ERRNO, ERR_SESSION, ERR_UNKNOWN = 2, 4, 7
+ENOENT = 2
 
 
 class SimFtpServer:
@@ -119,6 +123,11 @@ class SimFtpServer:
             body = req.data[:req.size]
             self.files[path] = data[:req.offset].ljust(req.offset, b"\0") + body + data[req.offset + len(body):]
             return self._reply(req, offset=req.offset)
+        if op == OP_CRC32:
+            content = self.files.get(self._path(req.data))
+            if content is None:
+                return self._reply(req, ack=False, data=bytes([ERR_ERRNO, ENOENT]))
+            return self._reply(req, data=struct.pack("<I", ap_crc32(content)))
         if op == OP_REMOVE:
             path = self._path(req.data)
             if self.files.pop(path, None) is None:

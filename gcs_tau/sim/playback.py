@@ -23,7 +23,7 @@ import numpy as np
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.mavlink.dialect import mavlink
-from gcs_tau.onboard import PLAYER_NAME
+from gcs_tau.onboard import PLAYER_NAME, player_source
 from gcs_tau.onboard.legs import Legs, parse_legs
 from gcs_tau.sim.autopilot.base import ACCEPTED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.ftp import SimFtpServer
@@ -43,10 +43,12 @@ class SimScripting:
     (``off``, ``load``, ``wait``, ``play``, ``stopped``), ``commanded`` the targets it sent."""
 
     def __init__(self, ap: AutopilotModel, mav: Any, *, corrupt_ftp: bool = False, link_cut: tuple[float, float] | None = None,
-                 cut_link: Callable[[bool], None] | None = None) -> None:
+                 cut_link: Callable[[bool], None] | None = None, player_installed: bool = False) -> None:
         self.ap = ap
         self.mav = mav
         self.ftp = SimFtpServer(corrupt=corrupt_ftp)
+        if player_installed:  # an SD card with the player of an earlier flight
+            self.ftp.files[f"{FOLDER}/{PLAYER_NAME}"] = player_source().encode("ascii")
         self.state = "off"
         self.legs: Legs | None = None
         self.start_ms: int | None = None

@@ -20,6 +20,9 @@ SIGNING_REMEDY = "to fly: set up signing on the vehicle with the same passphrase
 """What helps when a vehicle's signing does not match ours."""
 SILENT_REMEDY = "to fly: check the vehicle is powered, the connect: string in the fleet file (address, port, who speaks first)"
 """What helps when nothing is heard on a vehicle's link."""
+CONNECT_PER_TIMEOUT = 10
+"""Vehicles on one link that :data:`CONNECT_TIMEOUT` is for: a link of more waits longer for their HEARTBEATs
+(a slow radio shared by 50 drops most of what they stream at boot until each is heard and turned down)."""
 SIGNING_GRACE = 2.0
 """Wall s after opening the links: a vehicle whose only traffic fails the signature check by then is not waited for."""
 
@@ -37,14 +40,14 @@ def signing_diagnosis(vid: str, link: VehicleLink) -> str | None:
     return None
 
 
-def silent(vid: str, link: VehicleLink) -> str:
-    """Why ``vid`` is not connected: no HEARTBEAT on its link; on a shared link, from its sysid,
+def silent(vid: str, link: VehicleLink, timeout: float = CONNECT_TIMEOUT) -> str:
+    """Why ``vid`` is not connected: no HEARTBEAT on its link within ``timeout`` s; on a shared link, from its sysid,
     naming the system ids that were seen there."""
     if not link.port.shared:
-        return f"{vid}: no HEARTBEAT on {link.url} within {CONNECT_TIMEOUT:g} s; {SILENT_REMEDY}"
+        return f"{vid}: no HEARTBEAT on {link.url} within {timeout:g} s; {SILENT_REMEDY}"
     seen = sorted(link.port.seen_sysids)
     there = f"sysids seen there: {', '.join(map(str, seen))}" if seen else "no vehicle seen there"
-    return f"{vid}: no HEARTBEAT from sysid {link.state.sysid} on the shared link {link.url} within {CONNECT_TIMEOUT:g} s ({there}); to fly: give it its sysid in the fleet file, or its own link"
+    return f"{vid}: no HEARTBEAT from sysid {link.state.sysid} on the shared link {link.url} within {timeout:g} s ({there}); to fly: give it its sysid in the fleet file, or its own link"
 
 
 def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, ConnectedVehicle]:
@@ -74,6 +77,12 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
         return signing_diagnosis(vid, links[vid]) if signed else None
 
     t_open = time.monotonic()
+    early = s.streams.scale < 1.0  # a slow link shared by many: each vehicle's streams turned down as soon as it is heard
+
+    def quiet_the_heard() -> None:
+        for vid, link in links.items():
+            if link.state.heartbeats > 0 and vid not in s.stream_commands:
+                s.stream_commands[vid] = stream_requests(s, vid, ConnectedVehicle(planned[vid], link, link.state.autopilot, opened[vid]))
 
     def connected() -> bool:
         missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
@@ -82,10 +91,11 @@ def connect(s: Session, planned: Mapping[str, PlannedVehicle]) -> dict[str, Conn
         # signed traffic we cannot accept: known after a couple of seconds, no need to wait longer
         return time.monotonic() - t_open >= SIGNING_GRACE and all(diagnosis(vid) for vid in missing)
 
-    s.hub.wait_until(connected, CONNECT_TIMEOUT)
+    timeout = CONNECT_TIMEOUT * max(1.0, max(len(p.links) for p in s.ports.values()) / CONNECT_PER_TIMEOUT)
+    s.hub.wait_until(connected, timeout, on_step=quiet_the_heard if early else None)
     missing = [vid for vid, link in links.items() if link.state.heartbeats == 0]
     if missing:
-        detail = "; ".join(diagnosis(m) or silent(m, links[m]) for m in missing)
+        detail = "; ".join(diagnosis(m) or silent(m, links[m], timeout) for m in missing)
         raise Refused(f"no heartbeat: {detail}")
     out = {vid: ConnectedVehicle(v, links[vid], links[vid].state.autopilot, opened[vid]) for vid, v in planned.items()}
     for vid, c in out.items():
@@ -115,7 +125,8 @@ def _request_telemetry(s: Session, vehicles: Mapping[str, ConnectedVehicle]) -> 
     quiet: dict[str, dict[str, PendingCommand]] = {}
     kw = s.command_options()
     for vid, v in vehicles.items():
-        wanted, quiet[vid] = stream_requests(s, vid, v)
+        early = s.stream_commands.pop(vid, None)
+        wanted, quiet[vid] = early if early is not None else stream_requests(s, vid, v)
         cmds.extend((vid, c) for c in wanted)
         for name in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
             cmds.append((vid, v.link.request_message(message_id(name), **kw)))

@@ -13,9 +13,10 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     s = loop.s
     s.phase = "start"
     s.delivery.start_mission(s.opts.start_delay)
-    s.event("epoch", say=f"synchronised start in {s.opts.start_delay:g} s", epoch_unix=time.time() + s.clock.wall_span(-s.clock.mission_time()))
+    ahead = -s.clock.mission_time()  # the delivery may need longer than start_delay (start files for a big fleet on board)
+    s.event("epoch", say=f"synchronised start in {ahead:.3g} s", epoch_unix=time.time() + s.clock.wall_span(ahead))
     s.flush_rows()
-    loop.run(lambda: s.clock.mission_time() >= 0.0, s.opts.start_delay + 5.0, "synchronised start")
+    loop.run(lambda: s.clock.mission_time() >= 0.0, max(s.opts.start_delay, ahead) + 5.0, "synchronised start")
     s.phase = "mission"
     loop.watch(tracking=True)
     s.event("mission start", say="mission started")

@@ -48,7 +48,7 @@ def vehicle_waits(s: Session, link: VehicleLink, now: float | None = None) -> li
     speed = s.opts.speedup
     out = waiting_for(st, position_age=_age(now, st.position.rx if st.position else None) * speed,
                       local_age=_age(now, st.local.rx if st.local else None) * speed,
-                      link_timeout=s.opts.link_timeout, min_battery=s.opts.min_battery)
+                      link_timeout=s.streams.report_timeout(s.opts.link_timeout), min_battery=s.opts.min_battery)
     if _needs_arming_mode(link) and "armable" not in out:
         out.append("armable")
     return out

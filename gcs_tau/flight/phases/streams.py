@@ -16,6 +16,8 @@ from gcs_tau.mavlink.autopilots import AUTOPILOTS
 from gcs_tau.mavlink.command import PendingCommand
 from gcs_tau.mavlink.dialect import message_id
 
+FASTEST_BY_DEFAULT = ("ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+"""The streams set first on a slow shared link (what an autopilot streams fastest before it is asked)."""
 RESTORE_TIMEOUT = 5.0
 """Wall s the end waits for the acknowledgements of the restored streams (then the links close anyway)."""
 
@@ -25,15 +27,23 @@ def stream_requests(s: Session, vid: str, v: ConnectedVehicle) -> tuple[list[Pen
     vehicle ``vid``; remembers them in ``s.streams_set`` when its autopilot puts its defaults back."""
     ap = AUTOPILOTS.get(v.autopilot) if v.autopilot is not None else None
     checks = s.streams.checks
-    quiet = {name: hz for name, hz in (ap.quiet_streams if ap is not None else {}).items() if name not in checks}
+    off = dict.fromkeys(s.streams.quiet, 0.0)  # a scaled flight's (slow shared link): put back at the end on every autopilot
+    quiet = {name: hz for name, hz in {**(ap.quiet_streams if ap is not None else {}), **off}.items() if name not in checks}
     kw = s.command_options()
     # the autopilot's unread streams first (one SET_MESSAGE_INTERVAL at a time: each waits for its ACK): PX4's
     # offboard link sends ~27 kB/s by default, ODOMETRY and HIGHRES_IMU alone 11 kB/s, which floods a router
     # (MAVProxy) or a slow link that the ACKs of the later requests must come back through
-    quieted = {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in quiet.items()}
-    wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in checks.items()]
+    if off:  # a scaled flight: the streams autopilots send fastest by default first (ATTITUDE 4-50 Hz, the positions)
+        checks = {name: checks[name] for name in sorted(checks, key=lambda n: n not in FASTEST_BY_DEFAULT)}
+        wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in checks.items()]
+        quieted = {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in quiet.items()}
+    else:
+        quieted = {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in quiet.items()}
+        wanted = [v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in checks.items()]
     if ap is not None and ap.restores_defaults:
         s.streams_set[vid] = [*checks, *quiet]
+    elif off:
+        s.streams_set[vid] = list(off)
     return wanted, quieted
 
 

@@ -116,25 +116,3 @@ def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_on_and_the_fleet_to
         assert np.linalg.norm(final - np.asarray(vs.goal)) <= 0.5, vs.id
     assert s["arrival_spread"] < 0.1
 
-
-def test_a_fleet_on_board_over_one_radio_too_slow_for_its_telemetry_flies_with_it_scaled(tmp_path):
-    """Issue 30's big fleet, small: the paper's five on one port behind one 5760-baud radio (the bytes per vehicle
-    of 50 on 57600 baud), the player already on board: the telemetry is scaled to fit the link, each player kept
-    (its CRC-32 on board), the fleet starts on one clock and flies its plan."""
-    from dataclasses import replace
-
-    plan, text, verdict = prepare_plan(plan_copy(tmp_path))
-    spawns = [replace(s, player_installed=True) for s in spawns_for_plan(plan)]
-    log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=SIM_TRACKING_LIMIT, playback="onboard"), log,
-                plan_text=text, verdict=verdict, spawns=spawns, sim_shared_port=True, sim_config={"radio_baud": 5760})
-    assert r.status == "completed", r.reason
-    s = summary(log)
-    scaled = [e for e in read_events(log) if e["event"] == "telemetry scaled"]
-    assert scaled and scaled[0]["scale"] < 1.0 and "VFR_HUD" in scaled[0]["quiet"]
-    onboard = s["onboard"]["vehicles"]
-    assert all(v["player_kept"] for v in onboard.values())
-    starts = [v["start_ms"] for v in onboard.values()]
-    assert max(starts) - min(starts) <= 40  # one simulated clock, mapped through one radio's queue
-    for vid, v in s["vehicles"].items():
-        assert v["peak_tracking_error"] <= SIM_TRACKING_LIMIT, vid

@@ -8,6 +8,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import pytest
+from test_onboard_upload import _Msg
 
 from gcs_tau.flight.budget import predict
 from gcs_tau.flight.fleetfile import parse_fleet
@@ -18,15 +19,6 @@ from gcs_tau.flight.streamrates import MIN_POSITION_HZ, SCALED_QUIET, TelemetryP
 from gcs_tau.mavlink.port import TIMESYNC_PERIOD, timesync_period
 
 RADIO = "/dev/ttyUSB0,57600"
-
-
-class _Msg:
-    def __init__(self, kind, **fields):
-        self._kind = kind
-        self.__dict__.update(fields)
-
-    def get_type(self):
-        return self._kind
 
 
 def test_a_vehicle_whose_timesync_answers_queue_is_mapped_by_its_telemetry_too():

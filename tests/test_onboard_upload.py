@@ -127,8 +127,8 @@ def test_the_crc_on_board_is_ardupilots_and_a_player_already_there_is_not_writte
     assert ap_crc32(player[:1000]) == bitwise(player[:1000])
     server = SimFtpServer()
     ftp = FtpClient(FakeLink(server), _wait)
-    assert _present(ftp, "tau_player.lua", player) is None  # not there: FailErrno ENOENT, as ArduPilot says
-    with pytest.raises(FtpError, match=r"failed \(errno\) 2"):
+    assert _present(ftp, "tau_player.lua", player) is None  # not there: FileNotFound, as ArduCopter 4.6 SITL says
+    with pytest.raises(FtpError, match="file not found"):
         ftp.crc32("scripts/tau_player.lua")
     server.files["scripts/tau_player.lua"] = player
     assert ftp.crc32("scripts/tau_player.lua") == ap_crc32(player)

@@ -214,8 +214,8 @@ class FtpClient:
         return bytes(out)
 
     def crc32(self, path: str) -> int:
-        """The vehicle's :func:`ap_crc32` of ``path`` (CalcFileCRC32); ``FtpError`` on a Nack (ArduPilot: a
-        missing file is ``failed (errno) 2``; a server without the operation: ``unknown command``)."""
+        """The vehicle's :func:`ap_crc32` of ``path`` (CalcFileCRC32); ``FtpError`` on a Nack (ArduCopter 4.6
+        SITL: a missing file is ``file not found``; a server without the operation: ``unknown command``)."""
         got = self.request(OP_CRC32, data=path.encode("ascii"))
         if got.size < 4:
             raise FtpError(f"CalcFileCRC32 of {path}: {got.size} bytes in the answer, 4 expected", ERR_FAIL)

@@ -4,7 +4,7 @@ It answers what :class:`gcs_tau.mavlink.ftp.FtpClient` (and pymavlink's ``mavftp
 operations) sends, as ArduPilot's ``GCS_FTP.cpp`` does: ResetSessions, OpenFileRO (Ack with the
 size), ReadFile, CreateFile (truncates), WriteFile, TerminateSession, RemoveFile, ListDirectory
 (``F<name>\\t<size>\\0`` / ``D<name>\\0`` entries from ``offset``), CalcFileCRC32 (the file's
-:func:`gcs_tau.mavlink.ftp.ap_crc32`; a missing file ``failed (errno) 2``, as ArduPilot answers). A reply carries the request's
+:func:`gcs_tau.mavlink.ftp.ap_crc32`; a missing file FileNotFound, as ArduCopter 4.6 SITL answers). A reply carries the request's
 ``seq`` + 1, and a repeated request (same ``seq``) gets the last reply again. One file open at a
 time. The folders are fixed: ``scripts`` (the simulator's, as SITL's ``WORKDIR/scripts/``) and
 ``@SYS``; a path in another folder is FileNotFound. ``corrupt``: every file written has one byte
@@ -36,8 +36,7 @@ from gcs_tau.mavlink.ftp import (
 )
 
 FOLDERS = ("scripts", "@SYS")
-ERR_ERRNO, ERR_SESSION, ERR_UNKNOWN = 2, 4, 7
-ENOENT = 2
+ERR_SESSION, ERR_UNKNOWN = 4, 7
 
 
 class SimFtpServer:
@@ -126,7 +125,7 @@ class SimFtpServer:
         if op == OP_CRC32:
             content = self.files.get(self._path(req.data))
             if content is None:
-                return self._reply(req, ack=False, data=bytes([ERR_ERRNO, ENOENT]))
+                return self._nack(req, ERR_FILE_NOT_FOUND)
             return self._reply(req, data=struct.pack("<I", ap_crc32(content)))
         if op == OP_REMOVE:
             path = self._path(req.data)

@@ -9,7 +9,8 @@ others' starts) and an origin, plans it (``gcs-tau plan``), then flies it
 port behind one half-duplex radio) and prints the flight's figures: status, the player and legs upload per
 vehicle and in all, the link's bytes up and down during the mission, the start spread (the players' ``start_ms``
 on the simulator's one clock, and as the ground station measured it), the arrival spread, tracking RMS and max,
-the radio's queue delay and drops. Not a suite test (~10 min wall at ``--speedup 2`` for 50 vehicles).
+the radio's queue delay and drops. Not a suite test (50 vehicles at ``--speedup 2``: ~6 min wall, ~3 min with
+``--player-installed``).
 
     .venv/bin/python benchmarks/bench_onboard_fleet.py [--n 50] [--baud 57600] [--speedup 2] [--keep DIR]
 """

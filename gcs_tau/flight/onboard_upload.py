@@ -1,9 +1,11 @@
 """Putting the player and one vehicle's legs on board (docs/onboard.md, "How it reaches a vehicle").
 
-:func:`upload` checks that the vehicle runs Lua scripts (``SCR_ENABLE``), writes ``tau_player.lua``
-and the legs file into its scripts folder with MAVLink FTP (``scripts/`` on the simulator and SITL,
-``APM/scripts/`` on an SD card: the first the vehicle accepts, in the player's own order), removes
-an old start file, reads both files back and compares their FNV-1a hashes with what was written,
+:func:`upload` checks that the vehicle runs Lua scripts (``SCR_ENABLE``), keeps a ``tau_player.lua``
+already on board byte for byte (its CRC-32 asked: CalcFileCRC32) or writes it, writes the legs file
+into its scripts folder with MAVLink FTP (``scripts/`` on the simulator and SITL, ``APM/scripts/`` on
+an SD card: the first the vehicle accepts, in the player's own order), removes an old start file,
+checks what it wrote on board (the vehicle's CRC-32 of it; a server without CalcFileCRC32: read back,
+FNV-1a hashes compared),
 restarts scripting (MAV_CMD_SCRIPTING) and waits for the player's report
 ``tau: <id> <n> <mode> legs hash <hex>`` (STATUSTEXT, chunks joined) with the hash written.
 Anything else refuses the vehicle (:class:`OnboardRefused`) with what to set or what differed:

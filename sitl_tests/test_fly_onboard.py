@@ -82,7 +82,7 @@ def _refused(tmp_path, changes):
 
 def test_an_upload_that_does_not_read_back_as_written_is_refused_before_arming(tmp_path):
     r, log = _refused(tmp_path, {"uav3": {"corrupt_ftp": True}})
-    assert "vehicle uav3" in r.reason and "read back does not match what was written" in r.reason
+    assert "vehicle uav3" in r.reason and "on board does not match what was written" in r.reason
     assert "armed" not in event_names(log)
 
 
@@ -115,3 +115,4 @@ def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_on_and_the_fleet_to
         final = true_positions(log, vs.id, (o.lat, o.lon, o.alt))[-1]
         assert np.linalg.norm(final - np.asarray(vs.goal)) <= 0.5, vs.id
     assert s["arrival_spread"] < 0.1
+

@@ -42,6 +42,9 @@ TIMESYNC_FLIGHT_PERIOD = 5.0
 """Wall s between two TIMESYNC requests once the mission is under way (:meth:`LinkPort.timesync_in_flight`):
 a request and its answer cost 30 B each way, 60 B/s of a vehicle's budget at 1 s, 12 at 5 s (issue 25);
 what reads them then (the link latency, the on-board player's clock drift) changes over tens of seconds."""
+TIMESYNC_ANSWERS = 5.0
+"""Answers per wall s a link's TIMESYNC request may cost at most: a link with more vehicles asks less often
+(:meth:`LinkPort.timesync_period`; 50 vehicles on one radio: every 10 s, ~150 B/s of answers, not 1.5 kB/s)."""
 MAX_READS = 1000
 """Messages read per :meth:`LinkPort.poll` (bounded: never starve the other links)."""
 
@@ -80,8 +83,7 @@ class LinkPort:
         """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
         self._last_heartbeat = -math.inf
-        self.timesync_period = TIMESYNC_PERIOD
-        """Wall s between two TIMESYNC requests (:data:`TIMESYNC_PERIOD`, :data:`TIMESYNC_FLIGHT_PERIOD` in flight)."""
+        self._in_flight = False
         self._last_timesync = -math.inf
         try:
             self.conn = mavutil.mavlink_connection(url, baud=baud, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,
@@ -147,8 +149,13 @@ class LinkPort:
             self.send(self.conn.mav.timesync_encode(0, int(now * 1e9)))
 
     def timesync_in_flight(self) -> None:
-        """From now on a TIMESYNC request every :data:`TIMESYNC_FLIGHT_PERIOD` wall s (the next one that long after the last)."""
-        self.timesync_period = TIMESYNC_FLIGHT_PERIOD
+        """From now on TIMESYNC at its in-flight period (:data:`TIMESYNC_FLIGHT_PERIOD`; the next request that long after the last)."""
+        self._in_flight = True
+
+    @property
+    def timesync_period(self) -> float:
+        """Wall s between two TIMESYNC requests on this link (:func:`timesync_period` of its vehicles)."""
+        return timesync_period(len(self.links), self._in_flight)
 
     # ---- receiving ----------------------------------------------------------------
 
@@ -193,6 +200,12 @@ class LinkPort:
         self.closed = True
         with contextlib.suppress(OSError):
             self.conn.close()
+
+
+def timesync_period(vehicles: int, in_flight: bool = False) -> float:
+    """Wall s between two TIMESYNC requests on a link carrying ``vehicles``, before the mission is under way or
+    ``in_flight`` (:attr:`LinkPort.timesync_period`): at most :data:`TIMESYNC_ANSWERS` answers a second."""
+    return (TIMESYNC_FLIGHT_PERIOD if in_flight else TIMESYNC_PERIOD) * max(1.0, vehicles / TIMESYNC_ANSWERS)
 
 
 def port_for(ports: dict[str, LinkPort], url: str, **kw: Any) -> LinkPort:

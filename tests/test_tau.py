@@ -208,6 +208,8 @@ def test_gap_only_evaluation_is_the_intrinsic_gap_bit_for_bit(law):
     s = np.concatenate([np.linspace(0, 1, 2000), 1 - np.logspace(-1, -15, 60), np.logspace(-15, -1, 60)])
     assert np.array_equal(tau.intrinsic_gap(law, s), tau.intrinsic(law, s)[0])
     assert np.array_equal(tau.intrinsic_gap(law, s.reshape(-1, 4)), tau.intrinsic(law, s)[0].reshape(-1, 4))
+    # a non-contiguous s (a transposed view) gets the same values, the end series included
+    assert np.array_equal(tau.intrinsic_gap(law, s.reshape(4, -1).T), tau.intrinsic(law, s)[0].reshape(4, -1).T)
 
 
 @pytest.mark.parametrize("law", tau.LAWS)

@@ -109,9 +109,9 @@ def _h_gap(s: Array) -> tuple[Array, Array, Array]:
     a = TWO_PI * np.where(low, s, 1.0 - s)
     sin_a = np.sin(a)
     u = np.where(low, sin_a / TWO_PI + (1.0 - s), (a - sin_a) / TWO_PI)
-    end = np.flatnonzero(~low.ravel() & (a.ravel() < 0.5))
-    if end.size:
-        u.ravel()[end] = _one_minus_sin_series(a.ravel()[end]) / TWO_PI
+    end = ~low & (a < 0.5)  # a mask, not indices into ravel(): that would be a copy for a non-contiguous s
+    if end.any():
+        u[end] = _one_minus_sin_series(a[end]) / TWO_PI
     return a, sin_a, u
 
 

@@ -162,11 +162,11 @@ class _Sweep:
     @classmethod
     def of(cls, lo: Array, hi: Array, reach: float, a: IntArray, b: IntArray) -> _Sweep:
         N = lo.shape[1]
-        cmin = np.minimum(lo.min(axis=(0, 1, 2)), hi.min(axis=(0, 1, 2)))
-        cmax = np.maximum(lo.max(axis=(0, 1, 2)), hi.max(axis=(0, 1, 2)))
-        centre_lo = 0.5 * (lo + hi).reshape(-1, 3).min(axis=0)
-        centre_hi = 0.5 * (lo + hi).reshape(-1, 3).max(axis=0)
-        axis = int(np.argmax(centre_hi - centre_lo))
+        # lo <= hi box by box: the extremes of the boxes are lo's least and hi's greatest
+        cmin = lo.reshape(-1, 3).min(axis=0)
+        cmax = hi.reshape(-1, 3).max(axis=0)
+        centres = (lo + hi).reshape(-1, 3)  # twice the centres: the same spread order
+        axis = int(np.argmax(0.5 * centres.max(axis=0) - 0.5 * centres.min(axis=0)))
         o1, o2 = (ax for ax in range(3) if ax != axis)
         span = float(max(np.abs(cmin[axis]), np.abs(cmax[axis]))) + reach + 1.0
         pair_id = np.full((N, N), -1, dtype=np.intp)

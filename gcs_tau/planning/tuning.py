@@ -40,7 +40,7 @@ class Tuning:
     window: int = conflict.DEFAULT_WINDOW
     max_samples: int = 2000
     full_budget_fleet: int = 10
-    min_global_iterations: int = 30
+    min_global_iterations: int = 5
     pso: PSOSettings = field(default_factory=PSOSettings)
 
 

@@ -20,7 +20,6 @@ from gcs_tau.flight.phases.climb import CLIMBED_WITHIN
 from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
 
-
 CLOCK_SLACK = 0.25  # s: 11.98 s from OFFBOARD to the hold seen on CI for a 12 s grace + window
 
 

@@ -322,10 +322,10 @@ def test_stagnation_exit_hands_a_hopeless_global_stage_to_cr_dst_early(needs_del
 
 def test_global_budget_shrinks_only_for_fleets_beyond_the_papers():
     t = Tuning()
-    # IterMax x 10 / N above 10 vehicles, at least 5 (issue 27: the CR stages remove a large
+    # IterMax x (10 / N)^2 above 10 vehicles, at least 5 (issue 27: the CR stages remove a large
     # fleet's conflicts several times more cheaply than more global iterations)
-    assert [global_iterations(t, 150, n) for n in (2, 10, 11, 20, 50, 100, 200, 500)] == [150, 150, 137, 75, 30, 15, 8, 5]
-    assert global_iterations(t, 20, 11) == 19 and global_iterations(t, 3, 100) == 3  # never more than asked
+    assert [global_iterations(t, 150, n) for n in (2, 10, 11, 20, 30, 50, 500)] == [150, 150, 124, 38, 17, 6, 5]
+    assert global_iterations(t, 20, 11) == 17 and global_iterations(t, 3, 100) == 3  # never more than asked
 
 
 def test_forced_pairs_are_exactly_the_ones_that_must_meet_on_a_line():

@@ -21,9 +21,10 @@ class Tuning:
     missions get a coarser grid and a proportionally larger margin: still sound);
     ``full_budget_fleet``: fleets up to this size give the global stage the whole IterMax;
     a larger fleet of N vehicles stops it after ``max(min_global_iterations, IterMax *
-    full_budget_fleet / N)`` iterations (its inertia schedule still spans IterMax: a run
-    that ends earlier is unchanged); a global iteration costs ~N times a CR-DST one, and
-    the CR stages remove the last few conflicts of a large fleet far more cheaply;
+    (full_budget_fleet / N)^2)`` iterations (its inertia schedule still spans IterMax: a run
+    that ends earlier is unchanged); a global iteration evaluates all N vehicles and their
+    close pairs (~N to N^2 times a CR-DST iteration), and the CR stages remove a large
+    fleet's conflicts several times more cheaply (issue 27, ``docs/benchmarks.md``);
     ``seed_initial``: put one deterministic particle in
     every swarm (straight lines for the global stage, the current trajectory for the
     CR stages) so no stage returns worse than its starting point; ``pso``: the constants
@@ -48,7 +49,7 @@ def global_iterations(tuning: Tuning, iterations: int, n_vehicles: int) -> int:
     """IterMax of the global stage for a fleet of ``n_vehicles`` (see :class:`Tuning`)."""
     if n_vehicles <= tuning.full_budget_fleet:
         return iterations
-    scaled = -(-iterations * tuning.full_budget_fleet // n_vehicles)  # ceil
+    scaled = -(-iterations * tuning.full_budget_fleet**2 // n_vehicles**2)  # ceil
     return min(iterations, max(tuning.min_global_iterations, scaled))
 
 

@@ -32,7 +32,7 @@ from gcs_tau.sitl.probe import Probe
 from gcs_tau.sitl.ring import ORIGIN, PX4_TOLERANCE, ring_mission, start_ring
 from gcs_tau.sitl.stacks import StackFleet
 
-pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-stacks")]
+pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-faults")]  # its own fleet: beside the real-stack group
 
 LAYOUT = [("fa1", "arducopter", 30.0), ("fa2", "arducopter", 150.0), ("fp1", "px4", 270.0)]
 

@@ -32,6 +32,8 @@ PAGE_BUDGET_MS = 15000
 
 VIEW_BUDGET_MS = 3000
 """Page time the replay view runs for: 30 polls at its 100 ms."""
+LIVE_BUDGET_MS = 8000
+"""Page time the live view runs for mid-flight: on a busy machine its first state came later than 3 s."""
 
 
 def test_the_plan_page_draws_every_vehicle_and_moves_them_offline(tmp_path: Path) -> None:
@@ -161,8 +163,8 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
         while _state(url)["status"] != "mission":  # the synchronised start happened
             assert proc.poll() is None and time.monotonic() < deadline, "the flight never reached its mission"
             time.sleep(0.2)
-        first = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "live1.png", no_network=False)
-        second = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "live2.png", no_network=False)
+        first = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live1.png", no_network=False)
+        second = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live2.png", no_network=False)
         assert proc.wait(timeout=180) == 0  # the flight completed, the view did not get in its way
     finally:
         _stop(proc)

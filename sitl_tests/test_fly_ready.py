@@ -18,9 +18,10 @@ from gcs_tau.sim import spawns_for_plan
 
 BOOT = 20.0
 """Sim s until the simulated vehicles are ready (fix, origin, position, pre-arm checks)."""
-DISARM_LAND = 10.0
+DISARM_LAND = 20.0
 """Sim s from touchdown to PX4's disarm (COM_DISARM_LAND, 2 s by default): long enough that a `fly`
-started right after the last one ended finds the vehicles still armed."""
+started right after the last one ended finds the vehicles still armed (10 s was not, once, beside
+the real stacks and another simulated flight)."""
 
 
 def entries(fleet):

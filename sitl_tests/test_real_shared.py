@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from flyhelp import BEYOND_SUITE, fly_cli
+from flyhelp import fly_cli
 from realfleet import AC_RMS, PX4_RMS
 from realflight import flight_figures, fly_real
 from test_fly_forward import free_udp_port
@@ -121,7 +121,6 @@ def test_three_ardupilot_sitl_behind_one_mavproxy_fly_through_one_connection(ard
     assert_own_tlogs(log, vehicles)
 
 
-@BEYOND_SUITE
 def test_a_mixed_ardupilot_and_px4_fleet_behind_one_mavproxy_flies_through_one_connection(ardupilot_fleet, px4_fleet, tmp_path, real_figures):
     """Two ArduCopter SITL (TCP masters) and one or two PX4 SIH (UDP masters) on one router port: PX4's
     offboard streams are turned down through the router (SET_MESSAGE_INTERVAL to its sysid), its

@@ -2,7 +2,7 @@
 
 Per vehicle, up (GCS to vehicle): its setpoints (SET_POSITION_TARGET_LOCAL_NED at the setpoint
 rate). Per link, up: the GCS HEARTBEAT (1 Hz) and the TIMESYNC request (every
-:data:`~gcs_tau.mavlink.port.TIMESYNC_FLIGHT_PERIOD` wall s once the mission is under way), once for every vehicle on it. Per vehicle,
+:func:`~gcs_tau.mavlink.port.timesync_period` wall s once the mission is under way), once for every vehicle on it. Per vehicle,
 down: the telemetry gcs-tau requests in flight (``streams``: :meth:`gcs_tau.flight.streamrates.TelemetryPlan.flight`), the
 vehicle's HEARTBEAT, the messages its autopilot still streams without being asked once its
 other default streams are turned down (``AutopilotType.unrequested_hz``, the larger of them

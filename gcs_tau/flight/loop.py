@@ -41,9 +41,9 @@ def on_plan(sample: Sample, traj: Trajectory, t: float) -> Sample:
     """Where a vehicle playing its plan on board is at mission time ``t``: the plan there, off it by what its
     latest ``sample`` was off it (its position reported slowly over a shared radio: a report 1 s old moved on with
     its velocity alone misses 1 m at the plan's 2 m/s^2, which the separation check would take for a conflict)."""
-    p_then = traj.state(np.array([sample.t]))[0].reshape(3)
-    p_now, v_now, _ = (np.asarray(x, float).reshape(3) for x in traj.state(np.array([max(t, sample.t)])))
-    return Sample(max(t, sample.t), p_now + (sample.pos - p_then), v_now)
+    now = max(t, sample.t)
+    p, v, _ = traj.state(np.array([sample.t, now]))
+    return Sample(now, p[1] + (sample.pos - p[0]), v[1])
 
 
 class FlightLoop:
@@ -172,7 +172,7 @@ class FlightLoop:
         unreported = {v: t for v, t in s.unreported(flying, now).items() if silent.get(v, 0.0) < timeout / 2}
         for vid in [v for v in unreported if s.delivery.autonomous(v)]:  # playing on board: unmonitored is unheard
             silent[vid] = max(silent.get(vid, 0.0), unreported.pop(vid))
-        self._autonomous_silences(silent)
+        self._autonomous_silences(silent, timeout)
         for vid in self._lost:  # where it was when last heard is not where it is: no separation from it
             samples.pop(vid, None)
         modes: dict[str, str] = {}
@@ -189,12 +189,11 @@ class FlightLoop:
         if a.abort is not None:
             raise FlightAborted(a.abort)
 
-    def _autonomous_silences(self, silent: dict[str, float]) -> None:
+    def _autonomous_silences(self, silent: dict[str, float], timeout: float) -> None:
         """Take out of ``silent`` the vehicles flying on without the link (on-board playback; their silence
         is the longer of unheard and no position reported): a silence of one is said once ("link lost") and
-        its end ("link back"), not a reason to abort the fleet."""
+        its end ("link back"), not a reason to abort the fleet; ``timeout`` (vehicle s) the monitor's for a report."""
         s = self.s
-        timeout = s.streams.flight_report_timeout(s.opts.link_timeout)
         for vid in [v for v in silent if s.delivery.autonomous(v)]:
             gone = silent.pop(vid) > timeout
             if gone and vid not in self._lost:

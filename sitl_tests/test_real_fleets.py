@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 from flyhelp import assert_log_complete, event_names, fly_cli
-from realfleet import AC_RMS, PX4_RMS
+from realfleet import AC_RMS, PX4_RMS, PX4_SPREAD
 from realflight import flight_figures, fly_real
 
 from gcs_tau.core.missionfile import load_mission
@@ -48,9 +48,8 @@ def fly_crossing(fleet, vehicles, tmp_path, name, tolerance, *extra, prepare=Non
 
 def assert_nominal(log, fig, *, rms, tolerance, spread=0.5):
     """A nominal flight: completed, every vehicle on track and arrived together (the summary's
-    arrival spread below ``spread`` s: issue 10's target, PX4 SIH with its defaults too, whose
-    0.3-0.5 m wander makes each time lag uncertain by ~0.1 s: 0.04-0.34 s in the ~35 PX4 crossings
-    of stops 20 and 21, 0.63 s once before), separation kept."""
+    arrival spread below ``spread`` s: issue 10's 0.5 s, :data:`PX4_SPREAD` for PX4 SIH with its
+    defaults), separation kept."""
     s = read_summary(log)
     assert fig["status"] == "completed", fig["reason"]
     for vid, v in fig["vehicles"].items():
@@ -82,7 +81,7 @@ def test_three_px4_sih_vehicles_fly_crossing_paths(px4_fleet, tmp_path, real_fig
     fig = flight_figures(log)
     real_figures("3 PX4 SIH, crossing", fig)
     assert code == 0
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE)
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, spread=PX4_SPREAD)
     events = read_events(log)
     # the airframe drag given with --drag-feed-forward was fed forward
     drag = {e["vehicle"]: e["drag_per_s"] for e in events if e["event"] == "drag feed-forward"}
@@ -99,7 +98,7 @@ def test_a_mixed_fleet_of_two_ardupilot_and_two_px4_vehicles_flies_one_plan(ardu
     real_figures("2 ArduCopter + 2 PX4, one plan", fig)
     assert code == 0
     assert {vid: v["autopilot"] for vid, v in fig["vehicles"].items()} == {"ac1": "ardupilot", "px1": "px4", "ac2": "ardupilot", "px2": "px4"}
-    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE)
+    assert_nominal(log, fig, rms=PX4_RMS, tolerance=PX4_TOLERANCE, spread=PX4_SPREAD)
 
 
 def test_a_saved_plan_replays_on_real_vehicles(ardupilot_fleet, tmp_path, real_figures):

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import fly_cli
-from realfleet import AC_RMS, PX4_RMS
+from realfleet import AC_RMS, PX4_RMS, PX4_SPREAD
 from realflight import flight_figures, fly_real
 from test_fly_forward import free_udp_port
 
@@ -141,7 +141,7 @@ def test_a_mixed_ardupilot_and_px4_fleet_behind_one_mavproxy_flies_through_one_c
     real_figures(f"2 ArduCopter + {len(px)} PX4 behind one MAVProxy, one connection", fig)
     s = read_summary(log)
     assert code == 0 and s["status"] == "completed", s["reason"]
-    assert fig["arrival_spread"] < 0.5 and fig["flown_separation"] >= s["safe_distance"], fig
+    assert fig["arrival_spread"] < PX4_SPREAD and fig["flown_separation"] >= s["safe_distance"], fig
     (link,) = s["links"].values()
     assert link["vehicles"] == [v.id for v in vehicles]
     assert {v.id: s["vehicles"][v.id]["autopilot"] for v in vehicles} == {v.id: v.stack.autopilot for v in vehicles}

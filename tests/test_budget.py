@@ -181,3 +181,14 @@ def test_the_downlink_counts_what_each_autopilot_still_sends_unasked_and_the_lar
     assert by["unknown"].down == by["px4"].down and by["px4"].up == by["ardupilot"].up
     # the turned-down streams cost their commands once, before the mission
     assert command_burst(False, px4) > command_burst(False, ap)
+
+
+def test_a_radio_of_vehicles_that_all_play_on_board_fits_at_any_setpoint_rate_or_at_none():
+    ids = [f"uav{k}" for k in range(1, 6)]
+    onboard = predict({RADIO: ids}, {RADIO: 5760.0}, rate_hz=20.0, signed=False, streams=STREAMS, on_board=ids)[0]
+    assert onboard.fits and onboard.fitting_rate() == float("inf")
+    assert onboard.record()["fitting_rate_hz"] is None  # "any", not a number of 1e12 Hz
+    # the same five, too many for a 1200-baud link even without setpoints: no rate is offered
+    slow = predict({RADIO: ids}, {RADIO: 120.0}, rate_hz=20.0, signed=False, streams=STREAMS, on_board=ids)[0]
+    assert not slow.fits and slow.fitting_rate() == 0.0
+    assert "even no setpoints would not fit" in (refusal([slow]) or "")

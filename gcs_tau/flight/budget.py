@@ -97,18 +97,21 @@ class LinkNeed:
         return self.available is None or self.total <= self.available
 
     def fitting_rate(self) -> float:
-        """The highest setpoint rate (Hz, vehicle time) at which the link fits; 0 when even no setpoints would not."""
+        """The highest setpoint rate (Hz, vehicle time) at which the link fits; 0 when even no setpoints would not;
+        ``inf`` when any rate would (an unlimited link, or no vehicle on it streamed: every one plays on board)."""
         if self.available is None:
             return math.inf
         rest = self.total - self.setpoint_Bps_per_hz * self.rate_hz
+        if self.setpoint_Bps_per_hz == 0.0:
+            return math.inf if rest <= self.available else 0.0
         return max(0.0, (self.available - rest) / self.setpoint_Bps_per_hz)
 
     def record(self) -> dict[str, object]:
-        """JSON-ready figures (B/s)."""
+        """JSON-ready figures (B/s; ``fitting_rate_hz`` None when any setpoint rate fits)."""
         return {"vehicles": list(self.vehicles), "up_Bps": round(self.up, 1), "down_Bps": round(self.down, 1),
                 "total_Bps": round(self.total, 1), "capacity_Bps": self.capacity,
                 "available_Bps": None if self.available is None else round(self.available, 1),
-                "fitting_rate_hz": None if self.available is None else round(self.fitting_rate(), 2)}
+                "fitting_rate_hz": None if math.isinf(fit := self.fitting_rate()) else round(fit, 2)}
 
 
 def unrequested_Bps(ap: AutopilotType, signed: bool) -> float:
@@ -166,7 +169,7 @@ def predict(links: Mapping[str, Sequence[str]], capacities: Mapping[str, float |
         floor = max((ap.min_setpoint_hz for ap in (AUTOPILOTS.values() if None in aps else aps) if ap is not None), default=1.0)
         streamed = sum(1 for vid in ids if vid not in on_board)
         out.append(LinkNeed(url, tuple(ids), link_rates(signed, speedup, len(ids)) + sum(r[0] for r in rates), sum(r[1] for r in rates),
-                            capacities.get(url), max(streamed, 1e-9) * per_hz, rate_hz, floor))
+                            capacities.get(url), streamed * per_hz, rate_hz, floor))
     return out
 
 

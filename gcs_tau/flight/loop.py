@@ -167,7 +167,7 @@ class FlightLoop:
                 samples[v.id] = on_plan(latest, v.plan.traj, t) if s.delivery.autonomous(v.id) else latest
         flying = [v.id for v in self.vehicles.values() if v.took_off]
         silent = s.silences(flying, now)
-        timeout = s.streams.flight_report_timeout(s.opts.link_timeout)  # longer with telemetry scaled to a slow shared link
+        timeout = s.streams.report_timeout(s.opts.link_timeout, in_flight=True)  # longer with telemetry scaled to a slow shared link
         # no position while it still speaks (heard within half the timeout); else it is silent, not unreported
         unreported = {v: t for v, t in s.unreported(flying, now).items() if silent.get(v, 0.0) < timeout / 2}
         for vid in [v for v in unreported if s.delivery.autonomous(v)]:  # playing on board: unmonitored is unheard

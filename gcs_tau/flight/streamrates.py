@@ -99,18 +99,15 @@ class TelemetryPlan:
         scale = min(1.0, max(MIN_SCALE, float(scale)))
         return TelemetryPlan(self.position_hz, scale, SCALED_QUIET if scale < 1.0 else ())
 
-    def report_timeout(self, link_timeout: float) -> float:
-        """Vehicle s after which the readiness wait no longer counts a position estimate as streaming:
-        ``link_timeout``, or :data:`REPORTS_PER_TIMEOUT` periods of the slower position stream when longer."""
+    def report_timeout(self, link_timeout: float, *, in_flight: bool = False) -> float:
+        """Vehicle s after which a position estimate no longer counts as streaming: ``link_timeout``, or
+        :data:`REPORTS_PER_TIMEOUT` periods of the slower position stream when longer. Before arming (the
+        readiness wait) that is GLOBAL_POSITION_INT or LOCAL_POSITION_NED at their check rates; ``in_flight``
+        (the monitor: silence, or no position report) GLOBAL_POSITION_INT at its flight rate (a scaled flight:
+        a 57600-baud radio of 50 vehicles queues their HEARTBEATs up to ~1 s behind the others' traffic)."""
         checks = self.checks
-        slowest = min(checks[POSITION], checks["LOCAL_POSITION_NED"])
-        return max(float(link_timeout), REPORTS_PER_TIMEOUT / slowest)
-
-    def flight_report_timeout(self, link_timeout: float) -> float:
-        """Vehicle s of silence, or without a position report, after which the monitor takes a vehicle in flight as
-        lost: ``link_timeout``, or :data:`REPORTS_PER_TIMEOUT` periods of its position stream when longer (a scaled
-        flight: a 57600-baud radio of 50 vehicles queues their HEARTBEATs up to ~1 s behind the others' traffic)."""
-        return max(float(link_timeout), REPORTS_PER_TIMEOUT / self.flight[POSITION])
+        hz = self.flight[POSITION] if in_flight else min(checks[POSITION], checks["LOCAL_POSITION_NED"])
+        return max(float(link_timeout), REPORTS_PER_TIMEOUT / hz)
 
     def record(self) -> dict[str, Any]:
         return {"checks_hz": self.checks, "flight_hz": self.flight, "scale": self.scale, "quiet": list(self.quiet)}

@@ -80,7 +80,7 @@ def row_fleet(sim_fleet: Callable[..., SimFleet]) -> Callable[..., SimFleet]:
 # The ``test_real_*`` tests fly real ArduCopter 4.6 SITL and PX4 1.15 SIH vehicles
 # (``gcs_tau.sitl.stacks``, from ``$GCS_TAU_SITL_DIR`` or ``../shared/sitl``). The session's
 # fleets are started when the first test using one begins (not beside the unit tests or the
-# fleet that ``test_real_faults.py`` boots, whose CPU the PX4 stacks would share), and are
+# fleets that ``test_real_faults.py`` and ``test_real_onboard.py`` boot, whose CPU the PX4 stacks would share), and are
 # stopped after the last test that uses them (and at the end of the session in any case, also
 # on failure or Ctrl-C). Between their tests every ArduCopter is held (``StackFleet.hold``:
 # ArduCopter SITL runs only while a client is connected), during a test its port is the test's.
@@ -289,10 +289,23 @@ def flown_figures() -> Callable[[str], tuple[dict, Path] | None]:
     return find
 
 
-@pytest.fixture
-def fresh_stacks() -> Iterator[StackFleet]:
-    """An empty :class:`StackFleet` for stacks a test starts itself (stopped after the test)."""
+def _own_stacks() -> Iterator[StackFleet]:
+    """An empty :class:`StackFleet`, closed (every stack it started stopped) when the fixture ends; skipped
+    with the reason when the stacks are not there."""
     if STACKS_MISSING:
         pytest.skip(STACKS_MISSING)
     with StackFleet(STACKS_DIR) as stacks:
         yield stacks
+
+
+@pytest.fixture
+def fresh_stacks() -> Iterator[StackFleet]:
+    """An empty :class:`StackFleet` for stacks a test starts itself (stopped after the test)."""
+    yield from _own_stacks()
+
+
+@pytest.fixture(scope="module")
+def module_stacks() -> Iterator[StackFleet]:
+    """An empty :class:`StackFleet` for a test module's own fleet (``test_real_faults.py``,
+    ``test_real_onboard.py``: stopped after the module's last test)."""
+    yield from _own_stacks()

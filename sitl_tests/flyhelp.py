@@ -162,9 +162,3 @@ def assert_refused_by_the_link_budget(log: Path, code: int, capacity: str, avail
     for vid in ("uav1", "uav2", "uav3", "uav4", "uav5"):
         assert not sim_track(log, vid)["armed"].any(), vid
 
-
-BEYOND_SUITE = pytest.mark.skipif(
-    os.environ.get("GCS_TAU_REAL_EXTRA") != "1",
-    reason="a real-stack flight beyond the 20-minute suite: GCS_TAU_REAL_EXTRA=1 flies it (docs/contributing.md)")
-"""Real-stack tests that do not fit the suite's 20 minutes beside the rest (the real-stack group is the suite's longest path): run with
-``GCS_TAU_REAL_EXTRA=1``."""

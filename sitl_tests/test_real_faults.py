@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flyhelp import ROOT, as_terminal_job, assert_log_complete
-from realfleet import STACKS_DIR, STACKS_MISSING
 from realflight import AGAIN, flight_figures, recover, stack_starved
 
 from gcs_tau.flight.log import read_events, read_summary, read_track
@@ -30,7 +29,6 @@ from gcs_tau.mavlink.modes import HOLD_MODE
 from gcs_tau.sitl.fleet import RealFleet
 from gcs_tau.sitl.probe import Probe
 from gcs_tau.sitl.ring import ORIGIN, PX4_TOLERANCE, ring_mission, start_ring
-from gcs_tau.sitl.stacks import StackFleet
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-faults")]  # its own fleet: beside the real-stack group
 
@@ -58,11 +56,8 @@ class Fresh:
 
 
 @pytest.fixture(scope="module")
-def fresh(ready_fleet):
-    if STACKS_MISSING:
-        pytest.skip(STACKS_MISSING)
-    with StackFleet(STACKS_DIR) as stacks:
-        yield Fresh(stacks, ready_fleet)
+def fresh(module_stacks, ready_fleet):
+    return Fresh(module_stacks, ready_fleet)
 
 
 def start_fly(fleet: RealFleet, tmp_path: Path, name: str, *extra: str) -> tuple[subprocess.Popen, Path]:

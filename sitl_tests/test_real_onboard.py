@@ -14,6 +14,7 @@ mixed flight, which is the only one it flies. A test run on its own starts what 
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,11 +39,12 @@ AC_LAYOUT = [("oa1", "arducopter", 0.0), ("oa2", "arducopter", 120.0), ("oa3", "
 PX4_LAYOUT = [("op1", "px4", 60.0)]
 
 START_SPREAD_MS = 50.0
-"""The start spread this test holds (issue 30's target is 20 ms, reported in docs/benchmarks.md: 3-20 ms
-measured): an ArduCopter SITL starved on a loaded machine stalls its clock and then runs to catch up
+"""The start spread this test holds (issue 30's target is 20 ms, reported in docs/benchmarks.md: 0.4-7.4 ms
+in this file's flights, up to 20 ms in earlier runs): an ArduCopter SITL starved on a loaded machine stalls its clock and then runs to catch up
 (its offset to the GCS moved -10..+12 ms within seconds, measured), which a real vehicle's clock does not."""
 RMS_MARGIN = 0.03
-"""m: the on-board crossing's mean RMS may exceed the streamed one's by this much (one run's noise)."""
+"""m: the on-board crossing's mean RMS may exceed the streamed one's by this much: 0.016-0.019 m more in five
+runs against setpoints streamed at 4 Hz, all of it the fastest vehicle's (equal against 20 Hz; docs/benchmarks.md)."""
 ONBOARD_UP_BPS = 100.0
 """B/s up to an on-board vehicle during the mission: the GCS HEARTBEAT and TIMESYNC only (27 measured;
 67-73 before the hold stream and TIMESYNC were slowed for big fleets)."""
@@ -180,7 +182,7 @@ def test_the_crossing_flown_on_board_tracks_as_well_as_streamed(fleet, tmp_path,
         assert s_s["vehicles"][vid]["traffic"]["mission"]["up_Bps"] > STREAMED_OVER_ONBOARD * onboard_up, (vid, onboard_up)
 
 
-def _fly_cut(fleet: OnboardFleet, tmp_path, policy: str) -> tuple[int, object, CutRelay]:
+def _fly_cut(fleet: OnboardFleet, tmp_path: Path, policy: str) -> tuple[int, Path, CutRelay]:
     """The crossing of the ArduCopter fleet on board, ``--on-link-loss policy``, with oa2's link (a relay keeping
     both TCP ends open) dropping every byte from mission time CUT_AT s for CUT_FOR s."""
     ac = fleet.ready()

@@ -23,6 +23,10 @@ Each vehicle is started with its launcher, exactly as an operator would:
   logger is stopped once it runs (a flight log of ~10-160 MB per flight is not what the
   tests are about; nothing of the flight changes).
 
+An instance is also claimed (a lock file in :data:`CLAIMS_DIR`) before its ports are checked, and
+kept until its stack is removed: fleets starting at once in several processes (parallel test
+workers, two ``gcs-tau sitl``) never pick the same instance, nor one whose stack is power-cycling.
+
 If the folder's ``px4/bin/px4-*`` client commands are not executable (a copy that turned
 the build's symlinks into text files: the startup script then fails on every ``param``),
 a folder of symlinks to ``px4/bin/px4`` is made in the fleet's temporary folder and put on
@@ -38,6 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
 import os
 import queue
 import random
@@ -136,6 +141,35 @@ def px4_ports(instance: int) -> dict[str, int]:
     i = instance
     return {"gcs_local": 18570 + i, "offboard_local": 14580 + i, "payload_local": 14280 + i,
             "gimbal_local": 13030 + i, "sih_local": 19450 + i, "offboard": 14540 + i, "truth": 19410 + i}
+
+
+CLAIMS_DIR = Path(tempfile.gettempdir()) / "gcs-tau-sitl-claims"
+"""Lock files of the instances in use (``KIND-INSTANCE.lock``): one :class:`StackFleet` holds each
+instance it started from launch to removal, across power-cycles (while a stack restarts its ports are
+free, yet its instance is not), and the kernel drops a dead process's claims."""
+
+
+def _claim(kind: StackKind, instance: int) -> int | None:
+    """An exclusive claim on ``instance`` of ``kind`` (an open, flock-ed file descriptor), or None when
+    another fleet, in this process or another, holds it. -1 when no claim can be made here (the folder
+    not writable): then the free ports alone decide, as before claims existed."""
+    try:
+        CLAIMS_DIR.mkdir(mode=0o777, exist_ok=True)
+        fd = os.open(CLAIMS_DIR / f"{kind}-{instance}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+    except OSError:
+        return -1
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _release(fd: int | None) -> None:
+    if fd is not None and fd >= 0:
+        with contextlib.suppress(OSError):
+            os.close(fd)  # closing the descriptor drops its flock
 
 
 def _ports_free(kind: StackKind, instance: int) -> bool:
@@ -285,6 +319,7 @@ class StackFleet:
     _shadow: Path | None = None
     _rng: random.Random = field(default_factory=random.SystemRandom)
     _held: dict[str, tuple[socket.socket, threading.Thread]] = field(default_factory=dict)
+    _claims: dict[tuple[str, int], int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.folder = Path(self.folder)
@@ -322,11 +357,18 @@ class StackFleet:
         self._rng.shuffle(pool)
         taken = {s.instance for s in self.stacks if s.kind == kind}
         for instance in pool:
-            if instance in taken or not _ports_free(kind, instance):
+            if instance in taken:
                 continue
             sysid = instance + 1 if kind == "px4" else self._ardupilot_sysid(used_sysids)
             if kind == "px4" and sysid in used_sysids:
                 continue
+            fd = _claim(kind, instance)
+            if fd is None:
+                continue
+            if not _ports_free(kind, instance):
+                _release(fd)
+                continue
+            self._claims[(kind, instance)] = fd
             st = self._launch(sp, instance, sysid)
             self.stacks.append(st)
             return st
@@ -509,6 +551,7 @@ class StackFleet:
         shutil.rmtree(st.workdir, ignore_errors=True)
         if st in self.stacks:
             self.stacks.remove(st)
+            _release(self._claims.pop((st.kind, st.instance), None))
 
     def close(self) -> None:
         """Stop every stack (also those that died) and remove the temporary folders."""
@@ -518,5 +561,8 @@ class StackFleet:
         for st in list(self.stacks):
             shutil.rmtree(st.workdir, ignore_errors=True)
         self.stacks.clear()
+        for fd in self._claims.values():
+            _release(fd)
+        self._claims.clear()
         if self._own_tmp and self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)

@@ -1,4 +1,5 @@
-"""Headless Chromium for the browser tests (not a test module): find it, run it bounded in time, kill what it started.
+"""Headless Chromium for the browser tests (not a test module): find it, run it bounded in time, kill what it started
+(and :class:`LiveBrowser`, a real-time page the benchmarks read over the DevTools protocol).
 
 Chromium is the Debian package ``chromium`` (``.ci/run`` installs it when it is missing;
 ``$GCS_TAU_CHROMIUM`` names another binary). Where it cannot be had, or cannot start here,
@@ -138,3 +139,96 @@ def drawn_fraction(a: Path) -> float:
 
     img = np.asarray(Image.open(a).convert("RGB"), dtype=np.int16)
     return float((img.sum(axis=-1) < 3 * 235).mean())
+
+
+def group_cpu_seconds(pgid: int) -> float:
+    """CPU time (user + system, s) of the live processes of process group ``pgid`` (Linux ``/proc``; 0 elsewhere)."""
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    total = 0
+    for entry in Path("/proc").glob("[0-9]*"):
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid:  # pgrp; utime and stime follow at 11 and 12 (after the state)
+                total += int(fields[11]) + int(fields[12])
+    return total / tick
+
+
+class LiveBrowser:
+    """Headless Chromium on ``url`` in real time (no virtual time), for the benchmarks: :meth:`evaluate`
+    runs JavaScript in the page over the DevTools protocol on a pipe (``--remote-debugging-pipe``:
+    NUL-separated JSON on file descriptors 3 and 4, no network port). ``nice``: the browser's
+    niceness. :meth:`close` (or the context manager) kills every process it started."""
+
+    def __init__(self, url: str, *, nice: int = 10, size: tuple[int, int] = (1300, 1000)) -> None:
+        binary = chromium_binary()
+        if binary is None:
+            raise RuntimeError(NO_CHROMIUM)
+        self.profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
+        to_browser, self._w = os.pipe()
+        self._r, from_browser = os.pipe()
+
+        def child() -> None:
+            os.nice(nice)
+            a, b = os.dup(to_browser), os.dup(from_browser)  # dup2 onto 3 and 4 leaves them inheritable
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        self.proc = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={self.profile}", f"--window-size={size[0]},{size[1]}",
+                                      "--remote-debugging-pipe", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                     start_new_session=True, close_fds=False, preexec_fn=child, cwd=self.profile)
+        os.close(to_browser)
+        os.close(from_browser)
+        self._buf, self._id = b"", 0
+        self._session: str | None = None
+
+    def _call(self, method: str, params: dict[str, Any] | None = None, timeout: float = 30.0) -> dict[str, Any]:
+        import select
+        import time
+
+        self._id += 1
+        msg: dict[str, Any] = {"id": self._id, "method": method, "params": params or {}}
+        if self._session is not None:
+            msg["sessionId"] = self._session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            while b"\0" not in self._buf:
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                    raise TimeoutError(f"Chromium did not answer {method} in {timeout:g} s")
+                chunk = os.read(self._r, 1 << 16)
+                if not chunk:
+                    raise RuntimeError("Chromium closed its DevTools pipe")
+                self._buf += chunk
+            line, self._buf = self._buf.split(b"\0", 1)
+            answer = json.loads(line)
+            if answer.get("id") == self._id:
+                return dict(answer)
+
+    def evaluate(self, expression: str) -> Any:
+        """The value of ``expression`` in the page (JSON-able), or None when it threw."""
+        if self._session is None:
+            pages = [t for t in self._call("Target.getTargets")["result"]["targetInfos"] if t["type"] == "page"]
+            self._session = self._call("Target.attachToTarget", {"targetId": pages[0]["targetId"], "flatten": True})["result"]["sessionId"]
+        got = self._call("Runtime.evaluate", {"expression": expression, "returnByValue": True})
+        return None if "exceptionDetails" in got.get("result", {}) else got["result"]["result"].get("value")
+
+    def cpu_seconds(self) -> float:
+        """CPU time (user + system, s) used so far by the browser's live processes (its process group;
+        Linux ``/proc``): what drawing the page costs, whatever share of the CPU the browser gets."""
+        return group_cpu_seconds(self.proc.pid)
+
+    def close(self) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=10)
+        for fd in (self._r, self._w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+    def __enter__(self) -> LiveBrowser:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

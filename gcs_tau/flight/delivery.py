@@ -55,6 +55,10 @@ class PlanDelivery(Protocol):
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         """Handle link traffic until the next :meth:`tick` is due (at most ``longest`` wall s)."""
 
+    def next_due(self) -> float | None:
+        """Monotonic s at which :meth:`tick` has something due next (None: nothing scheduled), so that the
+        flight loop does its other work where it does not delay a tick."""
+
     def vehicle_time(self, vid: str, boot_s: float) -> float | None:
         """Mission s at vehicle ``vid``'s own time ``boot_s`` (s since its boot) when it flies the plan on
         its own clock (on board), else None (the GCS's mission clock dates its samples)."""

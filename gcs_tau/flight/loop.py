@@ -35,6 +35,8 @@ ROW_FLUSH_PERIOD = 0.25
 """Wall seconds between two writes of the buffered rows to the log."""
 CLOCK_STEP = 0.001
 """Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
+ROOM = 0.002
+"""Wall s: the least time before the next tick in which the monitor starts (else it runs just after that tick)."""
 
 
 def on_plan(sample: Sample, traj: Trajectory, t: float) -> Sample:
@@ -51,7 +53,8 @@ class FlightLoop:
 
     :meth:`run` pumps the links, sends each due tick, follows the vehicles' clock (with
     ``follow_vehicle_clock`` of the session), runs the monitor (abort: ``FlightAborted``) and the status
-    line until a condition holds. ``watch_modes``: a vehicle leaving its offboard mode or
+    line until a condition holds; the monitor and the log flush run where they delay no tick (just after
+    one, or when the next is due later than twice what they took). ``watch_modes``: a vehicle leaving its offboard mode or
     disarming in flight aborts; ``watch_tracking``: the tracking error of every track sample
     with a mission time in ``[0, measure_until]`` is checked against ``tracking_limit`` (the
     range the summary reports). ``started`` once the synchronised start fixed the epoch;
@@ -71,6 +74,8 @@ class FlightLoop:
         self.clock_lag = 0.0
         self._ref_offset: float | None = None
         self._last_flush = time.monotonic()
+        self._busy = 0.0
+        """wall s the monitor and the row flush took the last time they ran"""
         self._assessed = dict.fromkeys(vehicles, 0)
         self._lost: set[str] = set()
         """vehicles flying on without the link whose silence was said (:meth:`_autonomous_silences`)"""
@@ -83,11 +88,11 @@ class FlightLoop:
         limit = None if timeout is None else vehicle_now() + timeout
         next_monitor = 0.0
         while True:
-            now = time.monotonic()
             self._follow_vehicle_clock()
-            if s.delivery.tick(now):
-                now = time.monotonic()
-            if now >= next_monitor:
+            sent = s.delivery.tick(time.monotonic())
+            now = time.monotonic()
+            # the rest waits for a moment where it delays no tick: just after one, or with room before the next
+            if now >= next_monitor and (sent or self._room(now)):
                 next_monitor = now + min(0.05, s.clock.wall_span(MONITOR_PERIOD))
                 s.hub.pump(0.0)  # read what arrived while we were away before judging anyone silent
                 self._monitor()
@@ -98,7 +103,14 @@ class FlightLoop:
                     s.flush_rows()
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
+                self._busy = time.monotonic() - now
             s.delivery.pump(s.hub)
+
+    def _room(self, now: float) -> bool:
+        """Whether the monitor (and the row flush) can run at monotonic ``now`` without delaying the next tick:
+        none is scheduled, or it is due later than twice what they took the last time (at least :data:`ROOM`)."""
+        due = self.s.delivery.next_due()
+        return due is None or due - now >= max(ROOM, 2.0 * self._busy)
 
     def watch(self, *, modes: bool | None = None, tracking: bool | None = None) -> None:
         """Turn the monitor's mode watch (``modes``) or tracking watch (``tracking``) on or off."""

@@ -282,6 +282,9 @@ class OnboardPlayback:
     def pump(self, hub: LinkHub, longest: float = 0.01) -> None:
         self.streamer.pump(hub, longest)
 
+    def next_due(self) -> float | None:
+        return self.streamer.next_due()
+
     def vehicle_time(self, vid: str, boot_s: float) -> float | None:
         """Mission s on the player's own clock, ``boot_s - start_ms`` (its vehicle's: what it flies), once started."""
         ob = self.vehicles.get(vid)

@@ -1,7 +1,11 @@
 """Streaming setpoints from the ground station (:class:`SetpointStreamer`, the one
 :class:`gcs_tau.flight.delivery.PlanDelivery` today): tick ``k`` of the grid sends row ``k`` of
 every streaming vehicle's setpoint table (ahead by the link's latency); the start before the
-mission. A missed tick is skipped, never sent late in a burst."""
+mission. A missed tick is skipped, never sent late in a burst.
+
+A tick is the loop's one urgent job, so it is cheap and sends first: every vehicle's row is picked
+and moved on by one numpy call (:func:`gcs_tau.mavlink.packets.local_ned_payloads`), each payload is
+framed and written in a tight loop, and only then are the packets counted, logged and recorded."""
 
 from __future__ import annotations
 
@@ -16,12 +20,13 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.clock import MissionClock
-from gcs_tau.flight.setpoints import VehicleFrame
+from gcs_tau.flight.setpoints import VehicleFrame, VehicleSetpoints
 from gcs_tau.flight.table import SetpointTable, TickGrid
 from gcs_tau.mavlink.autopilots import AutopilotType
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
-from gcs_tau.mavlink.messages import local_ned_message, type_mask
+from gcs_tau.mavlink.messages import type_mask
+from gcs_tau.mavlink.packets import LOCAL_NED, LOCAL_NED_PAYLOAD, local_ned_payloads
 
 Array = NDArray[np.float64]
 
@@ -87,6 +92,16 @@ class StreamTarget:
     streaming: bool = False
     sent: list[SentSetpoint] = field(default_factory=list)
     written: int = 0
+    rows: Array = field(init=False, repr=False)
+    """``(n, 10)`` the table's vehicle rows side by side: LOCAL_NED position, velocity, acceleration, yaw."""
+    hold_rows: Array = field(init=False, repr=False)
+    """``(1, 10)`` the hold row, alike."""
+
+    def __post_init__(self) -> None:
+        def side_by_side(t: VehicleSetpoints) -> Array:
+            return np.column_stack([t.ned, t.vel, t.acc, t.yaw]).astype(float)
+
+        self.rows, self.hold_rows = side_by_side(self.table.vehicle), side_by_side(self.table.hold)
 
     def deadlines(self) -> Array:
         """``(n,)`` monotonic s at which each setpoint sent was due."""
@@ -178,19 +193,41 @@ class SetpointStreamer:
         # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
         late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
+        speedup, rate, fixed = self.clock.speedup, self.grid.rate, self.clock.fixed
+        live: list[StreamTarget] = []
+        rows: list[Array] = []
+        ahead: list[float] = []
+        picked: list[tuple[bool, int, int]] = []
         for v in self.targets.values():
             if not v.streaming or v.link.closed:
                 continue
-            lead_s = v.link.latency * self.clock.speedup
-            whole = math.floor(lead_s * self.grid.rate + 1e-9)
+            lead_s = v.link.latency * speedup
+            whole = math.floor(lead_s * rate + 1e-9)
             tick = k + whole
-            plan = self.clock.fixed and tick >= 0
-            rows, i = (v.table.vehicle, min(tick, len(v.table.vehicle) - 1)) if plan else (v.table.hold, 0)
-            sysid, compid = v.link.target
-            v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask,
-                                          ahead=late + lead_s - whole / self.grid.rate if plan else 0.0))
-            v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
+            plan = fixed and tick >= 0
+            i = min(tick, len(v.rows) - 1) if plan else 0
+            rows.append(v.rows[i] if plan else v.hold_rows[0])
+            ahead.append(late + lead_s - whole / rate if plan else 0.0)
+            picked.append((plan, i, tick))
+            live.append(v)
+        if not live:
+            return True
+        payloads = local_ned_payloads(boot_ms, np.array(rows), np.array(ahead), np.array([v.mask for v in live]),
+                                      np.array([v.link.target for v in live]))
+        size = LOCAL_NED_PAYLOAD.itemsize
+        sent: list[tuple[bytes | None, float]] = []
+        for j, v in enumerate(live):  # the urgent part: nothing but framing and writing between two vehicles
+            buf = v.link.port.send_payload(LOCAL_NED.id, LOCAL_NED.crc_extra, payloads[j * size:(j + 1) * size])
+            sent.append((buf, time.monotonic()))
+        for v, (buf, at), (plan, i, tick) in zip(live, sent, picked, strict=True):
+            if buf is not None:
+                v.link.port.count_sent(buf, v.link, at)
+            v.sent.append(SentSetpoint(deadline, at, plan, i, tick))
         return True
+
+    def next_due(self) -> float | None:
+        """Monotonic s of the next tick's deadline (None before :meth:`begin`)."""
+        return self._sched.deadline() if self._sched is not None else None
 
     def pump(self, hub: LinkHub, longest: float = PUMP_LONGEST) -> None:
         if self._sched is None:

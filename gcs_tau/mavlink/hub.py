@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import select
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -12,6 +13,9 @@ from gcs_tau.mavlink.port import LinkPort
 
 WAITED = 0.0005
 """Wall s: a ``select()`` that returned later than this waited for its data (it arrived then)."""
+SERVICE_LONGEST = 0.1
+"""Wall s the links' service (heartbeats, TIMESYNC, command retries, all due at periods of 1 s or more) may wait
+at most because a pump reached its ``stop_at`` (a setpoint tick due) before getting to it."""
 
 
 class LinkHub:
@@ -21,11 +25,13 @@ class LinkHub:
     def __init__(self, links: Iterable[VehicleLink], clock: Callable[[], float] = time.monotonic) -> None:
         self.links: list[VehicleLink] = list(links)
         self.clock = clock
+        self._serviced = -math.inf
 
     def pump(self, timeout: float, stop_at: float | None = None) -> None:
         """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
         yet read when the monotonic time passes ``stop_at`` are left for the next call
-        (so that a setpoint deadline is not missed behind a burst of telemetry).
+        (so that a setpoint deadline is not missed behind a burst of telemetry), and so is the links' service
+        (heartbeats, TIMESYNC, retries: :meth:`VehicleLink.service`) unless it waited :data:`SERVICE_LONGEST`.
 
         Each port read (shared by its vehicles) is told how long its data may have waited unread
         (:attr:`LinkPort.read_delay`): since the link was last found empty, when this
@@ -69,10 +75,11 @@ class LinkHub:
         for port in no_fd:
             port.poll()
         now = self.clock()
-        for port in ports.values():
-            port.service(now)
+        if stop_at is not None and now >= stop_at and now - self._serviced < SERVICE_LONGEST:
+            return  # a setpoint is due: heartbeats and retries wait for the next call
+        self._serviced = now
         for link in self.links:
-            link.service(now)
+            link.service(now)  # its port's too (idempotent within its periods: once for a shared port)
 
     def wait_until(
         self, condition: Callable[[], bool], timeout: float, *, step: float = 0.02,

@@ -141,7 +141,7 @@ class VehicleLink:
             return
         self.port.send(msg, self)
 
-    def sent(self, buf: bytes, now: float) -> None:
+    def sent(self, buf: bytes | bytearray, now: float) -> None:
         """Count and log a packet the port sent to this vehicle (or to every vehicle on it)."""
         self.traffic.up.add(len(buf), now)
         if self.tlog is not None:

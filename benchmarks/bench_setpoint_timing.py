@@ -1,4 +1,4 @@
-"""Setpoint timing of ``gcs-tau fly`` on loopback: 10 and 50 vehicles at 20 and 50 Hz.
+"""Setpoint timing of ``gcs-tau fly`` on loopback: 50 vehicles at 20 Hz and 200 at 10 Hz.
 
 Runs the flight's own streaming object (:class:`gcs_tau.flight.streaming.SetpointStreamer`:
 ``tick`` and ``pump`` over a ``LinkHub`` of ``VehicleLink``s, as the flight loop drives it) for
@@ -9,11 +9,24 @@ Runs the flight's own streaming object (:class:`gcs_tau.flight.streaming.Setpoin
   parses every vehicle's telemetry while it streams; or
 - ``--target sink``: plain UDP sockets nobody reads (the GCS's sending alone).
 
-Prints, per case: setpoints sent, ticks skipped, period jitter p50/p99 (|interval -
-period| between consecutive sends to one vehicle) and lateness p50/p99/max (send time
-- tick deadline), in milliseconds. The aim is p99 < 5 ms for 50 vehicles at 50 Hz.
+Prints, per case (``--cases NxHZ ...``, default ``50x20 200x10``; ``--repeat`` runs each that many
+times): setpoints sent, ticks skipped, period jitter p99 (|interval - period| between consecutive
+sends to one vehicle), lateness p50/p99/max (send time - tick deadline; ``wake p99``: of each tick's
+first send, how late the loop woke up), all in ms, and the CPU cost, load-independent where the wall
+figures are not: ``tick CPU`` the thread CPU ms of one tick (every vehicle's setpoint built and sent),
+``GCS CPU`` the process CPU ms per tick period (the tick, the pump: reading and parsing telemetry,
+heartbeats), and the 1-minute load average when the case ended. Issue 27's aim (an idle machine):
+200 vehicles at 10 Hz with lateness p99 < 5 ms and no tick skipped; 50 at 20 Hz with lateness
+p99 < 2 ms and jitter p99 < 1 ms.
 
-    .venv/bin/python benchmarks/bench_setpoint_timing.py [--seconds 10] [--target sim|sink]
+    .venv/bin/python benchmarks/bench_setpoint_timing.py [--seconds 10] [--target sim|sink] [--cases 50x20 200x10] [--repeat 3]
+
+``--fly`` measures the whole flight instead, the code that flies: per case a mission of parallel lanes
+(:func:`lanes_mission`, planned at once) flown by ``gcs-tau fly --sim --yes --speedup 1 --rate HZ``,
+its loop, monitor and logs included, the simulated fleet in its own process; it prints each flight's
+``setpoint_timing`` from its ``summary.json`` (the "setpoints:" line of ``fly``):
+
+    .venv/bin/python benchmarks/bench_setpoint_timing.py --fly [--cases 50x20 200x10] [--repeat 3]
 
 ``--view PLAN.json`` measures instead what an open live page costs the stream of a whole flight:
 ``gcs-tau fly PLAN.json --sim --yes`` (``--speedup``, default 5) ``--rounds`` times without and
@@ -31,6 +44,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import math
 import os
 import re
 import shutil
@@ -100,19 +114,27 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         streamer.begin()
         end = time.monotonic() + seconds
         cpu0 = time.process_time()
+        tick_cpu, ticks = 0.0, 0
         while time.monotonic() < end:
-            streamer.tick(time.monotonic())
+            c0 = time.thread_time()
+            if streamer.tick(time.monotonic()):
+                tick_cpu += time.thread_time() - c0
+                ticks += 1
             streamer.pump(hub)
         cpu = (time.process_time() - cpu0) / seconds
         gc.unfreeze()
         period = 1.0 / rate
         per = [timing_stats(t.deadlines(), t.send_times(), period) for t in targets]
         allst = timing_stats(np.concatenate([t.deadlines() for t in targets]), np.concatenate([t.send_times() for t in targets]), period)
+        m = min(len(t.sent) for t in targets)  # every target streams every tick: send j of each is tick j's
+        wakes = np.min([t.send_times()[:m] - t.deadlines()[:m] for t in targets], axis=0) * 1e3
         jit = np.concatenate([np.abs(np.diff(t.send_times()) - period)[np.isclose(np.diff(t.deadlines()), period)] for t in targets]) * 1e3
         return {
             "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": streamer.skipped,
             "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),
             "late_p50": allst["late_p50_ms"], "late_p99": allst["late_p99_ms"], "late_max": allst["late_max_ms"], "cpu": cpu,
+            "wake_p99": float(np.percentile(wakes, 99)), "tick_cpu_ms": 1e3 * tick_cpu / max(1, ticks),
+            "gcs_cpu_ms": 1e3 * cpu / rate, "load": os.getloadavg()[0],
             "rx": sum(link.state.heartbeats for link in links),
         }
     finally:
@@ -136,12 +158,12 @@ def _poll_http(url: str, stop: threading.Event, counted: list[int]) -> None:
         stop.wait(max(0.0, 0.1 - (time.monotonic() - started)))
 
 
-def fly_once(plan: str, speedup: float, poller: str | None, nice: int) -> tuple[dict[str, float], int | None, bool]:
-    """One simulated flight of ``plan`` (with a live page polled by ``poller`` when given): its
-    summary's ``setpoint_timing``, how many state requests the HTTP poller made (None otherwise)
-    and whether the flight completed."""
+def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = ()) -> tuple[dict[str, float], int | None, bool]:
+    """One simulated flight of ``plan`` (with a live page polled by ``poller`` when given; ``extra``
+    arguments of ``fly``): its summary's ``setpoint_timing``, how many state requests the HTTP poller
+    made (None otherwise) and whether the flight completed."""
     log = Path(tempfile.mkdtemp(prefix="gcs-tau-bench-fly-")) / "log"
-    cmd = [sys.executable, "-m", "gcs_tau", "fly", plan, "--sim", "--yes", "--speedup", str(speedup), "--log", str(log)]
+    cmd = [sys.executable, "-m", "gcs_tau", "fly", plan, "--sim", "--yes", "--speedup", str(speedup), "--log", str(log), *extra]
     if poller is not None:
         cmd += ["--view", "127.0.0.1:0"]
     fly = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -203,12 +225,52 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) ->
     return 0
 
 
+def lanes_mission(n: int) -> str:
+    """The YAML of a mission of ``n`` vehicles on a 4 m grid at 2 m, each 12 m north and 10 m up in 20 s
+    (parallel lanes: planned at once, so that the flight, not the planner, is measured)."""
+    side = math.ceil(math.sqrt(n))
+    lines = [f"name: lanes-{n}", "frame: enu", "origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}", "arrival_time: 20.0",
+             "limits: {vmax: 5.0, amax: 2.0}", "paz: {diameter: 3.0, height: 3.0}", "safe_distance: 1.0",
+             f"geofence: {{min: [0.0, 0.0, 0.0], max: [{4 * side + 10}.0, {4 * side + 30}.0, 30.0]}}",
+             "planner: {strategy: tau-h, particles: 40, iterations: 150, seed: 1}", "vehicles:"]
+    for i in range(n):
+        x, y = 5 + 4 * (i % side), 5 + 4 * (i // side)
+        lines.append(f"  - {{id: u{i + 1:03d}, start: [{x}.0, {y}.0, 2.0], goal: [{x}.0, {y + 12}.0, 12.0]}}")
+    return "\n".join(lines) + "\n"
+
+
+def fly_cases(cases: list[tuple[int, float]], repeat: int) -> int:
+    """``--fly``: each case's lanes mission planned, then flown by ``gcs-tau fly --sim --speedup 1 --rate HZ``
+    (the whole flight: its loop, monitor, logs and the simulated fleet in its own process); the summary's
+    setpoint timing of each flight."""
+    work = Path(tempfile.mkdtemp(prefix="gcs-tau-bench-lanes-"))
+    print(f"gcs-tau fly --sim --speedup 1 of parallel lanes, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    print(f"{'vehicles':>8} {'Hz':>4} {'status':>9} {'sent':>7} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} "
+          f"{'jitter p99':>10} {'gap max':>9} {'load':>5}")
+    try:
+        for n, rate in cases:
+            mission, plan = work / f"lanes-{n}.yaml", work / f"lanes-{n}.json"
+            mission.write_text(lanes_mission(n))
+            subprocess.run([sys.executable, "-m", "gcs_tau", "plan", str(mission), "-o", str(plan), "-q"], check=True,
+                           stdout=subprocess.DEVNULL)
+            for _ in range(repeat):
+                tm, _, done = fly_once(str(plan), 1.0, None, 0, ("--rate", f"{rate:g}"))
+                print(f"{n:>8} {rate:>4g} {'completed' if done else 'aborted':>9} {tm.get('count', 0):>7} {tm.get('skipped_ticks', 0):>7} "
+                      f"{tm.get('late_p50_ms', math.nan):>7.2f}ms {tm.get('late_p99_ms', math.nan):>7.2f}ms "
+                      f"{tm.get('late_max_ms', math.nan):>7.2f}ms {tm.get('jitter_p99_ms', math.nan):>8.2f}ms "
+                      f"{tm.get('gap_max_ms', math.nan):>7.1f}ms {os.getloadavg()[0]:>5.2f}", flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="streaming time per case (s)")
     ap.add_argument("--target", choices=("sim", "sink"), default="sim")
-    ap.add_argument("--vehicles", type=int, nargs="+", default=[10, 50])
-    ap.add_argument("--rates", type=float, nargs="+", default=[20.0, 50.0])
+    ap.add_argument("--cases", nargs="+", default=["50x20", "200x10"], metavar="NxHZ", help="vehicles x setpoint rate (Hz)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each case")
+    ap.add_argument("--fly", action="store_true", help="fly each case's lanes mission with gcs-tau fly instead (see above)")
     ap.add_argument("--view", metavar="PLAN.json", help="measure a whole flight without and with a live page instead (see above)")
     ap.add_argument("--rounds", type=int, default=3, help="--view: flights without and with a page, each")
     ap.add_argument("--speedup", type=float, default=5.0, help="--view: the simulated fleet's speedup")
@@ -217,13 +279,24 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.view:
         return view_cost(a.view, a.rounds, a.speedup, a.poller, a.nice)
+    cases = []
+    for c in a.cases:
+        m = re.fullmatch(r"(\d+)x(\d+(?:\.\d+)?)", c)
+        if m is None or int(m.group(1)) < 1 or float(m.group(2)) <= 0:
+            print(f"error: --cases: {c!r} is not VEHICLESxHZ (e.g. 50x20)", file=sys.stderr)
+            return 2
+        cases.append((int(m.group(1)), float(m.group(2))))
+    if a.fly:
+        return fly_cases(cases, a.repeat)
     print(f"setpoint timing, target {a.target}, {a.seconds:g} s per case, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
-    print(f"{'vehicles':>8} {'Hz':>4} {'sent':>7} {'skipped':>7} {'jitter p50':>10} {'jitter p99':>10} {'late p50':>9} {'late p99':>9} {'late max':>9} {'GCS CPU':>7}")
-    for n in a.vehicles:
-        for rate in a.rates:
+    print(f"{'vehicles':>8} {'Hz':>4} {'sent':>7} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'wake p99':>9} "
+          f"{'jitter p99':>10} {'tick CPU':>9} {'GCS CPU':>9} {'load':>5}")
+    for n, rate in cases:
+        for _ in range(a.repeat):
             r = run_case(n, rate, a.seconds, a.target)
-            print(f"{n:>8} {rate:>4g} {r['sent']:>7} {r['skipped']:>7} {r['jitter_p50']:>8.3f}ms {r['jitter_p99']:>8.3f}ms "
-                  f"{r['late_p50']:>7.3f}ms {r['late_p99']:>7.3f}ms {r['late_max']:>7.3f}ms {100 * r['cpu']:>6.0f}%", flush=True)
+            print(f"{n:>8} {rate:>4g} {r['sent']:>7} {r['skipped']:>7} {r['late_p50']:>7.3f}ms {r['late_p99']:>7.3f}ms "
+                  f"{r['late_max']:>7.3f}ms {r['wake_p99']:>7.3f}ms {r['jitter_p99']:>8.3f}ms {r['tick_cpu_ms']:>7.3f}ms "
+                  f"{r['gcs_cpu_ms']:>7.3f}ms {r['load']:>5.2f}", flush=True)
     return 0
 
 

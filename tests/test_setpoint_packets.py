@@ -16,7 +16,7 @@ from gcs_tau.mavlink.dialect import mavlink
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.messages import local_ned_message, type_mask
-from gcs_tau.mavlink.packets import LOCAL_NED, frame, local_ned_payloads, send_payload
+from gcs_tau.mavlink.packets import LOCAL_NED, frame, frame_payloads, local_ned_payloads
 from gcs_tau.mavlink.signing import signing_key_bytes
 
 KEY = signing_key_bytes("correct horse battery")
@@ -64,12 +64,38 @@ def test_fast_packets_are_pymavlinks_bytes(signed: bool) -> None:
                                    ahead=float(ahead[i])))
     rows = np.column_stack([sp.ned, sp.vel, sp.acc, sp.yaw])
     payloads = local_ned_payloads(4_000_000_123, rows, ahead, masks, targets)
-    size = LOCAL_NED.unpacker.size
-    conn = SimpleNamespace(mav=fast)
-    sent = [send_payload(conn, LOCAL_NED.id, LOCAL_NED.crc_extra, payloads[i * size:(i + 1) * size]) for i in range(12)]
-    assert fast.file.packets == ref.file.packets == sent
+    sent = frame_payloads([fast] * 12, LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)  # one link carrying 12 vehicles
+    assert sent == ref.file.packets
     assert (fast.seq, fast.total_packets_sent, fast.total_bytes_sent) == (ref.seq, ref.total_packets_sent, ref.total_bytes_sent)
     assert fast.signing.timestamp == ref.signing.timestamp
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_packets_on_several_links_are_numbered_per_link(signed: bool) -> None:
+    """Vehicles on two links, interleaved: each link's packets carry its own sequence (and signing timestamps)."""
+    refs, fasts = [encoder(signed), encoder(signed)], [encoder(signed), encoder(signed)]
+    fasts[1].seq = refs[1].seq = 7
+    sp = rows_of(np.random.default_rng(11), 6)
+    order = [0, 1, 1, 0, 1, 0]
+    mask = type_mask("px4", "local")
+    for i, k in enumerate(order):
+        refs[k].send(local_ned_message(sp, i, time_boot_ms=99, target_system=i + 1, mask=mask))
+    rows = np.column_stack([sp.ned, sp.vel, sp.acc, sp.yaw])
+    targets = np.column_stack([np.arange(1, 7), np.ones(6, int)])
+    payloads = local_ned_payloads(99, rows, np.zeros(6), np.full(6, mask), targets)
+    sent = frame_payloads([fasts[k] for k in order], LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)
+    for k in (0, 1):
+        assert [b for b, o in zip(sent, order, strict=True) if o == k] == refs[k].file.packets
+        assert (fasts[k].seq, fasts[k].total_bytes_sent, fasts[k].signing.timestamp) == (refs[k].seq, refs[k].total_bytes_sent, refs[k].signing.timestamp)
+
+
+def test_payloads_ending_in_zeros_are_framed_one_by_one_as_pymavlink_cuts_them() -> None:
+    ref, fast = encoder(False), encoder(False)
+    msgs = [mavlink.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3), mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 0)]
+    payloads = b"".join(m.unpacker.pack(0, 0, 0, 0, 0, 3) if i == 0 else m.unpacker.pack(0, 6, 8, 0, 0, 0) for i, m in enumerate(msgs))
+    for m in msgs:
+        ref.send(m)
+    assert frame_payloads([fast, fast], msgs[0].id, msgs[0].crc_extra, payloads) == ref.file.packets
 
 
 def test_trailing_zero_bytes_are_cut_as_pymavlink_cuts_them() -> None:

@@ -4,8 +4,9 @@ every streaming vehicle's setpoint table (ahead by the link's latency); the star
 mission. A missed tick is skipped, never sent late in a burst.
 
 A tick is the loop's one urgent job, so it is cheap and sends first: every vehicle's row is picked
-and moved on by one numpy call (:func:`gcs_tau.mavlink.packets.local_ned_payloads`), each payload is
-framed and written in a tight loop, and only then are the packets counted, logged and recorded."""
+and moved on by one numpy call (:func:`gcs_tau.mavlink.packets.local_ned_payloads`), every packet is
+framed (:func:`gcs_tau.mavlink.packets.frame_payloads`) before the first is written, the writes follow
+in a tight loop, and only then are the packets counted, logged and recorded."""
 
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from gcs_tau.mavlink.autopilots import AutopilotType
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
 from gcs_tau.mavlink.messages import type_mask
-from gcs_tau.mavlink.packets import LOCAL_NED, LOCAL_NED_PAYLOAD, local_ned_payloads
+from gcs_tau.mavlink.packets import LOCAL_NED, frame_payloads, local_ned_payloads
 
 Array = NDArray[np.float64]
 
@@ -212,16 +213,16 @@ class SetpointStreamer:
             live.append(v)
         if not live:
             return True
-        payloads = local_ned_payloads(boot_ms, np.array(rows), np.array(ahead), np.array([v.mask for v in live]),
-                                      np.array([v.link.target for v in live]))
-        size = LOCAL_NED_PAYLOAD.itemsize
-        sent: list[tuple[bytes | None, float]] = []
-        for j, v in enumerate(live):  # the urgent part: nothing but framing and writing between two vehicles
-            buf = v.link.port.send_payload(LOCAL_NED.id, LOCAL_NED.crc_extra, payloads[j * size:(j + 1) * size])
-            sent.append((buf, time.monotonic()))
-        for v, (buf, at), (plan, i, tick) in zip(live, sent, picked, strict=True):
-            if buf is not None:
-                v.link.port.count_sent(buf, v.link, at)
+        payloads = local_ned_payloads(boot_ms, np.array(rows), np.array(ahead), np.array([v.mask for v in live], np.int64),
+                                      np.array([v.link.target for v in live], np.int64))
+        ports = [v.link.port for v in live]
+        packets = frame_payloads([port.conn.mav for port in ports], LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)
+        sent_at: list[float] = []
+        for port, buf in zip(ports, packets, strict=True):  # the urgent part: nothing but the writes
+            port.write(buf)
+            sent_at.append(time.monotonic())
+        for v, buf, at, (plan, i, tick) in zip(live, packets, sent_at, picked, strict=True):
+            v.link.port.count_sent(buf, v.link, at)
             v.sent.append(SentSetpoint(deadline, at, plan, i, tick))
         return True
 

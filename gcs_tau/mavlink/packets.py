@@ -3,15 +3,17 @@
 pymavlink builds one message object per packet and packs it field by field through generic code
 (about 15 us a packet here, more than the ``sendto`` itself). A tick sends the same message to
 every vehicle, so :func:`local_ned_payloads` packs every vehicle's payload with one numpy
-structured-array assignment, and :func:`send_payload` frames one payload (MAVLink 2 header, CRC,
-the signature when the link signs) exactly as pymavlink's ``MAVLink.send`` does -- the same bytes,
-the same sequence number, signing timestamp and counters on the connection -- and writes it.
+structured-array assignment, and :func:`frame_payloads` frames them all (MAVLink 2 headers by one
+more assignment, a CRC and, when the link signs, a signature per packet) exactly as pymavlink's
+``MAVLink.send`` would -- the same bytes, the same sequence numbers, signing timestamps and counters
+on each encoder -- leaving only the writes to the caller. :func:`frame` frames one payload alike.
 """
 
 from __future__ import annotations
 
 import hashlib
 import struct
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -36,11 +38,11 @@ _CRC = struct.Struct("<H")
 _MCRF4XX = getattr(mavlink, "mcrf4xx", None)
 
 
-def _crc(data: bytes) -> int:
+def _crc(data: bytes | memoryview) -> int:
     """CRC-16/MCRF4XX of ``data``, pymavlink's own (its ``fastcrc`` function when it has one, else its ``x25crc``)."""
     if _MCRF4XX is not None:
         return int(_MCRF4XX(data, 0xFFFF))
-    return int(mavlink.x25crc(data).crc)
+    return int(mavlink.x25crc(bytes(data)).crc)
 
 
 def local_ned_payloads(time_boot_ms: int, rows: NDArray[np.float64], ahead: NDArray[np.float64], masks: NDArray[np.int64],
@@ -50,23 +52,19 @@ def local_ned_payloads(time_boot_ms: int, rows: NDArray[np.float64], ahead: NDAr
     (m/s^2) and yaw (rad), each moved ``ahead`` (m,) vehicle s along its own kinematics where that is > 0 (as
     :func:`gcs_tau.mavlink.messages.local_ned_message` does, the same float operations in the same order);
     ``masks`` (m,) type_mask; ``targets`` (m, 2) target system and component."""
-    p, v, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
     moved = ahead > 0.0
     if moved.any():
+        p, v, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
         h = np.where(moved, ahead, 0.0)[:, None]
-        p = np.where(moved[:, None], p + v * h + 0.5 * a * h * h, p)
-        v = np.where(moved[:, None], v + a * h, v)
-    out = np.zeros(len(rows), LOCAL_NED_PAYLOAD)
-    out["time_boot_ms"] = int(time_boot_ms) & 0xFFFFFFFF
-    for j, name in enumerate(("x", "y", "z")):
-        out[name] = p[:, j]
-        out["v" + name] = v[:, j]
-        out["af" + name] = a[:, j]
-    out["yaw"] = rows[:, 9]
-    out["type_mask"] = masks
-    out["target_system"] = targets[:, 0]
-    out["target_component"] = targets[:, 1]
-    out["coordinate_frame"] = mavlink.MAV_FRAME_LOCAL_NED
+        rows = rows.copy()
+        rows[:, 0:3] = np.where(moved[:, None], p + v * h + 0.5 * a * h * h, p)
+        rows[:, 3:6] = np.where(moved[:, None], v + a * h, v)
+    out = np.zeros((len(rows), LOCAL_NED_PAYLOAD.itemsize), np.uint8)  # the wire bytes, field by field
+    out[:, 0:4] = np.frombuffer(struct.pack("<I", int(time_boot_ms) & 0xFFFFFFFF), np.uint8)
+    out[:, 4:44].view("<f4")[:] = rows  # x .. yaw, rounded to float32 as struct's "f" rounds; yaw_rate stays 0
+    out[:, 48:50].view("<u2")[:, 0] = masks
+    out[:, 50:52] = targets
+    out[:, 52] = mavlink.MAV_FRAME_LOCAL_NED
     return out.tobytes()
 
 
@@ -90,12 +88,56 @@ def frame(mav: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
     return bytes(buf)
 
 
-def send_payload(conn: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
-    """Frame ``payload`` (:func:`frame`) on pymavlink connection ``conn`` and write it, as ``conn.mav.send`` does
-    (sequence number and packet/byte totals counted on after the write); the packet sent."""
-    mav = conn.mav
+def frame_payloads(mavs: Sequence[Any], msg_id: int, crc_extra: int, payloads: bytes) -> list[bytes]:
+    """The packets of ``payloads`` (``len(mavs)`` payloads of equal size, concatenated), payload ``j`` framed on
+    encoder ``mavs[j]`` as :func:`frame` frames it, in order (an encoder carrying several vehicles appears once per
+    vehicle and numbers them on): the headers built by one numpy assignment, a CRC and (when the encoder signs) a
+    signature per packet. Each encoder's sequence number, totals and signing timestamp are counted on as
+    ``MAVLink.send`` counts them (the caller writes every packet)."""
+    m = len(mavs)
+    if m == 0:
+        return []
+    size = len(payloads) // m
+    body = np.frombuffer(payloads, np.uint8).reshape(m, size)
+    if size < 2 or not body[:, -1].all():  # a payload ending in zeros is cut to its own length: one by one
+        return [_framed_on(mav, msg_id, crc_extra, bytes(body[j])) for j, mav in enumerate(mavs)]
+    rows = np.empty((m, 10 + size + 1), np.uint8)
+    signed = [bool(mav.signing.sign_outgoing) for mav in mavs]
+    rows[:, 0] = 253
+    rows[:, 1] = size
+    rows[:, 2] = np.where(signed, mavlink.MAVLINK_IFLAG_SIGNED, 0)
+    rows[:, 3] = 0
+    seqs = []
+    for mav in mavs:
+        seqs.append(mav.seq)
+        mav.seq = (mav.seq + 1) % 256
+    rows[:, 4] = seqs
+    rows[:, 5] = [mav.srcSystem for mav in mavs]
+    rows[:, 6] = [mav.srcComponent for mav in mavs]
+    rows[:, 7:10] = np.frombuffer(struct.pack("<I", msg_id)[:3], np.uint8)
+    rows[:, 10:10 + size] = body
+    rows[:, -1] = crc_extra  # what the CRC covers after the payload; the CRC takes its place in the packet
+    blob = memoryview(rows.tobytes())
+    width = rows.shape[1]
+    crc, pack_crc = _crc, _CRC.pack
+    out = []
+    for j, mav in enumerate(mavs):
+        row = blob[j * width:(j + 1) * width]
+        buf = bytes(row[:-1]) + pack_crc(crc(row[1:]))
+        if signed[j]:
+            signing = mav.signing
+            buf += _SIGN_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
+            signing.timestamp += 1
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        out.append(buf)
+    return out
+
+
+def _framed_on(mav: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+    """:func:`frame`, then the sequence number and totals counted on as ``MAVLink.send`` counts them."""
     buf = frame(mav, msg_id, crc_extra, payload)
-    mav.file.write(buf)
     mav.seq = (mav.seq + 1) % 256
     mav.total_packets_sent += 1
     mav.total_bytes_sent += len(buf)

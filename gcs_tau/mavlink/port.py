@@ -22,7 +22,6 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from gcs_tau.mavlink.dialect import mavlink, mavutil
-from gcs_tau.mavlink.packets import send_payload
 from gcs_tau.mavlink.traffic import Traffic
 
 if TYPE_CHECKING:
@@ -129,13 +128,11 @@ class LinkPort:
         self.conn.mav.send(msg)
         self.count_sent(msg.get_msgbuf(), to, self.clock())
 
-    def send_payload(self, msg_id: int, crc_extra: int, payload: bytes) -> bytes | None:
-        """Frame (sign when signing is on) and send one message's packed ``payload`` as :meth:`send` would send
-        the message (:func:`gcs_tau.mavlink.packets.send_payload`); the packet, not yet counted
-        (:meth:`count_sent`, once the urgent sends are done), or None when the link is closed."""
-        if self.closed:
-            return None
-        return send_payload(self.conn, msg_id, crc_extra, payload)
+    def write(self, buf: bytes) -> None:
+        """Write packet ``buf``, framed on this link's encoder (``conn.mav``: :func:`gcs_tau.mavlink.packets.frame_payloads`),
+        as :meth:`send` writes a message's; not counted yet (:meth:`count_sent`, once the urgent writes are done)."""
+        if not self.closed:
+            self.conn.write(buf)
 
     def count_sent(self, buf: bytes | bytearray, to: VehicleLink | None, now: float) -> None:
         """Count packet ``buf`` sent at monotonic ``now`` on the link and for ``to`` (None: every vehicle on it)."""

@@ -17,8 +17,10 @@ GCS or of the simulator must not look like a vehicle problem:
 
 from __future__ import annotations
 
+import gc
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -37,6 +39,25 @@ CLOCK_STEP = 0.001
 """Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
 ROOM = 0.002
 """Wall s: the least time before the next tick in which the monitor starts (else it runs just after that tick)."""
+
+
+@contextmanager
+def _collector_held() -> Iterator[None]:
+    """Python's garbage collector off its own schedule while the loop runs: its collections over a flight's
+    objects (200 vehicles' telemetry and setpoint records) paused the loop for up to 22 ms (the middle
+    generation) and 68 ms (a full one), past a tick's deadline. Everything alive at the start is frozen (never
+    scanned); the loop collects the youngest generation itself in its room after a tick, and what outlives
+    that (cycles are rare: messages and records are freed by their reference counts) waits for the end of the
+    loop, where everything is as it was."""
+    enabled = gc.isenabled()
+    gc.disable()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
 
 
 def on_plan(sample: Sample, traj: Trajectory, t: float) -> Sample:
@@ -83,6 +104,10 @@ class FlightLoop:
     def run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
         """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never),
         measured on the fleet's clock (:meth:`Session.vehicle_clock`)."""
+        with _collector_held():
+            self._run(until, timeout, what)
+
+    def _run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
         s = self.s
         vehicle_now = s.vehicle_clock()
         limit = None if timeout is None else vehicle_now() + timeout
@@ -103,6 +128,7 @@ class FlightLoop:
                     s.flush_rows()
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
+                gc.collect(0)  # the garbage collector's turn (the youngest objects), where it delays no tick
                 self._busy = time.monotonic() - now
             s.delivery.pump(s.hub)
 

@@ -126,8 +126,16 @@ class LinkPort:
         if self.closed:
             return
         self.conn.mav.send(msg)
-        buf = msg.get_msgbuf()
-        now = self.clock()
+        self.count_sent(msg.get_msgbuf(), to, self.clock())
+
+    def write(self, buf: bytes) -> None:
+        """Write packet ``buf``, framed on this link's encoder (``conn.mav``: :func:`gcs_tau.mavlink.packets.frame_payloads`),
+        as :meth:`send` writes a message's; not counted yet (:meth:`count_sent`, once the urgent writes are done)."""
+        if not self.closed:
+            self.conn.write(buf)
+
+    def count_sent(self, buf: bytes | bytearray, to: VehicleLink | None, now: float) -> None:
+        """Count packet ``buf`` sent at monotonic ``now`` on the link and for ``to`` (None: every vehicle on it)."""
         self.traffic.up.add(len(buf), now)
         for link in ([to] if to is not None else self.links):
             link.sent(buf, now)

@@ -5,7 +5,8 @@ clock counts them). For real vehicles that is the wall clock; against the simula
 fleet with ``speedup`` S the vehicles' time runs S times faster, so the mission clock
 does too: ``mission_time = (monotonic() - epoch) * S``. Setpoint ticks are at mission
 times ``k / rate`` exactly (no accumulated sleep drift); a tick that is missed is
-skipped, never sent late in a burst. A COMMAND_ACK wait is at least twice the link's
+skipped, never sent late in a burst (against a lock-stepped simulated fleet, which waited for it,
+the mission clock moves on by the wait instead: :mod:`gcs_tau.flight.lockstep`). A COMMAND_ACK wait is at least twice the link's
 measured round trip in wall seconds (it measures the link, not only the vehicle). With the
 simulated fleet (one clock for every vehicle) timeouts are measured on that clock, as its
 vehicles report it (:meth:`gcs_tau.flight.session.Session.vehicle_clock`).
@@ -78,6 +79,13 @@ class VehicleClockMap:
         """Vehicle s: the newest ``time_boot`` seen (None before the first message)."""
         self.last_rx: float | None = None
         """Monotonic s: when the message of :attr:`last_boot` arrived."""
+
+    def shift(self, wall_seconds: float) -> None:
+        """The vehicle's clock stood still for ``wall_seconds`` (a lock-stepped fleet waiting for the GCS,
+        :mod:`gcs_tau.mavlink.lockstep`): its boot clock now maps that much later onto the monotonic clock."""
+        if self.offset is not None:
+            self.offset += wall_seconds
+        self._recent = deque((rx, cand + wall_seconds, n) for rx, cand, n in self._recent)
 
     def update(self, boot_s: float, rx: float, prompt: bool = True) -> float:
         """Add one message; return its time on the GCS monotonic clock."""

@@ -68,7 +68,8 @@ class Flight:
     ``verdict`` the plan's verification (its minimum separation sets the default
     tracking limit); ``plan_text`` goes to the log as ``plan.json``; ``extra`` into the
     summary; ``follow_vehicle_clock`` the fleet runs on one clock (the simulated fleet,
-    :class:`gcs_tau.flight.session.Session`). The state the flight reached is kept phase by phase: ``connected``,
+    :class:`gcs_tau.flight.session.Session`); ``lockstep`` that clock waits for the setpoint stream (``fly --sim``,
+    :mod:`gcs_tau.flight.lockstep`; not with a plan played on board, whose players do not stream). The state the flight reached is kept phase by phase: ``connected``,
     ``ready`` (past the checks), ``loop`` (setpoints flowing), ``aborts``.
     """
 
@@ -86,6 +87,7 @@ class Flight:
         verdict: Verdict | None = None,
         extra: Mapping[str, Any] | None = None,
         follow_vehicle_clock: bool = False,
+        lockstep: bool = False,
         observer: FlightObserver | None = None,  # live-view hook (issue 28)
     ) -> None:
         self.plan = plan
@@ -111,6 +113,7 @@ class Flight:
         self.plan_min_separation = float(verdict.min_separation.value) if verdict is not None else None
         self.limits = FlightLimits.of(opts, float(self.mission.tracking_tolerance))
         self.follow_vehicle_clock = follow_vehicle_clock
+        self.lockstep = lockstep
         self.observer = observer  # live-view hook (issue 28)
         self.status = "running"
         self.reason: str | None = None
@@ -128,10 +131,11 @@ class Flight:
     def run(self) -> FlightResult:
         """Fly; always leaves the log folder complete. Never raises FlightAborted."""
         log = FlightLog(self.log_dir, list(self.planned))
-        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
-                    follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams)
-        s.observer = self.observer  # live-view hook (issue 28)
         wanted = {vid: self.opts.playback or v.entry.playback for vid, v in self.planned.items()}
+        s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
+                    follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams,
+                    lockstep=self.lockstep and self.follow_vehicle_clock and "onboard" not in wanted.values())
+        s.observer = self.observer  # live-view hook (issue 28)
         self.on_board = [vid for vid, w in wanted.items() if w == "onboard"]
         if "onboard" in wanted.values():
             from gcs_tau.flight.onboard import OnboardPlayback
@@ -275,7 +279,8 @@ class Flight:
             arrival_spread=flown["arrival_spread"], min_separation=flown["min_separation"],
             setpoint_timing={**streams_timing(list(s.streamer.targets.values()), period),
                              "skipped_ticks": s.streamer.skipped,
-                             "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0},
+                             "clock_held_back_s": self.loop.clock_lag if self.loop is not None else 0.0,
+                             **({"lockstep_waits": s.lockstep.waits, "lockstep_wait_s": s.lockstep.held} if s.lockstep is not None else {})},
             vehicles=vehicles, links=links, **self._onboard_record(s), **self.extra)
 
     @staticmethod

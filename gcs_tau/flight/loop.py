@@ -12,7 +12,8 @@ GCS or of the simulator must not look like a vehicle problem:
   others report is measured against them, and the whole fleet silent on the wall clock, as
   a real link (real vehicles: wall time is vehicle time, nothing changes);
 - the mission clock follows the fleet's clock when it falls behind (:meth:`FlightLoop._follow_vehicle_clock`)
-  and the tick stream continues from where the vehicles are, without a gap.
+  and the tick stream continues from where the vehicles are, without a gap; a lock-stepped fleet's waits
+  for a late GCS are moved on by the streamer at once (:mod:`gcs_tau.flight.lockstep`) and not followed twice.
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ class FlightLoop:
         self.watch_tracking = False
         self.clock_lag = 0.0
         self._ref_offset: float | None = None
+        self._waits_seen = 0.0
         self._last_flush = time.monotonic()
         self._assessed = dict.fromkeys(vehicles, 0)
         self._lost: set[str] = set()
@@ -118,6 +120,10 @@ class FlightLoop:
         s = self.s
         if not s.follow_vehicle_clock:
             return
+        if s.lockstep is not None:  # a lock-stepped fleet's waits for the GCS: the mission clock and the maps moved on already
+            if self._ref_offset is not None:
+                self._ref_offset += s.lockstep.held - self._waits_seen
+            self._waits_seen = s.lockstep.held
         offs = [o for o in (s.telemetry[v].clockmap.offset for v in self.vehicles) if o is not None]
         if not offs:
             return

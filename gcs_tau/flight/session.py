@@ -12,6 +12,7 @@ from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.delivery import PlanDelivery
+from gcs_tau.flight.lockstep import FleetLockstep
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
 from gcs_tau.flight.options import ACK_TIMEOUT, COMMAND_ATTEMPTS, MIN_WALL_TIMEOUT, FlightLimits, FlyOptions
@@ -43,7 +44,7 @@ class Session:
 
     def __init__(self, mission: Mission, vehicle_ids: list[str], opts: FlyOptions, log: FlightLog, console: Console,
                  signing_key: bytes | None, *, limits: FlightLimits | None = None, follow_vehicle_clock: bool = False,
-                 streams: TelemetryPlan | None = None) -> None:
+                 streams: TelemetryPlan | None = None, lockstep: bool = False) -> None:
         self.mission = mission
         self.opts = opts
         self.limits = limits if limits is not None else FlightLimits.of(opts, float(mission.tracking_tolerance))
@@ -71,6 +72,10 @@ class Session:
         self.traffic_marks: dict[str, dict[str, tuple[float, int, int]]] = {}
         """mark name -> {vehicle id or connection string: (monotonic s, up bytes, down bytes)}"""
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}
+        self.lockstep = FleetLockstep(lambda vid: self.telemetry[vid].clockmap if vid in self.telemetry else None,
+                                      lambda: list(self.telemetry), opts.speedup, before_wait=self.flush_rows) if lockstep else None
+        """The fleet is lock-stepped to the stream (``fly --sim``, :mod:`gcs_tau.flight.lockstep`; with ``follow_vehicle_clock``)."""
+        self.streamer.lockstep = self.lockstep
         self.forward: ForwardRelay | None = None
         """``--forward``: the relay of every link's traffic to other tools (opened by the connect phase)."""
         self.phase = "init"
@@ -229,16 +234,24 @@ class Session:
         fleet = self._fleet_clock()
         if fleet is None:
             return {v: self.links[v].rx_age(now) * self.opts.speedup for v in ids}
-        fleet_age = min(link.rx_age(now) for link in self.links.values())
+        fleet_age = self._fleet_age(now)
         out = {}
         for v in ids:
             cm, spoke = self.telemetry[v].clockmap, self.links[v].state.last_rx
-            wall_age = self.links[v].rx_age(now) * self.opts.speedup
+            wall_age = min(self.links[v].rx_age(now), self._since_wait(now)) * self.opts.speedup
             behind = fleet - cm.last_boot if cm.last_boot is not None else wall_age
             if spoke is not None and cm.last_rx is not None and spoke > cm.last_rx:
                 behind = min(behind, wall_age)
             out[v] = max(behind, fleet_age)
         return out
+
+    def _since_wait(self, now: float) -> float:
+        """Wall s since a lock-stepped fleet last waited for the GCS (its silence then was the GCS's; inf without lock-step)."""
+        return now - self.lockstep.released if self.lockstep is not None else float("inf")
+
+    def _fleet_age(self, now: float) -> float:
+        """Wall s since the fleet as a whole last spoke, not counting a wait of a lock-stepped fleet for the GCS."""
+        return min(min(link.rx_age(now) for link in self.links.values()), self._since_wait(now))
 
     def unreported(self, ids: list[str], now: float) -> dict[str, float]:
         """Seconds since each vehicle of ``ids`` last reported its position (GLOBAL_POSITION_INT), in
@@ -247,7 +260,7 @@ class Session:
         still speaking (HEARTBEATs, acknowledgements) but reporting no position cannot be monitored:
         the monitor judges it as lost. Vehicles without a position yet are left out."""
         fleet = self._fleet_clock()
-        fleet_age = min(link.rx_age(now) for link in self.links.values()) if fleet is not None else 0.0
+        fleet_age = self._fleet_age(now) if fleet is not None else 0.0
         out = {}
         for v in ids:
             p = self.links[v].state.position

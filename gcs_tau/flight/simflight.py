@@ -45,7 +45,8 @@ through one shared link, each by its sysid); ``sim_config`` further :class:`gcs_
 capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the summary's ``sim.radio``);
 ``link_capacity`` the ``--link-capacity`` values
 (:func:`gcs_tau.flight.fleetfile.parse_link_capacity_args`); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
-    simulator records each vehicle's true state in ``LOG_DIR/sim``. ``kw`` go to
+    simulator records each vehicle's true state in ``LOG_DIR/sim``; its clock is lock-stepped to the setpoint stream
+    (:mod:`gcs_tau.flight.lockstep`: it never runs ahead of a GCS starved on a loaded machine). ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
     from gcs_tau.mavlink.autopilots import Autopilot, autopilot_type
     from gcs_tau.mavlink.signing import signing_key_bytes
@@ -58,7 +59,8 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
     config = dict(sim_config or {})
     baud = config.get("radio_baud")
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
-                  signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port, **config) as fleet:
+                  signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port, lockstep=True,
+                  **config) as fleet:
         kinds: dict[str, Autopilot] = {sp.name: autopilot_type(sp.autopilot).name for sp in chosen}
         capacity = None if baud is None else opts.speedup * baud / BITS_PER_BYTE  # the radio, at the fleet's speedup
         entries = {info.name: FleetEntry(info.name, info.connection, kinds.get(info.name), info.sysid, capacity=capacity)
@@ -68,7 +70,7 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
         summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed, "shared_port": sim_shared_port,
                                 **config, "spawns": [asdict(s) for s in chosen], "signing": signing_key is not None}
         result = fly(plan, entries, opts, log_dir, signing_key=signing_key_bytes(signing_key) if signing_key else None,
-                     extra=summary_extra, follow_vehicle_clock=True, **kw)
+                     extra=summary_extra, follow_vehicle_clock=True, lockstep=True, **kw)
         if baud is not None:
             add_radio_figures(result, fleet)
         return result

@@ -1,7 +1,8 @@
 """Streaming setpoints from the ground station (:class:`SetpointStreamer`, the one
 :class:`gcs_tau.flight.delivery.PlanDelivery` today): tick ``k`` of the grid sends row ``k`` of
 every streaming vehicle's setpoint table (ahead by the link's latency); the start before the
-mission. A missed tick is skipped, never sent late in a burst."""
+mission. A missed tick is skipped, never sent late in a burst; against a lock-stepped fleet
+(:mod:`gcs_tau.flight.lockstep`), which waited for it, none is: the mission clock moves on by the wait."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.lockstep import FleetLockstep
 from gcs_tau.flight.setpoints import VehicleFrame
 from gcs_tau.flight.table import SetpointTable, TickGrid
 from gcs_tau.mavlink.autopilots import AutopilotType
@@ -109,6 +111,8 @@ class SetpointStreamer:
         self.started = False
         self._sched: TickScheduler | None = None
         self._boot = time.monotonic()
+        self.lockstep: FleetLockstep | None = None
+        """Against a lock-stepped fleet: the mission's setpoints carry their horizons, and a wait of the fleet moves the clock on."""
 
     @property
     def skipped(self) -> int:
@@ -169,16 +173,25 @@ class SetpointStreamer:
         plan at tick ``k + lead``, ``lead`` the whole ticks of the link's one-way latency, its row moved on
         along its own kinematics by the rest of the latency and by how late the tick is sent (vehicle s), so
         that it says where the plan is when it reaches the vehicle (at 2 Hz a 100 ms link is 0 whole
-        ticks but 0.2 m at 2 m/s); the start before."""
+        ticks but 0.2 m at 2 m/s); the start before. Against a lock-stepped fleet the mission's setpoints carry
+        the vehicle time they are valid at (:mod:`gcs_tau.mavlink.lockstep`), and a GCS woken up past its last
+        horizon moves its mission clock on by the fleet's wait first, so the next tick goes out, none skipped."""
+        lock = self.lockstep
+        if lock is not None:
+            waited = lock.wait_before(now)
+            if waited > 0.0:
+                self.clock.delay(waited)
         due = self._sched.due(now) if self._sched is not None else None
         if due is None:
             return False
         k, deadline = due
+        marking = lock is not None and self.clock.fixed
+        reach: float | None = None  # monotonic s the marked setpoints are valid until they reach the vehicles, the latest
         # a tick sent late says where the plan is now: at a low rate the vehicle extrapolates (ArduCopter) or
         # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
         late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
-        for v in self.targets.values():
+        for vid, v in self.targets.items():
             if not v.streaming or v.link.closed:
                 continue
             lead_s = v.link.latency * self.clock.speedup
@@ -187,9 +200,17 @@ class SetpointStreamer:
             plan = self.clock.fixed and tick >= 0
             rows, i = (v.table.vehicle, min(tick, len(v.table.vehicle) - 1)) if plan else (v.table.hold, 0)
             sysid, compid = v.link.target
-            v.link.send(local_ned_message(rows, i, time_boot_ms=boot_ms, target_system=sysid, target_component=compid, mask=v.mask,
+            mark = boot_ms if lock is None else 0  # against a lock-stepped fleet 0 is no mark, any other value is one
+            if lock is not None and marking:
+                at = time.monotonic() + v.link.latency  # the row says where the plan is when it reaches the vehicle
+                mark = lock.mark_ms(vid, at)
+                if mark > 0:
+                    reach = at if reach is None else max(reach, at)
+            v.link.send(local_ned_message(rows, i, time_boot_ms=mark, target_system=sysid, target_component=compid, mask=v.mask,
                                           ahead=late + lead_s - whole / self.grid.rate if plan else 0.0))
             v.sent.append(SentSetpoint(deadline, time.monotonic(), plan, i, tick))
+        if lock is not None:
+            lock.sent(None if reach is None else lock.horizon(reach, self.clock.wall_span(1.0 / self.grid.rate)))
         return True
 
     def pump(self, hub: LinkHub, longest: float = PUMP_LONGEST) -> None:

@@ -28,6 +28,7 @@ from gcs_tau.mavlink.messages import mask_uses
 from gcs_tau.mavlink.signing import sign_encoder
 from gcs_tau.sim.autopilot.base import ACCEPTED, FAILED, UNSUPPORTED, AutopilotModel, Setpoint
 from gcs_tau.sim.dynamics import FleetDynamics
+from gcs_tau.sim.lockstep import StreamMarks
 from gcs_tau.sim.playback import SimScripting
 from gcs_tau.sim.radio import Radio
 from gcs_tau.sim.telemetry import Telemetry
@@ -83,6 +84,7 @@ class VehicleEndpoint:
         corrupt_ftp: bool = False,
         link_cut: tuple[float, float] | None = None,
         player_installed: bool = False,
+        lockstep: bool = False,
     ) -> None:
         self.ap = ap
         self.dyn = dyn
@@ -108,6 +110,8 @@ class VehicleEndpoint:
         """received messages a handler raised on (dropped, as by a real autopilot); :attr:`last_handler_error` tells which"""
         self.last_handler_error: str | None = None
         self.commands: deque[dict] = deque(maxlen=COMMAND_JOURNAL)
+        self.stream = StreamMarks() if lockstep else None
+        """Lock-stepped (``SimConfig.lockstep``): the marks of its setpoint stream and their horizon (:mod:`gcs_tau.sim.lockstep`)"""
         """the commands received: sim time ``t`` (s), ``command`` (MAV_CMD name), ``confirmation``, ``result`` (MAV_RESULT name)"""
 
     # ------------------------------------------------------------------ transport
@@ -162,6 +166,12 @@ class VehicleEndpoint:
         else:
             self.rejected["other"] += 1
         return False
+
+    def apply_due(self, now: float) -> None:
+        """Act on the setpoints whose marks sim time ``now`` reached (lock-stepped only)."""
+        if self.stream is not None:
+            for sp in self.stream.due(now):
+                self.ap.setpoint(sp, now)
 
     def service(self, now: float) -> None:
         """Send every telemetry message that is due at sim time ``now`` (and a HEARTBEAT on change)."""
@@ -268,7 +278,10 @@ class VehicleEndpoint:
         sp_yaw = _yaw(msg)
         if frame in BODY_FRAMES and sp_yaw is not None:
             sp_yaw += float(yaw)
-        self.ap.setpoint(Setpoint(self.now, pos, vel, acc, sp_yaw), self.now)
+        sp = Setpoint(self.now, pos, vel, acc, sp_yaw)
+        acted = sp if self.stream is None else self.stream.take(sp, int(msg.time_boot_ms), self.now)  # lock-stepped: at its mark
+        if acted is not None:
+            self.ap.setpoint(acted, self.now)
 
     def on_global_int(self, msg: mavlink.MAVLink_message) -> None:
         frame = msg.coordinate_frame

@@ -4,7 +4,9 @@
 endpoint per vehicle. Its loop keeps the sim clock at ``speedup`` x wall time: it steps
 the physics at ``physics_hz`` (sim time), runs the autopilots' timers, sends the
 telemetry that is due, and between steps waits on every socket at once (``selectors``)
-for commands and setpoints. ``gcs-tau sim`` and ``SimFleet`` both run this engine.
+for commands and setpoints. ``gcs-tau sim`` and ``SimFleet`` both run this engine. With
+``lockstep`` (``fly --sim``) the clock never passes the ground station's stream: it stands at the
+latest horizon of the vehicles being streamed until the next one comes (:mod:`gcs_tau.mavlink.lockstep`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 
 from gcs_tau.core import geo
 from gcs_tau.core.fileio import atomic_write_text
+from gcs_tau.mavlink.lockstep import LOCKSTEP_WAIT
 from gcs_tau.sim.autopilot.ardupilot import ArduCopter
 from gcs_tau.sim.autopilot.base import AutopilotModel
 from gcs_tau.sim.autopilot.px4 import PX4
@@ -127,6 +130,10 @@ class SimConfig:
     """Sim ms a radio adds to every packet after its airtime."""
     radio_loss: float = 0.0
     """Probability a packet on a radio's air is lost."""
+    lockstep: bool = False
+    """The clock never passes the GCS's setpoint stream: it stands at the latest horizon (``time_boot_ms``) of
+    the vehicles being streamed, at most :data:`gcs_tau.mavlink.lockstep.LOCKSTEP_WAIT` wall s at one
+    (:mod:`gcs_tau.mavlink.lockstep`); off, it keeps ``speedup`` x wall time whatever the GCS does."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:
@@ -203,6 +210,13 @@ class SimEngine:
         self.overruns = 0
         self.longest_late = 0.0
         """Wall s: the most the loop woke up behind its schedule (a loaded machine); see :data:`MAX_CATCHUP_WALL`."""
+        self.held = 0.0
+        """Wall s the clock stood at the GCS's stream's horizon (``lockstep``)."""
+        self.holds = 0
+        """Times it began to stand there."""
+        self.dropped_horizons = 0
+        """Times it waited :data:`gcs_tau.mavlink.lockstep.LOCKSTEP_WAIT` at a horizon and then ran free."""
+        self._held_since: float | None = None
         self._t0_wall = time.monotonic()
         self.shared: SharedSocket | None = None
         try:
@@ -225,7 +239,8 @@ class SimEngine:
                                      rng=np.random.default_rng(rng.integers(2**63)), pos_noise=cfg.pos_noise,
                                      shared=self.shared, corrupt_ftp=s.corrupt_ftp, player_installed=s.player_installed,
                                      link_cut=None if s.link_cut is None else (float(s.link_cut[0]), float(s.link_cut[1])),
-                                     radio=cfg.radio(i) if cfg.radio_baud is not None and self.shared is None else None)
+                                     radio=cfg.radio(i) if cfg.radio_baud is not None and self.shared is None else None,
+                                     lockstep=cfg.lockstep)
                 self.endpoints.append(ep)
         except BaseException:
             self.close(write_record=False)
@@ -248,7 +263,11 @@ class SimEngine:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        """One physics step of every vehicle, then the autopilots' timers and the record."""
+        """One physics step of every vehicle (a lock-stepped stream's setpoints acted on at their marks first),
+        then the autopilots' timers and the record."""
+        if self.cfg.lockstep:
+            for ep in self.endpoints:
+                ep.apply_due(self.t)
         self.dyn.step(self.dt)
         self.t += self.dt
         self.steps += 1
@@ -267,6 +286,42 @@ class SimEngine:
         """Send what every vehicle has due at the current sim time."""
         for ep in self.endpoints:
             ep.service(self.t)
+
+    def horizon(self) -> float | None:
+        """Sim s the clock may reach (``lockstep``): the latest horizon of the vehicles being streamed (armed,
+        following setpoints, link up), None when no vehicle is (the clock runs free)."""
+        if not self.cfg.lockstep:
+            return None
+        live = [ep.stream.horizon for ep, ap in zip(self.endpoints, self.autopilots, strict=True)
+                if ep.stream is not None and ep.stream.horizon is not None and ap.armed and ap.ctl == "track"
+                and not ep.transport.dropped(self.t)]
+        return max(live) if live else None
+
+    def _hold(self, now_wall: float, target: float) -> float | None:
+        """Where the clock stands (sim s) at wall ``now_wall`` when ``target`` passes the stream's horizon,
+        else None; a horizon waited at for :data:`LOCKSTEP_WAIT` is dropped (the stream stopped)."""
+        hold = self.horizon()
+        if hold is not None and target > hold:  # read what came meanwhile first: a starved engine's next setpoint may be waiting
+            for key, _ev in self.selector.select(0.0):
+                key.data.receive()
+            hold = self.horizon()
+        if hold is None or target <= hold:
+            if self._held_since is not None:
+                self.held += now_wall - self._held_since
+                self._held_since = None
+            return None
+        if self._held_since is None:
+            self._held_since = now_wall
+            self.holds += 1
+        elif now_wall - self._held_since > LOCKSTEP_WAIT:
+            for ep in self.endpoints:
+                if ep.stream is not None:
+                    ep.stream.horizon = None
+            self.dropped_horizons += 1
+            self.held += now_wall - self._held_since
+            self._held_since = None
+            return None
+        return max(hold, self.t)
 
     def run(self, stop: Callable[[], bool], duration: float | None = None, poll: Callable[[], None] | None = None) -> None:
         """Run in real time (x ``speedup``) until ``stop()`` is true or ``duration`` sim seconds passed.
@@ -289,6 +344,10 @@ class SimEngine:
                 self.overruns += 1
                 wall0 = now_wall - MAX_CATCHUP_WALL - self.t / speed
             target = (now_wall - wall0) * speed
+            hold = self._hold(now_wall, target)
+            if hold is not None:  # the clock stands at the stream's horizon until the GCS's next setpoint
+                wall0 = now_wall - hold / speed
+                target = hold
             stepped = 0
             while self.t + self.dt <= target + 1e-12:
                 self.step()
@@ -297,6 +356,8 @@ class SimEngine:
                 self.service()  # what is due now, stamped now: telemetry is never sent late with an old stamp
             next_step_wall = wall0 + (self.t + self.dt) / speed
             timeout = next_step_wall - time.monotonic()
+            if self._held_since is not None:  # woken by the next setpoint, else when the wait ends (poll kept going)
+                timeout = min(0.05, self._held_since + LOCKSTEP_WAIT - time.monotonic())
             dues = [ep.flush_delayed() for ep in self.endpoints]
             if self._shared_rx is not None:
                 dues.append(self._shared_rx.flush_radio())
@@ -341,9 +402,15 @@ class SimEngine:
     def clock_stats(self) -> dict[str, float]:
         """The sim clock against the wall clock: sim ``t`` (s), ``steps``, ``overruns`` (times the clock
         paused after a starvation longer than :data:`MAX_CATCHUP_WALL`), ``longest_late`` (wall s the loop
-        woke up behind its schedule at most), ``wall`` (s since the loop started), ``speedup``."""
-        return {"t": self.t, "steps": self.steps, "overruns": self.overruns, "longest_late": self.longest_late,
-                "wall": time.monotonic() - self._t0_wall, "speedup": self.cfg.speedup}
+        woke up behind its schedule at most), ``wall`` (s since the loop started), ``speedup``; with ``lockstep``
+        also ``held`` (wall s the clock stood at the GCS's stream), ``holds`` (times) and ``dropped_horizons``
+        (waits of :data:`gcs_tau.mavlink.lockstep.LOCKSTEP_WAIT` after which it ran free)."""
+        out = {"t": self.t, "steps": self.steps, "overruns": self.overruns, "longest_late": self.longest_late,
+               "wall": time.monotonic() - self._t0_wall, "speedup": self.cfg.speedup}
+        if self.cfg.lockstep:
+            held = self.held + (time.monotonic() - self._held_since if self._held_since is not None else 0.0)
+            out.update(held=held, holds=self.holds, dropped_horizons=self.dropped_horizons)
+        return out
 
     def link_stats(self) -> dict[str, dict]:
         """Per vehicle name: its link's packet counters (``rx_packets``, ``rx_dropped`` lost on the way

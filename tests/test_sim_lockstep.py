@@ -1,0 +1,128 @@
+"""Lock-step (gcs_tau.mavlink.lockstep): the simulated fleet's clock stands at the GCS's stream's horizon,
+runs free without one, and drops a horizon it waited at for LOCKSTEP_WAIT; the GCS's side moves its clocks on by the wait."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from gcs_tau.flight.clock import VehicleClockMap
+from gcs_tau.flight.lockstep import FleetLockstep
+from gcs_tau.mavlink.dialect import mavlink
+from gcs_tau.mavlink.lockstep import HORIZON_MARGIN, LOCKSTEP_WAIT
+from gcs_tau.sim import engine as engine_mod
+from gcs_tau.sim.autopilot.base import Setpoint
+from gcs_tau.sim.engine import SimConfig, SimEngine, VehicleSpawn
+from gcs_tau.sim.lockstep import StreamMarks
+
+SPEEDUP = 10.0
+
+
+def _engine(lockstep: bool = True) -> SimEngine:
+    return SimEngine([VehicleSpawn("uav1", 1, 47.397742, 8.545594, 488.0)], SimConfig(speedup=SPEEDUP, lockstep=lockstep))
+
+
+def _send_setpoint(eng: SimEngine, time_boot_ms: int) -> None:
+    """One SET_POSITION_TARGET_LOCAL_NED to the vehicle over its UDP socket, as the GCS sends it."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    msg = mavlink.MAVLink_set_position_target_local_ned_message(time_boot_ms, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0,
+                                                                0.0, 0.0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    t = eng.endpoints[0].transport
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.sendto(msg.pack(mav), (t.host, t.port))
+
+
+def _run_for(eng: SimEngine, wall_s: float) -> None:
+    end = time.monotonic() + wall_s
+    eng.run(lambda: time.monotonic() >= end)
+
+
+def _streamed(eng: SimEngine) -> None:
+    """The vehicle armed and following setpoints (the state a flight's mission has it in)."""
+    ap = eng.autopilots[0]
+    ap.armed, ap.ctl = True, "track"
+
+
+def test_the_clock_stands_at_the_horizon_and_runs_free_after_the_wait(monkeypatch):
+    monkeypatch.setattr(engine_mod, "LOCKSTEP_WAIT", 0.4)
+    eng = _engine()
+    try:
+        eng.run(lambda: False, duration=0.5)
+        _streamed(eng)
+        horizon = eng.t + 0.3
+        _send_setpoint(eng, round(horizon * 1000))
+        _run_for(eng, 0.3)  # 3 vehicle s without a new setpoint: the GCS stalled
+        assert eng.endpoints[0].stream.horizon == pytest.approx(horizon)
+        assert horizon - eng.dt - 1e-9 <= eng.t <= horizon + 1e-9  # never past the stream's horizon
+        assert eng.clock_stats()["holds"] == 1 and eng.clock_stats()["held"] > 0.2
+        _run_for(eng, 0.4)  # the wait is over (0.4 wall s): the stream counts as stopped, the clock runs free
+        assert eng.t > horizon + 1.0
+        assert eng.dropped_horizons == 1 and eng.endpoints[0].stream.horizon is None
+    finally:
+        eng.close(write_record=False)
+
+
+def test_a_new_setpoint_releases_the_clock_at_once():
+    eng = _engine()
+    try:
+        eng.run(lambda: False, duration=0.5)
+        _streamed(eng)
+        _send_setpoint(eng, round((eng.t + 0.2) * 1000))
+        _run_for(eng, 0.1)
+        stood = eng.t
+        _send_setpoint(eng, round((stood + 0.5) * 1000))
+        _run_for(eng, 0.2)
+        horizon = eng.horizon()  # the new mark and one period (the marks' spacing, 0.5 s) and half a period
+        assert horizon == pytest.approx(stood + 0.5 + (1 + HORIZON_MARGIN) * 0.5, abs=0.02)
+        assert stood + 1.0 <= eng.t <= horizon + 1e-9  # on to the new horizon at the fleet's pace, no further
+        assert eng.dropped_horizons == 0
+    finally:
+        eng.close(write_record=False)
+
+
+@pytest.mark.parametrize("case", ["lockstep off", "not streamed", "no horizon"])
+def test_the_clock_runs_free_without_a_stream_to_wait_for(case):
+    eng = _engine(lockstep=case != "lockstep off")
+    try:
+        eng.run(lambda: False, duration=0.5)
+        if case != "not streamed":  # on the ground, disarmed: boot, checks, arming
+            _streamed(eng)
+        _send_setpoint(eng, 0 if case == "no horizon" else round((eng.t + 0.1) * 1000))
+        t0 = eng.t
+        _run_for(eng, 0.2)
+        assert eng.t > t0 + 1.0 and eng.clock_stats().get("holds", 0) == 0
+    finally:
+        eng.close(write_record=False)
+
+
+def test_the_gcs_moves_its_clock_maps_on_by_the_fleets_wait():
+    cm = VehicleClockMap(speedup=SPEEDUP, min_messages=1)
+    for k in range(5):
+        cm.update(k * 0.1, 100.0 + k * 0.01)
+    lock = FleetLockstep(lambda vid: cm, lambda: ["uav1"], SPEEDUP)
+    period = 0.01
+    horizon = lock.horizon(100.04, period)
+    assert horizon == pytest.approx(100.04 + (1 + HORIZON_MARGIN) * period)
+    assert lock.mark_ms("uav1", horizon) == round((horizon - 100.0) * SPEEDUP * 1000)
+    lock.sent(horizon)
+    assert lock.wait_before(horizon - 0.001) == 0.0  # not past it: the fleet did not wait
+    waited = lock.wait_before(horizon + 1.0)  # the GCS stalled 1 s past its horizon
+    assert waited == pytest.approx(1.0) and lock.released == pytest.approx(horizon + 1.0)
+    assert cm.offset == pytest.approx(101.0)  # the vehicle's time 0 is 1 wall s later now
+    assert cm.update(0.5, 101.05) == pytest.approx(101.05)  # its next message maps where it arrived
+    lock.sent(horizon + 1.0)
+    assert lock.wait_before(horizon + 10.0) == pytest.approx(LOCKSTEP_WAIT)  # the fleet ran free after its wait
+    assert lock.held == pytest.approx(1.0 + LOCKSTEP_WAIT) and lock.waits == 2
+
+
+def test_a_setpoint_is_acted_on_at_its_mark_whenever_the_engine_read_it():
+    marks = StreamMarks()
+    sp = Setpoint(10.0, None, None, None, None)
+    late = marks.take(sp, 9_800, now=10.0)  # read 0.2 s after its mark (a starved engine): dated back to it
+    assert late is not None and late.t == pytest.approx(9.8)
+    assert marks.take(sp, 10_300, now=10.0) is None  # early: it waits for its mark
+    assert marks.due(10.2) == [] and [s.t for s in marks.due(10.3)] == [pytest.approx(10.3)]
+    assert marks.period() == pytest.approx(0.5) and marks.horizon == pytest.approx(10.3 + (1 + HORIZON_MARGIN) * 0.5)
+    assert marks.take(sp, 0, now=10.0) is sp  # no mark: as received

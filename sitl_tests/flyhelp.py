@@ -45,18 +45,18 @@ def sitl_connections() -> list[str]:
 
 
 SIM_TRACKING_LIMIT = 0.5
-"""m: the abort limit of the ``sim`` target's flights (``--max-tracking-error``). paper-5uav's own
-``tracking_tolerance`` is 0.25 m (what its 3 m PAZ leaves beyond safe_distance 1 m); at speedup 4 a
-GCS starved for 0.13 s on a loaded machine leaves a simulated PX4 0.5 vehicle s without setpoints,
-and it holds the last one: 0.3-0.4 m behind its plan (measured). The tests of this target are about
-other things (landing, link loss, replay, signing), so they fly with the margin they had before
-the mission's tolerance existed; the tolerance itself is tested in ``tests/`` and on the real stacks."""
+"""m: the abort limit of flights on a simulated fleet that is *not* lock-stepped to the ground station
+(a fleet a test starts itself, a plan played on board): paper-5uav's own ``tracking_tolerance`` is 0.25 m;
+at speedup 4 a GCS starved for 0.13 s on a loaded machine left a simulated PX4 0.5 vehicle s without
+setpoints, 0.3-0.4 m behind its plan (measured). ``fly --sim`` (the ``sim`` target, ``fly_sim``) is
+lock-stepped (``gcs_tau.mavlink.lockstep``): its fleet waits for a starved GCS, and its flights fly at the
+mission's own tolerance."""
 
 
 def target_args(target: str) -> list[str]:
     """CLI arguments choosing the vehicles of ``target`` (``sim`` or ``sitl``)."""
     if target == "sim":
-        return ["--sim", "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(SIM_TRACKING_LIMIT)]
+        return ["--sim", "--speedup", str(FLY_SPEEDUP)]
     if not SITL_ENV:
         pytest.skip(NO_SITL)
     args: list[str] = []

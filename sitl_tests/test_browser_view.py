@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fraction, run_chromium
-from flyhelp import ROOT, SIM_TRACKING_LIMIT, fly_cli, plan_copy, target_args
+from flyhelp import ROOT, fly_cli, plan_copy, target_args
 
 from gcs_tau.planning.planfile import load_plan
 
@@ -156,7 +156,7 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
     ids = list(load_plan(plan_file).trajectories)
     log = tmp_path / "log"
     # the mission in real time (about 40 s): room for two browser runs mid-flight on a loaded machine
-    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "1", "--max-tracking-error", str(SIM_TRACKING_LIMIT),
+    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "1",
                           "--yes", "--log", str(log), "--view", "127.0.0.1:0"], r"live view \(read-only\) at (http://127\.0\.0\.1:\d+/)")
     try:
         deadline = time.monotonic() + 120.0

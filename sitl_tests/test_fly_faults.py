@@ -1,7 +1,11 @@
-"""Faults: link loss mid-flight, a vehicle refusing to arm, EKF origins away from the mission origin."""
+"""Faults: link loss mid-flight, a vehicle refusing to arm, EKF origins away from the mission origin, a stalled ground station.
+
+The flights abort at the mission's own tracking tolerance: the simulated fleet is lock-stepped to the
+ground station's stream (``gcs_tau.mavlink.lockstep``), so a GCS starved on a loaded machine costs no tracking."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -15,7 +19,6 @@ import pytest
 from flyhelp import (
     FLY_SPEEDUP,
     ROOT,
-    SIM_TRACKING_LIMIT,
     as_terminal_job,
     assert_log_complete,
     event_names,
@@ -34,13 +37,13 @@ from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
 
 
-def flown(tmp_path, abort="hold", spawn_changes=None, **kw):
+def flown(tmp_path, abort="hold", spawn_changes=None, speedup=FLY_SPEEDUP, **kw):
     """The 5-vehicle plan flown on the simulated fleet, ``spawn_changes`` ``{id: {VehicleSpawn field: value}}``
     injecting each vehicle's fault (``drop_link_at``, ``refuse_arm``, ...)."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     log = tmp_path / "log"
     spawns = [replace(s, **(spawn_changes or {}).get(s.name, {})) for s in spawns_for_plan(plan)]
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action=abort, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
+    r = fly_sim(plan, FlyOptions(speedup=speedup, abort_action=abort), log, plan_text=text,
                 verdict=verdict, spawns=spawns, **kw)
     return r, log, plan
 
@@ -137,8 +140,44 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
         assert np.linalg.norm(ned - expected) < 1e-3
         # and the vehicle really went where the plan says (true state from the simulator)
         final = true_positions(log, vid, o)[-1]
-        assert np.linalg.norm(final - np.asarray(tr.goal)) <= 0.5, vid
-        assert s["vehicles"][vid]["peak_tracking_error"] < 0.5, vid
+        assert np.linalg.norm(final - np.asarray(tr.goal)) <= float(m.tracking_tolerance), vid
+        assert s["vehicles"][vid]["peak_tracking_error"] <= float(m.tracking_tolerance), vid
+
+
+class _StallOnce:
+    """A flight observer that stalls the ground station's one thread for ``seconds`` wall s once, at mission
+    time ``at`` (as a GCS starved of the CPU on a loaded machine)."""
+
+    def __init__(self, at: float, seconds: float) -> None:
+        self.at, self.seconds, self.stalled = at, seconds, False
+
+    def status(self, loop, a) -> None:
+        if not self.stalled and loop.s.clock.fixed and a.t >= self.at:
+            self.stalled = True
+            time.sleep(self.seconds)
+
+    def event(self, name, vehicle, mission_time, detail) -> None:
+        pass
+
+
+def test_a_ground_station_stalled_mid_mission_is_waited_for_and_the_flight_holds_its_tolerance(tmp_path):
+    stall = _StallOnce(at=15.0, seconds=1.0)  # mid-mission, the vehicles at cruise speed; 5 vehicle s at speedup 5
+    r, log, plan = flown(tmp_path, speedup=5.0, observer=stall)
+    s = summary(log)
+    assert stall.stalled and r.status == "completed", s["reason"]
+    timing = s["setpoint_timing"]
+    # the fleet's clock stood at the stream's horizon (2.5 setpoint periods after the last setpoint: 0.125 s at
+    # 4 Hz and speedup 5) while the GCS stalled: the GCS went on with the tick due where the fleet stood (the
+    # stall's 20 ticks not skipped; at most the 2 it flew past on the horizon's margin), its mission clock moved
+    # on by the fleet's wait, as long as the fleet waited
+    assert timing["skipped_ticks"] <= 2 and timing["lockstep_waits"] >= 1 and timing["lockstep_wait_s"] >= 0.8
+    clock = json.loads((log / "sim" / "clock.json").read_text())
+    # the fleet's own reckoning of its wait agrees within two setpoint periods (0.1 wall s here); the loop follows the rest
+    assert clock["dropped_horizons"] == 0 and abs(clock["held"] - timing["lockstep_wait_s"]) <= 0.1, (clock, timing)
+    tolerance = float(plan.mission.tracking_tolerance)
+    for vid, v in s["vehicles"].items():
+        assert v["peak_tracking_error"] <= tolerance, vid
+        assert abs(v["arrival_time_error"]) <= 0.1, vid
 
 
 def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(tmp_path):

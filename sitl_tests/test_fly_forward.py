@@ -7,7 +7,7 @@ import threading
 import time
 
 import numpy as np
-from flyhelp import FLY_SPEEDUP, PAPER5, SIM_TRACKING_LIMIT, fly_cli, summary
+from flyhelp import FLY_SPEEDUP, PAPER5, fly_cli, summary
 
 from gcs_tau.core import geo
 from gcs_tau.core.missionfile import load_mission
@@ -48,7 +48,7 @@ def test_a_listening_tool_sees_every_vehicles_heartbeat_and_position_and_cannot_
     th.start()
     log = tmp_path / "log"
     try:
-        code = fly_cli("fly", str(PAPER5), "--sim", "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--forward", f"udpout:127.0.0.1:{port}",
+        code = fly_cli("fly", str(PAPER5), "--sim", "--speedup", str(FLY_SPEEDUP), "--forward", f"udpout:127.0.0.1:{port}",
                        "--yes", "--log", str(log))
     finally:
         stop.set()

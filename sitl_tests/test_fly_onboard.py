@@ -38,7 +38,7 @@ speedup 2; a streamed vehicle gets ~2.4 kB/s there)."""
 
 def test_the_paper_mission_flown_on_board(tmp_path):
     log = tmp_path / "log"
-    assert fly_cli("fly", str(PAPER5), *target_args("sim"), "--playback", "onboard", "--yes", "--log", str(log)) == 0
+    assert fly_cli("fly", str(PAPER5), *target_args("sim"), "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--playback", "onboard", "--yes", "--log", str(log)) == 0
     s = summary(log)
     assert s["status"] == "completed", s["reason"]
     onboard = s["onboard"]["vehicles"]

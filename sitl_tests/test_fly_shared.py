@@ -14,7 +14,6 @@ import pytest
 from flyhelp import (
     FLY_SPEEDUP,
     PAPER5,
-    SIM_TRACKING_LIMIT,
     assert_refused_by_the_link_budget,
     event_names,
     fly_cli,
@@ -38,10 +37,6 @@ from gcs_tau.sim import spawns_for_plan
 
 PREDICTION_WITHIN = 0.25
 """The budget's prediction of a link's mission traffic is within this fraction of what was counted."""
-LOSS_TRACKING_LIMIT = 1.0
-"""m: the abort limit of the link-loss flights, twice :data:`flyhelp.SIM_TRACKING_LIMIT`: these flights are
-about the link, the abort must be its loss (on a loaded machine, load 9 on 2 cores, a GCS stall put one
-vehicle 0.51 m behind before any fault)."""
 LOST_AT = 20.0
 """Sim s after the fleet started when uav3 is lost: in the air, ~12 s into the 40 s mission (measured: the
 abort at mission time 13.5-14.2 s, a --link-timeout later)."""
@@ -97,7 +92,7 @@ def test_the_paper_fleet_flies_signed_through_one_shared_port_each_tlog_its_own_
     tool = Listener()
     try:
         code = fly_cli("fly", str(PAPER5), "--sim", "--sim-shared-port", "--speedup", str(FLY_SPEEDUP),
-                       "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--forward", f"udpout:127.0.0.1:{tool.port}",
+                       "--forward", f"udpout:127.0.0.1:{tool.port}",
                        "--signing-key", "one key for the swarm", "--yes", "--log", str(log))
     finally:
         tool.close()
@@ -153,7 +148,7 @@ def test_px4s_default_streams_are_turned_down_for_the_flight_and_put_back_and_th
     the flight turns it down to what it reads, predicts that, and puts the defaults back at the end."""
     log = tmp_path / "log"
     code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--autopilot", "px4",
-                   "--speedup", str(FLY_SPEEDUP), "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--yes", "--log", str(log))
+                   "--speedup", str(FLY_SPEEDUP), "--yes", "--log", str(log))
     s = summary(log)
     assert code == 0 and s["status"] == "completed", s["reason"]
     (link,) = s["links"].values()
@@ -213,12 +208,13 @@ def test_a_shared_link_that_loses_one_vehicle_aborts_naming_it_and_the_others_ar
     telemetry: no position, so it cannot be monitored and counts as lost too. The link stays alive
     (the others keep speaking on it) and the monitor judges each vehicle by its own sysid's
     traffic: the flight aborts naming uav3 alone, the others take the abort action and confirm it,
-    and their tracking is measured to the abort without a gap."""
+    and their tracking is measured to the abort without a gap. At the mission's own tolerance: the fleet is
+    lock-stepped to the stream (a GCS stall once put a vehicle 0.51 m behind before any fault, load 9 on 2 cores)."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
     change = {"drop_link_at": LOST_AT} if fault == "silent" else {"mute_streams_at": LOST_AT}
     spawns = [replace(s, **change) if s.name == "uav3" else s for s in spawns_for_plan(plan)]
     log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action="hold", max_tracking_error=LOSS_TRACKING_LIMIT), log,
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, abort_action="hold"), log,
                 plan_text=text, verdict=verdict, spawns=spawns, sim_shared_port=True)
     s = summary(log)
     assert r.status == "aborted" and r.exit_code == 1

@@ -74,7 +74,7 @@ def test_a_new_setpoint_releases_the_clock_at_once():
         stood = eng.t
         _send_setpoint(eng, round((stood + 0.5) * 1000))
         _run_for(eng, 0.2)
-        horizon = eng.horizon()  # the new mark and one period (the marks' spacing, 0.5 s) and half a period
+        horizon = eng.horizon()  # the new mark, one period (the marks' spacing, 0.5 s) and the margin
         assert horizon == pytest.approx(stood + 0.5 + (1 + HORIZON_MARGIN) * 0.5, abs=0.02)
         assert stood + 1.0 <= eng.t <= horizon + 1e-9  # on to the new horizon at the fleet's pace, no further
         assert eng.dropped_horizons == 0
@@ -105,7 +105,9 @@ def test_the_gcs_moves_its_clock_maps_on_by_the_fleets_wait():
     period = 0.01
     horizon = lock.horizon(100.04, period)
     assert horizon == pytest.approx(100.04 + (1 + HORIZON_MARGIN) * period)
-    assert lock.mark_ms("uav1", horizon) == round((horizon - 100.0) * SPEEDUP * 1000)
+    assert lock.mark_ms("uav1", horizon, 0.0) == round((horizon - 100.0) * SPEEDUP * 1000)
+    # the map dates messages on arrival, a link latency late: a mark (the true time) is that much later on it
+    assert lock.mark_ms("uav1", horizon, 0.03) == round((horizon + 0.03 - 100.0) * SPEEDUP * 1000)
     lock.sent(horizon)
     assert lock.wait_before(horizon - 0.001) == 0.0  # not past it: the fleet did not wait
     waited = lock.wait_before(horizon + 1.0)  # the GCS stalled 1 s past its horizon

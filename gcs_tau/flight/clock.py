@@ -6,7 +6,7 @@ fleet with ``speedup`` S the vehicles' time runs S times faster, so the mission 
 does too: ``mission_time = (monotonic() - epoch) * S``. Setpoint ticks are at mission
 times ``k / rate`` exactly (no accumulated sleep drift); a tick that is missed is
 skipped, never sent late in a burst (against a lock-stepped simulated fleet, which waited for it,
-the mission clock moves on by the wait instead: :mod:`gcs_tau.flight.lockstep`). A COMMAND_ACK wait is at least twice the link's
+the mission clock moves on by the wait, and a stall's ticks are not skipped: :mod:`gcs_tau.flight.lockstep`). A COMMAND_ACK wait is at least twice the link's
 measured round trip in wall seconds (it measures the link, not only the vehicle). With the
 simulated fleet (one clock for every vehicle) timeouts are measured on that clock, as its
 vehicles report it (:meth:`gcs_tau.flight.session.Session.vehicle_clock`).

@@ -3,7 +3,7 @@
 :class:`FleetLockstep` marks each setpoint of the mission with the vehicle time it is valid at and,
 when the GCS wakes up past the last horizon it sent, tells how long the fleet stood still waiting for
 it, moving every vehicle's clock map on by as much (:meth:`gcs_tau.flight.clock.VehicleClockMap.shift`).
-The streamer moves its mission clock on by the same amount (no tick skipped), the flight loop its
+The streamer moves its mission clock on by the same amount (the stall's ticks are not skipped), the flight loop its
 reference of the vehicles' clock (so it does not follow the wait twice) and the session its measure of
 a silent fleet (a fleet waiting for the GCS is not a lost link). Mission time as a function of vehicle
 time is unchanged by a wait: only its place on the wall clock moves.
@@ -41,15 +41,17 @@ class FleetLockstep:
 
     def horizon(self, valid_at: float, period: float) -> float:
         """Monotonic s at which the fleet's clock reaches the horizon of setpoints valid at ``valid_at`` (monotonic
-        s): one tick ``period`` (wall s) and :data:`HORIZON_MARGIN` of one later, as the fleet reckons it."""
+        s): one tick ``period`` (wall s) and :data:`HORIZON_MARGIN` periods more, as the fleet reckons it."""
         return valid_at + (1.0 + HORIZON_MARGIN) * period
 
-    def mark_ms(self, vid: str, wall: float) -> int:
-        """``time_boot_ms`` of monotonic time ``wall`` in vehicle ``vid``'s clock (0: its clock not known yet, no mark)."""
+    def mark_ms(self, vid: str, wall: float, latency: float) -> int:
+        """``time_boot_ms`` of monotonic time ``wall`` in vehicle ``vid``'s clock (0: its clock not known yet, no mark).
+        The clock map dates a message on its arrival, one link ``latency`` (wall s) after it was sent, as
+        :meth:`gcs_tau.flight.telemetry.LiveTelemetry.on_message` takes it off: here it is put back."""
         cm = self.clockmap(vid)
         if cm is None or cm.offset is None:
             return 0
-        return max(0, round((wall - cm.offset) * self.speedup * 1000.0))
+        return max(0, round((wall + latency - cm.offset) * self.speedup * 1000.0))
 
     def sent(self, horizon_wall: float | None) -> None:
         """A tick went out with horizon ``horizon_wall`` (None: unmarked, the fleet does not wait for it)."""

@@ -46,7 +46,8 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
 ``link_capacity`` the ``--link-capacity`` values
 (:func:`gcs_tau.flight.fleetfile.parse_link_capacity_args`); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
     simulator records each vehicle's true state in ``LOG_DIR/sim``; its clock is lock-stepped to the setpoint stream
-    (:mod:`gcs_tau.flight.lockstep`: it never runs ahead of a GCS starved on a loaded machine). ``kw`` go to
+    (:mod:`gcs_tau.flight.lockstep`: it never runs ahead of a GCS starved on a loaded machine), except with
+    ``playback`` onboard or a radio. ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
     from gcs_tau.mavlink.autopilots import Autopilot, autopilot_type
     from gcs_tau.mavlink.signing import signing_key_bytes
@@ -58,8 +59,11 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
     log_dir = Path(log_dir)
     config = dict(sim_config or {})
     baud = config.get("radio_baud")
+    # the players on board stream nothing to wait for; a radio's queueing is what its flights measure, and a
+    # setpoint acted on at its mark would not wait in the queue
+    lockstep = opts.playback != "onboard" and baud is None
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
-                  signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port, lockstep=True,
+                  signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port, lockstep=lockstep,
                   **config) as fleet:
         kinds: dict[str, Autopilot] = {sp.name: autopilot_type(sp.autopilot).name for sp in chosen}
         capacity = None if baud is None else opts.speedup * baud / BITS_PER_BYTE  # the radio, at the fleet's speedup
@@ -70,7 +74,7 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
         summary_extra["sim"] = {"speedup": opts.speedup, "loss": sim_loss, "latency_ms": sim_latency_ms, "seed": sim_seed, "shared_port": sim_shared_port,
                                 **config, "spawns": [asdict(s) for s in chosen], "signing": signing_key is not None}
         result = fly(plan, entries, opts, log_dir, signing_key=signing_key_bytes(signing_key) if signing_key else None,
-                     extra=summary_extra, follow_vehicle_clock=True, lockstep=True, **kw)
+                     extra=summary_extra, follow_vehicle_clock=True, lockstep=lockstep, **kw)
         if baud is not None:
             add_radio_figures(result, fleet)
         return result

@@ -175,7 +175,8 @@ class SetpointStreamer:
         that it says where the plan is when it reaches the vehicle (at 2 Hz a 100 ms link is 0 whole
         ticks but 0.2 m at 2 m/s); the start before. Against a lock-stepped fleet the mission's setpoints carry
         the vehicle time they are valid at (:mod:`gcs_tau.mavlink.lockstep`), and a GCS woken up past its last
-        horizon moves its mission clock on by the fleet's wait first, so the next tick goes out, none skipped."""
+        horizon moves its mission clock on by the fleet's wait first: the tick due where the fleet stands goes out
+        (only those it flew past on its horizon's margin are skipped, not the stall's)."""
         lock = self.lockstep
         if lock is not None:
             waited = lock.wait_before(now)
@@ -203,7 +204,7 @@ class SetpointStreamer:
             mark = boot_ms if lock is None else 0  # against a lock-stepped fleet 0 is no mark, any other value is one
             if lock is not None and marking:
                 at = time.monotonic() + v.link.latency  # the row says where the plan is when it reaches the vehicle
-                mark = lock.mark_ms(vid, at)
+                mark = lock.mark_ms(vid, at, v.link.latency)
                 if mark > 0:
                     reach = at if reach is None else max(reach, at)
             v.link.send(local_ned_message(rows, i, time_boot_ms=mark, target_system=sysid, target_component=compid, mask=v.mask,

@@ -9,14 +9,15 @@ and the GCS's :class:`gcs_tau.flight.lockstep.FleetLockstep`, both only in ``fly
   which it is valid, when it reaches the vehicle (the GCS moves each row on to there). 0 carries none;
 - the simulated vehicle acts on each marked setpoint at its mark (an engine that read it late, starved
   on a loaded machine, dates it back; one early waits for it), and the stream's **horizon** is its
-  latest mark plus one setpoint period (the spacing of its marks) and :data:`HORIZON_MARGIN` of one;
+  latest mark plus one setpoint period (the spacing of its marks) and :data:`HORIZON_MARGIN` more;
 - the fleet steps its one clock only up to the latest horizon of the vehicles being streamed (armed,
   following setpoints, link up); it runs free when none is, and a horizon it has waited at for
   :data:`LOCKSTEP_WAIT` wall s is dropped (a GCS that stopped, crashed or lost its link is silent
   to its vehicles, which then time out as real ones do, :data:`LOCKSTEP_WAIT` later in wall time);
 - a GCS that wakes up past its last horizon knows the fleet stood still there since then (up to
   :data:`LOCKSTEP_WAIT`): it moves its mission clock, its vehicle clock maps and its silence
-  measures on by as much, and continues with the next tick, none skipped.
+  measures on by as much, and continues with the tick due where the fleet stands (the ones the fleet
+  flew past on its horizon's margin, at most two, are skipped: sent, they would pull it back).
 
 Real ArduPilot and PX4 do not read ``time_boot_ms`` of SET_POSITION_TARGET_LOCAL_NED (ArduCopter's
 ``handle_message_set_position_target_local_ned`` uses frame, mask and fields only; PX4's receiver
@@ -28,5 +29,7 @@ from __future__ import annotations
 LOCKSTEP_WAIT = 2.0
 """Wall s the fleet waits at most at a horizon before it takes the stream for stopped (and runs free);
 the GCS moves its clocks on by at most as much after a stall (a 1 s stall of a loaded machine is waited for)."""
-HORIZON_MARGIN = 0.5
-"""Tick periods a horizon reaches past the next setpoint's due time: a GCS up to half a period late costs no wait."""
+HORIZON_MARGIN = 1.5
+"""Setpoint periods a horizon reaches past the next setpoint's due time: one setpoint lost on a lossy link and
+half a period of lateness cost no wait (the fleet waiting for a setpoint that never comes is a wait the GCS
+cannot know of; it follows it later on its clock maps, and its mission times are off meanwhile)."""

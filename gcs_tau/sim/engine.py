@@ -131,9 +131,10 @@ class SimConfig:
     radio_loss: float = 0.0
     """Probability a packet on a radio's air is lost."""
     lockstep: bool = False
-    """The clock never passes the GCS's setpoint stream: it stands at the latest horizon (``time_boot_ms``) of
-    the vehicles being streamed, at most :data:`gcs_tau.mavlink.lockstep.LOCKSTEP_WAIT` wall s at one
-    (:mod:`gcs_tau.mavlink.lockstep`); off, it keeps ``speedup`` x wall time whatever the GCS does."""
+    """The clock never passes the GCS's setpoint stream: each setpoint is acted on at its mark (``time_boot_ms``),
+    and the clock stands at the latest horizon of the vehicles being streamed, at most
+    :data:`gcs_tau.mavlink.lockstep.LOCKSTEP_WAIT` wall s at one (:mod:`gcs_tau.mavlink.lockstep`); off, it
+    keeps ``speedup`` x wall time whatever the GCS does and ``time_boot_ms`` means nothing to it."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:

@@ -4,8 +4,8 @@ A lock-stepped GCS stamps each setpoint with the vehicle time at which it is val
 reaches the vehicle, the row moved on to there). :class:`StreamMarks` applies each setpoint at that time,
 not when the engine got round to reading it (an engine starved on a loaded machine reads a burst of them
 late: applied as fresh, each would pull its vehicle back by as long as it waited), and gives the stream's
-horizon: its latest mark plus :data:`gcs_tau.mavlink.lockstep.HORIZON_MARGIN` and one setpoint period
-(the median spacing of its recent marks), which the engine's clock does not pass.
+horizon: its latest mark plus one setpoint period (the median spacing of its recent marks) and
+:data:`gcs_tau.mavlink.lockstep.HORIZON_MARGIN` more, which the engine's clock does not pass.
 """
 
 from __future__ import annotations

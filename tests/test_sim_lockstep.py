@@ -51,8 +51,10 @@ def test_the_clock_stands_at_the_horizon_and_runs_free_after_the_wait(monkeypatc
     try:
         eng.run(lambda: False, duration=0.5)
         _streamed(eng)
-        horizon = eng.t + 0.3
-        _send_setpoint(eng, round(horizon * 1000))
+        mark = eng.t + 0.2
+        _send_setpoint(eng, round((mark - 0.1) * 1000))
+        _send_setpoint(eng, round(mark * 1000))  # a stream at 10 Hz (vehicle time): its horizon 2.5 periods on
+        horizon = mark + (1 + HORIZON_MARGIN) * 0.1
         _run_for(eng, 0.3)  # 3 vehicle s without a new setpoint: the GCS stalled
         assert eng.endpoints[0].stream.horizon == pytest.approx(horizon)
         assert horizon - eng.dt - 1e-9 <= eng.t <= horizon + 1e-9  # never past the stream's horizon
@@ -69,13 +71,14 @@ def test_a_new_setpoint_releases_the_clock_at_once():
     try:
         eng.run(lambda: False, duration=0.5)
         _streamed(eng)
+        _send_setpoint(eng, round((eng.t + 0.1) * 1000))
         _send_setpoint(eng, round((eng.t + 0.2) * 1000))
         _run_for(eng, 0.1)
         stood = eng.t
         _send_setpoint(eng, round((stood + 0.5) * 1000))
         _run_for(eng, 0.2)
-        horizon = eng.horizon()  # the new mark, one period (the marks' spacing, 0.5 s) and the margin
-        assert horizon == pytest.approx(stood + 0.5 + (1 + HORIZON_MARGIN) * 0.5, abs=0.02)
+        horizon = eng.horizon()  # the new mark, one period (the marks' spacings 0.1 and ~0.25: their median) and the margin
+        assert horizon is not None and horizon >= stood + 0.5 + (1 + HORIZON_MARGIN) * 0.1 - 1e-9
         assert stood + 1.0 <= eng.t <= horizon + 1e-9  # on to the new horizon at the fleet's pace, no further
         assert eng.dropped_horizons == 0
     finally:
@@ -89,7 +92,8 @@ def test_the_clock_runs_free_without_a_stream_to_wait_for(case):
         eng.run(lambda: False, duration=0.5)
         if case != "not streamed":  # on the ground, disarmed: boot, checks, arming
             _streamed(eng)
-        _send_setpoint(eng, 0 if case == "no horizon" else round((eng.t + 0.1) * 1000))
+        for ahead in (0.05, 0.1):
+            _send_setpoint(eng, 0 if case == "no horizon" else round((eng.t + ahead) * 1000))
         t0 = eng.t
         _run_for(eng, 0.2)
         assert eng.t > t0 + 1.0 and eng.clock_stats().get("holds", 0) == 0
@@ -122,7 +126,8 @@ def test_the_gcs_moves_its_clock_maps_on_by_the_fleets_wait():
 def test_a_setpoint_is_acted_on_at_its_mark_whenever_the_engine_read_it():
     marks = StreamMarks()
     sp = Setpoint(10.0, None, None, None, None)
-    late = marks.take(sp, 9_800, now=10.0)  # read 0.2 s after its mark (a starved engine): dated back to it
+    late = marks.take(sp, 9_800, now=10.0)
+    assert marks.horizon is None  # one mark: no period yet, nothing to hold on  # read 0.2 s after its mark (a starved engine): dated back to it
     assert late is not None and late.t == pytest.approx(9.8)
     assert marks.take(sp, 10_300, now=10.0) is None  # early: it waits for its mark
     assert marks.due(10.2) == [] and [s.t for s in marks.due(10.3)] == [pytest.approx(10.3)]

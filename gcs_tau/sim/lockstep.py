@@ -24,7 +24,7 @@ LONGEST_PERIOD = 1.0
 
 
 class StreamMarks:
-    """The marks of one vehicle's setpoint stream; ``horizon`` (sim s) None before the first mark or once dropped."""
+    """The marks of one vehicle's setpoint stream; ``horizon`` (sim s) None before two marks or once dropped."""
 
     def __init__(self) -> None:
         self.horizon: float | None = None
@@ -43,7 +43,9 @@ class StreamMarks:
             return sp
         mark = mark_ms / 1000.0
         self._marks.append(mark)
-        self.horizon = mark + (1.0 + HORIZON_MARGIN) * self.period()
+        period = self.period()
+        if period > 0.0:  # a first mark alone has no period: the clock is not held on it (it would wait a period)
+            self.horizon = mark + (1.0 + HORIZON_MARGIN) * period
         sp = replace(sp, t=mark)
         if mark > now:
             self._pending.append(sp)

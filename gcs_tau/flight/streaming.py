@@ -1,7 +1,8 @@
 """Streaming setpoints from the ground station (:class:`SetpointStreamer`, the one
 :class:`gcs_tau.flight.delivery.PlanDelivery` today): tick ``k`` of the grid sends row ``k`` of
 every streaming vehicle's setpoint table (ahead by the link's latency); the start before the
-mission. A missed tick is skipped, never sent late in a burst.
+mission. A missed tick is skipped, never sent late in a burst; against a lock-stepped fleet
+(:mod:`gcs_tau.flight.lockstep`), which waited for it, none is: the mission clock moves on by the wait.
 
 A tick is the loop's one urgent job, so it is cheap and sends first: every vehicle's row is picked
 and moved on by one numpy call (:func:`gcs_tau.mavlink.packets.local_ned_payloads`), every packet is
@@ -21,6 +22,7 @@ from numpy.typing import NDArray
 
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.clock import MissionClock
+from gcs_tau.flight.lockstep import FleetLockstep
 from gcs_tau.flight.setpoints import VehicleFrame, VehicleSetpoints
 from gcs_tau.flight.table import SetpointTable, TickGrid
 from gcs_tau.mavlink.autopilots import AutopilotType
@@ -125,6 +127,8 @@ class SetpointStreamer:
         self.started = False
         self._sched: TickScheduler | None = None
         self._boot = time.monotonic()
+        self.lockstep: FleetLockstep | None = None
+        """Against a lock-stepped fleet: the mission's setpoints carry their horizons, and a wait of the fleet moves the clock on."""
 
     @property
     def skipped(self) -> int:
@@ -185,11 +189,21 @@ class SetpointStreamer:
         plan at tick ``k + lead``, ``lead`` the whole ticks of the link's one-way latency, its row moved on
         along its own kinematics by the rest of the latency and by how late the tick is sent (vehicle s), so
         that it says where the plan is when it reaches the vehicle (at 2 Hz a 100 ms link is 0 whole
-        ticks but 0.2 m at 2 m/s); the start before."""
+        ticks but 0.2 m at 2 m/s); the start before. Against a lock-stepped fleet the mission's setpoints carry
+        the vehicle time they are valid at (:mod:`gcs_tau.mavlink.lockstep`), and a GCS woken up past its last
+        horizon moves its mission clock on by the fleet's wait first: the tick due where the fleet stands goes out
+        (only those it flew past on its horizon's margin are skipped, not the stall's)."""
+        lock = self.lockstep
+        if lock is not None:
+            waited = lock.wait_before(now)
+            if waited > 0.0:
+                self.clock.delay(waited)
         due = self._sched.due(now) if self._sched is not None else None
         if due is None:
             return False
         k, deadline = due
+        marking = lock is not None and self.clock.fixed
+        reach: float | None = None  # monotonic s the marked setpoints are valid until they reach the vehicles, the latest
         # a tick sent late says where the plan is now: at a low rate the vehicle extrapolates (ArduCopter) or
         # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
         late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
@@ -198,8 +212,9 @@ class SetpointStreamer:
         live: list[StreamTarget] = []
         rows: list[Array] = []
         ahead: list[float] = []
+        marks: list[int] = []
         picked: list[tuple[bool, int, int]] = []
-        for v in self.targets.values():
+        for vid, v in self.targets.items():
             if not v.streaming or v.link.closed:
                 continue
             lead_s = v.link.latency * speedup
@@ -209,21 +224,29 @@ class SetpointStreamer:
             i = min(tick, len(v.rows) - 1) if plan else 0
             rows.append(v.rows[i] if plan else v.hold_rows[0])
             ahead.append(late + lead_s - whole / rate if plan else 0.0)
+            mark = boot_ms if lock is None else 0  # against a lock-stepped fleet 0 is no mark, any other value is one
+            if lock is not None and marking:
+                at = time.monotonic() + v.link.latency  # the row says where the plan is when it reaches the vehicle
+                mark = lock.mark_ms(vid, at, v.link.latency)
+                if mark > 0:
+                    reach = at if reach is None else max(reach, at)
+            marks.append(mark)
             picked.append((plan, i, tick))
             live.append(v)
-        if not live:
-            return True
-        payloads = local_ned_payloads(boot_ms, np.array(rows), np.array(ahead), np.array([v.mask for v in live], np.int64),
-                                      np.array([v.link.target for v in live], np.int64))
-        ports = [v.link.port for v in live]
-        packets = frame_payloads([port.conn.mav for port in ports], LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)
-        sent_at: list[float] = []
-        for port, buf in zip(ports, packets, strict=True):  # the urgent part: nothing but the writes
-            port.write(buf)
-            sent_at.append(time.monotonic())
-        for v, buf, at, (plan, i, tick) in zip(live, packets, sent_at, picked, strict=True):
-            v.link.port.count_sent(buf, v.link, at)
-            v.sent.append(SentSetpoint(deadline, at, plan, i, tick))
+        if live:
+            payloads = local_ned_payloads(np.array(marks, np.int64), np.array(rows), np.array(ahead),
+                                          np.array([v.mask for v in live], np.int64), np.array([v.link.target for v in live], np.int64))
+            ports = [v.link.port for v in live]
+            packets = frame_payloads([port.conn.mav for port in ports], LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)
+            sent_at: list[float] = []
+            for port, buf in zip(ports, packets, strict=True):  # the urgent part: nothing but the writes
+                port.write(buf)
+                sent_at.append(time.monotonic())
+            for v, buf, at, (plan, i, tick) in zip(live, packets, sent_at, picked, strict=True):
+                v.link.port.count_sent(buf, v.link, at)
+                v.sent.append(SentSetpoint(deadline, at, plan, i, tick))
+        if lock is not None:
+            lock.sent(None if reach is None else lock.horizon(reach, self.clock.wall_span(1.0 / self.grid.rate)))
         return True
 
     def next_due(self) -> float | None:

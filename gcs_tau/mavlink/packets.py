@@ -45,13 +45,14 @@ def _crc(data: bytes | memoryview) -> int:
     return int(mavlink.x25crc(bytes(data)).crc)
 
 
-def local_ned_payloads(time_boot_ms: int, rows: NDArray[np.float64], ahead: NDArray[np.float64], masks: NDArray[np.int64],
-                       targets: NDArray[np.int64]) -> bytes:
+def local_ned_payloads(time_boot_ms: int | NDArray[np.int64], rows: NDArray[np.float64], ahead: NDArray[np.float64],
+                       masks: NDArray[np.int64], targets: NDArray[np.int64]) -> bytes:
     """The SET_POSITION_TARGET_LOCAL_NED payloads (MAV_FRAME_LOCAL_NED, :data:`LOCAL_NED_PAYLOAD` each,
     concatenated) of ``m`` setpoints: ``rows`` (m, 10) LOCAL_NED position (m), velocity (m/s), acceleration
     (m/s^2) and yaw (rad), each moved ``ahead`` (m,) vehicle s along its own kinematics where that is > 0 (as
     :func:`gcs_tau.mavlink.messages.local_ned_message` does, the same float operations in the same order);
-    ``masks`` (m,) type_mask; ``targets`` (m, 2) target system and component."""
+    ``masks`` (m,) type_mask; ``targets`` (m, 2) target system and component; ``time_boot_ms`` one for all or
+    (m,) one each (a lock-stepped fleet's marks, :mod:`gcs_tau.mavlink.lockstep`)."""
     moved = ahead > 0.0
     if moved.any():
         p, v, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
@@ -60,7 +61,7 @@ def local_ned_payloads(time_boot_ms: int, rows: NDArray[np.float64], ahead: NDAr
         rows[:, 0:3] = np.where(moved[:, None], p + v * h + 0.5 * a * h * h, p)
         rows[:, 3:6] = np.where(moved[:, None], v + a * h, v)
     out = np.zeros((len(rows), LOCAL_NED_PAYLOAD.itemsize), np.uint8)  # the wire bytes, field by field
-    out[:, 0:4] = np.frombuffer(struct.pack("<I", int(time_boot_ms) & 0xFFFFFFFF), np.uint8)
+    out[:, 0:4].view("<u4")[:, 0] = np.asarray(time_boot_ms, np.int64) & 0xFFFFFFFF
     out[:, 4:44].view("<f4")[:] = rows  # x .. yaw, rounded to float32 as struct's "f" rounds; yaw_rate stays 0
     out[:, 48:50].view("<u2")[:, 0] = masks
     out[:, 50:52] = targets

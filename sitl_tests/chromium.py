@@ -27,8 +27,11 @@ from typing import Any
 
 import pytest
 
-WALL_LIMIT_S = 240.0
-"""The longest one browser run may take (a loaded 2-core machine took 35-48 s for a 5.4 MB page)."""
+WALL_LIMITS_S = (120.0, 240.0)
+"""The longest each try of one browser run may take (a loaded 2-core machine took 35-48 s for a 5.4 MB page).
+Headless Chromium with ``--virtual-time-budget`` now and then never finishes (once in ~35 runs of the
+replay page by hand, once in a suite run of 2026-12-25, the page's own clock stopped with nothing
+drawn late): a run that hangs is killed and tried once more in a fresh profile; a second hang fails."""
 
 FLAGS = (
     "--headless=new", "--no-sandbox",  # the tests run as root in CI: Chromium's sandbox refuses root
@@ -87,11 +90,23 @@ def run_chromium(url: str, *, budget_ms: int, screenshot: Path | None = None, si
     """Open ``url`` headless for ``budget_ms`` ms of page time; return its DOM (and a PNG at ``screenshot``).
 
     ``no_network`` runs it in a new network namespace too (when ``unshare -n`` works here).
-    Skips the test when there is no Chromium; fails it when Chromium does not finish in
-    :data:`WALL_LIMIT_S`. Every process it started is killed before it returns."""
+    Skips the test when there is no Chromium; fails it when Chromium does not finish in either try of
+    :data:`WALL_LIMITS_S`. Every process it started is killed before it returns."""
     binary = chromium_binary()
     if binary is None:
         pytest.skip(NO_CHROMIUM)
+    for limit in WALL_LIMITS_S:
+        run = _run_once(binary, url, limit, budget_ms=budget_ms, screenshot=screenshot, size=size, no_network=no_network)
+        if run is not None:
+            return run
+    pytest.fail(f"Chromium did not finish {url} within {' s, then '.join(f'{x:g}' for x in WALL_LIMITS_S)} s (tried twice)")
+
+
+def _run_once(binary: str, url: str, limit: float, *, budget_ms: int, screenshot: Path | None, size: tuple[int, int],
+              no_network: bool) -> Run | None:
+    """One try of :func:`run_chromium`: None when Chromium did not finish within ``limit`` wall s."""
+    if screenshot is not None:
+        screenshot.unlink(missing_ok=True)  # not a hung try's
     profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
     cmd = [binary, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
            f"--virtual-time-budget={budget_ms}", "--dump-dom"]
@@ -103,10 +118,9 @@ def run_chromium(url: str, *, budget_ms: int, screenshot: Path | None = None, si
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             cwd=profile, preexec_fn=lambda: os.nice(10))
     try:
-        out, err = proc.communicate(timeout=WALL_LIMIT_S)
+        out, err = proc.communicate(timeout=limit)
     except subprocess.TimeoutExpired:
-        out, err = "", ""
-        pytest.fail(f"Chromium did not finish {url} within {WALL_LIMIT_S:g} s")
+        return None
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # its zygote, GPU and renderer processes too

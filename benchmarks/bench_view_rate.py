@@ -1,88 +1,84 @@
-"""How often the fleet view's replay page really updates: headless Chromium on ``gcs-tau view``'s page, in real time.
+"""How often the fleet view's page really updates: headless Chromium on ``gcs-tau view``'s page, in real time.
 
 Serves ``LOGDIR`` (a flight log, e.g. from ``gcs-tau fly missions/paper-5uav.yaml --sim --yes
---log LOGDIR``) at ``--speed`` with the view's own server, opens the page in headless Chromium
-in real time (no virtual time: the page's clock is the wall clock; sitl_tests/chromium.py's
-``LiveBrowser``) and reads the page's own accounting (``#view-drawn``: updates drawn, page time
-from the first to the last, the time one update takes to draw) once a second until the replay
-reached its end; ``--rounds`` such replays, one after the other. Besides the whole replay's rate it
-prints the rate after its first ``--warmup`` page s (the browser is still busy with plotly.js then;
-main's polling benchmark counted after its first 5 s likewise) and the browser's CPU time per update
-since then (its processes' user + system time from ``/proc``: the page's cost, whatever the load leaves it).
+--log LOGDIR``) with the view's own server, opens the page in headless Chromium (no virtual
+time: the wall clock) for ``--seconds``, counts the ``/state.json`` requests the page makes
+(it sends the next one when the last answer is drawn, so requests per second = updates
+per second) and prints the rate after the first 5 s, and the server's answer time.
 
-    .venv/bin/python benchmarks/bench_view_rate.py LOGDIR [--speed 4] [--rounds 3] [--nice 10]
-
-(``--nice`` adds to the benchmark's own niceness: ``nice -n 10 ... --nice 0`` runs the browser at 10.)
+    .venv/bin/python benchmarks/bench_view_rate.py LOGDIR [--seconds 30] [--nice 10]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import shutil
+import signal
+import subprocess
 import sys
+import tempfile
 import time
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "sitl_tests"))
-from chromium import LiveBrowser, chromium_binary  # the browser tests' flags, from sitl_tests/
+from chromium import FLAGS, chromium_binary  # the browser tests' flags, from sitl_tests/
 
 from gcs_tau.view.replay import LogReplay, ReplaySource
 from gcs_tau.view.server import ViewServer
 
-DRAWN = "document.getElementById('view-drawn').textContent"
 
+class Counting:
+    """A ViewState that records when each snapshot was asked for and how long it took."""
 
-def one_replay(logdir: str, speed: float, nice: int, limit: float, warmup: float) -> dict[str, Any]:
-    """One replay of ``logdir`` at ``speed`` in a fresh browser: the page's accounting when it ended, with
-    ``warm_rate`` the updates per page s after the first sample at or past ``warmup`` page s and ``cpu_ms`` the
-    browser's CPU ms per update since then (None if no such sample)."""
-    src = ReplaySource(LogReplay(logdir), speed=speed)
-    with ViewServer(src, "127.0.0.1", 0) as server, LiveBrowser(server.url, nice=nice) as browser:
-        deadline = time.monotonic() + limit
-        drawn: dict[str, Any] = {}
-        warm: tuple[float, int, float] | None = None
-        while time.monotonic() < deadline:
-            time.sleep(1.0)
-            text = browser.evaluate(DRAWN)
-            drawn = json.loads(text) if text else {}
-            if warm is None and float(drawn.get("page_s") or 0.0) >= warmup:
-                warm = (float(drawn["page_s"]), int(drawn["updates"]), browser.cpu_seconds())
-            if drawn.get("ended"):
-                break
-        span = float(drawn.get("page_s") or 0.0) - warm[0] if warm else 0.0
-        more = int(drawn.get("updates") or 0) - warm[1] if warm else 0
-        drawn["warm_rate"] = more / span if warm and span > 0 else None
-        drawn["cpu_ms"] = (browser.cpu_seconds() - warm[2]) * 1e3 / more if warm and more > 0 else None
-        return drawn
+    def __init__(self, source: ReplaySource) -> None:
+        self.source, self.asked, self.took = source, [], []
+
+    def layout(self) -> dict[str, Any]:
+        return self.source.layout()
+
+    def snapshot(self) -> dict[str, Any]:
+        t0 = time.monotonic()
+        out = self.source.snapshot()
+        self.asked.append(t0)
+        self.took.append(time.monotonic() - t0)
+        return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("logdir")
-    ap.add_argument("--speed", type=float, default=4.0, help="the replay's speed (x the mission clock)")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--nice", type=int, default=10, help="niceness of the browser (the tests run it at 10)")
-    ap.add_argument("--limit", type=float, default=300.0, help="wall s one replay may take")
-    ap.add_argument("--warmup", type=float, default=5.0, help="page s left out of the second rate")
     args = ap.parse_args()
-    if chromium_binary() is None:
+    binary = chromium_binary()
+    if binary is None:
         print("no Chromium: install the Debian package chromium")
         return 1
-    span = LogReplay(args.logdir).t_span
-    print(f"replay of {args.logdir} (mission time {span[0]:.1f} to {span[1]:.1f} s) at x{args.speed:g}, "
-          f"headless Chromium at nice {min(19, os.nice(0) + args.nice)}, real time, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
-    print(f"{'round':>5} {'updates':>7} {'page s':>7} {'updates/s':>9} {'after ' + format(args.warmup, 'g') + ' s':>9} "
-          f"{'ended':>5} {'draw mean':>9} {'draw max':>9} {'CPU/upd':>8} {'load':>5}")
-    for k in range(args.rounds):
-        d = one_replay(args.logdir, args.speed, args.nice, args.limit, args.warmup)
-        warm = "-" if d["warm_rate"] is None else f"{d['warm_rate']:.2f}"
-        cpu = "-" if d["cpu_ms"] is None else f"{d['cpu_ms']:.0f}ms"
-        draw = d.get("draw_ms") or {}
-        assert isinstance(draw, dict)
-        print(f"{k + 1:>5} {d.get('updates', 0):>7} {float(d.get('page_s') or 0):>7.1f} {float(d.get('rate') or 0):>9.2f} {warm:>9} "
-              f"{'yes' if d.get('ended') else 'no':>5} {float(draw.get('mean', 0)):>7.1f}ms {float(draw.get('max', 0)):>7.1f}ms "
-              f"{cpu:>8} {os.getloadavg()[0]:>5.2f}", flush=True)
+    src = Counting(ReplaySource(LogReplay(args.logdir), speed=0.5))
+    profile = tempfile.mkdtemp(prefix="gcs-tau-bench-view-")
+    with ViewServer(src, "127.0.0.1", 0) as server:
+        proc = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", server.url],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=lambda: os.nice(args.nice))
+        try:
+            time.sleep(args.seconds)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+            shutil.rmtree(profile, ignore_errors=True)
+    t = np.asarray(src.asked)
+    w = t[t >= t[0] + 5.0] if t.size else t
+    if w.size < 3:
+        print(f"only {t.size} state requests in {args.seconds:g} s")
+        return 1
+    rate = (w.size - 1) / (w[-1] - w[0])
+    took = np.asarray(src.took) * 1e3
+    print(f"{t.size} state requests; after the first 5 s: {rate:.1f} updates/s over {w[-1] - w[0]:.1f} s "
+          f"(browser at nice {args.nice}); snapshot p50 {np.percentile(took, 50):.2f} ms, max {took.max():.2f} ms; "
+          f"load average {os.getloadavg()[0]:.1f}")
     return 0
 
 

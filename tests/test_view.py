@@ -1,5 +1,5 @@
-"""`gcs-tau view` and `fly --view` without a browser: a flight log replayed at any time and as the page's frames,
-the live source's events, the read-only server, its token."""
+"""`gcs-tau view` and `fly --view` without a browser: a flight log replayed at any time, the live source's events,
+the read-only server, its token."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from gcs_tau.planning.planfile import plan_text
 from gcs_tau.view.live import LiveState
 from gcs_tau.view.replay import LogReplay, ReplaySource
 from gcs_tau.view.server import ViewServer, is_loopback, parse_bind, token_for
-from gcs_tau.view.state import min_separation, min_separations, planned_positions
+from gcs_tau.view.state import planned_positions
 
 OFFSET = np.array([0.0, 0.2, 0.0])
 
@@ -97,58 +97,6 @@ def test_the_replay_moves_at_its_speed_and_holds_the_end(logdir: Path) -> None:
         ReplaySource(LogReplay(logdir), start=13.0)
 
 
-def test_the_replay_frames_are_the_fleet_every_tenth_of_a_page_second(logdir: Path) -> None:
-    """What the page plays by its own clock: frames 0.1 page s apart at the replay's speed from its start, the
-    last one at the log's end, each vehicle where the log and its plan put it then; the events once, with
-    their times; served once as /frames.json (a live flight has none)."""
-    plan = straight_plan()
-    src = ReplaySource(LogReplay(logdir), speed=4.0, start=1.0)
-    f = src.frames()
-    t = np.array([fr["t"] for fr in f["frames"]])
-    assert f["step"] == pytest.approx(0.4) and f["speed"] == 4.0 and f["t_start"] == 1.0 and f["t_end"] == 12.0
-    assert t[0] == 1.0 and t[-1] == 12.0 and len(t) == 29
-    assert np.allclose(np.diff(t)[:-1], 0.4, atol=1e-3) and 0 < t[-1] - t[-2] <= 0.4 + 1e-3
-    for fr in f["frames"]:
-        assert "events" not in fr and [v["id"] for v in fr["vehicles"]] == list(plan.trajectories)
-        last_sample = np.floor(fr["t"] / 0.5 + 1e-9) * 0.5  # the log has a sample every 0.5 s
-        want = planned_positions(plan, fr["t"])
-        for k, v in enumerate(fr["vehicles"]):
-            assert np.allclose(v["planned"], want[k], atol=1e-3)
-            if v["id"] == "uav3" and fr["t"] > 6.0:  # its telemetry lost at 6 s: its last report, held
-                assert np.allclose(v["reported"], planned_positions(plan, 6.0)[k] + OFFSET, atol=1e-3)
-            else:
-                assert np.allclose(v["reported"], planned_positions(plan, last_sample)[k] + OFFSET, atol=1e-3)
-                expect = np.linalg.norm(np.array(v["reported"]) - want[k])
-                assert v["tracking_error"] == pytest.approx(expect, abs=2e-3)
-            assert v["mode"] == "GUIDED" and v["armed"] is True
-        assert fr["abort_reason"] is None if fr["t"] < 10.0 else "uav2 is 0.6 m" in fr["abort_reason"]
-    assert f["frames"][0]["status"] == "replaying" and f["frames"][-1]["status"] == "aborted"
-    assert [e["text"].split(": ", 1)[1] for e in f["events"]][:3] == ["start", "holding start", "mission start"]
-    assert [e["t"] for e in f["events"]][2:] == [0.0, 10.0]  # the mission start, the abort at 10 s
-    assert f["events_shown"] >= 10
-    with ViewServer(src, "127.0.0.1", 0) as server:
-        code, body = _get(server.url + "frames.json")
-        assert code == 200 and json.loads(body) == json.loads(json.dumps(f)) == json.loads(_get(server.url + "frames.json")[1])
-    with ViewServer(LiveState(straight_plan(), (-3.0, 12.0)), "127.0.0.1", 0) as server:
-        assert _get(server.url + "frames.json")[0] == 404  # a live flight has no frames in advance
-
-
-def test_min_separations_is_min_separation_of_every_frame() -> None:
-    rng = np.random.default_rng(3)
-    pos = rng.uniform(0.0, 10.0, (300, 4, 3))
-    pos[5, 1] = np.nan
-    pos[7, :3] = np.nan  # one position left: no pair
-    ids = ["a", "b", "c", "d"]
-    got = min_separations(ids, pos)
-    assert len(got) == 300 and got[7] is None
-    for j in (0, 5, 7, 299):
-        ok = [k for k in range(4) if np.isfinite(pos[j, k]).all()]
-        pairs = [(np.linalg.norm(pos[j, a] - pos[j, b]), [ids[a], ids[b]]) for i, a in enumerate(ok) for b in ok[i + 1:]]
-        want = min(pairs, key=lambda p: p[0]) if pairs else None
-        assert got[j] == (None if want is None else {"value": round(float(want[0]), 3), "pair": want[1]})
-        assert got[j] == min_separation(ids, pos[j])
-
-
 def test_bind_addresses() -> None:
     assert parse_bind("8080") == ("127.0.0.1", 8080)
     assert parse_bind("0.0.0.0:0") == ("0.0.0.0", 0)
@@ -190,7 +138,7 @@ def test_a_token_guards_every_route(logdir: Path) -> None:
     with ViewServer(ReplaySource(LogReplay(logdir)), "127.0.0.1", 0, token="s3cret") as server:
         port = server.address[1]
         assert server.url == f"http://127.0.0.1:{port}/?token=s3cret"
-        for path in ("", "state.json", "layout.json", "plotly.min.js", "frames.json"):
+        for path in ("", "state.json", "layout.json", "plotly.min.js"):
             assert _get(f"http://127.0.0.1:{port}/{path}")[0] == 403
             assert _get(f"http://127.0.0.1:{port}/{path}?token=wrong")[0] == 403
             assert _get(f"http://127.0.0.1:{port}/{path}?token=s3cret")[0] == 200

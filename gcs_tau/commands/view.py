@@ -17,8 +17,7 @@ DEFAULT_PORT = 8765
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("logdir", type=Path, metavar="LOGDIR", help="a flight log folder (gcs-tau fly --log)")
     parser.add_argument("--speed", type=real(above=0.0, high=1000.0), default=1.0, metavar="X",
-                        help="replay at X times the mission clock (default 1; the page plays the log by its own clock, "
-                             "from --start at each page load)")
+                        help="replay at X times the mission clock (default 1)")
     parser.add_argument("--start", type=real(), default=None, metavar="T",
                         help="start the replay at mission time T s (default: the log's first telemetry, before the "
                              "synchronised start)")

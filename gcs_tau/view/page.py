@@ -1,32 +1,20 @@
-"""The fleet view's page: HTML and the few lines of JavaScript that fetch the data and hand plotly it.
+"""The fleet view's page: HTML and the few lines of JavaScript that poll the server and hand plotly the data.
 
 The page loads ``/plotly.min.js`` from the server (the installed plotly package's copy),
-reads ``/layout.json`` once, then updates every :data:`POLL_MS` ms (10 Hz; the next update is
-scheduled when the last one is drawn, so a slow machine draws less often, never piles up):
-
-- a live flight: it asks ``/state.json`` each time;
-- a replay: it asks nothing more of the server: it reads ``/frames.json`` once (every frame of the
-  replay, :meth:`gcs_tau.view.replay.ReplaySource.frames`) and draws the frame of its own clock
-  (``performance.now()`` since the frames arrived, times the speed; so every page load plays the
-  log from the replay's start), holding the last one at the end. Its plots have fixed ranges (the
-  plans, padded; widened when a vehicle leaves them) and the line at now is a trace: an update is
-  one restyle per plot, no autorange, no layout change.
-
+reads ``/layout.json`` once, then ``/state.json`` every :data:`POLL_MS` ms (10 Hz; the next
+request leaves when the last answer is drawn, so a slow machine draws less often, never piles up).
 Drawn: the top view (each plan as a thin line, the planned position now as a ring, the reported
 position as a dot) and the altitude strip over mission time (the same, with a line at now),
 per-vehicle status (phase, mode, armed, tracking error, red past the abort limit; and link age,
 battery, B/s on the link when the source has them: a live flight), the
 fleet's minimum separation (red below the safe distance), the events, and the abort reason
-in red. What it drew last goes as JSON into ``<pre id="view-drawn">`` (read by the browser tests
-and benchmarks/bench_view_rate.py), with its own accounting: ``updates`` drawn, ``page_s`` the page
-time from the first to the last (s), ``rate`` updates per page second, ``draw_ms`` the mean and
-largest time one update took to draw, and ``ended`` once a replay drew its last frame.
+in red. What it drew last goes as JSON into ``<pre id="view-drawn">`` (read by the browser tests).
 """
 
 from __future__ import annotations
 
 POLL_MS = 100
-"""ms of page time from one update to the next (10 Hz when fetching and drawing take less; a live state
+"""ms from one state request to the next (10 Hz when the answer and its drawing take less; a state
 answer took 6-16 ms for 5 vehicles on a loaded 2-core machine)."""
 
 _PAGE = """<!DOCTYPE html>
@@ -59,8 +47,7 @@ table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:2px 7px;text-
 <pre id="events"></pre>
 <pre id="view-drawn">{}</pre>
 <script>
-var query = window.location.search, L = null, R = null, N = 0, updates = 0, first = null, ended = false;
-var drawSum = 0, drawMax = 0;
+var query = window.location.search, L = null, N = 0, updates = 0;
 function get(path) {
   return fetch(path + query, {cache: 'no-store'}).then(function (r) {
     if (!r.ok) { throw new Error('HTTP ' + r.status); } return r.json(); });
@@ -85,45 +72,16 @@ function init(layout) {
     traces.push({type: 'scatter', mode: traces === top ? 'markers+text' : 'markers', x: [], y: [], text: L.ids,
                  textposition: 'top center', name: 'reported', marker: dot});
   });
-  var m = {l: 55, r: 10, t: 30, b: 45}, shapes = [];
-  if (L.source === 'replay') {
-    // fixed ranges (the plans, padded; widened when a vehicle leaves them) and the line at now a trace:
-    // an update is one restyle per plot, no autorange, no layout change
-    R = {e: span(L.plans.map(function (p) { return p.east; })), n: span(L.plans.map(function (p) { return p.north; })),
-         u: span(L.plans.map(function (p) { return p.up; }))};
-    alt.push({type: 'scatter', mode: 'lines', x: [L.t_span[0], L.t_span[0]], y: R.u.slice(), line: {color: 'grey', width: 1},
-              hoverinfo: 'skip', name: 'now'});
-  } else {  // a live flight: autoranged, the line at now a shape
-    shapes.push({type: 'line', xref: 'x', yref: 'paper', x0: 0, x1: 0, y0: 0, y1: 1, line: {color: 'grey', width: 1}});
-  }
-  Plotly.newPlot('top', top, {title: {text: 'top view'}, margin: m, xaxis: ranged({title: {text: 'east (m)'}}, 'e'),
-                 yaxis: ranged({title: {text: 'north (m)'}, scaleanchor: 'x'}, 'n'), legend: {orientation: 'h'}},
+  var m = {l: 55, r: 10, t: 30, b: 45};
+  Plotly.newPlot('top', top, {title: {text: 'top view'}, margin: m, xaxis: {title: {text: 'east (m)'}},
+                 yaxis: {title: {text: 'north (m)'}, scaleanchor: 'x'}, legend: {orientation: 'h'}},
                  {displaylogo: false, displayModeBar: false});
   Plotly.newPlot('alt', alt, {title: {text: 'altitude'}, margin: m, showlegend: false,
-                 xaxis: {title: {text: 'mission time (s)'}, range: L.t_span}, yaxis: ranged({title: {text: 'up (m)'}}, 'u'),
-                 shapes: shapes}, {displaylogo: false, displayModeBar: false});
-}
-function ranged(axis, k) {  // the axis with its fixed range, when there are fixed ranges (a replay)
-  if (R) { axis.range = R[k]; }
-  return axis;
-}
-function span(rows) {
-  var lo = Infinity, hi = -Infinity;
-  rows.forEach(function (r) { r.forEach(function (x) { lo = Math.min(lo, x); hi = Math.max(hi, x); }); });
-  var pad = Math.max(2, 0.1 * (hi - lo));
-  return [lo - pad, hi + pad];
-}
-function widen(r, xs) {  // true when a value left the range r (then widened to hold it)
-  var out = false;
-  xs.forEach(function (x) {
-    if (x === null) { return; }
-    if (x < r[0]) { r[0] = x - 2; out = true; }
-    if (x > r[1]) { r[1] = x + 2; out = true; }
-  });
-  return out;
+                 xaxis: {title: {text: 'mission time (s)'}, range: L.t_span}, yaxis: {title: {text: 'up (m)'}},
+                 shapes: [{type: 'line', xref: 'x', yref: 'paper', x0: 0, x1: 0, y0: 0, y1: 1,
+                           line: {color: 'grey', width: 1}}]}, {displaylogo: false, displayModeBar: false});
 }
 function update(s) {
-  var began = performance.now();
   var px = [], py = [], pu = [], rx = [], ry = [], ru = [], tt = [], drawn = [], rows = [];
   // fields only a live flight has (a replay does not): shown when present
   var extra = [['link_age', 'link age s', 1], ['battery', 'battery %', 0], ['bytes_per_s', 'B/s', 0]].filter(function (f) {
@@ -141,16 +99,8 @@ function update(s) {
               (bad ? ' class="bad"' : '') + '>' + fmt(v.tracking_error, 2) + '</td>' +
               extra.map(function (f) { return '<td>' + fmt(v[f[0]], f[2]) + '</td>'; }).join('') + '</tr>');
   });
-  if (R) {
-    if (widen(R.e, rx) | widen(R.n, ry)) { Plotly.relayout('top', {'xaxis.range': R.e, 'yaxis.range': R.n}); }
-    if (widen(R.u, ru)) { Plotly.relayout('alt', {'yaxis.range': R.u}); }
-  }
   Plotly.restyle('top', {x: [px, rx], y: [py, ry]}, [N, N + 1]);
-  if (R) {
-    Plotly.restyle('alt', {x: [tt, tt, [s.t, s.t]], y: [pu, ru, R.u.slice()]}, [N, N + 1, N + 2]);
-  } else {
-    Plotly.update('alt', {x: [tt, tt], y: [pu, ru]}, {'shapes[0].x0': s.t, 'shapes[0].x1': s.t}, [N, N + 1]);
-  }
+  Plotly.update('alt', {x: [tt, tt], y: [pu, ru]}, {'shapes[0].x0': s.t, 'shapes[0].x1': s.t}, [N, N + 1]);
   document.getElementById('vehicles').innerHTML = rows.join('');
   var sep = s.min_separation, ps = s.planned_min_separation;
   var low = sep && sep.value < L.safe_distance;
@@ -162,29 +112,8 @@ function update(s) {
   var ev = document.getElementById('events');
   ev.textContent = s.events.join('\\n'); ev.scrollTop = ev.scrollHeight;
   updates += 1;
-  var last = performance.now(); if (first === null) { first = began; }
-  var took = last - began; drawSum += took; drawMax = Math.max(drawMax, took);
-  var pageS = (last - first) / 1000;
   text('view-drawn', JSON.stringify({t: s.t, vehicles: L.ids, reported: drawn, updates: updates,
-       positions: s.vehicles.map(function (v) { return v.reported; }), abort: s.abort_reason,
-       page_s: pageS, rate: updates > 1 ? (updates - 1) / pageS : null, ended: ended,
-       draw_ms: {mean: drawSum / updates, max: drawMax}}));
-}
-// a replay: every frame at once, drawn by the page's own clock
-function play(F) {
-  var t0 = performance.now(), n = F.frames.length;
-  function step() {
-    var started = performance.now();
-    var t = F.t_start + (started - t0) / 1000 * F.speed;
-    var i = Math.max(0, Math.min(n - 1, Math.floor((t - F.t_start) / F.step + 1e-6)));
-    var s = F.frames[i];
-    s.events = F.events.filter(function (e) { return e.t === null || e.t <= s.t; }).slice(-F.events_shown)
-      .map(function (e) { return e.text; });
-    ended = i === n - 1;
-    update(s);
-    if (!ended) { setTimeout(step, Math.max(0, __POLL_MS__ - (performance.now() - started))); }
-  }
-  step();
+       positions: s.vehicles.map(function (v) { return v.reported; }), abort: s.abort_reason}));
 }
 function poll() {
   var started = Date.now();
@@ -195,11 +124,7 @@ function poll() {
 var script = document.createElement('script');
 script.src = 'plotly.min.js' + query;
 script.onload = function () {
-  get('layout.json').then(function (layout) {
-    init(layout);
-    if (layout.source === 'replay') { return get('frames.json').then(play); }
-    poll();
-  })
+  get('layout.json').then(function (layout) { init(layout); poll(); })
     .catch(function (e) { text('status', 'no answer from gcs-tau view: ' + e); });
 };
 script.onerror = function () { text('status', 'could not load plotly.min.js from gcs-tau view'); };

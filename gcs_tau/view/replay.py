@@ -4,11 +4,9 @@
 time t" (pure after loading): each vehicle's planned position, its last reported position
 at or before t (``track/<id>.csv``) with its mode and armed state, its tracking error
 (during the mission), its phase from the events, the fleet's minimum separation, the
-events so far and the abort reason once the abort happened; :meth:`LogReplay.frames` answers
-it for many times at once (numpy over the frames). :class:`ReplaySource` moves t with a clock
-at ``speed`` times the mission clock, from the first telemetry to the last, and holds the end;
-its :meth:`ReplaySource.frames` are every frame of that replay, 0.1 page s apart, which the page
-fetches once and plays by its own clock.
+events so far and the abort reason once the abort happened. :class:`ReplaySource` moves t
+with a clock at ``speed`` times the mission clock, from the first telemetry to the last,
+and holds the end.
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from gcs_tau.flight.log import PLAN, SUMMARY, Track, read_events, read_summary, 
 from gcs_tau.flight.logfolder import mission_clock
 from gcs_tau.planning.planfile import Plan, load_plan
 from gcs_tau.plot.style import xyz_array
-from gcs_tau.view.state import min_separations, plan_layout
+from gcs_tau.view.state import min_separation, plan_layout, planned_positions
 
 Array = NDArray[np.float64]
 
@@ -110,74 +108,54 @@ class LogReplay:
 
     def state_at(self, t: float) -> dict[str, Any]:
         """The fleet at mission time ``t`` (s), as :meth:`~gcs_tau.view.state.ViewState.snapshot`."""
-        return {**self.frames(np.array([float(t)]))[0], "events": [e.text for e in self._happened(t)[-EVENTS_SHOWN:]]}
-
-    def frames(self, ts: Array) -> list[dict[str, Any]]:
-        """The fleet at each mission time of ``ts`` (F,) (s): :meth:`state_at` without its events, at
-        once (numpy over the frames): each vehicle's planned position, its last reported position at
-        or before t with its mode and armed state, its tracking error (during the mission), its phase
-        from the events, the fleet's minimum separations, the abort reason once it happened, the status."""
-        ts = np.asarray(ts, float)
-        n, f = len(self.ids), len(ts)
-        trajs = [self.plan.trajectories[vid] for vid in self.ids]
-        planned = np.stack([tr.state(np.clip(ts, tr.t_start, tr.t_end))[0] for tr in trajs])  # (N, F, 3)
-        reported = np.full((n, f, 3), np.nan)
-        modes = np.full((n, f), None, object)
-        armed = np.full((n, f), None, object)
-        for k, vid in enumerate(self.ids):
-            tr = self.tracks.get(vid)
-            if tr is None:
-                continue
-            i = np.searchsorted(tr.t, ts, side="right") - 1
-            ok = i >= 0
-            reported[k, ok] = tr.pos[i[ok]]
-            if len(tr.mode):
-                m = ok & (i < len(tr.mode))
-                modes[k, m] = np.asarray(tr.mode, object)[i[m]]
-            if tr.armed is not None:
-                m = ok & (i < len(tr.armed))
-                armed[k, m] = [bool(x) for x in tr.armed[i[m]]]
-        seen = np.isfinite(reported).all(axis=-1)
-        err = np.linalg.norm(reported - planned, axis=-1)
-        err_ok = seen & ((ts >= 0.0) & (ts <= self.t_end))[None, :]
-        fleet = np.full(f, "-", object)
-        own = np.full((n, f), None, object)
-        reason = np.full(f, None, object)
-        index = {vid: k for k, vid in enumerate(self.ids)}
-        for e in self.events:  # in the log's order, each where it happened: as the flight saw them
-            when = np.ones(f, bool) if e.t is None else ts >= e.t
-            if e.name == "abort":
-                reason[when] = str(self.summary.get("abort_reason") or e.text)
+        planned = planned_positions(self.plan, t)
+        reported = np.full((len(self.ids), 3), np.nan)
+        happened = self._happened(t)
+        fleet_phase = "-"
+        own: dict[str, str] = {}
+        for e in happened:
             phase = PHASES.get(e.name)
             if phase is None:
                 continue
             if e.vehicle is None:
-                fleet[when] = phase
-                own[:, when] = None
-            elif e.vehicle in index:
-                own[index[e.vehicle], when] = phase
-        final = str(self.summary.get("status", "-"))
-        shown_p = np.round(xyz_array(self.frame, planned), 3)
-        shown_r = np.round(xyz_array(self.frame, np.where(seen[..., None], reported, 0.0)), 3)
-        sep = min_separations(self.ids, reported.transpose(1, 0, 2))
-        sep_p = min_separations(self.ids, planned.transpose(1, 0, 2))
-        out = []
-        for j in range(f):
-            vehicles = [{
-                "id": vid, "planned": shown_p[k, j].tolist(), "reported": shown_r[k, j].tolist() if seen[k, j] else None,
-                "phase": own[k, j] or fleet[j], "mode": modes[k, j], "armed": armed[k, j],
-                "tracking_error": round(float(err[k, j]), 3) if err_ok[k, j] else None,
-            } for k, vid in enumerate(self.ids)]
-            status = final if ts[j] >= self.t_span[1] else ("aborted" if reason[j] is not None else "replaying")
-            out.append({"t": round(float(ts[j]), 3), "vehicles": vehicles, "min_separation": sep[j],
-                        "planned_min_separation": sep_p[j], "abort_reason": reason[j], "status": status})
-        return out
-
-
-FRAME_PERIOD = 0.1
-"""Page s between two frames of a replay (the page draws at 10 Hz)."""
-MAX_FRAMES = 3000
-"""The most frames a replay sends (a long log at a slow speed: frames further apart)."""
+                fleet_phase, own = phase, {}
+            else:
+                own[e.vehicle] = phase
+        vehicles = []
+        for k, vid in enumerate(self.ids):
+            tr = self.tracks.get(vid)
+            mode: str | None = None
+            armed: bool | None = None
+            if tr is not None:
+                i = int(np.searchsorted(tr.t, t, side="right")) - 1
+                if i >= 0:
+                    reported[k] = tr.pos[i]
+                    mode = tr.mode[i] if i < len(tr.mode) else None
+                    armed = bool(tr.armed[i]) if tr.armed is not None and i < len(tr.armed) else None
+            error = None
+            if np.isfinite(reported[k]).all() and 0.0 <= t <= self.t_end:
+                error = round(float(np.linalg.norm(reported[k] - planned[k])), 3)
+            rep = reported[k]
+            vehicles.append({
+                "id": vid,
+                "planned": np.round(xyz_array(self.frame, planned[k]), 3).tolist(),
+                "reported": np.round(xyz_array(self.frame, rep), 3).tolist() if np.isfinite(rep).all() else None,
+                "phase": own.get(vid, fleet_phase), "mode": mode, "armed": armed, "tracking_error": error,
+            })
+        aborts = [e for e in happened if e.name == "abort"]
+        reason = None
+        if aborts:
+            reason = str(self.summary.get("abort_reason") or aborts[-1].text)
+        status = str(self.summary.get("status", "-")) if t >= self.t_span[1] else ("aborted" if aborts else "replaying")
+        return {
+            "t": round(float(t), 3),
+            "vehicles": vehicles,
+            "min_separation": min_separation(self.ids, reported),
+            "planned_min_separation": min_separation(self.ids, planned),
+            "events": [e.text for e in happened[-EVENTS_SHOWN:]],
+            "abort_reason": reason,
+            "status": status,
+        }
 
 
 class ReplaySource:
@@ -205,15 +183,3 @@ class ReplaySource:
 
     def snapshot(self) -> dict[str, Any]:
         return self.replay.state_at(self.now())
-
-    def frames(self) -> dict[str, Any]:
-        """Every frame of the replay, for the page to play by its own clock (a
-        :class:`~gcs_tau.view.state.FrameSource`): ``frames`` every ``step`` mission s (:data:`FRAME_PERIOD`
-        page s at ``speed``, at most :data:`MAX_FRAMES`) from ``t_start`` to ``t_end`` (the last one at
-        ``t_end``), each a snapshot without its events, and the ``events`` once (``t`` mission s or None,
-        ``text``): a frame shows the last ``events_shown`` of those with ``t`` up to its own."""
-        t0, t1 = self.t_start, self.replay.t_span[1]
-        step = max(FRAME_PERIOD * self.speed, (t1 - t0) / MAX_FRAMES, 1e-3)
-        ts = np.append(t0 + step * np.arange(max(0, math.ceil((t1 - t0) / step - 1e-9))), t1)
-        return {"t_start": t0, "t_end": t1, "step": step, "speed": self.speed, "frames": self.replay.frames(ts),
-                "events": [{"t": e.t, "text": e.text} for e in self.replay.events], "events_shown": EVENTS_SHOWN}

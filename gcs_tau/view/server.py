@@ -3,9 +3,8 @@
 Routes (GET only; anything else is refused by ``http.server`` with 501): ``/`` the page,
 ``/plotly.min.js`` plotly's JavaScript from the installed package (nothing from the
 network), ``/layout.json`` and ``/state.json`` the source's
-:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`,
-``/frames.json`` every frame of a source that has them (:class:`~gcs_tau.view.state.FrameSource`:
-a replay, encoded once; 404 otherwise). The page commands nothing: no route changes anything anywhere.
+:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`.
+The page commands nothing: no route changes anything anywhere.
 
 Bound to a loopback address it answers anyone on this machine; bound to any other address
 it needs ``?token=TOKEN`` on every request (403 otherwise; the token is printed on the
@@ -25,7 +24,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from gcs_tau.core.errors import InputError
 from gcs_tau.view.page import page_html
-from gcs_tau.view.state import FrameSource, ViewState
+from gcs_tau.view.state import ViewState
 
 DEFAULT_HOST = "127.0.0.1"
 
@@ -72,7 +71,6 @@ class ViewServer:
 
     def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None) -> None:
         self.source, self.token = source, token
-        self._frames: bytes | None = None
         server = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -137,10 +135,6 @@ class ViewServer:
                 self._send(h, 200, "application/json", json.dumps(self.source.layout(), allow_nan=False).encode())
             elif parts.path == "/state.json":
                 self._send(h, 200, "application/json", json.dumps(self.source.snapshot(), allow_nan=False).encode())
-            elif parts.path == "/frames.json" and isinstance(self.source, FrameSource):
-                if self._frames is None:
-                    self._frames = json.dumps(self.source.frames(), allow_nan=False, separators=(",", ":")).encode()
-                self._send(h, 200, "application/json", self._frames)
             else:
                 self._send(h, 404, "text/plain; charset=utf-8", b"404: not here\n")
         except (BrokenPipeError, ConnectionResetError):

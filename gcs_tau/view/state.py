@@ -4,9 +4,7 @@ A source gives the server two JSON-ready dicts:
 
 - ``layout()`` once per page load: what does not move (vehicle ids and colours, each plan
   from above and its altitude over time, the PAZ, the mission's time span);
-- ``snapshot()`` at every poll (a live flight's page polls at 10 Hz): the fleet now;
-- a source that knows every frame in advance (a replay, :class:`FrameSource`) also gives
-  ``frames()``, fetched once: the page then draws them by its own clock and polls nothing.
+- ``snapshot()`` at every poll (the page polls at 10 Hz): the fleet now.
 
 Positions in both are *display* coordinates ``[east, north, up]`` in metres (the mission
 frame turned as a map, :func:`gcs_tau.plot.style.xyz`), times on the mission clock (s).
@@ -19,7 +17,7 @@ A snapshot is ``{"t", "vehicles": [{"id", "planned", "reported", "phase", "mode"
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,16 +42,6 @@ class ViewState(Protocol):
 
     def snapshot(self) -> dict[str, Any]:
         """The fleet now (see the module docstring); called from the server's threads."""
-        ...
-
-
-@runtime_checkable
-class FrameSource(Protocol):
-    """A source that knows every frame in advance (a replay): the page fetches them once from
-    ``/frames.json`` and plays them by its own clock (see :meth:`gcs_tau.view.replay.LogReplay.frames`)."""
-
-    def frames(self) -> dict[str, Any]:
-        """Every frame and the events once (JSON-ready; see :meth:`gcs_tau.view.replay.ReplaySource.frames`)."""
         ...
 
 
@@ -95,30 +83,12 @@ def planned_positions(plan: Plan, t: float) -> Array:
 def min_separation(ids: Sequence[str], pos: Array) -> dict[str, Any] | None:
     """The smallest distance (m) between two of the positions ``pos`` (N, 3) (rows of NaN skipped):
     ``{"value", "pair"}``, or None with fewer than two positions."""
-    return min_separations(ids, np.asarray(pos, float)[None])[0]
-
-
-SEPARATION_CHUNK = 256
-"""Frames per block of :func:`min_separations` (bounds its (F, N, N) distances)."""
-
-
-def min_separations(ids: Sequence[str], pos: Array) -> list[dict[str, Any] | None]:
-    """:func:`min_separation` of each frame of ``pos`` (F, N, 3), at once (numpy, :data:`SEPARATION_CHUNK`
-    frames at a time)."""
-    out: list[dict[str, Any] | None] = []
-    n = pos.shape[1]
-    for c in range(0, pos.shape[0], SEPARATION_CHUNK):
-        q = pos[c:c + SEPARATION_CHUNK]
-        ok: NDArray[np.bool_] = np.asarray(np.isfinite(q).all(axis=-1))  # (C, N)
-        d = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
-        d[~(ok[:, :, None] & ok[:, None, :])] = np.inf
-        d[:, np.arange(n), np.arange(n)] = np.inf
-        flat = d.reshape(len(q), -1).argmin(axis=1)
-        for j, m in enumerate(flat):
-            i, k = divmod(int(m), n)
-            if ok[j].sum() < 2:
-                out.append(None)
-                continue
-            a, b = sorted((i, k))
-            out.append({"value": round(float(d[j, i, k]), 3), "pair": [ids[a], ids[b]]})
-    return out
+    ok = np.flatnonzero(np.isfinite(pos).all(axis=1))
+    if ok.size < 2:
+        return None
+    q = pos[ok]
+    d = np.linalg.norm(q[:, None, :] - q[None, :, :], axis=-1)
+    d[np.arange(len(ok)), np.arange(len(ok))] = np.inf
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    a, b = sorted((int(ok[i]), int(ok[j])))
+    return {"value": round(float(d[i, j]), 3), "pair": [ids[a], ids[b]]}

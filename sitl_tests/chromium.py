@@ -28,9 +28,9 @@ import pytest
 
 WALL_LIMITS_S = (120.0, 240.0)
 """The longest each try of one browser run may take (a loaded 2-core machine took 35-48 s for a 5.4 MB page).
-Headless Chromium with ``--virtual-time-budget`` now and then never finishes (once in ~35 runs of the
-replay page by hand, once in a suite run of 2026-12-25, the page's own clock stopped with nothing
-drawn late): a run that hangs is killed and tried once more in a fresh profile; a second hang fails."""
+Headless Chromium with ``--virtual-time-budget`` can hang: it never finished a frame-driven replay page
+(branch ``view2``, not on main) once in ~35 hand runs and in both suite runs of 2026-12-25; no hang is
+recorded on main's pages. A run that hangs is killed and tried once more in a fresh profile; a second hang fails."""
 
 FLAGS = (
     "--headless=new", "--no-sandbox",  # the tests run as root in CI: Chromium's sandbox refuses root

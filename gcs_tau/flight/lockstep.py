@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable
 
 from gcs_tau.flight.clock import VehicleClockMap
-from gcs_tau.mavlink.lockstep import HORIZON_MARGIN, LOCKSTEP_WAIT
+from gcs_tau.mavlink.lockstep import LOCKSTEP_WAIT, horizon
 
 
 class FleetLockstep:
@@ -41,8 +41,8 @@ class FleetLockstep:
 
     def horizon(self, valid_at: float, period: float) -> float:
         """Monotonic s at which the fleet's clock reaches the horizon of setpoints valid at ``valid_at`` (monotonic
-        s): one tick ``period`` (wall s) and :data:`HORIZON_MARGIN` periods more, as the fleet reckons it."""
-        return valid_at + (1.0 + HORIZON_MARGIN) * period
+        s): one tick ``period`` (wall s) and :data:`HORIZON_MARGIN` periods more, as the fleet reckons it (:func:`gcs_tau.mavlink.lockstep.horizon`)."""
+        return horizon(valid_at, period)
 
     def mark_ms(self, vid: str, wall: float, latency: float) -> int:
         """``time_boot_ms`` of monotonic time ``wall`` in vehicle ``vid``'s clock (0: its clock not known yet, no mark).

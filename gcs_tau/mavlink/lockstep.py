@@ -33,3 +33,10 @@ HORIZON_MARGIN = 1.5
 """Setpoint periods a horizon reaches past the next setpoint's due time: one setpoint lost on a lossy link and
 half a period of lateness cost no wait (the fleet waiting for a setpoint that never comes is a wait the GCS
 cannot know of; it follows it later on its clock maps, and its mission times are off meanwhile)."""
+
+
+def horizon(valid_at: float, period: float) -> float:
+    """The horizon of a stream whose latest setpoint is valid at ``valid_at``, setpoints ``period`` apart (both in
+    the same clock's s: the GCS reckons it on its monotonic clock, the fleet on its sim clock): one period and
+    :data:`HORIZON_MARGIN` more."""
+    return valid_at + (1.0 + HORIZON_MARGIN) * period

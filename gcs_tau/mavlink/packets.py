@@ -45,6 +45,14 @@ def _crc(data: bytes | memoryview) -> int:
     return int(mavlink.x25crc(bytes(data)).crc)
 
 
+def _signature(signing: Any, packet: bytes) -> bytes:
+    """The 13 signature bytes of ``packet`` (header to CRC) on pymavlink's ``signing`` state (link id, 48-bit
+    timestamp, SHA-256 of key + packet + both), its timestamp then counted on, as ``MAVLink_message._pack`` signs."""
+    stamp = _SIGN_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+    signing.timestamp += 1
+    return stamp + hashlib.sha256(signing.secret_key + packet + stamp).digest()[:6]
+
+
 def local_ned_payloads(time_boot_ms: int | NDArray[np.int64], rows: NDArray[np.float64], ahead: NDArray[np.float64],
                        masks: NDArray[np.int64], targets: NDArray[np.int64]) -> bytes:
     """The SET_POSITION_TARGET_LOCAL_NED payloads (MAV_FRAME_LOCAL_NED, :data:`LOCAL_NED_PAYLOAD` each,
@@ -82,11 +90,7 @@ def frame(mav: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
                                  mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16))
     buf += payload[:plen]
     buf += _CRC.pack(_crc(bytes(buf[1:]) + bytes((crc_extra,))))
-    if signed:
-        buf += _SIGN_STAMP.pack(signing.link_id, signing.timestamp)[:7]
-        buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
-        signing.timestamp += 1
-    return bytes(buf)
+    return bytes(buf) + _signature(signing, bytes(buf)) if signed else bytes(buf)
 
 
 def frame_payloads(mavs: Sequence[Any], msg_id: int, crc_extra: int, payloads: bytes) -> list[bytes]:
@@ -126,10 +130,7 @@ def frame_payloads(mavs: Sequence[Any], msg_id: int, crc_extra: int, payloads: b
         row = blob[j * width:(j + 1) * width]
         buf = bytes(row[:-1]) + pack_crc(crc(row[1:]))
         if signed[j]:
-            signing = mav.signing
-            buf += _SIGN_STAMP.pack(signing.link_id, signing.timestamp)[:7]
-            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
-            signing.timestamp += 1
+            buf += _signature(mav.signing, buf)
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
         out.append(buf)

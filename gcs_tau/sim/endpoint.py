@@ -110,9 +110,9 @@ class VehicleEndpoint:
         """received messages a handler raised on (dropped, as by a real autopilot); :attr:`last_handler_error` tells which"""
         self.last_handler_error: str | None = None
         self.commands: deque[dict] = deque(maxlen=COMMAND_JOURNAL)
+        """the commands received: sim time ``t`` (s), ``command`` (MAV_CMD name), ``confirmation``, ``result`` (MAV_RESULT name)"""
         self.stream = StreamMarks() if lockstep else None
         """Lock-stepped (``SimConfig.lockstep``): the marks of its setpoint stream and their horizon (:mod:`gcs_tau.sim.lockstep`)"""
-        """the commands received: sim time ``t`` (s), ``command`` (MAV_CMD name), ``confirmation``, ``result`` (MAV_RESULT name)"""
 
     # ------------------------------------------------------------------ transport
     @property

@@ -14,7 +14,7 @@ from collections import deque
 from dataclasses import replace
 from itertools import pairwise
 
-from gcs_tau.mavlink.lockstep import HORIZON_MARGIN
+from gcs_tau.mavlink.lockstep import horizon
 from gcs_tau.sim.autopilot.base import Setpoint
 
 MARKS_KEPT = 6
@@ -45,7 +45,7 @@ class StreamMarks:
         self._marks.append(mark)
         period = self.period()
         if period > 0.0:  # a first mark alone has no period: the clock is not held on it (it would wait a period)
-            self.horizon = mark + (1.0 + HORIZON_MARGIN) * period
+            self.horizon = horizon(mark, period)
         sp = replace(sp, t=mark)
         if mark > now:
             self._pending.append(sp)

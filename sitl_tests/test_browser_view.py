@@ -150,29 +150,45 @@ def _state(url: str) -> dict[str, object]:
         return dict(json.loads(r.read()))
 
 
+def _wait_for(proc: subprocess.Popen[str], url: str, t: float) -> None:
+    """Until the live view reports the mission at mission time ``t`` s or later (within 120 s)."""
+    deadline = time.monotonic() + 120.0
+    while True:
+        state = _state(url)
+        if state["status"] == "mission" and float(state["t"]) >= t:  # type: ignore[arg-type]
+            return
+        assert proc.poll() is None and time.monotonic() < deadline, f"the flight never reached mission time {t:g} s: {state['status']}"
+        time.sleep(0.2)
+
+
 def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Path) -> None:
-    """``fly --view 127.0.0.1:0``: mid-flight, the page draws every vehicle where it reported it was, and they move."""
+    """``fly --view 127.0.0.1:0``: mid-flight, the page draws every vehicle where it reported it was, and they move;
+    the flight flies on with the page open until the operator stops it."""
     plan_file = plan_copy(tmp_path)
     ids = list(load_plan(plan_file).trajectories)
     log = tmp_path / "log"
-    # the mission in real time (about 40 s): room for two browser runs mid-flight on a loaded machine
-    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "1",
+    # the 42 s mission at a quarter of real time (about 170 s): two browser runs mid-flight however slow a loaded
+    # machine makes them (one took 46 s in CI beside the suite); the operator's Ctrl-C ends it after them
+    proc, url = _started(["fly", str(plan_file), "--sim", "--speedup", "0.25",
                           "--yes", "--log", str(log), "--view", "127.0.0.1:0"], r"live view \(read-only\) at (http://127\.0\.0\.1:\d+/)")
     try:
-        deadline = time.monotonic() + 120.0
-        while _state(url)["status"] != "mission":  # the synchronised start happened
-            assert proc.poll() is None and time.monotonic() < deadline, "the flight never reached its mission"
-            time.sleep(0.2)
+        _wait_for(proc, url, 3.0)  # 3 s into the mission: every vehicle moves >= 0.5 m a mission second
         first = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live1.png", no_network=False)
+        _wait_for(proc, url, first.json_in("view-drawn")["t"] + 1.5)
         second = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live2.png", no_network=False)
-        assert proc.wait(timeout=180) == 0  # the flight completed, the view did not get in its way
+        assert proc.poll() is None and _state(url)["status"] == "mission"  # the view did not get in the flight's way
+        os.killpg(proc.pid, signal.SIGINT)  # the operator stops the flight
+        code = proc.wait(timeout=120)
     finally:
         _stop(proc)
+    s = json.loads((log / "summary.json").read_text())
+    assert code == 1 and s["status"] == "aborted" and s["abort_reason"] == "operator interrupt (Ctrl-C)", s["reason"]
+    assert all(v["abort_action"]["confirmed"] for v in s["vehicles"].values())
     a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
     for drawn in (a, b):
         assert drawn["vehicles"] == ids and drawn["reported"] == ids and drawn["abort"] is None
         assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000  # >= 5 Hz of page time
-    assert 0.0 <= a["t"] < b["t"]
+    assert 3.0 <= a["t"] < a["t"] + 1.5 <= b["t"] < 42.0
     moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
     assert (moved > 0.1).all()
     assert first.screenshot is not None and second.screenshot is not None

@@ -60,6 +60,18 @@ def test_fleet_process_serves_mavlink_and_is_reaped_on_exit():
     assert proc.poll() is not None
 
 
+def test_fleet_process_runs_this_gcs_tau_whatever_the_current_folder(tmp_path, monkeypatch):
+    """Started from inside another checkout (a ``gcs_tau/`` folder in the current directory), the fleet still runs
+    the simulator of the gcs-tau that started it."""
+    other = tmp_path / "gcs_tau" / "sim"
+    other.mkdir(parents=True)
+    (tmp_path / "gcs_tau" / "__init__.py").write_text("raise ImportError('the other checkout was imported')\n")
+    (other / "__init__.py").write_text("")
+    monkeypatch.chdir(tmp_path)
+    with SimFleet([VehicleSpawn("a", 1, 47.397742, 8.545594, 488.0)], speedup=5.0, seed=3) as fleet:
+        assert fleet.vehicles[0].connection.startswith("udpout:127.0.0.1:")
+
+
 def test_fleet_closes_on_exception_and_writes_its_record(tmp_path):
     rec = tmp_path / "rec"
     with pytest.raises(RuntimeError, match="boom"), SimFleet(default_spawns(2), speedup=10.0, record_dir=rec) as fleet:

@@ -107,4 +107,31 @@ def test_compute_summary_spread_and_separation():
     s = compute_summary(tracks, {"a": ta, "b": tb}, 10.0, 10.0)
     assert s["arrival_spread"] == pytest.approx(0.2, abs=1e-9)
     assert s["min_separation"]["pair"] == ["a", "b"] and 2.0 < s["min_separation"]["value"] <= 3.0 + 1e-9
+    assert s["min_separation"]["unobserved_s"] == 0.0
     assert json.dumps(s)
+
+
+def test_the_flown_separation_is_not_interpolated_across_a_link_cut():
+    """b's telemetry is cut for 10 s while it crosses a's path: the summary does not draw the straight line between
+    its last and first samples (which would pass 0.1 m from a), and says how long it could not see."""
+    ta, tb = line([0, 0, 5], [20, 0, 5]), line([0, 4, 5], [20, 4, 5])
+    a, b = flown(ta, t1=16.0), flown(tb, t1=16.0)
+    t = b.t
+    keep = (t < 2.0) | (t > 12.0)
+    ghost = b.pos.copy()
+    ghost[t > 12.0, 1] = -4.0  # after the cut b is on the other side of a's path
+    cut = Track(t[keep], ghost[keep], b.vel[keep])
+    s = compute_summary({"a": a, "b": cut}, {"a": ta, "b": tb}, 10.0, 10.0)
+    assert s["min_separation"]["value"] >= 4.0 - 1e-9
+    assert s["min_separation"]["unobserved_s"] == pytest.approx(10.2, abs=0.1)  # 1.9 s to 12.1 s
+    from gcs_tau.commands.report import format_summary
+    assert f"{s['min_separation']['unobserved_s']:.1f} s not seen (telemetry gaps)" in format_summary({**s, "vehicles": {}})
+
+
+def test_min_separation_of_a_large_fleet_is_the_same_in_chunks(monkeypatch):
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 10, 300)
+    pos = {f"v{k:03d}": rng.normal(scale=30.0, size=(len(t), 3)) for k in range(60)}
+    whole = min_separation(t, pos)
+    monkeypatch.setattr("gcs_tau.flight.summary.SEPARATION_CHUNK", 5000)
+    assert min_separation(t, pos) == whole

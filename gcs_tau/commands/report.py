@@ -50,6 +50,7 @@ class _Separation(_Fields):
     value: Num
     t: Num
     pair: Annotated[list[str], Field(min_length=2, max_length=2)]
+    unobserved_s: Num | None = None
 
 
 class _Check(_Fields):
@@ -116,7 +117,8 @@ def format_summary(s: dict[str, Any]) -> str:
     sep = s.get("min_separation")
     if sep:
         lines.append(f"flown minimum separation: {sep['value']:.2f} m at t = {sep['t']:.2f} s ({sep['pair'][0]}-{sep['pair'][1]}), "
-                     f"safe_distance {s.get('safe_distance')} m" + (f", plan {s['plan_min_separation']:.2f} m" if s.get("plan_min_separation") else ""))
+                     f"safe_distance {s.get('safe_distance')} m" + (f", plan {s['plan_min_separation']:.2f} m" if s.get("plan_min_separation") else "")
+                     + (f"; {sep['unobserved_s']:.1f} s not seen (telemetry gaps)" if sep.get("unobserved_s") else ""))
     if s.get("arrival_spread") is not None:
         lines.append(f"arrival spread: {s['arrival_spread']:.3f} s (arrival time {s.get('arrival_time')} s)")
     t = s.get("setpoint_timing") or {}

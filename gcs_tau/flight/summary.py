@@ -28,6 +28,11 @@ Array = NDArray[np.float64]
 
 LAG_SPAN = 5.0
 """s: the largest time lag :func:`time_lag` finds (either way); a flight later than that reports this."""
+TRACK_GAP_S = 1.0
+"""s: two samples of a track further apart than this (and than 4 of its median sample intervals) leave a gap that
+the flown separation does not interpolate across: where a vehicle was then is not known."""
+SEPARATION_CHUNK = 2_000_000
+"""Pair distances :func:`min_separation` holds at once (memory ~ 24 bytes each, whatever the fleet size)."""
 
 
 # --------------------------------------------------------------------------- flown figures (pure)
@@ -65,17 +70,34 @@ def min_separation(times: Array, positions: Mapping[str, Array]) -> dict[str, An
     """Minimum pairwise distance over a common time grid.
 
     ``times`` (m,), ``positions[id]`` (m, 3) on that grid. Returns ``{"value", "t",
-    "pair"}`` (m, s, [id, id]) or None with fewer than two vehicles.
+    "pair"}`` (m, s, [id, id]) of the first closest moment, or None with fewer than two vehicles
+    or no time; computed :data:`SEPARATION_CHUNK` pair distances at a time.
     """
     ids = sorted(positions)
     if len(ids) < 2 or len(times) == 0:
         return None
     p = np.stack([positions[i] for i in ids], axis=1)  # (m, n, 3)
-    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)  # (m, n, n)
     iu = np.triu_indices(len(ids), 1)
-    dd = d[:, iu[0], iu[1]]  # (m, pairs)
-    k = np.unravel_index(int(np.argmin(dd)), dd.shape)
-    return {"value": float(dd[k]), "t": float(times[k[0]]), "pair": [ids[iu[0][k[1]]], ids[iu[1][k[1]]]]}
+    step = max(1, SEPARATION_CHUNK // len(iu[0]))
+    best, at, pair = np.inf, 0, 0
+    for lo in range(0, len(times), step):
+        q = p[lo:lo + step]
+        diff = q[:, iu[0]] - q[:, iu[1]]
+        dd = np.einsum("ijk,ijk->ij", diff, diff)  # (chunk, pairs) squared distances
+        k = np.unravel_index(int(np.argmin(dd)), dd.shape)
+        if dd[k] < best:
+            best, at, pair = float(dd[k]), lo + int(k[0]), int(k[1])
+    return {"value": float(np.sqrt(best)), "t": float(times[at]), "pair": [ids[iu[0][pair]], ids[iu[1][pair]]]}
+
+
+def observed(t: Array, at: Array, gap: float = TRACK_GAP_S) -> NDArray[np.bool_]:
+    """Which times ``at`` (m,) a track sampled at ``t`` (n,) observes: within ``[t[0], t[-1]]`` and not inside an
+    interval between two samples longer than ``gap`` s and 4 median sample intervals."""
+    if len(t) < 2:
+        return np.zeros(len(at), bool)
+    limit = max(gap, 4.0 * float(np.median(np.diff(t))))
+    i = np.clip(np.searchsorted(t, at, side="right"), 1, len(t) - 1)
+    return np.asarray((at >= t[0]) & (at <= t[-1]) & ((t[i] - t[i - 1]) <= limit))
 
 
 def vehicle_figures(track: Track, plan: Trajectory, arrival_time: float, t_end: float,
@@ -118,7 +140,8 @@ def compute_summary(tracks: Mapping[str, Track], plans: Mapping[str, Trajectory]
     at ``until``, the mission time of an abort), the arrival spread (s, max - min arrival time
     error) and the flown minimum separation over the part of the flight covered by every
     track, after an abort too (``{"value", "t", "pair"}``, from the tracks linearly
-    interpolated on a ``grid_rate`` Hz common grid)."""
+    interpolated on a ``grid_rate`` Hz common grid; not across a track's gap (:func:`observed`), the time left out
+    as ``unobserved_s``)."""
     per = {v: vehicle_figures(tracks[v], plans[v], arrival_time, t_end, until) for v in sorted(tracks)}
     errs = [f["arrival_time_error"] for f in per.values() if f["arrival_time_error"] is not None]
     spread = float(max(errs) - min(errs)) if len(errs) == len(per) and errs else None
@@ -129,7 +152,10 @@ def compute_summary(tracks: Mapping[str, Track], plans: Mapping[str, Trajectory]
         hi = min(float(tr.t[-1]) for tr in usable.values())
         if hi > lo:
             grid = np.arange(lo, hi, 1.0 / grid_rate)
-            sep = min_separation(grid, {v: interp_positions(tr.t, tr.pos, grid) for v, tr in usable.items()})
+            seen = np.logical_and.reduce([observed(tr.t, grid) for tr in usable.values()])
+            sep = min_separation(grid[seen], {v: interp_positions(tr.t, tr.pos, grid[seen]) for v, tr in usable.items()})
+            if sep is not None:
+                sep["unobserved_s"] = round(float((~seen).sum()) / grid_rate, 2)
     return {"vehicles": per, "arrival_spread": spread, "min_separation": sep}
 
 

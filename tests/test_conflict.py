@@ -1,4 +1,4 @@
-"""PAZ conflict detection: chord bound, broad phase = brute force, continuous-time proof."""
+"""PAZ conflict detection: chord bound, broad phase = brute force; the continuous-time proof (planning.proof)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from gcs_tau.core.mission import Paz, paz_metric
 from gcs_tau.core.trajectory import Segment, Trajectory
-from gcs_tau.planning import conflict
+from gcs_tau.planning import conflict, proof
 
 
 def brute_chord(q):
@@ -110,18 +110,18 @@ def test_proof_catches_a_conflict_between_samples():
     t = np.linspace(0.0, 4.0, 41)  # dt = 0.1 s: samples at 2.0 and 2.1, conflict at 2.05
     d = np.linalg.norm(trajs[0].state(t)[0] - trajs[1].state(t)[0], axis=1)
     assert d.min() > 0.5  # every sample is clear: sampling alone misses it
-    proof = conflict.prove_clearance(trajs, inv, 4.0, dt=0.1)
-    assert not proof.ok
-    (pc,) = proof.problems
+    res = proof.prove_clearance(trajs, inv, 4.0, dt=0.1)
+    assert not res.ok
+    (pc,) = res.problems
     assert (pc.i, pc.j, pc.status) == (0, 1, "conflict")
     assert pc.t == pytest.approx(2.05, abs=0.01) and pc.distance < 1.0
 
 
 def test_proof_clears_a_near_miss_by_refining():
     trajs = crossing_pair(0.12)  # passes 0.12 m apart: just outside the 0.1 m PAZ
-    proof = conflict.prove_clearance(trajs, np.full(3, 1.0 / 0.1), 4.0, dt=0.1)
-    assert proof.ok and proof.intervals_refined > 0
-    value, t, pair = conflict.minimum_distance(trajs, 4.0, dt=0.1)
+    res = proof.prove_clearance(trajs, np.full(3, 1.0 / 0.1), 4.0, dt=0.1)
+    assert res.ok and res.intervals_refined > 0
+    value, t, pair = proof.minimum_distance(trajs, 4.0, dt=0.1)
     assert value == pytest.approx(0.12, abs=1e-6) and t == pytest.approx(2.05, abs=1e-3) and pair == (0, 1)
 
 
@@ -132,8 +132,8 @@ def test_proof_handles_delayed_and_parked_vehicles():
     b_late = Trajectory((Segment("tau-h", 0.0, 10.0, (10, 10, 0), (10, 3, 0), (1, 1, 1)),))
     b_on_path = Trajectory((Segment("tau-h", 0.0, 10.0, (10, 10, 0), (10, 0.5, 0), (1, 1, 1)),))
     inv = np.full(3, 1.0 / 1.5)
-    assert conflict.prove_clearance([a, b_late], inv, 10.0, dt=0.1).ok
-    bad = conflict.prove_clearance([a, b_on_path], inv, 10.0, dt=0.1)
+    assert proof.prove_clearance([a, b_late], inv, 10.0, dt=0.1).ok
+    bad = proof.prove_clearance([a, b_on_path], inv, 10.0, dt=0.1)
     assert not bad.ok and bad.problems[0].status == "conflict"
 
 
@@ -146,11 +146,11 @@ def test_proof_of_a_long_mission_starts_coarse_and_still_finds_a_short_burst():
     parked = Trajectory((Segment("tau-h", 0.0, T, (10, 0.5, 0), (10, 0.5, 0), (1, 1, 1)),))
     aside = Trajectory((Segment("tau-h", 0.0, T, (10, 5.0, 0), (10, 5.0, 0), (1, 1, 1)),))
     inv = np.full(3, 1.0 / 1.5)
-    bad = conflict.prove_clearance([a, parked], inv, T, dt=0.1)
+    bad = proof.prove_clearance([a, parked], inv, T, dt=0.1)
     assert not bad.ok and bad.problems[0].status == "conflict"
     assert 50000.0 < bad.problems[0].t < 50010.0
-    assert conflict.prove_clearance([a, aside], inv, T, dt=0.1).ok
-    value, t, _ = conflict.minimum_distance([a, aside], T, dt=0.1)
+    assert proof.prove_clearance([a, aside], inv, T, dt=0.1).ok
+    value, t, _ = proof.minimum_distance([a, aside], T, dt=0.1)
     assert value == pytest.approx(5.0, abs=1e-6) and 50000.0 < t < 50010.0
 
 
@@ -176,3 +176,50 @@ def test_moving_against_fixed_broad_phase_never_changes_the_answer():
     assert np.allclose(got.distance[near], brute[near], rtol=0, atol=1e-12)
     assert np.all(got.interval[near] == d.argmin(axis=2)[near])
     assert np.all(got.distance[~near] >= reach)  # skipped (inf) or found farther than reach
+
+
+@pytest.mark.parametrize("S,window", [(130, 8), (129, 8), (5, 8), (40, 3), (17, 1)])
+def test_window_boxes_are_the_exact_extremes_of_each_window(S, window):
+    """Each box is the min and max of its samples (end sample included), the last window ending at
+    the last sample, on a non-contiguous input too."""
+    q = np.cumsum(np.random.default_rng(S).normal(size=(3, 4, S, 3)), axis=-2)[:, ::-1]
+    lo, hi = conflict.window_boxes(q, window)
+    starts = list(range(0, max(S - 1, 1), window))
+    assert lo.shape == hi.shape == (3, 4, len(starts), 3)
+    for w, a in enumerate(starts):
+        block = q[..., a : min(a + window, S - 1) + 1, :]
+        assert np.array_equal(lo[..., w, :], block.min(axis=-2)) and np.array_equal(hi[..., w, :], block.max(axis=-2))
+
+
+def _crossing_fleet(n: int) -> list[Trajectory]:
+    """``n`` vehicles crossing the middle of a 20 m square at nearly the same instant, each a
+    little higher than the last (several pairs almost equally close)."""
+    ang = np.pi * np.arange(n) / n
+    return [Trajectory((Segment("tau-h", 0.0, 10.0, (10 - 10 * np.cos(a), 10 - 10 * np.sin(a), 5 + 0.7 * i),
+                                (10 + 10 * np.cos(a), 10 + 10 * np.sin(a), 5 + 0.7 * i), (0.8, 0.7, 0.9)),))
+            for i, a in enumerate(ang)]
+
+
+def test_minimum_distance_finds_the_closest_pair_of_a_fleet():
+    """The fleet's smallest distance and its pair, as dense sampling finds them (the pairs its
+    chord bound puts beyond the best are not refined: the answer is the same)."""
+    trajs = _crossing_fleet(6)
+    value, t, pair = proof.minimum_distance(trajs, 10.0, dt=0.1)
+    tt = np.linspace(0.0, 10.0, 20001)
+    p = np.stack([tr.state(tt)[0] for tr in trajs])
+    a, b = conflict.all_pairs(len(trajs))
+    d = np.linalg.norm(p[a] - p[b], axis=-1)
+    per_pair = np.sort(d.min(axis=1))
+    assert per_pair[1] - per_pair[0] < 0.05  # several pairs nearly as close: some are refined, some skipped
+    k, j = np.unravel_index(np.argmin(d), d.shape)
+    fine = np.linspace(tt[j] - 1e-3, tt[j] + 1e-3, 2001)
+    best = np.linalg.norm(trajs[a[k]].state(fine)[0] - trajs[b[k]].state(fine)[0], axis=1).min()
+    assert value == pytest.approx(best, abs=1e-7) and pair == (int(a[k]), int(b[k])) and t == pytest.approx(tt[j], abs=1e-3)
+
+
+def test_verification_sampled_once_gives_the_same_answers():
+    """prove_clearance and minimum_distance on positions sampled once equal their own sampling."""
+    trajs, inv = _crossing_fleet(5), np.full(3, 1.0 / 1.5)
+    q = proof.sample_positions(trajs, 10.0, dt=0.1)
+    assert proof.prove_clearance(trajs, inv, 10.0, dt=0.1, positions=q) == proof.prove_clearance(trajs, inv, 10.0, dt=0.1)
+    assert proof.minimum_distance(trajs, 10.0, dt=0.1, positions=q) == proof.minimum_distance(trajs, 10.0, dt=0.1)

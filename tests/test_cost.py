@@ -79,3 +79,32 @@ def test_positions_add_every_overlapping_segment_and_whole_finished_ones():
     g, _, _ = tau.coupled_gap("tau-h", s[..., None], k[..., None, :])  # (P, N, M, S, 3)
     expected = pts[:, :, :1] + np.sum(delta[:, :, :, None, :] * (1.0 - g), axis=2)
     assert np.allclose(batch.positions(t), expected, rtol=0, atol=1e-12)
+
+
+def _bits(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x).view(np.int64)
+
+
+@pytest.mark.parametrize("law", ["tau-h", "tau-g"])
+def test_stop_routes_take_the_fast_path_with_the_same_bits_as_segment_by_segment(law):
+    """Routes whose segments follow each other (delays, padding, one segment or several) give
+    bit-for-bit the positions of the general segment-by-segment evaluation: plans stay the same."""
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.0, 30.0, 131)
+    for M, pad in ((1, 0), (2, 0), (2, 2), (5, 0)):
+        P, N = 4, 6
+        pts = rng.uniform(-10, 10, (P, N, M + 1, 3))
+        pts[0, 0, 1] = pts[0, 0, 0]  # a zero-length leg
+        start = rng.uniform(0.0, 8.0, (P, N, 1))  # delayed starts: samples before every window
+        times = np.concatenate([start, start + np.cumsum(rng.uniform(0.5, 4.0, (P, N, M)), axis=-1)], axis=-1)
+        times[..., -1] = 30.0 if pad == 0 else times[..., -1]
+        k = rng.uniform(0.05, 0.49, (P, N, M, 3))
+        if pad:
+            pts = np.concatenate([pts, np.repeat(pts[:, :, -1:], pad, axis=2)], axis=2)
+            times = np.concatenate([times, times[..., -1:] + np.arange(1, pad + 1)], axis=2)
+            k = np.concatenate([k, np.ones((P, N, pad, 3))], axis=2)
+        batch = RouteBatch(law, pts, times[..., :-1], np.diff(times, axis=-1), k)
+        s = (t[None, None, None, :] - batch.t0[..., None]) / batch.duration[..., None]
+        general = batch._overlapping_block(slice(None), t, s, s >= 1.0, s > 0.0)
+        fast = batch.positions(t, shared_timing=False)
+        assert np.array_equal(_bits(fast), _bits(general))

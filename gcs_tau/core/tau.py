@@ -106,9 +106,15 @@ def _h_gap(s: Array) -> tuple[Array, Array, Array]:
     elements: the series is the expensive part), so both ends are exact.
     """
     low = s < 0.5
-    a = TWO_PI * np.where(low, s, 1.0 - s)
+    e = 1.0 - s
+    a = np.where(low, s, e)
+    a *= TWO_PI
     sin_a = np.sin(a)
-    u = np.where(low, sin_a / TWO_PI + (1.0 - s), (a - sin_a) / TWO_PI)
+    u = sin_a / TWO_PI  # first half: sin(a)/(2 pi) + (1 - s); in place (fewer temporaries, the same operations)
+    u += e
+    high = np.subtract(a, sin_a, out=e)  # second half: (a - sin a)/(2 pi)
+    high /= TWO_PI
+    np.copyto(u, high, where=~low)
     end = ~low & (a < 0.5)  # a mask, not indices into ravel(): that would be a copy for a non-contiguous s
     if end.any():
         u[end] = _one_minus_sin_series(a[end]) / TWO_PI
@@ -326,6 +332,10 @@ def path_length(delta: ArrayLike, k: ArrayLike) -> Array:
     n = 1.0 / kk
     c = (d * n) ** 2  # |axis rate|^2 = (d n)^2 e^(-2 n y): one exp per axis and node
     sq = np.zeros(d.shape[:-1] + _LEN_Y.shape)
-    for ax in range(3):
-        sq += c[..., ax, None] * np.exp(np.multiply.outer(-2.0 * n[..., ax], _LEN_Y))
-    return np.sqrt(sq) @ _LEN_W
+    term = np.empty_like(sq)
+    for ax in range(3):  # in place: the same operations, no temporaries
+        np.multiply.outer(-2.0 * n[..., ax], _LEN_Y, out=term)
+        np.exp(term, out=term)
+        term *= c[..., ax, None]
+        sq += term
+    return np.sqrt(sq, out=sq) @ _LEN_W

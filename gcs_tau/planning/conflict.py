@@ -1,4 +1,4 @@
-"""PAZ conflict detection (Eq. 13): broad phase, sampled narrow phase, continuous-time proof.
+"""PAZ conflict detection (Eq. 13): broad phase, sampled narrow phase, the chord bound.
 
 Work in *scaled* coordinates ``q = p * (2/D, 2/D, 2/L)`` (see
 :attr:`gcs_tau.core.mission.Paz.inverse_semi_axes`): the PAZ of Eq. 13 becomes the unit
@@ -11,8 +11,8 @@ joining its sampled ends by at most ``A h^2 / 8``, where ``A`` bounds ``|r''|`` 
 interpolation error). So the chord's closest approach minus ``A h^2 / 8`` is a proven
 lower bound of the true distance on that interval. The planner uses this with ``A``
 from the acceleration limits (sound for every plan that respects ``amax``); the
-verifier (:func:`prove_clearance`) uses the trajectories' exact peak accelerations and
-halves every interval it cannot prove until it is proven or a sample is inside.
+verifier (:func:`gcs_tau.planning.proof.prove_clearance`) uses the trajectories' exact peak
+accelerations and halves every interval it cannot prove until it is proven or a sample is inside.
 
 Broad phase: samples are grouped in windows of ``window`` intervals; the chords of a
 window lie in the axis-aligned box of its samples, so a pair whose boxes are more than
@@ -33,14 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs_tau.core.trajectory import Trajectory
-
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-
-MAX_SAMPLES = 20000
-"""Most samples of the initial grids of :func:`prove_clearance` and :func:`minimum_distance`:
-a longer mission starts coarser (its intervals are refined where the motion needs it)."""
 
 DEFAULT_WINDOW = 8
 """Intervals per broad-phase window."""
@@ -132,13 +126,26 @@ def closest_pairs(
     W = lo.shape[2]
     sweep = _Sweep.of(lo, hi, reach, a, b)
     step = max(1, BOX_CHUNK // max(N * W, 1))
+    rows = _rows(q)
     parts = []
     for p0 in range(0, P, step):
         pi, ki, wi = sweep.candidates(lo, hi, p0, min(P, p0 + step))
         sidx = widx[wi]  # (c, window+1)
-        rel = q[pi[:, None], a[ki][:, None], sidx] - q[pi[:, None], b[ki][:, None], sidx]  # (c, window+1, 3)
+        rel = _samples(rows, (pi * N + a[ki]) * S, sidx) - _samples(rows, (pi * N + b[ki]) * S, sidx)  # (c, window+1, 3)
         parts.append(_reduce_sparse(S, window, pi, ki, wi, rel))
     return SparseClosest.concatenate(parts)
+
+
+def _rows(q: Array) -> NDArray[np.void]:
+    """``q`` ``(..., 3)`` as one flat array of 3-vectors (one 24-byte item each: a gather of
+    whole points is one ``take``)."""
+    return np.ascontiguousarray(q).reshape(-1).view(np.dtype((np.void, 3 * q.itemsize)))
+
+
+def _samples(rows: NDArray[np.void], first: IntArray, sidx: IntArray) -> Array:
+    """Points ``(c, K, 3)`` of :func:`_rows` at flat rows ``first[:, None] + sidx`` (``first`` ``(c,)``,
+    ``sidx`` ``(c, K)``)."""
+    return np.take(rows, first[:, None] + sidx).view(np.float64).reshape(*sidx.shape, 3)
 
 
 @dataclass(frozen=True)
@@ -150,28 +157,28 @@ class _Sweep:
     the whole swarm): after sorting by the lower edge, box ``i`` can only touch the boxes
     that follow it up to ``hi_i + reach``; those candidates are then tested on the other
     two axes. Work ~ P W N log N + x-overlapping pairs. Holds the sweep axis, the other
-    two, the key offset between (particle, window) groups, ``reach`` and the pair index of
-    every vehicle pair."""
+    two, the key offset between (particle, window) groups, ``reach``, the pair index of
+    every vehicle pair and the number of pairs."""
 
     axis: int
     others: tuple[int, int]
     span: float
     reach: float
     pair_id: IntArray
+    n_pairs: int
 
     @classmethod
     def of(cls, lo: Array, hi: Array, reach: float, a: IntArray, b: IntArray) -> _Sweep:
         N = lo.shape[1]
         # lo <= hi box by box: the extremes of the boxes are lo's least and hi's greatest
-        cmin = lo.reshape(-1, 3).min(axis=0)
-        cmax = hi.reshape(-1, 3).max(axis=0)
-        centres = (lo + hi).reshape(-1, 3)  # twice the centres: the same spread order
-        axis = int(np.argmax(0.5 * centres.max(axis=0) - 0.5 * centres.min(axis=0)))
+        cmin, cmax = _extreme(lo, np.minimum), _extreme(hi, np.maximum)
+        centres = lo + hi  # twice the centres: the same spread order
+        axis = int(np.argmax(0.5 * _extreme(centres, np.maximum) - 0.5 * _extreme(centres, np.minimum)))
         o1, o2 = (ax for ax in range(3) if ax != axis)
         span = float(max(np.abs(cmin[axis]), np.abs(cmax[axis]))) + reach + 1.0
         pair_id = np.full((N, N), -1, dtype=np.intp)
         pair_id[a, b] = np.arange(a.size)
-        return cls(axis, (o1, o2), span, reach, pair_id)
+        return cls(axis, (o1, o2), span, reach, pair_id, int(a.size))
 
     def candidates(self, lo: Array, hi: Array, p0: int, p1: int) -> tuple[IntArray, IntArray, IntArray]:
         """(particle, pair, window) of particles ``p0 <= p < p1`` whose boxes are within reach
@@ -207,8 +214,17 @@ class _Sweep:
         v1, v2 = e1 % N, e2 % N
         p, w = g // W + p0, g % W
         k = self.pair_id[np.minimum(v1, v2), np.maximum(v1, v2)]
-        srt = np.lexsort((w, k, p))
+        # (particle, pair, window) are unique: one sort of their combined key orders them as a lexsort would
+        srt = np.argsort((p * (self.n_pairs + 1) + k) * W + w)
         return p[srt], k[srt], w[srt]
+
+
+def _extreme(x: Array, op: np.ufunc) -> Array:
+    """``op`` (``np.minimum`` or ``np.maximum``) of ``x`` ``(..., W, 3)`` over everything but the
+    last axis, ``(3,)``: first over the leading axes (inner loops of ``W * 3``), then over the
+    windows (exact: the same values as one reduction over ``x.reshape(-1, 3)``)."""
+    W = x.shape[-2]
+    return op.reduce(op.reduce(np.ascontiguousarray(x).reshape(-1, W * 3), axis=0).reshape(W, 3), axis=0)
 
 
 def closest_to_fixed(
@@ -264,12 +280,14 @@ def window_boxes(q: Array, window: int = DEFAULT_WINDOW) -> tuple[Array, Array]:
     """
     S = q.shape[-2]
     full = (S - 1) // window  # windows whose samples are all inside
-    lo = q[..., 0 : full * window : window, :].copy()
+    axes = np.moveaxis(q, -1, -2).copy()  # (..., 3, S): each axis's samples contiguous (long inner loops below)
+    lo = axes[..., 0 : full * window : window].copy()
     hi = lo.copy()
     for j in range(1, window + 1):  # the j-th sample of every full window at once
-        x = q[..., j : full * window + 1 : window, :]
+        x = axes[..., j : full * window + 1 : window]
         np.minimum(lo, x, out=lo)
         np.maximum(hi, x, out=hi)
+    lo, hi = np.ascontiguousarray(np.moveaxis(lo, -1, -2)), np.ascontiguousarray(np.moveaxis(hi, -1, -2))
     if full * window < S - 1 or full == 0:
         rest = q[..., full * window :, :]
         lo = np.concatenate([lo, rest.min(axis=-2, keepdims=True)], axis=-2)
@@ -349,186 +367,3 @@ def interpolation_margin(accel_bound: Any, dt: float) -> Any:
     """Max deviation of a C^2 curve from its chord over an interval ``dt`` (``A dt^2 / 8``);
     ``accel_bound`` a number or an array (element-wise)."""
     return accel_bound * dt * dt / 8.0
-
-
-# --------------------------------------------------------------------------- proof
-
-
-@dataclass(frozen=True)
-class PairClearance:
-    """Outcome for one pair: ``status`` is ``clear`` (proven), ``conflict`` or ``unproven``.
-
-    ``distance``: smallest scaled distance found (a sample's, or the proven lower bound
-    when unproven), ``t`` its time (s).
-    """
-
-    i: int
-    j: int
-    status: str
-    distance: float
-    t: float
-
-
-@dataclass(frozen=True)
-class Clearance:
-    """Result of :func:`prove_clearance`: only the pairs that are not proven clear are listed."""
-
-    problems: tuple[PairClearance, ...]
-    pairs_checked: int
-    intervals_refined: int
-
-    @property
-    def ok(self) -> bool:
-        return not self.problems
-
-
-def _steps(t_end: float, dt: float) -> int:
-    """Intervals of an initial grid on ``[0, t_end]``: every ``dt`` s, at most :data:`MAX_SAMPLES` - 1."""
-    return int(np.clip(np.ceil(t_end / dt), 1, MAX_SAMPLES - 1))
-
-
-def _stack(trajs: Sequence[Trajectory], t: Array) -> Array:
-    return np.stack([tr.state(t)[0] for tr in trajs])
-
-
-def prove_clearance(
-    trajectories: Sequence[Trajectory],
-    inv_scale: Array,
-    t_end: float,
-    *,
-    dt: float,
-    window: int = DEFAULT_WINDOW,
-    max_depth: int = 40,
-) -> Clearance:
-    """Prove ``|(p_i(t) - p_j(t)) * inv_scale| >= 1`` for all pairs and all ``t`` in [0, t_end].
-
-    ``inv_scale`` (3,) 1/m: the PAZ's inverse semi-axes, or ``1/d`` for a distance ``d``.
-    Samples every ``<= dt`` s (at most :data:`MAX_SAMPLES`: a long mission starts on a
-    coarser grid, still sound, refined where the motion needs it); an interval is proven when its chord distance minus the
-    interpolation bound (from the exact peak accelerations of both vehicles) is >= 1;
-    otherwise it is halved (up to ``max_depth`` times). A sample with distance < 1 is
-    a conflict. Trajectories hold still outside their segments, so ``[0, t_end]`` with
-    ``t_end`` the arrival time covers the whole mission.
-    """
-    n = len(trajectories)
-    s = np.asarray(inv_scale, dtype=float)
-    steps = _steps(t_end, dt)
-    t = np.linspace(0.0, t_end, steps + 1)
-    h = t[1] - t[0]
-    acc = np.array([np.linalg.norm(tr.peak_acceleration() * s) for tr in trajectories])
-    q = _stack(trajectories, t) * s  # (N, S, 3)
-    a, b = all_pairs(n)
-    problems: list[PairClearance] = []
-    refined = 0
-    if a.size == 0:
-        return Clearance((), 0, 0)
-    margin_max = float(interpolation_margin(2.0 * acc.max(), h))
-    close = closest_approach(q[None], (a, b), 1.0 + margin_max, window=window)
-    # candidate windows per pair (same broad phase, inflated by that pair's margin)
-    lo, hi = window_boxes(q, window)
-    for k in np.flatnonzero(np.isfinite(close.distance[0])):
-        i, j = int(a[k]), int(b[k])
-        A = acc[i] + acc[j]
-        reach = 1.0 + interpolation_margin(A, h)
-        wins = np.flatnonzero(np.all((lo[i] - hi[j] < reach) & (lo[j] - hi[i] < reach), axis=-1))
-        ints = np.unique(np.minimum((wins[:, None] * window + np.arange(window)[None, :]).ravel(), steps - 1))
-        t0, t1 = t[ints], t[ints + 1]
-        r0 = q[i, ints] - q[j, ints]
-        r1 = q[i, ints + 1] - q[j, ints + 1]
-        result = _prove_intervals(trajectories[i], trajectories[j], s, A, t0, t1, r0, r1, max_depth)
-        refined += result[1]
-        if result[0] is not None:
-            problems.append(PairClearance(i, j, *result[0]))
-    return Clearance(tuple(problems), int(a.size), refined)
-
-
-def _prove_intervals(
-    ti: Trajectory,
-    tj: Trajectory,
-    s: Array,
-    A: float,
-    t0: Array,
-    t1: Array,
-    r0: Array,
-    r1: Array,
-    max_depth: int,
-) -> tuple[tuple[str, float, float] | None, int]:
-    """Adaptive proof on a set of intervals; returns ((status, distance, t) | None, refinements)."""
-    refined = 0
-    # a sample inside the PAZ is a conflict
-    d0 = np.sqrt(np.sum(r0 * r0, axis=1))
-    d1 = np.sqrt(np.sum(r1 * r1, axis=1))
-    inside = np.concatenate([d0, d1]) < 1.0
-    if np.any(inside):
-        ts = np.concatenate([t0, t1])
-        ds = np.concatenate([d0, d1])
-        m = int(np.argmin(ds))
-        return ("conflict", float(ds[m]), float(ts[m])), refined
-    for _ in range(max_depth + 1):
-        h = t1 - t0
-        dc, tau = chord_min(r0, r1)
-        lb = dc - A * h * h / 8.0
-        todo = lb < 1.0
-        if not np.any(todo):
-            return None, refined
-        t0, t1, r0, r1 = t0[todo], t1[todo], r0[todo], r1[todo]
-        tm = 0.5 * (t0 + t1)
-        rm = (ti.state(tm)[0] - tj.state(tm)[0]) * s
-        refined += tm.size
-        dm = np.sqrt(np.sum(rm * rm, axis=1))
-        if np.any(dm < 1.0):
-            m = int(np.argmin(dm))
-            return ("conflict", float(dm[m]), float(tm[m])), refined
-        if tm.size > 200000:  # pragma: no cover - pathological; report rather than explode
-            break
-        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
-        r0, r1 = np.concatenate([r0, rm]), np.concatenate([rm, r1])
-    h = t1 - t0
-    dc, tau = chord_min(r0, r1)
-    lb = dc - A * h * h / 8.0
-    m = int(np.argmin(lb))
-    return ("unproven", float(lb[m]), float(t0[m] + tau[m] * h[m])), refined
-
-
-def minimum_distance(
-    trajectories: Sequence[Trajectory], t_end: float, *, dt: float, refine: int = 4, window: int = DEFAULT_WINDOW
-) -> tuple[float, float, tuple[int, int]]:
-    """Smallest Euclidean centre distance over [0, t_end]: ``(value m, t s, (i, j))``.
-
-    Sampled every ``<= dt`` (at most :data:`MAX_SAMPLES` samples); the broad phase (with a reach that grows until some pair is
-    found) picks the closest pairs by their chord distance, then each of the closest ones
-    is refined ``refine`` times by dense resampling around its closest interval
-    (accurate to far below a millimetre).
-    """
-    n = len(trajectories)
-    if n < 2:
-        return float("inf"), 0.0, (0, 0)
-    steps = _steps(t_end, dt)
-    t = np.linspace(0.0, t_end, steps + 1)
-    q = _stack(trajectories, t)[None]  # (1, N, S, 3) m
-    a, b = all_pairs(n)
-    extent = float(np.ptp(q.reshape(-1, 3), axis=0).max()) + 1.0
-    reach = 4.0
-    while True:
-        close = closest_approach(q, (a, b), reach, window=window)
-        if np.isfinite(close.distance).any() or reach > extent:
-            break
-        reach *= 4.0
-    dist, where = close.distance[0], close.interval[0]
-    best = (np.inf, 0.0, (0, 0))
-    h = t[1] - t[0]
-    for k in np.argsort(dist, kind="stable")[: min(8, a.size)]:
-        if not np.isfinite(dist[k]):
-            break
-        i, j = int(a[k]), int(b[k])
-        tc, half, val = t[where[k]] + 0.5 * h, h, np.inf
-        for _ in range(refine):
-            tt = np.linspace(max(tc - half, 0.0), min(tc + half, t_end), 65)
-            dd = np.linalg.norm(trajectories[i].state(tt)[0] - trajectories[j].state(tt)[0], axis=1)
-            m2 = int(np.argmin(dd))
-            if dd[m2] <= val:
-                val, tc = float(dd[m2]), float(tt[m2])
-            half = 2.0 * (tt[1] - tt[0])
-        if val < best[0]:
-            best = (val, tc, (i, j))
-    return best

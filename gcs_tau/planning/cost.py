@@ -139,11 +139,59 @@ class RouteBatch:
 
     def _positions_block(self, sel: slice, t: Array) -> Array:
         """:meth:`positions` of the particles ``sel``, segment by segment inside its window."""
-        t0, dur, k, delta = self.t0[sel], self.duration[sel], self.k[sel], self.delta[sel]
-        P, N, M = t0.shape
-        S = t.shape[0]
+        t0, dur = self.t0[sel], self.duration[sel]
         s = (t[None, None, None, :] - t0[..., None]) / dur[..., None]  # (P,N,M,S)
         done = s >= 1.0
+        started = s > 0.0
+        finished = done.sum(axis=2)  # (P,N,S): segments behind each sample
+        in_order = not (np.any(done[:, :, 1:] & ~done[:, :, :-1]) or np.any(started[:, :, 1:] & ~started[:, :, :-1]))
+        if in_order and np.all(started.sum(axis=2) <= finished + 1):
+            return self._sequential_block(sel, s, finished)
+        return self._overlapping_block(sel, t, s, done, started)
+
+    def _sequential_block(self, sel: slice, s: Array, finished: NDArray[np.intp]) -> Array:
+        """:meth:`_positions_block` when the segments start and finish in order and at most one
+        is inside its window at every sample (every ``stop`` route): the finished segments'
+        prefix sum of deltas plus the current segment's share, one axis at a time on whole
+        ``(P, N, S)`` arrays (1-D gathers, long inner loops). The same operations per sample
+        as :meth:`_overlapping_block` (whose bincount adds each share to 0.0 first: so does
+        ``+ 0.0`` here), so the same bits."""
+        k, delta = self.k[sel], self.delta[sel]
+        P, N, M = k.shape[:3]
+        S = s.shape[-1]
+        cum = np.empty((3, P, N, M + 1))  # axis-major
+        cum[:, :, :, 0] = np.moveaxis(self.points[sel, :, 0], -1, 0)
+        delta_t = np.moveaxis(delta, -1, 0)
+        for m in range(M):  # the same additions, in the same order, as segment by segment
+            cum[:, :, :, m + 1] = cum[:, :, :, m] + delta_t[:, :, :, m]
+        vehicle = np.arange(P * N).reshape(P, N, 1)
+        row = vehicle * M + np.minimum(finished, M - 1)  # (P,N,S): flat (p, n, m) of the segment a sample may be in
+        s_cur = np.take(s.reshape(-1), row * S + np.arange(S))
+        live = (s_cur > 0.0) & (s_cur < 1.0)
+        log_u = np.zeros(s_cur.shape)  # outside every window: g = 1, no share
+        with np.errstate(divide="ignore"):
+            log_u[live] = np.log(tau.intrinsic_gap(self.law, s_cur[live]))  # g = u^(1/k) = exp(log(u) / k)
+        inv_k = np.ascontiguousarray(np.moveaxis(1.0 / k, -1, 0)).reshape(3, -1)
+        g = np.take(inv_k, row, axis=1)  # (3,P,N,S); in place below: fewer temporaries, the same operations
+        g *= log_u
+        np.exp(g, out=g)
+        np.subtract(1.0, g, out=g)  # 1 - g
+        part = np.take(np.ascontiguousarray(delta_t).reshape(3, -1), row, axis=1)
+        part *= g
+        part += 0.0
+        ends = np.take(cum.reshape(3, -1), vehicle * (M + 1) + finished, axis=1)
+        out = np.empty((P, N, S, 3))
+        for c in range(3):
+            np.add(ends[c], part[c], out=out[..., c])
+        return out
+
+    def _overlapping_block(self, sel: slice, t: Array, s: Array, done: NDArray[np.bool_],
+                           started: NDArray[np.bool_]) -> Array:
+        """:meth:`_positions_block` for any timing (``pass`` legs overlap): every segment inside
+        its window adds its share, gathered sample by sample."""
+        t0, k, delta = self.t0[sel], self.k[sel], self.delta[sel]
+        P, N, M = t0.shape
+        S = t.shape[0]
         starts = self.points[sel, :, 0, None, :]
         if M > 1 and not np.any(done[:, :, 1:] & ~done[:, :, :-1]):
             # segments finish in order (every route but a padded pass route): the finished
@@ -158,7 +206,7 @@ class RouteBatch:
             out = np.repeat(starts, S, axis=2)  # (P,N,S,3)
             for m in range(M):  # finished segments: their whole delta
                 out += delta[:, :, m, None, :] * done[:, :, m, :, None]
-        inside = (s > 0.0) & ~done  # inside the window: the law is evaluated here only
+        inside = started & ~done  # inside the window: the law is evaluated here only
         live = np.flatnonzero(inside)
         if live.size:
             seg, at = np.divmod(live, S)  # flat (p, n, m), sample
@@ -228,3 +276,4 @@ def total_cost(
     return length + L0 * (
         weights.collision * f_c + weights.velocity * f_v + weights.acceleration * f_a + weights.arrival * f_T
     )
+

@@ -45,6 +45,7 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
     offsets = np.cumsum([0, *sizes])
     m_max = max(lay.n_seg for lay in layouts)
     order = np.argsort(np.concatenate([lay.vehicles for lay in layouts]), kind="stable")
+    in_order = len(layouts) == 1 and bool(np.all(order == np.arange(n)))  # one group in mission order: no reordering
     a, b = prob.pairs
 
     def decode_all(z: Array) -> tuple[RouteBatch, Array]:
@@ -57,9 +58,12 @@ def global_stage(prob: Problem) -> tuple[list[Route], PSOResult]:
             parts.append(pad_segments(pts, times, k, m_max))
             overlaps.append(np.zeros(times.shape) if ov is None else ov)
             f_T += ft.sum(axis=1)
-        pts = np.concatenate([p[0] for p in parts], axis=1)[:, order]
-        times = np.concatenate([p[1] for p in parts], axis=1)[:, order]
-        k = np.concatenate([p[2] for p in parts], axis=1)[:, order]
+        if in_order:
+            pts, times, k = parts[0]
+        else:
+            pts = np.concatenate([p[0] for p in parts], axis=1)[:, order]
+            times = np.concatenate([p[1] for p in parts], axis=1)[:, order]
+            k = np.concatenate([p[2] for p in parts], axis=1)[:, order]
         overlap = None  # pass vehicles: half-overlaps of their legs, padded with zeros (gcs_tau.planning.passing)
         if any(lay.overlap_at for lay in layouts):
             overlap = np.concatenate([np.pad(w, ((0, 0), (0, 0), (0, m_max + 1 - w.shape[2]))) for w in overlaps],

@@ -13,6 +13,7 @@ vehicle's bound, and :func:`arrival_bound` is the largest of them (where
 from __future__ import annotations
 
 import itertools
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,7 +112,12 @@ def arrival_bound(mission: Mission, strategy: str, tuning: Tuning | None = None)
 
 
 def _exact_table(law: str, tuning: Tuning) -> PeakTable:
-    lo, hi = k_bounds(law, tuning)
+    return _sampled_table(law, *k_bounds(law, tuning))
+
+
+@lru_cache(maxsize=16)
+def _sampled_table(law: str, lo: float, hi: float) -> PeakTable:
+    """The sampled peak factors of ``law`` on 1025 k in ``[lo, hi]`` (cached: a campaign plans many missions)."""
     k = np.linspace(lo, hi, 1025)
     pv, pa = tau.peak_factors_sampled(law, k)  # never above the exact peaks: a lower bound of the time
     return PeakTable(law, k, pv, pa)

@@ -19,7 +19,7 @@
 - PAZ (Eq. 13) and the separation margin ``safe_distance + 2 * tracking_tolerance``
   (:attr:`gcs_tau.core.mission.Mission.separation_margin`: vehicles each within the tracking
   tolerance of their plans stay ``safe_distance`` apart) for every pair over the whole
-  mission, proven between samples (:func:`gcs_tau.planning.conflict.prove_clearance`).
+  mission, proven between samples (:func:`gcs_tau.planning.proof.prove_clearance`).
 
 Every problem is a sentence naming the vehicle(s), the field and the time.
 """
@@ -33,8 +33,8 @@ import numpy as np
 
 from gcs_tau.core import tau
 from gcs_tau.core.mission import STRATEGIES, law_of
-from gcs_tau.planning import conflict
 from gcs_tau.planning.planfile import Plan
+from gcs_tau.planning.proof import minimum_distance, prove_clearance, sample_positions
 
 TOL_TIME = 1e-9
 """s: tolerance on arrival and start times (floating-point rounding)."""
@@ -165,11 +165,12 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
     t_end = max([T] + [tr.t_end for tr in trajs])
     names = list(plan.trajectories)
     margin = m.separation_margin
+    sampled = sample_positions(trajs, t_end, dt=dt) if len(trajs) > 1 else None  # one grid for all three
     for label, inv in (
         ("PAZ", m.paz.inverse_semi_axes),
         ("separation margin", np.full(3, 1.0 / margin)),
     ):
-        proof = conflict.prove_clearance(trajs, inv, t_end, dt=dt)
+        proof = prove_clearance(trajs, inv, t_end, dt=dt, positions=sampled)
         for pc in proof.problems:
             first, second = names[pc.i], names[pc.j]
             if label == "PAZ":
@@ -181,7 +182,7 @@ def verify_plan(plan: Plan, *, dt: float = 0.1) -> Verdict:
                 problems.append(f"{first} and {second}: {what} at t={pc.t:.4f} s")
             else:
                 problems.append(f"{first} and {second}: {label} clearance cannot be proven near t={pc.t:.4f} s")
-    value, t_min, (i, j) = conflict.minimum_distance(trajs, t_end, dt=dt)
+    value, t_min, (i, j) = minimum_distance(trajs, t_end, dt=dt, positions=sampled)
     sep = Separation(float(value), float(t_min), (names[i], names[j]) if len(names) > 1 else ("", ""))
     return Verdict(not problems, problems, sep)
 

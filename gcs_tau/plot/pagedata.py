@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs_tau.core.trajectory import Trajectory, stack_states
-from gcs_tau.planning import conflict
+from gcs_tau.planning import proof
 from gcs_tau.planning.planfile import Plan
 from gcs_tau.plot.series import pairwise_distances, time_grid
 
@@ -120,13 +120,13 @@ def frame_times(t_end: float, extra: Sequence[float] = ()) -> Array:
 
 
 def closest_pair(trajectories: Mapping[str, Trajectory], t_end: float) -> Closest | None:
-    """The smallest centre distance of the plan (:func:`gcs_tau.planning.conflict.minimum_distance`
+    """The smallest centre distance of the plan (:func:`gcs_tau.planning.proof.minimum_distance`
     with the verifier's step): None with fewer than two vehicles."""
     ids = list(trajectories)
     if len(ids) < 2:
         return None
     trajs = [trajectories[i] for i in ids]
-    value, t, (i, j) = conflict.minimum_distance(trajs, t_end, dt=CLOSEST_DT)
+    value, t, (i, j) = proof.minimum_distance(trajs, t_end, dt=CLOSEST_DT)
     points = np.stack([trajs[i].state(np.array([t]))[0][0], trajs[j].state(np.array([t]))[0][0]])
     return Closest(float(value), float(t), (ids[i], ids[j]), points)
 

@@ -12,8 +12,10 @@ Runs the flight's own streaming object (:class:`gcs_tau.flight.streaming.Setpoin
 Prints, per case (``--cases NxHZ ...``, default ``50x20 200x10``; ``--repeat`` runs each that many
 times): setpoints sent, ticks skipped, period jitter p99 (|interval - period| between consecutive
 sends to one vehicle), lateness p50/p99/max (send time - tick deadline; ``wake p99``: of each tick's
-first send, how late the loop woke up), all in ms, and the CPU cost, load-independent where the wall
-figures are not: ``tick CPU`` the thread CPU ms of one tick (every vehicle's setpoint built and sent),
+first send, how late the loop woke up; ``span p50``: from a tick's first send to its last), all in ms,
+and the CPU cost, load-independent where the wall figures are not: ``build CPU`` the thread CPU ms of
+building a tick ahead of its deadline (rows picked, packets framed), ``tick CPU`` of one tick (every
+vehicle's setpoint built, the wait for the deadline's last 0.2 ms and the writes),
 ``GCS CPU`` the process CPU ms per tick period (the tick, the pump: reading and parsing telemetry,
 heartbeats), and the 1-minute load average when the case ended. Issue 27's aim (an idle machine):
 200 vehicles at 10 Hz with lateness p99 < 5 ms and no tick skipped; 50 at 20 Hz with lateness
@@ -67,6 +69,7 @@ from gcs_tau.flight.streaming import SetpointStreamer
 from gcs_tau.flight.streamrates import CHECK_RATES_HZ
 from gcs_tau.flight.summary import timing_stats
 from gcs_tau.flight.table import SetpointTable, TickGrid
+from gcs_tau.flight.timeslice import short_slice
 from gcs_tau.mavlink.dialect import message_id
 from gcs_tau.mavlink.hub import LinkHub
 from gcs_tau.mavlink.link import VehicleLink
@@ -114,13 +117,15 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         streamer.begin()
         end = time.monotonic() + seconds
         cpu0 = time.process_time()
-        tick_cpu, ticks = 0.0, 0
-        while time.monotonic() < end:
-            c0 = time.thread_time()
-            if streamer.tick(time.monotonic()):
-                tick_cpu += time.thread_time() - c0
-                ticks += 1
-            streamer.pump(hub)
+        tick_cpu, ticks, build = 0.0, 0, []
+        with short_slice():  # as the flight loop runs
+            while time.monotonic() < end:
+                c0 = time.thread_time()
+                if streamer.tick(time.monotonic()):
+                    tick_cpu += time.thread_time() - c0
+                    ticks += 1
+                    build.append(streamer.build_cpu)
+                streamer.pump(hub)
         cpu = (time.process_time() - cpu0) / seconds
         gc.unfreeze()
         period = 1.0 / rate
@@ -128,12 +133,14 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
         allst = timing_stats(np.concatenate([t.deadlines() for t in targets]), np.concatenate([t.send_times() for t in targets]), period)
         m = min(len(t.sent) for t in targets)  # every target streams every tick: send j of each is tick j's
         wakes = np.min([t.send_times()[:m] - t.deadlines()[:m] for t in targets], axis=0) * 1e3
+        spans = np.max([t.send_times()[:m] for t in targets], axis=0) - np.min([t.send_times()[:m] for t in targets], axis=0)
         jit = np.concatenate([np.abs(np.diff(t.send_times()) - period)[np.isclose(np.diff(t.deadlines()), period)] for t in targets]) * 1e3
         return {
             "vehicles": n, "rate": rate, "sent": sum(p["count"] for p in per), "skipped": streamer.skipped,
             "jitter_p50": float(np.percentile(jit, 50)), "jitter_p99": float(np.percentile(jit, 99)),
             "late_p50": allst["late_p50_ms"], "late_p99": allst["late_p99_ms"], "late_max": allst["late_max_ms"], "cpu": cpu,
-            "wake_p99": float(np.percentile(wakes, 99)), "tick_cpu_ms": 1e3 * tick_cpu / max(1, ticks),
+            "wake_p99": float(np.percentile(wakes, 99)), "span_p50": 1e3 * float(np.percentile(spans, 50)), "tick_cpu_ms": 1e3 * tick_cpu / max(1, ticks),
+            "build_cpu_ms": 1e3 * float(np.median(build)) if build else math.nan,
             "gcs_cpu_ms": 1e3 * cpu / rate, "load": os.getloadavg()[0],
             "rx": sum(link.state.heartbeats for link in links),
         }
@@ -290,12 +297,12 @@ def main(argv: list[str] | None = None) -> int:
         return fly_cases(cases, a.repeat)
     print(f"setpoint timing, target {a.target}, {a.seconds:g} s per case, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     print(f"{'vehicles':>8} {'Hz':>4} {'sent':>7} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'wake p99':>9} "
-          f"{'jitter p99':>10} {'tick CPU':>9} {'GCS CPU':>9} {'load':>5}")
+          f"{'jitter p99':>10} {'span p50':>9} {'build CPU':>9} {'tick CPU':>9} {'GCS CPU':>9} {'load':>5}")
     for n, rate in cases:
         for _ in range(a.repeat):
             r = run_case(n, rate, a.seconds, a.target)
             print(f"{n:>8} {rate:>4g} {r['sent']:>7} {r['skipped']:>7} {r['late_p50']:>7.3f}ms {r['late_p99']:>7.3f}ms "
-                  f"{r['late_max']:>7.3f}ms {r['wake_p99']:>7.3f}ms {r['jitter_p99']:>8.3f}ms {r['tick_cpu_ms']:>7.3f}ms "
+                  f"{r['late_max']:>7.3f}ms {r['wake_p99']:>7.3f}ms {r['jitter_p99']:>8.3f}ms {r['span_p50']:>7.3f}ms {r['build_cpu_ms']:>7.3f}ms {r['tick_cpu_ms']:>7.3f}ms "
                   f"{r['gcs_cpu_ms']:>7.3f}ms {r['load']:>5.2f}", flush=True)
     return 0
 

@@ -29,6 +29,7 @@ from gcs_tau.core.errors import FlightAborted
 from gcs_tau.core.trajectory import Trajectory
 from gcs_tau.flight.monitor import Assessment, Sample, assess, tracking_errors
 from gcs_tau.flight.session import Session
+from gcs_tau.flight.timeslice import short_slice
 from gcs_tau.flight.vehicle import ReadyVehicle
 from gcs_tau.flight.wording import disarmed_in_flight, left_mode
 
@@ -105,8 +106,9 @@ class FlightLoop:
 
     def run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:
         """Loop until ``until()``; ``FlightAborted`` after ``timeout`` vehicle s (None: never),
-        measured on the fleet's clock (:meth:`Session.vehicle_clock`)."""
-        with _collector_held():
+        measured on the fleet's clock (:meth:`Session.vehicle_clock`). The loop's thread runs on a short time slice
+        (:func:`gcs_tau.flight.timeslice.short_slice`: woken for a tick, it preempts at once on a busy machine)."""
+        with _collector_held(), short_slice():
             self._run(until, timeout, what)
 
     def _run(self, until: Callable[[], bool], timeout: float | None, what: str) -> None:

@@ -35,6 +35,23 @@ Array = NDArray[np.float64]
 
 PUMP_LONGEST = 0.01
 """Wall s the links are pumped at most between two looks at the clock."""
+WAKE_EARLY = 0.001
+"""Wall s the loop wakes up before a tick's deadline, beyond twice the CPU time building the last tick took: the margin
+for a wake-up the operating system makes late, or a read of telemetry that runs on (:meth:`SetpointStreamer.lead`)."""
+LEAD_LONGEST = 0.25
+"""The most a tick is built ahead of its deadline, in tick periods."""
+SPIN = 0.0002
+"""Wall s before a deadline from which a built tick waits for it by looking at the clock instead of sleeping."""
+
+
+def wait_until(deadline: float, longest: float) -> None:
+    """Return at monotonic ``deadline`` (at once when it has passed), waiting at most ``longest`` wall s: sleeps
+    until :data:`SPIN` before it, then looks at the clock (a sleep's wake-up is late by up to a few tenths of a ms)."""
+    end = min(deadline, time.monotonic() + longest)
+    while (left := end - time.monotonic()) > SPIN:
+        time.sleep(left - SPIN)
+    while time.monotonic() < end:
+        pass
 
 
 class TickScheduler:
@@ -56,9 +73,10 @@ class TickScheduler:
         """Monotonic time of tick ``k`` (default the next one)."""
         return self.clock.wall_at(self.grid.time(self.next_k if k is None else k))
 
-    def due(self, wall: float) -> tuple[int, float] | None:
-        """``(k, deadline)`` of the tick to send at monotonic time ``wall``, or None."""
-        if wall < self.deadline():
+    def due(self, wall: float, early: float = 0.0) -> tuple[int, float] | None:
+        """``(k, deadline)`` of the tick to send at monotonic time ``wall``, or None; from ``early`` wall s before
+        its deadline on, the next tick is due (to be built then, and sent at its deadline)."""
+        if wall < self.deadline() - early:
             return None
         k = max(self.next_k, self.grid.last_at(self.clock.mission_time(wall)))
         self.skipped += k - self.next_k
@@ -127,6 +145,8 @@ class SetpointStreamer:
         self.started = False
         self._sched: TickScheduler | None = None
         self._boot = time.monotonic()
+        self.build_cpu = 0.0
+        """CPU s building the last tick took (its rows picked and moved on, its packets framed: all before its deadline)"""
         self.lockstep: FleetLockstep | None = None
         """Against a lock-stepped fleet: the mission's setpoints carry their horizons, and a wait of the fleet moves the clock on."""
 
@@ -184,8 +204,14 @@ class SetpointStreamer:
         if self._sched is not None:
             self._sched.next_k = min(self._sched.next_k, self.grid.first_at(self.clock.mission_time()))
 
+    def lead(self) -> float:
+        """Wall s before a tick's deadline at which it is built: :data:`WAKE_EARLY` and twice the CPU time the last
+        took (its wall time on a loaded machine would count others' work), at most :data:`LEAD_LONGEST` of a period."""
+        return min(WAKE_EARLY + 2.0 * self.build_cpu, LEAD_LONGEST * self.clock.wall_span(1.0 / self.grid.rate))
+
     def tick(self, now: float) -> bool:
-        """Send the tick due at ``now`` (if any) to every streaming vehicle: during the mission the
+        """Send the tick due at ``now`` (if any; from :meth:`lead` before its deadline on) to every streaming vehicle,
+        built first and written at its deadline (at once when that has passed): during the mission the
         plan at tick ``k + lead``, ``lead`` the whole ticks of the link's one-way latency, its row moved on
         along its own kinematics by the rest of the latency and by how late the tick is sent (vehicle s), so
         that it says where the plan is when it reaches the vehicle (at 2 Hz a 100 ms link is 0 whole
@@ -198,16 +224,19 @@ class SetpointStreamer:
             waited = lock.wait_before(now)
             if waited > 0.0:
                 self.clock.delay(waited)
-        due = self._sched.due(now) if self._sched is not None else None
+        lead = self.lead()
+        due = self._sched.due(now, lead) if self._sched is not None else None
         if due is None:
             return False
         k, deadline = due
+        built = time.thread_time()
+        at_send = max(time.monotonic(), deadline)  # when the packets go out: at the deadline, or now when it has passed
         marking = lock is not None and self.clock.fixed
         reach: float | None = None  # monotonic s the marked setpoints are valid until they reach the vehicles, the latest
         # a tick sent late says where the plan is now: at a low rate the vehicle extrapolates (ArduCopter) or
         # holds (PX4) it until the next one, so a row as late as a loaded machine makes it would stay behind
-        late = max(0.0, time.monotonic() - deadline) * self.clock.speedup
-        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0x7FFFFFFF
+        late = (at_send - deadline) * self.clock.speedup
+        boot_ms = int((at_send - self._boot) * 1000) & 0x7FFFFFFF
         speedup, rate, fixed = self.clock.speedup, self.grid.rate, self.clock.fixed
         live: list[StreamTarget] = []
         rows: list[Array] = []
@@ -226,7 +255,7 @@ class SetpointStreamer:
             ahead.append(late + lead_s - whole / rate if plan else 0.0)
             mark = boot_ms if lock is None else 0  # against a lock-stepped fleet 0 is no mark, any other value is one
             if lock is not None and marking:
-                at = time.monotonic() + v.link.latency  # the row says where the plan is when it reaches the vehicle
+                at = at_send + v.link.latency  # the row says where the plan is when it reaches the vehicle
                 mark = lock.mark_ms(vid, at, v.link.latency)
                 if mark > 0:
                     reach = at if reach is None else max(reach, at)
@@ -238,6 +267,8 @@ class SetpointStreamer:
                                           np.array([v.mask for v in live], np.int64), np.array([v.link.target for v in live], np.int64))
             ports = [v.link.port for v in live]
             packets = frame_payloads([port.conn.mav for port in ports], LOCAL_NED.id, LOCAL_NED.crc_extra, payloads)
+            self.build_cpu = time.thread_time() - built
+            wait_until(deadline, lead)
             sent_at: list[float] = []
             for port, buf in zip(ports, packets, strict=True):  # the urgent part: nothing but the writes
                 port.write(buf)
@@ -250,15 +281,15 @@ class SetpointStreamer:
         return True
 
     def next_due(self) -> float | None:
-        """Monotonic s of the next tick's deadline (None before :meth:`begin`)."""
-        return self._sched.deadline() if self._sched is not None else None
+        """Monotonic s at which the next tick is to be built, :meth:`lead` before its deadline (None before :meth:`begin`)."""
+        return self._sched.deadline() - self.lead() if self._sched is not None else None
 
     def pump(self, hub: LinkHub, longest: float = PUMP_LONGEST) -> None:
-        if self._sched is None:
+        due = self.next_due()
+        if due is None:
             hub.pump(longest)
             return
-        deadline = self._sched.deadline()
-        hub.pump(max(0.0, min(longest, deadline - time.monotonic())), stop_at=deadline)
+        hub.pump(max(0.0, min(longest, due - time.monotonic())), stop_at=due)
 
     def setpoint_rows(self) -> Iterator[tuple[str, tuple[float, ...]]]:
         """Log rows (:data:`gcs_tau.flight.log.SETPOINT_COLUMNS`) of the setpoints sent since the last call."""

@@ -13,6 +13,9 @@ from gcs_tau.mavlink.port import LinkPort
 
 WAITED = 0.0005
 """Wall s: a ``select()`` that returned later than this waited for its data (it arrived then)."""
+SERVICE_EVERY = 0.01
+"""Wall s between two sweeps of the links' service: a GCS woken for each message as it arrives (200 vehicles'
+telemetry, about 2,000 a second) swept every link each time, 0.09 ms at 200 links."""
 SERVICE_LONGEST = 0.1
 """Wall s the links' service (heartbeats, TIMESYNC, command retries, all due at periods of 1 s or more) may wait
 at most because a pump reached its ``stop_at`` (a setpoint tick due) before getting to it."""
@@ -29,9 +32,10 @@ class LinkHub:
 
     def pump(self, timeout: float, stop_at: float | None = None) -> None:
         """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
-        yet read when the monotonic time passes ``stop_at`` are left for the next call
+        yet read when the monotonic time passes ``stop_at`` are left for the next call, and so is the rest of a port's
         (so that a setpoint deadline is not missed behind a burst of telemetry), and so is the links' service
-        (heartbeats, TIMESYNC, retries: :meth:`VehicleLink.service`) unless it waited :data:`SERVICE_LONGEST`.
+        (heartbeats, TIMESYNC, retries: :meth:`VehicleLink.service`) unless it waited :data:`SERVICE_LONGEST`; the
+        service runs at most every :data:`SERVICE_EVERY`.
 
         Each port read (shared by its vehicles) is told how long its data may have waited unread
         (:attr:`LinkPort.read_delay`): since the link was last found empty, when this
@@ -66,8 +70,9 @@ class LinkHub:
                 port = fds[fd]
                 # data select waited for arrived then; data found at once may have waited since we last looked
                 port.read_delay = self.clock() - (returned if waited else min(port.watched_until, called))
-                port.poll()
-                port.watched_until = self.clock()
+                port.poll(stop_at)
+                if not port.cut:  # read to its end: what comes next is new
+                    port.watched_until = self.clock()
                 if stop_at is not None and self.clock() >= stop_at:
                     break
         elif timeout > 0:
@@ -75,6 +80,8 @@ class LinkHub:
         for port in no_fd:
             port.poll()
         now = self.clock()
+        if now - self._serviced < SERVICE_EVERY:
+            return
         if stop_at is not None and now >= stop_at and now - self._serviced < SERVICE_LONGEST:
             return  # a setpoint is due: heartbeats and retries wait for the next call
         self._serviced = now

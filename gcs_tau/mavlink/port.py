@@ -82,6 +82,8 @@ class LinkPort:
         self.watched_until = -math.inf
         """Monotonic s until which the hub knows nothing waited unread on the link."""
         self.closed = False
+        self.cut = False
+        """Whether the last :meth:`poll` left messages unread because a tick was due."""
         self._last_heartbeat = -math.inf
         self._in_flight = False
         self._last_timesync = -math.inf
@@ -167,12 +169,18 @@ class LinkPort:
 
     # ---- receiving ----------------------------------------------------------------
 
-    def poll(self) -> int:
-        """Read every message waiting, hand each to its vehicle; how many were read."""
+    def poll(self, stop_at: float | None = None) -> int:
+        """Read every message waiting (at most :data:`MAX_READS`; none more once the monotonic time passes ``stop_at``,
+        a setpoint tick due: the rest waits for the next call, :attr:`cut` then True), hand each to its vehicle; how
+        many were read."""
+        self.cut = False
         if self.closed:
             return 0
         n = 0
         for _ in range(MAX_READS):
+            if stop_at is not None and n and self.clock() >= stop_at:
+                self.cut = True
+                break
             try:
                 msg = self.conn.recv_msg()
             except (OSError, ConnectionError):

@@ -29,12 +29,15 @@ its loop, monitor and logs included, the simulated fleet in its own process; it 
     .venv/bin/python benchmarks/bench_setpoint_timing.py --fly [--cases 50x20 200x10] [--repeat 3]
 
 ``--view PLAN.json`` measures instead what an open live page costs the stream of a whole flight:
-``gcs-tau fly PLAN.json --sim --yes`` (``--speedup``, default 5) ``--rounds`` times without and
-with ``--view 127.0.0.1:0``, alternately (back to back, so a change of machine load hits both),
-the page opened during the flight in headless Chromium in real time (the browser tests' flags,
-from sitl_tests/chromium.py as benchmarks/bench_view_rate.py does; ``--poller http``: a plain
-HTTP client fetching ``state.json`` every 100 ms like the page, where there is no Chromium),
-and prints each flight's ``setpoint_timing`` from its ``summary.json`` and the medians:
+``gcs-tau fly PLAN.json --sim --yes`` (``--speedup``, default 5) in ``--rounds`` pairs of flights
+without and with ``--view 127.0.0.1:0``, back to back and in alternated order (so that a change of
+machine load hits both), the page opened during the flight in headless Chromium in real time (the
+browser tests' flags, from sitl_tests/chromium.py as benchmarks/bench_view_rate.py does; ``--poller
+http``: a plain HTTP client fetching ``state.json`` every 100 ms like the page, where there is no
+Chromium). It prints each flight's ``setpoint_timing`` from its ``summary.json``, the load average
+and, from the "live view:" line ``fly`` prints at its end, the view's CPU in the flight's process
+(ms per wall s, load-independent) and its server process's CPU s; then each pair's ratio with /
+without and the medians over the pairs:
 
     .venv/bin/python benchmarks/bench_setpoint_timing.py --view PLAN.json [--rounds 3] [--poller chromium|http]
 """
@@ -56,6 +59,7 @@ import tempfile
 import threading
 import time
 import urllib.request
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -158,10 +162,24 @@ def _poll_http(url: str, stop: threading.Event, counted: list[int]) -> None:
         stop.wait(max(0.0, 0.1 - (time.monotonic() - started)))
 
 
-def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = ()) -> tuple[dict[str, float], int | None, bool]:
+@dataclass
+class Flown:
+    """One flight of :func:`fly_once`: its summary's ``setpoint_timing``, how many state requests the HTTP
+    poller made (None otherwise), whether it completed, the view's cost from its "live view:" line (ms of the
+    flight's process's CPU per wall s, and the server process's CPU s; None without a page) and the 1-minute
+    load average when it ended."""
+
+    timing: dict[str, float]
+    polls: int | None
+    done: bool
+    view_ms_per_s: float | None
+    server_cpu_s: float | None
+    load: float
+
+
+def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = ()) -> Flown:
     """One simulated flight of ``plan`` (with a live page polled by ``poller`` when given; ``extra``
-    arguments of ``fly``): its summary's ``setpoint_timing``, how many state requests the HTTP poller
-    made (None otherwise) and whether the flight completed."""
+    arguments of ``fly``)."""
     log = Path(tempfile.mkdtemp(prefix="gcs-tau-bench-fly-")) / "log"
     cmd = [sys.executable, "-m", "gcs_tau", "fly", plan, "--sim", "--yes", "--speedup", str(speedup), "--log", str(log), *extra]
     if poller is not None:
@@ -169,9 +187,15 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     fly = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     browser: subprocess.Popen[bytes] | None = None
     stop, counted, profile = threading.Event(), [0], tempfile.mkdtemp(prefix="gcs-tau-bench-chromium-")
+    view_ms: float | None = None
+    server_cpu: float | None = None
     try:
         assert fly.stderr is not None
         for line in fly.stderr:
+            cost = re.search(r"live view: .* ([\d.]+) ms CPU per s in the flight's process(?:; its server process ([\d.]+) s CPU)?", line)
+            if cost:
+                view_ms = float(cost.group(1))
+                server_cpu = float(cost.group(2)) if cost.group(2) else None
             m = re.search(r"live view \(read-only\) at (http://\S+/)", line)
             if m and poller == "chromium":
                 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "sitl_tests"))
@@ -200,28 +224,47 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     done = summary.get("status") == "completed"
     if not done:
         print(f"  (flight {summary.get('status')}: {summary.get('abort_reason') or summary.get('reason')}; not in the medians)")
-    return dict(summary["setpoint_timing"]), (counted[0] if poller == "http" else None), done
+    return Flown(dict(summary["setpoint_timing"]), counted[0] if poller == "http" else None, done, view_ms, server_cpu,
+                 os.getloadavg()[0])
 
 
 def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) -> int:
-    """``--view``: flights without and with a live page, alternately; each one's timing and the medians
-    (of the completed flights: an aborted one streamed for less time)."""
+    """``--view``: ``rounds`` pairs of flights without and with a live page (the order alternated from one
+    round to the next); each flight's timing, each pair's ratio (with / without) of lateness p99 and jitter
+    p99, their medians over the pairs where both flights completed (an aborted one streamed for less time),
+    and the view's CPU in the flight's process."""
     print(f"setpoint timing of gcs-tau fly {plan} --sim --speedup {speedup:g}, without and with a live page "
-          f"({poller}), {rounds} rounds, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
-    print(f"{'page':>5} {'sent':>6} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'jitter p99':>10} {'polls':>6} {'load':>5}")
-    got: dict[bool, list[dict[str, float]]] = {False: [], True: []}
-    for _ in range(rounds):
-        for with_page in (False, True):
-            tm, polls, done = fly_once(plan, speedup, poller if with_page else None, nice)
-            if done:
-                got[with_page].append(tm)
-            print(f"{'yes' if with_page else 'no':>5} {tm.get('count', 0):>6} {tm.get('skipped_ticks', 0):>7} "
-                  f"{tm.get('late_p50_ms', float('nan')):>7.2f}ms {tm.get('late_p99_ms', float('nan')):>7.2f}ms "
-                  f"{tm.get('late_max_ms', float('nan')):>7.2f}ms {tm.get('jitter_p99_ms', float('nan')):>8.2f}ms "
-                  f"{'-' if polls is None else polls:>6} {os.getloadavg()[0]:>5.2f}", flush=True)
-    for key in ("late_p99_ms", "jitter_p99_ms"):
-        off, on = (float(np.median([t.get(key, np.nan) for t in got[w]])) for w in (False, True))
-        print(f"median {key}: without a page {off:.2f} ms, with {on:.2f} ms (ratio {on / off:.2f})")
+          f"({poller}), {rounds} pairs, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    print(f"{'pair':>4} {'page':>5} {'sent':>6} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'jitter p99':>10} "
+          f"{'polls':>6} {'view CPU':>12} {'server CPU':>10} {'load':>5}")
+    ratios: dict[str, list[float]] = {"late_p99_ms": [], "jitter_p99_ms": []}
+    view_ms: list[float] = []
+    for k in range(rounds):
+        pair: dict[bool, Flown] = {}
+        for with_page in ((False, True) if k % 2 == 0 else (True, False)):
+            f = pair[with_page] = fly_once(plan, speedup, poller if with_page else None, nice)
+            tm = f.timing
+            print(f"{k + 1:>4} {'yes' if with_page else 'no':>5} {tm.get('count', 0):>6} {tm.get('skipped_ticks', 0):>7} "
+                  f"{tm.get('late_p50_ms', math.nan):>7.2f}ms {tm.get('late_p99_ms', math.nan):>7.2f}ms "
+                  f"{tm.get('late_max_ms', math.nan):>7.2f}ms {tm.get('jitter_p99_ms', math.nan):>8.2f}ms "
+                  f"{'-' if f.polls is None else f.polls:>6} "
+                  f"{'-' if f.view_ms_per_s is None else f'{f.view_ms_per_s:.3f}ms/s':>12} "
+                  f"{'-' if f.server_cpu_s is None else f'{f.server_cpu_s:.2f}s':>10} {f.load:>5.2f}", flush=True)
+            if f.view_ms_per_s is not None:
+                view_ms.append(f.view_ms_per_s)
+        if pair[False].done and pair[True].done:
+            line = []
+            for key, got in ratios.items():
+                got.append(pair[True].timing[key] / pair[False].timing[key])
+                line.append(f"{key} {got[-1]:.2f}")
+            print(f"{k + 1:>4} ratio with / without: " + ", ".join(line), flush=True)
+    for key, got in ratios.items():
+        print(f"median ratio {key} over {len(got)} pairs: {float(np.median(got)) if got else math.nan:.2f} "
+              f"(pairs: {' '.join(f'{r:.2f}' for r in got)})")
+    if view_ms:
+        print(f"view CPU in the flight's process: median {float(np.median(view_ms)):.3f} ms per s "
+              f"({100 * float(np.median(view_ms)) / 1e3:.3f} % of one core)")
+    print(f"load at the end {os.getloadavg()[0]:.2f}")
     return 0
 
 
@@ -254,7 +297,8 @@ def fly_cases(cases: list[tuple[int, float]], repeat: int) -> int:
             subprocess.run([sys.executable, "-m", "gcs_tau", "plan", str(mission), "-o", str(plan), "-q"], check=True,
                            stdout=subprocess.DEVNULL)
             for _ in range(repeat):
-                tm, _, done = fly_once(str(plan), 1.0, None, 0, ("--rate", f"{rate:g}"))
+                f = fly_once(str(plan), 1.0, None, 0, ("--rate", f"{rate:g}"))
+                tm, done = f.timing, f.done
                 print(f"{n:>8} {rate:>4g} {'completed' if done else 'aborted':>9} {tm.get('count', 0):>7} {tm.get('skipped_ticks', 0):>7} "
                       f"{tm.get('late_p50_ms', math.nan):>7.2f}ms {tm.get('late_p99_ms', math.nan):>7.2f}ms "
                       f"{tm.get('late_max_ms', math.nan):>7.2f}ms {tm.get('jitter_p99_ms', math.nan):>8.2f}ms "
@@ -272,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each case")
     ap.add_argument("--fly", action="store_true", help="fly each case's lanes mission with gcs-tau fly instead (see above)")
     ap.add_argument("--view", metavar="PLAN.json", help="measure a whole flight without and with a live page instead (see above)")
-    ap.add_argument("--rounds", type=int, default=3, help="--view: flights without and with a page, each")
+    ap.add_argument("--rounds", type=int, default=3, help="--view: pairs of flights, one without and one with a page")
     ap.add_argument("--speedup", type=float, default=5.0, help="--view: the simulated fleet's speedup")
     ap.add_argument("--poller", choices=("chromium", "http"), default="chromium", help="--view: what opens the page")
     ap.add_argument("--nice", type=int, default=10, help="--view: niceness of the browser (the tests run it at 10)")

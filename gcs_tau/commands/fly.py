@@ -22,8 +22,8 @@ if TYPE_CHECKING:
     from gcs_tau.mavlink.modes import Autopilot
     from gcs_tau.planning.planfile import Plan
     from gcs_tau.planning.verify import Verdict
-    from gcs_tau.view.live import LiveState
-    from gcs_tau.view.server import ViewServer
+    from gcs_tau.view.feed import LiveFeed
+    from gcs_tau.view.process import LiveViewProcess
 
 NAME = "fly"
 HELP = "fly a mission or plan with a fleet over MAVLink (--connect, --fleet or the simulated fleet --sim)"
@@ -275,12 +275,13 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     confirm = confirm_on_terminal(args.yes)
     extra = {"command": command, **(extra or {})}
     caps = parse_link_capacity_args(getattr(args, "link_capacity", None))
-    server, live = start_view(getattr(args, "view", None), plan, opts)
+    view = start_view(getattr(args, "view", None), plan, opts)
     try:
-        result = _fly(plan, plan_text, verdict, args, opts, log_dir, autopilots, key, confirm, extra, caps, live)
+        result = _fly(plan, plan_text, verdict, args, opts, log_dir, autopilots, key, confirm, extra, caps,
+                      view.feed if view is not None else None)
     finally:
-        if server is not None:
-            server.stop()
+        if view is not None:
+            stop_view(view)
     try:
         print(format_summary(result.summary))
         print(f"flight log: {result.log_dir}", flush=True)
@@ -291,34 +292,44 @@ def run_flight(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Name
     return result.exit_code
 
 
-def start_view(where: str | None, plan: Plan, opts: FlyOptions) -> tuple[ViewServer | None, LiveState | None]:
-    """``--view [HOST:]PORT``: the live view's source and its server, started, its address printed on the
-    console (stderr); (None, None) without ``--view``. ``InputError`` when it cannot listen there."""
+def start_view(where: str | None, plan: Plan, opts: FlyOptions) -> LiveViewProcess | None:
+    """``--view [HOST:]PORT``: the live view's own process, serving, its address printed on the console
+    (stderr); None without ``--view``. ``InputError`` when it cannot listen there or does not start."""
     if where is None:
-        return None, None
+        return None
     from gcs_tau.core.errors import InputError
     from gcs_tau.flight.options import FlightLimits
-    from gcs_tau.view.live import LiveState
-    from gcs_tau.view.server import ViewServer, parse_bind
+    from gcs_tau.view.process import LiveViewProcess
+    from gcs_tau.view.server import parse_bind
 
     host, port = parse_bind(where, "--view")
     t_end = max([plan.mission.arrival_time] + [tr.t_end for tr in plan.trajectories.values()])
     limits = FlightLimits.of(opts, float(plan.mission.tracking_tolerance))
-    live = LiveState(plan, (-float(opts.start_delay), float(t_end)), limits.tracking)
     try:
-        server = ViewServer.for_address(live, host, port)
+        view = LiveViewProcess(plan, (-float(opts.start_delay), float(t_end)), limits.tracking, host, port)
     except OSError as err:
         raise InputError(f"--view {where}: cannot listen there: {err.strerror or err}") from None
-    server.start()
-    print(f"live view (read-only) at {server.url}", file=sys.stderr, flush=True)
-    if server.token:
-        print(f"live view token: {server.token} (every request needs it; it is in the address above)", file=sys.stderr, flush=True)
-    return server, live
+    except RuntimeError as err:
+        raise InputError(f"--view {where}: {err}") from None
+    print(f"live view (read-only) at {view.url}", file=sys.stderr, flush=True)
+    if view.token:
+        print(f"live view token: {view.token} (every request needs it; it is in the address above)", file=sys.stderr, flush=True)
+    return view
+
+
+def stop_view(view: LiveViewProcess) -> None:
+    """End the live view's process; print what the view cost the flight's process (stderr)."""
+    import contextlib
+    import time
+
+    cost = view.stop()
+    with contextlib.suppress(OSError):  # nobody reads our output any more
+        print(cost.line(time.monotonic() - view.started), file=sys.stderr, flush=True)
 
 
 def _fly(plan: Plan, plan_text: str, verdict: Verdict, args: argparse.Namespace, opts: FlyOptions, log_dir: Path,
          autopilots: dict[str, Autopilot], key: str | None, confirm: Callable[[str], bool] | None, extra: dict[str, Any],
-         caps: dict[str | None, float], live: LiveState | None) -> FlightResult:
+         caps: dict[str | None, float], live: LiveFeed | None) -> FlightResult:
     """The flight itself, on the simulated fleet or the vehicles of --connect/--fleet."""
     from gcs_tau.flight.fleetfile import (
         apply_link_capacity,

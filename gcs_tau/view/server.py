@@ -16,6 +16,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import secrets
+import socket
 import threading
 from functools import cache
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -56,6 +57,19 @@ def token_for(host: str) -> str | None:
     return None if is_loopback(host) else secrets.token_urlsafe(16)
 
 
+def listen(host: str, port: int) -> socket.socket:
+    """A socket listening on ``host:port`` (port 0: a free one; IPv6 for a host with a ``:``); ``OSError``
+    when it cannot. The fly command makes it in the flight's process and hands it to the view's process."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    return socket.create_server((host, port), family=family, backlog=64)
+
+
+def view_url(host: str, port: int, token: str | None) -> str:
+    """The page's address on ``host:port`` (with ``token`` when one is needed)."""
+    shown = f"[{host}]" if ":" in host else host
+    return f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
+
+
 @cache
 def _plotly_js() -> bytes:
     from plotly.offline import get_plotlyjs
@@ -64,12 +78,14 @@ def _plotly_js() -> bytes:
 
 
 class ViewServer:
-    """Serve ``source`` on ``host:port`` (port 0: a free one) from a daemon thread until :meth:`stop`.
+    """Serve ``source`` on ``host:port`` (port 0: a free one), or on the listening socket ``sock`` when
+    given, from a daemon thread until :meth:`stop`.
 
     ``token`` is required on every request when given; :func:`ViewServer.for_address`
     makes one for a non-loopback address. Use as a context manager or call :meth:`stop`."""
 
-    def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None) -> None:
+    def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None,
+                 sock: socket.socket | None = None) -> None:
         self.source, self.token = source, token
         server = self
 
@@ -80,7 +96,10 @@ class ViewServer:
             def do_GET(self) -> None:
                 server._answer(self)
 
-        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        self.httpd = ThreadingHTTPServer((host, port), Handler, bind_and_activate=False)
+        self.httpd.socket.close()
+        self.httpd.socket = listen(host, port) if sock is None else sock
+        self.httpd.server_address = self.httpd.socket.getsockname()
         self.httpd.daemon_threads = True
         self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
                                        name="gcs-tau-view", daemon=True)
@@ -98,9 +117,7 @@ class ViewServer:
     @property
     def url(self) -> str:
         """The page's address (with the token when one is needed)."""
-        host, port = self.address
-        shown = f"[{host}]" if ":" in host else host
-        return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
+        return view_url(*self.address, self.token)
 
     def start(self) -> ViewServer:
         self.thread.start()

@@ -60,8 +60,15 @@ def token_for(host: str) -> str | None:
 def listen(host: str, port: int) -> socket.socket:
     """A socket listening on ``host:port`` (port 0: a free one; IPv6 for a host with a ``:``); ``OSError``
     when it cannot. The fly command makes it in the flight's process and hands it to the view's process."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    return socket.create_server((host, port), family=family, backlog=64)
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as http.server does
+        sock.bind((host, port))
+        sock.listen(64)
+    except BaseException:
+        sock.close()
+        raise
+    return sock
 
 
 def view_url(host: str, port: int, token: str | None) -> str:

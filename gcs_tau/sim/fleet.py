@@ -3,8 +3,8 @@
 ``SimFleet`` starts ``python -m gcs_tau.sim.child`` (the same engine ``gcs-tau sim``
 runs, in a separate process so that the GCS and the simulation do not share a GIL),
 sends it the spawns and options as one JSON line on stdin and reads back one JSON line
-with each vehicle's bound port. The child imports the very ``gcs_tau`` its parent runs (``-P``
-and that package's folder first on ``PYTHONPATH``), never one in the current folder. The child stops when its stdin closes, so it never
+with each vehicle's bound port. The child imports the very ``gcs_tau`` its parent runs
+(:mod:`gcs_tau.core.childproc`), never one in the current folder. The child stops when its stdin closes, so it never
 outlives the parent; ``__exit__`` closes stdin, waits, and terminates/kills if needed.
 The child runs in its own session and ignores SIGINT: a Ctrl-C in the operator's terminal
 interrupts the GCS, which aborts the flight, and the simulated vehicles must outlive it to
@@ -15,18 +15,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import queue
 import subprocess
-import sys
 import threading
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-import gcs_tau
 from gcs_tau.core import geo
+from gcs_tau.core.childproc import child_environment, module_command
 from gcs_tau.core.errors import InputError
 from gcs_tau.core.fileio import check_name
 from gcs_tau.sim.engine import SimConfig, SimVehicleInfo, VehicleSpawn
@@ -38,14 +35,6 @@ MAX_FLEET = 250
 """Vehicles of one simulated fleet (each has its own MAVLink system id, 1-250)."""
 START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
-
-
-def child_environment() -> dict[str, str]:
-    """The environment of a ``python -P -m gcs_tau...`` child process: this process's, with the folder holding the
-    running ``gcs_tau`` package first on ``PYTHONPATH``."""
-    home = str(Path(gcs_tau.__file__).resolve().parent.parent)
-    rest = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([home, *rest])}
 
 
 def default_spawns(n: int, autopilot: str = "ardupilot", origin: tuple[float, float, float] = DEFAULT_ORIGIN,
@@ -127,7 +116,7 @@ class SimFleet:
         payload = json.dumps({"config": cfg, "spawns": [_spawn_to_json(s) for s in self.spawns]})
         # its own session: the operator's Ctrl-C (SIGINT to the terminal's foreground process group) reaches the
         # GCS, which then commands the abort to these vehicles; they must still be there to carry it out
-        self._proc = subprocess.Popen([sys.executable, "-P", "-m", "gcs_tau.sim.child"], stdin=subprocess.PIPE,
+        self._proc = subprocess.Popen(module_command("gcs_tau.sim.child"), stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, text=True, bufsize=1, start_new_session=True,
                                       env=child_environment())
         threading.Thread(target=self._read_stdout, daemon=True).start()

@@ -27,6 +27,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from gcs_tau.core.childproc import child_environment, module_command
 from gcs_tau.planning.planfile import Plan, plan_text
 from gcs_tau.view.feed import LiveFeed, decode
 from gcs_tau.view.live import LiveState
@@ -79,7 +80,7 @@ class LiveViewProcess:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, MESSAGE_BYTES)
         setup = {"plan": plan_text(plan), "t_span": list(t_span), "tracking_limit": tracking_limit, "token": self.token,
                  "listen_fd": listener.fileno(), "feed_fd": theirs.fileno()}
-        self.proc = subprocess.Popen([sys.executable, "-m", "gcs_tau.view.process"], stdin=subprocess.PIPE,
+        self.proc = subprocess.Popen(module_command("gcs_tau.view.process"), stdin=subprocess.PIPE, env=child_environment(),
                                      pass_fds=(listener.fileno(), theirs.fileno()), start_new_session=True)
         listener.close()  # the child's now (the port stays bound by its copy)
         theirs.close()

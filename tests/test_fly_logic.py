@@ -434,3 +434,21 @@ def test_an_arming_whose_heartbeats_were_lost_is_waited_for_and_one_heartbeats_s
     s = _ShownSession([d], armed_after={}, lost={"d": set(range(100))})
     wait_shown(s, [d], lambda v: v.link.state.armed)
     assert not d.link.state.armed and s.t == pytest.approx(SHOWN_WITHIN_MAX)
+
+
+def test_a_refused_flight_disarms_every_vehicle_that_may_have_armed():
+    """After a refused arming the vehicles to disarm are those that show it, accepted it (the HEARTBEAT showing
+    it may still be on its way) or never answered it (a try still on its way arms the vehicle when it arrives);
+    not one that refused it and shows itself disarmed."""
+    from gcs_tau.flight.phases.climb import may_be_armed
+    from gcs_tau.mavlink.command import PendingCommand
+
+    def arming(result, by_state=False):
+        return PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), 0.5, 8, attempts=8, done=True, result=result,
+                              by_state=by_state)
+
+    accepted, failed = arming(mavlink.MAV_RESULT_ACCEPTED), arming(mavlink.MAV_RESULT_FAILED)
+    unanswered, shown = arming(None), arming(mavlink.MAV_RESULT_ACCEPTED, by_state=True)
+    assert may_be_armed(False, accepted) and may_be_armed(False, unanswered) and may_be_armed(False, shown)
+    assert not may_be_armed(False, failed) and not may_be_armed(False, arming(mavlink.MAV_RESULT_TEMPORARILY_REJECTED))
+    assert may_be_armed(True, failed)  # refused, yet its HEARTBEAT says armed (an arming of before)

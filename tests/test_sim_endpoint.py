@@ -356,3 +356,27 @@ def test_a_fleet_on_one_shared_port_answers_one_gcs_each_vehicle_by_its_sysid():
     finally:
         gcs.close()
         engine.close()
+
+
+def test_the_record_ends_with_the_state_the_fleet_stopped_in(tmp_path):
+    """A disarm read after the fleet's last step (the GCS saw it done and stopped the fleet before the next one)
+    is in the record: its last row is the state the vehicle was left in, at the last step's time."""
+    h = Harness([VehicleSpawn("a", 1, *HOME, "ardupilot")], record_dir=str(tmp_path))
+    try:
+        h.hello(0)
+        h.pump(1.5)
+        h.gcs[0].mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)  # GUIDED
+        assert h.command(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        h.pump(0.1)
+        h.gcs[0].mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+        h.engine.endpoints[0].receive()  # read, answered, no step after it
+        assert not h.engine.autopilots[0].armed
+        stopped_at = h.engine.t
+    finally:
+        h.close()
+    with open(tmp_path / "a.csv", encoding="utf-8") as fh:
+        rows = [line.split(",") for line in fh.read().splitlines()[1:]]
+    t = np.array([float(r[0]) for r in rows])
+    armed = [int(r[16]) for r in rows]
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(stopped_at)
+    assert armed[-2] == 1 and armed[-1] == 0

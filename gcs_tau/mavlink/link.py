@@ -376,9 +376,11 @@ class VehicleLink:
         """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1 (normal arming checks apply)."""
         return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, supersede=True, effect=lambda: self.state.armed, **kw)
 
-    def disarm(self, **kw: Any) -> PendingCommand:
-        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0."""
-        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, supersede=True, effect=lambda: not self.state.armed, **kw)
+    def disarm(self, *, by_state: bool = True, **kw: Any) -> PendingCommand:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0; done once the HEARTBEAT shows the vehicle disarmed, or (not
+        ``by_state``: one that showed itself disarmed already, with an arming maybe still on its way) by its COMMAND_ACK only."""
+        effect = (lambda: not self.state.armed) if by_state else None
+        return self.start_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, supersede=True, effect=effect, **kw)
 
     def takeoff(self, altitude_amsl: float, **kw: Any) -> PendingCommand:
         """MAV_CMD_NAV_TAKEOFF to ``altitude_amsl`` (m above mean sea level).

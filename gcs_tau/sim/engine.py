@@ -275,13 +275,24 @@ class SimEngine:
         for ap in self.autopilots:
             ap.update(self.t, self.dt)
         if self.recorder is not None:
-            rec = self.recorder
-            rec.count += 1
-            if rec.count % rec.every == 0:
-                d = self.dyn
-                rec.rows.append((self.t, d.p.copy(), d.v.copy(), d.a.copy(), d.roll.copy(), d.pitch.copy(),
-                                 d.yaw.copy(), np.array([ap.armed for ap in self.autopilots]),
-                                 [ap.mode for ap in self.autopilots]))
+            self.recorder.count += 1
+            if self.recorder.count % self.recorder.every == 0:
+                self._sample()
+
+    def _sample(self) -> None:
+        """The fleet's true state now into the record, one row at sim time ``t``: a row already taken at ``t``
+        (the step's) is replaced, so the record's times increase and its row at ``t`` is the state the commands
+        received since the step left (a disarm read after the last step and before the stop is in the record)."""
+        rec = self.recorder
+        if rec is None:
+            return
+        d = self.dyn
+        row = (self.t, d.p.copy(), d.v.copy(), d.a.copy(), d.roll.copy(), d.pitch.copy(), d.yaw.copy(),
+               np.array([ap.armed for ap in self.autopilots]), [ap.mode for ap in self.autopilots])
+        if rec.rows and rec.rows[-1][0] == self.t:
+            rec.rows[-1] = row
+        else:
+            rec.rows.append(row)
 
     def service(self) -> None:
         """Send what every vehicle has due at the current sim time."""
@@ -470,6 +481,7 @@ class SimEngine:
         self._closed = True
         try:
             if write_record and getattr(self, "recorder", None) is not None:
+                self._sample()  # the record ends with the state the fleet stopped in, not the last step's sample
                 self.write_record()
         finally:
             sel = getattr(self, "selector", None)

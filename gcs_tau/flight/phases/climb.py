@@ -57,6 +57,14 @@ def wait_shown(s: Session, vehicles: Sequence[ReadyVehicle], shown: Callable[[Re
     s.wait(judged, SHOWN_WITHIN_MAX)
 
 
+def may_be_armed(armed_shown: bool, arming: PendingCommand) -> bool:
+    """Whether a vehicle sent ``arming`` may be armed, so that a refused flight disarms it (a disarmed vehicle
+    accepts a disarm, ArduPilot and PX4 alike): its last HEARTBEAT shows it armed (``armed_shown``), it accepted
+    the arming (its HEARTBEAT showing it may be on its way), or no COMMAND_ACK answered it (a try may still be on
+    its way, and a vehicle acts on it when it arrives). Not one that refused the arming and shows itself disarmed."""
+    return armed_shown or arming.accepted or not arming.acknowledged
+
+
 def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     """ArduPilot to GUIDED, arm all, take off to the start altitudes.
 
@@ -104,7 +112,7 @@ def arm_and_take_off(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
         why = "; ".join(arming_failure(v.id, c, armed=v.link.state.armed, waited=waited, ap=v.ap,
                                        statustext=v.link.state.statustexts[-1] if v.link.state.statustexts else None) for v, c in bad)
         s.event("arm refused", say=f"arming refused: {why}; disarming every vehicle, none takes off", detail=why)
-        disarms = [v.link.disarm(**kw) for v in vehicles.values() if v.link.state.armed]
+        disarms = [v.link.disarm(by_state=v.link.state.armed, **kw) for v, c in arms if may_be_armed(v.link.state.armed, c)]
         s.hub.wait_commands(disarms, timeout=s.ack_wait())
         s.wait(lambda: not any(v.link.state.armed for v in vehicles.values()), SHOWN_WITHIN)
         for v in vehicles.values():

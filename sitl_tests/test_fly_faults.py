@@ -146,14 +146,21 @@ def test_vehicles_whose_ekf_origins_differ_from_the_mission_origin_fly_the_right
 
 class _StallOnce:
     """A flight observer that stalls the ground station's one thread for ``seconds`` wall s once, at mission
-    time ``at`` (as a GCS starved of the CPU on a loaded machine)."""
+    time ``at`` (as a GCS starved of the CPU on a loaded machine). ``skipped_by_stall``: the ticks the
+    streamer skipped when it woke up from it (counted at the next status, which follows the first tick after it:
+    the loop runs the monitor just after a tick), apart from those a loaded machine skips elsewhere in the flight."""
 
     def __init__(self, at: float, seconds: float) -> None:
         self.at, self.seconds, self.stalled = at, seconds, False
+        self._skipped_before: int | None = None
+        self.skipped_by_stall: int | None = None
 
     def status(self, loop, a) -> None:
+        if self._skipped_before is not None and self.skipped_by_stall is None:
+            self.skipped_by_stall = loop.s.streamer.skipped - self._skipped_before
         if not self.stalled and loop.s.clock.fixed and a.t >= self.at:
             self.stalled = True
+            self._skipped_before = loop.s.streamer.skipped
             time.sleep(self.seconds)
 
     def event(self, name, vehicle, mission_time, detail) -> None:
@@ -169,8 +176,10 @@ def test_a_ground_station_stalled_mid_mission_is_waited_for_and_the_flight_holds
     # the fleet's clock stood at the stream's horizon (2.5 setpoint periods after the last setpoint: 0.125 s at
     # 4 Hz and speedup 5) while the GCS stalled: the GCS went on with the tick due where the fleet stood (the
     # stall's 20 ticks not skipped; at most the 2 it flew past on the horizon's margin), its mission clock moved
-    # on by the fleet's wait, as long as the fleet waited
-    assert timing["skipped_ticks"] <= 2 and timing["lockstep_waits"] >= 1 and timing["lockstep_wait_s"] >= 0.8
+    # on by the fleet's wait, as long as the fleet waited. A loaded machine skips a late tick elsewhere in the
+    # flight now and then (a tick is 0.05 wall s here: skipped, never sent in a burst): those are not the stall's
+    assert stall.skipped_by_stall is not None and stall.skipped_by_stall <= 2, stall.skipped_by_stall
+    assert timing["skipped_ticks"] >= stall.skipped_by_stall and timing["lockstep_waits"] >= 1 and timing["lockstep_wait_s"] >= 0.8
     clock = json.loads((log / "sim" / "clock.json").read_text())
     # the fleet's own reckoning of its wait agrees within two setpoint periods (0.1 wall s here); the loop follows the rest
     assert clock["dropped_horizons"] == 0 and abs(clock["held"] - timing["lockstep_wait_s"]) <= 0.1, (clock, timing)

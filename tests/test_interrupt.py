@@ -4,8 +4,10 @@ installed are called directly, so the test runner is never signalled (sitl_tests
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
+import socket
 import threading
 
 import pytest
@@ -14,6 +16,7 @@ from gcs_tau.commands._signals import interruptible
 from gcs_tau.flight.interrupt import (
     SIGNALS,
     OperatorInterrupt,
+    deferred_signals,
     hold_signals,
     interrupt_reason,
     operator_signals,
@@ -89,6 +92,52 @@ def test_held_signals_are_only_said_and_a_callback_replaces_the_interrupt():
             for sig in SIGNALS:
                 signal.getsignal(sig)(sig, None)
     assert said == ["Ctrl-C", "SIGTERM", "SIGHUP"] and stops == [signal.SIGHUP]
+
+
+def test_deferred_signals_are_noted_then_the_first_is_handed_to_the_handler_in_place():
+    with operator_signals():
+        with deferred_signals() as held:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.getsignal(sig)(sig, None)  # noted, not raised
+        assert held.signals == [signal.SIGTERM, signal.SIGINT]
+        with pytest.raises(OperatorInterrupt) as err:
+            held.deliver()
+        assert err.value.signum == signal.SIGTERM
+    with deferred_signals() as nothing:
+        pass
+    nothing.deliver()  # nothing held: nothing happens
+
+
+def test_a_signal_while_the_flight_log_is_set_up_ends_in_a_refusal_log(tmp_path, monkeypatch):
+    """The signal arrives just after the log's first events (the moment sitl_tests/test_fly_signals.py's silent
+    link waits for): the log is finished as a refusal naming it, never left ``running``."""
+    from gcs_tau.cli import main
+    from gcs_tau.flight.flight import Flight
+
+    opened = Flight._open
+
+    def open_then_signalled(self, log_dir):
+        out = opened(self, log_dir)
+        signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)  # as the kernel would call it, here
+        return out
+
+    monkeypatch.setattr(Flight, "_open", open_then_signalled)
+    plan = tmp_path / "plan.json"
+    assert main(["plan", "missions/paper-5uav.yaml", "-o", str(plan), "-q"]) == 0
+    with socket_silent() as url:
+        connect = [a for v in range(1, 6) for a in ("--connect", f"uav{v}={url}@{v}")]
+        code = main(["fly", str(plan), *connect, "--yes", "--log", str(tmp_path / "log")])
+    s = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert code == 1 and s["status"] == "refused"
+    assert s["reason"] == "operator interrupt (SIGTERM) before arming: no vehicle was armed"
+
+
+@contextlib.contextmanager
+def socket_silent():
+    """A UDP address on loopback that never answers."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        yield f"udpout:127.0.0.1:{silent.getsockname()[1]}"
 
 
 def _args(tmp_path, **kw):

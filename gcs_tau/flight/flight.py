@@ -25,7 +25,7 @@ from gcs_tau.core.errors import FlightAborted
 from gcs_tau.flight.checks import CheckResult
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
-from gcs_tau.flight.interrupt import anything_armed, hold_signals, interrupt_reason
+from gcs_tau.flight.interrupt import anything_armed, deferred_signals, hold_signals, interrupt_reason
 from gcs_tau.flight.log import FlightLog
 from gcs_tau.flight.loop import FlightLoop
 from gcs_tau.flight.observer import FlightObserver  # live-view hook (issue 28)
@@ -128,9 +128,9 @@ class Flight:
         """Mission time (s) of the abort, once the epoch was fixed (the summary measures up to it)."""
         self._started_unix = time.time()
 
-    def run(self) -> FlightResult:
-        """Fly; always leaves the log folder complete. Never raises FlightAborted."""
-        log = FlightLog(self.log_dir, list(self.planned))
+    def _open(self, log_dir: Path) -> tuple[FlightLog, Session]:
+        """The flight's log folder (its plan, a first summary, the start events) and its session."""
+        log = FlightLog(log_dir, list(self.planned))
         wanted = {vid: self.opts.playback or v.entry.playback for vid, v in self.planned.items()}
         s = Session(self.mission, list(self.planned), self.opts, log, self.console, self.signing_key, limits=self.limits,
                     follow_vehicle_clock=self.follow_vehicle_clock, streams=self.streams,
@@ -154,8 +154,15 @@ class Flight:
         flight_hz = self.streams.flight
         s.event("telemetry", say="  telemetry in flight: " + ", ".join(f"{n} {hz:g} Hz" for n, hz in flight_hz.items()),
                 **self.streams.record())
+        return log, s
+
+    def run(self) -> FlightResult:
+        """Fly; always leaves the log folder complete. Never raises FlightAborted."""
+        with deferred_signals() as held:  # a signal now is handled below, once the log is set up
+            log, s = self._open(self.log_dir)
         crashed: BaseException | None = None
         try:
+            held.deliver()
             self._phases(s)
             self.status = "completed"
         except FlightAborted as err:

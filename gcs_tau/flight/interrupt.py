@@ -11,6 +11,7 @@ Rules (``docs/architecture.md``, "Signals"):
   handles Ctrl-C handles it); every later one is only said on stderr: the abort (or refusal) the
   first one started is carried out and logged, never cut short. SIGKILL cannot be caught.
 - :func:`hold_signals` keeps the three signals from interrupting a block (the abort) at all.
+- :func:`deferred_signals` holds them back while a flight sets its log up, and delivers the first at once after.
 - The reason logged is :func:`interrupt_reason`: ``operator interrupt (Ctrl-C)`` for SIGINT,
   ``operator interrupt (SIGTERM)`` / ``(SIGHUP)`` for the others.
 """
@@ -107,6 +108,36 @@ def hold_signals(say: Callable[[str], None]) -> Iterator[None]:
     must not be cut short (the abort). The previous handlers are restored after."""
     with _handlers(lambda signum, _frame: say(signal_label(signum)), keep_ignored_hup=True):
         yield
+
+
+class Deferred:
+    """The signals :func:`deferred_signals` held back, in order of arrival."""
+
+    def __init__(self) -> None:
+        self.signals: list[int] = []
+
+    def deliver(self) -> None:
+        """Hand the first held signal, now, to the handler in place (an :func:`operator_signals` handler raises
+        :class:`OperatorInterrupt`); the others are dropped, as a second signal is. One held at its default
+        disposition is raised again (it ends the process, as it would have)."""
+        if not self.signals:
+            return
+        signum = self.signals[0]
+        handler = signal.getsignal(signum)
+        if callable(handler):
+            handler(signum, None)
+        elif handler == signal.SIG_DFL:
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[Deferred]:
+    """While inside, SIGINT, SIGTERM and SIGHUP are only noted (main thread only); :meth:`Deferred.deliver`
+    raises the first afterwards where the caller can handle it: a flight's log set up whole before a signal
+    counts (the log opened, then the signal, is a refusal, never a log left ``running``)."""
+    held = Deferred()
+    with _handlers(lambda signum, _frame: held.signals.append(signum), keep_ignored_hup=True):
+        yield held
 
 
 def anything_armed(ready: Mapping[str, Any]) -> bool:

@@ -276,4 +276,3 @@ def total_cost(
     return length + L0 * (
         weights.collision * f_c + weights.velocity * f_v + weights.acceleration * f_a + weights.arrival * f_T
     )
-

@@ -3,7 +3,8 @@ simulated fleet (``--fleet sim``) or on real ArduCopter 4.6 SITL (``--fleet real
 
 Flies every (case, method) (:mod:`gcs_tau.study.flyrun`; finished flights in ``DIR`` are kept, so
 an interrupted run is resumed by running it again), then writes ``DIR/FLEET-records.csv`` (one row
-per vehicle-flight) and ``DIR/FLEET-summary.md``: the paired table of :mod:`gcs_tau.study.flown`.
+per vehicle-flight) and ``DIR/FLEET-summary.md``: the paired tables of :mod:`gcs_tau.study.flown` (tracking) and
+:mod:`gcs_tau.study.attitude` (attitude and thrust, when the flights logged them).
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def records_csv(records: list[dict[str, object]]) -> str:
 def run(args: argparse.Namespace) -> int:
     from gcs_tau.core.fileio import atomic_write_text, check_output_dir
     from gcs_tau.study import flown, flyrun
+    from gcs_tau.study.attitude import ATTITUDE_FIGURES, ATTITUDE_LABELS
 
     out: Path = check_output_dir(args.output, "-o")
     n = args.cases if args.cases is not None else DEFAULT_CASES[args.fleet]
@@ -99,6 +101,12 @@ def run(args: argparse.Namespace) -> int:
     lines = [f"# Flyability flown, --fleet {args.fleet}", "", "Paired by case (a case's vehicles averaged):", "",
              flown.table_markdown(tab), "", "Paired by vehicle-flight (the same vehicle of the same case; the vehicles "
              "of one flight are not independent):", "", flown.table_markdown(by_vehicle), ""]
+    if any(float(r.get("attitude_samples") or 0.0) > 0 for r in kept):  # flights that logged them
+        lines += [f"Attitude and thrust (ATTITUDE and VFR_HUD at {flyrun.ATTITUDE_HZ:g} Hz, from the tlogs), paired by case:", "",
+                  flown.table_markdown(flown.paired_table(kept, args.methods, ATTITUDE_FIGURES), 2, ATTITUDE_LABELS), "",
+                  "Paired by vehicle-flight:", "",
+                  flown.table_markdown(flown.paired_table(kept, args.methods, ATTITUDE_FIGURES, unit="vehicle"), 2,
+                                       ATTITUDE_LABELS), ""]
     again = sorted({(r["case"], r["method"], r["first_status"]) for r in recs if r.get("attempts", 1) > 1})
     if again:
         lines += ["Flown again (the second flight counts): " + "; ".join(f"case {c} {m}: first {s}" for c, m, s in again), ""]

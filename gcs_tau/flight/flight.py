@@ -97,7 +97,7 @@ class Flight:
         known = {vid: AUTOPILOTS[e.autopilot] if e.autopilot is not None else None for vid, e in fleet.items() if vid in plan.trajectories}
         self.rate_choice: RateChoice = choose_rate(trajs, tolerance, known, opts.rate)
         """the fleet's setpoint rate: ``--rate``, else chosen from the plan (:mod:`gcs_tau.flight.rate`)"""
-        self.streams: TelemetryPlan = telemetry_plan(trajs, tolerance)
+        self.streams: TelemetryPlan = telemetry_plan(trajs, tolerance, opts.attitude_rate)
         self.opts = opts = replace(opts, rate=self.rate_choice.rate_hz)
         self.log_dir = Path(log_dir)
         self.signing_key = signing_key

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,9 +24,12 @@ Array = NDArray[np.float64]
 class Telemetry:
     """Attitude and thrust of one vehicle from its ``.tlog``, on the mission clock.
 
-    ``t_att`` (n,) s, ``roll``/``pitch`` (n,) rad (ATTITUDE); ``t_thr`` (m,) s, ``thrust``
-    (m,) percent (VFR_HUD.throttle, as ArduPilot and PX4 report it; ATTITUDE_TARGET.thrust
-    x 100 when no VFR_HUD is logged); ``thrust_source`` names the message used ("" if none).
+    ``t_att`` (n,) s, ``roll``/``pitch``/``yaw`` (n,) rad and ``rates`` (n, 3) rad/s, roll, pitch and yaw
+    speed (ATTITUDE: body frame, FRD); ``t_thr`` (m,) s, ``thrust`` (m,) percent (VFR_HUD.throttle, as
+    ArduPilot and PX4 report it; ATTITUDE_TARGET.thrust x 100 when no VFR_HUD is logged);
+    ``thrust_source`` names the message used ("" if none); ``t_demand`` (k,) s and ``thrust_demand`` (k,) percent:
+    ATTITUDE_TARGET.thrust x 100 whenever logged (ArduCopter: the collective throttle demand before its tilt
+    boost, not rounded to a percent as VFR_HUD's is).
     """
 
     t_att: Array
@@ -35,6 +38,10 @@ class Telemetry:
     t_thr: Array
     thrust: Array
     thrust_source: str
+    yaw: Array = field(default_factory=lambda: np.zeros(0))
+    rates: Array = field(default_factory=lambda: np.zeros((0, 3)))
+    t_demand: Array = field(default_factory=lambda: np.zeros(0))
+    thrust_demand: Array = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -78,13 +85,13 @@ def mission_clock(events: Sequence[Mapping[str, Any]], summary: Mapping[str, Any
 
 
 def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
-    """Roll, pitch (ATTITUDE) and thrust (VFR_HUD, else ATTITUDE_TARGET) from a ``.tlog``.
+    """Roll, pitch, yaw and their rates (ATTITUDE) and thrust (VFR_HUD, else ATTITUDE_TARGET) from a ``.tlog``.
 
     Times: mission clock when ``clock`` is given, else seconds since the first record.
     """
     from gcs_tau.mavlink.dialect import mavutil
 
-    att_t, roll, pitch, thr_t, thr, tgt_t, tgt = [], [], [], [], [], [], []
+    att_t, roll, pitch, yaw, rates, thr_t, thr, tgt_t, tgt = [], [], [], [], [], [], [], [], []
     conn = mavutil.mavlink_connection(str(path))
     try:
         while True:
@@ -97,6 +104,8 @@ def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
                 att_t.append(ts)
                 roll.append(msg.roll)
                 pitch.append(msg.pitch)
+                yaw.append(msg.yaw)
+                rates.append((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
             elif kind == "VFR_HUD":
                 thr_t.append(ts)
                 thr.append(float(msg.throttle))
@@ -106,16 +115,16 @@ def read_tlog(path: str | Path, clock: tuple[float, float] | None) -> Telemetry:
     finally:
         conn.close()
     source = "VFR_HUD.throttle" if thr else ("ATTITUDE_TARGET.thrust" if tgt else "")
-    if not thr:
-        thr_t, thr = tgt_t, tgt
-    t0 = min([x[0] for x in (att_t, thr_t) if x] or [0.0])
+    t0 = min([x[0] for x in (att_t, thr_t, tgt_t) if x] or [0.0])
 
     def clocked(ts: list[float]) -> Array:
         a = np.asarray(ts, dtype=float)
         return (a - clock[0]) * clock[1] if clock else a - t0
 
-    return Telemetry(clocked(att_t), np.asarray(roll, float), np.asarray(pitch, float), clocked(thr_t),
-                     np.asarray(thr, float), source)
+    shown_t, shown = (thr_t, thr) if thr else (tgt_t, tgt)
+    return Telemetry(clocked(att_t), np.asarray(roll, float), np.asarray(pitch, float), clocked(shown_t),
+                     np.asarray(shown, float), source, np.asarray(yaw, float), np.asarray(rates, float).reshape(-1, 3),
+                     clocked(tgt_t), np.asarray(tgt, float))
 
 
 def load_flight(logdir: str | Path) -> FlightData:

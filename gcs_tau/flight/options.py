@@ -35,6 +35,8 @@ COMMAND_ATTEMPTS = 8
 """Sends of a command before it counts as unanswered: 8 lost in a row at 20 % loss is 3e-6 (docs/user-guide.md section 5)."""
 ABORT_ATTEMPTS = 8
 """Sends of an abort or end command, as :data:`COMMAND_ATTEMPTS`."""
+MAX_ATTITUDE_HZ = 50.0
+"""Highest ``attitude_rate`` (Hz): ArduCopter's fastest main-loop stream rate order of magnitude."""
 MIN_WALL_TIMEOUT = 0.5
 """Wall s floor of every vehicle-time timeout: a stalled simulator at a high speedup is not link loss."""
 
@@ -67,7 +69,9 @@ class FlyOptions:
     playback: ``stream`` or ``onboard`` for every vehicle (None: each as its fleet entry says;
     ``onboard`` plays the plan on board ArduPilot vehicles, PX4 ones stay streamed). on_link_loss:
     what an on-board player does once it heard no GCS for ``max(LINK_LOSS_MIN, link_timeout)`` s:
-    ``continue`` (fly the certified plan to its end and hold), ``hold``, ``land``.
+    ``continue`` (fly the certified plan to its end and hold), ``hold``, ``land``. attitude_rate: Hz
+    (vehicle time) of ATTITUDE and VFR_HUD from arming on, into the ``.tlog``s, for a study of attitude
+    and thrust (0, the default: ATTITUDE at 1 Hz, VFR_HUD not asked for; :mod:`gcs_tau.flight.streamrates`).
     """
 
     rate: float | None = None
@@ -85,6 +89,7 @@ class FlyOptions:
     forward: tuple[str, ...] = ()
     playback: str | None = None
     on_link_loss: str = "continue"
+    attitude_rate: float = 0.0
 
     def __post_init__(self) -> None:
         if self.rate is not None:
@@ -99,6 +104,7 @@ class FlyOptions:
         _number("start_delay", self.start_delay, low=0.0, what="seconds >= 0")
         _number("min_battery", self.min_battery, low=0.0, high=100.0, what="a percentage 0-100")
         _number("wait_ready", self.wait_ready, low=0.0, high=MAX_WAIT_READY_S, what=f"seconds 0-{MAX_WAIT_READY_S:g}")
+        _number("attitude_rate", self.attitude_rate, low=0.0, high=MAX_ATTITUDE_HZ, what=f"a rate 0-{MAX_ATTITUDE_HZ:g} Hz")
         if self.max_tracking_error is not None:
             _number("max_tracking_error", self.max_tracking_error, positive=True, what="a positive distance")
         if not isinstance(self.yaw, str):

@@ -10,6 +10,8 @@ Who reads what (``mavlink/link.py`` ``VehicleLink._handle`` fills the vehicle st
   battery); in flight only the live view's battery figure.
 - ``EXTENDED_SYS_STATE``: landed state (takeoff seen, the end's landing, the checks).
 - ``ATTITUDE``: roll and pitch of the flight plots (from the ``.tlog``) and the clock map.
+- ``VFR_HUD``: the thrust of the flight plots (``throttle``, %); asked for only by a flight that logs its
+  attitude and thrust (:attr:`TelemetryPlan.attitude_hz`, ``FlyOptions.attitude_rate``), with ``ATTITUDE`` at that rate.
 
 Two sets: :data:`CHECK_RATES_HZ` from the connection to the pre-flight checks, then (from arming to
 the end, :func:`gcs_tau.flight.phases.streams.enter_flight`) :meth:`TelemetryPlan.flight`: the
@@ -49,6 +51,12 @@ vehicles playing on board is judged on their plan, off it by what their latest r
 REPORTS_PER_TIMEOUT = 2.5
 """A stream counts as streaming while its last report is younger than this many of its periods (one lost report
 and some queueing), or ``--link-timeout`` when that is longer."""
+ATTITUDE_STREAMS: tuple[str, ...] = ("ATTITUDE", "VFR_HUD", "ATTITUDE_TARGET")
+"""What a flight that logs attitude and thrust asks for at :attr:`TelemetryPlan.attitude_hz` from arming on (into
+its ``.tlog``; read back by :func:`gcs_tau.flight.logfolder.read_tlog`): roll, pitch, yaw and their rates;
+``VFR_HUD.throttle`` (integer %; ArduCopter: its motors' throttle, ``motors->get_throttle() * 100``); and
+``ATTITUDE_TARGET.thrust`` (0-1, not rounded; ArduCopter: its attitude controller's collective throttle demand,
+``attitude_control->get_throttle_in()``)."""
 SCALED_QUIET: tuple[str, ...] = ("SYSTEM_TIME", "VFR_HUD")
 """What a scaled flight also turns off (nothing reads them; the autopilots send them unasked,
 ``AutopilotType.unrequested_hz``): SET_MESSAGE_INTERVAL -1, put back (interval 0) at the end."""
@@ -75,6 +83,9 @@ class TelemetryPlan:
     position_hz: float
     scale: float = 1.0
     quiet: tuple[str, ...] = ()
+    attitude_hz: float = 0.0
+    """Hz in flight of :data:`ATTITUDE_STREAMS` (attitude and thrust logged for a study of them, ``FlyOptions.attitude_rate``);
+    0: ATTITUDE at its check rate, VFR_HUD not asked (the default: every flight's bytes stay small)."""
 
     @property
     def checks(self) -> dict[str, float]:
@@ -86,18 +97,24 @@ class TelemetryPlan:
         """From arming to the end (Hz): what the budget of the mission counts."""
         rates = {name: hz * self.scale for name, hz in {**CHECK_RATES_HZ, **IN_FLIGHT_LOW_HZ}.items()}
         position = self.position_hz if self.scale >= 1.0 else max(MIN_POSITION_HZ, self.position_hz * self.scale)
-        return {**rates, POSITION: min(position, self.position_hz)}
+        attitude = dict.fromkeys(ATTITUDE_STREAMS, self.attitude_hz * self.scale) if self.attitude_hz > 0 else {}
+        return {**rates, **attitude, POSITION: min(position, self.position_hz)}
 
     def changed(self) -> dict[str, float]:
         """The streams whose rate arming changes, at their flight rate (Hz)."""
         checks = self.checks
-        return {name: hz for name, hz in self.flight.items() if hz != checks[name]}
+        return {name: hz for name, hz in self.flight.items() if hz != checks.get(name)}
 
     def scaled(self, scale: float) -> TelemetryPlan:
         """The same streams at ``scale`` (clipped to [:data:`MIN_SCALE`, 1]) of their rates (the position in
         flight not below :data:`MIN_POSITION_HZ`), :data:`SCALED_QUIET` off."""
         scale = min(1.0, max(MIN_SCALE, float(scale)))
-        return TelemetryPlan(self.position_hz, scale, SCALED_QUIET if scale < 1.0 else ())
+        quiet = tuple(n for n in SCALED_QUIET if n not in self.flight) if scale < 1.0 else ()
+        return TelemetryPlan(self.position_hz, scale, quiet, self.attitude_hz)
+
+    def nominal(self) -> TelemetryPlan:
+        """The same streams at their full rates (scale 1, nothing quieted)."""
+        return TelemetryPlan(self.position_hz, attitude_hz=self.attitude_hz)
 
     def report_timeout(self, link_timeout: float, *, in_flight: bool = False) -> float:
         """Vehicle s after which a position estimate no longer counts as streaming: ``link_timeout``, or
@@ -113,6 +130,7 @@ class TelemetryPlan:
         return {"checks_hz": self.checks, "flight_hz": self.flight, "scale": self.scale, "quiet": list(self.quiet)}
 
 
-def telemetry_plan(trajectories: Sequence[Trajectory], tolerance: float) -> TelemetryPlan:
-    """The streams a flight of ``trajectories`` with tracking ``tolerance`` (m) asks for."""
-    return TelemetryPlan(position_rate(trajectories, tolerance))
+def telemetry_plan(trajectories: Sequence[Trajectory], tolerance: float, attitude_hz: float = 0.0) -> TelemetryPlan:
+    """The streams a flight of ``trajectories`` with tracking ``tolerance`` (m) asks for; ``attitude_hz``
+    (Hz, 0: not logged) :attr:`TelemetryPlan.attitude_hz`."""
+    return TelemetryPlan(position_rate(trajectories, tolerance), attitude_hz=float(attitude_hz))

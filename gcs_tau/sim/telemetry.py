@@ -292,8 +292,19 @@ def _vfr_hud(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
     v = d.v[i]
     gs = math.hypot(v[0], v[1])
     alt = tm.ap.home[2] - float(d.p[i, 2])
-    thr = int(min(100.0, 100.0 * float(d.thrust[i]) / (2 * 9.80665)))
+    thr = int(min(100.0, max(0.0, 100.0 * tm.ap.HOVER_THROTTLE * float(d.thrust[i]) / 9.80665)))
     return tm.mav.vfr_hud_encode(gs, gs, int(math.degrees(d.yaw[i]) % 360), thr, alt, float(-v[2]))
+
+
+def _attitude_target(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
+    """The attitude (as flown, a few tens of ms behind its target), its rates and the collective throttle demand
+    before the tilt boost (0-1: ArduCopter's ``attitude_control->get_throttle_in()``, hover at HOVER_THROTTLE)."""
+    q = _attitude_quaternion(tm, now)
+    d, i = tm.dyn, tm.i
+    level = math.cos(float(d.roll[i])) * math.cos(float(d.pitch[i]))
+    thrust = min(1.0, max(0.0, tm.ap.HOVER_THROTTLE * float(d.thrust[i]) * level / 9.80665))
+    return tm.mav.attitude_target_encode(boot_ms(now), 0, [q.q1, q.q2, q.q3, q.q4], q.rollspeed, q.pitchspeed,
+                                         q.yawspeed, thrust)
 
 
 def _extended_sys_state(tm: Telemetry, now: float) -> mavlink.MAVLink_message:
@@ -337,6 +348,7 @@ _BUILDERS: dict[int, Callable[[Telemetry, float], mavlink.MAVLink_message | None
     M.MAVLINK_MSG_ID_ATTITUDE: _attitude,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
     M.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: _attitude_target,
     M.MAVLINK_MSG_ID_ODOMETRY: _odometry,
     M.MAVLINK_MSG_ID_HIGHRES_IMU: _highres_imu,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: _extended_sys_state,

@@ -66,19 +66,26 @@ LABELS: dict[str, str] = {
 }  # fmt: skip
 
 
-def flown_acceleration(t: Array, vel: Array) -> tuple[Array, Array]:
-    """``(times, accelerations (m, 3))`` of a reported velocity ``vel`` (n, 3) at times ``t`` (n,):
-    resampled at :data:`ACCEL_RATE` Hz, central differences over :data:`ACCEL_WINDOW` s. Empty
-    arrays when the track is shorter than the window."""
+def central_rate(t: Array, values: Array) -> tuple[Array, Array]:
+    """``(times, rates (m, k))`` of reported ``values`` (n, k) at times ``t`` (n,): resampled at
+    :data:`ACCEL_RATE` Hz, central differences over :data:`ACCEL_WINDOW` s (units of ``values`` per s).
+    Empty arrays when the reports span less than the window."""
     t = np.asarray(t, float)
-    v = np.asarray(vel, float)
+    v = np.asarray(values, float)
+    v = v[:, None] if v.ndim == 1 else v
     if len(t) < 2 or t[-1] - t[0] < ACCEL_WINDOW:
-        return np.zeros(0), np.zeros((0, 3))
+        return np.zeros(0), np.zeros((0, v.shape[1]))
     grid = np.arange(t[0], t[-1], 1.0 / ACCEL_RATE)
-    vg = np.stack([np.interp(grid, t, v[:, k]) for k in range(3)], axis=-1)
+    vg = np.stack([np.interp(grid, t, v[:, k]) for k in range(v.shape[1])], axis=-1)
     h = max(1, round(ACCEL_WINDOW * ACCEL_RATE / 2))
-    acc = (vg[2 * h:] - vg[:-2 * h]) / (2 * h / ACCEL_RATE)
-    return grid[h:-h], acc
+    rate = (vg[2 * h:] - vg[:-2 * h]) / (2 * h / ACCEL_RATE)
+    return grid[h:-h], rate
+
+
+def flown_acceleration(t: Array, vel: Array) -> tuple[Array, Array]:
+    """``(times, accelerations (m, 3))`` of a reported velocity ``vel`` (n, 3) at times ``t`` (n,)
+    (:func:`central_rate`)."""
+    return central_rate(t, np.asarray(vel, float).reshape(-1, 3))
 
 
 def flown_figures(t: Array, pos: Array, vel: Array, plan: Trajectory, t_end: float) -> dict[str, float]:
@@ -180,16 +187,16 @@ def paired_table(records: Sequence[Mapping[str, Any]], methods: Sequence[str], f
     return PairedTable(tuple(methods), tuple(figures), means, pairs, flights, cases)
 
 
-def table_markdown(tab: PairedTable, nd: int = 3) -> str:
-    """Markdown: a row per figure, each method's mean [95 % interval], then each pair's mean
-    difference [interval] with its Wilcoxon p-value and the number of paired cases."""
+def table_markdown(tab: PairedTable, nd: int = 3, labels: Mapping[str, str] = LABELS) -> str:
+    """Markdown: a row per figure (named by ``labels``), each method's mean [95 % interval], then each
+    pair's mean difference [interval] with its Wilcoxon p-value and the number of paired cases."""
     pairs = list(itertools.combinations(tab.methods, 2))
     head = "| figure | " + " | ".join(tab.methods) + " | " + " | ".join(f"{a} - {b}" for a, b in pairs) + " |"
     lines = [head, "|---|" + "---|" * (len(tab.methods) + len(pairs))]
     for f in tab.figures:
         cells = [fmt_ci(tab.means[f][m], nd) for m in tab.methods]
         cells += [f"{fmt_ci(r.diff, nd)}, {fmt_p(r.test.p)} ({r.test.pairs})" for r in tab.pairs[f]]
-        lines.append(f"| {LABELS.get(f, f)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {labels.get(f, f)} | " + " | ".join(cells) + " |")
     lines.append("| vehicle-flights (cases) | " + " | ".join(f"{tab.vehicle_flights[m]} ({tab.cases[m]})" for m in tab.methods)
                  + " |" + " |" * len(pairs))
     return "\n".join(lines)

@@ -50,6 +50,9 @@ REAL_ABORT_LIMIT = 1.5
 """m: the real flights' abort limit (``--max-tracking-error``), above the ring missions' 0.5 m tolerance, so that
 a flight is not cut where it tracks worst (on a loaded machine ArduCopter SITL exceeded 0.5 m); whether a
 vehicle-flight stayed within the mission's tolerance is a figure of its own (``within_tolerance``)."""
+ATTITUDE_HZ = 10.0
+"""Hz (vehicle time): ATTITUDE and VFR_HUD in the study's flights (``FlyOptions.attitude_rate``), logged in their
+``.tlog``s for the attitude and thrust figures (:mod:`gcs_tau.study.attitude`); GLOBAL_POSITION_INT's top rate."""
 BOOT_TIMEOUT = 180.0
 """s: the longest wait for the fleet's first boot (a loaded machine boots ArduCopter SITL slowly)."""
 
@@ -154,7 +157,7 @@ def fly_sim_cases(out: Path, cases: Sequence[int], methods: Sequence[str], *, n_
                         folder = flight_folder(out, "sim", sim_case_id(c, b), m)
                         plan, text, verdict = plans[(m, b)]
                         opts = FlyOptions(speedup=speedup, end_action="land", link_timeout=SIM_LINK_TIMEOUT,
-                                          max_tracking_error=SIM_ABORT_LIMIT)
+                                          max_tracking_error=SIM_ABORT_LIMIT, attitude_rate=ATTITUDE_HZ)
                         res = fly(plan, entries, opts, folder / "log", plan_text=text, verdict=verdict, follow_vehicle_clock=True,
                                   extra={"sim": {"speedup": speedup, "calibrated": True, "seed": fleet_seed}})
                         _mark(folder, status=res.status, reason=res.reason, log="log")
@@ -214,7 +217,8 @@ def fly_real_cases(out: Path, cases: Sequence[int], methods: Sequence[str], *, s
                 atomic_write_text(folder / f"plan-{attempt}.json", text)
                 plan, text, verdict = prepare_plan(folder / f"plan-{attempt}.json")
                 entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
-                res = fly(plan, entries, FlyOptions(end_action="land", max_tracking_error=REAL_ABORT_LIMIT), folder / attempt,
+                res = fly(plan, entries, FlyOptions(end_action="land", max_tracking_error=REAL_ABORT_LIMIT,
+                                                           attitude_rate=ATTITUDE_HZ), folder / attempt,
                           plan_text=text, verdict=verdict)
                 attempts.append({"log": attempt, "status": res.status, "reason": res.reason})
                 say(f"real case {c} {m} ({attempt}): {res.status}{'' if res.reason is None else ', ' + res.reason}")
@@ -229,10 +233,13 @@ def flight_records(out: Path, fleet: str, cases: Sequence[int], methods: Sequenc
     """One record per vehicle-flight of the flights logged in ``OUT/FLEET`` (:func:`flight_folder`):
     ``fleet``, ``case``, ``method``, ``vehicle``, ``status``, the figures of
     :func:`gcs_tau.study.flown.flown_figures`, ``within_tolerance`` and the flight's setpoint timing
-    (``gap_max_ms``, ``skipped_ticks``) (a flight that did not complete gives no figures:
+    (``gap_max_ms``, ``skipped_ticks``), and the attitude and thrust figures of
+    :func:`gcs_tau.study.attitude.attitude_figures` from its ``.tlog`` (a flight that did not complete gives no figures:
     its status only, and ``unsolved`` plans no vehicle rows). The flights not flown yet are left out."""
-    from gcs_tau.flight.log import read_summary, read_track
+    from gcs_tau.flight.log import read_events, read_summary, read_track
+    from gcs_tau.flight.logfolder import mission_clock, read_tlog
     from gcs_tau.planning.planfile import load_plan
+    from gcs_tau.study.attitude import attitude_figures
     from gcs_tau.study.flown import flown_figures
 
     recs: list[dict[str, Any]] = []
@@ -251,6 +258,7 @@ def flight_records(out: Path, fleet: str, cases: Sequence[int], methods: Sequenc
             log = folder / done["log"]
             plan = load_plan(log / "plan.json")
             summary = read_summary(log)
+            clock = mission_clock(read_events(log), summary) if done["status"] == "completed" else None
             for vid, traj in plan.trajectories.items():
                 rec = {**base, "vehicle": vid}
                 track = log / "track" / f"{vid}.csv"
@@ -264,5 +272,7 @@ def flight_records(out: Path, fleet: str, cases: Sequence[int], methods: Sequenc
                     rec["gap_max_ms"] = timing.get("gap_max_ms")
                     rec["skipped_ticks"] = timing.get("skipped_ticks")
                     rec["arrival_time_error"] = v.get("arrival_time_error")
+                    if clock is not None and (log / f"{vid}.tlog").exists():
+                        rec.update(attitude_figures(read_tlog(log / f"{vid}.tlog", clock), plan.mission.arrival_time))
                 recs.append(rec)
     return recs

@@ -42,7 +42,7 @@ def check_link_budget(s: Session, planned: Mapping[str, PlannedVehicle],
         """Every link's need in flight and before arming within ``share`` of its capacity."""
         return all(n.capacity is None or n.total <= share * n.capacity for n in [*needs(plan), *needs(plan, checks=True)])
 
-    nominal = TelemetryPlan(s.streams.position_hz)
+    nominal = s.streams.nominal()
     s.budget = needs(nominal if s.streams.scale >= 1.0 else s.streams)  # once scaled (streams requested at once), kept
     over = [n for n in needs(nominal) if not n.fits]
     if over and all(set(n.vehicles) <= playing for n in over) and fits(nominal.scaled(MIN_SCALE), HEADROOM):

@@ -58,6 +58,8 @@ def enter_flight(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     kw = s.command_options()
     cmds = {vid: {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in changed.items()}
             for vid, v in vehicles.items()}
+    for names in s.streams_set.values():  # those put back at the end: also a stream only the flight asks for (VFR_HUD)
+        names.extend(n for n in changed if n not in names)
     s.hub.wait_commands([c for cs in cmds.values() for c in cs.values()], timeout=s.ack_wait() * len(changed))
     refused = {vid: {n: c.describe() for n, c in cs.items() if not c.accepted} for vid, cs in cmds.items()}
     s.event("flight streams", rates_hz=changed, not_accepted={vid: r for vid, r in refused.items() if r})

@@ -79,6 +79,9 @@ class ArduCopter(AutopilotModel):
     DRAG = 0.6
     VEL_I_XY = 2.0
     TAKEOFF_DELAY = 3.4
+    HOVER_THROTTLE = 0.39
+    """ArduCopter 4.6 SITL's MOT_THST_HOVER (``copter.parm``); its VFR_HUD.throttle is ``motors->get_throttle() * 100``,
+    truncated to an integer percent."""
     SETPOINT_LAG = 0.01
     """Calibrated (s): ArduCopter 4.6 SITL was seen 0.041-0.043 s late (the summary's time lag, 45
     vehicle-flights of three benchmark runs), the simulated one acting at once 0.028-0.035 s, acting

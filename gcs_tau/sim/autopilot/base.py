@@ -157,6 +157,9 @@ class AutopilotModel(ABC):
     TAKEOFF_DELAY: ClassVar[float]
     """Calibrated: sim s from a takeoff to the climb at the takeoff speed (ArduCopter's spool-up and
     takeoff run, PX4's MPC_TKO_RAMP_T velocity ramp), modelled as a delay on the ground."""
+    HOVER_THROTTLE: ClassVar[float] = 0.5
+    """VFR_HUD.throttle at hover (0-1): the throttle sent is this times the thrust over the weight (the position
+    controllers scale their throttle on the hover throttle; the tilt boost is in the thrust's magnitude)."""
     SETPOINT_LAG: ClassVar[float] = 0.0
     """Calibrated: s from a setpoint's arrival to the controller acting on it (:meth:`acted_setpoint`;
     0: at once, as the default simulator)."""

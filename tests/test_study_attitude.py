@@ -110,3 +110,14 @@ def test_the_study_records_carry_the_attitude_figures(flown: Path) -> None:
     (rec,) = flight_records(flown, "sim", [0], ["tau-h"])
     assert rec["attitude_samples"] >= 30 and 0.0 < rec["roll_peak"] < 35.0 and 0.0 < rec["pitch_peak"] < 35.0
     assert all(math.isfinite(rec[k]) for k in ATTITUDE_FIGURES)
+
+
+def test_the_flyability_summary_tabulates_attitude_and_thrust(flown: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs_tau import cli
+
+    assert cli.main(["bench", "flyability", "--fleet", "sim", "--cases", "1", "--methods", "tau-h", "--report-only",
+                     "-o", str(flown)]) == 0
+    page = (flown / "sim-summary.md").read_text()
+    assert "Attitude and thrust (ATTITUDE, VFR_HUD and ATTITUDE_TARGET at 10 Hz" in page and "| peak |roll| (deg) |" in page
+    assert "roll_peak" in (flown / "sim-records.csv").read_text().splitlines()[0]
+    capsys.readouterr()

@@ -102,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
              flown.table_markdown(tab), "", "Paired by vehicle-flight (the same vehicle of the same case; the vehicles "
              "of one flight are not independent):", "", flown.table_markdown(by_vehicle), ""]
     if any(float(r.get("attitude_samples") or 0.0) > 0 for r in kept):  # flights that logged them
-        lines += [f"Attitude and thrust (ATTITUDE and VFR_HUD at {flyrun.ATTITUDE_HZ:g} Hz, from the tlogs), paired by case:", "",
+        lines += [f"Attitude and thrust (ATTITUDE, VFR_HUD and ATTITUDE_TARGET at {flyrun.ATTITUDE_HZ:g} Hz, from the tlogs), "
+                  "paired by case:", "",
                   flown.table_markdown(flown.paired_table(kept, args.methods, ATTITUDE_FIGURES), 2, ATTITUDE_LABELS), "",
                   "Paired by vehicle-flight:", "",
                   flown.table_markdown(flown.paired_table(kept, args.methods, ATTITUDE_FIGURES, unit="vehicle"), 2,

@@ -63,7 +63,7 @@ def test_attitude_figures_are_paired_by_case_like_the_tracking_ones() -> None:
             for c, base in enumerate((4.0, 5.0, 7.0)) for v in "ab" for m in ("tau-g", "tau-h")]
     tab = paired_table(recs, ("tau-g", "tau-h"), ("roll_peak",))
     assert tab.pairs["roll_peak"][0].diff.value == pytest.approx(3.0) and tab.pairs["roll_peak"][0].test.pairs == 3
-    assert "| peak |roll| (deg) | 8.33 [" in table_markdown(tab, 2, ATTITUDE_LABELS)
+    assert "| peak roll, absolute (deg) | 8.33 [" in table_markdown(tab, 2, ATTITUDE_LABELS)
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +118,6 @@ def test_the_flyability_summary_tabulates_attitude_and_thrust(flown: Path, capsy
     assert cli.main(["bench", "flyability", "--fleet", "sim", "--cases", "1", "--methods", "tau-h", "--report-only",
                      "-o", str(flown)]) == 0
     page = (flown / "sim-summary.md").read_text()
-    assert "Attitude and thrust (ATTITUDE, VFR_HUD and ATTITUDE_TARGET at 10 Hz" in page and "| peak |roll| (deg) |" in page
+    assert "Attitude and thrust (ATTITUDE, VFR_HUD and ATTITUDE_TARGET at 10 Hz" in page and "| peak roll, absolute (deg) |" in page
     assert "roll_peak" in (flown / "sim-records.csv").read_text().splitlines()[0]
     capsys.readouterr()

@@ -32,7 +32,7 @@ ATTITUDE_FIGURES: tuple[str, ...] = ("roll_peak", "pitch_peak", "tilt_start", "r
                                      "thrust_rate_peak", "demand_std", "demand_rate_peak")
 """The figures of :func:`attitude_figures` tabulated (deg, deg, deg, deg/s, %, %, %/s, %, %/s)."""
 ATTITUDE_LABELS: dict[str, str] = {
-    "roll_peak": "peak |roll| (deg)", "pitch_peak": "peak |pitch| (deg)",
+    "roll_peak": "peak roll, absolute (deg)", "pitch_peak": "peak pitch, absolute (deg)",
     "tilt_start": f"peak tilt, first {ACCEL_START_WINDOW:g} s (deg)", "rate_peak": "peak body rate, per axis (deg/s)",
     "thrust_range": "throttle range, max - min (%)", "thrust_std": "throttle standard deviation (%)",
     "thrust_rate_peak": "peak throttle change (%/s)", "demand_std": "throttle demand standard deviation (%)",

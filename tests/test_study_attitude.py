@@ -79,10 +79,10 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> Path:
     mission = mission_from_dict({
         "name": "att", "arrival_time": ARRIVAL, "limits": {"vmax": 5.0, "amax": 2.0}, "paz": {"diameter": 3.0, "height": 3.0},
         "safe_distance": 1.0, "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
-        "vehicles": [{"id": "a", "start": [0.0, 0.0, 5.0], "goal": [8.0, 6.0, 5.0]}]})
+        "vehicles": [{"id": "a", "start": [0.0, 0.0, 3.0], "goal": [8.0, 6.0, 3.0]}]})
     plan = plan_mission(mission)
     folder = out / "sim" / "c000-tau-h"
-    opts = FlyOptions(speedup=SPEEDUP, end_action="land", link_timeout=8.0, max_tracking_error=2.0, attitude_rate=10.0)
+    opts = FlyOptions(speedup=SPEEDUP, link_timeout=8.0, max_tracking_error=2.0, attitude_rate=10.0)
     res = fly_sim(plan, opts, folder / "log",
                   plan_text=planfile.plan_text(plan))
     assert res.status == "completed", res.reason

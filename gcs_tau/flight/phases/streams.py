@@ -51,7 +51,8 @@ def enter_flight(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     """Before arming: every vehicle's streams at their flight rates
     (:meth:`gcs_tau.flight.streamrates.TelemetryPlan.changed`), acknowledgements awaited
     (:meth:`Session.ack_wait`); event ``flight streams`` with the rates and what was not accepted (a
-    vehicle that refuses keeps streaming faster: more bytes, nothing else)."""
+    vehicle that refuses keeps streaming faster: more bytes, nothing else). A stream the checks do not ask
+    for (a flight logging attitude and thrust: VFR_HUD, ATTITUDE_TARGET) joins those put back at the end."""
     changed = s.streams.changed()
     if not changed:
         return
@@ -59,7 +60,7 @@ def enter_flight(s: Session, vehicles: Mapping[str, ReadyVehicle]) -> None:
     cmds = {vid: {name: v.link.request_message_interval(message_id(name), hz, **kw) for name, hz in changed.items()}
             for vid, v in vehicles.items()}
     for names in s.streams_set.values():  # those put back at the end: also a stream only the flight asks for (VFR_HUD)
-        names.extend(n for n in changed if n not in names)
+        names.extend(n for n in changed if n not in names and n not in s.streams.checks)
     s.hub.wait_commands([c for cs in cmds.values() for c in cs.values()], timeout=s.ack_wait() * len(changed))
     refused = {vid: {n: c.describe() for n, c in cs.items() if not c.accepted} for vid, cs in cmds.items()}
     s.event("flight streams", rates_hz=changed, not_accepted={vid: r for vid, r in refused.items() if r})

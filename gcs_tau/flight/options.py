@@ -35,8 +35,6 @@ COMMAND_ATTEMPTS = 8
 """Sends of a command before it counts as unanswered: 8 lost in a row at 20 % loss is 3e-6 (docs/user-guide.md section 5)."""
 ABORT_ATTEMPTS = 8
 """Sends of an abort or end command, as :data:`COMMAND_ATTEMPTS`."""
-MAX_ATTITUDE_HZ = 50.0
-"""Highest ``attitude_rate`` (Hz): ArduCopter's fastest main-loop stream rate order of magnitude."""
 MIN_WALL_TIMEOUT = 0.5
 """Wall s floor of every vehicle-time timeout: a stalled simulator at a high speedup is not link loss."""
 
@@ -70,8 +68,9 @@ class FlyOptions:
     ``onboard`` plays the plan on board ArduPilot vehicles, PX4 ones stay streamed). on_link_loss:
     what an on-board player does once it heard no GCS for ``max(LINK_LOSS_MIN, link_timeout)`` s:
     ``continue`` (fly the certified plan to its end and hold), ``hold``, ``land``. attitude_rate: Hz
-    (vehicle time) of ATTITUDE and VFR_HUD from arming on, into the ``.tlog``s, for a study of attitude
-    and thrust (0, the default: ATTITUDE at 1 Hz, VFR_HUD not asked for; :mod:`gcs_tau.flight.streamrates`).
+    (vehicle time, 0-50) of ATTITUDE, VFR_HUD and ATTITUDE_TARGET from arming on, into the ``.tlog``s, for a
+    study of attitude and thrust (0, the default: ATTITUDE at 1 Hz, the others not asked for;
+    :mod:`gcs_tau.flight.streamrates`).
     """
 
     rate: float | None = None
@@ -104,7 +103,7 @@ class FlyOptions:
         _number("start_delay", self.start_delay, low=0.0, what="seconds >= 0")
         _number("min_battery", self.min_battery, low=0.0, high=100.0, what="a percentage 0-100")
         _number("wait_ready", self.wait_ready, low=0.0, high=MAX_WAIT_READY_S, what=f"seconds 0-{MAX_WAIT_READY_S:g}")
-        _number("attitude_rate", self.attitude_rate, low=0.0, high=MAX_ATTITUDE_HZ, what=f"a rate 0-{MAX_ATTITUDE_HZ:g} Hz")
+        _number("attitude_rate", self.attitude_rate, low=0.0, high=sp.MAX_RATE_HZ, what=f"a rate 0-{sp.MAX_RATE_HZ:g} Hz")
         if self.max_tracking_error is not None:
             _number("max_tracking_error", self.max_tracking_error, positive=True, what="a positive distance")
         if not isinstance(self.yaw, str):

@@ -10,8 +10,9 @@ Who reads what (``mavlink/link.py`` ``VehicleLink._handle`` fills the vehicle st
   battery); in flight only the live view's battery figure.
 - ``EXTENDED_SYS_STATE``: landed state (takeoff seen, the end's landing, the checks).
 - ``ATTITUDE``: roll and pitch of the flight plots (from the ``.tlog``) and the clock map.
-- ``VFR_HUD``: the thrust of the flight plots (``throttle``, %); asked for only by a flight that logs its
-  attitude and thrust (:attr:`TelemetryPlan.attitude_hz`, ``FlyOptions.attitude_rate``), with ``ATTITUDE`` at that rate.
+- ``VFR_HUD``, ``ATTITUDE_TARGET``: the thrust of the flight plots and of the study's figures; asked for only by a
+  flight that logs its attitude and thrust (:attr:`TelemetryPlan.attitude_hz`, ``FlyOptions.attitude_rate``), with
+  ``ATTITUDE`` at that rate (:data:`ATTITUDE_STREAMS`).
 
 Two sets: :data:`CHECK_RATES_HZ` from the connection to the pre-flight checks, then (from arming to
 the end, :func:`gcs_tau.flight.phases.streams.enter_flight`) :meth:`TelemetryPlan.flight`: the
@@ -85,7 +86,7 @@ class TelemetryPlan:
     quiet: tuple[str, ...] = ()
     attitude_hz: float = 0.0
     """Hz in flight of :data:`ATTITUDE_STREAMS` (attitude and thrust logged for a study of them, ``FlyOptions.attitude_rate``);
-    0: ATTITUDE at its check rate, VFR_HUD not asked (the default: every flight's bytes stay small)."""
+    0: ATTITUDE at its check rate, the others not asked for (the default: every flight's bytes stay small)."""
 
     @property
     def checks(self) -> dict[str, float]:

@@ -1,15 +1,17 @@
 """Attitude and thrust when flown: per vehicle-flight figures from what the vehicle reported
-(ATTITUDE and VFR_HUD, logged in its ``.tlog`` at ``FlyOptions.attitude_rate``; read back by
+(ATTITUDE, VFR_HUD and ATTITUDE_TARGET, logged in its ``.tlog`` at ``FlyOptions.attitude_rate``; read back by
 :func:`gcs_tau.flight.logfolder.read_tlog`), the paper's Figs. 14-15 measured in flight (pure numpy).
 
 Per vehicle-flight (:func:`attitude_figures`; mission clock, the mission ``[0, T]``):
 
 - ``roll_peak``, ``pitch_peak``: the largest |roll| and |pitch| (deg);
 - ``tilt_start``: the largest tilt from level, ``acos(cos roll cos pitch)``, over the first
-  :data:`gcs_tau.study.flown.ACCEL_START_WINDOW` s (deg; the window of the flown ``accel_start``: tau-G's acceleration step at the start tilts the vehicle at once);
+  :data:`gcs_tau.study.flown.ACCEL_START_WINDOW` s (deg; the window of the flown ``accel_start``: tau-G's
+  acceleration step at the start tilts the vehicle at once);
 - ``rate_peak``: the largest per-axis |body rate| (roll, pitch or yaw speed, deg/s);
 - ``thrust_range``, ``thrust_std``: max - min and standard deviation of VFR_HUD.throttle (%; ArduCopter:
-  its motors' throttle, ``motors->get_throttle() * 100``, whose hover is MOT_THST_HOVER, 39 % in SITL);
+  its motors' throttle, ``motors->get_throttle() * 100``, an integer percent; hover at its learnt MOT_THST_HOVER,
+  0.39 in SITL's parameters, ~37 % in flight);
 - ``thrust_rate_peak``: the largest |change of throttle| (%/s), resampled and differenced as the flown
   acceleration is (:func:`gcs_tau.study.flown.central_rate`: over :data:`gcs_tau.study.flown.ACCEL_WINDOW` s,
   which also spreads the integer-percent steps);

@@ -51,7 +51,7 @@ REAL_ABORT_LIMIT = 1.5
 a flight is not cut where it tracks worst (on a loaded machine ArduCopter SITL exceeded 0.5 m); whether a
 vehicle-flight stayed within the mission's tolerance is a figure of its own (``within_tolerance``)."""
 ATTITUDE_HZ = 10.0
-"""Hz (vehicle time): ATTITUDE and VFR_HUD in the study's flights (``FlyOptions.attitude_rate``), logged in their
+"""Hz (vehicle time): ATTITUDE, VFR_HUD and ATTITUDE_TARGET in the study's flights (``FlyOptions.attitude_rate``), logged in their
 ``.tlog``s for the attitude and thrust figures (:mod:`gcs_tau.study.attitude`); GLOBAL_POSITION_INT's top rate."""
 BOOT_TIMEOUT = 180.0
 """s: the longest wait for the fleet's first boot (a loaded machine boots ArduCopter SITL slowly)."""
@@ -217,9 +217,8 @@ def fly_real_cases(out: Path, cases: Sequence[int], methods: Sequence[str], *, s
                 atomic_write_text(folder / f"plan-{attempt}.json", text)
                 plan, text, verdict = prepare_plan(folder / f"plan-{attempt}.json")
                 entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
-                res = fly(plan, entries, FlyOptions(end_action="land", max_tracking_error=REAL_ABORT_LIMIT,
-                                                           attitude_rate=ATTITUDE_HZ), folder / attempt,
-                          plan_text=text, verdict=verdict)
+                opts = FlyOptions(end_action="land", max_tracking_error=REAL_ABORT_LIMIT, attitude_rate=ATTITUDE_HZ)
+                res = fly(plan, entries, opts, folder / attempt, plan_text=text, verdict=verdict)
                 attempts.append({"log": attempt, "status": res.status, "reason": res.reason})
                 say(f"real case {c} {m} ({attempt}): {res.status}{'' if res.reason is None else ', ' + res.reason}")
                 if res.status == "completed":

@@ -173,8 +173,8 @@ def _poll_http(url: str, stop: threading.Event, counted: list[int]) -> None:
 class Flown:
     """One flight of :func:`fly_once`: its summary's ``setpoint_timing``, how many state requests the HTTP
     poller made (None otherwise), whether it completed, the view's cost from its "live view:" line (ms of the
-    flight's process's CPU per wall s, and the server process's CPU s; None without a page) and the 1-minute
-    load average when it ended."""
+    flight's process's CPU per wall s, and the server process's CPU s; None without a page), the 1-minute
+    load average when it ended, and the browser's CPU (% of one core while it was open; None without one)."""
 
     timing: dict[str, float]
     polls: int | None
@@ -182,6 +182,20 @@ class Flown:
     view_ms_per_s: float | None
     server_cpu_s: float | None
     load: float
+    browser_pct: float | None = None
+
+
+def _group_cpu_s(pgid: int) -> float:
+    """CPU s (user + system) of the running processes of process group ``pgid`` (the browser and its helpers)."""
+    total = 0
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:
+            total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = ()) -> Flown:
@@ -196,6 +210,8 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     stop, counted, profile = threading.Event(), [0], tempfile.mkdtemp(prefix="gcs-tau-bench-chromium-")
     view_ms: float | None = None
     server_cpu: float | None = None
+    browser_pct: float | None = None
+    opened = 0.0
     try:
         assert fly.stderr is not None
         for line in fly.stderr:
@@ -214,6 +230,7 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
                 browser = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", m.group(1)],
                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                            preexec_fn=lambda: os.nice(nice))
+                opened = time.monotonic()
             elif m and poller == "http":
                 threading.Thread(target=_poll_http, args=(m.group(1), stop, counted), daemon=True).start()
         fly.wait(timeout=600)
@@ -223,6 +240,7 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
             os.killpg(fly.pid, signal.SIGINT)
             fly.wait(timeout=30)
         if browser is not None:
+            browser_pct = 100 * _group_cpu_s(browser.pid) / max(1e-3, time.monotonic() - opened)
             os.killpg(browser.pid, signal.SIGKILL)
             browser.wait(timeout=10)
         shutil.rmtree(profile, ignore_errors=True)
@@ -232,7 +250,7 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     if not done:
         print(f"  (flight {summary.get('status')}: {summary.get('abort_reason') or summary.get('reason')}; not in the medians)")
     return Flown(dict(summary["setpoint_timing"]), counted[0] if poller == "http" else None, done, view_ms, server_cpu,
-                 os.getloadavg()[0])
+                 os.getloadavg()[0], browser_pct)
 
 
 def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) -> int:
@@ -243,7 +261,7 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) ->
     print(f"setpoint timing of gcs-tau fly {plan} --sim --speedup {speedup:g}, without and with a live page "
           f"({poller}), {rounds} pairs, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     print(f"{'pair':>4} {'page':>5} {'sent':>6} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'jitter p99':>10} "
-          f"{'polls':>6} {'view CPU':>12} {'server CPU':>10} {'load':>5}")
+          f"{'polls':>6} {'view CPU':>12} {'server CPU':>10} {'browser':>8} {'load':>5}")
     ratios: dict[str, list[float]] = {"late_p99_ms": [], "jitter_p99_ms": []}
     view_ms: list[float] = []
     for k in range(rounds):
@@ -256,7 +274,8 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) ->
                   f"{tm.get('late_max_ms', math.nan):>7.2f}ms {tm.get('jitter_p99_ms', math.nan):>8.2f}ms "
                   f"{'-' if f.polls is None else f.polls:>6} "
                   f"{'-' if f.view_ms_per_s is None else f'{f.view_ms_per_s:.3f}ms/s':>12} "
-                  f"{'-' if f.server_cpu_s is None else f'{f.server_cpu_s:.2f}s':>10} {f.load:>5.2f}", flush=True)
+                  f"{'-' if f.server_cpu_s is None else f'{f.server_cpu_s:.2f}s':>10} "
+                  f"{'-' if f.browser_pct is None else f'{f.browser_pct:.0f} %':>8} {f.load:>5.2f}", flush=True)
             if f.view_ms_per_s is not None:
                 view_ms.append(f.view_ms_per_s)
         if pair[False].done and pair[True].done:

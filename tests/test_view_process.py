@@ -105,3 +105,20 @@ def test_a_view_process_that_does_not_read_never_holds_the_flight_up() -> None:
         fleet, events = decode(view_end.recv(1 << 20))
         assert fleet is not None and fleet.t == 2.0 and len(events) == EVENTS_SHOWN and events[-1].name == "abort"
         assert [e.detail["k"] for e in events[:-1]] == list(range(11, EVENTS_SHOWN + 10))
+
+
+def test_a_snapshot_without_a_new_position_keeps_the_last_tracking_error_known() -> None:
+    # telemetry can come slower than snapshots (a slow link, a slowed simulated fleet): the page then keeps
+    # showing each vehicle's last tracking error rather than blinking to "-"
+    flight_end, view_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    with flight_end, view_end:
+        feed = LiveFeed(flight_end, IDS, period=0.0)
+        loop, a = _loop(1.0, {"uav1": [0.0, 0.0, 1.0]})
+        feed.status(loop, a)
+        a.errors = {}  # the monitor ran and saw no new position
+        feed.status(loop, a)
+        first, _ = decode(view_end.recv(1 << 20))
+        second, _ = decode(view_end.recv(1 << 20))
+        assert first is not None and second is not None
+        assert first.vehicles[0].tracking_error == second.vehicles[0].tracking_error == 0.25
+        assert second.vehicles[1].tracking_error is None  # never known: none shown

@@ -41,7 +41,8 @@ PUBLISH_PERIOD = 0.1
 
 class VehicleNow(NamedTuple):
     """One vehicle as the flight knows it now: ``pos`` its latest reported position (m, mission frame) or
-    None, ``tracking_error`` (m) the largest since the last snapshot or None, ``link_age`` (vehicle s),
+    None, ``tracking_error`` (m) the largest since the last snapshot (the last one known when the monitor has
+    seen no new position since: telemetry may come slower than snapshots) or None, ``link_age`` (vehicle s),
     ``battery`` (%), ``bytes_per_s`` (B/s both ways on its link); the link's fields None without a link."""
 
     id: str
@@ -100,6 +101,7 @@ class LiveFeed:
         self.sock, self.ids, self.period, self.clock = sock, list(ids), float(period), clock
         self._next = -math.inf
         self._errors: dict[str, float] = {}
+        self._shown: dict[str, float] = {}
         self._events: deque[Plain] = deque(maxlen=EVENTS_SHOWN)
         self._lock = threading.Lock()  # events may come from another thread than the loop's
         self.open = True
@@ -145,7 +147,9 @@ class LiveFeed:
             latest = tel.latest if tel is not None else None
             pos = (float(latest.pos[0]), float(latest.pos[1]), float(latest.pos[2])) if latest is not None else None
             error = self._errors.pop(vid, None)
-            err = float(error) if error is not None else None
+            if error is not None:
+                self._shown[vid] = float(error)
+            err = self._shown.get(vid)
             link = s.links.get(vid)
             if link is None:
                 vehicles.append((vid, pos, err))

@@ -9,6 +9,8 @@ per-vehicle status (phase, mode, armed, tracking error, red past the abort limit
 battery, B/s on the link when the source has them: a live flight), the
 fleet's minimum separation (red below the safe distance), the events, and the abort reason
 in red. What it drew last goes as JSON into ``<pre id="view-drawn">`` (read by the browser tests).
+An update writes only what changed: the moving markers and the line at now (plotly restyles, no
+relayout) and the table cells whose text changed (the table is rebuilt only when its columns do).
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:2px 7px;text-
 <div id="abort"></div>
 <div id="row">
 <div id="top"></div>
-<div id="side"><table id="vehicles"></table><p id="separation"></p></div>
+<div id="side"><table id="vehicles"></table><p>fleet minimum separation: <span id="sep-flown"></span>; planned now:
+<span id="sep-planned"></span>; safe distance <span id="safe"></span> m</p></div>
 </div>
 <div id="alt"></div>
 <h2 style="font-size:1em">events</h2>
@@ -52,7 +55,7 @@ function get(path) {
   return fetch(path + query, {cache: 'no-store'}).then(function (r) {
     if (!r.ok) { throw new Error('HTTP ' + r.status); } return r.json(); });
 }
-function text(id, s) { document.getElementById(id).textContent = s; }
+function text(id, s) { delete shown[id]; document.getElementById(id).textContent = s; }
 function fmt(x, d) { return (x === null || x === undefined) ? '-' : x.toFixed(d); }
 function init(layout) {
   L = layout; N = L.ids.length;
@@ -72,45 +75,71 @@ function init(layout) {
     traces.push({type: 'scatter', mode: traces === top ? 'markers+text' : 'markers', x: [], y: [], text: L.ids,
                  textposition: 'top center', name: 'reported', marker: dot});
   });
+  var lo = Infinity, hi = -Infinity;
+  L.plans.forEach(function (p) { p.up.forEach(function (u) { lo = Math.min(lo, u); hi = Math.max(hi, u); }); });
+  L.up_span = [lo - 1, hi + 1];
+  alt.push({type: 'scatter', mode: 'lines', x: [0, 0], y: L.up_span, line: {color: 'grey', width: 1},
+            showlegend: false, hoverinfo: 'skip'});
+  text('safe', String(L.safe_distance));
   var m = {l: 55, r: 10, t: 30, b: 45};
   Plotly.newPlot('top', top, {title: {text: 'top view'}, margin: m, xaxis: {title: {text: 'east (m)'}},
                  yaxis: {title: {text: 'north (m)'}, scaleanchor: 'x'}, legend: {orientation: 'h'}},
                  {displaylogo: false, displayModeBar: false});
   Plotly.newPlot('alt', alt, {title: {text: 'altitude'}, margin: m, showlegend: false,
-                 xaxis: {title: {text: 'mission time (s)'}, range: L.t_span}, yaxis: {title: {text: 'up (m)'}},
-                 shapes: [{type: 'line', xref: 'x', yref: 'paper', x0: 0, x1: 0, y0: 0, y1: 1,
-                           line: {color: 'grey', width: 1}}]}, {displaylogo: false, displayModeBar: false});
+                 xaxis: {title: {text: 'mission time (s)'}, range: L.t_span}, yaxis: {title: {text: 'up (m)'}}},
+                 {displaylogo: false, displayModeBar: false});
+}
+// the table is rebuilt only when its columns change; otherwise only the cells whose text changed
+// are written (a rebuilt table costs the browser a layout and a paint at every update)
+var shown = {}, columns = null;
+function put(id, s, bad) {
+  var was = shown[id];
+  if (was !== undefined && was[0] === s && was[1] === bad) { return; }
+  shown[id] = [s, bad]; var el = document.getElementById(id);
+  el.textContent = s; el.className = bad ? 'bad' : '';
+}
+function table(extra) {
+  var rows = ['<tr><th>vehicle</th><th>phase</th><th>mode</th><th>armed</th><th>tracking error m</th>' +
+              extra.map(function (f) { return '<th>' + f[1] + '</th>'; }).join('') + '</tr>'];
+  L.ids.forEach(function (id, k) {
+    var cells = ['<td style="color:' + L.colors[k] + '">&#9679; ' + id + '</td>'];
+    for (var c = 1; c < 5 + extra.length; c++) { cells.push('<td id="c' + k + '_' + c + '"></td>'); }
+    rows.push('<tr>' + cells.join('') + '</tr>');
+  });
+  document.getElementById('vehicles').innerHTML = rows.join('');
+  Object.keys(shown).forEach(function (id) { if (id.charAt(0) === 'c') { delete shown[id]; } });
 }
 function update(s) {
-  var px = [], py = [], pu = [], rx = [], ry = [], ru = [], tt = [], drawn = [], rows = [];
+  var px = [], py = [], pu = [], rx = [], ry = [], ru = [], tt = [], drawn = [];
   // fields only a live flight has (a replay does not): shown when present
   var extra = [['link_age', 'link age s', 1], ['battery', 'battery %', 0], ['bytes_per_s', 'B/s', 0]].filter(function (f) {
     return s.vehicles.some(function (v) { return v[f[0]] !== undefined; }); });
-  rows.push('<tr><th>vehicle</th><th>phase</th><th>mode</th><th>armed</th><th>tracking error m</th>' +
-            extra.map(function (f) { return '<th>' + f[1] + '</th>'; }).join('') + '</tr>');
+  var names = extra.map(function (f) { return f[0]; }).join();
+  if (names !== columns) { columns = names; table(extra); }
   s.vehicles.forEach(function (v, k) {
     px.push(v.planned[0]); py.push(v.planned[1]); pu.push(v.planned[2]); tt.push(s.t);
     var r = v.reported || [null, null, null];
     rx.push(r[0]); ry.push(r[1]); ru.push(r[2]);
     if (v.reported) { drawn.push(v.id); }
     var bad = L.tracking_limit !== null && v.tracking_error !== null && v.tracking_error > L.tracking_limit;
-    rows.push('<tr><td style="color:' + L.colors[k] + '">&#9679; ' + v.id + '</td><td>' + v.phase + '</td><td>' +
-              (v.mode || '-') + '</td><td>' + (v.armed === null ? '-' : (v.armed ? 'yes' : 'no')) + '</td><td' +
-              (bad ? ' class="bad"' : '') + '>' + fmt(v.tracking_error, 2) + '</td>' +
-              extra.map(function (f) { return '<td>' + fmt(v[f[0]], f[2]) + '</td>'; }).join('') + '</tr>');
+    put('c' + k + '_1', v.phase, false); put('c' + k + '_2', v.mode || '-', false);
+    put('c' + k + '_3', v.armed === null ? '-' : (v.armed ? 'yes' : 'no'), false);
+    put('c' + k + '_4', fmt(v.tracking_error, 2), bad);
+    extra.forEach(function (f, j) { put('c' + k + '_' + (5 + j), fmt(v[f[0]], f[2]), false); });
   });
   Plotly.restyle('top', {x: [px, rx], y: [py, ry]}, [N, N + 1]);
-  Plotly.update('alt', {x: [tt, tt], y: [pu, ru]}, {'shapes[0].x0': s.t, 'shapes[0].x1': s.t}, [N, N + 1]);
-  document.getElementById('vehicles').innerHTML = rows.join('');
+  // the line at now is a trace, not a layout shape: a restyle redraws the traces, a relayout the whole plot
+  Plotly.restyle('alt', {x: [tt, tt, [s.t, s.t]], y: [pu, ru, L.up_span]}, [N, N + 1, N + 2]);
   var sep = s.min_separation, ps = s.planned_min_separation;
-  var low = sep && sep.value < L.safe_distance;
-  document.getElementById('separation').innerHTML = 'fleet minimum separation: <span' + (low ? ' class="bad"' : '') + '>' +
-    (sep ? sep.value.toFixed(2) + ' m (' + sep.pair.join('-') + ')' : '-') + '</span>; planned now: ' +
-    (ps ? ps.value.toFixed(2) + ' m (' + ps.pair.join('-') + ')' : '-') + '; safe distance ' + L.safe_distance + ' m';
-  text('status', 'mission time ' + s.t.toFixed(2) + ' s; ' + s.status);
-  text('abort', s.abort_reason ? 'ABORT: ' + s.abort_reason : '');
-  var ev = document.getElementById('events');
-  ev.textContent = s.events.join('\\n'); ev.scrollTop = ev.scrollHeight;
+  put('sep-flown', sep ? sep.value.toFixed(2) + ' m (' + sep.pair.join('-') + ')' : '-', sep && sep.value < L.safe_distance);
+  put('sep-planned', ps ? ps.value.toFixed(2) + ' m (' + ps.pair.join('-') + ')' : '-', false);
+  put('status', 'mission time ' + s.t.toFixed(2) + ' s; ' + s.status, false);
+  put('abort', s.abort_reason ? 'ABORT: ' + s.abort_reason : '', false);
+  var log = s.events.join('\\n');
+  if (shown.events !== log) {
+    shown.events = log; var ev = document.getElementById('events');
+    ev.textContent = log; ev.scrollTop = ev.scrollHeight;
+  }
   updates += 1;
   text('view-drawn', JSON.stringify({t: s.t, vehicles: L.ids, reported: drawn, updates: updates,
        positions: s.vehicles.map(function (v) { return v.reported; }), abort: s.abort_reason}));

@@ -44,15 +44,6 @@ def sitl_connections() -> list[str]:
     return [x for x in SITL_ENV.replace(",", " ").split() if x]
 
 
-SIM_TRACKING_LIMIT = 0.5
-"""m: the abort limit of flights on a simulated fleet that is *not* lock-stepped to the ground station
-(a fleet a test starts itself, a plan played on board): paper-5uav's own ``tracking_tolerance`` is 0.25 m;
-at speedup 4 a GCS starved for 0.13 s on a loaded machine left a simulated PX4 0.5 vehicle s without
-setpoints, 0.3-0.4 m behind its plan (measured). ``fly --sim`` (the ``sim`` target, ``fly_sim``) is
-lock-stepped (``gcs_tau.mavlink.lockstep``): its fleet waits for a starved GCS, and its flights fly at the
-mission's own tolerance."""
-
-
 def target_args(target: str) -> list[str]:
     """CLI arguments choosing the vehicles of ``target`` (``sim`` or ``sitl``)."""
     if target == "sim":

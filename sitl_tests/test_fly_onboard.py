@@ -3,7 +3,9 @@ uploads the player and each vehicle's legs over MAVLink FTP, starts every player
 sends no setpoints during the mission; an upload that does not read back as written, or a vehicle
 without scripting, is refused before arming. (A PX4 vehicle with ``--playback onboard`` stays
 streamed: ``tests/test_onboard_upload.py``; a simulated PX4 at speedup 2 on a machine loaded past
-~15 was seen to lose OFFBOARD or disarm in the climb, which is not what this tests.)"""
+~15 was seen to lose OFFBOARD or disarm in the climb, which is not what this tests.) The flights fly at the mission's
+own tracking tolerance: the GCS dates each position report on the vehicle's own time-of-plan (``time_boot_ms - start_ms``,
+what a real player flies by), so a GCS or simulator starved on a loaded machine reads it late but judges it where it was."""
 
 from __future__ import annotations
 
@@ -11,7 +13,6 @@ import numpy as np
 from flyhelp import (
     FLY_SPEEDUP,
     PAPER5,
-    SIM_TRACKING_LIMIT,
     event_names,
     fly_cli,
     plan_copy,
@@ -28,9 +29,6 @@ from gcs_tau.flight.simflight import fly_sim
 from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
 
-CUT_TRACKING_LIMIT = 1.0
-"""m: the link-cut flight's abort limit: it is about the cut; on a machine loaded past ~15 a GCS read
-0.3-0.8 vehicle s apart was seen to judge a vehicle 0.55 m off (its true track was on plan)."""
 ONBOARD_UP_BPS = 200.0
 """Wall B/s up per on-board vehicle during the mission: the GCS HEARTBEAT and TIMESYNC only (~90 measured at
 speedup 2; a streamed vehicle gets ~2.4 kB/s there)."""
@@ -38,9 +36,10 @@ speedup 2; a streamed vehicle gets ~2.4 kB/s there)."""
 
 def test_the_paper_mission_flown_on_board(tmp_path):
     log = tmp_path / "log"
-    assert fly_cli("fly", str(PAPER5), *target_args("sim"), "--max-tracking-error", str(SIM_TRACKING_LIMIT), "--playback", "onboard", "--yes", "--log", str(log)) == 0
+    assert fly_cli("fly", str(PAPER5), *target_args("sim"), "--playback", "onboard", "--yes", "--log", str(log)) == 0
     s = summary(log)
     assert s["status"] == "completed", s["reason"]
+    assert s["tracking_limit"] == 0.25  # the mission's own tracking_tolerance: judged on each player's own clock
     onboard = s["onboard"]["vehicles"]
     assert s["onboard"]["start_spread_ms"] < 20.0
     assert sorted(onboard) == ["uav1", "uav2", "uav3", "uav4", "uav5"]
@@ -55,7 +54,7 @@ def test_the_paper_mission_flown_on_board(tmp_path):
     assert s["arrival_spread"] < 0.1
     mission = load_mission(PAPER5)
     for vid, v in s["vehicles"].items():
-        assert v["peak_tracking_error"] <= SIM_TRACKING_LIMIT, vid
+        assert v["peak_tracking_error"] <= s["tracking_limit"], vid
         assert abs(v["arrival_time_error"]) < 0.5, vid
     o = mission.origin
     for vs in mission.vehicles:
@@ -72,7 +71,7 @@ def _refused(tmp_path, changes):
 
     spawns = [replace(s, **changes.get(s.name, {})) for s in spawns_for_plan(plan)]
     log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=SIM_TRACKING_LIMIT, playback="onboard"), log,
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, playback="onboard"), log,
                 plan_text=text, verdict=verdict, spawns=spawns)
     assert r.status == "refused"
     for v in plan.trajectories:
@@ -98,9 +97,9 @@ def test_a_vehicle_whose_link_is_cut_for_10_s_flies_its_plan_on_and_the_fleet_to
 
     spawns = [replace(s, link_cut=(8.0, 10.0)) if s.name == "uav3" else s for s in spawns_for_plan(plan)]
     log = tmp_path / "log"
-    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=CUT_TRACKING_LIMIT, playback="onboard",
-                                 on_link_loss="continue"), log, plan_text=text, verdict=verdict, spawns=spawns)
-    assert r.status == "completed", r.reason
+    r = fly_sim(plan, FlyOptions(speedup=FLY_SPEEDUP, playback="onboard", on_link_loss="continue"), log, plan_text=text,
+                verdict=verdict, spawns=spawns)
+    assert r.status == "completed", r.reason  # at the mission's own tolerance: each player judged on its own clock
     s = summary(log)
     events = [(e["event"], e.get("vehicle"), e.get("mission_time")) for e in read_events(log)]
     lost = [t for name, vid, t in events if name == "link lost" and vid == "uav3"]

@@ -5,13 +5,14 @@ radio (issue 25 items 5 and 6(a), (b))."""
 from __future__ import annotations
 
 import pytest
-from flyhelp import FLY_SPEEDUP, SIM_TRACKING_LIMIT, assert_refused_by_the_link_budget, fly_cli, plan_copy, summary
+from flyhelp import FLY_SPEEDUP, assert_refused_by_the_link_budget, fly_cli, plan_copy, summary
 
 from gcs_tau.commands.report import format_summary
 
 IDS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
 RELAY_SPEEDUP = 4.0
-"""The relay's flight: twice the suite's speedup (half the time); its tracking is not what it checks."""
+"""The relay's flight: twice the suite's speedup (half the time); the fleet lock-stepped through its radio, it flies
+at the mission's own tolerance."""
 
 
 def radio_of(s: dict) -> tuple[str, dict]:
@@ -41,13 +42,15 @@ def test_the_paper_fleet_flies_through_one_57600_baud_radio_within_its_own_track
 
 def test_every_packet_of_a_flight_goes_through_the_fleets_one_radio_and_its_figures_are_in_the_summary(tmp_path):
     """The relay itself, on a radio the default flight fits today (4x a SiK's default baud), at speedup 4 (the
-    radio 4x faster too). What is asserted holds for a flight that aborted too (a starved machine): it armed,
-    took off and streamed through the radio."""
+    radio 4x faster too), lock-stepped through the radio: each setpoint acted on after its mark by what it waited
+    for the channel, the flight within the mission's own tracking tolerance."""
     log = tmp_path / "log"
-    fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--sim-radio", "230400",
-            "--speedup", str(RELAY_SPEEDUP), "--max-tracking-error", str(4 * SIM_TRACKING_LIMIT), "--yes", "--log", str(log))
+    code = fly_cli("fly", str(plan_copy(tmp_path)), "--sim", "--sim-shared-port", "--sim-radio", "230400",
+                   "--speedup", str(RELAY_SPEEDUP), "--yes", "--log", str(log))
     s = summary(log)
-    assert s["status"] in ("completed", "aborted") and s["setpoint_timing"]["count"] > 0, s["reason"]
+    assert code == 0 and s["status"] == "completed" and s["setpoint_timing"]["count"] > 0, s["reason"]
+    for vid in IDS:
+        assert s["vehicles"][vid]["peak_tracking_error"] <= s["tracking_limit"] == 0.25, vid
     url, radio = radio_of(s)
     link = s["links"][url]
     # up: what the GCS sent, on the air or dropped at the ground radio's full buffer (a simulator starved on a

@@ -1,11 +1,13 @@
-"""``fly`` waits for readiness: vehicles still booting when it starts, a PX4 fleet still disarming after its landing."""
+"""``fly`` waits for readiness: vehicles still booting when it starts, a PX4 fleet still disarming after its landing.
+The fleets are the tests' own, lock-stepped to the flights as ``fly --sim``'s (``lockstep=True`` on both sides): they fly
+at the mission's own tracking tolerance."""
 
 from __future__ import annotations
 
 import io
 import time
 
-from flyhelp import FLY_SPEEDUP, SIM_TRACKING_LIMIT, plan_copy
+from flyhelp import FLY_SPEEDUP, plan_copy
 
 from gcs_tau.flight.console import Console
 from gcs_tau.flight.fleetfile import FleetEntry
@@ -30,12 +32,13 @@ def entries(fleet):
 
 def test_fly_waits_for_booting_vehicles_and_says_for_what(sim_fleet, tmp_path):
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
-    fleet = sim_fleet(spawns_for_plan(plan, {"uav2": "px4"}), speedup=FLY_SPEEDUP, ready_time=BOOT)
+    fleet = sim_fleet(spawns_for_plan(plan, {"uav2": "px4"}), speedup=FLY_SPEEDUP, ready_time=BOOT, lockstep=True)
     out = io.StringIO()
     log = tmp_path / "log"
-    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, max_tracking_error=SIM_TRACKING_LIMIT), log, plan_text=text,
-            verdict=verdict, console=Console(out, every=0.5), follow_vehicle_clock=True)
+    r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP), log, plan_text=text,
+            verdict=verdict, console=Console(out, every=0.5), follow_vehicle_clock=True, lockstep=True)
     assert r.status == "completed", r.reason
+    assert r.summary["tracking_limit"] == 0.25  # the mission's own tracking_tolerance
     ready = {e["vehicle"]: e["after_s"] for e in read_events(log) if e["event"] == "ready"}
     assert set(ready) == set(plan.trajectories)
     assert all(after * FLY_SPEEDUP >= 0.8 * BOOT for after in ready.values()), ready
@@ -45,9 +48,9 @@ def test_fly_waits_for_booting_vehicles_and_says_for_what(sim_fleet, tmp_path):
 
 def test_without_waiting_the_checks_say_what_is_missing(sim_fleet, tmp_path):
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
-    fleet = sim_fleet(spawns_for_plan(plan), speedup=FLY_SPEEDUP, ready_time=10 * BOOT)
+    fleet = sim_fleet(spawns_for_plan(plan), speedup=FLY_SPEEDUP, ready_time=10 * BOOT, lockstep=True)
     r = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, wait_ready=5.0), tmp_path / "log",
-            plan_text=text, verdict=verdict, console=Console(io.StringIO()), follow_vehicle_clock=True)
+            plan_text=text, verdict=verdict, console=Console(io.StringIO()), follow_vehicle_clock=True, lockstep=True)
     assert r.status == "refused"
     assert "pre-flight checks failed" in r.reason and "EKF origin not set" in r.reason and "armable: pre-arm checks fail" in r.reason
     assert [e for e in read_events(tmp_path / "log") if e["event"] == "not ready"]
@@ -75,19 +78,21 @@ def test_a_px4_fleet_flies_again_at_once_after_its_landing(sim_fleet, tmp_path):
     started at once waits for the disarm ("disarmed"), puts each vehicle in AUTO.LOITER, where it
     arms, and flies: neither "armed already" nor "pre-arm checks fail"."""
     plan, text, verdict = prepare_plan(plan_copy(tmp_path))
-    fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP)
+    fleet = sim_fleet(spawns_for_plan(plan, "px4"), speedup=FLY_SPEEDUP, lockstep=True)
     for v in fleet.vehicles:
         _set_param(v.connection, v.sysid, "COM_DISARM_LAND", DISARM_LAND)
-    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land", max_tracking_error=SIM_TRACKING_LIMIT)
+    opts = FlyOptions(speedup=FLY_SPEEDUP, end_action="land")
     first = fly(plan, entries(fleet), opts, tmp_path / "first", plan_text=text, verdict=verdict, console=Console(io.StringIO()),
-                follow_vehicle_clock=True)
+                follow_vehicle_clock=True, lockstep=True)
     assert first.status == "completed", first.reason
+    assert first.summary["tracking_limit"] == 0.25
     assert all(v["armed"] for v in fleet.stats()["vehicles"])  # on the ground, disarming DISARM_LAND s later
     # they stand at their goals now, far from the plan's starts: the second flight only has to get past
     # arming (start tolerance opened), and then gives up climbing (a short climb timeout) and holds
     out = io.StringIO()
     second = fly(plan, entries(fleet), FlyOptions(speedup=FLY_SPEEDUP, start_tolerance=100.0, climb_timeout=3.0),
-                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2), follow_vehicle_clock=True)
+                 tmp_path / "second", plan_text=text, verdict=verdict, console=Console(out, every=0.2), follow_vehicle_clock=True,
+                 lockstep=True)
     assert any(line.startswith("[ready]") and "disarmed" in line for line in out.getvalue().splitlines()), out.getvalue()
     events = read_events(tmp_path / "second")
     ready = {e["vehicle"]: e["after_s"] for e in events if e["event"] == "ready"}

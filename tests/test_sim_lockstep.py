@@ -6,6 +6,7 @@ from __future__ import annotations
 import socket
 import time
 
+import numpy as np
 import pytest
 
 from gcs_tau.flight.clock import VehicleClockMap
@@ -24,14 +25,19 @@ def _engine(lockstep: bool = True) -> SimEngine:
     return SimEngine([VehicleSpawn("uav1", 1, 47.397742, 8.545594, 488.0)], SimConfig(speedup=SPEEDUP, lockstep=lockstep))
 
 
-def _send_setpoint(eng: SimEngine, time_boot_ms: int) -> None:
-    """One SET_POSITION_TARGET_LOCAL_NED to the vehicle over its UDP socket, as the GCS sends it."""
+def _setpoint_packet(time_boot_ms: int) -> bytes:
+    """One SET_POSITION_TARGET_LOCAL_NED as the GCS sends it."""
     mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     msg = mavlink.MAVLink_set_position_target_local_ned_message(time_boot_ms, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0,
                                                                 0.0, 0.0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    return bytes(msg.pack(mav))
+
+
+def _send_setpoint(eng: SimEngine, time_boot_ms: int) -> None:
+    """One setpoint (:func:`_setpoint_packet`) to the vehicle over its UDP socket."""
     t = eng.endpoints[0].transport
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.sendto(msg.pack(mav), (t.host, t.port))
+        sock.sendto(_setpoint_packet(time_boot_ms), (t.host, t.port))
 
 
 def _run_for(eng: SimEngine, wall_s: float) -> None:
@@ -133,3 +139,59 @@ def test_a_setpoint_is_acted_on_at_its_mark_whenever_the_engine_read_it():
     assert marks.due(10.2) == [] and [s.t for s in marks.due(10.3)] == [pytest.approx(10.3)]
     assert marks.period() == pytest.approx(0.5) and marks.horizon == pytest.approx(10.3 + (1 + HORIZON_MARGIN) * 0.5)
     assert marks.take(sp, 0, now=10.0) is sp  # no mark: as received
+
+
+def test_behind_a_radio_a_setpoint_is_acted_on_after_its_mark_by_what_it_waited_for_the_channel():
+    """The marks pass through the radio (``fly --sim --sim-radio``): two setpoints sent back to back, the second
+    waits for the first's airtime (and the downlink's) on the half-duplex channel, and is acted on that much after
+    its mark, not at it (the GCS marked it with the link's bare latency)."""
+    baud = 9600
+    eng = SimEngine([VehicleSpawn("uav1", 1, 47.397742, 8.545594, 488.0)],
+                    SimConfig(speedup=SPEEDUP, lockstep=True, radio_baud=baud))
+    try:
+        eng.run(lambda: False, duration=0.5)
+        _streamed(eng)
+        first, second = eng.t + 2.0, eng.t + 2.1  # ahead of the clock: both wait for their times
+        _send_setpoint(eng, round(first * 1000))
+        _send_setpoint(eng, round(second * 1000))
+        _run_for(eng, 0.1)
+        acted = [sp.t for sp in eng.endpoints[0].stream._pending]
+        assert len(acted) == 2 and acted[0] >= first - 1e-9
+        airtime = len(_setpoint_packet(1)) / (baud / 10)  # radio s: the first setpoint's packet on the air before the second
+        assert 0.5 * airtime <= acted[1] - second <= 3.0 * airtime  # (the second reached the radio a little after the first)
+        assert eng.endpoints[0].stream.horizon == pytest.approx(acted[1] + (1 + HORIZON_MARGIN) * (acted[1] - acted[0]))
+    finally:
+        eng.close(write_record=False)
+
+
+class _Legs:
+    """Legs the player flies (a stand-in for parsed ones): 1 m/s north from the origin for 10 s, LOCAL_NED = mission frame."""
+
+    hash = "0badf00d"
+    m = np.eye(3)
+    b = np.zeros(3)
+
+    class trajectory:  # the attribute the player reads
+        t_end = 10.0
+
+        @staticmethod
+        def state(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return np.array([t[0], 0.0, -5.0]), np.array([1.0, 0.0, 0.0]), np.zeros(3)
+
+
+def test_the_on_board_player_runs_on_the_vehicles_clock_through_a_burst_of_steps():
+    """An engine starved on a loaded machine catches up a burst of physics steps before it services the vehicles
+    again: the player (a Lua script on ArduPilot's scheduler, on the vehicle's clock) still commands every 20 ms of
+    vehicle time within the burst, not once after it (the vehicle would fly a stale target that long)."""
+    eng = SimEngine([VehicleSpawn("uav1", 1, 47.397742, 8.545594, 488.0)], SimConfig(speedup=SPEEDUP))
+    try:
+        ap, player = eng.autopilots[0], eng.endpoints[0].scripting
+        assert player is not None
+        ap.armed, ap.ctl, ap.mode = True, "track", "GUIDED"
+        player.legs, player.start_ms, player.state = _Legs(), 0, "play"
+        before = player.commanded
+        for _ in range(100):  # 1 vehicle s of steps, no service between them
+            eng.step()
+        assert player.commanded - before >= 49  # one target every 20 ms (50 in 1 s)
+    finally:
+        eng.close(write_record=False)

@@ -46,8 +46,9 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
 ``link_capacity`` the ``--link-capacity`` values
 (:func:`gcs_tau.flight.fleetfile.parse_link_capacity_args`); with ``signing_key`` (the GCS passphrase) the vehicles sign with it too. The
     simulator records each vehicle's true state in ``LOG_DIR/sim``; its clock is lock-stepped to the setpoint stream
-    (:mod:`gcs_tau.flight.lockstep`: it never runs ahead of a GCS starved on a loaded machine), except with
-    ``playback`` onboard or a radio. ``kw`` go to
+    (:mod:`gcs_tau.flight.lockstep`: it never runs ahead of a GCS starved on a loaded machine; behind a radio each
+    setpoint is acted on after its mark by the time it waited for the radio's channel), except with ``playback``
+    onboard (its players stream nothing to wait for; the GCS judges them on their own clocks). ``kw`` go to
     :class:`gcs_tau.flight.flight.Flight`; ``extra`` into the summary (with a ``sim`` entry)."""
     from gcs_tau.mavlink.autopilots import Autopilot, autopilot_type
     from gcs_tau.mavlink.signing import signing_key_bytes
@@ -59,9 +60,7 @@ capacity is its wall B/s, ``speedup x baud / 10``, and its figures go into the s
     log_dir = Path(log_dir)
     config = dict(sim_config or {})
     baud = config.get("radio_baud")
-    # the players on board stream nothing to wait for; a radio's queueing is what its flights measure, and a
-    # setpoint acted on at its mark would not wait in the queue
-    lockstep = opts.playback != "onboard" and baud is None
+    lockstep = opts.playback != "onboard"  # the players on board stream nothing to wait for
     with SimFleet(chosen, speedup=opts.speedup, loss=sim_loss, latency_ms=sim_latency_ms, seed=sim_seed,
                   signing_key=signing_key, record_dir=str(log_dir / "sim"), shared_port=sim_shared_port, lockstep=lockstep,
                   **config) as fleet:

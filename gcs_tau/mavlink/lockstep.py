@@ -9,7 +9,9 @@ and the GCS's :class:`gcs_tau.flight.lockstep.FleetLockstep`, both only in ``fly
   which it is valid, when it reaches the vehicle (the GCS moves each row on to there). 0 carries none;
 - the simulated vehicle acts on each marked setpoint at its mark (an engine that read it late, starved
   on a loaded machine, dates it back; one early waits for it), and the stream's **horizon** is its
-  latest mark plus one setpoint period (the spacing of its marks) and :data:`HORIZON_MARGIN` more;
+  latest mark plus one setpoint period (the spacing of its marks) and :data:`HORIZON_MARGIN` more; behind a
+  simulated radio (``fly --sim --sim-radio``) the mark passes through it: a setpoint that waited for the radio's
+  channel is acted on (and its horizon reckoned) that much after its mark;
 - the fleet steps its one clock only up to the latest horizon of the vehicles being streamed (armed,
   following setpoints, link up); it runs free when none is, and a horizon it has waited at for
   :data:`LOCKSTEP_WAIT` wall s is dropped (a GCS that stopped, crashed or lost its link is silent
@@ -29,10 +31,12 @@ from __future__ import annotations
 LOCKSTEP_WAIT = 2.0
 """Wall s the fleet waits at most at a horizon before it takes the stream for stopped (and runs free);
 the GCS moves its clocks on by at most as much after a stall (a 1 s stall of a loaded machine is waited for)."""
-HORIZON_MARGIN = 1.5
-"""Setpoint periods a horizon reaches past the next setpoint's due time: one setpoint lost on a lossy link and
-half a period of lateness cost no wait (the fleet waiting for a setpoint that never comes is a wait the GCS
-cannot know of; it follows it later on its clock maps, and its mission times are off meanwhile)."""
+HORIZON_MARGIN = 0.5
+"""Setpoint periods a horizon reaches past the next setpoint's due time: half a period of lateness costs no wait
+(a setpoint lost on a lossy link costs a wait of half a period, which the GCS cannot know of; it follows it later
+on its clock maps). Every period of margin is one the fleet flies on its last setpoint while the GCS is late: a
+PX4 holds it (no extrapolation), and at 1.5 the simulated PX4 fleets of ``sitl_tests/test_fly_ready.py`` beside
+two CPU-bound processes aborted 4 flights of 6 at 0.25-0.34 m (40-75 ticks skipped); at 0.5 none of 6, 0.10-0.13 m."""
 
 
 def horizon(valid_at: float, period: float) -> float:

@@ -167,11 +167,16 @@ class VehicleEndpoint:
             self.rejected["other"] += 1
         return False
 
-    def apply_due(self, now: float) -> None:
-        """Act on the setpoints whose marks sim time ``now`` reached (lock-stepped only)."""
+    def before_step(self, now: float) -> None:
+        """What the vehicle does on its own clock before each physics step at sim time ``now``: act on the setpoints
+        whose marks it reached (lock-stepped only), and run its on-board player (ArduPilot's scheduler runs a Lua
+        script on the vehicle's clock: an engine catching up a burst of steps does not leave the player behind)."""
         if self.stream is not None:
             for sp in self.stream.due(now):
                 self.ap.setpoint(sp, now)
+        self.now = now
+        if self.scripting is not None:
+            self.scripting.service(now)
 
     def service(self, now: float) -> None:
         """Send every telemetry message that is due at sim time ``now`` (and a HEARTBEAT on change)."""
@@ -279,7 +284,8 @@ class VehicleEndpoint:
         if frame in BODY_FRAMES and sp_yaw is not None:
             sp_yaw += float(yaw)
         sp = Setpoint(self.now, pos, vel, acc, sp_yaw)
-        acted = sp if self.stream is None else self.stream.take(sp, int(msg.time_boot_ms), self.now)  # lock-stepped: at its mark
+        acted = sp if self.stream is None else self.stream.take(sp, int(msg.time_boot_ms), self.now,  # lock-stepped: at its mark
+                                                                self.transport.radio_wait)  # and the radio's queue after it
         if acted is not None:
             self.ap.setpoint(acted, self.now)
 

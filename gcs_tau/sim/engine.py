@@ -264,11 +264,10 @@ class SimEngine:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        """One physics step of every vehicle (a lock-stepped stream's setpoints acted on at their marks first),
-        then the autopilots' timers and the record."""
-        if self.cfg.lockstep:
-            for ep in self.endpoints:
-                ep.apply_due(self.t)
+        """One physics step of every vehicle (first what each does on its own clock: a lock-stepped stream's setpoints
+        acted on at their marks, its on-board player), then the autopilots' timers and the record."""
+        for ep in self.endpoints:
+            ep.before_step(self.t)
         self.dyn.step(self.dt)
         self.t += self.dt
         self.steps += 1
@@ -316,6 +315,7 @@ class SimEngine:
         if hold is not None and target > hold:  # read what came meanwhile first: a starved engine's next setpoint may be waiting
             for key, _ev in self.selector.select(0.0):
                 key.data.receive()
+            self._flush()  # and what a radio delivered meanwhile
             hold = self.horizon()
         if hold is None or target <= hold:
             if self._held_since is not None:
@@ -334,6 +334,13 @@ class SimEngine:
             self._held_since = None
             return None
         return max(hold, self.t)
+
+    def _flush(self) -> list[float]:
+        """Hand on what the latency queues and the radios delivered by now; the wall times of their next deliveries."""
+        dues = [ep.flush_delayed() for ep in self.endpoints]
+        if self._shared_rx is not None:
+            dues.append(self._shared_rx.flush_radio())
+        return [d for d in dues if d is not None]
 
     def run(self, stop: Callable[[], bool], duration: float | None = None, poll: Callable[[], None] | None = None) -> None:
         """Run in real time (x ``speedup``) until ``stop()`` is true or ``duration`` sim seconds passed.
@@ -370,12 +377,8 @@ class SimEngine:
             timeout = next_step_wall - time.monotonic()
             if self._held_since is not None:  # woken by the next setpoint, else when the wait ends (poll kept going)
                 timeout = min(0.05, self._held_since + LOCKSTEP_WAIT - time.monotonic())
-            dues = [ep.flush_delayed() for ep in self.endpoints]
-            if self._shared_rx is not None:
-                dues.append(self._shared_rx.flush_radio())
-            for due in dues:
-                if due is not None:
-                    timeout = min(timeout, due - time.monotonic())
+            for due in self._flush():
+                timeout = min(timeout, due - time.monotonic())
             for key, _ev in self.selector.select(max(0.0, timeout)):
                 key.data.receive()
             if poll is not None:

@@ -5,7 +5,9 @@ reaches the vehicle, the row moved on to there). :class:`StreamMarks` applies ea
 not when the engine got round to reading it (an engine starved on a loaded machine reads a burst of them
 late: applied as fresh, each would pull its vehicle back by as long as it waited), and gives the stream's
 horizon: its latest mark plus one setpoint period (the median spacing of its recent marks) and
-:data:`gcs_tau.mavlink.lockstep.HORIZON_MARGIN` more, which the engine's clock does not pass.
+:data:`gcs_tau.mavlink.lockstep.HORIZON_MARGIN` more, which the engine's clock does not pass. Behind a simulated
+radio the mark passes through the radio: a setpoint that waited for the radio's channel is acted on that much
+after its mark (the GCS reckoned with the link's bare latency), and its horizon moves with it.
 """
 
 from __future__ import annotations
@@ -36,12 +38,13 @@ class StreamMarks:
         gaps = sorted(b - a for a, b in pairwise(self._marks) if 0.0 < b - a <= LONGEST_PERIOD)
         return gaps[len(gaps) // 2] if gaps else 0.0
 
-    def take(self, sp: Setpoint, mark_ms: int, now: float) -> Setpoint | None:
-        """A setpoint received at sim time ``now`` with mark ``mark_ms`` (0: none): the setpoint to act on now
-        (dated at its mark when that has passed), or None when it waits for its mark (:meth:`due`)."""
+    def take(self, sp: Setpoint, mark_ms: int, now: float, queued: float = 0.0) -> Setpoint | None:
+        """A setpoint received at sim time ``now`` with mark ``mark_ms`` (0: none), after ``queued`` sim s waiting for
+        a radio's channel: the setpoint to act on now (dated at its mark plus ``queued`` when that has passed), or
+        None when it waits for it (:meth:`due`)."""
         if not mark_ms:
             return sp
-        mark = mark_ms / 1000.0
+        mark = mark_ms / 1000.0 + queued
         self._marks.append(mark)
         period = self.period()
         if period > 0.0:  # a first mark alone has no period: the clock is not held on it (it would wait a period)

@@ -98,6 +98,8 @@ class Radio:
     first_offer: float | None = None
     """wall s of the first packet offered (the start of :meth:`figures`' mean rates)"""
     ends: dict[str, _End] = field(default_factory=lambda: {"up": _End(), "down": _End()})
+    last_wait: float = 0.0
+    """radio s the packet last offered waited for the channel (0 when it was dropped at a full buffer)"""
     _rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -149,12 +151,14 @@ class Radio:
         if direction == "up":  # the ground station's serial port paces it into the ground radio
             entry = max(now, self.serial_free)
             self.serial_free = entry + nbytes / self.rate
+        self.last_wait = 0.0
         if end.waiting(entry, self.rate) + nbytes > self.buffer_bytes:
             end.dropped += 1
             end.dropped_bytes += nbytes
             return None
         start = max(entry, self.busy_until)
         wait = (start - now) * self.speedup
+        self.last_wait = wait
         end.peak_wait = max(end.peak_wait, wait)
         end.wait_hist[min(WAIT_BINS - 1, int(wait / WAIT_BIN_S))] += 1
         self.busy_until = start + nbytes / self.rate

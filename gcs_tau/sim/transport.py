@@ -43,12 +43,14 @@ class RadioUplink:
     The engine loop looks at it every iteration (:meth:`due`); datagrams read together after a longer
     gap (the simulator was not scheduled: a loaded machine) reached the socket during that gap, so they
     are offered to the radio spread evenly over it, not all at once: a starved simulator does not fill
-    the ground radio's buffer with a burst the real radio would have drained as it came."""
+    the ground radio's buffer with a burst the real radio would have drained as it came. Each is handed on
+    with the radio s it waited for the channel (:attr:`gcs_tau.sim.radio.Radio.last_wait`): a lock-stepped
+    vehicle acts on a setpoint that long after its mark (:mod:`gcs_tau.mavlink.lockstep`)."""
 
     def __init__(self, radio: Radio, wall: Callable[[], float]) -> None:
         self.radio = radio
         self.wall = wall
-        self._held: list[tuple[float, int, Address, bytes]] = []
+        self._held: list[tuple[float, int, Address, bytes, float]] = []
         self._seq = 0
         self._looked: float | None = None
         """wall s the loop last looked (read or flushed)"""
@@ -63,16 +65,17 @@ class RadioUplink:
             at = self.radio.offer(len(data), now - gap * (n - 1 - k) / n, "up")
             if at is not None:
                 self._seq += 1
-                heapq.heappush(self._held, (at, self._seq, addr, data))
+                heapq.heappush(self._held, (at, self._seq, addr, data, self.radio.last_wait))
         self._looked = now
 
-    def due(self) -> list[tuple[Address, bytes]]:
-        """The datagrams that have arrived by now, in order (and no longer held)."""
+    def due(self) -> list[tuple[Address, bytes, float]]:
+        """The datagrams that have arrived by now, in order (and no longer held), each with the radio s it
+        waited for the channel."""
         now, out = self.wall(), []
         self._looked = now
         while self._held and self._held[0][0] <= now:
-            _t, _s, addr, data = heapq.heappop(self._held)
-            out.append((addr, data))
+            _t, _s, addr, data, wait = heapq.heappop(self._held)
+            out.append((addr, data, wait))
         return out
 
     @property
@@ -122,15 +125,15 @@ class SharedSocket:
         """Hand on the datagrams the radio has delivered by now (sim time ``now``); the wall time of the next (or None)."""
         if self.uplink is None:
             return None
-        for addr, data in self.uplink.due():
-            self._dispatch(addr, data, now, deliver)
+        for addr, data, wait in self.uplink.due():
+            self._dispatch(addr, data, now, deliver, wait)
         return self.uplink.next
 
-    def _dispatch(self, addr: Address, data: bytes, now: float, deliver: Callable[[int, bytes], None]) -> None:
+    def _dispatch(self, addr: Address, data: bytes, now: float, deliver: Callable[[int, bytes], None], wait: float = 0.0) -> None:
         for sysid in self.targets(data):
             t = self.transports.get(sysid)
             if t is not None:
-                t.incoming(addr, data, now, functools.partial(deliver, sysid))
+                t.incoming(addr, data, now, functools.partial(deliver, sysid), wait)
 
     def close(self) -> None:
         if not self.closed:
@@ -210,11 +213,13 @@ class UdpTransport:
         self.drop_link_at = drop_link_at
         self.rng = rng
         self.wall = wall
-        self._delayed_out: list[tuple[float, int, Address, bytes]] = []
-        self._delayed_in: list[tuple[float, int, Address, bytes]] = []
+        self._delayed_out: list[tuple[float, int, Address, bytes, float]] = []
+        self._delayed_in: list[tuple[float, int, Address, bytes, float]] = []
         self.uplink = RadioUplink(radio, wall) if radio is not None and shared is None else None
         """the datagrams from the GCS on this vehicle's own radio (the fleet's radio: :attr:`SharedSocket.uplink`)"""
         self._seq = 0
+        self.radio_wait = 0.0
+        """radio s the datagram being handed on now waited for the radio's channel (0: none, or no radio)"""
         self.stats = {"rx_packets": 0, "tx_packets": 0, "rx_dropped": 0, "tx_dropped": 0}
 
     def dropped(self, now: float) -> bool:
@@ -224,13 +229,14 @@ class UdpTransport:
     def _lost(self) -> bool:
         return self.loss > 0.0 and bool(self.rng.random() < self.loss)
 
-    def _delay(self, queue: list[tuple[float, int, Address, bytes]], addr: Address, data: bytes, at: float | None = None) -> bool:
-        """Queue ``data`` until wall ``at`` (the radio's delivery, None: now) plus ``latency``; False (deliver
-        now) when that is now."""
+    def _delay(self, queue: list[tuple[float, int, Address, bytes, float]], addr: Address, data: bytes, at: float | None = None,
+               wait: float = 0.0) -> bool:
+        """Queue ``data`` (which waited ``wait`` radio s for a radio's channel) until wall ``at`` (the radio's
+        delivery, None: now) plus ``latency``; False (deliver now) when that is now."""
         if self.latency <= 0.0 and at is None:
             return False
         self._seq += 1
-        heapq.heappush(queue, ((self.wall() if at is None else at) + self.latency, self._seq, addr, data))
+        heapq.heappush(queue, ((self.wall() if at is None else at) + self.latency, self._seq, addr, data, wait))
         return True
 
     def send(self, buf: bytes, now: float) -> None:
@@ -260,36 +266,41 @@ class UdpTransport:
         """Read every datagram waiting (non-blocking) at sim time ``now``; ``deliver`` those not lost or delayed."""
         _receive(self.sock, self.uplink, lambda addr, data: self.incoming(addr, data, now, deliver))
 
-    def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None]) -> None:
-        """One datagram from ``addr`` for this vehicle at sim time ``now``: lost, delayed or delivered."""
+    def incoming(self, addr: Address, data: bytes, now: float, deliver: Callable[[bytes], None], wait: float = 0.0) -> None:
+        """One datagram from ``addr`` for this vehicle at sim time ``now`` (``wait`` radio s it waited for a radio's
+        channel): lost, delayed or delivered."""
         self.stats["rx_packets"] += 1
         if self.dropped(now) or self._lost():
             self.stats["rx_dropped"] += 1
-        elif not self._delay(self._delayed_in, addr, data):
-            self._arrive(addr, data, deliver)
+        elif not self._delay(self._delayed_in, addr, data, wait=wait):
+            self._arrive(addr, data, deliver, wait)
 
     def flush_delayed(self, deliver: Callable[[bytes], None], now: float | None = None) -> float | None:
         """Send and ``deliver`` the delayed packets that are due (and hand on what this vehicle's radio
         delivered, at sim time ``now``); the wall time of the next one (or None)."""
         now_wall = self.wall()
-        for addr, data in self.uplink.due() if self.uplink is not None else ():
-            self.incoming(addr, data, 0.0 if now is None else now, deliver)
+        for addr, data, wait in self.uplink.due() if self.uplink is not None else ():
+            self.incoming(addr, data, 0.0 if now is None else now, deliver, wait)
         while self._delayed_out and self._delayed_out[0][0] <= now_wall:
-            _t, _s, addr, buf = heapq.heappop(self._delayed_out)
+            _t, _s, addr, buf, _w = heapq.heappop(self._delayed_out)
             self._sendto(buf, addr)
         while self._delayed_in and self._delayed_in[0][0] <= now_wall:
-            _t, _s, addr, data = heapq.heappop(self._delayed_in)
-            self._arrive(addr, data, deliver)
+            _t, _s, addr, data, wait = heapq.heappop(self._delayed_in)
+            self._arrive(addr, data, deliver, wait)
         nxt = [q[0][0] for q in (self._delayed_out, self._delayed_in) if q]
         if self.uplink is not None and self.uplink.next is not None:
             nxt.append(self.uplink.next)
         return min(nxt) if nxt else None
 
-    def _arrive(self, addr: Address, data: bytes, deliver: Callable[[bytes], None]) -> None:
+    def _arrive(self, addr: Address, data: bytes, deliver: Callable[[bytes], None], wait: float = 0.0) -> None:
         if addr not in self.peers and len(self.peers) >= MAX_PEERS:
             del self.peers[min(self.peers, key=self.peers.__getitem__)]
         self.peers[addr] = self.wall()
-        deliver(data)
+        self.radio_wait = wait
+        try:
+            deliver(data)
+        finally:
+            self.radio_wait = 0.0
 
     @property
     def queued(self) -> tuple[int, int]:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import gc
 import time
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 
@@ -41,6 +42,9 @@ CLOCK_STEP = 0.001
 """Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
 ROOM = 0.002
 """Wall s: the least time before the next tick in which the monitor starts (else it runs just after that tick)."""
+BUSY_KEPT = 8
+"""Runs of the monitor whose wall times the room before a tick is judged by (the longest of them): more than one row
+flush period's (:data:`ROW_FLUSH_PERIOD`), so that a run that flushes the rows is reckoned with when the last did not."""
 
 
 @contextmanager
@@ -49,15 +53,17 @@ def _collector_held() -> Iterator[None]:
     objects (200 vehicles' telemetry and setpoint records) paused the loop for up to 22 ms (the middle
     generation) and 68 ms (a full one), past a tick's deadline. Everything alive at the start is frozen (never
     scanned); the loop collects the youngest generation itself in its room after a tick, and what outlives
-    that (cycles are rare: messages and records are freed by their reference counts) waits for the end of the
-    loop, where everything is as it was."""
+    that (cycles are rare: messages and records are freed by their reference counts) is frozen too when the loop
+    returns: a phase's own steps between two runs, with the collector back on, scan only what they make (a run's
+    records left in the older generations, unfrozen, cost a middle collection of 12 ms and a full one of 70 ms there,
+    under a tick's deadline). The flight unfreezes everything once it ends (:meth:`gcs_tau.flight.flight.Flight.run`)."""
     enabled = gc.isenabled()
     gc.disable()
     gc.freeze()
     try:
         yield
     finally:
-        gc.unfreeze()
+        gc.freeze()
         if enabled:
             gc.enable()
 
@@ -98,8 +104,8 @@ class FlightLoop:
         self._ref_offset: float | None = None
         self._waits_seen = 0.0
         self._last_flush = time.monotonic()
-        self._busy = 0.0
-        """wall s the monitor and the row flush took the last time they ran"""
+        self._busy: deque[float] = deque([0.0], maxlen=BUSY_KEPT)
+        """wall s the monitor and the row flush took the last :data:`BUSY_KEPT` times they ran"""
         self._assessed = dict.fromkeys(vehicles, 0)
         self._lost: set[str] = set()
         """vehicles flying on without the link whose silence was said (:meth:`_autonomous_silences`)"""
@@ -133,14 +139,26 @@ class FlightLoop:
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
                 gc.collect(0)  # the garbage collector's turn (the youngest objects), where it delays no tick
-                self._busy = time.monotonic() - now
+                self._busy.append(time.monotonic() - now)
             s.delivery.pump(s.hub)
 
     def _room(self, now: float) -> bool:
         """Whether the monitor (and the row flush) can run at monotonic ``now`` without delaying the next tick:
-        none is scheduled, or it is due later than twice what they took the last time (at least :data:`ROOM`)."""
+        none is scheduled, or it is due later than twice the longest they took in their last :data:`BUSY_KEPT` runs
+        (at least :data:`ROOM`)."""
         due = self.s.delivery.next_due()
-        return due is None or due - now >= max(ROOM, 2.0 * self._busy)
+        return due is None or due - now >= max(ROOM, 2.0 * max(self._busy))
+
+    def after_tick(self) -> None:
+        """Stream until a tick has gone out (at once when none is scheduled): what the caller does next, at once for
+        the whole fleet (a command to every vehicle, the rows of a phase written), then has the time up to the next
+        tick's and does not delay it (at 200 vehicles such a step takes tens of ms)."""
+        s = self.s
+        if s.delivery.next_due() is None:
+            return
+        with short_slice():
+            while not s.delivery.tick(time.monotonic()):
+                s.delivery.pump(s.hub)
 
     def watch(self, *, modes: bool | None = None, tracking: bool | None = None) -> None:
         """Turn the monitor's mode watch (``modes``) or tracking watch (``tracking``) on or off."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import select
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 
 from gcs_tau.mavlink.command import PendingCommand
@@ -29,13 +30,15 @@ class LinkHub:
         self.links: list[VehicleLink] = list(links)
         self.clock = clock
         self._serviced = -math.inf
+        self._to_service: deque[VehicleLink] = deque()
+        """The links the current service sweep has not reached yet (a sweep stops where a tick is due)."""
 
     def pump(self, timeout: float, stop_at: float | None = None) -> None:
         """Wait up to ``timeout`` seconds (wall) for traffic, then handle it; links not
         yet read when the monotonic time passes ``stop_at`` are left for the next call, and so is the rest of a port's
         (so that a setpoint deadline is not missed behind a burst of telemetry), and so is the links' service
-        (heartbeats, TIMESYNC, retries: :meth:`VehicleLink.service`) unless it waited :data:`SERVICE_LONGEST`; the
-        service runs at most every :data:`SERVICE_EVERY`.
+        (heartbeats, TIMESYNC, retries: :meth:`VehicleLink.service`), or the rest of its sweep, unless it waited
+        :data:`SERVICE_LONGEST`; the service runs at most every :data:`SERVICE_EVERY`.
 
         Each port read (shared by its vehicles) is told how long its data may have waited unread
         (:attr:`LinkPort.read_delay`): since the link was last found empty, when this
@@ -79,14 +82,26 @@ class LinkHub:
             time.sleep(timeout)
         for port in no_fd:
             port.poll()
+        self._service(stop_at)
+
+    def _service(self, stop_at: float | None) -> None:
+        """The links' service (:meth:`VehicleLink.service`, its port's too: idempotent within their periods, so once
+        for a shared port), a sweep over every link at most every :data:`SERVICE_EVERY`. A sweep stops once the
+        monotonic time passes ``stop_at`` (a setpoint tick due) and the next call goes on from the next link, unless
+        it has waited :data:`SERVICE_LONGEST`: 200 links' heartbeats and TIMESYNC requests fall due in the same sweep
+        each second, ~10 ms of sends in one go, which crossed a tick's deadline."""
         now = self.clock()
-        if now - self._serviced < SERVICE_EVERY:
-            return
-        if stop_at is not None and now >= stop_at and now - self._serviced < SERVICE_LONGEST:
-            return  # a setpoint is due: heartbeats and retries wait for the next call
-        self._serviced = now
-        for link in self.links:
-            link.service(now)  # its port's too (idempotent within its periods: once for a shared port)
+        if not self._to_service:
+            if now - self._serviced < SERVICE_EVERY:
+                return
+            self._serviced = now
+            self._to_service.extend(self.links)
+        urgent = now - self._serviced >= SERVICE_LONGEST
+        while self._to_service:
+            if stop_at is not None and not urgent and now >= stop_at:
+                return  # a setpoint is due: the rest of the sweep waits for the next call
+            self._to_service.popleft().service(now)
+            now = self.clock()
 
     def wait_until(
         self, condition: Callable[[], bool], timeout: float, *, step: float = 0.02,

@@ -20,6 +20,7 @@ def end(loop: FlightLoop) -> None:
     s.phase = "end"
     action = s.opts.end_action
     modes = {vid: v.ap.action_mode(action) for vid, v in vehicles.items()}
+    loop.after_tick()  # a command to every vehicle (tens of ms at 200 vehicles) delays no tick
     cmds = {vid: v.link.set_mode(modes[vid], **s.command_options(ABORT_ATTEMPTS)) for vid, v in vehicles.items()}
     loop.watch(modes=False)
     s.event("end", say=f"end action: {action}", action=action)
@@ -35,8 +36,9 @@ def end(loop: FlightLoop) -> None:
     except FlightAborted as err:
         if not err.reason.startswith("timeout"):
             raise
-    for vid, v in vehicles.items():
+    for vid in vehicles:
         s.delivery.stop(vid)
+    for vid, v in vehicles.items():
         s.event("end action", vid, command=cmds[vid].describe(), mode=v.link.state.mode)
     bad = [end_not_performed(vid, action, modes[vid], cmds[vid], v.link.state.mode) for vid, v in vehicles.items() if not v.link.in_mode(modes[vid])]
     if bad:

@@ -3,7 +3,8 @@
 On an injected clock (no test depends on how fast this machine is): the links' service sweep (200 heartbeats and
 TIMESYNC requests due at once) stops where a tick is due and goes on from the next link; the room before a tick is
 judged by the longest of the monitor's recent runs, not the last; a phase's whole-fleet step waits for a tick to
-have gone out; objects a run of the loop leaves are frozen for the collector until the flight ends.
+have gone out; objects a run of the loop leaves are frozen for the collector until the flight ends; the setpoint log
+is written in pieces that stop before a tick and go on where they stopped.
 """
 
 from __future__ import annotations
@@ -12,7 +13,15 @@ import gc
 from types import SimpleNamespace
 from typing import Any
 
+import pytest
+
+from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.flight.clock import MissionClock
 from gcs_tau.flight.loop import BUSY_KEPT, FlightLoop, _collector_held
+from gcs_tau.flight.session import Session
+from gcs_tau.flight.setpoints import VehicleFrame
+from gcs_tau.flight.streaming import SentSetpoint, SetpointStreamer
+from gcs_tau.flight.table import SetpointTable
 from gcs_tau.mavlink.hub import SERVICE_EVERY, SERVICE_LONGEST, LinkHub
 
 
@@ -124,3 +133,38 @@ def test_what_a_run_of_the_loop_leaves_is_frozen_and_the_collector_is_back_on() 
         gc.unfreeze()  # as the flight does when it ends
         if not was:
             gc.disable()
+
+
+def streamed_records(n: int) -> SetpointStreamer:
+    """A streamer whose clock is fixed and whose one vehicle has ``n`` setpoints of its hold sent."""
+    streamer = SetpointStreamer(MissionClock(1.0), 10.0)
+    o = (47.0, 8.0, 488.0)
+    traj = Trajectory((Segment.straight("tau-h", 0.0, 1.0, (0.0, 0.0, 5.0), (1.0, 0.0, 5.0), 0.5),))
+    table = SetpointTable.build(streamer.grid, traj, VehicleFrame.build("enu", o, o), t_end=1.0, yaw=0.0, frame="enu")
+    streamer.add("v0", SimpleNamespace(), table, 0)  # type: ignore[arg-type]
+    streamer.clock.fix(100.0)
+    streamer.targets["v0"].sent.extend(SentSetpoint(100.0 + k / 10, 100.0 + k / 10, False, 0, k) for k in range(n))
+    return streamer
+
+
+def test_the_setpoint_log_can_stop_between_two_rows_and_go_on_where_it_stopped() -> None:
+    streamer = streamed_records(10)
+    first = []
+    for _, row in streamer.setpoint_rows():
+        first.append(row[2])
+        if len(first) == 4:
+            break
+    rest = [row[2] for _, row in streamer.setpoint_rows()]
+    assert first + rest == pytest.approx([k / 10 for k in range(10)])  # every row once, in order
+    assert list(streamer.setpoint_rows()) == []
+
+
+def test_a_bounded_row_flush_stops_at_its_time_and_writes_the_rest_next() -> None:
+    streamer = streamed_records(10)
+    written: list[tuple[str, tuple[float, ...]]] = []
+    s = SimpleNamespace(clock=streamer.clock, delivery=streamer, stamp_rows=lambda: None,
+                        log=SimpleNamespace(setpoint=lambda vid, row: written.append((vid, row)), flush=lambda: None))
+    Session.flush_rows(s, until=0.0)  # type: ignore[arg-type]  # its time has passed: one row, then the rest waits
+    assert len(written) == 1
+    Session.flush_rows(s)  # type: ignore[arg-type]
+    assert [row[2] for _, row in written] == pytest.approx([k / 10 for k in range(10)])

@@ -135,7 +135,7 @@ class FlightLoop:
                     return
                 if now - self._last_flush >= ROW_FLUSH_PERIOD:
                     self._last_flush = now
-                    s.flush_rows()
+                    s.flush_rows(until=self._flush_until())
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
                 gc.collect(0)  # the garbage collector's turn (the youngest objects), where it delays no tick
@@ -148,6 +148,15 @@ class FlightLoop:
         (at least :data:`ROOM`)."""
         due = self.s.delivery.next_due()
         return due is None or due - now >= max(ROOM, 2.0 * max(self._busy))
+
+    def _flush_until(self) -> float | None:
+        """Monotonic s at which the row flush stops (the rest waits for the next): half the time left before the next
+        tick's build, at least :data:`ROOM` before it (None: no tick scheduled, no bound)."""
+        due = self.s.delivery.next_due()
+        if due is None:
+            return None
+        now = time.monotonic()
+        return now + max(0.0, min((due - now) / 2.0, due - now - ROOM))
 
     def after_tick(self) -> None:
         """Stream until a tick has gone out (at once when none is scheduled): what the caller does next, at once for

@@ -292,12 +292,14 @@ class SetpointStreamer:
         hub.pump(max(0.0, min(longest, due - time.monotonic())), stop_at=due)
 
     def setpoint_rows(self) -> Iterator[tuple[str, tuple[float, ...]]]:
-        """Log rows (:data:`gcs_tau.flight.log.SETPOINT_COLUMNS`) of the setpoints sent since the last call."""
+        """Log rows (:data:`gcs_tau.flight.log.SETPOINT_COLUMNS`) of the setpoints sent and not yet handed out, each
+        counted as handed out when it is (the caller may stop between two: the rest comes next time)."""
         if not self.clock.fixed:
             return
         for vid, st in self.targets.items():
-            for rec in st.sent[st.written:]:
+            while st.written < len(st.sent):
+                rec = st.sent[st.written]
+                st.written += 1
                 t = self.grid.time(rec.tick) if rec.mission else self.clock.mission_time(rec.deadline)
                 yield vid, (self.grid.tick(t), t, self.clock.mission_time(rec.sent), (rec.sent - rec.deadline) * 1e3,
                             *st.table.logged(rec.mission, rec.row))
-            st.written = len(st.sent)

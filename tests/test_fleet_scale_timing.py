@@ -16,8 +16,9 @@ from typing import Any
 import pytest
 
 from gcs_tau.core.trajectory import Segment, Trajectory
+from gcs_tau.flight import loop as loop_module
 from gcs_tau.flight.clock import MissionClock
-from gcs_tau.flight.loop import BUSY_KEPT, FlightLoop, _collector_held
+from gcs_tau.flight.loop import BUSY_KEPT, FLUSH_LONGEST, ROOM, FlightLoop, _collector_held
 from gcs_tau.flight.session import Session
 from gcs_tau.flight.setpoints import VehicleFrame
 from gcs_tau.flight.streaming import SentSetpoint, SetpointStreamer
@@ -168,3 +169,11 @@ def test_a_bounded_row_flush_stops_at_its_time_and_writes_the_rest_next() -> Non
     assert len(written) == 1
     Session.flush_rows(s)  # type: ignore[arg-type]
     assert [row[2] for _, row in written] == pytest.approx([k / 10 for k in range(10)])
+
+
+def test_a_row_flush_takes_half_the_time_left_before_a_tick_and_never_long(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(loop_module, "time", SimpleNamespace(monotonic=lambda: 100.0))
+    assert loop_over(Delivery(due=100.03))._flush_until() == pytest.approx(100.015)  # half the 30 ms left
+    assert loop_over(Delivery(due=110.0))._flush_until() == pytest.approx(100.0 + FLUSH_LONGEST)
+    assert loop_over(Delivery(due=100.003))._flush_until() == pytest.approx(100.003 - ROOM)
+    assert loop_over(Delivery(due=99.0))._flush_until() == pytest.approx(100.0)  # a tick overdue: one row, no more

@@ -42,6 +42,9 @@ CLOCK_STEP = 0.001
 """Wall s: the mission clock follows the fleet's clock when they differ by more than this."""
 ROOM = 0.002
 """Wall s: the least time before the next tick in which the monitor starts (else it runs just after that tick)."""
+FLUSH_LONGEST = 0.02
+"""Wall s one row flush runs at most (the rest waits for the next, :data:`ROW_FLUSH_PERIOD` later): the links are not
+read meanwhile. 80 ms of writes a second, more than 200 vehicles' setpoint rows at 20 Hz take (about 10 us a row)."""
 BUSY_KEPT = 8
 """Runs of the monitor whose wall times the room before a tick is judged by (the longest of them): more than one row
 flush period's (:data:`ROW_FLUSH_PERIOD`), so that a run that flushes the rows is reckoned with when the last did not."""
@@ -150,13 +153,14 @@ class FlightLoop:
         return due is None or due - now >= max(ROOM, 2.0 * max(self._busy))
 
     def _flush_until(self) -> float | None:
-        """Monotonic s at which the row flush stops (the rest waits for the next): half the time left before the next
-        tick's build, at least :data:`ROOM` before it (None: no tick scheduled, no bound)."""
+        """Monotonic s at which the row flush stops (the rest waits for the next): after :data:`FLUSH_LONGEST` at most,
+        half the time left before the next tick's build and at least :data:`ROOM` before it (no tick scheduled: after
+        :data:`FLUSH_LONGEST`)."""
+        now = time.monotonic()
         due = self.s.delivery.next_due()
         if due is None:
-            return None
-        now = time.monotonic()
-        return now + max(0.0, min((due - now) / 2.0, due - now - ROOM))
+            return now + FLUSH_LONGEST
+        return now + max(0.0, min(FLUSH_LONGEST, (due - now) / 2.0, due - now - ROOM))
 
     def after_tick(self) -> None:
         """Stream until a tick has gone out (at once when none is scheduled): what the caller does next, at once for

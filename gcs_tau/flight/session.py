@@ -181,9 +181,9 @@ class Session:
     def flush_rows(self, final: bool = False, until: float | None = None) -> None:
         """Write buffered track/setpoint rows once their mission times are final (``final``:
         the flight is over; without a synchronised start mission time 0 is now). With ``until`` (monotonic s) the
-        setpoint rows stop there and the rest waits for the next call (the flight loop's, before a tick: the climb's
-        rows at the start, 200 vehicles' ten a second, took 0.07-0.23 s at once); a move of the epoch flushes
-        everything first (the loop's follow, a lock-stepped fleet's wait), so every row keeps the times it had."""
+        setpoint rows stop there and the rest waits for the next call (the flight loop's, before a tick: 200 vehicles'
+        rows, ten a second each, about 10 us a row); a move of the epoch flushes everything first (the loop's follow,
+        a lock-stepped fleet's wait), so every row keeps the times it had."""
         if final and not self.clock.fixed:
             self.clock.fix(time.monotonic())
         if not self.clock.fixed:

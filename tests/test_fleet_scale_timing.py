@@ -165,15 +165,15 @@ def test_a_bounded_row_flush_stops_at_its_time_and_writes_the_rest_next() -> Non
     written: list[tuple[str, tuple[float, ...]]] = []
     s = SimpleNamespace(clock=streamer.clock, delivery=streamer, stamp_rows=lambda: None,
                         log=SimpleNamespace(setpoint=lambda vid, row: written.append((vid, row)), flush=lambda: None))
-    Session.flush_rows(s, until=0.0)  # type: ignore[arg-type]  # its time has passed: one row, then the rest waits
+    assert not Session.flush_rows(s, until=0.0)  # type: ignore[arg-type]  # its time has passed: one row, the rest waits
     assert len(written) == 1
-    Session.flush_rows(s)  # type: ignore[arg-type]
+    assert Session.flush_rows(s)  # type: ignore[arg-type]
     assert [row[2] for _, row in written] == pytest.approx([k / 10 for k in range(10)])
 
 
 def test_a_row_flush_takes_half_the_time_left_before_a_tick_and_never_long(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(loop_module, "time", SimpleNamespace(monotonic=lambda: 100.0))
-    assert loop_over(Delivery(due=100.03))._flush_until() == pytest.approx(100.015)  # half the 30 ms left
-    assert loop_over(Delivery(due=110.0))._flush_until() == pytest.approx(100.0 + FLUSH_LONGEST)
-    assert loop_over(Delivery(due=100.003))._flush_until() == pytest.approx(100.003 - ROOM)
-    assert loop_over(Delivery(due=99.0))._flush_until() == pytest.approx(100.0)  # a tick overdue: one row, no more
+    assert loop_over(Delivery(due=100.03)).flush_until() == pytest.approx(100.015)  # half the 30 ms left
+    assert loop_over(Delivery(due=110.0)).flush_until() == pytest.approx(100.0 + FLUSH_LONGEST)
+    assert loop_over(Delivery(due=100.003)).flush_until() == pytest.approx(100.003 - ROOM)
+    assert loop_over(Delivery(due=99.0)).flush_until() == pytest.approx(100.0)  # a tick overdue: one row, no more

@@ -26,7 +26,7 @@ class FleetLockstep:
     called before the clocks move on (the rows stamped with wall times get their mission times first)."""
 
     def __init__(self, clockmap: Callable[[str], VehicleClockMap | None], vehicles: Callable[[], list[str]],
-                 speedup: float, before_wait: Callable[[], None] = lambda: None) -> None:
+                 speedup: float, before_wait: Callable[[], object] = lambda: None) -> None:
         self.clockmap = clockmap
         self.vehicles = vehicles
         self.speedup = float(speedup)

@@ -138,7 +138,7 @@ class FlightLoop:
                     return
                 if now - self._last_flush >= ROW_FLUSH_PERIOD:
                     self._last_flush = now
-                    s.flush_rows(until=self._flush_until())
+                    s.flush_rows(until=self.flush_until())
                 if limit is not None and vehicle_now() >= limit:
                     raise FlightAborted(f"timeout: {what} not done within {timeout:g} s")
                 gc.collect(0)  # the garbage collector's turn (the youngest objects), where it delays no tick
@@ -152,7 +152,7 @@ class FlightLoop:
         due = self.s.delivery.next_due()
         return due is None or due - now >= max(ROOM, 2.0 * max(self._busy))
 
-    def _flush_until(self) -> float | None:
+    def flush_until(self) -> float:
         """Monotonic s at which the row flush stops (the rest waits for the next): after :data:`FLUSH_LONGEST` at most,
         half the time left before the next tick's build and at least :data:`ROOM` before it (no tick scheduled: after
         :data:`FLUSH_LONGEST`)."""

@@ -178,22 +178,26 @@ class Session:
                 tel.times.append(t)
                 self.log.track(vid, (t, *row.pos, *row.vel, row.mode, row.armed))
 
-    def flush_rows(self, final: bool = False, until: float | None = None) -> None:
+    def flush_rows(self, final: bool = False, until: float | None = None) -> bool:
         """Write buffered track/setpoint rows once their mission times are final (``final``:
         the flight is over; without a synchronised start mission time 0 is now). With ``until`` (monotonic s) the
         setpoint rows stop there and the rest waits for the next call (the flight loop's, before a tick: 200 vehicles'
         rows, ten a second each, about 10 us a row); a move of the epoch flushes everything first (the loop's follow,
-        a lock-stepped fleet's wait), so every row keeps the times it had."""
+        a lock-stepped fleet's wait), so every row keeps the times it had. Whether every row is written (False: some
+        wait for the next call)."""
         if final and not self.clock.fixed:
             self.clock.fix(time.monotonic())
         if not self.clock.fixed:
-            return
+            return True
         self.stamp_rows()
+        done = True
         for vid, row in self.delivery.setpoint_rows():
             self.log.setpoint(vid, row)
             if until is not None and time.monotonic() >= until:
+                done = False
                 break
         self.log.flush()
+        return done
 
     # ------------------------------------------------------------------ vehicle time
 

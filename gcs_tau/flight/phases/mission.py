@@ -18,12 +18,15 @@ def fly_mission(loop: FlightLoop, stream_until: float) -> None:
     then stream the plan with the tracking monitor on until mission time ``stream_until`` (TIMESYNC at its
     in-flight period from :data:`IN_FLIGHT_SYNC_AT` on)."""
     s = loop.s
-    loop.after_tick()  # the climb's rows written below (tens of ms at 200 vehicles) delay no tick
+    loop.after_tick()
     s.phase = "start"
     s.delivery.start_mission(s.opts.start_delay)
     ahead = -s.clock.mission_time()  # the delivery may need longer than start_delay (start files for a big fleet on board)
     s.event("epoch", say=f"synchronised start in {ahead:.3g} s", epoch_unix=time.time() + s.clock.wall_span(ahead))
-    s.flush_rows()  # whole, now: left to the loop, the first follow of a lagging fleet's clock would write them before a tick
+    # the climb's rows (0.06-0.23 s of writes at 200 vehicles) now, in pieces each right after a tick: left to the loop,
+    # the first follow of a lagging fleet's clock would write them whole before a tick
+    while not s.flush_rows(until=loop.flush_until()):
+        loop.after_tick()
     loop.run(lambda: s.clock.mission_time() >= 0.0, max(s.opts.start_delay, ahead) + 5.0, "synchronised start")
     s.phase = "mission"
     loop.watch(tracking=True)

@@ -32,6 +32,7 @@ from gcs_tau.core import geo
 from gcs_tau.flight.log import read_csv_columns, read_events
 from gcs_tau.flight.options import ABORT_ATTEMPTS, FlyOptions
 from gcs_tau.flight.simflight import fly_sim
+from gcs_tau.mavlink.dialect import mavlink, mavutil
 from gcs_tau.mavlink.modes import HOLD_MODE, LAND_MODE
 from gcs_tau.planning.flyable import prepare_plan
 from gcs_tau.sim import spawns_for_plan
@@ -224,3 +225,81 @@ def test_ctrl_c_in_a_terminal_mid_mission_aborts_every_vehicle(tmp_path):
         assert HOLD_MODE[v["autopilot"]] in set(sim_track(log, vid)["mode"]), vid  # the simulator saw it too
     assert event_names(log).count("abort result") == 5
     assert_log_complete(log, list(s["vehicles"]))
+
+
+def _rest_positions(fleet, origin, frame: str, wall_s: float) -> dict[str, list[np.ndarray]]:
+    """Every simulated vehicle's GLOBAL_POSITION_INT (mission frame, m) for ``wall_s`` wall seconds, read as a
+    second ground station would (its own connection per vehicle, heartbeats sent)."""
+    conns = {v.name: (v.sysid, mavutil.mavlink_connection(v.connection, source_system=250, source_component=190,
+                                                          autoreconnect=False)) for v in fleet.vehicles}
+    out: dict[str, list[np.ndarray]] = {name: [] for name in conns}
+    try:
+        deadline = time.monotonic() + wall_s
+        beat = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() - beat >= 0.5:
+                beat = time.monotonic()
+                for _sysid, conn in conns.values():
+                    conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            for name, (sysid, conn) in conns.items():
+                while (m := conn.recv_match(type="GLOBAL_POSITION_INT", blocking=False)) is not None:
+                    if m.get_srcSystem() == sysid:
+                        out[name].append(np.asarray(geo.geodetic_to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, origin, frame), float))
+            time.sleep(0.02)
+    finally:
+        for _sysid, conn in conns.values():
+            conn.close()
+    return out
+
+
+def test_a_killed_ground_station_leaves_each_ardupilot_following_its_last_setpoint_for_1_s_only(sim_fleet, tmp_path):
+    """``fly`` SIGKILLed as the vehicles speed up: ArduCopter moves its GUIDED target on with the last
+    setpoint's velocity and acceleration until ``GUID_TIMEOUT``, which ``fly`` set to 1 s for the flight
+    (3 s by default: there uav1 would rest ~5 m past where it was, 1 m now). Each vehicle rests within
+    what 1 s of its plan's velocity and acceleration takes it from where the plan was at the kill."""
+    plan_path = plan_copy(tmp_path)
+    plan, _text, _verdict = prepare_plan(plan_path)
+    fleet = sim_fleet(spawns_for_plan(plan), speedup=FLY_SPEEDUP, lockstep=True)
+    log = tmp_path / "log"
+    # fly's own code in its own process (SIGKILLed below), the simulated fleet sped up (the CLI's --speedup is --sim's)
+    child = ("import sys, io; from gcs_tau.flight.flight import fly; from gcs_tau.flight.console import Console; "
+             "from gcs_tau.flight.fleetfile import FleetEntry; from gcs_tau.flight.options import FlyOptions; "
+             "from gcs_tau.planning.flyable import prepare_plan; plan, text, verdict = prepare_plan(sys.argv[1]); "
+             "fleet = {a.split('=')[0]: FleetEntry(a.split('=')[0], a.split('=', 1)[1].rsplit('@', 1)[0], None, int(a.rsplit('@', 1)[1])) "
+             "for a in sys.argv[4:]}; "
+             "fly(plan, fleet, FlyOptions(speedup=float(sys.argv[3])), sys.argv[2], plan_text=text, verdict=verdict, "
+             "console=Console(io.StringIO()), follow_vehicle_clock=True, lockstep=True)")
+    cmd = [sys.executable, "-c", child, str(plan_path), str(log), str(FLY_SPEEDUP),
+           *[f"{v.name}={v.connection}@{v.sysid}" for v in fleet.vehicles]]
+    job = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and job.poll() is None:
+            if (log / "events.jsonl").exists() and '"mission start"' in (log / "events.jsonl").read_text():
+                break
+            time.sleep(0.05)
+        assert job.poll() is None, "the flight ended before the mission started"
+        time.sleep(2.5 / FLY_SPEEDUP)  # mission time ~2.5 s: uav1 at 1 m/s, speeding up at 0.7 m/s^2
+        job.kill()
+        killed = time.time()
+        job.wait(30)
+    finally:
+        if job.poll() is None:
+            job.kill()
+            job.wait()
+    events = read_events(log)
+    timeouts = {e["vehicle"]: (e["was"], e["now"]) for e in events if e["event"] == "setpoint timeout"}
+    assert timeouts == dict.fromkeys(plan.trajectories, (3.0, 1.0))
+    epoch = next(e["epoch_unix"] for e in events if e["event"] == "epoch")
+    t_kill = (killed - epoch) * FLY_SPEEDUP  # mission s: the last setpoint went out at most this late
+    o = plan.mission.origin
+    rows = _rest_positions(fleet, (o.lat, o.lon, o.alt), plan.mission.frame, 4.0 / FLY_SPEEDUP + 2.0)  # 1 s on, then braked: at rest
+    for vid, traj in plan.trajectories.items():
+        t = np.linspace(t_kill - 0.5, t_kill, 11)
+        pos, vel, acc = traj.state(t)
+        reach = float(np.max(np.linalg.norm(vel, axis=1) + 0.5 * np.linalg.norm(acc, axis=1)))  # 1 s of extrapolation
+        rest = rows[vid][-1]
+        last = np.array(rows[vid][-max(3, len(rows[vid]) // 4):])  # the last half second or so
+        assert np.ptp(last, axis=0).max() < 0.1, (vid, last)  # at rest
+        moved = float(np.min(np.linalg.norm(pos - rest, axis=1)))
+        assert moved <= reach + 0.3, (vid, moved, reach)

@@ -26,9 +26,10 @@ from realflight import AGAIN, flight_figures, recover, stack_starved
 from gcs_tau.flight.log import read_events, read_summary, read_track
 from gcs_tau.mavlink.dialect import mavutil
 from gcs_tau.mavlink.modes import HOLD_MODE
+from gcs_tau.planning.planfile import load_plan
 from gcs_tau.sitl.fleet import RealFleet
 from gcs_tau.sitl.probe import Probe
-from gcs_tau.sitl.ring import ORIGIN, PX4_TOLERANCE, ring_mission, start_ring
+from gcs_tau.sitl.ring import AC_TOLERANCE, ORIGIN, PX4_TOLERANCE, ring_mission, start_ring
 
 pytestmark = [pytest.mark.timeout(420), pytest.mark.xdist_group("real-faults")]  # its own fleet: beside the real-stack group
 
@@ -175,18 +176,26 @@ def test_sigterm_to_fly_sends_every_vehicle_to_its_hold_mode(fresh, tmp_path, re
 
 def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
     """``fly`` SIGKILLed mid-mission: no abort command, no more setpoints or heartbeats. Measured:
-    ArduCopter stays in GUIDED and stops where it is (GUID_TIMEOUT 3 s: it stops following the
-    last setpoint's velocity); PX4 leaves OFFBOARD ~1 s after the last setpoint (COM_OF_LOSS_T)
-    for Position mode (COM_OBL_RC_ACT 0) and, having no RC, lands where it is and disarms."""
+    ArduCopter stays in GUIDED and moves its target on with the last setpoint's velocity and
+    acceleration until GUID_TIMEOUT (which ``fly`` set to 1 s for the flight; with its default 3 s one
+    climbing at 0.8 m/s, 1.2 m/s^2 went 13.8 m up, another ended 1.2 m above the ground), then stops
+    there, in the air; PX4 leaves OFFBOARD ~1 s after the last setpoint (COM_OF_LOSS_T) for Position
+    mode (COM_OBL_RC_ACT 0) and, having no RC, lands where it is and disarms."""
     fleet, proc, log = fly_to_mission_start(fresh, tmp_path, "sigkill")
     try:
-        time.sleep(1.0)  # mid-mission, still slow: ArduCopter keeps the last velocity for GUID_TIMEOUT, and stays near the ring
+        time.sleep(1.0)  # mid-mission, still slow: the vehicles stay near the ring
         proc.kill()
         killed = time.monotonic()
+        killed_unix = time.time()
     finally:
         finish(proc)
     s = read_summary(log)
     assert s["status"] == "running"  # nothing more was written: the log stops where fly died
+    events = read_events(log)
+    timeouts = {e["vehicle"]: (e["param"], e["now"]) for e in events if e["event"] == "setpoint timeout"}
+    assert timeouts == {v.id: ("GUID_TIMEOUT" if v.stack.kind == "arducopter" else "COM_OF_LOSS_T", 1.0) for v in fleet.vehicles}
+    t_kill = killed_unix - next(e["epoch_unix"] for e in events if e["event"] == "epoch")  # mission s
+    plan = load_plan(log / "plan.json")
     seen: dict[str, list[tuple[float, str, bool, np.ndarray]]] = {}
 
     def watch(v) -> None:  # every vehicle at once: ArduCopter for 12 s after the kill, PX4 until it disarmed (at most 30 s)
@@ -212,8 +221,16 @@ def test_killing_fly_leaves_each_vehicle_to_its_own_failsafe(fresh, tmp_path):
         if kind == "arducopter":
             assert all(mode == "GUIDED" and armed for _, mode, armed, _ in rows), (vid, rows)
             last = [pos for t, _, _, pos in rows if t >= rows[-1][0] - 2.0]
-            assert np.ptp(np.array(last)[:, :2], axis=0).max() < 0.3, (vid, last)  # it holds still
-            assert rows[-1][3][2] > 1.5, (vid, rows[-1])  # in the air
+            assert np.ptp(np.array(last), axis=0).max() < 0.3, (vid, last)  # it holds still
+            # where 1 s of the last setpoint's velocity and acceleration took its target, and its braking
+            # from there (ArduCopter's 2.5 m/s^2), from where the plan was in the last half second
+            pos, vel, acc = plan.trajectories[vid].state(np.linspace(t_kill - 0.5, t_kill, 11))
+            v_end = np.linalg.norm(vel + acc, axis=1)
+            reach = float(np.max(np.linalg.norm(vel, axis=1) + 0.5 * np.linalg.norm(acc, axis=1) + v_end ** 2 / 5.0))
+            moved = float(np.min(np.linalg.norm(pos - rows[-1][3], axis=1)))
+            heights = [(round(t, 1), round(float(p[2]), 2)) for t, _, _, p in rows]
+            assert moved <= reach + AC_TOLERANCE, (vid, moved, reach, heights)
+            assert rows[-1][3][2] > 1.0, (vid, heights)  # in the air
         else:
             posctl = [t for t, mode, _, _ in rows if mode == "POSCTL"]
             assert posctl and posctl[0] <= 3.0, (vid, [(round(t, 1), m) for t, m, _, _ in rows])

@@ -37,7 +37,8 @@ from gcs_tau.flight.phases.connect import connect, set_up
 from gcs_tau.flight.phases.end import end
 from gcs_tau.flight.phases.mission import fly_mission
 from gcs_tau.flight.phases.preflight import preflight
-from gcs_tau.flight.phases.streams import enter_flight, restore_streams
+from gcs_tau.flight.phases.streams import RESTORE_TIMEOUT, enter_flight, restore_streams
+from gcs_tau.flight.phases.timeout import bound_setpoint_timeouts, restore_setpoint_timeouts
 from gcs_tau.flight.rate import RateChoice, choose_rate
 from gcs_tau.flight.session import Refused, Session
 from gcs_tau.flight.streamrates import TelemetryPlan, telemetry_plan
@@ -186,6 +187,10 @@ class Flight:
                 self.console.done()
                 try:
                     try:
+                        restore_setpoint_timeouts(s, self.connected, RESTORE_TIMEOUT)
+                    except Exception as err:  # a broken link: the log still gets finished
+                        s.event("setpoint timeout restored", error=f"{type(err).__name__}: {err}")
+                    try:
                         restore_streams(s, self.connected)
                     except Exception as err:  # a broken link: the log still gets finished
                         s.event("streams restored", error=f"{type(err).__name__}: {err}")
@@ -212,6 +217,7 @@ class Flight:
         self._settle_rate(s)
         set_up(s, self.connected)
         self.ready = preflight(s, self.connected, stream_until=self.stream_until, confirm=self.confirm)
+        bound_setpoint_timeouts(s, self.ready)
         enter_flight(s, self.ready)
         arm_and_take_off(s, self.ready)
         self.loop = FlightLoop(s, self.ready, arrival_time=self.arrival_time,

@@ -65,6 +65,9 @@ class Session:
         """the physical links by connection string (vehicles with equal strings share one)"""
         self.budget: list[LinkNeed] = []
         self.streams_set: dict[str, list[str]] = {}
+        self.timeouts_set: dict[str, tuple[str, float, int]] = {}
+        """vehicle id -> (parameter, its own value, its MAV_PARAM_TYPE): the setpoint timeout the flight
+        changed and puts back at the end (:mod:`.phases.timeout`)"""
         self.stream_commands: dict[str, tuple[list[PendingCommand], dict[str, PendingCommand]]] = {}
         """vehicle id -> its stream requests sent as soon as it was heard (a scaled flight, :mod:`.phases.connect`)"""
         """vehicle id -> the messages whose rate the flight set and puts back at the end (:mod:`.phases.streams`)"""

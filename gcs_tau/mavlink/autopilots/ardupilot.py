@@ -22,6 +22,8 @@ class ArduPilot(AutopilotType):
     hold_mode: ClassVar[str] = "BRAKE"
     refusal_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm:")
     auto_disarm_param: ClassVar[str] = "DISARM_DELAY"
+    setpoint_timeout_param: ClassVar[str] = "GUID_TIMEOUT"
+    """3 s by default: until then GUIDED moves the last target on with its velocity and acceleration."""
     unrequested_hz: ClassVar[dict[str, float]] = {}
     """Nothing: ArduCopter 4.6 SITL sends only its HEARTBEAT on the link until a stream is asked for (and
     answers TIMESYNC, counted apart), so only what the flight requests (docs/benchmarks.md, "Bytes per link")."""
@@ -32,7 +34,7 @@ class ArduPilot(AutopilotType):
     """Measured on ArduCopter 4.6 SITL, three vehicles through their via points at speed (pass legs): at 2 Hz
     aborted at 0.54 m (the extrapolation model predicted 0.05 m between setpoints), at 4 Hz RMS 0.18-0.22 m,
     max 0.28-0.32 m, at 20 Hz 0.17-0.20 / 0.23-0.26 m (docs/benchmarks.md); and two setpoints lost in a row
-    leave it extrapolating 0.75 s, a quarter of its GUID_TIMEOUT (3 s)."""
+    leave it extrapolating 0.75 s, within the 1 s GUID_TIMEOUT a flight sets (:mod:`gcs_tau.flight.phases.timeout`)."""
 
     def mode_name(self, custom_mode: int) -> str:
         return str(mavutil.mode_mapping_acm.get(custom_mode, f"UNKNOWN({custom_mode})"))

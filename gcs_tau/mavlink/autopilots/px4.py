@@ -35,6 +35,8 @@ class PX4(AutopilotType):
     arming_fallback: ClassVar[str | None] = "LOITER"
     hold_profile: ClassVar[str | None] = "px4-sih"
     auto_disarm_param: ClassVar[str] = "COM_DISARM_PRFLT"
+    setpoint_timeout_param: ClassVar[str] = "COM_OF_LOSS_T"
+    """1 s by default: then it leaves OFFBOARD for its failsafe (``COM_OBL_RC_ACT``)."""
     min_setpoint_hz: ClassVar[float] = 4.0
     """PX4 1.15 OFFBOARD needs setpoints above 2 Hz (its commander's offboard timeout is 0.5 s): at 4 Hz one
     lost setpoint still leaves a gap of 0.5 s at most."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import io
 import sys
 from pathlib import Path
@@ -108,6 +109,13 @@ def run(args: argparse.Namespace) -> int:
                   "Paired by vehicle-flight:", "",
                   flown.table_markdown(flown.paired_table(kept, args.methods, ATTITUDE_FIGURES, unit="vehicle"), 2,
                                        ATTITUDE_LABELS), ""]
+    hashes = sorted({(r["case"], r["method"], r["plan_sha256"]) for r in recs if r.get("plan_sha256")})
+    if hashes:  # --fleet real: the plans are the same on every rerun of the command (gcs_tau.study.ringplan)
+        digest = hashlib.sha256("".join(f"{c} {m} {h}\n" for c, m, h in hashes).encode()).hexdigest()
+        sides = sorted({(r["case"], r["method"], r["side"]) for r in recs if r.get("side")})
+        turned = sum(1 for *_, side in sides if side == "turned")
+        lines += [f"Plans: {len(hashes)}, made from the nominal ring points; sha256 of their list (case, method, "
+                  f"plan_sha256 per line): {digest}; flown from the ring side {len(sides) - turned}, turned {turned}", ""]
     again = sorted({(r["case"], r["method"], r["first_status"]) for r in recs if r.get("attempts", 1) > 1})
     if again:
         lines += ["Flown again (the second flight counts): " + "; ".join(f"case {c} {m}: first {s}" for c, m, s in again), ""]

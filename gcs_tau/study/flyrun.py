@@ -7,7 +7,13 @@ on the calibrated simulated fleet or on real ArduCopter 4.6 SITL; one flight log
   at ``speedup``; the fleet's seed is the case's, the same for every method of a case.
 - :func:`fly_real_cases`: the ring cases (:func:`gcs_tau.study.flycases.ring_case_mission`) on three
   ArduCopter 4.6 SITL vehicles of the real-stack tests' ring (:func:`gcs_tau.sitl.ring.start_ring`),
-  in real time, case after case from where the fleet stands; the order of the methods turns by
+  in real time, case after case. Every plan is made from the case's nominal ring points, never from
+  where the vehicles stand (:mod:`gcs_tau.study.ringplan`: the same plan files on every rerun); the
+  fleet flies it from the side of the ring it stands on (the plan turned by 180 degrees on the
+  antipodes), ``fly`` taking each vehicle from where it landed to its start. Each flight folder
+  holds ``mission.yaml`` and ``plan.json`` (the nominal plan), ``plan-LOG.json`` (the one flown) and
+  in ``done.json`` the nominal plan's ``plan_sha256`` and per attempt the side, the flown plan's
+  hash and where the vehicles stood. The order of the methods turns by
   one every case (a method is not always first after a power-cycle). Before every flight the
   fleet is landed and settled (:meth:`gcs_tau.sitl.fleet.RealFleet.ready`: a vehicle whose battery
   is below 50 % is power-cycled). A flight that did not complete is flown once more; the second
@@ -27,17 +33,18 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs_tau.core.fileio import atomic_write_text
+
+if TYPE_CHECKING:
+    from gcs_tau.study.ringplan import Side
 
 PLAN_SEED_LIMIT = 10**9
 """A ``bench paper`` case's own PSO seed (up to 2^63) is taken modulo this for its flown plans: plan files
 held seeds below it when R6 (``docs/study.md``) was flown, and the modulo keeps R6 remakeable."""
 PLAN_NICE = 10
 """Niceness of the planning child process."""
-RING_LAYOUT: tuple[tuple[str, float], ...] = (("ac1", 0.0), ("ac2", 120.0), ("ac3", 240.0))
-"""The real fleet: id and ring angle (deg), the real-stack tests' ``ardupilot_fleet``."""
 
 SIM_LINK_TIMEOUT = 8.0
 """Vehicle s a simulated vehicle may be silent (``--link-timeout``; 2 s at speedup 4 is 0.5 wall s, which a
@@ -61,18 +68,6 @@ Say = Callable[[str], None]
 
 def _nice() -> None:
     os.nice(PLAN_NICE)
-
-
-def _plan_text(mission_path: str, overrides: dict[str, Any]) -> str:
-    """Plan the mission file (in the child); the plan file's text, or an ``UNSOLVED: ...`` line."""
-    from gcs_tau.core.missionfile import load_mission
-    from gcs_tau.planning import planfile
-    from gcs_tau.planning.planner import plan_mission
-
-    plan = plan_mission(load_mission(mission_path), **overrides)
-    if not plan.solved:
-        return f"UNSOLVED: stage {plan.stage}, {plan.metrics.get('conflicts_left')} conflicting pair(s) left"
-    return planfile.plan_text(plan)
 
 
 def _sim_plan_text(n_uav: int, index: int, seed: int, layout: str, method: str, iterations: int, particles: int,
@@ -181,51 +176,91 @@ def _ring_order(methods: Sequence[str], case: int) -> list[str]:
     return [*methods[k:], *methods[:k]]
 
 
+def _to_side(fleet: Any, say: Say) -> Side:
+    """The side (:mod:`gcs_tau.study.ringplan`) the ready fleet stands on; a fleet on neither side within
+    :data:`gcs_tau.study.ringplan.SIDE_LIMIT` is power-cycled at its home points (the ``ring`` side) first."""
+    from gcs_tau.study.ringplan import SIDE_LIMIT, fleet_side
+
+    side, off = fleet_side([v.ground for v in fleet.vehicles])
+    if off <= SIDE_LIMIT:
+        return side
+    for v in fleet.vehicles:
+        v.ground = v.home.copy()
+        fleet.restart(v, f"a vehicle stood {off:.2f} m off its ring point (more than {SIDE_LIMIT:g} m): restarted at its home point")
+    say(f"the fleet stood {off:.2f} m off its ring points: power-cycled at its home points")
+    fleet.settle(timeout=BOOT_TIMEOUT)
+    side, off = fleet_side([v.ground for v in fleet.vehicles])
+    if off > SIDE_LIMIT:
+        raise AssertionError(f"the fleet stands {off:.2f} m off its home points after a power-cycle there")
+    return side
+
+
+def real_plans(out: Path, cases: Sequence[int], methods: Sequence[str], seed: int) -> dict[tuple[int, str], str]:
+    """Plan every (case, method) from the nominal ring points (:func:`gcs_tau.study.ringplan.nominal_plan_text`,
+    in a niced child process), write ``mission.yaml`` and ``plan.json`` (or ``done.json`` ``unsolved``) into
+    each flight folder; the plan texts (solved ones only)."""
+    from gcs_tau.study.ringplan import case_mission_text, nominal_plan_text
+
+    plans: dict[tuple[int, str], str] = {}
+    with ProcessPoolExecutor(max_workers=1, initializer=_nice) as pool:
+        futures = {(c, m): pool.submit(nominal_plan_text, c, m, seed) for c in cases for m in methods}
+        for (c, m), fut in futures.items():
+            folder = flight_folder(out, "real", c, m)
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(folder / "mission.yaml", case_mission_text(c, m, seed))
+            text = fut.result()
+            if text.startswith("UNSOLVED"):
+                _mark(folder, status="unsolved", reason=text)
+                continue
+            atomic_write_text(folder / "plan.json", text)
+            plans[(c, m)] = text
+    return plans
+
+
 def fly_real_cases(out: Path, cases: Sequence[int], methods: Sequence[str], *, seed: int, say: Say = print) -> None:
     """Fly every ring case with every method on three real ArduCopter 4.6 SITL vehicles (see the module docstring)."""
     from gcs_tau.flight.fleetfile import FleetEntry
     from gcs_tau.flight.flight import fly
     from gcs_tau.flight.options import FlyOptions
     from gcs_tau.planning.flyable import prepare_plan
-    from gcs_tau.sitl.ring import AC_TOLERANCE, CENTRE, ORIGIN, START_ALT, start_ring
+    from gcs_tau.sitl.ring import start_ring
     from gcs_tau.sitl.stacks import StackFleet, sitl_dir
-    from gcs_tau.study.flycases import ring_case, ring_case_mission
+    from gcs_tau.study.ringplan import RING_LAYOUT, plan_for_side, text_sha256
 
     todo = [(c, m) for c in cases for m in _ring_order(methods, c) if _done(flight_folder(out, "real", c, m)) is None]
     if not todo:
         return
+    plans = real_plans(out, sorted({c for c, _ in todo}), methods, seed)
+    todo = [(c, m) for c, m in todo if (c, m) in plans]
+    if not todo:
+        return
     root = Path(__file__).resolve().parents[2]
-    with ProcessPoolExecutor(max_workers=1, initializer=_nice) as pool, StackFleet(sitl_dir(root)) as stacks:
+    with StackFleet(sitl_dir(root)) as stacks:
         fleet = start_ring(stacks, [(vid, "arducopter", a) for vid, a in RING_LAYOUT])
         stacks.let_go()  # booting since started (held); the port is the probes' and the flights' now
         fleet.settle(timeout=BOOT_TIMEOUT)  # the first boot, on a loaded machine
         for c, m in todo:
             folder = flight_folder(out, "real", c, m)
-            folder.mkdir(parents=True, exist_ok=True)
-            case = ring_case(c, seed)
+            nominal = plans[(c, m)]
             attempts: list[dict[str, Any]] = []
             for attempt in ("log", "log-again"):
                 _ready(fleet, say)
-                mission = folder / f"mission-{attempt}.yaml"
-                atomic_write_text(mission, ring_case_mission(f"flyability-c{c:03d}-{m}", [v.id for v in fleet.vehicles],
-                                                             [v.ground for v in fleet.vehicles], case, m, origin=ORIGIN,
-                                                             centre=CENTRE, start_alt=START_ALT, tolerance=AC_TOLERANCE))
-                text = pool.submit(_plan_text, str(mission), {}).result()
-                if text.startswith("UNSOLVED"):
-                    attempts.append({"log": attempt, "status": "unsolved", "reason": text})
-                    break
+                side = _to_side(fleet, say)
+                text = plan_for_side(nominal, side)
                 atomic_write_text(folder / f"plan-{attempt}.json", text)
                 plan, text, verdict = prepare_plan(folder / f"plan-{attempt}.json")
                 entries = {v.id: FleetEntry(v.id, v.stack.connection) for v in fleet.vehicles}
                 opts = FlyOptions(end_action="land", max_tracking_error=REAL_ABORT_LIMIT, attitude_rate=ATTITUDE_HZ)
                 res = fly(plan, entries, opts, folder / attempt, plan_text=text, verdict=verdict)
-                attempts.append({"log": attempt, "status": res.status, "reason": res.reason})
-                say(f"real case {c} {m} ({attempt}): {res.status}{'' if res.reason is None else ', ' + res.reason}")
+                attempts.append({"log": attempt, "status": res.status, "reason": res.reason, "side": side,
+                                 "flown_plan_sha256": text_sha256(text),
+                                 "stood": {v.id: [round(float(x), 3) for x in v.ground[:2]] for v in fleet.vehicles}})
+                say(f"real case {c} {m} ({attempt}, {side} side): {res.status}{'' if res.reason is None else ', ' + res.reason}")
                 if res.status == "completed":
                     break
             last = attempts[-1]
             _mark(folder, status=last["status"], reason=last.get("reason"), log=last["log"], attempts=attempts,
-                  restarted=list(fleet.restarted))
+                  plan_sha256=text_sha256(nominal), restarted=list(fleet.restarted))
 
 
 def flight_records(out: Path, fleet: str, cases: Sequence[int], methods: Sequence[str]) -> list[dict[str, Any]]:
@@ -250,7 +285,7 @@ def flight_records(out: Path, fleet: str, cases: Sequence[int], methods: Sequenc
                 continue
             tries = done.get("attempts") or [done]
             base = {"fleet": fleet, "case": c, "method": m, "status": done["status"], "first_status": tries[0]["status"],
-                    "attempts": len(tries)}
+                    "attempts": len(tries), "plan_sha256": done.get("plan_sha256", ""), "side": tries[-1].get("side", "")}
             if done["status"] == "unsolved":
                 recs.append({**base, "vehicle": ""})
                 continue

@@ -35,11 +35,12 @@ its loop, monitor and logs included, the simulated fleet in its own process; it 
 without and with ``--view 127.0.0.1:0``, back to back and in alternated order (so that a change of
 machine load hits both), the page opened during the flight in headless Chromium in real time (the
 browser tests' flags, from sitl_tests/chromium.py as benchmarks/bench_view_rate.py does; ``--poller
-http``: a plain HTTP client fetching ``state.json`` every 100 ms like the page, where there is no
-Chromium). It prints each flight's ``setpoint_timing`` from its ``summary.json``, the load average
+http``: a plain HTTP client reading the page's event stream ``/events``, where there is no Chromium),
+opened when ``fly`` prints the view's address, before the mission starts, as an operator does. It prints each flight's ``setpoint_timing`` from its ``summary.json``, the load average
 and, from the "live view:" line ``fly`` prints at its end, the view's CPU in the flight's process
 (ms per wall s, load-independent) and its server process's CPU s; then each pair's ratio with /
-without and the medians over the pairs:
+without and the medians over the pairs, the pooled ratio of lateness p99 (mean with / mean without)
+with a bootstrap 95 % interval over the pairs, and the browser's steady CPU (from 8 s after it opened):
 
     .venv/bin/python benchmarks/bench_setpoint_timing.py --view PLAN.json [--rounds 3] [--poller chromium|http]
 """
@@ -157,16 +158,17 @@ def run_case(n: int, rate: float, seconds: float, target: str) -> dict[str, floa
 
 
 def _poll_http(url: str, stop: threading.Event, counted: list[int]) -> None:
-    """Fetch ``state.json`` every 100 ms from the start of the last, as the page does."""
-    while not stop.is_set():
-        started = time.monotonic()
-        try:
-            with urllib.request.urlopen(url + "state.json", timeout=5) as r:
-                json.loads(r.read())
-            counted[0] += 1
-        except OSError:
-            pass
-        stop.wait(max(0.0, 0.1 - (time.monotonic() - started)))
+    """Read the page's event stream (``/events``) as the page does, counting the snapshots, until it ends."""
+    try:
+        with urllib.request.urlopen(url + "events", timeout=30) as r:
+            for line in r:
+                if stop.is_set():
+                    return
+                if line.startswith(b"data: "):
+                    json.loads(line[6:])
+                    counted[0] += 1
+    except OSError:
+        pass
 
 
 @dataclass
@@ -174,7 +176,9 @@ class Flown:
     """One flight of :func:`fly_once`: its summary's ``setpoint_timing``, how many state requests the HTTP
     poller made (None otherwise), whether it completed, the view's cost from its "live view:" line (ms of the
     flight's process's CPU per wall s, and the server process's CPU s; None without a page), the 1-minute
-    load average when it ended, and the browser's CPU (% of one core while it was open; None without one)."""
+    load average when it ended, and the browser's CPU (% of one core while it was open, and from
+    :data:`STEADY_AFTER_S` s after it opened to the end: its steady cost, once started and plotly loaded; None
+    without one)."""
 
     timing: dict[str, float]
     polls: int | None
@@ -183,6 +187,21 @@ class Flown:
     server_cpu_s: float | None
     load: float
     browser_pct: float | None = None
+    browser_steady_pct: float | None = None
+
+
+STEADY_AFTER_S = 8.0
+"""Wall s after the browser opened the page from which its CPU counts as steady (started, plotly loaded: 2-5 s idle)."""
+
+
+def bootstrap_ratio(without: list[float], with_: list[float], draws: int = 10000, seed: int = 0) -> tuple[float, float, float]:
+    """The pooled ratio mean(with) / mean(without) over paired flights and its bootstrap 95 % interval
+    (the pairs resampled with replacement ``draws`` times; deterministic for ``seed``)."""
+    a, b = np.asarray(without, float), np.asarray(with_, float)
+    idx = np.random.default_rng(seed).integers(0, len(a), size=(draws, len(a)))
+    r = b[idx].mean(axis=1) / a[idx].mean(axis=1)
+    lo, hi = np.percentile(r, [2.5, 97.5])
+    return float(b.mean() / a.mean()), float(lo), float(hi)
 
 
 def _group_cpu_s(pgid: int) -> float:
@@ -198,9 +217,17 @@ def _group_cpu_s(pgid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
-def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = ()) -> Flown:
-    """One simulated flight of ``plan`` (with a live page polled by ``poller`` when given; ``extra``
-    arguments of ``fly``)."""
+def _lower(nice: int, idle: bool) -> None:
+    """In the browser's process before it starts: ``nice`` more, and Linux's ``SCHED_IDLE`` when ``idle``."""
+    os.nice(nice)
+    if idle:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
+def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tuple[str, ...] = (),
+             idle: bool = False) -> Flown:
+    """One simulated flight of ``plan`` (with a live page read by ``poller`` when given; ``extra``
+    arguments of ``fly``; ``idle``: the browser under ``SCHED_IDLE``)."""
     log = Path(tempfile.mkdtemp(prefix="gcs-tau-bench-fly-")) / "log"
     cmd = [sys.executable, "-m", "gcs_tau", "fly", plan, "--sim", "--yes", "--speedup", str(speedup), "--log", str(log), *extra]
     if poller is not None:
@@ -211,7 +238,9 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     view_ms: float | None = None
     server_cpu: float | None = None
     browser_pct: float | None = None
+    steady_pct: float | None = None
     opened = 0.0
+    mark: list[tuple[float, float]] = []
     try:
         assert fly.stderr is not None
         for line in fly.stderr:
@@ -229,8 +258,11 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
                     raise SystemExit("no Chromium: install the Debian package chromium, or use --poller http")
                 browser = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", m.group(1)],
                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                                           preexec_fn=lambda: os.nice(nice))
+                                           preexec_fn=lambda: _lower(nice, idle))
                 opened = time.monotonic()
+                timer = threading.Timer(STEADY_AFTER_S, lambda pgid=browser.pid: mark.append((time.monotonic(), _group_cpu_s(pgid))))
+                timer.daemon = True
+                timer.start()
             elif m and poller == "http":
                 threading.Thread(target=_poll_http, args=(m.group(1), stop, counted), daemon=True).start()
         fly.wait(timeout=600)
@@ -240,7 +272,10 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
             os.killpg(fly.pid, signal.SIGINT)
             fly.wait(timeout=30)
         if browser is not None:
-            browser_pct = 100 * _group_cpu_s(browser.pid) / max(1e-3, time.monotonic() - opened)
+            cpu_end, t_end = _group_cpu_s(browser.pid), time.monotonic()
+            browser_pct = 100 * cpu_end / max(1e-3, t_end - opened)
+            if mark and t_end - mark[0][0] > 2.0:
+                steady_pct = 100 * (cpu_end - mark[0][1]) / (t_end - mark[0][0])
             os.killpg(browser.pid, signal.SIGKILL)
             browser.wait(timeout=10)
         shutil.rmtree(profile, ignore_errors=True)
@@ -250,24 +285,26 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
     if not done:
         print(f"  (flight {summary.get('status')}: {summary.get('abort_reason') or summary.get('reason')}; not in the medians)")
     return Flown(dict(summary["setpoint_timing"]), counted[0] if poller == "http" else None, done, view_ms, server_cpu,
-                 os.getloadavg()[0], browser_pct)
+                 os.getloadavg()[0], browser_pct, steady_pct)
 
 
-def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) -> int:
+def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int, idle: bool = False) -> int:
     """``--view``: ``rounds`` pairs of flights without and with a live page (the order alternated from one
     round to the next); each flight's timing, each pair's ratio (with / without) of lateness p99 and jitter
     p99, their medians over the pairs where both flights completed (an aborted one streamed for less time),
     and the view's CPU in the flight's process."""
     print(f"setpoint timing of gcs-tau fly {plan} --sim --speedup {speedup:g}, without and with a live page "
-          f"({poller}), {rounds} pairs, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+          f"({poller}{', SCHED_IDLE' if idle else ''}), {rounds} pairs, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     print(f"{'pair':>4} {'page':>5} {'sent':>6} {'skipped':>7} {'late p50':>9} {'late p99':>9} {'late max':>9} {'jitter p99':>10} "
-          f"{'polls':>6} {'view CPU':>12} {'server CPU':>10} {'browser':>8} {'load':>5}")
+          f"{'polls':>6} {'view CPU':>12} {'server CPU':>10} {'browser':>8} {'steady':>7} {'load':>5}")
     ratios: dict[str, list[float]] = {"late_p99_ms": [], "jitter_p99_ms": []}
     view_ms: list[float] = []
+    p99: dict[bool, list[float]] = {False: [], True: []}
+    steady: list[float] = []
     for k in range(rounds):
         pair: dict[bool, Flown] = {}
         for with_page in ((False, True) if k % 2 == 0 else (True, False)):
-            f = pair[with_page] = fly_once(plan, speedup, poller if with_page else None, nice)
+            f = pair[with_page] = fly_once(plan, speedup, poller if with_page else None, nice, idle=idle)
             tm = f.timing
             print(f"{k + 1:>4} {'yes' if with_page else 'no':>5} {tm.get('count', 0):>6} {tm.get('skipped_ticks', 0):>7} "
                   f"{tm.get('late_p50_ms', math.nan):>7.2f}ms {tm.get('late_p99_ms', math.nan):>7.2f}ms "
@@ -275,10 +312,15 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) ->
                   f"{'-' if f.polls is None else f.polls:>6} "
                   f"{'-' if f.view_ms_per_s is None else f'{f.view_ms_per_s:.3f}ms/s':>12} "
                   f"{'-' if f.server_cpu_s is None else f'{f.server_cpu_s:.2f}s':>10} "
-                  f"{'-' if f.browser_pct is None else f'{f.browser_pct:.0f} %':>8} {f.load:>5.2f}", flush=True)
+                  f"{'-' if f.browser_pct is None else f'{f.browser_pct:.0f} %':>8} "
+                  f"{'-' if f.browser_steady_pct is None else f'{f.browser_steady_pct:.1f} %':>7} {f.load:>5.2f}", flush=True)
             if f.view_ms_per_s is not None:
                 view_ms.append(f.view_ms_per_s)
+            if f.browser_steady_pct is not None:
+                steady.append(f.browser_steady_pct)
         if pair[False].done and pair[True].done:
+            for with_page in (False, True):
+                p99[with_page].append(pair[with_page].timing["late_p99_ms"])
             line = []
             for key, got in ratios.items():
                 got.append(pair[True].timing[key] / pair[False].timing[key])
@@ -287,6 +329,13 @@ def view_cost(plan: str, rounds: int, speedup: float, poller: str, nice: int) ->
     for key, got in ratios.items():
         print(f"median ratio {key} over {len(got)} pairs: {float(np.median(got)) if got else math.nan:.2f} "
               f"(pairs: {' '.join(f'{r:.2f}' for r in got)})")
+    if p99[False]:
+        pooled, lo, hi = bootstrap_ratio(p99[False], p99[True])
+        print(f"pooled lateness p99 over {len(p99[False])} pairs: without {float(np.mean(p99[False])):.3f} ms, with "
+              f"{float(np.mean(p99[True])):.3f} ms; ratio {pooled:.3f} (bootstrap 95 % interval {lo:.3f}-{hi:.3f})")
+    if steady:
+        print(f"browser's steady CPU (from {STEADY_AFTER_S:g} s after it opened): median {float(np.median(steady)):.1f} % "
+              f"of one core ({min(steady):.1f}-{max(steady):.1f})")
     if view_ms:
         print(f"view CPU in the flight's process: median {float(np.median(view_ms)):.3f} ms per s "
               f"({100 * float(np.median(view_ms)) / 1e3:.3f} % of one core)")
@@ -346,9 +395,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speedup", type=float, default=5.0, help="--view: the simulated fleet's speedup")
     ap.add_argument("--poller", choices=("chromium", "http"), default="chromium", help="--view: what opens the page")
     ap.add_argument("--nice", type=int, default=10, help="--view: niceness of the browser (the tests run it at 10)")
+    ap.add_argument("--idle", action="store_true", help="--view: run the browser under Linux's SCHED_IDLE too")
     a = ap.parse_args(argv)
     if a.view:
-        return view_cost(a.view, a.rounds, a.speedup, a.poller, a.nice)
+        return view_cost(a.view, a.rounds, a.speedup, a.poller, a.nice, a.idle)
     cases = []
     for c in a.cases:
         m = re.fullmatch(r"(\d+)x(\d+(?:\.\d+)?)", c)

@@ -6,20 +6,29 @@ the tests that need it are skipped with the reason. Every run gets its own profi
 its own process group (killed at the end, whatever happened), a virtual time budget (the
 page's clock runs as fast as the page can be drawn, so a loaded machine makes it slower,
 never wrong) and a wall-clock bound. WebGL (plotly's 3D) is drawn by SwiftShader, on the CPU.
+
+A page that streams (the fleet view reads server-sent events) never lets virtual time run: an open
+response pauses it, and without one the budget is spent in a blink of wall time. :func:`run_live` opens
+such a page in real time instead, driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``:
+no extra package), until a condition the test gives holds in the page (checked every
+:data:`LIVE_CHECK_S` s, a generous wall bound on it, so a loaded machine makes it slower, never wrong).
 """
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import functools
 import html
 import json
 import os
 import re
+import select
 import shutil
 import signal
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -152,3 +161,107 @@ def drawn_fraction(a: Path) -> float:
 
     img = np.asarray(Image.open(a).convert("RGB"), dtype=np.int16)
     return float((img.sum(axis=-1) < 3 * 235).mean())
+
+
+LIVE_CHECK_S = 0.2
+"""Wall s between two checks of :func:`run_live`'s condition."""
+LIVE_LIMIT_S = 180.0
+"""The longest :func:`run_live` waits for its condition (a loaded machine loads plotly's 3.5 MB in 5-40 s)."""
+
+
+class _Pipe:
+    """The DevTools protocol on Chromium's ``--remote-debugging-pipe`` (JSON messages ended by a NUL byte)."""
+
+    def __init__(self, write_fd: int, read_fd: int) -> None:
+        self.write_fd, self.read_fd, self.buf, self.next_id = write_fd, read_fd, b"", 0
+
+    def call(self, method: str, params: dict[str, Any] | None = None, session: str | None = None,
+             timeout: float = 60.0) -> dict[str, Any]:
+        self.next_id += 1
+        msg: dict[str, Any] = {"id": self.next_id, "method": method, "params": params or {}}
+        if session is not None:
+            msg["sessionId"] = session
+        os.write(self.write_fd, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            while b"\0" in self.buf:
+                raw, self.buf = self.buf.split(b"\0", 1)
+                got = json.loads(raw)
+                if got.get("id") == self.next_id:
+                    if "error" in got:
+                        raise RuntimeError(f"{method}: {got['error']}")
+                    return dict(got.get("result", {}))
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self.read_fd], [], [], left)[0]:
+                raise TimeoutError(f"Chromium did not answer {method} in {timeout:g} s")
+            chunk = os.read(self.read_fd, 1 << 20)
+            if not chunk:
+                raise RuntimeError(f"Chromium closed its pipe (at {method})")
+            self.buf += chunk
+
+
+def run_live(url: str, *, until: str, screenshot: Path | None = None, size: tuple[int, int] = (1300, 1000),
+             no_network: bool = False, limit_s: float = LIVE_LIMIT_S) -> Run:
+    """Open ``url`` headless in real time until the JavaScript expression ``until`` is true in the page; return
+    its DOM then (and a PNG at ``screenshot``). ``no_network`` as :func:`run_chromium`. Skips the test when
+    there is no Chromium; fails it when ``until`` does not hold within ``limit_s`` wall s. Every process it
+    started is killed before it returns."""
+    binary = chromium_binary()
+    if binary is None:
+        pytest.skip(NO_CHROMIUM)
+    if screenshot is not None:
+        screenshot.unlink(missing_ok=True)
+    profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
+    to_chrome, from_chrome = os.pipe(), os.pipe()  # Chromium reads commands on its fd 3, answers on its fd 4
+    args = [binary, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}", "--remote-debugging-pipe", url]
+    cmd = ["/bin/sh", "-c", f'exec "$0" "$@" 3<&{to_chrome[0]} 4>&{from_chrome[1]}', *args]
+    if no_network and can_unshare_network():
+        cmd = [str(shutil.which("unshare")), "-n", *cmd]
+    err_file = (profile / "stderr.txt").open("wb")
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err_file,
+                            start_new_session=True, cwd=profile, pass_fds=(to_chrome[0], from_chrome[1]),
+                            preexec_fn=lambda: os.nice(10))
+    os.close(to_chrome[0])
+    os.close(from_chrome[1])
+    pipe = _Pipe(to_chrome[1], from_chrome[0])
+    try:
+        deadline = time.monotonic() + limit_s
+        try:
+            session = None
+            while session is None:
+                pages = [t for t in pipe.call("Target.getTargets")["targetInfos"] if t["type"] == "page"]
+                if pages:
+                    session = pipe.call("Target.attachToTarget", {"targetId": pages[0]["targetId"], "flatten": True})["sessionId"]
+                elif time.monotonic() > deadline:
+                    pytest.fail(f"Chromium opened no page for {url} in {limit_s:g} s")
+                else:
+                    time.sleep(LIVE_CHECK_S)
+
+            def evaluate(expression: str) -> Any:
+                got = pipe.call("Runtime.evaluate", {"expression": expression, "returnByValue": True}, session)
+                return got.get("result", {}).get("value")
+
+            while not evaluate(f"Boolean({until})"):
+                if time.monotonic() > deadline:
+                    pytest.fail(f"{until} did not hold in {url} within {limit_s:g} s")
+                time.sleep(LIVE_CHECK_S)
+            dom = str(evaluate("document.documentElement.outerHTML"))
+            if screenshot is not None:
+                png = pipe.call("Page.captureScreenshot", {"format": "png"}, session)["data"]
+                screenshot.write_bytes(base64.b64decode(png))
+        except (RuntimeError, TimeoutError) as err:
+            tail = "\n".join((profile / "stderr.txt").read_text(errors="replace").strip().splitlines()[-5:])
+            if "Running as root without --no-sandbox" in tail or "cannot open display" in tail:
+                pytest.skip(f"Chromium cannot start here: {tail}")
+            pytest.fail(f"Chromium on {url}: {err}: {tail}")
+    finally:
+        with contextlib.suppress(OSError):
+            os.close(to_chrome[1])
+        with contextlib.suppress(OSError):
+            os.close(from_chrome[0])
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        err_file.close()
+        shutil.rmtree(profile, ignore_errors=True)
+    return Run(dom, screenshot if screenshot is not None and screenshot.exists() else None)

@@ -2,7 +2,8 @@
 simulated flight draw every vehicle, move them, and need no network.
 
 Chromium runs one page at a time at nice +10 (see ``chromium.py``); the tests are skipped with
-the reason where Chromium cannot be had.
+the reason where Chromium cannot be had. The fleet view reads server-sent events, which virtual time
+cannot run, so its pages are opened in real time (``run_live``) until they drew enough snapshots.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fraction, run_chromium
+from chromium import NO_CHROMIUM, changed_fraction, chromium_binary, drawn_fraction, run_chromium, run_live
 from flyhelp import ROOT, fly_cli, plan_copy, target_args
 
 from gcs_tau.planning.planfile import load_plan
@@ -30,10 +31,11 @@ pytestmark = pytest.mark.skipif(chromium_binary() is None, reason=NO_CHROMIUM)
 PAGE_BUDGET_MS = 15000
 """Page time for the plan page (5.4 MB, WebGL on the CPU) to load, draw and jump to its #t."""
 
-VIEW_BUDGET_MS = 3000
-"""Page time the replay view runs for: 30 polls at its 100 ms."""
-LIVE_BUDGET_MS = 8000
-"""Page time the live view runs for mid-flight: on a busy machine its first state came later than 3 s."""
+DRAWN_UPDATES = 20
+"""Snapshots the fleet view must have drawn before it is read (pushed at 10 Hz: about 2 s of stream)."""
+DRAWN = "JSON.parse(document.getElementById('view-drawn').textContent)"
+"""The page's account of what it drew last (JavaScript)."""
+ENOUGH = f"({DRAWN}.updates || 0) >= {DRAWN_UPDATES}"
 
 
 def test_the_plan_page_draws_every_vehicle_and_moves_them_offline(tmp_path: Path) -> None:
@@ -127,16 +129,16 @@ def test_the_replay_view_shows_every_vehicle_and_moves(tmp_path: Path) -> None:
     # from the mission's 5th second at a quarter of its pace: mid-flight for the two runs below
     proc, url = _serve(log, "--start", "5", "--speed", "0.25")
     try:
-        first = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view1.png", no_network=False)
-        second = run_chromium(url, budget_ms=VIEW_BUDGET_MS, screenshot=tmp_path / "view2.png", no_network=False)
+        first = run_live(url, until=ENOUGH, screenshot=tmp_path / "view1.png")
+        second = run_live(url, until=ENOUGH, screenshot=tmp_path / "view2.png")
     finally:
         _stop(proc)
     a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
     for drawn in (a, b):
         assert drawn["vehicles"] == ids and drawn["reported"] == ids  # every vehicle, at its reported position
         assert 5.0 <= drawn["t"] < 40.0 and drawn["abort"] is None
-        # it polls at >= 5 Hz of page time (100 ms apart, each answer drawn before the next request)
-        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000
+        # pushed, not polled: each update a new snapshot of the stream (the newest when the page was behind)
+        assert drawn["received"] >= drawn["updates"] >= DRAWN_UPDATES
     assert b["t"] > a["t"]
     moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
     assert (moved > 0.1).all()
@@ -173,9 +175,9 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
                           "--yes", "--log", str(log), "--view", "127.0.0.1:0"], r"live view \(read-only\) at (http://127\.0\.0\.1:\d+/)")
     try:
         _wait_for(proc, url, 3.0)  # 3 s into the mission: every vehicle moves >= 0.5 m a mission second
-        first = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live1.png", no_network=False)
+        first = run_live(url, until=ENOUGH, screenshot=tmp_path / "live1.png")
         _wait_for(proc, url, first.json_in("view-drawn")["t"] + 1.5)
-        second = run_chromium(url, budget_ms=LIVE_BUDGET_MS, screenshot=tmp_path / "live2.png", no_network=False)
+        second = run_live(url, until=ENOUGH, screenshot=tmp_path / "live2.png")
         assert proc.poll() is None and _state(url)["status"] == "mission"  # the view did not get in the flight's way
         os.killpg(proc.pid, signal.SIGINT)  # the operator stops the flight
         code = proc.wait(timeout=120)
@@ -187,7 +189,7 @@ def test_the_live_view_shows_every_vehicle_moving_during_the_flight(tmp_path: Pa
     a, b = first.json_in("view-drawn"), second.json_in("view-drawn")
     for drawn in (a, b):
         assert drawn["vehicles"] == ids and drawn["reported"] == ids and drawn["abort"] is None
-        assert drawn["updates"] >= 5 * VIEW_BUDGET_MS / 1000  # >= 5 Hz of page time
+        assert drawn["received"] >= drawn["updates"] >= DRAWN_UPDATES
     assert 3.0 <= a["t"] < a["t"] + 1.5 <= b["t"] < 42.0
     moved = np.linalg.norm(np.array(b["positions"], float) - np.array(a["positions"], float), axis=1)
     assert (moved > 0.1).all()

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from gcs_tau.mavlink.traffic import Traffic
 
 PUBLISH_PERIOD = 0.1
-"""Wall s between two snapshots handed over by the flight (10 Hz: the page polls at 10 Hz)."""
+"""Wall s between two snapshots handed over by the flight (10 Hz: the page's event stream looks at 10 Hz)."""
 
 
 class VehicleNow(NamedTuple):

@@ -3,7 +3,9 @@
 Routes (GET only; anything else is refused by ``http.server`` with 501): ``/`` the page,
 ``/plotly.min.js`` plotly's JavaScript from the installed package (nothing from the
 network), ``/layout.json`` and ``/state.json`` the source's
-:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`.
+:meth:`~gcs_tau.view.state.ViewState.layout` and :meth:`~gcs_tau.view.state.ViewState.snapshot`
+(once; for tools and tests), ``/events`` the snapshots pushed as server-sent events
+(:mod:`gcs_tau.view.stream`: what the page reads, one long-lived answer per open page).
 The page commands nothing: no route changes anything anywhere.
 
 Bound to a loopback address it answers anyone on this machine; bound to any other address
@@ -26,6 +28,7 @@ from urllib.parse import parse_qs, urlsplit
 from gcs_tau.core.errors import InputError
 from gcs_tau.view.page import page_html
 from gcs_tau.view.state import ViewState
+from gcs_tau.view.stream import stream
 
 DEFAULT_HOST = "127.0.0.1"
 
@@ -94,6 +97,8 @@ class ViewServer:
     def __init__(self, source: ViewState, host: str = DEFAULT_HOST, port: int = 0, token: str | None = None,
                  sock: socket.socket | None = None) -> None:
         self.source, self.token = source, token
+        self.stopping = threading.Event()
+        """Set by :meth:`stop`: the open event streams end."""
         server = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -131,7 +136,8 @@ class ViewServer:
         return self
 
     def stop(self) -> None:
-        """Stop serving and close the socket (waits for the serving thread)."""
+        """Stop serving, end the event streams and close the socket (waits for the serving thread)."""
+        self.stopping.set()
         if self.thread.is_alive():
             self.httpd.shutdown()
             self.thread.join(timeout=5.0)
@@ -159,9 +165,11 @@ class ViewServer:
                 self._send(h, 200, "application/json", json.dumps(self.source.layout(), allow_nan=False).encode())
             elif parts.path == "/state.json":
                 self._send(h, 200, "application/json", json.dumps(self.source.snapshot(), allow_nan=False).encode())
+            elif parts.path == "/events":
+                stream(h, self.source.snapshot, self.stopping)
             else:
                 self._send(h, 404, "text/plain; charset=utf-8", b"404: not here\n")
-        except (BrokenPipeError, ConnectionResetError):
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
             pass  # the page went away mid-answer
 
     @staticmethod

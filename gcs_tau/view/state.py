@@ -4,7 +4,7 @@ A source gives the server two JSON-ready dicts:
 
 - ``layout()`` once per page load: what does not move (vehicle ids and colours, each plan
   from above and its altitude over time, the PAZ, the mission's time span);
-- ``snapshot()`` at every poll (the page polls at 10 Hz): the fleet now.
+- ``snapshot()`` at every look of the page's event stream (10 Hz, :mod:`gcs_tau.view.stream`): the fleet now.
 
 Positions in both are *display* coordinates ``[east, north, up]`` in metres (the mission
 frame turned as a map, :func:`gcs_tau.plot.style.xyz`), times on the mission clock (s).

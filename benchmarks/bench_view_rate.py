@@ -2,9 +2,12 @@
 
 Serves ``LOGDIR`` (a flight log, e.g. from ``gcs-tau fly missions/paper-5uav.yaml --sim --yes
 --log LOGDIR``) with the view's own server, opens the page in headless Chromium (no virtual
-time: the wall clock) for ``--seconds``, counts the ``/state.json`` requests the page makes
-(it sends the next one when the last answer is drawn, so requests per second = updates
-per second) and prints the rate after the first 5 s, and the server's answer time.
+time: the wall clock) for ``--seconds``, counts the snapshots the server was asked for and prints
+the rate after the first 5 s, and the time a snapshot took. While the page polled ``/state.json``
+(the next request once the last answer was drawn) that rate was the page's updates per second;
+since the page reads the pushed event stream (``/events``, :mod:`gcs_tau.view.stream`) it is the
+stream's looks at the source (10/s whatever the page draws): the page's own count of what it drew
+is ``updates`` in its ``#view-drawn`` (the browser tests read it, ``sitl_tests/chromium.py``'s ``run_live``).
 
     .venv/bin/python benchmarks/bench_view_rate.py LOGDIR [--seconds 30] [--nice 10]
 """
@@ -72,11 +75,11 @@ def main() -> int:
     t = np.asarray(src.asked)
     w = t[t >= t[0] + 5.0] if t.size else t
     if w.size < 3:
-        print(f"only {t.size} state requests in {args.seconds:g} s")
+        print(f"only {t.size} snapshots asked for in {args.seconds:g} s")
         return 1
     rate = (w.size - 1) / (w[-1] - w[0])
     took = np.asarray(src.took) * 1e3
-    print(f"{t.size} state requests; after the first 5 s: {rate:.1f} updates/s over {w[-1] - w[0]:.1f} s "
+    print(f"{t.size} snapshots asked for; after the first 5 s: {rate:.1f}/s over {w[-1] - w[0]:.1f} s "
           f"(browser at nice {args.nice}); snapshot p50 {np.percentile(took, 50):.2f} ms, max {took.max():.2f} ms; "
           f"load average {os.getloadavg()[0]:.1f}")
     return 0

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import fcntl
 import functools
 import html
 import json
@@ -200,6 +201,15 @@ class _Pipe:
             self.buf += chunk
 
 
+def _pipe_fds(read_fd: int, write_fd: int) -> None:
+    """In the browser's process before it starts: nice +10, its DevTools pipe on fds 3 and 4 (``dup2`` makes them
+    inheritable; every other fd of this process is not, PEP 446, so ``close_fds=False`` passes only these)."""
+    os.nice(10)
+    high = [fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (read_fd, write_fd)]  # apart from 3 and 4 whatever they were
+    os.dup2(high[0], 3)
+    os.dup2(high[1], 4)
+
+
 def run_live(url: str, *, until: str, screenshot: Path | None = None, size: tuple[int, int] = (1300, 1000),
              no_network: bool = False, limit_s: float = LIVE_LIMIT_S) -> Run:
     """Open ``url`` headless in real time until the JavaScript expression ``until`` is true in the page; return
@@ -214,13 +224,13 @@ def run_live(url: str, *, until: str, screenshot: Path | None = None, size: tupl
     profile = Path(tempfile.mkdtemp(prefix="gcs-tau-chromium-"))
     to_chrome, from_chrome = os.pipe(), os.pipe()  # Chromium reads commands on its fd 3, answers on its fd 4
     args = [binary, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}", "--remote-debugging-pipe", url]
-    cmd = ["/bin/sh", "-c", f'exec "$0" "$@" 3<&{to_chrome[0]} 4>&{from_chrome[1]}', *args]
+    cmd = args
     if no_network and can_unshare_network():
         cmd = [str(shutil.which("unshare")), "-n", *cmd]
     err_file = (profile / "stderr.txt").open("wb")
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err_file,
-                            start_new_session=True, cwd=profile, pass_fds=(to_chrome[0], from_chrome[1]),
-                            preexec_fn=lambda: os.nice(10))
+                            start_new_session=True, cwd=profile, close_fds=False,
+                            preexec_fn=lambda: _pipe_fds(to_chrome[0], from_chrome[1]))
     os.close(to_chrome[0])
     os.close(from_chrome[1])
     pipe = _Pipe(to_chrome[1], from_chrome[0])

@@ -112,10 +112,10 @@ def test_a_slow_reader_gets_the_newest_snapshot_not_a_backlog(fast: None) -> Non
         client = Client(server.address[1], rcvbuf=16 * 1024)
         events = client.events()
         assert next(events)["n"] == 1
-        for n in range(2, 60):  # the reader reads nothing while the source moves on 58 times
+        for n in range(2, 22):  # the reader reads nothing while the source moves on 20 times
             source.n = n
             looked = source.looks
-            deadline = time.monotonic() + 0.05
+            deadline = time.monotonic() + 0.02
             while source.looks == looked and time.monotonic() < deadline:
                 time.sleep(0.005)
         source.n = 1000

@@ -43,6 +43,10 @@ without and the medians over the pairs, the pooled ratio of lateness p99 (mean w
 with a bootstrap 95 % interval over the pairs, and the browser's steady CPU (from 8 s after it opened):
 
     .venv/bin/python benchmarks/bench_setpoint_timing.py --view PLAN.json [--rounds 3] [--poller chromium|http]
+
+Two controls open something else at that moment and leave the page unread, to tell the page's cost from that of
+work beside the flight: ``--poller chromium-blank`` (the same Chromium on a page of its own that makes a frame at
+10 Hz) and ``--poller burn`` (a process busy 32 ms of every 100 ms, the browser's steady share).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
@@ -217,6 +222,19 @@ def _group_cpu_s(pgid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
+BLANK_PAGE = "data:text/html," + urllib.parse.quote(
+    "<body style='margin:0'><div id=t></div><canvas id=c width=1300 height=900></canvas><script>"
+    "const g=document.getElementById('c').getContext('2d'),t=document.getElementById('t');let k=0;"
+    "setInterval(()=>{k++;g.clearRect(0,0,1300,900);for(let i=0;i<5;i++){g.beginPath();"
+    "g.arc(650+300*Math.cos(k/20+i),450+300*Math.sin(k/20+i),8,0,7);g.fill();}t.textContent='frame '+k;},100);"
+    "</script></body>")
+"""``--poller chromium-blank``'s page (a control): not the view; five dots moved on a canvas and a text written at 10 Hz."""
+
+BURN = ("import time\nwhile True:\n t = time.monotonic()\n while time.monotonic() - t < 0.032:\n  pass\n"
+        " time.sleep(0.068)\n")
+"""``--poller burn``'s process (a control): busy 32 ms of every 100 ms (the browser's steady share of a core), in bursts at 10 Hz."""
+
+
 def _lower(nice: int, idle: bool) -> None:
     """In the browser's process before it starts: ``nice`` more, and Linux's ``SCHED_IDLE`` when ``idle``."""
     os.nice(nice)
@@ -249,15 +267,19 @@ def fly_once(plan: str, speedup: float, poller: str | None, nice: int, extra: tu
                 view_ms = float(cost.group(1))
                 server_cpu = float(cost.group(2)) if cost.group(2) else None
             m = re.search(r"live view \(read-only\) at (http://\S+/)", line)
-            if m and poller == "chromium":
-                sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "sitl_tests"))
-                from chromium import FLAGS, chromium_binary  # the browser tests' flags, from sitl_tests/
+            if m and poller in ("chromium", "chromium-blank", "burn"):
+                if poller == "burn":
+                    argv = [sys.executable, "-c", BURN]
+                else:
+                    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "sitl_tests"))
+                    from chromium import FLAGS, chromium_binary  # the browser tests' flags, from sitl_tests/
 
-                binary = chromium_binary()
-                if binary is None:
-                    raise SystemExit("no Chromium: install the Debian package chromium, or use --poller http")
-                browser = subprocess.Popen([binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", m.group(1)],
-                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                    binary = chromium_binary()
+                    if binary is None:
+                        raise SystemExit("no Chromium: install the Debian package chromium, or use --poller http")
+                    page = m.group(1) if poller == "chromium" else BLANK_PAGE
+                    argv = [binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0", page]
+                browser = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                            preexec_fn=lambda: _lower(nice, idle))
                 opened = time.monotonic()
                 timer = threading.Timer(STEADY_AFTER_S, lambda pgid=browser.pid: mark.append((time.monotonic(), _group_cpu_s(pgid))))
@@ -393,7 +415,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--view", metavar="PLAN.json", help="measure a whole flight without and with a live page instead (see above)")
     ap.add_argument("--rounds", type=int, default=3, help="--view: pairs of flights, one without and one with a page")
     ap.add_argument("--speedup", type=float, default=5.0, help="--view: the simulated fleet's speedup")
-    ap.add_argument("--poller", choices=("chromium", "http"), default="chromium", help="--view: what opens the page")
+    ap.add_argument("--poller", choices=("chromium", "http", "chromium-blank", "burn"), default="chromium",
+                    help="--view: what opens the page (controls, the page not read: chromium-blank, Chromium on a page of "
+                    "its own making a frame at 10 Hz; burn, a process busy 32 ms of every 100 ms)")
     ap.add_argument("--nice", type=int, default=10, help="--view: niceness of the browser (the tests run it at 10)")
     ap.add_argument("--idle", action="store_true", help="--view: run the browser under Linux's SCHED_IDLE too")
     a = ap.parse_args(argv)

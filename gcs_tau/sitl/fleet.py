@@ -178,8 +178,7 @@ class RealFleet:
         :attr:`apart`."""
         apart = self.apart if apart is None else apart
         for everyone in (False, True):
-            close = [(a, b, d) for k, a in enumerate(self.vehicles) for b in self.vehicles[k + 1:]
-                     if (d := float(np.hypot(*(a.ground - b.ground)[:2]))) < apart]
+            close = self._closer_than(apart)
             if not close:
                 return
             moved = list(self.vehicles) if everyone else [v for v in self.vehicles if any(v.id in (a.id, b.id) for a, b, _ in close)]
@@ -188,7 +187,14 @@ class RealFleet:
                 v.ground = v.home.copy()
                 self.restart(v, f"{a.id} and {b.id} stood {d:.2f} m apart (less than {apart:g} m): restarted at its home point")
             self.settle(moved)
-        raise AssertionError(f"vehicles still closer than {apart:g} m after restarting the fleet at its home points")
+        if close := self._closer_than(apart):
+            pairs = ", ".join(f"{a.id}-{b.id} {d:.2f} m" for a, b, d in close)
+            raise AssertionError(f"vehicles still closer than {apart:g} m after restarting the fleet at its home points: {pairs}")
+
+    def _closer_than(self, apart: float) -> list[tuple[RealVehicle, RealVehicle, float]]:
+        """Every pair of vehicles standing less than ``apart`` m apart horizontally, with that distance (m)."""
+        return [(a, b, d) for k, a in enumerate(self.vehicles) for b in self.vehicles[k + 1:]
+                if (d := float(np.hypot(*(a.ground - b.ground)[:2]))) < apart]
 
 
 # --------------------------------------------------------------------------- a stack that failed by itself

@@ -70,7 +70,8 @@ def crossing_mission(path: Path, name: str, grounds: Sequence[tuple[str, np.ndar
                      arrival_time: float | str = 20.0, safe_distance: float = 1.0, seed: int = 1,
                      via_offset: float | None = None, via_tolerance: float = 1.0) -> Path:
     """Write a crossing mission: each vehicle ``(id, ground point)`` from :data:`START_ALT` m above its
-    ground point to the antipode of it on the ring, as high; the PAZ sized for ``tolerance`` (m).
+    ground point to the antipode of it on the ring, as high; the PAZ sized for ``tolerance`` (m), the geofence's
+    floor ``tolerance`` m above the ground (a vehicle within tolerance of its plan stays off it).
     ``via_offset``: each vehicle also flies through (``via_mode: pass``, within ``via_tolerance`` m)
     the point that far (m) to the left of the centre as seen from its start, as high: two legs
     instead of one diameter."""
@@ -78,7 +79,7 @@ def crossing_mission(path: Path, name: str, grounds: Sequence[tuple[str, np.ndar
     lines = [f"name: {name}", "frame: enu", f"origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: {ORIGIN[2]}}}",
              f"arrival_time: {arrival_time}", "limits: {vmax: 4.0, amax: 2.0}", f"paz: {{diameter: {paz:g}, height: {paz:g}}}",
              f"safe_distance: {safe_distance}", f"tracking_tolerance: {tolerance}",
-             "geofence: {min: [0.0, 0.0, 0.0], max: [30.0, 30.0, 12.0]}",
+             f"geofence: {{min: [0.0, 0.0, {tolerance:g}], max: [30.0, 30.0, 12.0]}}",
              f"planner: {{strategy: tau-h, particles: 40, iterations: 150, seed: {seed}}}"]
     if via_offset is not None:
         lines += ["via_mode: pass", f"via_tolerance: {via_tolerance}"]

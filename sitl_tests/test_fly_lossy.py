@@ -43,8 +43,11 @@ def test_the_user_guide_lossy_example_completes(tmp_path):
 
 @pytest.mark.parametrize("loss,autopilots,speedup", [(0.05, ["--autopilot", "uav2=px4", "--autopilot", "uav4=px4"], 1.0),
                                                       # the plan's 2 Hz for ArduPilot loses a second of setpoints at times
-                                                      # at 20 % loss: 1 of 3 flights kept paper-5uav's 0.25 m, at 5 Hz 1 of 2, at 10 Hz 2 of 2
-                                                      (0.20, ["--rate", "10"], FLY_SPEEDUP)],
+                                                      # at 20 % loss: 1 of 3 flights kept paper-5uav's 0.25 m, at 5 Hz 1 of 2, at 10 Hz 2 of 2;
+                                                      # and a 3 s link timeout, as an operator gives a link that loses one packet in
+                                                      # five: at 2 s one suite run aborted on a 2.25 s gap in uav1's 4 Hz positions
+                                                      # (8 losses in a row; the gaps of 20 reruns ended by 1.5 s)
+                                                      (0.20, ["--rate", "10", "--link-timeout", "3"], FLY_SPEEDUP)],
                          ids=["5pct-mixed", "20pct-ardupilot"])
 def test_a_fleet_flies_its_plan_over_lossy_links_with_100_ms_latency(tmp_path, loss, autopilots, speedup):
     """The mixed fleet flies in real time: PX4 holds its last setpoint, where ArduPilot follows its

@@ -64,14 +64,14 @@ class Session:
         self.ports: dict[str, LinkPort] = {}
         """the physical links by connection string (vehicles with equal strings share one)"""
         self.budget: list[LinkNeed] = []
+        """what the flight was predicted to need of each link (:mod:`gcs_tau.flight.budget`)"""
         self.streams_set: dict[str, list[str]] = {}
+        """vehicle id -> the messages whose rate the flight set and puts back at the end (:mod:`.phases.streams`)"""
         self.timeouts_set: dict[str, tuple[str, float, int]] = {}
         """vehicle id -> (parameter, its own value, its MAV_PARAM_TYPE): the setpoint timeout the flight
         changed and puts back at the end (:mod:`.phases.timeout`)"""
         self.stream_commands: dict[str, tuple[list[PendingCommand], dict[str, PendingCommand]]] = {}
         """vehicle id -> its stream requests sent as soon as it was heard (a scaled flight, :mod:`.phases.connect`)"""
-        """vehicle id -> the messages whose rate the flight set and puts back at the end (:mod:`.phases.streams`)"""
-        """what the flight was predicted to need of each link (:mod:`gcs_tau.flight.budget`)"""
         self.traffic_marks: dict[str, dict[str, tuple[float, int, int]]] = {}
         """mark name -> {vehicle id or connection string: (monotonic s, up bytes, down bytes)}"""
         self.telemetry = {v: LiveTelemetry(mission, self.clock) for v in vehicle_ids}

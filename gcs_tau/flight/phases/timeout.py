@@ -42,11 +42,11 @@ def bound_setpoint_timeouts(s: Session, vehicles: Mapping[str, ReadyVehicle]) ->
         params = {vid: v.ap.setpoint_timeout_param for vid, v in vehicles.items()}
         reads = {vid: c.read(params[vid], timeout=PARAM_TIMEOUT, attempts=PARAM_ATTEMPTS) for vid, c in clients.items()}
         _wait(s, clients, WAIT)
+        types = {vid: req.answered_type or mavlink.MAV_PARAM_TYPE_REAL32 for vid, req in reads.items()}
         writes: dict[str, ParamRequest] = {}
         for vid, req in reads.items():
             if req.value is not None and req.value > LOSS_STOP_S:
-                writes[vid] = clients[vid].write(params[vid], LOSS_STOP_S, req.answered_type or mavlink.MAV_PARAM_TYPE_REAL32,
-                                                 timeout=PARAM_TIMEOUT, attempts=PARAM_ATTEMPTS)
+                writes[vid] = clients[vid].write(params[vid], LOSS_STOP_S, types[vid], timeout=PARAM_TIMEOUT, attempts=PARAM_ATTEMPTS)
         _wait(s, clients, WAIT)
         changed: dict[tuple[str, float], list[str]] = {}
         kept: list[str] = []
@@ -58,7 +58,7 @@ def bound_setpoint_timeouts(s: Session, vehicles: Mapping[str, ReadyVehicle]) ->
             elif w is None:
                 s.event("setpoint timeout", vid, param=params[vid], was=req.value, now=req.value)
             elif w.ok:
-                s.timeouts_set[vid] = (params[vid], req.value, req.answered_type or mavlink.MAV_PARAM_TYPE_REAL32)
+                s.timeouts_set[vid] = (params[vid], req.value, types[vid])
                 s.event("setpoint timeout", vid, param=params[vid], was=req.value, now=LOSS_STOP_S)
                 changed.setdefault((params[vid], req.value), []).append(vid)
             else:

@@ -59,12 +59,12 @@ class AutopilotType:
     min_setpoint_hz: ClassVar[float] = 4.0
     """Hz: the lowest setpoint rate it keeps following at (one lost setpoint included)."""
     auto_disarm_param: ClassVar[str]
-    setpoint_timeout_param: ClassVar[str]
-    """The parameter (s) after which it stops following a setpoint stream that fell silent
-    (:mod:`gcs_tau.flight.phases.timeout` bounds it for a flight)."""
     """The parameter after which an armed vehicle still on the ground disarms itself."""
     auto_disarm_default: ClassVar[float] = 10.0
     """s: that parameter's default."""
+    setpoint_timeout_param: ClassVar[str]
+    """The parameter (s) after which it stops following a setpoint stream that fell silent
+    (:mod:`gcs_tau.flight.phases.timeout` bounds it for a flight)."""
 
     def auto_disarm(self) -> str:
         """How messages name its auto disarm: ``DISARM_DELAY, 10 s by default``."""
